@@ -1,0 +1,207 @@
+"""Coverage functionals and errors on a grid of the domain D, Eqs. (4)-(6), (15), (18).
+
+The domain D is represented by the centres of square cells of side `cell`; a cell belongs to D
+when its centre is inside the domain rectangle and outside every obstacle. Integrals over D are
+midpoint sums (cell area times the integrand at the centre); they converge as O(cell) near the
+sector's kinks and O(cell^2) in smooth regions (see tests/test_coverage.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .geometry import FloatArray
+from .sensing import Footprint, sensing_function, sensing_gradient
+
+
+def h(w: ArrayLike) -> FloatArray:
+    """h(w) = max(0, w)^3 (Sec. II)."""
+    m = np.maximum(0.0, np.asarray(w, dtype=float))
+    return m * m * m
+
+
+def h_prime(w: ArrayLike) -> FloatArray:
+    """h'(w) = 3 max(0, w)^2."""
+    m = np.maximum(0.0, np.asarray(w, dtype=float))
+    return 3.0 * m * m
+
+
+def h_second(w: ArrayLike) -> FloatArray:
+    """h''(w) = 6 max(0, w)."""
+    return 6.0 * np.maximum(0.0, np.asarray(w, dtype=float))
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Cell-centred grid over the rectangle [x0, x0 + nx*cell] x [y0, y0 + ny*cell].
+
+    in_domain: (ny, nx) bool, True for cells of D (not inside an obstacle).
+    Arrays on the grid are indexed [row = y index, column = x index].
+    """
+
+    x0: float
+    y0: float
+    cell: float
+    nx: int
+    ny: int
+    in_domain: NDArray[np.bool_] = field(repr=False)
+
+    @classmethod
+    def rectangle(
+        cls,
+        width: float,
+        height: float,
+        cell: float,
+        obstacles: ArrayLike | None = None,
+        x0: float = 0.0,
+        y0: float = 0.0,
+    ) -> Grid:
+        """Grid of D = [x0, x0 + width] x [y0, y0 + height] minus circular obstacles.
+
+        obstacles: (K, 3) rows [cx, cy, radius]; cells whose centre lies inside a circle
+        (distance < radius) are excluded from D.
+        """
+        if not (cell > 0 and math.isfinite(cell)):
+            raise ValueError(f"cell must be a finite number > 0, got {cell}")
+        nx = round(width / cell)
+        ny = round(height / cell)
+        if nx < 1 or ny < 1 or abs(nx * cell - width) > 1e-9 * max(1.0, width):
+            raise ValueError(
+                f"domain size {width} x {height} must be a positive multiple of cell {cell}"
+            )
+        xs = x0 + (np.arange(nx) + 0.5) * cell
+        ys = y0 + (np.arange(ny) + 0.5) * cell
+        gx, gy = np.meshgrid(xs, ys)
+        mask = np.ones((ny, nx), dtype=bool)
+        if obstacles is not None:
+            for cx, cy, rad in np.asarray(obstacles, dtype=float).reshape(-1, 3):
+                mask &= (gx - cx) ** 2 + (gy - cy) ** 2 >= rad * rad
+        return cls(float(x0), float(y0), float(cell), int(nx), int(ny), mask)
+
+    @property
+    def cell_area(self) -> float:
+        return self.cell * self.cell
+
+    @property
+    def area(self) -> float:
+        """|D|: area of the cells that belong to D [m^2]."""
+        return float(self.in_domain.sum()) * self.cell_area
+
+    @property
+    def xs(self) -> FloatArray:
+        return self.x0 + (np.arange(self.nx) + 0.5) * self.cell
+
+    @property
+    def ys(self) -> FloatArray:
+        return self.y0 + (np.arange(self.ny) + 0.5) * self.cell
+
+    def centres(self) -> FloatArray:
+        """(ny, nx, 2) cell centres."""
+        gx, gy = np.meshgrid(self.xs, self.ys)
+        return np.stack([gx, gy], axis=-1)
+
+    def sector_window(self, pose: ArrayLike, fp: Footprint) -> tuple[slice, slice]:
+        """(rows, cols) slices of the grid that contain the bounding box of SF_i.
+
+        The box holds the apex, the two arc ends and every axis extreme of the circle that lies
+        within the sector's angle range, so no cell of SF_i falls outside it.
+        """
+        x, y, th = (float(v) for v in np.asarray(pose, dtype=float))
+        a, rad = fp.half_angle, fp.radius
+        angs = [th - a, th + a]
+        for k in range(4):
+            ext = k * math.pi / 2
+            if abs(math.remainder(ext - th, 2 * math.pi)) < a:
+                angs.append(ext)
+        px = [x] + [x + rad * math.cos(t) for t in angs]
+        py = [y] + [y + rad * math.sin(t) for t in angs]
+        c0 = max(0, math.floor((min(px) - self.x0) / self.cell))
+        c1 = min(self.nx, math.floor((max(px) - self.x0) / self.cell) + 1)
+        r0 = max(0, math.floor((min(py) - self.y0) / self.cell))
+        r1 = min(self.ny, math.floor((max(py) - self.y0) / self.cell) + 1)
+        return slice(r0, max(r0, r1)), slice(c0, max(c0, c1))
+
+
+@dataclass(frozen=True)
+class FootprintSample:
+    """Sensing values on the cells of D_i = D n SF_i for one agent at one instant.
+
+    rows, cols: (K,) grid indices; s: (K,) S_i values; grad: (K, 3) dS_i/dq_i.
+    """
+
+    rows: NDArray[np.intp]
+    cols: NDArray[np.intp]
+    s: FloatArray
+    grad: FloatArray
+
+
+def sample_footprint(grid: Grid, pose: ArrayLike, fp: Footprint) -> FootprintSample:
+    """Evaluate S_i and dS_i/dq_i on the cells of D_i (Eq. (3), Sec. III).
+
+    Only the cells of the sector's bounding box are visited; those with S > 0 and in D are kept.
+    """
+    rs, cs = grid.sector_window(pose, fp)
+    rows = np.arange(rs.start, rs.stop)
+    cols = np.arange(cs.start, cs.stop)
+    if rows.size == 0 or cols.size == 0:
+        empty = np.zeros(0)
+        return FootprintSample(
+            np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), empty, np.zeros((0, 3))
+        )
+    rr, cc = np.meshgrid(rows, cols, indexing="ij")
+    rr = rr.ravel()
+    cc = cc.ravel()
+    pts = np.stack([grid.x0 + (cc + 0.5) * grid.cell, grid.y0 + (rr + 0.5) * grid.cell], axis=1)
+    s = sensing_function(pts, pose, fp)
+    keep = (s > 0) & grid.in_domain[rr, cc]
+    pts = pts[keep]
+    return FootprintSample(rr[keep], cc[keep], s[keep], sensing_gradient(pts, pose, fp))
+
+
+def footprint_integrals(
+    q_level: FloatArray, sample: FootprintSample, theta: float, c_star: float, cell_area: float
+) -> tuple[float, float, float]:
+    """a_i0, a_i1, a_i2 of Eq. (18) over D_i, midpoint rule.
+
+    q_level: (K,) coverage level seen by the agent at the sample's cells (Q_i or Q).
+    a0 = int h''(C* - Q) S^2,  a1 = int h'(C* - Q) (dS/dx_i cos th + dS/dy_i sin th),
+    a2 = int h'(C* - Q) dS/dtheta_i.
+    """
+    w = c_star - q_level
+    hp = h_prime(w)
+    hpp = h_second(w)
+    a0 = float(np.dot(hpp, sample.s * sample.s)) * cell_area
+    along = sample.grad[:, 0] * math.cos(theta) + sample.grad[:, 1] * math.sin(theta)
+    a1 = float(np.dot(hp, along)) * cell_area
+    a2 = float(np.dot(hp, sample.grad[:, 2])) * cell_area
+    return a0, a1, a2
+
+
+def global_error(q_total: FloatArray, grid: Grid, c_star: float) -> float:
+    """E = int_D h(C* - Q) dp, Eq. (6). q_total: (ny, nx)."""
+    return float(h(c_star - q_total[grid.in_domain]).sum()) * grid.cell_area
+
+
+def initial_error(grid: Grid, c_star: float) -> float:
+    """E(0) = C*^3 |D| (Q = 0 everywhere)."""
+    return c_star**3 * grid.area
+
+
+def local_error(q_level: FloatArray, sample: FootprintSample, c_star: float, cell_area: float) -> float:
+    """e_i = int_{D_i} h(C* - Q_i) dp, Eq. (5). q_level: (K,) at the sample's cells."""
+    return float(h(c_star - q_level).sum()) * cell_area
+
+
+def rate_error(q_level: FloatArray, sample: FootprintSample, c_star: float, cell_area: float) -> float:
+    """e~_i = -int_{D_i} h'(C* - Q_i) S_i dp, Eq. (15)."""
+    return -float(np.dot(h_prime(c_star - q_level), sample.s)) * cell_area
+
+
+def covered_fraction(q_total: FloatArray, grid: Grid, c_star: float) -> float:
+    """Fraction of D with Q >= C* (the plain covered fraction)."""
+    inside = q_total[grid.in_domain]
+    return float(np.count_nonzero(inside >= c_star)) / max(1, inside.size)

@@ -1,0 +1,38 @@
+"""Angles and planar geometry shared by the sensing and avoidance models (Sec. II).
+
+All functions are pure and vectorised: they take NumPy arrays (or floats) and broadcast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def wrap_angle(angle: ArrayLike) -> FloatArray:
+    """Wrap angles to (-pi, pi].
+
+    angle: any shape [rad] -> same shape [rad].
+    """
+    a = np.asarray(angle, dtype=float)
+    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
+    # mod maps +pi to -pi; the convention here is (-pi, pi].
+    return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
+
+
+def bearing(dx: ArrayLike, dy: ArrayLike, heading: ArrayLike) -> FloatArray:
+    """Body-frame bearing phi = wrap(atan2(dy, dx) - heading), as in Sec. II and Eq. (9).
+
+    dx, dy: offsets of the target from the agent [m]; heading: agent's theta [rad].
+    Broadcasts; returns angles in (-pi, pi]. At dx = dy = 0 the bearing is -heading
+    (atan2(0, 0) = 0), a harmless convention because every caller treats d = 0 separately.
+    """
+    return wrap_angle(np.arctan2(dy, dx) - np.asarray(heading, dtype=float))
+
+
+def heading_vector(theta: ArrayLike) -> FloatArray:
+    """Unit heading h = [cos theta, sin theta]: (...,) -> (..., 2)."""
+    t = np.asarray(theta, dtype=float)
+    return np.stack([np.cos(t), np.sin(t)], axis=-1)

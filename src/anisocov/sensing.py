@@ -1,0 +1,130 @@
+"""Anisotropic (camera-like) sensing model, Sec. II, Eqs. (2)-(3).
+
+An agent with pose q_i = [x_i, y_i, theta_i] has a forward footprint SF_i, the open circular
+sector of radius R and half-angle alpha around its heading, and a rear footprint SB_i, its mirror
+about the body y-axis (axis theta_i + pi). SB_i is a proximity sensor used only for detection and
+avoidance; coverage uses SF_i alone.
+
+The apex p = p_i is not part of the sector: the bearing is undefined there and the sensing
+function is discontinuous at it, so S_i(q_i, p_i) = 0 (a camera does not see its own lens).
+Every function here is pure and vectorised over points.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .geometry import FloatArray, wrap_angle
+
+
+@dataclass(frozen=True, slots=True)
+class Footprint:
+    """Forward sensing sector of one agent (Sec. II).
+
+    radius: R [m] > 0; half_angle: alpha [rad], 0 < alpha < pi/2.
+    """
+
+    radius: float
+    half_angle: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.radius) and self.radius > 0):
+            raise ValueError(f"radius must be a finite number > 0, got {self.radius}")
+        if not (math.isfinite(self.half_angle) and 0 < self.half_angle < math.pi / 2):
+            raise ValueError(f"half_angle must be in (0, pi/2), got {self.half_angle}")
+
+    @property
+    def max_sensing(self) -> float:
+        """sup S = R^2 alpha / (alpha + 2 R^2), the limit at phi = 0, d -> 0 of Eq. (3)."""
+        r2 = self.radius**2
+        return r2 * self.half_angle / (self.half_angle + 2.0 * r2)
+
+
+def _offsets(points: ArrayLike, pose: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """dx, dy: (M,) offsets of (M, 2) points from the agent; theta: scalar heading."""
+    pts = np.asarray(points, dtype=float)
+    q = np.asarray(pose, dtype=float)
+    return pts[..., 0] - q[0], pts[..., 1] - q[1], q[2]
+
+
+def constraints(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> tuple[FloatArray, ...]:
+    """Constraint functions of Eq. (2) for (M, 2) points and a (3,) pose.
+
+    Returns (c1, c2, c3, d2, phi), each (M,): c1 = R^2 - d^2, c2 = alpha - phi,
+    c3 = alpha + phi, d2 = squared distance, phi = body-frame bearing in (-pi, pi].
+    """
+    dx, dy, theta = _offsets(points, pose)
+    d2 = dx * dx + dy * dy
+    phi = wrap_angle(np.arctan2(dy, dx) - theta)
+    a = fp.half_angle
+    return fp.radius**2 - d2, a - phi, a + phi, d2, phi
+
+
+def forward_sector_mask(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> np.ndarray:
+    """Membership of (M, 2) points in the open forward sector SF_i: (M,) bool.
+
+    SF_i = {p : 0 < |p - p_i| < R, |phi_i(p)| < alpha}; its boundary and apex are excluded.
+    """
+    c1, c2, c3, d2, _ = constraints(points, pose, fp)
+    return (c1 > 0) & (c2 > 0) & (c3 > 0) & (d2 > 0)
+
+
+def rear_sector_mask(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> np.ndarray:
+    """Membership in the open rear sector SB_i (the mirror of SF_i, axis theta_i + pi): (M,) bool."""
+    q = np.asarray(pose, dtype=float)
+    return forward_sector_mask(points, np.array([q[0], q[1], q[2] + np.pi]), fp)
+
+
+def detection_mask(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> np.ndarray:
+    """Membership in the detection area S_i = SF_i U SB_i: (M,) bool."""
+    return forward_sector_mask(points, pose, fp) | rear_sector_mask(points, pose, fp)
+
+
+def sensing_function(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> FloatArray:
+    """S_i(q_i, p), Eq. (3): (M,) values for (M, 2) points; zero outside the open sector.
+
+    S = C1 C2 C3 / (C2 C3 + C1 C3 + C1 C2) with C_k = max(0, c_k), i.e. 1 / B_i inside SF_i.
+    It vanishes on the boundary of SF_i, at the apex, and outside; it is finite for every
+    finite input.
+    """
+    c1, c2, c3, d2, _ = constraints(points, pose, fp)
+    inside = (c1 > 0) & (c2 > 0) & (c3 > 0) & (d2 > 0)
+    num = c1 * c2 * c3
+    den = c2 * c3 + c1 * c3 + c1 * c2
+    out = np.zeros_like(c1)
+    np.divide(num, den, out=out, where=inside)
+    return out
+
+
+def sensing_gradient(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> FloatArray:
+    """dS_i/dq_i w.r.t. the agent's state [x_i, y_i, theta_i] (Sec. III): (M, 3).
+
+    Inside SF_i, S = 1 / sum_k 1/c_k, so dS/dq_i = S^2 sum_k c_k^-2 dc_k/dq_i with
+    dc1/d(x_i, y_i) = 2 (x - x_i, y - y_i), dphi/dx_i = (y - y_i)/d^2,
+    dphi/dy_i = -(x - x_i)/d^2, dphi/dtheta_i = -1, dc2 = -dphi, dc3 = +dphi.
+    The factors (S/c_k)^2 lie in [0, 1], so the result is bounded; zero outside SF_i.
+    """
+    pts = np.asarray(points, dtype=float)
+    c1, c2, c3, d2, _ = constraints(pts, pose, fp)
+    inside = (c1 > 0) & (c2 > 0) & (c3 > 0) & (d2 > 0)
+    s = sensing_function(pts, pose, fp)
+    q = np.asarray(pose, dtype=float)
+    dx = pts[..., 0] - q[0]
+    dy = pts[..., 1] - q[1]
+    safe = np.where(inside, 1.0, 0.0)
+    g1 = np.divide(s, c1, out=np.zeros_like(s), where=inside) ** 2
+    g2 = np.divide(s, c2, out=np.zeros_like(s), where=inside) ** 2
+    g3 = np.divide(s, c3, out=np.zeros_like(s), where=inside) ** 2
+    inv_d2 = np.divide(1.0, d2, out=np.zeros_like(d2), where=inside)
+    dphi_dx = dy * inv_d2
+    dphi_dy = -dx * inv_d2
+    ang = g3 - g2  # coefficient of dphi: -g2 (from c2) + g3 (from c3)
+    grad = np.empty(c1.shape + (3,))
+    grad[..., 0] = (g1 * 2.0 * dx + ang * dphi_dx) * safe
+    grad[..., 1] = (g1 * 2.0 * dy + ang * dphi_dy) * safe
+    grad[..., 2] = -ang * safe
+    return grad
