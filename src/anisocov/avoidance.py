@@ -200,8 +200,8 @@ def pair_avoidance(
     big_r, a, b = params.detection_radius, params.half_angle, params.beta
 
     pij = pi_ - pj_
-    dist_c2 = np.einsum("ki,ki->k", pij, pij)
-    dist_c = np.sqrt(dist_c2)
+    dist_c = np.hypot(pij[:, 0], pij[:, 1])  # no overflow of |p_ij|^2 for |p_ij| ~ 1e155
+    dist_c2 = dist_c * dist_c
     d = dist_c - rho
     phi, rear = facing_bearing(-pij, th)
     sensed = (d < big_r) & (np.abs(phi) < a) & (dist_c > 0)
@@ -218,7 +218,10 @@ def pair_avoidance(
         where=band,
     )
     # dv/dp_i = dv/d(d^2) * 2 d * p_ij/|p_ij| = Omega * (d/|p_ij|) p_ij
-    scale = np.divide(d, dist_c, out=np.zeros_like(d), where=dist_c > 0)
+    # Outside the band v = 0 identically, so the gradient factors are only formed inside it
+    # (there dist_c > r > 0); elsewhere they would be 0 * inf = NaN for |p_ij| ~ 1e-160.
+    grad_ok = band & (dist_c2 > 0)
+    scale = np.divide(d, dist_c, out=np.zeros_like(d), where=grad_ok)
     dv_dpi = (omega * scale)[:, None] * pij
     ev = np.exp(-v)
     V = 1.0 - ev
@@ -234,8 +237,14 @@ def pair_avoidance(
     P = V * W
     A = V * (1.0 - sig * ew)
 
-    inv_c2 = np.divide(1.0, dist_c2, out=np.zeros_like(d), where=dist_c2 > 0)
-    dphi_dpi = np.stack([-pij[:, 1] * inv_c2, pij[:, 0] * inv_c2], axis=1)
+    zeros = np.zeros_like(d)
+    dphi_dpi = np.stack(
+        [
+            np.divide(-pij[:, 1], dist_c2, out=zeros.copy(), where=grad_ok),
+            np.divide(pij[:, 0], dist_c2, out=zeros.copy(), where=grad_ok),
+        ],
+        axis=1,
+    )
     ang = V * (sig * wp_ew - sigp * ew)  # coefficient of dphi/dq
     dist_coef = ev * (1.0 - sig * ew)
     dA_dpi = dist_coef[:, None] * dv_dpi + ang[:, None] * dphi_dpi

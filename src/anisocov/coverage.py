@@ -15,18 +15,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .geometry import FloatArray
-from .sensing import Footprint, sensing_function, sensing_gradient
+from .sensing import Footprint, sector_terms
 
 
 def h(w: ArrayLike) -> FloatArray:
     """h(w) = max(0, w)^3 (Sec. II)."""
-    m = np.maximum(0.0, np.asarray(w, dtype=float))
+    m: FloatArray = np.maximum(0.0, np.asarray(w, dtype=float))
     return m * m * m
 
 
 def h_prime(w: ArrayLike) -> FloatArray:
     """h'(w) = 3 max(0, w)^2."""
-    m = np.maximum(0.0, np.asarray(w, dtype=float))
+    m: FloatArray = np.maximum(0.0, np.asarray(w, dtype=float))
     return 3.0 * m * m
 
 
@@ -93,11 +93,11 @@ class Grid:
 
     @property
     def xs(self) -> FloatArray:
-        return self.x0 + (np.arange(self.nx) + 0.5) * self.cell
+        return self.x0 + (np.arange(self.nx, dtype=np.float64) + 0.5) * self.cell
 
     @property
     def ys(self) -> FloatArray:
-        return self.y0 + (np.arange(self.ny) + 0.5) * self.cell
+        return self.y0 + (np.arange(self.ny, dtype=np.float64) + 0.5) * self.cell
 
     def centres(self) -> FloatArray:
         """(ny, nx, 2) cell centres."""
@@ -130,36 +130,37 @@ class Grid:
 class FootprintSample:
     """Sensing values on the cells of D_i = D n SF_i for one agent at one instant.
 
-    rows, cols: (K,) grid indices; s: (K,) S_i values; grad: (K, 3) dS_i/dq_i.
+    rows, cols: (K,) grid indices; flat: (K,) row-major flat indices rows * nx + cols;
+    s: (K,) S_i values; grad: (K, 3) dS_i/dq_i.
     """
 
     rows: NDArray[np.intp]
     cols: NDArray[np.intp]
+    flat: NDArray[np.intp]
     s: FloatArray
     grad: FloatArray
 
 
 def sample_footprint(grid: Grid, pose: ArrayLike, fp: Footprint) -> FootprintSample:
-    """Evaluate S_i and dS_i/dq_i on the cells of D_i (Eq. (3), Sec. III).
+    """Evaluate S_i and dS_i/dq_i on the cells of D_i = D n SF_i (Eq. (3), Sec. III).
 
-    Only the cells of the sector's bounding box are visited; those with S > 0 and in D are kept.
+    Only the cells of the sector's bounding box are visited; those inside the open sector and
+    in D are kept.
     """
-    rs, cs = grid.sector_window(pose, fp)
+    q = np.asarray(pose, dtype=float)
+    rs, cs = grid.sector_window(q, fp)
     rows = np.arange(rs.start, rs.stop)
     cols = np.arange(cs.start, cs.stop)
-    if rows.size == 0 or cols.size == 0:
-        empty = np.zeros(0)
-        return FootprintSample(
-            np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), empty, np.zeros((0, 3))
-        )
-    rr, cc = np.meshgrid(rows, cols, indexing="ij")
-    rr = rr.ravel()
-    cc = cc.ravel()
-    pts = np.stack([grid.x0 + (cc + 0.5) * grid.cell, grid.y0 + (rr + 0.5) * grid.cell], axis=1)
-    s = sensing_function(pts, pose, fp)
-    keep = (s > 0) & grid.in_domain[rr, cc]
-    pts = pts[keep]
-    return FootprintSample(rr[keep], cc[keep], s[keep], sensing_gradient(pts, pose, fp))
+    rr = np.repeat(rows, cols.size)
+    cc = np.tile(cols, rows.size)
+    dx = grid.x0 + (cc + 0.5) * grid.cell - q[0]
+    dy = grid.y0 + (rr + 0.5) * grid.cell - q[1]
+    inside, s, grad = sector_terms(dx, dy, float(q[2]), fp)
+    rr, cc = rr[inside], cc[inside]
+    dom = grid.in_domain[rr, cc]
+    if not np.all(dom):
+        rr, cc, s, grad = rr[dom], cc[dom], s[dom], grad[dom]
+    return FootprintSample(rr, cc, rr * grid.nx + cc, s, grad)
 
 
 def footprint_integrals(
@@ -191,12 +192,16 @@ def initial_error(grid: Grid, c_star: float) -> float:
     return c_star**3 * grid.area
 
 
-def local_error(q_level: FloatArray, sample: FootprintSample, c_star: float, cell_area: float) -> float:
+def local_error(
+    q_level: FloatArray, sample: FootprintSample, c_star: float, cell_area: float
+) -> float:
     """e_i = int_{D_i} h(C* - Q_i) dp, Eq. (5). q_level: (K,) at the sample's cells."""
     return float(h(c_star - q_level).sum()) * cell_area
 
 
-def rate_error(q_level: FloatArray, sample: FootprintSample, c_star: float, cell_area: float) -> float:
+def rate_error(
+    q_level: FloatArray, sample: FootprintSample, c_star: float, cell_area: float
+) -> float:
     """e~_i = -int_{D_i} h'(C* - Q_i) S_i dp, Eq. (15)."""
     return -float(np.dot(h_prime(c_star - q_level), sample.s)) * cell_area
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .geometry import FloatArray, wrap_angle
+from .geometry import FloatArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -51,6 +51,44 @@ def _offsets(points: ArrayLike, pose: ArrayLike) -> tuple[FloatArray, FloatArray
     return pts[..., 0] - q[0], pts[..., 1] - q[1], q[2]
 
 
+def body_bearing(dx: FloatArray, dy: FloatArray, theta: float | FloatArray) -> FloatArray:
+    """phi_i = wrap(atan2(dy, dx) - theta) in (-pi, pi], computed in the body frame (no wrap)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.arctan2(c * dy - s * dx, c * dx + s * dy)
+
+
+def sector_terms(
+    dx: FloatArray, dy: FloatArray, theta: float, fp: Footprint
+) -> tuple[np.ndarray, FloatArray, FloatArray]:
+    """S_i and dS_i/dq_i for offsets (dx, dy) = p - p_i, restricted to the open sector.
+
+    Returns (inside (M,) bool, s (K,), grad (K, 3)) for the K points inside SF_i, in order.
+    The fused form of `sensing_function` and `sensing_gradient` used by the simulation.
+    """
+    d2 = dx * dx + dy * dy
+    r2 = fp.radius * fp.radius
+    near = (d2 < r2) & (d2 > 0)
+    inside = near.copy()
+    dxn, dyn, d2n = dx[near], dy[near], d2[near]
+    phi = body_bearing(dxn, dyn, theta)
+    a = fp.half_angle
+    cone = np.abs(phi) < a
+    inside[near] = cone
+    dxn, dyn, d2n, phi = dxn[cone], dyn[cone], d2n[cone], phi[cone]
+    c1 = r2 - d2n
+    c2 = a - phi
+    c3 = a + phi
+    s = 1.0 / (1.0 / c1 + 1.0 / c2 + 1.0 / c3)
+    g1 = (s / c1) ** 2
+    ang = (s / c3) ** 2 - (s / c2) ** 2
+    inv_d2 = 1.0 / d2n
+    grad = np.empty((s.size, 3))
+    grad[:, 0] = 2.0 * g1 * dxn + ang * dyn * inv_d2
+    grad[:, 1] = 2.0 * g1 * dyn - ang * dxn * inv_d2
+    grad[:, 2] = -ang
+    return inside, s, grad
+
+
 def constraints(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> tuple[FloatArray, ...]:
     """Constraint functions of Eq. (2) for (M, 2) points and a (3,) pose.
 
@@ -59,7 +97,7 @@ def constraints(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> tuple[Floa
     """
     dx, dy, theta = _offsets(points, pose)
     d2 = dx * dx + dy * dy
-    phi = wrap_angle(np.arctan2(dy, dx) - theta)
+    phi = body_bearing(dx, dy, theta)
     a = fp.half_angle
     return fp.radius**2 - d2, a - phi, a + phi, d2, phi
 
@@ -74,7 +112,7 @@ def forward_sector_mask(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> np
 
 
 def rear_sector_mask(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> np.ndarray:
-    """Membership in the open rear sector SB_i (the mirror of SF_i, axis theta_i + pi): (M,) bool."""
+    """Membership in the open rear sector SB_i (mirror of SF_i, axis theta_i + pi): (M,) bool."""
     q = np.asarray(pose, dtype=float)
     return forward_sector_mask(points, np.array([q[0], q[1], q[2] + np.pi]), fp)
 
@@ -119,11 +157,12 @@ def sensing_gradient(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> Float
     g1 = np.divide(s, c1, out=np.zeros_like(s), where=inside) ** 2
     g2 = np.divide(s, c2, out=np.zeros_like(s), where=inside) ** 2
     g3 = np.divide(s, c3, out=np.zeros_like(s), where=inside) ** 2
-    inv_d2 = np.divide(1.0, d2, out=np.zeros_like(d2), where=inside)
-    dphi_dx = dy * inv_d2
-    dphi_dy = -dx * inv_d2
+    # Divide directly rather than multiply by 1/d^2: for d ~ 1e-160 the reciprocal overflows to
+    # inf while dy/d^2 <= 1/d stays finite (inf * 0 would give NaN).
+    dphi_dx = np.divide(dy, d2, out=np.zeros_like(d2), where=inside)
+    dphi_dy = np.divide(-dx, d2, out=np.zeros_like(d2), where=inside)
     ang = g3 - g2  # coefficient of dphi: -g2 (from c2) + g3 (from c3)
-    grad = np.empty(c1.shape + (3,))
+    grad = np.empty((*c1.shape, 3))
     grad[..., 0] = (g1 * 2.0 * dx + ang * dphi_dx) * safe
     grad[..., 1] = (g1 * 2.0 * dy + ang * dphi_dy) * safe
     grad[..., 2] = -ang * safe

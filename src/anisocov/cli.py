@@ -1,0 +1,276 @@
+"""The `anisocov` command line: run, validate, show, plot, figure.
+
+Exit status: 0 success, 2 bad input (scenario, arguments, output directory; nothing written),
+1 a run that failed after it started.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .scenario import Scenario, ScenarioError, builtin_names, load_scenario
+
+log = logging.getLogger("anisocov")
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class UsageError(Exception):
+    """Bad command-line input: reported as one message with exit status 2."""
+
+
+def _add_scenario_args(p: argparse.ArgumentParser, optional: bool = True) -> None:
+    p.add_argument(
+        "scenario",
+        nargs="?" if optional else None,
+        default="paper",
+        help="scenario file (.toml) or built-in name (default: paper; see `anisocov show --list`)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario value, e.g. --set coverage.k_u=1.0 (repeatable)",
+    )
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="anisocov",
+        description="Multi-robot dynamic coverage with anisotropic sensing and collision "
+        "avoidance (Panagou, Stipanovic & Voulgaris).",
+    )
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate a scenario and write results and figures")
+    _add_scenario_args(run)
+    run.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default: out/<scenario>-seed<N>); must be new or empty",
+    )
+    run.add_argument("--seed", type=int, default=None, help="random seed (default: scenario's)")
+    run.add_argument("--animate", action="store_true", help="also write coverage.gif (and .mp4)")
+    run.add_argument("--no-figures", action="store_true", help="write data files only")
+    run.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="allow replacing anisocov output files in a non-empty --out",
+    )
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    val = sub.add_parser("validate", help="check a scenario file without running it")
+    _add_scenario_args(val, optional=False)
+
+    show = sub.add_parser("show", help="print a scenario with every value resolved")
+    _add_scenario_args(show)
+    show.add_argument("--list", action="store_true", help="list the built-in scenarios")
+
+    plot = sub.add_parser("plot", help="remake the figures from a saved result.nc")
+    plot.add_argument("result", type=Path, help="result.nc or the run directory holding it")
+    plot.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="directory for the figures (default: next to result.nc)",
+    )
+    plot.add_argument("--animate", action="store_true", help="also write coverage.gif")
+
+    fig = sub.add_parser(
+        "figure", help="draw a model figure: sensing (Fig. 2) or avoidance (Fig. 4)"
+    )
+    fig.add_argument("which", choices=["sensing", "avoidance"])
+    fig.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="PNG path (default: fig2_sensing.png or fig4_avoidance.png in the current directory)",
+    )
+    fig.add_argument("--scenario", default="paper", help="scenario giving R, r, alpha, beta")
+    fig.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    return ap
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def _check_outdir(out: Path, overwrite: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise UsageError(
+            f"--out {out} is not empty; choose a new directory or pass --overwrite "
+            "(files not written by anisocov are never removed)"
+        )
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .simulation import Simulation
+
+    scn = load_scenario(args.scenario, args.overrides)
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    seed = scn.seed if args.seed is None else args.seed
+    out = args.out if args.out is not None else Path("out") / f"{scn.name}-seed{seed}"
+    _check_outdir(out, args.overwrite)
+    sim = Simulation(scn, seed)  # every input error surfaces here, before anything is written
+    result = sim.run(progress=None if args.quiet else _progress_bar(sim), every=100)
+    nc, js = result.save(out)
+    written = [nc, js]
+    if not args.no_figures:
+        from . import plotting
+
+        written += plotting.save_figures(result.dataset, out)
+        if args.animate:
+            written += plotting.animate(result.dataset, out / "coverage.gif")
+    s = result.summary
+    print(
+        f"{scn.name} seed {seed}: covered {100 * s['coverage_fraction']:.2f}% of D at "
+        f"t = {s['t_final']:g} s (E/E0 = {s['normalized_error']:.6f}), min pair distance "
+        f"{_fmt(s['min_pair_distance'])} m (r = {scn.avoidance.safety_radius:g}), "
+        f"{len(s['supervisor_activations'])} supervisor activations, "
+        f"{s['wall_time_s']:.1f} s wall"
+    )
+    for p in written:
+        print(f"  wrote {p}")
+    return EXIT_OK
+
+
+def _fmt(x: Any) -> str:
+    return "n/a" if x is None else f"{x:.2f}"
+
+
+def _progress_bar(sim: Any) -> Any:
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=round(sim.n_steps * sim.dt),
+        unit="sim s",
+        desc=sim.setup.scenario.name,
+        file=sys.stderr,
+        dynamic_ncols=True,
+        leave=True,
+    )
+
+    def update(s: Any) -> None:
+        t = s.step_index * s.dt
+        bar.update(round(t) - bar.n)
+        modes = s.mode
+        bar.set_postfix(
+            covered=f"{100 * s.n_covered / s.n_domain:.1f}%",
+            cov=int((modes == 0).sum()),
+            avoid=int(((modes == 1) | (modes == 2)).sum()),
+            transit=int((modes == 3).sum()),
+            refresh=False,
+        )
+        if s.complete:
+            bar.close()
+
+    return update
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from .simulation import build_setup
+
+    scn = load_scenario(args.scenario, args.overrides)
+    build_setup(scn)  # also checks that seeded placements are possible
+    print(f"{args.scenario}: OK ({_describe(scn)})")
+    return EXIT_OK
+
+
+def _describe(scn: Scenario) -> str:
+    return (
+        f"scenario '{scn.name}', {scn.agents.count} agents, "
+        f"{scn.domain.width:g} x {scn.domain.height:g} m at {scn.domain.cell:g} m, "
+        f"{scn.simulation.duration:g} s at dt = {scn.simulation.dt:g} s, "
+        f"k_av = {scn.k_av:.2f}, law = {scn.coverage.law}, memory = {scn.coverage.memory}"
+    )
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    if args.list:
+        for name in builtin_names():
+            print(name)
+        return EXIT_OK
+    scn = load_scenario(args.scenario, args.overrides)
+    print(scn.to_toml(), end="")
+    return EXIT_OK
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from . import plotting
+    from .result import load_result
+
+    src = args.result / "result.nc" if args.result.is_dir() else args.result
+    if not src.is_file():
+        raise UsageError(f"no result file at {src}")
+    try:
+        ds = load_result(src)
+    except Exception as err:  # netCDF4/xarray raise several types for unreadable files
+        raise UsageError(f"{src} is not a readable anisocov result: {err}") from None
+    out = args.out if args.out is not None else src.parent
+    out.mkdir(parents=True, exist_ok=True)
+    written = plotting.save_figures(ds, out)
+    if args.animate:
+        written += plotting.animate(ds, out / "coverage.gif")
+    for p in written:
+        print(f"wrote {p}")
+    return EXIT_OK
+
+
+def cmd_figure(args: argparse.Namespace) -> int:
+    from . import plotting
+    from .avoidance import AvoidanceParams
+    from .sensing import Footprint
+
+    scn = load_scenario(args.scenario, args.overrides)
+    fp = Footprint(scn.sensing.radius, scn.sensing.half_angle)
+    if args.which == "sensing":
+        out = args.out or Path("fig2_sensing.png")
+        written = plotting.plot_sensing(fp, out)
+    else:
+        out = args.out or Path("fig4_avoidance.png")
+        params = AvoidanceParams(
+            scn.sensing.radius, scn.avoidance.safety_radius, scn.sensing.half_angle, scn.beta
+        )
+        written = plotting.plot_avoidance(params, out)
+    print(f"wrote {written}")
+    return EXIT_OK
+
+
+COMMANDS = {
+    "run": cmd_run,
+    "validate": cmd_validate,
+    "show": cmd_show,
+    "plot": cmd_plot,
+    "figure": cmd_figure,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `anisocov` console script."""
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
+    args = _parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (ScenarioError, UsageError) as err:
+        print(f"anisocov: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("anisocov: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+
+
+__all__ = ["main"]

@@ -1,0 +1,154 @@
+"""Controllers of one agent: local coverage (19), avoidance (22), (32), switching (Theorem 2).
+
+Everything here is a pure function of what agent i may know (SPEC §2-§4): its own pose, the
+footprint integrals a_i1, a_i2 of the coverage level it is given, and the neighbours inside its
+detection area S_i with their states and current linear velocities u_j. `Neighbours` is the only
+way information about other agents reaches `agent_control`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .avoidance import AvoidanceParams, PairAvoidance, pair_avoidance
+from .geometry import FloatArray
+
+COVERAGE, AVOID_FULL, AVOID_LINEAR, TRANSIT = 0, 1, 2, 3
+"""Mode codes: (u_cov, w_cov); (u_av, w_av) for 0 < prod sigma < 1; (u_av, w_cov) for
+prod sigma = 0; transit to a supervisor waypoint (Sec. V)."""
+
+MODE_NAMES = ("coverage", "avoidance", "avoidance_linear", "transit")
+
+
+@dataclass(frozen=True)
+class Neighbours:
+    """What agent i perceives: K neighbours inside S_i (agents or obstacles).
+
+    positions: (K, 2) [m]; headings: (K,) [rad] (0 for obstacles); speeds: (K,) current u_j
+    [m/s] (0 for obstacles); radius: (K,) rho_j (0 for agents) [m]; safety: (K,) r per
+    neighbour [m] (r for agents, the obstacle clearance for obstacles).
+    """
+
+    positions: FloatArray
+    headings: FloatArray
+    speeds: FloatArray
+    radius: FloatArray
+    safety: FloatArray
+
+    @classmethod
+    def none(cls) -> Neighbours:
+        z = np.zeros(0)
+        return cls(np.zeros((0, 2)), z, z, z, z)
+
+    def __len__(self) -> int:
+        return int(self.positions.shape[0])
+
+
+@dataclass(frozen=True, slots=True)
+class ControlGains:
+    """k_u, k_omega of (19), k_av of (22), and the omega_av saturation [rad/s]."""
+
+    k_u: float
+    k_omega: float
+    k_av: float
+    omega_max: float
+    law: Literal["ascent", "printed"] = "ascent"
+
+
+def local_coverage_control(a1: float, a2: float, gains: ControlGains) -> tuple[float, float]:
+    """Local coverage law, Eq. (19).
+
+    printed: u = -k_u a_i1, omega = -k_omega a_i2 (drives the rate error (15) to zero, i.e.
+    steers towards covered points; see docs/errata.md). ascent (default): u = +k_u a_i1,
+    omega = +k_omega a_i2, gradient ascent of the coverage rate -e~_i.
+    """
+    sign = 1.0 if gains.law == "ascent" else -1.0
+    return sign * gains.k_u * a1, sign * gains.k_omega * a2
+
+
+def avoidance_linear(pair: PairAvoidance, theta: float, k_av: float) -> float:
+    """u_av = -k_av sgn(sum_j dV_ij/dp_i . [cos th, sin th]), Eq. (22) with the descent sign.
+
+    dV_ij/dp_i points from i towards j, so the printed (+) sign drives i into j (erratum).
+    Returns 0 when the sum is exactly zero (sgn(0) = 0), e.g. when no neighbour is in r < d < R.
+    """
+    hx, hy = math.cos(theta), math.sin(theta)
+    s = float(np.sum(pair.dV_dpi[:, 0] * hx + pair.dV_dpi[:, 1] * hy))
+    return -k_av * float(np.sign(s))
+
+
+def avoidance_angular(
+    pair: PairAvoidance, u_i: float, theta: float, neigh: Neighbours, omega_max: float
+) -> float:
+    """omega_av of Eq. (32), over neighbours with 0 < sigma_ij < 1.
+
+    omega_av = (-u_i sum G_ij . h_i + sum u_j G_ij . h_j) / sum H_ij, with G_ij = dA_ij/dp_i -
+    e^-v dv/dp_i and H_ij = dA_ij/dtheta_i (chain rule; the printed G drops a factor e^-v). It
+    cancels the sigma- and w-terms of dA_i/dt (31), leaving (27). Where the denominator is ~0 the
+    ratio is saturated at +-omega_max (sign of the numerator; 0 if the numerator is 0 too): the
+    cancellation is then partial, which the rest of the avoidance law tolerates.
+    """
+    band = (pair.sigma > 0) & (pair.sigma < 1)
+    if not np.any(band):
+        return 0.0
+    g = pair.G[band]
+    hi = np.array([math.cos(theta), math.sin(theta)])
+    hj = np.column_stack([np.cos(neigh.headings[band]), np.sin(neigh.headings[band])])
+    num = -u_i * float(np.sum(g @ hi)) + float(np.sum(neigh.speeds[band] * np.sum(g * hj, axis=1)))
+    den = float(np.sum(pair.H[band]))
+    if abs(num) >= omega_max * abs(den):
+        return math.copysign(omega_max, num) if num != 0 else 0.0
+    return num / den
+
+
+def switching_mode(pair: PairAvoidance) -> int:
+    """Theorem 2: COVERAGE if prod sigma = 1, AVOID_FULL if 0 < prod < 1, AVOID_LINEAR if 0."""
+    prod = float(np.prod(pair.sigma)) if pair.sigma.size else 1.0
+    if prod >= 1.0:
+        return COVERAGE
+    if prod > 0.0:
+        return AVOID_FULL
+    return AVOID_LINEAR
+
+
+def evaluate_neighbours(
+    pose: FloatArray, neigh: Neighbours, params: AvoidanceParams
+) -> PairAvoidance:
+    """A_ij and gradients of agent i w.r.t. each perceived neighbour (Eqs. (7)-(14))."""
+    k = len(neigh)
+    return pair_avoidance(
+        np.broadcast_to(pose[:2], (k, 2)),
+        np.full(k, pose[2]),
+        neigh.positions,
+        params,
+        radius_j=neigh.radius,
+        safety_radius=neigh.safety,
+    )
+
+
+def agent_control(
+    pose: FloatArray,
+    cov: tuple[float, float],
+    neigh: Neighbours,
+    params: AvoidanceParams,
+    gains: ControlGains,
+) -> tuple[float, float, int]:
+    """(u_i, omega_i, mode) of agent i by the switching law of Theorem 2.
+
+    pose: (3,) own state; cov: (u_cov, omega_cov) from (19); neigh: the neighbours in S_i.
+    """
+    u_cov, w_cov = cov
+    if len(neigh) == 0:
+        return u_cov, w_cov, COVERAGE
+    pair = evaluate_neighbours(pose, neigh, params)
+    mode = switching_mode(pair)
+    if mode == COVERAGE:
+        return u_cov, w_cov, mode
+    u_av = avoidance_linear(pair, float(pose[2]), gains.k_av)
+    if mode == AVOID_LINEAR:
+        return u_av, w_cov, mode
+    return u_av, avoidance_angular(pair, u_av, float(pose[2]), neigh, gains.omega_max), mode

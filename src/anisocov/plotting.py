@@ -1,0 +1,842 @@
+"""Figures of the paper from model parameters and simulation results (Figs. 2, 4, 5, 6).
+
+This module only consumes data: the sensing and avoidance parameters for Figs. 2 and 4, and the
+result ``xarray.Dataset`` described in ``docs/result-format.md`` for everything else. It never
+runs a simulation. matplotlib is imported lazily inside the functions and only through the
+object-oriented API (``Figure`` + Agg canvas), so nothing here touches pyplot's global state,
+opens a window or depends on the session's backend.
+
+Each figure has a builder that returns a ``matplotlib.figure.Figure`` (``*_figure``) and a
+``plot_*`` function that builds it and writes it to a file, returning the path written.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import string
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .avoidance import AvoidanceParams, pair_avoidance
+from .geometry import FloatArray
+from .sensing import Footprint, sensing_function
+
+if TYPE_CHECKING:
+    import xarray as xr
+    from matplotlib.axes import Axes
+    from matplotlib.colors import Colormap
+    from matplotlib.figure import Figure
+    from matplotlib.image import AxesImage
+
+PathLike = str | os.PathLike[str]
+
+#: Anchor colours of a MATLAB-parula-like map: dark blue (0) -> cyan/green -> yellow (1).
+PARULA_ANCHORS: tuple[tuple[float, float, float], ...] = (
+    (0.208, 0.166, 0.529),
+    (0.012, 0.388, 0.882),
+    (0.078, 0.580, 0.831),
+    (0.024, 0.706, 0.690),
+    (0.333, 0.769, 0.467),
+    (0.706, 0.741, 0.259),
+    (0.973, 0.729, 0.239),
+    (0.976, 0.984, 0.055),
+)
+#: Colour of cells outside D (inside an obstacle).
+OUTSIDE_COLOUR = "0.62"
+#: Mode values of the ``mode`` variable (docs/result-format.md).
+MODE_NAMES = {0: "coverage", 1: "avoidance", 2: "avoidance (u_av, omega_cov)", 3: "transit"}
+
+_FIGURE_FILES = {
+    "montage": "fig5_coverage.png",
+    "distances": "fig6a_distances.png",
+    "error": "fig6b_error.png",
+    "trajectories": "trajectories.png",
+}
+
+
+# ------------------------------------------------------------------------------ helpers
+
+
+def coverage_colormap() -> Colormap:
+    """Blue (Q = 0) to yellow (Q = C*) colormap of Fig. 5, parula-like.
+
+    Values above the top of the scale (Q > C*) are drawn yellow, masked values (cells outside
+    D) grey.
+    """
+    from matplotlib.colors import LinearSegmentedColormap
+
+    cmap = LinearSegmentedColormap.from_list("anisocov_parula", list(PARULA_ANCHORS), N=256)
+    return cmap.with_extremes(over=PARULA_ANCHORS[-1], under=PARULA_ANCHORS[0], bad=OUTSIDE_COLOUR)
+
+
+def _new_figure(width: float, height: float, **kwargs: Any) -> Figure:
+    """A Figure with an Agg canvas attached (no pyplot, no GUI)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), layout="constrained", **kwargs)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: PathLike, dpi: float) -> Path:
+    """Write ``fig`` to ``path`` (creating parent folders) and return the path."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    return out
+
+
+def _grid_extent(ds: xr.Dataset) -> tuple[float, float, float, float]:
+    """(x_min, x_max, y_min, y_max) of the grid: cell centres padded by half a cell."""
+    xs = np.asarray(ds["x"].values, dtype=float)
+    ys = np.asarray(ds["y"].values, dtype=float)
+    cell = float(ds.attrs.get("cell", xs[1] - xs[0] if xs.size > 1 else 1.0))
+    h = 0.5 * cell
+    return float(xs[0] - h), float(xs[-1] + h), float(ys[0] - h), float(ys[-1] + h)
+
+
+def _masked_level(ds: xr.Dataset, level: Any) -> np.ma.MaskedArray[Any, Any]:
+    """(ny, nx) coverage level with the cells outside D masked."""
+    q = np.asarray(level, dtype=float)
+    if "in_domain" in ds:
+        outside = np.asarray(ds["in_domain"].values) == 0
+    else:
+        outside = np.zeros(q.shape, dtype=bool)
+    return np.ma.masked_array(q, mask=outside | ~np.isfinite(q))
+
+
+def _draw_level(ax: Axes, ds: xr.Dataset, level: Any) -> AxesImage:
+    """Coverage level as an image on ``ax``: blue 0 .. yellow C*, grey outside D."""
+    c_star = float(ds.attrs.get("c_star", 1.0))
+    return ax.imshow(
+        _masked_level(ds, level),
+        origin="lower",
+        extent=_grid_extent(ds),
+        cmap=coverage_colormap(),
+        vmin=0.0,
+        vmax=c_star,
+        interpolation="nearest",
+    )
+
+
+def _draw_obstacles(ax: Axes, ds: xr.Dataset, **kwargs: Any) -> None:
+    """Outline every known circular obstacle of the dataset on ``ax``."""
+    from matplotlib.patches import Circle
+
+    if "obstacle_x" not in ds:
+        return
+    style: dict[str, Any] = {"fill": False, "edgecolor": "k", "linewidth": 1.0, "zorder": 3}
+    style.update(kwargs)
+    for cx, cy, rad in zip(
+        np.atleast_1d(ds["obstacle_x"].values),
+        np.atleast_1d(ds["obstacle_y"].values),
+        np.atleast_1d(ds["obstacle_radius"].values),
+        strict=True,
+    ):
+        ax.add_patch(Circle((float(cx), float(cy)), float(rad), **style))
+
+
+def _finish_map_axes(ax: Axes, ds: xr.Dataset) -> None:
+    x0, x1, y0, y1 = _grid_extent(ds)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+
+
+def _nearest_time_index(ds: xr.Dataset, t: float) -> int:
+    """Index of the recorded time nearest to ``t``."""
+    times = np.asarray(ds["time"].values, dtype=float)
+    return int(np.argmin(np.abs(times - t)))
+
+
+def _poses_at(ds: xr.Dataset, k: int) -> FloatArray:
+    """(N, 3) poses [x, y, theta] at time index ``k``."""
+    return np.stack(
+        [
+            np.asarray(ds["pos_x"].values[k], dtype=float),
+            np.asarray(ds["pos_y"].values[k], dtype=float),
+            np.asarray(ds["theta"].values[k], dtype=float),
+        ],
+        axis=-1,
+    )
+
+
+def _sector_polygon(pose: FloatArray, radius: float, half_angle: float, n: int = 24) -> FloatArray:
+    """(n + 2, 2) closed outline of the forward sector SF_i of ``pose`` [x, y, theta]."""
+    x, y, th = (float(v) for v in pose)
+    ang = np.linspace(th - half_angle, th + half_angle, n)
+    pts = np.empty((n + 2, 2))
+    pts[0] = pts[-1] = (x, y)
+    pts[1:-1, 0] = x + radius * np.cos(ang)
+    pts[1:-1, 1] = y + radius * np.sin(ang)
+    return pts
+
+
+def _draw_agents(ax: Axes, ds: xr.Dataset, poses: FloatArray, marker_size: float = 3.0) -> None:
+    """Agents as small markers with their forward sensing sector outlines."""
+    radius = float(ds.attrs["sensing_radius"])
+    half = float(ds.attrs["half_angle"])
+    for pose in poses:
+        poly = _sector_polygon(pose, radius, half)
+        ax.plot(poly[:, 0], poly[:, 1], color="w", linewidth=0.7, zorder=4)
+    ax.plot(
+        poses[:, 0],
+        poses[:, 1],
+        linestyle="none",
+        marker="o",
+        markersize=marker_size,
+        markerfacecolor="r",
+        markeredgecolor="k",
+        markeredgewidth=0.4,
+        zorder=5,
+    )
+
+
+def _panel_label(k: int) -> str:
+    """'(a)', '(b)', ... as in Fig. 5(a)-(o); numbers past (z)."""
+    return f"({string.ascii_lowercase[k]})" if k < 26 else f"({k + 1})"
+
+
+def _montage_shape(n: int, max_cols: int = 5) -> tuple[int, int]:
+    """(rows, cols) for ``n`` panels, at most ``max_cols`` wide, filled evenly (15 -> 3 x 5)."""
+    rows = max(1, math.ceil(n / max_cols))
+    cols = max(1, math.ceil(n / rows))
+    return rows, cols
+
+
+def _fmt_time(t: float) -> str:
+    return f"{t:.0f}" if abs(t - round(t)) < 1e-9 else f"{t:.3g}"
+
+
+# -------------------------------------------------------------------------- Fig. 2
+
+
+def sensing_figure(fp: Footprint, resolution: int = 121) -> Figure:
+    """The paper's Fig. 2: S_i(q_i, p) of Eq. (3) for an agent at the origin with theta = 0.
+
+    Left, the surface over the forward sector SF_i (sampled on a polar mesh of
+    ``resolution`` x ``resolution`` points, so the sector's edges are exact); right, the top view
+    with contours. The supremum R^2 alpha / (alpha + 2 R^2), reached as d -> 0 along phi = 0, is
+    marked and annotated (the apex itself is excluded, S = 0 there).
+    """
+    if resolution < 8:
+        raise ValueError(f"resolution must be >= 8, got {resolution}")
+    big_r, alpha = fp.radius, fp.half_angle
+    dist = np.linspace(big_r * 1e-3, big_r, resolution)
+    phi = np.linspace(-alpha, alpha, resolution)
+    dd, pp = np.meshgrid(dist, phi)
+    xx, yy = dd * np.cos(pp), dd * np.sin(pp)
+    pts = np.stack([xx.ravel(), yy.ravel()], axis=-1)
+    ss = sensing_function(pts, np.zeros(3), fp).reshape(xx.shape)
+    s_max = fp.max_sensing
+    cmap = coverage_colormap()
+
+    fig = _new_figure(11.0, 4.8)
+    gs = fig.add_gridspec(1, 2, width_ratios=(1.25, 1.0))
+    ax3 = fig.add_subplot(gs[0, 0], projection="3d")
+    ax3.plot_surface(
+        xx,
+        yy,
+        ss,
+        cmap=cmap,
+        vmin=0.0,
+        vmax=s_max,
+        rcount=60,
+        ccount=60,
+        linewidth=0.1,
+        edgecolor=(0, 0, 0, 0.15),
+        antialiased=True,
+    )
+    ax3.scatter([0.0], [0.0], [s_max], color="r", s=18, depthshade=False)
+    ax3.text(0.0, 0.0, 1.06 * s_max, "max", color="r", fontsize=8)
+    ax3.text2D(
+        0.02,
+        0.95,
+        rf"max $S = \frac{{R^2\alpha}}{{\alpha + 2R^2}} = {s_max:.3f}$"
+        "\n"
+        r"(supremum at $\varphi = 0$, $d \to 0$)",
+        transform=ax3.transAxes,
+        fontsize=9,
+        va="top",
+        bbox={"boxstyle": "round,pad=0.3", "facecolor": "white", "edgecolor": "0.6"},
+    )
+    ax3.set_xlabel("x [m]")
+    ax3.set_ylabel("y [m]")
+    ax3.set_zlabel("S")
+    ax3.set_zlim(0.0, 1.15 * s_max)
+    ax3.view_init(elev=30, azim=-60)
+    ax3.set_title("surface over the forward sector $SF_i$", fontsize=10)
+
+    ax2 = fig.add_subplot(gs[0, 1])
+    levels = np.linspace(0.0, s_max, 14)
+    cs = ax2.contourf(xx, yy, ss, levels=levels, cmap=cmap, vmin=0.0, vmax=s_max)
+    ax2.contour(xx, yy, ss, levels=levels[1:-1:2], colors="k", linewidths=0.4, alpha=0.5)
+    outline = _sector_polygon(np.zeros(3), big_r, alpha, n=64)
+    ax2.plot(outline[:, 0], outline[:, 1], color="k", linewidth=1.0)
+    ax2.plot([0.0], [0.0], marker="o", color="r", markersize=4, label="agent i (apex)")
+    ax2.annotate(
+        "",
+        xy=(0.25 * big_r, 0.0),
+        xytext=(0.0, 0.0),
+        arrowprops={"arrowstyle": "-|>", "color": "r", "linewidth": 1.2},
+    )
+    ax2.legend(loc="upper left", fontsize=8)
+    ax2.set_xlabel("x [m]")
+    ax2.set_ylabel("y [m]")
+    ax2.set_aspect("equal")
+    pad = 0.08 * big_r
+    ax2.set_xlim(-pad, big_r + pad)
+    ax2.set_ylim(-big_r * math.sin(alpha) - pad, big_r * math.sin(alpha) + pad)
+    ax2.set_title("top view", fontsize=10)
+    fig.colorbar(cs, ax=ax2, label="S", shrink=0.85)
+    fig.suptitle(
+        rf"Sensing function $S_i(q_i, p)$, Eq. (3): $R$ = {big_r:g} m, "
+        rf"$\alpha$ = {math.degrees(alpha):.4g}°, agent at the origin, $\theta_i = 0$"
+    )
+    return fig
+
+
+def plot_sensing(fp: Footprint, path: PathLike, resolution: int = 121, dpi: float = 150) -> Path:
+    """Write the paper's Fig. 2 (S_i of Eq. (3) over SF_i) to ``path``; see ``sensing_figure``."""
+    return _save(sensing_figure(fp, resolution), path, dpi)
+
+
+# -------------------------------------------------------------------------- Fig. 4
+
+
+def avoidance_grid(
+    params: AvoidanceParams,
+    resolution: int = 241,
+    x_range: tuple[float, float] = (-2.0, 10.0),
+    y_range: tuple[float, float] = (-6.0, 6.0),
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """A_ij of Eq. (13) for agent i at the origin, theta_i = 0, and agent j at each grid point.
+
+    Returns xx, yy, A, each (resolution, resolution), computed with ``pair_avoidance``.
+    """
+    xs = np.linspace(*x_range, resolution)
+    ys = np.linspace(*y_range, resolution)
+    xx, yy = np.meshgrid(xs, ys)
+    p_j = np.stack([xx.ravel(), yy.ravel()], axis=-1)
+    p_i = np.zeros_like(p_j)
+    res = pair_avoidance(p_i, np.zeros(p_j.shape[0]), p_j, params)
+    return xx, yy, res.A.reshape(xx.shape)
+
+
+def avoidance_figure(params: AvoidanceParams, resolution: int = 241) -> Figure:
+    """The paper's Fig. 4: the conical avoidance function A_ij of Eq. (13).
+
+    Agent i sits at the origin with theta_i = 0; agent j is placed at every point of
+    x in [-2, 10], y in [-6, 6]. Left, the surface (z from 0 to 1); right, the top view with the
+    safety circle r, the detection circle R and the rays at +-beta and +-alpha of the forward and
+    rear sectors. As printed in Eq. (7), A_ij = 0 inside r.
+    """
+    xx, yy, aa = avoidance_grid(params, resolution)
+    big_r, small_r = params.detection_radius, params.safety_radius
+    alpha, beta = params.half_angle, params.beta
+    cmap = coverage_colormap()
+
+    fig = _new_figure(11.5, 4.8)
+    gs = fig.add_gridspec(1, 2, width_ratios=(1.2, 1.0))
+    ax3 = fig.add_subplot(gs[0, 0], projection="3d")
+    ax3.plot_surface(
+        xx,
+        yy,
+        aa,
+        cmap=cmap,
+        vmin=0.0,
+        vmax=1.0,
+        rcount=resolution,
+        ccount=resolution,
+        linewidth=0,
+        antialiased=False,
+    )
+    ax3.set_xlabel("x [m]")
+    ax3.set_ylabel("y [m]")
+    ax3.set_zlabel(r"$A_{ij} = \sigma_{ij}P_{ij} + (1-\sigma_{ij})V_{ij}$")
+    ax3.set_zlim(0.0, 1.0)
+    ax3.set_xlim(float(xx.min()), float(xx.max()))
+    ax3.set_ylim(float(yy.min()), float(yy.max()))
+    ax3.view_init(elev=30, azim=-50)
+    ax3.set_title("surface", fontsize=10)
+
+    ax2 = fig.add_subplot(gs[0, 1])
+    mesh = ax2.pcolormesh(xx, yy, aa, cmap=cmap, vmin=0.0, vmax=1.0, shading="auto")
+    t = np.linspace(0.0, 2.0 * math.pi, 256)
+    ax2.plot(
+        small_r * np.cos(t), small_r * np.sin(t), "r--", linewidth=1.0, label=f"r = {small_r:g} m"
+    )
+    ax2.plot(big_r * np.cos(t), big_r * np.sin(t), "w--", linewidth=1.0, label=f"R = {big_r:g} m")
+    for axis in (0.0, math.pi):
+        for sign in (-1.0, 1.0):
+            for ang, style, name in ((alpha, "-", "alpha"), (beta, ":", "beta")):
+                a = axis + sign * ang
+                ax2.plot(
+                    [0.0, big_r * math.cos(a)],
+                    [0.0, big_r * math.sin(a)],
+                    color="w",
+                    linestyle=style,
+                    linewidth=1.0,
+                    label=(
+                        rf"$\pm\{name}$ = {math.degrees(ang):.4g}°"
+                        if axis == 0.0 and sign > 0
+                        else None
+                    ),
+                )
+    ax2.annotate(
+        "",
+        xy=(1.2, 0.0),
+        xytext=(0.0, 0.0),
+        arrowprops={"arrowstyle": "-|>", "color": "r", "linewidth": 1.2},
+    )
+    ax2.plot([0.0], [0.0], "o", color="r", markersize=4, label="agent i, $\\theta_i$ = 0")
+    ax2.set_xlim(float(xx.min()), float(xx.max()))
+    ax2.set_ylim(float(yy.min()), float(yy.max()))
+    ax2.set_aspect("equal")
+    ax2.set_xlabel("x [m]")
+    ax2.set_ylabel("y [m]")
+    ax2.set_title("top view", fontsize=10)
+    leg = ax2.legend(loc="upper right", fontsize=7, framealpha=0.85)
+    leg.get_frame().set_facecolor("0.85")
+    fig.colorbar(mesh, ax=ax2, label=r"$A_{ij}$", shrink=0.85)
+    fig.suptitle(
+        r"Conical avoidance function $A_{ij}$, Eq. (13): agent $i$ at the origin, "
+        rf"$\theta_i = 0$ (R = {big_r:g} m, r = {small_r:g} m, "
+        rf"$\alpha$ = {math.degrees(alpha):.4g}°, $\beta$ = {math.degrees(beta):.4g}°)"
+    )
+    return fig
+
+
+def plot_avoidance(
+    params: AvoidanceParams, path: PathLike, resolution: int = 241, dpi: float = 150
+) -> Path:
+    """Write the paper's Fig. 4 (A_ij of Eq. (13)) to ``path``; see ``avoidance_figure``."""
+    return _save(avoidance_figure(params, resolution), path, dpi)
+
+
+# -------------------------------------------------------------------------- Fig. 5
+
+
+def coverage_montage_figure(ds: xr.Dataset, panel_size: float = 2.6) -> Figure:
+    """The paper's Fig. 5: the global coverage level Q at every ``snapshot_time``.
+
+    One panel per snapshot (3 x 5 for the paper's 15), titled "(a) t = ... s". Colours run from
+    blue (Q = 0) to yellow (Q = C*, ``ds.attrs['c_star']``); Q > C* is clipped to yellow, cells
+    outside D grey, obstacles outlined. Agents are drawn at the recorded time nearest each
+    snapshot with their forward sensing sector. One colorbar is shared by all panels.
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    snaps = ds["coverage_snapshot"]
+    n = int(snaps.sizes["snapshot"])
+    rows, cols = _montage_shape(max(n, 1))
+    x0, x1, y0, y1 = _grid_extent(ds)
+    aspect = (y1 - y0) / (x1 - x0)
+    fig = _new_figure(cols * panel_size + 1.2, rows * (panel_size * aspect + 0.35) + 0.45)
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
+    times = np.asarray(ds["snapshot_time"].values, dtype=float)
+    image = None
+    for k, ax in enumerate(axes.flat):
+        if k >= n:
+            ax.set_visible(False)
+            continue
+        image = _draw_level(ax, ds, snaps.values[k])
+        _draw_obstacles(ax, ds)
+        _draw_agents(ax, ds, _poses_at(ds, _nearest_time_index(ds, float(times[k]))))
+        _finish_map_axes(ax, ds)
+        ax.set_title(f"{_panel_label(k)} t = {_fmt_time(float(times[k]))} s", fontsize=9)
+        ax.tick_params(labelsize=7)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+        ax.yaxis.set_major_locator(MaxNLocator(4))
+    for ax in axes[-1, :]:
+        ax.set_xlabel("x [m]", fontsize=8)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("y [m]", fontsize=8)
+    if image is not None:
+        fig.colorbar(image, ax=axes.ravel().tolist(), label="coverage level Q", shrink=0.9)
+    else:
+        axes[0, 0].set_visible(True)
+        axes[0, 0].text(0.5, 0.5, "no coverage snapshots", ha="center", va="center")
+    fig.suptitle(
+        f"Coverage level Q (blue = 0, yellow = C* = {float(ds.attrs.get('c_star', 1.0)):g})"
+    )
+    return fig
+
+
+def plot_coverage_montage(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
+    """Write the paper's Fig. 5 (snapshots) to ``path``; see ``coverage_montage_figure``."""
+    return _save(coverage_montage_figure(ds), path, dpi)
+
+
+# -------------------------------------------------------------------------- Fig. 6
+
+
+def distances_figure(ds: xr.Dataset) -> Figure:
+    """The paper's Fig. 6(a): every pairwise distance d_ij over time, with the r and R lines.
+
+    The safety radius r is red ("Avoidance r"), the detection radius R black dashed ("Detection R").
+    With fewer than two agents there is no pair: only the two lines and a note are drawn.
+    """
+    fig = _new_figure(7.0, 4.2)
+    ax = fig.add_subplot()
+    t = np.asarray(ds["time"].values, dtype=float)
+    n_pairs = int(ds.sizes.get("pair", 0)) if "pair_distance" in ds else 0
+    if n_pairs:
+        dist = np.asarray(ds["pair_distance"].values, dtype=float)
+        pi_ = np.asarray(ds["pair_i"].values) if "pair_i" in ds.coords else np.arange(n_pairs)
+        pj_ = np.asarray(ds["pair_j"].values) if "pair_j" in ds.coords else np.arange(n_pairs)
+        for k in range(n_pairs):
+            ax.plot(t, dist[:, k], linewidth=1.0, label=f"$d_{{{int(pi_[k])}{int(pj_[k])}}}$")
+        d_min = float(np.nanmin(dist))
+        ax.text(
+            0.99,
+            0.02,
+            f"min d = {d_min:.3g} m",
+            transform=ax.transAxes,
+            ha="right",
+            va="bottom",
+            fontsize=8,
+        )
+    else:
+        ax.text(
+            0.5,
+            0.5,
+            "single agent: no inter-agent distances",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            color="0.4",
+        )
+    ax.axhline(float(ds.attrs["safety_radius"]), color="r", linewidth=1.5, label="Avoidance r")
+    ax.axhline(
+        float(ds.attrs["sensing_radius"]),
+        color="k",
+        linestyle="--",
+        linewidth=1.5,
+        label="Detection R",
+    )
+    if t.size > 1:
+        ax.set_xlim(float(t[0]), float(t[-1]))
+    ax.set_ylim(bottom=0.0)
+    ax.set_title("Inter-agent distances")
+    ax.set_xlabel("Time [s]")
+    ax.set_ylabel("Distance [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, ncol=2 if n_pairs > 6 else 1, loc="best")
+    return fig
+
+
+def plot_distances(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
+    """Write the paper's Fig. 6(a) (pairwise distances) to ``path``; see ``distances_figure``."""
+    return _save(distances_figure(ds), path, dpi)
+
+
+def error_figure(ds: xr.Dataset) -> Figure:
+    """The paper's Fig. 6(b): normalised global coverage error E(t)/E(0) of Eq. (6).
+
+    The final value is annotated like the paper's data tip ("X: 600 Y: 0.003921"), the
+    supervisor's activation instants (``activation_time``) are light vertical lines, and the
+    plain covered fraction (share of D with Q >= C*) is a second, dashed line.
+    """
+    fig = _new_figure(7.0, 4.2)
+    ax = fig.add_subplot()
+    t = np.asarray(ds["time"].values, dtype=float)
+    err = np.asarray(ds["normalized_error"].values, dtype=float)
+    if "activation_time" in ds:
+        acts = np.atleast_1d(np.asarray(ds["activation_time"].values, dtype=float))
+        for k, ta in enumerate(acts):
+            ax.axvline(
+                float(ta),
+                color="0.6",
+                linewidth=0.8,
+                alpha=0.5,
+                zorder=0,
+                label="supervisor activation" if k == 0 else None,
+            )
+    ax.plot(t, err, color="tab:blue", linewidth=1.6, label="E(t)/E(0)")
+    if "covered_fraction" in ds:
+        ax.plot(
+            t,
+            np.asarray(ds["covered_fraction"].values, dtype=float),
+            color="tab:orange",
+            linestyle="--",
+            linewidth=1.2,
+            label="covered fraction (Q ≥ C*)",
+        )
+    finite = np.flatnonzero(np.isfinite(err))
+    if finite.size:
+        k = int(finite[-1])
+        ax.plot([t[k]], [err[k]], "o", color="tab:blue", markersize=4)
+        ax.annotate(
+            f"t = {_fmt_time(float(t[k]))} s\nE/E0 = {err[k]:.4g}",
+            xy=(float(t[k]), float(err[k])),
+            xytext=(-10, 40),
+            textcoords="offset points",
+            ha="right",
+            fontsize=8,
+            bbox={"boxstyle": "round,pad=0.3", "facecolor": "white", "edgecolor": "0.5"},
+            arrowprops={"arrowstyle": "-", "color": "0.3"},
+        )
+    if t.size > 1:
+        ax.set_xlim(float(t[0]), float(t[-1]))
+    ax.set_ylim(0.0, 1.0)
+    ax.set_title("Normalized coverage error")
+    ax.set_xlabel("Time [s]")
+    ax.set_ylabel("E(t) / E(0)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="center right")
+    return fig
+
+
+def plot_error(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
+    """Write the paper's Fig. 6(b) (normalised error) to ``path``; see ``error_figure``."""
+    return _save(error_figure(ds), path, dpi)
+
+
+# ----------------------------------------------------------------- trajectories
+
+
+def find_jumps(ds: xr.Dataset, factor: float = 2.0) -> np.ndarray:
+    """(T - 1, N) bool: True where an agent's step between recorded instants is a jump.
+
+    A step k -> k + 1 is a jump (a supervisor teleport, Sec. V) when its length exceeds
+    ``factor`` times the largest distance the unicycle can travel in that interval,
+    max |u| * (t_{k+1} - t_k), with max |u| taken over the whole run (plus 1e-9 m).
+    """
+    px = np.asarray(ds["pos_x"].values, dtype=float)
+    py = np.asarray(ds["pos_y"].values, dtype=float)
+    if px.shape[0] < 2:
+        return np.zeros((0, px.shape[1] if px.ndim == 2 else 0), dtype=bool)
+    step = np.hypot(np.diff(px, axis=0), np.diff(py, axis=0))
+    dt = np.diff(np.asarray(ds["time"].values, dtype=float))
+    u_max = float(np.nanmax(np.abs(ds["u"].values))) if "u" in ds and ds["u"].size else 0.0
+    return np.asarray(step > factor * u_max * dt[:, None] + 1e-9)
+
+
+def trajectories_figure(ds: xr.Dataset) -> Figure:
+    """Agent paths over the final coverage map (companion of Figs. 5-6).
+
+    Background: ``final_coverage`` with the Fig. 5 colours. Each agent's path (``pos_x``,
+    ``pos_y``) is a solid line broken at jumps (``find_jumps``), each jump a thin dashed
+    segment; a circle marks the start, a triangle pointing along the final heading the end.
+    """
+    fig = _new_figure(8.0, 6.6)
+    ax = fig.add_subplot()
+    image = _draw_level(ax, ds, ds["final_coverage"].values)
+    _draw_obstacles(ax, ds, linewidth=1.2)
+    px = np.asarray(ds["pos_x"].values, dtype=float)
+    py = np.asarray(ds["pos_y"].values, dtype=float)
+    th = np.asarray(ds["theta"].values, dtype=float)
+    jumps = find_jumps(ds)
+    colours = [f"C{k % 10}" for k in range(px.shape[1])]
+    any_jump = False
+    for a in range(px.shape[1]):
+        col = colours[a]
+        breaks = np.flatnonzero(jumps[:, a]) + 1
+        starts = np.concatenate([[0], breaks])
+        ends = np.concatenate([breaks, [px.shape[0]]])
+        for s, e in zip(starts, ends, strict=True):
+            ax.plot(
+                px[s:e, a],
+                py[s:e, a],
+                color=col,
+                linewidth=1.3,
+                zorder=4,
+                label=f"agent {a}" if s == 0 else None,
+            )
+        for b in breaks:
+            any_jump = True
+            ax.plot(
+                px[b - 1 : b + 1, a],
+                py[b - 1 : b + 1, a],
+                color=col,
+                linestyle=(0, (2, 2)),
+                linewidth=0.9,
+                zorder=4,
+            )
+        ax.plot(
+            px[0, a],
+            py[0, a],
+            marker="o",
+            markersize=7,
+            color=col,
+            markeredgecolor="k",
+            zorder=6,
+        )
+        ax.plot(
+            px[-1, a],
+            py[-1, a],
+            marker=(3, 0, math.degrees(th[-1, a]) - 90.0),
+            markersize=10,
+            color=col,
+            markeredgecolor="k",
+            zorder=6,
+        )
+    # legend proxies for the marker meanings
+    ax.plot([], [], "o", color="w", markeredgecolor="k", label="start")
+    ax.plot(
+        [],
+        [],
+        marker=(3, 0, -90.0),
+        linestyle="none",
+        color="w",
+        markeredgecolor="k",
+        label="end (heading)",
+    )
+    if any_jump:
+        ax.plot([], [], color="k", linestyle=(0, (2, 2)), linewidth=0.9, label="jump (waypoint)")
+    _finish_map_axes(ax, ds)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    t_end = float(np.asarray(ds["time"].values)[-1])
+    ax.set_title(f"Agent trajectories over the final coverage level (t = {_fmt_time(t_end)} s)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    fig.colorbar(image, ax=ax, label="coverage level Q", shrink=0.6, location="bottom", aspect=40)
+    return fig
+
+
+def plot_trajectories(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
+    """Write the trajectories figure to ``path``; see ``trajectories_figure``."""
+    return _save(trajectories_figure(ds), path, dpi)
+
+
+# -------------------------------------------------------------------------- animation
+
+
+def _animation_frames(
+    ds: xr.Dataset, max_frames: int
+) -> tuple[FloatArray, list[np.ndarray], list[str]]:
+    """Frame times, coverage levels and coverage captions for ``animate``.
+
+    With a ``coverage_frames(frame, y, x)`` variable (coordinate ``frame_time``) those frames are
+    used (subsampled evenly to ``max_frames``). Otherwise the frames are recorded instants and
+    each shows the latest coverage snapshot at or before it (``final_coverage`` counts as a
+    snapshot at the last recorded time; before the first snapshot, Q = 0 is shown).
+    """
+    if "coverage_frames" in ds:
+        fr = ds["coverage_frames"]
+        n = int(fr.sizes["frame"])
+        pick = np.unique(np.linspace(0, n - 1, min(n, max_frames)).round().astype(int))
+        ft = np.asarray(ds["frame_time"].values, dtype=float)[pick]
+        frames = [np.asarray(fr.values[k], dtype=float) for k in pick]
+        return ft, frames, ["" for _ in pick]
+    times = np.asarray(ds["time"].values, dtype=float)
+    pick = np.unique(
+        np.linspace(0, times.size - 1, min(times.size, max_frames)).round().astype(int)
+    )
+    ft = times[pick]
+    snap_t = (
+        list(np.asarray(ds["snapshot_time"].values, dtype=float)) if "snapshot_time" in ds else []
+    )
+    snap_q = list(ds["coverage_snapshot"].values) if snap_t else []
+    if "final_coverage" in ds:
+        snap_t.append(float(times[-1]))
+        snap_q.append(ds["final_coverage"].values)
+    order = np.argsort(snap_t, kind="stable")
+    st = np.asarray(snap_t, dtype=float)[order]
+    levels: list[np.ndarray] = []
+    captions: list[str] = []
+    zero = np.zeros((int(ds.sizes["y"]), int(ds.sizes["x"])))
+    for t in ft:
+        k = int(np.searchsorted(st, t + 1e-9, side="right")) - 1
+        if k < 0:
+            levels.append(zero)
+            captions.append("no snapshot yet")
+        else:
+            levels.append(np.asarray(snap_q[order[k]], dtype=float))
+            captions.append(f"Q from snapshot at t = {_fmt_time(float(st[k]))} s")
+    return ft, levels, captions
+
+
+def animate(
+    ds: xr.Dataset,
+    path_gif: PathLike,
+    fps: int = 10,
+    max_frames: int = 200,
+    dpi: float = 80,
+) -> list[Path]:
+    """Animated Fig. 5: agents and their sensing sectors moving over the coverage level.
+
+    Writes a GIF (PillowWriter) at ``path_gif`` and, where ffmpeg is available to matplotlib,
+    an MP4 with the same stem next to it. Returns the paths written.
+
+    The coverage level shown is ``coverage_frames(frame, y, x)`` at ``frame_time`` when the
+    dataset has it (``anisocov run --animate``); otherwise the result only holds Q at the
+    snapshot instants, so each frame shows the latest snapshot at or before its time (named in
+    the frame's title) while the agents move at every frame. At most ``max_frames`` frames.
+    """
+    from matplotlib import animation
+
+    if max_frames < 1:
+        raise ValueError(f"max_frames must be >= 1, got {max_frames}")
+    if fps < 1:
+        raise ValueError(f"fps must be >= 1, got {fps}")
+    ft, levels, captions = _animation_frames(ds, max_frames)
+    radius = float(ds.attrs["sensing_radius"])
+    half = float(ds.attrs["half_angle"])
+
+    fig = _new_figure(5.6, 5.0)
+    ax = fig.add_subplot()
+    image = _draw_level(ax, ds, levels[0])
+    _draw_obstacles(ax, ds)
+    n_agents = int(ds.sizes["agent"])
+    sectors = [ax.plot([], [], color="w", linewidth=0.9, zorder=4)[0] for _ in range(n_agents)]
+    (dots,) = ax.plot(
+        [],
+        [],
+        linestyle="none",
+        marker="o",
+        markersize=4,
+        markerfacecolor="r",
+        markeredgecolor="k",
+        markeredgewidth=0.5,
+        zorder=5,
+    )
+    _finish_map_axes(ax, ds)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    fig.colorbar(image, ax=ax, label="coverage level Q", shrink=0.85)
+    title = ax.set_title("", fontsize=9)
+
+    def update(f: int) -> None:
+        image.set_data(_masked_level(ds, levels[f]))
+        poses = _poses_at(ds, _nearest_time_index(ds, float(ft[f])))
+        for line, pose in zip(sectors, poses, strict=True):
+            poly = _sector_polygon(pose, radius, half)
+            line.set_data(poly[:, 0], poly[:, 1])
+        dots.set_data(poses[:, 0], poses[:, 1])
+        cap = f"\n{captions[f]}" if captions[f] else ""
+        title.set_text(f"t = {float(ft[f]):.1f} s{cap}")
+
+    anim = animation.FuncAnimation(fig, update, frames=len(ft), blit=False, repeat=False)
+    gif = Path(path_gif)
+    gif.parent.mkdir(parents=True, exist_ok=True)
+    anim.save(str(gif), writer=animation.PillowWriter(fps=fps), dpi=dpi)
+    written = [gif]
+    if animation.writers.is_available("ffmpeg"):
+        mp4 = gif.with_suffix(".mp4")
+        anim.save(str(mp4), writer=animation.FFMpegWriter(fps=fps), dpi=dpi)
+        written.append(mp4)
+    return written
+
+
+# -------------------------------------------------------------------------- all figures
+
+
+def save_figures(ds: xr.Dataset, outdir: PathLike, dpi: float = 150) -> list[Path]:
+    """Write the result figures of docs/result-format.md into ``outdir``.
+
+    fig5_coverage.png (Fig. 5), fig6a_distances.png (Fig. 6a), fig6b_error.png (Fig. 6b) and
+    trajectories.png. Returns the paths written, in that order.
+    """
+    out = Path(outdir)
+    return [
+        plot_coverage_montage(ds, out / _FIGURE_FILES["montage"], dpi=dpi),
+        plot_distances(ds, out / _FIGURE_FILES["distances"], dpi=dpi),
+        plot_error(ds, out / _FIGURE_FILES["error"], dpi=dpi),
+        plot_trajectories(ds, out / _FIGURE_FILES["trajectories"], dpi=dpi),
+    ]

@@ -1,0 +1,225 @@
+"""Results of a run: an xarray Dataset (NetCDF) and a JSON summary (docs/result-format.md).
+
+Files are written atomically: to a temporary name in the same directory, flushed, then renamed,
+so an interrupted write never leaves a half-written `result.nc` or `summary.json`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import xarray as xr
+
+from . import __version__
+from .control import MODE_NAMES
+
+if TYPE_CHECKING:
+    from .simulation import Simulation
+
+
+@dataclass
+class RunResult:
+    """A finished (or interrupted) run: its dataset and summary."""
+
+    dataset: xr.Dataset
+    summary: dict[str, Any]
+
+    @classmethod
+    def from_simulation(cls, sim: Simulation) -> RunResult:
+        ds = build_dataset(sim)
+        return cls(ds, build_summary(sim, ds))
+
+    def save(self, outdir: str | Path) -> tuple[Path, Path]:
+        """Write result.nc and summary.json into outdir (created if needed), atomically."""
+        out = Path(outdir)
+        out.mkdir(parents=True, exist_ok=True)
+        nc = out / "result.nc"
+        js = out / "summary.json"
+        write_dataset_atomic(self.dataset, nc)
+        write_text_atomic(js, json.dumps(self.summary, indent=2) + "\n")
+        return nc, js
+
+
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    i, j = np.triu_indices(n, k=1)
+    return i, j
+
+
+def build_dataset(sim: Simulation) -> xr.Dataset:
+    """The labelled Dataset of a run (schema: docs/result-format.md)."""
+    su = sim.setup
+    scn = su.scenario
+    g = su.grid
+    tr = sim.trace
+    poses = np.array(tr.poses).reshape(-1, sim.n, 3)
+    pi, pj = _pairs(sim.n)
+    dist = (
+        np.hypot(poses[:, pi, 0] - poses[:, pj, 0], poses[:, pi, 1] - poses[:, pj, 1])
+        if pi.size
+        else np.zeros((poses.shape[0], 0))
+    )
+    snaps = np.array(tr.snapshots).reshape(-1, g.ny, g.nx)
+    t_attr = {"units": "s", "long_name": "simulation time"}
+    m_attr = {
+        "units": "1",
+        "flag_values": np.arange(len(MODE_NAMES), dtype=np.int8),
+        "flag_meanings": " ".join(MODE_NAMES),
+        "long_name": "control mode",
+    }
+    ds = xr.Dataset(
+        data_vars={
+            "pos_x": (("time", "agent"), poses[:, :, 0], {"units": "m"}),
+            "pos_y": (("time", "agent"), poses[:, :, 1], {"units": "m"}),
+            "theta": (("time", "agent"), poses[:, :, 2], {"units": "rad"}),
+            "u": (("time", "agent"), np.array(tr.u).reshape(-1, sim.n), {"units": "m/s"}),
+            "omega": (("time", "agent"), np.array(tr.omega).reshape(-1, sim.n), {"units": "rad/s"}),
+            "mode": (
+                ("time", "agent"),
+                np.array(tr.mode, dtype=np.int8).reshape(-1, sim.n),
+                m_attr,
+            ),
+            "pair_distance": (("time", "pair"), dist, {"units": "m"}),
+            "normalized_error": (
+                ("time",),
+                np.array(tr.normalized_error),
+                {"units": "1", "long_name": "E(t)/E(0), Eq. (6)"},
+            ),
+            "covered_fraction": (
+                ("time",),
+                np.array(tr.covered_fraction),
+                {"units": "1", "long_name": "fraction of D with Q >= C*"},
+            ),
+            "coverage_snapshot": (("snapshot", "y", "x"), snaps, {"units": "1"}),
+            "final_coverage": (("y", "x"), sim.q_total.reshape(g.ny, g.nx), {"units": "1"}),
+            "in_domain": (("y", "x"), g.in_domain.astype(np.int8), {"units": "1"}),
+            "obstacle_x": (("obstacle",), su.obstacles[:, 0], {"units": "m"}),
+            "obstacle_y": (("obstacle",), su.obstacles[:, 1], {"units": "m"}),
+            "obstacle_radius": (("obstacle",), su.obstacles[:, 2], {"units": "m"}),
+            "activation_time": (
+                ("activation",),
+                np.array(tr.activations, dtype=float),
+                {"units": "s"},
+            ),
+        },
+        coords={
+            "time": (("time",), np.array(tr.time), t_attr),
+            "agent": (("agent",), np.arange(sim.n)),
+            "pair_i": (("pair",), pi),
+            "pair_j": (("pair",), pj),
+            "snapshot_time": (
+                ("snapshot",),
+                np.array(tr.snapshot_time, dtype=float),
+                {"units": "s"},
+            ),
+            "x": (("x",), g.xs, {"units": "m"}),
+            "y": (("y",), g.ys, {"units": "m"}),
+        },
+        attrs={
+            "title": f"anisocov run of scenario '{scn.name}'",
+            "scenario": scn.to_toml(),
+            "scenario_name": scn.name,
+            "seed": int(su.seed),
+            "complete": int(sim.complete),
+            "c_star": scn.coverage.c_star,
+            "sensing_radius": scn.sensing.radius,
+            "safety_radius": scn.avoidance.safety_radius,
+            "half_angle": scn.sensing.half_angle,
+            "beta": scn.beta,
+            "dt": scn.simulation.dt,
+            "cell": scn.domain.cell,
+            "domain_width": scn.domain.width,
+            "domain_height": scn.domain.height,
+            "k_av": scn.k_av,
+            "coverage_law": scn.coverage.law,
+            "coverage_memory": scn.coverage.memory,
+            "anisocov_version": __version__,
+            "Conventions": "CF-1.8",
+        },
+    )
+    return ds
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def build_summary(sim: Simulation, ds: xr.Dataset) -> dict[str, Any]:
+    """summary.json content (keys listed in docs/result-format.md)."""
+    scn = sim.setup.scenario
+    s = sim.safety
+    mode_counts = np.bincount(
+        np.array(sim.trace.mode).ravel().astype(int), minlength=len(MODE_NAMES)
+    )
+    return {
+        "scenario": scn.name,
+        "seed": int(sim.setup.seed),
+        "complete": bool(sim.complete),
+        "t_final": sim.step_index * sim.dt,
+        "coverage_fraction": sim.n_covered / sim.n_domain,
+        "normalized_error": sim.error / sim.e0,
+        "coverage_at": {f"{t:g}": v for t, v in sorted(sim.trace.coverage_at.items())},
+        "min_pair_distance": _finite_or_none(s.min_pair_distance),
+        "min_obstacle_clearance": _finite_or_none(s.min_obstacle_clearance),
+        "steps_below_safety_radius": s.steps_below_safety_radius,
+        "steps_inside_obstacle_clearance": s.steps_inside_clearance,
+        "steps_outside_domain": s.steps_outside_domain,
+        "supervisor_activations": [float(t) for t in sim.trace.activations],
+        "mode_fractions": {
+            name: float(c) / max(1, mode_counts.sum())
+            for name, c in zip(MODE_NAMES, mode_counts, strict=True)
+        },
+        "k_av": scn.k_av,
+        "coverage_law": scn.coverage.law,
+        "coverage_memory": scn.coverage.memory,
+        "wall_time_s": sim.wall_time,
+        "steps": sim.step_index,
+        "kernel": "numpy",
+        "anisocov_version": __version__,
+    }
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write text to path via a temporary file and an atomic rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_dataset_atomic(ds: xr.Dataset, path: Path) -> None:
+    """Write a Dataset as NetCDF-4 (zlib-compressed) via a temporary file and rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    enc = {
+        name: {"zlib": True, "complevel": 4}
+        for name, var in ds.data_vars.items()
+        if var.size > 0 and var.dtype.kind in "fi"
+    }
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_result(path: str | Path) -> xr.Dataset:
+    """Read a result.nc (or the directory holding it) fully into memory."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "result.nc"
+    with xr.open_dataset(p, engine="netcdf4") as ds:
+        return ds.load()

@@ -1,0 +1,406 @@
+"""Scenario files: a validated description of one experiment (TOML).
+
+A scenario holds every number of a run. The built-in `paper` scenario carries the values of the
+paper's Sec. VI and documented choices for those the paper leaves open (see
+`scenarios/paper.toml`, which explains every key). Files are validated at load time: unknown keys
+are rejected with a "did you mean" suggestion, and out-of-range values name the field, the value
+and the allowed range. `--set key=value` overrides use dotted keys (``coverage.k_u=1.0``).
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import sys
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message says what is wrong and what is allowed."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class DomainConfig(_Section):
+    """The domain D = [0, width] x [0, height] and its grid."""
+
+    width: float = Field(15.0, gt=0, description="domain width [m]")
+    height: float = Field(15.0, gt=0, description="domain height [m]")
+    cell: float = Field(0.1, gt=0, description="grid cell side [m]")
+
+    @model_validator(mode="after")
+    def _cells_fit(self) -> DomainConfig:
+        for name, size in (("width", self.width), ("height", self.height)):
+            n = size / self.cell
+            if abs(n - round(n)) > 1e-6 or round(n) < 1:
+                raise ValueError(
+                    f"domain.{name} = {size} must be a whole multiple of domain.cell = {self.cell}"
+                )
+        return self
+
+
+class Obstacle(_Section):
+    """A known circular obstacle."""
+
+    x: float
+    y: float
+    radius: float = Field(gt=0)
+
+
+class ObstaclesConfig(_Section):
+    """Known static circular obstacles, avoided like neighbours with u_j = 0 (SPEC §4)."""
+
+    clearance: float = Field(1.0, gt=0, description="safety distance to an obstacle surface [m]")
+    circles: tuple[Obstacle, ...] = ()
+    random_count: int = Field(0, ge=0, description="extra obstacles placed by the seed")
+    random_radius: float = Field(1.0, gt=0, description="radius of seeded obstacles [m]")
+
+
+class AgentsConfig(_Section):
+    """The team: how many agents and where they start."""
+
+    count: int = Field(4, ge=1, le=100_000)
+    poses: tuple[tuple[float, float, float], ...] = Field(
+        (), description="explicit initial poses [x, y, theta]; empty = random from the seed"
+    )
+    start_margin: float = Field(1.0, ge=0, description="random starts keep this far from walls [m]")
+    start_separation: float = Field(
+        6.0, gt=0, description="random starts are at least this far apart [m]"
+    )
+
+
+class SensingConfig(_Section):
+    """Forward sector SF_i (Sec. II)."""
+
+    radius: float = Field(6.0, gt=0, description="R: sensing and detection radius [m]")
+    half_angle: float = Field(math.pi / 6, description="alpha [rad], in (0, pi/2)")
+
+    @field_validator("half_angle")
+    @classmethod
+    def _alpha(cls, v: float) -> float:
+        if not 0 < v < math.pi / 2:
+            raise ValueError(f"must be in (0, pi/2) = (0, {math.pi / 2:.6f}), got {v}")
+        return v
+
+
+class CoverageConfig(_Section):
+    """Coverage functional and local coverage law (Sec. III)."""
+
+    c_star: float = Field(1.0, gt=0, description="C*: satisfactory coverage level")
+    k_u: float = Field(0.535, gt=0, description="k_u^cov of (19a)")
+    k_omega: float = Field(0.05, gt=0, description="k_omega^cov of (19b)")
+    law: Literal["ascent", "printed"] = "ascent"
+    memory: Literal["shared", "own"] = "shared"
+
+
+class AvoidanceConfig(_Section):
+    """Conical avoidance and the avoidance law (Sec. IV)."""
+
+    safety_radius: float = Field(3.0, gt=0, description="r: safety radius [m], r < R")
+    beta: float | None = Field(None, description="beta [rad] in (0, alpha); default alpha/2")
+    k_av: float | None = Field(
+        None, gt=0, description="k_av; default = k_av_margin x the bound of Theorem 2"
+    )
+    k_av_margin: float = Field(1.01, gt=1.0, description="factor above the Theorem 2 bound")
+    omega_max: float = Field(
+        2.0, gt=0, description="saturation of omega_av (32) where its denominator is ~0 [rad/s]"
+    )
+    max_substep: float = Field(
+        0.25, gt=0, description="largest displacement per integration sub-step [m]"
+    )
+
+
+class SupervisorConfig(_Section):
+    """Global coverage strategy (Sec. V)."""
+
+    enabled: bool = True
+    check_period: float = Field(10.0, gt=0, description="t_k - t_(k-1) [s]")
+    stall_rate: float = Field(
+        2.5e-3, ge=0, description="fire when |d(E/E0)/dt| < this [1/s] and E != 0"
+    )
+    mu1: float = Field(1.0, gt=0, description="weight of distance in (23) [1/m]")
+    mu2: float = Field(1.0, gt=0, description="weight of uncoveredness in (23)")
+    exclusion: float | None = Field(
+        None, gt=0, description="waypoints keep this far from other agents/waypoints; default R"
+    )
+    standoff: float | None = Field(
+        None, ge=0, description="agent is placed this far behind the target cell [m]; default R/2"
+    )
+    wall_margin: float = Field(0.5, ge=0, description="waypoints keep this far from walls [m]")
+    transit: Literal["jump", "simulate"] = "jump"
+    transit_speed: float = Field(1.0, gt=0, description="speed of simulated transit [m/s]")
+    headings: int = Field(16, ge=1, description="candidate headings tried at a waypoint")
+
+
+class SimulationConfig(_Section):
+    """Time integration and recording."""
+
+    duration: float = Field(600.0, gt=0, description="final time [s]")
+    dt: float = Field(0.05, gt=0, description="time step [s]")
+    record_every: int = Field(1, ge=1, description="record the state every this many steps")
+    snapshot_times: tuple[float, ...] = Field(
+        (0, 5, 10, 15, 20, 25, 30, 50, 70, 90, 100, 150, 200, 400, 600),
+        description="instants of coverage snapshots (Fig. 5) [s]",
+    )
+    checkpoints: tuple[float, ...] = Field(
+        (50, 100, 200, 300, 400, 500, 600), description="instants reported in coverage_at [s]"
+    )
+
+    @model_validator(mode="after")
+    def _times(self) -> SimulationConfig:
+        if self.dt > self.duration:
+            raise ValueError(f"simulation.dt = {self.dt} must not exceed duration {self.duration}")
+        for name in ("snapshot_times", "checkpoints"):
+            for t in getattr(self, name):
+                if t < 0:
+                    raise ValueError(f"simulation.{name} must be >= 0, got {t}")
+        return self
+
+
+class Scenario(_Section):
+    """One experiment. Every section has defaults: the paper's Sec. VI set-up."""
+
+    name: str = "paper"
+    description: str = ""
+    seed: int = Field(0, ge=0)
+    domain: DomainConfig = DomainConfig()
+    agents: AgentsConfig = AgentsConfig()
+    sensing: SensingConfig = SensingConfig()
+    coverage: CoverageConfig = CoverageConfig()
+    avoidance: AvoidanceConfig = AvoidanceConfig()
+    supervisor: SupervisorConfig = SupervisorConfig()
+    obstacles: ObstaclesConfig = ObstaclesConfig()
+    simulation: SimulationConfig = SimulationConfig()
+
+    @model_validator(mode="after")
+    def _cross(self) -> Scenario:
+        big_r, r = self.sensing.radius, self.avoidance.safety_radius
+        if not r < big_r:
+            raise ValueError(
+                f"avoidance.safety_radius r = {r} must be smaller than sensing.radius R = {big_r}"
+            )
+        b = self.avoidance.beta
+        if b is not None and not 0 < b < self.sensing.half_angle:
+            raise ValueError(
+                f"avoidance.beta = {b} must be in (0, sensing.half_angle = "
+                f"{self.sensing.half_angle:.6f})"
+            )
+        w, h = self.domain.width, self.domain.height
+        poses = self.agents.poses
+        if poses and len(poses) != self.agents.count:
+            raise ValueError(
+                f"agents.poses has {len(poses)} entries but agents.count = {self.agents.count}"
+            )
+        for k, (x, y, _) in enumerate(poses):
+            if not (0 < x < w and 0 < y < h):
+                raise ValueError(
+                    f"agents.poses[{k}] = ({x}, {y}) is outside the domain (0, {w}) x (0, {h})"
+                )
+            for o_idx, o in enumerate(self.obstacles.circles):
+                gap = math.hypot(x - o.x, y - o.y) - o.radius
+                if gap <= self.obstacles.clearance:
+                    raise ValueError(
+                        f"agents.poses[{k}] = ({x}, {y}) is within obstacles.clearance = "
+                        f"{self.obstacles.clearance} of obstacles.circles[{o_idx}] "
+                        f"(gap {gap:.3f} m)"
+                    )
+        for a in range(len(poses)):
+            for b_ in range(a + 1, len(poses)):
+                dist = math.hypot(poses[a][0] - poses[b_][0], poses[a][1] - poses[b_][1])
+                if dist <= r:
+                    raise ValueError(
+                        f"agents.poses[{a}] and agents.poses[{b_}] are {dist:.3f} m apart; "
+                        f"they must start more than avoidance.safety_radius r = {r} apart"
+                    )
+        return self
+
+    @property
+    def beta(self) -> float:
+        """beta, defaulting to alpha / 2 (the paper does not give it)."""
+        return (
+            self.avoidance.beta if self.avoidance.beta is not None else self.sensing.half_angle / 2
+        )
+
+    @property
+    def exclusion(self) -> float:
+        return (
+            self.supervisor.exclusion
+            if self.supervisor.exclusion is not None
+            else self.sensing.radius
+        )
+
+    @property
+    def standoff(self) -> float:
+        sup = self.supervisor
+        return sup.standoff if sup.standoff is not None else self.sensing.radius / 2
+
+    @property
+    def k_av(self) -> float:
+        """k_av: the scenario's, or k_av_margin times the bound of Theorem 2."""
+        if self.avoidance.k_av is not None:
+            return self.avoidance.k_av
+        c = self.coverage
+        alpha, big_r = self.sensing.half_angle, self.sensing.radius
+        bound = 3.0 * c.k_u * alpha * (c.c_star * big_r) ** 2 / math.cos(alpha)
+        return self.avoidance.k_av_margin * bound
+
+    def to_toml(self) -> str:
+        """The full scenario (every value, defaults included) as TOML text."""
+        return dump_toml(self.model_dump(mode="json", exclude_none=True))
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def _format_error(err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"])
+        msg = e["msg"].removeprefix("Value error, ")
+        if e["type"] == "extra_forbidden":
+            lines.append(_unknown_key_message(loc))
+            continue
+        got = e.get("input")
+        where = f"{loc}: " if loc else ""
+        shown = "" if isinstance(got, dict) or e["type"] == "value_error" else f" (got {got!r})"
+        lines.append(f"{where}{msg}{shown}")
+    return "; ".join(lines)
+
+
+def _unknown_key_message(loc: str) -> str:
+    parts = loc.split(".")
+    model: type[BaseModel] = Scenario
+    for p in parts[:-1]:
+        if p.isdigit():
+            continue
+        fld = model.model_fields.get(p)
+        ann = getattr(fld, "annotation", None) if fld else None
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            model = ann
+        elif p == "circles":
+            model = Obstacle
+    allowed = sorted(model.model_fields)
+    guess = difflib.get_close_matches(parts[-1], allowed, n=1)
+    hint = f"; did you mean '{guess[0]}'?" if guess else ""
+    return f"unknown key '{loc}'{hint} (allowed here: {', '.join(allowed)})"
+
+
+def _check_finite(data: Any, path: str = "") -> None:
+    if isinstance(data, float) and not math.isfinite(data):
+        raise ScenarioError(f"{path or 'value'}: must be a finite number, got {data}")
+    if isinstance(data, dict):
+        for k, v in data.items():
+            _check_finite(v, f"{path}.{k}" if path else str(k))
+    if isinstance(data, list | tuple):
+        for k, v in enumerate(data):
+            _check_finite(v, f"{path}[{k}]")
+
+
+def scenario_from_dict(data: dict[str, Any]) -> Scenario:
+    """Validate a nested mapping into a Scenario; raises ScenarioError with one message."""
+    _check_finite(data)
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(_format_error(err)) from None
+
+
+def builtin_names() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    files = resources.files("anisocov") / "scenarios"
+    return sorted(p.name.removesuffix(".toml") for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def read_scenario_dict(source: str | Path) -> dict[str, Any]:
+    """Raw mapping of a scenario file, or of a built-in scenario given by name."""
+    path = Path(source)
+    if path.suffix != ".toml" and not path.exists():
+        name = str(source)
+        if name not in builtin_names():
+            raise ScenarioError(
+                f"no scenario file '{source}' and no built-in scenario of that name "
+                f"(built-in: {', '.join(builtin_names())})"
+            )
+        text = (resources.files("anisocov") / "scenarios" / f"{name}.toml").read_text()
+    else:
+        if not path.is_file():
+            raise ScenarioError(f"scenario file '{source}' does not exist")
+        text = path.read_text(encoding="utf-8")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+
+
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """`key.sub=value` -> (['key', 'sub'], value), the value parsed as TOML (else a string)."""
+    if "=" not in item:
+        raise ScenarioError(f"--set expects key=value (e.g. coverage.k_u=1.0), got '{item}'")
+    key, raw = item.split("=", 1)
+    keys = [k.strip() for k in key.strip().split(".")]
+    if not all(keys):
+        raise ScenarioError(f"--set: empty key in '{item}'")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return keys, value
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """A copy of `data` with each `key=value` override applied."""
+    out = copy.deepcopy(data)
+    for item in overrides:
+        keys, value = parse_override(item)
+        node = out
+        for k in keys[:-1]:
+            child = node.setdefault(k, {})
+            if not isinstance(child, dict):
+                raise ScenarioError(f"--set {item}: '{k}' is not a section")
+            node = child
+        node[keys[-1]] = value
+    return out
+
+
+def load_scenario(source: str | Path = "paper", overrides: list[str] | None = None) -> Scenario:
+    """Load, override and validate a scenario file or built-in name."""
+    return scenario_from_dict(apply_overrides(read_scenario_dict(source), overrides or []))
+
+
+# ------------------------------------------------------------------------------ TOML out
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def dump_toml(data: dict[str, Any]) -> str:
+    """Write a two-level mapping (top-level scalars, then tables) as TOML text."""
+    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines.append(f"\n[{k}]")
+            lines.extend(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items())
+    return "\n".join(lines) + "\n"

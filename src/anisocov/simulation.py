@@ -1,0 +1,529 @@
+"""The simulation loop: the only place that holds state.
+
+Each step of length dt, for every agent: sample the footprint S_i on the grid, close the coverage
+integral of the previous interval, compute the footprint integrals (18) from the level the agent
+is given (broadcast Q or own Q_i), the local coverage law (19), perceive the neighbours inside S_i,
+switch (Theorem 2), open the coverage integral of this interval, and integrate the unicycle (1).
+Supervisor checks (Sec. V) run at multiples of the check period.
+
+Coverage accumulation. Q(t, p) = int_0^t S(q(tau), p) dtau (4) is accumulated with the
+trapezoidal rule in time, Q(t_k+1) = Q(t_k) + dt/2 (S(q_k) + S(q_k+1)), on cell centres in space
+(midpoint rule); a supervisor jump at t_k ends one interval and starts the next at the new pose.
+The trapezoid is second order in dt where S is smooth along the path (error <= dt^2/12 max|S''|
+per unit time), first order for the cells the sector boundary crosses during a step.
+
+Discrete-time integration. (u, omega) are held over the step and (1) is integrated exactly (arcs).
+When some agent would move more than `avoidance.max_substep` in one step (avoidance speeds
+k_av dt ~ 1.8 m), the step is split into sub-steps that each move at most that far, and the
+avoidance part of the control (perception, switching, u_av, omega_av) is recomputed at each one;
+the coverage controls stay those of the step start. A sub-step that would take an agent out of D
+or into an obstacle's clearance is replaced by a turn on the spot (u = 0).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .avoidance import AvoidanceParams
+from .control import (
+    AVOID_FULL,
+    AVOID_LINEAR,
+    COVERAGE,
+    TRANSIT,
+    ControlGains,
+    Neighbours,
+    agent_control,
+    local_coverage_control,
+)
+from .coverage import FootprintSample, Grid, footprint_integrals, h, initial_error, sample_footprint
+from .dynamics import unicycle_step
+from .geometry import FloatArray, wrap_angle
+from .scenario import Scenario, ScenarioError
+from .sensing import Footprint, detection_mask
+from .supervisor import WaypointRules, is_stalled, select_waypoints
+
+if TYPE_CHECKING:
+    from .result import RunResult
+
+
+class SimulationError(RuntimeError):
+    """A run that cannot go on (a non-finite state); the message names agent, time and term."""
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Everything derived from a scenario and a seed before the first step."""
+
+    scenario: Scenario
+    seed: int
+    grid: Grid
+    footprint: Footprint
+    avoidance: AvoidanceParams
+    gains: ControlGains
+    obstacles: FloatArray  # (K, 3) [cx, cy, radius]
+    initial_poses: FloatArray  # (N, 3)
+    rules: WaypointRules
+
+
+def place_obstacles(scn: Scenario, rng: np.random.Generator) -> FloatArray:
+    """The scenario's circles plus `random_count` seeded circles clear of each other and walls."""
+    obs = [(o.x, o.y, o.radius) for o in scn.obstacles.circles]
+    w, hgt = scn.domain.width, scn.domain.height
+    rad = scn.obstacles.random_radius
+    gap = 2.0 * scn.obstacles.clearance
+    for _ in range(scn.obstacles.random_count):
+        for _attempt in range(10_000):
+            cx, cy = rng.uniform(rad + gap, w - rad - gap), rng.uniform(rad + gap, hgt - rad - gap)
+            if all(math.hypot(cx - a, cy - b) > rad + ra + gap for a, b, ra in obs):
+                obs.append((cx, cy, rad))
+                break
+        else:
+            raise ScenarioError(
+                f"cannot place obstacles.random_count = {scn.obstacles.random_count} obstacles of "
+                f"radius {rad} in the domain; use fewer or smaller ones"
+            )
+    return np.array(obs, dtype=float).reshape(-1, 3)
+
+
+def initial_poses(scn: Scenario, obstacles: FloatArray, rng: np.random.Generator) -> FloatArray:
+    """The scenario's poses, or seeded random ones: inside D by start_margin, start_separation
+    apart, clear of obstacles by their clearance + r/2. Headings uniform in (-pi, pi]."""
+    a = scn.agents
+    if a.poses:
+        poses = np.array(a.poses, dtype=float)
+        poses[:, 2] = wrap_angle(poses[:, 2])
+        return poses
+    w, hgt, m = scn.domain.width, scn.domain.height, a.start_margin
+    sep = a.start_separation
+    clear = scn.obstacles.clearance + scn.avoidance.safety_radius / 2
+    pts: list[tuple[float, float]] = []
+    for _attempt in range(200_000):
+        x, y = rng.uniform(m, w - m), rng.uniform(m, hgt - m)
+        if any(math.hypot(x - px, y - py) < sep for px, py in pts):
+            continue
+        if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
+            continue
+        pts.append((x, y))
+        if len(pts) == a.count:
+            break
+    else:
+        raise ScenarioError(
+            f"cannot place agents.count = {a.count} agents at least agents.start_separation = "
+            f"{sep} m apart in a {w} x {hgt} domain (margin {m}); lower the separation or the count"
+        )
+    th = rng.uniform(-math.pi, math.pi, a.count)
+    return np.column_stack([np.array(pts), wrap_angle(th)])
+
+
+def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
+    """Derive grid, models, gains, obstacles and initial poses (seeded)."""
+    s = scn.seed if seed is None else seed
+    rng = np.random.default_rng(s)
+    obstacles = place_obstacles(scn, rng)
+    poses = initial_poses(scn, obstacles, rng)
+    grid = Grid.rectangle(scn.domain.width, scn.domain.height, scn.domain.cell, obstacles)
+    fp = Footprint(scn.sensing.radius, scn.sensing.half_angle)
+    av = AvoidanceParams(scn.sensing.radius, scn.avoidance.safety_radius, fp.half_angle, scn.beta)
+    gains = ControlGains(
+        scn.coverage.k_u, scn.coverage.k_omega, scn.k_av, scn.avoidance.omega_max, scn.coverage.law
+    )
+    sup = scn.supervisor
+    rules = WaypointRules(
+        sup.mu1,
+        sup.mu2,
+        scn.exclusion,
+        scn.obstacles.clearance + scn.avoidance.safety_radius / 2,
+        scn.standoff,
+        sup.headings,
+        sup.wall_margin,
+    )
+    return Setup(scn, s, grid, fp, av, gains, obstacles, poses, rules)
+
+
+@dataclass
+class Trace:
+    """Recorded history of a run (see docs/result-format.md); filled by `Simulation`."""
+
+    time: list[float] = field(default_factory=list)
+    poses: list[FloatArray] = field(default_factory=list)
+    u: list[FloatArray] = field(default_factory=list)
+    omega: list[FloatArray] = field(default_factory=list)
+    mode: list[np.ndarray] = field(default_factory=list)
+    normalized_error: list[float] = field(default_factory=list)
+    covered_fraction: list[float] = field(default_factory=list)
+    snapshot_time: list[float] = field(default_factory=list)
+    snapshots: list[FloatArray] = field(default_factory=list)
+    activations: list[float] = field(default_factory=list)
+    coverage_at: dict[float, float] = field(default_factory=dict)
+
+
+@dataclass
+class Safety:
+    """Running safety counters over every step (and sub-step) of a run."""
+
+    min_pair_distance: float = math.inf
+    min_obstacle_clearance: float = math.inf
+    steps_below_safety_radius: int = 0
+    steps_inside_clearance: int = 0
+    steps_outside_domain: int = 0
+
+
+@dataclass
+class _Transit:
+    target: FloatArray
+    deadline: float
+
+
+class Simulation:
+    """One run of a scenario. `run()` steps to the final time and returns a `RunResult`."""
+
+    def __init__(self, scenario: Scenario, seed: int | None = None) -> None:
+        self.setup = build_setup(scenario, seed)
+        su = self.setup
+        scn = su.scenario
+        self.n = su.initial_poses.shape[0]
+        self.dt = scn.simulation.dt
+        self.n_steps = round(scn.simulation.duration / self.dt)
+        self.c_star = scn.coverage.c_star
+        self.poses = su.initial_poses.copy()
+        self.u = np.zeros(self.n)
+        self.omega = np.zeros(self.n)
+        self.mode = np.zeros(self.n, dtype=np.int8)
+        g = su.grid
+        self.q_total = np.zeros(g.ny * g.nx)
+        self.q_own = np.zeros((self.n, g.ny * g.nx)) if scn.coverage.memory == "own" else None
+        self.e0 = initial_error(g, self.c_star)
+        self.error = self.e0
+        self.n_domain = int(g.in_domain.sum())
+        self.n_covered = 0
+        self.rng = np.random.default_rng([su.seed, 1])
+        self.transit: dict[int, _Transit] = {}
+        self.trace = Trace()
+        self.safety = Safety()
+        self.step_index = 0
+        self.last_check_error = self.e0
+        self.check_every = max(1, round(scn.supervisor.check_period / self.dt))
+        self._snap_steps = {round(t / self.dt): t for t in scn.simulation.snapshot_times}
+        self._ckpt_steps = {round(t / self.dt): t for t in scn.simulation.checkpoints}
+        self.wall_time = 0.0
+        self.complete = False
+        self._below = self._inside = self._outside = False
+
+    # ---------------------------------------------------------------- coverage bookkeeping
+
+    def _sample(self, i: int) -> FootprintSample:
+        return sample_footprint(self.setup.grid, self.poses[i], self.setup.footprint)
+
+    def _deposit(self, i: int, smp: FootprintSample, weight: float) -> None:
+        """Q += weight * S_i on the sample's cells, keeping E and the covered count current."""
+        idx = smp.flat
+        add = weight * smp.s
+        old = self.q_total[idx]
+        new = old + add
+        c = self.c_star
+        self.error += float(np.sum(h(c - new) - h(c - old))) * self.setup.grid.cell_area
+        self.n_covered += int(np.count_nonzero(new >= c) - np.count_nonzero(old >= c))
+        self.q_total[idx] = new
+        if self.q_own is not None:
+            self.q_own[i, idx] += add
+
+    def _seen_level(self, i: int, smp: FootprintSample) -> FloatArray:
+        idx = smp.flat
+        return self.q_total[idx] if self.q_own is None else self.q_own[i, idx]
+
+    # ----------------------------------------------------------------------- perception
+
+    def _perceive(self, i: int, cand: list[int], speeds: FloatArray) -> Neighbours:
+        """Neighbours of agent i inside S_i: agents in `cand` and obstacles."""
+        su = self.setup
+        fp = su.footprint
+        pose = self.poses[i]
+        pos_list, head, spd, rad, saf = [], [], [], [], []
+        if cand:
+            idx = np.array(cand)
+            seen = detection_mask(self.poses[idx, :2], pose, fp)
+            for j in idx[seen]:
+                pos_list.append(self.poses[j, :2])
+                head.append(self.poses[j, 2])
+                spd.append(speeds[j])
+                rad.append(0.0)
+                saf.append(su.avoidance.safety_radius)
+        if su.obstacles.size:
+            c = su.obstacles[:, :2]
+            off = pose[:2] - c
+            dist = np.hypot(off[:, 0], off[:, 1])
+            unit = off / np.maximum(dist, 1e-12)[:, None]
+            nearest = c + su.obstacles[:, 2:3] * unit
+            seen = detection_mask(nearest, pose, fp)
+            for k in np.flatnonzero(seen):
+                pos_list.append(c[k])
+                head.append(0.0)
+                spd.append(0.0)
+                rad.append(su.obstacles[k, 2])
+                saf.append(su.scenario.obstacles.clearance)
+        if not pos_list:
+            return Neighbours.none()
+        return Neighbours(
+            np.array(pos_list), np.array(head), np.array(spd), np.array(rad), np.array(saf)
+        )
+
+    def _candidates(self) -> list[list[int]]:
+        """For each agent, the other agents within R (centre distance), by a k-d tree."""
+        cand: list[list[int]] = [[] for _ in range(self.n)]
+        if self.n < 2:
+            return cand
+        tree = cKDTree(self.poses[:, :2])
+        for a, b in tree.query_pairs(self.setup.footprint.radius):
+            cand[a].append(b)
+            cand[b].append(a)
+        return cand
+
+    # -------------------------------------------------------------------------- control
+
+    def _transit_control(self, i: int) -> tuple[float, float, bool]:
+        """Pursuit of the waypoint: (u, omega, arrived)."""
+        tr = self.transit[i]
+        pose = self.poses[i]
+        off = tr.target[:2] - pose[:2]
+        dist = math.hypot(off[0], off[1])
+        speed = self.setup.scenario.supervisor.transit_speed
+        w_max = self.setup.gains.omega_max
+        if dist > max(0.1, speed * self.dt):
+            err = math.remainder(math.atan2(off[1], off[0]) - pose[2], 2 * math.pi)
+            u = speed * max(0.0, math.cos(err)) * min(1.0, dist)
+            return u, float(np.clip(2.0 * err, -w_max, w_max)), False
+        err = math.remainder(tr.target[2] - pose[2], 2 * math.pi)
+        if abs(err) > 0.05:
+            return 0.0, float(np.clip(err / self.dt, -w_max, w_max)), False
+        return 0.0, 0.0, True
+
+    def _controls(
+        self, base: list[tuple[float, float]], speeds: FloatArray
+    ) -> tuple[FloatArray, FloatArray, np.ndarray]:
+        """(u, omega, mode) of every agent from its base law and its perceived neighbours."""
+        su = self.setup
+        cand = self._candidates()
+        u = np.empty(self.n)
+        w = np.empty(self.n)
+        mode = np.empty(self.n, dtype=np.int8)
+        for i in range(self.n):
+            neigh = self._perceive(i, cand[i], speeds)
+            ui, wi, mi = agent_control(self.poses[i], base[i], neigh, su.avoidance, su.gains)
+            if mi == COVERAGE and i in self.transit:
+                mi = TRANSIT
+            u[i], w[i], mode[i] = ui, wi, mi
+        return u, w, mode
+
+    def _check_finite(self, u: FloatArray, w: FloatArray, mode: np.ndarray) -> None:
+        t = self.step_index * self.dt
+        for name, arr in (("u", u), ("omega", w)):
+            bad = np.flatnonzero(~np.isfinite(arr))
+            if bad.size:
+                i = int(bad[0])
+                term = {
+                    COVERAGE: "coverage law (19)",
+                    AVOID_FULL: "avoidance (22)/(32)",
+                    AVOID_LINEAR: "avoidance (22)",
+                    TRANSIT: "transit",
+                }[int(mode[i])]
+                raise SimulationError(
+                    f"agent {i} at t = {t:.3f} s: {name} became {arr[i]} in the {term}"
+                )
+
+    # ------------------------------------------------------------------------ integration
+
+    def _guarded_move(self, u: FloatArray, w: FloatArray, h_: float) -> None:
+        """Integrate one (sub-)step; a move leaving D or entering a clearance becomes a turn."""
+        su = self.setup
+        new = unicycle_step(self.poses, u, w, h_)
+        wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
+        bad = (new[:, 0] < 0) | (new[:, 0] > wd) | (new[:, 1] < 0) | (new[:, 1] > ht)
+        if su.obstacles.size:
+            clear = su.scenario.obstacles.clearance
+            gap_new = self._obstacle_gaps(new[:, :2])
+            gap_old = self._obstacle_gaps(self.poses[:, :2])
+            bad |= np.any((gap_new <= clear) & (gap_new < gap_old), axis=1)
+        if np.any(bad):
+            turn = unicycle_step(self.poses[bad], np.zeros(int(bad.sum())), w[bad], h_)
+            new[bad] = turn
+        self.poses = new
+        self._account_safety()
+
+    def _obstacle_gaps(self, pts: FloatArray) -> FloatArray:
+        obs = self.setup.obstacles
+        d = np.hypot(pts[:, None, 0] - obs[None, :, 0], pts[:, None, 1] - obs[None, :, 1])
+        return d - obs[None, :, 2]
+
+    def _account_safety(self) -> None:
+        su = self.setup
+        s = self.safety
+        pos = self.poses[:, :2]
+        if self.n > 1:
+            tree = cKDTree(pos)
+            dd, _ = tree.query(pos, k=2)
+            s.min_pair_distance = min(s.min_pair_distance, float(dd[:, 1].min()))
+            self._below = self._below or bool(dd[:, 1].min() < su.avoidance.safety_radius)
+        if su.obstacles.size:
+            g = float(self._obstacle_gaps(pos).min())
+            s.min_obstacle_clearance = min(s.min_obstacle_clearance, g)
+            self._inside = self._inside or g < su.scenario.obstacles.clearance
+        wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
+        out = np.any((pos[:, 0] < 0) | (pos[:, 0] > wd) | (pos[:, 1] < 0) | (pos[:, 1] > ht))
+        self._outside = self._outside or bool(out)
+
+    # ----------------------------------------------------------------------- supervisor
+
+    def _supervise(self, samples: list[FootprintSample]) -> None:
+        su = self.setup
+        scn = su.scenario
+        k = self.step_index
+        if not scn.supervisor.enabled or k == 0 or k % self.check_every or self.transit:
+            return
+        e_prev, self.last_check_error = self.last_check_error, self.error
+        if not is_stalled(
+            self.error,
+            e_prev,
+            scn.supervisor.check_period,
+            self.e0,
+            scn.supervisor.stall_rate,
+            tol=1e-12,
+        ):
+            return
+        q = self.q_total.reshape(su.grid.ny, su.grid.nx)
+        chosen = select_waypoints(
+            q,
+            su.grid,
+            self.poses,
+            list(range(self.n)),
+            su.obstacles,
+            su.footprint,
+            self.c_star,
+            su.rules,
+            self.rng,
+        )
+        if not chosen:
+            return
+        self.trace.activations.append(k * self.dt)
+        for i, pose in chosen.items():
+            if scn.supervisor.transit == "jump":
+                self.poses[i] = pose
+                samples[i] = self._sample(i)
+            else:
+                dist = float(np.hypot(*(pose[:2] - self.poses[i, :2])))
+                deadline = k * self.dt + 3.0 * dist / scn.supervisor.transit_speed + 30.0
+                self.transit[i] = _Transit(pose, deadline)
+
+    # ------------------------------------------------------------------------- stepping
+
+    def _record(self) -> None:
+        tr = self.trace
+        tr.time.append(self.step_index * self.dt)
+        tr.poses.append(self.poses.copy())
+        tr.u.append(self.u.copy())
+        tr.omega.append(self.omega.copy())
+        tr.mode.append(self.mode.copy())
+        tr.normalized_error.append(self.error / self.e0)
+        tr.covered_fraction.append(self.n_covered / self.n_domain)
+
+    def _observe(self) -> None:
+        """Snapshots, checkpoints and the record at the current step (after the closing half)."""
+        k = self.step_index
+        if k in self._snap_steps:
+            self.trace.snapshot_time.append(self._snap_steps[k])
+            self.trace.snapshots.append(self.q_total.copy())
+        if k in self._ckpt_steps:
+            self.trace.coverage_at[self._ckpt_steps[k]] = self.n_covered / self.n_domain
+
+    def step(self, samples: list[FootprintSample]) -> list[FootprintSample]:
+        """Advance one dt from step_index; `samples` are S_i at the current poses."""
+        su = self.setup
+        dt = self.dt
+        self._supervise(samples)
+        base: list[tuple[float, float]] = []
+        for i in range(self.n):
+            if i in self.transit:
+                tu, tw, arrived = self._transit_control(i)
+                if arrived or self.step_index * dt > self.transit[i].deadline:
+                    del self.transit[i]
+                else:
+                    base.append((tu, tw))
+                    continue
+            smp = samples[i]
+            _, a1, a2 = footprint_integrals(
+                self._seen_level(i, smp),
+                smp,
+                float(self.poses[i, 2]),
+                self.c_star,
+                su.grid.cell_area,
+            )
+            base.append(local_coverage_control(a1, a2, su.gains))
+        u, w, mode = self._controls(base, self.u)
+        self._check_finite(u, w, mode)
+        self.u, self.omega, self.mode = u, w, mode
+        if self.step_index % su.scenario.simulation.record_every == 0:
+            self._record()
+        for i in range(self.n):
+            self._deposit(i, samples[i], 0.5 * dt)
+        self._below = self._inside = self._outside = False
+        n_sub = max(1, math.ceil(float(np.max(np.abs(u))) * dt / su.scenario.avoidance.max_substep))
+        h_ = dt / n_sub
+        speeds = u
+        for sub in range(n_sub):
+            if sub > 0:
+                u, w, _ = self._controls(base, speeds)
+                self._check_finite(u, w, mode)
+                speeds = u
+            self._guarded_move(u, w, h_)
+        if not np.all(np.isfinite(self.poses)):
+            i = int(np.flatnonzero(~np.all(np.isfinite(self.poses), axis=1))[0])
+            raise SimulationError(
+                f"agent {i} at t = {self.step_index * dt:.3f} s: pose became {self.poses[i]} "
+                "in the unicycle integration (1)"
+            )
+        s = self.safety
+        s.steps_below_safety_radius += int(self._below)
+        s.steps_inside_clearance += int(self._inside)
+        s.steps_outside_domain += int(self._outside)
+        self.step_index += 1
+        new_samples = [self._sample(i) for i in range(self.n)]
+        for i in range(self.n):
+            self._deposit(i, new_samples[i], 0.5 * dt)
+        self._observe()
+        return new_samples
+
+    def run(
+        self, progress: Callable[[Simulation], None] | None = None, every: int = 200
+    ) -> RunResult:
+        """Step to the final time; `progress(sim)` is called every `every` steps."""
+        from .result import RunResult
+
+        start = _time.perf_counter()
+        self._below = self._inside = self._outside = False
+        self._account_safety()
+        self.safety.steps_below_safety_radius += int(self._below)
+        self.safety.steps_outside_domain += int(self._outside)
+        self.safety.steps_inside_clearance += int(self._inside)
+        samples = [self._sample(i) for i in range(self.n)]
+        self._observe()
+        while self.step_index < self.n_steps:
+            samples = self.step(samples)
+            if progress is not None and self.step_index % every == 0:
+                progress(self)
+        self.u = np.zeros(self.n)
+        self.omega = np.zeros(self.n)
+        self._record()
+        self.complete = True
+        self.wall_time = _time.perf_counter() - start
+        if progress is not None:
+            progress(self)
+        return RunResult.from_simulation(self)
+
+
+__all__ = ["Setup", "Simulation", "SimulationError", "build_setup"]

@@ -1,0 +1,159 @@
+"""Global coverage strategy (supervisor), Sec. V and Eq. (23).
+
+(i) At check instants t_k the supervisor compares E(t_k) with E(t_(k-1)); if E != 0 and the
+normalised rate |E(t_k) - E(t_(k-1))| / ((t_k - t_(k-1)) E(0)) is below `stall_rate`, it fires.
+(ii) Each agent in turn picks the uncovered cell p* minimising (23),
+mu1 |p_i - p| + mu2 / (C* - Q(p))^2, among cells of D that keep `exclusion` from the other agents
+and from the waypoints already given out, and `clearance` from obstacles. (iii) The agent is then
+placed `standoff` behind p*, looking at it, with the heading (among `headings` candidates) whose
+footprint would cover fastest, i.e. maximises -e~ = int h'(C* - Q) S (Eq. (15)). With standoff = 0
+the agent sits on p* itself, as in the paper (whose camera apex then does not see p*).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .coverage import Grid, h_prime, sample_footprint
+from .geometry import FloatArray
+from .sensing import Footprint
+
+
+def is_stalled(
+    e_now: float, e_prev: float, period: float, e0: float, stall_rate: float, tol: float = 0.0
+) -> bool:
+    """Step (i): E(t_k) != 0 (above tol) and |dE/dt| / E(0) below stall_rate."""
+    if e_now <= tol * e0:
+        return False
+    return abs(e_now - e_prev) / (period * e0) < stall_rate
+
+
+@dataclass(frozen=True, slots=True)
+class WaypointRules:
+    """Parameters of steps (ii)-(iii).
+
+    mu1 [1/m], mu2: weights of (23); exclusion: distance from other agents and waypoints [m];
+    clearance: distance from obstacle surfaces [m]; standoff: distance of the agent behind p*
+    [m]; headings: number of candidate headings; wall_margin: distance from the walls [m].
+    """
+
+    mu1: float
+    mu2: float
+    exclusion: float
+    clearance: float
+    standoff: float
+    headings: int
+    wall_margin: float
+
+
+def waypoint_cost(
+    positions: FloatArray, p_i: FloatArray, q_vals: FloatArray, c_star: float, rules: WaypointRules
+) -> FloatArray:
+    """Eq. (23a): mu1 |p_i - p| + mu2 / (C* - Q(p))^2 for (M, 2) candidate points, Q < C*."""
+    dist = np.hypot(positions[:, 0] - p_i[0], positions[:, 1] - p_i[1])
+    gap = c_star - q_vals
+    return rules.mu1 * dist + rules.mu2 / (gap * gap)
+
+
+def _far_from(points: FloatArray, centres: FloatArray, radius: float) -> np.ndarray:
+    if centres.size == 0 or radius <= 0:
+        return np.ones(points.shape[0], dtype=bool)
+    d2 = ((points[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+    return np.all(d2 >= radius * radius, axis=1)
+
+
+def _valid_positions(
+    pts: FloatArray,
+    grid: Grid,
+    others: FloatArray,
+    obstacles: FloatArray,
+    rules: WaypointRules,
+) -> np.ndarray:
+    m = rules.wall_margin
+    w = grid.x0 + grid.nx * grid.cell
+    h = grid.y0 + grid.ny * grid.cell
+    ok = (
+        (pts[:, 0] > grid.x0 + m)
+        & (pts[:, 0] < w - m)
+        & (pts[:, 1] > grid.y0 + m)
+        & (pts[:, 1] < h - m)
+    )
+    ok &= _far_from(pts, others, rules.exclusion)
+    for cx, cy, rad in obstacles.reshape(-1, 3):
+        ok &= np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) > rad + rules.clearance
+    return ok
+
+
+def select_waypoints(
+    q_total: FloatArray,
+    grid: Grid,
+    poses: FloatArray,
+    agents: list[int],
+    obstacles: FloatArray,
+    fp: Footprint,
+    c_star: float,
+    rules: WaypointRules,
+    rng: np.random.Generator,
+) -> dict[int, FloatArray]:
+    """Steps (ii)-(iii): a new pose (3,) for each listed agent that can get one.
+
+    q_total: (ny, nx) global level; poses: (N, 3) current poses; agents: who gets a waypoint,
+    in order (each later agent also avoids earlier agents' new waypoints); obstacles: (K, 3).
+    Agents for which no admissible cell exists are left out of the returned mapping.
+    """
+    flat = q_total.ravel()
+    uncovered = np.flatnonzero(grid.in_domain.ravel() & (flat < c_star))
+    if uncovered.size == 0:
+        return {}
+    rows, cols = np.divmod(uncovered, grid.nx)
+    pts = np.column_stack([grid.x0 + (cols + 0.5) * grid.cell, grid.y0 + (rows + 0.5) * grid.cell])
+    q_vals = flat[uncovered]
+    chosen: dict[int, FloatArray] = {}
+    offset = rng.uniform(0.0, 2.0 * math.pi)
+    for i in agents:
+        fixed = [poses[j, :2] for j in range(poses.shape[0]) if j != i and j not in chosen]
+        fixed += [p[:2] for p in chosen.values()]
+        others = np.array(fixed).reshape(-1, 2)
+        target_rules = WaypointRules(
+            rules.mu1, rules.mu2, rules.exclusion, rules.clearance, 0.0, 1, 0.0
+        )
+        ok = _valid_positions(pts, grid, others, obstacles, target_rules)
+        if not np.any(ok):
+            continue
+        cost = waypoint_cost(pts[ok], poses[i, :2], q_vals[ok], c_star, rules)
+        target = pts[ok][int(np.argmin(cost))]
+        pose = _best_pose(target, q_total, grid, others, obstacles, fp, c_star, rules, offset)
+        if pose is not None:
+            chosen[i] = pose
+    return chosen
+
+
+def _best_pose(
+    target: FloatArray,
+    q_total: FloatArray,
+    grid: Grid,
+    others: FloatArray,
+    obstacles: FloatArray,
+    fp: Footprint,
+    c_star: float,
+    rules: WaypointRules,
+    offset: float,
+) -> FloatArray | None:
+    """The candidate pose looking at `target` whose footprint covers fastest (max -e~)."""
+    best: FloatArray | None = None
+    best_score = -1.0
+    for k in range(rules.headings):
+        th = offset + 2.0 * math.pi * k / rules.headings
+        th = math.remainder(th, 2.0 * math.pi)
+        pos = target - rules.standoff * np.array([math.cos(th), math.sin(th)])
+        if not _valid_positions(pos[None, :], grid, others, obstacles, rules)[0]:
+            continue
+        pose = np.array([pos[0], pos[1], th])
+        smp = sample_footprint(grid, pose, fp)
+        score = float(np.dot(h_prime(c_star - q_total[smp.rows, smp.cols]), smp.s))
+        if score > best_score:
+            best, best_score = pose, score
+    return best
