@@ -150,6 +150,13 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+def _first_time(ds: xr.Dataset, level: float) -> float | None:
+    """First recorded time at which the covered fraction reaches `level` (None if never)."""
+    frac = ds["covered_fraction"].values
+    hit = np.flatnonzero(frac >= level)
+    return float(ds["time"].values[hit[0]]) if hit.size else None
+
+
 def build_summary(sim: Simulation, ds: xr.Dataset) -> dict[str, Any]:
     """summary.json content (keys listed in docs/result-format.md)."""
     scn = sim.setup.scenario
@@ -165,6 +172,9 @@ def build_summary(sim: Simulation, ds: xr.Dataset) -> dict[str, Any]:
         "coverage_fraction": sim.n_covered / sim.n_domain,
         "normalized_error": sim.error / sim.e0,
         "coverage_at": {f"{t:g}": v for t, v in sorted(sim.trace.coverage_at.items())},
+        "time_to_fraction": {
+            f"{level:g}": _first_time(ds, level) for level in (0.5, 0.9, 0.99, 0.996)
+        },
         "min_pair_distance": _finite_or_none(s.min_pair_distance),
         "min_obstacle_clearance": _finite_or_none(s.min_obstacle_clearance),
         "steps_below_safety_radius": s.steps_below_safety_radius,
@@ -180,7 +190,7 @@ def build_summary(sim: Simulation, ds: xr.Dataset) -> dict[str, Any]:
         "coverage_memory": scn.coverage.memory,
         "wall_time_s": sim.wall_time,
         "steps": sim.step_index,
-        "kernel": "numpy",
+        "kernel": sim.engine.name,
         "anisocov_version": __version__,
     }
 

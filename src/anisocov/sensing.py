@@ -81,10 +81,10 @@ def sector_terms(
     s = 1.0 / (1.0 / c1 + 1.0 / c2 + 1.0 / c3)
     g1 = (s / c1) ** 2
     ang = (s / c3) ** 2 - (s / c2) ** 2
-    inv_d2 = 1.0 / d2n
     grad = np.empty((s.size, 3))
-    grad[:, 0] = 2.0 * g1 * dxn + ang * dyn * inv_d2
-    grad[:, 1] = 2.0 * g1 * dyn - ang * dxn * inv_d2
+    # dy / d^2 rather than dy * (1 / d^2): the reciprocal overflows for d ~ 1e-160 (inf * 0 = NaN)
+    grad[:, 0] = 2.0 * g1 * dxn + ang * (dyn / d2n)
+    grad[:, 1] = 2.0 * g1 * dyn - ang * (dxn / d2n)
     grad[:, 2] = -ang
     return inside, s, grad
 

@@ -42,8 +42,9 @@ from .control import (
     agent_control,
     local_coverage_control,
 )
-from .coverage import FootprintSample, Grid, footprint_integrals, h, initial_error, sample_footprint
+from .coverage import Grid, initial_error
 from .dynamics import unicycle_step
+from .engine import Engine, make_engine
 from .geometry import FloatArray, wrap_angle
 from .scenario import Scenario, ScenarioError
 from .sensing import Footprint, detection_mask
@@ -197,12 +198,12 @@ class Simulation:
         self.omega = np.zeros(self.n)
         self.mode = np.zeros(self.n, dtype=np.int8)
         g = su.grid
-        self.q_total = np.zeros(g.ny * g.nx)
-        self.q_own = np.zeros((self.n, g.ny * g.nx)) if scn.coverage.memory == "own" else None
+        self.engine: Engine = make_engine(
+            scn.simulation.kernel, g, su.footprint, self.n, self.c_star,
+            own=scn.coverage.memory == "own",
+        )  # fmt: skip
         self.e0 = initial_error(g, self.c_star)
-        self.error = self.e0
         self.n_domain = int(g.in_domain.sum())
-        self.n_covered = 0
         self.rng = np.random.default_rng([su.seed, 1])
         self.transit: dict[int, _Transit] = {}
         self.trace = Trace()
@@ -218,25 +219,25 @@ class Simulation:
 
     # ---------------------------------------------------------------- coverage bookkeeping
 
-    def _sample(self, i: int) -> FootprintSample:
-        return sample_footprint(self.setup.grid, self.poses[i], self.setup.footprint)
+    @property
+    def q_total(self) -> FloatArray:
+        """(ny*nx,) global coverage level Q (row-major over the grid)."""
+        return self.engine.q_total
 
-    def _deposit(self, i: int, smp: FootprintSample, weight: float) -> None:
-        """Q += weight * S_i on the sample's cells, keeping E and the covered count current."""
-        idx = smp.flat
-        add = weight * smp.s
-        old = self.q_total[idx]
-        new = old + add
-        c = self.c_star
-        self.error += float(np.sum(h(c - new) - h(c - old))) * self.setup.grid.cell_area
-        self.n_covered += int(np.count_nonzero(new >= c) - np.count_nonzero(old >= c))
-        self.q_total[idx] = new
-        if self.q_own is not None:
-            self.q_own[i, idx] += add
+    @property
+    def q_own(self) -> FloatArray | None:
+        """(N, ny*nx) own levels Q_i in `own` memory mode, else None."""
+        return self.engine.q_own
 
-    def _seen_level(self, i: int, smp: FootprintSample) -> FloatArray:
-        idx = smp.flat
-        return self.q_total[idx] if self.q_own is None else self.q_own[i, idx]
+    @property
+    def error(self) -> float:
+        """Running global error E(t), Eq. (6)."""
+        return self.engine.error
+
+    @property
+    def n_covered(self) -> int:
+        """Number of cells of D with Q >= C*."""
+        return self.engine.n_covered
 
     # ----------------------------------------------------------------------- perception
 
@@ -380,12 +381,13 @@ class Simulation:
 
     # ----------------------------------------------------------------------- supervisor
 
-    def _supervise(self, samples: list[FootprintSample]) -> None:
+    def _supervise(self) -> None:
         su = self.setup
         scn = su.scenario
         k = self.step_index
         if not scn.supervisor.enabled or k == 0 or k % self.check_every or self.transit:
             return
+        self.engine.resync()
         e_prev, self.last_check_error = self.last_check_error, self.error
         if not is_stalled(
             self.error,
@@ -411,14 +413,17 @@ class Simulation:
         if not chosen:
             return
         self.trace.activations.append(k * self.dt)
+        jumped = []
         for i, pose in chosen.items():
             if scn.supervisor.transit == "jump":
                 self.poses[i] = pose
-                samples[i] = self._sample(i)
+                jumped.append(i)
             else:
                 dist = float(np.hypot(*(pose[:2] - self.poses[i, :2])))
                 deadline = k * self.dt + 3.0 * dist / scn.supervisor.transit_speed + 30.0
                 self.transit[i] = _Transit(pose, deadline)
+        if jumped:
+            self.engine.sample(self.poses, jumped)
 
     # ------------------------------------------------------------------------- stepping
 
@@ -441,11 +446,13 @@ class Simulation:
         if k in self._ckpt_steps:
             self.trace.coverage_at[self._ckpt_steps[k]] = self.n_covered / self.n_domain
 
-    def step(self, samples: list[FootprintSample]) -> list[FootprintSample]:
-        """Advance one dt from step_index; `samples` are S_i at the current poses."""
+    def step(self) -> None:
+        """Advance one dt from step_index; the engine holds S_i at the current poses and Q
+        with the previous interval closed."""
         su = self.setup
         dt = self.dt
-        self._supervise(samples)
+        self._supervise()
+        a = self.engine.integrals(self.poses[:, 2])
         base: list[tuple[float, float]] = []
         for i in range(self.n):
             if i in self.transit:
@@ -455,22 +462,13 @@ class Simulation:
                 else:
                     base.append((tu, tw))
                     continue
-            smp = samples[i]
-            _, a1, a2 = footprint_integrals(
-                self._seen_level(i, smp),
-                smp,
-                float(self.poses[i, 2]),
-                self.c_star,
-                su.grid.cell_area,
-            )
-            base.append(local_coverage_control(a1, a2, su.gains))
+            base.append(local_coverage_control(float(a[i, 1]), float(a[i, 2]), su.gains))
         u, w, mode = self._controls(base, self.u)
         self._check_finite(u, w, mode)
         self.u, self.omega, self.mode = u, w, mode
         if self.step_index % su.scenario.simulation.record_every == 0:
             self._record()
-        for i in range(self.n):
-            self._deposit(i, samples[i], 0.5 * dt)
+        self.engine.deposit(0.5 * dt)
         self._below = self._inside = self._outside = False
         n_sub = max(1, math.ceil(float(np.max(np.abs(u))) * dt / su.scenario.avoidance.max_substep))
         h_ = dt / n_sub
@@ -492,11 +490,9 @@ class Simulation:
         s.steps_inside_clearance += int(self._inside)
         s.steps_outside_domain += int(self._outside)
         self.step_index += 1
-        new_samples = [self._sample(i) for i in range(self.n)]
-        for i in range(self.n):
-            self._deposit(i, new_samples[i], 0.5 * dt)
+        self.engine.sample(self.poses)
+        self.engine.deposit(0.5 * dt)
         self._observe()
-        return new_samples
 
     def run(
         self, progress: Callable[[Simulation], None] | None = None, every: int = 200
@@ -510,14 +506,15 @@ class Simulation:
         self.safety.steps_below_safety_radius += int(self._below)
         self.safety.steps_outside_domain += int(self._outside)
         self.safety.steps_inside_clearance += int(self._inside)
-        samples = [self._sample(i) for i in range(self.n)]
+        self.engine.sample(self.poses)
         self._observe()
         while self.step_index < self.n_steps:
-            samples = self.step(samples)
+            self.step()
             if progress is not None and self.step_index % every == 0:
                 progress(self)
         self.u = np.zeros(self.n)
         self.omega = np.zeros(self.n)
+        self.engine.resync()
         self._record()
         self.complete = True
         self.wall_time = _time.perf_counter() - start

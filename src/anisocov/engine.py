@@ -1,0 +1,173 @@
+"""Coverage engines: storage of Q (and Q_i) and the per-agent footprint work of a step.
+
+Two implementations with one interface: `NumpyEngine` (the reference, built on
+`coverage.sample_footprint` and `coverage.footprint_integrals`) and `NumbaEngine` (compiled
+kernels of `kernels.py`, sector cells only, agents sampled in parallel). They agree to rounding
+(tests/test_engine.py). `make_engine` picks numba when it is installed, unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from typing import Literal
+
+import numpy as np
+
+from .coverage import FootprintSample, Grid, footprint_integrals, h, sample_footprint
+from .geometry import FloatArray
+from .sensing import Footprint
+
+KernelChoice = Literal["auto", "numpy", "numba"]
+PARALLEL_MIN_AGENTS = 32  # below this, sampling agents in parallel threads does not pay
+
+
+def numba_available() -> bool:
+    return importlib.util.find_spec("numba") is not None
+
+
+class Engine:
+    """Q storage plus footprint sampling, deposit and the integrals (18) for N agents.
+
+    q_total: (ny*nx,) global level Q; q_own: (N, ny*nx) own levels Q_i, or None in shared mode
+    (Q_i is then not stored). error: running E (6); n_covered: cells of D with Q >= C*.
+    """
+
+    name = "base"
+
+    def __init__(self, grid: Grid, fp: Footprint, n: int, c_star: float, own: bool) -> None:
+        self.grid = grid
+        self.fp = fp
+        self.n = n
+        self.c_star = c_star
+        self.q_total = np.zeros(grid.ny * grid.nx)
+        self.q_own = np.zeros((n, grid.ny * grid.nx)) if own else None
+        self.error = c_star**3 * grid.area
+        self.n_covered = 0
+
+    def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
+        """(Re)compute S_i, dS_i/dq_i on D n SF_i at `poses` for all or the listed agents."""
+        raise NotImplementedError
+
+    def deposit(self, weight: float) -> None:
+        """Q += weight * S_i for every agent's current sample (agents in index order)."""
+        raise NotImplementedError
+
+    def integrals(self, theta: FloatArray) -> FloatArray:
+        """(N, 3) a_i0, a_i1, a_i2 of Eq. (18) from the level each agent is given."""
+        raise NotImplementedError
+
+    def resync(self) -> None:
+        """Recompute E and the covered count from Q (running sums drift by rounding)."""
+        inside = self.q_total[self.grid.in_domain.ravel()]
+        self.error = float(h(self.c_star - inside).sum()) * self.grid.cell_area
+        self.n_covered = int(np.count_nonzero(inside >= self.c_star))
+
+
+class NumpyEngine(Engine):
+    """Reference implementation: one `FootprintSample` per agent, NumPy arithmetic."""
+
+    name = "numpy"
+
+    def __init__(self, grid: Grid, fp: Footprint, n: int, c_star: float, own: bool) -> None:
+        super().__init__(grid, fp, n, c_star, own)
+        self.samples: list[FootprintSample] = []
+
+    def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
+        if agents is None or not self.samples:
+            self.samples = [sample_footprint(self.grid, poses[i], self.fp) for i in range(self.n)]
+            return
+        for i in agents:
+            self.samples[i] = sample_footprint(self.grid, poses[i], self.fp)
+
+    def deposit(self, weight: float) -> None:
+        c = self.c_star
+        for i, smp in enumerate(self.samples):
+            idx = smp.flat
+            add = weight * smp.s
+            old = self.q_total[idx]
+            new = old + add
+            self.error += float(np.sum(h(c - new) - h(c - old))) * self.grid.cell_area
+            self.n_covered += int(np.count_nonzero(new >= c) - np.count_nonzero(old >= c))
+            self.q_total[idx] = new
+            if self.q_own is not None:
+                self.q_own[i, idx] += add
+
+    def integrals(self, theta: FloatArray) -> FloatArray:
+        out = np.empty((self.n, 3))
+        for i, smp in enumerate(self.samples):
+            level = self.q_total[smp.flat] if self.q_own is None else self.q_own[i, smp.flat]
+            out[i] = footprint_integrals(
+                level, smp, float(theta[i]), self.c_star, self.grid.cell_area
+            )
+        return out
+
+
+class NumbaEngine(Engine):
+    """Compiled kernels over sector cells, with per-agent buffers of fixed capacity."""
+
+    name = "numba"
+
+    def __init__(self, grid: Grid, fp: Footprint, n: int, c_star: float, own: bool) -> None:
+        from . import kernels
+
+        super().__init__(grid, fp, n, c_star, own)
+        self._k = kernels
+        # capacity: the sector's area plus a band one cell wide around its perimeter, padded
+        area_cells = fp.half_angle * fp.radius**2 / grid.cell_area
+        perim_cells = (2 * fp.radius + 2 * fp.half_angle * fp.radius) / grid.cell
+        cap = math.ceil(area_cells + 3 * perim_cells + 16)
+        self.cap = cap
+        self.idx = np.zeros((n, cap), dtype=np.int64)
+        self.s = np.zeros((n, cap))
+        self.g = np.zeros((n, cap, 3))
+        self.counts = np.zeros(n, dtype=np.int64)
+        self._dom = np.ascontiguousarray(grid.in_domain.ravel())
+        self._all = np.arange(n, dtype=np.int64)
+        self._out = np.zeros((n, 3))
+
+    def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
+        who = self._all if agents is None else np.asarray(agents, dtype=np.int64)
+        g, fp = self.grid, self.fp
+        fn = self._k.sample_all_parallel if who.size >= PARALLEL_MIN_AGENTS else self._k.sample_all
+        fn(
+            np.ascontiguousarray(poses, dtype=np.float64), who, fp.radius, fp.half_angle,
+            g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, self.idx, self.s, self.g, self.counts,
+        )  # fmt: skip
+        if self.counts.min() < 0:
+            raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
+
+    def deposit(self, weight: float) -> None:
+        de, dn = self._k.deposit_all(
+            self.q_total, self.idx, self.s, self.counts, weight, self.c_star
+        )
+        self.error += de * self.grid.cell_area
+        self.n_covered += dn
+        if self.q_own is not None:
+            self._k.deposit_own(self.q_own, self.idx, self.s, self.counts, weight)
+
+    def integrals(self, theta: FloatArray) -> FloatArray:
+        q = self.q_total.reshape(1, -1) if self.q_own is None else self.q_own
+        self._k.integrals_all(
+            q, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
+            self.c_star, self.grid.cell_area, self._out,
+        )  # fmt: skip
+        return self._out.copy()
+
+    def sample_of(self, i: int) -> FootprintSample:
+        """Agent i's current sample as a `FootprintSample` (for tests and inspection)."""
+        k = int(self.counts[i])
+        flat = self.idx[i, :k].copy()
+        rows, cols = np.divmod(flat, self.grid.nx)
+        return FootprintSample(rows, cols, flat, self.s[i, :k].copy(), self.g[i, :k].copy())
+
+
+def make_engine(
+    kernel: KernelChoice, grid: Grid, fp: Footprint, n: int, c_star: float, own: bool
+) -> Engine:
+    """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy."""
+    if kernel == "numba" or (kernel == "auto" and numba_available()):
+        if not numba_available():
+            raise ImportError("simulation.kernel = 'numba' needs numba: pip install anisocov[fast]")
+        return NumbaEngine(grid, fp, n, c_star, own)
+    return NumpyEngine(grid, fp, n, c_star, own)

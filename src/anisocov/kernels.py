@@ -1,0 +1,219 @@
+"""Compiled (numba) footprint kernels: the same arithmetic as `coverage.sample_footprint`,
+`coverage.footprint_integrals` and the simulation's deposit, batched over agents.
+
+Only the cells of the sector are visited: for every grid row the sector (a convex set, since
+2 alpha < pi) meets the row's centre line in one interval, found in closed form from the disk and
+the two edge half-planes, padded by one cell on each side; each visited cell then gets the exact
+membership test of the NumPy path (d^2 < R^2, d > 0, |phi| < alpha, in D), so both paths keep
+the same cells and the same values. Importing this module requires numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _row_interval(
+    px: float, dy: float, r2: float, e1x: float, e1y: float, e2x: float, e2y: float
+) -> tuple[float, float]:
+    """x-interval of the line y = py + dy inside the closed sector (empty if lo > hi)."""
+    rem = r2 - dy * dy
+    if rem < 0.0:
+        return 1.0, -1.0
+    s = math.sqrt(rem)
+    lo = px - s
+    hi = px + s
+    # H1: e1x*dy - e1y*(x - px) >= 0 ; H2: e2y*(x - px) - dy*e2x >= 0
+    if e1y > 0.0:
+        hi = min(hi, px + e1x * dy / e1y)
+    elif e1y < 0.0:
+        lo = max(lo, px + e1x * dy / e1y)
+    elif e1x * dy < 0.0:
+        return 1.0, -1.0
+    if e2y > 0.0:
+        lo = max(lo, px + dy * e2x / e2y)
+    elif e2y < 0.0:
+        hi = min(hi, px + dy * e2x / e2y)
+    elif dy * e2x > 0.0:
+        return 1.0, -1.0
+    return lo, hi
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def sample_one(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+) -> int:
+    """S_i and dS_i/dq_i on the cells of D n SF_i for one pose; returns the cell count K.
+
+    pose: (3,); in_domain: (ny*nx,) bool; out_idx: (M,) int64 flat indices; out_s: (M,);
+    out_g: (M, 3). Returns -1 if the sector has more than M cells.
+    """
+    px, py, th = pose[0], pose[1], pose[2]
+    c = np.cos(th)
+    s_ = np.sin(th)
+    e1x, e1y = math.cos(th - alpha), math.sin(th - alpha)
+    e2x, e2y = math.cos(th + alpha), math.sin(th + alpha)
+    r2 = radius * radius
+    row_lo = max(0, math.floor((py - radius - y0) / cell) - 1)
+    row_hi = min(ny - 1, math.floor((py + radius - y0) / cell) + 1)
+    k = 0
+    for row in range(row_lo, row_hi + 1):
+        yc = y0 + (row + 0.5) * cell
+        dy = yc - py
+        lo, hi = _row_interval(px, dy, r2, e1x, e1y, e2x, e2y)
+        if lo > hi:
+            continue
+        c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
+        c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
+        base = row * nx
+        for col in range(c_lo, c_hi + 1):
+            if not in_domain[base + col]:
+                continue
+            dx = x0 + (col + 0.5) * cell - px
+            d2 = dx * dx + dy * dy
+            if d2 >= r2 or d2 <= 0.0:
+                continue
+            phi = math.atan2(c * dy - s_ * dx, c * dx + s_ * dy)
+            if abs(phi) >= alpha:
+                continue
+            c1 = r2 - d2
+            c2 = alpha - phi
+            c3 = alpha + phi
+            sv = 1.0 / (1.0 / c1 + 1.0 / c2 + 1.0 / c3)
+            g1 = (sv / c1) ** 2
+            ang = (sv / c3) ** 2 - (sv / c2) ** 2
+            inv_d2 = 1.0 / d2
+            if k >= out_idx.shape[0]:
+                return -1  # buffer too small: the caller raises
+            out_idx[k] = base + col
+            out_s[k] = sv
+            out_g[k, 0] = 2.0 * g1 * dx + ang * dy * inv_d2
+            out_g[k, 1] = 2.0 * g1 * dy - ang * dx * inv_d2
+            out_g[k, 2] = -ang
+            k += 1
+    return k
+
+
+def _sample_all(
+    poses: np.ndarray,
+    agents: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+) -> None:
+    """`sample_one` for each listed agent; buffers (N, M), (N, M), (N, M, 3)."""
+    for t in nb.prange(agents.shape[0]):
+        i = agents[t]
+        counts[i] = sample_one(
+            poses[i], radius, alpha, x0, y0, cell, nx, ny, in_domain, idx[i], s[i], g[i]
+        )
+
+
+sample_all = nb.njit(cache=True, nogil=True, error_model="numpy")(_sample_all)
+"""Serial batch sampling (few agents: a parallel launch costs more than it saves)."""
+sample_all_parallel = nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)(
+    _sample_all
+)
+"""The same over both cores (many agents)."""
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def deposit_all(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    counts: np.ndarray,
+    weight: float,
+    c_star: float,
+) -> tuple[float, int]:
+    """Q += weight * S_i for every agent in turn (overlaps add up); returns (dE / cell_area,
+    change of the covered count), exactly as the NumPy deposit."""
+    de = 0.0
+    dn = 0
+    for i in range(counts.shape[0]):
+        for k in range(counts[i]):
+            j = idx[i, k]
+            old = q[j]
+            new = old + weight * s[i, k]
+            a = c_star - old
+            b = c_star - new
+            ha = a * a * a if a > 0.0 else 0.0
+            hb = b * b * b if b > 0.0 else 0.0
+            de += hb - ha
+            if new >= c_star and old < c_star:
+                dn += 1
+            q[j] = new
+    return de, dn
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def deposit_own(
+    q_own: np.ndarray, idx: np.ndarray, s: np.ndarray, counts: np.ndarray, weight: float
+) -> None:
+    """Q_i += weight * S_i on each agent's own level, q_own: (N, ny*nx)."""
+    for i in range(counts.shape[0]):
+        for k in range(counts[i]):
+            q_own[i, idx[i, k]] += weight * s[i, k]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def integrals_all(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+    theta: np.ndarray,
+    c_star: float,
+    cell_area: float,
+    out: np.ndarray,
+) -> None:
+    """a_i0, a_i1, a_i2 of Eq. (18) for every agent into out (N, 3).
+
+    q: (1, ny*nx) shared level, or (N, ny*nx) own levels (row i is agent i's Q_i).
+    """
+    own = q.shape[0] > 1
+    for i in range(counts.shape[0]):
+        ct = math.cos(theta[i])
+        st = math.sin(theta[i])
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for k in range(counts[i]):
+            j = idx[i, k]
+            level = q[i, j] if own else q[0, j]
+            w = c_star - level
+            if w <= 0.0:
+                continue
+            hp = 3.0 * w * w
+            sv = s[i, k]
+            a0 += 6.0 * w * sv * sv
+            a1 += hp * (g[i, k, 0] * ct + g[i, k, 1] * st)
+            a2 += hp * g[i, k, 2]
+        out[i, 0] = a0 * cell_area
+        out[i, 1] = a1 * cell_area
+        out[i, 2] = a2 * cell_area
