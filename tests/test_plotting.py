@@ -58,8 +58,10 @@ def make_dataset(n_agents: int = 3, n_times: int = 50, n_snap: int = 4) -> xr.Da
     err = np.exp(-t / 15.0)
     err[-1] = 0.003921
     snap_t = np.linspace(0.0, t[-1], n_snap)
-    snaps = np.stack([np.where(gx < 3.0 + 3.0 * k, 1.5 * C_STAR, 0.0) for k in range(n_snap)])
-    final = snaps[-1]
+    snaps = np.zeros((n_snap, ys.size, xs.size))
+    for k in range(n_snap):
+        snaps[k] = np.where(gx < 3.0 + 3.0 * k, 1.5 * C_STAR, 0.0)
+    final = snaps[-1] if n_snap else np.where(gx < 6.0, 0.5 * C_STAR, 0.0)
     frac = np.minimum(1.0, t / t[-1])
     return xr.Dataset(
         data_vars={
@@ -263,6 +265,20 @@ def test_find_jumps_flags_only_the_teleport(ds: xr.Dataset) -> None:
     assert list(zip(*np.nonzero(jumps), strict=True)) == [(JUMP_STEP - 1, 2)]
 
 
+def test_find_jumps_uses_the_step_speed() -> None:
+    """A teleport shorter than the run's top speed x dt is still a jump when u there is ~0."""
+    fast = make_dataset()
+    u = fast["u"].values.copy()
+    u[:, 0] = 10.0  # agent 0 is fast: 2 x 10 m/s x 1 s is more than the ~5 m teleport
+    u[JUMP_STEP - 1, 2] = 0.0  # the teleporting agent applies no speed on that step
+    fast["u"] = (("time", "agent"), u)
+    assert list(zip(*np.nonzero(plotting.find_jumps(fast)), strict=True)) == [(JUMP_STEP - 1, 2)]
+    # a record that skips steps falls back to the agent's top speed
+    sparse = fast.isel(time=slice(0, None, 2))
+    jumps = plotting.find_jumps(sparse)
+    assert jumps[:, 2].sum() == 1 and not jumps[:, :2].any()
+
+
 def test_trajectories_figure(ds: xr.Dataset, tmp_path: Path) -> None:
     fig = plotting.trajectories_figure(ds)
     ax = next(a for a in fig.axes if a.get_images())
@@ -326,3 +342,47 @@ def test_animation_snapshot_nearest_before(ds: xr.Dataset) -> None:
         k = int(np.searchsorted(snap_t, t + 1e-9, side="right")) - 1
         np.testing.assert_array_equal(q, ds["coverage_snapshot"].values[k])
         assert cap.startswith("Q from snapshot at t = ")
+
+
+# ------------------------------------------------------------------ edge cases
+
+
+def test_figures_from_netcdf_round_trip(ds: xr.Dataset, tmp_path: Path) -> None:
+    """The figures read a result.nc written and re-opened with xarray."""
+    nc = tmp_path / "result.nc"
+    ds.to_netcdf(nc)
+    with xr.open_dataset(nc) as back:
+        paths = plotting.save_figures(back, tmp_path / "nc", dpi=DPI)
+    assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_figures_with_one_agent_no_snapshots_no_activations(tmp_path: Path) -> None:
+    bare = make_dataset(n_agents=1, n_snap=0).isel(activation=slice(0, 0))
+    assert bare.sizes["snapshot"] == 0 and bare.sizes["activation"] == 0
+    paths = plotting.save_figures(bare, tmp_path, dpi=DPI)
+    assert all(p.stat().st_size > 1000 for p in paths)
+    written = plotting.animate(bare, tmp_path / "a.gif", fps=5, max_frames=3, dpi=30)
+    assert _gif_frames(written[0]) == 3
+
+
+def test_timedelta_times_are_read_as_seconds(ds: xr.Dataset) -> None:
+    td = ds.assign_coords(time=("time", (ds["time"].values * 1e9).astype("timedelta64[ns]")))
+    ax = plotting.error_figure(td).axes[0]
+    assert ax.get_xlim() == (0.0, 49.0)
+    assert not plotting.find_jumps(td)[:, :2].any()
+
+
+def test_importing_plotting_does_not_import_matplotlib() -> None:
+    import subprocess
+    import sys
+
+    code = "import sys, anisocov.plotting; print('matplotlib' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_bad_arguments_are_rejected(ds: xr.Dataset, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="resolution"):
+        plotting.sensing_figure(Footprint(6.0, math.pi / 6), resolution=3)
+    with pytest.raises(ValueError, match="max_frames"):
+        plotting.animate(ds, tmp_path / "x.gif", max_frames=0)

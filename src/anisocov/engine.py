@@ -168,6 +168,6 @@ def make_engine(
     """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy."""
     if kernel == "numba" or (kernel == "auto" and numba_available()):
         if not numba_available():
-            raise ImportError("simulation.kernel = 'numba' needs numba: pip install anisocov[fast]")
+            raise ImportError("simulation.kernel = 'numba' needs numba (pip install numba)")
         return NumbaEngine(grid, fp, n, c_star, own)
     return NumpyEngine(grid, fp, n, c_star, own)

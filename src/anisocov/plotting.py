@@ -46,8 +46,6 @@ PARULA_ANCHORS: tuple[tuple[float, float, float], ...] = (
 )
 #: Colour of cells outside D (inside an obstacle).
 OUTSIDE_COLOUR = "0.62"
-#: Mode values of the ``mode`` variable (docs/result-format.md).
-MODE_NAMES = {0: "coverage", 1: "avoidance", 2: "avoidance (u_av, omega_cov)", 3: "transit"}
 
 _FIGURE_FILES = {
     "montage": "fig5_coverage.png",
@@ -147,9 +145,17 @@ def _finish_map_axes(ax: Axes, ds: xr.Dataset) -> None:
     ax.set_aspect("equal")
 
 
+def _seconds(var: Any) -> FloatArray:
+    """1-D float seconds of a time-like variable (float seconds, or timedelta64 if decoded)."""
+    vals = np.atleast_1d(np.asarray(getattr(var, "values", var)))
+    if vals.dtype.kind == "m":
+        return vals / np.timedelta64(1, "s")
+    return vals.astype(float)
+
+
 def _nearest_time_index(ds: xr.Dataset, t: float) -> int:
     """Index of the recorded time nearest to ``t``."""
-    times = np.asarray(ds["time"].values, dtype=float)
+    times = _seconds(ds["time"])
     return int(np.argmin(np.abs(times - t)))
 
 
@@ -182,7 +188,7 @@ def _draw_agents(ax: Axes, ds: xr.Dataset, poses: FloatArray, marker_size: float
     half = float(ds.attrs["half_angle"])
     for pose in poses:
         poly = _sector_polygon(pose, radius, half)
-        ax.plot(poly[:, 0], poly[:, 1], color="w", linewidth=0.7, zorder=4)
+        ax.plot(poly[:, 0], poly[:, 1], zorder=4, **_sector_style(0.7))
     ax.plot(
         poses[:, 0],
         poses[:, 1],
@@ -209,7 +215,16 @@ def _montage_shape(n: int, max_cols: int = 5) -> tuple[int, int]:
 
 
 def _fmt_time(t: float) -> str:
-    return f"{t:.0f}" if abs(t - round(t)) < 1e-9 else f"{t:.3g}"
+    """Seconds without a trailing '.0' and with at most two decimals: 50, 16.33."""
+    return f"{t:.0f}" if abs(t - round(t)) < 1e-9 else f"{t:.2f}".rstrip("0").rstrip(".")
+
+
+def _sector_style(width: float) -> dict[str, Any]:
+    """White sector outline with a thin dark halo, visible on both blue and yellow."""
+    from matplotlib import patheffects
+
+    halo = [patheffects.withStroke(linewidth=width + 1.0, foreground="0.1")]
+    return {"color": "w", "linewidth": width, "path_effects": halo}
 
 
 # -------------------------------------------------------------------------- Fig. 2
@@ -318,6 +333,8 @@ def avoidance_grid(
 
     Returns xx, yy, A, each (resolution, resolution), computed with ``pair_avoidance``.
     """
+    if resolution < 8:
+        raise ValueError(f"resolution must be >= 8, got {resolution}")
     xs = np.linspace(*x_range, resolution)
     ys = np.linspace(*y_range, resolution)
     xx, yy = np.meshgrid(xs, ys)
@@ -431,24 +448,29 @@ def coverage_montage_figure(ds: xr.Dataset, panel_size: float = 2.6) -> Figure:
     """
     from matplotlib.ticker import MaxNLocator
 
-    snaps = ds["coverage_snapshot"]
-    n = int(snaps.sizes["snapshot"])
-    rows, cols = _montage_shape(max(n, 1))
+    levels = list(ds["coverage_snapshot"].values) if "coverage_snapshot" in ds else []
+    times = list(_seconds(ds["snapshot_time"])) if levels else []
+    labels = [f"{_panel_label(k)} t = {_fmt_time(t)} s" for k, t in enumerate(times)]
+    if not levels:  # no snapshots recorded: show the final level alone
+        t_end = float(_seconds(ds["time"])[-1])
+        levels, times = [ds["final_coverage"].values], [t_end]
+        labels = [f"final, t = {_fmt_time(t_end)} s (no snapshots)"]
+    n = len(levels)
+    rows, cols = _montage_shape(n)
     x0, x1, y0, y1 = _grid_extent(ds)
     aspect = (y1 - y0) / (x1 - x0)
-    fig = _new_figure(cols * panel_size + 1.2, rows * (panel_size * aspect + 0.35) + 0.45)
+    fig = _new_figure(cols * panel_size + 1.9, rows * (panel_size * aspect + 0.3) + 0.45)
     axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
-    times = np.asarray(ds["snapshot_time"].values, dtype=float)
     image = None
     for k, ax in enumerate(axes.flat):
         if k >= n:
             ax.set_visible(False)
             continue
-        image = _draw_level(ax, ds, snaps.values[k])
+        image = _draw_level(ax, ds, levels[k])
         _draw_obstacles(ax, ds)
         _draw_agents(ax, ds, _poses_at(ds, _nearest_time_index(ds, float(times[k]))))
         _finish_map_axes(ax, ds)
-        ax.set_title(f"{_panel_label(k)} t = {_fmt_time(float(times[k]))} s", fontsize=9)
+        ax.set_title(labels[k], fontsize=9)
         ax.tick_params(labelsize=7)
         ax.xaxis.set_major_locator(MaxNLocator(4))
         ax.yaxis.set_major_locator(MaxNLocator(4))
@@ -456,11 +478,8 @@ def coverage_montage_figure(ds: xr.Dataset, panel_size: float = 2.6) -> Figure:
         ax.set_xlabel("x [m]", fontsize=8)
     for ax in axes[:, 0]:
         ax.set_ylabel("y [m]", fontsize=8)
-    if image is not None:
-        fig.colorbar(image, ax=axes.ravel().tolist(), label="coverage level Q", shrink=0.9)
-    else:
-        axes[0, 0].set_visible(True)
-        axes[0, 0].text(0.5, 0.5, "no coverage snapshots", ha="center", va="center")
+    assert image is not None  # n >= 1
+    fig.colorbar(image, ax=axes.ravel().tolist(), label="coverage level Q", shrink=0.9)
     fig.suptitle(
         f"Coverage level Q (blue = 0, yellow = C* = {float(ds.attrs.get('c_star', 1.0)):g})"
     )
@@ -481,9 +500,9 @@ def distances_figure(ds: xr.Dataset) -> Figure:
     The safety radius r is red ("Avoidance r"), the detection radius R black dashed ("Detection R").
     With fewer than two agents there is no pair: only the two lines and a note are drawn.
     """
-    fig = _new_figure(7.0, 4.2)
+    fig = _new_figure(8.2, 4.2)
     ax = fig.add_subplot()
-    t = np.asarray(ds["time"].values, dtype=float)
+    t = _seconds(ds["time"])
     n_pairs = int(ds.sizes.get("pair", 0)) if "pair_distance" in ds else 0
     if n_pairs:
         dist = np.asarray(ds["pair_distance"].values, dtype=float)
@@ -504,7 +523,7 @@ def distances_figure(ds: xr.Dataset) -> Figure:
     else:
         ax.text(
             0.5,
-            0.5,
+            0.75,
             "single agent: no inter-agent distances",
             transform=ax.transAxes,
             ha="center",
@@ -521,12 +540,14 @@ def distances_figure(ds: xr.Dataset) -> Figure:
     )
     if t.size > 1:
         ax.set_xlim(float(t[0]), float(t[-1]))
-    ax.set_ylim(bottom=0.0)
+    ax.set_ylim(0.0, max(ax.get_ylim()[1], 1.15 * float(ds.attrs["sensing_radius"])))
     ax.set_title("Inter-agent distances")
     ax.set_xlabel("Time [s]")
     ax.set_ylabel("Distance [m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, ncol=2 if n_pairs > 6 else 1, loc="best")
+    ax.legend(
+        fontsize=8, ncol=2 if n_pairs > 12 else 1, loc="upper left", bbox_to_anchor=(1.01, 1.0)
+    )
     return fig
 
 
@@ -542,12 +563,12 @@ def error_figure(ds: xr.Dataset) -> Figure:
     supervisor's activation instants (``activation_time``) are light vertical lines, and the
     plain covered fraction (share of D with Q >= C*) is a second, dashed line.
     """
-    fig = _new_figure(7.0, 4.2)
+    fig = _new_figure(8.2, 4.2)
     ax = fig.add_subplot()
-    t = np.asarray(ds["time"].values, dtype=float)
+    t = _seconds(ds["time"])
     err = np.asarray(ds["normalized_error"].values, dtype=float)
     if "activation_time" in ds:
-        acts = np.atleast_1d(np.asarray(ds["activation_time"].values, dtype=float))
+        acts = _seconds(ds["activation_time"])
         for k, ta in enumerate(acts):
             ax.axvline(
                 float(ta),
@@ -588,7 +609,7 @@ def error_figure(ds: xr.Dataset) -> Figure:
     ax.set_xlabel("Time [s]")
     ax.set_ylabel("E(t) / E(0)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="center right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -600,21 +621,28 @@ def plot_error(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
 # ----------------------------------------------------------------- trajectories
 
 
-def find_jumps(ds: xr.Dataset, factor: float = 2.0) -> np.ndarray:
+def find_jumps(ds: xr.Dataset, factor: float = 2.0, tol: float = 1e-6) -> np.ndarray:
     """(T - 1, N) bool: True where an agent's step between recorded instants is a jump.
 
-    A step k -> k + 1 is a jump (a supervisor teleport, Sec. V) when its length exceeds
-    ``factor`` times the largest distance the unicycle can travel in that interval,
-    max |u| * (t_{k+1} - t_k), with max |u| taken over the whole run (plus 1e-9 m).
+    A step k -> k + 1 is a jump (a supervisor teleport, Sec. V) when it is longer than
+    ``factor`` times the distance the unicycle can travel in that interval, plus ``tol`` [m].
+    u[k] is applied over [t_k, t_k + dt), so where consecutive instants are one ``dt`` apart
+    (attribute ``dt``; every step recorded) that distance is |u[k]| (t_{k+1} - t_k); where the
+    record skips steps it is the agent's largest |u| over the run times the interval.
     """
     px = np.asarray(ds["pos_x"].values, dtype=float)
     py = np.asarray(ds["pos_y"].values, dtype=float)
     if px.shape[0] < 2:
         return np.zeros((0, px.shape[1] if px.ndim == 2 else 0), dtype=bool)
     step = np.hypot(np.diff(px, axis=0), np.diff(py, axis=0))
-    dt = np.diff(np.asarray(ds["time"].values, dtype=float))
-    u_max = float(np.nanmax(np.abs(ds["u"].values))) if "u" in ds and ds["u"].size else 0.0
-    return np.asarray(step > factor * u_max * dt[:, None] + 1e-9)
+    gap = np.diff(_seconds(ds["time"]))[:, None]
+    if "u" not in ds:
+        return np.asarray(step > tol)
+    speed = np.abs(np.nan_to_num(np.asarray(ds["u"].values, dtype=float)))
+    sim_dt = float(ds.attrs.get("dt", 0.0))
+    every_step = gap <= 1.5 * sim_dt if sim_dt > 0 else np.zeros_like(gap, dtype=bool)
+    reach = np.where(every_step, speed[:-1], speed.max(axis=0, initial=0.0)[None, :]) * gap
+    return np.asarray(step > factor * reach + tol)
 
 
 def trajectories_figure(ds: xr.Dataset) -> Figure:
@@ -692,7 +720,7 @@ def trajectories_figure(ds: xr.Dataset) -> Figure:
     _finish_map_axes(ax, ds)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    t_end = float(np.asarray(ds["time"].values)[-1])
+    t_end = float(_seconds(ds["time"])[-1])
     ax.set_title(f"Agent trajectories over the final coverage level (t = {_fmt_time(t_end)} s)")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     fig.colorbar(image, ax=ax, label="coverage level Q", shrink=0.6, location="bottom", aspect=40)
@@ -721,17 +749,15 @@ def _animation_frames(
         fr = ds["coverage_frames"]
         n = int(fr.sizes["frame"])
         pick = np.unique(np.linspace(0, n - 1, min(n, max_frames)).round().astype(int))
-        ft = np.asarray(ds["frame_time"].values, dtype=float)[pick]
+        ft = _seconds(ds["frame_time"])[pick]
         frames = [np.asarray(fr.values[k], dtype=float) for k in pick]
         return ft, frames, ["" for _ in pick]
-    times = np.asarray(ds["time"].values, dtype=float)
+    times = _seconds(ds["time"])
     pick = np.unique(
         np.linspace(0, times.size - 1, min(times.size, max_frames)).round().astype(int)
     )
     ft = times[pick]
-    snap_t = (
-        list(np.asarray(ds["snapshot_time"].values, dtype=float)) if "snapshot_time" in ds else []
-    )
+    snap_t = list(_seconds(ds["snapshot_time"])) if "snapshot_time" in ds else []
     snap_q = list(ds["coverage_snapshot"].values) if snap_t else []
     if "final_coverage" in ds:
         snap_t.append(float(times[-1]))
@@ -784,7 +810,7 @@ def animate(
     image = _draw_level(ax, ds, levels[0])
     _draw_obstacles(ax, ds)
     n_agents = int(ds.sizes["agent"])
-    sectors = [ax.plot([], [], color="w", linewidth=0.9, zorder=4)[0] for _ in range(n_agents)]
+    sectors = [ax.plot([], [], zorder=4, **_sector_style(0.9))[0] for _ in range(n_agents)]
     (dots,) = ax.plot(
         [],
         [],
@@ -800,7 +826,10 @@ def animate(
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     fig.colorbar(image, ax=ax, label="coverage level Q", shrink=0.85)
-    title = ax.set_title("", fontsize=9)
+    title = ax.set_title("t = 0 s\ncaption", fontsize=9)
+    fig.set_dpi(dpi)
+    fig.canvas.draw()  # settle the constrained layout once, then freeze it (much faster frames)
+    fig.set_layout_engine("none")
 
     def update(f: int) -> None:
         image.set_data(_masked_level(ds, levels[f]))
@@ -812,14 +841,20 @@ def animate(
         cap = f"\n{captions[f]}" if captions[f] else ""
         title.set_text(f"t = {float(ft[f]):.1f} s{cap}")
 
-    anim = animation.FuncAnimation(fig, update, frames=len(ft), blit=False, repeat=False)
+    def write(writer: animation.AbstractMovieWriter, out: Path) -> None:
+        # one draw per frame (FuncAnimation.save would draw each frame twice)
+        with writer.saving(fig, str(out), dpi):
+            for f in range(len(ft)):
+                update(f)
+                writer.grab_frame()
+
     gif = Path(path_gif)
     gif.parent.mkdir(parents=True, exist_ok=True)
-    anim.save(str(gif), writer=animation.PillowWriter(fps=fps), dpi=dpi)
+    write(animation.PillowWriter(fps=fps), gif)
     written = [gif]
     if animation.writers.is_available("ffmpeg"):
         mp4 = gif.with_suffix(".mp4")
-        anim.save(str(mp4), writer=animation.FFMpegWriter(fps=fps), dpi=dpi)
+        write(animation.FFMpegWriter(fps=fps), mp4)
         written.append(mp4)
     return written
 

@@ -1,0 +1,132 @@
+"""The compiled engine equals the NumPy reference (DESIGN.md test layer 4)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from anisocov.coverage import Grid
+from anisocov.engine import NumbaEngine, NumpyEngine, make_engine
+from anisocov.scenario import load_scenario
+from anisocov.sensing import Footprint, sensing_function
+from anisocov.simulation import Simulation
+
+pytest.importorskip("numba")
+
+FP = Footprint(6.0, math.pi / 6)
+
+
+def random_poses(rng: np.random.Generator, n: int, lo: float = -3.0, hi: float = 18.0):
+    return np.column_stack(
+        [rng.uniform(lo, hi, n), rng.uniform(lo, hi, n), rng.uniform(-math.pi, math.pi, n)]
+    )
+
+
+def dense(engine, i: int, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """Agent i's sample scattered onto the grid: (S, grad) of shapes (ny*nx,), (ny*nx, 3)."""
+    smp = engine.sample_of(i) if isinstance(engine, NumbaEngine) else engine.samples[i]
+    s = np.zeros(grid.ny * grid.nx)
+    g = np.zeros((grid.ny * grid.nx, 3))
+    s[smp.flat] = smp.s
+    g[smp.flat] = smp.grad
+    return s, g
+
+
+@pytest.mark.parametrize("cell", [0.1, 0.25, 0.37])
+def test_samples_agree(cell):
+    rng = np.random.default_rng(5)
+    obstacles = np.array([[7.0, 7.0, 1.5], [3.0, 12.0, 1.0]])
+    width = 15.0 if cell != 0.37 else 14.8
+    grid = Grid.rectangle(width, width, cell, obstacles)
+    poses = random_poses(rng, 60)
+    poses[:4, 2] = [0.0, math.pi / 2, -math.pi, math.pi / 6]  # axis-aligned edge cases
+    ref = NumpyEngine(grid, FP, 60, 1.0, own=False)
+    fast = NumbaEngine(grid, FP, 60, 1.0, own=False)
+    ref.sample(poses)
+    fast.sample(poses)
+    for i in range(60):
+        s_ref, g_ref = dense(ref, i, grid)
+        s_fast, g_fast = dense(fast, i, grid)
+        assert np.array_equal(s_ref > 0, s_fast > 0), f"cell sets differ for pose {poses[i]}"
+        np.testing.assert_allclose(s_fast, s_ref, rtol=1e-10, atol=0)
+        np.testing.assert_allclose(g_fast, g_ref, rtol=1e-10, atol=1e-14)
+
+
+def test_sample_matches_sensing_function_on_whole_grid():
+    """The sector-only visit misses no cell: compare with S on every cell of the grid."""
+    rng = np.random.default_rng(9)
+    grid = Grid.rectangle(15.0, 15.0, 0.2)
+    fast = NumbaEngine(grid, FP, 40, 1.0, own=False)
+    poses = random_poses(rng, 40)
+    fast.sample(poses)
+    pts = grid.centres().reshape(-1, 2)
+    for i in range(40):
+        s_fast, _ = dense(fast, i, grid)
+        np.testing.assert_allclose(s_fast, sensing_function(pts, poses[i], FP), rtol=1e-10)
+
+
+@pytest.mark.parametrize("own", [False, True])
+def test_deposit_and_integrals_agree(own):
+    rng = np.random.default_rng(3)
+    grid = Grid.rectangle(15.0, 15.0, 0.1)
+    n = 5
+    ref = NumpyEngine(grid, FP, n, 1.0, own=own)
+    fast = NumbaEngine(grid, FP, n, 1.0, own=own)
+    poses = random_poses(rng, n, 2.0, 13.0)
+    for _ in range(30):  # overlapping footprints, levels crossing C*
+        for eng in (ref, fast):
+            eng.sample(poses)
+            eng.deposit(0.9)
+        poses[:, :2] += rng.normal(0, 0.3, (n, 2))
+        poses[:, 2] += rng.normal(0, 0.2, n)
+    np.testing.assert_allclose(fast.q_total, ref.q_total, rtol=1e-12, atol=0)
+    if own:
+        np.testing.assert_allclose(fast.q_own, ref.q_own, rtol=1e-12, atol=0)
+    assert fast.error == pytest.approx(ref.error, rel=1e-10)
+    assert fast.n_covered == ref.n_covered > 0
+    for eng in (ref, fast):
+        eng.sample(poses)
+    np.testing.assert_allclose(
+        fast.integrals(poses[:, 2]), ref.integrals(poses[:, 2]), rtol=1e-10, atol=1e-13
+    )
+    ref.resync()
+    assert fast.error == pytest.approx(ref.error, rel=1e-9)
+
+
+def test_parallel_sampling_equals_serial():
+    rng = np.random.default_rng(4)
+    grid = Grid.rectangle(60.0, 60.0, 0.1)
+    n = 80
+    poses = random_poses(rng, n, 0.0, 60.0)
+    a = NumbaEngine(grid, FP, n, 1.0, own=False)
+    b = NumbaEngine(grid, FP, n, 1.0, own=False)
+    a.sample(poses)  # n >= PARALLEL_MIN_AGENTS: parallel kernel
+    b.sample(poses, list(range(n // 2)))  # fewer agents: serial kernel
+    b.sample(poses, list(range(n // 2, n)))
+    assert np.array_equal(a.counts, b.counts)
+    for i in range(n):
+        k = a.counts[i]
+        assert np.array_equal(a.idx[i, :k], b.idx[i, :k])
+        assert np.array_equal(a.s[i, :k], b.s[i, :k])
+
+
+def test_simulation_paths_agree_over_a_short_run():
+    """The first steps of the paper scenario: both engines give the same trajectories.
+
+    Over longer horizons rounding differences (1e-16) grow, as in any chaotic closed loop: the
+    midpoint sums of (18) jump when a cell enters the sector, so a1 is not smooth in the pose.
+    """
+    base = ["domain.cell=0.1", "simulation.duration=0.25"]
+    a = Simulation(load_scenario("paper", [*base, "simulation.kernel=numpy"]), 0).run()
+    b = Simulation(load_scenario("paper", [*base, "simulation.kernel=numba"]), 0).run()
+    assert a.summary["kernel"] == "numpy" and b.summary["kernel"] == "numba"
+    for name in ("pos_x", "pos_y", "theta", "normalized_error", "final_coverage"):
+        np.testing.assert_allclose(b.dataset[name], a.dataset[name], rtol=1e-9, atol=1e-12)
+
+
+def test_make_engine_choice():
+    grid = Grid.rectangle(15.0, 15.0, 0.5)
+    assert make_engine("numpy", grid, FP, 2, 1.0, False).name == "numpy"
+    assert make_engine("auto", grid, FP, 2, 1.0, False).name == "numba"
