@@ -99,11 +99,13 @@ def stratified(rng, region, rear, sign, n, rho=0.0, d_range=None):
 
 def all_strata(rng, n, rho=0.0, regions=("inner", "band", "outer")):
     """Concatenation over regions x {forward, rear} x {phi > 0, phi < 0}: n pairs each."""
+    combos = [
+        (reg, rear, sign) for reg in regions for rear in (False, True) for sign in (1.0, -1.0)
+    ]
+    rho = np.broadcast_to(np.asarray(rho, dtype=float), (len(combos) * n,))
     parts = [
-        stratified(rng, reg, rear, sign, n, rho=rho)
-        for reg in regions
-        for rear in (False, True)
-        for sign in (1.0, -1.0)
+        stratified(rng, reg, rear, sign, n, rho=rho[k * n : (k + 1) * n])
+        for k, (reg, rear, sign) in enumerate(combos)
     ]
     return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))
 
@@ -116,12 +118,13 @@ def count_strata(pa):
         "outer": (ap > SQ) & (ap < ALPHA),
     }
     in_band = (pa.d > SMALL_R) & (pa.d < BIG_R)
-    return {
-        (name, bool(rear), sgn): int(np.sum(m & (pa.rear == rear) & (np.sign(pa.phi) == sgn) & in_band))
-        for name, m in regs.items()
-        for rear in (False, True)
-        for sgn in (1.0, -1.0)
-    }  # fmt: skip
+    out = {}
+    for name, m in regs.items():
+        for rear in (False, True):
+            for sgn in (1.0, -1.0):
+                sel = m & (pa.rear == rear) & (np.sign(pa.phi) == sgn) & in_band
+                out[(name, rear, sgn)] = int(np.sum(sel))
+    return out
 
 
 def fd(func, x, h=FD_H):
@@ -160,7 +163,7 @@ def pa_field(field, th=None, p_j=None, p_i=None, rho=0.0):
 
 
 def printed_psi(phi, a=ALPHA, b=BETA):
-    """Psi_ij as printed in the Appendix: -16 phi (ab - b^2)(ab - phi^2)/((b - phi)^3 (b + phi)^3)."""
+    """Psi_ij as printed: -16 phi (ab - b^2)(ab - phi^2) / ((b - phi)^3 (b + phi)^3)."""
     return -16 * phi * (a * b - b**2) * (a * b - phi**2) / ((b - phi) ** 3 * (b + phi) ** 3)
 
 
@@ -212,10 +215,26 @@ def test_v_closed_form_and_support():
 def test_v_pitfall_no_push_inside_safety_radius():
     # As printed, v = 0 (and dv/dp_i = 0) for d < r: an agent already inside r feels nothing.
     p_i = np.array([[0.0, 0.0], [0.0, 0.0]])
-    p_j = np.array([[2.0, 0.1], [SMALL_R + 0.5, 0.1]])
+    p_j = np.array([[2.0, 0.1], [5.0, 0.1]])
     pa = pair_avoidance(p_i, np.zeros(2), p_j, PARAMS)
     assert pa.V[0] == 0.0 and np.all(pa.dA_dpi[0] == 0.0) and pa.A[0] == 0.0
-    assert pa.V[1] > 0.5 and np.linalg.norm(pa.dA_dpi[1]) > 0.1
+    assert pa.V[1] > 0.3 and np.linalg.norm(pa.dA_dpi[1]) > 0.5
+
+
+def test_dV_dpi_vanishes_near_r_and_underflows():
+    # dV/dp_i = e^-v dv/dp_i -> 0 as d -> r+ (v ~ (d - r)^-2 beats |dv/dp_i| ~ (d - r)^-3), and
+    # in floating point e^-v underflows to 0 once v > ~745, i.e. for r < d < ~3.15 with the
+    # Sec. VI values: there sgn(dV/dp_i . h_i) of (22) is 0 and the printed law does nothing.
+    # The direction is still available from dv/dp_i = Omega p_ij (e^-v > 0 only scales it).
+    d = np.array([5.0, 4.0, 3.5, 3.3, 3.2, 3.1, 3.01])
+    p_j = np.stack([d, np.full(d.size, 0.1)], axis=1)
+    pa = pair_avoidance(np.zeros((d.size, 2)), np.zeros(d.size), p_j, PARAMS)
+    mag = np.hypot(pa.dV_dpi[:, 0], pa.dV_dpi[:, 1])  # (np.linalg.norm squares: underflow)
+    assert np.all(np.diff(mag[1:5]) < 0)  # decreasing towards r (below d = 4)
+    assert 0 < mag[2] < 1e-20 and mag[3] > 0 and np.all(pa.dV_dpi[-2:] == 0.0)
+    assert np.all(pa.V[2:] == 1.0)
+    dv = omega_factor(pa.d, BIG_R, SMALL_R)[:, None] * (-p_j)
+    assert np.all(np.einsum("ki,ki->k", dv, p_j) > 0)  # still points from i to j
 
 
 def test_big_v_in_unit_interval():
@@ -386,7 +405,9 @@ def test_A_zero_outside_detection_area():
         assert np.all(pa.dA_dpi == 0) and np.all(pa.dA_dthetai == 0)
         np.testing.assert_array_equal(pa.A, ref_pair(p_i, th, p_j)["A"])
     # (c) exactly at d = R (forward and rear axis)
-    pa = pair_avoidance(np.zeros((2, 2)), np.zeros(2), np.array([[BIG_R, 0.0], [-BIG_R, 0.0]]), PARAMS)
+    pa = pair_avoidance(
+        np.zeros((2, 2)), np.zeros(2), np.array([[BIG_R, 0.0], [-BIG_R, 0.0]]), PARAMS
+    )
     assert np.all(pa.A == 0) and np.all(pa.V == 0)
 
 
@@ -440,8 +461,10 @@ def test_gradients_match_finite_differences_agents():
     check_grad(fd(fv_pi, p_i), pa.dV_dpi)
     # H of (32) is dA/dtheta_i
     np.testing.assert_array_equal(pa.H, pa.dA_dthetai)
-    # the gradients are not trivially zero in any stratum
-    assert np.all(np.linalg.norm(pa.dA_dpi, axis=1) > 0)
+    # the gradients are not trivially zero (except where e^-v underflows, v > 700, d < ~3.16)
+    live = pa.v < 700
+    assert live.sum() > 10000
+    assert np.all(np.any(pa.dA_dpi != 0, axis=1)[live])
 
 
 def test_gradient_wrt_theta_j_is_zero_but_not_for_the_reverse_pair():
@@ -517,7 +540,11 @@ def test_dV_dpi_points_from_i_to_j():
     p_i, th, p_j, _ = all_strata(rng, 300)
     pa = pair_avoidance(p_i, th, p_j, PARAMS)
     to_j = p_j - p_i
-    assert np.all(np.einsum("ki,ki->k", pa.dV_dpi, to_j) > 0)
+    # (where v > 700, e^-v underflows and dV/dp_i is exactly 0: see the test above)
+    live = pa.v < 700
+    assert live.sum() > 3000
+    assert np.all(np.einsum("ki,ki->k", pa.dV_dpi, to_j)[live] > 0)
+    assert np.all(np.einsum("ki,ki->k", pa.dV_dpi, to_j) >= 0)
     cross = pa.dV_dpi[:, 0] * to_j[:, 1] - pa.dV_dpi[:, 1] * to_j[:, 0]
     np.testing.assert_allclose(cross, 0, atol=1e-12 * np.abs(pa.dV_dpi).max())
 
@@ -528,7 +555,8 @@ def test_printed_avoidance_law_22_increases_V_corrected_decreases():
     k_av, dt = 1.0, 1e-3
     n_up = 0
     for reg in REGIONS:
-        p_i, th, p_j, _ = stratified(rng, reg, False, 1.0, 200)
+        # d >= 3.2 keeps v < 700, where e^-v (hence dV/dp_i) does not underflow
+        p_i, th, p_j, _ = stratified(rng, reg, False, 1.0, 200, d_range=(3.2, BIG_R - MARGIN))
         pa = pair_avoidance(p_i, th, p_j, PARAMS)
         h_i = np.stack([np.cos(th), np.sin(th)], axis=1)
         s = np.sign(np.einsum("ki,ki->k", pa.dV_dpi, h_i))
@@ -553,7 +581,11 @@ def test_appendix_dsigma_dtheta_missing_sign():
         for rear in (False, True):
             p_i, th, p_j, _ = stratified(rng, "band", rear, sign, 500)
             p2, t2, q2, _ = stratified(rng, "outer", rear, sign, 500)
-            p_i, th, p_j = np.concatenate([p_i, p2]), np.concatenate([th, t2]), np.concatenate([p_j, q2])
+            p_i, th, p_j = (
+                np.concatenate([p_i, p2]),
+                np.concatenate([th, t2]),
+                np.concatenate([p_j, q2]),
+            )
             f_th = pa_field("sigma", p_i=p_i, p_j=p_j)[1]
             num = fd(f_th, th[:, None])[:, 0]
             np.testing.assert_allclose(num, -sign / (ALPHA - BETA), rtol=1e-6)
@@ -569,7 +601,11 @@ def test_appendix_dsigma_dpi_missing_sign():
     # |phi| != sqrt(alpha beta)), it matches FD only for phi > 0.
     rng = np.random.default_rng(63)
     for sign in (1.0, -1.0):
-        parts = [stratified(rng, reg, rear, sign, 400) for reg in ("band", "outer") for rear in (False, True)]
+        parts = [
+            stratified(rng, reg, rear, sign, 400)
+            for reg in ("band", "outer")
+            for rear in (False, True)
+        ]
         p_i, th, p_j = (np.concatenate([p[k] for p in parts]) for k in range(3))
         pa = pair_avoidance(p_i, th, p_j, PARAMS)
         pij = p_i - p_j
@@ -626,9 +662,7 @@ def test_G_is_gradient_of_A_minus_V_and_printed_form_lacks_exp_minus_v():
     check_grad(fd(a_minus_v, p_i), pa.G)
     # (b) the printed G (31)-(32) on phi > 0 in the band, where Psi != 0 and sgn(phi) = 1, so only
     # the e^-v factor can differ; choose moderate w (near sqrt(alpha beta)) and v noticeably > 0
-    parts = [
-        stratified(rng, "band", rear, 1.0, 1000, d_range=(3.3, 5.0)) for rear in (False, True)
-    ]
+    parts = [stratified(rng, "band", rear, 1.0, 1000, d_range=(3.3, 5.0)) for rear in (False, True)]
     p_i, th, p_j = (np.concatenate([p[k] for p in parts]) for k in range(3))
     pa = pair_avoidance(p_i, th, p_j, PARAMS)
     num = fd(a_minus_v, p_i)
@@ -702,12 +736,16 @@ def test_pair_finite_far_apart(xi, yi, xj, yj, th):
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # over/underflow of d^2 is expected
-@pytest.mark.parametrize("scale", [0.0, 5e-324, 1e-300, 1e-161, 1e-160, 1e-150, 1e150, 1e155, 1e300])
+@pytest.mark.parametrize(
+    "scale", [0.0, 5e-324, 1e-300, 1e-161, 1e-160, 1e-150, 1e150, 1e155, 1e300]
+)
 def test_pair_finite_at_extreme_scales(scale):
     p_i = np.array([[0.0, 0.0], [scale, scale], [scale, -scale]])
     p_j = np.array([[scale, 0.3 * scale], [-scale, -scale], [scale * (1 + 1e-12), -scale]])
     for rho in (0.0, 1.0):
-        assert_all_finite(pair_avoidance(p_i, np.array([0.0, 1.0, -2.0]), p_j, PARAMS, radius_j=rho))
+        assert_all_finite(
+            pair_avoidance(p_i, np.array([0.0, 1.0, -2.0]), p_j, PARAMS, radius_j=rho)
+        )
 
 
 def test_pair_finite_on_exact_non_smooth_sets():

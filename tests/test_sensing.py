@@ -14,12 +14,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from anisocov.geometry import wrap_angle
 from anisocov.sensing import (
     Footprint,
+    body_bearing,
     constraints,
     detection_mask,
     forward_sector_mask,
     rear_sector_mask,
+    sector_terms,
     sensing_function,
     sensing_gradient,
 )
@@ -130,7 +133,9 @@ def test_sensing_zero_on_boundary_and_apex():
     # everywhere on the edges S is at most the rounding of phi (|c2| ~ 1e-16): S <= |c_k|
     assert np.max(s) < 1e-12
     # arc: d = R up to rounding
-    arc = polar_points(np.array([1.0, 2.0, 0.4]), np.full(5000, R), rng.uniform(-ALPHA, ALPHA, 5000))
+    arc = polar_points(
+        np.array([1.0, 2.0, 0.4]), np.full(5000, R), rng.uniform(-ALPHA, ALPHA, 5000)
+    )
     assert np.max(sensing_function(arc, np.array([1.0, 2.0, 0.4]), FP)) < 1e-12
 
 
@@ -331,3 +336,47 @@ def test_sensing_finite_on_exact_boundaries():
     p = np.array([0.0, 0.0, -a])
     assert sensing_function(np.array([[1.0, 0.0]]), p, FP)[0] < 1e-12
     assert np.all(sensing_function(pts[:2], pose, FP) == 0.0)
+
+
+# ------------------------------------------------- fused path used by the simulation
+
+
+def test_body_bearing_matches_wrapped_difference():
+    rng = np.random.default_rng(30)
+    dx, dy = rng.normal(size=(2, 20000)) * 4
+    th = rng.uniform(-20, 20, 20000)
+    got = body_bearing(dx, dy, th)
+    ref = wrap_angle(np.arctan2(dy, dx) - th)
+    diff = np.angle(np.exp(1j * (got - ref)))
+    np.testing.assert_allclose(diff, 0, atol=1e-9)
+    assert np.all((got >= -np.pi) & (got <= np.pi))
+
+
+def test_sector_terms_equals_sensing_function_and_gradient():
+    rng = np.random.default_rng(31)
+    for _ in range(20):
+        pose = random_pose(rng)
+        pts = pose[:2] + rng.uniform(-8, 8, size=(3000, 2))
+        inside, s, g = sector_terms(pts[:, 0] - pose[0], pts[:, 1] - pose[1], pose[2], FP)
+        ref_s = sensing_function(pts, pose, FP)
+        # membership agrees except, possibly, for points within rounding of the boundary
+        mismatch = inside ^ (ref_s > 0)
+        assert not np.any(mismatch & (ref_s > 1e-12))
+        both = inside & (ref_s > 0)
+        sub = both[inside]
+        # the two paths compute phi differently (rotation vs wrap of a difference): ~1e-15 rad
+        np.testing.assert_allclose(s[sub], ref_s[both], rtol=1e-11, atol=1e-13)
+        np.testing.assert_allclose(s[sub], ref_sensing(pts[both], pose), rtol=1e-11, atol=1e-13)
+        np.testing.assert_allclose(
+            g[sub], sensing_gradient(pts[both], pose, FP), rtol=1e-9, atol=1e-12
+        )
+        assert s.shape == (inside.sum(),) and g.shape == (inside.sum(), 3)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("scale", [1e-300, 1e-161, 1e-160, 1e-150, 1e150, 1e300])
+def test_sector_terms_finite_at_extreme_scales(scale):
+    off = scale * np.array([[1.0, 0.0], [1.0, 0.3], [1.0, -0.3], [0.0, 0.0]])
+    inside, s, g = sector_terms(off[:, 0], off[:, 1], 0.0, FP)
+    assert np.all(np.isfinite(s)) and np.all(np.isfinite(g))
+    assert not inside[3]

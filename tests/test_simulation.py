@@ -138,7 +138,14 @@ def test_select_waypoints_is_argmin_of_eq23():
     poses = np.array([[2.0, 2.0, 0.0], [12.0, 12.0, 1.0]])
     fp = Footprint(6.0, math.pi / 6)
     rules = WaypointRules(
-        1.0, 1.0, exclusion=3.0, clearance=1.0, standoff=0.0, headings=8, wall_margin=0.0
+        1.0,
+        1.0,
+        exclusion=3.0,
+        fallback_exclusion=3.0,
+        clearance=1.0,
+        standoff=0.0,
+        headings=8,
+        wall_margin=0.0,
     )
     chosen = select_waypoints(q, grid, poses, [0, 1], np.zeros((0, 3)), fp, 1.0, rules, rng)
     # brute force for agent 0: uncovered cells, >= 3 m from agent 1
@@ -156,7 +163,7 @@ def test_waypoint_pose_looks_at_target():
     q = np.ones((grid.ny, grid.nx)) * 2.0
     q[20:28, 40:48] = 0.0  # one uncovered patch around (11, 6)
     fp = Footprint(6.0, math.pi / 6)
-    rules = WaypointRules(1.0, 1.0, 3.0, 1.0, standoff=3.0, headings=16, wall_margin=0.5)
+    rules = WaypointRules(1.0, 1.0, 3.0, 3.0, 1.0, standoff=3.0, headings=16, wall_margin=0.5)
     poses = np.array([[2.0, 12.0, 0.0]])
     chosen = select_waypoints(
         q, grid, poses, [0], np.zeros((0, 3)), fp, 1.0, rules, np.random.default_rng(1)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -42,13 +43,16 @@ class AvoidanceParams:
     """Parameters of the conical avoidance functions (Sec. II).
 
     detection_radius: R [m]; safety_radius: r [m], 0 < r < R;
-    half_angle: alpha [rad] in (0, pi/2); beta: [rad] in (0, alpha).
+    half_angle: alpha [rad] in (0, pi/2); beta: [rad] in (0, alpha);
+    inside_safety: "printed" keeps v = 0 for d <= r as Eq. (7) is printed (an agent already
+    inside r feels nothing); "saturate" treats d <= r as maximal danger, V = 1 (SPEC §3 pitfall).
     """
 
     detection_radius: float
     safety_radius: float
     half_angle: float
     beta: float
+    inside_safety: Literal["printed", "saturate"] = "printed"
 
     def __post_init__(self) -> None:
         vals = (self.detection_radius, self.safety_radius, self.half_angle, self.beta)
@@ -150,12 +154,17 @@ def facing_bearing(offset: ArrayLike, theta: ArrayLike) -> tuple[FloatArray, np.
 class PairAvoidance:
     """Everything agent i knows about its avoidance function w.r.t. K neighbours j.
 
-    Scalars per pair, shape (K,): d (surface distance), phi, rear, sensed (j in S_i), v, V, w,
-    W, sigma, P, A. Gradients: dA_dpi (K, 2), dA_dthetai (K,), dA_dpj (K, 2) = -dA_dpi,
-    dV_dpi (K, 2). For omega_av (32): G (K, 2) = dA/dp_i - e^-v dv/dp_i and H (K,) = dA/dtheta_i.
+    Scalars per pair, shape (K,): d (surface distance), phi, rear, sensed (j in S_i), inside
+    (d <= r), v, V, w, W, sigma, P, A. Gradients: dA_dpi (K, 2), dA_dthetai (K,), dA_dpj (K, 2)
+    = -dA_dpi, dv_dpi (K, 2), dV_dpi (K, 2) = e^-v dv_dpi. For omega_av (32):
+    G (K, 2) = dA/dp_i - e^-v dv/dp_i and H (K,) = dA/dtheta_i. away (K, 2): unit vector
+    p_ij/|p_ij| (the direction that increases d).
     """
 
     d: FloatArray
+    inside: np.ndarray
+    away: FloatArray
+    dv_dpi: FloatArray
     phi: FloatArray
     rear: np.ndarray
     sensed: np.ndarray
@@ -224,6 +233,9 @@ def pair_avoidance(
     scale = np.divide(d, dist_c, out=np.zeros_like(d), where=grad_ok)
     dv_dpi = (omega * scale)[:, None] * pij
     ev = np.exp(-v)
+    inside = (d <= rr) & (dist_c > 0)
+    if params.inside_safety == "saturate":
+        ev = np.where(inside, 0.0, ev)  # v = +inf: V = 1, maximal danger
     V = 1.0 - ev
 
     # angular part
@@ -250,8 +262,12 @@ def pair_avoidance(
     dA_dpi = dist_coef[:, None] * dv_dpi + ang[:, None] * dphi_dpi
     dA_dthetai = -ang
     G = dA_dpi - ev[:, None] * dv_dpi
+    away = np.divide(pij, dist_c[:, None], out=np.zeros_like(pij), where=dist_c[:, None] > 0)
     return PairAvoidance(
         d=d,
+        inside=inside,
+        away=away,
+        dv_dpi=dv_dpi,
         phi=phi,
         rear=rear,
         sensed=sensed,

@@ -11,7 +11,7 @@ import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from .scenario import Scenario, ScenarioError, builtin_names, load_scenario
 
@@ -22,6 +22,21 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 class UsageError(Exception):
     """Bad command-line input: reported as one message with exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad argument raises UsageError (one line, status 2) instead of
+    printing the usage block and exiting."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{message} (see `{self.prog} --help`)")
+
+
+def _setup_error(err: Exception) -> ScenarioError:
+    """A scenario that validated but cannot be set up (placement, grid size, overflow)."""
+    if isinstance(err, ScenarioError):
+        return err
+    return ScenarioError(f"the scenario cannot be set up: {type(err).__name__}: {err}")
 
 
 def _add_scenario_args(p: argparse.ArgumentParser, optional: bool = True) -> None:
@@ -42,7 +57,7 @@ def _add_scenario_args(p: argparse.ArgumentParser, optional: bool = True) -> Non
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="anisocov",
         description="Multi-robot dynamic coverage with anisotropic sensing and collision "
         "avoidance (Panagou, Stipanovic & Voulgaris).",
@@ -105,7 +120,11 @@ def _parser() -> argparse.ArgumentParser:
 def _check_outdir(out: Path, overwrite: bool) -> None:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not overwrite:
+    try:
+        non_empty = out.is_dir() and any(out.iterdir())
+    except OSError as err:
+        raise UsageError(f"--out {out} cannot be read: {err.strerror or err}") from None
+    if non_empty and not overwrite:
         raise UsageError(
             f"--out {out} is not empty; choose a new directory or pass --overwrite "
             "(files not written by anisocov are never removed)"
@@ -121,7 +140,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     seed = scn.seed if args.seed is None else args.seed
     out = args.out if args.out is not None else Path("out") / f"{scn.name}-seed{seed}"
     _check_outdir(out, args.overwrite)
-    sim = Simulation(scn, seed)  # every input error surfaces here, before anything is written
+    try:  # every input error surfaces here, before anything is written
+        sim = Simulation(scn, seed)
+    except (ValueError, ArithmeticError, MemoryError) as err:
+        raise _setup_error(err) from None
     result = sim.run(progress=None if args.quiet else _progress_bar(sim), every=100)
     nc, js = result.save(out)
     written = [nc, js]
@@ -181,8 +203,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from .simulation import build_setup
 
     scn = load_scenario(args.scenario, args.overrides)
-    build_setup(scn)  # also checks that seeded placements are possible
-    print(f"{args.scenario}: OK ({_describe(scn)})")
+    try:
+        build_setup(scn)  # also checks that seeded placements are possible
+        described = _describe(scn)
+    except (ValueError, ArithmeticError, MemoryError) as err:
+        raise _setup_error(err) from None
+    print(f"{args.scenario}: OK ({described})")
     return EXIT_OK
 
 
@@ -258,11 +284,12 @@ COMMANDS = {
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `anisocov` console script."""
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
-    args = _parser().parse_args(argv)
     try:
+        args = _parser().parse_args(argv)
         return COMMANDS[args.command](args)
     except (ScenarioError, UsageError) as err:
-        print(f"anisocov: error: {err}", file=sys.stderr)
+        one_line = " ".join(str(err).splitlines())
+        print(f"anisocov: error: {one_line}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("anisocov: interrupted", file=sys.stderr)

@@ -70,14 +70,29 @@ def local_coverage_control(a1: float, a2: float, gains: ControlGains) -> tuple[f
     return sign * gains.k_u * a1, sign * gains.k_omega * a2
 
 
-def avoidance_linear(pair: PairAvoidance, theta: float, k_av: float) -> float:
+def avoidance_linear(
+    pair: PairAvoidance, theta: float, k_av: float, saturate_inside: bool = False
+) -> float:
     """u_av = -k_av sgn(sum_j dV_ij/dp_i . [cos th, sin th]), Eq. (22) with the descent sign.
 
     dV_ij/dp_i points from i towards j, so the printed (+) sign drives i into j (erratum).
-    Returns 0 when the sum is exactly zero (sgn(0) = 0), e.g. when no neighbour is in r < d < R.
+    The sign is evaluated as sgn(sum_j e^(v_min - v_ij) dv_ij/dp_i . h), which is the same number
+    times e^(v_min) > 0: near r, v ~ 1e4 and e^-v underflows to 0 in floating point, which would
+    otherwise give sgn(0) = 0 and no push exactly where it is needed most.
+    With saturate_inside, neighbours already inside their safety radius (d <= r) dominate: the
+    agent moves along the heading direction that increases their distance. Returns 0 when the sum
+    is exactly zero (no neighbour in r < d < R, or a neighbour exactly abeam).
     """
-    hx, hy = math.cos(theta), math.sin(theta)
-    s = float(np.sum(pair.dV_dpi[:, 0] * hx + pair.dV_dpi[:, 1] * hy))
+    h = np.array([math.cos(theta), math.sin(theta)])
+    if saturate_inside and np.any(pair.inside):
+        s = float(np.sum(pair.away[pair.inside] @ h))
+        return k_av * float(np.sign(s))
+    along = pair.dv_dpi @ h
+    active = along != 0
+    if not np.any(active):
+        return 0.0
+    v = pair.v[active]
+    s = float(np.sum(np.exp(v.min() - v) * along[active]))
     return -k_av * float(np.sign(s))
 
 
@@ -148,7 +163,9 @@ def agent_control(
     mode = switching_mode(pair)
     if mode == COVERAGE:
         return u_cov, w_cov, mode
-    u_av = avoidance_linear(pair, float(pose[2]), gains.k_av)
+    u_av = avoidance_linear(
+        pair, float(pose[2]), gains.k_av, params.inside_safety == "saturate"
+    )
     if mode == AVOID_LINEAR:
         return u_av, w_cov, mode
     return u_av, avoidance_angular(pair, u_av, float(pose[2]), neigh, gains.omega_max), mode

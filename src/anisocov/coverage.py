@@ -69,7 +69,7 @@ class Grid:
             raise ValueError(f"cell must be a finite number > 0, got {cell}")
         nx = round(width / cell)
         ny = round(height / cell)
-        if nx < 1 or ny < 1 or abs(nx * cell - width) > 1e-9 * max(1.0, width):
+        if nx < 1 or ny < 1 or abs(width / cell - nx) > 1e-6 or abs(height / cell - ny) > 1e-6:
             raise ValueError(
                 f"domain size {width} x {height} must be a positive multiple of cell {cell}"
             )

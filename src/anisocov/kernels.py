@@ -97,13 +97,12 @@ def sample_one(
             sv = 1.0 / (1.0 / c1 + 1.0 / c2 + 1.0 / c3)
             g1 = (sv / c1) ** 2
             ang = (sv / c3) ** 2 - (sv / c2) ** 2
-            inv_d2 = 1.0 / d2
             if k >= out_idx.shape[0]:
                 return -1  # buffer too small: the caller raises
             out_idx[k] = base + col
             out_s[k] = sv
-            out_g[k, 0] = 2.0 * g1 * dx + ang * dy * inv_d2
-            out_g[k, 1] = 2.0 * g1 * dy - ang * dx * inv_d2
+            out_g[k, 0] = 2.0 * g1 * dx + ang * (dy / d2)
+            out_g[k, 1] = 2.0 * g1 * dy - ang * (dx / d2)
             out_g[k, 2] = -ang
             k += 1
     return k

@@ -10,6 +10,7 @@ and the allowed range. `--set key=value` overrides use dotted keys (``coverage.k
 from __future__ import annotations
 
 import copy
+import json
 import difflib
 import math
 import sys
@@ -25,6 +26,10 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 
+MAX_CELLS = 400_000_000
+"""Largest grid accepted (Q alone then takes 3.2 GB)."""
+
+
 class ScenarioError(ValueError):
     """A scenario that cannot be run; the message says what is wrong and what is allowed."""
 
@@ -36,8 +41,8 @@ class _Section(BaseModel):
 class DomainConfig(_Section):
     """The domain D = [0, width] x [0, height] and its grid."""
 
-    width: float = Field(15.0, gt=0, description="domain width [m]")
-    height: float = Field(15.0, gt=0, description="domain height [m]")
+    width: float = Field(15.0, gt=0, le=1e5, description="domain width [m]")
+    height: float = Field(15.0, gt=0, le=1e5, description="domain height [m]")
     cell: float = Field(0.1, gt=0, description="grid cell side [m]")
 
     @model_validator(mode="after")
@@ -48,6 +53,12 @@ class DomainConfig(_Section):
                 raise ValueError(
                     f"domain.{name} = {size} must be a whole multiple of domain.cell = {self.cell}"
                 )
+        cells = (self.width / self.cell) * (self.height / self.cell)
+        if cells > MAX_CELLS:
+            raise ValueError(
+                f"domain.cell = {self.cell} gives {cells:.3g} grid cells; at most {MAX_CELLS:,} are "
+                "allowed (use a larger domain.cell)"
+            )
         return self
 
 
@@ -84,7 +95,7 @@ class AgentsConfig(_Section):
 class SensingConfig(_Section):
     """Forward sector SF_i (Sec. II)."""
 
-    radius: float = Field(6.0, gt=0, description="R: sensing and detection radius [m]")
+    radius: float = Field(6.0, gt=0, le=1e4, description="R: sensing and detection radius [m]")
     half_angle: float = Field(math.pi / 6, description="alpha [rad], in (0, pi/2)")
 
     @field_validator("half_angle")
@@ -98,9 +109,9 @@ class SensingConfig(_Section):
 class CoverageConfig(_Section):
     """Coverage functional and local coverage law (Sec. III)."""
 
-    c_star: float = Field(1.0, gt=0, description="C*: satisfactory coverage level")
-    k_u: float = Field(0.535, gt=0, description="k_u^cov of (19a)")
-    k_omega: float = Field(0.05, gt=0, description="k_omega^cov of (19b)")
+    c_star: float = Field(1.0, gt=0, le=1e6, description="C*: satisfactory coverage level")
+    k_u: float = Field(0.535, gt=0, le=1e6, description="k_u^cov of (19a)")
+    k_omega: float = Field(0.05, gt=0, le=1e6, description="k_omega^cov of (19b)")
     law: Literal["ascent", "printed"] = "ascent"
     memory: Literal["shared", "own"] = "shared"
 
@@ -116,6 +127,10 @@ class AvoidanceConfig(_Section):
     k_av_margin: float = Field(1.01, gt=1.0, description="factor above the Theorem 2 bound")
     omega_max: float = Field(
         2.0, gt=0, description="saturation of omega_av (32) where its denominator is ~0 [rad/s]"
+    )
+    inside_safety: Literal["printed", "saturate"] = Field(
+        "saturate",
+        description="d <= r: 'saturate' = maximal danger (push away), 'printed' = v = 0 (Eq. (7))",
     )
     max_substep: float = Field(
         0.25, gt=0, description="largest displacement per integration sub-step [m]"
@@ -133,7 +148,10 @@ class SupervisorConfig(_Section):
     mu1: float = Field(1.0, gt=0, description="weight of distance in (23) [1/m]")
     mu2: float = Field(1.0, gt=0, description="weight of uncoveredness in (23)")
     exclusion: float | None = Field(
-        None, gt=0, description="waypoints keep this far from other agents/waypoints; default R"
+        None,
+        gt=0,
+        description="waypoints keep this far from other agents/waypoints; default (r + R)/2",
+    
     )
     standoff: float | None = Field(
         None, ge=0, description="agent is placed this far behind the target cell [m]; default R/2"
@@ -153,6 +171,9 @@ class SimulationConfig(_Section):
     snapshot_times: tuple[float, ...] = Field(
         (0, 5, 10, 15, 20, 25, 30, 50, 70, 90, 100, 150, 200, 400, 600),
         description="instants of coverage snapshots (Fig. 5) [s]",
+    )
+    kernel: Literal["auto", "numpy", "numba"] = Field(
+        "auto", description="footprint kernels: compiled (numba) when installed, or NumPy"
     )
     checkpoints: tuple[float, ...] = Field(
         (50, 100, 200, 300, 400, 500, 600), description="instants reported in coverage_at [s]"
@@ -235,11 +256,10 @@ class Scenario(_Section):
 
     @property
     def exclusion(self) -> float:
-        return (
-            self.supervisor.exclusion
-            if self.supervisor.exclusion is not None
-            else self.sensing.radius
-        )
+        """Waypoint exclusion distance: the scenario's, or (r + R)/2 (Sec. V: "the safe distance",
+        with room for the step that follows the jump)."""
+        ex = self.supervisor.exclusion
+        return ex if ex is not None else (self.avoidance.safety_radius + self.sensing.radius) / 2
 
     @property
     def standoff(self) -> float:
@@ -264,57 +284,152 @@ class Scenario(_Section):
 # ----------------------------------------------------------------------------- loading
 
 
+_MAX_ERRORS = 5  # a message lists this many problems, then says how many more there are
+
+
+def _loc_str(loc: tuple[Any, ...] | list[Any]) -> str:
+    """A location as a dotted path: ('agents', 'poses', 0, 2) -> 'agents.poses[0][2]'.
+
+    Keys that are not plain words are quoted (so the path stays on one line)."""
+    out = ""
+    for p in loc:
+        if isinstance(p, int):
+            out += f"[{p}]"
+            continue
+        s = str(p)
+        key = s if s and all(c.isalnum() or c in "_-" for c in s) and s.isascii() else repr(s)
+        out += f".{key}" if out else key
+    return out
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    """repr of a value, cut to `limit` characters; TOML spelling for booleans."""
+    text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _submodel(ann: Any) -> type[BaseModel] | None:
+    """The model class inside an annotation (`CoverageConfig`, `tuple[Obstacle, ...]`), if any."""
+    try:
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            return ann
+    except TypeError:  # parametrised generics such as tuple[float, ...]
+        pass
+    for arg in getattr(ann, "__args__", ()):
+        model = _submodel(arg)
+        if model is not None:
+            return model
+    return None
+
+
 def _format_error(err: ValidationError) -> str:
     lines = []
-    for e in err.errors():
-        loc = ".".join(str(p) for p in e["loc"])
-        msg = e["msg"].removeprefix("Value error, ")
-        if e["type"] == "extra_forbidden":
-            lines.append(_unknown_key_message(loc))
-            continue
+    errors = err.errors()
+    for e in errors[:_MAX_ERRORS]:
+        loc_t = tuple(e["loc"])
         got = e.get("input")
-        where = f"{loc}: " if loc else ""
-        shown = "" if isinstance(got, dict) or e["type"] == "value_error" else f" (got {got!r})"
-        lines.append(f"{where}{msg}{shown}")
-    return "; ".join(lines)
-
-
-def _unknown_key_message(loc: str) -> str:
-    parts = loc.split(".")
-    model: type[BaseModel] = Scenario
-    for p in parts[:-1]:
-        if p.isdigit():
+        if e["type"] == "extra_forbidden":
+            lines.append(_unknown_key_message(loc_t, got))
             continue
-        fld = model.model_fields.get(p)
-        ann = getattr(fld, "annotation", None) if fld else None
-        if isinstance(ann, type) and issubclass(ann, BaseModel):
-            model = ann
-        elif p == "circles":
-            model = Obstacle
-    allowed = sorted(model.model_fields)
-    guess = difflib.get_close_matches(parts[-1], allowed, n=1)
-    hint = f"; did you mean '{guess[0]}'?" if guess else ""
-    return f"unknown key '{loc}'{hint} (allowed here: {', '.join(allowed)})"
+        msg = e["msg"].removeprefix("Value error, ")
+        if e["type"] == "missing" and loc_t and isinstance(loc_t[-1], int):
+            loc_t, msg = loc_t[:-1], f"too few items, [{loc_t[-1]}] is missing (got {_short(got)})"
+        elif e["type"] == "missing":
+            msg = "required key is missing"
+        loc = _loc_str(loc_t)
+        # model validators already name their fields ("domain.width = 15.0 must ...")
+        where = f"{loc}: " if loc and not msg.startswith(loc) else ""
+        if e["type"] in ("value_error", "missing"):
+            shown = ""  # the message says it, or the input is the enclosing table
+        else:
+            shown = " (got a table)" if isinstance(got, dict) else f" (got {_short(got)})"
+        lines.append(f"{where}{msg}{shown}")
+    if len(errors) > _MAX_ERRORS:
+        lines.append(f"and {len(errors) - _MAX_ERRORS} more problems")
+    return " ".join("; ".join(lines).splitlines())
 
 
-def _check_finite(data: Any, path: str = "") -> None:
+def _unknown_key_message(loc: tuple[Any, ...], value: Any = None) -> str:
+    model: type[BaseModel] | None = Scenario
+    for p in loc[:-1]:
+        if isinstance(p, int) or model is None:
+            continue
+        fld = model.model_fields.get(str(p))
+        model = _submodel(fld.annotation) if fld is not None else None
+    allowed = sorted(model.model_fields) if model is not None else []
+    by_lower = {a.lower(): a for a in allowed}
+    guess = difflib.get_close_matches(str(loc[-1]).lower(), list(by_lower), n=1)
+    hint = f"; did you mean '{by_lower[guess[0]]}'?" if guess else ""
+    what = "section" if len(loc) == 1 and isinstance(value, dict) else "key"
+    return f"unknown {what} '{_loc_str(loc)}'{hint} (allowed here: {', '.join(allowed)})"
+
+
+def _check_finite(data: Any, path: tuple[Any, ...] = ()) -> None:
     if isinstance(data, float) and not math.isfinite(data):
-        raise ScenarioError(f"{path or 'value'}: must be a finite number, got {data}")
+        raise ScenarioError(f"{_loc_str(path) or 'value'}: must be a finite number, got {data}")
     if isinstance(data, dict):
         for k, v in data.items():
-            _check_finite(v, f"{path}.{k}" if path else str(k))
+            _check_finite(v, (*path, k))
     if isinstance(data, list | tuple):
         for k, v in enumerate(data):
-            _check_finite(v, f"{path}[{k}]")
+            _check_finite(v, (*path, k))
+
+
+def _check_scalar_types(data: Any, ann: Any, path: tuple[Any, ...] = ()) -> None:
+    """Reject what pydantic would silently convert: `true` or "6.0" for a number, 1 or "yes"
+    for a boolean. Walks `data` along the annotation `ann`; everything else is left to pydantic."""
+    args: tuple[Any, ...] = getattr(ann, "__args__", ())
+    if type(None) in args:  # `float | None`
+        ann = next((a for a in args if a is not type(None)), ann)
+        args = getattr(ann, "__args__", ())
+    if ann in (int, float) and isinstance(data, bool | str):
+        kind = "an integer" if ann is int else "a number"
+        raise ScenarioError(f"{_loc_str(path)}: must be {kind}, got {_short(data)}")
+    if ann is bool and not isinstance(data, bool):
+        raise ScenarioError(f"{_loc_str(path)}: must be true or false, got {_short(data)}")
+    model = _submodel(ann) if not args else None
+    if model is not None and isinstance(data, dict):
+        for k, v in data.items():
+            fld = model.model_fields.get(k) if isinstance(k, str) else None
+            if fld is not None:
+                _check_scalar_types(v, fld.annotation, (*path, k))
+    elif getattr(ann, "__origin__", None) is tuple and isinstance(data, list | tuple):
+        items = [args[0]] * len(data) if len(args) == 2 and args[1] is Ellipsis else list(args)
+        for k, (v, a) in enumerate(zip(data, items, strict=False)):
+            _check_scalar_types(v, a, (*path, k))
+
+
+def _overflowing_section(data: dict[str, Any]) -> str:
+    """The section whose own validation overflows (a value so large that arithmetic fails)."""
+    for key, value in data.items():
+        fld = Scenario.model_fields.get(key) if isinstance(key, str) else None
+        model = _submodel(fld.annotation) if fld is not None else None
+        if model is None or not isinstance(value, dict):
+            continue
+        try:
+            model.model_validate(value)
+        except ArithmeticError:
+            return key
+        except ValidationError:
+            continue
+    return "scenario"
 
 
 def scenario_from_dict(data: dict[str, Any]) -> Scenario:
     """Validate a nested mapping into a Scenario; raises ScenarioError with one message."""
     _check_finite(data)
+    _check_scalar_types(data, Scenario)
     try:
         return Scenario.model_validate(data)
     except ValidationError as err:
         raise ScenarioError(_format_error(err)) from None
+    except ArithmeticError as err:  # e.g. round(inf) for a huge domain.width / domain.cell
+        where = _overflowing_section(data) if isinstance(data, dict) else "scenario"
+        shown = f" (got {_short(data[where])})" if where != "scenario" else ""
+        raise ScenarioError(
+            f"{where}: values too large or too small to check ({err}){shown}; "
+            "use numbers of a physical size"
+        ) from None
 
 
 def builtin_names() -> list[str]:
@@ -388,7 +503,8 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, int | float):
         return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+        # JSON escapes are valid TOML basic-string escapes; TOML also forbids a raw DEL
+        return json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):

@@ -144,7 +144,9 @@ def sensing_gradient(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> Float
     Inside SF_i, S = 1 / sum_k 1/c_k, so dS/dq_i = S^2 sum_k c_k^-2 dc_k/dq_i with
     dc1/d(x_i, y_i) = 2 (x - x_i, y - y_i), dphi/dx_i = (y - y_i)/d^2,
     dphi/dy_i = -(x - x_i)/d^2, dphi/dtheta_i = -1, dc2 = -dphi, dc3 = +dphi.
-    The factors (S/c_k)^2 lie in [0, 1], so the result is bounded; zero outside SF_i.
+    The factors (S/c_k)^2 lie in [0, 1] and sum to at most 1, so |dS/dtheta_i| <= 1 and
+    |dS/dp_i| <= sqrt(4 d^2 + 1/d^2): bounded away from the apex, growing like 1/d towards it
+    (where S itself is discontinuous); finite for every finite input; zero outside SF_i.
     """
     pts = np.asarray(points, dtype=float)
     c1, c2, c3, d2, _ = constraints(pts, pose, fp)

@@ -79,6 +79,11 @@ def place_obstacles(scn: Scenario, rng: np.random.Generator) -> FloatArray:
     w, hgt = scn.domain.width, scn.domain.height
     rad = scn.obstacles.random_radius
     gap = 2.0 * scn.obstacles.clearance
+    if scn.obstacles.random_count and min(w, hgt) <= 2 * (rad + gap):
+        raise ScenarioError(
+            f"obstacles.random_radius = {rad} with clearance {scn.obstacles.clearance} leaves no "
+            f"room for an obstacle in a {w} x {hgt} domain; use smaller obstacles"
+        )
     for _ in range(scn.obstacles.random_count):
         for _attempt in range(10_000):
             cx, cy = rng.uniform(rad + gap, w - rad - gap), rng.uniform(rad + gap, hgt - rad - gap)
@@ -102,6 +107,11 @@ def initial_poses(scn: Scenario, obstacles: FloatArray, rng: np.random.Generator
         poses[:, 2] = wrap_angle(poses[:, 2])
         return poses
     w, hgt, m = scn.domain.width, scn.domain.height, a.start_margin
+    if min(w, hgt) <= 2 * m:
+        raise ScenarioError(
+            f"agents.start_margin = {m} leaves no room for random starts in a {w} x {hgt} "
+            "domain; it must be less than half the smaller side"
+        )
     sep = a.start_separation
     clear = scn.obstacles.clearance + scn.avoidance.safety_radius / 2
     pts: list[tuple[float, float]] = []
@@ -131,7 +141,13 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
     poses = initial_poses(scn, obstacles, rng)
     grid = Grid.rectangle(scn.domain.width, scn.domain.height, scn.domain.cell, obstacles)
     fp = Footprint(scn.sensing.radius, scn.sensing.half_angle)
-    av = AvoidanceParams(scn.sensing.radius, scn.avoidance.safety_radius, fp.half_angle, scn.beta)
+    av = AvoidanceParams(
+        scn.sensing.radius,
+        scn.avoidance.safety_radius,
+        fp.half_angle,
+        scn.beta,
+        scn.avoidance.inside_safety,
+    )
     gains = ControlGains(
         scn.coverage.k_u, scn.coverage.k_omega, scn.k_av, scn.avoidance.omega_max, scn.coverage.law
     )
@@ -140,6 +156,7 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
         sup.mu1,
         sup.mu2,
         scn.exclusion,
+        min(scn.exclusion, scn.avoidance.safety_radius + scn.avoidance.max_substep),
         scn.obstacles.clearance + scn.avoidance.safety_radius / 2,
         scn.standoff,
         sup.headings,

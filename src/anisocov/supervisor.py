@@ -13,7 +13,7 @@ the agent sits on p* itself, as in the paper (whose camera apex then does not se
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -36,6 +36,7 @@ class WaypointRules:
     """Parameters of steps (ii)-(iii).
 
     mu1 [1/m], mu2: weights of (23); exclusion: distance from other agents and waypoints [m];
+    fallback_exclusion: the smaller distance tried when no cell keeps `exclusion` [m];
     clearance: distance from obstacle surfaces [m]; standoff: distance of the agent behind p*
     [m]; headings: number of candidate headings; wall_margin: distance from the walls [m].
     """
@@ -43,6 +44,7 @@ class WaypointRules:
     mu1: float
     mu2: float
     exclusion: float
+    fallback_exclusion: float
     clearance: float
     standoff: float
     headings: int
@@ -117,17 +119,17 @@ def select_waypoints(
         fixed = [poses[j, :2] for j in range(poses.shape[0]) if j != i and j not in chosen]
         fixed += [p[:2] for p in chosen.values()]
         others = np.array(fixed).reshape(-1, 2)
-        target_rules = WaypointRules(
-            rules.mu1, rules.mu2, rules.exclusion, rules.clearance, 0.0, 1, 0.0
-        )
-        ok = _valid_positions(pts, grid, others, obstacles, target_rules)
-        if not np.any(ok):
-            continue
-        cost = waypoint_cost(pts[ok], poses[i, :2], q_vals[ok], c_star, rules)
-        target = pts[ok][int(np.argmin(cost))]
-        pose = _best_pose(target, q_total, grid, others, obstacles, fp, c_star, rules, offset)
-        if pose is not None:
-            chosen[i] = pose
+        for excl in dict.fromkeys((rules.exclusion, rules.fallback_exclusion)):
+            used = replace(rules, exclusion=excl)
+            ok = _valid_positions(pts, grid, others, obstacles, replace(used, wall_margin=0.0))
+            if not np.any(ok):
+                continue
+            cost = waypoint_cost(pts[ok], poses[i, :2], q_vals[ok], c_star, used)
+            target = pts[ok][int(np.argmin(cost))]
+            pose = _best_pose(target, q_total, grid, others, obstacles, fp, c_star, used, offset)
+            if pose is not None:
+                chosen[i] = pose
+                break
     return chosen
 
 

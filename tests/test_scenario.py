@@ -1,0 +1,433 @@
+"""Scenario loading (scenario.py): files, built-ins, overrides, error messages, and a property
+test that no mutated scenario escapes as anything but a one-line ScenarioError."""
+
+from __future__ import annotations
+
+import copy
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from anisocov.scenario import (
+    Scenario,
+    ScenarioError,
+    apply_overrides,
+    builtin_names,
+    dump_toml,
+    load_scenario,
+    parse_override,
+    read_scenario_dict,
+    scenario_from_dict,
+)
+from anisocov.simulation import build_setup
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+PAPER = read_scenario_dict("paper")
+
+
+def _error(data: dict[str, Any]) -> str:
+    with pytest.raises(ScenarioError) as info:
+        scenario_from_dict(data)
+    msg = str(info.value)
+    assert msg and "\n" not in msg
+    return msg
+
+
+def _with(section: str, **values: Any) -> dict[str, Any]:
+    data = copy.deepcopy(PAPER)
+    data[section].update(values)
+    return data
+
+
+# ------------------------------------------------------------------------ the paper scenario
+
+
+def test_paper_is_builtin_and_carries_sec_vi_values() -> None:
+    assert "paper" in builtin_names()
+    scn = load_scenario("paper")
+    assert scn.agents.count == 4
+    assert (scn.domain.width, scn.domain.height) == (15.0, 15.0)
+    assert (scn.sensing.radius, scn.avoidance.safety_radius) == (6.0, 3.0)
+    assert scn.sensing.half_angle == pytest.approx(math.pi / 6)
+    assert (scn.coverage.c_star, scn.coverage.k_u, scn.coverage.k_omega) == (1.0, 0.535, 0.05)
+    assert scn.simulation.duration == 600.0
+    # k_av = 1.01 x 3 k_u alpha (C* R)^2 / cos(alpha) = 1.01 x 34.93
+    assert scn.k_av == pytest.approx(1.01 * 3 * 0.535 * (math.pi / 6) * 36 / math.cos(math.pi / 6))
+
+
+def test_file_and_builtin_name_load_the_same(tmp_path: Path) -> None:
+    path = tmp_path / "copy.toml"
+    path.write_text(load_scenario("paper").to_toml(), encoding="utf-8")
+    assert load_scenario(path) == load_scenario("paper")
+    assert load_scenario(str(path)) == load_scenario("paper")
+
+
+def test_to_toml_round_trips_with_poses_and_obstacles() -> None:
+    scn = load_scenario(
+        "paper",
+        [
+            "agents.count=2",
+            "agents.poses=[[2,2,0],[12,12,3.1]]",
+            "obstacles.circles=[{x=7.5,y=7.5,radius=1.0}]",
+            'description="quote \\" and backslash \\\\ and\\nnewline"',
+        ],
+    )
+    back = scenario_from_dict(tomllib.loads(scn.to_toml()))
+    assert back == scn
+
+
+# ------------------------------------------------------------------------------- overrides
+
+
+def test_parse_override_reads_toml_values_and_falls_back_to_strings() -> None:
+    assert parse_override("coverage.k_u=1.0") == (["coverage", "k_u"], 1.0)
+    assert parse_override(" agents.count = 6 ") == (["agents", "count"], 6)
+    assert parse_override("coverage.law=printed") == (["coverage", "law"], "printed")
+    assert parse_override('coverage.law="printed"') == (["coverage", "law"], "printed")
+    assert parse_override("supervisor.enabled=false") == (["supervisor", "enabled"], False)
+    assert parse_override("description=a=b") == (["description"], "a=b")
+    assert parse_override("agents.poses=[[2,2,0]]") == (["agents", "poses"], [[2, 2, 0]])
+    nan = parse_override("coverage.k_u=nan")[1]
+    assert isinstance(nan, float) and math.isnan(nan)
+
+
+@pytest.mark.parametrize(
+    ("item", "fragment"),
+    [
+        ("coverage.k_u", "--set expects key=value"),
+        ("=1", "empty key"),
+        ("coverage..k_u=1", "empty key"),
+        ("coverage.=1", "empty key"),
+    ],
+)
+def test_parse_override_rejects_malformed_items(item: str, fragment: str) -> None:
+    with pytest.raises(ScenarioError, match="--set") as info:
+        parse_override(item)
+    assert fragment in str(info.value)
+    assert item in str(info.value)
+
+
+def test_apply_overrides_copies_and_reports_non_sections() -> None:
+    data = read_scenario_dict("paper")
+    out = apply_overrides(data, ["coverage.k_u=1.0", "newsection.key=3"])
+    assert out["coverage"]["k_u"] == 1.0 and out["newsection"] == {"key": 3}
+    assert data == PAPER  # the input is not modified
+    with pytest.raises(ScenarioError, match=r"'k_u' is not a section"):
+        apply_overrides(data, ["coverage.k_u.x=1"])
+
+
+def test_load_scenario_applies_overrides() -> None:
+    assert load_scenario("paper", ["coverage.k_u=1.0"]).coverage.k_u == 1.0
+    assert load_scenario("paper", ["coverage.law=printed"]).coverage.law == "printed"
+    scn = load_scenario("paper", ["agents.poses=[[2,2,0],[12,12,3.1]]", "agents.count=2"])
+    assert scn.agents.count == 2
+    assert scn.agents.poses == ((2.0, 2.0, 0.0), (12.0, 12.0, 3.1))
+    assert load_scenario("paper", ["seed=7"]).seed == 7
+
+
+# --------------------------------------------------------------------------- error messages
+
+
+@pytest.mark.parametrize(
+    ("data", "fragments"),
+    [
+        (_with("coverage", k_uu=1.0), ["unknown key 'coverage.k_uu'", "did you mean 'k_u'?"]),
+        (_with("coverage", K_U=1.0), ["did you mean 'k_u'?"]),
+        ({**PAPER, "sensng": {"radius": 6.0}}, ["unknown section 'sensng'", "'sensing'"]),
+        ({**PAPER, "sede": 3}, ["unknown key 'sede'", "did you mean 'seed'?"]),
+        ({**PAPER, "zzz": {}}, ["unknown section 'zzz'", "allowed here: agents, avoidance"]),
+        (
+            _with("obstacles", circles=[{"x": 1.0, "y": 1.0, "radius": 1.0, "radus": 2.0}]),
+            ["unknown key 'obstacles.circles[0].radus'", "did you mean 'radius'?"],
+        ),
+        (
+            _with("coverage", **{"a b\nc": 1}),
+            ["unknown key 'coverage.'a b\\nc''", "allowed here: c_star"],
+        ),
+    ],
+)
+def test_unknown_keys_name_the_path_and_suggest(data: dict[str, Any], fragments: list[str]) -> None:
+    msg = _error(data)
+    for f in fragments:
+        assert f in msg
+
+
+@pytest.mark.parametrize(
+    ("data", "fragments"),
+    [
+        (_with("coverage", k_u="fast"), ["coverage.k_u", "must be a number", "'fast'"]),
+        (_with("coverage", k_u="1.0"), ["coverage.k_u", "must be a number", "'1.0'"]),
+        (_with("coverage", k_u=True), ["coverage.k_u", "must be a number", "true"]),
+        (_with("agents", count=True), ["agents.count", "must be an integer", "true"]),
+        (_with("agents", count=2.5), ["agents.count", "integer", "2.5"]),
+        (_with("supervisor", enabled=1), ["supervisor.enabled", "true or false", "got 1"]),
+        (_with("supervisor", enabled="no"), ["supervisor.enabled", "true or false", "'no'"]),
+        (_with("coverage", law="fastest"), ["coverage.law", "'ascent' or 'printed'", "fastest"]),
+        (_with("agents", poses=[[2, "x", 0]]), ["agents.poses[0][1]", "number", "'x'"]),
+        (
+            _with("agents", count=1, poses=[[2, 2]]),
+            ["agents.poses[0]", "too few items", "got [2, 2]"],
+        ),
+        (_with("obstacles", circles=[{"x": 1, "y": 1}]), ["obstacles.circles[0].radius"]),
+        ({**PAPER, "coverage": 3}, ["coverage", "valid dictionary", "got 3"]),
+        ({**PAPER, "name": 3}, ["name", "valid string", "got 3"]),
+        (
+            _with("agents", count=2, poses=[[1, 1, 0]] * 40),
+            ["agents.poses has 40 entries"],
+        ),
+    ],
+)
+def test_wrong_types_name_field_value_and_allowed(
+    data: dict[str, Any], fragments: list[str]
+) -> None:
+    msg = _error(data)
+    for f in fragments:
+        assert f in msg, msg
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize(
+    ("section", "key"),
+    [("coverage", "k_u"), ("sensing", "half_angle"), ("avoidance", "beta"), ("simulation", "dt")],
+)
+def test_non_finite_numbers_are_rejected_by_path(section: str, key: str, value: float) -> None:
+    msg = _error(_with(section, **{key: value}))
+    assert msg == f"{section}.{key}: must be a finite number, got {value}"
+
+
+def test_non_finite_inside_lists_and_tables() -> None:
+    msg = _error(_with("agents", count=1, poses=[[2.0, 2.0, math.nan]]))
+    assert msg.startswith("agents.poses[0][2]: must be a finite number")
+    msg = _error(_with("obstacles", circles=[{"x": math.inf, "y": 1.0, "radius": 1.0}]))
+    assert msg.startswith("obstacles.circles[0].x: must be a finite number")
+
+
+def test_model_validator_messages_are_not_prefixed_twice() -> None:
+    msg = _error(_with("domain", cell=0.7))
+    assert msg.startswith("domain.width = 15.0 must be a whole multiple of domain.cell = 0.7")
+    msg = _error(_with("simulation", dt=700.0))
+    assert msg.startswith("simulation.dt = 700.0 must not exceed duration 600.0")
+
+
+def test_many_errors_stay_on_one_short_line() -> None:
+    data = copy.deepcopy(PAPER)
+    for key in data["coverage"]:
+        data["coverage"][key] = [1, 2]
+    for key in data["domain"]:
+        data["domain"][key] = {"a": 1}
+    msg = _error(data)
+    assert "more problems" in msg and len(msg) < 1000
+
+
+def test_overflowing_values_become_scenario_errors() -> None:
+    msg = _error(_with("domain", width=1e308, cell=1e-10))
+    assert msg.startswith("domain.width:") and "1e+308" in msg  # above the 1e5 m bound
+    msg = _error(_with("domain", width=10.0, cell=5e-324))  # width/cell = inf
+    assert msg.startswith("domain: values too large or too small")
+
+
+def test_missing_sources_name_the_source(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=r"no built-in scenario.*built-in: paper"):
+        read_scenario_dict("no-such-scenario")
+    with pytest.raises(ScenarioError, match=r"does not exist"):
+        read_scenario_dict(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[coverage\nk_u = 1\n", encoding="utf-8")
+    with pytest.raises(ScenarioError, match=r"bad.toml: not valid TOML: .*line 1"):
+        read_scenario_dict(bad)
+
+
+def test_nan_and_inf_in_a_toml_file(tmp_path: Path) -> None:
+    path = tmp_path / "nan.toml"
+    path.write_text("[sensing]\nradius = inf\n", encoding="utf-8")
+    with pytest.raises(ScenarioError, match=r"^sensing.radius: must be a finite number, got inf$"):
+        load_scenario(path)
+    path.write_text("[coverage]\nk_omega = -nan\n", encoding="utf-8")
+    with pytest.raises(ScenarioError, match=r"^coverage.k_omega: must be a finite number"):
+        load_scenario(path)
+
+
+# ---------------------------------------------------------------- property: mutated scenarios
+
+_SPECIAL = [0, 0.0, -0.0, -1, 1, 2, 0.5, -2.5, 1e308, -1e308, 5e-324, 1e-12, 1e12, math.pi / 2]
+_NEAR_KEYS = ["k_uu", "sensng", "radius", "Cell", "count", "", "poses", "x", "half angle"]
+
+scalars = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(min_value=-50.0, max_value=50.0),
+    st.sampled_from(_SPECIAL),
+    st.integers(min_value=-(2**70), max_value=2**70),
+    st.integers(min_value=-3, max_value=20),
+    st.booleans(),
+    st.text(max_size=6),
+    st.sampled_from(["ascent", "printed", "own", "jump", "simulate", "1.0", "nan"]),
+    st.none(),
+)
+numbers = st.one_of(
+    st.sampled_from(_SPECIAL),
+    st.floats(min_value=-1e3, max_value=1e3),
+    st.floats(min_value=1e-3, max_value=1e200),
+    st.integers(min_value=-3, max_value=10),
+)
+json_values = st.recursive(
+    scalars,
+    lambda inner: (
+        st.lists(inner, max_size=4)
+        | st.dictionaries(st.text(max_size=5) | st.sampled_from(_NEAR_KEYS), inner, max_size=3)
+    ),
+    max_leaves=8,
+)
+
+
+def _slots(node: Any, path: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
+    """Every key / index path in a nested dict-and-list value."""
+    out: list[tuple[Any, ...]] = []
+    items = node.items() if isinstance(node, dict) else enumerate(node)
+    for k, v in items:
+        out.append((*path, k))
+        if isinstance(v, dict | list):
+            out.extend(_slots(v, (*path, k)))
+    return out
+
+
+def _parent(data: Any, path: tuple[Any, ...]) -> Any:
+    for k in path[:-1]:
+        data = data[k]
+    return data
+
+
+@st.composite
+def mutated_paper(draw: st.DrawFn) -> dict[str, Any]:
+    """The paper scenario with 1-4 random replacements, scalings, deletions or extra keys."""
+    data = copy.deepcopy(PAPER)
+    for _ in range(draw(st.integers(1, 4))):
+        slots = _slots(data)
+        op = draw(st.sampled_from(["replace", "replace", "scale", "delete", "add"]))
+        if not slots:
+            op = "add"
+        if op == "add":
+            holders = [()] + [s for s in slots if isinstance(_parent(data, s)[s[-1]], dict)]
+            where = draw(st.sampled_from(holders))
+            node = _parent(data, (*where, None)) if where else data
+            key = draw(st.sampled_from(_NEAR_KEYS) | st.text(max_size=5))
+            node[key] = draw(json_values)
+            continue
+        path = draw(st.sampled_from(slots))
+        parent = _parent(data, path)
+        if op == "delete":
+            del parent[path[-1]]
+        elif op == "scale" and isinstance(parent[path[-1]], int | float):
+            parent[path[-1]] *= draw(st.sampled_from([0, -1, 0.5, 2, 3, 1e-3, 1e3, 1e200]))
+        elif isinstance(parent[path[-1]], int | float) and draw(st.booleans()):
+            parent[path[-1]] = draw(numbers)
+        else:
+            parent[path[-1]] = draw(json_values)
+    return data
+
+
+def _cheap_to_set_up(scn: Scenario) -> bool:
+    """Scenario validation puts no bound on grid size or on placement effort, so a mutated
+    scenario may legitimately take minutes in build_setup; keep the property fast."""
+    cells = (scn.domain.width / scn.domain.cell) * (scn.domain.height / scn.domain.cell)
+    return cells <= 1e6 and scn.agents.count <= 6 and scn.obstacles.random_count <= 8
+
+
+def test_huge_sensing_radius_is_rejected_at_validation() -> None:
+    with pytest.raises(ScenarioError, match=r"sensing\.radius"):
+        scenario_from_dict(_with("sensing", radius=1e200))
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"agents": {"start_margin": 8.0}},
+        {"obstacles": {"random_count": 1, "random_radius": 7.0}},
+    ],
+)
+def test_margins_wider_than_the_domain_are_scenario_errors(change: dict[str, Any]) -> None:
+    data = copy.deepcopy(PAPER)
+    for section, values in change.items():
+        data[section].update(values)
+    with pytest.raises(ScenarioError, match="leaves no room"):
+        build_setup(scenario_from_dict(data))
+
+
+def test_domain_accepted_by_validation_is_accepted_by_the_grid() -> None:
+    data = _with("domain", width=1.0000005, height=1.0, cell=1.0)
+    data["agents"].update(count=1, start_margin=0.1)
+    data["avoidance"].update(safety_radius=0.5)
+    data["sensing"].update(radius=1.0)
+    data["supervisor"].update(wall_margin=0.1)
+    scn = scenario_from_dict(data)
+    assert build_setup(scn).grid.nx == 1
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated_paper())
+def test_mutated_scenarios_validate_or_raise_one_line_scenario_error(
+    data: dict[str, Any],
+) -> None:
+    try:
+        scn = scenario_from_dict(data)
+    except ScenarioError as err:
+        msg = str(err)
+        assert msg.strip() and "\n" not in msg and "\r" not in msg
+        return
+    assert isinstance(scn, Scenario)
+    if _cheap_to_set_up(scn):
+        try:
+            build_setup(scn)
+        except ScenarioError as err:
+            assert str(err).strip() and "\n" not in str(err)
+
+
+toml_scalars = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from(_SPECIAL),
+    st.integers(min_value=-(2**63), max_value=2**63 - 1),
+    st.booleans(),
+    st.text(max_size=6),
+)
+toml_values = toml_scalars | st.lists(toml_scalars | st.lists(toml_scalars, max_size=3), max_size=3)
+
+
+@st.composite
+def mutated_paper_two_levels(draw: st.DrawFn) -> dict[str, Any]:
+    """Mutations that dump_toml can write: leaves of the paper's sections and top level."""
+    data = copy.deepcopy(PAPER)
+    for _ in range(draw(st.integers(1, 3))):
+        section = draw(
+            st.sampled_from([None, *(k for k, v in data.items() if isinstance(v, dict))])
+        )
+        node = data if section is None else data[section]
+        leaves = [k for k, v in node.items() if not isinstance(v, dict)]
+        key = draw(st.sampled_from(leaves + _NEAR_KEYS[:4]))
+        if draw(st.booleans()) and key in node:
+            del node[key]
+        else:
+            node[key] = draw(toml_values)
+    return data
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated_paper_two_levels())
+def test_mutated_scenario_files_load_or_raise_one_line_scenario_error(
+    tmp_path_factory: pytest.TempPathFactory, data: dict[str, Any]
+) -> None:
+    path = tmp_path_factory.mktemp("scn") / "mutated.toml"
+    path.write_text(dump_toml(data), encoding="utf-8")
+    try:
+        scn = load_scenario(path)
+    except ScenarioError as err:
+        assert str(err).strip() and "\n" not in str(err)
+        return
+    assert scn == scenario_from_dict(tomllib.loads(scn.to_toml()))
