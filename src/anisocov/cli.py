@@ -1,4 +1,4 @@
-"""The `anisocov` command line: run, validate, show, plot, figure.
+"""The `anisocov` command line: run, validate, show, plot, figure, sweep, sweep-report.
 
 Exit status: 0 success, 2 bad input (scenario, arguments, output directory; nothing written),
 1 a run that failed after it started.
@@ -81,6 +81,20 @@ def _parser() -> argparse.ArgumentParser:
         help="allow replacing anisocov output files in a non-empty --out",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--checkpoint-every",
+        type=float,
+        default=None,
+        metavar="T",
+        help="save a checkpoint into --out every T simulated seconds (resume with --resume)",
+    )
+    run.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="continue the run whose checkpoint is in DIR; results are written there",
+    )
 
     val = sub.add_parser("validate", help="check a scenario file without running it")
     _add_scenario_args(val, optional=False)
@@ -111,6 +125,37 @@ def _parser() -> argparse.ArgumentParser:
     )
     fig.add_argument("--scenario", default="paper", help="scenario giving R, r, alpha, beta")
     fig.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+
+    swp = sub.add_parser(
+        "sweep", help="run a parameter sweep on Dask (resumable); one table row per run"
+    )
+    swp.add_argument("sweep_file", type=Path, help="sweep file (.toml), see docs/sweeps.md")
+    swp.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output directory (default: out/sweep-<file stem>); an existing sweep's is resumed",
+    )
+    swp.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="use the Dask cluster at ADDRESS (e.g. tcp://10.0.0.5:8786) instead of starting a "
+        "local one; 'synchronous' runs in this process without Dask",
+    )
+    swp.add_argument(
+        "--workers", type=int, default=None, help="local cluster size (default: one per CPU)"
+    )
+    swp.add_argument(
+        "--keep-results", action="store_true", help="also keep results/<run_id>/result.nc"
+    )
+    swp.add_argument(
+        "--retry-failed", action="store_true", help="run again the runs recorded as failed"
+    )
+    swp.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    rep = sub.add_parser("sweep-report", help="figures and a markdown table of a sweep's results")
+    rep.add_argument("sweep_dir", type=Path, help="the --out directory of `anisocov sweep`")
     return ap
 
 
@@ -131,32 +176,78 @@ def _check_outdir(out: Path, overwrite: bool) -> None:
         )
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+def _prepare_run(args: argparse.Namespace) -> tuple[Any, Path]:
+    """The Simulation to run and its output directory; raises before writing anything."""
+    from .checkpoint import CheckpointError, load_checkpoint
     from .simulation import Simulation
 
+    if args.checkpoint_every is not None and not args.checkpoint_every > 0:
+        raise UsageError(f"--checkpoint-every must be > 0 seconds, got {args.checkpoint_every}")
+    if args.resume is not None:
+        if args.scenario != "paper" or args.overrides or args.seed is not None or args.out:
+            raise UsageError(
+                "--resume takes no scenario, --set, --seed or --out: they come from the checkpoint"
+            )
+        try:
+            return load_checkpoint(args.resume), args.resume
+        except CheckpointError as err:
+            raise UsageError(str(err)) from None
     scn = load_scenario(args.scenario, args.overrides)
     if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     seed = scn.seed if args.seed is None else args.seed
-    out = args.out if args.out is not None else Path("out") / f"{scn.name}-seed{seed}"
+    safe_name = "".join(c if c.isalnum() or c in "-_." else "_" for c in scn.name) or "run"
+    out = args.out if args.out is not None else Path("out") / f"{safe_name}-seed{seed}"
     _check_outdir(out, args.overwrite)
+    frame_interval = scn.simulation.duration / 200 if args.animate else None
     try:  # every input error surfaces here, before anything is written
-        sim = Simulation(scn, seed)
+        sim = Simulation(scn, seed, frame_interval)
     except (ValueError, ArithmeticError, MemoryError) as err:
         raise _setup_error(err) from None
-    result = sim.run(progress=None if args.quiet else _progress_bar(sim), every=100)
+    return sim, out
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .checkpoint import CHECKPOINT_NAME, save_checkpoint
+    from .simulation import SimulationError
+
+    sim, out = _prepare_run(args)
+    scn = sim.setup.scenario
+    ck = (lambda s: save_checkpoint(s, out)) if args.checkpoint_every else None
+    try:
+        result = sim.run(
+            progress=None if args.quiet else _progress_bar(sim),
+            every=100,
+            checkpoint=ck,
+            checkpoint_every=args.checkpoint_every,
+        )
+    except SimulationError as err:
+        sim.partial_result().save(out)
+        print(f"anisocov: run failed: {err}; partial results (complete = false) in {out}",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_FAILED
+    if not sim.complete:
+        save_checkpoint(sim, out)
+        result.save(out)
+        print(
+            f"anisocov: interrupted at t = {sim.step_index * sim.dt:g} s; partial results "
+            f"(complete = false) in {out}; continue with: anisocov run --resume {out}",
+            file=sys.stderr,
+        )
+        return 130
     nc, js = result.save(out)
+    (out / CHECKPOINT_NAME).unlink(missing_ok=True)
     written = [nc, js]
     if not args.no_figures:
         from . import plotting
 
         written += plotting.save_figures(result.dataset, out)
         if args.animate:
-            written += plotting.animate(result.dataset, out / "coverage.gif")
+            written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
     s = result.summary
     print(
-        f"{scn.name} seed {seed}: covered {100 * s['coverage_fraction']:.2f}% of D at "
-        f"t = {s['t_final']:g} s (E/E0 = {s['normalized_error']:.6f}), min pair distance "
+        f"{scn.name} seed {sim.setup.seed}: covered {100 * s['coverage_fraction']:.2f}% of D "
+        f"at t = {s['t_final']:g} s (E/E0 = {s['normalized_error']:.6f}), min pair distance "
         f"{_fmt(s['min_pair_distance'])} m (r = {scn.avoidance.safety_radius:g}), "
         f"{len(s['supervisor_activations'])} supervisor activations, "
         f"{s['wall_time_s']:.1f} s wall"
@@ -272,12 +363,51 @@ def cmd_figure(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise UsageError("--workers sizes the local cluster; it cannot go with --scheduler")
+    out = args.out if args.out is not None else Path("out") / f"sweep-{args.sweep_file.stem}"
+    done = run_sweep(
+        args.sweep_file,
+        out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        keep_results=args.keep_results,
+        retry_failed=args.retry_failed,
+        progress=not args.quiet,
+    )
+    ok = len(done.table) - done.failed
+    print(
+        f"{done.total} runs: {ok} ok, {done.failed} failed ({done.executed} run now, "
+        f"{done.reused} found done in {out}); {done.wall_time_s:.1f} s wall, {done.scheduler}"
+    )
+    for p in done.written:
+        print(f"  wrote {p}")
+    return EXIT_OK if done.failed == 0 else EXIT_FAILED
+
+
+def cmd_sweep_report(args: argparse.Namespace) -> int:
+    from .sweep import sweep_report
+
+    if not args.sweep_dir.is_dir():
+        raise UsageError(f"no sweep directory at {args.sweep_dir}")
+    for p in sweep_report(args.sweep_dir):
+        print(f"wrote {p}")
+    return EXIT_OK
+
+
 COMMANDS = {
     "run": cmd_run,
     "validate": cmd_validate,
     "show": cmd_show,
     "plot": cmd_plot,
     "figure": cmd_figure,
+    "sweep": cmd_sweep,
+    "sweep-report": cmd_sweep_report,
 }
 
 

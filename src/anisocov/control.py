@@ -163,9 +163,7 @@ def agent_control(
     mode = switching_mode(pair)
     if mode == COVERAGE:
         return u_cov, w_cov, mode
-    u_av = avoidance_linear(
-        pair, float(pose[2]), gains.k_av, params.inside_safety == "saturate"
-    )
+    u_av = avoidance_linear(pair, float(pose[2]), gains.k_av, params.inside_safety == "saturate")
     if mode == AVOID_LINEAR:
         return u_av, w_cov, mode
     return u_av, avoidance_angular(pair, u_av, float(pose[2]), neigh, gains.omega_max), mode

@@ -126,6 +126,17 @@ class NumbaEngine(Engine):
         self._all = np.arange(n, dtype=np.int64)
         self._out = np.zeros((n, 3))
 
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        del state["_k"]  # a module: re-imported on unpickling
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        from . import kernels
+
+        self.__dict__.update(state)
+        self._k = kernels
+
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         who = self._all if agents is None else np.asarray(agents, dtype=np.int64)
         g, fp = self.grid, self.fp

@@ -31,10 +31,29 @@ class RunResult:
     dataset: xr.Dataset
     summary: dict[str, Any]
 
+    frames: xr.Dataset | None = None
+
     @classmethod
     def from_simulation(cls, sim: Simulation) -> RunResult:
         ds = build_dataset(sim)
-        return cls(ds, build_summary(sim, ds))
+        frames = None
+        if sim.frames:
+            g = sim.setup.grid
+            frames = xr.Dataset(
+                {
+                    "coverage_frames": (
+                        ("frame", "y", "x"),
+                        np.array(sim.frames).reshape(-1, g.ny, g.nx),
+                        {"units": "1"},
+                    )
+                },
+                coords={"frame_time": (("frame",), np.array(sim.frame_times), {"units": "s"})},
+            )
+        return cls(ds, build_summary(sim, ds), frames)
+
+    def animation_dataset(self) -> xr.Dataset:
+        """The dataset with the animation frames merged in (when the run kept them)."""
+        return self.dataset if self.frames is None else xr.merge([self.dataset, self.frames])
 
     def save(self, outdir: str | Path) -> tuple[Path, Path]:
         """Write result.nc and summary.json into outdir (created if needed), atomically."""
@@ -180,6 +199,8 @@ def build_summary(sim: Simulation, ds: xr.Dataset) -> dict[str, Any]:
         "steps_below_safety_radius": s.steps_below_safety_radius,
         "steps_inside_obstacle_clearance": s.steps_inside_clearance,
         "steps_outside_domain": s.steps_outside_domain,
+        "steps_guard_braked": s.steps_guard_braked,
+        "steps_blind_closing": s.steps_blind_closing,
         "supervisor_activations": [float(t) for t in sim.trace.activations],
         "mode_fractions": {
             name: float(c) / max(1, mode_counts.sum())
@@ -195,6 +216,13 @@ def build_summary(sim: Simulation, ds: xr.Dataset) -> dict[str, Any]:
     }
 
 
+def _default_mode() -> int:
+    """0o666 minus the process umask: the permissions an ordinary open() would give."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def write_text_atomic(path: Path, text: str) -> None:
     """Write text to path via a temporary file and an atomic rename."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -203,6 +231,7 @@ def write_text_atomic(path: Path, text: str) -> None:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, _default_mode())  # mkstemp creates files readable by the owner only
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -220,6 +249,7 @@ def write_dataset_atomic(ds: xr.Dataset, path: Path) -> None:
     }
     try:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
+        os.chmod(tmp, _default_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -10,8 +10,8 @@ and the allowed range. `--set key=value` overrides use dotted keys (``coverage.k
 from __future__ import annotations
 
 import copy
-import json
 import difflib
+import json
 import math
 import sys
 from importlib import resources
@@ -56,8 +56,8 @@ class DomainConfig(_Section):
         cells = (self.width / self.cell) * (self.height / self.cell)
         if cells > MAX_CELLS:
             raise ValueError(
-                f"domain.cell = {self.cell} gives {cells:.3g} grid cells; at most {MAX_CELLS:,} are "
-                "allowed (use a larger domain.cell)"
+                f"domain.cell = {self.cell} gives {cells:.3g} grid cells; at most "
+                f"{MAX_CELLS:,} are allowed (use a larger domain.cell)"
             )
         return self
 
@@ -151,7 +151,6 @@ class SupervisorConfig(_Section):
         None,
         gt=0,
         description="waypoints keep this far from other agents/waypoints; default (r + R)/2",
-    
     )
     standoff: float | None = Field(
         None, ge=0, description="agent is placed this far behind the target cell [m]; default R/2"
@@ -160,6 +159,16 @@ class SupervisorConfig(_Section):
     transit: Literal["jump", "simulate"] = "jump"
     transit_speed: float = Field(1.0, gt=0, description="speed of simulated transit [m/s]")
     headings: int = Field(16, ge=1, description="candidate headings tried at a waypoint")
+
+
+class SafetyConfig(_Section):
+    """Safety beyond the paper's continuous-time argument (docs/safety.md)."""
+
+    guard: bool = Field(
+        True,
+        description="discrete-time guard: scale u so no pair gets within r, no agent within an "
+        "obstacle's clearance or out of D (needs short-range omnidirectional proximity)",
+    )
 
 
 class SimulationConfig(_Section):
@@ -203,6 +212,7 @@ class Scenario(_Section):
     avoidance: AvoidanceConfig = AvoidanceConfig()
     supervisor: SupervisorConfig = SupervisorConfig()
     obstacles: ObstaclesConfig = ObstaclesConfig()
+    safety: SafetyConfig = SafetyConfig()
     simulation: SimulationConfig = SimulationConfig()
 
     @model_validator(mode="after")

@@ -22,9 +22,12 @@ or into an obstacle's clearance is replaced by a turn on the spot (u = 0).
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
+import threading
 import time as _time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -46,6 +49,7 @@ from .coverage import Grid, initial_error
 from .dynamics import unicycle_step
 from .engine import Engine, make_engine
 from .geometry import FloatArray, wrap_angle
+from .safety import close_pairs, guard_velocities
 from .scenario import Scenario, ScenarioError
 from .sensing import Footprint, detection_mask
 from .supervisor import WaypointRules, is_stalled, select_waypoints
@@ -191,6 +195,8 @@ class Safety:
     steps_below_safety_radius: int = 0
     steps_inside_clearance: int = 0
     steps_outside_domain: int = 0
+    steps_guard_braked: int = 0
+    steps_blind_closing: int = 0
 
 
 @dataclass
@@ -202,7 +208,10 @@ class _Transit:
 class Simulation:
     """One run of a scenario. `run()` steps to the final time and returns a `RunResult`."""
 
-    def __init__(self, scenario: Scenario, seed: int | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, seed: int | None = None, frame_interval: float | None = None
+    ) -> None:
+        """frame_interval: also keep Q every this many seconds (for animations; not saved)."""
         self.setup = build_setup(scenario, seed)
         su = self.setup
         scn = su.scenario
@@ -229,10 +238,17 @@ class Simulation:
         self.last_check_error = self.e0
         self.check_every = max(1, round(scn.supervisor.check_period / self.dt))
         self._snap_steps = {round(t / self.dt): t for t in scn.simulation.snapshot_times}
+        self._frame_every = (
+            max(1, round(frame_interval / self.dt)) if frame_interval is not None else 0
+        )
+        self.frames: list[FloatArray] = []
+        self.frame_times: list[float] = []
         self._ckpt_steps = {round(t / self.dt): t for t in scn.simulation.checkpoints}
         self.wall_time = 0.0
         self.complete = False
-        self._below = self._inside = self._outside = False
+        self.interrupted = False
+        self._started = False
+        self._below = self._inside = self._outside = self._braked = False
 
     # ---------------------------------------------------------------- coverage bookkeeping
 
@@ -357,22 +373,51 @@ class Simulation:
 
     # ------------------------------------------------------------------------ integration
 
-    def _guarded_move(self, u: FloatArray, w: FloatArray, h_: float) -> None:
-        """Integrate one (sub-)step; a move leaving D or entering a clearance becomes a turn."""
+    def _reach(self, u: FloatArray, w: FloatArray) -> float:
+        """Largest speed any agent can actually use this step: |u|, or what the guard lets it
+        move over the whole step (an agent held by the guard needs no sub-steps)."""
         su = self.setup
-        new = unicycle_step(self.poses, u, w, h_)
-        wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
-        bad = (new[:, 0] < 0) | (new[:, 0] > wd) | (new[:, 1] < 0) | (new[:, 1] > ht)
-        if su.obstacles.size:
-            clear = su.scenario.obstacles.clearance
-            gap_new = self._obstacle_gaps(new[:, :2])
-            gap_old = self._obstacle_gaps(self.poses[:, :2])
-            bad |= np.any((gap_new <= clear) & (gap_new < gap_old), axis=1)
-        if np.any(bad):
-            turn = unicycle_step(self.poses[bad], np.zeros(int(bad.sum())), w[bad], h_)
-            new[bad] = turn
-        self.poses = new
+        if not su.scenario.safety.guard or float(np.max(np.abs(u), initial=0.0)) * self.dt <= (
+            su.scenario.avoidance.max_substep
+        ):
+            return float(np.max(np.abs(u), initial=0.0))
+        safe = guard_velocities(
+            self.poses, u, w, self.dt, su.avoidance.safety_radius, su.obstacles,
+            su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
+        )  # fmt: skip
+        return float(np.max(np.abs(safe), initial=0.0))
+
+    def _guarded_move(self, u: FloatArray, w: FloatArray, h_: float) -> None:
+        """Integrate one (sub-)step, through the discrete-time guard when it is on."""
+        su = self.setup
+        if su.scenario.safety.guard:
+            safe = guard_velocities(
+                self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles,
+                su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell,
+                su.grid.ny * su.grid.cell,
+            )  # fmt: skip
+            self._braked = self._braked or bool(np.any(np.abs(safe) < np.abs(u) - 1e-12))
+            u = safe
+        self.poses = unicycle_step(self.poses, u, w, h_)
         self._account_safety()
+
+    def _blind_closing(self, before: FloatArray) -> bool:
+        """Did some pair within R get closer during the step while neither saw the other?"""
+        su = self.setup
+        pairs = close_pairs(before[:, :2], su.footprint.radius)
+        if not pairs.size:
+            return False
+        i, j = pairs[:, 0], pairs[:, 1]
+        d0 = np.hypot(*(before[i, :2] - before[j, :2]).T)
+        d1 = np.hypot(*(self.poses[i, :2] - self.poses[j, :2]).T)
+        for a, b in pairs[d1 < d0 - 1e-12]:
+            fp = su.footprint
+            if (
+                not detection_mask(before[b : b + 1, :2], before[a], fp)[0]
+                and not detection_mask(before[a : a + 1, :2], before[b], fp)[0]
+            ):
+                return True
+        return False
 
     def _obstacle_gaps(self, pts: FloatArray) -> FloatArray:
         obs = self.setup.obstacles
@@ -462,6 +507,9 @@ class Simulation:
             self.trace.snapshots.append(self.q_total.copy())
         if k in self._ckpt_steps:
             self.trace.coverage_at[self._ckpt_steps[k]] = self.n_covered / self.n_domain
+        if self._frame_every and k % self._frame_every == 0:
+            self.frames.append(self.q_total.astype(np.float32))
+            self.frame_times.append(k * self.dt)
 
     def step(self) -> None:
         """Advance one dt from step_index; the engine holds S_i at the current poses and Q
@@ -486,8 +534,9 @@ class Simulation:
         if self.step_index % su.scenario.simulation.record_every == 0:
             self._record()
         self.engine.deposit(0.5 * dt)
-        self._below = self._inside = self._outside = False
-        n_sub = max(1, math.ceil(float(np.max(np.abs(u))) * dt / su.scenario.avoidance.max_substep))
+        self._below = self._inside = self._outside = self._braked = False
+        start_poses = self.poses.copy()
+        n_sub = max(1, math.ceil(self._reach(u, w) * dt / su.scenario.avoidance.max_substep))
         h_ = dt / n_sub
         speeds = u
         for sub in range(n_sub):
@@ -506,38 +555,97 @@ class Simulation:
         s.steps_below_safety_radius += int(self._below)
         s.steps_inside_clearance += int(self._inside)
         s.steps_outside_domain += int(self._outside)
+        s.steps_guard_braked += int(self._braked)
+        s.steps_blind_closing += int(self._blind_closing(start_poses))
         self.step_index += 1
         self.engine.sample(self.poses)
         self.engine.deposit(0.5 * dt)
         self._observe()
 
-    def run(
-        self, progress: Callable[[Simulation], None] | None = None, every: int = 200
-    ) -> RunResult:
-        """Step to the final time; `progress(sim)` is called every `every` steps."""
-        from .result import RunResult
-
-        start = _time.perf_counter()
-        self._below = self._inside = self._outside = False
+    def _start(self) -> None:
+        """Account for the initial state and sample the first footprints (once per run)."""
+        self._below = self._inside = self._outside = self._braked = False
         self._account_safety()
         self.safety.steps_below_safety_radius += int(self._below)
         self.safety.steps_outside_domain += int(self._outside)
         self.safety.steps_inside_clearance += int(self._inside)
         self.engine.sample(self.poses)
         self._observe()
-        while self.step_index < self.n_steps:
-            self.step()
-            if progress is not None and self.step_index % every == 0:
-                progress(self)
-        self.u = np.zeros(self.n)
-        self.omega = np.zeros(self.n)
-        self.engine.resync()
-        self._record()
-        self.complete = True
-        self.wall_time = _time.perf_counter() - start
+        self._started = True
+
+    def run(
+        self,
+        progress: Callable[[Simulation], None] | None = None,
+        every: int = 200,
+        checkpoint: Callable[[Simulation], None] | None = None,
+        checkpoint_every: float | None = None,
+    ) -> RunResult:
+        """Step to the final time (or on from where a resumed run stopped).
+
+        progress(sim) is called every `every` steps; checkpoint(sim) every `checkpoint_every`
+        simulated seconds. Ctrl-C (SIGINT) stops the run at the next step boundary, so the state
+        stays consistent: the result then has complete = False (a second Ctrl-C interrupts at
+        once). A non-finite state raises SimulationError after recording `failure`.
+        """
+        from .result import RunResult
+
+        start = _time.perf_counter()
+        if not getattr(self, "_started", False):
+            self._start()
+        ck_steps = (
+            max(1, round(checkpoint_every / self.dt)) if checkpoint and checkpoint_every else 0
+        )
+        self.interrupted = False
+        with _stop_on_sigint() as stop:
+            try:
+                while self.step_index < self.n_steps and not stop.requested:
+                    self.step()
+                    if progress is not None and self.step_index % every == 0:
+                        progress(self)
+                    if ck_steps and self.step_index % ck_steps == 0 and checkpoint is not None:
+                        checkpoint(self)
+            finally:
+                self.wall_time += _time.perf_counter() - start
+            self.interrupted = stop.requested
+        if self.step_index >= self.n_steps:
+            self.u = np.zeros(self.n)
+            self.omega = np.zeros(self.n)
+            self.engine.resync()
+            self._record()
+            self.complete = True
         if progress is not None:
             progress(self)
         return RunResult.from_simulation(self)
+
+    def partial_result(self) -> RunResult:
+        """The result so far (complete = False unless the run has finished)."""
+        from .result import RunResult
+
+        return RunResult.from_simulation(self)
+
+
+class _StopFlag:
+    requested = False
+
+
+@contextlib.contextmanager
+def _stop_on_sigint() -> Iterator[_StopFlag]:
+    """While active, the first SIGINT sets a flag instead of raising (main thread only)."""
+    flag = _StopFlag()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        if flag.requested:
+            raise KeyboardInterrupt
+        flag.requested = True
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 __all__ = ["Setup", "Simulation", "SimulationError", "build_setup"]

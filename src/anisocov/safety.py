@@ -1,0 +1,127 @@
+"""Discrete-time safety guard: the integrator never lets a pair come within r, an agent within
+its clearance of an obstacle, or an agent out of D.
+
+The avoidance law of Theorem 2 is a continuous-time argument over the two sensing cones. A
+sampled implementation breaks it in two ways (SPEC §7): large steps (k_av dt ~ 1.8 m) and
+neighbours approaching from the blind sides, seen by nobody. The guard is the last line: before
+each (sub-)step it scales every agent's linear velocity by a factor lambda_i in [0, 1] so that
+
+  - for every pair closer than r + (their displacements): agent i's own move shortens the
+    distance by at most half the remaining margin (d_ij - r)/2, so with both moving d stays >= r;
+  - the distance to an obstacle surface shortens by at most gap - clearance;
+  - the end point stays inside D;
+
+and an agent whose scaled move still violates one of these turns on the spot (u = 0), which
+cannot bring anything closer. Moves that increase a distance are never limited. The guard needs
+the positions of agents within about r + 2 |u| h of each agent, i.e. a short-range
+omnidirectional proximity sense (a bumper or ultrasonic ring), which the paper's cones do not
+provide; it is therefore switchable (`safety.guard`), and its interventions are counted.
+
+Pure functions: arrays in, arrays out.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .dynamics import unicycle_step
+from .geometry import FloatArray
+
+
+def close_pairs(pos: FloatArray, radius: float) -> np.ndarray:
+    """(P, 2) index pairs i < j with |p_i - p_j| < radius (k-d tree)."""
+    if pos.shape[0] < 2 or radius <= 0:
+        return np.zeros((0, 2), dtype=np.intp)
+    return cKDTree(pos).query_pairs(radius, output_type="ndarray")
+
+
+def _violations(
+    old: FloatArray,
+    new: FloatArray,
+    pairs: np.ndarray,
+    r: float,
+    obstacles: FloatArray,
+    clearance: float,
+    width: float,
+    height: float,
+) -> np.ndarray:
+    """(N,) agents whose move ends in a violation that the move itself made worse."""
+    bad = (new[:, 0] < 0) | (new[:, 0] > width) | (new[:, 1] < 0) | (new[:, 1] > height)
+    if pairs.size:
+        i, j = pairs[:, 0], pairs[:, 1]
+        d_old = np.hypot(*(old[i, :2] - old[j, :2]).T)
+        d_new = np.hypot(*(new[i, :2] - new[j, :2]).T)
+        # which of the two made it worse: the one whose own move (other fixed) shortens d
+        di = d_old - np.hypot(*(new[i, :2] - old[j, :2]).T)
+        dj = d_old - np.hypot(*(old[i, :2] - new[j, :2]).T)
+        hit = (d_new < r) & (d_new < d_old)
+        neither = (di <= 0) & (dj <= 0)  # only the two moves together shorten d: stop both
+        bad[i[hit & ((di > 0) | neither)]] = True
+        bad[j[hit & ((dj > 0) | neither)]] = True
+    if obstacles.size:
+        g_old = _gaps(old, obstacles)
+        g_new = _gaps(new, obstacles)
+        bad |= np.any((g_new < clearance) & (g_new < g_old), axis=1)
+    return bad
+
+
+def _gaps(poses: FloatArray, obstacles: FloatArray) -> FloatArray:
+    """(N, K) distances from agents to obstacle surfaces."""
+    dx = poses[:, None, 0] - obstacles[None, :, 0]
+    dy = poses[:, None, 1] - obstacles[None, :, 1]
+    return np.hypot(dx, dy) - obstacles[None, :, 2]
+
+
+def guard_velocities(
+    poses: FloatArray,
+    u: FloatArray,
+    omega: FloatArray,
+    h: float,
+    r: float,
+    obstacles: FloatArray,
+    clearance: float,
+    width: float,
+    height: float,
+) -> FloatArray:
+    """Scaled linear velocities (N,) so the (sub-)step of length h is safe (module docstring).
+
+    poses: (N, 3); u, omega: (N,); obstacles: (K, 3) [cx, cy, radius]; D = [0, width] x
+    [0, height]. The returned u is u * lambda with lambda in [0, 1].
+    """
+    disp = np.abs(u) * h
+    new = unicycle_step(poses, u, omega, h)
+    lam = np.ones(poses.shape[0])
+    reach = r + 2.0 * float(disp.max(initial=0.0)) + 1e-9
+    pairs = close_pairs(poses[:, :2], reach)
+    if pairs.size:
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = np.hypot(*(poses[i, :2] - poses[j, :2]).T)
+        half = np.maximum(0.0, 0.5 * (d - r))
+        for a, b in ((i, j), (j, i)):
+            dec = d - np.hypot(*(new[a, :2] - poses[b, :2]).T)  # shortening by a's own move
+            limit = np.where(dec > half, half / np.maximum(dec, 1e-300), 1.0)
+            np.minimum.at(lam, a, limit)
+    if obstacles.size:
+        gap = _gaps(poses, obstacles)
+        dec = gap - _gaps(new, obstacles)
+        room = np.maximum(0.0, gap - clearance)
+        limit = np.where(dec > room, room / np.maximum(dec, 1e-300), 1.0)
+        lam = np.minimum(lam, limit.min(axis=1))
+    for k, size in ((0, width), (1, height)):
+        step = new[:, k] - poses[:, k]
+        over = np.where(step > 0, (size - poses[:, k]) / np.where(step > 0, step, 1.0), 1.0)
+        under = np.where(step < 0, poses[:, k] / np.where(step < 0, -step, 1.0), 1.0)
+        lam = np.minimum(lam, np.clip(np.minimum(over, under), 0.0, 1.0))
+    scaled = u * lam
+    # the limits above are first order in the step; verify and stop whoever still violates
+    pairs_all = close_pairs(poses[:, :2], reach)
+    for _ in range(poses.shape[0] + 1):
+        bad = _violations(
+            poses, unicycle_step(poses, scaled, omega, h), pairs_all, r, obstacles, clearance,
+            width, height,
+        )  # fmt: skip
+        if not np.any(bad & (scaled != 0)):
+            break
+        scaled = np.where(bad, 0.0, scaled)
+    return scaled

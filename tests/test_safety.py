@@ -1,0 +1,94 @@
+"""The discrete-time guard: no step ever ends with a pair within r, an agent within an
+obstacle's clearance, or outside D (whatever u, omega and h), and it never limits moves away."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from anisocov.dynamics import unicycle_step
+from anisocov.safety import guard_velocities
+
+R_SAFE = 3.0
+W = H = 15.0
+NO_OBS = np.zeros((0, 3))
+
+
+def min_pair(poses: np.ndarray) -> float:
+    d = np.hypot(poses[:, None, 0] - poses[None, :, 0], poses[:, None, 1] - poses[None, :, 1])
+    d[np.diag_indices(len(poses))] = np.inf
+    return float(d.min())
+
+
+def test_head_on_pair_stops_at_r():
+    poses = np.array([[5.0, 7.0, 0.0], [8.5, 7.0, math.pi]])  # 3.5 m apart, facing
+    u = np.array([35.0, 35.0])
+    w = np.zeros(2)
+    safe = guard_velocities(poses, u, w, 0.05, R_SAFE, NO_OBS, 1.0, W, H)
+    new = unicycle_step(poses, safe, w, 0.05)
+    assert min_pair(new) >= R_SAFE - 1e-9
+    assert np.all(np.abs(safe) < 35.0)  # both were slowed
+    assert min_pair(unicycle_step(poses, u, w, 0.05)) < R_SAFE  # unguarded they would collide
+
+
+def test_moving_away_is_not_limited():
+    poses = np.array([[5.0, 7.0, math.pi], [8.1, 7.0, 0.0]])  # 3.1 m apart, back to back
+    u = np.array([2.0, 2.0])
+    safe = guard_velocities(poses, u, np.zeros(2), 0.05, R_SAFE, NO_OBS, 1.0, W, H)
+    np.testing.assert_array_equal(safe, u)
+
+
+def test_walls_and_obstacles():
+    obstacles = np.array([[7.5, 7.5, 1.0]])
+    poses = np.array([[14.9, 3.0, 0.0], [5.6, 7.5, 0.0], [1.0, 12.0, math.pi / 2]])
+    u = np.array([5.0, 5.0, 1.0])
+    safe = guard_velocities(poses, u, np.zeros(3), 0.1, R_SAFE, obstacles, 0.5, W, H)
+    new = unicycle_step(poses, safe, np.zeros(3), 0.1)
+    assert new[0, 0] <= W  # stopped at the wall
+    gap = math.hypot(new[1, 0] - 7.5, new[1, 1] - 7.5) - 1.0
+    assert gap >= 0.5 - 1e-9  # stopped at the clearance
+    assert safe[2] == 1.0  # free agent untouched
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(2, 12),
+    speed=st.floats(0.1, 80.0),
+    h=st.floats(1e-3, 0.2),
+)
+def test_guard_property(seed, n, speed, h):
+    """Random feasible configurations and arbitrary commands: every guarded step is safe."""
+    rng = np.random.default_rng(seed)
+    obstacles = np.array([[4.0, 4.0, 1.0], [11.0, 10.0, 1.5]])
+    clearance = 0.5
+    pts: list[np.ndarray] = []
+    while len(pts) < n:
+        p = rng.uniform(0.0, 15.0, 2)
+        if all(np.hypot(*(p - q)) > R_SAFE for q in pts) and np.all(
+            np.hypot(p[0] - obstacles[:, 0], p[1] - obstacles[:, 1]) - obstacles[:, 2] > clearance
+        ):
+            pts.append(p)
+        if len(pts) < n and rng.random() < 0.001:
+            break
+    poses = np.column_stack([np.array(pts), rng.uniform(-math.pi, math.pi, len(pts))])
+    for _ in range(5):
+        u = rng.uniform(-speed, speed, len(pts))
+        w = rng.uniform(-3, 3, len(pts))
+        safe = guard_velocities(poses, u, w, h, R_SAFE, obstacles, clearance, W, H)
+        assert np.all(np.abs(safe) <= np.abs(u) + 1e-12)
+        assert np.all(np.sign(safe) * np.sign(u) >= 0)
+        poses = unicycle_step(poses, safe, w, h)
+        if len(pts) > 1:
+            assert min_pair(poses) >= R_SAFE - 1e-9
+        gaps = (
+            np.hypot(
+                poses[:, None, 0] - obstacles[None, :, 0], poses[:, None, 1] - obstacles[None, :, 1]
+            )
+            - obstacles[None, :, 2]
+        )
+        assert gaps.min() >= clearance - 1e-9
+        assert np.all((poses[:, :2] >= 0) & (poses[:, :2] <= 15.0))
