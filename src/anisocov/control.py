@@ -9,7 +9,7 @@ way information about other agents reaches `agent_control`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -30,7 +30,9 @@ class Neighbours:
 
     positions: (K, 2) [m]; headings: (K,) [rad] (0 for obstacles); speeds: (K,) current u_j
     [m/s] (0 for obstacles); radius: (K,) rho_j (0 for agents) [m]; safety: (K,) r per
-    neighbour [m] (r for agents, the obstacle clearance for obstacles).
+    neighbour [m] (r for agents, the obstacle clearance for obstacles); omni: (K,) bool or None,
+    True for a neighbour found only by the optional proximity ring (outside S_i): it is avoided
+    as if it were in the central cone (sigma = 0, A = V).
     """
 
     positions: FloatArray
@@ -38,6 +40,7 @@ class Neighbours:
     speeds: FloatArray
     radius: FloatArray
     safety: FloatArray
+    omni: np.ndarray | None = None
 
     @classmethod
     def none(cls) -> Neighbours:
@@ -50,13 +53,17 @@ class Neighbours:
 
 @dataclass(frozen=True, slots=True)
 class ControlGains:
-    """k_u, k_omega of (19), k_av of (22), and the omega_av saturation [rad/s]."""
+    """k_u, k_omega of (19), k_av of (22), the omega_av saturation [rad/s], the coverage law,
+    and the sign function of (22): "sgn" (the paper's) or "smooth", k_av tanh(x / sign_width)
+    of the normalised sum x in [-1, 1] (no chattering between +-k_av)."""
 
     k_u: float
     k_omega: float
     k_av: float
     omega_max: float
     law: Literal["ascent", "printed"] = "ascent"
+    sign: Literal["sgn", "smooth"] = "sgn"
+    sign_width: float = 0.1
 
 
 def local_coverage_control(a1: float, a2: float, gains: ControlGains) -> tuple[float, float]:
@@ -71,7 +78,11 @@ def local_coverage_control(a1: float, a2: float, gains: ControlGains) -> tuple[f
 
 
 def avoidance_linear(
-    pair: PairAvoidance, theta: float, k_av: float, saturate_inside: bool = False
+    pair: PairAvoidance,
+    theta: float,
+    k_av: float,
+    saturate_inside: bool = False,
+    smooth_width: float | None = None,
 ) -> float:
     """u_av = -k_av sgn(sum_j dV_ij/dp_i . [cos th, sin th]), Eq. (22) with the descent sign.
 
@@ -81,7 +92,8 @@ def avoidance_linear(
     otherwise give sgn(0) = 0 and no push exactly where it is needed most.
     With saturate_inside, neighbours already inside their safety radius (d <= r) dominate: the
     agent moves along the heading direction that increases their distance. Returns 0 when the sum
-    is exactly zero (no neighbour in r < d < R, or a neighbour exactly abeam).
+    is exactly zero (no neighbour in r < d < R, or a neighbour exactly abeam). With smooth_width,
+    sgn(s) becomes tanh(x / smooth_width), x = s / sum |terms| in [-1, 1].
     """
     h = np.array([math.cos(theta), math.sin(theta)])
     if saturate_inside and np.any(pair.inside):
@@ -92,7 +104,10 @@ def avoidance_linear(
     if not np.any(active):
         return 0.0
     v = pair.v[active]
-    s = float(np.sum(np.exp(v.min() - v) * along[active]))
+    terms = np.exp(v.min() - v) * along[active]
+    s = float(np.sum(terms))
+    if smooth_width is not None:
+        return -k_av * math.tanh(s / float(np.sum(np.abs(terms))) / smooth_width)
     return -k_av * float(np.sign(s))
 
 
@@ -160,10 +175,18 @@ def agent_control(
     if len(neigh) == 0:
         return u_cov, w_cov, COVERAGE
     pair = evaluate_neighbours(pose, neigh, params)
+    if neigh.omni is not None and np.any(neigh.omni):
+        pair = replace(pair, sigma=np.where(neigh.omni, 0.0, pair.sigma))
     mode = switching_mode(pair)
     if mode == COVERAGE:
         return u_cov, w_cov, mode
-    u_av = avoidance_linear(pair, float(pose[2]), gains.k_av, params.inside_safety == "saturate")
+    u_av = avoidance_linear(
+        pair,
+        float(pose[2]),
+        gains.k_av,
+        params.inside_safety == "saturate",
+        gains.sign_width if gains.sign == "smooth" else None,
+    )
     if mode == AVOID_LINEAR:
         return u_av, w_cov, mode
     return u_av, avoidance_angular(pair, u_av, float(pose[2]), neigh, gains.omega_max), mode

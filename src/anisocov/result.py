@@ -201,6 +201,7 @@ def build_summary(sim: Simulation, ds: xr.Dataset) -> dict[str, Any]:
         "steps_outside_domain": s.steps_outside_domain,
         "steps_guard_braked": s.steps_guard_braked,
         "steps_blind_closing": s.steps_blind_closing,
+        "avoidance_sign_flips": s.avoidance_sign_flips,
         "supervisor_activations": [float(t) for t in sim.trace.activations],
         "mode_fractions": {
             name: float(c) / max(1, mode_counts.sum())

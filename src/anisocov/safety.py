@@ -83,8 +83,9 @@ def guard_velocities(
     clearance: float,
     width: float,
     height: float,
-) -> FloatArray:
-    """Scaled linear velocities (N,) so the (sub-)step of length h is safe (module docstring).
+) -> tuple[FloatArray, np.ndarray]:
+    """Scaled linear velocities (N,) so the (sub-)step of length h is safe (module docstring),
+    and (N,) bool: which agents were slowed because of another agent (not a wall or obstacle).
 
     poses: (N, 3); u, omega: (N,); obstacles: (K, 3) [cx, cy, radius]; D = [0, width] x
     [0, height]. The returned u is u * lambda with lambda in [0, 1].
@@ -102,6 +103,7 @@ def guard_velocities(
             dec = d - np.hypot(*(new[a, :2] - poses[b, :2]).T)  # shortening by a's own move
             limit = np.where(dec > half, half / np.maximum(dec, 1e-300), 1.0)
             np.minimum.at(lam, a, limit)
+    by_pair = lam < 1.0
     if obstacles.size:
         gap = _gaps(poses, obstacles)
         dec = gap - _gaps(new, obstacles)
@@ -123,5 +125,7 @@ def guard_velocities(
         )  # fmt: skip
         if not np.any(bad & (scaled != 0)):
             break
+        if pairs_all.size:
+            by_pair |= bad & np.isin(np.arange(poses.shape[0]), pairs_all)
         scaled = np.where(bad, 0.0, scaled)
-    return scaled
+    return scaled, by_pair

@@ -132,6 +132,12 @@ class AvoidanceConfig(_Section):
         "saturate",
         description="d <= r: 'saturate' = maximal danger (push away), 'printed' = v = 0 (Eq. (7))",
     )
+    sign: Literal["sgn", "smooth"] = Field(
+        "sgn", description="sign function of (22): 'sgn' (paper) or 'smooth' (tanh, no chatter)"
+    )
+    sign_width: float = Field(
+        0.1, gt=0, le=1, description="width of the smooth sign on the normalised sum"
+    )
     max_substep: float = Field(
         0.25, gt=0, description="largest displacement per integration sub-step [m]"
     )
@@ -168,6 +174,31 @@ class SafetyConfig(_Section):
         True,
         description="discrete-time guard: scale u so no pair gets within r, no agent within an "
         "obstacle's clearance or out of D (needs short-range omnidirectional proximity)",
+    )
+    ring_radius: float = Field(
+        0.0,
+        ge=0,
+        description="optional proximity ring [m]: agents closer than this are avoided even "
+        "outside S_i, as if in the central cone; 0 = off (the paper's sensing)",
+    )
+
+
+class FreezeFault(_Section):
+    """Actuator failure: agent `agent` stops (u = omega = 0) from time `time` on."""
+
+    agent: int = Field(ge=0)
+    time: float = Field(ge=0, description="[s]")
+
+
+class FaultsConfig(_Section):
+    """Faults a deployment meets: stopped agents and noisy pose estimates."""
+
+    freeze: tuple[FreezeFault, ...] = ()
+    pose_noise_xy: float = Field(
+        0.0, ge=0, le=10, description="std of Gaussian noise on perceived positions [m]"
+    )
+    pose_noise_theta: float = Field(
+        0.0, ge=0, le=3.2, description="std of Gaussian noise on perceived headings [rad]"
     )
 
 
@@ -213,6 +244,7 @@ class Scenario(_Section):
     supervisor: SupervisorConfig = SupervisorConfig()
     obstacles: ObstaclesConfig = ObstaclesConfig()
     safety: SafetyConfig = SafetyConfig()
+    faults: FaultsConfig = FaultsConfig()
     simulation: SimulationConfig = SimulationConfig()
 
     @model_validator(mode="after")
@@ -228,6 +260,12 @@ class Scenario(_Section):
                 f"avoidance.beta = {b} must be in (0, sensing.half_angle = "
                 f"{self.sensing.half_angle:.6f})"
             )
+        for k, fault in enumerate(self.faults.freeze):
+            if fault.agent >= self.agents.count:
+                raise ValueError(
+                    f"faults.freeze[{k}].agent = {fault.agent} does not exist: agents are "
+                    f"0..{self.agents.count - 1}"
+                )
         w, h = self.domain.width, self.domain.height
         poses = self.agents.poses
         if poses and len(poses) != self.agents.count:

@@ -153,7 +153,13 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
         scn.avoidance.inside_safety,
     )
     gains = ControlGains(
-        scn.coverage.k_u, scn.coverage.k_omega, scn.k_av, scn.avoidance.omega_max, scn.coverage.law
+        scn.coverage.k_u,
+        scn.coverage.k_omega,
+        scn.k_av,
+        scn.avoidance.omega_max,
+        scn.coverage.law,
+        scn.avoidance.sign,
+        scn.avoidance.sign_width,
     )
     sup = scn.supervisor
     rules = WaypointRules(
@@ -197,6 +203,7 @@ class Safety:
     steps_outside_domain: int = 0
     steps_guard_braked: int = 0
     steps_blind_closing: int = 0
+    avoidance_sign_flips: int = 0
 
 
 @dataclass
@@ -231,6 +238,10 @@ class Simulation:
         self.e0 = initial_error(g, self.c_star)
         self.n_domain = int(g.in_domain.sum())
         self.rng = np.random.default_rng([su.seed, 1])
+        self.noise_rng = np.random.default_rng([su.seed, 2])
+        self.freeze_at: dict[int, float] = {}
+        for fault in scn.faults.freeze:
+            self.freeze_at[fault.agent] = min(fault.time, self.freeze_at.get(fault.agent, np.inf))
         self.transit: dict[int, _Transit] = {}
         self.trace = Trace()
         self.safety = Safety()
@@ -274,21 +285,30 @@ class Simulation:
 
     # ----------------------------------------------------------------------- perception
 
-    def _perceive(self, i: int, cand: list[int], speeds: FloatArray) -> Neighbours:
-        """Neighbours of agent i inside S_i: agents in `cand` and obstacles."""
+    def _perceive(
+        self, i: int, cand: list[int], speeds: FloatArray, seen_poses: FloatArray
+    ) -> Neighbours:
+        """What agent i perceives: agents of `cand` and obstacles inside S_i, plus, with the
+        optional proximity ring, agents closer than `safety.ring_radius` (flagged omni).
+
+        seen_poses: (N, 3) poses as agents perceive them (true poses, or noisy ones).
+        """
         su = self.setup
         fp = su.footprint
-        pose = self.poses[i]
-        pos_list, head, spd, rad, saf = [], [], [], [], []
+        pose = seen_poses[i]
+        ring = su.scenario.safety.ring_radius
+        pos_list, head, spd, rad, saf, omni = [], [], [], [], [], []
         if cand:
             idx = np.array(cand)
-            seen = detection_mask(self.poses[idx, :2], pose, fp)
-            for j in idx[seen]:
-                pos_list.append(self.poses[j, :2])
-                head.append(self.poses[j, 2])
+            seen = detection_mask(seen_poses[idx, :2], pose, fp)
+            near = np.hypot(*(seen_poses[idx, :2] - pose[:2]).T) < ring
+            for j, by_ring in zip(idx[seen | near], (~seen & near)[seen | near], strict=True):
+                pos_list.append(seen_poses[j, :2])
+                head.append(seen_poses[j, 2])
                 spd.append(speeds[j])
                 rad.append(0.0)
                 saf.append(su.avoidance.safety_radius)
+                omni.append(bool(by_ring))
         if su.obstacles.size:
             c = su.obstacles[:, :2]
             off = pose[:2] - c
@@ -302,22 +322,40 @@ class Simulation:
                 spd.append(0.0)
                 rad.append(su.obstacles[k, 2])
                 saf.append(su.scenario.obstacles.clearance)
+                omni.append(False)
         if not pos_list:
             return Neighbours.none()
         return Neighbours(
-            np.array(pos_list), np.array(head), np.array(spd), np.array(rad), np.array(saf)
+            np.array(pos_list),
+            np.array(head),
+            np.array(spd),
+            np.array(rad),
+            np.array(saf),
+            np.array(omni) if any(omni) else None,
         )
 
-    def _candidates(self) -> list[list[int]]:
-        """For each agent, the other agents within R (centre distance), by a k-d tree."""
+    def _candidates(self, seen_poses: FloatArray) -> list[list[int]]:
+        """For each agent, the other agents within max(R, ring) (centre distance), k-d tree."""
         cand: list[list[int]] = [[] for _ in range(self.n)]
         if self.n < 2:
             return cand
-        tree = cKDTree(self.poses[:, :2])
-        for a, b in tree.query_pairs(self.setup.footprint.radius):
-            cand[a].append(b)
-            cand[b].append(a)
+        reach = max(self.setup.footprint.radius, self.setup.scenario.safety.ring_radius)
+        for a, b in close_pairs(seen_poses[:, :2], reach):
+            cand[a].append(int(b))
+            cand[b].append(int(a))
         return cand
+
+    def _seen_poses(self) -> FloatArray:
+        """Poses as the agents perceive them: true, or with the scenario's Gaussian noise."""
+        f = self.setup.scenario.faults
+        if f.pose_noise_xy == 0 and f.pose_noise_theta == 0:
+            return self.poses
+        noisy = self.poses.copy()
+        noisy[:, :2] += self.noise_rng.normal(0.0, f.pose_noise_xy, (self.n, 2))
+        noisy[:, 2] = wrap_angle(
+            noisy[:, 2] + self.noise_rng.normal(0.0, f.pose_noise_theta, self.n)
+        )
+        return noisy
 
     # -------------------------------------------------------------------------- control
 
@@ -343,17 +381,26 @@ class Simulation:
     ) -> tuple[FloatArray, FloatArray, np.ndarray]:
         """(u, omega, mode) of every agent from its base law and its perceived neighbours."""
         su = self.setup
-        cand = self._candidates()
+        seen = self._seen_poses()
+        cand = self._candidates(seen)
         u = np.empty(self.n)
         w = np.empty(self.n)
         mode = np.empty(self.n, dtype=np.int8)
+        t = self.step_index * self.dt
         for i in range(self.n):
-            neigh = self._perceive(i, cand[i], speeds)
-            ui, wi, mi = agent_control(self.poses[i], base[i], neigh, su.avoidance, su.gains)
+            if self._frozen(i, t):
+                u[i], w[i], mode[i] = 0.0, 0.0, COVERAGE
+                continue
+            neigh = self._perceive(i, cand[i], speeds, seen)
+            ui, wi, mi = agent_control(seen[i], base[i], neigh, su.avoidance, su.gains)
             if mi == COVERAGE and i in self.transit:
                 mi = TRANSIT
             u[i], w[i], mode[i] = ui, wi, mi
         return u, w, mode
+
+    def _frozen(self, i: int, t: float) -> bool:
+        """Has agent i's actuator failed by time t (faults.freeze)?"""
+        return i in self.freeze_at and t >= self.freeze_at[i] - 1e-9
 
     def _check_finite(self, u: FloatArray, w: FloatArray, mode: np.ndarray) -> None:
         t = self.step_index * self.dt
@@ -381,7 +428,7 @@ class Simulation:
             su.scenario.avoidance.max_substep
         ):
             return float(np.max(np.abs(u), initial=0.0))
-        safe = guard_velocities(
+        safe, _ = guard_velocities(
             self.poses, u, w, self.dt, su.avoidance.safety_radius, su.obstacles,
             su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
         )  # fmt: skip
@@ -391,12 +438,12 @@ class Simulation:
         """Integrate one (sub-)step, through the discrete-time guard when it is on."""
         su = self.setup
         if su.scenario.safety.guard:
-            safe = guard_velocities(
+            safe, by_pair = guard_velocities(
                 self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles,
                 su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell,
                 su.grid.ny * su.grid.cell,
             )  # fmt: skip
-            self._braked = self._braked or bool(np.any(np.abs(safe) < np.abs(u) - 1e-12))
+            self._braked = self._braked or bool(np.any(by_pair))
             u = safe
         self.poses = unicycle_step(self.poses, u, w, h_)
         self._account_safety()
@@ -461,11 +508,12 @@ class Simulation:
         ):
             return
         q = self.q_total.reshape(su.grid.ny, su.grid.nx)
+        movable = [i for i in range(self.n) if not self._frozen(i, k * self.dt)]
         chosen = select_waypoints(
             q,
             su.grid,
             self.poses,
-            list(range(self.n)),
+            movable,
             su.obstacles,
             su.footprint,
             self.c_star,
@@ -530,6 +578,10 @@ class Simulation:
             base.append(local_coverage_control(float(a[i, 1]), float(a[i, 2]), su.gains))
         u, w, mode = self._controls(base, self.u)
         self._check_finite(u, w, mode)
+        avoiding = (mode == AVOID_FULL) | (mode == AVOID_LINEAR)
+        was = (self.mode == AVOID_FULL) | (self.mode == AVOID_LINEAR)
+        flips = avoiding & was & (np.sign(u) * np.sign(self.u) < 0)
+        self.safety.avoidance_sign_flips += int(flips.sum())
         self.u, self.omega, self.mode = u, w, mode
         if self.step_index % su.scenario.simulation.record_every == 0:
             self._record()
