@@ -190,13 +190,15 @@ def pair_avoidance(
     params: AvoidanceParams,
     radius_j: ArrayLike = 0.0,
     safety_radius: ArrayLike | None = None,
+    detection_radius: ArrayLike | None = None,
 ) -> PairAvoidance:
     """A_ij of Eq. (13)-(14) and its gradients for K pairs, vectorised.
 
     p_i: (K, 2); theta_i: (K,); p_j: (K, 2) neighbour positions (obstacle centres);
     radius_j: (K,) or scalar obstacle radius rho_j (0 for agents); safety_radius: (K,) or scalar
-    r per pair (defaults to params.safety_radius). A neighbour outside S_i gets sigma = 1, so
-    A = 0 (Eq. (14) and the convention of SPEC §3).
+    r per pair (defaults to params.safety_radius); detection_radius: (K,) or scalar R of (7)
+    per pair (defaults to params.detection_radius; obstacles use a shorter one). A neighbour
+    outside S_i gets sigma = 1, so A = 0 (Eq. (14) and the convention of SPEC §3).
     """
     pi_ = np.atleast_2d(np.asarray(p_i, dtype=float))
     pj_ = np.atleast_2d(np.asarray(p_j, dtype=float))
@@ -206,7 +208,13 @@ def pair_avoidance(
         np.asarray(params.safety_radius if safety_radius is None else safety_radius, dtype=float),
         pi_.shape[:1],
     )
-    big_r, a, b = params.detection_radius, params.half_angle, params.beta
+    a, b = params.half_angle, params.beta
+    big_r = np.broadcast_to(
+        np.asarray(
+            params.detection_radius if detection_radius is None else detection_radius, dtype=float
+        ),
+        pi_.shape[:1],
+    )
 
     pij = pi_ - pj_
     dist_c = np.hypot(pij[:, 0], pij[:, 1])  # no overflow of |p_ij|^2 for |p_ij| ~ 1e155

@@ -32,7 +32,8 @@ class Neighbours:
     [m/s] (0 for obstacles); radius: (K,) rho_j (0 for agents) [m]; safety: (K,) r per
     neighbour [m] (r for agents, the obstacle clearance for obstacles); omni: (K,) bool or None,
     True for a neighbour found only by the optional proximity ring (outside S_i): it is avoided
-    as if it were in the central cone (sigma = 0, A = V).
+    as if it were in the central cone (sigma = 0, A = V); detection: (K,) R of (7) per neighbour
+    or None (= R for all; obstacles use clearance + band).
     """
 
     positions: FloatArray
@@ -41,6 +42,7 @@ class Neighbours:
     radius: FloatArray
     safety: FloatArray
     omni: np.ndarray | None = None
+    detection: FloatArray | None = None
 
     @classmethod
     def none(cls) -> Neighbours:
@@ -157,6 +159,7 @@ def evaluate_neighbours(
         params,
         radius_j=neigh.radius,
         safety_radius=neigh.safety,
+        detection_radius=neigh.detection,
     )
 
 

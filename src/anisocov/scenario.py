@@ -74,6 +74,12 @@ class ObstaclesConfig(_Section):
     """Known static circular obstacles, avoided like neighbours with u_j = 0 (SPEC §4)."""
 
     clearance: float = Field(1.0, gt=0, description="safety distance to an obstacle surface [m]")
+    avoid_band: float = Field(
+        1.5,
+        gt=0,
+        description="obstacles enter the avoidance law (7) within clearance + this of their "
+        "surface (their 'R') [m]",
+    )
     circles: tuple[Obstacle, ...] = ()
     random_count: int = Field(0, ge=0, description="extra obstacles placed by the seed")
     random_radius: float = Field(1.0, gt=0, description="radius of seeded obstacles [m]")

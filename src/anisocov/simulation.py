@@ -167,7 +167,7 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
         sup.mu2,
         scn.exclusion,
         min(scn.exclusion, scn.avoidance.safety_radius + scn.avoidance.max_substep),
-        scn.obstacles.clearance + scn.avoidance.safety_radius / 2,
+        scn.obstacles.clearance + scn.avoidance.max_substep,
         scn.standoff,
         sup.headings,
         sup.wall_margin,
@@ -297,7 +297,8 @@ class Simulation:
         fp = su.footprint
         pose = seen_poses[i]
         ring = su.scenario.safety.ring_radius
-        pos_list, head, spd, rad, saf, omni = [], [], [], [], [], []
+        pos_list, head, spd, rad, saf, omni, det = [], [], [], [], [], [], []
+        obs_det = su.scenario.obstacles.clearance + su.scenario.obstacles.avoid_band
         if cand:
             idx = np.array(cand)
             seen = detection_mask(seen_poses[idx, :2], pose, fp)
@@ -309,6 +310,7 @@ class Simulation:
                 rad.append(0.0)
                 saf.append(su.avoidance.safety_radius)
                 omni.append(bool(by_ring))
+                det.append(fp.radius)
         if su.obstacles.size:
             c = su.obstacles[:, :2]
             off = pose[:2] - c
@@ -323,6 +325,7 @@ class Simulation:
                 rad.append(su.obstacles[k, 2])
                 saf.append(su.scenario.obstacles.clearance)
                 omni.append(False)
+                det.append(obs_det)
         if not pos_list:
             return Neighbours.none()
         return Neighbours(
@@ -332,6 +335,7 @@ class Simulation:
             np.array(rad),
             np.array(saf),
             np.array(omni) if any(omni) else None,
+            np.array(det),
         )
 
     def _candidates(self, seen_poses: FloatArray) -> list[list[int]]:

@@ -4,9 +4,11 @@
 normalised rate |E(t_k) - E(t_(k-1))| / ((t_k - t_(k-1)) E(0)) is below `stall_rate`, it fires.
 (ii) Each agent in turn picks the uncovered cell p* minimising (23),
 mu1 |p_i - p| + mu2 / (C* - Q(p))^2, among cells of D that keep `exclusion` from the other agents
-and from the waypoints already given out, and `clearance` from obstacles. (iii) The agent is then
+and from the waypoints already given out. (iii) The agent is then
 placed `standoff` behind p*, looking at it, with the heading (among `headings` candidates) whose
-footprint would cover fastest, i.e. maximises -e~ = int h'(C* - Q) S (Eq. (15)). With standoff = 0
+footprint would cover fastest, i.e. maximises -e~ = int h'(C* - Q) S (Eq. (15)); the pose keeps
+`exclusion` from the others, `clearance` from obstacles and `wall_margin` from walls (a cell next
+to an obstacle can be a target: it is seen from a distance). With standoff = 0
 the agent sits on p* itself, as in the paper (whose camera apex then does not see p*).
 """
 
@@ -20,6 +22,10 @@ import numpy as np
 from .coverage import Grid, h_prime, sample_footprint
 from .geometry import FloatArray
 from .sensing import Footprint
+
+_NO_OBSTACLES = np.zeros((0, 3))
+MAX_TARGETS = 64
+"""How many of the cheapest cells of (23) an agent tries before it gets no waypoint."""
 
 
 def is_stalled(
@@ -121,14 +127,22 @@ def select_waypoints(
         others = np.array(fixed).reshape(-1, 2)
         for excl in dict.fromkeys((rules.exclusion, rules.fallback_exclusion)):
             used = replace(rules, exclusion=excl)
-            ok = _valid_positions(pts, grid, others, obstacles, replace(used, wall_margin=0.0))
+            # targets: any uncovered cell of D away from the others; the pose keeps the clearances
+            ok = _valid_positions(pts, grid, others, _NO_OBSTACLES, replace(used, wall_margin=0.0))
             if not np.any(ok):
                 continue
             cost = waypoint_cost(pts[ok], poses[i, :2], q_vals[ok], c_star, used)
-            target = pts[ok][int(np.argmin(cost))]
-            pose = _best_pose(target, q_total, grid, others, obstacles, fp, c_star, used, offset)
-            if pose is not None:
-                chosen[i] = pose
+            # the argmin of (23) first; if no admissible pose sees it (a corner behind an
+            # obstacle, say), the next cheapest targets, up to MAX_TARGETS of them
+            order = np.argsort(cost, kind="stable")[:MAX_TARGETS]
+            for target in pts[ok][order]:
+                pose = _best_pose(
+                    target, q_total, grid, others, obstacles, fp, c_star, used, offset
+                )
+                if pose is not None:
+                    chosen[i] = pose
+                    break
+            if i in chosen:
                 break
     return chosen
 
@@ -144,13 +158,17 @@ def _best_pose(
     rules: WaypointRules,
     offset: float,
 ) -> FloatArray | None:
-    """The candidate pose looking at `target` whose footprint covers fastest (max -e~)."""
+    """The candidate pose looking at `target` whose footprint covers fastest (max -e~): tried at
+    the standoff and, if none is admissible there, at half of it."""
     best: FloatArray | None = None
     best_score = -1.0
-    for k in range(rules.headings):
-        th = offset + 2.0 * math.pi * k / rules.headings
+    for k in range(2 * rules.headings):
+        standoff = rules.standoff if k < rules.headings else 0.5 * rules.standoff
+        if k == rules.headings and best is not None:
+            break
+        th = offset + 2.0 * math.pi * (k % rules.headings) / rules.headings
         th = math.remainder(th, 2.0 * math.pi)
-        pos = target - rules.standoff * np.array([math.cos(th), math.sin(th)])
+        pos = target - standoff * np.array([math.cos(th), math.sin(th)])
         if not _valid_positions(pos[None, :], grid, others, obstacles, rules)[0]:
             continue
         pose = np.array([pos[0], pos[1], th])
