@@ -261,7 +261,10 @@ def test_bad_files_exit_2_name_the_problem_and_write_nothing(
 @pytest.mark.parametrize(
     ("source", "fragment"),
     [
-        ("no-such-scenario", "no built-in scenario of that name (built-in: paper"),
+        (
+            "no-such-scenario",
+            "no built-in scenario of that name (built-in: crowded, frozen, obstacles, paper",
+        ),
         ("no/such/file.toml", "scenario file 'no/such/file.toml' does not exist"),
     ],
 )
