@@ -27,7 +27,7 @@ def test_head_on_pair_stops_at_r():
     poses = np.array([[5.0, 7.0, 0.0], [8.5, 7.0, math.pi]])  # 3.5 m apart, facing
     u = np.array([35.0, 35.0])
     w = np.zeros(2)
-    safe, _ = guard_velocities(poses, u, w, 0.05, R_SAFE, NO_OBS, 1.0, W, H)
+    safe, _, _ = guard_velocities(poses, u, w, 0.05, R_SAFE, NO_OBS, 1.0, W, H)
     new = unicycle_step(poses, safe, w, 0.05)
     assert min_pair(new) >= R_SAFE - 1e-9
     assert np.all(np.abs(safe) < 35.0)  # both were slowed
@@ -37,7 +37,7 @@ def test_head_on_pair_stops_at_r():
 def test_moving_away_is_not_limited():
     poses = np.array([[5.0, 7.0, math.pi], [8.1, 7.0, 0.0]])  # 3.1 m apart, back to back
     u = np.array([2.0, 2.0])
-    safe, _ = guard_velocities(poses, u, np.zeros(2), 0.05, R_SAFE, NO_OBS, 1.0, W, H)
+    safe, _, _ = guard_velocities(poses, u, np.zeros(2), 0.05, R_SAFE, NO_OBS, 1.0, W, H)
     np.testing.assert_array_equal(safe, u)
 
 
@@ -45,7 +45,7 @@ def test_walls_and_obstacles():
     obstacles = np.array([[7.5, 7.5, 1.0]])
     poses = np.array([[14.9, 3.0, 0.0], [5.6, 7.5, 0.0], [1.0, 12.0, math.pi / 2]])
     u = np.array([5.0, 5.0, 1.0])
-    safe, _ = guard_velocities(poses, u, np.zeros(3), 0.1, R_SAFE, obstacles, 0.5, W, H)
+    safe, _, _ = guard_velocities(poses, u, np.zeros(3), 0.1, R_SAFE, obstacles, 0.5, W, H)
     new = unicycle_step(poses, safe, np.zeros(3), 0.1)
     assert new[0, 0] <= W  # stopped at the wall
     gap = math.hypot(new[1, 0] - 7.5, new[1, 1] - 7.5) - 1.0
@@ -78,7 +78,7 @@ def test_guard_property(seed, n, speed, h):
     for _ in range(5):
         u = rng.uniform(-speed, speed, len(pts))
         w = rng.uniform(-3, 3, len(pts))
-        safe, _ = guard_velocities(poses, u, w, h, R_SAFE, obstacles, clearance, W, H)
+        safe, _, _ = guard_velocities(poses, u, w, h, R_SAFE, obstacles, clearance, W, H)
         assert np.all(np.abs(safe) <= np.abs(u) + 1e-12)
         assert np.all(np.sign(safe) * np.sign(u) >= 0)
         poses = unicycle_step(poses, safe, w, h)

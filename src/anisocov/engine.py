@@ -19,7 +19,7 @@ from .geometry import FloatArray
 from .sensing import Footprint
 
 KernelChoice = Literal["auto", "numpy", "numba"]
-PARALLEL_MIN_AGENTS = 32  # below this, sampling agents in parallel threads does not pay
+PARALLEL_MIN_AGENTS = 2  # a single agent is sampled without a parallel launch
 
 
 def numba_available() -> bool:

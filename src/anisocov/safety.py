@@ -23,17 +23,10 @@ Pure functions: arrays in, arrays out.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .dynamics import unicycle_step
 from .geometry import FloatArray
-
-
-def close_pairs(pos: FloatArray, radius: float) -> np.ndarray:
-    """(P, 2) index pairs i < j with |p_i - p_j| < radius (k-d tree)."""
-    if pos.shape[0] < 2 or radius <= 0:
-        return np.zeros((0, 2), dtype=np.intp)
-    return cKDTree(pos).query_pairs(radius, output_type="ndarray")
+from .neighbours import close_pairs
 
 
 def _violations(
@@ -83,18 +76,24 @@ def guard_velocities(
     clearance: float,
     width: float,
     height: float,
-) -> tuple[FloatArray, np.ndarray]:
+) -> tuple[FloatArray, np.ndarray, FloatArray]:
     """Scaled linear velocities (N,) so the (sub-)step of length h is safe (module docstring),
-    and (N,) bool: which agents were slowed because of another agent (not a wall or obstacle).
+    (N,) bool: which agents were slowed because of another agent (not a wall or obstacle), and
+    the (N, 3) poses after the guarded step.
 
     poses: (N, 3); u, omega: (N,); obstacles: (K, 3) [cx, cy, radius]; D = [0, width] x
     [0, height]. The returned u is u * lambda with lambda in [0, 1].
     """
     disp = np.abs(u) * h
     new = unicycle_step(poses, u, omega, h)
-    lam = np.ones(poses.shape[0])
     reach = r + 2.0 * float(disp.max(initial=0.0)) + 1e-9
     pairs = close_pairs(poses[:, :2], reach)
+    inside = (
+        (new[:, 0] >= 0) & (new[:, 0] <= width) & (new[:, 1] >= 0) & (new[:, 1] <= height)
+    ).all()
+    if not pairs.size and not obstacles.size and inside:  # nothing near anyone: no limit
+        return u, np.zeros(poses.shape[0], dtype=bool), new
+    lam = np.ones(poses.shape[0])
     if pairs.size:
         i, j = pairs[:, 0], pairs[:, 1]
         d = np.hypot(*(poses[i, :2] - poses[j, :2]).T)
@@ -116,16 +115,17 @@ def guard_velocities(
         under = np.where(step < 0, poses[:, k] / np.where(step < 0, -step, 1.0), 1.0)
         lam = np.minimum(lam, np.clip(np.minimum(over, under), 0.0, 1.0))
     scaled = u * lam
+    if np.all(lam == 1.0):
+        new_scaled = new
+    else:
+        new_scaled = unicycle_step(poses, scaled, omega, h)
     # the limits above are first order in the step; verify and stop whoever still violates
-    pairs_all = close_pairs(poses[:, :2], reach)
     for _ in range(poses.shape[0] + 1):
-        bad = _violations(
-            poses, unicycle_step(poses, scaled, omega, h), pairs_all, r, obstacles, clearance,
-            width, height,
-        )  # fmt: skip
+        bad = _violations(poses, new_scaled, pairs, r, obstacles, clearance, width, height)
         if not np.any(bad & (scaled != 0)):
             break
-        if pairs_all.size:
-            by_pair |= bad & np.isin(np.arange(poses.shape[0]), pairs_all)
+        if pairs.size:
+            by_pair |= bad & np.isin(np.arange(poses.shape[0]), pairs)
         scaled = np.where(bad, 0.0, scaled)
-    return scaled, by_pair
+        new_scaled = unicycle_step(poses, scaled, omega, h)
+    return scaled, by_pair, new_scaled

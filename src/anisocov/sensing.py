@@ -122,6 +122,21 @@ def detection_mask(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> np.ndar
     return forward_sector_mask(points, pose, fp) | rear_sector_mask(points, pose, fp)
 
 
+def detects(poses: FloatArray, points: FloatArray, fp: Footprint) -> np.ndarray:
+    """Row-wise S_i membership: does the agent at poses[k] detect points[k]? (P,) bool.
+
+    poses: (P, 3); points: (P, 2). The same test as `detection_mask`, for P (agent, point)
+    pairs at once: 0 < d < R and |phi| < alpha in the forward or the rear sector.
+    """
+    dx = points[:, 0] - poses[:, 0]
+    dy = points[:, 1] - poses[:, 1]
+    d2 = dx * dx + dy * dy
+    phi = body_bearing(dx, dy, poses[:, 2])
+    a = fp.half_angle
+    cone = (np.abs(phi) < a) | (np.abs(phi) > np.pi - a)
+    return cone & (d2 < fp.radius * fp.radius) & (d2 > 0)
+
+
 def sensing_function(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> FloatArray:
     """S_i(q_i, p), Eq. (3): (M,) values for (M, 2) points; zero outside the open sector.
 

@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .avoidance import AvoidanceParams
 from .control import (
@@ -49,9 +48,10 @@ from .coverage import Grid, initial_error
 from .dynamics import unicycle_step
 from .engine import Engine, make_engine
 from .geometry import FloatArray, wrap_angle
-from .safety import close_pairs, guard_velocities
+from .neighbours import close_pairs, nearest_distance
+from .safety import guard_velocities
 from .scenario import Scenario, ScenarioError
-from .sensing import Footprint, detection_mask
+from .sensing import Footprint, detects
 from .supervisor import WaypointRules, is_stalled, select_waypoints
 
 if TYPE_CHECKING:
@@ -285,69 +285,68 @@ class Simulation:
 
     # ----------------------------------------------------------------------- perception
 
-    def _perceive(
-        self, i: int, cand: list[int], speeds: FloatArray, seen_poses: FloatArray
-    ) -> Neighbours:
-        """What agent i perceives: agents of `cand` and obstacles inside S_i, plus, with the
-        optional proximity ring, agents closer than `safety.ring_radius` (flagged omni).
-
-        seen_poses: (N, 3) poses as agents perceive them (true poses, or noisy ones).
-        """
+    def _perception(self, seen: FloatArray, speeds: FloatArray) -> list[Neighbours | None]:
+        """What each agent perceives (None: nothing): the agents and obstacles inside its S_i,
+        plus, with the optional proximity ring, agents closer than `safety.ring_radius`
+        (flagged omni). seen: (N, 3) poses as the agents perceive them (true or noisy);
+        speeds: (N,) the u_j each agent applied last (what a neighbour can observe)."""
         su = self.setup
         fp = su.footprint
-        pose = seen_poses[i]
         ring = su.scenario.safety.ring_radius
-        pos_list, head, spd, rad, saf, omni, det = [], [], [], [], [], [], []
-        obs_det = su.scenario.obstacles.clearance + su.scenario.obstacles.avoid_band
-        if cand:
-            idx = np.array(cand)
-            seen = detection_mask(seen_poses[idx, :2], pose, fp)
-            near = np.hypot(*(seen_poses[idx, :2] - pose[:2]).T) < ring
-            for j, by_ring in zip(idx[seen | near], (~seen & near)[seen | near], strict=True):
-                pos_list.append(seen_poses[j, :2])
-                head.append(seen_poses[j, 2])
-                spd.append(speeds[j])
-                rad.append(0.0)
-                saf.append(su.avoidance.safety_radius)
-                omni.append(bool(by_ring))
-                det.append(fp.radius)
+        rows: list[list[tuple[FloatArray, float, float, float, float, bool, float]]] = [
+            [] for _ in range(self.n)
+        ]
+        pairs = close_pairs(seen[:, :2], max(fp.radius, ring))
+        if not pairs.size and not su.obstacles.size:
+            return [None] * self.n
+        if pairs.size:
+            a, b = pairs[:, 0], pairs[:, 1]
+            d = np.hypot(*(seen[a, :2] - seen[b, :2]).T)
+            near = d < ring
+            for obs, tgt in ((a, b), (b, a)):
+                sees = detects(seen[obs], seen[tgt, :2], fp)
+                for i, j, by_ring in zip(
+                    obs[sees | near], tgt[sees | near], (~sees & near)[sees | near], strict=True
+                ):
+                    rows[i].append(
+                        (seen[j, :2], seen[j, 2], speeds[j], 0.0, su.avoidance.safety_radius,
+                         bool(by_ring), fp.radius)
+                    )  # fmt: skip
         if su.obstacles.size:
+            obs_det = su.scenario.obstacles.clearance + su.scenario.obstacles.avoid_band
+            k_obs = su.obstacles.shape[0]
             c = su.obstacles[:, :2]
-            off = pose[:2] - c
-            dist = np.hypot(off[:, 0], off[:, 1])
-            unit = off / np.maximum(dist, 1e-12)[:, None]
-            nearest = c + su.obstacles[:, 2:3] * unit
-            seen = detection_mask(nearest, pose, fp)
-            for k in np.flatnonzero(seen):
-                pos_list.append(c[k])
-                head.append(0.0)
-                spd.append(0.0)
-                rad.append(su.obstacles[k, 2])
-                saf.append(su.scenario.obstacles.clearance)
-                omni.append(False)
-                det.append(obs_det)
-        if not pos_list:
-            return Neighbours.none()
-        return Neighbours(
-            np.array(pos_list),
-            np.array(head),
-            np.array(spd),
-            np.array(rad),
-            np.array(saf),
-            np.array(omni) if any(omni) else None,
-            np.array(det),
-        )
-
-    def _candidates(self, seen_poses: FloatArray) -> list[list[int]]:
-        """For each agent, the other agents within max(R, ring) (centre distance), k-d tree."""
-        cand: list[list[int]] = [[] for _ in range(self.n)]
-        if self.n < 2:
-            return cand
-        reach = max(self.setup.footprint.radius, self.setup.scenario.safety.ring_radius)
-        for a, b in close_pairs(seen_poses[:, :2], reach):
-            cand[a].append(int(b))
-            cand[b].append(int(a))
-        return cand
+            off = seen[:, None, :2] - c[None, :, :]  # (N, K, 2)
+            dist = np.hypot(off[..., 0], off[..., 1])
+            nearest = (
+                c[None] + su.obstacles[None, :, 2:3] * off / np.maximum(dist, 1e-12)[..., None]
+            )
+            sees = detects(np.repeat(seen, k_obs, axis=0), nearest.reshape(-1, 2), fp).reshape(
+                self.n, k_obs
+            )
+            for i, k in zip(*np.nonzero(sees), strict=True):
+                rows[i].append(
+                    (c[k], 0.0, 0.0, su.obstacles[k, 2], su.scenario.obstacles.clearance, False,
+                     obs_det)
+                )  # fmt: skip
+        out: list[Neighbours | None] = []
+        for r in rows:
+            if not r:
+                out.append(None)
+                continue
+            omni = np.array([x[5] for x in r])
+            out.append(
+                Neighbours(
+                    np.array([x[0] for x in r]),
+                    np.array([x[1] for x in r]),
+                    np.array([x[2] for x in r]),
+                    np.array([x[3] for x in r]),
+                    np.array([x[4] for x in r]),
+                    omni if omni.any() else None,
+                    np.array([x[6] for x in r]),
+                )
+            )
+        return out
 
     def _seen_poses(self) -> FloatArray:
         """Poses as the agents perceive them: true, or with the scenario's Gaussian noise."""
@@ -383,10 +382,14 @@ class Simulation:
     def _controls(
         self, base: list[tuple[float, float]], speeds: FloatArray
     ) -> tuple[FloatArray, FloatArray, np.ndarray]:
-        """(u, omega, mode) of every agent from its base law and its perceived neighbours."""
+        """(u, omega, mode) of every agent from its base law and what it perceives.
+
+        Each agent's control is `agent_control` of its own (perceived) pose, its base law and
+        its own `Neighbours`: nothing else about the others reaches it.
+        """
         su = self.setup
         seen = self._seen_poses()
-        cand = self._candidates(seen)
+        perceived = self._perception(seen, speeds)
         u = np.empty(self.n)
         w = np.empty(self.n)
         mode = np.empty(self.n, dtype=np.int8)
@@ -395,8 +398,11 @@ class Simulation:
             if self._frozen(i, t):
                 u[i], w[i], mode[i] = 0.0, 0.0, COVERAGE
                 continue
-            neigh = self._perceive(i, cand[i], speeds, seen)
-            ui, wi, mi = agent_control(seen[i], base[i], neigh, su.avoidance, su.gains)
+            neigh = perceived[i]
+            if neigh is None:
+                ui, wi, mi = base[i][0], base[i][1], COVERAGE
+            else:
+                ui, wi, mi = agent_control(seen[i], base[i], neigh, su.avoidance, su.gains)
             if mi == COVERAGE and i in self.transit:
                 mi = TRANSIT
             u[i], w[i], mode[i] = ui, wi, mi
@@ -432,7 +438,7 @@ class Simulation:
             su.scenario.avoidance.max_substep
         ):
             return float(np.max(np.abs(u), initial=0.0))
-        safe, _ = guard_velocities(
+        safe, _, _ = guard_velocities(
             self.poses, u, w, self.dt, su.avoidance.safety_radius, su.obstacles,
             su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
         )  # fmt: skip
@@ -442,33 +448,32 @@ class Simulation:
         """Integrate one (sub-)step, through the discrete-time guard when it is on."""
         su = self.setup
         if su.scenario.safety.guard:
-            safe, by_pair = guard_velocities(
+            _, by_pair, new = guard_velocities(
                 self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles,
                 su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell,
                 su.grid.ny * su.grid.cell,
             )  # fmt: skip
             self._braked = self._braked or bool(np.any(by_pair))
-            u = safe
-        self.poses = unicycle_step(self.poses, u, w, h_)
+            self.poses = new
+        else:
+            self.poses = unicycle_step(self.poses, u, w, h_)
         self._account_safety()
 
     def _blind_closing(self, before: FloatArray) -> bool:
         """Did some pair within R get closer during the step while neither saw the other?"""
-        su = self.setup
-        pairs = close_pairs(before[:, :2], su.footprint.radius)
+        fp = self.setup.footprint
+        pairs = close_pairs(before[:, :2], fp.radius)
         if not pairs.size:
             return False
         i, j = pairs[:, 0], pairs[:, 1]
         d0 = np.hypot(*(before[i, :2] - before[j, :2]).T)
         d1 = np.hypot(*(self.poses[i, :2] - self.poses[j, :2]).T)
-        for a, b in pairs[d1 < d0 - 1e-12]:
-            fp = su.footprint
-            if (
-                not detection_mask(before[b : b + 1, :2], before[a], fp)[0]
-                and not detection_mask(before[a : a + 1, :2], before[b], fp)[0]
-            ):
-                return True
-        return False
+        closing = d1 < d0 - 1e-12
+        if not np.any(closing):
+            return False
+        i, j = i[closing], j[closing]
+        seen = detects(before[i], before[j, :2], fp) | detects(before[j], before[i, :2], fp)
+        return bool(np.any(~seen))
 
     def _obstacle_gaps(self, pts: FloatArray) -> FloatArray:
         obs = self.setup.obstacles
@@ -480,10 +485,9 @@ class Simulation:
         s = self.safety
         pos = self.poses[:, :2]
         if self.n > 1:
-            tree = cKDTree(pos)
-            dd, _ = tree.query(pos, k=2)
-            s.min_pair_distance = min(s.min_pair_distance, float(dd[:, 1].min()))
-            self._below = self._below or bool(dd[:, 1].min() < su.avoidance.safety_radius)
+            dmin = nearest_distance(pos)
+            s.min_pair_distance = min(s.min_pair_distance, dmin)
+            self._below = self._below or dmin < su.avoidance.safety_radius
         if su.obstacles.size:
             g = float(self._obstacle_gaps(pos).min())
             s.min_obstacle_clearance = min(s.min_obstacle_clearance, g)

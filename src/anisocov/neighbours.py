@@ -1,0 +1,54 @@
+"""Neighbour search: pairs of agents within a distance, without an N^2 cost for large teams.
+
+For small teams a dense distance matrix is fastest (no tree to build); beyond `DENSE_MAX`
+agents a k-d tree (scipy.spatial.cKDTree) answers the same queries in O(N log N).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .geometry import FloatArray
+
+DENSE_MAX = 48
+"""Up to this many agents, pairs come from a dense distance matrix."""
+
+
+@lru_cache(maxsize=64)
+def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index arrays (i, j), i < j, of all pairs of n items (cached: built once per team size)."""
+    i, j = np.triu_indices(n, k=1)
+    i.setflags(write=False)
+    j.setflags(write=False)
+    return i, j
+
+
+def close_pairs(pos: FloatArray, radius: float) -> np.ndarray:
+    """(P, 2) index pairs i < j with |p_i - p_j| < radius, sorted. pos: (N, 2)."""
+    n = pos.shape[0]
+    if n < 2 or radius <= 0:
+        return np.zeros((0, 2), dtype=np.intp)
+    if n <= DENSE_MAX:
+        i, j = _upper_pairs(n)
+        d2 = (pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2
+        keep = d2 < radius * radius
+        return np.column_stack([i[keep], j[keep]])
+    pairs = cKDTree(pos).query_pairs(radius, output_type="ndarray")
+    if pairs.size:
+        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    return pairs
+
+
+def nearest_distance(pos: FloatArray) -> float:
+    """Smallest distance between two of the (N, 2) points (inf for N < 2)."""
+    n = pos.shape[0]
+    if n < 2:
+        return float("inf")
+    if n <= DENSE_MAX:
+        i, j = _upper_pairs(n)
+        return float(np.sqrt(((pos[i] - pos[j]) ** 2).sum(axis=1).min()))
+    dd, _ = cKDTree(pos).query(pos, k=2)
+    return float(dd[:, 1].min())
