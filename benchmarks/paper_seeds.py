@@ -4,7 +4,8 @@ Runs the built-in `paper` scenario for seeds 0..N-1 with the default (ascent) co
 with the printed law of Eq. (19), and prints one Markdown table per variant plus the per-seed
 rows. Usage:
 
-    python benchmarks/paper_seeds.py                 # 20 seeds, both laws, all cores
+    python benchmarks/paper_seeds.py                 # 20 seeds, both laws, with and without
+                                                     # the supervisor, all cores
     python benchmarks/paper_seeds.py --seeds 5 --set coverage.memory=own
 """
 
@@ -82,10 +83,20 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     ap.add_argument("--no-printed", action="store_true", help="skip the printed-law variant")
+    ap.add_argument(
+        "--no-local", action="store_true", help="skip the variants without the supervisor"
+    )
     args = ap.parse_args()
     variants = [("ascent law (default)", [*args.overrides])]
     if not args.no_printed:
         variants.append(("printed law of Eq. (19)", [*args.overrides, "coverage.law=printed"]))
+    if not args.no_local:
+        off = "supervisor.enabled=false"
+        variants.append(("ascent law, local control only (no supervisor)", [*args.overrides, off]))
+        if not args.no_printed:
+            variants.append(
+                ("printed law, local control only", [*args.overrides, off, "coverage.law=printed"])
+            )
     start = time.perf_counter()
     print(
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "

@@ -520,6 +520,13 @@ def distances_figure(ds: xr.Dataset) -> Figure:
             va="bottom",
             fontsize=8,
         )
+    elif "nearest_distance" in ds and int(ds.sizes.get("agent", 0)) > 1:
+        near = np.asarray(ds["nearest_distance"].values, dtype=float)
+        ax.fill_between(t, near.min(axis=1), np.median(near, axis=1), color="C0", alpha=0.3,
+                        label="nearest neighbour: min to median")  # fmt: skip
+        ax.plot(t, near.min(axis=1), color="C0", linewidth=1.0)
+        ax.text(0.99, 0.02, f"min d = {float(np.nanmin(near)):.3g} m", transform=ax.transAxes,
+                ha="right", va="bottom", fontsize=8)  # fmt: skip
     else:
         ax.text(
             0.5,

@@ -66,6 +66,20 @@ class RunResult:
         return nc, js
 
 
+MAX_PAIRS_AGENTS = 16
+"""pair_distance is recorded for teams up to this size; larger teams get nearest_distance only."""
+
+
+def _nearest_each(pos: np.ndarray) -> np.ndarray:
+    """(N,) distance from each agent to its nearest other agent (inf when alone)."""
+    if pos.shape[0] < 2:
+        return np.full(pos.shape[0], np.inf)
+    from scipy.spatial import cKDTree
+
+    dd, _ = cKDTree(pos).query(pos, k=2)
+    return np.asarray(dd[:, 1])
+
+
 def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     i, j = np.triu_indices(n, k=1)
     return i, j
@@ -78,12 +92,19 @@ def build_dataset(sim: Simulation) -> xr.Dataset:
     g = su.grid
     tr = sim.trace
     poses = np.array(tr.poses).reshape(-1, sim.n, 3)
-    pi, pj = _pairs(sim.n)
+    pi, pj = _pairs(sim.n) if sim.n <= MAX_PAIRS_AGENTS else (np.zeros(0, int), np.zeros(0, int))
     dist = (
         np.hypot(poses[:, pi, 0] - poses[:, pj, 0], poses[:, pi, 1] - poses[:, pj, 1])
         if pi.size
         else np.zeros((poses.shape[0], 0))
     )
+    if pi.size or sim.n < 2:
+        nearest = np.full((poses.shape[0], sim.n), np.inf)
+        for k in range(pi.size):
+            nearest[:, pi[k]] = np.minimum(nearest[:, pi[k]], dist[:, k])
+            nearest[:, pj[k]] = np.minimum(nearest[:, pj[k]], dist[:, k])
+    else:
+        nearest = np.array([_nearest_each(p[:, :2]) for p in poses]).reshape(-1, sim.n)
     snaps = np.array(tr.snapshots).reshape(-1, g.ny, g.nx)
     t_attr = {"units": "s", "long_name": "simulation time"}
     m_attr = {
@@ -105,6 +126,11 @@ def build_dataset(sim: Simulation) -> xr.Dataset:
                 m_attr,
             ),
             "pair_distance": (("time", "pair"), dist, {"units": "m"}),
+            "nearest_distance": (
+                ("time", "agent"),
+                nearest,
+                {"units": "m", "long_name": "distance to the nearest other agent"},
+            ),
             "normalized_error": (
                 ("time",),
                 np.array(tr.normalized_error),
