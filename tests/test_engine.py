@@ -130,3 +130,16 @@ def test_make_engine_choice():
     grid = Grid.rectangle(15.0, 15.0, 0.5)
     assert make_engine("numpy", grid, FP, 2, 1.0, False).name == "numpy"
     assert make_engine("auto", grid, FP, 2, 1.0, False).name == "numba"
+
+
+def test_coverage_rate_agrees():
+    rng = np.random.default_rng(8)
+    grid = Grid.rectangle(15.0, 15.0, 0.1)
+    ref = NumpyEngine(grid, FP, 3, 1.0, own=False)
+    fast = NumbaEngine(grid, FP, 3, 1.0, own=False)
+    q = rng.uniform(0.0, 1.5, grid.ny * grid.nx)
+    ref.q_total[:] = q
+    fast.q_total[:] = q
+    for pose in random_poses(rng, 20, 0.0, 15.0):
+        assert fast.coverage_rate(pose) == pytest.approx(ref.coverage_rate(pose), rel=1e-10)
+    assert ref.coverage_rate(np.array([7.5, 7.5, 0.3])) > 0

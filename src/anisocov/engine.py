@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 
-from .coverage import FootprintSample, Grid, footprint_integrals, h, sample_footprint
+from .coverage import FootprintSample, Grid, footprint_integrals, h, h_prime, sample_footprint
 from .geometry import FloatArray
 from .sensing import Footprint
 
@@ -56,6 +56,13 @@ class Engine:
     def integrals(self, theta: FloatArray) -> FloatArray:
         """(N, 3) a_i0, a_i1, a_i2 of Eq. (18) from the level each agent is given."""
         raise NotImplementedError
+
+    def coverage_rate(self, pose: FloatArray) -> float:
+        """-e~ at a candidate pose: int h'(C* - Q) S over its footprint (Eq. (15)), used by the
+        supervisor to pick a waypoint heading."""
+        smp = sample_footprint(self.grid, pose, self.fp)
+        level = self.q_total[smp.flat]
+        return float(np.dot(h_prime(self.c_star - level), smp.s))
 
     def resync(self) -> None:
         """Recompute E and the covered count from Q (running sums drift by rounding)."""
@@ -125,6 +132,9 @@ class NumbaEngine(Engine):
         self._dom = np.ascontiguousarray(grid.in_domain.ravel())
         self._all = np.arange(n, dtype=np.int64)
         self._out = np.zeros((n, 3))
+        self._scratch_idx = np.zeros(cap, dtype=np.int64)
+        self._scratch_s = np.zeros(cap)
+        self._scratch_g = np.zeros((cap, 3))
 
     def __getstate__(self) -> dict[str, object]:
         state = self.__dict__.copy()
@@ -164,6 +174,15 @@ class NumbaEngine(Engine):
             self.c_star, self.grid.cell_area, self._out,
         )  # fmt: skip
         return self._out.copy()
+
+    def coverage_rate(self, pose: FloatArray) -> float:
+        g, fp = self.grid, self.fp
+        k = self._k.sample_one(
+            np.ascontiguousarray(pose, dtype=np.float64), fp.radius, fp.half_angle, g.x0, g.y0,
+            g.cell, g.nx, g.ny, self._dom, self._scratch_idx, self._scratch_s, self._scratch_g,
+        )  # fmt: skip
+        level = self.q_total[self._scratch_idx[:k]]
+        return float(np.dot(h_prime(self.c_star - level), self._scratch_s[:k]))
 
     def sample_of(self, i: int) -> FootprintSample:
         """Agent i's current sample as a `FootprintSample` (for tests and inspection)."""

@@ -527,6 +527,7 @@ class Simulation:
             self.c_star,
             su.rules,
             self.rng,
+            self.engine.coverage_rate,
         )
         if not chosen:
             return

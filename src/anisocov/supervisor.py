@@ -15,9 +15,11 @@ the agent sits on p* itself, as in the paper (whose camera apex then does not se
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .coverage import Grid, h_prime, sample_footprint
 from .geometry import FloatArray
@@ -26,6 +28,8 @@ from .sensing import Footprint
 _NO_OBSTACLES = np.zeros((0, 3))
 MAX_TARGETS = 64
 """How many of the cheapest cells of (23) an agent tries before it gets no waypoint."""
+MAX_CANDIDATES = 60_000
+"""Above this many uncovered cells, candidates are the least covered cell of each block."""
 
 
 def is_stalled(
@@ -95,6 +99,35 @@ def _valid_positions(
     return ok
 
 
+Scorer = Callable[[FloatArray], float]
+"""score(pose) = int h'(C* - Q) S over the footprint at `pose` (the coverage rate, -e~)."""
+
+
+def candidate_cells(
+    q_total: FloatArray, grid: Grid, c_star: float, max_cells: int = MAX_CANDIDATES
+) -> tuple[FloatArray, FloatArray]:
+    """Uncovered cells of D as (M, 2) centres and (M,) levels.
+
+    When more than `max_cells` cells are uncovered (large domains), each square block of b x b
+    cells is represented by its least covered uncovered cell, with b the smallest block size
+    that brings the count under `max_cells`; a target is then exact to within b cells.
+    """
+    flat = q_total.ravel()
+    mask = grid.in_domain.ravel() & (flat < c_star)
+    uncovered = np.flatnonzero(mask)
+    if uncovered.size > max_cells:
+        b = max(2, math.ceil(math.sqrt(uncovered.size / max_cells)))
+        rows, cols = np.divmod(uncovered, grid.nx)
+        block = (rows // b) * (grid.nx // b + 1) + cols // b
+        order = np.lexsort((flat[uncovered], block))  # by block, then by level
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = block[order[1:]] != block[order[:-1]]
+        uncovered = uncovered[order[first]]
+    rows, cols = np.divmod(uncovered, grid.nx)
+    pts = np.column_stack([grid.x0 + (cols + 0.5) * grid.cell, grid.y0 + (rows + 0.5) * grid.cell])
+    return pts, flat[uncovered]
+
+
 def select_waypoints(
     q_total: FloatArray,
     grid: Grid,
@@ -105,58 +138,88 @@ def select_waypoints(
     c_star: float,
     rules: WaypointRules,
     rng: np.random.Generator,
+    scorer: Scorer | None = None,
 ) -> dict[int, FloatArray]:
     """Steps (ii)-(iii): a new pose (3,) for each listed agent that can get one.
 
     q_total: (ny, nx) global level; poses: (N, 3) current poses; agents: who gets a waypoint,
-    in order (each later agent also avoids earlier agents' new waypoints); obstacles: (K, 3).
+    in order (each later agent also avoids earlier agents' new waypoints); obstacles: (K, 3);
+    scorer: coverage rate of a candidate pose (default: NumPy footprint sampling).
     Agents for which no admissible cell exists are left out of the returned mapping.
+
+    Cost: (23) is evaluated on every candidate cell (O(M) per agent); exclusion is then checked
+    only for the cheapest cells, in order, with a k-d tree over the other agents' positions.
     """
-    flat = q_total.ravel()
-    uncovered = np.flatnonzero(grid.in_domain.ravel() & (flat < c_star))
-    if uncovered.size == 0:
+    pts, q_vals = candidate_cells(q_total, grid, c_star)
+    if pts.shape[0] == 0:
         return {}
-    rows, cols = np.divmod(uncovered, grid.nx)
-    pts = np.column_stack([grid.x0 + (cols + 0.5) * grid.cell, grid.y0 + (rows + 0.5) * grid.cell])
-    q_vals = flat[uncovered]
+    if scorer is None:
+
+        def scorer(pose: FloatArray) -> float:
+            smp = sample_footprint(grid, pose, fp)
+            return float(np.dot(h_prime(c_star - q_total[smp.rows, smp.cols]), smp.s))
+
     chosen: dict[int, FloatArray] = {}
     offset = rng.uniform(0.0, 2.0 * math.pi)
     for i in agents:
         fixed = [poses[j, :2] for j in range(poses.shape[0]) if j != i and j not in chosen]
         fixed += [p[:2] for p in chosen.values()]
         others = np.array(fixed).reshape(-1, 2)
+        tree = cKDTree(others) if others.shape[0] else None
+        cost = waypoint_cost(pts, poses[i, :2], q_vals, c_star, rules)
         for excl in dict.fromkeys((rules.exclusion, rules.fallback_exclusion)):
             used = replace(rules, exclusion=excl)
-            # targets: any uncovered cell of D away from the others; the pose keeps the clearances
-            ok = _valid_positions(pts, grid, others, _NO_OBSTACLES, replace(used, wall_margin=0.0))
-            if not np.any(ok):
-                continue
-            cost = waypoint_cost(pts[ok], poses[i, :2], q_vals[ok], c_star, used)
-            # the argmin of (23) first; if no admissible pose sees it (a corner behind an
-            # obstacle, say), the next cheapest targets, up to MAX_TARGETS of them
-            order = np.argsort(cost, kind="stable")[:MAX_TARGETS]
-            for target in pts[ok][order]:
-                pose = _best_pose(
-                    target, q_total, grid, others, obstacles, fp, c_star, used, offset
-                )
-                if pose is not None:
-                    chosen[i] = pose
-                    break
-            if i in chosen:
+            pose = _first_admissible(pts, cost, tree, others, grid, obstacles, c_star, used,
+                                     offset, scorer)  # fmt: skip
+            if pose is not None:
+                chosen[i] = pose
                 break
     return chosen
 
 
-def _best_pose(
-    target: FloatArray,
-    q_total: FloatArray,
-    grid: Grid,
+def _first_admissible(
+    pts: FloatArray,
+    cost: FloatArray,
+    tree: cKDTree | None,
     others: FloatArray,
+    grid: Grid,
     obstacles: FloatArray,
-    fp: Footprint,
     c_star: float,
     rules: WaypointRules,
     offset: float,
+    scorer: Scorer,
+) -> FloatArray | None:
+    """The pose for the cheapest target of (23) that keeps `exclusion` from the others and
+    that an admissible pose can see (trying up to MAX_TARGETS targets in order of cost)."""
+    tried = 0
+    start = 0
+    order = np.argsort(cost, kind="stable")
+    while start < order.size and tried < MAX_TARGETS:
+        chunk = order[start : start + 4 * MAX_TARGETS]
+        start += chunk.size
+        cand = pts[chunk]
+        if tree is not None:
+            near, _ = tree.query(cand, k=1, distance_upper_bound=rules.exclusion)
+            cand = cand[~np.isfinite(near)]  # no other agent within the exclusion distance
+        for target in cand:
+            # targets: any uncovered cell of D away from the others; the pose keeps clearances
+            pose = _best_pose(target, grid, others, obstacles, rules, offset, scorer)
+            tried += 1
+            if pose is not None:
+                return pose
+            if tried >= MAX_TARGETS:
+                break
+    return None
+
+
+def _best_pose(
+    target: FloatArray,
+    grid: Grid,
+    others: FloatArray,
+    obstacles: FloatArray,
+    rules: WaypointRules,
+    offset: float,
+    scorer: Scorer,
 ) -> FloatArray | None:
     """The candidate pose looking at `target` whose footprint covers fastest (max -e~): tried at
     the standoff and, if none is admissible there, at half of it."""
@@ -172,8 +235,7 @@ def _best_pose(
         if not _valid_positions(pos[None, :], grid, others, obstacles, rules)[0]:
             continue
         pose = np.array([pos[0], pos[1], th])
-        smp = sample_footprint(grid, pose, fp)
-        score = float(np.dot(h_prime(c_star - q_total[smp.rows, smp.cols]), smp.s))
+        score = scorer(pose)
         if score > best_score:
             best, best_score = pose, score
     return best
