@@ -1,0 +1,107 @@
+"""Speed and scale: the table of docs/performance.md (issue 5 cases a-c).
+
+Each case runs in a fresh process (so peak memory is its own), after one warm-up run that
+compiles the numba kernels, `--repeats` times; the table gives medians.
+
+  (a) the `paper` scenario, 600 s at dt = 0.05 s on a 0.1 m grid (whole-run wall time);
+  (b) 100 agents in a 100 m square, 0.1 m grid (ms per step over a short run);
+  (c) 1,000 agents in a 300 m square, 0.1 m grid, shared Q (ms per step over a short run).
+
+    python benchmarks/performance.py                    # all cases, 3 repeats
+    python benchmarks/performance.py --cases a --repeats 5
+    python benchmarks/compare_irsim.py                  # case (d), side by side with IR-SIM
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import platform
+import resource
+import statistics
+import time
+from typing import Any
+
+CASES: dict[str, tuple[str, list[str]]] = {
+    "a": ("paper scenario, 600 s, 4 agents, 15 m square", []),
+    "b": (
+        "100 agents, 100 m square, 20 s",
+        [
+            "agents.count=100",
+            "domain.width=100",
+            "domain.height=100",
+            "simulation.duration=20",
+            "simulation.snapshot_times=[0, 20]",
+            "simulation.checkpoints=[20]",
+        ],
+    ),
+    "c": (
+        "1,000 agents, 300 m square, shared Q, 5 s",
+        [
+            "agents.count=1000",
+            "domain.width=300",
+            "domain.height=300",
+            "simulation.duration=5",
+            "simulation.record_every=10",
+            "simulation.snapshot_times=[0, 5]",
+            "simulation.checkpoints=[5]",
+            "coverage.memory=shared",
+        ],
+    ),
+}
+
+
+def _child(case: str, repeats: int, queue: Any) -> None:
+    from anisocov import load_scenario
+    from anisocov.simulation import Simulation
+
+    overrides = CASES[case][1]
+    Simulation(load_scenario("paper", [*overrides, "simulation.duration=0.5"]), 0).run()
+    walls, per_step, kernels = [], [], set()
+    for rep in range(repeats):
+        sim = Simulation(load_scenario("paper", overrides), rep)
+        start = time.perf_counter()
+        res = sim.run()
+        wall = time.perf_counter() - start
+        walls.append(wall)
+        per_step.append(1e3 * res.summary["wall_time_s"] / res.summary["steps"])
+        kernels.add(res.summary["kernel"])
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    queue.put({"walls": walls, "per_step": per_step, "peak_mb": peak_mb, "kernel": kernels})
+
+
+def run_case(case: str, repeats: int) -> dict[str, Any]:
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_child, args=(case, repeats, queue))
+    proc.start()
+    out = queue.get()
+    proc.join()
+    return dict(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", nargs="*", default=list(CASES))
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    print(
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}; load average at start "
+        f"{os.getloadavg()[0]:.2f}; {args.repeats} repeats per case (medians)\n"
+    )
+    print("| case | what | ms per step | whole run [s] | peak memory [MB] | kernel |")
+    print("|---|---|---|---|---|---|")
+    for case in args.cases:
+        r = run_case(case, args.repeats)
+        print(
+            f"| ({case}) | {CASES[case][0]} | {statistics.median(r['per_step']):.3f} "
+            f"(min {min(r['per_step']):.3f}) | {statistics.median(r['walls']):.2f} | "
+            f"{r['peak_mb']:.0f} | {', '.join(sorted(r['kernel']))} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
