@@ -143,3 +143,27 @@ def test_coverage_rate_agrees():
     for pose in random_poses(rng, 20, 0.0, 15.0):
         assert fast.coverage_rate(pose) == pytest.approx(ref.coverage_rate(pose), rel=1e-10)
     assert ref.coverage_rate(np.array([7.5, 7.5, 0.3])) > 0
+
+
+def test_own_tiles_bound_memory_and_grow():
+    """Own levels live in tiles: memory follows the area seen, not N full grids; the pool grows
+    on demand and the levels still equal the dense reference."""
+    rng = np.random.default_rng(12)
+    grid = Grid.rectangle(200.0, 200.0, 0.1)  # 4 million cells
+    n = 6
+    fast = NumbaEngine(grid, FP, n, 1.0, own=True)
+    fast.pool = fast.pool[:1].copy()  # force the growth path
+    ref = NumpyEngine(grid, FP, n, 1.0, own=True)
+    poses = random_poses(rng, n, 10.0, 190.0)
+    for _ in range(5):
+        for eng in (ref, fast):
+            eng.sample(poses)
+            eng.deposit(0.7)
+        poses[:, :2] += rng.normal(0, 2.0, (n, 2))
+    assert fast.pool.shape[0] > 1
+    dense_bytes = n * grid.nx * grid.ny * 8
+    assert fast.own_memory_bytes < dense_bytes / 20
+    np.testing.assert_allclose(fast.q_own, ref.q_own, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(
+        fast.integrals(poses[:, 2]), ref.integrals(poses[:, 2]), rtol=1e-10, atol=1e-13
+    )

@@ -19,6 +19,7 @@ from .geometry import FloatArray
 from .sensing import Footprint
 
 KernelChoice = Literal["auto", "numpy", "numba"]
+TILE = 32  # side of an own-memory tile [cells]
 PARALLEL_MIN_AGENTS = 2  # a single agent is sampled without a parallel launch
 
 
@@ -111,14 +112,20 @@ class NumpyEngine(Engine):
 
 
 class NumbaEngine(Engine):
-    """Compiled kernels over sector cells, with per-agent buffers of fixed capacity."""
+    """Compiled kernels over sector cells, with per-agent buffers of fixed capacity.
+
+    In `own` memory mode Q_i is not stored as N full grids: each agent keeps only the square
+    tiles (TILE x TILE cells) its footprint has touched, in a shared pool that grows on demand,
+    so memory follows the area each agent has seen rather than N |D|.
+    """
 
     name = "numba"
 
     def __init__(self, grid: Grid, fp: Footprint, n: int, c_star: float, own: bool) -> None:
         from . import kernels
 
-        super().__init__(grid, fp, n, c_star, own)
+        super().__init__(grid, fp, n, c_star, own=False)
+        self.own = own
         self._k = kernels
         # capacity: the sector's area plus a band one cell wide around its perimeter, padded
         area_cells = fp.half_angle * fp.radius**2 / grid.cell_area
@@ -132,6 +139,14 @@ class NumbaEngine(Engine):
         self._dom = np.ascontiguousarray(grid.in_domain.ravel())
         self._all = np.arange(n, dtype=np.int64)
         self._out = np.zeros((n, 3))
+        self._levels = np.zeros((n, cap))
+        if own:
+            self.ntx = -(-grid.nx // TILE)
+            self.nty = -(-grid.ny // TILE)
+            self.table = np.full((n, self.ntx * self.nty), -1, dtype=np.int32)
+            per_agent = (math.ceil(2 * fp.radius / grid.cell / TILE) + 1) ** 2
+            self.pool = np.zeros((n * per_agent, TILE * TILE))
+            self.used = np.zeros(1, dtype=np.int64)
         self._scratch_idx = np.zeros(cap, dtype=np.int64)
         self._scratch_s = np.zeros(cap)
         self._scratch_g = np.zeros((cap, 3))
@@ -164,16 +179,56 @@ class NumbaEngine(Engine):
         )
         self.error += de * self.grid.cell_area
         self.n_covered += dn
-        if self.q_own is not None:
-            self._k.deposit_own(self.q_own, self.idx, self.s, self.counts, weight)
+        if self.own:
+            nx = self.grid.nx
+            while self._k.tiles_alloc(
+                self.table, self.used, self.idx, self.counts, nx, TILE, self.ntx,
+                self.pool.shape[0],
+            ):  # fmt: skip
+                grown = np.zeros((2 * self.pool.shape[0], TILE * TILE))
+                grown[: self.pool.shape[0]] = self.pool
+                self.pool = grown
+            self._k.deposit_own_tiled(
+                self.table, self.pool, self.idx, self.s, self.counts, weight, nx, TILE, self.ntx
+            )
 
     def integrals(self, theta: FloatArray) -> FloatArray:
-        q = self.q_total.reshape(1, -1) if self.q_own is None else self.q_own
+        if self.own:
+            self._k.gather_tiled(
+                self.table, self.pool, self.idx, self.counts, self.grid.nx, TILE, self.ntx,
+                self._levels,
+            )  # fmt: skip
+        else:
+            self._k.gather_shared(self.q_total, self.idx, self.counts, self._levels)
         self._k.integrals_all(
-            q, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
+            self._levels, self.s, self.g, self.counts, np.ascontiguousarray(theta),
             self.c_star, self.grid.cell_area, self._out,
         )  # fmt: skip
         return self._out.copy()
+
+    @property
+    def q_own(self) -> FloatArray | None:
+        """(N, ny*nx) own levels, assembled from the tiles (for inspection; O(N |D|) memory)."""
+        if not self.own:
+            return None
+        g = self.grid
+        dense = np.zeros((self.n, self.nty * TILE, self.ntx * TILE))
+        for i in range(self.n):
+            for t in np.flatnonzero(self.table[i] >= 0):
+                ty, tx = divmod(int(t), self.ntx)
+                block = self.pool[self.table[i, t]].reshape(TILE, TILE)
+                dense[i, ty * TILE : (ty + 1) * TILE, tx * TILE : (tx + 1) * TILE] = block
+        return dense[:, : g.ny, : g.nx].reshape(self.n, -1)
+
+    @q_own.setter
+    def q_own(self, value: FloatArray | None) -> None:  # set by Engine.__init__ (always None)
+        if value is not None:
+            raise AttributeError("NumbaEngine stores own levels in tiles")
+
+    @property
+    def own_memory_bytes(self) -> int:
+        """Bytes held for the own levels Q_i (tile pool and table)."""
+        return int(self.pool.nbytes + self.table.nbytes) if self.own else 0
 
     def coverage_rate(self, pose: FloatArray) -> float:
         g, fp = self.grid, self.fp

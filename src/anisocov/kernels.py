@@ -170,19 +170,90 @@ def deposit_all(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def deposit_own(
-    q_own: np.ndarray, idx: np.ndarray, s: np.ndarray, counts: np.ndarray, weight: float
-) -> None:
-    """Q_i += weight * S_i on each agent's own level, q_own: (N, ny*nx)."""
+def tiles_alloc(
+    table: np.ndarray,
+    used: np.ndarray,
+    idx: np.ndarray,
+    counts: np.ndarray,
+    nx: int,
+    tile: int,
+    ntx: int,
+    capacity: int,
+) -> int:
+    """Give every (agent, tile) its sample touches a slot in the tile pool.
+
+    table: (N, n_tiles) int32, -1 = no tile yet; used: (1,) slots in use. Returns how many tiles
+    could not get a slot because the pool (capacity slots) is full (0 = all allocated).
+    """
+    missing = 0
     for i in range(counts.shape[0]):
         for k in range(counts[i]):
-            q_own[i, idx[i, k]] += weight * s[i, k]
+            j = idx[i, k]
+            r = j // nx
+            t = (r // tile) * ntx + (j - r * nx) // tile
+            if table[i, t] < 0:
+                if used[0] < capacity:
+                    table[i, t] = used[0]
+                    used[0] += 1
+                else:
+                    missing += 1
+    return missing
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def deposit_own_tiled(
+    table: np.ndarray,
+    pool: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    counts: np.ndarray,
+    weight: float,
+    nx: int,
+    tile: int,
+    ntx: int,
+) -> None:
+    """Q_i += weight * S_i on each agent's own level, stored in tiles: pool (slots, tile^2)."""
+    for i in range(counts.shape[0]):
+        for k in range(counts[i]):
+            j = idx[i, k]
+            r = j // nx
+            c = j - r * nx
+            slot = table[i, (r // tile) * ntx + c // tile]
+            pool[slot, (r % tile) * tile + c % tile] += weight * s[i, k]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def gather_shared(q: np.ndarray, idx: np.ndarray, counts: np.ndarray, levels: np.ndarray) -> None:
+    """levels[i, k] = Q at agent i's k-th sample cell (shared memory)."""
+    for i in range(counts.shape[0]):
+        for k in range(counts[i]):
+            levels[i, k] = q[idx[i, k]]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def gather_tiled(
+    table: np.ndarray,
+    pool: np.ndarray,
+    idx: np.ndarray,
+    counts: np.ndarray,
+    nx: int,
+    tile: int,
+    ntx: int,
+    levels: np.ndarray,
+) -> None:
+    """levels[i, k] = Q_i at agent i's k-th sample cell (own memory, tiled)."""
+    for i in range(counts.shape[0]):
+        for k in range(counts[i]):
+            j = idx[i, k]
+            r = j // nx
+            c = j - r * nx
+            slot = table[i, (r // tile) * ntx + c // tile]
+            levels[i, k] = pool[slot, (r % tile) * tile + c % tile] if slot >= 0 else 0.0
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def integrals_all(
-    q: np.ndarray,
-    idx: np.ndarray,
+    levels: np.ndarray,
     s: np.ndarray,
     g: np.ndarray,
     counts: np.ndarray,
@@ -193,9 +264,8 @@ def integrals_all(
 ) -> None:
     """a_i0, a_i1, a_i2 of Eq. (18) for every agent into out (N, 3).
 
-    q: (1, ny*nx) shared level, or (N, ny*nx) own levels (row i is agent i's Q_i).
+    levels: (N, M) the coverage level each agent is given at its sample cells (Q or Q_i).
     """
-    own = q.shape[0] > 1
     for i in range(counts.shape[0]):
         ct = math.cos(theta[i])
         st = math.sin(theta[i])
@@ -203,9 +273,7 @@ def integrals_all(
         a1 = 0.0
         a2 = 0.0
         for k in range(counts[i]):
-            j = idx[i, k]
-            level = q[i, j] if own else q[0, j]
-            w = c_star - level
+            w = c_star - levels[i, k]
             if w <= 0.0:
                 continue
             hp = 3.0 * w * w
