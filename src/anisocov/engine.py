@@ -20,7 +20,8 @@ from .sensing import Footprint
 
 KernelChoice = Literal["auto", "numpy", "numba"]
 TILE = 32  # side of an own-memory tile [cells]
-PARALLEL_MIN_AGENTS = 2  # a single agent is sampled without a parallel launch
+PARALLEL_MIN_AGENTS = 64  # below this a parallel launch costs more than it saves (and
+# oversubscribes the cores when several simulations run side by side, as in a sweep)
 
 
 def numba_available() -> bool:

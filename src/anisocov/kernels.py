@@ -108,7 +108,8 @@ def sample_one(
     return k
 
 
-def _sample_all(
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def sample_all(
     poses: np.ndarray,
     agents: np.ndarray,
     radius: float,
@@ -124,20 +125,38 @@ def _sample_all(
     g: np.ndarray,
     counts: np.ndarray,
 ) -> None:
-    """`sample_one` for each listed agent; buffers (N, M), (N, M), (N, M, 3)."""
-    for t in nb.prange(agents.shape[0]):
+    """`sample_one` for each listed agent, serially; buffers (N, M), (N, M), (N, M, 3)."""
+    for t in range(agents.shape[0]):
         i = agents[t]
         counts[i] = sample_one(
             poses[i], radius, alpha, x0, y0, cell, nx, ny, in_domain, idx[i], s[i], g[i]
         )
 
 
-sample_all = nb.njit(cache=True, nogil=True, error_model="numpy")(_sample_all)
-"""Serial batch sampling (few agents: a parallel launch costs more than it saves)."""
-sample_all_parallel = nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)(
-    _sample_all
-)
-"""The same over both cores (many agents)."""
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def sample_all_parallel(
+    poses: np.ndarray,
+    agents: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+) -> None:
+    """The same over all cores (many agents). A separate function, not a second compilation
+    of the serial one: numba's on-disk cache is keyed by function, so the two must not share."""
+    for t in nb.prange(agents.shape[0]):
+        i = agents[t]
+        counts[i] = sample_one(
+            poses[i], radius, alpha, x0, y0, cell, nx, ny, in_domain, idx[i], s[i], g[i]
+        )
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")

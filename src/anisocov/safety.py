@@ -84,6 +84,10 @@ def guard_velocities(
     poses: (N, 3); u, omega: (N,); obstacles: (K, 3) [cx, cy, radius]; D = [0, width] x
     [0, height]. The returned u is u * lambda with lambda in [0, 1].
     """
+    # keep a hair above r and the clearance, so that no rounding of another distance formula
+    # (hypot here, sqrt of a sum of squares in the bookkeeping) can read the result as inside
+    r = r * (1.0 + 1e-12) + 1e-12
+    clearance = clearance * (1.0 + 1e-12) + 1e-12
     disp = np.abs(u) * h
     new = unicycle_step(poses, u, omega, h)
     reach = r + 2.0 * float(disp.max(initial=0.0)) + 1e-9
@@ -109,10 +113,13 @@ def guard_velocities(
         room = np.maximum(0.0, gap - clearance)
         limit = np.where(dec > room, room / np.maximum(dec, 1e-300), 1.0)
         lam = np.minimum(lam, limit.min(axis=1))
+    edge = 1e-9  # stop a hair inside the walls, for the same reason as above
     for k, size in ((0, width), (1, height)):
         step = new[:, k] - poses[:, k]
-        over = np.where(step > 0, (size - poses[:, k]) / np.where(step > 0, step, 1.0), 1.0)
-        under = np.where(step < 0, poses[:, k] / np.where(step < 0, -step, 1.0), 1.0)
+        room_hi = np.maximum(0.0, size - edge - poses[:, k])
+        room_lo = np.maximum(0.0, poses[:, k] - edge)
+        over = np.where(step > 0, room_hi / np.where(step > 0, step, 1.0), 1.0)
+        under = np.where(step < 0, room_lo / np.where(step < 0, -step, 1.0), 1.0)
         lam = np.minimum(lam, np.clip(np.minimum(over, under), 0.0, 1.0))
     scaled = u * lam
     if np.all(lam == 1.0):
