@@ -6,9 +6,14 @@ avoidance control under anisotropic sensing". See docs/ for the model and the er
 
 __version__ = "0.1.0"
 
+# The submodule sweep_report is imported before the function of that name is bound, so that
+# anisocov.sweep and anisocov.sweep_report stay the functions (importing a submodule sets the
+# package attribute of its name, once, when it is first imported).
+from . import sweep_report as _sweep_report_module  # noqa: F401
 from .result import RunResult, load_result
 from .scenario import Scenario, ScenarioError, load_scenario
 from .simulation import Simulation, SimulationError
+from .sweep import sweep, sweep_report
 
 
 def run(
@@ -28,4 +33,6 @@ __all__ = [
     "load_result",
     "load_scenario",
     "run",
+    "sweep",
+    "sweep_report",
 ]
