@@ -528,18 +528,26 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     return keys, value
 
 
+def set_dotted(
+    data: dict[str, Any], keys: list[str], value: Any, context: str, suffix: str = ""
+) -> None:
+    """data[k1][k2]...[kn] = value, creating sections; a non-table on the way is an error
+    `"{context}: '{k}' is not a section{suffix}"`."""
+    node = data
+    for k in keys[:-1]:
+        child = node.setdefault(k, {})
+        if not isinstance(child, dict):
+            raise ScenarioError(f"{context}: '{k}' is not a section{suffix}")
+        node = child
+    node[keys[-1]] = value
+
+
 def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """A copy of `data` with each `key=value` override applied."""
     out = copy.deepcopy(data)
     for item in overrides:
         keys, value = parse_override(item)
-        node = out
-        for k in keys[:-1]:
-            child = node.setdefault(k, {})
-            if not isinstance(child, dict):
-                raise ScenarioError(f"--set {item}: '{k}' is not a section")
-            node = child
-        node[keys[-1]] = value
+        set_dotted(out, keys, value, f"--set {item}")
     return out
 
 

@@ -46,6 +46,7 @@ from .scenario import (
     parse_override,
     read_scenario_dict,
     scenario_from_dict,
+    set_dotted,
 )
 
 if sys.version_info >= (3, 11):
@@ -340,13 +341,10 @@ class Plan:
 
 def _set_key(data: dict[str, Any], dotted: str, value: Any) -> None:
     keys = [k.strip() for k in dotted.split(".")]
-    node = data
-    for k in keys[:-1]:
-        child = node.setdefault(k, {})
-        if not isinstance(child, dict):
-            raise SweepError(f"vary '{dotted}': '{k}' is not a section in the base scenario")
-        node = child
-    node[keys[-1]] = value
+    try:
+        set_dotted(data, keys, value, f"vary '{dotted}'", " in the base scenario")
+    except ScenarioError as err:
+        raise SweepError(str(err)) from None
 
 
 def run_id(scenario: dict[str, Any], seed: int) -> str:
