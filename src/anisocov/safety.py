@@ -88,8 +88,10 @@ def guard_velocities(
     # (hypot here, sqrt of a sum of squares in the bookkeeping) can read the result as inside
     r = r * (1.0 + 1e-12) + 1e-12
     clearance = clearance * (1.0 + 1e-12) + 1e-12
-    disp = np.abs(u) * h
     new = unicycle_step(poses, u, omega, h)
+    if not np.any(u):  # turning on the spot moves nobody
+        return u, np.zeros(poses.shape[0], dtype=bool), new
+    disp = np.abs(u) * h
     reach = r + 2.0 * float(disp.max(initial=0.0)) + 1e-9
     pairs = close_pairs(poses[:, :2], reach)
     inside = (

@@ -260,6 +260,7 @@ class Simulation:
         self.interrupted = False
         self._started = False
         self._below = self._inside = self._outside = self._braked = False
+        self._accounted: tuple[FloatArray, tuple[bool, bool, bool]] | None = None
 
     # ---------------------------------------------------------------- coverage bookkeeping
 
@@ -484,6 +485,14 @@ class Simulation:
         su = self.setup
         s = self.safety
         pos = self.poses[:, :2]
+        if self._accounted is not None and np.array_equal(self._accounted[0], pos):
+            below, inside, outside = self._accounted[1]  # nobody moved: same state as before
+            self._below |= below
+            self._inside |= inside
+            self._outside |= outside
+            return
+        flags_before = (self._below, self._inside, self._outside)
+        self._below = self._inside = self._outside = False
         if self.n > 1:
             dmin = nearest_distance(pos)
             s.min_pair_distance = min(s.min_pair_distance, dmin)
@@ -495,6 +504,11 @@ class Simulation:
         wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
         out = np.any((pos[:, 0] < 0) | (pos[:, 0] > wd) | (pos[:, 1] < 0) | (pos[:, 1] > ht))
         self._outside = self._outside or bool(out)
+        state = (self._below, self._inside, self._outside)
+        self._accounted = (pos.copy(), state)
+        self._below = flags_before[0] or state[0]
+        self._inside = flags_before[1] or state[1]
+        self._outside = flags_before[2] or state[2]
 
     # ----------------------------------------------------------------------- supervisor
 
@@ -617,9 +631,12 @@ class Simulation:
         s.steps_inside_clearance += int(self._inside)
         s.steps_outside_domain += int(self._outside)
         s.steps_guard_braked += int(self._braked)
-        s.steps_blind_closing += int(self._blind_closing(start_poses))
+        if not np.array_equal(start_poses[:, :2], self.poses[:, :2]):
+            s.steps_blind_closing += int(self._blind_closing(start_poses))
         self.step_index += 1
-        self.engine.sample(self.poses)
+        moved = np.flatnonzero(np.any(self.poses != start_poses, axis=1))
+        if moved.size:  # an agent that did not move keeps its footprint sample
+            self.engine.sample(self.poses, None if moved.size == self.n else moved.tolist())
         self.engine.deposit(0.5 * dt)
         self._observe()
 
