@@ -42,6 +42,15 @@ def close_pairs(pos: FloatArray, radius: float) -> np.ndarray:
     return pairs
 
 
+def nearest_each(pos: FloatArray) -> FloatArray:
+    """(N,) distance from each of the (N, 2) points to its nearest other point (inf if N < 2)."""
+    n = pos.shape[0]
+    if n < 2:
+        return np.full(n, np.inf)
+    dd, _ = cKDTree(pos).query(pos, k=2)
+    return np.asarray(dd[:, 1])
+
+
 def nearest_distance(pos: FloatArray) -> float:
     """Smallest distance between two of the (N, 2) points (inf for N < 2)."""
     n = pos.shape[0]
@@ -50,5 +59,4 @@ def nearest_distance(pos: FloatArray) -> float:
     if n <= DENSE_MAX:
         i, j = _upper_pairs(n)
         return float(np.sqrt(((pos[i] - pos[j]) ** 2).sum(axis=1).min()))
-    dd, _ = cKDTree(pos).query(pos, k=2)
-    return float(dd[:, 1].min())
+    return float(nearest_each(pos).min())

@@ -19,6 +19,7 @@ import xarray as xr
 
 from . import __version__
 from .control import MODE_NAMES
+from .neighbours import nearest_each
 
 if TYPE_CHECKING:
     from .simulation import Simulation
@@ -70,16 +71,6 @@ MAX_PAIRS_AGENTS = 16
 """pair_distance is recorded for teams up to this size; larger teams get nearest_distance only."""
 
 
-def _nearest_each(pos: np.ndarray) -> np.ndarray:
-    """(N,) distance from each agent to its nearest other agent (inf when alone)."""
-    if pos.shape[0] < 2:
-        return np.full(pos.shape[0], np.inf)
-    from scipy.spatial import cKDTree
-
-    dd, _ = cKDTree(pos).query(pos, k=2)
-    return np.asarray(dd[:, 1])
-
-
 def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     i, j = np.triu_indices(n, k=1)
     return i, j
@@ -104,7 +95,7 @@ def build_dataset(sim: Simulation) -> xr.Dataset:
             nearest[:, pi[k]] = np.minimum(nearest[:, pi[k]], dist[:, k])
             nearest[:, pj[k]] = np.minimum(nearest[:, pj[k]], dist[:, k])
     else:
-        nearest = np.array([_nearest_each(p[:, :2]) for p in poses]).reshape(-1, sim.n)
+        nearest = np.array([nearest_each(p[:, :2]) for p in poses]).reshape(-1, sim.n)
     snaps = np.array(tr.snapshots).reshape(-1, g.ny, g.nx)
     t_attr = {"units": "s", "long_name": "simulation time"}
     m_attr = {

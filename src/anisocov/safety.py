@@ -53,14 +53,14 @@ def _violations(
         bad[i[hit & ((di > 0) | neither)]] = True
         bad[j[hit & ((dj > 0) | neither)]] = True
     if obstacles.size:
-        g_old = _gaps(old, obstacles)
-        g_new = _gaps(new, obstacles)
+        g_old = obstacle_gaps(old, obstacles)
+        g_new = obstacle_gaps(new, obstacles)
         bad |= np.any((g_new < clearance) & (g_new < g_old), axis=1)
     return bad
 
 
-def _gaps(poses: FloatArray, obstacles: FloatArray) -> FloatArray:
-    """(N, K) distances from agents to obstacle surfaces."""
+def obstacle_gaps(poses: FloatArray, obstacles: FloatArray) -> FloatArray:
+    """(N, K) distances from agents (poses or positions, (N, >= 2)) to obstacle surfaces."""
     dx = poses[:, None, 0] - obstacles[None, :, 0]
     dy = poses[:, None, 1] - obstacles[None, :, 1]
     return np.hypot(dx, dy) - obstacles[None, :, 2]
@@ -110,8 +110,8 @@ def guard_velocities(
             np.minimum.at(lam, a, limit)
     by_pair = lam < 1.0
     if obstacles.size:
-        gap = _gaps(poses, obstacles)
-        dec = gap - _gaps(new, obstacles)
+        gap = obstacle_gaps(poses, obstacles)
+        dec = gap - obstacle_gaps(new, obstacles)
         room = np.maximum(0.0, gap - clearance)
         limit = np.where(dec > room, room / np.maximum(dec, 1e-300), 1.0)
         lam = np.minimum(lam, limit.min(axis=1))

@@ -49,7 +49,7 @@ from .dynamics import unicycle_step
 from .engine import Engine, make_engine
 from .geometry import FloatArray, wrap_angle
 from .neighbours import close_pairs, nearest_distance
-from .safety import guard_velocities
+from .safety import guard_velocities, obstacle_gaps
 from .scenario import Scenario, ScenarioError
 from .sensing import Footprint, detects
 from .supervisor import WaypointRules, is_stalled, select_waypoints
@@ -439,21 +439,24 @@ class Simulation:
             su.scenario.avoidance.max_substep
         ):
             return float(np.max(np.abs(u), initial=0.0))
-        safe, _, _ = guard_velocities(
-            self.poses, u, w, self.dt, su.avoidance.safety_radius, su.obstacles,
+        safe, _, _ = self._guard(u, w, self.dt)
+        return float(np.max(np.abs(safe), initial=0.0))
+
+    def _guard(
+        self, u: FloatArray, w: FloatArray, h_: float
+    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        """`safety.guard_velocities` for the current poses with this scenario's limits."""
+        su = self.setup
+        return guard_velocities(
+            self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles,
             su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
         )  # fmt: skip
-        return float(np.max(np.abs(safe), initial=0.0))
 
     def _guarded_move(self, u: FloatArray, w: FloatArray, h_: float) -> None:
         """Integrate one (sub-)step, through the discrete-time guard when it is on."""
         su = self.setup
         if su.scenario.safety.guard:
-            _, by_pair, new = guard_velocities(
-                self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles,
-                su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell,
-                su.grid.ny * su.grid.cell,
-            )  # fmt: skip
+            _, by_pair, new = self._guard(u, w, h_)
             self._braked = self._braked or bool(np.any(by_pair))
             self.poses = new
         else:
@@ -476,39 +479,33 @@ class Simulation:
         seen = detects(before[i], before[j, :2], fp) | detects(before[j], before[i, :2], fp)
         return bool(np.any(~seen))
 
-    def _obstacle_gaps(self, pts: FloatArray) -> FloatArray:
-        obs = self.setup.obstacles
-        d = np.hypot(pts[:, None, 0] - obs[None, :, 0], pts[:, None, 1] - obs[None, :, 1])
-        return d - obs[None, :, 2]
-
     def _account_safety(self) -> None:
+        """Fold the safety state of the current poses into this step's flags and the minima."""
+        pos = self.poses[:, :2]
+        if self._accounted is None or not np.array_equal(self._accounted[0], pos):
+            self._accounted = (pos.copy(), self._safety_state(pos))  # else: nobody moved
+        below, inside, outside = self._accounted[1]
+        self._below |= below
+        self._inside |= inside
+        self._outside |= outside
+
+    def _safety_state(self, pos: FloatArray) -> tuple[bool, bool, bool]:
+        """(pair below r, agent inside a clearance, agent outside D) at positions pos; updates
+        the running minima."""
         su = self.setup
         s = self.safety
-        pos = self.poses[:, :2]
-        if self._accounted is not None and np.array_equal(self._accounted[0], pos):
-            below, inside, outside = self._accounted[1]  # nobody moved: same state as before
-            self._below |= below
-            self._inside |= inside
-            self._outside |= outside
-            return
-        flags_before = (self._below, self._inside, self._outside)
-        self._below = self._inside = self._outside = False
+        below = inside = False
         if self.n > 1:
             dmin = nearest_distance(pos)
             s.min_pair_distance = min(s.min_pair_distance, dmin)
-            self._below = self._below or dmin < su.avoidance.safety_radius
+            below = dmin < su.avoidance.safety_radius
         if su.obstacles.size:
-            g = float(self._obstacle_gaps(pos).min())
+            g = float(obstacle_gaps(pos, su.obstacles).min())
             s.min_obstacle_clearance = min(s.min_obstacle_clearance, g)
-            self._inside = self._inside or g < su.scenario.obstacles.clearance
+            inside = g < su.scenario.obstacles.clearance
         wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
         out = np.any((pos[:, 0] < 0) | (pos[:, 0] > wd) | (pos[:, 1] < 0) | (pos[:, 1] > ht))
-        self._outside = self._outside or bool(out)
-        state = (self._below, self._inside, self._outside)
-        self._accounted = (pos.copy(), state)
-        self._below = flags_before[0] or state[0]
-        self._inside = flags_before[1] or state[1]
-        self._outside = flags_before[2] or state[2]
+        return below, inside, bool(out)
 
     # ----------------------------------------------------------------------- supervisor
 

@@ -25,7 +25,6 @@ from .coverage import Grid, h_prime, sample_footprint
 from .geometry import FloatArray
 from .sensing import Footprint
 
-_NO_OBSTACLES = np.zeros((0, 3))
 MAX_TARGETS = 64
 """How many of the cheapest cells of (23) an agent tries before it gets no waypoint."""
 MAX_CANDIDATES = 60_000
