@@ -200,41 +200,57 @@ def _first_admissible(
         if tree is not None:
             near, _ = tree.query(cand, k=1, distance_upper_bound=rules.exclusion)
             cand = cand[~np.isfinite(near)]  # no other agent within the exclusion distance
-        for target in cand:
-            # targets: any uncovered cell of D away from the others; the pose keeps clearances
-            pose = _best_pose(target, grid, others, obstacles, rules, offset, scorer)
+        cand = cand[: MAX_TARGETS - tried]
+        if cand.shape[0] == 0:
+            continue
+        # targets: any uncovered cell of D away from the others; the pose keeps clearances.
+        # Admissibility of every (target, heading, standoff) is checked in one vectorised call.
+        thetas, positions = _pose_candidates(cand, rules, offset)
+        valid = _valid_positions(positions.reshape(-1, 2), grid, others, obstacles, rules)
+        valid = valid.reshape(positions.shape[:2])
+        for t in range(cand.shape[0]):
+            pose = _best_pose(positions[t], valid[t], thetas, rules.headings, scorer)
             tried += 1
             if pose is not None:
                 return pose
-            if tried >= MAX_TARGETS:
-                break
     return None
 
 
+def _pose_candidates(
+    targets: FloatArray, rules: WaypointRules, offset: float
+) -> tuple[list[float], FloatArray]:
+    """Headings (2H,) and positions (T, 2H, 2) of the poses looking at each of the (T, 2)
+    targets: H headings at the standoff, then the same H at half of it."""
+    thetas = [
+        math.remainder(offset + 2.0 * math.pi * k / rules.headings, 2.0 * math.pi)
+        for k in range(rules.headings)
+    ] * 2
+    standoffs = np.repeat([rules.standoff, 0.5 * rules.standoff], rules.headings)
+    direction = np.array([[math.cos(th), math.sin(th)] for th in thetas])  # (2H, 2)
+    positions = targets[:, None, :] - standoffs[None, :, None] * direction[None, :, :]
+    return thetas, positions
+
+
 def _best_pose(
-    target: FloatArray,
-    grid: Grid,
-    others: FloatArray,
-    obstacles: FloatArray,
-    rules: WaypointRules,
-    offset: float,
+    positions: FloatArray,
+    valid: np.ndarray,
+    thetas: list[float],
+    headings: int,
     scorer: Scorer,
 ) -> FloatArray | None:
-    """The candidate pose looking at `target` whose footprint covers fastest (max -e~): tried at
-    the standoff and, if none is admissible there, at half of it."""
-    best: FloatArray | None = None
-    best_score = -1.0
-    for k in range(2 * rules.headings):
-        standoff = rules.standoff if k < rules.headings else 0.5 * rules.standoff
-        if k == rules.headings and best is not None:
-            break
-        th = offset + 2.0 * math.pi * (k % rules.headings) / rules.headings
-        th = math.remainder(th, 2.0 * math.pi)
-        pos = target - standoff * np.array([math.cos(th), math.sin(th)])
-        if not _valid_positions(pos[None, :], grid, others, obstacles, rules)[0]:
-            continue
-        pose = np.array([pos[0], pos[1], th])
-        score = scorer(pose)
-        if score > best_score:
-            best, best_score = pose, score
-    return best
+    """The admissible candidate pose (of `positions`, (2H, 2), with `valid`, (2H,)) whose
+    footprint covers fastest (max -e~): tried at the standoff and, if none is admissible
+    there, at half of it."""
+    for ks in (range(headings), range(headings, 2 * headings)):
+        best: FloatArray | None = None
+        best_score = -1.0
+        for k in ks:
+            if not valid[k]:
+                continue
+            pose = np.array([positions[k, 0], positions[k, 1], thetas[k]])
+            score = scorer(pose)
+            if score > best_score:
+                best, best_score = pose, score
+        if best is not None:
+            return best
+    return None
