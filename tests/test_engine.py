@@ -81,9 +81,11 @@ def test_deposit_and_integrals_agree(own):
             eng.deposit(0.9)
         poses[:, :2] += rng.normal(0, 0.3, (n, 2))
         poses[:, 2] += rng.normal(0, 0.2, n)
-    np.testing.assert_allclose(fast.q_total, ref.q_total, rtol=1e-12, atol=0)
+    # issue 5 asks for relative 1e-10; S = c2 (...) near a sector edge inherits the ulp-level
+    # difference of the two atan implementations divided by alpha - phi, so no tighter
+    np.testing.assert_allclose(fast.q_total, ref.q_total, rtol=1e-10, atol=0)
     if own:
-        np.testing.assert_allclose(fast.q_own, ref.q_own, rtol=1e-12, atol=0)
+        np.testing.assert_allclose(fast.q_own, ref.q_own, rtol=1e-10, atol=0)
     assert fast.error == pytest.approx(ref.error, rel=1e-10)
     assert fast.n_covered == ref.n_covered > 0
     for eng in (ref, fast):
@@ -163,7 +165,28 @@ def test_own_tiles_bound_memory_and_grow():
     assert fast.pool.shape[0] > 1
     dense_bytes = n * grid.nx * grid.ny * 8
     assert fast.own_memory_bytes < dense_bytes / 20
-    np.testing.assert_allclose(fast.q_own, ref.q_own, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(fast.q_own, ref.q_own, rtol=1e-10, atol=0)
     np.testing.assert_allclose(
         fast.integrals(poses[:, 2]), ref.integrals(poses[:, 2]), rtol=1e-10, atol=1e-13
     )
+
+
+def test_fast_atan_is_accurate_to_a_few_ulp():
+    """The sampling kernel's atan (Cephes' rational approximation) against NumPy's arctan over
+    the reduction branches (|x| <= 0.66, <= tan(3 pi / 8), beyond) and extreme magnitudes."""
+    import numba as nb
+
+    from anisocov.kernels import fast_atan
+
+    @nb.njit
+    def evaluate(x, out):
+        for k in range(x.size):
+            out[k] = fast_atan(x[k])
+
+    mags = np.geomspace(1e-300, 1e300, 20_001)
+    x = np.concatenate([np.linspace(-5.0, 5.0, 400_001), mags, -mags, [0.0, 0.66, 2.41421356]])
+    out = np.empty_like(x)
+    evaluate(x, out)
+    ref = np.arctan(x)
+    assert np.all(np.abs(out - ref) <= 2.5 * np.spacing(np.abs(ref)) + 1e-320)
+    assert np.all(np.sign(out) == np.sign(ref))

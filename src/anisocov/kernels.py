@@ -15,6 +15,42 @@ import math
 import numba as nb
 import numpy as np
 
+# Rational approximation of atan on [0, 0.66] with Cephes' range reduction (S. L. Moshier,
+# Cephes Math Library, atan.c): relative error ~2e-16 on the whole line. Inside a sector of
+# half-angle alpha < pi/2 the body-frame x is positive, so phi = atan(y/x) and no quadrant logic
+# is needed; this is several times cheaper than libm's atan2 and, being branch-light, keeps the
+# sampling loop fast (atan2 was ~60% of it).
+_AT_P = (-8.750608600031904122785e-01, -1.615753718733365076637e01, -7.500855792314704667340e01,
+         -1.228866684490136173410e02, -6.485021904942025371773e01)  # fmt: skip
+_AT_Q = (2.485846490142306297962e01, 1.650270098316988542046e02, 4.328810604912902668951e02,
+         4.853903996359136964868e02, 1.945506571482613964425e02)  # fmt: skip
+_TAN_3PI_8 = 2.41421356237309504880
+_PIO2_LO = 6.123233995736765886130e-17  # pi/2 - fl(pi/2)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def fast_atan(x: float) -> float:
+    """atan(x) for finite x, to within ~2 ulp of the correctly rounded value."""
+    sign = 1.0
+    if x < 0.0:
+        x = -x
+        sign = -1.0
+    if x > _TAN_3PI_8:
+        y = 0.5 * math.pi
+        f = _PIO2_LO
+        x = -1.0 / x
+    elif x > 0.66:
+        y = 0.25 * math.pi
+        f = 0.5 * _PIO2_LO
+        x = (x - 1.0) / (x + 1.0)
+    else:
+        y = 0.0
+        f = 0.0
+    z = x * x
+    p = (((_AT_P[0] * z + _AT_P[1]) * z + _AT_P[2]) * z + _AT_P[3]) * z + _AT_P[4]
+    q = ((((z + _AT_Q[0]) * z + _AT_Q[1]) * z + _AT_Q[2]) * z + _AT_Q[3]) * z + _AT_Q[4]
+    return sign * (y + (x * (z * p / q) + x + f))
+
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _row_interval(
@@ -88,21 +124,34 @@ def sample_one(
             d2 = dx * dx + dy * dy
             if d2 >= r2 or d2 <= 0.0:
                 continue
-            phi = math.atan2(c * dy - s_ * dx, c * dx + s_ * dy)
+            bx = c * dx + s_ * dy
+            if bx <= 0.0:
+                continue  # |phi| >= pi/2 > alpha
+            phi = fast_atan((c * dy - s_ * dx) / bx)
             if abs(phi) >= alpha:
                 continue
-            c1 = r2 - d2
-            c2 = alpha - phi
-            c3 = alpha + phi
-            sv = 1.0 / (1.0 / c1 + 1.0 / c2 + 1.0 / c3)
-            g1 = (sv / c1) ** 2
-            ang = (sv / c3) ** 2 - (sv / c2) ** 2
+            # six divisions per cell instead of ten: reciprocals formed once and reused (equal
+            # to within a few ulp to the NumPy path's quotients)
+            i1 = 1.0 / (r2 - d2)
+            i2 = 1.0 / (alpha - phi)
+            i3 = 1.0 / (alpha + phi)
+            sv = 1.0 / (i1 + i2 + i3)
+            f1 = sv * i1
+            f2 = sv * i2
+            f3 = sv * i3
+            g1 = f1 * f1
+            ang = f3 * f3 - f2 * f2
             if k >= out_idx.shape[0]:
                 return -1  # buffer too small: the caller raises
             out_idx[k] = base + col
             out_s[k] = sv
-            out_g[k, 0] = 2.0 * g1 * dx + ang * (dy / d2)
-            out_g[k, 1] = 2.0 * g1 * dy - ang * (dx / d2)
+            if d2 > 1e-200:
+                t = ang / d2
+                out_g[k, 0] = 2.0 * g1 * dx + t * dy
+                out_g[k, 1] = 2.0 * g1 * dy - t * dx
+            else:  # ang / d^2 would overflow where dy / d^2 does not
+                out_g[k, 0] = 2.0 * g1 * dx + ang * (dy / d2)
+                out_g[k, 1] = 2.0 * g1 * dy - ang * (dx / d2)
             out_g[k, 2] = -ang
             k += 1
     return k
