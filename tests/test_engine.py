@@ -114,6 +114,43 @@ def test_parallel_sampling_equals_serial():
         assert np.array_equal(a.s[i, :k], b.s[i, :k])
 
 
+def test_parallel_deposit_and_integrals_equal_serial():
+    """Many agents take the banded parallel deposit and the parallel integrals: Q is bit-for-bit
+    the serial kernel's (each cell gets its deposits in the same order), and the reference
+    NumPy engine agrees to rounding, with footprints overlapping across band boundaries."""
+    from anisocov import kernels
+
+    rng = np.random.default_rng(5)
+    grid = Grid.rectangle(40.0, 40.0, 0.1)
+    n = 96  # >= PARALLEL_MIN_AGENTS, crowded: sectors overlap and straddle bands
+    fast = NumbaEngine(grid, FP, n, 0.05, own=False)
+    assert fast._parallel()
+    ref = NumpyEngine(grid, FP, n, 0.05, own=False)
+    q_serial = np.zeros_like(fast.q_total)
+    poses = random_poses(rng, n, 0.0, 40.0)
+    for _ in range(4):
+        for eng in (fast, ref):
+            eng.sample(poses)
+            eng.deposit(0.6)
+        kernels.deposit_all(q_serial, fast.idx, fast.s, fast.counts, 0.6, 0.05)
+        poses[:, :2] += rng.normal(0, 1.0, (n, 2))
+    assert np.array_equal(fast.q_total, q_serial)
+    np.testing.assert_allclose(fast.q_total, ref.q_total, rtol=1e-10, atol=0)
+    assert fast.n_covered == ref.n_covered > 0
+    assert fast.error == pytest.approx(ref.error, rel=1e-10)
+    for eng in (fast, ref):
+        eng.sample(poses)
+    serial = np.zeros((n, 3))
+    kernels.gather_shared(fast.q_total, fast.idx, fast.counts, fast._levels)
+    kernels.integrals_all(
+        fast._levels, fast.s, fast.g, fast.counts, poses[:, 2].copy(), 0.05,
+        grid.cell_area, serial,
+    )  # fmt: skip
+    got = fast.integrals(poses[:, 2])
+    assert np.array_equal(got, serial)
+    np.testing.assert_allclose(got, ref.integrals(poses[:, 2]), rtol=1e-10, atol=1e-13)
+
+
 def test_simulation_paths_agree_over_a_short_run():
     """The first steps of the paper scenario: both engines give the same trajectories.
 

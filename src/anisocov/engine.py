@@ -22,6 +22,7 @@ KernelChoice = Literal["auto", "numpy", "numba"]
 TILE = 32  # side of an own-memory tile [cells]
 PARALLEL_MIN_AGENTS = 64  # below this a parallel launch costs more than it saves (and
 # oversubscribes the cores when several simulations run side by side, as in a sweep)
+DEPOSIT_BANDS = 16  # row bands of the parallel deposit (a few per core, for balance)
 
 
 def numba_available() -> bool:
@@ -174,10 +175,21 @@ class NumbaEngine(Engine):
         if self.counts.min() < 0:
             raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
 
+    def _parallel(self) -> bool:
+        return self.n >= PARALLEL_MIN_AGENTS
+
     def deposit(self, weight: float) -> None:
-        de, dn = self._k.deposit_all(
-            self.q_total, self.idx, self.s, self.counts, weight, self.c_star
-        )
+        if self._parallel():
+            g = self.grid
+            rows = -(-g.ny // DEPOSIT_BANDS)
+            de, dn = self._k.deposit_banded(
+                self.q_total, self.idx, self.s, self.counts, weight, self.c_star, rows * g.nx,
+                -(-g.ny // rows),
+            )  # fmt: skip
+        else:
+            de, dn = self._k.deposit_all(
+                self.q_total, self.idx, self.s, self.counts, weight, self.c_star
+            )
         self.error += de * self.grid.cell_area
         self.n_covered += dn
         if self.own:
@@ -199,6 +211,12 @@ class NumbaEngine(Engine):
                 self.table, self.pool, self.idx, self.counts, self.grid.nx, TILE, self.ntx,
                 self._levels,
             )  # fmt: skip
+        elif self._parallel():
+            self._k.gather_integrals_parallel(
+                self.q_total, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
+                self.c_star, self.grid.cell_area, self._levels, self._out,
+            )  # fmt: skip
+            return self._out.copy()
         else:
             self._k.gather_shared(self.q_total, self.idx, self.counts, self._levels)
         self._k.integrals_all(

@@ -208,6 +208,34 @@ def sample_all_parallel(
         )
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _deposit_range(
+    q: np.ndarray,
+    idx_i: np.ndarray,
+    s_i: np.ndarray,
+    k0: int,
+    k1: int,
+    weight: float,
+    c_star: float,
+) -> tuple[float, int]:
+    """Q += weight * S_i on one agent's samples k0..k1-1; returns (dE / cell_area, covered +)."""
+    de = 0.0
+    dn = 0
+    for k in range(k0, k1):
+        j = idx_i[k]
+        old = q[j]
+        new = old + weight * s_i[k]
+        a = c_star - old
+        b = c_star - new
+        ha = a * a * a if a > 0.0 else 0.0
+        hb = b * b * b if b > 0.0 else 0.0
+        de += hb - ha
+        if new >= c_star and old < c_star:
+            dn += 1
+        q[j] = new
+    return de, dn
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def deposit_all(
     q: np.ndarray,
@@ -222,19 +250,46 @@ def deposit_all(
     de = 0.0
     dn = 0
     for i in range(counts.shape[0]):
-        for k in range(counts[i]):
-            j = idx[i, k]
-            old = q[j]
-            new = old + weight * s[i, k]
-            a = c_star - old
-            b = c_star - new
-            ha = a * a * a if a > 0.0 else 0.0
-            hb = b * b * b if b > 0.0 else 0.0
-            de += hb - ha
-            if new >= c_star and old < c_star:
-                dn += 1
-            q[j] = new
+        d_e, d_n = _deposit_range(q, idx[i], s[i], 0, counts[i], weight, c_star)
+        de += d_e
+        dn += d_n
     return de, dn
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def deposit_banded(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    counts: np.ndarray,
+    weight: float,
+    c_star: float,
+    band_cells: int,
+    nbands: int,
+) -> tuple[float, int]:
+    """`deposit_all` over all cores: the grid is cut into `nbands` bands of `band_cells`
+    consecutive flat cells (whole rows), each band is one task, and within a band the agents
+    are taken in index order. A cell lies in one band, so no two threads write it, and every
+    cell receives its deposits in the same order as in `deposit_all`: Q is bit-for-bit the
+    same; only the order in which dE is summed differs. Samples are sorted by flat index (the
+    kernels emit rows, then columns, in increasing order), so each agent's part of a band is
+    found by binary search."""
+    de = np.zeros(nbands)
+    dn = np.zeros(nbands, dtype=np.int64)
+    for b in nb.prange(nbands):
+        lo = b * band_cells
+        hi = lo + band_cells
+        for i in range(counts.shape[0]):
+            k = counts[i]
+            if k == 0 or idx[i, 0] >= hi or idx[i, k - 1] < lo:
+                continue
+            row = idx[i, :k]
+            k0 = np.searchsorted(row, lo)
+            k1 = np.searchsorted(row, hi)
+            d_e, d_n = _deposit_range(q, idx[i], s[i], k0, k1, weight, c_star)
+            de[b] += d_e
+            dn[b] += d_n
+    return de.sum(), dn.sum()
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -319,6 +374,38 @@ def gather_tiled(
             levels[i, k] = pool[slot, (r % tile) * tile + c % tile] if slot >= 0 else 0.0
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _integrals_one(
+    levels: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+    theta: np.ndarray,
+    c_star: float,
+    cell_area: float,
+    out: np.ndarray,
+    i: int,
+) -> None:
+    """a_i0, a_i1, a_i2 of Eq. (18) for agent i into out[i]."""
+    ct = math.cos(theta[i])
+    st = math.sin(theta[i])
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for k in range(counts[i]):
+        w = c_star - levels[i, k]
+        if w <= 0.0:
+            continue
+        hp = 3.0 * w * w
+        sv = s[i, k]
+        a0 += 6.0 * w * sv * sv
+        a1 += hp * (g[i, k, 0] * ct + g[i, k, 1] * st)
+        a2 += hp * g[i, k, 2]
+    out[i, 0] = a0 * cell_area
+    out[i, 1] = a1 * cell_area
+    out[i, 2] = a2 * cell_area
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def integrals_all(
     levels: np.ndarray,
@@ -335,20 +422,25 @@ def integrals_all(
     levels: (N, M) the coverage level each agent is given at its sample cells (Q or Q_i).
     """
     for i in range(counts.shape[0]):
-        ct = math.cos(theta[i])
-        st = math.sin(theta[i])
-        a0 = 0.0
-        a1 = 0.0
-        a2 = 0.0
+        _integrals_one(levels, s, g, counts, theta, c_star, cell_area, out, i)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def gather_integrals_parallel(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+    theta: np.ndarray,
+    c_star: float,
+    cell_area: float,
+    levels: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """`gather_shared` then `integrals_all`, one agent per task over all cores (shared Q; the
+    same arithmetic per agent, so the same numbers)."""
+    for i in nb.prange(counts.shape[0]):
         for k in range(counts[i]):
-            w = c_star - levels[i, k]
-            if w <= 0.0:
-                continue
-            hp = 3.0 * w * w
-            sv = s[i, k]
-            a0 += 6.0 * w * sv * sv
-            a1 += hp * (g[i, k, 0] * ct + g[i, k, 1] * st)
-            a2 += hp * g[i, k, 2]
-        out[i, 0] = a0 * cell_area
-        out[i, 1] = a1 * cell_area
-        out[i, 2] = a2 * cell_area
+            levels[i, k] = q[idx[i, k]]
+        _integrals_one(levels, s, g, counts, theta, c_star, cell_area, out, i)
