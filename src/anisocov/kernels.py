@@ -284,8 +284,8 @@ def deposit_banded(
             if k == 0 or idx[i, 0] >= hi or idx[i, k - 1] < lo:
                 continue
             row = idx[i, :k]
-            k0 = np.searchsorted(row, lo)
-            k1 = np.searchsorted(row, hi)
+            k0 = int(np.searchsorted(row, lo))
+            k1 = int(np.searchsorted(row, hi))
             d_e, d_n = _deposit_range(q, idx[i], s[i], k0, k1, weight, c_star)
             de[b] += d_e
             dn[b] += d_n
