@@ -6,11 +6,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from anisocov import guard_kernel
 from anisocov.dynamics import unicycle_step
-from anisocov.safety import guard_velocities
+from anisocov.neighbours import nearest_distance
+from anisocov.safety import guard_velocities, obstacle_gaps
+
+GUARDS = pytest.mark.parametrize(
+    "guard", [guard_velocities, guard_kernel.guard], ids=["numpy", "compiled"]
+)
 
 R_SAFE = 3.0
 W = H = 15.0
@@ -23,29 +30,32 @@ def min_pair(poses: np.ndarray) -> float:
     return float(d.min())
 
 
-def test_head_on_pair_stops_at_r():
+@GUARDS
+def test_head_on_pair_stops_at_r(guard):
     poses = np.array([[5.0, 7.0, 0.0], [8.5, 7.0, math.pi]])  # 3.5 m apart, facing
     u = np.array([35.0, 35.0])
     w = np.zeros(2)
-    safe, _, _ = guard_velocities(poses, u, w, 0.05, R_SAFE, NO_OBS, 1.0, W, H)
+    safe, _, _ = guard(poses, u, w, 0.05, R_SAFE, NO_OBS, 1.0, W, H)
     new = unicycle_step(poses, safe, w, 0.05)
     assert min_pair(new) >= R_SAFE - 1e-9
     assert np.all(np.abs(safe) < 35.0)  # both were slowed
     assert min_pair(unicycle_step(poses, u, w, 0.05)) < R_SAFE  # unguarded they would collide
 
 
-def test_moving_away_is_not_limited():
+@GUARDS
+def test_moving_away_is_not_limited(guard):
     poses = np.array([[5.0, 7.0, math.pi], [8.1, 7.0, 0.0]])  # 3.1 m apart, back to back
     u = np.array([2.0, 2.0])
-    safe, _, _ = guard_velocities(poses, u, np.zeros(2), 0.05, R_SAFE, NO_OBS, 1.0, W, H)
+    safe, _, _ = guard(poses, u, np.zeros(2), 0.05, R_SAFE, NO_OBS, 1.0, W, H)
     np.testing.assert_array_equal(safe, u)
 
 
-def test_walls_and_obstacles():
+@GUARDS
+def test_walls_and_obstacles(guard):
     obstacles = np.array([[7.5, 7.5, 1.0]])
     poses = np.array([[14.9, 3.0, 0.0], [5.6, 7.5, 0.0], [1.0, 12.0, math.pi / 2]])
     u = np.array([5.0, 5.0, 1.0])
-    safe, _, _ = guard_velocities(poses, u, np.zeros(3), 0.1, R_SAFE, obstacles, 0.5, W, H)
+    safe, _, _ = guard(poses, u, np.zeros(3), 0.1, R_SAFE, obstacles, 0.5, W, H)
     new = unicycle_step(poses, safe, np.zeros(3), 0.1)
     assert new[0, 0] <= W  # stopped at the wall
     gap = math.hypot(new[1, 0] - 7.5, new[1, 1] - 7.5) - 1.0
@@ -53,6 +63,7 @@ def test_walls_and_obstacles():
     assert safe[2] == 1.0  # free agent untouched
 
 
+@GUARDS
 @settings(max_examples=300, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -60,7 +71,7 @@ def test_walls_and_obstacles():
     speed=st.floats(0.1, 80.0),
     h=st.floats(1e-3, 0.2),
 )
-def test_guard_property(seed, n, speed, h):
+def test_guard_property(guard, seed, n, speed, h):
     """Random feasible configurations and arbitrary commands: every guarded step is safe."""
     rng = np.random.default_rng(seed)
     obstacles = np.array([[4.0, 4.0, 1.0], [11.0, 10.0, 1.5]])
@@ -78,7 +89,7 @@ def test_guard_property(seed, n, speed, h):
     for _ in range(5):
         u = rng.uniform(-speed, speed, len(pts))
         w = rng.uniform(-3, 3, len(pts))
-        safe, _, _ = guard_velocities(poses, u, w, h, R_SAFE, obstacles, clearance, W, H)
+        safe, _, _ = guard(poses, u, w, h, R_SAFE, obstacles, clearance, W, H)
         assert np.all(np.abs(safe) <= np.abs(u) + 1e-12)
         assert np.all(np.sign(safe) * np.sign(u) >= 0)
         poses = unicycle_step(poses, safe, w, h)
@@ -92,3 +103,33 @@ def test_guard_property(seed, n, speed, h):
         )
         assert gaps.min() >= clearance - 1e-9
         assert np.all((poses[:, :2] >= 0) & (poses[:, :2] <= 15.0))
+
+
+def test_compiled_guard_equals_reference():
+    """guard_kernel.guard is safety.guard_velocities compiled: the same scaled speeds, the same
+    braked-by-a-pair flags and the same poses, on crowded random teams with obstacles, walls
+    and speeds large enough that the verification loop has to stop agents."""
+    rng = np.random.default_rng(11)
+    obstacles = np.array([[4.0, 4.0, 1.0], [11.0, 10.0, 1.5]])
+    acted = 0
+    for trial in range(300):
+        n = int(rng.integers(1, 10))
+        poses = np.column_stack([rng.uniform(0, 15, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+        u = rng.uniform(-40, 40, n) * (rng.random(n) < 0.9)
+        w = rng.uniform(-3, 3, n) * (rng.random(n) < 0.8)
+        obs = obstacles if trial % 2 else NO_OBS
+        ref = guard_velocities(poses, u, w, 0.05, R_SAFE, obs, 0.5, W, H)
+        got = guard_kernel.guard(poses, u, w, 0.05, R_SAFE, obs, 0.5, W, H)
+        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(got[1], ref[1])
+        np.testing.assert_allclose(got[2], ref[2], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            guard_kernel.unicycle(poses, u, w, 0.05), unicycle_step(poses, u, w, 0.05),
+            rtol=1e-12, atol=1e-12,
+        )  # fmt: skip
+        acted += int(np.any(ref[0] != u))
+        dmin, gmin, out = guard_kernel.safety_state(poses, obs, W, H)
+        assert dmin == pytest.approx(nearest_distance(poses[:, :2]), rel=1e-12)
+        assert gmin == (obstacle_gaps(poses, obs).min() if obs.size else math.inf)
+        assert not out  # all start inside D
+    assert acted > 100  # the comparison exercised the limiting, not only free moves

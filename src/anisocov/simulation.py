@@ -29,6 +29,7 @@ import threading
 import time as _time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -48,7 +49,7 @@ from .coverage import Grid, initial_error
 from .dynamics import unicycle_step
 from .engine import Engine, make_engine
 from .geometry import FloatArray, wrap_angle
-from .neighbours import close_pairs, nearest_distance
+from .neighbours import DENSE_MAX, close_pairs, nearest_distance
 from .safety import guard_velocities, obstacle_gaps
 from .scenario import Scenario, ScenarioError
 from .sensing import Footprint, detects
@@ -262,6 +263,17 @@ class Simulation:
         self._below = self._inside = self._outside = self._braked = False
         self._accounted: tuple[FloatArray, tuple[bool, bool, bool]] | None = None
 
+    @property
+    def _fast_guard(self) -> ModuleType | None:
+        """The compiled guard (`guard_kernel`) when the numba engine runs a small team (up to
+        `neighbours.DENSE_MAX` agents, where its all-pairs loops are cheapest), else None: the
+        NumPy reference `safety.guard_velocities`. A property, so checkpoints hold no module."""
+        if self.engine.name != "numba" or self.n > DENSE_MAX:
+            return None
+        from . import guard_kernel
+
+        return guard_kernel
+
     # ---------------------------------------------------------------- coverage bookkeeping
 
     @property
@@ -447,7 +459,8 @@ class Simulation:
     ) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """`safety.guard_velocities` for the current poses with this scenario's limits."""
         su = self.setup
-        return guard_velocities(
+        fn = self._fast_guard.guard if self._fast_guard is not None else guard_velocities
+        return fn(
             self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles,
             su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
         )  # fmt: skip
@@ -495,6 +508,17 @@ class Simulation:
         su = self.setup
         s = self.safety
         below = inside = False
+        if self._fast_guard is not None:  # the same quantities, compiled (small teams)
+            wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
+            dmin, g, out = self._fast_guard.safety_state(pos, su.obstacles, wd, ht)
+            s.min_pair_distance = min(s.min_pair_distance, dmin)
+            if su.obstacles.size:
+                s.min_obstacle_clearance = min(s.min_obstacle_clearance, g)
+            return (
+                dmin < su.avoidance.safety_radius,
+                bool(su.obstacles.size) and g < su.scenario.obstacles.clearance,
+                bool(out),
+            )
         if self.n > 1:
             dmin = nearest_distance(pos)
             s.min_pair_distance = min(s.min_pair_distance, dmin)

@@ -1,0 +1,216 @@
+"""Compiled (numba) twin of the discrete-time guard for small teams.
+
+`safety.guard_velocities` is the reference: NumPy over the pairs found by `close_pairs`. For a
+team of a few agents its cost is the Python and NumPy call overhead of some forty small array
+operations per (sub-)step, more than the footprint work of the whole step. `guard` below is the
+same algorithm, line for line, as loops over all pairs (O(N^2), used up to
+`neighbours.DENSE_MAX` agents), and `safety_state` the same for the per-step bookkeeping of
+`Simulation._safety_state`. tests/test_safety.py checks both against the reference and the
+guard's guarantees directly. Importing this module requires numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _wrap(a: float) -> float:
+    """`geometry.wrap_angle` for one angle: (-pi, pi]."""
+    w = (a + math.pi) % (2.0 * math.pi) - math.pi
+    return w + 2.0 * math.pi if w <= -math.pi else w
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def unicycle(poses: np.ndarray, u: np.ndarray, omega: np.ndarray, h: float) -> np.ndarray:
+    """`dynamics.unicycle_step`: the exact arc of Eq. (1) over h; (N, 3) -> (N, 3)."""
+    n = poses.shape[0]
+    out = np.empty((n, 3))
+    for i in range(n):
+        th = poses[i, 2]
+        dth = omega[i] * h
+        th1 = th + dth
+        if abs(dth) < 1e-9:
+            mid = th + 0.5 * dth
+            dx = u[i] * h * math.cos(mid)
+            dy = u[i] * h * math.sin(mid)
+        else:
+            dx = u[i] / omega[i] * (math.sin(th1) - math.sin(th))
+            dy = -u[i] / omega[i] * (math.cos(th1) - math.cos(th))
+        out[i, 0] = poses[i, 0] + dx
+        out[i, 1] = poses[i, 1] + dy
+        out[i, 2] = _wrap(th1)
+    return out
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _dist(a: np.ndarray, i: int, b: np.ndarray, j: int) -> float:
+    return math.hypot(a[i, 0] - b[j, 0], a[i, 1] - b[j, 1])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _gap(p: np.ndarray, i: int, obstacles: np.ndarray, k: int) -> float:
+    dx = p[i, 0] - obstacles[k, 0]
+    dy = p[i, 1] - obstacles[k, 1]
+    return math.hypot(dx, dy) - obstacles[k, 2]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _outside(p: np.ndarray, i: int, width: float, height: float) -> bool:
+    return p[i, 0] < 0 or p[i, 0] > width or p[i, 1] < 0 or p[i, 1] > height
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _violations(
+    old: np.ndarray,
+    new: np.ndarray,
+    pi_: np.ndarray,
+    pj_: np.ndarray,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+) -> np.ndarray:
+    """`safety._violations`: (N,) agents whose move ends in a violation it made worse."""
+    n = old.shape[0]
+    bad = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        bad[i] = _outside(new, i, width, height)
+    for p in range(pi_.size):
+        i, j = pi_[p], pj_[p]
+        d_old = _dist(old, i, old, j)
+        d_new = _dist(new, i, new, j)
+        di = d_old - _dist(new, i, old, j)
+        dj = d_old - _dist(old, i, new, j)
+        if d_new < r and d_new < d_old:
+            neither = di <= 0 and dj <= 0
+            if di > 0 or neither:
+                bad[i] = True
+            if dj > 0 or neither:
+                bad[j] = True
+    for i in range(n):
+        for k in range(obstacles.shape[0]):
+            g_new = _gap(new, i, obstacles, k)
+            if g_new < clearance and g_new < _gap(old, i, obstacles, k):
+                bad[i] = True
+    return bad
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def guard(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`safety.guard_velocities` (same arguments, same results): (scaled u (N,), braked by a
+    pair (N,) bool, guarded poses (N, 3))."""
+    n = poses.shape[0]
+    r = r * (1.0 + 1e-12) + 1e-12
+    clearance = clearance * (1.0 + 1e-12) + 1e-12
+    new = unicycle(poses, u, omega, h)
+    by_pair = np.zeros(n, dtype=np.bool_)
+    dmax = 0.0
+    for i in range(n):
+        dmax = max(dmax, abs(u[i]) * h)
+    if dmax == 0.0:  # turning on the spot moves nobody
+        return u.copy(), by_pair, new
+    reach = r + 2.0 * dmax + 1e-9
+    reach2 = reach * reach
+    npairs = 0
+    pi_ = np.empty(n * (n - 1) // 2, dtype=np.int64)
+    pj_ = np.empty(n * (n - 1) // 2, dtype=np.int64)
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = poses[i, 0] - poses[j, 0]
+            dy = poses[i, 1] - poses[j, 1]
+            if dx * dx + dy * dy < reach2:
+                pi_[npairs] = i
+                pj_[npairs] = j
+                npairs += 1
+    pi_ = pi_[:npairs]
+    pj_ = pj_[:npairs]
+    inside = True
+    for i in range(n):
+        if new[i, 0] < 0 or new[i, 0] > width or new[i, 1] < 0 or new[i, 1] > height:
+            inside = False
+    if npairs == 0 and obstacles.shape[0] == 0 and inside:
+        return u.copy(), by_pair, new
+    lam = np.ones(n)
+    for p in range(npairs):
+        i, j = pi_[p], pj_[p]
+        d = _dist(poses, i, poses, j)
+        half = max(0.0, 0.5 * (d - r))
+        for a, b in ((i, j), (j, i)):
+            dec = d - _dist(new, a, poses, b)  # shortening by a's own move
+            if dec > half:
+                lam[a] = min(lam[a], half / max(dec, 1e-300))
+    for i in range(n):
+        by_pair[i] = lam[i] < 1.0
+        for k in range(obstacles.shape[0]):
+            gap = _gap(poses, i, obstacles, k)
+            dec = gap - _gap(new, i, obstacles, k)
+            room = max(0.0, gap - clearance)
+            if dec > room:
+                lam[i] = min(lam[i], room / max(dec, 1e-300))
+        edge = 1e-9  # stop a hair inside the walls
+        for c, size in ((0, width), (1, height)):
+            step = new[i, c] - poses[i, c]
+            over = max(0.0, size - edge - poses[i, c]) / step if step > 0 else 1.0
+            under = max(0.0, poses[i, c] - edge) / -step if step < 0 else 1.0
+            lam[i] = min(lam[i], min(max(min(over, under), 0.0), 1.0))
+    scaled = u * lam
+    all_one = True
+    for i in range(n):
+        all_one = all_one and lam[i] == 1.0
+    new_scaled = new if all_one else unicycle(poses, scaled, omega, h)
+    in_pair = np.zeros(n, dtype=np.bool_)
+    for p in range(npairs):
+        in_pair[pi_[p]] = True
+        in_pair[pj_[p]] = True
+    # the limits above are first order in the step; verify and stop whoever still violates
+    for _ in range(n + 1):
+        bad = _violations(poses, new_scaled, pi_, pj_, r, obstacles, clearance, width, height)
+        moving_bad = False
+        for i in range(n):
+            moving_bad = moving_bad or (bad[i] and scaled[i] != 0)
+        if not moving_bad:
+            break
+        for i in range(n):
+            if bad[i]:
+                by_pair[i] = by_pair[i] or in_pair[i]
+                scaled[i] = 0.0
+        new_scaled = unicycle(poses, scaled, omega, h)
+    return scaled, by_pair, new_scaled
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def safety_state(
+    pos: np.ndarray, obstacles: np.ndarray, width: float, height: float
+) -> tuple[float, float, bool]:
+    """(smallest pair distance, smallest obstacle gap, some agent outside D) at (N, >= 2)
+    positions: the quantities of `Simulation._safety_state` (inf where there is no pair or no
+    obstacle)."""
+    n = pos.shape[0]
+    d2min = np.inf
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            d2min = min(d2min, dx * dx + dy * dy)
+    gmin = np.inf
+    out = False
+    for i in range(n):
+        out = out or _outside(pos, i, width, height)
+        for k in range(obstacles.shape[0]):
+            gmin = min(gmin, _gap(pos, i, obstacles, k))
+    return math.sqrt(d2min), gmin, out
