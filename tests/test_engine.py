@@ -151,6 +151,33 @@ def test_parallel_deposit_and_integrals_equal_serial():
     np.testing.assert_allclose(got, ref.integrals(poses[:, 2]), rtol=1e-10, atol=1e-13)
 
 
+@pytest.mark.parametrize("n", [5, 96])  # serial path; fused banded pass (n >= 64)
+def test_integrals_then_deposit_equals_integrals_and_deposit(n):
+    """The fused read-then-deposit pass gives the integrals of Q before the deposit, Q after it
+    bit for bit, and E / covered count unchanged until `commit`."""
+    rng = np.random.default_rng(6)
+    grid = Grid.rectangle(40.0, 40.0, 0.1)
+    fused = NumbaEngine(grid, FP, n, 0.05, own=False)
+    plain = NumbaEngine(grid, FP, n, 0.05, own=False)
+    poses = random_poses(rng, n, 0.0, 40.0)
+    for eng in (fused, plain):
+        eng.sample(poses)
+        eng.deposit(0.7)  # some cells covered, so levels and h' vary
+    poses[:, :2] += rng.normal(0, 1.0, (n, 2))
+    for eng in (fused, plain):
+        eng.sample(poses)
+    e0, n0 = fused.error, fused.n_covered
+    a, after = fused.integrals_then_deposit(poses[:, 2], 0.6)
+    assert (fused.error, fused.n_covered) == (e0, n0)  # not yet committed
+    expected = plain.integrals(poses[:, 2])
+    plain.deposit(0.6)
+    assert np.array_equal(a, expected)
+    assert np.array_equal(fused.q_total, plain.q_total)
+    fused.commit(after)
+    assert fused.n_covered == plain.n_covered > n0
+    assert fused.error == pytest.approx(plain.error, rel=1e-12)
+
+
 def test_simulation_paths_agree_over_a_short_run():
     """The first steps of the paper scenario: both engines give the same trajectories.
 

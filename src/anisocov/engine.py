@@ -60,6 +60,24 @@ class Engine:
         """(N, 3) a_i0, a_i1, a_i2 of Eq. (18) from the level each agent is given."""
         raise NotImplementedError
 
+    def integrals_then_deposit(
+        self, theta: FloatArray, weight: float
+    ) -> tuple[FloatArray, tuple[float, int]]:
+        """`integrals(theta)`, then `deposit(weight)`, leaving E and the covered count as they
+        were before the deposit: returns (integrals (N, 3), their values after it) for the
+        caller to `commit` when the step is ready (a record taken in between still sees the
+        state before the deposit)."""
+        a = self.integrals(theta)
+        before = (self.error, self.n_covered)
+        self.deposit(weight)
+        after = (self.error, self.n_covered)
+        self.error, self.n_covered = before
+        return a, after
+
+    def commit(self, after: tuple[float, int]) -> None:
+        """Set E and the covered count returned by `integrals_then_deposit`."""
+        self.error, self.n_covered = after
+
     def coverage_rate(self, pose: FloatArray) -> float:
         """-e~ at a candidate pose: int h'(C* - Q) S over its footprint (Eq. (15)), used by the
         supervisor to pick a waypoint heading."""
@@ -204,6 +222,24 @@ class NumbaEngine(Engine):
             self._k.deposit_own_tiled(
                 self.table, self.pool, self.idx, self.s, self.counts, weight, nx, TILE, self.ntx
             )
+
+    def integrals_then_deposit(
+        self, theta: FloatArray, weight: float
+    ) -> tuple[FloatArray, tuple[float, int]]:
+        if self.own or not self._parallel():
+            return super().integrals_then_deposit(theta, weight)
+        # many agents, shared Q: one banded pass reads the levels and deposits (Q stays in cache)
+        g = self.grid
+        rows = -(-g.ny // DEPOSIT_BANDS)
+        de, dn = self._k.gather_deposit_banded(
+            self.q_total, self.idx, self.s, self.counts, weight, self.c_star, rows * g.nx,
+            -(-g.ny // rows), self._levels,
+        )  # fmt: skip
+        self._k.integrals_all_parallel(
+            self._levels, self.s, self.g, self.counts, np.ascontiguousarray(theta), self.c_star,
+            g.cell_area, self._out,
+        )  # fmt: skip
+        return self._out.copy(), (self.error + de * g.cell_area, self.n_covered + int(dn))
 
     def integrals(self, theta: FloatArray) -> FloatArray:
         if self.own:

@@ -292,6 +292,48 @@ def deposit_banded(
     return de.sum(), dn.sum()
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def gather_deposit_banded(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    counts: np.ndarray,
+    weight: float,
+    c_star: float,
+    band_cells: int,
+    nbands: int,
+    levels: np.ndarray,
+) -> tuple[float, int]:
+    """`gather_shared` then `deposit_banded` in one pass over Q: in each band every agent's
+    levels are read first, then the band's deposits are made, so each band of Q is visited
+    while it is still in cache. levels (N, M) is what `gather_shared` gives before the
+    deposit, Q after it is `deposit_banded`'s, bit for bit; returns (dE / cell_area, covered +).
+    """
+    de = np.zeros(nbands)
+    dn = np.zeros(nbands, dtype=np.int64)
+    for b in nb.prange(nbands):
+        lo = b * band_cells
+        hi = lo + band_cells
+        for i in range(counts.shape[0]):
+            k = counts[i]
+            if k == 0 or idx[i, 0] >= hi or idx[i, k - 1] < lo:
+                continue
+            row = idx[i, :k]
+            for kk in range(int(np.searchsorted(row, lo)), int(np.searchsorted(row, hi))):
+                levels[i, kk] = q[row[kk]]
+        for i in range(counts.shape[0]):
+            k = counts[i]
+            if k == 0 or idx[i, 0] >= hi or idx[i, k - 1] < lo:
+                continue
+            row = idx[i, :k]
+            k0 = int(np.searchsorted(row, lo))
+            k1 = int(np.searchsorted(row, hi))
+            d_e, d_n = _deposit_range(q, idx[i], s[i], k0, k1, weight, c_star)
+            de[b] += d_e
+            dn[b] += d_n
+    return de.sum(), dn.sum()
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def tiles_alloc(
     table: np.ndarray,
@@ -443,4 +485,20 @@ def gather_integrals_parallel(
     for i in nb.prange(counts.shape[0]):
         for k in range(counts[i]):
             levels[i, k] = q[idx[i, k]]
+        _integrals_one(levels, s, g, counts, theta, c_star, cell_area, out, i)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def integrals_all_parallel(
+    levels: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+    theta: np.ndarray,
+    c_star: float,
+    cell_area: float,
+    out: np.ndarray,
+) -> None:
+    """`integrals_all`, one agent per task over all cores."""
+    for i in nb.prange(counts.shape[0]):
         _integrals_one(levels, s, g, counts, theta, c_star, cell_area, out, i)

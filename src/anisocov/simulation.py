@@ -609,7 +609,9 @@ class Simulation:
         su = self.setup
         dt = self.dt
         self._supervise()
-        a = self.engine.integrals(self.poses[:, 2])
+        # (18) from Q(t), and the opening half of the trapezoid Q += dt/2 S(t) in the same pass
+        # over Q; its change of E is committed after the record of t
+        a, after_open = self.engine.integrals_then_deposit(self.poses[:, 2], 0.5 * dt)
         base: list[tuple[float, float]] = []
         for i in range(self.n):
             if i in self.transit:
@@ -629,7 +631,7 @@ class Simulation:
         self.u, self.omega, self.mode = u, w, mode
         if self.step_index % su.scenario.simulation.record_every == 0:
             self._record()
-        self.engine.deposit(0.5 * dt)
+        self.engine.commit(after_open)
         self._below = self._inside = self._outside = self._braked = False
         start_poses = self.poses.copy()
         n_sub = max(1, math.ceil(self._reach(u, w) * dt / su.scenario.avoidance.max_substep))
