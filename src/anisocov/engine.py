@@ -152,7 +152,7 @@ class NumbaEngine(Engine):
         perim_cells = (2 * fp.radius + 2 * fp.half_angle * fp.radius) / grid.cell
         cap = math.ceil(area_cells + 3 * perim_cells + 16)
         self.cap = cap
-        self.idx = np.zeros((n, cap), dtype=np.int64)
+        self.idx = np.zeros((n, cap), dtype=np.int32)  # flat cell index: MAX_CELLS < 2**31
         self.s = np.zeros((n, cap))
         self.g = np.zeros((n, cap, 3))
         self.counts = np.zeros(n, dtype=np.int64)
@@ -167,7 +167,7 @@ class NumbaEngine(Engine):
             per_agent = (math.ceil(2 * fp.radius / grid.cell / TILE) + 1) ** 2
             self.pool = np.zeros((n * per_agent, TILE * TILE))
             self.used = np.zeros(1, dtype=np.int64)
-        self._scratch_idx = np.zeros(cap, dtype=np.int64)
+        self._scratch_idx = np.zeros(cap, dtype=np.int32)
         self._scratch_s = np.zeros(cap)
         self._scratch_g = np.zeros((cap, 3))
 

@@ -96,7 +96,7 @@ def sample_one(
 ) -> int:
     """S_i and dS_i/dq_i on the cells of D n SF_i for one pose; returns the cell count K.
 
-    pose: (3,); in_domain: (ny*nx,) bool; out_idx: (M,) int64 flat indices; out_s: (M,);
+    pose: (3,); in_domain: (ny*nx,) bool; out_idx: (M,) int32 flat indices; out_s: (M,);
     out_g: (M, 3). Returns -1 if the sector has more than M cells.
     """
     px, py, th = pose[0], pose[1], pose[2]
