@@ -297,7 +297,7 @@ class NumbaEngine(Engine):
     def sample_of(self, i: int) -> FootprintSample:
         """Agent i's current sample as a `FootprintSample` (for tests and inspection)."""
         k = int(self.counts[i])
-        flat = self.idx[i, :k].copy()
+        flat = self.idx[i, :k].astype(np.intp)
         rows, cols = np.divmod(flat, self.grid.nx)
         return FootprintSample(rows, cols, flat, self.s[i, :k].copy(), self.g[i, :k].copy())
 
