@@ -16,7 +16,9 @@ from anisocov.neighbours import nearest_distance
 from anisocov.safety import guard_velocities, obstacle_gaps
 
 GUARDS = pytest.mark.parametrize(
-    "guard", [guard_velocities, guard_kernel.guard], ids=["numpy", "compiled"]
+    "guard",
+    [guard_velocities, guard_kernel.guard, guard_kernel.guard_tree],
+    ids=["numpy", "compiled", "compiled-tree"],
 )
 
 R_SAFE = 3.0
@@ -106,7 +108,8 @@ def test_guard_property(guard, seed, n, speed, h):
 
 
 def test_compiled_guard_equals_reference():
-    """guard_kernel.guard is safety.guard_velocities compiled: the same scaled speeds, the same
+    """guard_kernel.guard (all pairs) and guard_tree (pairs from the k-d tree) are
+    safety.guard_velocities compiled: the same scaled speeds, the same
     braked-by-a-pair flags and the same poses, on crowded random teams with obstacles, walls
     and speeds large enough that the verification loop has to stop agents."""
     rng = np.random.default_rng(11)
@@ -119,10 +122,11 @@ def test_compiled_guard_equals_reference():
         w = rng.uniform(-3, 3, n) * (rng.random(n) < 0.8)
         obs = obstacles if trial % 2 else NO_OBS
         ref = guard_velocities(poses, u, w, 0.05, R_SAFE, obs, 0.5, W, H)
-        got = guard_kernel.guard(poses, u, w, 0.05, R_SAFE, obs, 0.5, W, H)
-        np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12)
-        np.testing.assert_array_equal(got[1], ref[1])
-        np.testing.assert_allclose(got[2], ref[2], rtol=1e-12, atol=1e-12)
+        for fast in (guard_kernel.guard, guard_kernel.guard_tree):
+            got = fast(poses, u, w, 0.05, R_SAFE, obs, 0.5, W, H)
+            np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12)
+            np.testing.assert_array_equal(got[1], ref[1])
+            np.testing.assert_allclose(got[2], ref[2], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(
             guard_kernel.unicycle(poses, u, w, 0.05), unicycle_step(poses, u, w, 0.05),
             rtol=1e-12, atol=1e-12,
@@ -133,3 +137,18 @@ def test_compiled_guard_equals_reference():
         assert gmin == (obstacle_gaps(poses, obs).min() if obs.size else math.inf)
         assert not out  # all start inside D
     assert acted > 100  # the comparison exercised the limiting, not only free moves
+
+
+def test_compiled_tree_guard_equals_reference_for_large_teams():
+    """Beyond DENSE_MAX both take their pairs from the k-d tree: still the same results."""
+    rng = np.random.default_rng(12)
+    n = 150
+    poses = np.column_stack([rng.uniform(0, 60, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+    u = rng.uniform(-40, 40, n)
+    w = rng.uniform(-3, 3, n)
+    ref = guard_velocities(poses, u, w, 0.05, R_SAFE, NO_OBS, 0.5, 60.0, 60.0)
+    got = guard_kernel.guard_tree(poses, u, w, 0.05, R_SAFE, NO_OBS, 0.5, 60.0, 60.0)
+    assert np.count_nonzero(ref[0] != u) > 20
+    np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(got[1], ref[1])
+    np.testing.assert_allclose(got[2], ref[2], rtol=1e-12, atol=1e-12)

@@ -137,8 +137,59 @@ def guard(
                 pi_[npairs] = i
                 pj_[npairs] = j
                 npairs += 1
-    pi_ = pi_[:npairs]
-    pj_ = pj_[:npairs]
+    return _guard_pairs(
+        poses, u, omega, h, r, obstacles, clearance, width, height, new, pi_[:npairs],
+        pj_[:npairs],
+    )  # fmt: skip
+
+
+def guard_tree(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`guard` for large teams: the pairs within reach come from `neighbours.close_pairs`
+    (a k-d tree, as in the reference), the rest is compiled."""
+    from .neighbours import close_pairs
+
+    r_in = r * (1.0 + 1e-12) + 1e-12
+    dmax = float(np.max(np.abs(u) * h, initial=0.0))
+    pairs = close_pairs(poses[:, :2], r_in + 2.0 * dmax + 1e-9) if dmax > 0 else np.zeros((0, 2))
+    pairs = pairs.astype(np.int64)
+    return _guard_pairs(
+        poses, u, omega, h, r_in, obstacles, clearance * (1.0 + 1e-12) + 1e-12, width, height,
+        unicycle(poses, u, omega, h), pairs[:, 0].copy(), pairs[:, 1].copy(),
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _guard_pairs(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+    new: np.ndarray,
+    pi_: np.ndarray,
+    pj_: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The guard given the unguarded end poses `new` and the pairs (pi_, pj_) within reach;
+    r and clearance already raised by the hair of `guard`."""
+    n = poses.shape[0]
+    npairs = pi_.size
+    by_pair = np.zeros(n, dtype=np.bool_)
+    if not np.any(u != 0.0):  # turning on the spot moves nobody
+        return u.copy(), by_pair, new
     inside = True
     for i in range(n):
         if new[i, 0] < 0 or new[i, 0] > width or new[i, 1] < 0 or new[i, 1] > height:

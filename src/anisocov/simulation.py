@@ -27,6 +27,7 @@ import math
 import signal
 import threading
 import time as _time
+from collections import defaultdict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from types import ModuleType
@@ -265,10 +266,9 @@ class Simulation:
 
     @property
     def _fast_guard(self) -> ModuleType | None:
-        """The compiled guard (`guard_kernel`) when the numba engine runs a small team (up to
-        `neighbours.DENSE_MAX` agents, where its all-pairs loops are cheapest), else None: the
-        NumPy reference `safety.guard_velocities`. A property, so checkpoints hold no module."""
-        if self.engine.name != "numba" or self.n > DENSE_MAX:
+        """The compiled guard (`guard_kernel`) when the numba engine runs, else None: the NumPy
+        reference `safety.guard_velocities`. A property, so checkpoints hold no module."""
+        if self.engine.name != "numba":
             return None
         from . import guard_kernel
 
@@ -298,20 +298,19 @@ class Simulation:
 
     # ----------------------------------------------------------------------- perception
 
-    def _perception(self, seen: FloatArray, speeds: FloatArray) -> list[Neighbours | None]:
-        """What each agent perceives (None: nothing): the agents and obstacles inside its S_i,
+    def _perception(self, seen: FloatArray, speeds: FloatArray) -> dict[int, Neighbours]:
+        """What each agent perceives (agents absent: nothing): the agents and obstacles in its S_i,
         plus, with the optional proximity ring, agents closer than `safety.ring_radius`
         (flagged omni). seen: (N, 3) poses as the agents perceive them (true or noisy);
         speeds: (N,) the u_j each agent applied last (what a neighbour can observe)."""
         su = self.setup
         fp = su.footprint
         ring = su.scenario.safety.ring_radius
-        rows: list[list[tuple[FloatArray, float, float, float, float, bool, float]]] = [
-            [] for _ in range(self.n)
-        ]
+        rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
+        rows = defaultdict(list)  # only agents that perceive something get an entry
         pairs = close_pairs(seen[:, :2], max(fp.radius, ring))
         if not pairs.size and not su.obstacles.size:
-            return [None] * self.n
+            return {}
         if pairs.size:
             a, b = pairs[:, 0], pairs[:, 1]
             d = np.hypot(*(seen[a, :2] - seen[b, :2]).T)
@@ -319,8 +318,9 @@ class Simulation:
             for obs, tgt in ((a, b), (b, a)):
                 sees = detects(seen[obs], seen[tgt, :2], fp)
                 for i, j, by_ring in zip(
-                    obs[sees | near], tgt[sees | near], (~sees & near)[sees | near], strict=True
-                ):
+                    obs[sees | near].tolist(), tgt[sees | near].tolist(),
+                    (~sees & near)[sees | near].tolist(), strict=True,
+                ):  # fmt: skip
                     rows[i].append(
                         (seen[j, :2], seen[j, 2], speeds[j], 0.0, su.avoidance.safety_radius,
                          bool(by_ring), fp.radius)
@@ -337,27 +337,23 @@ class Simulation:
             sees = detects(np.repeat(seen, k_obs, axis=0), nearest.reshape(-1, 2), fp).reshape(
                 self.n, k_obs
             )
-            for i, k in zip(*np.nonzero(sees), strict=True):
+            for i, k in zip(*(x.tolist() for x in np.nonzero(sees)), strict=True):
                 rows[i].append(
                     (c[k], 0.0, 0.0, su.obstacles[k, 2], su.scenario.obstacles.clearance, False,
                      obs_det)
                 )  # fmt: skip
-        out: list[Neighbours | None] = []
-        for r in rows:
-            if not r:
-                out.append(None)
-                continue
+        out: dict[int, Neighbours] = {}
+        for i in sorted(rows):
+            r = rows[i]
             omni = np.array([x[5] for x in r])
-            out.append(
-                Neighbours(
-                    np.array([x[0] for x in r]),
-                    np.array([x[1] for x in r]),
-                    np.array([x[2] for x in r]),
-                    np.array([x[3] for x in r]),
-                    np.array([x[4] for x in r]),
-                    omni if omni.any() else None,
-                    np.array([x[6] for x in r]),
-                )
+            out[i] = Neighbours(
+                np.array([x[0] for x in r]),
+                np.array([x[1] for x in r]),
+                np.array([x[2] for x in r]),
+                np.array([x[3] for x in r]),
+                np.array([x[4] for x in r]),
+                omni if omni.any() else None,
+                np.array([x[6] for x in r]),
             )
         return out
 
@@ -403,22 +399,20 @@ class Simulation:
         su = self.setup
         seen = self._seen_poses()
         perceived = self._perception(seen, speeds)
-        u = np.empty(self.n)
-        w = np.empty(self.n)
-        mode = np.empty(self.n, dtype=np.int8)
+        laws = np.array(base, dtype=float).reshape(self.n, 2)
+        u = laws[:, 0].copy()  # an agent that perceives nothing applies its base law
+        w = laws[:, 1].copy()
+        mode = np.full(self.n, COVERAGE, dtype=np.int8)
         t = self.step_index * self.dt
-        for i in range(self.n):
-            if self._frozen(i, t):
-                u[i], w[i], mode[i] = 0.0, 0.0, COVERAGE
-                continue
-            neigh = perceived[i]
-            if neigh is None:
-                ui, wi, mi = base[i][0], base[i][1], COVERAGE
-            else:
-                ui, wi, mi = agent_control(seen[i], base[i], neigh, su.avoidance, su.gains)
-            if mi == COVERAGE and i in self.transit:
-                mi = TRANSIT
-            u[i], w[i], mode[i] = ui, wi, mi
+        frozen = [i for i in self.freeze_at if self._frozen(i, t)]
+        for i, neigh in perceived.items():
+            if i not in frozen:
+                u[i], w[i], mode[i] = agent_control(seen[i], base[i], neigh, su.avoidance, su.gains)
+        for i in self.transit:
+            if mode[i] == COVERAGE:
+                mode[i] = TRANSIT
+        for i in frozen:  # actuator failure: no motion whatever the law says
+            u[i], w[i], mode[i] = 0.0, 0.0, COVERAGE
         return u, w, mode
 
     def _frozen(self, i: int, t: float) -> bool:
@@ -459,7 +453,11 @@ class Simulation:
     ) -> tuple[FloatArray, np.ndarray, FloatArray]:
         """`safety.guard_velocities` for the current poses with this scenario's limits."""
         su = self.setup
-        fn = self._fast_guard.guard if self._fast_guard is not None else guard_velocities
+        fast = self._fast_guard
+        if fast is None:
+            fn = guard_velocities
+        else:  # all pairs compiled for small teams; pairs from a k-d tree beyond
+            fn = fast.guard if self.n <= DENSE_MAX else fast.guard_tree
         return fn(
             self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles,
             su.scenario.obstacles.clearance, su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
@@ -508,7 +506,7 @@ class Simulation:
         su = self.setup
         s = self.safety
         below = inside = False
-        if self._fast_guard is not None:  # the same quantities, compiled (small teams)
+        if self._fast_guard is not None and self.n <= DENSE_MAX:  # the same, compiled
             wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
             dmin, g, out = self._fast_guard.safety_state(pos, su.obstacles, wd, ht)
             s.min_pair_distance = min(s.min_pair_distance, dmin)
