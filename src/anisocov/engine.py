@@ -22,7 +22,7 @@ KernelChoice = Literal["auto", "numpy", "numba"]
 TILE = 32  # side of an own-memory tile [cells]
 PARALLEL_MIN_AGENTS = 64  # below this a parallel launch costs more than it saves (and
 # oversubscribes the cores when several simulations run side by side, as in a sweep)
-DEPOSIT_BANDS = 16  # row bands of the parallel deposit (a few per core, for balance)
+DEPOSIT_BANDS = 64  # row bands of the parallel deposit (a few per core, for balance)
 
 
 def numba_available() -> bool:
