@@ -420,6 +420,8 @@ class Simulation:
         return i in self.freeze_at and t >= self.freeze_at[i] - 1e-9
 
     def _check_finite(self, u: FloatArray, w: FloatArray, mode: np.ndarray) -> None:
+        if math.isfinite(float(np.sum(u)) + float(np.sum(w))):
+            return  # a finite sum means every entry is finite; otherwise look entry by entry
         t = self.step_index * self.dt
         for name, arr in (("u", u), ("omega", w)):
             bad = np.flatnonzero(~np.isfinite(arr))
