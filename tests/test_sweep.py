@@ -1,6 +1,6 @@
-"""Parameter sweeps (sweep.py, sweep_report.py): a 2 x 2 x 2 sweep on a real local Dask
-cluster, failures recorded as rows, resuming without running anything twice, determinism,
-strict sweep files, the CLI and the report."""
+"""Parameter sweeps (sweep, sweep_spec, sweep_store, sweep_report): a 2 x 2 x 2 sweep on a
+real local Dask cluster, failures recorded as rows, resuming without running anything twice,
+determinism, strict sweep files, the CLI and the report."""
 
 from __future__ import annotations
 
