@@ -254,3 +254,23 @@ def test_fast_atan_is_accurate_to_a_few_ulp():
     ref = np.arctan(x)
     assert np.all(np.abs(out - ref) <= 2.5 * np.spacing(np.abs(ref)) + 1e-320)
     assert np.all(np.sign(out) == np.sign(ref))
+
+
+def test_compiled_resync_equals_reference_on_a_large_grid():
+    """From RESYNC_COMPILED_MIN_CELLS cells E and the covered count are recomputed by a compiled
+    parallel pass; they equal the NumPy sums (with an obstacle, so cells outside D exist)."""
+    from anisocov.engine import RESYNC_COMPILED_MIN_CELLS
+
+    grid = Grid.rectangle(120.0, 100.0, 0.1, np.array([[60.0, 50.0, 5.0]]))
+    assert grid.nx * grid.ny >= RESYNC_COMPILED_MIN_CELLS
+    rng = np.random.default_rng(8)
+    fast = NumbaEngine(grid, FP, 1, 1.0, own=False)
+    ref = NumpyEngine(grid, FP, 1, 1.0, own=False)
+    q = rng.uniform(0.0, 1.5, grid.nx * grid.ny)
+    q[rng.random(q.size) < 0.1] = 1.0  # exactly C*: covered, h = 0
+    for eng in (fast, ref):
+        eng.q_total[:] = q
+        eng.resync()
+    assert fast.n_covered == ref.n_covered
+    assert 0 < fast.n_covered < int(grid.in_domain.sum())
+    assert fast.error == pytest.approx(ref.error, rel=1e-12)

@@ -22,6 +22,7 @@ KernelChoice = Literal["auto", "numpy", "numba"]
 TILE = 32  # side of an own-memory tile [cells]
 PARALLEL_MIN_AGENTS = 64  # below this a parallel launch costs more than it saves (and
 # oversubscribes the cores when several simulations run side by side, as in a sweep)
+RESYNC_COMPILED_MIN_CELLS = 1_000_000  # from here E is recomputed by a compiled parallel pass
 DEPOSIT_BANDS = 64  # row bands of the parallel deposit (a few per core, for balance)
 
 
@@ -284,6 +285,14 @@ class NumbaEngine(Engine):
     def own_memory_bytes(self) -> int:
         """Bytes held for the own levels Q_i (tile pool and table)."""
         return int(self.pool.nbytes + self.table.nbytes) if self.own else 0
+
+    def resync(self) -> None:
+        if self.grid.nx * self.grid.ny < RESYNC_COMPILED_MIN_CELLS:
+            super().resync()
+            return
+        total, covered = self._k.error_and_covered(self.q_total, self._dom, self.c_star, 65536)
+        self.error = float(total) * self.grid.cell_area
+        self.n_covered = int(covered)
 
     def coverage_rate(self, pose: FloatArray) -> float:
         g, fp = self.grid, self.fp

@@ -502,3 +502,33 @@ def integrals_all_parallel(
     """`integrals_all`, one agent per task over all cores."""
     for i in nb.prange(counts.shape[0]):
         _integrals_one(levels, s, g, counts, theta, c_star, cell_area, out, i)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def error_and_covered(
+    q: np.ndarray, in_domain: np.ndarray, c_star: float, chunk: int
+) -> tuple[float, int]:
+    """(sum of h(C* - Q) over the cells of D, count of cells of D with Q >= C*): E / cell area
+    and the covered count of `Engine.resync`, in one pass over all cores. Cells are summed in
+    chunks of `chunk` and the chunks in order, so the result does not depend on the threads."""
+    n = q.shape[0]
+    nchunks = (n + chunk - 1) // chunk
+    sums = np.zeros(nchunks)
+    counts = np.zeros(nchunks, dtype=np.int64)
+    for c in nb.prange(nchunks):
+        acc = 0.0
+        cnt = 0
+        for j in range(c * chunk, min(n, (c + 1) * chunk)):
+            if not in_domain[j]:
+                continue
+            w = c_star - q[j]
+            if w > 0.0:
+                acc += w * w * w
+            else:
+                cnt += 1
+        sums[c] = acc
+        counts[c] = cnt
+    total = 0.0
+    for c in range(nchunks):
+        total += sums[c]
+    return total, counts.sum()
