@@ -31,6 +31,12 @@ _PIO2_LO = 6.123233995736765886130e-17  # pi/2 - fl(pi/2)
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def fast_atan(x: float) -> float:
     """atan(x) for finite x, to within ~2 ulp of the correctly rounded value."""
+    if abs(x) <= 0.66:  # every cell of a sector with alpha <= 33 deg: no reduction, and the
+        # rational form is odd in x, so no sign either (the same numbers as the path below)
+        z = x * x
+        p = (((_AT_P[0] * z + _AT_P[1]) * z + _AT_P[2]) * z + _AT_P[3]) * z + _AT_P[4]
+        q = ((((z + _AT_Q[0]) * z + _AT_Q[1]) * z + _AT_Q[2]) * z + _AT_Q[3]) * z + _AT_Q[4]
+        return x * (z * p / q) + x
     sign = 1.0
     if x < 0.0:
         x = -x
