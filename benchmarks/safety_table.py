@@ -6,11 +6,14 @@ the optional proximity ring), runs seeds 0..N-1 and prints one Markdown table:
 
     python benchmarks/safety_table.py                  # 200 seeds (long: hours on 2 cores)
     python benchmarks/safety_table.py --seeds 20 --workers 2
+    python benchmarks/safety_table.py --scenarios obstacles --settings defaults literal \
+        --runs-out runs.jsonl       # some rows only, keeping every run's summary
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import platform
@@ -80,6 +83,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
     ap.add_argument("--settings", nargs="*", default=list(SETTINGS))
+    ap.add_argument("--runs-out", help="also append every run's summary to this JSON-lines file")
     args = ap.parse_args()
     start = time.perf_counter()
     print(
@@ -100,6 +104,9 @@ def main() -> None:
                 jobs = [(scenario, setting, s) for s in range(args.seeds)]
                 rows = list(pool.map(one_run, jobs, chunksize=4))
                 print(row(scenario, setting, rows), flush=True)
+                if args.runs_out:
+                    with open(args.runs_out, "a", encoding="utf-8") as f:
+                        f.writelines(json.dumps(r, default=str) + "\n" for r in rows)
     print(f"\nTotal wall time: {time.perf_counter() - start:.0f} s")
 
 

@@ -174,3 +174,24 @@ def test_waypoint_pose_looks_at_target():
     smp = sample_footprint(grid, pose, fp)
     score = float(np.dot(h_prime(1.0 - q[smp.rows, smp.cols]), smp.s))
     assert score > 0
+
+
+def test_random_obstacles_are_placed_for_every_seed():
+    """The `obstacles` scenario (5 circles of radius 1 m, 1 m clearance, 15 m square) places
+    for every seed of the safety table, each circle clear of the others and the walls by twice
+    the clearance; random sequential placement alone jams in about 5% of the seeds."""
+    from anisocov.scenario import ScenarioError
+    from anisocov.simulation import build_setup
+
+    scn = load_scenario("obstacles")
+    for seed in range(200):
+        obs = build_setup(scn, seed).obstacles
+        assert obs.shape == (5, 3)
+        x, y, r = obs.T
+        assert np.all((x - r >= 2.0) & (x + r <= 13.0) & (y - r >= 2.0) & (y + r <= 13.0))
+        d = np.hypot(x[:, None] - x[None], y[:, None] - y[None]) + np.eye(5) * 99
+        assert d.min() > 2.0 + 2.0
+    # 12 centres 4 m apart do not fit the 9 m square they may lie in (even 10 points in a unit
+    # square are at most 0.42 apart, and 4 / 9 = 0.44 is needed): this one must fail, and say so
+    with pytest.raises(ScenarioError, match=r"cannot place obstacles\.random_count = 12"):
+        build_setup(load_scenario("obstacles", ["obstacles.random_count=12"]), 0)

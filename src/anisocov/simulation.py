@@ -79,9 +79,15 @@ class Setup:
     rules: WaypointRules
 
 
+PLACEMENT_RESTARTS = 200
+"""Random obstacles are placed one after another; when the ones already placed leave no room
+for the next (random sequential placement can jam a domain that has room for all of them in
+another arrangement), the random ones are drawn again, up to this many times."""
+
+
 def place_obstacles(scn: Scenario, rng: np.random.Generator) -> FloatArray:
     """The scenario's circles plus `random_count` seeded circles clear of each other and walls."""
-    obs = [(o.x, o.y, o.radius) for o in scn.obstacles.circles]
+    fixed = [(o.x, o.y, o.radius) for o in scn.obstacles.circles]
     w, hgt = scn.domain.width, scn.domain.height
     rad = scn.obstacles.random_radius
     gap = 2.0 * scn.obstacles.clearance
@@ -90,18 +96,24 @@ def place_obstacles(scn: Scenario, rng: np.random.Generator) -> FloatArray:
             f"obstacles.random_radius = {rad} with clearance {scn.obstacles.clearance} leaves no "
             f"room for an obstacle in a {w} x {hgt} domain; use smaller obstacles"
         )
-    for _ in range(scn.obstacles.random_count):
-        for _attempt in range(10_000):
-            cx, cy = rng.uniform(rad + gap, w - rad - gap), rng.uniform(rad + gap, hgt - rad - gap)
-            if all(math.hypot(cx - a, cy - b) > rad + ra + gap for a, b, ra in obs):
-                obs.append((cx, cy, rad))
-                break
+    for _restart in range(PLACEMENT_RESTARTS):
+        obs = list(fixed)
+        for _ in range(scn.obstacles.random_count):
+            for _attempt in range(2_000):
+                cx = rng.uniform(rad + gap, w - rad - gap)
+                cy = rng.uniform(rad + gap, hgt - rad - gap)
+                if all(math.hypot(cx - a, cy - b) > rad + ra + gap for a, b, ra in obs):
+                    obs.append((cx, cy, rad))
+                    break
+            else:
+                break  # jammed: draw all random obstacles again
         else:
-            raise ScenarioError(
-                f"cannot place obstacles.random_count = {scn.obstacles.random_count} obstacles of "
-                f"radius {rad} in the domain; use fewer or smaller ones"
-            )
-    return np.array(obs, dtype=float).reshape(-1, 3)
+            return np.array(obs, dtype=float).reshape(-1, 3)
+    raise ScenarioError(
+        f"cannot place obstacles.random_count = {scn.obstacles.random_count} obstacles of "
+        f"radius {rad} (clearance {scn.obstacles.clearance} m from each other and the walls) in "
+        f"a {w} x {hgt} domain in {PLACEMENT_RESTARTS} tries; use fewer or smaller ones"
+    )
 
 
 def initial_poses(scn: Scenario, obstacles: FloatArray, rng: np.random.Generator) -> FloatArray:
