@@ -161,6 +161,9 @@ class NumbaEngine(Engine):
         self._all = np.arange(n, dtype=np.int64)
         self._out = np.zeros((n, 3))
         self._levels = np.zeros((n, cap))
+        rows = -(-grid.ny // DEPOSIT_BANDS)  # the parallel passes over Q: whole-row bands
+        self._band_cells = rows * grid.nx
+        self._nbands = -(-grid.ny // rows)
         if own:
             self.ntx = -(-grid.nx // TILE)
             self.nty = -(-grid.ny // TILE)
@@ -199,11 +202,9 @@ class NumbaEngine(Engine):
 
     def deposit(self, weight: float) -> None:
         if self._parallel():
-            g = self.grid
-            rows = -(-g.ny // DEPOSIT_BANDS)
             de, dn = self._k.deposit_banded(
-                self.q_total, self.idx, self.s, self.counts, weight, self.c_star, rows * g.nx,
-                -(-g.ny // rows),
+                self.q_total, self.idx, self.s, self.counts, weight, self.c_star,
+                self._band_cells, self._nbands,
             )  # fmt: skip
         else:
             de, dn = self._k.deposit_all(
@@ -231,10 +232,9 @@ class NumbaEngine(Engine):
             return super().integrals_then_deposit(theta, weight)
         # many agents, shared Q: one banded pass reads the levels and deposits (Q stays in cache)
         g = self.grid
-        rows = -(-g.ny // DEPOSIT_BANDS)
         de, dn = self._k.gather_deposit_banded(
-            self.q_total, self.idx, self.s, self.counts, weight, self.c_star, rows * g.nx,
-            -(-g.ny // rows), self._levels,
+            self.q_total, self.idx, self.s, self.counts, weight, self.c_star, self._band_cells,
+            self._nbands, self._levels,
         )  # fmt: skip
         self._k.integrals_all_parallel(
             self._levels, self.s, self.g, self.counts, np.ascontiguousarray(theta), self.c_star,

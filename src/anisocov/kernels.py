@@ -262,6 +262,40 @@ def deposit_all(
     return de, dn
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _band_span(idx: np.ndarray, counts: np.ndarray, i: int, lo: int, hi: int) -> tuple[int, int]:
+    """Agent i's samples k0..k1-1 whose cells lie in the flat range [lo, hi) ((0, 0) if none).
+    Samples are sorted by flat index (rows, then columns, in increasing order), so the range is
+    found by binary search."""
+    k = counts[i]
+    if k == 0 or idx[i, 0] >= hi or idx[i, k - 1] < lo:
+        return 0, 0
+    row = idx[i, :k]
+    return int(np.searchsorted(row, lo)), int(np.searchsorted(row, hi))
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _deposit_band(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    counts: np.ndarray,
+    weight: float,
+    c_star: float,
+    lo: int,
+    hi: int,
+) -> tuple[float, int]:
+    """`_deposit_range` of every agent, in index order, restricted to the cells in [lo, hi)."""
+    de = 0.0
+    dn = 0
+    for i in range(counts.shape[0]):
+        k0, k1 = _band_span(idx, counts, i, lo, hi)
+        d_e, d_n = _deposit_range(q, idx[i], s[i], k0, k1, weight, c_star)
+        de += d_e
+        dn += d_n
+    return de, dn
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 def deposit_banded(
     q: np.ndarray,
@@ -277,24 +311,12 @@ def deposit_banded(
     consecutive flat cells (whole rows), each band is one task, and within a band the agents
     are taken in index order. A cell lies in one band, so no two threads write it, and every
     cell receives its deposits in the same order as in `deposit_all`: Q is bit-for-bit the
-    same; only the order in which dE is summed differs. Samples are sorted by flat index (the
-    kernels emit rows, then columns, in increasing order), so each agent's part of a band is
-    found by binary search."""
+    same; only the order in which dE is summed differs."""
     de = np.zeros(nbands)
     dn = np.zeros(nbands, dtype=np.int64)
     for b in nb.prange(nbands):
         lo = b * band_cells
-        hi = lo + band_cells
-        for i in range(counts.shape[0]):
-            k = counts[i]
-            if k == 0 or idx[i, 0] >= hi or idx[i, k - 1] < lo:
-                continue
-            row = idx[i, :k]
-            k0 = int(np.searchsorted(row, lo))
-            k1 = int(np.searchsorted(row, hi))
-            d_e, d_n = _deposit_range(q, idx[i], s[i], k0, k1, weight, c_star)
-            de[b] += d_e
-            dn[b] += d_n
+        de[b], dn[b] = _deposit_band(q, idx, s, counts, weight, c_star, lo, lo + band_cells)
     return de.sum(), dn.sum()
 
 
@@ -321,22 +343,10 @@ def gather_deposit_banded(
         lo = b * band_cells
         hi = lo + band_cells
         for i in range(counts.shape[0]):
-            k = counts[i]
-            if k == 0 or idx[i, 0] >= hi or idx[i, k - 1] < lo:
-                continue
-            row = idx[i, :k]
-            for kk in range(int(np.searchsorted(row, lo)), int(np.searchsorted(row, hi))):
-                levels[i, kk] = q[row[kk]]
-        for i in range(counts.shape[0]):
-            k = counts[i]
-            if k == 0 or idx[i, 0] >= hi or idx[i, k - 1] < lo:
-                continue
-            row = idx[i, :k]
-            k0 = int(np.searchsorted(row, lo))
-            k1 = int(np.searchsorted(row, hi))
-            d_e, d_n = _deposit_range(q, idx[i], s[i], k0, k1, weight, c_star)
-            de[b] += d_e
-            dn[b] += d_n
+            k0, k1 = _band_span(idx, counts, i, lo, hi)
+            for k in range(k0, k1):
+                levels[i, k] = q[idx[i, k]]
+        de[b], dn[b] = _deposit_band(q, idx, s, counts, weight, c_star, lo, hi)
     return de.sum(), dn.sum()
 
 
