@@ -101,6 +101,22 @@ def _violations(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
+def _raised(x: float) -> float:
+    """A hair above r or the clearance, so that no rounding of another distance formula
+    (hypot here, sqrt of a sum of squares in the bookkeeping) reads a guarded end as inside."""
+    return x * (1.0 + 1e-12) + 1e-12
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _reach(r: float, u: np.ndarray, h: float) -> float:
+    """Distance within which two agents can meet in this (sub-)step: raised r + 2 max |u| h."""
+    dmax = 0.0
+    for i in range(u.shape[0]):
+        dmax = max(dmax, abs(u[i]) * h)
+    return _raised(r) + 2.0 * dmax + 1e-9
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def guard(
     poses: np.ndarray,
     u: np.ndarray,
@@ -113,19 +129,9 @@ def guard(
     height: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`safety.guard_velocities` (same arguments, same results): (scaled u (N,), braked by a
-    pair (N,) bool, guarded poses (N, 3))."""
+    pair (N,) bool, guarded poses (N, 3)). The pairs within reach from all pairs."""
     n = poses.shape[0]
-    r = r * (1.0 + 1e-12) + 1e-12
-    clearance = clearance * (1.0 + 1e-12) + 1e-12
-    new = unicycle(poses, u, omega, h)
-    by_pair = np.zeros(n, dtype=np.bool_)
-    dmax = 0.0
-    for i in range(n):
-        dmax = max(dmax, abs(u[i]) * h)
-    if dmax == 0.0:  # turning on the spot moves nobody
-        return u.copy(), by_pair, new
-    reach = r + 2.0 * dmax + 1e-9
-    reach2 = reach * reach
+    reach2 = _reach(r, u, h) ** 2
     npairs = 0
     pi_ = np.empty(n * (n - 1) // 2, dtype=np.int64)
     pj_ = np.empty(n * (n - 1) // 2, dtype=np.int64)
@@ -138,9 +144,8 @@ def guard(
                 pj_[npairs] = j
                 npairs += 1
     return _guard_pairs(
-        poses, u, omega, h, r, obstacles, clearance, width, height, new, pi_[:npairs],
-        pj_[:npairs],
-    )  # fmt: skip
+        poses, u, omega, h, r, obstacles, clearance, width, height, pi_[:npairs], pj_[:npairs]
+    )
 
 
 def guard_tree(
@@ -158,13 +163,10 @@ def guard_tree(
     (a k-d tree, as in the reference), the rest is compiled."""
     from .neighbours import close_pairs
 
-    r_in = r * (1.0 + 1e-12) + 1e-12
-    dmax = float(np.max(np.abs(u) * h, initial=0.0))
-    pairs = close_pairs(poses[:, :2], r_in + 2.0 * dmax + 1e-9) if dmax > 0 else np.zeros((0, 2))
-    pairs = pairs.astype(np.int64)
+    pairs = close_pairs(poses[:, :2], _reach(r, u, h)).astype(np.int64)
     return _guard_pairs(
-        poses, u, omega, h, r_in, obstacles, clearance * (1.0 + 1e-12) + 1e-12, width, height,
-        unicycle(poses, u, omega, h), pairs[:, 0].copy(), pairs[:, 1].copy(),
+        poses, u, omega, h, r, obstacles, clearance, width, height, pairs[:, 0].copy(),
+        pairs[:, 1].copy(),
     )  # fmt: skip
 
 
@@ -179,12 +181,14 @@ def _guard_pairs(
     clearance: float,
     width: float,
     height: float,
-    new: np.ndarray,
     pi_: np.ndarray,
     pj_: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The guard given the unguarded end poses `new` and the pairs (pi_, pj_) within reach;
-    r and clearance already raised by the hair of `guard`."""
+    """The guard given the pairs (pi_, pj_) within `_reach`; r and clearance as given (they
+    are raised by a hair here)."""
+    r = _raised(r)
+    clearance = _raised(clearance)
+    new = unicycle(poses, u, omega, h)
     n = poses.shape[0]
     npairs = pi_.size
     by_pair = np.zeros(n, dtype=np.bool_)
