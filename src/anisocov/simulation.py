@@ -519,29 +519,21 @@ class Simulation:
         the running minima."""
         su = self.setup
         s = self.safety
-        below = inside = False
-        if self._fast_guard is not None and self.n <= DENSE_MAX:  # the same, compiled
-            wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
-            dmin, g, out = self._fast_guard.safety_state(pos, su.obstacles, wd, ht)
-            s.min_pair_distance = min(s.min_pair_distance, dmin)
-            if su.obstacles.size:
-                s.min_obstacle_clearance = min(s.min_obstacle_clearance, g)
-            return (
-                dmin < su.avoidance.safety_radius,
-                bool(su.obstacles.size) and g < su.scenario.obstacles.clearance,
-                bool(out),
-            )
-        if self.n > 1:
-            dmin = nearest_distance(pos)
-            s.min_pair_distance = min(s.min_pair_distance, dmin)
-            below = dmin < su.avoidance.safety_radius
-        if su.obstacles.size:
-            g = float(obstacle_gaps(pos, su.obstacles).min())
-            s.min_obstacle_clearance = min(s.min_obstacle_clearance, g)
-            inside = g < su.scenario.obstacles.clearance
         wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
-        out = np.any((pos[:, 0] < 0) | (pos[:, 0] > wd) | (pos[:, 1] < 0) | (pos[:, 1] > ht))
-        return below, inside, bool(out)
+        if self._fast_guard is not None and self.n <= DENSE_MAX:  # the same, compiled
+            dmin, g, out = self._fast_guard.safety_state(pos, su.obstacles, wd, ht)
+        else:
+            dmin = nearest_distance(pos)  # inf for fewer than two agents
+            g = float(obstacle_gaps(pos, su.obstacles).min()) if su.obstacles.size else math.inf
+            out = np.any((pos[:, 0] < 0) | (pos[:, 0] > wd) | (pos[:, 1] < 0) | (pos[:, 1] > ht))
+        s.min_pair_distance = min(s.min_pair_distance, dmin)
+        if su.obstacles.size:
+            s.min_obstacle_clearance = min(s.min_obstacle_clearance, g)
+        return (
+            dmin < su.avoidance.safety_radius,
+            bool(su.obstacles.size) and g < su.scenario.obstacles.clearance,
+            bool(out),
+        )
 
     # ----------------------------------------------------------------------- supervisor
 
