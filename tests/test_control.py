@@ -180,3 +180,20 @@ def test_control_is_local():
     assert results[0] == results[1] == results[2]
     assert results[3] != results[0]
     assert results[3][2] != COVERAGE
+
+
+@pytest.mark.parametrize("side", [+1.0, -1.0], ids=["phi>0 (den>0)", "phi<0 (den<0)"])
+def test_omega_av_saturation_keeps_the_sign_of_the_ratio(side):
+    """Where |num/den| > omega_max the saturated omega_av has the sign of num/den, i.e.
+    sgn(num) sgn(den): the denominator sum H_ij is negative for neighbours at phi < 0 (the
+    saturated branch used to return sgn(num) alone and turned the wrong way there)."""
+    phi = side * 0.4  # beta < |phi| < alpha: 0 < sigma < 1
+    neigh = neighbours_at([(4.0 * math.cos(phi), 4.0 * math.sin(phi))], speeds=[0.0])
+    pair = evaluate_neighbours(np.array([0.0, 0.0, 0.0]), neigh, PARAMS)
+    den = float(np.sum(pair.H))
+    assert np.sign(den) == side  # the two cases really cover both signs of the denominator
+    for u_i in (35.0, -35.0):
+        exact = avoidance_angular(pair, u_i, 0.0, neigh, omega_max=1e9)  # unsaturated ratio
+        assert abs(exact) > 0.5  # so omega_max = 0.5 saturates it
+        sat = avoidance_angular(pair, u_i, 0.0, neigh, omega_max=0.5)
+        assert sat == pytest.approx(math.copysign(0.5, exact))

@@ -120,9 +120,11 @@ def avoidance_angular(
 
     omega_av = (-u_i sum G_ij . h_i + sum u_j G_ij . h_j) / sum H_ij, with G_ij = dA_ij/dp_i -
     e^-v dv/dp_i and H_ij = dA_ij/dtheta_i (chain rule; the printed G drops a factor e^-v). It
-    cancels the sigma- and w-terms of dA_i/dt (31), leaving (27). Where the denominator is ~0 the
-    ratio is saturated at +-omega_max (sign of the numerator; 0 if the numerator is 0 too): the
-    cancellation is then partial, which the rest of the avoidance law tolerates.
+    cancels the sigma- and w-terms of dA_i/dt (31), leaving (27). Where |num / den| would exceed
+    omega_max (the denominator is ~0) the ratio is saturated at omega_max with the ratio's own
+    sign, sgn(num) sgn(den) (sgn(num) when den is exactly 0; 0 if the numerator is 0 too): the
+    cancellation is then partial, which the rest of the avoidance law tolerates. The denominator
+    sum H_ij is negative whenever the neighbours sit at phi_ij < 0, so the sign of den matters.
     """
     band = (pair.sigma > 0) & (pair.sigma < 1)
     if not np.any(band):
@@ -133,7 +135,10 @@ def avoidance_angular(
     num = -u_i * float(np.sum(g @ hi)) + float(np.sum(neigh.speeds[band] * np.sum(g * hj, axis=1)))
     den = float(np.sum(pair.H[band]))
     if abs(num) >= omega_max * abs(den):
-        return math.copysign(omega_max, num) if num != 0 else 0.0
+        if num == 0:
+            return 0.0
+        sign_den = 1.0 if den == 0 else math.copysign(1.0, den)
+        return math.copysign(omega_max, num) * sign_den
     return num / den
 
 
