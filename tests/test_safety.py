@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from anisocov import guard_kernel
@@ -67,6 +67,7 @@ def test_walls_and_obstacles(guard):
 
 @GUARDS
 @settings(max_examples=300, deadline=None)
+@example(seed=11588, n=2, speed=1.0, h=0.05)  # the placement loop ends with no agent (was flaky)
 @given(
     seed=st.integers(0, 2**32 - 1),
     n=st.integers(2, 12),
@@ -87,7 +88,9 @@ def test_guard_property(guard, seed, n, speed, h):
             pts.append(p)
         if len(pts) < n and rng.random() < 0.001:
             break
-    poses = np.column_stack([np.array(pts), rng.uniform(-math.pi, math.pi, len(pts))])
+    # reshape: the placement loop may stop early with fewer agents, even none (N = 0 is valid)
+    xy = np.array(pts, dtype=float).reshape(-1, 2)
+    poses = np.column_stack([xy, rng.uniform(-math.pi, math.pi, len(pts))])
     for _ in range(5):
         u = rng.uniform(-speed, speed, len(pts))
         w = rng.uniform(-3, 3, len(pts))
@@ -103,7 +106,7 @@ def test_guard_property(guard, seed, n, speed, h):
             )
             - obstacles[None, :, 2]
         )
-        assert gaps.min() >= clearance - 1e-9
+        assert gaps.min(initial=math.inf) >= clearance - 1e-9
         assert np.all((poses[:, :2] >= 0) & (poses[:, :2] <= 15.0))
 
 
@@ -152,3 +155,28 @@ def test_compiled_tree_guard_equals_reference_for_large_teams():
     np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(got[1], ref[1])
     np.testing.assert_allclose(got[2], ref[2], rtol=1e-12, atol=1e-12)
+
+
+@GUARDS
+@pytest.mark.parametrize("n", [0, 1])
+def test_guard_accepts_an_empty_or_single_agent_team(guard, n):
+    """N = 0 and N = 1 are valid teams: the guard returns (N,) speeds, (N,) flags and (N, 3)
+    poses (the property test's placement loop can end with either)."""
+    poses = np.array([[7.0, 7.0, 0.3]])[:n]
+    u = np.full(n, 2.0)
+    w = np.full(n, 0.5)
+    safe, braked, new = guard(poses, u, w, 0.05, R_SAFE, np.array([[4.0, 4.0, 1.0]]), 0.5, W, H)
+    assert safe.shape == braked.shape == (n,)
+    assert new.shape == (n, 3)
+    np.testing.assert_array_equal(safe, u)  # a lone free agent is not limited
+    np.testing.assert_allclose(new, unicycle_step(poses, u, w, 0.05))
+
+
+@pytest.mark.parametrize("step", [unicycle_step, guard_kernel.unicycle], ids=["numpy", "compiled"])
+def test_unicycle_refuses_poses_without_a_heading(step):
+    """(0, 2) poses (what np.array([]) stacked with headings gives) raise a clear ValueError
+    instead of an IndexError deep in the arc formula."""
+    with pytest.raises(ValueError, match=r"poses must have shape \(N, 3\)"):
+        step(np.zeros((0, 2)), np.zeros(0), np.zeros(0), 0.1)
+    with pytest.raises(ValueError, match=r"poses must have shape \(N, 3\)"):
+        step(np.zeros((2, 3)), np.zeros(3), np.zeros(2), 0.1)

@@ -195,3 +195,12 @@ def test_random_obstacles_are_placed_for_every_seed():
     # square are at most 0.42 apart, and 4 / 9 = 0.44 is needed): this one must fail, and say so
     with pytest.raises(ScenarioError, match=r"cannot place obstacles\.random_count = 12"):
         build_setup(load_scenario("obstacles", ["obstacles.random_count=12"]), 0)
+
+
+def test_an_empty_team_is_refused_at_the_scenario():
+    """The pure kernels accept N = 0 (tests/test_safety.py); a run needs at least one agent,
+    and a scenario asking for none is refused with a message naming the key and the bound."""
+    from anisocov.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"agents\.count.*greater than or equal to 1"):
+        load_scenario("paper", ["agents.count=0"])

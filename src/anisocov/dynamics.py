@@ -12,7 +12,15 @@ def unicycle_step(poses: FloatArray, u: FloatArray, omega: FloatArray, h: float)
 
     poses: (N, 3) [x, y, theta]; u, omega: (N,). Returns the (N, 3) poses at t + h, headings
     wrapped to (-pi, pi]. For |omega| h < 1e-9 the arc is a straight segment (the limit).
+    N = 0 is allowed (an empty team moves nowhere: (0, 3) in, (0, 3) out); other shapes raise
+    ValueError naming the shapes received.
     """
+    n = poses.shape[0] if poses.ndim == 2 else -1
+    if n < 0 or poses.shape[1] != 3 or np.shape(u) != (n,) or np.shape(omega) != (n,):
+        raise ValueError(
+            "poses must have shape (N, 3) [x, y, theta] and u, omega shape (N,); got "
+            f"poses {poses.shape}, u {np.shape(u)}, omega {np.shape(omega)}"
+        )
     x, y, th = poses[:, 0], poses[:, 1], poses[:, 2]
     dth = omega * h
     straight = np.abs(dth) < 1e-9

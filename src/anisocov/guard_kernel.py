@@ -26,8 +26,11 @@ def _wrap(a: float) -> float:
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def unicycle(poses: np.ndarray, u: np.ndarray, omega: np.ndarray, h: float) -> np.ndarray:
-    """`dynamics.unicycle_step`: the exact arc of Eq. (1) over h; (N, 3) -> (N, 3)."""
+    """`dynamics.unicycle_step`: the exact arc of Eq. (1) over h; (N, 3) -> (N, 3), N >= 0.
+    Raises ValueError, as the reference does, when the shapes do not match."""
     n = poses.shape[0]
+    if poses.shape[1] != 3 or u.shape[0] != n or omega.shape[0] != n:
+        raise ValueError("poses must have shape (N, 3) [x, y, theta] and u, omega shape (N,)")
     out = np.empty((n, 3))
     for i in range(n):
         th = poses[i, 2]
