@@ -14,10 +14,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from anisocov.scenario import (
+    RunWork,
     Scenario,
     ScenarioError,
     apply_overrides,
     builtin_names,
+    check_run_limits,
     dump_toml,
     load_scenario,
     parse_override,
@@ -433,3 +435,153 @@ def test_mutated_scenario_files_load_or_raise_one_line_scenario_error(
         assert str(err).strip() and "\n" not in str(err)
         return
     assert scn == scenario_from_dict(tomllib.loads(scn.to_toml()))
+
+
+# ------------------------------------------------------------------------- bounded work
+
+
+@pytest.mark.parametrize(
+    ("overrides", "fragments"),
+    [
+        (["simulation.dt=1e-300"], ["simulation.dt = 1e-300", "6e+302 time steps", "max_steps"]),
+        (["simulation.duration=1e300"], ["simulation.duration = 1e+300", "limits.max_steps"]),
+        (
+            ["simulation.duration=1e300", "simulation.dt=1e-300"],
+            ["inf time steps", "allowed: 1 to limits.max_steps = 10,000,000"],
+        ),
+        (
+            ["agents.count=1000", "simulation.duration=6000"],
+            ["simulation.record_every = 1", "1000 agents", "limits.max_records = 50,000,000"],
+        ),
+        (
+            ["domain.width=1000", "domain.height=1000"],
+            ["15 snapshots of 100,000,000 grid cells", "limits.max_snapshot_cells"],
+        ),
+    ],
+    ids=["tiny-dt", "huge-duration", "both", "records", "snapshots"],
+)
+def test_unbounded_work_is_refused_naming_key_value_and_limit(
+    overrides: list[str], fragments: list[str]
+) -> None:
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("paper", overrides)
+    msg = str(info.value)
+    assert "\n" not in msg
+    for fragment in fragments:
+        assert fragment in msg, msg
+
+
+def test_limits_can_be_raised_deliberately() -> None:
+    big = ["agents.count=1000", "simulation.duration=6000"]
+    assert load_scenario("paper", [*big, "limits.max_records=200000000"]).agents.count == 1000
+    assert load_scenario("paper", [*big, "simulation.record_every=10"]).agents.count == 1000
+    raised = ["simulation.record_every=1000", "limits.max_steps=20000000"]
+    long = load_scenario("paper", ["simulation.duration=1e6", *raised])
+    assert check_run_limits(long).steps == 20_000_000
+    grid = ["domain.width=1000", "domain.height=1000"]
+    assert load_scenario("paper", [*grid, "simulation.snapshot_times=[0, 600]"]).domain.width
+    with pytest.raises(
+        ScenarioError, match=r"limits.max_steps: .*less than or equal to 1000000000000"
+    ):
+        load_scenario("paper", ["limits.max_steps=1e13"])
+
+
+def test_check_run_limits_counts_the_work_of_a_run() -> None:
+    paper = load_scenario("paper")
+    assert check_run_limits(paper) == RunWork(12_000, 12_001 * 4, 15 * 22_500, 22_500)
+    short = load_scenario("paper", ["simulation.duration=20", "simulation.record_every=10"])
+    # snapshots after the final time are never taken; 201 frames of an --animate run count too
+    assert check_run_limits(short) == RunWork(400, 41 * 4, 5 * 22_500, 22_500)
+    assert check_run_limits(short, 0.1).snapshot_cells == (5 + 201) * 22_500
+    wide = load_scenario("paper", ["domain.width=300", "domain.height=300"])
+    with pytest.raises(ScenarioError, match=r"15 snapshots \+ 201 animation frames of 9,000,000"):
+        check_run_limits(wide, wide.simulation.duration / 200)
+
+
+def test_validate_refuses_unbounded_work_with_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    line = _cli_error(capsys, ["validate", "paper", "--set", "simulation.dt=1e-300"])
+    assert "limits.max_steps" in line
+
+
+# ------------------------------------------------------------------- scenario-file input
+
+
+def _cli_error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    """main(argv) exits 2 with one 'anisocov: error:' line and nothing on stdout."""
+    from anisocov.cli import main
+
+    rc = main(argv)
+    cap = capsys.readouterr()
+    assert rc == 2, cap
+    assert cap.out == ""
+    lines = cap.err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("anisocov: error: "), cap.err
+    return lines[0]
+
+
+@pytest.mark.parametrize("command", ["run", "validate", "show"])
+def test_non_utf8_scenario_file_is_one_line_exit_2(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "latin1.toml"
+    path.write_bytes('name = "caf\u00e9"\n\n[agents]\ncount = 2 # \u00e9\n'.encode("latin-1"))
+    extra = ["--out", str(tmp_path / "out"), "--quiet"] if command == "run" else []
+    line = _cli_error(capsys, [command, str(path), *extra])
+    assert "latin1.toml: not UTF-8 text (byte 0xe9 on line 1)" in line
+    assert not (tmp_path / "out").exists()
+
+
+def test_unreadable_and_directory_sources_are_scenario_errors(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=r"is a directory, not a scenario file"):
+        read_scenario_dict(tmp_path)
+    with pytest.raises(ScenarioError, match=r"is a directory"):
+        read_scenario_dict(".")
+
+
+def test_a_file_without_name_is_named_after_its_stem(tmp_path: Path) -> None:
+    path = tmp_path / "my-study.toml"
+    path.write_text("[agents]\ncount = 2\n", encoding="utf-8")
+    assert load_scenario(path).name == "my-study"
+    assert 'name = "my-study"' in load_scenario(path).to_toml()
+    path.write_text('name = "kept"\n', encoding="utf-8")
+    assert load_scenario(path).name == "kept"
+    assert load_scenario("crowded").name == "crowded"
+
+
+@pytest.mark.parametrize(
+    ("duration", "dt"), [(600, 0.05), (0.3, 0.1), (1.0, 0.1), (60.05, 0.05), (7, 7), (1e5, 0.01)]
+)
+def test_duration_a_whole_number_of_steps_passes(duration: float, dt: float) -> None:
+    scn = load_scenario("paper", [f"simulation.duration={duration!r}", f"simulation.dt={dt!r}"])
+    assert check_run_limits(scn).steps == round(duration / dt)
+
+
+def test_duration_not_a_multiple_of_dt_is_refused() -> None:
+    msg = _error(_with("simulation", duration=60.03, dt=0.05))
+    assert msg == (
+        "simulation.duration = 60.03 is not a whole number of steps of simulation.dt = 0.05 "
+        "(1200.6 steps); use a multiple of dt, e.g. 60 or 60.05"
+    )
+
+
+@pytest.mark.parametrize(
+    ("circle", "inside"),
+    [
+        ({"x": -5.0, "y": 7.0, "radius": 1.0}, False),  # left of D
+        ({"x": 30.0, "y": 30.0, "radius": 2.0}, False),  # beyond a corner
+        ({"x": 16.0, "y": 16.0, "radius": 2**0.5}, False),  # touching the corner only
+        ({"x": 7.0, "y": -1.0, "radius": 1.0}, False),  # touching the wall only
+        ({"x": -0.5, "y": 7.0, "radius": 1.0}, True),  # partly inside
+        ({"x": 15.5, "y": 15.5, "radius": 1.0}, True),  # over the corner
+        ({"x": 7.5, "y": 7.5, "radius": 1.0}, True),
+    ],
+)
+def test_obstacle_entirely_outside_the_domain_is_refused(
+    circle: dict[str, float], inside: bool
+) -> None:
+    data = _with("obstacles", circles=[circle])
+    if inside:
+        assert scenario_from_dict(data).obstacles.circles[0].x == circle["x"]
+    else:
+        msg = _error(data)
+        assert msg.startswith("obstacles.circles[0] = (x ") and "entirely outside" in msg, msg

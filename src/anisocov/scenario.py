@@ -5,6 +5,8 @@ paper's Sec. VI and documented choices for those the paper leaves open (see
 `scenarios/paper.toml`, which explains every key). Files are validated at load time: unknown keys
 are rejected with a "did you mean" suggestion, and out-of-range values name the field, the value
 and the allowed range. `--set key=value` overrides use dotted keys (``coverage.k_u=1.0``).
+The planned work of a run (time steps, recorded values, coverage maps kept) is checked against
+the scenario's `[limits]` (`check_run_limits`), so a typo cannot start a run that never ends.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import difflib
 import json
 import math
 import sys
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -27,7 +30,10 @@ else:  # pragma: no cover
 
 
 MAX_CELLS = 400_000_000
-"""Largest grid accepted (Q alone then takes 3.2 GB)."""
+"""Largest grid accepted (Q alone then takes 3.2 GB; sample indices are int32)."""
+
+_STEP_TOL = 1e-9
+"""duration / dt may differ from a whole number by this fraction of it (float noise)."""
 
 
 class ScenarioError(ValueError):
@@ -229,11 +235,41 @@ class SimulationConfig(_Section):
     def _times(self) -> SimulationConfig:
         if self.dt > self.duration:
             raise ValueError(f"simulation.dt = {self.dt} must not exceed duration {self.duration}")
+        n = self.duration / self.dt
+        if math.isfinite(n) and n < 2**53 and abs(n - round(n)) > _STEP_TOL * n:
+            lo, hi = math.floor(n) * self.dt, math.ceil(n) * self.dt
+            raise ValueError(
+                f"simulation.duration = {self.duration} is not a whole number of steps of "
+                f"simulation.dt = {self.dt} ({n:.6g} steps); use a multiple of dt, "
+                f"e.g. {lo:.10g} or {hi:.10g}"
+            )
         for name in ("snapshot_times", "checkpoints"):
             for t in getattr(self, name):
                 if t < 0:
                     raise ValueError(f"simulation.{name} must be >= 0, got {t}")
         return self
+
+
+class LimitsConfig(_Section):
+    """Bounds on the planned work of one run, checked when the scenario is validated
+    (`check_run_limits`). They catch typos such as `dt = 1e-300` before a run that would never
+    end or fill the memory; raise them deliberately for a long study."""
+
+    max_steps: int = Field(
+        10_000_000, ge=1, le=10**12, description="time steps per run: duration / dt"
+    )
+    max_records: int = Field(
+        50_000_000,
+        ge=1,
+        le=10**12,
+        description="recorded values per run: recorded instants (steps / record_every) x agents",
+    )
+    max_snapshot_cells: int = Field(
+        500_000_000,
+        ge=1,
+        le=10**12,
+        description="coverage maps kept per run: snapshots (and --animate frames) x grid cells",
+    )
 
 
 class Scenario(_Section):
@@ -252,6 +288,7 @@ class Scenario(_Section):
     safety: SafetyConfig = SafetyConfig()
     faults: FaultsConfig = FaultsConfig()
     simulation: SimulationConfig = SimulationConfig()
+    limits: LimitsConfig = LimitsConfig()
 
     @model_validator(mode="after")
     def _cross(self) -> Scenario:
@@ -273,6 +310,14 @@ class Scenario(_Section):
                     f"0..{self.agents.count - 1}"
                 )
         w, h = self.domain.width, self.domain.height
+        for k, o in enumerate(self.obstacles.circles):
+            # distance from the centre to the rectangle D; >= radius: no area of D is covered
+            gap = math.hypot(max(-o.x, 0.0, o.x - w), max(-o.y, 0.0, o.y - h))
+            if gap >= o.radius:
+                raise ValueError(
+                    f"obstacles.circles[{k}] = (x {o.x}, y {o.y}, radius {o.radius}) lies entirely "
+                    f"outside the domain [0, {w}] x [0, {h}]; an obstacle must overlap D"
+                )
         poses = self.agents.poses
         if poses and len(poses) != self.agents.count:
             raise ValueError(
@@ -299,6 +344,11 @@ class Scenario(_Section):
                         f"agents.poses[{a}] and agents.poses[{b_}] are {dist:.3f} m apart; "
                         f"they must start more than avoidance.safety_radius r = {r} apart"
                     )
+        return self
+
+    @model_validator(mode="after")
+    def _bounded_work(self) -> Scenario:
+        _planned_work(self, None)
         return self
 
     @property
@@ -333,6 +383,75 @@ class Scenario(_Section):
     def to_toml(self) -> str:
         """The full scenario (every value, defaults included) as TOML text."""
         return dump_toml(self.model_dump(mode="json", exclude_none=True))
+
+
+# ------------------------------------------------------------------------ bounded work
+
+
+@dataclass(frozen=True, slots=True)
+class RunWork:
+    """The planned work of one run, as bounded by the scenario's `[limits]`.
+
+    steps: time steps (duration / dt); records: recorded values (recorded instants x agents);
+    snapshot_cells: coverage maps kept in memory (snapshots + animation frames) x grid cells;
+    cells: grid cells (capped at MAX_CELLS).
+    """
+
+    steps: int
+    records: int
+    snapshot_cells: int
+    cells: int
+
+
+def _planned_work(scn: Scenario, frame_interval: float | None) -> RunWork:
+    """RunWork of `scn`; ValueError naming the key, the value and the limit when over one."""
+    sim, lim = scn.simulation, scn.limits
+    steps_f = sim.duration / sim.dt
+    if not steps_f <= lim.max_steps:
+        raise ValueError(
+            f"simulation.duration = {sim.duration:g} at simulation.dt = {sim.dt:g} is "
+            f"{steps_f:.3g} time steps; allowed: 1 to limits.max_steps = {lim.max_steps:,} "
+            "(a larger dt, a shorter duration, or raise limits.max_steps)"
+        )
+    steps = max(1, round(steps_f))  # as the simulation counts them
+    instants = steps // sim.record_every + 1
+    records = instants * scn.agents.count
+    if records > lim.max_records:
+        raise ValueError(
+            f"simulation.record_every = {sim.record_every} records {records:,} values "
+            f"({instants:,} instants x {scn.agents.count} agents); allowed: at most "
+            f"limits.max_records = {lim.max_records:,} (a larger record_every, or raise "
+            "limits.max_records)"
+        )
+    dom = scn.domain
+    cells = round(dom.width / dom.cell) * round(dom.height / dom.cell)
+    snaps = len({round(t / sim.dt) for t in sim.snapshot_times if t / sim.dt <= steps + 0.5})
+    frames = 0
+    if frame_interval is not None:
+        frames = steps // max(1, round(frame_interval / sim.dt)) + 1
+    kept = (snaps + frames) * cells
+    if kept > lim.max_snapshot_cells:
+        what = f"{snaps} snapshots" + (f" + {frames} animation frames" if frames else "")
+        raise ValueError(
+            f"simulation.snapshot_times: {what} of {cells:,} grid cells keep {kept:,} cells; "
+            f"allowed: at most limits.max_snapshot_cells = {lim.max_snapshot_cells:,} (fewer "
+            "snapshot_times, a larger domain.cell, or raise limits.max_snapshot_cells)"
+        )
+    return RunWork(steps, records, kept, cells)
+
+
+def check_run_limits(scn: Scenario, frame_interval: float | None = None) -> RunWork:
+    """The planned work of one run, checked against `scn.limits`; raises ScenarioError (one
+    line naming the key, the value and the allowed range) when over a limit.
+
+    Every validated Scenario already passed this check without animation frames; call it to
+    learn the work of a run (a sweep adds up `steps`) or with the `frame_interval` [s] of an
+    animation, whose frames count with the snapshots.
+    """
+    try:
+        return _planned_work(scn, frame_interval)
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
 
 
 # ----------------------------------------------------------------------------- loading
@@ -504,13 +623,34 @@ def read_scenario_dict(source: str | Path) -> dict[str, Any]:
             )
         text = (resources.files("anisocov") / "scenarios" / f"{name}.toml").read_text()
     else:
-        if not path.is_file():
-            raise ScenarioError(f"scenario file '{source}' does not exist")
-        text = path.read_text(encoding="utf-8")
+        text = _read_text(path)
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+    if path.is_file():
+        data.setdefault("name", path.stem)  # not "paper": a file names its own runs
+    return data
+
+
+def _read_text(path: Path) -> str:
+    """A scenario file's text; ScenarioError for a missing, unreadable or non-UTF-8 file."""
+    if path.is_dir():
+        raise ScenarioError(f"'{path}' is a directory, not a scenario file")
+    if not path.is_file():
+        raise ScenarioError(f"scenario file '{path}' does not exist")
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise ScenarioError(f"cannot read scenario file '{path}': {err.strerror}") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = raw.count(b"\n", 0, err.start) + 1
+        raise ScenarioError(
+            f"{path}: not UTF-8 text (byte 0x{raw[err.start]:02x} on line {line}); "
+            "save the scenario file as UTF-8"
+        ) from None
 
 
 def parse_override(item: str) -> tuple[list[str], Any]:
