@@ -195,7 +195,8 @@ def test_sector_window_contains_every_sector_cell():
         smp = sample_footprint(g, pose, FP)
         got = np.zeros_like(want)
         got[smp.rows, smp.cols] = True
-        diff = got ^ want
+        off_apex = np.hypot(allc[:, 0] - x, allc[:, 1] - y).reshape(g.ny, g.nx) >= g.cell
+        diff = got ^ (want & off_apex)  # the apex disc is left out by design
         assert not np.any(diff & (s_full > 1e-12))
         # the window is the bounding box, not much more
         assert (rs.stop - rs.start) * (cs.stop - cs.start) <= (2 * R / g.cell + 3) ** 2
@@ -306,8 +307,13 @@ def test_footprint_integrals_converge_to_polar_quadrature(qf):
             )
             assert err["a1"][-1] <= tol1, (cell, err["a1"], tol1)
             assert err["a2"][-1] <= 3 * jump_noise(hp_max, 2 * R, cell), (cell, err["a2"])
-        for k in ref:  # converging: the finest grid is much closer than the coarsest
-            assert err[k][2] < err[k][0] / 2 or err[k][2] < 1e-4, (k, err[k])
+        # converging: the finest grid is much closer than the coarsest, or within what the
+        # apex disc may leave out on it: an open disc of radius c holds at most 4 centres of
+        # a grid of side c, each with |dS/dtheta_i| <= 1 (for a2)
+        finest = min(grids())
+        apex = {"a0": 1e-4, "a1": 1e-4, "a2": 4 * hp_max * finest**2}
+        for k in ref:
+            assert err[k][2] < err[k][0] / 2 or err[k][2] < apex[k], (k, err[k])
         # and the references are not trivially small
         assert abs(ref["a0"]) > 0.5 and abs(ref["a2"]) > 0.1
 
@@ -470,3 +476,45 @@ def test_printed_law_19_steers_towards_covered_area():
     assert fd2 == pytest.approx(ref2, rel=1e-5)
     assert a1 == pytest.approx(ref1, abs=3 * jump_noise(2 * R * 3 * 0.8**2, 2 * ALPHA * R, 0.05))
     assert a2 == pytest.approx(ref2, abs=3 * jump_noise(3 * 0.8**2, 2 * R, 0.05))
+
+
+def test_a1_obeys_the_continuous_bound_with_the_apex_next_to_a_cell_centre():
+    """The apex disc: dS/dp_i grows like 1/d towards the apex, so a cell centre at eps from
+    the apex used to add ~cell^2/eps to a_i1 (|u_cov| 1.15, 7.8, 74 for eps = 1e-2, 1e-3,
+    1e-4 m). The continuum obeys |u_cov| <= 3 k_u C*^2 int |dS/ds| (docs/errata.md sec. 8,
+    ~3.2 at the paper's gains; the integral by dblquad here, independently of the library).
+    With the apex disc left out, the grid integrals obey it too, in both engines, for apexes
+    1e-2 ... 1e-6 m from a cell centre at every bearing."""
+    from anisocov.engine import NumbaEngine
+
+    l1, err = integrate.dblquad(
+        lambda rho, phi: abs(_polar_terms(rho, phi)[1]) * rho, -ALPHA, ALPHA, 0.0, R,
+        epsabs=1e-9, epsrel=1e-9,
+    )  # fmt: skip
+    assert err < 1e-6
+    assert l1 == pytest.approx(1.995, abs=2e-3)  # the errata's number
+    k_u = 0.535
+    bound = 3 * k_u * C_STAR**2 * l1
+    g = Grid.rectangle(SIDE, SIDE, 0.1)
+    fast = NumbaEngine(g, FP, 1, C_STAR, own=False)
+    rng = np.random.default_rng(5)
+    checked = 0
+    for eps in (1e-6, 1e-4, 1e-3, 1e-2):
+        for _ in range(12):
+            cx, cy = (int(v) for v in rng.integers(60, 90, 2))
+            b = rng.uniform(-math.pi, math.pi)  # where the cell centre lies, seen from the apex
+            th = b + rng.uniform(-0.9, 0.9) * ALPHA  # mostly with the centre inside the sector
+            x = (cx + 0.5) * g.cell - eps * math.cos(b)
+            y = (cy + 0.5) * g.cell - eps * math.sin(b)
+            pose = np.array([x, y, th])
+            fast.sample(pose[None, :])
+            for smp in (sample_footprint(g, pose, FP), fast.sample_of(0)):
+                px = g.x0 + (smp.cols + 0.5) * g.cell
+                py = g.y0 + (smp.rows + 0.5) * g.cell
+                for qf in (q_smooth, q_ramp, None):
+                    q = np.zeros(smp.s.size) if qf is None else qf(px, py)
+                    _, a1, _ = footprint_integrals(q, smp, th, C_STAR, g.cell_area)
+                    assert k_u * abs(a1) <= bound, (eps, qf, k_u * a1)
+                    checked += 1
+                assert np.hypot(px - x, py - y).min() >= g.cell  # the disc is left out
+    assert checked == 4 * 12 * 2 * 3

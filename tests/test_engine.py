@@ -55,7 +55,8 @@ def test_samples_agree(cell):
 
 
 def test_sample_matches_sensing_function_on_whole_grid():
-    """The sector-only visit misses no cell: compare with S on every cell of the grid."""
+    """The sector-only visit misses no cell: compare with S on every cell of the grid
+    (outside the apex disc of one cell side, which the discretisation leaves out)."""
     rng = np.random.default_rng(9)
     grid = Grid.rectangle(15.0, 15.0, 0.2)
     fast = NumbaEngine(grid, FP, 40, 1.0, own=False)
@@ -64,7 +65,9 @@ def test_sample_matches_sensing_function_on_whole_grid():
     pts = grid.centres().reshape(-1, 2)
     for i in range(40):
         s_fast, _ = dense(fast, i, grid)
-        np.testing.assert_allclose(s_fast, sensing_function(pts, poses[i], FP), rtol=1e-10)
+        expected = sensing_function(pts, poses[i], FP)
+        expected[np.hypot(*(pts - poses[i, :2]).T) < grid.cell] = 0.0
+        np.testing.assert_allclose(s_fast, expected, rtol=1e-10)
 
 
 @pytest.mark.parametrize("own", [False, True])

@@ -103,6 +103,7 @@ def test_stationary_agent_accumulates_exactly():
     g = sim.setup.grid
     pts = g.centres().reshape(-1, 2)
     expected = 3.0 * sensing_function(pts, np.array([3.0, 7.5, 0.3]), sim.setup.footprint)
+    expected[np.hypot(pts[:, 0] - 3.0, pts[:, 1] - 7.5) < g.cell] = 0.0  # the apex disc
     np.testing.assert_allclose(q.ravel(), expected, rtol=1e-9, atol=1e-12)
 
 

@@ -145,7 +145,12 @@ def sample_footprint(grid: Grid, pose: ArrayLike, fp: Footprint) -> FootprintSam
     """Evaluate S_i and dS_i/dq_i on the cells of D_i = D n SF_i (Eq. (3), Sec. III).
 
     Only the cells of the sector's bounding box are visited; those inside the open sector and
-    in D are kept.
+    in D are kept, except the cells whose centre lies within one cell side of the apex (the
+    apex disc). There the midpoint value of dS/dp_i grows like 1/d (S is discontinuous at the
+    apex), so one cell centre at a distance eps from the apex would add ~cell^2/eps to a_i1 of
+    (18) while the continuous integral stays bounded (docs/errata.md, "the apex cell"). The
+    disc is left out of the deposit too, so that the integrals stay the exact gradient of the
+    discrete objective; it holds at most pi/2 cells of the sector's ~alpha R^2 / cell^2.
     """
     q = np.asarray(pose, dtype=float)
     rs, cs = grid.sector_window(q, fp)
@@ -155,7 +160,7 @@ def sample_footprint(grid: Grid, pose: ArrayLike, fp: Footprint) -> FootprintSam
     cc = np.tile(cols, rows.size)
     dx = grid.x0 + (cc + 0.5) * grid.cell - q[0]
     dy = grid.y0 + (rr + 0.5) * grid.cell - q[1]
-    inside, s, grad = sector_terms(dx, dy, float(q[2]), fp)
+    inside, s, grad = sector_terms(dx, dy, float(q[2]), fp, apex=grid.cell)
     rr, cc = rr[inside], cc[inside]
     dom = grid.in_domain[rr, cc]
     if not np.all(dom):

@@ -102,6 +102,8 @@ def sample_one(
 ) -> int:
     """S_i and dS_i/dq_i on the cells of D n SF_i for one pose; returns the cell count K.
 
+    Cells whose centre lies within one cell side of the apex are left out, as in
+    `coverage.sample_footprint` (the apex disc; docs/errata.md).
     pose: (3,); in_domain: (ny*nx,) bool; out_idx: (M,) int32 flat indices; out_s: (M,);
     out_g: (M, 3). Returns -1 if the sector has more than M cells.
     """
@@ -111,6 +113,7 @@ def sample_one(
     e1x, e1y = math.cos(th - alpha), math.sin(th - alpha)
     e2x, e2y = math.cos(th + alpha), math.sin(th + alpha)
     r2 = radius * radius
+    apex2 = cell * cell
     row_lo = max(0, math.floor((py - radius - y0) / cell) - 1)
     row_hi = min(ny - 1, math.floor((py + radius - y0) / cell) + 1)
     k = 0
@@ -128,7 +131,7 @@ def sample_one(
                 continue
             dx = x0 + (col + 0.5) * cell - px
             d2 = dx * dx + dy * dy
-            if d2 >= r2 or d2 <= 0.0:
+            if d2 >= r2 or d2 < apex2:
                 continue
             bx = c * dx + s_ * dy
             if bx <= 0.0:

@@ -58,16 +58,18 @@ def body_bearing(dx: FloatArray, dy: FloatArray, theta: float | FloatArray) -> F
 
 
 def sector_terms(
-    dx: FloatArray, dy: FloatArray, theta: float, fp: Footprint
+    dx: FloatArray, dy: FloatArray, theta: float, fp: Footprint, apex: float = 0.0
 ) -> tuple[np.ndarray, FloatArray, FloatArray]:
     """S_i and dS_i/dq_i for offsets (dx, dy) = p - p_i, restricted to the open sector.
 
     Returns (inside (M,) bool, s (K,), grad (K, 3)) for the K points inside SF_i, in order.
     The fused form of `sensing_function` and `sensing_gradient` used by the simulation.
+    apex >= 0 [m]: points closer than this to the apex count as outside (the grid's apex disc,
+    `coverage.sample_footprint`); 0 keeps every point of the open sector.
     """
     d2 = dx * dx + dy * dy
     r2 = fp.radius * fp.radius
-    near = (d2 < r2) & (d2 > 0)
+    near = (d2 < r2) & (d2 > 0) & (d2 >= apex * apex)
     inside = near.copy()
     dxn, dyn, d2n = dx[near], dy[near], d2[near]
     phi = body_bearing(dxn, dyn, theta)
