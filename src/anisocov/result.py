@@ -20,6 +20,7 @@ import xarray as xr
 from . import __version__
 from .control import MODE_NAMES
 from .neighbours import nearest_each
+from .scenario import Scenario, dump_toml
 
 if TYPE_CHECKING:
     from .simulation import Simulation
@@ -67,6 +68,10 @@ class RunResult:
         return nc, js
 
 
+TIME_UNITS = "seconds since 1970-01-01 00:00:00"
+"""Units of `time`: seconds of simulation time. CF wants a reference date for a time axis; the
+run has none, so the epoch stands for t = 0. `load_result` keeps plain seconds."""
+
 MAX_PAIRS_AGENTS = 16
 """pair_distance is recorded for teams up to this size; larger teams get nearest_distance only."""
 
@@ -97,7 +102,13 @@ def build_dataset(sim: Simulation) -> xr.Dataset:
     else:
         nearest = np.array([nearest_each(p[:, :2]) for p in poses]).reshape(-1, sim.n)
     snaps = np.array(tr.snapshots).reshape(-1, g.ny, g.nx)
-    t_attr = {"units": "s", "long_name": "simulation time"}
+    t_attr = {
+        "units": TIME_UNITS,
+        "calendar": "standard",
+        "long_name": "simulation time (the epoch stands for t = 0)",
+        "standard_name": "time",
+        "axis": "T",
+    }
     m_attr = {
         "units": "1",
         "flag_values": np.arange(len(MODE_NAMES), dtype=np.int8),
@@ -106,17 +117,25 @@ def build_dataset(sim: Simulation) -> xr.Dataset:
     }
     ds = xr.Dataset(
         data_vars={
-            "pos_x": (("time", "agent"), poses[:, :, 0], {"units": "m"}),
-            "pos_y": (("time", "agent"), poses[:, :, 1], {"units": "m"}),
-            "theta": (("time", "agent"), poses[:, :, 2], {"units": "rad"}),
-            "u": (("time", "agent"), np.array(tr.u).reshape(-1, sim.n), {"units": "m/s"}),
-            "omega": (("time", "agent"), np.array(tr.omega).reshape(-1, sim.n), {"units": "rad/s"}),
+            "pos_x": (("time", "agent"), poses[:, :, 0], _attrs("m", "agent position x")),
+            "pos_y": (("time", "agent"), poses[:, :, 1], _attrs("m", "agent position y")),
+            "theta": (("time", "agent"), poses[:, :, 2], _attrs("rad", "agent heading")),
+            "u": (
+                ("time", "agent"),
+                np.array(tr.u).reshape(-1, sim.n),
+                _attrs("m/s", "linear velocity over [t, t + dt)"),
+            ),
+            "omega": (
+                ("time", "agent"),
+                np.array(tr.omega).reshape(-1, sim.n),
+                _attrs("rad/s", "angular velocity over [t, t + dt)"),
+            ),
             "mode": (
                 ("time", "agent"),
                 np.array(tr.mode, dtype=np.int8).reshape(-1, sim.n),
                 m_attr,
             ),
-            "pair_distance": (("time", "pair"), dist, {"units": "m"}),
+            "pair_distance": (("time", "pair"), dist, _attrs("m", "distance between two agents")),
             "nearest_distance": (
                 ("time", "agent"),
                 nearest,
@@ -132,34 +151,47 @@ def build_dataset(sim: Simulation) -> xr.Dataset:
                 np.array(tr.covered_fraction),
                 {"units": "1", "long_name": "fraction of D with Q >= C*"},
             ),
-            "coverage_snapshot": (("snapshot", "y", "x"), snaps, {"units": "1"}),
-            "final_coverage": (("y", "x"), sim.q_total.reshape(g.ny, g.nx), {"units": "1"}),
-            "in_domain": (("y", "x"), g.in_domain.astype(np.int8), {"units": "1"}),
-            "obstacle_x": (("obstacle",), su.obstacles[:, 0], {"units": "m"}),
-            "obstacle_y": (("obstacle",), su.obstacles[:, 1], {"units": "m"}),
-            "obstacle_radius": (("obstacle",), su.obstacles[:, 2], {"units": "m"}),
+            "coverage_snapshot": (
+                ("snapshot", "y", "x"),
+                snaps,
+                _attrs("1", "coverage level Q at snapshot_time"),
+            ),
+            "final_coverage": (
+                ("y", "x"),
+                sim.q_total.reshape(g.ny, g.nx),
+                _attrs("1", "coverage level Q at the final time"),
+            ),
+            "in_domain": (
+                ("y", "x"),
+                g.in_domain.astype(np.int8),
+                _attrs("1", "1 for cells of D outside every obstacle"),
+            ),
+            "obstacle_x": (("obstacle",), su.obstacles[:, 0], _attrs("m", "obstacle centre x")),
+            "obstacle_y": (("obstacle",), su.obstacles[:, 1], _attrs("m", "obstacle centre y")),
+            "obstacle_radius": (("obstacle",), su.obstacles[:, 2], _attrs("m", "obstacle radius")),
             "activation_time": (
                 ("activation",),
                 np.array(tr.activations, dtype=float),
-                {"units": "s"},
+                _attrs("s", "time of a supervisor activation"),
             ),
         },
         coords={
             "time": (("time",), np.array(tr.time), t_attr),
-            "agent": (("agent",), np.arange(sim.n)),
-            "pair_i": (("pair",), pi),
-            "pair_j": (("pair",), pj),
+            "agent": (("agent",), np.arange(sim.n, dtype=np.int32), {"long_name": "agent index"}),
+            "pair_i": (("pair",), pi.astype(np.int32), {"long_name": "first agent of the pair"}),
+            "pair_j": (("pair",), pj.astype(np.int32), {"long_name": "second agent of the pair"}),
             "snapshot_time": (
                 ("snapshot",),
                 np.array(tr.snapshot_time, dtype=float),
-                {"units": "s"},
+                _attrs("s", "time of the coverage snapshot"),
             ),
-            "x": (("x",), g.xs, {"units": "m"}),
-            "y": (("y",), g.ys, {"units": "m"}),
+            "x": (("x",), g.xs, _axis_attrs("x")),
+            "y": (("y",), g.ys, _axis_attrs("y")),
         },
         attrs={
             "title": f"anisocov run of scenario '{scn.name}'",
-            "scenario": scn.to_toml(),
+            "history": f"anisocov {__version__}: scenario '{scn.name}', seed {int(su.seed)}",
+            "scenario": resolved_scenario_toml(scn, int(su.seed)),
             "scenario_name": scn.name,
             "seed": int(su.seed),
             "complete": int(sim.complete),
@@ -180,6 +212,25 @@ def build_dataset(sim: Simulation) -> xr.Dataset:
         },
     )
     return ds
+
+
+def _attrs(units: str, long_name: str) -> dict[str, str]:
+    return {"units": units, "long_name": long_name}
+
+
+def _axis_attrs(axis: str) -> dict[str, str]:
+    """CF attributes of a grid axis: cell-centre coordinates of D in a local frame [m]."""
+    return {
+        "units": "m",
+        "long_name": f"{axis} of the cell centre",
+        "standard_name": f"projection_{axis}_coordinate",
+        "axis": axis.upper(),
+    }
+
+
+def resolved_scenario_toml(scn: Scenario, seed: int) -> str:
+    """The scenario as run: every value, with the seed actually used (`--seed` included)."""
+    return dump_toml({**scn.model_dump(mode="json", exclude_none=True), "seed": seed})
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -208,6 +259,7 @@ def build_summary(sim: Simulation, ds: xr.Dataset) -> dict[str, Any]:
         "coverage_fraction": sim.n_covered / sim.n_domain,
         "normalized_error": sim.error / sim.e0,
         "coverage_at": {f"{t:g}": v for t, v in sorted(sim.trace.coverage_at.items())},
+        "error_at": {f"{t:g}": v for t, v in sorted(sim.trace.error_at.items())},
         "time_to_fraction": {
             f"{level:g}": _first_time(ds, level) for level in (0.5, 0.9, 0.99, 0.996)
         },
@@ -260,11 +312,11 @@ def write_dataset_atomic(ds: xr.Dataset, path: Path) -> None:
     """Write a Dataset as NetCDF-4 (zlib-compressed) via a temporary file and rename."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
-    enc = {
-        name: {"zlib": True, "complevel": 4}
-        for name, var in ds.data_vars.items()
-        if var.size > 0 and var.dtype.kind in "fi"
-    }
+    # no variable has missing data: no _FillValue (CF forbids one on coordinate variables)
+    enc: dict[str, dict[str, Any]] = {str(name): {"_FillValue": None} for name in ds.variables}
+    for name, var in ds.data_vars.items():
+        if var.size > 0 and var.dtype.kind in "fi":
+            enc[str(name)].update(zlib=True, complevel=4)
     try:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
         os.chmod(tmp, _default_mode())
@@ -279,5 +331,5 @@ def load_result(path: str | Path) -> xr.Dataset:
     p = Path(path)
     if p.is_dir():
         p = p / "result.nc"
-    with xr.open_dataset(p, engine="netcdf4") as ds:
+    with xr.open_dataset(p, engine="netcdf4", decode_times=False) as ds:
         return ds.load()
