@@ -205,3 +205,17 @@ def test_an_empty_team_is_refused_at_the_scenario():
 
     with pytest.raises(ScenarioError, match=r"agents\.count.*greater than or equal to 1"):
         load_scenario("paper", ["agents.count=0"])
+
+
+def test_summary_error_at_matches_the_recorded_error():
+    """summary['error_at'] holds E/E(0) at the checkpoint instants, the same numbers as the
+    dataset's normalized_error there (and 1 at t = 0 is not among them)."""
+    scn = load_scenario(
+        "paper", [*FAST, "simulation.duration=6", "simulation.checkpoints=[2, 4.5, 6]"]
+    )
+    res = Simulation(scn, 1).run()
+    err = res.dataset["normalized_error"]
+    assert set(res.summary["error_at"]) == {"2", "4.5", "6"}
+    for t, v in res.summary["error_at"].items():
+        assert v == pytest.approx(float(err.sel(time=float(t), method="nearest")), rel=1e-12)
+    assert 0 < res.summary["error_at"]["6"] < res.summary["error_at"]["2"] < 1

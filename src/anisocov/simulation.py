@@ -204,6 +204,7 @@ class Trace:
     snapshots: list[FloatArray] = field(default_factory=list)
     activations: list[float] = field(default_factory=list)
     coverage_at: dict[float, float] = field(default_factory=dict)
+    error_at: dict[float, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -272,6 +273,7 @@ class Simulation:
         self.wall_time = 0.0
         self.complete = False
         self.interrupted = False
+        self.stop_signal: int | None = None
         self._started = False
         self._below = self._inside = self._outside = self._braked = False
         self._accounted: tuple[FloatArray, tuple[bool, bool, bool]] | None = None
@@ -603,6 +605,7 @@ class Simulation:
             self.trace.snapshots.append(self.q_total.copy())
         if k in self._ckpt_steps:
             self.trace.coverage_at[self._ckpt_steps[k]] = self.n_covered / self.n_domain
+            self.trace.error_at[self._ckpt_steps[k]] = self.error / self.e0
         if self._frame_every and k % self._frame_every == 0:
             self.frames.append(self.q_total.astype(np.float32))
             self.frame_times.append(k * self.dt)
@@ -688,9 +691,10 @@ class Simulation:
         """Step to the final time (or on from where a resumed run stopped).
 
         progress(sim) is called every `every` steps; checkpoint(sim) every `checkpoint_every`
-        simulated seconds. Ctrl-C (SIGINT) stops the run at the next step boundary, so the state
-        stays consistent: the result then has complete = False (a second Ctrl-C interrupts at
-        once). A non-finite state raises SimulationError after recording `failure`.
+        simulated seconds. Ctrl-C (SIGINT) or SIGTERM stops the run at the next step boundary,
+        so the state stays consistent: the result then has complete = False and `stop_signal`
+        says which signal (a second signal interrupts at once). `wall_time` sums all segments of
+        a resumed run. A non-finite state raises SimulationError after recording `failure`.
         """
         from .result import RunResult
 
@@ -708,10 +712,14 @@ class Simulation:
                     if progress is not None and self.step_index % every == 0:
                         progress(self)
                     if ck_steps and self.step_index % ck_steps == 0 and checkpoint is not None:
+                        now = _time.perf_counter()  # the checkpoint holds the time so far
+                        self.wall_time += now - start
+                        start = now
                         checkpoint(self)
             finally:
                 self.wall_time += _time.perf_counter() - start
             self.interrupted = stop.requested
+            self.stop_signal = stop.signum
         if self.step_index >= self.n_steps:
             self.u = np.zeros(self.n)
             self.omega = np.zeros(self.n)
@@ -731,11 +739,16 @@ class Simulation:
 
 class _StopFlag:
     requested = False
+    signum: int | None = None
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 @contextlib.contextmanager
 def _stop_on_sigint() -> Iterator[_StopFlag]:
-    """While active, the first SIGINT sets a flag instead of raising (main thread only)."""
+    """While active, the first SIGINT or SIGTERM sets a flag instead of raising or ending the
+    process (main thread only); a second one raises KeyboardInterrupt."""
     flag = _StopFlag()
     if threading.current_thread() is not threading.main_thread():
         yield flag
@@ -745,12 +758,14 @@ def _stop_on_sigint() -> Iterator[_StopFlag]:
         if flag.requested:
             raise KeyboardInterrupt
         flag.requested = True
+        flag.signum = signum
 
-    previous = signal.signal(signal.SIGINT, handler)
+    previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
     try:
         yield flag
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 __all__ = ["Setup", "Simulation", "SimulationError", "build_setup"]

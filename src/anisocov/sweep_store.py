@@ -1,5 +1,7 @@
 """A sweep's storage: run records (the resume state) and the results tables, written
-atomically (docs/sweeps.md, "Output").
+atomically with the permissions of an ordinary file (the umask), as a run's files are
+(docs/sweeps.md, "Outputs"). The table's columns and their types are declared here, in one
+place (`RUN_COLUMNS`, `SUMMARY_COLUMNS`), so that every sweep's table has the same schema.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from .result import _default_mode, write_text_atomic
 from .sweep_spec import _number
 
 log = logging.getLogger("anisocov.sweep")
@@ -21,10 +24,13 @@ TABLE_PARQUET, TABLE_CSV, CURVES_FILE = "results.parquet", "results.csv", "curve
 
 
 def _write_atomic(path: Path, write: Callable[[str], None]) -> None:
+    """write(tmp) to a temporary file beside `path`, then rename it; the file gets the mode
+    an ordinary open() would give (0o666 minus the umask), as result.write_text_atomic."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, _default_mode())  # mkstemp creates files readable by the owner only
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -32,13 +38,19 @@ def _write_atomic(path: Path, write: Callable[[str], None]) -> None:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    def write(tmp: str) -> None:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(data, f, allow_nan=True)
-            f.flush()
-            os.fsync(f.fileno())
+    write_text_atomic(path, json.dumps(data, allow_nan=True))
 
-    _write_atomic(path, write)
+
+def is_done(rec: dict[str, Any]) -> bool:
+    """A record that counts as done on resume: a failed run, or an ok run that reached its
+    final time (a record of an ok run cut short, as older versions wrote after Ctrl-C, is
+    redone)."""
+    if rec.get("status") == "failed":
+        return True
+    summary = rec.get("summary")
+    return (
+        rec.get("status") == "ok" and isinstance(summary, dict) and summary.get("complete") is True
+    )
 
 
 def read_records(out: Path) -> dict[str, dict[str, Any]]:
@@ -76,23 +88,110 @@ def flatten_summary(summary: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _column(values: list[Any]) -> Any:
-    """A column Parquet can hold: nullable integers, floats (None -> NaN), booleans or strings;
-    anything else (or a mix) as JSON text."""
+# ------------------------------------------------------------------------- the table schema
+# Column types as pandas dtypes: "string" (Parquet string), "Int64" (int64), "float64",
+# "boolean" (bool); every one nullable, so a column keeps its type when all its values are
+# missing (the `error` column of a sweep whose runs all succeeded is an all-null string).
+STRING, INT, FLOAT, BOOL = "string", "Int64", "float64", "boolean"
+
+RUN_COLUMNS: dict[str, str] = {
+    "run_id": STRING,
+    "config": INT,
+    # ... one column per varied key here, typed by the plan's values (`key_dtype`)
+    "seed": INT,
+    "status": STRING,
+    "error": STRING,
+    "safety_radius": FLOAT,
+}
+"""The columns of every row, failed or ok, in table order."""
+
+SUMMARY_COLUMNS: dict[str, str] = {
+    "complete": BOOL,
+    "t_final": FLOAT,
+    "coverage_fraction": FLOAT,
+    "normalized_error": FLOAT,
+    "coverage_at_*": FLOAT,
+    "error_at_*": FLOAT,
+    "time_to_*": FLOAT,
+    "min_pair_distance": FLOAT,
+    "min_obstacle_clearance": FLOAT,
+    "steps_below_safety_radius": INT,
+    "steps_inside_obstacle_clearance": INT,
+    "steps_outside_domain": INT,
+    "steps_guard_braked": INT,
+    "steps_blind_closing": INT,
+    "avoidance_sign_flips": INT,
+    "supervisor_activations": INT,
+    "mode_*": FLOAT,
+    "k_av": FLOAT,
+    "coverage_law": STRING,
+    "coverage_memory": STRING,
+    "wall_time_s": FLOAT,
+    "steps": INT,
+    "kernel": STRING,
+    "anisocov_version": STRING,
+}
+"""The flattened summary's columns (`flatten_summary`), in table order; `prefix_*` stands for
+one column per entry of a summary table (checkpoints, fractions, modes). The fixed ones are
+in every table, also when every run failed; a summary key declared nowhere here still becomes
+a column (after these, typed by its values) and is logged: declare it."""
+
+
+def summary_dtype(name: str) -> str | None:
+    """The declared type of a summary column, or None when it is not declared."""
+    if name in SUMMARY_COLUMNS:
+        return SUMMARY_COLUMNS[name]
+    for pattern, dtype in SUMMARY_COLUMNS.items():
+        if pattern.endswith("*") and name.startswith(pattern[:-1]):
+            return dtype
+    return None
+
+
+def key_dtype(values: list[Any]) -> str:
+    """The type of a varied key's column, from all its planned values: booleans, integers,
+    numbers (floats), strings, or JSON text for anything else or a mix."""
+    if values and all(isinstance(v, bool) for v in values):
+        return BOOL
+    if values and all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return INT
+    if values and all(_number(v) for v in values):
+        return FLOAT
+    if all(isinstance(v, str) for v in values):
+        return STRING
+    return "json"
+
+
+def _infer(values: list[Any]) -> str:
+    present = [v for v in values if v is not None]
+    return key_dtype(present) if present else FLOAT
+
+
+def _typed(name: str, values: list[Any], dtype: str) -> Any:
+    """A column of the declared type; None is the missing value of every type."""
     import pandas as pd
 
-    present = [v for v in values if v is not None]
-    if not present:
-        return pd.Series([float("nan")] * len(values), dtype="float64")
-    if all(isinstance(v, bool) for v in present):
-        return pd.Series(values, dtype="boolean")
-    if all(isinstance(v, int) and not isinstance(v, bool) for v in present):
-        return pd.Series(values, dtype="Int64")
-    if all(_number(v) for v in present):
-        return pd.Series([float("nan") if v is None else v for v in values], dtype="float64")
-    if all(isinstance(v, str) for v in present):
-        return pd.Series(values, dtype="string")
-    return pd.Series([None if v is None else json.dumps(v) for v in values], dtype="string")
+    if dtype == "json":
+        return pd.Series([None if v is None else json.dumps(v) for v in values], dtype=STRING)
+    if dtype == FLOAT:
+        values = [float("nan") if v is None else v for v in values]
+    elif dtype == STRING:
+        values = [v if v is None or isinstance(v, str) else json.dumps(v) for v in values]
+    try:
+        return pd.Series(values, dtype=dtype)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"column '{name}' is declared {dtype}, but holds {values[:3]!r}") from err
+
+
+def _summary_order(names: list[str]) -> list[str]:
+    """The summary columns seen, plus every fixed declared one, in declared order; columns of a
+    `prefix_*` slot in the order seen; undeclared ones last."""
+    ordered: list[str] = []
+    for pattern in SUMMARY_COLUMNS:
+        if pattern.endswith("*"):
+            ordered += [n for n in names if n.startswith(pattern[:-1]) and n not in ordered]
+        else:
+            ordered.append(pattern)
+    return ordered + [n for n in names if n not in ordered]
 
 
 def build_tables(plan_json: dict[str, Any], recs: dict[str, dict[str, Any]]) -> tuple[Any, Any]:
@@ -120,9 +219,19 @@ def build_tables(plan_json: dict[str, Any], recs: dict[str, dict[str, Any]]) -> 
     for i, row in enumerate(rows):
         for k, v in row.items():
             columns.setdefault(k, [None] * len(rows))[i] = v
-    table = pd.DataFrame({k: _column(v) for k, v in columns.items()})
-    if not rows:
-        table = pd.DataFrame(columns=["run_id", "config", *keys, "seed", "status", "error"])
+    dtypes = {"run_id": STRING, "config": INT}
+    dtypes.update({k: key_dtype([cfg[k] for cfg in configs]) for k in keys})
+    dtypes.update({k: t for k, t in RUN_COLUMNS.items() if k not in dtypes})
+    summary = [k for k in columns if k not in dtypes]
+    for name in _summary_order(summary):
+        declared = summary_dtype(name)
+        if declared is None:
+            log.debug("summary column '%s' has no declared type (sweep_store)", name)
+        dtypes[name] = declared or _infer(columns[name])
+    n = len(rows)
+    table = pd.DataFrame(
+        {k: _typed(k, columns.get(k, [None] * n), t) for k, t in dtypes.items()}, index=range(n)
+    )
     curve_df = pd.DataFrame(
         {
             "run_id": pd.Series([rid for rid, t, _ in curves for _ in t], dtype="string"),
