@@ -43,3 +43,84 @@ def test_key_in_paper_toml(key):
 @pytest.mark.parametrize("name", builtin_names())
 def test_builtin_scenarios_load(name):
     assert load_scenario(name).name == name
+
+
+# ------------------------------------------------------- defaults quoted in the documentation
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+
+def _resolved(scn: Scenario, key: str):
+    """The value a run uses for `key`: the field, or the scenario's derived default for keys
+    whose field default is None (beta, exclusion, standoff, k_av)."""
+    section, leaf = key.split(".")
+    value = getattr(getattr(scn, section), leaf)
+    if value is None:
+        value = getattr(scn, leaf)
+    return value
+
+
+def test_paper_toml_values_are_the_schema_defaults():
+    """paper.toml documents every default, also the derived ones it shows commented out
+    (`# exclusion = 4.5`): each of its `key = value` lines equals what a run uses when the key
+    is not set at all."""
+    text = (resources.files("anisocov") / "scenarios" / "paper.toml").read_text()
+    scn = Scenario()
+    section, checked = "", 0
+    for line in text.splitlines():
+        body = line.lstrip("# ").split(" #")[0].strip()
+        if body.startswith("[") and body.endswith("]"):
+            section = body.strip("[]")
+            continue
+        if not section or "=" not in body or body.startswith("e.g"):
+            continue
+        leaf = body.split("=")[0].strip()
+        if f"{section}.{leaf}" not in KEYS:
+            continue
+        quoted = tomllib.loads(body)[leaf]
+        value = _resolved(scn, f"{section}.{leaf}")
+        if isinstance(value, float):
+            assert quoted == pytest.approx(value, rel=5e-3), (section, leaf, quoted, value)
+        else:
+            assert quoted == value or list(quoted) == list(value), (section, leaf, quoted, value)
+        checked += 1
+    assert checked >= 50
+
+
+# (key, how docs/guide.md quotes its default): the value comes from the schema, so changing a
+# default without the guide fails here. Derived defaults use the scenario's resolution.
+GUIDE_DEFAULTS = [
+    ("simulation.dt", "dt = {:g} s"),
+    ("domain.cell", "{:g} m cells"),
+    ("agents.start_margin", "≥ {:g} m from the walls"),
+    ("agents.start_separation", "≥ R = {:g} m apart"),
+    ("avoidance.omega_max", "±ω_max = {:g} rad/s"),
+    ("supervisor.check_period", "check every {:g} s"),
+    ("supervisor.stall_rate", "< {:g} s⁻¹"),
+    ("supervisor.exclusion", "(r + R)/2 = {:g} m"),
+    ("supervisor.transit_speed", "at {:g} m/s"),
+    ("supervisor.headings", "of {} headings"),
+    ("avoidance.max_substep", "sub-steps of at most {:g} m"),
+    ("avoidance.k_av", "= {:.2f}"),
+    ("supervisor.mu1", "| {:g} m⁻¹, "),
+    ("limits.max_steps", "`max_steps` (default {:,}"),
+    ("limits.max_records", "`max_records` (default {:,}"),
+    ("limits.max_snapshot_cells", "`max_snapshot_cells` (default {:,}"),
+]
+
+
+@pytest.mark.parametrize(("key", "template"), GUIDE_DEFAULTS, ids=[k for k, _ in GUIDE_DEFAULTS])
+def test_guide_quotes_the_current_defaults(key, template):
+    guide = (ROOT / "docs" / "guide.md").read_text(encoding="utf-8")
+    assert template.format(_resolved(Scenario(), key)) in guide
+
+
+def test_guide_quotes_the_waypoint_fallback():
+    """The exclusion fallback is r + max_substep (simulation.setup), 3.25 m by default."""
+    scn = Scenario()
+    fallback = scn.avoidance.safety_radius + scn.avoidance.max_substep
+    guide = (ROOT / "docs" / "guide.md").read_text(encoding="utf-8")
+    assert f"r + max_substep = {fallback:g} m" in guide
