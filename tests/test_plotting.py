@@ -372,6 +372,19 @@ def test_timedelta_times_are_read_as_seconds(ds: xr.Dataset) -> None:
     assert not plotting.find_jumps(td)[:, :2].any()
 
 
+def test_result_nc_opened_by_plain_xarray_plots_in_seconds(tmp_path: Path) -> None:
+    """result.nc stores time as CF `seconds since 1970-01-01` (the epoch is t = 0); a plain
+    xarray.open_dataset decodes it to datetime64, and the figures still read seconds."""
+    import anisocov
+
+    res = anisocov.run("paper", overrides=["domain.cell=0.5", "simulation.duration=4"])
+    res.save(tmp_path / "r")
+    with xr.open_dataset(tmp_path / "r" / "result.nc") as plain:
+        assert plain["time"].dtype.kind == "M"  # decoded to dates
+        ax = plotting.error_figure(plain).axes[0]
+        assert ax.get_xlim() == (0.0, 4.0)
+
+
 def test_importing_plotting_does_not_import_matplotlib() -> None:
     import subprocess
     import sys

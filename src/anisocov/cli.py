@@ -152,6 +152,19 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument(
         "--retry-failed", action="store_true", help="run again the runs recorded as failed"
     )
+    swp.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a different sweep found in --out (its records are deleted)",
+    )
+    swp.add_argument(
+        "--worker-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="wait this long for a cluster's first worker, and let a cluster go this long "
+        "without workers, before the sweep stops (default: 60)",
+    )
     swp.add_argument("--quiet", action="store_true", help="no progress bar")
 
     rep = sub.add_parser("sweep-report", help="figures and a markdown table of a sweep's results")
@@ -364,30 +377,55 @@ def cmd_figure(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import run_sweep
+    import math
+
+    from .sweep import WORKER_TIMEOUT_S, SweepInterrupted, SweepOutcome, run_sweep
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("--workers sizes the local cluster; it cannot go with --scheduler")
+    timeout = WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout
+    if not 0 < timeout < math.inf:
+        raise UsageError(f"--worker-timeout must be a positive number of seconds, got {timeout}")
     out = args.out if args.out is not None else Path("out") / f"sweep-{args.sweep_file.stem}"
-    done = run_sweep(
-        args.sweep_file,
-        out,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        keep_results=args.keep_results,
-        retry_failed=args.retry_failed,
-        progress=not args.quiet,
-    )
-    ok = len(done.table) - done.failed
-    print(
-        f"{done.total} runs: {ok} ok, {done.failed} failed ({done.executed} run now, "
-        f"{done.reused} found done in {out}); {done.wall_time_s:.1f} s wall, {done.scheduler}"
-    )
-    for p in done.written:
-        print(f"  wrote {p}")
-    return EXIT_OK if done.failed == 0 else EXIT_FAILED
+
+    def report(done: SweepOutcome) -> None:
+        print(
+            f"{done.account()} ({done.executed} run now, {done.reused} found done in {out}); "
+            f"{done.wall_time_s:.1f} s wall, {done.scheduler}"
+        )
+        for p in done.written:
+            print(f"  wrote {p}")
+
+    try:
+        done = run_sweep(
+            args.sweep_file,
+            out,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            keep_results=args.keep_results,
+            retry_failed=args.retry_failed,
+            progress=not args.quiet,
+            overwrite=args.overwrite,
+            worker_timeout=timeout,
+        )
+    except SweepInterrupted as stop:
+        report(stop.outcome)
+        print(
+            f"anisocov: interrupted: {stop.outcome.not_run} of {stop.outcome.total} runs not "
+            "run; the same command resumes",
+            file=sys.stderr,
+        )
+        return 130
+    report(done)
+    if done.not_run:
+        print(
+            f"anisocov: error: sweep stopped: {done.stopped}; {done.not_run} of {done.total} "
+            "runs not run; the same command resumes",
+            file=sys.stderr,
+        )
+    return EXIT_OK if done.failed == 0 and done.not_run == 0 else EXIT_FAILED
 
 
 def cmd_sweep_report(args: argparse.Namespace) -> int:

@@ -146,8 +146,12 @@ def _finish_map_axes(ax: Axes, ds: xr.Dataset) -> None:
 
 
 def _seconds(var: Any) -> FloatArray:
-    """1-D float seconds of a time-like variable (float seconds, or timedelta64 if decoded)."""
+    """1-D float seconds of a time-like variable: float seconds, timedelta64, or datetime64
+    (result.nc's `seconds since 1970-01-01`, decoded by a plain `xarray.open_dataset`: the
+    epoch stands for t = 0)."""
     vals = np.atleast_1d(np.asarray(getattr(var, "values", var)))
+    if vals.dtype.kind == "M":
+        vals = vals - np.datetime64("1970-01-01T00:00:00", "ns")
     if vals.dtype.kind == "m":
         return vals / np.timedelta64(1, "s")
     return vals.astype(float)
