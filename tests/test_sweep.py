@@ -182,7 +182,7 @@ def test_cli_sweep_on_an_existing_cluster(
     argv = ["sweep", str(f), "--out", str(tmp_path / "o"), "--quiet"]
     assert main([*argv, "--scheduler", client.scheduler.address]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("3 runs: 3 ok, 0 failed (3 run now, 0 found done in ")
+    assert out.startswith("3 runs: 3 ok, 0 failed, 0 not run (3 run now, 0 found done in ")
     assert f"cluster at {client.scheduler.address}, 2 workers" in out
     assert main(argv) == 0  # resumed: nothing to run, no cluster started
     assert "(0 run now, 3 found done in " in capsys.readouterr().out
@@ -298,7 +298,7 @@ def test_ranges_seeds_and_modes() -> None:
             },
         }
     )
-    assert spec.seeds == (3, 5, 7)
+    assert spec.seeds == range(3, 9, 2)  # a range stays a range: never materialised
     assert spec.vary["avoidance.beta"] == (0.1, 0.2, 0.3, 0.4)
     assert spec.vary["coverage.k_u"] == (0.1, 0.2, 0.3)  # stop excluded, as range()
     assert spec.vary["agents.count"] == (2, 3, 4)
@@ -429,7 +429,7 @@ def test_cli_sweep_and_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     rc = main(["sweep", str(f), "--out", str(out), "--scheduler", "synchronous", "--quiet"])
     cap = capsys.readouterr()
     assert rc == 1, cap.err  # some runs failed (half_angle = 2.0 is invalid)
-    assert "8 runs: 4 ok, 4 failed (8 run now, 0 found done" in cap.out
+    assert "8 runs: 4 ok, 4 failed, 0 not run (8 run now, 0 found done" in cap.out
     table = pd.read_parquet(out / "results.parquet")
     ok = table[table["status"] == "ok"]
     assert len(ok) == 4 and ok["time_to_0.9"].notna().all()

@@ -24,13 +24,18 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import itertools
 import json
 import logging
+import math
 import os
+import shutil
 import socket
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import CancelledError
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -43,15 +48,17 @@ from .scenario import (
     scenario_from_dict,
     set_dotted,
 )
-from .sweep_spec import SweepError, SweepSpec, load_sweep, parse_sweep
+from .sweep_spec import SweepError, SweepSpec, check_run_count, load_sweep, parse_sweep
 from .sweep_store import (
     CURVES_FILE,
     PLAN_FILE,
     RESULTS_DIR,
     RUNS_DIR,
+    TABLE_CSV,
     TABLE_PARQUET,
     _write_json,
     build_tables,
+    is_done,
     read_records,
     write_tables,
 )
@@ -62,6 +69,10 @@ if TYPE_CHECKING:
 log = logging.getLogger("anisocov.sweep")
 
 TABLE_EVERY_S = 60.0  # while a sweep runs, the table is rewritten at most this often
+WORKER_TIMEOUT_S = 60.0  # a cluster without workers for this long stops the sweep
+IN_FLIGHT = 1024  # runs submitted to a cluster at a time (the rest wait in the plan)
+POLL_S = 1.0  # how often a waiting sweep checks on its cluster
+CLOSE_TIMEOUT_S = 10.0
 
 # ---------------------------------------------------------------------------------- the plan
 
@@ -185,7 +196,13 @@ def execute(task: RunTask) -> dict[str, Any]:
     try:
         scn = scenario_from_dict(task.scenario)
         rec["safety_radius"] = scn.avoidance.safety_radius
-        result = Simulation(scn, task.seed).run()
+        sim = Simulation(scn, task.seed)
+        result = sim.run()
+        if sim.interrupted:  # Ctrl-C in this process: no record, the sweep stops
+            raise KeyboardInterrupt
+        if not result.summary.get("complete"):
+            t = result.summary.get("t_final")
+            raise RuntimeError(f"the run stopped at t = {t} s, before its final time")
         rec["summary"] = json.loads(json.dumps(result.summary, default=_plain))
         rec["curve"] = _curve(result.dataset, task.curve_step)
         if task.result_dir is not None:
@@ -236,7 +253,8 @@ class SweepProgress:
 
 @dataclass
 class SweepOutcome:
-    """What `run_sweep` did: the table, and how many runs ran now or were found done."""
+    """What `run_sweep` did: the table, and how many runs ran now, were found done, or were not
+    run (total = ok + failed + not_run; `stopped` says why runs were not run)."""
 
     out: Path
     table: Any  # pandas.DataFrame
@@ -248,6 +266,33 @@ class SweepOutcome:
     wall_time_s: float
     scheduler: str = ""
     records: dict[str, dict[str, Any]] = field(default_factory=dict, repr=False)
+    stopped: str = ""
+    interrupted: bool = False
+
+    @property
+    def ok(self) -> int:
+        return len(self.table) - self.failed
+
+    @property
+    def not_run(self) -> int:
+        return self.total - len(self.table)
+
+    def account(self) -> str:
+        """'6 runs: 1 ok, 0 failed, 5 not run'."""
+        return f"{self.total} runs: {self.ok} ok, {self.failed} failed, {self.not_run} not run"
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a sweep; `outcome` holds the table of the runs done and the account.
+    The runs not run are run by the same call again (resume)."""
+
+    def __init__(self, outcome: SweepOutcome) -> None:
+        super().__init__(f"sweep interrupted: {outcome.account()}")
+        self.outcome = outcome
+
+
+class _Stopped(Exception):
+    """The cluster cannot go on (scheduler lost, no workers): the runs left are not run."""
 
 
 def _tqdm_progress(total: int, initial: int) -> tuple[Callable[[SweepProgress], None], Any]:
@@ -291,33 +336,149 @@ def _check_out(out: Path) -> None:
         )
 
 
+def _replaces_a_sweep(out: Path, plan_json: dict[str, Any], overwrite: bool) -> bool:
+    """Whether `out` holds a sweep to replace (overwrite). A sweep there is continued when
+    this plan has every one of its runs (the same sweep, or one with more seeds or values);
+    any other is refused without --overwrite."""
+    path = out / PLAN_FILE
+    if not path.is_file():
+        return overwrite and (out / RUNS_DIR).is_dir()
+    if overwrite:
+        return True
+    try:
+        old = json.loads(path.read_text(encoding="utf-8"))
+        old_runs = {r["run_id"] for r in old["runs"]}
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise SweepError(
+            f"{path} cannot be read ({type(err).__name__}); choose a new --out, or give "
+            "--overwrite to replace that sweep"
+        ) from None
+    missing = old_runs - {r["run_id"] for r in plan_json["runs"]}
+    if missing:
+        raise SweepError(
+            f"--out {out} holds another sweep: {len(missing)} of its {len(old_runs)} runs are "
+            "not in this plan (a different sweep file, base scenario or `set`); choose a new "
+            "--out, or give --overwrite to replace that sweep and its records"
+        )
+    return False
+
+
+def _clear_sweep(out: Path) -> None:
+    """Remove the sweep in `out` (its plan, records, tables, results and report) and nothing
+    else."""
+    for name in (RUNS_DIR, RESULTS_DIR, "report"):
+        if (out / name).is_dir():
+            shutil.rmtree(out / name)
+    for name in (PLAN_FILE, TABLE_PARQUET, TABLE_CSV, CURVES_FILE):
+        (out / name).unlink(missing_ok=True)
+
+
+def _make_out(out: Path) -> list[Path]:
+    """Create `out` and out/runs and prove them writable (a probe file), before any run is
+    computed or a cluster started; returns the directories created (deepest first)."""
+    created = [p for p in [out / RUNS_DIR, out, *out.parents] if not p.exists()]
+    try:
+        (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out / RUNS_DIR, prefix=".probe-", suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        _remove_empty(created)
+        raise SweepError(f"--out {out} is not writable: {err.strerror or err}") from None
+    return created
+
+
+def _remove_empty(dirs: list[Path]) -> None:
+    for d in dirs:
+        with contextlib.suppress(OSError):
+            d.rmdir()
+
+
 def _iter_local(tasks: list[RunTask]) -> Iterator[dict[str, Any]]:
     for task in tasks:
         yield execute(task)
 
 
-def _iter_dask(client: Any, tasks: list[RunTask]) -> Iterator[dict[str, Any]]:
-    from dask.distributed import as_completed
+def _n_workers(client: Any) -> int:
+    return len(client.nthreads())
 
-    futures = {client.submit(execute, t, pure=False): t for t in tasks}
+
+def _iter_dask(
+    client: Any, tasks: list[RunTask], worker_timeout: float
+) -> Iterator[dict[str, Any]]:
+    """Records of `tasks` run on the cluster, as they finish. At most IN_FLIGHT tasks are
+    submitted at a time (a long plan streams). Raises _Stopped when the scheduler is lost or
+    the cluster has had no worker for `worker_timeout` seconds."""
+    from distributed import wait
+
+    queue = iter(tasks)
+    pending: dict[Any, RunTask] = {}
+    idle_since: float | None = None
+
+    def submit() -> None:
+        for task in itertools.islice(queue, max(0, IN_FLIGHT - len(pending))):
+            pending[client.submit(execute, task, pure=False)] = task
+
     try:
-        for fut in as_completed(list(futures)):
-            task = futures[fut]
-            if fut.cancelled():  # not the run's fault: left undone, redone on resume
-                log.warning("run %s was cancelled by the cluster", task.run_id)
-                continue
+        submit()
+        while pending:
             try:
-                rec = fut.result()
-            except Exception as err:  # the worker died (KilledWorker) or similar
-                rec = _failed_record(task, err)
-            fut.release()
-            yield rec
+                done, _ = wait(list(pending), timeout=POLL_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            except CancelledError:  # FuturesCancelledError: the scheduler is gone
+                done = {f for f in pending if f.done()}
+            lost = False
+            for fut in done:
+                task = pending.pop(fut)
+                if fut.cancelled():  # not the run's fault: left undone, redone on resume
+                    log.warning("run %s was cancelled by the cluster", task.run_id)
+                    lost = True
+                    continue
+                try:
+                    rec = fut.result()
+                except Exception as err:  # the worker died (KilledWorker) or similar
+                    rec = _failed_record(task, err)
+                fut.release()
+                yield rec
+            if client.status != "running":
+                raise _Stopped(f"lost the connection to the scheduler ({client.status})")
+            if lost:
+                raise _Stopped("the cluster cancelled runs (scheduler restarted or lost?)")
+            if not done:
+                now = time.monotonic()
+                if _n_workers(client):
+                    idle_since = None
+                elif idle_since is None:
+                    idle_since = now
+                elif now - idle_since > worker_timeout:
+                    raise _Stopped(
+                        f"the cluster has had no workers for {worker_timeout:g} s "
+                        "(--worker-timeout)"
+                    )
+            submit()
     finally:
-        client.cancel([f for f in futures if not f.done()])
+        if pending and client.status == "running":
+            with contextlib.suppress(Exception):
+                client.cancel(list(pending))
 
 
-def _connect(scheduler: Any, workers: int | None) -> tuple[Any, list[Any], str]:
-    """A dask Client, the objects to close afterwards, and a description."""
+def _wait_for_workers(client: Any, where: str, worker_timeout: float) -> int:
+    try:
+        client.wait_for_workers(1, timeout=worker_timeout)
+    except TimeoutError:
+        raise SweepError(
+            f"{where}: no worker joined the cluster within {worker_timeout:g} s; start workers "
+            "(`dask worker ADDRESS`) or wait longer with --worker-timeout"
+        ) from None
+    return _n_workers(client)
+
+
+def _connect(
+    scheduler: Any, workers: int | None, worker_timeout: float
+) -> tuple[Any, list[Any], str]:
+    """A dask Client with at least one worker, the objects to close afterwards, and a
+    description."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler is None:
@@ -337,9 +498,14 @@ def _connect(scheduler: Any, workers: int | None) -> tuple[Any, list[Any], str]:
             client = Client(scheduler, timeout="20s")
         except (OSError, TimeoutError, ValueError) as err:
             raise SweepError(f"--scheduler {scheduler}: cannot connect: {err}") from None
-        n = len(client.scheduler_info().get("workers", {}))
+        try:
+            n = _wait_for_workers(client, f"--scheduler {scheduler}", worker_timeout)
+        except BaseException:
+            _close_all([client])
+            raise
         return client, [client], f"cluster at {scheduler}, {n} workers"
-    return scheduler, [], f"given client {scheduler}"  # a dask.distributed.Client
+    _wait_for_workers(scheduler, "the given client", worker_timeout)  # a dask Client
+    return scheduler, [], f"given client {scheduler}"
 
 
 @contextlib.contextmanager
@@ -360,7 +526,10 @@ def _quiet_distributed() -> Iterator[None]:
 def _close_all(closers: list[Any]) -> None:
     for obj in closers:
         try:
-            obj.close()
+            if getattr(obj, "status", "running") == "running":
+                obj.close(timeout=CLOSE_TIMEOUT_S)
+            else:  # a client that lost its scheduler: do not wait for it
+                obj.close(timeout=1)
         except Exception:  # pragma: no cover - shutdown noise
             log.debug("error while closing %s", obj, exc_info=True)
 
@@ -373,11 +542,15 @@ def run_sweep(
     keep_results: bool = False,
     retry_failed: bool = False,
     progress: bool | Callable[[SweepProgress], None] = False,
+    overwrite: bool = False,
+    worker_timeout: float = WORKER_TIMEOUT_S,
 ) -> SweepOutcome:
-    """Run (or resume) a sweep into `out`; see `sweep` for the arguments."""
+    """Run (or resume) a sweep into `out`; see `sweep` for the arguments. Raises
+    SweepInterrupted (a KeyboardInterrupt) after Ctrl-C, with the account."""
     t0 = time.perf_counter()
     if isinstance(sweep_file, SweepSpec):
         spec, root = sweep_file, Path.cwd()
+        check_run_count(spec)
     elif isinstance(sweep_file, dict):
         spec, root = parse_sweep(sweep_file), Path.cwd()
     else:
@@ -386,14 +559,20 @@ def run_sweep(
         raise SweepError(f"workers must be >= 1, got {workers}")
     if workers is not None and scheduler is not None:
         raise SweepError("workers applies to the local cluster only; not with a scheduler")
+    if not 0 < worker_timeout < math.inf:
+        raise SweepError(
+            f"worker timeout must be a positive number of seconds, got {worker_timeout}"
+        )
     out = Path(out)
     _check_out(out)
     plan = make_plan(spec, root)
     plan_json = plan.to_json()
+    replace = _replaces_a_sweep(out, plan_json, overwrite)
+    created = _make_out(out)  # fails here, before anything runs, when out is not writable
     runs_dir = out / RUNS_DIR
-    records = read_records(out) if runs_dir.is_dir() else {}
+    records = {} if replace else read_records(out)
     planned = {r for r, _, _ in plan.runs}
-    records = {k: v for k, v in records.items() if k in planned}
+    records = {k: v for k, v in records.items() if k in planned and is_done(v)}
     if retry_failed:
         records = {k: v for k, v in records.items() if v.get("status") == "ok"}
     result_root = (out / RESULTS_DIR).resolve()
@@ -410,51 +589,72 @@ def run_sweep(
         if rid not in records
     ]
     prog = SweepProgress(total=len(plan.runs), reused=len(records))
-    bar = None
-    callback: Callable[[SweepProgress], None] | None = None
-    if progress is True:
-        callback, bar = _tqdm_progress(prog.total, prog.reused)
-        callback(prog)
-    elif callable(progress):
-        callback = progress
-
+    callback: Callable[[SweepProgress], None] | None = progress if callable(progress) else None
     description = "synchronous (in this process)" if todo else "nothing left to run"
-    started = False
+    started = interrupted = False
+    stopped = ""
+    table: Any = None
+    written: list[Path] = []
     try:
         with contextlib.ExitStack() as stack:
-            if bar is not None:
-                stack.callback(bar.close)
             client = None
             if todo and scheduler != "synchronous":
                 stack.enter_context(_quiet_distributed())
-                client, closers, description = _connect(scheduler, workers)
+                try:
+                    client, closers, description = _connect(scheduler, workers, worker_timeout)
+                except BaseException:
+                    _remove_empty(created)
+                    raise
                 stack.callback(_close_all, closers)
+            if progress is True:  # after the cluster is up: a failed start prints one line
+                callback, bar = _tqdm_progress(prog.total, prog.reused)
+                stack.callback(bar.close)
+                callback(prog)
             # everything is checked: from here on the directory is written
-            runs_dir.mkdir(parents=True, exist_ok=True)
+            if replace:
+                _clear_sweep(out)
+                runs_dir.mkdir()
             _write_json(out / PLAN_FILE, plan_json)
             started = True
             log.info("%d runs planned, %d already done; %s", prog.total, prog.reused, description)
-            stream = _iter_dask(client, todo) if client is not None else _iter_local(todo)
+            stream = (
+                _iter_dask(client, todo, worker_timeout)
+                if client is not None
+                else _iter_local(todo)
+            )
             last_table = time.perf_counter()
-            for rec in stream:
-                _write_json(runs_dir / f"{rec['run_id']}.json", rec)
-                records[rec["run_id"]] = rec
-                if rec["status"] == "ok":
-                    prog.ok += 1
-                else:
-                    prog.failed += 1
-                    log.info("run %s failed: %s", rec["run_id"], rec["error"])
-                if callback is not None:
-                    callback(prog)
-                if time.perf_counter() - last_table > TABLE_EVERY_S:
-                    write_tables(out, *build_tables(plan_json, records))
-                    last_table = time.perf_counter()
+            try:
+                for rec in stream:
+                    _write_json(runs_dir / f"{rec['run_id']}.json", rec)
+                    records[rec["run_id"]] = rec
+                    if rec["status"] == "ok":
+                        prog.ok += 1
+                    else:
+                        prog.failed += 1
+                        log.info("run %s failed: %s", rec["run_id"], rec["error"])
+                    if callback is not None:
+                        callback(prog)
+                    if time.perf_counter() - last_table > TABLE_EVERY_S:
+                        write_tables(out, *build_tables(plan_json, records))
+                        last_table = time.perf_counter()
+            except _Stopped as err:
+                stopped = str(err)
+            except OSError as err:
+                stopped = f"cannot write into {out}: {err.strerror or err}"
+    except KeyboardInterrupt:
+        if not started:
+            raise
+        interrupted = True
+        stopped = "interrupted"
     finally:
         if started:  # also after an interruption: the table of the runs done so far
             table, curves = build_tables(plan_json, records)
-            written = write_tables(out, table, curves)
+            try:
+                written = write_tables(out, table, curves)
+            except OSError as err:
+                stopped = stopped or f"cannot write the tables into {out}: {err.strerror or err}"
     failed = int((table["status"] == "failed").sum()) if len(table) else 0
-    return SweepOutcome(
+    outcome = SweepOutcome(
         out,
         table,
         written,
@@ -465,7 +665,18 @@ def run_sweep(
         time.perf_counter() - t0,
         description,
         records,
+        stopped,
+        interrupted,
     )
+    if outcome.not_run and not stopped:  # pragma: no cover - every run is accounted for
+        outcome.stopped = "runs left undone"
+    if interrupted:
+        raise SweepInterrupted(outcome)
+    if outcome.stopped:
+        log.warning(
+            "sweep stopped: %s; %s (the same command resumes)", outcome.stopped, outcome.account()
+        )
+    return outcome
 
 
 def sweep(
@@ -476,6 +687,8 @@ def sweep(
     keep_results: bool = False,
     retry_failed: bool = False,
     progress: bool | Callable[[SweepProgress], None] = False,
+    overwrite: bool = False,
+    worker_timeout: float = WORKER_TIMEOUT_S,
 ) -> pd.DataFrame:
     """Run a parameter sweep and return its table, one row per run (docs/sweeps.md).
 
@@ -486,14 +699,32 @@ def sweep(
     dask.distributed.Client uses an existing cluster; "synchronous" runs in this process.
     keep_results: also save each run's result.nc under out/results/<run_id>/.
     retry_failed: run again the runs recorded as failed. progress: True for a progress bar on
-    stderr, or a callable given a `SweepProgress` after every run.
+    stderr, or a callable given a `SweepProgress` after every run. overwrite: replace a
+    different sweep found in `out` (otherwise refused). worker_timeout: seconds to wait for a
+    cluster's first worker, and that a cluster may go without workers, before the sweep stops.
+
+    The table has a row per run recorded; `table.attrs["sweep"]` counts them, and "not_run"
+    with "stopped" (the reason) says what a lost cluster left undone. Ctrl-C raises
+    SweepInterrupted (a KeyboardInterrupt) after recording the runs done.
     """
-    outcome = run_sweep(sweep_file, out, scheduler, workers, keep_results, retry_failed, progress)
+    outcome = run_sweep(
+        sweep_file,
+        out,
+        scheduler,
+        workers,
+        keep_results,
+        retry_failed,
+        progress,
+        overwrite,
+        worker_timeout,
+    )
     table: pd.DataFrame = outcome.table
     table.attrs["sweep"] = {
         "executed": outcome.executed,
         "reused": outcome.reused,
         "failed": outcome.failed,
+        "not_run": outcome.not_run,
+        "stopped": outcome.stopped,
         "wall_time_s": outcome.wall_time_s,
     }
     return table
@@ -506,11 +737,24 @@ def sweep_report(out: str | Path) -> list[Path]:
     return make_report(Path(out))
 
 
-def load_sweep_dir(out: str | Path) -> tuple[dict[str, Any], Any, Any]:
-    """(plan, results table, curves table) of a sweep directory; the tables are rebuilt from
-    the run records when they are missing."""
+def _read_tables(out: Path) -> tuple[Any, Any] | None:
+    """results.parquet and curves.parquet, or None when either is missing or unreadable."""
     import pandas as pd
 
+    if not ((out / TABLE_PARQUET).is_file() and (out / CURVES_FILE).is_file()):
+        return None
+    try:
+        return pd.read_parquet(out / TABLE_PARQUET), pd.read_parquet(out / CURVES_FILE)
+    except Exception as err:  # pyarrow raises ArrowInvalid, OSError and others for bad files
+        log.warning(
+            "the tables in %s cannot be read (%s); rebuilt from %s/", out, _one_line(err), RUNS_DIR
+        )
+        return None
+
+
+def load_sweep_dir(out: str | Path) -> tuple[dict[str, Any], Any, Any]:
+    """(plan, results table, curves table) of a sweep directory; the tables are rebuilt from
+    the run records when they are missing or cannot be read."""
     out = Path(out)
     if not (out / PLAN_FILE).is_file():
         raise SweepError(f"{out} is not a sweep directory (no {PLAN_FILE})")
@@ -518,10 +762,12 @@ def load_sweep_dir(out: str | Path) -> tuple[dict[str, Any], Any, Any]:
         plan_json = json.loads((out / PLAN_FILE).read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
         raise SweepError(f"{out / PLAN_FILE} cannot be read: {err}") from None
-    if (out / TABLE_PARQUET).is_file() and (out / CURVES_FILE).is_file():
-        return plan_json, pd.read_parquet(out / TABLE_PARQUET), pd.read_parquet(out / CURVES_FILE)
-    table, curves = build_tables(plan_json, read_records(out))
-    return plan_json, table, curves
+    tables = _read_tables(out)
+    if tables is None:
+        planned = {r["run_id"] for r in plan_json.get("runs", [])}
+        recs = {k: v for k, v in read_records(out).items() if k in planned and is_done(v)}
+        tables = build_tables(plan_json, recs)
+    return plan_json, *tables
 
 
 def describe_configuration(keys: Sequence[str], config: dict[str, Any]) -> str:
@@ -533,6 +779,7 @@ def describe_configuration(keys: Sequence[str], config: dict[str, Any]) -> str:
 
 __all__ = [
     "SweepError",
+    "SweepInterrupted",
     "SweepOutcome",
     "SweepProgress",
     "SweepSpec",

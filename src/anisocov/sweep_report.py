@@ -1,7 +1,7 @@
 """`anisocov sweep-report DIR`: aggregate figures and a markdown table of a sweep.
 
-Reads DIR/sweep.json, results.parquet and curves.parquet (rebuilt from DIR/runs/ if missing)
-and writes into DIR/report/:
+Reads DIR/sweep.json, results.parquet and curves.parquet (rebuilt from DIR/runs/ if missing
+or unreadable) and writes into DIR/report/:
 
 - covered_fraction_bands.png: covered fraction over time, median and inter-quartile band over
   the seeds, one line per configuration;
@@ -324,7 +324,11 @@ def _markdown(
         parts.append(f"{spec['description']}\n")
     fixed = ", ".join(f"`{s}`" for s in spec.get("set", [])) or "none"
     seeds = spec["seeds"]
-    seed_text = f"{len(seeds)} seeds ({seeds[0]}…{seeds[-1]})" if len(seeds) > 2 else str(seeds)
+    if isinstance(seeds, dict):  # a seed range, as sweep.json keeps it
+        seeds = range(seeds.get("start", 0), seeds["stop"], seeds.get("step", 1))
+    seed_text = (
+        f"{len(seeds)} seeds ({seeds[0]}…{seeds[-1]})" if len(seeds) > 2 else str(list(seeds))
+    )
     parts.append(
         f"Base scenario `{spec['base']}`; fixed overrides: {fixed}; varied: "
         f"{', '.join(f'`{k}`' for k in plan['keys']) or 'nothing'} ({spec['mode']}); "

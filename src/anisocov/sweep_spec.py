@@ -9,13 +9,22 @@ from __future__ import annotations
 
 import difflib
 import itertools
+import json
 import math
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_serializer,
+    field_validator,
+)
 
 from .scenario import (
     Scenario,
@@ -33,6 +42,11 @@ class SweepError(ScenarioError):
     """A sweep that cannot be started: bad sweep file, output directory or scheduler."""
 
 
+MAX_RUNS = 100_000
+"""Runs per sweep allowed unless the sweep file raises it (`max_runs`): the plan, its records
+and its table grow with the runs (10**6 seeds wrote a 68 MB sweep.json)."""
+
+
 # ------------------------------------------------------------------------------ the sweep file
 
 
@@ -45,8 +59,18 @@ def _sig(x: float) -> float:
     return float(f"{x:.12g}")
 
 
-def _range_values(where: str, table: dict[str, Any], count_key: str) -> tuple[Any, ...]:
-    """{start, stop, num} (linspace, both ends) or {start, stop, step} (stop excluded)."""
+def _too_many(where: str, n: int, limit: int, what: str = "values") -> ValueError:
+    return ValueError(
+        f"{where}: {n:,} {what}, more than the max_runs = {limit:,} runs a sweep may plan "
+        "(set max_runs in the sweep file to allow more)"
+    )
+
+
+def _range_values(
+    where: str, table: dict[str, Any], count_key: str, limit: int = MAX_RUNS
+) -> tuple[Any, ...]:
+    """{start, stop, num} (linspace, both ends) or {start, stop, step} (stop excluded); at most
+    `limit` values (counted before any is made)."""
     forms = {"num": ("start", "stop", "num"), "step": ("start", "stop", "step")}
     allowed = forms[count_key]
     for k in table:
@@ -67,6 +91,8 @@ def _range_values(where: str, table: dict[str, Any], count_key: str) -> tuple[An
         num = table["num"]
         if not isinstance(num, int) or num < 1:
             raise ValueError(f"{where}.num: must be an integer >= 1, got {num!r}")
+        if num > limit:
+            raise _too_many(where, num, limit)
         if num == 1:
             return (_sig(float(start)),)
         return tuple(_sig(start + (stop - start) * k / (num - 1)) for k in range(num))
@@ -74,10 +100,15 @@ def _range_values(where: str, table: dict[str, Any], count_key: str) -> tuple[An
     if step == 0:
         raise ValueError(f"{where}.step: must not be 0")
     if all(isinstance(table[k], int) for k in allowed):
-        values: tuple[Any, ...] = tuple(range(start, stop, step))
+        whole = range(start, stop, step)
+        if len(whole) > limit:
+            raise _too_many(where, len(whole), limit)
+        values: tuple[Any, ...] = tuple(whole)
     else:
-        n = math.ceil((stop - start) / step - 1e-9)
-        values = tuple(_sig(start + k * step) for k in range(max(0, n)))
+        n = (stop - start) / step - 1e-9
+        if not n <= limit:
+            raise _too_many(where, math.ceil(n) if math.isfinite(n) else 0, limit)
+        values = tuple(_sig(start + k * step) for k in range(max(0, math.ceil(n))))
     if not values:
         raise ValueError(
             f"{where}: the range start = {start}, stop = {stop}, step = {step} is empty "
@@ -86,17 +117,40 @@ def _range_values(where: str, table: dict[str, Any], count_key: str) -> tuple[An
     return values
 
 
-def _values(where: str, raw: Any) -> tuple[Any, ...]:
+def _identity(value: Any) -> Any:
+    """A hashable stand-in that is equal exactly when the values are (1 == 1.0 == True, as
+    `==`): the value itself, or canonical JSON for lists and tables."""
+    try:
+        hash(value)
+    except TypeError:
+        return ("json", json.dumps(value, sort_keys=True, default=str))
+    return value
+
+
+def _first_repeat(values: Iterable[Any]) -> Any | None:
+    """The first value listed twice (in one pass), or None."""
+    seen = set()
+    for v in values:
+        key = _identity(v)
+        if key in seen:
+            return v
+        seen.add(key)
+    return None
+
+
+def _values(where: str, raw: Any, limit: int = MAX_RUNS) -> tuple[Any, ...]:
     """The values of one varied key: a non-empty list, or a range table."""
     if isinstance(raw, list):
         if not raw:
             raise ValueError(f"{where}: empty list; give at least one value")
-        for a, b in itertools.combinations(range(len(raw)), 2):
-            if raw[a] == raw[b]:
-                raise ValueError(f"{where}: the value {raw[a]!r} is listed twice")
+        if len(raw) > limit:
+            raise _too_many(where, len(raw), limit)
+        twice = _first_repeat(raw)
+        if twice is not None:
+            raise ValueError(f"{where}: the value {twice!r} is listed twice")
         return tuple(raw)
     if isinstance(raw, dict):
-        return _range_values(where, raw, "step" if "step" in raw else "num")
+        return _range_values(where, raw, "step" if "step" in raw else "num", limit)
     raise ValueError(
         f"{where}: must be a list of values or a range {{ start, stop, num }} / "
         f"{{ start, stop, step }}, got {raw!r}"
@@ -139,17 +193,58 @@ def check_scenario_key(dotted: str, where: str) -> None:
         raise ValueError(f"{where}: vary the seed with the `seeds` key, not 'seed'")
 
 
+def _limit(info: ValidationInfo) -> int:
+    """max_runs of the file being validated (validated before `seeds` and `vary`)."""
+    limit = info.data.get("max_runs", MAX_RUNS)
+    return limit if isinstance(limit, int) else MAX_RUNS
+
+
+def _seed_range(v: dict[str, Any], limit: int) -> range:
+    for k in v:
+        if k not in ("start", "stop", "step"):
+            guess = difflib.get_close_matches(str(k), ["start", "stop", "step"], n=1)
+            hint = f"; did you mean '{guess[0]}'?" if guess else ""
+            raise ValueError(
+                f"seeds: unknown key '{k}'{hint} (a seed range is "
+                "{ start, stop, step }, stop excluded)"
+            )
+    bad = [k for k, x in v.items() if not isinstance(x, int) or isinstance(x, bool)]
+    if bad or "stop" not in v:
+        raise ValueError(
+            f"seeds: a range needs integer start (default 0), stop and step (default 1), got {v!r}"
+        )
+    if v.get("step", 1) < 1:
+        raise ValueError(f"seeds.step: must be >= 1, got {v['step']}")
+    if v.get("start", 0) < 0:
+        raise ValueError(f"seeds: every seed must be an integer >= 0, got start = {v['start']}")
+    seeds = range(v.get("start", 0), v["stop"], v.get("step", 1))  # never materialised here
+    if not seeds:
+        raise ValueError("seeds: the range is empty (stop is excluded)")
+    if len(seeds) > limit:
+        raise _too_many("seeds", len(seeds), limit, "seeds")
+    return seeds
+
+
 class SweepSpec(BaseModel):
     """A sweep file, validated. `vary` maps dotted scenario keys to their values (ranges are
-    expanded); `seeds` is the expanded list."""
+    expanded); `seeds` is a tuple, or a `range` for a seed range (never expanded here)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True, populate_by_name=True)
+    model_config = ConfigDict(
+        extra="forbid",
+        frozen=True,
+        strict=True,
+        populate_by_name=True,
+        arbitrary_types_allowed=True,  # range
+    )
 
     name: str = Field("", description="used in report titles")
     description: str = ""
     base: str = Field("paper", description="built-in scenario name or file (relative to here)")
     fixed: tuple[str, ...] = Field((), alias="set", description="key=value overrides, all runs")
-    seeds: tuple[int, ...] = Field((0,), description="a list, or { start, stop[, step] }")
+    max_runs: int = Field(
+        MAX_RUNS, ge=1, le=10**9, description="runs the sweep may plan (configurations x seeds)"
+    )
+    seeds: tuple[int, ...] | range = Field((0,), description="a list, or { start, stop[, step] }")
     mode: Literal["grid", "zip"] = "grid"
     vary: dict[str, tuple[Any, ...]] = Field(default_factory=dict)
     curve_step: float = Field(1.0, gt=0, description="sampling step of curves.parquet [s]")
@@ -167,52 +262,57 @@ class SweepSpec(BaseModel):
 
     @field_validator("seeds", mode="before")
     @classmethod
-    def _seeds(cls, v: Any) -> tuple[int, ...]:
+    def _seeds(cls, v: Any, info: ValidationInfo) -> tuple[int, ...] | range:
+        if isinstance(v, range):
+            v = {"start": v.start, "stop": v.stop, "step": v.step}
         if isinstance(v, dict):
-            for k in v:
-                if k not in ("start", "stop", "step"):
-                    guess = difflib.get_close_matches(str(k), ["start", "stop", "step"], n=1)
-                    hint = f"; did you mean '{guess[0]}'?" if guess else ""
-                    raise ValueError(
-                        f"seeds: unknown key '{k}'{hint} (a seed range is "
-                        "{ start, stop, step }, stop excluded)"
-                    )
-            bad = [k for k, x in v.items() if not isinstance(x, int) or isinstance(x, bool)]
-            if bad or "stop" not in v:
-                raise ValueError(
-                    f"seeds: a range needs integer start (default 0), stop and step "
-                    f"(default 1), got {v!r}"
-                )
-            if v.get("step", 1) < 1:
-                raise ValueError(f"seeds.step: must be >= 1, got {v['step']}")
-            v = list(range(v.get("start", 0), v["stop"], v.get("step", 1)))
-            if not v:
-                raise ValueError("seeds: the range is empty (stop is excluded)")
+            return _seed_range(v, _limit(info))
         if not isinstance(v, list | tuple) or not v:
             raise ValueError(f"seeds: must be a non-empty list of integers or a range, got {v!r}")
+        if len(v) > _limit(info):
+            raise _too_many("seeds", len(v), _limit(info), "seeds")
         for s in v:
             if not isinstance(s, int) or isinstance(s, bool) or s < 0:
                 raise ValueError(f"seeds: every seed must be an integer >= 0, got {s!r}")
-        if len(set(v)) != len(v):
-            twice = next(s for s in v if list(v).count(s) > 1)
+        twice = _first_repeat(v)
+        if twice is not None:
             raise ValueError(f"seeds: seed {twice} is listed twice")
         return tuple(v)
 
+    @field_serializer("seeds")
+    def _dump_seeds(self, v: tuple[int, ...] | range) -> Any:
+        if isinstance(v, range):
+            return {"start": v.start, "stop": v.stop, "step": v.step}
+        return list(v)
+
     @field_validator("vary", mode="before")
     @classmethod
-    def _vary(cls, v: Any) -> dict[str, tuple[Any, ...]]:
+    def _vary(cls, v: Any, info: ValidationInfo) -> dict[str, tuple[Any, ...]]:
         if not isinstance(v, dict):
             raise ValueError(f"vary: must be a table of key = values, got {v!r}")
         out = {}
         for key, raw in v.items():
             check_scenario_key(key, f"vary '{key}'")
-            out[key] = _values(f"vary.'{key}'", raw)
+            out[key] = _values(f"vary.'{key}'", raw, _limit(info))
         return out
 
     @property
     def keys(self) -> list[str]:
         """The varied dotted keys, in file order."""
         return list(self.vary)
+
+    @property
+    def n_configurations(self) -> int:
+        """How many configurations `configurations()` gives (counted, not made)."""
+        lengths = [len(v) for v in self.vary.values()]
+        if self.mode == "zip":
+            return min(lengths, default=1)
+        return math.prod(lengths)
+
+    @property
+    def n_runs(self) -> int:
+        """Configurations x seeds, counted."""
+        return self.n_configurations * len(self.seeds)
 
     def configurations(self) -> list[dict[str, Any]]:
         """Every configuration: {dotted key: value}, grid in file order (last key fastest)."""
@@ -224,6 +324,17 @@ class SweepSpec(BaseModel):
             zip(*columns, strict=True) if self.mode == "zip" else itertools.product(*columns)
         )
         return [dict(zip(keys, r, strict=True)) for r in rows]
+
+
+def check_run_count(spec: SweepSpec, source: str = "sweep") -> None:
+    """Refuse a sweep that plans more than its max_runs runs (before any is planned)."""
+    n = spec.n_runs
+    if n > spec.max_runs:
+        raise SweepError(
+            f"{source}: the sweep plans {n:,} runs ({spec.n_configurations:,} configurations x "
+            f"{len(spec.seeds):,} seeds); at most max_runs = {spec.max_runs:,} are allowed (set "
+            "max_runs in the sweep file to allow more)"
+        )
 
 
 def _spec_error(err: ValidationError, source: str) -> SweepError:
@@ -256,13 +367,16 @@ def parse_sweep(data: dict[str, Any], source: str = "sweep") -> SweepSpec:
         if len(set(lengths.values())) > 1:
             shown = ", ".join(f"{k}: {n}" for k, n in lengths.items())
             raise SweepError(f'{source}: mode = "zip" needs lists of equal length, got {shown}')
+    check_run_count(spec, source)
     fixed = {".".join(parse_override(s)[0]) for s in spec.fixed}
     both = [k for k in spec.keys if ".".join(x.strip() for x in k.split(".")) in fixed]
     if both:
         raise SweepError(f"{source}: '{both[0]}' is both fixed in `set` and varied in `vary`")
     configs = spec.configurations()
-    for a, b in itertools.combinations(range(len(configs)), 2):
-        if configs[a] == configs[b]:
+    first: dict[Any, int] = {}
+    for b, cfg in enumerate(configs):
+        a = first.setdefault(tuple(_identity(v) for v in cfg.values()), b)
+        if a != b:
             raise SweepError(f"{source}: configurations {a} and {b} are the same: {configs[a]}")
     return spec
 
