@@ -1,37 +1,123 @@
 """Checkpoints: the whole state of a run at a step boundary, to resume it later.
 
-A checkpoint is a pickle of the `Simulation` object (scenario, poses, coverage levels, the
-record so far, the supervisor's state and the random generator), written atomically next to the
-results. Resuming continues the same run: the result equals that of an uninterrupted run
-(tests/test_checkpoint.py). Only load checkpoints you wrote yourself: unpickling runs code.
+A checkpoint holds the `Simulation` object (scenario, poses, coverage levels, the record so far,
+the supervisor's state and the random generator) and the run's command-line options, written
+atomically next to the results. Resuming continues the same run: the result equals that of an
+uninterrupted run (tests/test_checkpoint.py).
+
+File layout (format 2), all integers big-endian:
+
+    MAGIC (20 bytes) | format (u32) | header length (u32) | header (UTF-8 JSON) | payload | digest
+
+header: anisocov_version, scenario_sha256 (of the scenario's TOML text), payload_bytes, step,
+t, options. payload: the Simulation as a pickle. digest: SHA-256 (32 bytes) of everything
+before it. A file is refused (CheckpointError) unless the digest matches, so a flipped bit or a
+truncation anywhere is found before anything is unpickled; then the format, the anisocov
+version and the scenario hash must match.
+
+Why pickle: the state is ~35 attributes plus NumPy generators and engine buffers, and pickle
+stores them exactly with no second description of the state to keep in step with the loop. It
+is not arbitrary pickle: the payload is only unpickled after the digest matches, and then by an
+unpickler that admits anisocov's own classes and a short list of NumPy ones (`_ALLOWED`), so a
+file cannot name other code to run. The digest detects damage, not forgery: it is no signature.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
+import json
 import os
 import pickle
+import struct
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from . import __version__
 from .simulation import Simulation
 
 CHECKPOINT_NAME = "checkpoint.pkl"
+MAGIC = b"ANISOCOV-CHECKPOINT\n"
+FORMAT = 2
+_DIGEST = 32  # SHA-256 bytes
+_FIXED = struct.Struct(">II")  # format, header length
+
+# classes a checkpoint may name besides anisocov's own (module, name)
+_ALLOWED = {
+    ("numpy", "dtype"),
+    ("numpy", "ndarray"),
+    ("numpy._core.numeric", "_frombuffer"),
+    ("numpy.core.numeric", "_frombuffer"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "scalar"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy.random._pcg64", "PCG64"),
+    ("numpy.random._pickle", "__bit_generator_ctor"),
+    ("numpy.random._pickle", "__generator_ctor"),
+    ("numpy.random.bit_generator", "SeedSequence"),
+    ("numpy.random.bit_generator", "__pyx_unpickle_SeedSequence"),
+    ("collections", "defaultdict"),
+    ("collections", "OrderedDict"),
+    ("builtins", "set"),
+    ("builtins", "frozenset"),
+    ("builtins", "complex"),
+    ("builtins", "slice"),
+    ("builtins", "range"),
+}
 
 
 class CheckpointError(ValueError):
     """A checkpoint that cannot be read; the message says why."""
 
 
-def save_checkpoint(sim: Simulation, outdir: str | Path) -> Path:
-    """Write outdir/checkpoint.pkl atomically (temporary file, fsync, rename)."""
+@dataclass(frozen=True)
+class Checkpoint:
+    """A loaded checkpoint: the run to continue and the options it was started with."""
+
+    simulation: Simulation
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+def scenario_digest(sim: Simulation) -> str:
+    """SHA-256 of the run's scenario as TOML text (the scenario hash of the header)."""
+    return hashlib.sha256(sim.setup.scenario.to_toml().encode("utf-8")).hexdigest()
+
+
+def encode_checkpoint(sim: Simulation, options: dict[str, Any] | None = None) -> bytes:
+    """The bytes of a checkpoint file for `sim` (layout in the module docstring)."""
+    payload = pickle.dumps(sim, protocol=5)
+    header = json.dumps(
+        {
+            "anisocov_version": __version__,
+            "scenario_sha256": scenario_digest(sim),
+            "payload_bytes": len(payload),
+            "step": sim.step_index,
+            "t": sim.step_index * sim.dt,
+            "options": options or {},
+        },
+        sort_keys=True,
+    ).encode("utf-8")
+    body = MAGIC + _FIXED.pack(FORMAT, len(header)) + header + payload
+    return body + hashlib.sha256(body).digest()
+
+
+def save_checkpoint(
+    sim: Simulation, outdir: str | Path, options: dict[str, Any] | None = None
+) -> Path:
+    """Write outdir/checkpoint.pkl atomically (temporary file, fsync, rename).
+
+    options: JSON-able run options to remember (the CLI keeps --no-figures and the like)."""
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / CHECKPOINT_NAME
+    data = encode_checkpoint(sim, options)
     fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{CHECKPOINT_NAME}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            pickle.dump({"version": __version__, "simulation": sim}, f, protocol=5)
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -41,20 +127,79 @@ def save_checkpoint(sim: Simulation, outdir: str | Path) -> Path:
     return path
 
 
-def load_checkpoint(outdir: str | Path) -> Simulation:
-    """The Simulation saved in outdir/checkpoint.pkl, ready to `run()` on."""
+class _Unpickler(pickle.Unpickler):
+    """Admits anisocov's classes and the NumPy ones in _ALLOWED; nothing else."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        if module == "anisocov" or module.startswith("anisocov."):
+            obj = super().find_class(module, name)
+            if isinstance(obj, type):
+                return obj
+        elif (module, name) in _ALLOWED:
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(f"a checkpoint may not name {module}.{name}")
+
+
+def decode_checkpoint(data: bytes, where: str = "checkpoint") -> Checkpoint:
+    """The checkpoint in `data`; CheckpointError (naming `where`) unless it is intact and ours."""
+    bad = f"{where} is not a readable anisocov checkpoint"
+    head = len(MAGIC) + _FIXED.size
+    if not data.startswith(MAGIC):
+        raise CheckpointError(f"{bad}: no anisocov checkpoint header (format {FORMAT})")
+    if len(data) < head + _DIGEST:
+        raise CheckpointError(f"{bad}: truncated ({len(data)} bytes)")
+    body, digest = data[:-_DIGEST], data[-_DIGEST:]
+    if hashlib.sha256(body).digest() != digest:
+        raise CheckpointError(f"{bad}: damaged (checksum mismatch)")
+    fmt, n_header = _FIXED.unpack_from(data, len(MAGIC))
+    if fmt != FORMAT:
+        raise CheckpointError(f"{bad}: format {fmt}, this anisocov reads format {FORMAT}")
+    try:
+        header = json.loads(body[head : head + n_header].decode("utf-8"))
+        payload = body[head + n_header :]
+        version = header["anisocov_version"]
+        expected_hash = header["scenario_sha256"]
+        options = header["options"]
+        ok = len(payload) == header["payload_bytes"] and isinstance(options, dict)
+    except (ValueError, KeyError, TypeError) as err:
+        raise CheckpointError(f"{bad}: bad header ({err})") from None
+    if not ok:
+        raise CheckpointError(f"{bad}: payload length does not match the header")
+    if version != __version__:
+        raise CheckpointError(f"{where} was written by anisocov {version}; this is {__version__}")
+    try:
+        sim = _Unpickler(io.BytesIO(payload)).load()
+    except Exception as err:  # an intact file of another build: say so, do not trace back
+        raise CheckpointError(f"{bad}: {type(err).__name__}: {err}") from None
+    if not isinstance(sim, Simulation):
+        raise CheckpointError(f"{bad}: it holds a {type(sim).__name__}, not a Simulation")
+    if scenario_digest(sim) != expected_hash:
+        raise CheckpointError(f"{bad}: its scenario does not match the scenario hash")
+    return Checkpoint(sim, options)
+
+
+def read_checkpoint(outdir: str | Path) -> Checkpoint:
+    """The checkpoint in outdir/checkpoint.pkl: the Simulation and the options saved with it."""
     path = Path(outdir) / CHECKPOINT_NAME
     if not path.is_file():
         raise CheckpointError(f"no checkpoint in {outdir} (expected {path})")
     try:
-        with path.open("rb") as f:
-            data = pickle.load(f)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as err:
-        raise CheckpointError(f"{path} is not a readable anisocov checkpoint: {err}") from None
-    if not isinstance(data, dict) or not isinstance(data.get("simulation"), Simulation):
-        raise CheckpointError(f"{path} is not an anisocov checkpoint")
-    if data.get("version") != __version__:
-        raise CheckpointError(
-            f"{path} was written by anisocov {data.get('version')}; this is {__version__}"
-        )
-    return data["simulation"]
+        data = path.read_bytes()
+    except OSError as err:
+        raise CheckpointError(f"{path} cannot be read: {err.strerror or err}") from None
+    return decode_checkpoint(data, str(path))
+
+
+def load_checkpoint(outdir: str | Path) -> Simulation:
+    """The Simulation saved in outdir/checkpoint.pkl, ready to `run()` on."""
+    return read_checkpoint(outdir).simulation
+
+
+__all__ = [
+    "CHECKPOINT_NAME",
+    "Checkpoint",
+    "CheckpointError",
+    "load_checkpoint",
+    "read_checkpoint",
+    "save_checkpoint",
+]

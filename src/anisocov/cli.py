@@ -1,18 +1,25 @@
 """The `anisocov` command line: run, validate, show, plot, figure, sweep, sweep-report.
 
 Exit status: 0 success, 2 bad input (scenario, arguments, output directory; nothing written),
-1 a run that failed after it started.
+1 a run that failed after it started, 130 / 143 a run stopped by SIGINT / SIGTERM (partial
+result and checkpoint written).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import math
+import os
+import shutil
 import sys
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from . import __version__
 from .scenario import Scenario, ScenarioError, builtin_names, load_scenario
 
 log = logging.getLogger("anisocov")
@@ -62,6 +69,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Multi-robot dynamic coverage with anisotropic sensing and collision "
         "avoidance (Panagou, Stipanovic & Voulgaris).",
     )
+    ap.add_argument("--version", action="version", version=f"anisocov {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write results and figures")
@@ -175,11 +183,15 @@ def _parser() -> argparse.ArgumentParser:
 # --------------------------------------------------------------------------- commands
 
 
-def _check_outdir(out: Path, overwrite: bool) -> None:
+def _check_outdir(out: Path, overwrite: bool, locked: bool = False) -> None:
+    """Refuse an --out that is a file, in use, or not empty (unless overwrite). locked: this
+    process holds its lock."""
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a directory")
-    try:
-        non_empty = out.is_dir() and any(out.iterdir())
+    if not locked and _in_use(out):
+        raise UsageError(_IN_USE.format(out=out))
+    try:  # the lock and probe files of a run are not results
+        non_empty = out.is_dir() and any(not p.name.startswith(".anisocov") for p in out.iterdir())
     except OSError as err:
         raise UsageError(f"--out {out} cannot be read: {err.strerror or err}") from None
     if non_empty and not overwrite:
@@ -189,26 +201,199 @@ def _check_outdir(out: Path, overwrite: bool) -> None:
         )
 
 
-def _prepare_run(args: argparse.Namespace) -> tuple[Any, Path]:
-    """The Simulation to run and its output directory; raises before writing anything."""
-    from .checkpoint import CheckpointError, load_checkpoint
+LOCK_NAME = ".anisocov.lock"
+"""Lock file of the run that writes into a directory (flock; removed when the run ends)."""
+_PROBE = ".anisocov-probe"
+MAX_SEED = 2**63 - 1  # the NetCDF `seed` attribute is a signed 64-bit integer
+_MARGIN = 4 * 2**20  # bytes for figures and file overheads in the free-space check
+
+
+def _run_files() -> list[str]:
+    """Every file name `anisocov run` may write into --out (what --overwrite replaces)."""
+    from .checkpoint import CHECKPOINT_NAME
+    from .plotting import _FIGURE_FILES
+
+    names = ["result.nc", "summary.json", CHECKPOINT_NAME, "coverage.gif", "coverage.mp4"]
+    return names + list(_FIGURE_FILES.values())
+
+
+_IN_USE = "--out {out} is in use by another anisocov run; wait for it to end or choose another"
+
+
+def _in_use(out: Path) -> bool:
+    """Whether another process holds the lock of `out` (see `_lock_outdir`)."""
+    import fcntl
+
+    try:
+        fd = os.open(out / LOCK_NAME, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)  # also releases a lock taken here
+    return False
+
+
+def _lock_outdir(out: Path, stack: contextlib.ExitStack) -> None:
+    """Create `out` and hold an exclusive lock on it until `stack` closes; a second run into the
+    same directory is refused (UsageError) instead of replacing the first one's files."""
+    import fcntl
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as err:
+        raise UsageError(f"--out {out} is not writable: {err.strerror or err}") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise UsageError(_IN_USE.format(out=out)) from None
+
+    def release() -> None:
+        with contextlib.suppress(OSError):
+            (out / LOCK_NAME).unlink()  # while still locked, then let go
+        os.close(fd)
+
+    stack.callback(release)
+
+
+def _remove_leftovers(out: Path) -> None:
+    """Delete temporary files that interrupted writes of earlier runs left in `out`."""
+    prefixes = tuple(f".{name}." for name in [*_run_files(), f"{_PROBE}.nc", f"{_PROBE}.json"])
+    for p in out.glob(".*.tmp"):
+        if p.name.startswith(prefixes):
+            p.unlink(missing_ok=True)
+
+
+def _remove_stale(out: Path, written: Sequence[Path]) -> None:
+    """Delete the anisocov outputs in `out` that this run did not write (an earlier run's)."""
+    keep = {p.name for p in written if p.parent == out}
+    for name in _run_files():
+        if name not in keep:
+            (out / name).unlink(missing_ok=True)
+
+
+def _estimated_bytes(sim: Any, checkpoints: bool) -> int:
+    """An upper bound of the bytes the run writes (uncompressed NetCDF, checkpoints)."""
+    scn = sim.setup.scenario
+    cells = sim.setup.grid.nx * sim.setup.grid.ny
+    records = sim.n_steps // scn.simulation.record_every + 2
+    pairs = sim.n * (sim.n - 1) // 2 if sim.n <= 16 else 0
+    per_record = 49 * sim.n + 8 * pairs + 24  # 6 float64 + 1 int8 per agent, pairs, time
+    nc = records * per_record + (len(scn.simulation.snapshot_times) + 2) * cells * 8
+    state = cells * 8 * (sim.n + 1 if scn.coverage.memory == "own" else 1)
+    return nc + (nc + state if checkpoints else 0) + _MARGIN
+
+
+def _probe_outdir(out: Path, sim: Any, checkpoints: bool) -> None:
+    """Refuse (UsageError) before the run when its result could not be stored in `out`: write
+    the result of the state at hand (every attribute of the final file) and check free space."""
+    from .result import build_dataset, build_summary, write_dataset_atomic, write_text_atomic
+
+    nc, js = out / f"{_PROBE}.nc", out / f"{_PROBE}.json"
+    try:
+        ds = build_dataset(sim)
+        write_dataset_atomic(ds, nc)
+        write_text_atomic(js, _json_text(build_summary(sim, ds)))
+    except OSError as err:
+        raise UsageError(f"--out {out} is not writable: {err.strerror or err}") from None
+    except Exception as err:  # netCDF4 raises TypeError/ValueError/RuntimeError on values
+        raise UsageError(
+            f"the result of this run could not be stored: {type(err).__name__}: {err}"
+        ) from None
+    finally:
+        nc.unlink(missing_ok=True)
+        js.unlink(missing_ok=True)
+    need = _estimated_bytes(sim, checkpoints)
+    free = shutil.disk_usage(out).free
+    if free < need:
+        raise UsageError(
+            f"--out {out} has {free / 1e6:.1f} MB free; this run may write up to "
+            f"{need / 1e6:.1f} MB: free space or choose another directory"
+        )
+
+
+def _json_text(obj: Any) -> str:
+    import json  # as RunResult.save writes summary.json
+
+    return json.dumps(obj, indent=2) + "\n"
+
+
+def _kernel_cache_cold(sim: Any) -> bool:
+    """True when numba has no fresh on-disk cache of anisocov's compiled kernels, so the first
+    steps will compile them (seconds). Reads numba's cache index paths; False when unsure."""
+    if getattr(sim.engine, "name", None) != "numba":
+        return False
+    try:
+        from numba.core.dispatcher import Dispatcher
+
+        from . import guard_kernel, kernels
+
+        for mod in (kernels, guard_kernel):
+            source = os.path.getmtime(mod.__file__ or "")
+            caches = [getattr(obj, "_cache", None) for obj in vars(mod).values()
+                      if isinstance(obj, Dispatcher)]  # fmt: skip
+            indexes = [c._cache_file._index_path for c in caches if c is not None]
+            if indexes and not any(
+                os.path.exists(p) and os.path.getmtime(p) >= source for p in indexes
+            ):
+                return True
+    except Exception:  # numba internals moved: say nothing rather than fail
+        return False
+    return False
+
+
+class _Run:
+    """What `anisocov run` needs: the simulation, where it writes and the run's options."""
+
+    def __init__(self, sim: Any, out: Path, options: dict[str, Any]) -> None:
+        self.sim, self.out, self.options = sim, out, options
+
+
+def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack) -> _Run:
+    """The run and its (locked) output directory; raises before the simulation starts when
+    input, output directory or result values are bad."""
+    from .checkpoint import CheckpointError, read_checkpoint
     from .simulation import Simulation
 
-    if args.checkpoint_every is not None and not args.checkpoint_every > 0:
-        raise UsageError(f"--checkpoint-every must be > 0 seconds, got {args.checkpoint_every}")
+    every = args.checkpoint_every
+    if every is not None and not (every > 0 and math.isfinite(every)):
+        raise UsageError(f"--checkpoint-every must be a finite number > 0 seconds, got {every}")
     if args.resume is not None:
         if args.scenario != "paper" or args.overrides or args.seed is not None or args.out:
             raise UsageError(
                 "--resume takes no scenario, --set, --seed or --out: they come from the checkpoint"
             )
+        if not args.resume.is_dir():
+            raise UsageError(f"--resume {args.resume} is not a directory")
+        _lock_outdir(args.resume, stack)
         try:
-            return load_checkpoint(args.resume), args.resume
+            ck = read_checkpoint(args.resume)
         except CheckpointError as err:
             raise UsageError(str(err)) from None
+        saved = ck.options
+        options = {
+            "no_figures": bool(args.no_figures or saved.get("no_figures", False)),
+            "animate": bool(args.animate or saved.get("animate", False)),
+            "checkpoint_every": every if every is not None else saved.get("checkpoint_every"),
+        }
+        _remove_leftovers(args.resume)
+        _probe_outdir(args.resume, ck.simulation, bool(options["checkpoint_every"]))
+        return _Run(ck.simulation, args.resume, options)
     scn = load_scenario(args.scenario, args.overrides)
-    if args.seed is not None and args.seed < 0:
-        raise UsageError(f"--seed must be >= 0, got {args.seed}")
     seed = scn.seed if args.seed is None else args.seed
+    what = "the scenario's seed" if args.seed is None else "--seed"
+    if seed < 0:
+        raise UsageError(f"{what} must be >= 0, got {seed}")
+    if seed > MAX_SEED:
+        raise UsageError(
+            f"{what} must be at most 2**63 - 1 = {MAX_SEED} (result.nc stores it as a 64-bit "
+            f"integer), got {seed}"
+        )
     safe_name = "".join(c if c.isalnum() or c in "-_." else "_" for c in scn.name) or "run"
     out = args.out if args.out is not None else Path("out") / f"{safe_name}-seed{seed}"
     _check_outdir(out, args.overwrite)
@@ -217,46 +402,98 @@ def _prepare_run(args: argparse.Namespace) -> tuple[Any, Path]:
         sim = Simulation(scn, seed, frame_interval)
     except (ValueError, ArithmeticError, MemoryError) as err:
         raise _setup_error(err) from None
-    return sim, out
+    _lock_outdir(out, stack)
+    _check_outdir(out, args.overwrite, locked=True)  # again, now that no other run can write
+    _remove_leftovers(out)
+    _probe_outdir(out, sim, every is not None)
+    options = {"no_figures": args.no_figures, "animate": args.animate, "checkpoint_every": every}
+    return _Run(sim, out, options)
+
+
+def _save_or_rescue(run: _Run, result: Any, checkpoint: bool) -> list[Path] | None:
+    """Write the result (and a checkpoint) into --out; when that fails, into a new directory
+    under the system's temporary directory (or the current one), saying where. Returns the
+    paths written into --out, or None when the result went elsewhere."""
+    from .checkpoint import save_checkpoint
+
+    try:
+        written = list(result.save(run.out))
+        if checkpoint:
+            written.append(save_checkpoint(run.sim, run.out, run.options))
+        return written
+    except Exception as err:
+        reason = f"{type(err).__name__}: {getattr(err, 'strerror', None) or err}"
+        with contextlib.suppress(OSError):  # HDF5 reports a full disk as EACCES
+            reason += f"; {shutil.disk_usage(run.out).free / 1e6:.1f} MB free there"
+    for parent in (None, "."):
+        try:
+            rescue = Path(tempfile.mkdtemp(prefix="anisocov-rescue-", dir=parent))
+            result.save(rescue)
+            if checkpoint:
+                save_checkpoint(run.sim, rescue, run.options)
+        except Exception:
+            continue
+        then = f"; continue with: anisocov run --resume {rescue}" if checkpoint else ""
+        print(f"anisocov: could not write to {run.out} ({reason}); the result "
+              f"(complete = {str(run.sim.complete).lower()}) is kept in {rescue}{then}",
+              file=sys.stderr)  # fmt: skip
+        return None
+    print(f"anisocov: could not write the result to {run.out} ({reason}) nor to a temporary "
+          "directory; the result is lost", file=sys.stderr)  # fmt: skip
+    return None
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .checkpoint import CHECKPOINT_NAME, save_checkpoint
+    with contextlib.ExitStack() as stack:
+        return _run(args, stack)
+
+
+def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
+    from .checkpoint import save_checkpoint
     from .simulation import SimulationError
 
-    sim, out = _prepare_run(args)
+    run = _prepare_run(args, stack)
+    sim, out, opts = run.sim, run.out, run.options
     scn = sim.setup.scenario
-    ck = (lambda s: save_checkpoint(s, out)) if args.checkpoint_every else None
+    every = opts["checkpoint_every"]
+    ck = (lambda s: save_checkpoint(s, out, opts)) if every else None
+    if _kernel_cache_cold(sim):
+        print("anisocov: compiling kernels (once; later runs use the cache)...", file=sys.stderr)
     try:
         result = sim.run(
             progress=None if args.quiet else _progress_bar(sim),
             every=100,
             checkpoint=ck,
-            checkpoint_every=args.checkpoint_every,
+            checkpoint_every=every,
         )
     except SimulationError as err:
-        sim.partial_result().save(out)
-        print(f"anisocov: run failed: {err}; partial results (complete = false) in {out}",
-              file=sys.stderr)  # fmt: skip
+        result = sim.partial_result()
+        written = _save_or_rescue(run, result, checkpoint=False)
+        if written is not None:
+            _remove_stale(out, written)
+            print(f"anisocov: run failed: {err}; partial results (complete = false) in {out}",
+                  file=sys.stderr)  # fmt: skip
         return EXIT_FAILED
     if not sim.complete:
-        save_checkpoint(sim, out)
-        result.save(out)
-        print(
-            f"anisocov: interrupted at t = {sim.step_index * sim.dt:g} s; partial results "
-            f"(complete = false) in {out}; continue with: anisocov run --resume {out}",
-            file=sys.stderr,
-        )
-        return 130
-    nc, js = result.save(out)
-    (out / CHECKPOINT_NAME).unlink(missing_ok=True)
-    written = [nc, js]
-    if not args.no_figures:
+        written = _save_or_rescue(run, result, checkpoint=True)
+        if written is not None:
+            _remove_stale(out, written)
+            print(
+                f"anisocov: interrupted at t = {sim.step_index * sim.dt:g} s; partial results "
+                f"(complete = false) in {out}; continue with: anisocov run --resume {out}",
+                file=sys.stderr,
+            )
+        return 128 + (sim.stop_signal or 2)
+    written = _save_or_rescue(run, result, checkpoint=False)
+    if written is None:
+        return EXIT_FAILED
+    if not opts["no_figures"]:
         from . import plotting
 
         written += plotting.save_figures(result.dataset, out)
-        if args.animate:
+        if opts["animate"]:
             written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
+    _remove_stale(out, written)
     s = result.summary
     print(
         f"{scn.name} seed {sim.setup.seed}: covered {100 * s['coverage_fraction']:.2f}% of D "
@@ -335,6 +572,14 @@ def cmd_show(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+RESULT_VARIABLES = (
+    "time", "pos_x", "pos_y", "theta", "mode", "pair_distance", "nearest_distance",
+    "normalized_error", "covered_fraction", "coverage_snapshot", "snapshot_time",
+    "final_coverage", "in_domain", "x", "y",
+)  # fmt: skip
+"""What `plot` reads from a result.nc (docs/result-format.md)."""
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from . import plotting
     from .result import load_result
@@ -346,8 +591,17 @@ def cmd_plot(args: argparse.Namespace) -> int:
         ds = load_result(src)
     except Exception as err:  # netCDF4/xarray raise several types for unreadable files
         raise UsageError(f"{src} is not a readable anisocov result: {err}") from None
+    missing = sorted(set(RESULT_VARIABLES) - set(ds.variables))
+    if "anisocov_version" not in ds.attrs or missing:
+        what = f"no {', '.join(missing)}" if missing else "no anisocov_version attribute"
+        raise UsageError(f"{src} is not an anisocov result ({what})")
     out = args.out if args.out is not None else src.parent
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a directory (it takes a directory)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(f"--out {out} cannot be created: {err.strerror or err}") from None
     written = plotting.save_figures(ds, out)
     if args.animate:
         written += plotting.animate(ds, out / "coverage.gif")
@@ -449,16 +703,46 @@ COMMANDS = {
 }
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM outside a run's step loop: unwinds like Ctrl-C, exit status 143."""
+
+
+@contextlib.contextmanager
+def _sigterm_like_ctrl_c() -> Iterator[None]:
+    """While active, SIGTERM raises _Terminated (a KeyboardInterrupt) in the main thread, so
+    batch schedulers and containers stop anisocov as Ctrl-C would (a run's step loop stops at
+    a step boundary instead, see Simulation.run)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise _Terminated
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `anisocov` console script."""
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
     try:
-        args = _parser().parse_args(argv)
-        return COMMANDS[args.command](args)
+        with _sigterm_like_ctrl_c():
+            args = _parser().parse_args(argv)
+            return COMMANDS[args.command](args)
     except (ScenarioError, UsageError) as err:
         one_line = " ".join(str(err).splitlines())
         print(f"anisocov: error: {one_line}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except _Terminated:
+        print("anisocov: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("anisocov: interrupted", file=sys.stderr)
         return 130
