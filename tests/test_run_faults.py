@@ -145,6 +145,30 @@ def test_write_failure_at_the_end_keeps_the_result(
     assert json.loads((rescue / "summary.json").read_text())["complete"] is True
 
 
+def test_interrupted_run_that_cannot_write_keeps_a_resumable_checkpoint(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from anisocov.result import RunResult
+
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+    out = tmp_path / "run"
+    real_save = RunResult.save
+
+    def save_not_into_out(self: RunResult, outdir: str | Path) -> tuple[Path, Path]:
+        if Path(outdir) == out:
+            raise OSError(28, "No space left on device")
+        return real_save(self, outdir)
+
+    monkeypatch.setattr(RunResult, "save", save_not_into_out)
+    _interrupt_at(monkeypatch, 20, ["run", "paper", *TINY_ARGS, "--no-figures", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and "(complete = false) is kept in" in err
+    rescue = Path(err.split("continue with: anisocov run --resume ")[1].split()[0])
+    assert main(["run", "--resume", str(rescue), "--quiet"]) == 0
+    full = Simulation(load_scenario("paper", TINY), 0).run()
+    xr.testing.assert_identical(load_result(rescue), full.dataset)
+
+
 # ------------------------------------------------------------ checkpoints
 
 
@@ -284,6 +308,55 @@ def test_two_runs_into_one_new_out_one_is_refused(tmp_path: Path) -> None:
     assert winner.returncode == 143, err
     seed = 1 if winner is a else 2
     assert json.loads((out / "summary.json").read_text())["seed"] == seed
+
+
+def test_a_locked_out_is_refused_for_runs_and_resumes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """While another process holds the directory's lock, neither a new run nor a resume may
+    write there; once it is released (the holder ended), the resume goes ahead."""
+    import fcntl
+
+    out = tmp_path / "run"
+    _interrupt_at(monkeypatch, 20, ["run", "paper", *TINY_ARGS, "--no-figures", "--out", str(out)])
+    capsys.readouterr()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import fcntl, sys, time; f = open(sys.argv[1], 'w'); "
+         "fcntl.flock(f, fcntl.LOCK_EX); print('locked', flush=True); time.sleep(60)",
+         str(out / ".anisocov.lock")],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "locked\n"
+        for argv in (["run", "--resume", str(out)], ["run", "paper", "--overwrite", "--out",
+                                                     str(out)]):  # fmt: skip
+            assert main([*argv, "--quiet"]) == 2
+            assert "is in use by another anisocov run" in _one_error_line(capsys)
+    finally:
+        holder.kill()
+        holder.communicate()
+    with open(out / ".anisocov.lock") as f:  # a dead holder's lock is free
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    assert main(["run", "--resume", str(out), "--quiet"]) == 0
+    assert not (out / ".anisocov.lock").exists()
+
+
+def test_sigterm_before_the_step_loop_exits_143_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """SIGTERM while the run is being set up unwinds like Ctrl-C: exit 143, no --out."""
+    real_init = Simulation.__init__
+
+    def init_then_sigterm(self: Simulation, *a: object, **k: object) -> None:
+        real_init(self, *a, **k)  # type: ignore[arg-type]
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(Simulation, "__init__", init_then_sigterm)
+    out = tmp_path / "run"
+    assert main(["run", "paper", *TINY_ARGS, "--out", str(out)]) == 143
+    assert capsys.readouterr().err == "anisocov: terminated (SIGTERM)\n"
+    assert not out.exists()
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL, "main restores the handler"
 
 
 def test_resume_removes_leftover_temporary_files(tmp_path: Path, monkeypatch) -> None:
