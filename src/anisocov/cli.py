@@ -222,16 +222,18 @@ _IN_USE = "--out {out} is in use by another anisocov run; wait for it to end or 
 
 def _in_use(out: Path) -> bool:
     """Whether another process holds the lock of `out` (see `_lock_outdir`)."""
-    import fcntl
-
     try:
+        import fcntl
+
         fd = os.open(out / LOCK_NAME, os.O_RDONLY)
-    except OSError:
+    except (ImportError, OSError):
         return False
     try:
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except OSError:
+    except BlockingIOError:
         return True
+    except OSError:  # a file system without locks
+        return False
     finally:
         os.close(fd)  # also releases a lock taken here
     return False
@@ -240,18 +242,20 @@ def _in_use(out: Path) -> bool:
 def _lock_outdir(out: Path, stack: contextlib.ExitStack) -> None:
     """Create `out` and hold an exclusive lock on it until `stack` closes; a second run into the
     same directory is refused (UsageError) instead of replacing the first one's files."""
-    import fcntl
-
     try:
         out.mkdir(parents=True, exist_ok=True)
         fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
     except OSError as err:
         raise UsageError(f"--out {out} is not writable: {err.strerror or err}") from None
     try:
+        import fcntl
+
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
+    except BlockingIOError:
         os.close(fd)
         raise UsageError(_IN_USE.format(out=out)) from None
+    except (ImportError, OSError) as err:  # no flock here (platform, file system)
+        log.warning("cannot lock %s (%s): another run could write into it too", out, err)
 
     def release() -> None:
         with contextlib.suppress(OSError):
