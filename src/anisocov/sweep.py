@@ -432,7 +432,7 @@ def _iter_dask(
             for fut in done:
                 task = pending.pop(fut)
                 if fut.cancelled():  # not the run's fault: left undone, redone on resume
-                    log.warning("run %s was cancelled by the cluster", task.run_id)
+                    log.info("run %s was cancelled by the cluster", task.run_id)
                     lost = True
                     continue
                 try:
@@ -442,7 +442,7 @@ def _iter_dask(
                 fut.release()
                 yield rec
             if client.status != "running":
-                raise _Stopped(f"lost the connection to the scheduler ({client.status})")
+                raise _Stopped("lost the connection to the scheduler")
             if lost:
                 raise _Stopped("the cluster cancelled runs (scheduler restarted or lost?)")
             if not done:
@@ -520,7 +520,16 @@ def _quiet_distributed() -> Iterator[None]:
     try:
         yield
     finally:
-        dlog.setLevel(level)
+        if dlog.level == logging.ERROR:  # not silenced by _close_all: a lost client may
+            dlog.setLevel(level)  # still log its failed reconnection after this
+
+
+def _silence_distributed() -> None:
+    """After the scheduler is lost: the client's failed reconnection and close log tracebacks
+    from its own thread, also after close() returns; the sweep has said what happened."""
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]
+    for name in ["distributed", *names]:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def _close_all(closers: list[Any]) -> None:
@@ -528,7 +537,8 @@ def _close_all(closers: list[Any]) -> None:
         try:
             if getattr(obj, "status", "running") == "running":
                 obj.close(timeout=CLOSE_TIMEOUT_S)
-            else:  # a client that lost its scheduler: do not wait for it
+            else:  # a client that lost its scheduler: no waiting, no reconnection tracebacks
+                _silence_distributed()
                 obj.close(timeout=1)
         except Exception:  # pragma: no cover - shutdown noise
             log.debug("error while closing %s", obj, exc_info=True)
@@ -672,10 +682,6 @@ def run_sweep(
         outcome.stopped = "runs left undone"
     if interrupted:
         raise SweepInterrupted(outcome)
-    if outcome.stopped:
-        log.warning(
-            "sweep stopped: %s; %s (the same command resumes)", outcome.stopped, outcome.account()
-        )
     return outcome
 
 
@@ -718,6 +724,10 @@ def sweep(
         overwrite,
         worker_timeout,
     )
+    if outcome.stopped:
+        log.warning(
+            "sweep stopped: %s; %s (the same call resumes)", outcome.stopped, outcome.account()
+        )
     table: pd.DataFrame = outcome.table
     table.attrs["sweep"] = {
         "executed": outcome.executed,
