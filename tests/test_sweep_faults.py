@@ -30,6 +30,7 @@ LONGER = [
     "simulation.checkpoints=[1, 3]",
     "simulation.snapshot_times=[0]",
 ]
+CLUSTER_RUNS = [*LONGER[1:], "simulation.duration=200"]  # half a second: the worker is warm
 CLI = [sys.executable, "-m", "anisocov.cli"]
 
 
@@ -49,6 +50,12 @@ def _wait_for(predicate: object, timeout: float, what: str) -> None:
 
 def _records(out: Path) -> list[dict[str, object]]:
     return [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
+
+
+def _one_error_line(res: subprocess.CompletedProcess[str]) -> str:
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("anisocov: error: "), res.stderr
+    return lines[0]
 
 
 def _spawn(args: list[str], **kw: object) -> subprocess.Popen[str]:
@@ -71,7 +78,9 @@ def _kill(proc: subprocess.Popen[str]) -> None:
 # ------------------------------------------------------------------------------- Ctrl-C
 
 
-def test_ctrl_c_in_a_synchronous_sweep_stores_no_cut_short_run(tmp_path: Path) -> None:
+def test_ctrl_c_in_a_synchronous_sweep_stores_no_cut_short_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """SIGINT in the middle of a run: that run is not recorded (least of all as ok), the sweep
     exits 130 saying how many runs remain, and the same command runs exactly those."""
     f = _sweep_file(tmp_path / "s.toml", LONGER, [0, 1])
@@ -94,9 +103,8 @@ def test_ctrl_c_in_a_synchronous_sweep_stores_no_cut_short_run(tmp_path: Path) -
     table = pd.read_parquet(out / "results.parquet")
     assert table["complete"].all() and len(table) == 1
 
-    again = subprocess.run(argv, capture_output=True, text=True, timeout=60)
-    assert again.returncode == 0, again.stderr
-    assert "2 runs: 2 ok, 0 failed, 0 not run (1 run now, 1 found done" in again.stdout
+    assert main(argv[len(CLI) :]) == 0  # resumed (in this process)
+    assert "2 runs: 2 ok, 0 failed, 0 not run (1 run now, 1 found done" in capsys.readouterr().out
     table = pd.read_parquet(out / "results.parquet")
     assert (table["status"] == "ok").all() and table["complete"].all()
     assert (table["t_final"] == 400.0).all()
@@ -170,7 +178,7 @@ def test_losing_the_scheduler_mid_sweep_gives_an_exact_account(
     tmp_path: Path, cluster: Cluster
 ) -> None:
     cluster.add_worker()
-    f = _sweep_file(tmp_path / "s.toml", LONGER, [0, 1, 2, 3, 4, 5])
+    f = _sweep_file(tmp_path / "s.toml", CLUSTER_RUNS, [0, 1, 2, 3, 4, 5])
     out = tmp_path / "out"
     argv = [*CLI, "sweep", str(f), "--out", str(out), "--scheduler", cluster.address, "--quiet"]
     proc = _spawn(argv)
@@ -185,35 +193,29 @@ def test_losing_the_scheduler_mid_sweep_gives_an_exact_account(
     assert f"6 runs: {done} ok, 0 failed, {6 - done} not run" in stdout, stdout
     assert "sweep stopped: lost the connection to the scheduler" in stderr, stderr
     assert f"{6 - done} of 6 runs not run; the same command resumes" in stderr
+    assert "Traceback" not in stderr
     assert len(pd.read_parquet(out / "results.parquet")) == done
 
 
-def test_a_cluster_without_workers_is_reported_after_the_timeout(
+def test_a_cluster_without_workers_stops_the_sweep_after_the_timeout(
     tmp_path: Path, cluster: Cluster
 ) -> None:
-    f = _sweep_file(tmp_path / "s.toml", SHORT, [0])
+    """No worker at the start: one line, exit 2, nothing written, after --worker-timeout (it
+    used to wait silently for ever). The last worker lost mid-sweep: the account, exit 1."""
+    f = _sweep_file(tmp_path / "s.toml", CLUSTER_RUNS, [0, 1, 2, 3])
     out = tmp_path / "out"
-    argv = [*CLI, "sweep", str(f), "--out", str(out), "--scheduler", cluster.address]
+    argv = [*CLI, "sweep", str(f), "--out", str(out), "--scheduler", cluster.address, "--quiet"]
     started = time.monotonic()
     res = subprocess.run(
         [*argv, "--worker-timeout", "1.5"], capture_output=True, text=True, timeout=30
     )
     assert res.returncode == 2, res
     assert time.monotonic() - started < 20
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1, res.stderr
-    assert "no worker joined the cluster within 1.5 s" in lines[0]
-    assert "--worker-timeout" in lines[0]
+    line = _one_error_line(res)
+    assert "no worker joined the cluster within 1.5 s" in line and "--worker-timeout" in line
     assert not out.exists()  # nothing written
 
-
-def test_a_cluster_that_loses_its_last_worker_stops_after_the_timeout(
-    tmp_path: Path, cluster: Cluster
-) -> None:
     worker = cluster.add_worker()
-    f = _sweep_file(tmp_path / "s.toml", LONGER, [0, 1, 2, 3])
-    out = tmp_path / "out"
-    argv = [*CLI, "sweep", str(f), "--out", str(out), "--scheduler", cluster.address, "--quiet"]
     proc = _spawn([*argv, "--worker-timeout", "2"])
     try:
         _wait_for(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 60, "the first record")
@@ -224,16 +226,11 @@ def test_a_cluster_that_loses_its_last_worker_stops_after_the_timeout(
     assert proc.returncode == 1, (stdout, stderr)
     done = len(_records(out))
     assert f"4 runs: {done} ok, 0 failed, {4 - done} not run" in stdout, stdout
-    assert "the cluster has had no workers for 2 s" in stderr, stderr
+    assert "sweep stopped: the cluster has had no workers for 2 s" in stderr, stderr
+    assert "Traceback" not in stderr
 
 
 # ------------------------------------------------------------------------ unwritable --out
-
-
-def _one_error_line(res: subprocess.CompletedProcess[str]) -> str:
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("anisocov: error: "), res.stderr
-    return lines[0]
 
 
 def _can_mount_read_only(tmp: Path) -> bool:
