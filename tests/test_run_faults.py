@@ -50,11 +50,14 @@ def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
 def _tmpfs(path: Path, options: str) -> Iterator[Path]:
     """A real tmpfs mounted at path (root only); skips the test where mounting is not allowed."""
     path.mkdir()
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
-        capture_output=True,
-        check=False,
-    )
+    try:
+        done = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
+            capture_output=True,
+            check=False,
+        )
+    except FileNotFoundError:
+        pytest.skip("no mount command here")
     if done.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
     try:
@@ -109,7 +112,25 @@ def test_full_out_is_refused_before_the_run(
         assert main(["run", "paper", *TINY_ARGS, "--out", str(out)]) == 2
         line = _one_error_line(capsys)
         assert "MB free; this run may write up to" in line, line
-        assert sorted(p.name for p in out.iterdir()) == [], "the probe leaves nothing"
+        assert not out.exists(), "the probe leaves nothing"
+
+
+def test_too_little_free_space_is_refused_before_the_run(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    no_simulation: None,
+) -> None:
+    """The same check where no tmpfs can be mounted: the free space reported is too small."""
+    import shutil
+    from collections import namedtuple
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: usage(2**30, 2**30 - 2**20, 2**20))
+    out = tmp_path / "run"
+    assert main(["run", "paper", *TINY_ARGS, "--out", str(out)]) == 2
+    assert "has 1.0 MB free; this run may write up to" in _one_error_line(capsys)
+    assert not out.exists()
 
 
 def test_write_failure_at_the_end_keeps_the_result(

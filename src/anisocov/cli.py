@@ -241,7 +241,15 @@ def _in_use(out: Path) -> bool:
 
 def _lock_outdir(out: Path, stack: contextlib.ExitStack) -> None:
     """Create `out` and hold an exclusive lock on it until `stack` closes; a second run into the
-    same directory is refused (UsageError) instead of replacing the first one's files."""
+    same directory is refused (UsageError) instead of replacing the first one's files. A
+    directory made here and left empty (a refused run) is removed again."""
+    if not out.exists():
+
+        def remove_if_empty() -> None:
+            with contextlib.suppress(OSError):
+                out.rmdir()
+
+        stack.callback(remove_if_empty)
     try:
         out.mkdir(parents=True, exist_ok=True)
         fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
