@@ -521,3 +521,13 @@ def test_a_cold_kernel_cache_is_announced(
             main(["run", "paper", *TINY_ARGS, "--no-figures", "--out", str(tmp_path / name)]) == 0
         )
     assert "compiling" not in capsys.readouterr().err
+
+
+def test_animation_frames_count_against_the_snapshot_limit(tmp_path: Path) -> None:
+    """--animate keeps ~200 coverage frames: they are checked against limits.max_snapshot_cells
+    before the run (15 snapshots of the 22,500-cell grid fit in 10^6 cells, 201 frames do not)."""
+    base = ["run", "paper", "--set", "limits.max_snapshot_cells=1000000", "--no-figures"]
+    code = main([*base, "--animate", "--out", str(tmp_path / "a")])
+    assert code == 2
+    assert not (tmp_path / "a").exists()
+    assert main([*base, "--set", "simulation.duration=1", "--out", str(tmp_path / "b")]) == 0

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from . import __version__
-from .scenario import Scenario, ScenarioError, builtin_names, load_scenario
+from .scenario import Scenario, ScenarioError, builtin_names, check_run_limits, load_scenario
 
 log = logging.getLogger("anisocov")
 
@@ -411,6 +411,7 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack) -> _Run:
     _check_outdir(out, args.overwrite)
     frame_interval = scn.simulation.duration / 200 if args.animate else None
     try:  # every input error surfaces here, before anything is written
+        check_run_limits(scn, frame_interval)  # the --animate frames count too
         sim = Simulation(scn, seed, frame_interval)
     except (ValueError, ArithmeticError, MemoryError) as err:
         raise _setup_error(err) from None
