@@ -110,6 +110,26 @@ def test_ctrl_c_in_a_synchronous_sweep_stores_no_cut_short_run(
     assert (table["t_final"] == 400.0).all()
 
 
+def test_ctrl_c_on_a_local_cluster_stops_cleanly(tmp_path: Path) -> None:
+    """SIGINT to the whole process group, as a terminal sends it: the workers leave it to the
+    sweep, which tables the runs done, cancels the rest and exits 130 without tracebacks."""
+    f = _sweep_file(tmp_path / "s.toml", CLUSTER_RUNS, [0, 1, 2, 3, 4, 5])
+    out = tmp_path / "out"
+    proc = _spawn([*CLI, "sweep", str(f), "--out", str(out), "--workers", "1", "--quiet"])
+    try:
+        _wait_for(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 60, "the first record")
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=40)
+    finally:
+        _kill(proc)
+    assert proc.returncode == 130, (stdout, stderr)
+    done = len(_records(out))
+    assert f"6 runs: {done} ok, 0 failed, {6 - done} not run" in stdout, stdout
+    assert f"interrupted: {6 - done} of 6 runs not run" in stderr
+    assert "Traceback" not in stderr, stderr
+    assert all(r["summary"]["complete"] for r in _records(out))  # type: ignore[index]
+
+
 def test_a_record_of_a_cut_short_ok_run_is_redone(tmp_path: Path) -> None:
     """Records written by versions that stored an interrupted run as ok are run again."""
     spec = {"set": SHORT, "seeds": [0, 1]}

@@ -474,6 +474,15 @@ def _wait_for_workers(client: Any, where: str, worker_timeout: float) -> int:
     return _n_workers(client)
 
 
+# Ctrl-C in a terminal reaches the local workers too: they leave it to this process, which
+# records what is done and closes the cluster (a worker would die with a traceback).
+_WORKER_IGNORES_SIGINT = """
+import signal, threading
+if threading.current_thread() is threading.main_thread():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+"""
+
+
 def _connect(
     scheduler: Any, workers: int | None, worker_timeout: float
 ) -> tuple[Any, list[Any], str]:
@@ -490,6 +499,7 @@ def _connect(
             dashboard_address=":0",  # a free port: never "8787 already in use"
             silence_logs=logging.ERROR,
             env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"},
+            preload=[_WORKER_IGNORES_SIGINT],
         )
         client = Client(cluster)
         return client, [client, cluster], f"local cluster, {n} worker processes"
@@ -533,13 +543,16 @@ def _silence_distributed() -> None:
 
 
 def _close_all(closers: list[Any]) -> None:
+    from dask.distributed import Client
+
     for obj in closers:
         try:
-            if getattr(obj, "status", "running") == "running":
-                obj.close(timeout=CLOSE_TIMEOUT_S)
-            else:  # a client that lost its scheduler: no waiting, no reconnection tracebacks
+            if isinstance(obj, Client) and obj.status != "running":
+                # a client that lost its scheduler: no waiting, no reconnection tracebacks
                 _silence_distributed()
                 obj.close(timeout=1)
+            else:
+                obj.close(timeout=CLOSE_TIMEOUT_S)
         except Exception:  # pragma: no cover - shutdown noise
             log.debug("error while closing %s", obj, exc_info=True)
 
