@@ -78,11 +78,17 @@ def _kill(proc: subprocess.Popen[str]) -> None:
 # ------------------------------------------------------------------------------- Ctrl-C
 
 
+@pytest.mark.parametrize(
+    ("signum", "status", "word"),
+    [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated (SIGTERM)")],
+    ids=["SIGINT", "SIGTERM"],
+)
 def test_ctrl_c_in_a_synchronous_sweep_stores_no_cut_short_run(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], signum: int, status: int, word: str
 ) -> None:
-    """SIGINT in the middle of a run: that run is not recorded (least of all as ok), the sweep
-    exits 130 saying how many runs remain, and the same command runs exactly those."""
+    """SIGINT (or SIGTERM, as batch schedulers send) in the middle of a run: that run is not
+    recorded (least of all as ok), the sweep exits 130 (143) saying how many runs remain, and
+    the same command runs exactly those."""
     f = _sweep_file(tmp_path / "s.toml", LONGER, [0, 1])
     out = tmp_path / "out"
     argv = [*CLI, "sweep", str(f), "--out", str(out), "--scheduler", "synchronous", "--quiet"]
@@ -90,16 +96,16 @@ def test_ctrl_c_in_a_synchronous_sweep_stores_no_cut_short_run(
     try:
         _wait_for(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 60, "the first record")
         time.sleep(0.3)  # into the second run
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         stdout, stderr = proc.communicate(timeout=30)
     finally:
         _kill(proc)
-    assert proc.returncode == 130, (stdout, stderr)
+    assert proc.returncode == status, (stdout, stderr)
     recs = _records(out)
     assert len(recs) == 1, [r["status"] for r in recs]
     assert all(r["status"] == "ok" and r["summary"]["complete"] for r in recs)  # type: ignore[index]
     assert "2 runs: 1 ok, 0 failed, 1 not run" in stdout
-    assert "interrupted: 1 of 2 runs not run; the same command resumes" in stderr
+    assert f"anisocov: {word}: 1 of 2 runs not run; the same command resumes" in stderr
     table = pd.read_parquet(out / "results.parquet")
     assert table["complete"].all() and len(table) == 1
 

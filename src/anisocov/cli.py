@@ -679,12 +679,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )
     except SweepInterrupted as stop:
         report(stop.outcome)
+        term = stop.signum == 15 or isinstance(stop.__cause__, _Terminated)  # 15: SIGTERM
         print(
-            f"anisocov: interrupted: {stop.outcome.not_run} of {stop.outcome.total} runs not "
-            "run; the same command resumes",
+            f"anisocov: {'terminated (SIGTERM)' if term else 'interrupted'}: "
+            f"{stop.outcome.not_run} of {stop.outcome.total} runs not run; the same command "
+            "resumes",
             file=sys.stderr,
         )
-        return 130
+        return 143 if term else 130
     report(done)
     if done.not_run:
         print(

@@ -30,6 +30,7 @@ import logging
 import math
 import os
 import shutil
+import signal
 import socket
 import sys
 import tempfile
@@ -198,8 +199,8 @@ def execute(task: RunTask) -> dict[str, Any]:
         rec["safety_radius"] = scn.avoidance.safety_radius
         sim = Simulation(scn, task.seed)
         result = sim.run()
-        if sim.interrupted:  # Ctrl-C in this process: no record, the sweep stops
-            raise KeyboardInterrupt
+        if sim.interrupted:  # Ctrl-C (or SIGTERM) in this process: no record, the sweep stops
+            raise _RunInterrupted(getattr(sim, "stop_signal", None) or signal.SIGINT)
         if not result.summary.get("complete"):
             t = result.summary.get("t_final")
             raise RuntimeError(f"the run stopped at t = {t} s, before its final time")
@@ -213,6 +214,14 @@ def execute(task: RunTask) -> dict[str, Any]:
     rec["elapsed_s"] = time.perf_counter() - started
     rec["finished_at"] = datetime.now(timezone.utc).isoformat(timespec="milliseconds")
     return rec
+
+
+class _RunInterrupted(KeyboardInterrupt):
+    """A run in this process stopped by a signal (SIGINT or SIGTERM) before its final time."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
 
 def _failed_record(task: RunTask, err: BaseException) -> dict[str, Any]:
@@ -283,12 +292,14 @@ class SweepOutcome:
 
 
 class SweepInterrupted(KeyboardInterrupt):
-    """Ctrl-C stopped a sweep; `outcome` holds the table of the runs done and the account.
-    The runs not run are run by the same call again (resume)."""
+    """Ctrl-C (or SIGTERM during a run in this process: `signum`) stopped a sweep; `outcome`
+    holds the table of the runs done and the account. The runs not run are run by the same
+    call again (resume); the exception that stopped it is the __cause__."""
 
-    def __init__(self, outcome: SweepOutcome) -> None:
+    def __init__(self, outcome: SweepOutcome, signum: int = signal.SIGINT) -> None:
         super().__init__(f"sweep interrupted: {outcome.account()}")
         self.outcome = outcome
+        self.signum = signum
 
 
 class _Stopped(Exception):
@@ -616,6 +627,7 @@ def run_sweep(
     description = "synchronous (in this process)" if todo else "nothing left to run"
     started = interrupted = False
     stopped = ""
+    cause: BaseException | None = None
     table: Any = None
     written: list[Path] = []
     try:
@@ -664,11 +676,12 @@ def run_sweep(
                 stopped = str(err)
             except OSError as err:
                 stopped = f"cannot write into {out}: {err.strerror or err}"
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as err:
         if not started:
             raise
         interrupted = True
         stopped = "interrupted"
+        cause = err
     finally:
         if started:  # also after an interruption: the table of the runs done so far
             table, curves = build_tables(plan_json, records)
@@ -694,7 +707,7 @@ def run_sweep(
     if outcome.not_run and not stopped:  # pragma: no cover - every run is accounted for
         outcome.stopped = "runs left undone"
     if interrupted:
-        raise SweepInterrupted(outcome)
+        raise SweepInterrupted(outcome, getattr(cause, "signum", signal.SIGINT)) from cause
     return outcome
 
 
