@@ -301,6 +301,16 @@ def test_sweep_into_a_read_only_mount_fails_before_computing(tmp_path: Path) -> 
         line = _one_error_line(res)
         assert f"--out {out} is not writable: Read-only file system" in line, line
         assert res.stdout == ""
+    # a finished sweep on a read-only mount: its report cannot be written, one line
+    sweep({"set": SHORT, "seeds": [0]}, ro / "done", scheduler="synchronous")
+    report = " ".join([*CLI, "sweep-report", str(ro / "done")])
+    script = f"mount --bind {ro} {ro} && mount -o remount,bind,ro {ro} {ro} && exec {report}"
+    res = subprocess.run(
+        ["unshare", "-rm", "sh", "-c", script], capture_output=True, text=True, timeout=60
+    )
+    assert res.returncode == 2, res
+    line = _one_error_line(res)
+    assert f"cannot write the report into {ro / 'done' / 'report'}: Read-only" in line, line
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a mode 0500 directory")

@@ -22,6 +22,7 @@ import numpy as np
 
 from .result import write_text_atomic
 from .sweep import describe_configuration, load_sweep_dir
+from .sweep_spec import SweepError
 
 REPORT_DIR = "report"
 LEVELS = (("0.9", "90 %"), ("0.99", "99 %"))
@@ -358,17 +359,20 @@ def make_report(out: Path) -> list[Path]:
     plan, table, curves = load_sweep_dir(out)
     labels = [describe_configuration(plan["keys"], cfg) for cfg in plan["configurations"]]
     rep = out / REPORT_DIR
-    rep.mkdir(parents=True, exist_ok=True)
-    figs = []
-    if len(table):
-        figs = [
-            _bands(plan, table, curves, labels, rep / "covered_fraction_bands.png"),
-            _times(plan, table, rep / "time_to_90_99.png"),
-            _min_distance(plan, table, labels, rep / "min_distance.png"),
-        ]
-    rows = report_rows(plan, table, labels)
-    md = rep / "report.md"
-    write_text_atomic(md, _markdown(plan, table, rows, figs))
+    try:
+        rep.mkdir(parents=True, exist_ok=True)
+        figs = []
+        if len(table):
+            figs = [
+                _bands(plan, table, curves, labels, rep / "covered_fraction_bands.png"),
+                _times(plan, table, rep / "time_to_90_99.png"),
+                _min_distance(plan, table, labels, rep / "min_distance.png"),
+            ]
+        rows = report_rows(plan, table, labels)
+        md = rep / "report.md"
+        write_text_atomic(md, _markdown(plan, table, rows, figs))
+    except OSError as err:  # a read-only or full file system
+        raise SweepError(f"cannot write the report into {rep}: {err.strerror or err}") from None
     return [*figs, md]
 
 
