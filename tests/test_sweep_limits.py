@@ -121,6 +121,16 @@ def test_a_different_sweep_is_refused_in_an_existing_directory(tmp_path: Path) -
     assert sorted(pd.read_parquet(out / "results.parquet")["run_id"]) == sorted(table["run_id"])
 
 
+def test_an_unreadable_plan_is_refused_unless_overwritten(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    sweep(_spec([0.1], [0]), out, scheduler="synchronous")
+    (out / "sweep.json").write_text("{ truncated")
+    with pytest.raises(SweepError, match=r"sweep\.json cannot be read .*--overwrite"):
+        run_sweep(_spec([0.1], [0]), out, scheduler="synchronous")
+    table = sweep(_spec([0.1], [0]), out, scheduler="synchronous", overwrite=True)
+    assert table.attrs["sweep"]["executed"] == 1 and table.attrs["sweep"]["reused"] == 0
+
+
 def test_cli_refuses_another_sweep_with_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
