@@ -95,7 +95,7 @@ def test_ctrl_c_in_a_synchronous_sweep_stores_no_cut_short_run(
     proc = _spawn(argv)
     try:
         _wait_for(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 60, "the first record")
-        time.sleep(0.3)  # into the second run
+        time.sleep(0.1)  # into the second run (a run takes about a second)
         proc.send_signal(signum)
         stdout, stderr = proc.communicate(timeout=30)
     finally:
@@ -186,6 +186,12 @@ class Cluster:
             "worker", self.address, "--nthreads", "1", "--no-nanny", "--no-dashboard"
         )
 
+    def wait_for_workers(self, n: int) -> None:
+        from distributed import Client
+
+        with Client(self.address, timeout="20s") as client:
+            client.wait_for_workers(n, timeout=60)
+
     def close(self) -> None:
         for proc in reversed(self.procs):
             _kill(proc)
@@ -233,16 +239,17 @@ def test_a_cluster_without_workers_stops_the_sweep_after_the_timeout(
     argv = [*CLI, "sweep", str(f), "--out", str(out), "--scheduler", cluster.address, "--quiet"]
     started = time.monotonic()
     res = subprocess.run(
-        [*argv, "--worker-timeout", "1.5"], capture_output=True, text=True, timeout=30
+        [*argv, "--worker-timeout", "1"], capture_output=True, text=True, timeout=30
     )
     assert res.returncode == 2, res
     assert time.monotonic() - started < 20
     line = _one_error_line(res)
-    assert "no worker joined the cluster within 1.5 s" in line and "--worker-timeout" in line
+    assert "no worker joined the cluster within 1 s" in line and "--worker-timeout" in line
     assert not out.exists()  # nothing written
 
     worker = cluster.add_worker()
-    proc = _spawn([*argv, "--worker-timeout", "2"])
+    cluster.wait_for_workers(1)  # joined: the 1 s below is for its loss only
+    proc = _spawn([*argv, "--worker-timeout", "1"])
     try:
         _wait_for(lambda: len(list((out / "runs").glob("*.json"))) >= 1, 60, "the first record")
         os.killpg(worker.pid, signal.SIGKILL)
@@ -252,7 +259,7 @@ def test_a_cluster_without_workers_stops_the_sweep_after_the_timeout(
     assert proc.returncode == 1, (stdout, stderr)
     done = len(_records(out))
     assert f"4 runs: {done} ok, 0 failed, {4 - done} not run" in stdout, stdout
-    assert "sweep stopped: the cluster has had no workers for 2 s" in stderr, stderr
+    assert "sweep stopped: the cluster has had no workers for 1 s" in stderr, stderr
     assert "Traceback" not in stderr
 
 
