@@ -320,11 +320,13 @@ def test_sweep_into_a_read_only_mount_fails_before_computing(tmp_path: Path) -> 
     assert f"cannot write the report into {ro / 'done' / 'report'}: Read-only" in line, line
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a mode 0500 directory")
 def test_sweep_into_an_unwritable_directory_fails_before_computing(tmp_path: Path) -> None:
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
+    if os.access(locked, os.W_OK):  # root (CAP_DAC_OVERRIDE) writes there all the same
+        locked.chmod(0o700)
+        pytest.skip("this user may write into a mode 0500 directory")
     f = _sweep_file(tmp_path / "s.toml", ["simulation.duration=600"], list(range(50)))
     try:
         for out in (locked, locked / "new"):
