@@ -136,6 +136,27 @@ def test_resumed_sweep_on_the_cluster_runs_nothing_again(
     assert (out / "results.parquet").is_file() and (out / "results.csv").is_file()
 
 
+def test_a_long_plan_streams_to_the_cluster(
+    tmp_path: Path, client: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With at most 3 runs in flight, 8 runs are submitted as others finish; none is lost."""
+    from distributed import Client
+
+    submitted: list[int] = []
+    real_submit = Client.submit
+
+    def counting_submit(self: Any, *args: Any, **kwargs: Any) -> Any:
+        submitted.append(len([f for f in self.futures.values() if f.status == "pending"]))
+        return real_submit(self, *args, **kwargs)
+
+    monkeypatch.setattr(sweep_mod, "IN_FLIGHT", 3)
+    monkeypatch.setattr(Client, "submit", counting_submit)
+    table = sweep(GRID, tmp_path / "out", scheduler=client)
+    assert len(table) == 8 and (table["status"] == "ok").all()
+    assert table.attrs["sweep"]["not_run"] == 0
+    assert len(submitted) == 8 and max(submitted) <= 2  # never more than 3 pending
+
+
 def test_invalid_configuration_is_recorded_and_the_rest_finish(tmp_path: Path, client: Any) -> None:
     spec = {
         "set": SHORT,
