@@ -14,7 +14,9 @@ existing one given by its address) and returns the table:
     DIR/results/<run_id>/    result.nc and summary.json, with keep_results only
 
 A run that fails (an invalid configuration, an exception in the simulation, a worker that
-died) becomes a row with status "failed" and its error; the other runs go on.
+died) becomes a row with status "failed" and its error; the other runs go on. A run cut short
+(Ctrl-C, SIGTERM) is never recorded; a lost scheduler or a cluster without workers stops the
+sweep, and every run is accounted for: planned = ok + failed + not run (`SweepOutcome`).
 
 This module plans and runs; the sweep file's schema and validation live in `sweep_spec`, the
 run records and tables in `sweep_store`.
