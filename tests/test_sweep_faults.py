@@ -324,14 +324,16 @@ def test_sweep_into_an_unwritable_directory_fails_before_computing(tmp_path: Pat
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
-    if os.access(locked, os.W_OK):  # root (CAP_DAC_OVERRIDE) writes there all the same
-        locked.chmod(0o700)
-        pytest.skip("this user may write into a mode 0500 directory")
+    # root (CAP_DAC_OVERRIDE) writes there all the same: run the sweep without that capability
+    prefix: list[str] = []
+    if os.access(locked, os.W_OK):
+        assert shutil.which("setpriv"), "root needs util-linux's setpriv to drop CAP_DAC_OVERRIDE"
+        prefix = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search"]
     f = _sweep_file(tmp_path / "s.toml", ["simulation.duration=600"], list(range(50)))
     try:
         for out in (locked, locked / "new"):
             res = subprocess.run(
-                [*CLI, "sweep", str(f), "--out", str(out), "--scheduler", "synchronous"],
+                [*prefix, *CLI, "sweep", str(f), "--out", str(out), "--scheduler", "synchronous"],
                 capture_output=True,
                 text=True,
                 timeout=60,
