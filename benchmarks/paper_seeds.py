@@ -23,10 +23,38 @@ from anisocov import load_scenario
 from anisocov.simulation import Simulation
 
 
-def one_run(job: tuple[int, list[str]]) -> dict[str, Any]:
-    seed, overrides = job
-    res = Simulation(load_scenario("paper", overrides), seed).run()
+def one_run(job: tuple[int, list[str]] | tuple[int, list[str], str]) -> dict[str, Any]:
+    """The summary of one run: (seed, overrides) of `paper`, or (seed, overrides, scenario)."""
+    seed, overrides, *name = job
+    res = Simulation(load_scenario(name[0] if name else "paper", overrides), seed).run()
     return res.summary
+
+
+def variants(overrides: list[str], printed: bool = True, local: bool = True) -> list[tuple]:
+    """(name, overrides) of the variants: the default law, the printed law, each without the
+    supervisor."""
+    out = [("ascent law (default)", [*overrides])]
+    if printed:
+        out.append(("printed law of Eq. (19)", [*overrides, "coverage.law=printed"]))
+    if local:
+        off = "supervisor.enabled=false"
+        out.append(("ascent law, local control only (no supervisor)", [*overrides, off]))
+        if printed:
+            out.append(
+                ("printed law, local control only", [*overrides, off, "coverage.law=printed"])
+            )
+    return out
+
+
+def run_variants(
+    seeds: int, overrides: list[str], workers: int, printed: bool = True, local: bool = True
+) -> list[tuple[str, list[dict[str, Any]]]]:
+    """[(variant name, run summaries of seeds 0..seeds-1)], on `workers` processes."""
+    with ProcessPoolExecutor(workers) as pool:
+        return [
+            (name, list(pool.map(one_run, [(s, ov) for s in range(seeds)])))
+            for name, ov in variants(overrides, printed, local)
+        ]
 
 
 def first_time_at(summary: dict[str, Any], level: str) -> str:
@@ -87,27 +115,17 @@ def main() -> None:
         "--no-local", action="store_true", help="skip the variants without the supervisor"
     )
     args = ap.parse_args()
-    variants = [("ascent law (default)", [*args.overrides])]
-    if not args.no_printed:
-        variants.append(("printed law of Eq. (19)", [*args.overrides, "coverage.law=printed"]))
-    if not args.no_local:
-        off = "supervisor.enabled=false"
-        variants.append(("ascent law, local control only (no supervisor)", [*args.overrides, off]))
-        if not args.no_printed:
-            variants.append(
-                ("printed law, local control only", [*args.overrides, off, "coverage.law=printed"])
-            )
     start = time.perf_counter()
     print(
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"Python {platform.python_version()}; {args.workers} worker processes; "
         f"overrides: {args.overrides or 'none'}\n"
     )
-    with ProcessPoolExecutor(args.workers) as pool:
-        for name, ov in variants:
-            rows = list(pool.map(one_run, [(s, ov) for s in range(args.seeds)]))
-            print(table(name, rows))
-            print()
+    for name, rows in run_variants(
+        args.seeds, args.overrides, args.workers, not args.no_printed, not args.no_local
+    ):
+        print(table(name, rows))
+        print()
     print(f"Total wall time: {time.perf_counter() - start:.0f} s")
 
 

@@ -18,6 +18,7 @@ import math
 import os
 import platform
 import statistics
+import subprocess
 import time
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
@@ -86,8 +87,12 @@ def main() -> None:
     ap.add_argument("--runs-out", help="also append every run's summary to this JSON-lines file")
     args = ap.parse_args()
     start = time.perf_counter()
+    commit = subprocess.run(
+        ["git", "-C", os.path.dirname(os.path.abspath(__file__)), "rev-parse", "--short", "HEAD"],
+        capture_output=True, text=True, check=False,
+    ).stdout.strip() or "unknown"  # fmt: skip
     print(
-        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"Commit {commit}; machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}; {args.workers} worker processes; seeds 0..{args.seeds - 1}"
         "\n"
     )

@@ -124,3 +124,18 @@ def test_guide_quotes_the_waypoint_fallback():
     fallback = scn.avoidance.safety_radius + scn.avoidance.max_substep
     guide = (ROOT / "docs" / "guide.md").read_text(encoding="utf-8")
     assert f"r + max_substep = {fallback:g} m" in guide
+
+
+def test_results_doc_reproduces_at_head():
+    """docs/results.md is generated (benchmarks/results_doc.py); its first per-seed row of the
+    default variant (seed 0, covered fraction at 50 s, three decimals) must come out of the
+    current code. A change that moves trajectories fails here until the page is regenerated."""
+    from anisocov.simulation import Simulation
+
+    lines = (ROOT / "docs" / "results.md").read_text(encoding="utf-8").splitlines()
+    head = next(i for i, ln in enumerate(lines) if ln.startswith("### ascent law (default)"))
+    row = next(ln for ln in lines[head:] if ln.startswith("| 0 |"))
+    documented = row.split("|")[2].strip()
+    scn = load_scenario("paper", ["simulation.duration=50", "simulation.checkpoints=[50]"])
+    got = Simulation(scn, 0).run().summary["coverage_at"]["50"]
+    assert f"{got:.3f}" == documented, "docs/results.md drifted: python benchmarks/results_doc.py"
