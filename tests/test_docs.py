@@ -129,7 +129,9 @@ def test_guide_quotes_the_waypoint_fallback():
 def test_results_doc_reproduces_at_head():
     """docs/results.md is generated (benchmarks/results_doc.py); its first per-seed row of the
     default variant (seed 0, covered fraction at 50 s, three decimals) must come out of the
-    current code. A change that moves trajectories fails here until the page is regenerated."""
+    current code. A change that moves trajectories fails here until the page is regenerated.
+    The row is exact for one build on one kind of CPU (numpy, numba and libm versions; an ulp
+    moves this number by ~0.03, docs/results.md): on another, regenerate the page."""
     from anisocov.simulation import Simulation
 
     lines = (ROOT / "docs" / "results.md").read_text(encoding="utf-8").splitlines()
