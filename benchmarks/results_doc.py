@@ -192,6 +192,7 @@ def main() -> None:
         f"1 − E/E(0) at 50 s was at least {min(half):.2f}."
     )
     ms = tc.medians(shipped)
+    f55 = min(cal["fine"], key=lambda r: abs(tc.medians(r[1])["f50"] - 0.55))
     near = [tc.medians(rows)["f50"] for _, rows in cal["coarse"] + cal["fine"]
             if 40 <= tc.medians(rows)["t1"] <= 60]  # fmt: skip
     if low:
@@ -303,9 +304,12 @@ likely the covered fraction (Q ≥ C*), while its 99.61 % at 600 s is 1 − E/E(
 timeline is close: the first activation at a median {ms["t1"]:g} s, {ms["n250"]:g} activations
 before 250 s, and a plateau of E/E(0) ({ms["e600"]:.1e} at 600 s) that the paper's waypoint rule
 leaves (an agent placed on its target does not see it: the camera's apex is blind, SPEC §5).
-What the calibration could not bring down is the covered fraction at 50 s: the set-ups whose
-supervisor first fires between 40 and 60 s (median) cover {min(near):.0%}–{max(near):.0%} by
-then, against the paper's 55 %.
+What no set-up matches together is the covered fraction at 50 s and the number of
+activations: the set-ups whose supervisor first fires between 40 and 60 s (median) cover
+{min(near):.0%}–{max(near):.0%} by then, against the paper's 55 %; the one closest to 55 %
+among the {len(cal["fine"])} of the fine stage ({tc.label(f55[0])}) covers
+{tc.medians(f55[1])["f50"]:.0%} but fires {tc.medians(f55[1])["n250"]:g} times before 250 s
+(the paper: 8).
 
 The {args.top} closest set-ups and the default, {args.seeds} seeds each:
 
