@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import math
 import os
 import statistics
 import sys
@@ -41,14 +42,11 @@ def med(rows: list[dict[str, Any]], f: Any) -> float:
 
 def t99(r: dict[str, Any]) -> float:
     t = r["time_to_fraction"]["0.99"]
-    return math_inf if t is None else t
-
-
-math_inf = float("inf")
+    return math.inf if t is None else t
 
 
 def fmt_t(t: float) -> str:
-    return "never" if t == math_inf else f"{t:.0f} s"
+    return "never" if t == math.inf else f"{t:.0f} s"
 
 
 def summary_table(variants: list[tuple[str, list[dict[str, Any]]]]) -> str:
@@ -73,19 +71,8 @@ def summary_table(variants: list[tuple[str, list[dict[str, Any]]]]) -> str:
 
 
 def ulp_section(res: list[dict[str, Any]], seeds: int) -> tuple[str, dict[str, float]]:
-    d50 = [abs(res[2 * s]["coverage_at"]["50"] - res[2 * s + 1]["coverage_at"]["50"])
-           for s in range(seeds)]  # fmt: skip
-    d600 = [abs(res[2 * s]["coverage_fraction"] - res[2 * s + 1]["coverage_fraction"])
-            for s in range(seeds)]  # fmt: skip
-    dt = []
-    for s in range(seeds):
-        a, b = t99(res[2 * s]), t99(res[2 * s + 1])
-        if a != math_inf and b != math_inf:
-            dt.append(abs(a - b))
-    same = sum(
-        res[2 * s]["supervisor_activations"] == res[2 * s + 1]["supervisor_activations"]
-        for s in range(seeds)
-    )
+    ch = ulp_sensitivity.changes(res, seeds)
+    d50, d600, dt, same = ch["d50"], ch["d600"], ch["dt99"], ch["same"]
     first = next((s for s in range(seeds) if d50[s] > 0), None)
     stats = {
         "d50_med": statistics.median(d50), "d50_max": max(d50),

@@ -33,6 +33,22 @@ def one(job: tuple[str, int, bool]) -> dict[str, Any]:
     return sim.run().summary
 
 
+def changes(res: list[dict[str, Any]], seeds: int) -> dict[str, Any]:
+    """What one ulp moved, from `res` = [run, run + 1 ulp] per seed: per-seed |change| of the
+    covered fraction at 50 s (d50) and 600 s (d600), of the time to 99 % where both reach it
+    (dt99), and how many seeds kept the same activation times (same)."""
+    d50, d600, dt99, same = [], [], [], 0
+    for s in range(seeds):
+        a, b = res[2 * s], res[2 * s + 1]
+        t_a, t_b = a["time_to_fraction"]["0.99"], b["time_to_fraction"]["0.99"]
+        same += a["supervisor_activations"] == b["supervisor_activations"]
+        d50.append(abs(a["coverage_at"]["50"] - b["coverage_at"]["50"]))
+        d600.append(abs(a["coverage_fraction"] - b["coverage_fraction"]))
+        if t_a is not None and t_b is not None:
+            dt99.append(abs(t_a - t_b))
+    return {"d50": d50, "d600": d600, "dt99": dt99, "same": same}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -49,21 +65,17 @@ def main() -> None:
     print("| seed | covered @50 s | + 1 ulp | covered @600 s | + 1 ulp | t99 [s] | + 1 ulp | "
           "activations equal |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|")
-    d50, d600, dt99, same = [], [], [], 0
     for s in range(args.seeds):
         a, b = res[2 * s], res[2 * s + 1]
         t_a, t_b = a["time_to_fraction"]["0.99"], b["time_to_fraction"]["0.99"]
         eq = a["supervisor_activations"] == b["supervisor_activations"]
-        same += eq
-        d50.append(abs(a["coverage_at"]["50"] - b["coverage_at"]["50"]))
-        d600.append(abs(a["coverage_fraction"] - b["coverage_fraction"]))
-        if t_a is not None and t_b is not None:
-            dt99.append(abs(t_a - t_b))
         print(
             f"| {s} | {a['coverage_at']['50']:.4f} | {b['coverage_at']['50']:.4f} | "
             f"{a['coverage_fraction']:.4f} | {b['coverage_fraction']:.4f} | {t_a} | {t_b} | "
             f"{'yes' if eq else 'no'} |"
         )
+    ch = changes(res, args.seeds)
+    d50, d600, dt99, same = ch["d50"], ch["d600"], ch["dt99"], ch["same"]
     print(
         f"\nMedian |change| from one ulp: covered @50 s {statistics.median(d50):.4f} "
         f"(max {max(d50):.4f}); covered @600 s {statistics.median(d600):.4f}; "
