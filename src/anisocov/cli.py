@@ -18,10 +18,12 @@ import sys
 import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from ._version import __version__
-from .scenario import Scenario, ScenarioError, builtin_names, check_run_limits, load_scenario
+
+if TYPE_CHECKING:  # the commands import what they need, so that --help answers at once
+    from .scenario import Scenario, ScenarioError
 
 log = logging.getLogger("anisocov")
 
@@ -42,6 +44,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _setup_error(err: Exception) -> ScenarioError:
     """A scenario that validated but cannot be set up (placement, grid size, overflow)."""
+    from .scenario import ScenarioError
+
     if isinstance(err, ScenarioError):
         return err
     return ScenarioError(f"the scenario cannot be set up: {type(err).__name__}: {err}")
@@ -439,6 +443,7 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack) -> _Run:
     """The run and its (locked) output directory; raises before the simulation starts when
     input, output directory or result values are bad."""
     from .checkpoint import CheckpointError, read_checkpoint
+    from .scenario import check_run_limits, load_scenario
     from .simulation import Simulation
 
     every = args.checkpoint_every
@@ -623,7 +628,8 @@ def _progress_bar(sim: Any) -> Any:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from .simulation import build_setup
+    from .scenario import load_scenario
+    from .setup import build_setup
 
     scn = load_scenario(args.scenario, args.overrides)
     try:
@@ -645,6 +651,8 @@ def _describe(scn: Scenario) -> str:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
+    from .scenario import builtin_names, load_scenario
+
     if args.list:
         for name in builtin_names():
             print(name)
@@ -695,6 +703,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_figure(args: argparse.Namespace) -> int:
     from . import plotting
     from .avoidance import AvoidanceParams
+    from .scenario import load_scenario
     from .sensing import Footprint
 
     scn = load_scenario(args.scenario, args.overrides)
@@ -891,6 +900,13 @@ def _sigterm_like_ctrl_c() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _is_scenario_error(err: Exception) -> bool:
+    """Is err a ScenarioError (or a SweepError, CompareError, ...)? Without importing the
+    scenario module: where it was never loaded, nothing could raise one."""
+    module = sys.modules.get(f"{__package__}.scenario")
+    return module is not None and isinstance(err, module.ScenarioError)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `anisocov` console script."""
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
@@ -898,7 +914,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         with _sigterm_like_ctrl_c():
             args = _parser().parse_args(argv)
             return COMMANDS[args.command](args)
-    except (ScenarioError, UsageError) as err:
+    except Exception as err:
+        if not (isinstance(err, UsageError) or _is_scenario_error(err)):
+            raise
         one_line = " ".join(str(err).splitlines())
         print(f"anisocov: error: {one_line}", file=sys.stderr)
         return EXIT_BAD_INPUT

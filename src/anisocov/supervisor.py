@@ -17,13 +17,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .coverage import Grid, rate_sum, sample_footprint
 from .geometry import FloatArray
 from .sensing import Footprint
+
+if TYPE_CHECKING:  # scipy.spatial loads when a jump is planned, not with the scenario checks
+    from scipy.spatial import cKDTree
 
 MAX_TARGETS = 64
 """How many of the cheapest cells of (23) an agent tries before it gets no waypoint."""
@@ -157,6 +160,8 @@ def select_waypoints(
         def scorer(pose: FloatArray) -> float:
             smp = sample_footprint(grid, pose, fp)
             return rate_sum(q_total[smp.rows, smp.cols], smp.s, c_star)
+
+    from scipy.spatial import cKDTree
 
     chosen: dict[int, FloatArray] = {}
     offset = rng.uniform(0.0, 2.0 * math.pi)
