@@ -16,6 +16,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -94,6 +95,11 @@ def _parser() -> argparse.ArgumentParser:
         help="allow replacing anisocov output files in a non-empty --out",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--verbose",
+        action="store_true",
+        help="also print how long each phase took (setup, simulation, writing, figures)",
+    )
     run.add_argument(
         "--checkpoint-every",
         type=float,
@@ -539,13 +545,16 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     from .checkpoint import save_checkpoint
     from .simulation import SimulationError
 
+    clock = time.perf_counter()
     run = _prepare_run(args, stack)
+    phases = {"setup": time.perf_counter() - clock}
     sim, out, opts = run.sim, run.out, run.options
     scn = sim.setup.scenario
     every = opts["checkpoint_every"]
     ck = (lambda s: save_checkpoint(s, out, opts)) if every else None
     if _kernel_cache_cold(sim):
         print("anisocov: compiling kernels (once; later runs use the cache)...", file=sys.stderr)
+    clock = time.perf_counter()
     try:
         result = sim.run(
             progress=None if args.quiet else _progress_bar(sim),
@@ -571,15 +580,21 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
                 file=sys.stderr,
             )
         return 128 + (sim.stop_signal or 2)
+    phases["simulation"] = time.perf_counter() - clock
+    clock = time.perf_counter()
     written = _save_or_rescue(run, result, checkpoint=False)
     if written is None:
         return EXIT_FAILED
+    phases["writing"] = time.perf_counter() - clock
     if not opts["no_figures"]:
         from . import plotting
 
+        clock = time.perf_counter()
         written += plotting.save_figures(result.dataset, out)
         if opts["animate"]:
             written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
+        phases["figures"] = time.perf_counter() - clock
+    _record_phases(result, out, phases, args.verbose)
     _remove_stale(out, written)
     s = result.summary
     print(
@@ -592,6 +607,17 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     for p in written:
         print(f"  wrote {p}")
     return EXIT_OK
+
+
+def _record_phases(result: Any, out: Path, phases: dict[str, float], verbose: bool) -> None:
+    """Add the wall time of each phase [s] to summary.json (`phase_times_s`; rewritten after
+    the figures, which come last) and print them with --verbose."""
+    from .result import write_text_atomic
+
+    result.summary["phase_times_s"] = {k: round(v, 3) for k, v in phases.items()}
+    write_text_atomic(out / "summary.json", _json_text(result.summary))
+    if verbose:
+        print("phases: " + ", ".join(f"{k} {v:.2f} s" for k, v in phases.items()))
 
 
 def _fmt(x: Any) -> str:

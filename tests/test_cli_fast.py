@@ -1,9 +1,11 @@
-"""The quick commands import no heavy library (issue 15: `anisocov --help`, `validate` and
-`show` answer at once; their wall time is measured by benchmarks/cli_latency.py, not here)."""
+"""A CLI that answers at once (issue 15): the quick commands import no heavy library
+(`anisocov --help`, `validate` and `show`; their wall time is measured by
+benchmarks/cli_latency.py, not here), and `anisocov run` reports the time of each phase."""
 
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
@@ -48,10 +50,32 @@ def test_quick_commands_import_no_heavy_library(args: tuple[str, ...], allowed: 
 
 def test_the_package_imports_lazily_and_keeps_its_functions() -> None:
     code = (
-        "import sys, anisocov; before = [m for m in %r if m in sys.modules];"
+        f"import sys, anisocov; before = [m for m in {HEAVY!r} if m in sys.modules];"
         "import anisocov.compare, anisocov.sweep_report;"
         "print(before, callable(anisocov.compare), type(anisocov.compare).__name__,"
-        " type(anisocov.sweep_report).__name__, anisocov.Simulation.__name__)" % (HEAVY,)
+        " type(anisocov.sweep_report).__name__, anisocov.Simulation.__name__)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["[]", "True", "function", "function", "Simulation"]
+
+
+def test_run_reports_each_phase_in_summary_and_with_verbose(tmp_path, capsys) -> None:
+    from anisocov.cli import main
+
+    out = tmp_path / "run"
+    args = ["run", "paper", "--set", "simulation.duration=5", "--out", str(out), "--quiet"]
+    assert main([*args, "--verbose"]) == 0
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    phases = summary["phase_times_s"]
+    assert list(phases) == ["setup", "simulation", "writing", "figures"]
+    assert all(math.isfinite(v) and v >= 0 for v in phases.values())
+    assert "phases: setup" in printed and "figures" in printed
+    # the simulation phase is the run itself: at least the loop's own wall time
+    assert phases["simulation"] >= summary["wall_time_s"] - 1e-3
+    out2 = tmp_path / "nofig"
+    assert main(["run", "paper", "--set", "simulation.duration=5", "--out", str(out2),
+                 "--quiet", "--no-figures"]) == 0  # fmt: skip
+    assert list(json.loads((out2 / "summary.json").read_text())["phase_times_s"]) == [
+        "setup", "simulation", "writing"
+    ]  # fmt: skip
