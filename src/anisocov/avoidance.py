@@ -298,3 +298,19 @@ def pair_avoidance(
 def gain_bound(k_u: float, c_star: float, big_r: float, alpha: float) -> float:
     """Lower bound on k_av of Theorem 2: 3 k_u alpha (C* R)^2 / cos(alpha) (≈ 34.9 in Sec. VI)."""
     return 3.0 * k_u * alpha * (c_star * big_r) ** 2 / math.cos(alpha)
+
+
+def coverage_speed_sup(k_u: float, c_star: float, big_r: float, alpha: float) -> float:
+    """sup |u_cov| <= 3 k_u alpha (C* R)^2 of one agent [m/s]: the bound Theorem 2's proof (34)
+    puts on a covering neighbour's speed (h' <= 3 C*^2, |dS/dp| integrated as alpha R^2)."""
+    return 3.0 * k_u * alpha * (c_star * big_r) ** 2
+
+
+def pair_gain_bound(
+    k_u_j: float, c_star: float, big_r_j: float, alpha_j: float, alpha_i: float
+) -> float:
+    """Theorem 2's bound on k_av for agent i avoiding a covering agent j of another sensor
+    (docs/mixed.md): k_av cos(alpha_i) > sup |u_cov,j|, i.e. 3 k_u,j alpha_j (C* R_j)^2 /
+    cos(alpha_i). Equal to `gain_bound` when i and j have the same sensor and gains (the same
+    arithmetic, so the same number)."""
+    return 3.0 * k_u_j * alpha_j * (c_star * big_r_j) ** 2 / math.cos(alpha_i)

@@ -79,6 +79,19 @@ def local_coverage_control(a1: float, a2: float, gains: ControlGains) -> tuple[f
     return sign * gains.k_u * a1, sign * gains.k_omega * a2
 
 
+def team_coverage_control(
+    a1: FloatArray,
+    a2: FloatArray,
+    k_u: FloatArray,
+    k_omega: FloatArray,
+    law: Literal["ascent", "printed"] = "ascent",
+) -> tuple[FloatArray, FloatArray]:
+    """Eq. (19) for a mixed team: (N,) u_i = +-k_u,i a_i1, omega_i = +-k_omega,i a_i2 with each
+    agent's own gains (arrays (N,)); the sign as in `local_coverage_control`."""
+    sign = 1.0 if law == "ascent" else -1.0
+    return sign * k_u * a1, sign * k_omega * a2
+
+
 def avoidance_linear(
     pair: PairAvoidance,
     theta: float,

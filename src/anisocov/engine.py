@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
@@ -164,9 +165,17 @@ class Engine:
     name = "base"
     memory: Memory
 
-    def __init__(self, grid: Grid, fp: Footprint | DiscFootprint, n: int, c_star: float) -> None:
+    def __init__(
+        self,
+        grid: Grid,
+        fp: Footprint | DiscFootprint,
+        n: int,
+        c_star: float,
+        footprints: tuple[Footprint, ...] | None = None,
+    ) -> None:
         self.grid = grid
         self.fp = fp
+        self.footprints = footprints  # a mixed team: agent i deposits with footprints[i]
         self.n = n
         self.c_star = c_star
         self.q_total = np.zeros(grid.ny * grid.nx)
@@ -237,18 +246,29 @@ class NumpyEngine(Engine):
     name = "numpy"
 
     def __init__(
-        self, grid: Grid, fp: Footprint | DiscFootprint, n: int, c_star: float, own: bool
+        self,
+        grid: Grid,
+        fp: Footprint | DiscFootprint,
+        n: int,
+        c_star: float,
+        own: bool,
+        footprints: tuple[Footprint, ...] | None = None,
     ) -> None:
-        super().__init__(grid, fp, n, c_star)
+        super().__init__(grid, fp, n, c_star, footprints)
         self.memory = DenseOwnMemory(n, grid.ny * grid.nx) if own else SharedMemory()
         self.samples: list[FootprintSample] = []
 
+    def _fp(self, i: int) -> Footprint | DiscFootprint:
+        return self.fp if self.footprints is None else self.footprints[i]
+
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         if agents is None or not self.samples:
-            self.samples = [sample_footprint(self.grid, poses[i], self.fp) for i in range(self.n)]
+            self.samples = [
+                sample_footprint(self.grid, poses[i], self._fp(i)) for i in range(self.n)
+            ]
             return
         for i in agents:
-            self.samples[i] = sample_footprint(self.grid, poses[i], self.fp)
+            self.samples[i] = sample_footprint(self.grid, poses[i], self._fp(i))
 
     def deposit(self, weight: float) -> None:
         c = self.c_star
@@ -280,17 +300,30 @@ class NumbaEngine(Engine):
 
     name = "numba"
 
-    def __init__(self, grid: Grid, fp: Footprint, n: int, c_star: float, own: bool) -> None:
+    def __init__(
+        self,
+        grid: Grid,
+        fp: Footprint,
+        n: int,
+        c_star: float,
+        own: bool,
+        footprints: tuple[Footprint, ...] | None = None,
+    ) -> None:
         from . import kernels
 
-        super().__init__(grid, fp, n, c_star)
+        super().__init__(grid, fp, n, c_star, footprints)
         self.sector = fp  # the compiled kernels sample the sector only (make_engine)
-        self.memory = TiledOwnMemory(grid, fp, n) if own else SharedMemory()
+        # a mixed team: each agent's R_i, alpha_i (None: every agent has `fp`)
+        self._radii: FloatArray | None = None
+        self._alphas: FloatArray | None = None
+        sizing = fp
+        if footprints is not None:
+            self._radii = np.array([f.radius for f in footprints])
+            self._alphas = np.array([f.half_angle for f in footprints])
+            sizing = max(set(footprints), key=_sector_capacity_of(grid))
+        self.memory = TiledOwnMemory(grid, sizing, n) if own else SharedMemory()
         self._k = kernels
-        # capacity: the sector's area plus a band one cell wide around its perimeter, padded
-        area_cells = fp.half_angle * fp.radius**2 / grid.cell_area
-        perim_cells = (2 * fp.radius + 2 * fp.half_angle * fp.radius) / grid.cell
-        cap = math.ceil(area_cells + 3 * perim_cells + 16)
+        cap = _sector_capacity_of(grid)(sizing)  # buffers sized by the largest footprint
         self.cap = cap
         self.idx = np.zeros((n, cap), dtype=np.int32)  # flat cell index: MAX_CELLS < 2**31
         self.s = np.zeros((n, cap))
@@ -321,11 +354,23 @@ class NumbaEngine(Engine):
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         who = self._all if agents is None else np.asarray(agents, dtype=np.int64)
         g, fp = self.grid, self.sector
-        fn = self._k.sample_all_parallel if who.size >= PARALLEL_MIN_AGENTS else self._k.sample_all
-        fn(
-            np.ascontiguousarray(poses, dtype=np.float64), who, fp.radius, fp.half_angle,
-            g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, self.idx, self.s, self.g, self.counts,
-        )  # fmt: skip
+        if self._radii is not None and self._alphas is not None:  # a mixed team
+            par = who.size >= PARALLEL_MIN_AGENTS
+            each = self._k.sample_all_each_parallel if par else self._k.sample_all_each
+            each(
+                np.ascontiguousarray(poses, dtype=np.float64), who, self._radii, self._alphas,
+                g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, self.idx, self.s, self.g, self.counts,
+            )  # fmt: skip
+        else:
+            fn = (
+                self._k.sample_all_parallel
+                if who.size >= PARALLEL_MIN_AGENTS
+                else self._k.sample_all
+            )
+            fn(
+                np.ascontiguousarray(poses, dtype=np.float64), who, fp.radius, fp.half_angle,
+                g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, self.idx, self.s, self.g, self.counts,
+            )  # fmt: skip
         if self.counts.min() < 0:
             raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
 
@@ -438,6 +483,18 @@ class CoverageView:
         return self._engine.coverage_rate(pose)
 
 
+def _sector_capacity_of(grid: Grid) -> Callable[[Footprint], int]:
+    """Sample buffer capacity of a sector on `grid`: its area plus a band one cell wide around
+    its perimeter, padded."""
+
+    def cap(fp: Footprint) -> int:
+        area_cells = fp.half_angle * fp.radius**2 / grid.cell_area
+        perim_cells = (2 * fp.radius + 2 * fp.half_angle * fp.radius) / grid.cell
+        return math.ceil(area_cells + 3 * perim_cells + 16)
+
+    return cap
+
+
 def make_engine(
     kernel: KernelChoice,
     grid: Grid,
@@ -445,6 +502,7 @@ def make_engine(
     n: int,
     c_star: float,
     own: bool,
+    footprints: tuple[Footprint, ...] | None = None,
 ) -> Engine:
     """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy.
 
@@ -463,5 +521,5 @@ def make_engine(
     if kernel == "numba" or (kernel == "auto" and numba_available()):
         if not numba_available():
             raise ImportError("simulation.kernel = 'numba' needs numba (pip install numba)")
-        return NumbaEngine(grid, fp, n, c_star, own)
-    return NumpyEngine(grid, fp, n, c_star, own)
+        return NumbaEngine(grid, fp, n, c_star, own, footprints)
+    return NumpyEngine(grid, fp, n, c_star, own, footprints)

@@ -217,6 +217,64 @@ def sample_all_parallel(
         )
 
 
+# ------------------------------------------------------------ mixed teams (docs/mixed.md)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def sample_all_each(
+    poses: np.ndarray,
+    agents: np.ndarray,
+    radius: np.ndarray,
+    alpha: np.ndarray,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+) -> None:
+    """`sample_all` with each agent's own sector: radius, alpha (N,) R_i and alpha_i (a mixed
+    team); buffers sized by the largest sector."""
+    for t in range(agents.shape[0]):
+        i = agents[t]
+        counts[i] = sample_one(
+            poses[i], radius[i], alpha[i], x0, y0, cell, nx, ny, in_domain, idx[i], s[i], g[i]
+        )
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def sample_all_each_parallel(
+    poses: np.ndarray,
+    agents: np.ndarray,
+    radius: np.ndarray,
+    alpha: np.ndarray,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+) -> None:
+    """`sample_all_each` over all cores (a separate function for numba's cache, as
+    `sample_all_parallel`)."""
+    for t in nb.prange(agents.shape[0]):
+        i = agents[t]
+        counts[i] = sample_one(
+            poses[i], radius[i], alpha[i], x0, y0, cell, nx, ny, in_domain, idx[i], s[i], g[i]
+        )
+
+
+# ------------------------------------------------------------------------------ deposit
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _deposit_range(
     q: np.ndarray,

@@ -16,8 +16,9 @@ import numpy as np
 from .control import Neighbours
 from .geometry import FloatArray, wrap_angle
 from .neighbours import close_pairs
-from .sensing import Footprint, detects
+from .sensing import Footprint, detects, detects_each
 from .setup import Setup
+from .team import Team
 
 
 def seen_poses(
@@ -34,6 +35,15 @@ def seen_poses(
     return noisy
 
 
+def _detect(su: Setup, poses: FloatArray, points: FloatArray, owners: np.ndarray) -> np.ndarray:
+    """`sensing.detects` of (P, 3) poses and (P, 2) points, the agent at poses[k] being
+    owners[k]: with the common footprint, or each agent's own in a mixed team."""
+    team = su.team
+    if team.uniform_sensor:
+        return detects(poses, points, su.footprint)
+    return detects_each(poses, points, team.radius[owners], team.half_angle[owners])
+
+
 def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neighbours]:
     """What each agent perceives (agents absent: nothing): the agents and obstacles in its S_i,
     plus, with the optional proximity ring, agents closer than `ring_radius` (flagged omni).
@@ -47,7 +57,8 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     n = seen.shape[0]
     rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
     rows = defaultdict(list)  # only agents that perceive something get an entry
-    pairs = close_pairs(seen[:, :2], max(fp.radius, ring))
+    reach = fp.radius if su.team.uniform_sensor else float(su.team.radius.max())
+    pairs = close_pairs(seen[:, :2], max(reach, ring))
     if not pairs.size and not su.obstacles.size:
         return {}
     if pairs.size:
@@ -55,14 +66,14 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
         d = np.hypot(*(seen[a, :2] - seen[b, :2]).T)
         near = d < ring
         for obs, tgt in ((a, b), (b, a)):
-            sees = detects(seen[obs], seen[tgt, :2], fp)
+            sees = _detect(su, seen[obs], seen[tgt, :2], obs)
             for i, j, by_ring in zip(
                 obs[sees | near].tolist(), tgt[sees | near].tolist(),
                 (~sees & near)[sees | near].tolist(), strict=True,
             ):  # fmt: skip
                 rows[i].append(
                     (seen[j, :2], seen[j, 2], speeds[j], 0.0, su.avoidance.safety_radius,
-                     bool(by_ring), fp.radius)
+                     bool(by_ring), fp.radius if su.team.uniform_sensor else su.team.radius[i])
                 )  # fmt: skip
     if su.obstacles.size:
         obs_det = lp.clearance + lp.avoid_band
@@ -71,7 +82,8 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
         off = seen[:, None, :2] - c[None, :, :]  # (N, K, 2)
         dist = np.hypot(off[..., 0], off[..., 1])
         nearest = c[None] + su.obstacles[None, :, 2:3] * off / np.maximum(dist, 1e-12)[..., None]
-        sees = detects(np.repeat(seen, k_obs, axis=0), nearest.reshape(-1, 2), fp).reshape(n, k_obs)
+        owners = np.repeat(np.arange(n), k_obs)
+        sees = _detect(su, seen[owners], nearest.reshape(-1, 2), owners).reshape(n, k_obs)
         for i, k in zip(*(x.tolist() for x in np.nonzero(sees)), strict=True):
             rows[i].append((c[k], 0.0, 0.0, su.obstacles[k, 2], lp.clearance, False, obs_det))
     out: dict[int, Neighbours] = {}
@@ -90,10 +102,13 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     return out
 
 
-def blind_closing(before: FloatArray, after: FloatArray, fp: Footprint) -> bool:
+def blind_closing(
+    before: FloatArray, after: FloatArray, fp: Footprint, team: Team | None = None
+) -> bool:
     """Did some pair within R get closer from `before` to `after` (N, 3) while neither saw
-    the other at `before`?"""
-    pairs = close_pairs(before[:, :2], fp.radius)
+    the other at `before`? With a mixed `team`, each agent sees with its own sector and R is
+    the largest of the team."""
+    pairs = close_pairs(before[:, :2], fp.radius if team is None else float(team.radius.max()))
     if not pairs.size:
         return False
     i, j = pairs[:, 0], pairs[:, 1]
@@ -103,7 +118,13 @@ def blind_closing(before: FloatArray, after: FloatArray, fp: Footprint) -> bool:
     if not np.any(closing):
         return False
     i, j = i[closing], j[closing]
-    seen = detects(before[i], before[j, :2], fp) | detects(before[j], before[i, :2], fp)
+    if team is None:
+        seen = detects(before[i], before[j, :2], fp) | detects(before[j], before[i, :2], fp)
+    else:
+        rad, ha = team.radius, team.half_angle
+        seen = detects_each(before[i], before[j, :2], rad[i], ha[i]) | detects_each(
+            before[j], before[i, :2], rad[j], ha[j]
+        )
     return bool(np.any(~seen))
 
 

@@ -91,10 +91,43 @@ class ObstaclesConfig(_Section):
     random_radius: float = Field(1.0, gt=0, description="radius of seeded obstacles [m]")
 
 
+class AgentGroup(_Section):
+    """One group of a mixed team (`[[agents.group]]`, docs/mixed.md): `count` agents whose
+    sensor, gains and limits differ from the scenario-wide ones; an absent key takes the
+    scenario-wide value ([sensing], [coverage], [policy])."""
+
+    count: int = Field(ge=1, le=100_000, description="agents in this group")
+    radius: float | None = Field(None, gt=0, le=1e4, description="R_i [m]; default sensing.radius")
+    half_angle: float | None = Field(
+        None, description="alpha_i [rad] in (0, pi/2); default sensing.half_angle"
+    )
+    k_u: float | None = Field(None, gt=0, le=1e6, description="k_u of (19a); default coverage.k_u")
+    k_omega: float | None = Field(
+        None, gt=0, le=1e6, description="k_omega of (19b); default coverage.k_omega"
+    )
+    max_speed: float | None = Field(
+        None, gt=0, description="|u_i| limit [m/s]; default policy.max_speed"
+    )
+    max_turn_rate: float | None = Field(
+        None, gt=0, description="|omega_i| limit [rad/s]; default policy.max_turn_rate"
+    )
+
+    @field_validator("half_angle")
+    @classmethod
+    def _alpha(cls, v: float | None) -> float | None:
+        if v is not None and not 0 < v < math.pi / 2:
+            raise ValueError(f"must be in (0, pi/2) = (0, {math.pi / 2:.6f}), got {v}")
+        return v
+
+
 class AgentsConfig(_Section):
     """The team: how many agents and where they start."""
 
     count: int = Field(4, ge=1, le=100_000)
+    group: tuple[AgentGroup, ...] = Field(
+        (), description="mixed team: groups of agents with their own sensor, gains and limits "
+        "(numbered group by group; the counts add up to agents.count); empty: all alike"
+    )  # fmt: skip
     poses: tuple[tuple[float, float, float], ...] = Field(
         (), description="explicit initial poses [x, y, theta]; empty = random from the seed"
     )
@@ -355,6 +388,7 @@ class Scenario(_Section):
                 f"avoidance.beta = {b} must be in (0, sensing.half_angle = "
                 f"{self.sensing.half_angle:.6f})"
             )
+        self._check_groups()
         for k, fault in enumerate(self.faults.freeze):
             if fault.agent >= self.agents.count:
                 raise ValueError(
@@ -397,6 +431,34 @@ class Scenario(_Section):
                         f"they must start more than avoidance.safety_radius r = {r} apart"
                     )
         return self
+
+    def _check_groups(self) -> None:
+        """`[[agents.group]]` (docs/mixed.md): the counts add up to agents.count, and each
+        group's sensor obeys the global ranges (r < R_k; an explicit beta < alpha_k)."""
+        groups = self.agents.group
+        if not groups:
+            return
+        total = sum(g.count for g in groups)
+        if total != self.agents.count:
+            counts = " + ".join(str(g.count) for g in groups)
+            raise ValueError(
+                f"agents.group counts add up to {counts} = {total} but agents.count = "
+                f"{self.agents.count}; they must be equal"
+            )
+        r, b = self.avoidance.safety_radius, self.avoidance.beta
+        for k, g in enumerate(groups):
+            big_r = self.sensing.radius if g.radius is None else g.radius
+            alpha = self.sensing.half_angle if g.half_angle is None else g.half_angle
+            if not r < big_r:
+                raise ValueError(
+                    f"agents.group[{k}].radius R = {big_r} must be larger than "
+                    f"avoidance.safety_radius r = {r}"
+                )
+            if b is not None and not b < alpha:
+                raise ValueError(
+                    f"avoidance.beta = {b} must be smaller than agents.group[{k}].half_angle = "
+                    f"{alpha:.6f} (beta is common; unset, it is alpha_i / 2 for each agent)"
+                )
 
     @model_validator(mode="after")
     def _kernel_for_the_sensor(self) -> Scenario:
@@ -442,6 +504,10 @@ class Scenario(_Section):
         """k_av: the scenario's, or k_av_margin times the bound of Theorem 2."""
         if self.avoidance.k_av is not None:
             return self.avoidance.k_av
+        if self.agents.group:  # mixed team: the largest pairwise bound (docs/mixed.md)
+            from .team import pairwise_gain_bound
+
+            return self.avoidance.k_av_margin * pairwise_gain_bound(self)
         from .avoidance import gain_bound  # the one home of the Theorem 2 bound
 
         c = self.coverage

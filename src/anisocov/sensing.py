@@ -139,6 +139,20 @@ def detects(poses: FloatArray, points: FloatArray, fp: Footprint) -> np.ndarray:
     return cone & (d2 < fp.radius * fp.radius) & (d2 > 0)
 
 
+def detects_each(
+    poses: FloatArray, points: FloatArray, radius: FloatArray, half_angle: FloatArray
+) -> np.ndarray:
+    """`detects` with each row's own sensor (a mixed team, docs/mixed.md): radius, half_angle
+    (P,) R and alpha of the agent at poses[k]. (P,) bool."""
+    dx = points[:, 0] - poses[:, 0]
+    dy = points[:, 1] - poses[:, 1]
+    d2 = dx * dx + dy * dy
+    phi = body_bearing(dx, dy, poses[:, 2])
+    a = half_angle
+    cone = (np.abs(phi) < a) | (np.abs(phi) > np.pi - a)
+    return cone & (d2 < radius * radius) & (d2 > 0)
+
+
 def sensing_function(points: ArrayLike, pose: ArrayLike, fp: Footprint) -> FloatArray:
     """S_i(q_i, p), Eq. (3): (M,) values for (M, 2) points; zero outside the open sector.
 

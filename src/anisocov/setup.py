@@ -21,6 +21,7 @@ from .scenario import Scenario, ScenarioError
 from .sensing import Footprint
 from .sensing_disc import DiscFootprint
 from .supervisor import WaypointRules
+from .team import Team, build_team
 
 
 @dataclass(frozen=True)
@@ -34,7 +35,9 @@ class LoopParams:
     snapshot_steps / checkpoint_steps: step -> time [s];
     freeze_at: agent -> time of its actuator failure [s]; pose_noise_xy [m], pose_noise_theta
     [rad]; kernel ("auto", "numpy", "numba"); memory ("shared", "own"); c_star;
-    max_speed [m/s] and max_turn_rate [rad/s]: the limits applied to every policy (None: none).
+    max_speed [m/s] and max_turn_rate [rad/s]: the limits applied to every policy (None: none);
+    max_speed_each / max_turn_rate_each: (N,) per-agent limits of a mixed team (inf: none), or
+    None when every agent has the common one (docs/mixed.md).
     """
 
     dt: float
@@ -55,6 +58,8 @@ class LoopParams:
     c_star: float
     max_speed: float | None
     max_turn_rate: float | None
+    max_speed_each: FloatArray | None = None
+    max_turn_rate_each: FloatArray | None = None
 
     def frozen(self, i: int, t: float) -> bool:
         """Has agent i's actuator failed by time t (faults.freeze)?"""
@@ -67,7 +72,9 @@ class Setup:
 
     footprint: the sector S_i used for perception (what lies inside S_i, Sec. II); sensor: the
     footprint coverage is deposited with (Eq. (4)): the same sector, unless the policy brings
-    its own (`Policy.coverage_sensor`); policy: the policy's name; loop: `LoopParams`.
+    its own (`Policy.coverage_sensor`); policy: the policy's name; loop: `LoopParams`;
+    team: each agent's sensor, gains and limits (`team.Team`; uniform without
+    `[[agents.group]]`, and then `footprint`, `avoidance` and `gains` are every agent's).
     """
 
     scenario: Scenario
@@ -82,6 +89,7 @@ class Setup:
     sensor: Footprint | DiscFootprint
     policy: str
     loop: LoopParams
+    team: Team
 
 
 def _steps(times: tuple[float, ...], dt: float, n_steps: int) -> dict[int, float]:
@@ -97,6 +105,8 @@ def loop_params(scn: Scenario) -> LoopParams:
     freeze_at: dict[int, float] = {}
     for fault in scn.faults.freeze:
         freeze_at[fault.agent] = min(fault.time, freeze_at.get(fault.agent, np.inf))
+    team = build_team(scn)
+    limits_each = not team.uniform_limits
     return LoopParams(
         dt=dt,
         n_steps=n_steps,
@@ -116,6 +126,8 @@ def loop_params(scn: Scenario) -> LoopParams:
         c_star=scn.coverage.c_star,
         max_speed=scn.policy.max_speed,
         max_turn_rate=scn.policy.max_turn_rate,
+        max_speed_each=team.max_speed if limits_each else None,
+        max_turn_rate_each=team.max_turn_rate if limits_each else None,
     )
 
 
@@ -231,7 +243,7 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
     sensor = policy_class(scn.policy.name).coverage_sensor(scn)
     return Setup(
         scn, s, grid, fp, av, gains, obstacles, poses, rules, sensor, scn.policy.name,
-        loop_params(scn),
+        loop_params(scn), build_team(scn),
     )  # fmt: skip
 
 

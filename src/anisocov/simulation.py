@@ -84,7 +84,13 @@ class Simulation:
         self.omega = np.zeros(self.n)
         self.mode = np.zeros(self.n, dtype=np.int8)
         self.engine: Engine = make_engine(
-            lp.kernel, su.grid, su.sensor, self.n, lp.c_star, own=lp.memory == "own"
+            lp.kernel,
+            su.grid,
+            su.sensor,
+            self.n,
+            lp.c_star,
+            own=lp.memory == "own",
+            footprints=su.team.coverage_footprints(su.sensor),
         )
         self.memory = CoverageView(self.engine, su.grid)
         self.e0 = initial_error(su.grid, lp.c_star)
@@ -166,10 +172,16 @@ class Simulation:
             for i in np.flatnonzero(~obs.active).tolist():
                 u[i], w[i], mode[i] = 0.0, 0.0, COVERAGE
         self._check_finite(u, w, mode)  # before the limits, which would hide an infinity
-        if lp.max_speed is not None:
+        if lp.max_speed_each is not None:  # a mixed team: each agent its own (docs/mixed.md)
+            self.recorder.limited(speed=bool(np.any(np.abs(u) > lp.max_speed_each)))
+            u = np.clip(u, -lp.max_speed_each, lp.max_speed_each)
+        elif lp.max_speed is not None:
             self.recorder.limited(speed=bool(np.any(np.abs(u) > lp.max_speed)))
             u = np.clip(u, -lp.max_speed, lp.max_speed)
-        if lp.max_turn_rate is not None:
+        if lp.max_turn_rate_each is not None:
+            self.recorder.limited(turn=bool(np.any(np.abs(w) > lp.max_turn_rate_each)))
+            w = np.clip(w, -lp.max_turn_rate_each, lp.max_turn_rate_each)
+        elif lp.max_turn_rate is not None:
             self.recorder.limited(turn=bool(np.any(np.abs(w) > lp.max_turn_rate)))
             w = np.clip(w, -lp.max_turn_rate, lp.max_turn_rate)
         return u, w, mode
@@ -279,7 +291,10 @@ class Simulation:
                 "in the unicycle integration (1)"
             )
         moved_any = not np.array_equal(start_poses[:, :2], self.poses[:, :2])
-        rec.end_step(moved_any and blind_closing(start_poses, self.poses, self.setup.footprint))
+        team = None if self.setup.team.uniform_sensor else self.setup.team
+        rec.end_step(
+            moved_any and blind_closing(start_poses, self.poses, self.setup.footprint, team)
+        )
         self.step_index += 1
         moved = np.flatnonzero(np.any(self.poses != start_poses, axis=1))
         if moved.size:  # an agent that did not move keeps its footprint sample

@@ -17,7 +17,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..control import COVERAGE, TRANSIT, ControlGains, agent_control, local_coverage_control
+from ..control import (
+    COVERAGE,
+    TRANSIT,
+    ControlGains,
+    agent_control,
+    local_coverage_control,
+    team_coverage_control,
+)
 from ..coverage import initial_error
 from ..geometry import FloatArray
 from ..supervisor import is_stalled, select_waypoints
@@ -109,7 +116,13 @@ class PaperPolicy(Policy):
         """(N, 2): law (19) from a_i1, a_i2, or the waypoint pursuit of an agent in transit."""
         a = obs.integrals
         out = np.empty((a.shape[0], 2))  # law (19), vectorised over the agents
-        out[:, 0], out[:, 1] = local_coverage_control(a[:, 1], a[:, 2], self.gains)  # type: ignore[arg-type]
+        team = self.ctx.setup.team
+        if team.uniform_gains:
+            out[:, 0], out[:, 1] = local_coverage_control(a[:, 1], a[:, 2], self.gains)  # type: ignore[arg-type]
+        else:  # a mixed team: each agent's own k_u, k_omega (docs/mixed.md)
+            out[:, 0], out[:, 1] = team_coverage_control(
+                a[:, 1], a[:, 2], team.k_u, team.k_omega, self.gains.law
+            )
         for i in list(self.transit):
             tu, tw, arrived = self._transit_control(i, obs.poses[i])
             if arrived or obs.t > self.transit[i].deadline:
@@ -128,10 +141,12 @@ class PaperPolicy(Policy):
         w = nominal[:, 1].copy()
         mode = np.full(n, COVERAGE, dtype=np.int8)
         av = self.ctx.setup.avoidance
+        team = self.ctx.setup.team
         for i, neigh in percept.neighbours.items():
             if obs.active[i]:
                 base = (float(nominal[i, 0]), float(nominal[i, 1]))
-                u[i], w[i], mode[i] = agent_control(percept.seen[i], base, neigh, av, self.gains)
+                av_i = av if team.uniform_sensor else team.avoidance[i]  # R_i, alpha_i, beta_i
+                u[i], w[i], mode[i] = agent_control(percept.seen[i], base, neigh, av_i, self.gains)
         for i in self.transit:
             if mode[i] == COVERAGE:
                 mode[i] = TRANSIT
