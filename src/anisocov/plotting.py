@@ -211,11 +211,26 @@ def _sector_polygon(pose: FloatArray, radius: float, half_angle: float, n: int =
     return pts
 
 
+def _agent_sectors(ds: xr.Dataset) -> tuple[FloatArray, FloatArray]:
+    """(N,) sensing radius R_i and half-angle alpha_i of each agent: the dataset's per-agent
+    variables (a mixed team, docs/mixed.md), or the scenario-wide attributes of older files."""
+    n = int(ds.sizes["agent"])
+    if "agent_sensing_radius" in ds.variables and "agent_half_angle" in ds.variables:
+        return (
+            np.asarray(ds["agent_sensing_radius"].values, dtype=float),
+            np.asarray(ds["agent_half_angle"].values, dtype=float),
+        )
+    return (
+        np.full(n, float(ds.attrs["sensing_radius"])),
+        np.full(n, float(ds.attrs["half_angle"])),
+    )
+
+
 def _draw_agents(ax: Axes, ds: xr.Dataset, poses: FloatArray, marker_size: float = 3.0) -> None:
-    """Agents as small markers with their forward sensing sector outlines."""
-    radius = float(ds.attrs["sensing_radius"])
-    half = float(ds.attrs["half_angle"])
-    for pose in poses:
+    """Agents as small markers with their forward sensing sector outlines (each its own R_i,
+    alpha_i)."""
+    radii, halves = _agent_sectors(ds)
+    for pose, radius, half in zip(poses, radii.tolist(), halves.tolist(), strict=True):
         poly = _sector_polygon(pose, radius, half)
         ax.plot(poly[:, 0], poly[:, 1], zorder=4, **_sector_style(0.7))
     ax.plot(
@@ -567,16 +582,18 @@ def distances_figure(ds: xr.Dataset) -> Figure:
             color="0.4",
         )
     ax.axhline(float(ds.attrs["safety_radius"]), color="r", linewidth=1.5, label="Avoidance r")
-    ax.axhline(
-        float(ds.attrs["sensing_radius"]),
-        color="k",
-        linestyle="--",
-        linewidth=1.5,
-        label="Detection R",
-    )
+    radii = sorted(set(_agent_sectors(ds)[0].tolist()))  # one line per sensor of a mixed team
+    for k, big_r in enumerate(radii):
+        ax.axhline(
+            big_r,
+            color="k",
+            linestyle=("--", ":", "-.")[k % 3],
+            linewidth=1.5,
+            label="Detection R" if len(radii) == 1 else f"Detection R = {big_r:g} m",
+        )
     if t.size > 1:
         ax.set_xlim(float(t[0]), float(t[-1]))
-    ax.set_ylim(0.0, max(ax.get_ylim()[1], 1.15 * float(ds.attrs["sensing_radius"])))
+    ax.set_ylim(0.0, max(ax.get_ylim()[1], 1.15 * max(radii)))
     ax.set_title("Inter-agent distances")
     ax.set_xlabel("Time [s]")
     ax.set_ylabel("Distance [m]")
@@ -842,8 +859,7 @@ def animate(
     if fps < 1:
         raise ValueError(f"fps must be >= 1, got {fps}")
     ft, levels, captions = _animation_frames(ds, max_frames)
-    radius = float(ds.attrs["sensing_radius"])
-    half = float(ds.attrs["half_angle"])
+    radii, halves = _agent_sectors(ds)
 
     fig = _new_figure(5.6, 5.0)
     ax = fig.add_subplot()
@@ -874,7 +890,9 @@ def animate(
     def update(f: int) -> None:
         image.set_data(_masked_level(ds, levels[f]))
         poses = _poses_at(ds, _nearest_time_index(ds, float(ft[f])))
-        for line, pose in zip(sectors, poses, strict=True):
+        for line, pose, radius, half in zip(
+            sectors, poses, radii.tolist(), halves.tolist(), strict=True
+        ):
             poly = _sector_polygon(pose, radius, half)
             line.set_data(poly[:, 0], poly[:, 1])
         dots.set_data(poses[:, 0], poses[:, 1])

@@ -23,7 +23,9 @@ from .neighbours import nearest_each
 from .scenario import Scenario, dump_toml
 
 if TYPE_CHECKING:
+    from .geometry import FloatArray
     from .recorder import RunRecord
+    from .team import Team
 
 
 @dataclass
@@ -170,6 +172,7 @@ def build_dataset(rec: RunRecord) -> xr.Dataset:
             "obstacle_x": (("obstacle",), su.obstacles[:, 0], _attrs("m", "obstacle centre x")),
             "obstacle_y": (("obstacle",), su.obstacles[:, 1], _attrs("m", "obstacle centre y")),
             "obstacle_radius": (("obstacle",), su.obstacles[:, 2], _attrs("m", "obstacle radius")),
+            **_team_variables(su.team),
             "activation_time": (
                 ("activation",),
                 np.array(tr.activations, dtype=float),
@@ -225,6 +228,30 @@ def build_dataset(rec: RunRecord) -> xr.Dataset:
         },
     )
     return ds
+
+
+def _team_variables(team: Team) -> dict[str, Any]:
+    """Each agent's sensor, gains and limits on the agent dimension (docs/result-format.md):
+    the same for every agent unless the scenario has `[[agents.group]]` (docs/mixed.md)."""
+
+    def limit(x: FloatArray) -> FloatArray:
+        return np.where(np.isfinite(x), x, np.nan)  # NaN: no limit
+
+    a = ("agent",)
+    return {
+        "agent_group": (a, team.group.astype(np.int32), _attrs("1", "group of the agent")),
+        "agent_sensing_radius": (a, team.radius, _attrs("m", "sensing radius R_i")),
+        "agent_half_angle": (a, team.half_angle, _attrs("rad", "half-angle alpha_i")),
+        "agent_beta": (a, team.beta, _attrs("rad", "inner cone beta_i of (9), (12)")),
+        "agent_k_u": (a, team.k_u, _attrs("1", "k_u of (19a): u_i = k_u a_i1")),
+        "agent_k_omega": (a, team.k_omega, _attrs("1", "k_omega of (19b): w_i = k_omega a_i2")),
+        "agent_max_speed": (a, limit(team.max_speed), _attrs("m s-1", "|u_i| limit, NaN: none")),
+        "agent_max_turn_rate": (
+            a,
+            limit(team.max_turn_rate),
+            _attrs("rad s-1", "|omega_i| limit, NaN: none"),
+        ),
+    }
 
 
 def _attrs(units: str, long_name: str) -> dict[str, str]:
