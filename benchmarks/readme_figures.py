@@ -1,14 +1,17 @@
 """Regenerate the figures shown in the README (docs/img/) with the CLI's own commands.
 
-    python benchmarks/readme_figures.py
+    python benchmarks/readme_figures.py            # all
+    python benchmarks/readme_figures.py mixed      # only the mixed team's (docs/mixed.md)
 
 Runs `anisocov run` (paper scenario, seed 0) into a temporary directory and copies its Fig. 5
-and Fig. 6 PNGs, then `anisocov figure sensing` / `anisocov figure avoidance` for Figs. 2 and 4.
+and Fig. 6 PNGs, then `anisocov figure sensing` / `anisocov figure avoidance` for Figs. 2 and 4;
+and the `mixed` scenario's Fig. 5 montage and distances (seed 0) as mixed_*.png.
 """
 
 from __future__ import annotations
 
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -30,5 +33,19 @@ def run() -> None:
             raise SystemExit(f"anisocov figure {which} failed")
 
 
+def mixed() -> None:
+    IMG.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "mixed-seed0"
+        if main(["run", "mixed", "--seed", "0", "--out", str(out), "--quiet"]) != 0:
+            raise SystemExit("anisocov run mixed failed")
+        for name in ("fig5_coverage.png", "fig6a_distances.png"):
+            shutil.copy(out / name, IMG / f"mixed_{name}")
+
+
 if __name__ == "__main__":
-    run()
+    which = sys.argv[1:] or ["paper", "mixed"]
+    if "paper" in which:
+        run()
+    if "mixed" in which:
+        mixed()

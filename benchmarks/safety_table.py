@@ -1,8 +1,8 @@
 """Safety under crowding and faults: the acceptance table of docs/safety.md.
 
-For each built-in scenario (paper, crowded, obstacles, frozen) and each setting (the defaults;
-the paper's literal discrete-time law: no guard, v = 0 inside r, no sub-steps; the defaults plus
-the optional proximity ring), runs seeds 0..N-1 and prints one Markdown table:
+For each built-in scenario (paper, crowded, obstacles, frozen, mixed) and each setting (the
+defaults; the paper's literal discrete-time law: no guard, v = 0 inside r, no sub-steps; the
+defaults plus the optional proximity ring), runs seeds 0..N-1 and prints one Markdown table:
 
     python benchmarks/safety_table.py                  # 200 seeds (long: hours on 2 cores)
     python benchmarks/safety_table.py --seeds 20 --workers 2
@@ -26,7 +26,7 @@ from typing import Any
 from anisocov import load_scenario
 from anisocov.simulation import Simulation
 
-SCENARIOS = ("paper", "crowded", "obstacles", "frozen")
+SCENARIOS = ("paper", "crowded", "obstacles", "frozen", "mixed")
 SETTINGS: dict[str, list[str]] = {
     "defaults": [],
     "literal": [

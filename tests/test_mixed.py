@@ -367,3 +367,16 @@ def test_dataset_stores_each_agents_values_and_figures_draw_them():
         reach.append(float(np.hypot(xy[:, 0] - xy[0, 0], xy[:, 1] - xy[0, 1]).max()))
         assert np.min(np.hypot(px - xy[0, 0], py - xy[0, 1])) < 1e-9  # apex at an agent
     np.testing.assert_allclose(reach, [4.0, 4.0, 9.0, 9.0], rtol=1e-12)
+
+
+def test_coverage_limits_per_group_and_the_common_one():
+    from anisocov.limits import coverage_speed_bound, coverage_speed_bounds, coverage_turn_bounds
+
+    scn = load_scenario("mixed")
+    speeds = coverage_speed_bounds(scn)
+    for k, (fp, k_u) in enumerate(((WIDE, 0.535), (NARROW, 0.3))):
+        exact = k_u * 3.0 * sector_gradient_integrals(fp.radius, fp.half_angle)[0]
+        assert exact <= speeds[k] < exact * (1 + 1e-5)  # rounded up to 6 digits
+    assert coverage_speed_bound(scn) == max(speeds)
+    turn = 0.05 * 3.0 * sector_gradient_integrals(WIDE.radius, WIDE.half_angle)[1]
+    assert coverage_turn_bounds(scn)[0] == pytest.approx(turn, rel=1e-5)

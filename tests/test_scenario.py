@@ -239,7 +239,8 @@ def test_overflowing_values_become_scenario_errors() -> None:
 
 def test_missing_sources_name_the_source(tmp_path: Path) -> None:
     with pytest.raises(
-        ScenarioError, match=r"no built-in scenario.*built-in: crowded, frozen, mixed, obstacles, paper"
+        ScenarioError,
+        match=r"no built-in scenario.*built-in: crowded, frozen, mixed, obstacles, paper",
     ):
         read_scenario_dict("no-such-scenario")
     with pytest.raises(ScenarioError, match=r"does not exist"):

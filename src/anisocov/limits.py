@@ -1,6 +1,8 @@
 """Speed and turn-rate bounds of the paper's coverage law (19) in coverage mode, from the
 footprint integrals (18) and the sensing function (3) alone (docs/errata.md sections 8, 10):
 the default limits `anisocov compare` gives every policy, and the cruise speed of `ours`.
+A mixed team (docs/mixed.md): each group's bounds with its own R, alpha and gains
+(`coverage_speed_bounds`), the common ones the largest of them.
 Pure math on a scenario's numbers."""
 
 from __future__ import annotations
@@ -60,6 +62,29 @@ def _round_up(x: float, digits: int = 6) -> float:
     return math.ceil(x * scale - 1e-9) / scale
 
 
+def _per_group(scn: Scenario, which: int) -> list[float]:
+    """The bound of `coverage_speed_bound` (which = 0) or `coverage_turn_bound` (1) of each
+    `[[agents.group]]` with its own R, alpha and gain (docs/mixed.md)."""
+    from .team import group_values
+
+    out = []
+    for g in group_values(scn):
+        gain = g.k_u if which == 0 else g.k_omega
+        integral = sector_gradient_integrals(g.radius, g.half_angle)[which]
+        out.append(_round_up(gain * 3.0 * scn.coverage.c_star**2 * integral))
+    return out
+
+
+def coverage_speed_bounds(scn: Scenario) -> list[float]:
+    """`coverage_speed_bound` of each group of a mixed team, in group order [m/s]."""
+    return _per_group(scn, 0)
+
+
+def coverage_turn_bounds(scn: Scenario) -> list[float]:
+    """`coverage_turn_bound` of each group of a mixed team, in group order [rad/s]."""
+    return _per_group(scn, 1)
+
+
 def coverage_speed_bound(scn: Scenario) -> float:
     """The sharp coverage-mode speed bound of the paper's law [m/s] (docs/errata.md sec. 8):
 
@@ -71,6 +96,8 @@ def coverage_speed_bound(scn: Scenario) -> float:
     adversarial fields (errata sec. 10); the runs' `steps_speed_limited` counts whether the
     limit ever cut it.
     """
+    if scn.agents.group:  # a mixed team: the largest of its agents' (a common limit cuts none)
+        return max(coverage_speed_bounds(scn))
     i_s, _ = sector_gradient_integrals(scn.sensing.radius, scn.sensing.half_angle)
     return _round_up(scn.coverage.k_u * 3.0 * scn.coverage.c_star**2 * i_s)
 
@@ -78,6 +105,8 @@ def coverage_speed_bound(scn: Scenario) -> float:
 def coverage_turn_bound(scn: Scenario) -> float:
     """|omega_cov| = k_omega |a_i2| <= k_omega 3 C*^2 int_SF |dS/dtheta_i| dp [rad/s], the
     same argument as `coverage_speed_bound` (paper: 1.36 rad/s)."""
+    if scn.agents.group:
+        return max(coverage_turn_bounds(scn))
     _, i_t = sector_gradient_integrals(scn.sensing.radius, scn.sensing.half_angle)
     return _round_up(scn.coverage.k_omega * 3.0 * scn.coverage.c_star**2 * i_t)
 
@@ -94,7 +123,9 @@ def default_turn_limit(scn: Scenario) -> float:
 
 __all__ = [
     "coverage_speed_bound",
+    "coverage_speed_bounds",
     "coverage_turn_bound",
+    "coverage_turn_bounds",
     "default_turn_limit",
     "sector_gradient_integrals",
 ]
