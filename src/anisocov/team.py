@@ -135,11 +135,6 @@ class Team:
         """Every agent as the scenario-wide values: the loop runs exactly as without groups."""
         return self.uniform_sensor and self.uniform_gains and self.uniform_limits
 
-    @property
-    def largest(self) -> Footprint:
-        """The footprint with the most cells (sample buffers are sized by it)."""
-        return max(set(self.footprints), key=lambda f: (f.half_angle * f.radius**2, f.radius))
-
     def coverage_footprints(self, sensor: object) -> tuple[Footprint, ...] | None:
         """Each agent's footprint for the deposit (4), or None when every agent deposits with
         `sensor`: a uniform team, or a policy that brings its own sensor (not the [sensing]
