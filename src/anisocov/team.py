@@ -15,13 +15,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .avoidance import AvoidanceParams, coverage_speed_sup, pair_gain_bound
 from .geometry import FloatArray
-from .scenario import Scenario
 from .sensing import Footprint
+
+if TYPE_CHECKING:  # the scenario imports this module for its k_av default
+    from .scenario import Scenario
 
 
 @dataclass(frozen=True)
