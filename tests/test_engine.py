@@ -146,7 +146,7 @@ def test_parallel_deposit_and_integrals_equal_serial():
     serial = np.zeros((n, 3))
     kernels.gather_shared(fast.q_total, fast.idx, fast.counts, fast._levels)
     kernels.integrals_all(
-        fast._levels, fast.s, fast.g, fast.counts, poses[:, 2].copy(), 0.05,
+        fast._levels, fast.idx, fast.s, fast.g, fast.counts, poses[:, 2].copy(), 0.05,
         grid.cell_area, serial,
     )  # fmt: skip
     got = fast.integrals(poses[:, 2])

@@ -210,12 +210,27 @@ def _domain_sample(
     return FootprintSample(rr, cc, rr * grid.nx + cc, s, grad)
 
 
+Target = float | FloatArray
+"""C*: a constant, or per-cell targets C*(p) (`priority.py`). The footprint functions take
+C* at the sample's cells, (K,); the grid functions the (ny, nx) map."""
+
+
+def _on_domain(c_star: Target, grid: Grid) -> Target:
+    """C* at the cells of D, in the order of q[grid.in_domain]: the constant, or the map's."""
+    return (
+        c_star
+        if np.ndim(c_star) == 0
+        else np.asarray(c_star).reshape(grid.ny, grid.nx)[grid.in_domain]
+    )
+
+
 def footprint_integrals(
-    q_level: FloatArray, sample: FootprintSample, theta: float, c_star: float, cell_area: float
+    q_level: FloatArray, sample: FootprintSample, theta: float, c_star: Target, cell_area: float
 ) -> tuple[float, float, float]:
     """a_i0, a_i1, a_i2 of Eq. (18) over D_i, midpoint rule.
 
-    q_level: (K,) coverage level seen by the agent at the sample's cells (Q_i or Q).
+    q_level: (K,) coverage level seen by the agent at the sample's cells (Q_i or Q); c_star:
+    C*, or (K,) C*(p) at those cells (a priority map: C* - Q becomes C*(p) - Q throughout).
     a0 = int h''(C* - Q) S^2,  a1 = int h'(C* - Q) (dS/dx_i cos th + dS/dy_i sin th),
     a2 = int h'(C* - Q) dS/dtheta_i.
     """
@@ -229,24 +244,26 @@ def footprint_integrals(
     return a0, a1, a2
 
 
-def global_error(q_total: FloatArray, grid: Grid, c_star: float) -> float:
-    """E = int_D h(C* - Q) dp, Eq. (6). q_total: (ny, nx)."""
-    return float(h(c_star - q_total[grid.in_domain]).sum()) * grid.cell_area
+def global_error(q_total: FloatArray, grid: Grid, c_star: Target) -> float:
+    """E = int_D h(C* - Q) dp, Eq. (6). q_total: (ny, nx); c_star: C* or the (ny, nx) map."""
+    return float(h(_on_domain(c_star, grid) - q_total[grid.in_domain]).sum()) * grid.cell_area
 
 
-def initial_error(grid: Grid, c_star: float) -> float:
-    """E(0) = C*^3 |D| (Q = 0 everywhere)."""
-    return c_star**3 * grid.area
+def initial_error(grid: Grid, c_star: Target) -> float:
+    """E(0) = C*^3 |D| (Q = 0 everywhere); with a (ny, nx) map sum_D C*(p)^3 a_cell."""
+    if np.ndim(c_star) == 0:
+        return float(c_star) ** 3 * grid.area
+    return float(h(_on_domain(c_star, grid)).sum()) * grid.cell_area
 
 
 def local_error(
-    q_level: FloatArray, sample: FootprintSample, c_star: float, cell_area: float
+    q_level: FloatArray, sample: FootprintSample, c_star: Target, cell_area: float
 ) -> float:
     """e_i = int_{D_i} h(C* - Q_i) dp, Eq. (5). q_level: (K,) at the sample's cells."""
     return float(h(c_star - q_level).sum()) * cell_area
 
 
-def rate_sum(q_level: FloatArray, s: FloatArray, c_star: float) -> float:
+def rate_sum(q_level: FloatArray, s: FloatArray, c_star: Target) -> float:
     """sum_k h'(C* - Q_k) S_k over footprint cells: the coverage rate -e~ of Eq. (15) divided
     by the cell area (its one home: the integrals, the supervisor and the engines use it).
     q_level, s: (K,) level and S at the footprint's cells."""
@@ -254,13 +271,13 @@ def rate_sum(q_level: FloatArray, s: FloatArray, c_star: float) -> float:
 
 
 def rate_error(
-    q_level: FloatArray, sample: FootprintSample, c_star: float, cell_area: float
+    q_level: FloatArray, sample: FootprintSample, c_star: Target, cell_area: float
 ) -> float:
     """e~_i = -int_{D_i} h'(C* - Q_i) S_i dp, Eq. (15)."""
     return -rate_sum(q_level, sample.s, c_star) * cell_area
 
 
-def covered_fraction(q_total: FloatArray, grid: Grid, c_star: float) -> float:
-    """Fraction of D with Q >= C* (the plain covered fraction)."""
+def covered_fraction(q_total: FloatArray, grid: Grid, c_star: Target) -> float:
+    """Fraction of D with Q >= C* (the plain covered fraction); C*(p) with a (ny, nx) map."""
     inside = q_total[grid.in_domain]
-    return float(np.count_nonzero(inside >= c_star)) / max(1, inside.size)
+    return float(np.count_nonzero(inside >= _on_domain(c_star, grid))) / max(1, inside.size)

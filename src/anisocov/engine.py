@@ -159,19 +159,41 @@ class Engine:
     q_total: (ny*nx,) global level Q; memory: the `Memory` strategy (shared or own levels),
     q_own: (N, ny*nx) own levels Q_i, or None in shared mode (Q_i is then not stored).
     error: running E (6); n_covered: cells of D with Q >= C*.
+    c_star: the constant C*; c_star_map: (ny*nx,) per-cell C*(p) (`priority.py`) or None;
+    target: what the kernels are given, the map when there is one, else the constant.
     """
 
     name = "base"
     memory: Memory
 
-    def __init__(self, grid: Grid, fp: Footprint | DiscFootprint, n: int, c_star: float) -> None:
+    def __init__(
+        self,
+        grid: Grid,
+        fp: Footprint | DiscFootprint,
+        n: int,
+        c_star: float,
+        c_star_map: FloatArray | None = None,
+    ) -> None:
         self.grid = grid
         self.fp = fp
         self.n = n
         self.c_star = c_star
         self.q_total = np.zeros(grid.ny * grid.nx)
-        self.error = c_star**3 * grid.area
-        self.n_covered = 0
+        self.c_star_map: FloatArray | None = None
+        self.target: float | FloatArray = c_star
+        if c_star_map is None:
+            self.error = c_star**3 * grid.area
+            self.n_covered = 0
+        else:
+            cmap = np.ascontiguousarray(np.asarray(c_star_map, dtype=np.float64).ravel())
+            if cmap.shape != self.q_total.shape:
+                raise ValueError(f"c_star_map must have {grid.ny} x {grid.nx} cells")
+            self.c_star_map = self.target = cmap
+            self.error, self.n_covered = Engine.exact(self)  # E(0), cells with C*(p) = 0
+
+    def target_at(self, flat: np.ndarray) -> float | FloatArray:
+        """C* at the flat cells `flat`: the constant, or the map's values there."""
+        return self.c_star if self.c_star_map is None else self.c_star_map[flat]
 
     @property
     def q_own(self) -> FloatArray | None:
@@ -218,13 +240,15 @@ class Engine:
         supervisor to pick a waypoint heading."""
         smp = sample_footprint(self.grid, pose, self.fp)
         level = self.q_total[smp.flat]
-        return rate_sum(level, smp.s, self.c_star)
+        return rate_sum(level, smp.s, self.target_at(smp.flat))
 
     def exact(self) -> tuple[float, int]:
         """E and the covered count recomputed from Q (no state changes)."""
-        inside = self.q_total[self.grid.in_domain.ravel()]
-        error = float(h(self.c_star - inside).sum()) * self.grid.cell_area
-        return error, int(np.count_nonzero(inside >= self.c_star))
+        dom = self.grid.in_domain.ravel()
+        inside = self.q_total[dom]
+        c = self.c_star if self.c_star_map is None else self.c_star_map[dom]
+        error = float(h(c - inside).sum()) * self.grid.cell_area
+        return error, int(np.count_nonzero(inside >= c))
 
     def resync(self) -> None:
         """Recompute E and the covered count from Q (running sums drift by rounding)."""
@@ -237,9 +261,15 @@ class NumpyEngine(Engine):
     name = "numpy"
 
     def __init__(
-        self, grid: Grid, fp: Footprint | DiscFootprint, n: int, c_star: float, own: bool
+        self,
+        grid: Grid,
+        fp: Footprint | DiscFootprint,
+        n: int,
+        c_star: float,
+        own: bool,
+        c_star_map: FloatArray | None = None,
     ) -> None:
-        super().__init__(grid, fp, n, c_star)
+        super().__init__(grid, fp, n, c_star, c_star_map)
         self.memory = DenseOwnMemory(n, grid.ny * grid.nx) if own else SharedMemory()
         self.samples: list[FootprintSample] = []
 
@@ -251,9 +281,9 @@ class NumpyEngine(Engine):
             self.samples[i] = sample_footprint(self.grid, poses[i], self.fp)
 
     def deposit(self, weight: float) -> None:
-        c = self.c_star
         for smp in self.samples:
             idx = smp.flat
+            c = self.target_at(idx)
             add = weight * smp.s
             old = self.q_total[idx]
             new = old + add
@@ -267,7 +297,7 @@ class NumpyEngine(Engine):
         for i, smp in enumerate(self.samples):
             level = self.memory.level_at(self, i, smp.flat)
             out[i] = footprint_integrals(
-                level, smp, float(theta[i]), self.c_star, self.grid.cell_area
+                level, smp, float(theta[i]), self.target_at(smp.flat), self.grid.cell_area
             )
         return out
 
@@ -280,10 +310,18 @@ class NumbaEngine(Engine):
 
     name = "numba"
 
-    def __init__(self, grid: Grid, fp: Footprint, n: int, c_star: float, own: bool) -> None:
+    def __init__(
+        self,
+        grid: Grid,
+        fp: Footprint,
+        n: int,
+        c_star: float,
+        own: bool,
+        c_star_map: FloatArray | None = None,
+    ) -> None:
         from . import kernels
 
-        super().__init__(grid, fp, n, c_star)
+        super().__init__(grid, fp, n, c_star, c_star_map)
         self.sector = fp  # the compiled kernels sample the sector only (make_engine)
         self.memory = TiledOwnMemory(grid, fp, n) if own else SharedMemory()
         self._k = kernels
@@ -335,12 +373,12 @@ class NumbaEngine(Engine):
     def deposit(self, weight: float) -> None:
         if self._parallel():
             de, dn = self._k.deposit_banded(
-                self.q_total, self.idx, self.s, self.counts, weight, self.c_star,
+                self.q_total, self.idx, self.s, self.counts, weight, self.target,
                 self._band_cells, self._nbands,
             )  # fmt: skip
         else:
             de, dn = self._k.deposit_all(
-                self.q_total, self.idx, self.s, self.counts, weight, self.c_star
+                self.q_total, self.idx, self.s, self.counts, weight, self.target
             )
         self.error += de * self.grid.cell_area
         self.n_covered += dn
@@ -354,12 +392,12 @@ class NumbaEngine(Engine):
         # many agents, shared Q: one banded pass reads the levels and deposits (Q stays in cache)
         g = self.grid
         de, dn = self._k.gather_deposit_banded(
-            self.q_total, self.idx, self.s, self.counts, weight, self.c_star, self._band_cells,
+            self.q_total, self.idx, self.s, self.counts, weight, self.target, self._band_cells,
             self._nbands, self._levels,
         )  # fmt: skip
         self._k.integrals_all_parallel(
-            self._levels, self.s, self.g, self.counts, np.ascontiguousarray(theta), self.c_star,
-            g.cell_area, self._out,
+            self._levels, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
+            self.target, g.cell_area, self._out,
         )  # fmt: skip
         return self._out.copy(), (self.error + de * g.cell_area, self.n_covered + int(dn))
 
@@ -367,20 +405,20 @@ class NumbaEngine(Engine):
         if self.memory.fused and self._parallel():  # gather and integrals in one parallel pass
             self._k.gather_integrals_parallel(
                 self.q_total, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
-                self.c_star, self.grid.cell_area, self._levels, self._out,
+                self.target, self.grid.cell_area, self._levels, self._out,
             )  # fmt: skip
             return self._out.copy()
         self.memory.gather(self)
         self._k.integrals_all(
-            self._levels, self.s, self.g, self.counts, np.ascontiguousarray(theta),
-            self.c_star, self.grid.cell_area, self._out,
+            self._levels, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
+            self.target, self.grid.cell_area, self._out,
         )  # fmt: skip
         return self._out.copy()
 
     def exact(self) -> tuple[float, int]:
         if self.grid.nx * self.grid.ny < RESYNC_COMPILED_MIN_CELLS:
             return super().exact()
-        total, covered = self._k.error_and_covered(self.q_total, self._dom, self.c_star, 65536)
+        total, covered = self._k.error_and_covered(self.q_total, self._dom, self.target, 65536)
         return float(total) * self.grid.cell_area, int(covered)
 
     def coverage_rate(self, pose: FloatArray) -> float:
@@ -390,7 +428,7 @@ class NumbaEngine(Engine):
             g.cell, g.nx, g.ny, self._dom, self._scratch_idx, self._scratch_s, self._scratch_g,
         )  # fmt: skip
         level = self.q_total[self._scratch_idx[:k]]
-        return rate_sum(level, self._scratch_s[:k], self.c_star)
+        return rate_sum(level, self._scratch_s[:k], self.target_at(self._scratch_idx[:k]))
 
     def sample_of(self, i: int) -> FootprintSample:
         """Agent i's current sample as a `FootprintSample` (for tests and inspection)."""
@@ -445,8 +483,10 @@ def make_engine(
     n: int,
     c_star: float,
     own: bool,
+    c_star_map: FloatArray | None = None,
 ) -> Engine:
     """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy.
+    c_star_map: (ny, nx) or (ny*nx,) per-cell C*(p) (`priority.target_map`), None: constant.
 
     The compiled kernels sample the sector footprint only: for a `DiscFootprint` (the
     isotropic baseline's sensor) "auto" takes the NumPy engine and "numba" is refused.
@@ -459,9 +499,9 @@ def make_engine(
                 "NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
             )
         # NumpyEngine hands fp to coverage.sample_footprint only, which takes both footprints
-        return NumpyEngine(grid, fp, n, c_star, own)
+        return NumpyEngine(grid, fp, n, c_star, own, c_star_map)
     if kernel == "numba" or (kernel == "auto" and numba_available()):
         if not numba_available():
             raise ImportError("simulation.kernel = 'numba' needs numba (pip install numba)")
-        return NumbaEngine(grid, fp, n, c_star, own)
-    return NumpyEngine(grid, fp, n, c_star, own)
+        return NumbaEngine(grid, fp, n, c_star, own, c_star_map)
+    return NumpyEngine(grid, fp, n, c_star, own, c_star_map)

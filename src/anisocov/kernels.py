@@ -14,6 +14,8 @@ import math
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.extending import overload
 
 # Rational approximation of atan on [0, 0.66] with Cephes' range reduction (S. L. Moshier,
 # Cephes Math Library, atan.c): relative error ~2e-16 on the whole line. Inside a sector of
@@ -217,6 +219,23 @@ def sample_all_parallel(
         )
 
 
+def target_at(c_star: float | np.ndarray, j: int) -> float:
+    """C* of flat cell j: the constant C*, or c_star[j] for a per-cell map (ny*nx,) (issue 13,
+    `priority.py`). Compiled kernels take either; numba specialises each kernel on the type,
+    so the constant case compiles to the code it had before the maps (the same numbers, bit
+    for bit, and no extra load per cell)."""
+    if isinstance(c_star, np.ndarray):
+        return float(c_star[j])
+    return float(c_star)
+
+
+@overload(target_at, inline="always")
+def _target_at_compiled(c_star, j):  # type: ignore[no-untyped-def]
+    if isinstance(c_star, types.Array):
+        return lambda c_star, j: c_star[j]
+    return lambda c_star, j: c_star
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _deposit_range(
     q: np.ndarray,
@@ -225,21 +244,23 @@ def _deposit_range(
     k0: int,
     k1: int,
     weight: float,
-    c_star: float,
+    c_star: float | np.ndarray,
 ) -> tuple[float, int]:
-    """Q += weight * S_i on one agent's samples k0..k1-1; returns (dE / cell_area, covered +)."""
+    """Q += weight * S_i on one agent's samples k0..k1-1; returns (dE / cell_area, covered +).
+    c_star: C*, or the per-cell map C*(p) (ny*nx,) (`target_at`)."""
     de = 0.0
     dn = 0
     for k in range(k0, k1):
         j = idx_i[k]
         old = q[j]
         new = old + weight * s_i[k]
-        a = c_star - old
-        b = c_star - new
+        cs = target_at(c_star, j)
+        a = cs - old
+        b = cs - new
         ha = a * a * a if a > 0.0 else 0.0
         hb = b * b * b if b > 0.0 else 0.0
         de += hb - ha
-        if new >= c_star and old < c_star:
+        if new >= cs and old < cs:
             dn += 1
         q[j] = new
     return de, dn
@@ -252,7 +273,7 @@ def deposit_all(
     s: np.ndarray,
     counts: np.ndarray,
     weight: float,
-    c_star: float,
+    c_star: float | np.ndarray,
 ) -> tuple[float, int]:
     """Q += weight * S_i for every agent in turn (overlaps add up); returns (dE / cell_area,
     change of the covered count), exactly as the NumPy deposit."""
@@ -284,7 +305,7 @@ def _deposit_band(
     s: np.ndarray,
     counts: np.ndarray,
     weight: float,
-    c_star: float,
+    c_star: float | np.ndarray,
     lo: int,
     hi: int,
 ) -> tuple[float, int]:
@@ -306,7 +327,7 @@ def deposit_banded(
     s: np.ndarray,
     counts: np.ndarray,
     weight: float,
-    c_star: float,
+    c_star: float | np.ndarray,
     band_cells: int,
     nbands: int,
 ) -> tuple[float, int]:
@@ -330,7 +351,7 @@ def gather_deposit_banded(
     s: np.ndarray,
     counts: np.ndarray,
     weight: float,
-    c_star: float,
+    c_star: float | np.ndarray,
     band_cells: int,
     nbands: int,
     levels: np.ndarray,
@@ -438,23 +459,25 @@ def gather_tiled(
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _integrals_one(
     levels: np.ndarray,
+    idx: np.ndarray,
     s: np.ndarray,
     g: np.ndarray,
     counts: np.ndarray,
     theta: np.ndarray,
-    c_star: float,
+    c_star: float | np.ndarray,
     cell_area: float,
     out: np.ndarray,
     i: int,
 ) -> None:
-    """a_i0, a_i1, a_i2 of Eq. (18) for agent i into out[i]."""
+    """a_i0, a_i1, a_i2 of Eq. (18) for agent i into out[i]; C* at the k-th sample is
+    target_at(c_star, idx[i, k]) (idx is not read for a constant C*)."""
     ct = math.cos(theta[i])
     st = math.sin(theta[i])
     a0 = 0.0
     a1 = 0.0
     a2 = 0.0
     for k in range(counts[i]):
-        w = c_star - levels[i, k]
+        w = target_at(c_star, idx[i, k]) - levels[i, k]
         if w <= 0.0:
             continue
         hp = 3.0 * w * w
@@ -470,11 +493,12 @@ def _integrals_one(
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def integrals_all(
     levels: np.ndarray,
+    idx: np.ndarray,
     s: np.ndarray,
     g: np.ndarray,
     counts: np.ndarray,
     theta: np.ndarray,
-    c_star: float,
+    c_star: float | np.ndarray,
     cell_area: float,
     out: np.ndarray,
 ) -> None:
@@ -483,7 +507,7 @@ def integrals_all(
     levels: (N, M) the coverage level each agent is given at its sample cells (Q or Q_i).
     """
     for i in range(counts.shape[0]):
-        _integrals_one(levels, s, g, counts, theta, c_star, cell_area, out, i)
+        _integrals_one(levels, idx, s, g, counts, theta, c_star, cell_area, out, i)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
@@ -494,7 +518,7 @@ def gather_integrals_parallel(
     g: np.ndarray,
     counts: np.ndarray,
     theta: np.ndarray,
-    c_star: float,
+    c_star: float | np.ndarray,
     cell_area: float,
     levels: np.ndarray,
     out: np.ndarray,
@@ -504,28 +528,29 @@ def gather_integrals_parallel(
     for i in nb.prange(counts.shape[0]):
         for k in range(counts[i]):
             levels[i, k] = q[idx[i, k]]
-        _integrals_one(levels, s, g, counts, theta, c_star, cell_area, out, i)
+        _integrals_one(levels, idx, s, g, counts, theta, c_star, cell_area, out, i)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 def integrals_all_parallel(
     levels: np.ndarray,
+    idx: np.ndarray,
     s: np.ndarray,
     g: np.ndarray,
     counts: np.ndarray,
     theta: np.ndarray,
-    c_star: float,
+    c_star: float | np.ndarray,
     cell_area: float,
     out: np.ndarray,
 ) -> None:
     """`integrals_all`, one agent per task over all cores."""
     for i in nb.prange(counts.shape[0]):
-        _integrals_one(levels, s, g, counts, theta, c_star, cell_area, out, i)
+        _integrals_one(levels, idx, s, g, counts, theta, c_star, cell_area, out, i)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 def error_and_covered(
-    q: np.ndarray, in_domain: np.ndarray, c_star: float, chunk: int
+    q: np.ndarray, in_domain: np.ndarray, c_star: float | np.ndarray, chunk: int
 ) -> tuple[float, int]:
     """(sum of h(C* - Q) over the cells of D, count of cells of D with Q >= C*): E / cell area
     and the covered count of `Engine.resync`, in one pass over all cores. Cells are summed in
@@ -540,7 +565,7 @@ def error_and_covered(
         for j in range(c * chunk, min(n, (c + 1) * chunk)):
             if not in_domain[j]:
                 continue
-            w = c_star - q[j]
+            w = target_at(c_star, j) - q[j]
             if w > 0.0:
                 acc += w * w * w
             else:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import functools
 import math
 
+from .priority import max_target
 from .scenario import Scenario
 
 
@@ -69,17 +70,17 @@ def coverage_speed_bound(scn: Scenario) -> float:
     (k_u = 0.535, C* = 1, R = 6, alpha = pi/6): 3.20 m/s. Rounded up to 6 significant digits.
     On the 0.1 m grid the discrete a_i1 may exceed the continuous integral by up to ~20 % at
     adversarial fields (errata sec. 10); the runs' `steps_speed_limited` counts whether the
-    limit ever cut it.
+    limit ever cut it. With a priority map C* is its max (`priority.max_target`).
     """
     i_s, _ = sector_gradient_integrals(scn.sensing.radius, scn.sensing.half_angle)
-    return _round_up(scn.coverage.k_u * 3.0 * scn.coverage.c_star**2 * i_s)
+    return _round_up(scn.coverage.k_u * 3.0 * max_target(scn) ** 2 * i_s)
 
 
 def coverage_turn_bound(scn: Scenario) -> float:
     """|omega_cov| = k_omega |a_i2| <= k_omega 3 C*^2 int_SF |dS/dtheta_i| dp [rad/s], the
     same argument as `coverage_speed_bound` (paper: 1.36 rad/s)."""
     _, i_t = sector_gradient_integrals(scn.sensing.radius, scn.sensing.half_angle)
-    return _round_up(scn.coverage.k_omega * 3.0 * scn.coverage.c_star**2 * i_t)
+    return _round_up(scn.coverage.k_omega * 3.0 * max_target(scn) ** 2 * i_t)
 
 
 def default_turn_limit(scn: Scenario) -> float:

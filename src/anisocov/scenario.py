@@ -128,6 +128,98 @@ class CoverageConfig(_Section):
     memory: Literal["shared", "own"] = "shared"
 
 
+class PriorityPreset(_Section):
+    """One named preset of a priority map (`priority.py`): what it adds to or sets in C*(p).
+
+    gaussian: x, y, sigma, peak; ramp: axis, start, end, rise; band: axis, start, end, level;
+    zone: level and a rectangle x0, y0, x1, y1 or a circle x, y, radius.
+    """
+
+    kind: Literal["gaussian", "ramp", "band", "zone"]
+    x: float | None = None
+    y: float | None = None
+    sigma: float | None = Field(None, gt=0)
+    peak: float | None = None
+    axis: Literal["x", "y"] | None = None
+    start: float | None = None
+    end: float | None = None
+    rise: float | None = None
+    level: float | None = Field(None, ge=0)
+    x0: float | None = None
+    y0: float | None = None
+    x1: float | None = None
+    y1: float | None = None
+    radius: float | None = Field(None, gt=0)
+
+    @model_validator(mode="after")
+    def _keys_of_kind(self) -> PriorityPreset:
+        rect = ("x0", "y0", "x1", "y1")
+        need = {
+            "gaussian": ("x", "y", "sigma", "peak"),
+            "ramp": ("axis", "start", "end", "rise"),
+            "band": ("axis", "start", "end", "level"),
+            "zone": ("level",) + (("x", "y", "radius") if self.radius is not None else rect),
+        }[self.kind]
+        given = {k for k in type(self).model_fields if k != "kind" and getattr(self, k) is not None}
+        missing = [k for k in need if k not in given]
+        extra = sorted(given - set(need))
+        if missing or extra:
+            what = f"needs {', '.join(need)}"
+            if self.kind == "zone":
+                what = "needs level and either x0, y0, x1, y1 (a rectangle) or x, y, radius"
+            wrong = f"; missing {', '.join(missing)}" if missing else ""
+            wrong += f"; {', '.join(extra)} not allowed here" if extra else ""
+            raise ValueError(f"a '{self.kind}' priority preset {what}{wrong}")
+        if self.kind in ("ramp", "band") and not self.start < self.end:  # type: ignore[operator]
+            raise ValueError(
+                f"a '{self.kind}' priority preset needs start < end, got {self.start}, {self.end}"
+            )
+        if (
+            self.kind == "zone"
+            and self.radius is None
+            and not (
+                self.x0 < self.x1 and self.y0 < self.y1  # type: ignore[operator]
+            )
+        ):
+            raise ValueError(
+                f"a 'zone' rectangle needs x0 < x1 and y0 < y1, got ({self.x0}, {self.y0}, "
+                f"{self.x1}, {self.y1})"
+            )
+        return self
+
+
+class PriorityConfig(_Section):
+    """Per-cell targets C*(p) (`priority.py`, docs/priority.md): presets or an array file.
+    Neither given: the constant coverage.c_star (the paper)."""
+
+    presets: tuple[PriorityPreset, ...] = Field(
+        (), description="named presets applied in order to `base`"
+    )
+    base: float | None = Field(
+        None, ge=0, description="background level of the presets; default coverage.c_star"
+    )
+    file: str | None = Field(None, description="a .png, .npy or .nc map resampled to the grid")
+    variable: str | None = Field(
+        None, description="NetCDF variable; default c_star or the only 2-D one"
+    )
+    low: float = Field(0.0, ge=0, description="C* of a black image pixel")
+    high: float | None = Field(
+        None, ge=0, description="C* of a white image pixel; default coverage.c_star"
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> PriorityConfig:
+        if self.file is not None and self.presets:
+            raise ValueError("give priority.file or priority.presets, not both")
+        if self.base is not None and not self.presets:
+            raise ValueError("priority.base is the background of priority.presets; give presets")
+        if self.file is None:
+            for k in ("variable", "high"):
+                if getattr(self, k) is not None:
+                    raise ValueError(f"priority.{k} applies to priority.file; give a file")
+        return self
+
+
 class AvoidanceConfig(_Section):
     """Conical avoidance and the avoidance law (Sec. IV)."""
 
@@ -333,6 +425,7 @@ class Scenario(_Section):
     agents: AgentsConfig = AgentsConfig()
     sensing: SensingConfig = SensingConfig()
     coverage: CoverageConfig = CoverageConfig()
+    priority: PriorityConfig = PriorityConfig()
     avoidance: AvoidanceConfig = AvoidanceConfig()
     supervisor: SupervisorConfig = SupervisorConfig()
     obstacles: ObstaclesConfig = ObstaclesConfig()
@@ -414,6 +507,14 @@ class Scenario(_Section):
         return self
 
     @model_validator(mode="after")
+    def _priority_map(self) -> Scenario:
+        from . import priority  # reads the map file, if any: a bad map is refused at load
+
+        if priority.has_map(self):
+            priority.target_map(self, priority.domain_grid(self))
+        return self
+
+    @model_validator(mode="after")
     def _bounded_work(self) -> Scenario:
         _planned_work(self, None)
         return self
@@ -443,9 +544,10 @@ class Scenario(_Section):
         if self.avoidance.k_av is not None:
             return self.avoidance.k_av
         from .avoidance import gain_bound  # the one home of the Theorem 2 bound
+        from .priority import max_target  # C*(p) <= its max bounds h' on every cell
 
         c = self.coverage
-        bound = gain_bound(c.k_u, c.c_star, self.sensing.radius, self.sensing.half_angle)
+        bound = gain_bound(c.k_u, max_target(self), self.sensing.radius, self.sensing.half_angle)
         return self.avoidance.k_av_margin * bound
 
     def to_toml(self) -> str:

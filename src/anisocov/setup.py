@@ -67,7 +67,9 @@ class Setup:
 
     footprint: the sector S_i used for perception (what lies inside S_i, Sec. II); sensor: the
     footprint coverage is deposited with (Eq. (4)): the same sector, unless the policy brings
-    its own (`Policy.coverage_sensor`); policy: the policy's name; loop: `LoopParams`.
+    its own (`Policy.coverage_sensor`); policy: the policy's name; loop: `LoopParams`;
+    c_star_map: (ny, nx) per-cell targets C*(p) of `[priority]` (`priority.target_map`), or
+    None for the constant `loop.c_star`.
     """
 
     scenario: Scenario
@@ -82,6 +84,12 @@ class Setup:
     sensor: Footprint | DiscFootprint
     policy: str
     loop: LoopParams
+    c_star_map: FloatArray | None = None
+
+    @property
+    def c_star_field(self) -> float | FloatArray:
+        """C* as its readers take it: the (ny, nx) map C*(p), or the constant C*."""
+        return self.loop.c_star if self.c_star_map is None else self.c_star_map
 
 
 def _steps(times: tuple[float, ...], dt: float, n_steps: int) -> dict[int, float]:
@@ -231,8 +239,21 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
     sensor = policy_class(scn.policy.name).coverage_sensor(scn)
     return Setup(
         scn, s, grid, fp, av, gains, obstacles, poses, rules, sensor, scn.policy.name,
-        loop_params(scn),
+        loop_params(scn), _c_star_map(scn, grid),
     )  # fmt: skip
+
+
+def _c_star_map(scn: Scenario, grid: Grid) -> FloatArray | None:
+    """`priority.target_map` of the scenario, read-only (None: no map)."""
+    from .priority import target_map
+
+    try:
+        cmap = target_map(scn, grid)
+    except ValueError as err:  # validated at load; a file changed since then
+        raise ScenarioError(str(err)) from None
+    if cmap is not None:
+        cmap.flags.writeable = False
+    return cmap
 
 
 __all__ = [

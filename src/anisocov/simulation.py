@@ -84,10 +84,11 @@ class Simulation:
         self.omega = np.zeros(self.n)
         self.mode = np.zeros(self.n, dtype=np.int8)
         self.engine: Engine = make_engine(
-            lp.kernel, su.grid, su.sensor, self.n, lp.c_star, own=lp.memory == "own"
-        )
+            lp.kernel, su.grid, su.sensor, self.n, lp.c_star, own=lp.memory == "own",
+            c_star_map=su.c_star_map,
+        )  # fmt: skip
         self.memory = CoverageView(self.engine, su.grid)
-        self.e0 = initial_error(su.grid, lp.c_star)
+        self.e0 = initial_error(su.grid, su.c_star_field)
         self.n_domain = int(su.grid.in_domain.sum())
         self.noise_rng = np.random.default_rng([su.seed, 2])
         self.policy: Policy = make_policy(
