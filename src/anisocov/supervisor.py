@@ -10,6 +10,11 @@ footprint would cover fastest, i.e. maximises -e~ = int h'(C* - Q) S (Eq. (15));
 `exclusion` from the others, `clearance` from obstacles and `wall_margin` from walls (a cell next
 to an obstacle can be a target: it is seen from a distance). With standoff = 0
 the agent sits on p* itself, as in the paper (whose camera apex then does not see p*).
+
+Priorities (`priority.py`): with a per-cell target C*(p) every C* above is C*(p) — a cell is
+uncovered while Q(p) < C*(p), and the deficit in (23) is C*(p) - Q(p), so a cell of high
+priority (large C*(p)) is cheaper by mu2 (1 / (C*_lo - Q)^2 - 1 / (C*_hi - Q)^2) than a cell of
+low priority at the same level and distance. A constant C* gives the paper's (23) unchanged.
 """
 
 from __future__ import annotations
@@ -61,9 +66,14 @@ class WaypointRules:
 
 
 def waypoint_cost(
-    positions: FloatArray, p_i: FloatArray, q_vals: FloatArray, c_star: float, rules: WaypointRules
+    positions: FloatArray,
+    p_i: FloatArray,
+    q_vals: FloatArray,
+    c_star: float | FloatArray,
+    rules: WaypointRules,
 ) -> FloatArray:
-    """Eq. (23a): mu1 |p_i - p| + mu2 / (C* - Q(p))^2 for (M, 2) candidate points, Q < C*."""
+    """Eq. (23a): mu1 |p_i - p| + mu2 / (C* - Q(p))^2 for (M, 2) candidate points, Q < C*
+    (c_star: C*, or (M,) C*(p) at the candidates: the deficit weighed by priority)."""
     dist = np.hypot(positions[:, 0] - p_i[0], positions[:, 1] - p_i[1])
     gap = c_star - q_vals
     return rules.mu1 * dist + rules.mu2 / (gap * gap)
@@ -102,29 +112,48 @@ Scorer = Callable[[FloatArray], float]
 """score(pose) = int h'(C* - Q) S over the footprint at `pose` (the coverage rate, -e~)."""
 
 
-def candidate_cells(
-    q_total: FloatArray, grid: Grid, c_star: float, max_cells: int = MAX_CANDIDATES
-) -> tuple[FloatArray, FloatArray]:
-    """Uncovered cells of D as (M, 2) centres and (M,) levels.
-
-    When more than `max_cells` cells are uncovered (large domains), each square block of b x b
-    cells is represented by its least covered uncovered cell, with b the smallest block size
-    that brings the count under `max_cells`; a target is then exact to within b cells.
-    """
+def _uncovered(
+    q_total: FloatArray, grid: Grid, c_star: float | FloatArray, max_cells: int
+) -> np.ndarray:
+    """Flat indices of the candidate cells of `candidate_cells`."""
     flat = q_total.ravel()
-    mask = grid.in_domain.ravel() & (flat < c_star)
+    target: float | FloatArray = (
+        float(c_star) if np.ndim(c_star) == 0 else np.asarray(c_star).ravel()
+    )
+    mask = grid.in_domain.ravel() & (flat < target)
     uncovered = np.flatnonzero(mask)
     if uncovered.size > max_cells:
         b = max(2, math.ceil(math.sqrt(uncovered.size / max_cells)))
         rows, cols = np.divmod(uncovered, grid.nx)
         block = (rows // b) * (grid.nx // b + 1) + cols // b
-        order = np.lexsort((flat[uncovered], block))  # by block, then by level
+        key = flat[uncovered]
+        if isinstance(target, np.ndarray):
+            key = key - target[uncovered]
+        order = np.lexsort((key, block))  # by block, then by level (by deficit with a map)
         first = np.ones(order.size, dtype=bool)
         first[1:] = block[order[1:]] != block[order[:-1]]
         uncovered = uncovered[order[first]]
-    rows, cols = np.divmod(uncovered, grid.nx)
-    pts = np.column_stack([grid.x0 + (cols + 0.5) * grid.cell, grid.y0 + (rows + 0.5) * grid.cell])
-    return pts, flat[uncovered]
+    return uncovered
+
+
+def candidate_cells(
+    q_total: FloatArray, grid: Grid, c_star: float | FloatArray, max_cells: int = MAX_CANDIDATES
+) -> tuple[FloatArray, FloatArray]:
+    """Uncovered cells of D (Q < C*, or Q < C*(p) for a (ny, nx) map) as (M, 2) centres and
+    (M,) levels.
+
+    When more than `max_cells` cells are uncovered (large domains), each square block of b x b
+    cells is represented by its least covered uncovered cell (largest deficit C*(p) - Q with a
+    map), with b the smallest block size that brings the count under `max_cells`; a target is
+    then exact to within b cells.
+    """
+    uncovered = _uncovered(q_total, grid, c_star, max_cells)
+    return _centres(grid, uncovered), q_total.ravel()[uncovered]
+
+
+def _centres(grid: Grid, flat: np.ndarray) -> FloatArray:
+    rows, cols = np.divmod(flat, grid.nx)
+    return np.column_stack([grid.x0 + (cols + 0.5) * grid.cell, grid.y0 + (rows + 0.5) * grid.cell])
 
 
 def select_waypoints(
@@ -134,14 +163,15 @@ def select_waypoints(
     agents: list[int],
     obstacles: FloatArray,
     fp: Footprint,
-    c_star: float,
+    c_star: float | FloatArray,
     rules: WaypointRules,
     rng: np.random.Generator,
     scorer: Scorer | None = None,
 ) -> dict[int, FloatArray]:
     """Steps (ii)-(iii): a new pose (3,) for each listed agent that can get one.
 
-    q_total: (ny, nx) global level; poses: (N, 3) current poses; agents: who gets a waypoint,
+    q_total: (ny, nx) global level; c_star: C* or the (ny, nx) map C*(p) (the deficit of (23)
+    is then C*(p) - Q(p)); poses: (N, 3) current poses; agents: who gets a waypoint,
     in order (each later agent also avoids earlier agents' new waypoints); obstacles: (K, 3);
     scorer: coverage rate of a candidate pose (default: NumPy footprint sampling).
     Agents for which no admissible cell exists are left out of the returned mapping.
@@ -149,14 +179,18 @@ def select_waypoints(
     Cost: (23) is evaluated on every candidate cell (O(M) per agent); exclusion is then checked
     only for the cheapest cells, in order, with a k-d tree over the other agents' positions.
     """
-    pts, q_vals = candidate_cells(q_total, grid, c_star)
+    uncovered = _uncovered(q_total, grid, c_star, MAX_CANDIDATES)
+    pts, q_vals = _centres(grid, uncovered), q_total.ravel()[uncovered]
     if pts.shape[0] == 0:
         return {}
+    per_cell = np.ndim(c_star) != 0
+    c_vals = np.asarray(c_star).ravel()[uncovered] if per_cell else c_star
     if scorer is None:
 
         def scorer(pose: FloatArray) -> float:
             smp = sample_footprint(grid, pose, fp)
-            return rate_sum(q_total[smp.rows, smp.cols], smp.s, c_star)
+            c = np.asarray(c_star).ravel()[smp.flat] if per_cell else c_star
+            return rate_sum(q_total[smp.rows, smp.cols], smp.s, c)
 
     chosen: dict[int, FloatArray] = {}
     offset = rng.uniform(0.0, 2.0 * math.pi)
@@ -165,7 +199,7 @@ def select_waypoints(
         fixed += [p[:2] for p in chosen.values()]
         others = np.array(fixed).reshape(-1, 2)
         tree = cKDTree(others) if others.shape[0] else None
-        cost = waypoint_cost(pts, poses[i, :2], q_vals, c_star, rules)
+        cost = waypoint_cost(pts, poses[i, :2], q_vals, c_vals, rules)
         for excl in dict.fromkeys((rules.exclusion, rules.fallback_exclusion)):
             used = replace(rules, exclusion=excl)
             pose = _first_admissible(pts, cost, tree, others, grid, obstacles, c_star, used,
@@ -183,7 +217,7 @@ def _first_admissible(
     others: FloatArray,
     grid: Grid,
     obstacles: FloatArray,
-    c_star: float,
+    c_star: float | FloatArray,
     rules: WaypointRules,
     offset: float,
     scorer: Scorer,

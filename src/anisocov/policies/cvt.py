@@ -62,6 +62,7 @@ from scipy.spatial import cKDTree
 
 from ..coverage import Grid, sample_footprint
 from ..geometry import FloatArray, wrap_angle
+from ..priority import flat_target
 from ..sensing import Footprint
 from .base import Observation, Policy, PolicyContext
 
@@ -251,7 +252,7 @@ class CvtPolicy(Policy):
         scn = su.scenario
         self.grid: Grid = su.grid
         self.fp: Footprint = su.footprint
-        self.c_star = scn.coverage.c_star
+        self.c_star = flat_target(su)  # C*, or (ny*nx,) C*(p) per flat cell
         self.obstacles = np.asarray(su.obstacles, dtype=float).reshape(-1, 3)
         self.inflate = scn.obstacles.clearance + self.opts.obstacle_margin
         pol = scn.policy
@@ -263,6 +264,9 @@ class CvtPolicy(Policy):
         self.mask = self.grid.in_domain
         self.points: FloatArray = centres[self.mask]  # (M, 2) cells of D
         self.flat = np.flatnonzero(self.mask.ravel())  # (M,) row-major indices
+        self.c_star_d = (
+            self.c_star[self.flat] if isinstance(self.c_star, np.ndarray) else self.c_star
+        )
         n = ctx.n
         self.targets: FloatArray = np.full((n, 2), np.nan)
         self.masses: FloatArray = np.zeros(n)
@@ -275,17 +279,23 @@ class CvtPolicy(Policy):
         return poses[:, :2] + self.standoff * np.column_stack([np.cos(th), np.sin(th)])
 
     def _density(self, obs: Observation, i: int) -> FloatArray:
-        """(M,) phi_i = (C* - Q_i)+ on the cells of D."""
+        """(M,) phi_i = (C*(p) - Q_i)+ on the cells of D."""
         q = np.asarray(obs.memory.level(i), dtype=float).ravel()[self.flat]
-        return np.maximum(self.c_star - q, 0.0)
+        return np.maximum(self.c_star_d - q, 0.0)
 
     def _seen_share(self, pose: FloatArray, level: FloatArray) -> float:
         """sum S phi / sum S C* over the footprint's cells (1 when it sees no cell of D)."""
         smp = sample_footprint(self.grid, pose, self.fp)
-        total = float(smp.s.sum()) * self.c_star
+        c: float | FloatArray
+        if isinstance(self.c_star, np.ndarray):
+            c = self.c_star[smp.flat]
+            total = float(smp.s @ c)
+        else:
+            c = self.c_star
+            total = float(smp.s.sum()) * self.c_star
         if total <= 0:
             return 1.0
-        phi = np.maximum(self.c_star - level.ravel()[smp.flat], 0.0)
+        phi = np.maximum(c - level.ravel()[smp.flat], 0.0)
         return float(phi @ smp.s) / total
 
     def update_targets(self, obs: Observation) -> None:

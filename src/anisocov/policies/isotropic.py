@@ -50,6 +50,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..coverage import h_prime
 from ..geometry import FloatArray
+from ..priority import peak_target
 from ..sensing import Footprint
 from ..sensing_disc import DiscFootprint
 from . import options_of
@@ -122,7 +123,7 @@ class IsotropicPolicy(Policy):
         self.opt = opt
         disc = self.coverage_sensor(scn)
         self.disc = disc
-        self.c_star = scn.coverage.c_star
+        self.c_star = su.c_star_field  # C*, or the (ny, nx) map C*(p)
         self.gain = opt.gain if opt.gain is not None else scn.coverage.k_u
         self.pursuit_speed = (
             opt.pursuit_speed if opt.pursuit_speed is not None else scn.supervisor.transit_speed
@@ -154,7 +155,7 @@ class IsotropicPolicy(Policy):
             ok &= np.hypot(sx - cx, sy - cy) >= ko - 1e-9
         self.target_ok = ok
         self.stand_x, self.stand_y = sx.ravel(), sy.ravel()
-        self.full_rate = float(h_prime(self.c_star)) * disc.mass  # rate of an uncovered disc
+        self.full_rate = float(h_prime(peak_target(su))) * disc.mass  # rate of an uncovered disc
         self.pursuit: dict[int, _Pursuit] = {}
         self.idle_until = np.full(ctx.n, -np.inf)  # no uncovered target found: look again then
         self.done = np.zeros(ctx.n, dtype=bool)  # Q_i >= C* on all of D: the agent stops
@@ -182,7 +183,8 @@ class IsotropicPolicy(Policy):
         dom = g.in_domain[rs, cs]
         if not dom.all():
             w *= dom
-        e = self.c_star - level[rs, cs]
+        c = self.c_star[rs, cs] if isinstance(self.c_star, np.ndarray) else self.c_star
+        e = c - level[rs, cs]
         np.maximum(e, 0.0, out=e)
         e *= e  # h'(C* - Q) / 3
         hw = e * w
@@ -260,7 +262,8 @@ class IsotropicPolicy(Policy):
         dist = math.hypot(float(p.point[0] - pose[0]), float(p.point[1] - pose[1]))
         done = (
             dist < self.opt.arrive
-            or level[p.cell] >= self.c_star
+            or level[p.cell]
+            >= (self.c_star[p.cell] if isinstance(self.c_star, np.ndarray) else self.c_star)
             or rate >= 2.0 * self.opt.stuck_rate * self.full_rate
         )
         if done:

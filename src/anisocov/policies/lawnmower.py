@@ -50,6 +50,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..geometry import FloatArray
+from ..priority import flat_target, peak_target
 from .base import Observation, Percept, Policy, PolicyContext
 from .boustrophedon import (
     DS,
@@ -156,7 +157,8 @@ class LawnmowerPolicy(Policy):
         self.opt: LawnmowerPolicy.Options = options_of(ctx, "lawnmower")
         su = ctx.setup
         scn = su.scenario
-        self.c_star = scn.coverage.c_star
+        self.c_star = peak_target(su)  # the sweep's speed gives every cell max C*(p)
+        self.target = flat_target(su)  # C*, or C*(p) per flat cell: what "covered" means
         self.width, self.height = scn.domain.width, scn.domain.height
         lim = scn.policy
         o = self.opt
@@ -285,7 +287,7 @@ class LawnmowerPolicy(Policy):
         none is left."""
         g = self.ctx.setup.grid
         level = obs.memory.level(i).ravel()
-        need = g.in_domain.ravel() & (level < self.c_star)
+        need = g.in_domain.ravel() & (level < self.target)
         st.avoid = [a for a in st.avoid if a[3] > obs.t]
         if st.avoid:
             gx, gy = np.meshgrid(g.xs, g.ys)
@@ -398,9 +400,12 @@ class LawnmowerPolicy(Policy):
                 continue
             if st.phase == "mop_dwell":
                 level = obs.memory.level(i).ravel()
-                if level[st.target] < self.c_star and obs.t - st.dwell_since < 30.0:
+                goal = (
+                    self.target[st.target] if isinstance(self.target, np.ndarray) else self.target
+                )
+                if level[st.target] < goal and obs.t - st.dwell_since < 30.0:
                     return 0.0, 0.0
-                if level[st.target] < self.c_star:
+                if level[st.target] < goal:
                     self._give_up(obs, st, 0.5, 30.0)
                 self._next_target(i, obs, st)
                 continue

@@ -186,6 +186,8 @@ class OursPolicy(PaperPolicy):
         self.width = grid.x0 + grid.nx * grid.cell
         self.height = grid.y0 + grid.ny * grid.cell
         self.clear = ctx.setup.loop.clearance
+        cmap = ctx.setup.c_star_map  # the bonus weighs each cell by its own C*(p)
+        self._c_pad = None if cmap is None else np.pad(cmap, 1, mode="edge")
 
     def react(
         self, obs: Observation, nominal: FloatArray, percept: Percept
@@ -203,7 +205,7 @@ class OursPolicy(PaperPolicy):
     # ---------------------------------------------------------------------- the sweep
 
     def gap(self, level: FloatArray) -> FloatArray:
-        """(ny + 2, nx + 2) g = (C* - Q)+ on D, 0 outside D, with a ring of zeros around it."""
+        """(ny + 2, nx + 2) g = (C*(p) - Q)+ on D, 0 outside D, with a ring of zeros around it."""
         grid = self.ctx.setup.grid
         g = np.zeros((grid.ny + 2, grid.nx + 2))
         g[1:-1, 1:-1] = np.where(grid.in_domain, np.maximum(self.c_star - level, 0.0), 0.0)
@@ -242,7 +244,8 @@ class OursPolicy(PaperPolicy):
         d = self.cand.dose
         val = np.minimum(g, d)
         if self.opt.bonus > 0:
-            val = val + self.opt.bonus * self.c_star * ((g > 0) & (g <= d))
+            c_at = self.c_star if self._c_pad is None else self._c_pad[row, col]
+            val = val + self.opt.bonus * c_at * ((g > 0) & (g <= d))
         a = self.cand.area
         n_c = self.cand.controls.shape[0]
         return np.asarray(a * np.bincount(self.cand.owner, weights=val, minlength=n_c), float)

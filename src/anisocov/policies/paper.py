@@ -49,7 +49,7 @@ class PaperPolicy(Policy):
         self.jump = sup.transit == "jump"
         self.transit_speed = sup.transit_speed
         self.check_every = max(1, round(sup.check_period / ctx.dt))
-        self.c_star = su.scenario.coverage.c_star
+        self.c_star = su.c_star_field  # C*, or the (ny, nx) map C*(p)
         self.e0 = initial_error(su.grid, self.c_star)
         self.last_check_error = self.e0
         self.transit: dict[int, Transit] = {}
