@@ -52,6 +52,7 @@ _FIGURE_FILES = {
     "distances": "fig6a_distances.png",
     "error": "fig6b_error.png",
     "trajectories": "trajectories.png",
+    "priority": "priority.png",
 }
 
 
@@ -130,9 +131,21 @@ def _masked_level(ds: xr.Dataset, level: Any) -> np.ma.MaskedArray[Any, Any]:
     return np.ma.masked_array(q, mask=outside | ~np.isfinite(q))
 
 
+def _target_fraction(ds: xr.Dataset, level: Any) -> FloatArray:
+    """Q / C*(p) (1 where C*(p) = 0: nothing is needed there) for a dataset with a priority
+    map (variable `c_star`)."""
+    cmap = np.asarray(ds["c_star"].values, dtype=float)
+    q = np.asarray(level, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(cmap > 0, q / np.where(cmap > 0, cmap, 1.0), 1.0)
+
+
 def _draw_level(ax: Axes, ds: xr.Dataset, level: Any) -> AxesImage:
-    """Coverage level as an image on ``ax``: blue 0 .. yellow C*, grey outside D."""
+    """Coverage level as an image on ``ax``: blue 0 .. yellow C*, grey outside D. With a
+    priority map (``ds['c_star']``) the image is Q / C*(p): blue 0 .. yellow 1 (covered)."""
     c_star = float(ds.attrs.get("c_star", 1.0))
+    if "c_star" in ds:
+        level, c_star = _target_fraction(ds, level), 1.0
     return ax.imshow(
         _masked_level(ds, level),
         origin="lower",
@@ -508,11 +521,52 @@ def coverage_montage_figure(ds: xr.Dataset, panel_size: float = 2.6) -> Figure:
     for ax in axes[:, 0]:
         ax.set_ylabel("y [m]", fontsize=8)
     assert image is not None  # n >= 1
+    if "c_star" in ds:  # a priority map: the share of each cell's own target
+        fig.colorbar(image, ax=axes.ravel().tolist(), label="Q / C*(p)", shrink=0.9)
+        fig.suptitle("Coverage level over the cell's target, Q / C*(p) (yellow = covered)")
+        return fig
     fig.colorbar(image, ax=axes.ravel().tolist(), label="coverage level Q", shrink=0.9)
     fig.suptitle(
         f"Coverage level Q (blue = 0, yellow = C* = {float(ds.attrs.get('c_star', 1.0)):g})"
     )
     return fig
+
+
+def priority_figure(ds: xr.Dataset) -> Figure:
+    """The priority map of a run (``ds['c_star']``, docs/priority.md): (a) the target C*(p)
+    of every cell of D (grey outside D, obstacles outlined); (b) at the final time, the cells
+    covered (Q >= C*(p), yellow) and the rest coloured by Q / C*(p)."""
+    if "c_star" not in ds:
+        raise ValueError("the dataset has no priority map (variable 'c_star'): C* is constant")
+    x0, x1, y0, y1 = _grid_extent(ds)
+    aspect = (y1 - y0) / (x1 - x0)
+    fig = _new_figure(9.0, 4.0 * aspect + 0.9)
+    ax_map, ax_fin = fig.subplots(1, 2, sharex=True, sharey=True)
+    from matplotlib import colormaps
+
+    cmap = np.asarray(ds["c_star"].values, dtype=float)
+    im = ax_map.imshow(
+        _masked_level(ds, cmap), origin="lower", extent=_grid_extent(ds),
+        cmap=colormaps["magma"].with_extremes(bad=OUTSIDE_COLOUR), vmin=0.0,
+        vmax=float(cmap.max()), interpolation="nearest",
+    )  # fmt: skip
+    fig.colorbar(im, ax=ax_map, label="C*(p)", shrink=0.9)
+    ax_map.set_title("(a) target level C*(p)", fontsize=10)
+    fin = _draw_level(ax_fin, ds, ds["final_coverage"].values)
+    t_end = float(_seconds(ds["time"])[-1])
+    fig.colorbar(fin, ax=ax_fin, label="Q / C*(p)", shrink=0.9)
+    ax_fin.set_title(f"(b) Q / C*(p) at t = {_fmt_time(t_end)} s", fontsize=10)
+    for ax in (ax_map, ax_fin):
+        _draw_obstacles(ax, ds)
+        _finish_map_axes(ax, ds)
+        ax.set_xlabel("x [m]")
+    ax_map.set_ylabel("y [m]")
+    return fig
+
+
+def plot_priority(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
+    """Write the priority map figure to ``path``; see ``priority_figure``."""
+    return _save(priority_figure(ds), path, dpi)
 
 
 def plot_coverage_montage(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
@@ -906,12 +960,16 @@ def save_figures(ds: xr.Dataset, outdir: PathLike, dpi: float = 150) -> list[Pat
     """Write the result figures of docs/result-format.md into ``outdir``.
 
     fig5_coverage.png (Fig. 5), fig6a_distances.png (Fig. 6a), fig6b_error.png (Fig. 6b) and
-    trajectories.png. Returns the paths written, in that order.
+    trajectories.png, and priority.png for a run with a priority map. Returns the paths
+    written, in that order.
     """
     out = Path(outdir)
-    return [
+    paths = [
         plot_coverage_montage(ds, out / _FIGURE_FILES["montage"], dpi=dpi),
         plot_distances(ds, out / _FIGURE_FILES["distances"], dpi=dpi),
         plot_error(ds, out / _FIGURE_FILES["error"], dpi=dpi),
         plot_trajectories(ds, out / _FIGURE_FILES["trajectories"], dpi=dpi),
     ]
+    if "c_star" in ds:
+        paths.append(plot_priority(ds, out / _FIGURE_FILES["priority"], dpi=dpi))
+    return paths

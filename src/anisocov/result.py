@@ -224,6 +224,12 @@ def build_dataset(rec: RunRecord) -> xr.Dataset:
             "Conventions": "CF-1.8",
         },
     )
+    if su.c_star_map is not None:  # priorities: the per-cell target (constant C*: the attr)
+        ds["c_star"] = (
+            ("y", "x"),
+            np.asarray(su.c_star_map, dtype=np.float64),
+            _attrs("1", "per-cell target coverage level C*(p) (priority map)"),
+        )
     return ds
 
 
