@@ -22,6 +22,15 @@ top_m(pose), the sum of the m largest S a_cell of its sample, so with P(m) >= su
 
 P(1) = max cell value: (B2) contains the first-instant bound T >= C* / (N sup S); for m beyond
 the footprint's cell count P(m) = rate and (B2) is (B1). `CoverageBound.t_lb` is (B2).
+
+Priorities and heterogeneous teams (issue 13, `team_bound`): with per-cell targets C*(p) a cell c
+is covered when Q_c >= C*_c, so m covered cells hold at least the sum of the m smallest C*_c
+(the cheapest cells first); agent i with its own footprint deposits at most min(rate_i, P_i(m))
+per second on any m cells, so
+
+    T(f) >= (sum of the ceil(f n) smallest C*_c) a_cell / sum_i min(rate_i, P_i(m)).        (B3)
+
+For a constant C* and N identical agents (B3) is (B2).
 """
 
 from __future__ import annotations
@@ -29,7 +38,7 @@ from __future__ import annotations
 import argparse
 import functools
 import math
-from collections.abc import Hashable
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -373,6 +382,12 @@ class CoverageBound:
     rate: per-agent deposit-rate bound [m^2/s] (`deposit_rate`); n_cells: cells of D;
     profile: optional (K,) P(m) of `deposit_profile` as a tuple, the tighter bound (B2) for
     fractions below K / n_cells (empty: (B1) alone).
+
+    Priorities and mixed teams (B3, `team_bound`): targets: the n_cells targets C*(p) of the
+    cells of D in ascending order (empty: every cell needs c_star; with targets, c_star is their
+    max); agent_rates: rate_i of each agent (empty: n_agents identical agents of `rate`; given:
+    n_agents = its length and `rate` their max); agent_profiles: P_i(m) of each agent (empty:
+    none, or `profile` for every agent when agent_rates is empty).
     """
 
     c_star: float
@@ -381,6 +396,9 @@ class CoverageBound:
     rate: float
     n_cells: int
     profile: tuple[float, ...] = field(default=(), repr=False)
+    targets: tuple[float, ...] = field(default=(), repr=False)
+    agent_rates: tuple[float, ...] = field(default=(), repr=False)
+    agent_profiles: tuple[tuple[float, ...], ...] = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
         for name in ("c_star", "area", "rate"):
@@ -393,6 +411,52 @@ class CoverageBound:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
         if any(not (math.isfinite(p) and p > 0) for p in self.profile):
             raise ValueError("profile values must be finite numbers > 0")
+        if self.targets:
+            t = np.asarray(self.targets, dtype=float)
+            if t.size != self.n_cells or not np.all(np.isfinite(t)) or t[0] < 0:
+                raise ValueError("targets must be n_cells finite values >= 0")
+            if np.any(np.diff(t) < 0):
+                raise ValueError("targets must be in ascending order")
+        if self.agent_rates:
+            if len(self.agent_rates) != self.n_agents:
+                raise ValueError("agent_rates must have n_agents entries")
+            if any(not (math.isfinite(r) and r > 0) for r in self.agent_rates):
+                raise ValueError("agent_rates must be finite numbers > 0")
+            if self.agent_profiles and len(self.agent_profiles) != self.n_agents:
+                raise ValueError("agent_profiles must have n_agents entries (or none)")
+        elif self.agent_profiles:
+            raise ValueError("agent_profiles need agent_rates")
+
+    @functools.cached_property
+    def _target_sums(self) -> FloatArray:
+        """(n_cells + 1,) S_m = sum of the m smallest targets, S_0 = 0."""
+        return np.concatenate([[0.0], np.cumsum(np.asarray(self.targets, dtype=float))])
+
+    def dose_needed(self, m: NDArray[np.int64]) -> FloatArray:
+        """The dose [m^2 level] that m covered cells hold at least: m C* a_cell, or with
+        targets (sum of the m smallest C*(p)) a_cell (B3)."""
+        if not self.targets:
+            return np.asarray(m * (self.c_star * self.cell_area), dtype=np.float64)
+        return np.asarray(self._target_sums[m] * self.cell_area, dtype=np.float64)
+
+    def team_rate(self, m: NDArray[np.int64]) -> FloatArray:
+        """sum_i min(rate_i, P_i(m)): the most the team deposits per second on any m cells."""
+        if not self.agent_rates:
+            per = np.full(m.shape, self.rate)
+            if self.profile:
+                prof = np.asarray(self.profile)
+                small = (m >= 1) & (m <= prof.size)
+                per[small] = np.minimum(self.rate, prof[m[small] - 1])
+            return self.n_agents * per
+        total = np.zeros(m.shape)
+        for i, rate_i in enumerate(self.agent_rates):
+            per = np.full(m.shape, rate_i)
+            if self.agent_profiles and self.agent_profiles[i]:
+                prof = np.asarray(self.agent_profiles[i])
+                small = (m >= 1) & (m <= prof.size)
+                per[small] = np.minimum(rate_i, prof[m[small] - 1])
+            total += per
+        return total
 
     @property
     def cell_area(self) -> float:
@@ -409,16 +473,25 @@ class CoverageBound:
     def t_lb_mass(self, f: ArrayLike) -> Any:
         """(B1) ceil(f n_cells) C* a_cell / (N rate) [s]; same shape as f (float for a scalar)."""
         m = self.cells_needed(f)
-        out = m * (self.c_star * self.cell_area) / (self.n_agents * self.rate)
+        out: Any
+        if self.targets or self.agent_rates:  # (B3) without the profiles
+            rates = self.agent_rates or (self.rate,) * self.n_agents
+            out = self.dose_needed(m) / float(sum(rates))
+        else:
+            out = m * (self.c_star * self.cell_area) / (self.n_agents * self.rate)
         return float(out) if np.ndim(out) == 0 else out
 
     def t_lb(self, f: ArrayLike) -> Any:
         """(B2) ceil(f n_cells) C* a_cell / (N min(rate, P(m))) [s], >= (B1); vectorised.
 
         No strategy on these agents, sensor and grid has a covered fraction >= f at any time
-        t < t_lb(f). f in [0, 1]; float for a scalar f, else an array of f's shape.
+        t < t_lb(f). f in [0, 1]; float for a scalar f, else an array of f's shape. With
+        targets or agent_rates it is (B3): dose_needed(m) / team_rate(m).
         """
         m = self.cells_needed(f)
+        if self.targets or self.agent_rates:
+            out = self.dose_needed(m) / self.team_rate(m)
+            return float(out) if np.ndim(out) == 0 else out
         per = np.full(m.shape, self.rate)
         if self.profile:
             prof = np.asarray(self.profile)
@@ -446,23 +519,78 @@ class CoverageBound:
         return float(out) if np.ndim(out) == 0 else out
 
 
+def team_bound(
+    grid: Grid,
+    c_star: float | ArrayLike,
+    sensors: Sequence[Any] | None = None,
+    *,
+    rates: Sequence[float] | None = None,
+    profiles: Sequence[Sequence[float]] | None = None,
+    n_poses: int = DEFAULT_POSES,
+    margin: float = DEFAULT_MARGIN,
+) -> CoverageBound:
+    """(B3): the bound for per-cell targets and a team of agents with their own footprints.
+
+    c_star: C*, or the (ny, nx) map C*(p) (`priority.target_map`; only its cells of D count);
+    sensors: one footprint per agent (the rate_i and P_i(m) of each are sampled by
+    `deposit_rate` / `deposit_profile`, once per distinct footprint); or rates (and optionally
+    profiles) given directly, one per agent. A constant C* gives no `targets` (B2's numerator).
+    """
+    n_cells = int(np.count_nonzero(grid.in_domain))
+    targets: tuple[float, ...] = ()
+    if np.ndim(c_star) == 0:
+        c_max = float(c_star)  # type: ignore[arg-type]
+    else:
+        cmap = np.asarray(c_star, dtype=float).reshape(grid.ny, grid.nx)
+        cells = np.sort(cmap[grid.in_domain])
+        c_max, targets = float(cells[-1]), tuple(float(v) for v in cells)
+    if rates is None:
+        if not sensors:
+            raise ValueError("give sensors (one footprint per agent) or rates")
+        rates = [deposit_rate(grid, s, n_poses, margin=margin) for s in sensors]
+        profiles = [
+            tuple(float(p) for p in deposit_profile(grid, s, n_poses, margin=margin))
+            for s in sensors
+        ]
+    agent_rates = tuple(float(r) for r in rates)
+    agent_profiles = tuple(tuple(float(v) for v in p) for p in profiles) if profiles else ()
+    return CoverageBound(
+        c_star=c_max,
+        area=n_cells * grid.cell_area,
+        n_agents=len(agent_rates),
+        rate=max(agent_rates) if agent_rates else 0.0,
+        n_cells=n_cells,
+        targets=targets,
+        agent_rates=agent_rates,
+        agent_profiles=agent_profiles,
+    )
+
+
 def bound_for(
     setup: Any, *, n_poses: int = DEFAULT_POSES, margin: float = DEFAULT_MARGIN
 ) -> CoverageBound:
     """The `CoverageBound` of a set-up (`build_setup(scenario)`): its grid, the sensor the loop
     deposits with (`setup.sensor` when present, else `setup.footprint`), N from the initial
-    poses and C* from the scenario."""
+    poses and C* from the scenario, or the targets C*(p) of its priority map
+    (`setup.c_star_map`, (B3))."""
     grid: Grid = setup.grid
     sensor = getattr(setup, "sensor", None) or setup.footprint
     n_cells = int(np.count_nonzero(grid.in_domain))
     prof = deposit_profile(grid, sensor, n_poses, margin=margin)
+    cmap = getattr(setup, "c_star_map", None)
+    targets: tuple[float, ...] = ()
+    c_star = float(setup.scenario.coverage.c_star)
+    if cmap is not None:
+        cells = np.sort(np.asarray(cmap, dtype=float)[grid.in_domain])
+        targets, c_star = tuple(float(v) for v in cells), float(cells[-1])
     return CoverageBound(
-        c_star=float(setup.scenario.coverage.c_star),
+        c_star=c_star,
         area=n_cells * grid.cell_area,
         n_agents=int(np.asarray(setup.initial_poses).shape[0]),
         rate=deposit_rate(grid, sensor, n_poses, margin=margin),
         n_cells=n_cells,
         profile=tuple(float(p) for p in prof),
+        targets=targets,
     )
 
 
