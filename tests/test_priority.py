@@ -529,3 +529,23 @@ def test_bound_is_never_beaten_by_a_team_of_two_sector_sizes():
     # a constant-C* single-footprint bound would be wrong here (it ignores the cheap cells)
     naive = CoverageBound(1.0, b.area, 2, max(rates), b.n_cells)
     assert naive.t_lb(0.2) > b.t_lb(0.2)
+
+
+def test_a_run_with_a_map_resumes_from_a_checkpoint_exactly(tmp_path):
+    from anisocov.checkpoint import load_checkpoint, save_checkpoint
+
+    scn = _scn(HOT, "simulation.duration=12")
+    full = Simulation(scn).run()
+
+    class Stop(Exception):
+        pass
+
+    def ck_then_crash(s: Simulation) -> None:
+        save_checkpoint(s, tmp_path)
+        raise Stop
+
+    with pytest.raises(Stop):
+        Simulation(scn).run(checkpoint=ck_then_crash, checkpoint_every=5.0)
+    resumed = load_checkpoint(tmp_path).run()
+    for var in ("pos_x", "final_coverage", "covered_fraction", "normalized_error", "c_star"):
+        assert np.array_equal(resumed.dataset[var].values, full.dataset[var].values), var
