@@ -5,7 +5,9 @@ compiles the numba kernels, `--repeats` times; the table gives medians.
 
   (a) the `paper` scenario, 600 s at dt = 0.05 s on a 0.1 m grid (whole-run wall time);
   (b) 100 agents in a 100 m square, 0.1 m grid (ms per step over a short run);
-  (c) 1,000 agents in a 300 m square, 0.1 m grid, shared Q (ms per step over a short run).
+  (c) 1,000 agents in a 300 m square, 0.1 m grid, shared Q (ms per step over a short run);
+  (p) case (a) with a priority map C*(p) (a Gaussian hot spot and a low zone): the map path
+      of the kernels (docs/priority.md).
 
     python benchmarks/performance.py                    # all cases, 3 repeats
     python benchmarks/performance.py --cases a --repeats 5
@@ -47,6 +49,13 @@ CASES: dict[str, tuple[str, list[str]]] = {
             "simulation.snapshot_times=[0, 5]",
             "simulation.checkpoints=[5]",
             "coverage.memory=shared",
+        ],
+    ),
+    "p": (
+        "paper scenario with a priority map, 600 s",
+        [
+            'priority.presets=[{kind="gaussian",x=4.0,y=11.0,sigma=1.5,peak=2.0},'
+            '{kind="zone",x0=9.0,y0=0.0,x1=15.0,y1=5.0,level=0.3}]'
         ],
     ),
 }
