@@ -380,3 +380,21 @@ def test_coverage_limits_per_group_and_the_common_one():
     assert coverage_speed_bound(scn) == max(speeds)
     turn = 0.05 * 3.0 * sector_gradient_integrals(WIDE.radius, WIDE.half_angle)[1]
     assert coverage_turn_bounds(scn)[0] == pytest.approx(turn, rel=1e-5)
+
+
+def test_the_bound_of_a_mixed_team_sums_each_agents_rate_and_is_never_beaten():
+    from anisocov.bound import bound_for, deposit_rate
+
+    scn = load_scenario("mixed", ["simulation.duration=40"])
+    su = build_setup(scn, 0)
+    b = bound_for(su)
+    # one rate per agent, each that of the agent's own sector sampled on its own (B3)
+    sectors = zip(su.team.radius, su.team.half_angle, strict=True)
+    own = [deposit_rate(su.grid, Footprint(r, a)) for r, a in sectors]
+    assert b.agent_rates == pytest.approx(own, rel=1e-12)
+    assert len(set(b.agent_rates)) == 2  # two groups, two different sectors
+    ds = Simulation(scn, 0).run().dataset
+    frac, t = ds["covered_fraction"].values, ds["time"].values
+    lb = np.asarray(b.t_lb(frac))
+    assert np.all(t >= lb - 1e-9)
+    assert frac[-1] > 0.3  # the check is not vacuous: the run got on

@@ -91,9 +91,10 @@ class Simulation:
             lp.c_star,
             own=lp.memory == "own",
             footprints=su.team.coverage_footprints(su.sensor),
+            c_star_map=su.c_star_map,
         )
         self.memory = CoverageView(self.engine, su.grid)
-        self.e0 = initial_error(su.grid, lp.c_star)
+        self.e0 = initial_error(su.grid, su.c_star_field)
         self.n_domain = int(su.grid.in_domain.sum())
         self.noise_rng = np.random.default_rng([su.seed, 2])
         self.policy: Policy = make_policy(

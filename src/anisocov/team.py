@@ -81,8 +81,10 @@ def pairwise_gain_bounds(scn: Scenario) -> FloatArray:
     """(G, G) matrix B[g, h] = sup |u_cov| of an agent of group h / cos(alpha of group g): the
     Theorem 2 bound on k_av for an agent of group g avoiding a covering agent of group h
     (`avoidance.pair_gain_bound`)."""
+    from .priority import max_target  # C*(p) <= its max bounds h' on every cell
+
     gv = group_values(scn)
-    c = scn.coverage.c_star
+    c = max_target(scn)
     return np.array(
         [[pair_gain_bound(h.k_u, c, h.radius, h.half_angle, g.half_angle) for h in gv] for g in gv]
     )
@@ -161,7 +163,9 @@ def build_team(scn: Scenario) -> Team:
     r, inside = scn.avoidance.safety_radius, scn.avoidance.inside_safety
     avs = [AvoidanceParams(g.radius, r, g.half_angle, g.beta, inside) for g in gv]
     counts = [g.count for g in gv]
-    c = cov.c_star
+    from .priority import max_target
+
+    c = max_target(scn)
     speed = [coverage_speed_sup(g.k_u, c, g.radius, g.half_angle) for g in gv]
     return Team(
         radius=each([g.radius for g in gv]),
