@@ -1,5 +1,5 @@
 """The `anisocov` command line: run, validate, show, plot, figure, sweep, sweep-report,
-compare.
+compare, view.
 
 Exit status: 0 success, 2 bad input (scenario, arguments, output directory; nothing written),
 1 a run that failed after it started, 130 / 143 a run stopped by SIGINT / SIGTERM (partial
@@ -90,6 +90,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--animate", action="store_true", help="also write coverage.gif (and .mp4)")
     run.add_argument("--no-figures", action="store_true", help="write data files only")
     run.add_argument(
+        "--view",
+        action="store_true",
+        help="also write view.html, a replay to open in a browser (and its frames.nc; "
+        "docs/view.md)",
+    )
+    run.add_argument(
         "--overwrite",
         action="store_true",
         help="allow replacing anisocov output files in a non-empty --out",
@@ -131,6 +137,18 @@ def _parser() -> argparse.ArgumentParser:
         help="directory for the figures (default: next to result.nc)",
     )
     plot.add_argument("--animate", action="store_true", help="also write coverage.gif")
+
+    view = sub.add_parser(
+        "view",
+        help="write an HTML replay of a run, or the bands and table of a sweep or compare, "
+        "to open in a browser (docs/view.md)",
+    )
+    view.add_argument(
+        "dir", type=Path, help="a run's --out directory (result.nc) or a sweep's/compare's"
+    )
+    view.add_argument(
+        "--html", type=Path, default=None, help="the page to write (default: DIR/view.html)"
+    )
 
     fig = sub.add_parser(
         "figure", help="draw a model figure: sensing (Fig. 2) or avoidance (Fig. 4)"
@@ -290,8 +308,10 @@ def _run_files() -> list[str]:
     """Every file name `anisocov run` may write into --out (what --overwrite replaces)."""
     from .checkpoint import CHECKPOINT_NAME
     from .plotting import _FIGURE_FILES
+    from .view import FRAMES_FILE, VIEW_FILE
 
     names = ["result.nc", "summary.json", CHECKPOINT_NAME, "coverage.gif", "coverage.mp4"]
+    names += [VIEW_FILE, FRAMES_FILE]
     return names + list(_FIGURE_FILES.values())
 
 
@@ -471,6 +491,7 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack) -> _Run:
         options = {
             "no_figures": bool(args.no_figures or saved.get("no_figures", False)),
             "animate": bool(args.animate or saved.get("animate", False)),
+            "view": bool(args.view or saved.get("view", False)),
             "checkpoint_every": every if every is not None else saved.get("checkpoint_every"),
         }
         _remove_leftovers(args.resume)
@@ -489,7 +510,7 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack) -> _Run:
     safe_name = "".join(c if c.isalnum() or c in "-_." else "_" for c in scn.name) or "run"
     out = args.out if args.out is not None else Path("out") / f"{safe_name}-seed{seed}"
     _check_outdir(out, args.overwrite)
-    frame_interval = scn.simulation.duration / 200 if args.animate else None
+    frame_interval = scn.simulation.duration / 200 if args.animate or args.view else None
     try:  # every input error surfaces here, before anything is written
         check_run_limits(scn, frame_interval)  # the --animate frames count too
         sim = Simulation(scn, seed, frame_interval)
@@ -499,7 +520,12 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack) -> _Run:
     _check_outdir(out, args.overwrite, locked=True)  # again, now that no other run can write
     _remove_leftovers(out)
     _probe_outdir(out, sim, every is not None)
-    options = {"no_figures": args.no_figures, "animate": args.animate, "checkpoint_every": every}
+    options = {
+        "no_figures": args.no_figures,
+        "animate": args.animate,
+        "view": args.view,
+        "checkpoint_every": every,
+    }
     return _Run(sim, out, options)
 
 
@@ -594,6 +620,10 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         if opts["animate"]:
             written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
         phases["figures"] = time.perf_counter() - clock
+    if opts.get("view"):
+        clock = time.perf_counter()
+        written += _write_view(result, out)
+        phases["view"] = time.perf_counter() - clock
     _record_phases(result, out, phases, args.verbose)
     _remove_stale(out, written)
     s = result.summary
@@ -607,6 +637,23 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     for p in written:
         print(f"  wrote {p}")
     return EXIT_OK
+
+
+def _write_view(result: Any, out: Path) -> list[Path]:
+    """`run --view`: the frame store (frames.nc) and the replay page (view.html)."""
+    from . import view
+
+    ds = result.dataset
+    written = []
+    frames = None
+    if result.frames is not None:
+        fr = result.frames
+        in_domain = ds["in_domain"].values if "in_domain" in ds else None
+        frames = view.frames_dataset(fr["frame_time"].values, fr["coverage_frames"].values,
+                                     float(ds.attrs["c_star"]), in_domain)  # fmt: skip
+        written.append(view.save_frames(frames, out / view.FRAMES_FILE))
+    written.append(view.write_replay(ds, out / view.VIEW_FILE, frames))
+    return written
 
 
 def _record_phases(result: Any, out: Path, phases: dict[str, float], verbose: bool) -> None:
@@ -723,6 +770,64 @@ def cmd_plot(args: argparse.Namespace) -> int:
         written += plotting.animate(ds, out / "coverage.gif")
     for p in written:
         print(f"wrote {p}")
+    return EXIT_OK
+
+
+def _html_target(path: Path) -> Path:
+    """Refuse (UsageError) a --html path the page cannot be written to, before any work."""
+    if path.is_dir():
+        raise UsageError(f"--html {path} is a directory; give the path of the page to write")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"--html {path}: the directory {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise UsageError(f"--html {path} is not writable (no write permission)")
+    return path
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    from .view import FRAMES_FILE, VIEW_FILE
+
+    where: Path = args.dir
+    if where.is_file() and where.suffix == ".nc":
+        where = where.parent
+    if not where.is_dir():
+        raise UsageError(f"no run or sweep directory at {where}")
+    is_run = (where / "result.nc").is_file()
+    if not is_run and not (where / "sweep.json").is_file():
+        raise UsageError(
+            f"{where} is neither a run directory (no result.nc, see `anisocov run`) nor a sweep "
+            "or compare directory (no sweep.json): nothing to view"
+        )
+    html = _html_target(args.html if args.html is not None else where / VIEW_FILE)
+    if is_run:
+        from .result import load_result
+        from .view import load_frames, write_replay
+
+        src = where / "result.nc"
+        try:
+            ds = load_result(src)
+        except Exception as err:  # netCDF4/xarray raise several types for unreadable files
+            raise UsageError(f"{src} is not a readable anisocov result: {err}") from None
+        missing = sorted({*RESULT_VARIABLES, "sensing_radius", "half_angle", "safety_radius"}
+                         - set(ds.variables) - set(ds.attrs))  # fmt: skip
+        if "anisocov_version" not in ds.attrs or missing:
+            what = f"no {', '.join(missing)}" if missing else "no anisocov_version attribute"
+            raise UsageError(f"{src} is not an anisocov result ({what})")
+
+        def write() -> Path:
+            return write_replay(ds, html, load_frames(where / FRAMES_FILE))
+    else:
+        from .view_sweep import write_sweep_view
+
+        def write() -> Path:
+            return write_sweep_view(where, html)
+
+    try:
+        path = write()
+    except OSError as err:
+        raise UsageError(f"--html {html} is not writable: {err.strerror or err}") from None
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
     return EXIT_OK
 
 
@@ -897,6 +1002,7 @@ COMMANDS = {
     "sweep": cmd_sweep,
     "sweep-report": cmd_sweep_report,
     "compare": cmd_compare,
+    "view": cmd_view,
 }
 
 
