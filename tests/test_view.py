@@ -88,6 +88,28 @@ def test_view_indices_keep_the_requested_instants() -> None:
     assert len(idx) <= 1000 + 3
 
 
+@pytest.mark.parametrize("n_agents", [1, 3])
+def test_page_of_a_synthetic_result(n_agents: int, tmp_path: Path) -> None:
+    """The documented schema without `jumped` (older files: jumps inferred from the poses),
+    with an obstacle, one agent (no pair) or three."""
+    from test_plotting import JUMP_STEP, make_dataset
+
+    ds = make_dataset(n_agents=n_agents)
+    data = view.replay_data(ds)
+    assert data.frame_kinds.count("snapshot") == ds.sizes["snapshot"]
+    if n_agents == 3:  # agent 2 teleports between instants JUMP_STEP - 1 and JUMP_STEP
+        assert data.jumps["agent"].tolist() == [2]
+        assert data.jumps["t"].tolist() == [float(ds["time"].values[JUMP_STEP])]
+        assert data.breaks[:, 2].sum() == 1
+        assert data.breaks[data.instant_at(float(ds["time"].values[JUMP_STEP])), 2]
+        assert data.pair_distance.shape == (data.times.size, 3)
+    # Q = 1.5 C* saturates at the top code; the obstacle's cells are outside D
+    assert data.frame_codes.max() == view.OUTSIDE
+    assert set(np.unique(data.frame_codes).tolist()) <= {0, view.LEVELS, view.OUTSIDE}
+    path = view.write_replay(ds, tmp_path / "v.html")
+    assert path.stat().st_size > 1e5
+
+
 # ------------------------------------------------------------------------------ a real run
 
 
@@ -392,3 +414,26 @@ def test_compare_page_in_chromium(browser: Any, compare_dir: Path, tmp_path: Pat
     assert alpha == [pytest.approx(0.15), pytest.approx(1.0)]  # the selected row stands out
     page.page.screenshot(path=str(tmp_path / "compare.png"), full_page=True)
     assert page.errors == []
+
+
+def test_sweep_view_labels_configurations_and_draws_the_bound(tmp_path: Path) -> None:
+    from anisocov.view_sweep import sweep_view_data
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(
+        'base = "paper"\nset = ["simulation.duration=10", "domain.cell=0.25"]\nseeds = [0, 1]\n'
+        '[vary]\n"agents.count" = [2, 4]\n',
+        encoding="utf-8",
+    )
+    out = tmp_path / "sweep"
+    args = ["sweep", str(spec), "--scheduler", "synchronous", "--quiet", "--out", str(out)]
+    assert main(args) == 0
+    data = sweep_view_data(out)
+    assert data.table["label"] == ["count=2", "count=4"] and data.table["ok"] == [2, 2]
+    # twice the agents, half the bound's time (B1/B2 scale with 1/N)
+    t2, t4 = data.table["t_lb90"]
+    assert t2 == pytest.approx(2.0 * t4, rel=1e-12)
+    assert data.bound is not None
+    assert np.interp(0.9, data.bound[1], data.bound[0]) == pytest.approx(t4, rel=0.01)
+    assert main(["view", str(out), "--html", str(tmp_path / "s.html")]) == 0
+    assert (tmp_path / "s.html").stat().st_size > 1e5

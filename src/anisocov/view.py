@@ -568,11 +568,6 @@ def replay_document(data: ReplayData) -> Any:
             ],
         )
     )
-    m.add_tools(
-        HoverTool(
-            renderers=[jump_marks], tooltips=[("supervisor jump", "agent @agent at t = @t{0.00} s")]
-        )
-    )
     items = [
         LegendItem(
             label=name,
@@ -660,8 +655,10 @@ def replay_document(data: ReplayData) -> Any:
     s.add_tools(HoverTool(renderers=[quads], tooltips=[("agent", "@agent"), ("mode", "@mode"),
                                                        ("from", "@left{0.00} s"),
                                                        ("to", "@right{0.00} s")]))  # fmt: skip
-    s.scatter(x="t", y="agent", source=jumps_all, marker="star", size=10, fill_color="#ffe000",
-              line_color="black")  # fmt: skip
+    stars = s.scatter(x="t", y="agent", source=jumps_all, marker="star", size=10,
+                      fill_color="#ffe000", line_color="black")  # fmt: skip
+    jump_tip = [("supervisor jump", "agent @agent at t = @t{0.00} s")]
+    s.add_tools(HoverTool(renderers=[stars], tooltips=jump_tip))
     s.y_range = Range1d(-0.6, data.n_agents - 0.4)
     s.yaxis.ticker = list(range(data.n_agents))
     s.background_fill_color = "#dddddd"
