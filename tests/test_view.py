@@ -180,6 +180,8 @@ def test_view_refuses_bad_input_with_one_message(
         ro.mkdir()
         ro.chmod(0o500)
         cases.append(([str(run_dir), "--html", str(ro / "v.html")], "not writable"))
+    if Path("/proc/self").is_dir():  # no file can be made there, not even by root
+        cases.append(([str(run_dir), "--html", "/proc/anisocov-view.html"], "not writable"))
     for args, message in cases:
         assert main(["view", *args]) == 2
         err = capsys.readouterr().err
@@ -333,6 +335,19 @@ def test_replay_page_in_chromium(browser: Any, run_dir: Path, dataset: Any, tmp_
             pose, dataset.attrs["sensing_radius"], dataset.attrs["half_angle"]
         )
         assert np.allclose(np.c_[xs[a], ys[a]], want, atol=1e-4)
+
+    # the page's CustomJS draws what state_at computes from the same arrays
+    data = view.replay_data(dataset, view.load_frames(run_dir / view.FRAMES_FILE))
+    want = view.state_at(data, 50.0)
+    assert status == want["status"]
+    trails = page.js(
+        "() => Bokeh.documents[0].get_model_by_name('trails').data.xs.map(a => Array.from(a))"
+    )
+    for got_x, want_x in zip(trails, want["trails"]["xs"], strict=True):
+        assert np.allclose(np.asarray(got_x, float), want_x, atol=1e-4, equal_nan=True)
+    assert page.js("() => Bokeh.documents[0].get_model_by_name('jumps').data.t.length") == len(
+        want["jumps"]["t"]
+    )
 
     page.set_time(100.0)
     assert page.model("status", "text").startswith("t = 100.00 s")
