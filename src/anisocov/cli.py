@@ -147,7 +147,11 @@ def _parser() -> argparse.ArgumentParser:
         "dir", type=Path, help="a run's --out directory (result.nc) or a sweep's/compare's"
     )
     view.add_argument(
-        "--html", type=Path, default=None, help="the page to write (default: DIR/view.html)"
+        "--html",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the page to write (default: DIR/view.html)",
     )
 
     fig = sub.add_parser(
