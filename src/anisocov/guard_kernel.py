@@ -6,7 +6,9 @@ operations per (sub-)step, more than the footprint work of the whole step. `guar
 same algorithm, line for line, as loops over all pairs (O(N^2), used up to
 `neighbours.DENSE_MAX` agents), and `safety_state` the same for the per-step bookkeeping of
 `Simulation._safety_state`. tests/test_safety.py checks both against the reference and the
-guard's guarantees directly. Importing this module requires numba.
+guard's guarantees directly. `guard_shapes` / `safety_state_shapes` take the polygonal
+domain and obstacles as `shapes.ShapeArrays` (walls, poly_edges, poly_start; docs/shapes.md);
+`guard` and `safety_state` are them with no polygons. Importing this module requires numba.
 """
 
 from __future__ import annotations
@@ -68,6 +70,85 @@ def _outside(p: np.ndarray, i: int, width: float, height: float) -> bool:
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
+def _inside_edges(x: float, y: float, edges: np.ndarray, a: int, b: int) -> bool:
+    """`shapes.inside_edges` of one point against edges[a:b] (even-odd crossing number)."""
+    c = False
+    for e in range(a, b):
+        x0, y0, x1, y1 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
+        if (y0 > y) != (y1 > y):
+            xc = (x1 - x0) * (y - y0) / (y1 - y0) + x0
+            if x < xc:
+                c = not c
+    return c
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _poly_gap(p: np.ndarray, i: int, edges: np.ndarray, a: int, b: int) -> float:
+    """`shapes.polygon_gaps` of agent i of p for the polygon owning edges[a:b]: the distance
+    to its surface, negative inside."""
+    px, py = p[i, 0], p[i, 1]
+    dmin = np.inf
+    for e in range(a, b):
+        x0, y0 = edges[e, 0], edges[e, 1]
+        ex, ey = edges[e, 2] - x0, edges[e, 3] - y0
+        ll = ex * ex + ey * ey
+        t = ((px - x0) * ex + (py - y0) * ey) / (ll if ll > 0 else 1.0)
+        t = min(max(t, 0.0), 1.0)
+        dmin = min(dmin, math.hypot(px - (x0 + t * ex), py - (y0 + t * ey)))
+    return -dmin if _inside_edges(px, py, edges, a, b) else dmin
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _first_crossing(
+    p0: np.ndarray, p1: np.ndarray, i: int, edges: np.ndarray, a: int, b: int
+) -> float:
+    """`shapes.first_crossing` of agent i's chord p0[i] -> p1[i] against edges[a:b]."""
+    dx = p1[i, 0] - p0[i, 0]
+    dy = p1[i, 1] - p0[i, 1]
+    best = 2.0
+    for e in range(a, b):
+        ex = edges[e, 2] - edges[e, 0]
+        ey = edges[e, 3] - edges[e, 1]
+        ax = edges[e, 0] - p0[i, 0]
+        ay = edges[e, 1] - p0[i, 1]
+        den = dx * ey - dy * ex
+        if den != 0.0:
+            t = (ax * ey - ay * ex) / den
+            s = (ax * dy - ay * dx) / den
+            if t >= 0.0 and t <= 1.0 and s >= 0.0 and s <= 1.0:
+                best = min(best, t)
+    return best
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _shape_bad(
+    old: np.ndarray,
+    new: np.ndarray,
+    i: int,
+    clearance: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> bool:
+    """`safety._shape_violations` for agent i."""
+    nw = walls.shape[0]
+    if nw:
+        if not _inside_edges(new[i, 0], new[i, 1], walls, 0, nw):
+            return True
+        if _first_crossing(old, new, i, walls, 0, nw) <= 1.0:
+            return True
+    for k in range(poly_start.size - 1):
+        a, b = poly_start[k], poly_start[k + 1]
+        g_old = _poly_gap(old, i, poly_edges, a, b)
+        g_new = _poly_gap(new, i, poly_edges, a, b)
+        if g_new < clearance and g_new < g_old:
+            return True
+        if g_old >= 0.0 and _first_crossing(old, new, i, poly_edges, a, b) <= 1.0:
+            return True
+    return False
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def _violations(
     old: np.ndarray,
     new: np.ndarray,
@@ -78,6 +159,9 @@ def _violations(
     clearance: float,
     width: float,
     height: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
 ) -> np.ndarray:
     """`safety._violations`: (N,) agents whose move ends in a violation it made worse."""
     n = old.shape[0]
@@ -100,6 +184,10 @@ def _violations(
         for k in range(obstacles.shape[0]):
             g_new = _gap(new, i, obstacles, k)
             if g_new < clearance and g_new < _gap(old, i, obstacles, k):
+                bad[i] = True
+    if walls.shape[0] or poly_start.size > 1:
+        for i in range(n):
+            if _shape_bad(old, new, i, clearance, walls, poly_edges, poly_start):
                 bad[i] = True
     return bad
 
@@ -134,6 +222,30 @@ def guard(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`safety.guard_velocities` (same arguments, same results): (scaled u (N,), braked by a
     pair (N,) bool, guarded poses (N, 3)). The pairs within reach from all pairs."""
+    no_edges = np.zeros((0, 4))
+    return guard_shapes(
+        poses, u, omega, h, r, obstacles, clearance, width, height, no_edges, no_edges,
+        np.zeros(1, dtype=np.int64),
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def guard_shapes(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`guard` with the polygonal domain and obstacles (`shapes.ShapeArrays.astuple()`):
+    `safety.guard_velocities(..., shapes)`."""
     n = poses.shape[0]
     reach2 = _reach(r, u, h) ** 2
     npairs = 0
@@ -148,8 +260,9 @@ def guard(
                 pj_[npairs] = j
                 npairs += 1
     return _guard_pairs(
-        poses, u, omega, h, r, obstacles, clearance, width, height, pi_[:npairs], pj_[:npairs]
-    )
+        poses, u, omega, h, r, obstacles, clearance, width, height, pi_[:npairs], pj_[:npairs],
+        walls, poly_edges, poly_start,
+    )  # fmt: skip
 
 
 def guard_tree(
@@ -162,16 +275,50 @@ def guard_tree(
     clearance: float,
     width: float,
     height: float,
+    walls: np.ndarray | None = None,
+    poly_edges: np.ndarray | None = None,
+    poly_start: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`guard` for large teams: the pairs within reach come from `neighbours.close_pairs`
-    (a k-d tree, as in the reference), the rest is compiled."""
+    """`guard` (or `guard_shapes`, given the shape arrays) for large teams: the pairs within
+    reach come from `neighbours.close_pairs` (a k-d tree, as in the reference), the rest is
+    compiled."""
     from .neighbours import close_pairs
 
     pairs = close_pairs(poses[:, :2], _reach(r, u, h)).astype(np.int64)
+    no_edges = np.zeros((0, 4))
     return _guard_pairs(
         poses, u, omega, h, r, obstacles, clearance, width, height, pairs[:, 0].copy(),
-        pairs[:, 1].copy(),
+        pairs[:, 1].copy(), no_edges if walls is None else walls,
+        no_edges if poly_edges is None else poly_edges,
+        np.zeros(1, dtype=np.int64) if poly_start is None else poly_start,
     )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _shape_limit(
+    poses: np.ndarray,
+    new: np.ndarray,
+    i: int,
+    clearance: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> float:
+    """`safety._shape_limits` for agent i."""
+    lam = 1.0
+    for k in range(poly_start.size - 1):
+        a, b = poly_start[k], poly_start[k + 1]
+        gap = _poly_gap(poses, i, poly_edges, a, b)
+        dec = gap - _poly_gap(new, i, poly_edges, a, b)
+        room = max(0.0, gap - clearance)
+        if dec > room:
+            lam = min(lam, room / max(dec, 1e-300))
+    if walls.shape[0]:
+        t = _first_crossing(poses, new, i, walls, 0, walls.shape[0])
+        if t <= 1.0:
+            length = math.hypot(new[i, 0] - poses[i, 0], new[i, 1] - poses[i, 1])
+            lam = min(lam, max(0.0, t - 1e-9 / max(length, 1e-300)))
+    return lam
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -187,6 +334,9 @@ def _guard_pairs(
     height: float,
     pi_: np.ndarray,
     pj_: np.ndarray,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The guard given the pairs (pi_, pj_) within `_reach`; r and clearance as given (they
     are raised by a hair here)."""
@@ -202,7 +352,9 @@ def _guard_pairs(
     for i in range(n):
         if _outside(new, i, width, height):
             inside = False
-    if npairs == 0 and obstacles.shape[0] == 0 and inside:
+    nw = walls.shape[0]
+    shaped = nw > 0 or poly_start.size > 1
+    if npairs == 0 and obstacles.shape[0] == 0 and inside and not shaped:
         return u.copy(), by_pair, new
     lam = np.ones(n)
     for p in range(npairs):
@@ -221,6 +373,9 @@ def _guard_pairs(
             room = max(0.0, gap - clearance)
             if dec > room:
                 lam[i] = min(lam[i], room / max(dec, 1e-300))
+        if shaped:
+            lam[i] = min(lam[i], _shape_limit(poses, new, i, clearance, walls, poly_edges,
+                                              poly_start))  # fmt: skip
         edge = 1e-9  # stop a hair inside the walls
         for c, size in ((0, width), (1, height)):
             step = new[i, c] - poses[i, c]
@@ -238,7 +393,10 @@ def _guard_pairs(
         in_pair[pj_[p]] = True
     # the limits above are first order in the step; verify and stop whoever still violates
     for _ in range(n + 1):
-        bad = _violations(poses, new_scaled, pi_, pj_, r, obstacles, clearance, width, height)
+        bad = _violations(
+            poses, new_scaled, pi_, pj_, r, obstacles, clearance, width, height, walls,
+            poly_edges, poly_start,
+        )  # fmt: skip
         moving_bad = False
         for i in range(n):
             moving_bad = moving_bad or (bad[i] and scaled[i] != 0)
@@ -259,6 +417,24 @@ def safety_state(
     """(smallest pair distance, smallest obstacle gap, some agent outside D) at (N, >= 2)
     positions: the quantities of `Simulation._safety_state` (inf where there is no pair or no
     obstacle)."""
+    no_edges = np.zeros((0, 4))
+    return safety_state_shapes(
+        pos, obstacles, width, height, no_edges, no_edges, np.zeros(1, dtype=np.int64)
+    )
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def safety_state_shapes(
+    pos: np.ndarray,
+    obstacles: np.ndarray,
+    width: float,
+    height: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> tuple[float, float, bool]:
+    """`safety_state` with the polygonal domain (outside its polygon or in a hole counts as
+    outside D) and polygon obstacles (their gaps count with the circles')."""
     n = pos.shape[0]
     d2min = np.inf
     for i in range(n):
@@ -272,4 +448,8 @@ def safety_state(
         out = out or _outside(pos, i, width, height)
         for k in range(obstacles.shape[0]):
             gmin = min(gmin, _gap(pos, i, obstacles, k))
+        if walls.shape[0] and not _inside_edges(pos[i, 0], pos[i, 1], walls, 0, walls.shape[0]):
+            out = True
+        for k in range(poly_start.size - 1):
+            gmin = min(gmin, _poly_gap(pos, i, poly_edges, poly_start[k], poly_start[k + 1]))
     return math.sqrt(d2min), gmin, out

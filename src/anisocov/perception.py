@@ -2,9 +2,10 @@
 
 An agent perceives the agents whose positions lie inside its detection area S_i (forward and
 rear sectors, `sensing.detects`) and the obstacles whose nearest surface point lies inside
-it; with the optional proximity ring, also any agent closer than `safety.ring_radius` (flagged
-omni). Poses may be perceived with Gaussian noise (faults). Every function here is pure given
-its generator; the loop calls them once per (sub-)step.
+it (a polygon obstacle is perceived as its nearest surface point, an obstacle of radius 0
+there; docs/shapes.md); with the optional proximity ring, also any agent closer than
+`safety.ring_radius` (flagged omni). Poses may be perceived with Gaussian noise (faults).
+Every function here is pure given its generator; the loop calls them once per (sub-)step.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from .geometry import FloatArray, wrap_angle
 from .neighbours import close_pairs
 from .sensing import Footprint, detects
 from .setup import Setup
+from .shapes import nearest_points
 
 
 def seen_poses(
@@ -48,7 +50,8 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
     rows = defaultdict(list)  # only agents that perceive something get an entry
     pairs = close_pairs(seen[:, :2], max(fp.radius, ring))
-    if not pairs.size and not su.obstacles.size:
+    polys = su.shape_arrays.n_polygons
+    if not pairs.size and not su.obstacles.size and not polys:
         return {}
     if pairs.size:
         a, b = pairs[:, 0], pairs[:, 1]
@@ -74,6 +77,8 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
         sees = detects(np.repeat(seen, k_obs, axis=0), nearest.reshape(-1, 2), fp).reshape(n, k_obs)
         for i, k in zip(*(x.tolist() for x in np.nonzero(sees)), strict=True):
             rows[i].append((c[k], 0.0, 0.0, su.obstacles[k, 2], lp.clearance, False, obs_det))
+    if polys:
+        _perceive_polygons(seen, su, rows)
     out: dict[int, Neighbours] = {}
     for i in sorted(rows):
         r = rows[i]
@@ -88,6 +93,23 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
             np.array([x[6] for x in r]),
         )
     return out
+
+
+def _perceive_polygons(
+    seen: FloatArray,
+    su: Setup,
+    rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]],
+) -> None:
+    """Polygon obstacles (docs/shapes.md): each is perceived by its surface point nearest to
+    the agent, as an obstacle of radius 0 at that point, when that point lies inside S_i
+    (the rule of circles, whose nearest surface point decides too)."""
+    fp, lp = su.footprint, su.loop
+    near, _ = nearest_points(seen[:, :2], su.shape_arrays)  # (N, P, 2)
+    n, k_poly = near.shape[0], near.shape[1]
+    sees = detects(np.repeat(seen, k_poly, axis=0), near.reshape(-1, 2), fp).reshape(n, k_poly)
+    obs_det = lp.clearance + lp.avoid_band
+    for i, k in zip(*(x.tolist() for x in np.nonzero(sees)), strict=True):
+        rows[i].append((near[i, k].copy(), 0.0, 0.0, 0.0, lp.clearance, False, obs_det))
 
 
 def blind_closing(before: FloatArray, after: FloatArray, fp: Footprint) -> bool:

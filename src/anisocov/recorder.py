@@ -16,6 +16,7 @@ from .geometry import FloatArray, outside_rectangle
 from .neighbours import DENSE_MAX, nearest_distance
 from .safety import obstacle_gaps
 from .setup import Setup
+from .shapes import ShapeArrays, inside_edges, polygon_gaps
 
 
 @dataclass
@@ -102,10 +103,19 @@ class RunRecord:
 
 
 def safety_state(
-    pos: FloatArray, obstacles: FloatArray, width: float, height: float, compiled: bool
+    pos: FloatArray,
+    obstacles: FloatArray,
+    width: float,
+    height: float,
+    compiled: bool,
+    shapes: ShapeArrays | None = None,
 ) -> tuple[float, float, bool]:
     """(nearest pair distance, smallest obstacle gap, some agent outside D) at pos (N, 2);
-    inf where there is no pair / no obstacle. compiled: use `guard_kernel.safety_state`."""
+    inf where there is no pair / no obstacle. compiled: use `guard_kernel.safety_state`.
+    shapes: the polygonal domain (outside it or in a hole is outside D) and polygon obstacles
+    (their true distances count as obstacle gaps), None: none."""
+    if shapes is not None:
+        return _safety_state_shapes(pos, obstacles, width, height, compiled, shapes)
     if compiled and pos.shape[0] <= DENSE_MAX:
         from . import guard_kernel
 
@@ -114,6 +124,32 @@ def safety_state(
     dmin = nearest_distance(pos)  # inf for fewer than two agents
     g = float(obstacle_gaps(pos, obstacles).min()) if obstacles.size else math.inf
     return dmin, g, bool(np.any(outside_rectangle(pos, width, height)))
+
+
+def _safety_state_shapes(
+    pos: FloatArray,
+    obstacles: FloatArray,
+    width: float,
+    height: float,
+    compiled: bool,
+    shapes: ShapeArrays,
+) -> tuple[float, float, bool]:
+    """`safety_state` with polygons (docs/shapes.md)."""
+    if compiled and pos.shape[0] <= DENSE_MAX:
+        from . import guard_kernel
+
+        dmin, g, out = guard_kernel.safety_state_shapes(
+            pos, obstacles, width, height, *shapes.astuple()
+        )
+        return float(dmin), float(g), bool(out)
+    dmin = nearest_distance(pos)
+    g = float(obstacle_gaps(pos, obstacles).min()) if obstacles.size else math.inf
+    if shapes.n_polygons and pos.shape[0]:
+        g = min(g, float(polygon_gaps(pos, shapes).min()))
+    out = bool(np.any(outside_rectangle(pos, width, height)))
+    if shapes.walls.size:
+        out = out or not bool(np.all(inside_edges(pos, shapes.walls)))
+    return dmin, g, out
 
 
 class Recorder:
@@ -165,13 +201,15 @@ class Recorder:
     def _state(self, pos: FloatArray) -> tuple[bool, bool, bool]:
         su, s, lp = self.su, self.safety, self.su.loop
         wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
-        dmin, g, out = safety_state(pos, su.obstacles, wd, ht, self.compiled)
+        shapes = su.shape_arrays if su.shapes is not None else None
+        dmin, g, out = safety_state(pos, su.obstacles, wd, ht, self.compiled, shapes)
         s.min_pair_distance = min(s.min_pair_distance, dmin)
-        if su.obstacles.size:
+        any_obstacle = bool(su.obstacles.size) or (shapes is not None and shapes.n_polygons > 0)
+        if any_obstacle:
             s.min_obstacle_clearance = min(s.min_obstacle_clearance, g)
         return (
             dmin < su.avoidance.safety_radius,
-            bool(su.obstacles.size) and g < lp.clearance,
+            any_obstacle and g < lp.clearance,
             out,
         )
 

@@ -11,6 +11,10 @@ each (sub-)step it scales every agent's linear velocity by a factor lambda_i in 
   - the distance to an obstacle surface shortens by at most gap - clearance;
   - the end point stays inside D;
 
+  - with a polygonal domain (docs/shapes.md) the end point stays inside the domain polygon and
+    the sub-step's chord crosses no wall (boundary or hole edge); a polygon obstacle is treated
+    as a circle is, its gap being the distance to its surface, and the chord may not cross it;
+
 and an agent whose scaled move still violates one of these turns on the spot (u = 0), which
 cannot bring anything closer. Moves that increase a distance are never limited. The guard needs
 the positions of agents within about r + 2 |u| h of each agent, i.e. a short-range
@@ -27,6 +31,10 @@ import numpy as np
 from .dynamics import unicycle_step
 from .geometry import FloatArray, outside_rectangle
 from .neighbours import close_pairs
+from .shapes import ShapeArrays, first_crossing, inside_edges, polygon_gaps
+
+_EDGE = 1e-9
+"""Moves stop this far [m] inside the walls (see `guard_velocities`)."""
 
 
 def _violations(
@@ -38,6 +46,7 @@ def _violations(
     clearance: float,
     width: float,
     height: float,
+    shapes: ShapeArrays | None = None,
 ) -> np.ndarray:
     """(N,) agents whose move ends in a violation that the move itself made worse."""
     bad = outside_rectangle(new, width, height)
@@ -56,7 +65,49 @@ def _violations(
         g_old = obstacle_gaps(old, obstacles)
         g_new = obstacle_gaps(new, obstacles)
         bad |= np.any((g_new < clearance) & (g_new < g_old), axis=1)
+    if shapes is not None:
+        bad |= _shape_violations(old, new, clearance, shapes)
     return bad
+
+
+def _shape_violations(
+    old: FloatArray, new: FloatArray, clearance: float, shapes: ShapeArrays
+) -> np.ndarray:
+    """(N,) moves that end outside the domain polygon, cross a wall, come within the clearance
+    of a polygon obstacle closer than they started, or cross a polygon they started outside."""
+    bad = np.zeros(old.shape[0], dtype=bool)
+    if shapes.walls.size:
+        bad |= ~inside_edges(new, shapes.walls)
+        bad |= first_crossing(old, new, shapes.walls) <= 1.0
+    if shapes.n_polygons:
+        g_old = polygon_gaps(old, shapes)
+        g_new = polygon_gaps(new, shapes)
+        bad |= np.any((g_new < clearance) & (g_new < g_old), axis=1)
+        for k in range(shapes.n_polygons):
+            a, b = int(shapes.poly_start[k]), int(shapes.poly_start[k + 1])
+            hit = first_crossing(old, new, shapes.poly_edges[a:b]) <= 1.0
+            bad |= hit & (g_old[:, k] >= 0.0)
+    return bad
+
+
+def _shape_limits(
+    poses: FloatArray, new: FloatArray, clearance: float, shapes: ShapeArrays
+) -> FloatArray:
+    """(N,) first-order limits on lambda from the polygon obstacles (gap - clearance, as for
+    circles) and the walls (stop a hair before the chord's first wall crossing)."""
+    lam = np.ones(poses.shape[0])
+    if shapes.n_polygons:
+        gap = polygon_gaps(poses, shapes)
+        dec = gap - polygon_gaps(new, shapes)
+        room = np.maximum(0.0, gap - clearance)
+        limit = np.where(dec > room, room / np.maximum(dec, 1e-300), 1.0)
+        lam = np.minimum(lam, limit.min(axis=1))
+    if shapes.walls.size:
+        t = first_crossing(poses, new, shapes.walls)
+        length = np.hypot(new[:, 0] - poses[:, 0], new[:, 1] - poses[:, 1])
+        stop = np.maximum(0.0, t - _EDGE / np.maximum(length, 1e-300))
+        lam = np.minimum(lam, np.where(t <= 1.0, stop, 1.0))
+    return lam
 
 
 def obstacle_gaps(poses: FloatArray, obstacles: FloatArray) -> FloatArray:
@@ -76,14 +127,18 @@ def guard_velocities(
     clearance: float,
     width: float,
     height: float,
+    shapes: ShapeArrays | None = None,
 ) -> tuple[FloatArray, np.ndarray, FloatArray]:
     """Scaled linear velocities (N,) so the (sub-)step of length h is safe (module docstring),
     (N,) bool: which agents were slowed because of another agent (not a wall or obstacle), and
     the (N, 3) poses after the guarded step.
 
     poses: (N, 3); u, omega: (N,); obstacles: (K, 3) [cx, cy, radius]; D = [0, width] x
-    [0, height]. The returned u is u * lambda with lambda in [0, 1].
+    [0, height], or the polygonal domain and obstacles of `shapes` inside it (None or empty:
+    none). The returned u is u * lambda with lambda in [0, 1].
     """
+    if shapes is not None and not (shapes.walls.size or shapes.n_polygons):
+        shapes = None
     # keep a hair above r and the clearance, so that no rounding of another distance formula
     # (hypot here, sqrt of a sum of squares in the bookkeeping) can read the result as inside
     r = r * (1.0 + 1e-12) + 1e-12
@@ -97,7 +152,7 @@ def guard_velocities(
     inside = (
         (new[:, 0] >= 0) & (new[:, 0] <= width) & (new[:, 1] >= 0) & (new[:, 1] <= height)
     ).all()
-    if not pairs.size and not obstacles.size and inside:  # nothing near anyone: no limit
+    if not pairs.size and not obstacles.size and inside and shapes is None:  # nothing near
         return u, np.zeros(poses.shape[0], dtype=bool), new
     lam = np.ones(poses.shape[0])
     if pairs.size:
@@ -115,7 +170,9 @@ def guard_velocities(
         room = np.maximum(0.0, gap - clearance)
         limit = np.where(dec > room, room / np.maximum(dec, 1e-300), 1.0)
         lam = np.minimum(lam, limit.min(axis=1))
-    edge = 1e-9  # stop a hair inside the walls, for the same reason as above
+    if shapes is not None:
+        lam = np.minimum(lam, _shape_limits(poses, new, clearance, shapes))
+    edge = _EDGE  # stop a hair inside the walls, for the same reason as above
     for k, size in ((0, width), (1, height)):
         step = new[:, k] - poses[:, k]
         room_hi = np.maximum(0.0, size - edge - poses[:, k])
@@ -130,7 +187,7 @@ def guard_velocities(
         new_scaled = unicycle_step(poses, scaled, omega, h)
     # the limits above are first order in the step; verify and stop whoever still violates
     for _ in range(poses.shape[0] + 1):
-        bad = _violations(poses, new_scaled, pairs, r, obstacles, clearance, width, height)
+        bad = _violations(poses, new_scaled, pairs, r, obstacles, clearance, width, height, shapes)
         if not np.any(bad & (scaled != 0)):
             break
         if pairs.size:

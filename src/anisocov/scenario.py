@@ -44,12 +44,26 @@ class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
+Vertices = tuple[tuple[float, float], ...]
+"""A polygon as a vertex list [[x, y], ...] in order around it (closing vertex optional)."""
+
+
 class DomainConfig(_Section):
-    """The domain D = [0, width] x [0, height] and its grid."""
+    """The grid rectangle [0, width] x [0, height]; D is the rectangle, or the polygon of
+    `boundary` / `geojson` inside it, minus `holes` (docs/shapes.md)."""
 
     width: float = Field(15.0, gt=0, le=1e5, description="domain width [m]")
     height: float = Field(15.0, gt=0, le=1e5, description="domain height [m]")
     cell: float = Field(0.1, gt=0, description="grid cell side [m]")
+    boundary: Vertices | None = Field(
+        None, description="polygonal domain boundary [[x, y], ...]; none: the rectangle"
+    )
+    holes: tuple[Vertices, ...] = Field((), description="holes in D (vertex lists) [m]")
+    geojson: str | None = Field(
+        None,
+        description="GeoJSON file of the domain polygon and obstacle/building footprints "
+        "(relative to the scenario file)",
+    )
 
     @model_validator(mode="after")
     def _cells_fit(self) -> DomainConfig:
@@ -87,6 +101,9 @@ class ObstaclesConfig(_Section):
         "surface (their 'R') [m]",
     )
     circles: tuple[Obstacle, ...] = ()
+    polygons: tuple[Vertices, ...] = Field(
+        (), description="polygonal obstacles, each a vertex list [[x, y], ...] [m]"
+    )
     random_count: int = Field(0, ge=0, description="extra obstacles placed by the seed")
     random_radius: float = Field(1.0, gt=0, description="radius of seeded obstacles [m]")
 
@@ -399,6 +416,23 @@ class Scenario(_Section):
         return self
 
     @model_validator(mode="after")
+    def _shapes(self) -> Scenario:
+        """Polygonal geometry (docs/shapes.md): valid polygons, inside the grid rectangle,
+        obstacles overlapping D, explicit starts inside D and clear of polygons."""
+        if not _has_shapes(self):
+            return self
+        from .shapes import ShapeError, check_circles, check_starts, scenario_shapes
+
+        try:
+            shapes = scenario_shapes(self)
+            if shapes is not None:
+                check_circles(shapes, [(o.x, o.y, o.radius) for o in self.obstacles.circles])
+                check_starts(shapes, self.agents.poses, self.obstacles.clearance)
+        except ShapeError as err:
+            raise ValueError(str(err)) from None
+        return self
+
+    @model_validator(mode="after")
     def _kernel_for_the_sensor(self) -> Scenario:
         if self.simulation.kernel == "numba" and self.policy.name not in ("paper", "printed"):
             from .policies import policy_class
@@ -451,6 +485,17 @@ class Scenario(_Section):
     def to_toml(self) -> str:
         """The full scenario (every value, defaults included) as TOML text."""
         return dump_toml(self.model_dump(mode="json", exclude_none=True))
+
+
+def _has_shapes(scn: Scenario) -> bool:
+    """Does the scenario give polygonal geometry (else: the rectangle and circles of today)?"""
+    d = scn.domain
+    return (
+        d.boundary is not None
+        or bool(d.holes)
+        or d.geojson is not None
+        or bool(scn.obstacles.polygons)
+    )
 
 
 # ------------------------------------------------------------------------ bounded work
@@ -698,7 +743,20 @@ def read_scenario_dict(source: str | Path) -> dict[str, Any]:
         raise ScenarioError(f"{source}: not valid TOML: {err}") from None
     if path.is_file():
         data.setdefault("name", path.stem)  # not "paper": a file names its own runs
+        _resolve_geojson(data, path.parent)
+    else:
+        _resolve_geojson(data, Path(str(resources.files("anisocov") / "scenarios")))
     return data
+
+
+def _resolve_geojson(data: dict[str, Any], base: Path) -> None:
+    """A relative `domain.geojson` is read from the scenario file's directory (a built-in's:
+    the package's scenarios directory): it is rewritten as that path."""
+    dom = data.get("domain")
+    if isinstance(dom, dict) and isinstance(dom.get("geojson"), str):
+        p = Path(dom["geojson"])
+        if not p.is_absolute():
+            dom["geojson"] = str(base / p)
 
 
 def _read_text(path: Path) -> str:

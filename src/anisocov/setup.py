@@ -8,7 +8,7 @@ supervisor rules and the `LoopParams` every step reads. Nothing here holds run s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -20,6 +20,7 @@ from .geometry import FloatArray, wrap_angle
 from .scenario import Scenario, ScenarioError
 from .sensing import Footprint
 from .sensing_disc import DiscFootprint
+from .shapes import ShapeArrays, ShapeError, Shapes, scenario_shapes
 from .supervisor import WaypointRules
 
 
@@ -82,6 +83,20 @@ class Setup:
     sensor: Footprint | DiscFootprint
     policy: str
     loop: LoopParams
+    shapes: Shapes | None = None  # polygonal domain / obstacles (docs/shapes.md); None: none
+
+    @property
+    def shape_arrays(self) -> ShapeArrays:
+        """The polygon geometry as edge arrays for the guard (empty when there is none)."""
+        return self.shapes.arrays if self.shapes is not None else _NO_SHAPES
+
+    def rings(self) -> list[FloatArray]:
+        """Closed rings ((n, 2), first vertex not repeated) of every polygon obstacle and of the
+        domain's boundary and holes (`Shapes.rings`); [] without polygonal geometry."""
+        return self.shapes.rings() if self.shapes is not None else []
+
+
+_NO_SHAPES = ShapeArrays.empty()
 
 
 def _steps(times: tuple[float, ...], dt: float, n_steps: int) -> dict[int, float]:
@@ -125,8 +140,12 @@ for the next (random sequential placement can jam a domain that has room for all
 another arrangement), the random ones are drawn again, up to this many times."""
 
 
-def place_obstacles(scn: Scenario, rng: np.random.Generator) -> FloatArray:
-    """The scenario's circles plus `random_count` seeded circles clear of each other and walls."""
+def place_obstacles(
+    scn: Scenario, rng: np.random.Generator, shapes: Shapes | None = None
+) -> FloatArray:
+    """The scenario's circles plus `random_count` seeded circles clear of each other and walls
+    (and, with polygonal geometry, inside the true domain by radius + 2 clearance and as far
+    from every polygon obstacle)."""
     fixed = [(o.x, o.y, o.radius) for o in scn.obstacles.circles]
     w, hgt = scn.domain.width, scn.domain.height
     rad = scn.obstacles.random_radius
@@ -142,7 +161,9 @@ def place_obstacles(scn: Scenario, rng: np.random.Generator) -> FloatArray:
             for _attempt in range(2_000):
                 cx = rng.uniform(rad + gap, w - rad - gap)
                 cy = rng.uniform(rad + gap, hgt - rad - gap)
-                if all(math.hypot(cx - a, cy - b) > rad + ra + gap for a, b, ra in obs):
+                if all(math.hypot(cx - a, cy - b) > rad + ra + gap for a, b, ra in obs) and (
+                    shapes is None or shapes.admits(np.array([[cx, cy]]), rad + gap, rad + gap)[0]
+                ):
                     obs.append((cx, cy, rad))
                     break
             else:
@@ -156,9 +177,12 @@ def place_obstacles(scn: Scenario, rng: np.random.Generator) -> FloatArray:
     )
 
 
-def initial_poses(scn: Scenario, obstacles: FloatArray, rng: np.random.Generator) -> FloatArray:
+def initial_poses(
+    scn: Scenario, obstacles: FloatArray, rng: np.random.Generator, shapes: Shapes | None = None
+) -> FloatArray:
     """The scenario's poses, or seeded random ones: inside D by start_margin, start_separation
-    apart, clear of obstacles by their clearance + r/2. Headings uniform in (-pi, pi]."""
+    apart, clear of obstacles (circles and polygons) by their clearance + r/2. Headings
+    uniform in (-pi, pi]."""
     a = scn.agents
     if a.poses:
         poses = np.array(a.poses, dtype=float)
@@ -179,6 +203,8 @@ def initial_poses(scn: Scenario, obstacles: FloatArray, rng: np.random.Generator
             continue
         if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
             continue
+        if shapes is not None and not shapes.admits(np.array([[x, y]]), m, clear)[0]:
+            continue
         pts.append((x, y))
         if len(pts) == a.count:
             break
@@ -195,9 +221,15 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
     """Derive grid, models, gains, obstacles and initial poses (seeded)."""
     s = scn.seed if seed is None else seed
     rng = np.random.default_rng(s)
-    obstacles = place_obstacles(scn, rng)
-    poses = initial_poses(scn, obstacles, rng)
+    try:
+        shapes = scenario_shapes(scn)
+    except ShapeError as err:  # validated with the scenario; a GeoJSON changed since
+        raise ScenarioError(str(err)) from None
+    obstacles = place_obstacles(scn, rng, shapes)
+    poses = initial_poses(scn, obstacles, rng, shapes)
     grid = Grid.rectangle(scn.domain.width, scn.domain.height, scn.domain.cell, obstacles)
+    if shapes is not None:  # polygons in a separate step: the rectangle and circles as before
+        grid = replace(grid, in_domain=grid.in_domain & shapes.rasterise(grid.xs, grid.ys))
     fp = Footprint(scn.sensing.radius, scn.sensing.half_angle)
     av = AvoidanceParams(
         scn.sensing.radius,
@@ -225,13 +257,14 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
         scn.standoff,
         sup.headings,
         sup.wall_margin,
+        shapes,
     )
     from .policies import policy_class
 
     sensor = policy_class(scn.policy.name).coverage_sensor(scn)
     return Setup(
         scn, s, grid, fp, av, gains, obstacles, poses, rules, sensor, scn.policy.name,
-        loop_params(scn),
+        loop_params(scn), shapes,
     )  # fmt: skip
 
 

@@ -214,6 +214,8 @@ class Simulation:
         """`safety.guard_velocities` for the current poses with this scenario's limits."""
         su = self.setup
         fast = self._fast_guard
+        if su.shapes is not None:  # polygonal domain or obstacles (docs/shapes.md)
+            return self._guard_shapes(u, w, h_, fast)
         if fast is None:
             fn = guard_velocities
         else:  # all pairs compiled for small teams; pairs from a k-d tree beyond
@@ -222,6 +224,20 @@ class Simulation:
             self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
             su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
         )  # fmt: skip
+
+    def _guard_shapes(
+        self, u: FloatArray, w: FloatArray, h_: float, fast: ModuleType | None
+    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        """`_guard` with the true polygons and walls of `setup.shapes`."""
+        su = self.setup
+        args = (
+            self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
+            su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
+        )  # fmt: skip
+        if fast is None:
+            return guard_velocities(*args, su.shape_arrays)
+        fn = fast.guard_shapes if self.n <= DENSE_MAX else fast.guard_tree
+        return fn(*args, *su.shape_arrays.astuple())
 
     def _reach(self, u: FloatArray, w: FloatArray) -> float:
         """Largest speed any agent can actually use this step: |u|, or what the guard lets it

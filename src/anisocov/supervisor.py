@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -24,6 +25,9 @@ from scipy.spatial import cKDTree
 from .coverage import Grid, rate_sum, sample_footprint
 from .geometry import FloatArray
 from .sensing import Footprint
+
+if TYPE_CHECKING:
+    from .shapes import Shapes
 
 MAX_TARGETS = 64
 """How many of the cheapest cells of (23) an agent tries before it gets no waypoint."""
@@ -47,7 +51,10 @@ class WaypointRules:
     mu1 [1/m], mu2: weights of (23); exclusion: distance from other agents and waypoints [m];
     fallback_exclusion: the smaller distance tried when no cell keeps `exclusion` [m];
     clearance: distance from obstacle surfaces [m]; standoff: distance of the agent behind p*
-    [m]; headings: number of candidate headings; wall_margin: distance from the walls [m].
+    [m]; headings: number of candidate headings; wall_margin: distance from the walls [m];
+    shapes: the polygonal domain and obstacles (`shapes.Shapes`), None without them: a
+    waypoint then also lies inside the domain polygon farther than wall_margin from its walls
+    and farther than `clearance` from every polygon obstacle (docs/shapes.md).
     """
 
     mu1: float
@@ -58,6 +65,7 @@ class WaypointRules:
     standoff: float
     headings: int
     wall_margin: float
+    shapes: Shapes | None = None
 
 
 def waypoint_cost(
@@ -95,6 +103,8 @@ def _valid_positions(
     ok &= _far_from(pts, others, rules.exclusion)
     for cx, cy, rad in obstacles.reshape(-1, 3):
         ok &= np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) > rad + rules.clearance
+    if rules.shapes is not None and np.any(ok):
+        ok[ok] = rules.shapes.admits(pts[ok], m, rules.clearance)
     return ok
 
 
