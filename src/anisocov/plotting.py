@@ -145,14 +145,16 @@ def _draw_level(ax: Axes, ds: xr.Dataset, level: Any) -> AxesImage:
 
 
 def _draw_obstacles(ax: Axes, ds: xr.Dataset, **kwargs: Any) -> list[Any]:
-    """Outline every known circular obstacle of the dataset on ``ax``; the patches."""
+    """Outline every known obstacle of the dataset on ``ax`` (circles, and the polygon
+    obstacles, the domain's boundary and its holes where the dataset has them); the
+    patches."""
     from matplotlib.patches import Circle
 
     if "obstacle_x" not in ds:
         return []
     style: dict[str, Any] = {"fill": False, "edgecolor": "k", "linewidth": 1.0, "zorder": 3}
     style.update(kwargs)
-    return [
+    patches = [
         ax.add_patch(Circle((float(cx), float(cy)), float(rad), **style))
         for cx, cy, rad in zip(
             np.atleast_1d(ds["obstacle_x"].values),
@@ -161,6 +163,35 @@ def _draw_obstacles(ax: Axes, ds: xr.Dataset, **kwargs: Any) -> list[Any]:
             strict=True,
         )
     ]
+    return patches + _draw_rings(ax, ds, style)
+
+
+def dataset_rings(ds: xr.Dataset) -> list[tuple[FloatArray, int]]:
+    """(ring (n, 2) without the closing vertex, role) of every polygon ring the dataset holds
+    (role 0 domain boundary, 1 hole, 2 obstacle; docs/result-format.md); [] without them."""
+    if "polygon_vertex_x" not in ds:
+        return []
+    xy = np.column_stack(
+        [np.asarray(ds["polygon_vertex_x"].values), np.asarray(ds["polygon_vertex_y"].values)]
+    )
+    ring_of = np.asarray(ds["polygon_vertex_ring"].values)
+    roles = np.atleast_1d(np.asarray(ds["polygon_ring_role"].values))
+    return [(xy[ring_of == k], int(role)) for k, role in enumerate(roles)]
+
+
+def _draw_rings(ax: Axes, ds: xr.Dataset, style: dict[str, Any]) -> list[Any]:
+    """Polygon obstacles hatched outlines, the domain's boundary and holes as walls."""
+    from matplotlib.patches import Polygon as PolygonPatch
+
+    out = []
+    for ring, role in dataset_rings(ds):
+        ring_style = dict(style)
+        if role == 0:  # the wall of D: a heavier line
+            ring_style["linewidth"] = 1.5 * float(style.get("linewidth", 1.0))
+        else:  # obstacles dark grey, holes (not in D, no walls of their own) lighter
+            ring_style.update(fill=True, facecolor="0.55" if role == 2 else "0.8", alpha=0.9)
+        out.append(ax.add_patch(PolygonPatch(ring, closed=True, **ring_style)))
+    return out
 
 
 def _finish_map_axes(ax: Axes, ds: xr.Dataset) -> None:

@@ -23,6 +23,7 @@ from .neighbours import nearest_each
 from .scenario import Scenario, dump_toml
 
 if TYPE_CHECKING:
+    from .shapes import Shapes
     from .recorder import RunRecord
 
 
@@ -224,7 +225,50 @@ def build_dataset(rec: RunRecord) -> xr.Dataset:
             "Conventions": "CF-1.8",
         },
     )
+    if su.shapes is not None:  # only with polygons: datasets without them stay as they were
+        ds = ds.assign(polygon_variables(su.shapes))
     return ds
+
+
+def polygon_variables(shapes: Shapes) -> dict[str, tuple[tuple[str, ...], Any, dict[str, Any]]]:
+    """The rings of the polygonal domain and obstacles as flat vertex arrays with a ring index
+    (docs/result-format.md): polygon_vertex_x/_y/_ring on `polygon_vertex`, and per ring on
+    `polygon_ring` its role (0 domain boundary, 1 hole, 2 obstacle) and obstacle index (-1 for
+    the domain's rings)."""
+    rings = shapes.rings()
+    roles = shapes.ring_roles()
+    owner: list[int] = []
+    for k, p in enumerate(shapes.obstacles):
+        owner += [k] * (1 + len(p.interiors))
+    owner += [-1] * (len(rings) - len(owner))
+    xy = np.vstack(rings) if rings else np.zeros((0, 2))
+    ring_of = np.concatenate(
+        [np.full(r.shape[0], k, dtype=np.int32) for k, r in enumerate(rings)]
+    ) if rings else np.zeros(0, dtype=np.int32)  # fmt: skip
+    return {
+        "polygon_vertex_x": (("polygon_vertex",), xy[:, 0], _attrs("m", "polygon vertex x")),
+        "polygon_vertex_y": (("polygon_vertex",), xy[:, 1], _attrs("m", "polygon vertex y")),
+        "polygon_vertex_ring": (
+            ("polygon_vertex",),
+            ring_of,
+            _attrs("1", "ring (index on polygon_ring) of each vertex; a ring closes on itself"),
+        ),
+        "polygon_ring_role": (
+            ("polygon_ring",),
+            np.array(roles, dtype=np.int8),
+            {
+                "units": "1",
+                "flag_values": np.array([0, 1, 2], dtype=np.int8),
+                "flag_meanings": "domain_boundary hole obstacle",
+                "long_name": "what each ring bounds",
+            },
+        ),
+        "polygon_ring_obstacle": (
+            ("polygon_ring",),
+            np.array(owner, dtype=np.int32),
+            _attrs("1", "polygon obstacle a ring belongs to (-1: the domain's rings)"),
+        ),
+    }
 
 
 def _attrs(units: str, long_name: str) -> dict[str, str]:
