@@ -23,8 +23,8 @@ from .neighbours import nearest_each
 from .scenario import Scenario, dump_toml
 
 if TYPE_CHECKING:
-    from .shapes import Shapes
     from .recorder import RunRecord
+    from .shapes import Shapes
 
 
 @dataclass
