@@ -1,6 +1,7 @@
 """Safety under crowding and faults: the acceptance table of docs/safety.md.
 
-For each built-in scenario (paper, crowded, obstacles, frozen) and each setting (the defaults;
+For each built-in scenario (paper, crowded, obstacles, frozen, and the polygonal warehouse and
+campus of docs/shapes.md) and each setting (the defaults;
 the paper's literal discrete-time law: no guard, v = 0 inside r, no sub-steps; the defaults plus
 the optional proximity ring), runs seeds 0..N-1 and prints one Markdown table:
 
@@ -8,6 +9,7 @@ the optional proximity ring), runs seeds 0..N-1 and prints one Markdown table:
     python benchmarks/safety_table.py --seeds 20 --workers 2
     python benchmarks/safety_table.py --scenarios obstacles --settings defaults literal \
         --runs-out runs.jsonl       # some rows only, keeping every run's summary
+    python benchmarks/safety_table.py --scenarios warehouse campus --settings defaults --seeds 50
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from typing import Any
 from anisocov import load_scenario
 from anisocov.simulation import Simulation
 
-SCENARIOS = ("paper", "crowded", "obstacles", "frozen")
+SCENARIOS = ("paper", "crowded", "obstacles", "frozen", "warehouse", "campus")
 SETTINGS: dict[str, list[str]] = {
     "defaults": [],
     "literal": [
@@ -98,7 +100,7 @@ def main() -> None:
     )
     print(
         "| scenario | settings | runs | steps pair < r | steps in obstacle clearance | "
-        "steps outside D | min pair distance [m] | min obstacle gap [m] | median covered @600 s "
+        "steps outside D | min pair distance [m] | min obstacle gap [m] | median covered at end "
         "| median t to 99% [s] | median blind-closing steps | median guard-brake steps | "
         "median wall [s] |"
     )
