@@ -239,7 +239,9 @@ def test_overflowing_values_become_scenario_errors() -> None:
 
 def test_missing_sources_name_the_source(tmp_path: Path) -> None:
     with pytest.raises(
-        ScenarioError, match=r"no built-in scenario.*built-in: crowded, frozen, obstacles, paper"
+        ScenarioError,
+        match=r"no built-in scenario.*built-in: campus, crowded, frozen, obstacles, paper, "
+        r"paper-timeline, warehouse\)",
     ):
         read_scenario_dict("no-such-scenario")
     with pytest.raises(ScenarioError, match=r"does not exist"):
