@@ -87,7 +87,7 @@ def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
     """(domain polygon or None, obstacle polygons) of a GeoJSON file (docs/shapes.md).
 
     Accepted: a Polygon (the domain, its interior rings holes); a Feature or FeatureCollection
-    whose features carry `properties.role`: exactly one "domain" feature (a Polygon) and any
+    whose features carry `properties.role`: at most one "domain" feature (a Polygon) and any
     number of "obstacle" or "building" features (Polygon or MultiPolygon, each part one
     obstacle). A FeatureCollection of one feature without a role takes it as the domain.
     Coordinates are metres in the scenario's frame (no map projection is applied)."""
