@@ -263,7 +263,8 @@ def test_bad_files_exit_2_name_the_problem_and_write_nothing(
     [
         (
             "no-such-scenario",
-            "no built-in scenario of that name (built-in: campus, crowded, frozen, obstacles, paper",
+            "no built-in scenario of that name (built-in: campus, crowded, frozen, obstacles, "
+            "paper",
         ),
         ("no/such/file.toml", "scenario file 'no/such/file.toml' does not exist"),
     ],

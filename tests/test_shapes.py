@@ -588,3 +588,29 @@ def test_shapes_error_is_a_value_error():
     with pytest.raises(ShapeError):
         build_shapes(10.0, 10.0, [[0, 0], [1, 1]], [], None, [])
     assert issubclass(ShapeError, ValueError)
+
+
+def test_geojson_of_buildings_only_keeps_the_rectangle(tmp_path):
+    site = {
+        "type": "FeatureCollection",
+        "features": [
+            {
+                "type": "Feature",
+                "properties": {"role": "building"},
+                "geometry": {"type": "Polygon", "coordinates": [[[5, 5], [7, 5], [7, 7], [5, 7]]]},
+            }
+        ],
+    }
+    path = _write_geojson(tmp_path / "b.geojson", site)
+    su = build_setup(_scn(domain={"geojson": str(path)}))
+    assert su.shapes is not None and not su.shapes.custom_domain
+    assert su.shape_arrays.walls.shape == (0, 4)  # the rectangle's own tests apply
+    assert su.grid.area == pytest.approx(225.0 - 4.0, abs=1e-9)
+
+
+def test_holes_in_the_rectangle_make_its_sides_and_the_hole_walls():
+    su = build_setup(_scn(domain={"holes": [[[5, 5], [8, 5], [8, 8], [5, 8]]]}))
+    assert su.shapes is not None and su.shapes.custom_domain
+    assert su.shape_arrays.walls.shape == (8, 4)  # 4 sides + 4 hole edges
+    assert su.grid.area == pytest.approx(225.0 - 9.0, abs=1e-9)
+    assert [r.shape for r in su.rings()] == [(4, 2), (4, 2)]
