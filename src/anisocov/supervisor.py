@@ -33,6 +33,8 @@ from .sensing import Footprint
 if TYPE_CHECKING:  # scipy.spatial loads when a jump is planned, not with the scenario checks
     from scipy.spatial import cKDTree
 
+    from .shapes import Shapes
+
 MAX_TARGETS = 64
 """How many of the cheapest cells of (23) an agent tries before it gets no waypoint."""
 MAX_CANDIDATES = 60_000
@@ -55,7 +57,10 @@ class WaypointRules:
     mu1 [1/m], mu2: weights of (23); exclusion: distance from other agents and waypoints [m];
     fallback_exclusion: the smaller distance tried when no cell keeps `exclusion` [m];
     clearance: distance from obstacle surfaces [m]; standoff: distance of the agent behind p*
-    [m]; headings: number of candidate headings; wall_margin: distance from the walls [m].
+    [m]; headings: number of candidate headings; wall_margin: distance from the walls [m];
+    shapes: the polygonal domain and obstacles (`shapes.Shapes`), None without them: a
+    waypoint then also lies inside the domain polygon farther than wall_margin from its walls
+    and farther than `clearance` from every polygon obstacle (docs/shapes.md).
     """
 
     mu1: float
@@ -66,6 +71,7 @@ class WaypointRules:
     standoff: float
     headings: int
     wall_margin: float
+    shapes: Shapes | None = None
 
 
 def waypoint_cost(
@@ -108,6 +114,8 @@ def _valid_positions(
     ok &= _far_from(pts, others, rules.exclusion)
     for cx, cy, rad in obstacles.reshape(-1, 3):
         ok &= np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) > rad + rules.clearance
+    if rules.shapes is not None and np.any(ok):
+        ok[ok] = rules.shapes.admits(pts[ok], m, rules.clearance)
     return ok
 
 
