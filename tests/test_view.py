@@ -452,3 +452,26 @@ def test_sweep_view_labels_configurations_and_draws_the_bound(tmp_path: Path) ->
     assert np.interp(0.9, data.bound[1], data.bound[0]) == pytest.approx(t4, rel=0.01)
     assert main(["view", str(out), "--html", str(tmp_path / "s.html")]) == 0
     assert (tmp_path / "s.html").stat().st_size > 1e5
+
+
+def test_replay_draws_each_agents_own_sector_and_the_polygon_walls(tmp_path: Path) -> None:
+    """A mixed team's sectors have each agent's R_i, alpha_i; a polygonal world's rings are
+    on the page (issue 13 datasets)."""
+    from anisocov import load_scenario
+    from anisocov.plotting import dataset_rings
+    from anisocov.simulation import Simulation
+
+    ds = Simulation(load_scenario("mixed", ["simulation.duration=2"]), 0).run().dataset
+    data = view.replay_data(ds)
+    assert np.array_equal(data.radii, ds["agent_sensing_radius"].values)
+    assert len(set(data.radii.tolist())) == 2
+    st0 = view.state_at(data, 1.0)
+    for a, (xs, ys) in enumerate(zip(st0["sectors"]["xs"], st0["sectors"]["ys"], strict=True)):
+        reach = np.hypot(np.asarray(xs) - xs[0], np.asarray(ys) - ys[0]).max()
+        assert reach == pytest.approx(ds["agent_sensing_radius"].values[a], rel=1e-9)
+    wh = Simulation(load_scenario("warehouse", ["simulation.duration=1"]), 0).run().dataset
+    rings = view.replay_data(wh).rings
+    assert len(rings) == len(dataset_rings(wh)) > 1
+    page = tmp_path / "wh.html"
+    view.write_replay(wh, page)
+    assert '"walls"' in page.read_text()  # the multi_line of the rings is on the page

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -138,7 +138,10 @@ class ReplayData:
     agent, x0, y0, x1, y1 (every supervisor jump of the record: from, to); frame_times (F,),
     frame_kinds (F,) 'snapshot' / 'frame' / 'final', frame_codes (F, ny, nx) uint8
     (`quantise`); extent (x0, x1, y0, y1) of the grid; activation_times (A,); obstacles (M, 3)
-    circles; c_star, radius R, half_angle alpha, safety_radius r; title.
+    circles; rings: polygon rings ((n, 2) each, `plotting.dataset_rings`) with ring_roles (0
+    domain boundary, 1 hole, 2 obstacle); c_star, radius R, half_angle alpha, safety_radius r
+    (the scenario's); radii, half_angles (N,): each agent's own R_i, alpha_i (a mixed team);
+    title.
     """
 
     times: FloatArray
@@ -164,6 +167,10 @@ class ReplayData:
     half_angle: float
     safety_radius: float
     title: str
+    radii: FloatArray = field(default_factory=lambda: np.zeros(0))
+    half_angles: FloatArray = field(default_factory=lambda: np.zeros(0))
+    rings: tuple[FloatArray, ...] = ()
+    ring_roles: tuple[int, ...] = ()
 
     @property
     def n_agents(self) -> int:
@@ -262,6 +269,14 @@ def replay_data(
         obstacles = np.zeros((0, 3))
     name = ds.attrs.get("scenario_name", "run")
     seed = ds.attrs.get("seed", "?")
+    big_r, alpha = float(ds.attrs["sensing_radius"]), float(ds.attrs["half_angle"])
+    radii = (np.asarray(ds["agent_sensing_radius"].values, dtype=float)
+             if "agent_sensing_radius" in ds else np.full(n, big_r))  # fmt: skip
+    alphas = (np.asarray(ds["agent_half_angle"].values, dtype=float)
+              if "agent_half_angle" in ds else np.full(n, alpha))  # fmt: skip
+    from .plotting import dataset_rings
+
+    rings = dataset_rings(ds)
     return ReplayData(
         times=t_all[idx],
         index=idx,
@@ -295,6 +310,10 @@ def replay_data(
         half_angle=float(ds.attrs["half_angle"]),
         safety_radius=float(ds.attrs["safety_radius"]),
         title=f"anisocov replay: scenario '{name}', seed {seed}",
+        radii=radii,
+        half_angles=alphas,
+        rings=tuple(np.asarray(r, dtype=float) for r, _ in rings),
+        ring_roles=tuple(role for _, role in rings),
     )
 
 
@@ -336,8 +355,9 @@ def state_at(data: ReplayData, t: float) -> dict[str, Any]:
         "omega": data.omega[k].tolist(),
         "mode_name": [MODE_LABELS[int(m)] for m in data.mode[k]],
     }
-    fwd = [sector_outline(p, data.radius, data.half_angle) for p in poses]
-    rear = [sector_outline(p, data.radius, data.half_angle, rear=True) for p in poses]
+    each = list(zip(poses, data.radii, data.half_angles, strict=True))
+    fwd = [sector_outline(p, r, a) for p, r, a in each]
+    rear = [sector_outline(p, r, a, rear=True) for p, r, a in each]
     trails_x, trails_y = [], []
     for a in range(data.n_agents):
         xs: list[float] = []
@@ -405,6 +425,7 @@ for (let a = 0; a < n_agents; a++) {
   const x = S["x" + a][k], y = S["y" + a][k], th = S["th" + a][k];
   ids.push(a); ax.push(x); ay.push(y); ath.push(th * 180 / Math.PI);
   au.push(S["u" + a][k]); aw.push(S["w" + a][k]); am.push(mode_labels[S["m" + a][k]]);
+  const alpha = alphas[a], radius = radii[a];
   for (const [back, X, Y] of [[0, sx, sy], [1, rx, ry]]) {
     const h = th + back * Math.PI, px = [x], py = [y];
     for (let j = 0; j < n_arc; j++) {
@@ -532,6 +553,12 @@ def replay_document(data: ReplayData) -> Any:
     if data.obstacles.size:
         m.circle(x=data.obstacles[:, 0], y=data.obstacles[:, 1], radius=data.obstacles[:, 2],
                  fill_color=None, line_color="black", line_width=1.5)  # fmt: skip
+    if data.rings:  # polygon obstacles outlined, the domain's boundary and holes as walls
+        closed = [np.vstack([r, r[:1]]) for r in data.rings]
+        m.multi_line(xs=[c[:, 0].tolist() for c in closed], ys=[c[:, 1].tolist() for c in closed],
+                     line_color="black", line_width=[1.5 if k == 2 else 2.5
+                                                     for k in data.ring_roles],
+                     name="walls")  # fmt: skip
     colours = [AGENT_COLOURS[a % len(AGENT_COLOURS)] for a in range(data.n_agents)]
     trails = ColumnDataSource({**init["trails"], "colour": colours}, name="trails")
     m.multi_line(xs="xs", ys="ys", line_color="colour", line_width=1.4, line_alpha=0.9,
@@ -679,8 +706,8 @@ def replay_document(data: ReplayData) -> Any:
             slider=slider, series=series, fmeta=fmeta, frames=frames, image=image,
             agents=agents, sectors=sectors, rear=rear, trails=trails, jumps=jumps,
             jumps_all=jumps_all, cursors=cursors, status=status, n_agents=data.n_agents,
-            c_star=data.c_star, levels=LEVELS, outside=OUTSIDE, radius=data.radius,
-            alpha=data.half_angle, n_arc=SECTOR_POINTS, mode_labels=list(MODE_LABELS),
+            c_star=data.c_star, levels=LEVELS, outside=OUTSIDE, radii=data.radii.tolist(),
+            alphas=data.half_angles.tolist(), n_arc=SECTOR_POINTS, mode_labels=list(MODE_LABELS),
             mode_colours=MODE_COLOURS, agent_colours=list(AGENT_COLOURS),
         ),
         code=_UPDATE_JS,
