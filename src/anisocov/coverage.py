@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .geometry import FloatArray
+from .occlusion import Occlusion, sector_box, visibility
 from .sensing import Footprint, sector_terms
 from .sensing_disc import DiscFootprint, disc_terms
 
@@ -156,7 +157,12 @@ class FootprintSample:
     grad: FloatArray
 
 
-def sample_footprint(grid: Grid, pose: ArrayLike, fp: Footprint | DiscFootprint) -> FootprintSample:
+def sample_footprint(
+    grid: Grid,
+    pose: ArrayLike,
+    fp: Footprint | DiscFootprint,
+    occlusion: Occlusion | None = None,
+) -> FootprintSample:
     """Evaluate S_i and dS_i/dq_i on the cells of D_i = D n SF_i (Eq. (3), Sec. III).
 
     Only the cells of the sector's bounding box are visited; those inside the open sector and
@@ -170,13 +176,44 @@ def sample_footprint(grid: Grid, pose: ArrayLike, fp: Footprint | DiscFootprint)
     For a `DiscFootprint` (the isotropic baseline, `sensing_disc`) the cells are those of D
     whose centre lies in the open disc |p - p_i| < r, with S and dS/dq_i of `disc_terms`
     (dS/dtheta_i = 0); the disc has no apex, so no cell is left out.
+
+    occlusion: S_i^vis = S_i vis_i instead of S_i (`occlusion.visibility`, docs/occlusion.md):
+    the cells whose sight segment meets an occluder (vis = 0) are dropped, and the gradient is
+    vis dS/dq + S dvis/dq (vis does not depend on the heading). None: no occlusion (the path
+    is then exactly the unoccluded one).
     """
     q = np.asarray(pose, dtype=float)
     if isinstance(fp, DiscFootprint):
-        return _sample_disc(grid, q, fp)
-    rr, cc, dx, dy = _window_cells(grid, q, grid.sector_window(q, fp))
-    inside, s, grad = sector_terms(dx, dy, float(q[2]), fp, apex=grid.cell)
-    return _domain_sample(grid, rr[inside], cc[inside], s, grad)
+        smp = _sample_disc(grid, q, fp)
+    else:
+        rr, cc, dx, dy = _window_cells(grid, q, grid.sector_window(q, fp))
+        inside, s, grad = sector_terms(dx, dy, float(q[2]), fp, apex=grid.cell)
+        smp = _domain_sample(grid, rr[inside], cc[inside], s, grad)
+    if occlusion is None:
+        return smp
+    return _occlude(grid, q, fp, smp, occlusion)
+
+
+def _occlude(
+    grid: Grid,
+    q: FloatArray,
+    fp: Footprint | DiscFootprint,
+    smp: FootprintSample,
+    occlusion: Occlusion,
+) -> FootprintSample:
+    """The sample times vis (cells with vis = 0 dropped), gradient by the product rule."""
+    alpha = fp.half_angle if isinstance(fp, Footprint) else math.pi
+    box = sector_box(q, fp.radius, alpha)
+    px = grid.x0 + (smp.cols + 0.5) * grid.cell
+    py = grid.y0 + (smp.rows + 0.5) * grid.cell
+    vis, dvis = visibility(q, px, py, occlusion, box, fp.radius)
+    keep = vis > 0.0
+    s = smp.s[keep]
+    v = vis[keep]
+    grad = smp.grad[keep] * v[:, None]
+    grad[:, :2] += s[:, None] * dvis[keep]
+    rr, cc = smp.rows[keep], smp.cols[keep]
+    return FootprintSample(rr, cc, smp.flat[keep], s * v, grad)
 
 
 def _sample_disc(grid: Grid, q: FloatArray, fp: DiscFootprint) -> FootprintSample:

@@ -16,6 +16,7 @@ import numpy as np
 
 from .coverage import FootprintSample, Grid, footprint_integrals, h, rate_sum, sample_footprint
 from .geometry import FloatArray
+from .occlusion import Occlusion
 from .sensing import Footprint
 from .sensing_disc import DiscFootprint
 
@@ -158,15 +159,25 @@ class Engine:
 
     q_total: (ny*nx,) global level Q; memory: the `Memory` strategy (shared or own levels),
     q_own: (N, ny*nx) own levels Q_i, or None in shared mode (Q_i is then not stored).
-    error: running E (6); n_covered: cells of D with Q >= C*.
+    error: running E (6); n_covered: cells of D with Q >= C*. occlusion: what blocks the
+    sensors' view (S^vis = S vis, docs/occlusion.md), or None: nothing does (the unoccluded
+    kernels, unchanged).
     """
 
     name = "base"
     memory: Memory
 
-    def __init__(self, grid: Grid, fp: Footprint | DiscFootprint, n: int, c_star: float) -> None:
+    def __init__(
+        self,
+        grid: Grid,
+        fp: Footprint | DiscFootprint,
+        n: int,
+        c_star: float,
+        occlusion: Occlusion | None = None,
+    ) -> None:
         self.grid = grid
         self.fp = fp
+        self.occlusion = occlusion
         self.n = n
         self.c_star = c_star
         self.q_total = np.zeros(grid.ny * grid.nx)
@@ -216,7 +227,7 @@ class Engine:
     def coverage_rate(self, pose: FloatArray) -> float:
         """-e~ at a candidate pose: int h'(C* - Q) S over its footprint (Eq. (15)), used by the
         supervisor to pick a waypoint heading."""
-        smp = sample_footprint(self.grid, pose, self.fp)
+        smp = sample_footprint(self.grid, pose, self.fp, self.occlusion)
         level = self.q_total[smp.flat]
         return rate_sum(level, smp.s, self.c_star)
 
@@ -237,18 +248,27 @@ class NumpyEngine(Engine):
     name = "numpy"
 
     def __init__(
-        self, grid: Grid, fp: Footprint | DiscFootprint, n: int, c_star: float, own: bool
+        self,
+        grid: Grid,
+        fp: Footprint | DiscFootprint,
+        n: int,
+        c_star: float,
+        own: bool,
+        occlusion: Occlusion | None = None,
     ) -> None:
-        super().__init__(grid, fp, n, c_star)
+        super().__init__(grid, fp, n, c_star, occlusion)
         self.memory = DenseOwnMemory(n, grid.ny * grid.nx) if own else SharedMemory()
         self.samples: list[FootprintSample] = []
 
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         if agents is None or not self.samples:
-            self.samples = [sample_footprint(self.grid, poses[i], self.fp) for i in range(self.n)]
+            self.samples = [
+                sample_footprint(self.grid, poses[i], self.fp, self.occlusion)
+                for i in range(self.n)
+            ]
             return
         for i in agents:
-            self.samples[i] = sample_footprint(self.grid, poses[i], self.fp)
+            self.samples[i] = sample_footprint(self.grid, poses[i], self.fp, self.occlusion)
 
     def deposit(self, weight: float) -> None:
         c = self.c_star
@@ -280,10 +300,18 @@ class NumbaEngine(Engine):
 
     name = "numba"
 
-    def __init__(self, grid: Grid, fp: Footprint, n: int, c_star: float, own: bool) -> None:
+    def __init__(
+        self,
+        grid: Grid,
+        fp: Footprint,
+        n: int,
+        c_star: float,
+        own: bool,
+        occlusion: Occlusion | None = None,
+    ) -> None:
         from . import kernels
 
-        super().__init__(grid, fp, n, c_star)
+        super().__init__(grid, fp, n, c_star, occlusion)
         self.sector = fp  # the compiled kernels sample the sector only (make_engine)
         self.memory = TiledOwnMemory(grid, fp, n) if own else SharedMemory()
         self._k = kernels
@@ -321,10 +349,30 @@ class NumbaEngine(Engine):
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         who = self._all if agents is None else np.asarray(agents, dtype=np.int64)
         g, fp = self.grid, self.sector
+        if self.occlusion is not None:
+            self._sample_occluded(poses, who)
+            return
         fn = self._k.sample_all_parallel if who.size >= PARALLEL_MIN_AGENTS else self._k.sample_all
         fn(
             np.ascontiguousarray(poses, dtype=np.float64), who, fp.radius, fp.half_angle,
             g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, self.idx, self.s, self.g, self.counts,
+        )  # fmt: skip
+        if self.counts.min() < 0:
+            raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
+
+    def _sample_occluded(self, poses: FloatArray, who: np.ndarray) -> None:
+        """`sample` with the occluded kernels (`kernels.sample_one_occluded`)."""
+        assert self.occlusion is not None
+        g, fp, oc = self.grid, self.sector, self.occlusion.occluders
+        fn = (
+            self._k.sample_all_occluded_parallel
+            if who.size >= PARALLEL_MIN_AGENTS
+            else self._k.sample_all_occluded
+        )
+        fn(
+            np.ascontiguousarray(poses, dtype=np.float64), who, fp.radius, fp.half_angle,
+            g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, oc.circles, oc.segs, oc.verts, oc.nbrs,
+            self.occlusion.softness, self.idx, self.s, self.g, self.counts,
         )  # fmt: skip
         if self.counts.min() < 0:
             raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
@@ -385,6 +433,15 @@ class NumbaEngine(Engine):
 
     def coverage_rate(self, pose: FloatArray) -> float:
         g, fp = self.grid, self.sector
+        if self.occlusion is not None:
+            oc = self.occlusion.occluders
+            k = self._k.sample_one_occluded(
+                np.ascontiguousarray(pose, dtype=np.float64), fp.radius, fp.half_angle, g.x0,
+                g.y0, g.cell, g.nx, g.ny, self._dom, oc.circles, oc.segs, oc.verts, oc.nbrs,
+                self.occlusion.softness, self._scratch_idx, self._scratch_s, self._scratch_g,
+            )  # fmt: skip
+            level = self.q_total[self._scratch_idx[:k]]
+            return rate_sum(level, self._scratch_s[:k], self.c_star)
         k = self._k.sample_one(
             np.ascontiguousarray(pose, dtype=np.float64), fp.radius, fp.half_angle, g.x0, g.y0,
             g.cell, g.nx, g.ny, self._dom, self._scratch_idx, self._scratch_s, self._scratch_g,
@@ -445,12 +502,17 @@ def make_engine(
     n: int,
     c_star: float,
     own: bool,
+    occlusion: Occlusion | None = None,
 ) -> Engine:
     """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy.
 
     The compiled kernels sample the sector footprint only: for a `DiscFootprint` (the
     isotropic baseline's sensor) "auto" takes the NumPy engine and "numba" is refused.
+    occlusion: the occluders and softness (`Setup.occlusion`); None, or one without any
+    occluder, gives the unoccluded engine (the same code path and numbers as before).
     """
+    if occlusion is not None and occlusion.occluders.empty:
+        occlusion = None
     if isinstance(fp, DiscFootprint):
         if kernel == "numba":
             raise ValueError(
@@ -459,9 +521,9 @@ def make_engine(
                 "NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
             )
         # NumpyEngine hands fp to coverage.sample_footprint only, which takes both footprints
-        return NumpyEngine(grid, fp, n, c_star, own)
+        return NumpyEngine(grid, fp, n, c_star, own, occlusion)
     if kernel == "numba" or (kernel == "auto" and numba_available()):
         if not numba_available():
             raise ImportError("simulation.kernel = 'numba' needs numba (pip install numba)")
-        return NumbaEngine(grid, fp, n, c_star, own)
-    return NumpyEngine(grid, fp, n, c_star, own)
+        return NumbaEngine(grid, fp, n, c_star, own, occlusion)
+    return NumpyEngine(grid, fp, n, c_star, own, occlusion)

@@ -91,6 +91,21 @@ class ObstaclesConfig(_Section):
     random_radius: float = Field(1.0, gt=0, description="radius of seeded obstacles [m]")
 
 
+class OcclusionConfig(_Section):
+    """Occlusion of the cameras by obstacles (issue 13, docs/occlusion.md): S^vis = S vis."""
+
+    enabled: bool | None = Field(
+        None,
+        description="occlusion on/off; unset: on when the scenario has obstacles",
+    )
+    softness: float = Field(
+        0.2,
+        ge=0,
+        le=1e3,
+        description="width w of the visibility kernel's penumbra [m]; 0: hard visibility",
+    )
+
+
 class AgentsConfig(_Section):
     """The team: how many agents and where they start."""
 
@@ -336,6 +351,7 @@ class Scenario(_Section):
     avoidance: AvoidanceConfig = AvoidanceConfig()
     supervisor: SupervisorConfig = SupervisorConfig()
     obstacles: ObstaclesConfig = ObstaclesConfig()
+    occlusion: OcclusionConfig = OcclusionConfig()
     safety: SafetyConfig = SafetyConfig()
     faults: FaultsConfig = FaultsConfig()
     simulation: SimulationConfig = SimulationConfig()

@@ -17,6 +17,7 @@ from .control import ControlGains
 from .coverage import Grid
 from .engine import KernelChoice
 from .geometry import FloatArray, wrap_angle
+from .occlusion import Occluders, Occlusion
 from .scenario import Scenario, ScenarioError
 from .sensing import Footprint
 from .sensing_disc import DiscFootprint
@@ -68,6 +69,8 @@ class Setup:
     footprint: the sector S_i used for perception (what lies inside S_i, Sec. II); sensor: the
     footprint coverage is deposited with (Eq. (4)): the same sector, unless the policy brings
     its own (`Policy.coverage_sensor`); policy: the policy's name; loop: `LoopParams`.
+    occlusion: what blocks the cameras' view of coverage (`occlusion_of`), or None (off, or
+    nothing to occlude): the engines then take the unoccluded path.
     """
 
     scenario: Scenario
@@ -82,6 +85,7 @@ class Setup:
     sensor: Footprint | DiscFootprint
     policy: str
     loop: LoopParams
+    occlusion: Occlusion | None = None
 
 
 def _steps(times: tuple[float, ...], dt: float, n_steps: int) -> dict[int, float]:
@@ -191,6 +195,19 @@ def initial_poses(scn: Scenario, obstacles: FloatArray, rng: np.random.Generator
     return np.column_stack([np.array(pts), wrap_angle(th)])
 
 
+def occlusion_of(
+    scn: Scenario, circles: FloatArray, rings: list[FloatArray] | None = None
+) -> Occlusion | None:
+    """The resolved `[occlusion]`: None when it is off (`enabled = false`) or when there is
+    nothing to occlude; unset `enabled` means on whenever occluders exist. circles: (K, 3)
+    obstacles; rings: closed polygon rings (polygon obstacles, a non-convex domain's boundary
+    rings), each (n, 2) with the first vertex not repeated."""
+    occ = Occluders.build(circles, rings or [])
+    if scn.occlusion.enabled is False or occ.empty:
+        return None
+    return Occlusion(occ, scn.occlusion.softness)
+
+
 def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
     """Derive grid, models, gains, obstacles and initial poses (seeded)."""
     s = scn.seed if seed is None else seed
@@ -231,7 +248,7 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
     sensor = policy_class(scn.policy.name).coverage_sensor(scn)
     return Setup(
         scn, s, grid, fp, av, gains, obstacles, poses, rules, sensor, scn.policy.name,
-        loop_params(scn),
+        loop_params(scn), occlusion_of(scn, obstacles),
     )  # fmt: skip
 
 
@@ -242,5 +259,6 @@ __all__ = [
     "build_setup",
     "initial_poses",
     "loop_params",
+    "occlusion_of",
     "place_obstacles",
 ]

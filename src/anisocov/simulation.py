@@ -84,7 +84,13 @@ class Simulation:
         self.omega = np.zeros(self.n)
         self.mode = np.zeros(self.n, dtype=np.int8)
         self.engine: Engine = make_engine(
-            lp.kernel, su.grid, su.sensor, self.n, lp.c_star, own=lp.memory == "own"
+            lp.kernel,
+            su.grid,
+            su.sensor,
+            self.n,
+            lp.c_star,
+            own=lp.memory == "own",
+            occlusion=su.occlusion,
         )
         self.memory = CoverageView(self.engine, su.grid)
         self.e0 = initial_error(su.grid, lp.c_star)
