@@ -9,6 +9,8 @@ noise with a freeze fault, and the NumPy reference engine. Every data variable a
 must be bit-identical (NaN equal to NaN), every summary value equal; attributes equal except
 the version and the scenario text, which may gain keys whose values are their defaults
 (reported). Variables present on one side only are listed (a new record may add some).
+`NEW_SIDE` adds overrides to a case only where the running code knows their section (e.g.
+`occlusion.enabled=false` on the obstacles cases, which the old commit cannot parse).
 Uses only the public API (load_scenario, Simulation.run, RunResult.save), so it runs on any
 commit since the CLI existed.
 """
@@ -42,16 +44,25 @@ CASES: dict[str, tuple[str, list[str]]] = {
     ),
     "numpy": ("obstacles", ["simulation.kernel=numpy", "simulation.duration=60"]),
 }
+# Overrides added to a case only where the code knows the key (the new side of a comparison):
+# the obstacles scenarios turn occlusion on by default since issue 13, and the old commit has
+# no `occlusion` section; with it off they must be identical to the old commit's runs.
+NEW_SIDE: dict[str, list[str]] = {
+    "obstacles": ["occlusion.enabled=false"],
+    "numpy": ["occlusion.enabled=false"],
+}
 IGNORED_SUMMARY = {"wall_time_s", "anisocov_version"}
 IGNORED_ATTRS = {"anisocov_version", "history", "scenario"}
 
 
 def write(out: Path) -> None:
     from anisocov import load_scenario
+    from anisocov.scenario import Scenario
     from anisocov.simulation import Simulation
 
     for case, (name, overrides) in CASES.items():
-        scn = load_scenario(name, overrides)
+        extra = [o for o in NEW_SIDE.get(case, []) if o.split(".")[0] in Scenario.model_fields]
+        scn = load_scenario(name, overrides + extra)
         result = Simulation(scn).run()
         result.save(out / case)
         print(f"{case}: {result.summary['steps']} steps, "

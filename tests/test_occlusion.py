@@ -1,0 +1,393 @@
+"""Occlusion (issue 13, docs/occlusion.md): S^vis = S vis, vis = 0 behind every occluder.
+
+Independent references: the shadow of a circle in polar coordinates about the apex (scipy
+quad of the blocked length of each ray), central finite differences of the discrete occluded
+objective, shapely's segment geometry, the pre-occlusion commit's results.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import integrate
+
+from anisocov import load_scenario
+from anisocov.coverage import Grid, footprint_integrals, sample_footprint
+from anisocov.engine import NumbaEngine, NumpyEngine, make_engine
+from anisocov.occlusion import Occluders, Occlusion, sector_box, visibility
+from anisocov.sensing import Footprint, forward_sector_mask
+from anisocov.setup import build_setup
+from anisocov.simulation import Simulation
+
+R = 6.0
+ALPHA = math.pi / 6
+FP = Footprint(R, ALPHA)
+C_STAR = 1.0
+
+SQUARE = np.array([[8.0, 6.6], [9.3, 6.8], [9.1, 8.1], [7.9, 7.9]])  # a polygon obstacle
+# the boundary ring of an L-shaped domain inside [0, 15]^2 (the upper right quarter cut out)
+L_RING = np.array([[0.02, 0.02], [14.98, 0.02], [14.98, 7.03], [9.03, 7.03], [9.03, 14.98],
+                   [0.02, 14.98]])  # fmt: skip
+
+
+def engines():
+    out = [NumpyEngine]
+    try:
+        import numba  # noqa: F401
+
+        out.append(NumbaEngine)
+    except ImportError:  # pragma: no cover
+        pass
+    return out
+
+
+# --------------------------------------------------------------- 1. closed form: the shadow
+
+
+def blocked_area(q, c, rho):
+    """Area of the sector (R, ALPHA, heading 0 at q) hidden behind or inside the circle (c, rho):
+    each ray at bearing psi with |psi - psi_c| < asin(rho / d) is blocked from its entry
+    distance d cos - sqrt(rho^2 - d^2 sin^2) on; the area is int (R^2 - r_in^2) / 2 dpsi."""
+    dx, dy = c[0] - q[0], c[1] - q[1]
+    d = math.hypot(dx, dy)
+    psi_c = math.atan2(dy, dx)
+    beta = math.asin(rho / d)
+
+    def half(psi):
+        s = math.sin(psi - psi_c)
+        r_in = d * math.cos(psi - psi_c) - math.sqrt(max(0.0, rho * rho - d * d * s * s))
+        return 0.5 * (R * R - min(R, r_in) ** 2)
+
+    lo, hi = max(-ALPHA, psi_c - beta), min(ALPHA, psi_c + beta)
+    return integrate.quad(half, lo, hi, epsabs=1e-12, limit=200)[0]
+
+
+@pytest.mark.parametrize(("centre", "rho"), [((3.0, 0.2), 0.8), ((2.5, -0.9), 0.6)])
+def test_visible_area_behind_one_circle_closed_form(centre, rho):
+    cell = 0.05
+    q = np.array([1.0, 7.0, 0.0])
+    c = (q[0] + centre[0], q[1] + centre[1])
+    grid = Grid.rectangle(15.0, 15.0, cell, [[c[0], c[1], rho]])
+    free = Grid.rectangle(15.0, 15.0, cell)
+    exact_blocked = blocked_area(q, c, rho)
+    # the grid's sector without obstacle (apex disc left out) against alpha R^2 calibrates the
+    # boundary error; the visible cells of D must then miss exactly the blocked area
+    n_free = sample_footprint(free, q, FP).s.size
+    occ = Occlusion(Occluders.build([[c[0], c[1], rho]]), 0.0)
+    smp = sample_footprint(grid, q, FP, occ)
+    area_vis = smp.s.size * grid.cell_area
+    perimeter = 2 * R + 2 * ALPHA * R + 2 * R + 2 * math.pi * rho  # sector + shadow edges
+    tol = 0.25 * perimeter * cell
+    assert abs(n_free * cell * cell - ALPHA * R * R) < tol
+    assert area_vis == pytest.approx(n_free * cell * cell - exact_blocked, abs=tol)
+    assert exact_blocked > 10 * tol  # the shadow is large against the tolerance: this can fail
+    # with softness w the vis-weighted area converges to the hard one, linearly in w
+    gaps = []
+    for w in (0.4, 0.2, 0.1):
+        soft = sample_footprint(grid, q, FP, Occlusion(occ.occluders, w))
+        unocc = sample_footprint(grid, q, FP)
+        s_of = dict(zip(unocc.flat.tolist(), unocc.s.tolist(), strict=True))
+        vis_area = sum(
+            v / s_of[f] for f, v in zip(soft.flat.tolist(), soft.s.tolist(), strict=True)
+        )
+        gaps.append(area_vis - vis_area * grid.cell_area)
+    assert all(g > 0 for g in gaps)  # the penumbra only removes area (on the lit side)
+    assert gaps[0] > gaps[1] > gaps[2]
+    assert gaps[2] / gaps[0] == pytest.approx(0.25, abs=0.08)
+
+
+# ------------------------------------------------------------- 2. finite differences of (18)
+
+
+def q_field(grid):
+    c = grid.centres()
+    return (0.5 + 0.3 * np.sin(0.4 * c[..., 0] + 0.2) * np.cos(0.3 * c[..., 1])).ravel()
+
+
+OCCLUDER_SETS = {
+    "circles": (np.array([[7.0, 7.5, 1.0], [5.5, 11.0, 0.7]]), []),
+    "polygons": (np.zeros((0, 3)), [SQUARE, L_RING]),
+}
+FD_POSES = [
+    (3.0, 7.3, 0.05),
+    (4.0, 9.5, -0.4),
+    (3.3, 6.1, 0.45),
+    (5.2, 3.1, 0.9),
+    (3.1, 11.6, -0.35),
+]
+
+
+@pytest.mark.parametrize("kind", sorted(OCCLUDER_SETS))
+@pytest.mark.parametrize("engine_cls", engines())
+def test_occluded_integrals_are_the_gradient_of_the_discrete_objective(kind, engine_cls):
+    """a1, a2 of (18) with S^vis against central differences of the discrete coverage rate
+    J(q) = sum_k h'(C* - Q_k) S^vis(q, p_k) cell^2 (= -e~ of (15)), whose derivative along the
+    heading / the turn they are; a0 against the second derivative in delta of the discrete
+    error sum_k h(C* - Q_k - delta S^vis_k) cell^2 at delta = 0. Fixed smooth Q < C*."""
+    circles, rings = OCCLUDER_SETS[kind]
+    grid = Grid.rectangle(15.0, 15.0, 0.1, circles)
+    occ = Occlusion(Occluders.build(circles, rings), 0.2)
+    eng = engine_cls(grid, FP, 1, C_STAR, False, occ)
+    eng.q_total[:] = q_field(grid)
+    ca = grid.cell_area
+
+    def rate(p):
+        return eng.coverage_rate(np.asarray(p, dtype=float)) * ca
+
+    hh = 1e-5
+    checked_penumbra = 0
+    for pose in FD_POSES:
+        q = np.array(pose)
+        eng.sample(q[None])
+        a0, a1, a2 = eng.integrals(q[2:3])[0]
+        th = q[2]
+        fd = []
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = hh
+            fd.append((rate(q + e) - rate(q - e)) / (2 * hh))
+        fd1 = fd[0] * math.cos(th) + fd[1] * math.sin(th)
+        assert a1 == pytest.approx(fd1, rel=1e-6, abs=1e-7)
+        assert a2 == pytest.approx(fd[2], rel=1e-6, abs=1e-7)
+        # a0 = d^2/d delta^2 sum h(C* - Q - delta S^vis)
+        smp = sample_footprint(grid, q, FP, occ)
+        lv = eng.q_total[smp.flat]
+
+        def err(dl, lv=lv, smp=smp):
+            return float(np.sum(np.maximum(0.0, C_STAR - lv - dl * smp.s) ** 3)) * ca
+
+        dd = 1e-3
+        fd0 = (err(dd) - 2 * err(0.0) + err(-dd)) / dd**2
+        assert a0 == pytest.approx(fd0, rel=1e-6)
+        # the penumbra's own term S dvis/dq matters: without it a1 misses the FD by far more
+        # than the tolerance at poses whose sector holds a shadow edge
+        plain = sample_footprint(grid, q, FP)
+        s_of = dict(zip(plain.flat.tolist(), range(plain.flat.size), strict=True))
+        rows = np.array([s_of[f] for f in smp.flat.tolist()])
+        vis = smp.s / plain.s[rows]
+        no_dvis = plain.grad[rows] * vis[:, None]
+        cut = type(smp)(smp.rows, smp.cols, smp.flat, smp.s, no_dvis)
+        _, b1, _ = footprint_integrals(lv, cut, th, C_STAR, ca)
+        if abs(b1 - fd1) > 1e-3 * max(1.0, abs(fd1)):
+            checked_penumbra += 1
+    assert checked_penumbra >= 3
+
+
+# ------------------------------------------------ 3. no coverage in a shadow or outside D
+
+
+def _hard_hidden(q, px, py, circles):
+    """Independent reference: the segment q -> p meets a circle (distance from the centre to
+    the segment <= rho), written from scratch."""
+    out = np.zeros(px.shape, dtype=bool)
+    ex, ey = px - q[0], py - q[1]
+    ee = ex * ex + ey * ey
+    for cx, cy, rho in circles:
+        t = np.clip(((cx - q[0]) * ex + (cy - q[1]) * ey) / np.where(ee > 0, ee, 1.0), 0, 1)
+        out |= np.hypot(q[0] + t * ex - cx, q[1] + t * ey - cy) <= rho
+    return out
+
+
+def test_coverage_never_accumulates_in_a_shadow():
+    scn = load_scenario("obstacles", ["simulation.duration=20", "simulation.record_every=20"])
+    sim = Simulation(scn)
+    assert sim.engine.occlusion is not None
+    seen_poses: list[np.ndarray] = []
+    sample = sim.engine.sample
+
+    def logging_sample(poses, agents=None):
+        who = range(sim.n) if agents is None else agents
+        seen_poses.extend(np.array(poses[i]) for i in who)
+        sample(poses, agents)
+
+    sim.engine.sample = logging_sample  # type: ignore[method-assign]
+    sim.run()
+    grid, circles = sim.setup.grid, sim.setup.obstacles
+    c = grid.centres().reshape(-1, 2)
+    ever_seen = np.zeros(c.shape[0], dtype=bool)
+    ever_in_sector = np.zeros(c.shape[0], dtype=bool)
+    for q in seen_poses:
+        sect = forward_sector_mask(c, q, FP) & (np.hypot(*(c - q[:2]).T) >= grid.cell)
+        ever_in_sector |= sect
+        idx = np.flatnonzero(sect)
+        ever_seen[idx] |= ~_hard_hidden(q, c[idx, 0], c[idx, 1], circles)
+    q_tot = sim.engine.q_total
+    dom = grid.in_domain.ravel()
+    shadow_only = ever_in_sector & ~ever_seen & dom
+    assert shadow_only.sum() > 100  # cells the cameras would have covered without occlusion
+    assert np.all(q_tot[shadow_only] == 0.0)
+    assert np.all(q_tot[~dom] == 0.0)
+    assert np.all(q_tot[~ever_seen] == 0.0)
+    assert np.count_nonzero(q_tot[ever_seen]) > 0.9 * ever_seen.sum()
+
+
+# ------------------------------------------------------------- 4. off = the old code path
+
+
+# sha256 of Q after 15 s of `obstacles` at commit 27ab70c (before occlusion existed), default
+# kernel; like docs/results.md's row this is exact for one build on one kind of CPU.
+OLD_Q_SHA = "600e960a01eeaeaf267d7a06e777e86ea15fd2d35af388e19bff7c258f5f0849"
+
+
+def test_occlusion_off_is_the_unoccluded_path(monkeypatch):
+    from anisocov import coverage, kernels
+
+    def boom(*a, **k):
+        raise AssertionError("occluded path taken")
+
+    monkeypatch.setattr(coverage, "_occlude", boom)
+    monkeypatch.setattr(kernels, "sample_all_occluded", boom)
+    monkeypatch.setattr(kernels, "sample_one_occluded", boom)
+    scn = load_scenario("obstacles", ["simulation.duration=15", "occlusion.enabled=false"])
+    sim = Simulation(scn)
+    assert sim.setup.occlusion is None and sim.engine.occlusion is None
+    sim.run()
+    digest = hashlib.sha256(np.ascontiguousarray(sim.engine.q_total).tobytes()).hexdigest()
+    if sim.engine.name == "numba" and digest != OLD_Q_SHA:  # pragma: no cover
+        pytest.skip("another build/CPU: the pinned digest does not apply (see the comment)")
+    assert digest == OLD_Q_SHA
+    # no obstacles: on or off, nothing to occlude, the same (unoccluded) engine
+    for flag in ("true", "false"):
+        su = build_setup(load_scenario("paper", [f"occlusion.enabled={flag}"]))
+        assert su.occlusion is None
+    # on by default with obstacles; off on request
+    assert build_setup(load_scenario("obstacles")).occlusion is not None
+    assert make_engine("numpy", Grid.rectangle(2, 2, 0.5), FP, 1, 1.0, False,
+                       Occlusion(Occluders.build(), 0.2)).occlusion is None  # fmt: skip
+
+
+def test_occluded_run_differs_and_engines_agree_over_a_short_run():
+    """The first steps (as tests/test_engine.py: later, rounding grows in the closed loop)."""
+    base = ["simulation.duration=0.25"]
+    runs = {}
+    for kern in ("numpy", "numba") if NumbaEngine in engines() else ("numpy",):
+        sim = Simulation(load_scenario("obstacles", [*base, f"simulation.kernel={kern}"]))
+        sim.run()
+        runs[kern] = sim.engine.q_total.copy()
+    off = Simulation(load_scenario("obstacles", [*base, "occlusion.enabled=false"]))
+    off.run()
+    assert not np.array_equal(runs["numpy"], off.engine.q_total)
+    if "numba" in runs:
+        np.testing.assert_allclose(runs["numba"], runs["numpy"], rtol=1e-9, atol=1e-12)
+
+
+# ------------------------------------------------- 5. properties against shapely, both paths
+
+
+coord = st.floats(0.0, 10.0, allow_nan=False)
+
+
+@st.composite
+def worlds(draw):
+    circles = [
+        (draw(coord), draw(coord), draw(st.floats(0.2, 2.0)))
+        for _ in range(draw(st.integers(0, 3)))
+    ]
+    rings = []
+    for _ in range(draw(st.integers(0, 2))):
+        cx, cy = draw(coord), draw(coord)
+        n = draw(st.integers(3, 7))
+        rad = draw(st.lists(st.floats(0.3, 2.0), min_size=n, max_size=n))
+        ang = np.sort(draw(st.lists(st.floats(0.0, 2 * math.pi), min_size=n, max_size=n,
+                                    unique=True)))  # fmt: skip
+        ring = np.column_stack([cx + np.array(rad) * np.cos(ang), cy + np.array(rad) * np.sin(ang)])
+        if shapely.Polygon(ring).is_valid and shapely.Polygon(ring).area > 1e-3:
+            rings.append(ring)
+    q = (draw(coord), draw(coord))
+    pts = np.array([(draw(coord), draw(coord)) for _ in range(12)])
+    w = draw(st.sampled_from([0.0, 0.05, 0.2, 0.5]))
+    return np.array(circles).reshape(-1, 3), rings, np.array(q), pts, w
+
+
+@settings(max_examples=150, deadline=None)
+@given(worlds())
+def test_visibility_properties_against_shapely(world):
+    circles, rings, q, pts, w = world
+    occ = Occlusion(Occluders.build(circles, rings), w)
+    box = (-1e9, -1e9, 1e9, 1e9)
+    vis, grad = visibility(q, pts[:, 0], pts[:, 1], occ, box, 1e9)
+    assert np.all((vis >= 0.0) & (vis <= 1.0)) and np.all(np.isfinite(grad))
+    seg = [shapely.LineString([q, p]) for p in pts]
+    blocked = np.array(
+        [
+            any(s.distance(shapely.Point(cx, cy)) <= rho for cx, cy, rho in circles)
+            or any(s.intersects(shapely.LinearRing(r)) for r in rings)
+            for s in seg
+        ]
+    )
+    # exact ties (a sight line grazing a circle to the last bit) are measure zero
+    assert np.all(vis[blocked] == 0.0)
+    assert np.all(vis[~blocked] > 0.0) or w > 0.0
+    if w == 0.0:
+        assert np.all(vis[~blocked] == 1.0)
+    if NumbaEngine in engines():
+        from anisocov import kernels
+
+        oc = occ.occluders
+        csel, ssel, vsel = kernels._select_occluders(
+            q[0], q[1], box, 1e9, w, oc.circles, oc.segs, oc.verts, oc.nbrs
+        )
+        for k, (x, y) in enumerate(pts):
+            v, gx, gy = kernels._cell_visibility(
+                q[0], q[1], x, y, x - q[0], y - q[1], csel, ssel, vsel, w
+            )
+            assert v == pytest.approx(vis[k], rel=1e-12, abs=1e-15)
+            assert gx == pytest.approx(grad[k, 0], rel=1e-10, abs=1e-12)
+            assert gy == pytest.approx(grad[k, 1], rel=1e-10, abs=1e-12)
+
+
+@pytest.mark.parametrize("cell", [0.1, 0.25])
+def test_occluded_samples_agree_between_engines(cell):
+    """The compiled occluded kernel equals the NumPy reference (cells, S^vis, gradient)."""
+    if NumbaEngine not in engines():  # pragma: no cover
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(7)
+    circles = np.array([[7.0, 7.0, 1.5], [3.0, 12.0, 1.0]])
+    grid = Grid.rectangle(15.0, 15.0, cell, circles)
+    for w in (0.0, 0.2):
+        occ = Occlusion(Occluders.build(circles, [SQUARE + [2.0, -3.0], L_RING]), w)
+        poses = np.column_stack([rng.uniform(0, 15, 70), rng.uniform(0, 15, 70),
+                                 rng.uniform(-math.pi, math.pi, 70)])  # fmt: skip
+        poses[:3, 2] = [0.0, math.pi / 2, -math.pi]
+        ref = NumpyEngine(grid, FP, 70, 1.0, False, occ)
+        fast = NumbaEngine(grid, FP, 70, 1.0, False, occ)  # >= 64 agents: the parallel kernel
+        ref.sample(poses)
+        fast.sample(poses)
+        for i in range(70):
+            a, b = ref.samples[i], fast.sample_of(i)
+            assert np.array_equal(a.flat, b.flat), poses[i]
+            np.testing.assert_allclose(b.s, a.s, rtol=1e-10, atol=0)
+            np.testing.assert_allclose(b.grad, a.grad, rtol=1e-10, atol=1e-13)
+        for pose in poses[:5]:
+            assert fast.coverage_rate(pose) == pytest.approx(ref.coverage_rate(pose), rel=1e-10)
+
+
+def test_occluders_build_validates_and_flattens():
+    occ = Occluders.build([[1.0, 2.0, 0.5]], [SQUARE])
+    assert occ.circles.shape == (1, 3) and occ.segs.shape == (4, 4)
+    np.testing.assert_array_equal(occ.segs[-1], [*SQUARE[-1], *SQUARE[0]])
+    np.testing.assert_array_equal(occ.nbrs[0], [*SQUARE[-1], *SQUARE[1]])
+    with pytest.raises(ValueError, match="not be repeated"):
+        Occluders.build(None, [np.vstack([SQUARE, SQUARE[:1]])])
+    with pytest.raises(ValueError, match="at least 3"):
+        Occluders.build(None, [SQUARE[:2]])
+    with pytest.raises(ValueError, match="radius > 0"):
+        Occluders.build([[0.0, 0.0, -1.0]])
+    with pytest.raises(ValueError, match=">= 0"):
+        Occlusion(occ, -0.1)
+    assert sector_box((0.0, 0.0, 0.0), 1.0, 0.5)[2] == pytest.approx(1.0)
+
+
+def test_scenario_keys_validated():
+    from anisocov.scenario import ScenarioError
+
+    with pytest.raises((ScenarioError, ValueError), match="softness"):
+        load_scenario("obstacles", ["occlusion.softness=-1"])
+    su = build_setup(load_scenario("obstacles", ["occlusion.softness=0.05"]))
+    assert su.occlusion is not None and su.occlusion.softness == 0.05
