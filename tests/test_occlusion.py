@@ -351,7 +351,7 @@ def test_occluded_samples_agree_between_engines(cell):
     circles = np.array([[7.0, 7.0, 1.5], [3.0, 12.0, 1.0]])
     grid = Grid.rectangle(15.0, 15.0, cell, circles)
     for w in (0.0, 0.2):
-        occ = Occlusion(Occluders.build(circles, [SQUARE + [2.0, -3.0], L_RING]), w)
+        occ = Occlusion(Occluders.build(circles, [SQUARE + np.array([2.0, -3.0]), L_RING]), w)
         poses = np.column_stack([rng.uniform(0, 15, 70), rng.uniform(0, 15, 70),
                                  rng.uniform(-math.pi, math.pi, 70)])  # fmt: skip
         poses[:3, 2] = [0.0, math.pi / 2, -math.pi]

@@ -369,15 +369,24 @@ def _cell_visibility(
     q = (px, py)."""
     ee = ex * ex + ey * ey
     for j in range(csel.shape[0]):
+        # the segment meets the disc: q is in it, or the line passes within rho of the centre,
+        # ahead of q, and the foot lies on the segment or p itself is in the disc
         dx = csel[j, 0] - px
         dy = csel[j, 1] - py
-        rho = csel[j, 2]
-        s = 0.0
-        if ee > 0.0:
-            s = min(1.0, max(0.0, (dx * ex + dy * ey) / ee))
-        fx = s * ex - dx
-        fy = s * ey - dy
-        if fx * fx + fy * fy <= rho * rho:
+        rho2 = csel[j, 2] * csel[j, 2]
+        if dx * dx + dy * dy <= rho2:
+            return 0.0, 0.0, 0.0
+        dot = dx * ex + dy * ey
+        if dot <= 0.0:
+            continue
+        cr = dx * ey - dy * ex
+        if cr * cr > rho2 * ee:
+            continue
+        if dot <= ee:
+            return 0.0, 0.0, 0.0
+        fx = ex - dx
+        fy = ey - dy
+        if fx * fx + fy * fy <= rho2:
             return 0.0, 0.0, 0.0
     qx1 = xc
     qy1 = yc

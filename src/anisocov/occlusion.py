@@ -198,12 +198,17 @@ def hidden(
     for cx, cy, rho in occ.circles:
         if cx + rho < x0 or cx - rho > x1 or cy + rho < y0 or cy - rho > y1:
             continue
+        # q is in the disc, or the line passes within rho of the centre, ahead of q, and the
+        # foot lies on the segment or p itself is in the disc (`kernels._cell_visibility`)
         dx, dy = cx - qx, cy - qy
-        with np.errstate(invalid="ignore", divide="ignore"):
-            s = np.clip((dx * ex + dy * ey) / ee, 0.0, 1.0)
-        s = np.where(ee > 0.0, s, 0.0)
-        fx, fy = s * ex - dx, s * ey - dy
-        out |= fx * fx + fy * fy <= rho * rho
+        rho2 = rho * rho
+        dot = dx * ex + dy * ey
+        cr = dx * ey - dy * ex
+        fx, fy = ex - dx, ey - dy
+        near = (dot > 0.0) & (cr * cr <= rho2 * ee)
+        out |= near & ((dot <= ee) | (fx * fx + fy * fy <= rho2))
+        if dx * dx + dy * dy <= rho2:
+            out[:] = True
     for ax, ay, bx, by in occ.segs:
         if max(ax, bx) < x0 or min(ax, bx) > x1 or max(ay, by) < y0 or min(ay, by) > y1:
             continue
