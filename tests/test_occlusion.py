@@ -391,3 +391,37 @@ def test_scenario_keys_validated():
         load_scenario("obstacles", ["occlusion.softness=-1"])
     su = build_setup(load_scenario("obstacles", ["occlusion.softness=0.05"]))
     assert su.occlusion is not None and su.occlusion.softness == 0.05
+
+
+def test_supervisor_waypoints_see_their_target():
+    """With occlusion a waypoint must see its target: the `obstacles` seed-0 run used to keep
+    two cells under its obstacle at (11.5, 3.0) uncovered to the end (every 10 s the same
+    target, from a pose whose sight line grazed the obstacle). A scorer that prefers blind
+    poses picks one unless `sees` rules them out."""
+    from anisocov.supervisor import select_waypoints
+
+    su = build_setup(load_scenario("obstacles"), 0)
+    grid = su.grid
+    eng = make_engine("numpy", grid, su.sensor, 4, 1.0, False, su.occlusion)
+    q = np.where(grid.in_domain, 1.0, 0.0)
+    target = np.array([11.85, 2.05])
+    row, col = int(target[1] / grid.cell), int(target[0] / grid.cell)
+    assert grid.in_domain[row, col]
+    q[row, col] = 0.0  # the only uncovered cell: the target
+
+    def blind_first(pose):
+        return 0.0 if eng.sees(pose, target) else 1.0
+
+    poses = np.array([[2.0, 12.0, 0.0], [13.0, 13.0, 0.0], [2.0, 7.0, 0.0], [8.0, 13.0, 0.0]])
+    seen = {}
+    for with_sees in (False, True):
+        chosen = select_waypoints(
+            q, grid, poses, [0], su.obstacles, su.footprint, 1.0, su.rules,
+            np.random.default_rng(3), blind_first, eng.sees if with_sees else None,
+        )  # fmt: skip
+        aim = chosen[0][:2] - target
+        assert (
+            min(abs(np.hypot(*aim) - d) for d in (su.rules.standoff, su.rules.standoff / 2)) < 1e-9
+        )
+        seen[with_sees] = eng.sees(chosen[0], target)
+    assert seen == {False: False, True: True}

@@ -16,7 +16,7 @@ import numpy as np
 
 from .coverage import FootprintSample, Grid, footprint_integrals, h, rate_sum, sample_footprint
 from .geometry import FloatArray
-from .occlusion import Occlusion
+from .occlusion import Occlusion, sees
 from .sensing import Footprint
 from .sensing_disc import DiscFootprint
 
@@ -230,6 +230,10 @@ class Engine:
         smp = sample_footprint(self.grid, pose, self.fp, self.occlusion)
         level = self.q_total[smp.flat]
         return rate_sum(level, smp.s, self.c_star)
+
+    def sees(self, pose: FloatArray, point: FloatArray) -> bool:
+        """Is `point` (2,) visible from the pose (no occluder on the sight segment)?"""
+        return sees(self.occlusion, pose, point)
 
     def exact(self) -> tuple[float, int]:
         """E and the covered count recomputed from Q (no state changes)."""
@@ -493,6 +497,10 @@ class CoverageView:
 
     def coverage_rate(self, pose: FloatArray) -> float:
         return self._engine.coverage_rate(pose)
+
+    def sees(self, pose: FloatArray, point: FloatArray) -> bool:
+        """Is `point` visible from the pose (occlusion; always True without it)?"""
+        return self._engine.sees(pose, point)
 
 
 def make_engine(

@@ -228,6 +228,18 @@ def hidden(
     return out
 
 
+def sees(occlusion: Occlusion | None, pose: ArrayLike, point: ArrayLike) -> bool:
+    """Does the sight segment from the pose's position to `point` (2,) miss every occluder?
+    (True without occlusion.) The supervisor's waypoints must see their target."""
+    if occlusion is None:
+        return True
+    q = np.asarray(pose, dtype=float)
+    p = np.asarray(point, dtype=float).reshape(1, 2)
+    inf = math.inf
+    box = (-inf, -inf, inf, inf)
+    return not bool(hidden(q, p[:, 0], p[:, 1], occlusion.occluders, box)[0])
+
+
 def visibility(
     q: ArrayLike,
     px: ArrayLike,
@@ -282,4 +294,4 @@ def visibility(
     return vis, grad
 
 
-__all__ = ["Occluders", "Occlusion", "hidden", "sector_box", "silhouettes", "visibility"]
+__all__ = ["Occluders", "Occlusion", "hidden", "sector_box", "sees", "silhouettes", "visibility"]

@@ -138,12 +138,16 @@ def select_waypoints(
     rules: WaypointRules,
     rng: np.random.Generator,
     scorer: Scorer | None = None,
+    sees: Callable[[FloatArray, FloatArray], bool] | None = None,
 ) -> dict[int, FloatArray]:
     """Steps (ii)-(iii): a new pose (3,) for each listed agent that can get one.
 
     q_total: (ny, nx) global level; poses: (N, 3) current poses; agents: who gets a waypoint,
     in order (each later agent also avoids earlier agents' new waypoints); obstacles: (K, 3);
-    scorer: coverage rate of a candidate pose (default: NumPy footprint sampling).
+    scorer: coverage rate of a candidate pose (default: NumPy footprint sampling); sees(pose,
+    target): whether the target cell is visible from a candidate pose (occlusion: a waypoint
+    must see its target, or the agent would stall there and get the same target again);
+    None: every pose sees it.
     Agents for which no admissible cell exists are left out of the returned mapping.
 
     Cost: (23) is evaluated on every candidate cell (O(M) per agent); exclusion is then checked
@@ -169,7 +173,7 @@ def select_waypoints(
         for excl in dict.fromkeys((rules.exclusion, rules.fallback_exclusion)):
             used = replace(rules, exclusion=excl)
             pose = _first_admissible(pts, cost, tree, others, grid, obstacles, c_star, used,
-                                     offset, scorer)  # fmt: skip
+                                     offset, scorer, sees)  # fmt: skip
             if pose is not None:
                 chosen[i] = pose
                 break
@@ -187,6 +191,7 @@ def _first_admissible(
     rules: WaypointRules,
     offset: float,
     scorer: Scorer,
+    sees: Callable[[FloatArray, FloatArray], bool] | None = None,
 ) -> FloatArray | None:
     """The pose for the cheapest target of (23) that keeps `exclusion` from the others and
     that an admissible pose can see (trying up to MAX_TARGETS targets in order of cost)."""
@@ -209,7 +214,13 @@ def _first_admissible(
         valid = _valid_positions(positions.reshape(-1, 2), grid, others, obstacles, rules)
         valid = valid.reshape(positions.shape[:2])
         for t in range(cand.shape[0]):
-            pose = _best_pose(positions[t], valid[t], thetas, rules.headings, scorer)
+            ok = valid[t]
+            if sees is not None:
+                ok = ok & np.array(
+                    [bool(v) and sees(np.array([*xy, 0.0]), cand[t]) for xy, v in
+                     zip(positions[t], ok, strict=True)]
+                )  # fmt: skip
+            pose = _best_pose(positions[t], ok, thetas, rules.headings, scorer)
             tried += 1
             if pose is not None:
                 return pose

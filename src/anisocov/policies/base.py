@@ -48,7 +48,8 @@ class CoverageMemory(Protocol):
 
     level(i): (ny, nx) the level Q agent i is given ("shared": the broadcast Q, "own": its Q_i);
     shared(): (ny, nx) the global Q; error(): the global error E(t) (6), recomputed exactly
-    from Q; coverage_rate(pose): -e~ of (15) at a candidate pose on the global Q.
+    from Q; coverage_rate(pose): -e~ of (15) at a candidate pose on the global Q (occluded
+    when occlusion is on); sees(pose, point): is the point visible from the pose (occlusion)?
     """
 
     kind: str
@@ -60,6 +61,8 @@ class CoverageMemory(Protocol):
     def error(self) -> float: ...
 
     def coverage_rate(self, pose: FloatArray) -> float: ...
+
+    def sees(self, pose: FloatArray, point: FloatArray) -> bool: ...
 
 
 @dataclass(slots=True)

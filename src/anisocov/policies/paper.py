@@ -74,6 +74,7 @@ class PaperPolicy(Policy):
         chosen = select_waypoints(
             obs.memory.shared(), su.grid, obs.poses, movable, su.obstacles, su.footprint,
             self.c_star, su.rules, self.ctx.rng, obs.memory.coverage_rate,
+            obs.memory.sees if su.occlusion is not None else None,
         )  # fmt: skip
         if not chosen:
             return None
