@@ -9,6 +9,7 @@ import pytest
 
 from anisocov.coverage import Grid
 from anisocov.engine import NumbaEngine, NumpyEngine, make_engine
+from anisocov.occlusion import Occluders, Occlusion
 from anisocov.scenario import load_scenario
 from anisocov.sensing import Footprint, sensing_function
 from anisocov.simulation import Simulation
@@ -70,13 +71,23 @@ def test_sample_matches_sensing_function_on_whole_grid():
         np.testing.assert_allclose(s_fast, expected, rtol=1e-10)
 
 
-@pytest.mark.parametrize("own", [False, True])
-def test_deposit_and_integrals_agree(own):
+OCCLUSION = Occlusion(
+    Occluders.build(
+        [[7.0, 7.0, 1.5], [3.0, 12.0, 1.0]], [np.array([[10.0, 3.0], [11.5, 3.2], [11.0, 4.5]])]
+    ),
+    0.2,
+)
+
+
+@pytest.mark.parametrize(("own", "occluded"), [(False, False), (True, False), (False, True),
+                                               (True, True)])  # fmt: skip
+def test_deposit_and_integrals_agree(own, occluded):
     rng = np.random.default_rng(3)
-    grid = Grid.rectangle(15.0, 15.0, 0.1)
+    occ = OCCLUSION if occluded else None
+    grid = Grid.rectangle(15.0, 15.0, 0.1, occ.occluders.circles if occ else None)
     n = 5
-    ref = NumpyEngine(grid, FP, n, 1.0, own=own)
-    fast = NumbaEngine(grid, FP, n, 1.0, own=own)
+    ref = NumpyEngine(grid, FP, n, 1.0, own=own, occlusion=occ)
+    fast = NumbaEngine(grid, FP, n, 1.0, own=own, occlusion=occ)
     poses = random_poses(rng, n, 2.0, 13.0)
     for _ in range(30):  # overlapping footprints, levels crossing C*
         for eng in (ref, fast):
