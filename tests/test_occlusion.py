@@ -425,3 +425,27 @@ def test_supervisor_waypoints_see_their_target():
         )
         seen[with_sees] = eng.sees(chosen[0], target)
     assert seen == {False: False, True: True}
+
+
+def test_occluded_run_resumes_from_a_checkpoint(tmp_path):
+    """The engine's occlusion travels in the checkpoint: a resumed occluded run equals the
+    uninterrupted one."""
+    import xarray as xr
+
+    from anisocov.checkpoint import load_checkpoint, save_checkpoint
+
+    scn = load_scenario("obstacles", ["simulation.duration=4"])
+    full = Simulation(scn, 1).run()
+
+    class Stop(Exception):
+        pass
+
+    def ck_then_crash(s):
+        save_checkpoint(s, tmp_path)
+        raise Stop
+
+    with pytest.raises(Stop):
+        Simulation(scn, 1).run(checkpoint=ck_then_crash, checkpoint_every=2.0)
+    resumed = load_checkpoint(tmp_path)
+    assert resumed.engine.occlusion is not None
+    xr.testing.assert_identical(resumed.run().dataset, full.dataset)
