@@ -17,6 +17,7 @@ import numpy as np
 
 from .coverage import FootprintSample, Grid, footprint_integrals, h, rate_sum, sample_footprint
 from .geometry import FloatArray
+from .occlusion import Occlusion, sees
 from .sensing import Footprint
 from .sensing_disc import DiscFootprint
 
@@ -162,6 +163,8 @@ class Engine:
     error: running E (6); n_covered: cells of D with Q >= C*.
     c_star: the constant C*; c_star_map: (ny*nx,) per-cell C*(p) (`priority.py`) or None;
     target: what the kernels are given, the map when there is one, else the constant.
+    occlusion: what blocks the sensors' view (S^vis = S vis, docs/occlusion.md), or None:
+    nothing does (the unoccluded kernels, unchanged).
     """
 
     name = "base"
@@ -175,9 +178,11 @@ class Engine:
         c_star: float,
         footprints: tuple[Footprint, ...] | None = None,
         c_star_map: FloatArray | None = None,
+        occlusion: Occlusion | None = None,
     ) -> None:
         self.grid = grid
         self.fp = fp
+        self.occlusion = occlusion
         self.footprints = footprints  # a mixed team: agent i deposits with footprints[i]
         self.n = n
         self.c_star = c_star
@@ -241,9 +246,13 @@ class Engine:
     def coverage_rate(self, pose: FloatArray) -> float:
         """-e~ at a candidate pose: int h'(C* - Q) S over its footprint (Eq. (15)), used by the
         supervisor to pick a waypoint heading."""
-        smp = sample_footprint(self.grid, pose, self.fp)
+        smp = sample_footprint(self.grid, pose, self.fp, self.occlusion)
         level = self.q_total[smp.flat]
         return rate_sum(level, smp.s, self.target_at(smp.flat))
+
+    def sees(self, pose: FloatArray, point: FloatArray) -> bool:
+        """Is `point` (2,) visible from the pose (no occluder on the sight segment)?"""
+        return sees(self.occlusion, pose, point)
 
     def exact(self) -> tuple[float, int]:
         """E and the covered count recomputed from Q (no state changes)."""
@@ -272,8 +281,9 @@ class NumpyEngine(Engine):
         own: bool,
         footprints: tuple[Footprint, ...] | None = None,
         c_star_map: FloatArray | None = None,
+        occlusion: Occlusion | None = None,
     ) -> None:
-        super().__init__(grid, fp, n, c_star, footprints, c_star_map)
+        super().__init__(grid, fp, n, c_star, footprints, c_star_map, occlusion)
         self.memory = DenseOwnMemory(n, grid.ny * grid.nx) if own else SharedMemory()
         self.samples: list[FootprintSample] = []
 
@@ -283,11 +293,12 @@ class NumpyEngine(Engine):
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         if agents is None or not self.samples:
             self.samples = [
-                sample_footprint(self.grid, poses[i], self._fp(i)) for i in range(self.n)
+                sample_footprint(self.grid, poses[i], self._fp(i), self.occlusion)
+                for i in range(self.n)
             ]
             return
         for i in agents:
-            self.samples[i] = sample_footprint(self.grid, poses[i], self._fp(i))
+            self.samples[i] = sample_footprint(self.grid, poses[i], self._fp(i), self.occlusion)
 
     def deposit(self, weight: float) -> None:
         for smp in self.samples:
@@ -328,10 +339,11 @@ class NumbaEngine(Engine):
         own: bool,
         footprints: tuple[Footprint, ...] | None = None,
         c_star_map: FloatArray | None = None,
+        occlusion: Occlusion | None = None,
     ) -> None:
         from . import kernels
 
-        super().__init__(grid, fp, n, c_star, footprints, c_star_map)
+        super().__init__(grid, fp, n, c_star, footprints, c_star_map, occlusion)
         self.sector = fp  # the compiled kernels sample the sector only (make_engine)
         # a mixed team: each agent's R_i, alpha_i (None: every agent has `fp`)
         self._radii: FloatArray | None = None
@@ -374,6 +386,9 @@ class NumbaEngine(Engine):
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         who = self._all if agents is None else np.asarray(agents, dtype=np.int64)
         g, fp = self.grid, self.sector
+        if self.occlusion is not None:
+            self._sample_occluded(poses, who)
+            return
         if self._radii is not None and self._alphas is not None:  # a mixed team
             par = who.size >= PARALLEL_MIN_AGENTS
             each = self._k.sample_all_each_parallel if par else self._k.sample_all_each
@@ -391,6 +406,26 @@ class NumbaEngine(Engine):
                 np.ascontiguousarray(poses, dtype=np.float64), who, fp.radius, fp.half_angle,
                 g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, self.idx, self.s, self.g, self.counts,
             )  # fmt: skip
+        if self.counts.min() < 0:
+            raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
+
+    def _sample_occluded(self, poses: FloatArray, who: np.ndarray) -> None:
+        """`sample` with the occluded kernels (`kernels.sample_one_occluded`), each agent with
+        its own R_i, alpha_i (the same for all but in a mixed team)."""
+        assert self.occlusion is not None
+        g, fp, oc = self.grid, self.sector, self.occlusion.occluders
+        radii = self._radii if self._radii is not None else np.full(self.n, fp.radius)
+        alphas = self._alphas if self._alphas is not None else np.full(self.n, fp.half_angle)
+        fn = (
+            self._k.sample_all_occluded_parallel
+            if who.size >= PARALLEL_MIN_AGENTS
+            else self._k.sample_all_occluded
+        )
+        fn(
+            np.ascontiguousarray(poses, dtype=np.float64), who, radii, alphas,
+            g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, oc.circles, oc.segs, oc.verts, oc.nbrs,
+            self.occlusion.softness, self.idx, self.s, self.g, self.counts,
+        )  # fmt: skip
         if self.counts.min() < 0:
             raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
 
@@ -450,6 +485,15 @@ class NumbaEngine(Engine):
 
     def coverage_rate(self, pose: FloatArray) -> float:
         g, fp = self.grid, self.sector
+        if self.occlusion is not None:
+            oc = self.occlusion.occluders
+            k = self._k.sample_one_occluded(
+                np.ascontiguousarray(pose, dtype=np.float64), fp.radius, fp.half_angle, g.x0,
+                g.y0, g.cell, g.nx, g.ny, self._dom, oc.circles, oc.segs, oc.verts, oc.nbrs,
+                self.occlusion.softness, self._scratch_idx, self._scratch_s, self._scratch_g,
+            )  # fmt: skip
+            flat = self._scratch_idx[:k]
+            return rate_sum(self.q_total[flat], self._scratch_s[:k], self.target_at(flat))
         k = self._k.sample_one(
             np.ascontiguousarray(pose, dtype=np.float64), fp.radius, fp.half_angle, g.x0, g.y0,
             g.cell, g.nx, g.ny, self._dom, self._scratch_idx, self._scratch_s, self._scratch_g,
@@ -502,6 +546,10 @@ class CoverageView:
     def coverage_rate(self, pose: FloatArray) -> float:
         return self._engine.coverage_rate(pose)
 
+    def sees(self, pose: FloatArray, point: FloatArray) -> bool:
+        """Is `point` visible from the pose (occlusion; always True without it)?"""
+        return self._engine.sees(pose, point)
+
 
 def _sector_capacity_of(grid: Grid) -> Callable[[Footprint], int]:
     """Sample buffer capacity of a sector on `grid`: its area plus a band one cell wide around
@@ -524,13 +572,18 @@ def make_engine(
     own: bool,
     footprints: tuple[Footprint, ...] | None = None,
     c_star_map: FloatArray | None = None,
+    occlusion: Occlusion | None = None,
 ) -> Engine:
     """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy.
     c_star_map: (ny, nx) or (ny*nx,) per-cell C*(p) (`priority.target_map`), None: constant.
 
     The compiled kernels sample the sector footprint only: for a `DiscFootprint` (the
     isotropic baseline's sensor) "auto" takes the NumPy engine and "numba" is refused.
+    occlusion: the occluders and softness (`Setup.occlusion`); None, or one without any
+    occluder, gives the unoccluded engine (the same code path and numbers as before).
     """
+    if occlusion is not None and occlusion.occluders.empty:
+        occlusion = None
     if isinstance(fp, DiscFootprint):
         if kernel == "numba":
             raise ValueError(
@@ -539,9 +592,9 @@ def make_engine(
                 "NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
             )
         # NumpyEngine hands fp to coverage.sample_footprint only, which takes both footprints
-        return NumpyEngine(grid, fp, n, c_star, own, c_star_map=c_star_map)
+        return NumpyEngine(grid, fp, n, c_star, own, c_star_map=c_star_map, occlusion=occlusion)
     if kernel == "numba" or (kernel == "auto" and numba_available()):
         if not numba_available():
             raise ImportError("simulation.kernel = 'numba' needs numba (pip install numba)")
-        return NumbaEngine(grid, fp, n, c_star, own, footprints, c_star_map)
-    return NumpyEngine(grid, fp, n, c_star, own, footprints, c_star_map)
+        return NumbaEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion)
+    return NumpyEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion)

@@ -17,6 +17,7 @@ from .control import ControlGains
 from .coverage import Grid
 from .engine import KernelChoice
 from .geometry import FloatArray, wrap_angle
+from .occlusion import Occluders, Occlusion
 from .scenario import Scenario, ScenarioError
 from .sensing import Footprint
 from .sensing_disc import DiscFootprint
@@ -78,6 +79,8 @@ class Setup:
     `[[agents.group]]`, and then `footprint`, `avoidance` and `gains` are every agent's).
     c_star_map: (ny, nx) per-cell targets C*(p) of `[priority]` (`priority.target_map`), or
     None for the constant `loop.c_star`.
+    occlusion: what blocks the cameras' view of coverage (`occlusion_of`), or None (off, or
+    nothing to occlude): the engines then take the unoccluded path.
     """
 
     scenario: Scenario
@@ -95,6 +98,8 @@ class Setup:
     team: Team
     c_star_map: FloatArray | None = None
     shapes: Shapes | None = None  # polygonal domain / obstacles (docs/shapes.md); None: none
+
+    occlusion: Occlusion | None = None
 
     @property
     def c_star_field(self) -> float | FloatArray:
@@ -237,6 +242,19 @@ def initial_poses(
     return np.column_stack([np.array(pts), wrap_angle(th)])
 
 
+def occlusion_of(
+    scn: Scenario, circles: FloatArray, rings: list[FloatArray] | None = None
+) -> Occlusion | None:
+    """The resolved `[occlusion]`: None when it is off (`enabled = false`) or when there is
+    nothing to occlude; unset `enabled` means on whenever occluders exist. circles: (K, 3)
+    obstacles; rings: closed polygon rings (polygon obstacles, a non-convex domain's boundary
+    rings), each (n, 2) with the first vertex not repeated."""
+    occ = Occluders.build(circles, rings or [])
+    if scn.occlusion.enabled is False or occ.empty:
+        return None
+    return Occlusion(occ, scn.occlusion.softness)
+
+
 def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
     """Derive grid, models, gains, obstacles and initial poses (seeded)."""
     s = scn.seed if seed is None else seed
@@ -285,6 +303,7 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
     return Setup(
         scn, s, grid, fp, av, gains, obstacles, poses, rules, sensor, scn.policy.name,
         loop_params(scn), build_team(scn), _c_star_map(scn, grid), shapes,
+        occlusion_of(scn, obstacles, shapes.rings() if shapes is not None else None),
     )  # fmt: skip
 
 
@@ -308,5 +327,6 @@ __all__ = [
     "build_setup",
     "initial_poses",
     "loop_params",
+    "occlusion_of",
     "place_obstacles",
 ]

@@ -92,6 +92,7 @@ class Simulation:
             own=lp.memory == "own",
             footprints=su.team.coverage_footprints(su.sensor),
             c_star_map=su.c_star_map,
+            occlusion=su.occlusion,
         )
         self.memory = CoverageView(self.engine, su.grid)
         self.e0 = initial_error(su.grid, su.c_star_field)
