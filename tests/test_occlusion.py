@@ -20,7 +20,7 @@ from scipy import integrate
 from anisocov import load_scenario
 from anisocov.coverage import Grid, footprint_integrals, sample_footprint
 from anisocov.engine import NumbaEngine, NumpyEngine, make_engine
-from anisocov.occlusion import Occluders, Occlusion, sector_box, visibility
+from anisocov.occlusion import Occluders, Occlusion, sector_box, sees, visibility
 from anisocov.sensing import Footprint, forward_sector_mask
 from anisocov.setup import build_setup
 from anisocov.simulation import Simulation
@@ -450,3 +450,32 @@ def test_occluded_run_resumes_from_a_checkpoint(tmp_path):
     resumed = load_checkpoint(tmp_path)
     assert resumed.engine.occlusion is not None
     xr.testing.assert_identical(resumed.run().dataset, full.dataset)
+
+
+@pytest.mark.parametrize("n", [6, 70])  # serial and parallel occluded kernels
+def test_a_mixed_team_is_occluded_with_each_agents_own_sector(n):
+    """Occlusion and a mixed team together (issue 13): the compiled engine samples each agent's
+    own sector with visibility, cell for cell as the NumPy reference with that agent's
+    footprint; cells hidden from an agent carry none of its S."""
+    if NumbaEngine not in engines():  # pragma: no cover
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(3)
+    circles = np.array([[7.0, 7.0, 1.5], [3.0, 12.0, 1.0]])
+    grid = Grid.rectangle(15.0, 15.0, 0.1, circles)
+    occ = Occlusion(Occluders.build(circles, [SQUARE + np.array([2.0, -3.0])]), 0.2)
+    fps = tuple(Footprint(4.0, 0.87) if i % 2 else Footprint(9.0, 0.26) for i in range(n))
+    poses = np.column_stack([rng.uniform(1, 14, n), rng.uniform(1, 14, n),
+                             rng.uniform(-math.pi, math.pi, n)])  # fmt: skip
+    ref = NumpyEngine(grid, FP, n, 1.0, False, footprints=fps, occlusion=occ)
+    fast = NumbaEngine(grid, FP, n, 1.0, False, footprints=fps, occlusion=occ)
+    ref.sample(poses)
+    fast.sample(poses)
+    for i in range(n):
+        own = sample_footprint(grid, poses[i], fps[i], occ)  # agent i's own sector, occluded
+        a, b = ref.samples[i], fast.sample_of(i)
+        assert np.array_equal(a.flat, own.flat) and np.array_equal(b.flat, own.flat)
+        np.testing.assert_allclose(b.s, own.s, rtol=1e-10, atol=0)
+        np.testing.assert_allclose(b.grad, own.grad, rtol=1e-10, atol=1e-13)
+        centres = grid.centres().reshape(-1, 2)[own.flat]
+        for c in centres[:: max(1, len(centres) // 25)]:  # only visible cells are kept
+            assert sees(occ, poses[i], c)
