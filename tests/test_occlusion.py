@@ -479,3 +479,24 @@ def test_a_mixed_team_is_occluded_with_each_agents_own_sector(n):
         centres = grid.centres().reshape(-1, 2)[own.flat]
         for c in centres[:: max(1, len(centres) // 25)]:  # only visible cells are kept
             assert sees(occ, poses[i], c)
+
+
+def test_a_cell_centred_on_an_obstacle_face_is_seen_from_the_front_only():
+    """A rack face on a half-cell coordinate puts cell centres exactly on it (they are in D).
+    Seen from the front they are visible (else no pose could ever cover them); from behind,
+    through the rack, hidden. Both engines."""
+    grid = Grid.rectangle(15.0, 15.0, 0.1)
+    row, col = 50, 70
+    face_y, cell_x = float(grid.ys[row]), float(grid.xs[col])  # the cell centre, to the bit
+    rack = np.array([[5.0, face_y], [9.0, face_y], [9.0, face_y + 1.0], [5.0, face_y + 1.0]])
+    occ = Occlusion(Occluders.build(None, [rack]), 0.2)
+    front = np.array([cell_x, face_y - 3.0, math.pi / 2])
+    behind = np.array([cell_x, face_y + 4.0, -math.pi / 2])
+    assert sees(occ, front, [cell_x, face_y]) and not sees(occ, behind, [cell_x, face_y])
+    flat = row * grid.nx + col
+    for cls in engines():
+        eng = cls(grid, FP, 2, 1.0, False, occlusion=occ)
+        eng.sample(np.array([front, behind]))
+        smp = [eng.samples[i] if hasattr(eng, "samples") else eng.sample_of(i) for i in (0, 1)]
+        assert flat in set(smp[0].flat.tolist())  # the front camera deposits on the face cell
+        assert flat not in set(smp[1].flat.tolist())  # the camera behind the rack does not

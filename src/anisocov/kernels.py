@@ -460,7 +460,7 @@ def _cell_visibility(
             return 0.0, 0.0, 0.0
         fx = ex - dx
         fy = ey - dy
-        if fx * fx + fy * fy <= rho2:
+        if fx * fx + fy * fy < rho2:  # p on the circle itself is seen from the front
             return 0.0, 0.0, 0.0
     qx1 = xc
     qy1 = yc
@@ -472,13 +472,9 @@ def _cell_visibility(
         d2 = sx * (qy1 - ay) - sy * (qx1 - ax)
         d3 = ex * (ay - py) - ey * (ax - px)
         d4 = ex * (by - py) - ey * (bx - px)
-        if d1 * d2 <= 0.0 and d3 * d4 <= 0.0:
-            if d1 == 0.0 and d2 == 0.0:  # collinear: blocked only if the extents overlap
-                if (
-                    max(px, qx1) < min(ax, bx) or min(px, qx1) > max(ax, bx)
-                    or max(py, qy1) < min(ay, by) or min(py, qy1) > max(ay, by)
-                ):  # fmt: skip
-                    continue
+        # blocked when agent and cell lie strictly on opposite sides of the edge's line: a
+        # cell whose centre lies on an obstacle's face (a grid-aligned rack) stays visible
+        if d1 * d2 < 0.0 and d3 * d4 <= 0.0:
             return 0.0, 0.0, 0.0
     prod = 1.0
     relx = 0.0

@@ -14,8 +14,9 @@ over the silhouette points v seen from q: the two tangent points of each circle 
 polygon vertices whose two neighbours lie strictly on one side of the line q-v. u_v is the unit
 vector from q towards v, r_v = |v - q|, and for e = p - q, t_v = e.u_v is the distance along
 the ray q -> v and l_v = |e x u_v| the distance from it. hard = 0 when the segment meets an
-occluder (closed sets), else 1. f_v = 1 - pen_v with pen_v = S(1 - l/w) S(1 + (t - r_v)/w) (the
-form in docs/occlusion.md; written this way there is no cancellation): f_v = 0 on the ray
+occluder before its end, else 1 (a cell centre on an obstacle's face is seen from the front).
+f_v = 1 - pen_v with pen_v = S(1 - l/w) S(1 + (t - r_v)/w) (the form in docs/occlusion.md;
+written this way there is no cancellation): f_v = 0 on the ray
 beyond v (the shadow edge) and f_v = 1 farther than w from the ray or more than w in front of
 v. So the geometric shadow is exact (vis = 0 there) and the penumbra lies on the lit side;
 vis is C^1 in q across every shadow edge (f_v ~ 3 (l/w)^2 next to it). w = 0 is the hard
@@ -188,7 +189,8 @@ def hidden(
     occ: Occluders,
     box: tuple[float, float, float, float],
 ) -> np.ndarray:
-    """(M,) bool: the segment from q = (x, y) to (px, py) meets an occluder (closed), for
+    """(M,) bool: the segment from q = (x, y) to (px, py) meets an occluder before its end (a
+    point on a face or on a circle is seen from its side; `docs/occlusion.md`), for
     points inside `box`; only occluders whose bounding box meets it are tested."""
     qx, qy = float(q[0]), float(q[1])
     x0, y0, x1, y1 = box
@@ -206,7 +208,7 @@ def hidden(
         cr = dx * ey - dy * ex
         fx, fy = ex - dx, ey - dy
         near = (dot > 0.0) & (cr * cr <= rho2 * ee)
-        out |= near & ((dot <= ee) | (fx * fx + fy * fy <= rho2))
+        out |= near & ((dot <= ee) | (fx * fx + fy * fy < rho2))
         if dx * dx + dy * dy <= rho2:
             out[:] = True
     for ax, ay, bx, by in occ.segs:
@@ -217,14 +219,10 @@ def hidden(
         d2 = sx * (py - ay) - sy * (px - ax)
         d3 = ex * (ay - qy) - ey * (ax - qx)
         d4 = ex * (by - qy) - ey * (bx - qx)
-        cross = (d1 * d2 <= 0.0) & (d3 * d4 <= 0.0)
-        if d1 == 0.0:  # q on the segment's line: collinear pairs need their extents to overlap
-            col = (d2 == 0.0) & (
-                (np.maximum(qx, px) < min(ax, bx)) | (np.minimum(qx, px) > max(ax, bx))
-                | (np.maximum(qy, py) < min(ay, by)) | (np.minimum(qy, py) > max(ay, by))
-            )  # fmt: skip
-            cross &= ~col
-        out |= cross
+        # strictly opposite sides of the edge's line: a point on an obstacle's face (a cell
+        # centre on a grid-aligned rack) is seen from the front; a sight line along a face
+        # only grazes it
+        out |= (d1 * d2 < 0.0) & (d3 * d4 <= 0.0)
     return out
 
 
