@@ -79,3 +79,24 @@ def test_run_reports_each_phase_in_summary_and_with_verbose(tmp_path, capsys) ->
     assert list(json.loads((out2 / "summary.json").read_text())["phase_times_s"]) == [
         "setup", "simulation", "writing"
     ]  # fmt: skip
+
+
+def test_summary_numbers_are_rounded_to_what_they_mean(tmp_path) -> None:
+    """summary.json writes times as the multiples of dt they are (90.85, not
+    90.85000000000001) and keeps the in-memory summary exact (issue 15)."""
+    from anisocov.cli import main
+    from anisocov.result import tidy_numbers
+
+    assert 1817 * 0.05 == 90.85000000000001  # the float noise this is about
+    assert tidy_numbers({"t": [1817 * 0.05, None, 3], "f": 2 / 3, "s": "x", "b": True}) == {
+        "t": [90.85, None, 3], "f": 0.666666666667, "s": "x", "b": True
+    }  # fmt: skip
+    out = tmp_path / "run"
+    args = ["run", "paper", "--set", "simulation.duration=60", "--out", str(out), "--quiet"]
+    assert main([*args, "--no-figures"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    times = [t for t in s["time_to_fraction"].values() if t is not None]
+    times += s["supervisor_activations"] + [s["t_final"]]
+    assert times  # some instants to check
+    for t in times:  # each a multiple of dt = 0.05 s, written with at most two decimals
+        assert round(t, 2) == t and abs(t / 0.05 - round(t / 0.05)) < 1e-9

@@ -663,10 +663,10 @@ def _write_view(result: Any, out: Path) -> list[Path]:
 def _record_phases(result: Any, out: Path, phases: dict[str, float], verbose: bool) -> None:
     """Add the wall time of each phase [s] to summary.json (`phase_times_s`; rewritten after
     the figures, which come last) and print them with --verbose."""
-    from .result import write_text_atomic
+    from .result import summary_text, write_text_atomic
 
     result.summary["phase_times_s"] = {k: round(v, 3) for k, v in phases.items()}
-    write_text_atomic(out / "summary.json", _json_text(result.summary))
+    write_text_atomic(out / "summary.json", summary_text(result.summary))
     if verbose:
         print("phases: " + ", ".join(f"{k} {v:.2f} s" for k, v in phases.items()))
 

@@ -68,8 +68,32 @@ class RunResult:
         nc = out / "result.nc"
         js = out / "summary.json"
         write_dataset_atomic(self.dataset, nc)
-        write_text_atomic(js, json.dumps(self.summary, indent=2) + "\n")
+        write_text_atomic(js, summary_text(self.summary))
         return nc, js
+
+
+SUMMARY_DIGITS = 12
+"""Significant digits of the floats in summary.json: enough for every quantity it reports
+(times are multiples of dt, fractions counts over at most 4e8 cells), few enough that float
+noise does not show (a time of 1817 steps of 0.05 s is written 90.85, not 90.85000000000001)."""
+
+
+def tidy_numbers(value: Any) -> Any:
+    """A JSON-able value with every float rounded to SUMMARY_DIGITS significant digits
+    (ints, strings, booleans and None as they are; dicts and lists walked)."""
+    if isinstance(value, float):
+        return float(f"{value:.{SUMMARY_DIGITS}g}") if math.isfinite(value) else value
+    if isinstance(value, dict):
+        return {k: tidy_numbers(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [tidy_numbers(v) for v in value]
+    return value
+
+
+def summary_text(summary: dict[str, Any]) -> str:
+    """summary.json's text: the summary with its numbers rounded to what they mean
+    (`tidy_numbers`; the in-memory `RunResult.summary` keeps every bit)."""
+    return json.dumps(tidy_numbers(summary), indent=2) + "\n"
 
 
 TIME_UNITS = "seconds since 1970-01-01 00:00:00"
