@@ -186,7 +186,7 @@ def test_avoidance_grid_matches_fig4_shape() -> None:
 
 
 def test_montage_has_one_panel_per_snapshot(ds: xr.Dataset) -> None:
-    fig = plotting.coverage_montage_figure(ds)
+    fig = plotting.coverage_montage_figure(ds).figure
     panels = [ax for ax in fig.axes if ax.get_visible() and ax.get_images()]
     assert len(panels) == ds.sizes["snapshot"]
     assert panels[0].get_title().startswith("(a) t = 0 s")
@@ -200,7 +200,7 @@ def test_montage_layout(n: int, shape: tuple[int, int]) -> None:
 
 def test_montage_colours_follow_coverage_level(ds: xr.Dataset, tmp_path: Path) -> None:
     """Q >= C* is yellow, Q = 0 blue, cells outside D grey, in the written PNG."""
-    fig = plotting.coverage_montage_figure(ds)
+    fig = plotting.coverage_montage_figure(ds).figure
     path = tmp_path / "montage.png"
     fig.savefig(path, dpi=fig.dpi)
     rgb = np.asarray(Image.open(path).convert("RGB"))
@@ -280,7 +280,7 @@ def test_find_jumps_uses_the_step_speed() -> None:
 
 
 def test_trajectories_figure(ds: xr.Dataset, tmp_path: Path) -> None:
-    fig = plotting.trajectories_figure(ds)
+    fig = plotting.trajectories_figure(ds).figure
     ax = next(a for a in fig.axes if a.get_images())
     dashed = [
         ln
@@ -305,6 +305,218 @@ def test_save_figures_names(ds: xr.Dataset, tmp_path: Path) -> None:
         "trajectories.png",
     ]
     assert all(p.stat().st_size > 1000 for p in paths)
+
+
+# ------------------------------------------------------------------ what the figures draw
+
+
+def _inside(ds: xr.Dataset) -> np.ndarray:
+    return np.asarray(ds["in_domain"].values) == 1
+
+
+def test_montage_images_are_the_snapshots(ds: xr.Dataset) -> None:
+    """Each panel is one raster image whose array is that snapshot's Q, NaN outside D; its
+    sectors and markers are the agents at the recorded time nearest the snapshot."""
+    drawn = plotting.coverage_montage_figure(ds)
+    images = drawn.artists["images"]
+    assert len(images) == ds.sizes["snapshot"]
+    inside = _inside(ds)
+    for k, image in enumerate(images):
+        assert image.axes is drawn.axes[k]
+        arr = np.ma.filled(image.get_array(), np.nan)
+        np.testing.assert_array_equal(arr[inside], ds["coverage_snapshot"].values[k][inside])
+        assert np.isnan(arr[~inside]).all() and (~inside).any()
+        assert len(image.axes.get_images()) == 1  # one image per panel, no per-cell artists
+    n = ds.sizes["agent"]
+    assert len(drawn.artists["sectors"]) == n * len(images)
+    t_snap, t = ds["snapshot_time"].values, ds["time"].values
+    for k, dots in enumerate(drawn.artists["agents"]):
+        i = int(np.argmin(np.abs(t - t_snap[k])))
+        np.testing.assert_array_equal(dots.get_xdata(), ds["pos_x"].values[i])
+        np.testing.assert_array_equal(dots.get_ydata(), ds["pos_y"].values[i])
+        apexes = [s.get_xydata()[0] for s in drawn.artists["sectors"][k * n : (k + 1) * n]]
+        np.testing.assert_allclose(apexes, np.c_[ds["pos_x"].values[i], ds["pos_y"].values[i]])
+
+
+@pytest.mark.parametrize("shape", [(4, 30, 30), (1, 30, 30), (15, 20, 60), (6, 60, 20)])
+def test_montage_fixed_layout_keeps_every_text_inside(shape: tuple[int, int, int]) -> None:
+    """The montage is laid out without a layout engine: every title, label and tick label
+    lies inside the figure, no panel title overlaps a panel, the colour bar overlaps none."""
+    n_snap, ny, nx = shape
+    base = make_dataset(n_snap=n_snap)
+    small = base.isel(y=slice(0, ny // 2 + 1), x=slice(0, nx // 2 + 1)) if ny != nx else base
+    drawn = plotting.coverage_montage_figure(small)
+    fig = drawn.figure
+    assert fig.get_layout_engine() is None or type(fig.get_layout_engine()).__name__ == (
+        "PlaceHolderLayoutEngine"
+    )
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    box = fig.bbox
+    panels = drawn.axes[:-1]
+    texts = [t for ax in drawn.axes for t in (ax.title, ax.xaxis.label, ax.yaxis.label)]
+    texts += [t for ax in drawn.axes for t in ax.get_xticklabels() + ax.get_yticklabels()]
+    texts += drawn.artists["title"]
+    for text in texts:
+        if text.get_visible() and text.get_text():
+            ext = text.get_window_extent(renderer)
+            assert box.x0 - 1 <= ext.x0 and ext.x1 <= box.x1 + 1, text.get_text()
+            assert box.y0 - 1 <= ext.y0 and ext.y1 <= box.y1 + 1, text.get_text()
+    for ax in panels:
+        title = ax.title.get_window_extent(renderer)
+        for other in drawn.axes:
+            assert not title.overlaps(other.get_window_extent(renderer)), ax.get_title()
+    cbar = drawn.axes[-1].get_window_extent(renderer)
+    assert not any(cbar.overlaps(ax.get_window_extent(renderer)) for ax in panels)
+
+
+def test_distance_lines_are_the_pair_distances(ds: xr.Dataset) -> None:
+    drawn = plotting.distances_figure(ds)
+    pairs = drawn.artists["pairs"]
+    assert len(pairs) == ds.sizes["pair"]
+    for k, line in enumerate(pairs):
+        np.testing.assert_array_equal(line.get_xdata(), ds["time"].values)
+        np.testing.assert_array_equal(line.get_ydata(), ds["pair_distance"].values[:, k])
+        i, j = int(ds["pair_i"].values[k]), int(ds["pair_j"].values[k])
+        assert line.get_label() == f"$d_{{{i}{j}}}$"
+    r_line, big_r_line = drawn.artists["radii"]
+    assert r_line.get_ydata()[0] == SAFETY_R and big_r_line.get_ydata()[0] == SENSING_R
+
+
+def test_error_line_is_the_normalised_error(ds: xr.Dataset) -> None:
+    drawn = plotting.error_figure(ds)
+    (line,) = drawn.artists["error"]
+    np.testing.assert_array_equal(line.get_xdata(), ds["time"].values)
+    np.testing.assert_array_equal(line.get_ydata(), ds["normalized_error"].values)
+    (cov,) = drawn.artists["covered"]
+    np.testing.assert_array_equal(cov.get_ydata(), ds["covered_fraction"].values)
+    assert [a.get_xdata()[0] for a in drawn.artists["activations"]] == [20.0, 35.0]
+
+
+def test_trajectory_paths_are_the_poses(ds: xr.Dataset) -> None:
+    """Each agent's solid pieces, end to end, are its recorded poses; the one jump is one
+    dashed segment between the poses either side of it."""
+    drawn = plotting.trajectories_figure(ds)
+    pieces: dict[str, list[Any]] = {}
+    for line in drawn.artists["paths"]:
+        pieces.setdefault(str(line.get_color()), []).append(line)
+    assert len(pieces) == ds.sizes["agent"]
+    for a, lines in enumerate(pieces.values()):
+        assert lines[0].get_label() == f"agent {a}"
+        xs = np.concatenate([ln.get_xdata() for ln in lines])
+        ys = np.concatenate([ln.get_ydata() for ln in lines])
+        np.testing.assert_array_equal(xs, ds["pos_x"].values[:, a])
+        np.testing.assert_array_equal(ys, ds["pos_y"].values[:, a])
+        assert len(lines) == (2 if a == 2 else 1)  # agent 2 jumps once
+    (jump,) = drawn.artists["jumps"]
+    np.testing.assert_array_equal(
+        jump.get_xdata(), ds["pos_x"].values[JUMP_STEP - 1 : JUMP_STEP + 1, 2]
+    )
+
+
+def test_trajectories_backdrop_is_light_grey_under_strong_paths(ds: xr.Dataset) -> None:
+    """The backdrop is the final Q (NaN outside D) in greys without hue, white where covered;
+    every agent's colour stands out from it (contrast against its lightest and darkest grey
+    inside D), unlike the Fig. 5 colours the paths used to lie on."""
+    from matplotlib.colors import to_rgb
+
+    drawn = plotting.trajectories_figure(ds)
+    (image,) = drawn.artists["images"]
+    arr = np.ma.filled(image.get_array(), np.nan)
+    inside = _inside(ds)
+    np.testing.assert_array_equal(arr[inside], ds["final_coverage"].values[inside])
+    assert np.isnan(arr[~inside]).all()
+    cmap = image.get_cmap()
+    for v in np.linspace(0.0, 1.0, 11):
+        r, g, b, _ = cmap(v)
+        assert r == pytest.approx(g) == pytest.approx(b)  # grey
+    assert cmap(1.0)[:3] == (1.0, 1.0, 1.0) and min(cmap(0.0)[:3]) > 0.6  # light
+
+    def luminance(rgb: tuple[float, ...]) -> float:
+        return 0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
+
+    light, dark = luminance(cmap(1.0)), luminance(cmap(0.0))
+    for line in drawn.artists["paths"]:
+        lum = luminance(to_rgb(line.get_color()))
+        assert light - lum > 0.25 and dark - lum > 0.1, line.get_color()
+
+
+def test_figures_draw_on_a_given_axes_and_leave_pyplot_alone(ds: xr.Dataset) -> None:
+    """Given ax=, a figure function draws there: its artists live on that axes, no pyplot
+    figure is opened or made current, the backend stays."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3)
+    before, current, backend = plt.get_fignums(), plt.gcf(), matplotlib.get_backend()
+    try:
+        for ax, fn in zip(
+            axes,
+            (plotting.distances_figure, plotting.error_figure, plotting.trajectories_figure),
+            strict=True,
+        ):
+            drawn = fn(ds, ax=ax)
+            assert drawn.figure is fig and drawn.axes[0] is ax
+            for artists in drawn.artists.values():
+                for artist in artists:
+                    owner = getattr(artist, "axes", None) or getattr(artist, "ax", None)
+                    assert owner in drawn.axes, (fn.__name__, artist)
+        (line,) = plotting.error_figure(ds, ax=axes[1]).artists["error"]
+        assert line in axes[1].lines
+        np.testing.assert_array_equal(line.get_ydata(), ds["normalized_error"].values)
+        assert plt.get_fignums() == before and plt.gcf() is current
+        assert matplotlib.get_backend() == backend
+        assert len(fig.axes) == 4  # the three panels and the trajectories' colour bar
+    finally:
+        plt.close(fig)
+
+
+def test_multi_panel_figures_fill_a_given_figure(ds: xr.Dataset) -> None:
+    """fig= (a Figure or SubFigure): the montage, the priority map and the model figures fill
+    it, drawing nothing elsewhere."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(12, 8))
+    left, right = fig.subfigures(1, 2)
+    drawn = plotting.coverage_montage_figure(ds, fig=left)
+    assert drawn.figure is left and all(ax.figure is left for ax in drawn.axes)
+    inside = _inside(ds)
+    last = np.ma.filled(drawn.artists["images"][-1].get_array(), np.nan)
+    np.testing.assert_array_equal(last[inside], ds["coverage_snapshot"].values[-1][inside])
+    c_star = np.where(np.arange(ds.sizes["x"])[None, :] < 10, 0.5, 1.0) * np.ones((30, 1))
+    prio = ds.assign(c_star=(("y", "x"), c_star))
+    drawn = plotting.priority_figure(prio, fig=right)
+    assert drawn.figure is right and left.axes[0].figure is not right
+    target, fraction = (np.ma.filled(im.get_array(), np.nan) for im in drawn.artists["images"])
+    np.testing.assert_array_equal(target[inside], c_star[inside])
+    q = ds["final_coverage"].values
+    np.testing.assert_allclose(fraction[inside], (q / c_star)[inside])
+    assert len(fig.axes) == len(left.axes) + len(right.axes)
+
+    other = Figure()
+    fp = Footprint(SENSING_R, ALPHA)
+    sensing = plotting.sensing_figure(fp, resolution=21, fig=other)
+    assert sensing.figure is other and len(other.axes) == 3  # surface, top view, colour bar
+    params = AvoidanceParams(6.0, 3.0, math.pi / 6, math.pi / 12)
+    avoid = plotting.avoidance_figure(params, resolution=21, fig=Figure())
+    aa = plotting.avoidance_grid(params, resolution=21)[2]
+    np.testing.assert_array_equal(avoid.artists["mesh"][0].get_array().reshape(aa.shape), aa)
+
+
+def test_figure_functions_without_axes_open_no_pyplot_figure(ds: xr.Dataset) -> None:
+    import matplotlib.pyplot as plt
+
+    before = plt.get_fignums()
+    for fn in (
+        plotting.coverage_montage_figure,
+        plotting.distances_figure,
+        plotting.error_figure,
+        plotting.trajectories_figure,
+    ):
+        assert fn(ds).figure.canvas.get_default_filetype() == "png"
+    assert plt.get_fignums() == before
 
 
 # ------------------------------------------------------------------ animation

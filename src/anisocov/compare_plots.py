@@ -7,8 +7,9 @@
 - `plot_trajectory`: one run's paths over its final coverage level (the first seed's run of
   each policy in `compare_trajectories.png`).
 
-Every plot function takes `ax=` (a new figure when None) and returns the artists it drew;
-matplotlib is imported lazily, with the Agg backend, as in plotting.py.
+Every plot function takes `ax=` (a new pyplot figure when None) and returns the artists it
+drew; given an `ax` it draws there and touches nothing else of pyplot. matplotlib is imported
+lazily; `write_figures` draws on off-screen figures (`plotting.Offscreen`), no `matplotlib.use`.
 """
 
 from __future__ import annotations
@@ -178,36 +179,24 @@ def plot_eta(
 
 
 def plot_trajectory(ds: Any, title: str | None = None, ax: Any = None) -> list[Any]:
-    """One run's agent paths (solid, broken at supervisor jumps) over its final coverage level,
-    obstacles outlined, start (circle) and end (triangle along the final heading). The map,
-    the obstacles and the jumps are drawn and found as in `plotting.trajectories_figure`."""
-    from .plotting import _draw_level, _draw_obstacles, _finish_map_axes, find_jumps
+    """One run's agent paths (solid, broken at supervisor jumps) over its final coverage level
+    in light greys, obstacles outlined, start (circle) and end (triangle along the final
+    heading): the backdrop and the paths of `plotting.trajectories_figure`, smaller. The first
+    artist is the backdrop image (its array Q, NaN outside D)."""
+    from .plotting import (
+        _draw_level,
+        _draw_obstacles,
+        _finish_map_axes,
+        backdrop_colormap,
+        draw_paths,
+    )
 
     ax = _axes(ax, (5.0, 5.0))
-    artists: list[Any] = [_draw_level(ax, ds, ds["final_coverage"].values)]
+    levels = ds["final_coverage"].values
+    artists: list[Any] = [_draw_level(ax, ds, levels, cmap=backdrop_colormap())]
     artists += _draw_obstacles(ax, ds)
-    px, py = np.asarray(ds["pos_x"].values, float), np.asarray(ds["pos_y"].values, float)
-    th = np.asarray(ds["theta"].values, float)
-    jumps = find_jumps(ds)  # (T - 1, N): the step k -> k + 1 was a jump
-    for a in range(px.shape[1]):
-        col = f"C{a % 10}"
-        cuts = np.flatnonzero(jumps[:, a]) + 1 if jumps.size else np.zeros(0, int)
-        for s, e in zip(np.r_[0, cuts], np.r_[cuts, px.shape[0]], strict=True):
-            artists += ax.plot(px[s:e, a], py[s:e, a], color=col, lw=1.0, zorder=4)
-        for c in cuts:
-            artists += ax.plot(
-                px[c - 1 : c + 1, a], py[c - 1 : c + 1, a], color=col, lw=0.7, ls=":", zorder=4
-            )
-        artists += ax.plot(px[0, a], py[0, a], "o", ms=5, color=col, mec="k", zorder=6)
-        artists += ax.plot(
-            px[-1, a],
-            py[-1, a],
-            marker=(3, 0, math.degrees(th[-1, a]) - 90.0),
-            ms=7,
-            color=col,
-            mec="k",
-            zorder=6,
-        )
+    for drawn in draw_paths(ax, ds, linewidth=1.1, marker_size=5.0, labels=False).values():
+        artists += drawn
     _finish_map_axes(ax, ds)
     ax.set_xticks([])
     ax.set_yticks([])

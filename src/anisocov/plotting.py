@@ -6,8 +6,20 @@ runs a simulation. matplotlib is imported lazily inside the functions and only t
 object-oriented API (``Figure`` + Agg canvas), so nothing here touches pyplot's global state,
 opens a window or depends on the session's backend.
 
-Each figure has a builder that returns a ``matplotlib.figure.Figure`` (``*_figure``) and a
-``plot_*`` function that builds it and writes it to a file, returning the path written.
+Every figure function follows one pattern (python-control's ``ctrlplot``)::
+
+    drawn = distances_figure(ds)              # a new off-screen Figure (never pyplot's)
+    drawn = distances_figure(ds, ax=my_ax)    # drawn on your Axes, nothing else touched
+    drawn = coverage_montage_figure(ds, fig=my_fig)   # multi-panel ones take a Figure
+    drawn.figure, drawn.axes, drawn.artists["pairs"]  # what was drawn, by role
+
+Single-panel figures (distances, error, trajectories) take ``ax=``; multi-panel ones
+(the montage, the priority map, the sensing and avoidance figures) take ``fig=`` (a Figure
+or SubFigure) and fill it. Each returns a `Drawn`: the figure, the axes drawn on and the
+artists by role. Given an ``ax`` or ``fig``, a function draws there and only there (a colour
+bar takes its room from those axes, as ``Figure.colorbar`` does). A ``plot_*`` function builds
+its figure off-screen and writes it to a file, returning the path written; ``save_figures``
+writes all of a run's.
 """
 
 from __future__ import annotations
@@ -15,6 +27,7 @@ from __future__ import annotations
 import math
 import os
 import string
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,7 +41,7 @@ if TYPE_CHECKING:
     import xarray as xr
     from matplotlib.axes import Axes
     from matplotlib.colors import Colormap
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure, SubFigure
     from matplotlib.image import AxesImage
 
 PathLike = str | os.PathLike[str]
@@ -44,8 +57,16 @@ PARULA_ANCHORS: tuple[tuple[float, float, float], ...] = (
     (0.973, 0.729, 0.239),
     (0.976, 0.984, 0.055),
 )
+#: Agent k's colour in the paths (tab10, as the browser replay's agents).
+AGENT_COLOURS: tuple[str, ...] = (
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
+    "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
+)  # fmt: skip
 #: Colour of cells outside D (inside an obstacle).
 OUTSIDE_COLOUR = "0.62"
+#: The trajectories' backdrop (`backdrop_colormap`): Q = 0 and the cells outside D.
+BACKDROP_LOW = "0.72"
+BACKDROP_OUTSIDE = "0.38"
 
 _FIGURE_FILES = {
     "montage": "fig5_coverage.png",
@@ -54,6 +75,35 @@ _FIGURE_FILES = {
     "trajectories": "trajectories.png",
     "priority": "priority.png",
 }
+
+
+# ------------------------------------------------------------------------- the pattern
+
+
+@dataclass(frozen=True, slots=True)
+class Drawn:
+    """What a figure function drew (python-control's ``ControlPlot``).
+
+    figure: the Figure (or SubFigure) drawn into; axes: the axes drawn on, panels first in
+    reading order (a colour bar's axes last); artists: role -> the artists of that role in
+    drawing order, e.g. ``"images"`` (one ``AxesImage`` per map panel, its array the level
+    drawn, NaN outside D), ``"pairs"`` (one line per pair of Fig. 6a), ``"paths"``.
+    """
+
+    figure: Figure | SubFigure
+    axes: list[Axes]
+    artists: dict[str, list[Any]]
+
+    def savefig(self, path: PathLike, dpi: float = 150) -> Path:
+        """Write the figure to ``path`` (parent folders created); the path."""
+        return _save(self.figure.get_figure(root=True), path, dpi)
+
+
+def _single_axes(ax: Axes | None, width: float, height: float) -> Axes:
+    """``ax``, or the one axes of a new off-screen figure of width x height inches."""
+    if ax is not None:
+        return ax
+    return _new_figure(width, height).add_subplot()
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -121,14 +171,13 @@ def _grid_extent(ds: xr.Dataset) -> tuple[float, float, float, float]:
     return float(xs[0] - h), float(xs[-1] + h), float(ys[0] - h), float(ys[-1] + h)
 
 
-def _masked_level(ds: xr.Dataset, level: Any) -> np.ma.MaskedArray[Any, Any]:
-    """(ny, nx) coverage level with the cells outside D masked."""
-    q = np.asarray(level, dtype=float)
+def _masked_level(ds: xr.Dataset, level: Any) -> FloatArray:
+    """(ny, nx) coverage level as floats, NaN at the cells outside D (drawn in the map's
+    'bad' colour)."""
+    q = np.array(level, dtype=float)
     if "in_domain" in ds:
-        outside = np.asarray(ds["in_domain"].values) == 0
-    else:
-        outside = np.zeros(q.shape, dtype=bool)
-    return np.ma.masked_array(q, mask=outside | ~np.isfinite(q))
+        q[np.asarray(ds["in_domain"].values) == 0] = np.nan
+    return q
 
 
 def _target_fraction(ds: xr.Dataset, level: Any) -> FloatArray:
@@ -140,9 +189,23 @@ def _target_fraction(ds: xr.Dataset, level: Any) -> FloatArray:
         return np.where(cmap > 0, q / np.where(cmap > 0, cmap, 1.0), 1.0)
 
 
-def _draw_level(ax: Axes, ds: xr.Dataset, level: Any) -> AxesImage:
-    """Coverage level as an image on ``ax``: blue 0 .. yellow C*, grey outside D. With a
-    priority map (``ds['c_star']``) the image is Q / C*(p): blue 0 .. yellow 1 (covered)."""
+def backdrop_colormap() -> Colormap:
+    """Light neutral map under the agents' paths (trajectories figure): mid grey (Q = 0) to
+    white (Q = C*), values above white, cells outside D dark grey. No hue, so the paths keep
+    every colour for themselves and stay visible on covered (white) and uncovered (grey) cells
+    alike."""
+    from matplotlib.colors import LinearSegmentedColormap
+
+    cmap = LinearSegmentedColormap.from_list("anisocov_backdrop", [BACKDROP_LOW, "1.0"], N=256)
+    return cmap.with_extremes(over="1.0", under=BACKDROP_LOW, bad=BACKDROP_OUTSIDE)
+
+
+def _draw_level(
+    ax: Axes, ds: xr.Dataset, level: Any, cmap: Colormap | None = None, **kwargs: Any
+) -> AxesImage:
+    """Coverage level as one raster image on ``ax``: blue 0 .. yellow C*, grey outside D
+    (NaN cells; or ``cmap``'s colours). With a priority map (``ds['c_star']``) the image is
+    Q / C*(p): blue 0 .. yellow 1 (covered)."""
     c_star = float(ds.attrs.get("c_star", 1.0))
     if "c_star" in ds:
         level, c_star = _target_fraction(ds, level), 1.0
@@ -150,10 +213,11 @@ def _draw_level(ax: Axes, ds: xr.Dataset, level: Any) -> AxesImage:
         _masked_level(ds, level),
         origin="lower",
         extent=_grid_extent(ds),
-        cmap=coverage_colormap(),
+        cmap=cmap if cmap is not None else coverage_colormap(),
         vmin=0.0,
         vmax=c_star,
         interpolation="nearest",
+        **kwargs,
     )
 
 
@@ -270,14 +334,19 @@ def _agent_sectors(ds: xr.Dataset) -> tuple[FloatArray, FloatArray]:
     )
 
 
-def _draw_agents(ax: Axes, ds: xr.Dataset, poses: FloatArray, marker_size: float = 3.0) -> None:
+def _draw_agents(
+    ax: Axes, ds: xr.Dataset, poses: FloatArray, marker_size: float = 3.0
+) -> tuple[list[Any], Any]:
     """Agents as small markers with their forward sensing sector outlines (each its own R_i,
-    alpha_i)."""
+    alpha_i); (the sector lines, one per agent, the markers' line). The markers are the last
+    line added."""
     radii, halves = _agent_sectors(ds)
+    style = _sector_style(0.7)
+    sectors = []
     for pose, radius, half in zip(poses, radii.tolist(), halves.tolist(), strict=True):
         poly = _sector_polygon(pose, radius, half)
-        ax.plot(poly[:, 0], poly[:, 1], zorder=4, **_sector_style(0.7))
-    ax.plot(
+        sectors += ax.plot(poly[:, 0], poly[:, 1], zorder=4, **style)
+    (dots,) = ax.plot(
         poses[:, 0],
         poses[:, 1],
         linestyle="none",
@@ -288,6 +357,7 @@ def _draw_agents(ax: Axes, ds: xr.Dataset, poses: FloatArray, marker_size: float
         markeredgewidth=0.4,
         zorder=5,
     )
+    return sectors, dots
 
 
 def _panel_label(k: int) -> str:
@@ -318,13 +388,19 @@ def _sector_style(width: float) -> dict[str, Any]:
 # -------------------------------------------------------------------------- Fig. 2
 
 
-def sensing_figure(fp: Footprint, resolution: int = 121) -> Figure:
+def sensing_figure(
+    fp: Footprint, resolution: int = 121, fig: Figure | SubFigure | None = None
+) -> Drawn:
     """The paper's Fig. 2: S_i(q_i, p) of Eq. (3) for an agent at the origin with theta = 0.
 
     Left, the surface over the forward sector SF_i (sampled on a polar mesh of
     ``resolution`` x ``resolution`` points, so the sector's edges are exact); right, the top view
     with contours. The supremum R^2 alpha / (alpha + 2 R^2), reached as d -> 0 along phi = 0, is
     marked and annotated (the apex itself is excluded, S = 0 there).
+
+    fig: a Figure or SubFigure to fill with the two panels; None: a new off-screen figure.
+    artists: ``'surface'``, ``'contours'`` (filled, then lines), ``'outline'`` (SF_i's edge),
+    ``'colorbar'``.
     """
     if resolution < 8:
         raise ValueError(f"resolution must be >= 8, got {resolution}")
@@ -338,10 +414,10 @@ def sensing_figure(fp: Footprint, resolution: int = 121) -> Figure:
     s_max = fp.max_sensing
     cmap = coverage_colormap()
 
-    fig = _new_figure(11.0, 4.8)
+    fig = fig if fig is not None else _new_figure(11.0, 4.8)
     gs = fig.add_gridspec(1, 2, width_ratios=(1.25, 1.0))
     ax3 = fig.add_subplot(gs[0, 0], projection="3d")
-    ax3.plot_surface(
+    surface = ax3.plot_surface(
         xx,
         yy,
         ss,
@@ -377,9 +453,9 @@ def sensing_figure(fp: Footprint, resolution: int = 121) -> Figure:
     ax2 = fig.add_subplot(gs[0, 1])
     levels = np.linspace(0.0, s_max, 14)
     cs = ax2.contourf(xx, yy, ss, levels=levels, cmap=cmap, vmin=0.0, vmax=s_max)
-    ax2.contour(xx, yy, ss, levels=levels[1:-1:2], colors="k", linewidths=0.4, alpha=0.5)
+    lines = ax2.contour(xx, yy, ss, levels=levels[1:-1:2], colors="k", linewidths=0.4, alpha=0.5)
     outline = _sector_polygon(np.zeros(3), big_r, alpha, n=64)
-    ax2.plot(outline[:, 0], outline[:, 1], color="k", linewidth=1.0)
+    edge = ax2.plot(outline[:, 0], outline[:, 1], color="k", linewidth=1.0)
     ax2.plot([0.0], [0.0], marker="o", color="r", markersize=4, label="agent i (apex)")
     ax2.annotate(
         "",
@@ -395,17 +471,21 @@ def sensing_figure(fp: Footprint, resolution: int = 121) -> Figure:
     ax2.set_xlim(-pad, big_r + pad)
     ax2.set_ylim(-big_r * math.sin(alpha) - pad, big_r * math.sin(alpha) + pad)
     ax2.set_title("top view", fontsize=10)
-    fig.colorbar(cs, ax=ax2, label="S", shrink=0.85)
+    bar = fig.colorbar(cs, ax=ax2, label="S", shrink=0.85)
     fig.suptitle(
         rf"Sensing function $S_i(q_i, p)$, Eq. (3): $R$ = {big_r:g} m, "
         rf"$\alpha$ = {math.degrees(alpha):.4g}°, agent at the origin, $\theta_i = 0$"
     )
-    return fig
+    return Drawn(
+        fig,
+        [ax3, ax2, bar.ax],
+        {"surface": [surface], "contours": [cs, lines], "outline": edge, "colorbar": [bar]},
+    )
 
 
 def plot_sensing(fp: Footprint, path: PathLike, resolution: int = 121, dpi: float = 150) -> Path:
     """Write the paper's Fig. 2 (S_i of Eq. (3) over SF_i) to ``path``; see ``sensing_figure``."""
-    return _save(sensing_figure(fp, resolution), path, dpi)
+    return sensing_figure(fp, resolution).savefig(path, dpi)
 
 
 # -------------------------------------------------------------------------- Fig. 4
@@ -432,23 +512,29 @@ def avoidance_grid(
     return xx, yy, res.A.reshape(xx.shape)
 
 
-def avoidance_figure(params: AvoidanceParams, resolution: int = 241) -> Figure:
+def avoidance_figure(
+    params: AvoidanceParams, resolution: int = 241, fig: Figure | SubFigure | None = None
+) -> Drawn:
     """The paper's Fig. 4: the conical avoidance function A_ij of Eq. (13).
 
     Agent i sits at the origin with theta_i = 0; agent j is placed at every point of
     x in [-2, 10], y in [-6, 6]. Left, the surface (z from 0 to 1); right, the top view with the
     safety circle r, the detection circle R and the rays at +-beta and +-alpha of the forward and
     rear sectors. As printed in Eq. (7), A_ij = 0 inside r.
+
+    fig: a Figure or SubFigure to fill with the two panels; None: a new off-screen figure.
+    artists: ``'surface'``, ``'mesh'`` (the top view, its array A_ij), ``'circles'`` (r, R),
+    ``'rays'``, ``'colorbar'``.
     """
     xx, yy, aa = avoidance_grid(params, resolution)
     big_r, small_r = params.detection_radius, params.safety_radius
     alpha, beta = params.half_angle, params.beta
     cmap = coverage_colormap()
 
-    fig = _new_figure(11.5, 4.8)
+    fig = fig if fig is not None else _new_figure(11.5, 4.8)
     gs = fig.add_gridspec(1, 2, width_ratios=(1.2, 1.0))
     ax3 = fig.add_subplot(gs[0, 0], projection="3d")
-    ax3.plot_surface(
+    surface = ax3.plot_surface(
         xx,
         yy,
         aa,
@@ -472,15 +558,18 @@ def avoidance_figure(params: AvoidanceParams, resolution: int = 241) -> Figure:
     ax2 = fig.add_subplot(gs[0, 1])
     mesh = ax2.pcolormesh(xx, yy, aa, cmap=cmap, vmin=0.0, vmax=1.0, shading="auto")
     t = np.linspace(0.0, 2.0 * math.pi, 256)
-    ax2.plot(
+    circles = ax2.plot(
         small_r * np.cos(t), small_r * np.sin(t), "r--", linewidth=1.0, label=f"r = {small_r:g} m"
     )
-    ax2.plot(big_r * np.cos(t), big_r * np.sin(t), "w--", linewidth=1.0, label=f"R = {big_r:g} m")
+    circles += ax2.plot(
+        big_r * np.cos(t), big_r * np.sin(t), "w--", linewidth=1.0, label=f"R = {big_r:g} m"
+    )
+    rays = []
     for axis in (0.0, math.pi):
         for sign in (-1.0, 1.0):
             for ang, style, name in ((alpha, "-", "alpha"), (beta, ":", "beta")):
                 a = axis + sign * ang
-                ax2.plot(
+                rays += ax2.plot(
                     [0.0, big_r * math.cos(a)],
                     [0.0, big_r * math.sin(a)],
                     color="w",
@@ -507,32 +596,95 @@ def avoidance_figure(params: AvoidanceParams, resolution: int = 241) -> Figure:
     ax2.set_title("top view", fontsize=10)
     leg = ax2.legend(loc="upper right", fontsize=7, framealpha=0.85)
     leg.get_frame().set_facecolor("0.85")
-    fig.colorbar(mesh, ax=ax2, label=r"$A_{ij}$", shrink=0.85)
+    bar = fig.colorbar(mesh, ax=ax2, label=r"$A_{ij}$", shrink=0.85)
     fig.suptitle(
         r"Conical avoidance function $A_{ij}$, Eq. (13): agent $i$ at the origin, "
         rf"$\theta_i = 0$ (R = {big_r:g} m, r = {small_r:g} m, "
         rf"$\alpha$ = {math.degrees(alpha):.4g}°, $\beta$ = {math.degrees(beta):.4g}°)"
     )
-    return fig
+    return Drawn(
+        fig,
+        [ax3, ax2, bar.ax],
+        {"surface": [surface], "mesh": [mesh], "circles": circles, "rays": rays, "colorbar": [bar]},
+    )
 
 
 def plot_avoidance(
     params: AvoidanceParams, path: PathLike, resolution: int = 241, dpi: float = 150
 ) -> Path:
     """Write the paper's Fig. 4 (A_ij of Eq. (13)) to ``path``; see ``avoidance_figure``."""
-    return _save(avoidance_figure(params, resolution), path, dpi)
+    return avoidance_figure(params, resolution).savefig(path, dpi)
 
 
 # -------------------------------------------------------------------------- Fig. 5
 
 
-def coverage_montage_figure(ds: xr.Dataset, panel_size: float = 2.6) -> Figure:
+#: Fixed layout of the montage, in points (1/72 in): the room around the panels for the
+#: tick marks and labels, titles, the shared colour bar. Drawn with these font sizes (panel
+#: titles 9, tick labels 7, axis labels 8, suptitle 12, colour bar 10), so the figure needs no
+#: layout engine, whose extra drawing pass cost as much as the drawing itself.
+_MONTAGE_PT = {"tick": 7.0, "label": 14.0, "title": 19.0, "top": 22.0, "hgap": 10.0,
+               "vgap": 7.0, "cbar_gap": 16.0, "cbar_text": 48.0, "edge": 4.0}  # fmt: skip
+
+
+def _tick_label_width(lo: float, hi: float, fontsize: float) -> float:
+    """Width [pt] of the widest tick label MaxNLocator(4) puts on [lo, hi] (DejaVu Sans
+    digits are 0.64 em wide)."""
+    from matplotlib.ticker import MaxNLocator
+
+    ticks = [v for v in MaxNLocator(4).tick_values(lo, hi) if lo - 1e-9 <= v <= hi + 1e-9]
+    chars = max((len(f"{v:g}") for v in ticks), default=1)
+    return 0.64 * fontsize * chars
+
+
+def _montage_grid(
+    rows: int, cols: int, aspect: float, panel: float, ylabel_w: float
+) -> tuple[tuple[float, float], dict[str, float], tuple[float, float, float, float]]:
+    """((width, height) [in], the gridspec's left/right/bottom/top/wspace/hspace, the colour
+    bar's [left, bottom, width, height] in figure fractions) for rows x cols panels of
+    ``panel`` x ``panel * aspect`` inches."""
+    pt = {k: v / 72.0 for k, v in _MONTAGE_PT.items()}
+    left = pt["tick"] + ylabel_w / 72.0 + pt["label"] + pt["edge"]
+    bottom = pt["tick"] + 9.0 / 72.0 + pt["label"] + pt["edge"]
+    top = pt["top"] + pt["title"]
+    ph = panel * aspect
+    span_w = cols * panel + (cols - 1) * pt["hgap"]
+    span_h = rows * ph + (rows - 1) * (pt["vgap"] + pt["title"])
+    cbar_len = 0.9 * span_h
+    cbar_w = cbar_len / 20.0
+    width = left + span_w + pt["cbar_gap"] + cbar_w + pt["cbar_text"]
+    height = bottom + span_h + top
+    grid = {
+        "left": left / width,
+        "right": (left + span_w) / width,
+        "bottom": bottom / height,
+        "top": (bottom + span_h) / height,
+        "wspace": pt["hgap"] / panel,
+        "hspace": (pt["vgap"] + pt["title"]) / ph,
+    }
+    cbar = (
+        (left + span_w + pt["cbar_gap"]) / width,
+        (bottom + 0.05 * span_h) / height,
+        cbar_w / width,
+        cbar_len / height,
+    )
+    return (width, height), grid, cbar
+
+
+def coverage_montage_figure(
+    ds: xr.Dataset, fig: Figure | SubFigure | None = None, panel_size: float = 2.5
+) -> Drawn:
     """The paper's Fig. 5: the global coverage level Q at every ``snapshot_time``.
 
-    One panel per snapshot (3 x 5 for the paper's 15), titled "(a) t = ... s". Colours run from
-    blue (Q = 0) to yellow (Q = C*, ``ds.attrs['c_star']``); Q > C* is clipped to yellow, cells
+    One panel per snapshot (3 x 5 for the paper's 15), titled "(a) t = ... s", each one raster
+    image of Q (``artists['images']``; its array Q with NaN outside D). Colours run from blue
+    (Q = 0) to yellow (Q = C*, ``ds.attrs['c_star']``); Q > C* is clipped to yellow, cells
     outside D grey, obstacles outlined. Agents are drawn at the recorded time nearest each
-    snapshot with their forward sensing sector. One colorbar is shared by all panels.
+    snapshot with their forward sensing sector (``'sectors'``, one line per agent and panel;
+    ``'agents'``, the markers). One colour bar is shared by all panels.
+
+    fig: a Figure or SubFigure to fill (its own layout applies); None: a new off-screen figure,
+    laid out in fixed margins, with panels ``panel_size`` inches wide.
     """
     from matplotlib.ticker import MaxNLocator
 
@@ -547,18 +699,35 @@ def coverage_montage_figure(ds: xr.Dataset, panel_size: float = 2.6) -> Figure:
     rows, cols = _montage_shape(n)
     x0, x1, y0, y1 = _grid_extent(ds)
     aspect = (y1 - y0) / (x1 - x0)
-    fig = _new_figure(cols * panel_size + 1.9, rows * (panel_size * aspect + 0.3) + 0.45)
-    axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
-    image = None
+    cbar_rect, size = None, (0.0, 0.0)
+    if fig is None:
+        size, grid, cbar_rect = _montage_grid(
+            rows, cols, aspect, panel_size, _tick_label_width(y0, y1, 7.0)
+        )
+        fig = _new_figure(*size, layout="none")
+        axes = fig.add_gridspec(rows, cols, **grid).subplots(
+            sharex=True, sharey=True, squeeze=False
+        )
+    else:
+        axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
+    drawn: dict[str, list[Any]] = {"images": [], "sectors": [], "agents": [], "obstacles": []}
+    panels = []
     for k, ax in enumerate(axes.flat):
         if k >= n:
             ax.set_visible(False)
             continue
-        image = _draw_level(ax, ds, levels[k])
-        _draw_obstacles(ax, ds)
-        _draw_agents(ax, ds, _poses_at(ds, _nearest_time_index(ds, float(times[k]))))
+        panels.append(ax)
+        drawn["images"].append(_draw_level(ax, ds, levels[k]))
+        drawn["obstacles"] += _draw_obstacles(ax, ds)
+        sectors, dots = _draw_agents(
+            ax, ds, _poses_at(ds, _nearest_time_index(ds, float(times[k])))
+        )
+        drawn["sectors"] += sectors
+        drawn["agents"].append(dots)
         _finish_map_axes(ax, ds)
-        ax.set_title(labels[k], fontsize=9)
+        # y given: the title is not moved above tick labels the panel has none of on top (for
+        # the inner panels, whose labels sharex hides, that search measured every tick)
+        ax.set_title(labels[k], fontsize=9, y=1.0)
         ax.tick_params(labelsize=7)
         ax.xaxis.set_major_locator(MaxNLocator(4))
         ax.yaxis.set_major_locator(MaxNLocator(4))
@@ -566,71 +735,91 @@ def coverage_montage_figure(ds: xr.Dataset, panel_size: float = 2.6) -> Figure:
         ax.set_xlabel("x [m]", fontsize=8)
     for ax in axes[:, 0]:
         ax.set_ylabel("y [m]", fontsize=8)
-    assert image is not None  # n >= 1
+    image = drawn["images"][-1]
     if "c_star" in ds:  # a priority map: the share of each cell's own target
-        fig.colorbar(image, ax=axes.ravel().tolist(), label="Q / C*(p)", shrink=0.9)
-        fig.suptitle("Coverage level over the cell's target, Q / C*(p) (yellow = covered)")
-        return fig
-    fig.colorbar(image, ax=axes.ravel().tolist(), label="coverage level Q", shrink=0.9)
-    fig.suptitle(
-        f"Coverage level Q (blue = 0, yellow = C* = {float(ds.attrs.get('c_star', 1.0)):g})"
-    )
-    return fig
+        label = "Q / C*(p)"
+        title = "Coverage level over the cell's target, Q / C*(p) (yellow = covered)"
+    else:
+        label = "coverage level Q"
+        c_star = float(ds.attrs.get("c_star", 1.0))
+        title = f"Coverage level Q (blue = 0, yellow = C* = {c_star:g})"
+    if cbar_rect is None:
+        cbar = fig.colorbar(image, ax=axes.ravel().tolist(), label=label, shrink=0.9)
+        drawn["title"] = [fig.suptitle(title)]
+    else:
+        cbar = fig.colorbar(image, cax=fig.add_axes(cbar_rect), label=label)
+        y_title = 1.0 - _MONTAGE_PT["edge"] / 72.0 / size[1]
+        drawn["title"] = [fig.suptitle(title, y=y_title, fontsize=12)]
+    drawn["colorbar"] = [cbar]
+    return Drawn(fig, [*panels, cbar.ax], drawn)
 
 
-def priority_figure(ds: xr.Dataset) -> Figure:
+def priority_figure(ds: xr.Dataset, fig: Figure | SubFigure | None = None) -> Drawn:
     """The priority map of a run (``ds['c_star']``, docs/priority.md): (a) the target C*(p)
     of every cell of D (grey outside D, obstacles outlined); (b) at the final time, the cells
-    covered (Q >= C*(p), yellow) and the rest coloured by Q / C*(p)."""
+    covered (Q >= C*(p), yellow) and the rest coloured by Q / C*(p).
+
+    fig: a Figure or SubFigure to fill with the two panels; None: a new off-screen figure.
+    artists: ``'images'`` (C*(p), then Q / C*(p), NaN outside D), ``'colorbars'``,
+    ``'obstacles'``."""
+    from matplotlib import colormaps
+
     if "c_star" not in ds:
         raise ValueError("the dataset has no priority map (variable 'c_star'): C* is constant")
     x0, x1, y0, y1 = _grid_extent(ds)
     aspect = (y1 - y0) / (x1 - x0)
-    fig = _new_figure(9.0, 4.0 * aspect + 0.9)
+    fig = fig if fig is not None else _new_figure(9.0, 4.0 * aspect + 0.9)
     ax_map, ax_fin = fig.subplots(1, 2, sharex=True, sharey=True)
-    from matplotlib import colormaps
-
-    cmap = np.asarray(ds["c_star"].values, dtype=float)
+    target = np.asarray(ds["c_star"].values, dtype=float)
     im = ax_map.imshow(
-        _masked_level(ds, cmap), origin="lower", extent=_grid_extent(ds),
+        _masked_level(ds, target), origin="lower", extent=_grid_extent(ds),
         cmap=colormaps["magma"].with_extremes(bad=OUTSIDE_COLOUR), vmin=0.0,
-        vmax=float(cmap.max()), interpolation="nearest",
+        vmax=float(target.max()), interpolation="nearest",
     )  # fmt: skip
-    fig.colorbar(im, ax=ax_map, label="C*(p)", shrink=0.9)
+    bars = [fig.colorbar(im, ax=ax_map, label="C*(p)", shrink=0.9)]
     ax_map.set_title("(a) target level C*(p)", fontsize=10)
     fin = _draw_level(ax_fin, ds, ds["final_coverage"].values)
     t_end = float(_seconds(ds["time"])[-1])
-    fig.colorbar(fin, ax=ax_fin, label="Q / C*(p)", shrink=0.9)
+    bars.append(fig.colorbar(fin, ax=ax_fin, label="Q / C*(p)", shrink=0.9))
     ax_fin.set_title(f"(b) Q / C*(p) at t = {_fmt_time(t_end)} s", fontsize=10)
+    obstacles = []
     for ax in (ax_map, ax_fin):
-        _draw_obstacles(ax, ds)
+        obstacles += _draw_obstacles(ax, ds)
         _finish_map_axes(ax, ds)
         ax.set_xlabel("x [m]")
     ax_map.set_ylabel("y [m]")
-    return fig
+    return Drawn(
+        fig,
+        [ax_map, ax_fin, *(c.ax for c in bars)],
+        {"images": [im, fin], "colorbars": list(bars), "obstacles": obstacles},
+    )
 
 
 def plot_priority(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
     """Write the priority map figure to ``path``; see ``priority_figure``."""
-    return _save(priority_figure(ds), path, dpi)
+    return priority_figure(ds).savefig(path, dpi)
 
 
 def plot_coverage_montage(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
     """Write the paper's Fig. 5 (snapshots) to ``path``; see ``coverage_montage_figure``."""
-    return _save(coverage_montage_figure(ds), path, dpi)
+    return coverage_montage_figure(ds).savefig(path, dpi)
 
 
 # -------------------------------------------------------------------------- Fig. 6
 
 
-def distances_figure(ds: xr.Dataset) -> Figure:
+def distances_figure(ds: xr.Dataset, ax: Axes | None = None) -> Drawn:
     """The paper's Fig. 6(a): every pairwise distance d_ij over time, with the r and R lines.
 
     The safety radius r is red ("Avoidance r"), the detection radius R black dashed ("Detection R").
     With fewer than two agents there is no pair: only the two lines and a note are drawn.
+    Teams without pair distances (more than 16 agents) show the nearest-neighbour band.
+
+    ax: the Axes to draw on; None: a new off-screen figure. artists: ``'pairs'`` (one line per
+    pair, its data (time [s], d_ij)), ``'radii'`` (r, then each R), ``'notes'``, ``'legend'``.
     """
-    fig = _new_figure(8.2, 4.2)
-    ax = fig.add_subplot()
+    ax = _single_axes(ax, 8.2, 4.2)
+    drawn: dict[str, list[Any]] = {"pairs": [], "radii": [], "notes": []}
     t = _seconds(ds["time"])
     n_pairs = int(ds.sizes.get("pair", 0)) if "pair_distance" in ds else 0
     if n_pairs:
@@ -638,43 +827,55 @@ def distances_figure(ds: xr.Dataset) -> Figure:
         pi_ = np.asarray(ds["pair_i"].values) if "pair_i" in ds.coords else np.arange(n_pairs)
         pj_ = np.asarray(ds["pair_j"].values) if "pair_j" in ds.coords else np.arange(n_pairs)
         for k in range(n_pairs):
-            ax.plot(t, dist[:, k], linewidth=1.0, label=f"$d_{{{int(pi_[k])}{int(pj_[k])}}}$")
+            label = f"$d_{{{int(pi_[k])}{int(pj_[k])}}}$"
+            drawn["pairs"] += ax.plot(t, dist[:, k], linewidth=1.0, label=label)
         d_min = float(np.nanmin(dist))
-        ax.text(
-            0.99,
-            0.02,
-            f"min d = {d_min:.3g} m",
-            transform=ax.transAxes,
-            ha="right",
-            va="bottom",
-            fontsize=8,
+        drawn["notes"].append(
+            ax.text(
+                0.99,
+                0.02,
+                f"min d = {d_min:.3g} m",
+                transform=ax.transAxes,
+                ha="right",
+                va="bottom",
+                fontsize=8,
+            )
         )
     elif "nearest_distance" in ds and int(ds.sizes.get("agent", 0)) > 1:
         near = np.asarray(ds["nearest_distance"].values, dtype=float)
-        ax.fill_between(t, near.min(axis=1), np.median(near, axis=1), color="C0", alpha=0.3,
-                        label="nearest neighbour: min to median")  # fmt: skip
-        ax.plot(t, near.min(axis=1), color="C0", linewidth=1.0)
-        ax.text(0.99, 0.02, f"min d = {float(np.nanmin(near)):.3g} m", transform=ax.transAxes,
-                ha="right", va="bottom", fontsize=8)  # fmt: skip
+        drawn["nearest"] = [
+            ax.fill_between(t, near.min(axis=1), np.median(near, axis=1), color="C0", alpha=0.3,
+                            label="nearest neighbour: min to median"),
+            *ax.plot(t, near.min(axis=1), color="C0", linewidth=1.0),
+        ]  # fmt: skip
+        drawn["notes"].append(ax.text(0.99, 0.02, f"min d = {float(np.nanmin(near)):.3g} m",
+                                      transform=ax.transAxes, ha="right", va="bottom",
+                                      fontsize=8))  # fmt: skip
     else:
-        ax.text(
-            0.5,
-            0.75,
-            "single agent: no inter-agent distances",
-            transform=ax.transAxes,
-            ha="center",
-            va="center",
-            color="0.4",
+        drawn["notes"].append(
+            ax.text(
+                0.5,
+                0.75,
+                "single agent: no inter-agent distances",
+                transform=ax.transAxes,
+                ha="center",
+                va="center",
+                color="0.4",
+            )
         )
-    ax.axhline(float(ds.attrs["safety_radius"]), color="r", linewidth=1.5, label="Avoidance r")
+    drawn["radii"].append(
+        ax.axhline(float(ds.attrs["safety_radius"]), color="r", linewidth=1.5, label="Avoidance r")
+    )
     radii = sorted(set(_agent_sectors(ds)[0].tolist()))  # one line per sensor of a mixed team
     for k, big_r in enumerate(radii):
-        ax.axhline(
-            big_r,
-            color="k",
-            linestyle=("--", ":", "-.")[k % 3],
-            linewidth=1.5,
-            label="Detection R" if len(radii) == 1 else f"Detection R = {big_r:g} m",
+        drawn["radii"].append(
+            ax.axhline(
+                big_r,
+                color="k",
+                linestyle=("--", ":", "-.")[k % 3],
+                linewidth=1.5,
+                label="Detection R" if len(radii) == 1 else f"Detection R = {big_r:g} m",
+            )
         )
     if t.size > 1:
         ax.set_xlim(float(t[0]), float(t[-1]))
@@ -683,32 +884,37 @@ def distances_figure(ds: xr.Dataset) -> Figure:
     ax.set_xlabel("Time [s]")
     ax.set_ylabel("Distance [m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(
+    legend = ax.legend(
         fontsize=8, ncol=2 if n_pairs > 12 else 1, loc="upper left", bbox_to_anchor=(1.01, 1.0)
     )
-    return fig
+    drawn["legend"] = [legend]
+    return Drawn(ax.figure, [ax], drawn)
 
 
 def plot_distances(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
     """Write the paper's Fig. 6(a) (pairwise distances) to ``path``; see ``distances_figure``."""
-    return _save(distances_figure(ds), path, dpi)
+    return distances_figure(ds).savefig(path, dpi)
 
 
-def error_figure(ds: xr.Dataset) -> Figure:
+def error_figure(ds: xr.Dataset, ax: Axes | None = None) -> Drawn:
     """The paper's Fig. 6(b): normalised global coverage error E(t)/E(0) of Eq. (6).
 
     The final value is annotated like the paper's data tip ("X: 600 Y: 0.003921"), the
     supervisor's activation instants (``activation_time``) are light vertical lines, and the
     plain covered fraction (share of D with Q >= C*) is a second, dashed line.
+
+    ax: the Axes to draw on; None: a new off-screen figure. artists: ``'error'`` (the E/E0
+    line, its data (time [s], E/E0)), ``'covered'``, ``'activations'``, ``'final'`` (marker and
+    note), ``'legend'``.
     """
-    fig = _new_figure(8.2, 4.2)
-    ax = fig.add_subplot()
+    ax = _single_axes(ax, 8.2, 4.2)
+    drawn: dict[str, list[Any]] = {"activations": [], "covered": [], "final": []}
     t = _seconds(ds["time"])
     err = np.asarray(ds["normalized_error"].values, dtype=float)
     if "activation_time" in ds:
         acts = _seconds(ds["activation_time"])
         for k, ta in enumerate(acts):
-            ax.axvline(
+            line = ax.axvline(
                 float(ta),
                 color="0.6",
                 linewidth=0.8,
@@ -716,9 +922,10 @@ def error_figure(ds: xr.Dataset) -> Figure:
                 zorder=0,
                 label="supervisor activation" if k == 0 else None,
             )
-    ax.plot(t, err, color="tab:blue", linewidth=1.6, label="E(t)/E(0)")
+            drawn["activations"].append(line)
+    drawn["error"] = ax.plot(t, err, color="tab:blue", linewidth=1.6, label="E(t)/E(0)")
     if "covered_fraction" in ds:
-        ax.plot(
+        drawn["covered"] = ax.plot(
             t,
             np.asarray(ds["covered_fraction"].values, dtype=float),
             color="tab:orange",
@@ -729,8 +936,8 @@ def error_figure(ds: xr.Dataset) -> Figure:
     finite = np.flatnonzero(np.isfinite(err))
     if finite.size:
         k = int(finite[-1])
-        ax.plot([t[k]], [err[k]], "o", color="tab:blue", markersize=4)
-        ax.annotate(
+        drawn["final"] = ax.plot([t[k]], [err[k]], "o", color="tab:blue", markersize=4)
+        note = ax.annotate(
             f"t = {_fmt_time(float(t[k]))} s\nE/E0 = {err[k]:.4g}",
             xy=(float(t[k]), float(err[k])),
             xytext=(-10, 40),
@@ -740,6 +947,7 @@ def error_figure(ds: xr.Dataset) -> Figure:
             bbox={"boxstyle": "round,pad=0.3", "facecolor": "white", "edgecolor": "0.5"},
             arrowprops={"arrowstyle": "-", "color": "0.3"},
         )
+        drawn["final"].append(note)
     if t.size > 1:
         ax.set_xlim(float(t[0]), float(t[-1]))
     ax.set_ylim(0.0, 1.0)
@@ -747,13 +955,13 @@ def error_figure(ds: xr.Dataset) -> Figure:
     ax.set_xlabel("Time [s]")
     ax.set_ylabel("E(t) / E(0)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    return fig
+    drawn["legend"] = [ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))]
+    return Drawn(ax.figure, [ax], drawn)
 
 
 def plot_error(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
     """Write the paper's Fig. 6(b) (normalised error) to ``path``; see ``error_figure``."""
-    return _save(error_figure(ds), path, dpi)
+    return error_figure(ds).savefig(path, dpi)
 
 
 # ----------------------------------------------------------------- trajectories
@@ -787,91 +995,97 @@ def find_jumps(ds: xr.Dataset, factor: float = 2.0, tol: float = 1e-6) -> np.nda
     return np.asarray(step > factor * reach + tol)
 
 
-def trajectories_figure(ds: xr.Dataset) -> Figure:
-    """Agent paths over the final coverage map (companion of Figs. 5-6).
+def draw_paths(
+    ax: Axes, ds: xr.Dataset, linewidth: float = 1.5, marker_size: float = 7.0, labels: bool = True
+) -> dict[str, list[Any]]:
+    """Each agent's path (``pos_x``, ``pos_y``) on ``ax`` in its colour (`AGENT_COLOURS`, as in
+    the browser replay): solid, broken at jumps (`find_jumps`), each jump a thin dashed segment;
+    a circle marks the start, a triangle pointing along the final heading the end.
 
-    Background: ``final_coverage`` with the Fig. 5 colours. Each agent's path (``pos_x``,
-    ``pos_y``) is a solid line broken at jumps (``find_jumps``), each jump a thin dashed
-    segment; a circle marks the start, a triangle pointing along the final heading the end.
-    """
-    fig = _new_figure(8.0, 6.6)
-    ax = fig.add_subplot()
-    image = _draw_level(ax, ds, ds["final_coverage"].values)
-    _draw_obstacles(ax, ds, linewidth=1.2)
+    Returns role -> artists: ``'paths'`` (the solid pieces, in agent order, each piece's data
+    the poses between two jumps), ``'jumps'``, ``'starts'``, ``'ends'``. labels: name each
+    agent's first piece "agent k" (for a legend)."""
     px = np.asarray(ds["pos_x"].values, dtype=float)
     py = np.asarray(ds["pos_y"].values, dtype=float)
     th = np.asarray(ds["theta"].values, dtype=float)
-    jumps = find_jumps(ds)
-    colours = [f"C{k % 10}" for k in range(px.shape[1])]
-    any_jump = False
+    jumps = find_jumps(ds)  # (T - 1, N): the step k -> k + 1 was a jump
+    drawn: dict[str, list[Any]] = {"paths": [], "jumps": [], "starts": [], "ends": []}
     for a in range(px.shape[1]):
-        col = colours[a]
-        breaks = np.flatnonzero(jumps[:, a]) + 1
-        starts = np.concatenate([[0], breaks])
-        ends = np.concatenate([breaks, [px.shape[0]]])
-        for s, e in zip(starts, ends, strict=True):
-            ax.plot(
-                px[s:e, a],
-                py[s:e, a],
-                color=col,
-                linewidth=1.3,
-                zorder=4,
-                label=f"agent {a}" if s == 0 else None,
+        col = AGENT_COLOURS[a % len(AGENT_COLOURS)]
+        cuts = np.flatnonzero(jumps[:, a]) + 1 if jumps.size else np.zeros(0, dtype=int)
+        for s, e in zip(np.r_[0, cuts], np.r_[cuts, px.shape[0]], strict=True):
+            label = f"agent {a}" if labels and s == 0 else None
+            drawn["paths"] += ax.plot(
+                px[s:e, a], py[s:e, a], color=col, linewidth=linewidth, zorder=4, label=label
             )
-        for b in breaks:
-            any_jump = True
-            ax.plot(
-                px[b - 1 : b + 1, a],
-                py[b - 1 : b + 1, a],
+        for c in cuts:
+            drawn["jumps"] += ax.plot(
+                px[c - 1 : c + 1, a],
+                py[c - 1 : c + 1, a],
                 color=col,
                 linestyle=(0, (2, 2)),
-                linewidth=0.9,
+                linewidth=0.65 * linewidth,
                 zorder=4,
             )
-        ax.plot(
-            px[0, a],
-            py[0, a],
-            marker="o",
-            markersize=7,
-            color=col,
-            markeredgecolor="k",
+        drawn["starts"] += ax.plot(
+            px[0, a], py[0, a], "o", markersize=marker_size, color=col, markeredgecolor="k",
             zorder=6,
-        )
-        ax.plot(
-            px[-1, a],
-            py[-1, a],
-            marker=(3, 0, math.degrees(th[-1, a]) - 90.0),
-            markersize=10,
-            color=col,
-            markeredgecolor="k",
-            zorder=6,
-        )
+        )  # fmt: skip
+        drawn["ends"] += ax.plot(
+            px[-1, a], py[-1, a], marker=(3, 0, math.degrees(th[-1, a]) - 90.0),
+            markersize=1.4 * marker_size, color=col, markeredgecolor="k", zorder=6,
+        )  # fmt: skip
+    return drawn
+
+
+def trajectories_figure(ds: xr.Dataset, ax: Axes | None = None, colorbar: bool = True) -> Drawn:
+    """Agent paths over the final coverage level (companion of Figs. 5-6).
+
+    The backdrop is ``final_coverage`` in light greys (`backdrop_colormap`: white where
+    covered, Q >= C*, grey where Q = 0, dark grey outside D; Q / C*(p) with a priority map) and
+    the paths are drawn in strong colours over it (`draw_paths`): the Fig. 5 colours would end
+    a successful run fully yellow, under orange and yellow paths. Obstacles are outlined.
+
+    ax: the Axes to draw on (the colour bar, if any, takes its room from it); None: a new
+    off-screen figure. artists: ``'images'`` (the backdrop, its array Q with NaN outside D),
+    the roles of `draw_paths`, ``'obstacles'``, ``'legend'``, ``'colorbar'``.
+    """
+    x0, x1, y0, y1 = _grid_extent(ds)
+    ax = _single_axes(ax, 8.0, 1.6 + 5.0 * min(2.0, (y1 - y0) / (x1 - x0)))
+    image = _draw_level(ax, ds, ds["final_coverage"].values, cmap=backdrop_colormap())
+    drawn: dict[str, list[Any]] = {
+        "images": [image],
+        "obstacles": _draw_obstacles(ax, ds, linewidth=1.2),
+    }
+    drawn.update(draw_paths(ax, ds))
     # legend proxies for the marker meanings
     ax.plot([], [], "o", color="w", markeredgecolor="k", label="start")
-    ax.plot(
-        [],
-        [],
-        marker=(3, 0, -90.0),
-        linestyle="none",
-        color="w",
-        markeredgecolor="k",
-        label="end (heading)",
-    )
-    if any_jump:
+    ax.plot([], [], marker=(3, 0, -90.0), linestyle="none", color="w", markeredgecolor="k",
+            label="end (heading)")  # fmt: skip
+    if drawn["jumps"]:
         ax.plot([], [], color="k", linestyle=(0, (2, 2)), linewidth=0.9, label="jump (waypoint)")
     _finish_map_axes(ax, ds)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     t_end = float(_seconds(ds["time"])[-1])
     ax.set_title(f"Agent trajectories over the final coverage level (t = {_fmt_time(t_end)} s)")
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
-    fig.colorbar(image, ax=ax, label="coverage level Q", shrink=0.6, location="bottom", aspect=40)
-    return fig
+    drawn["legend"] = [
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    ]
+    axes = [ax]
+    if colorbar:
+        label = "Q / C*(p)" if "c_star" in ds else "coverage level Q"
+        bar = ax.figure.colorbar(
+            image, ax=ax, label=label, shrink=0.6, location="bottom", aspect=40
+        )
+        drawn["colorbar"] = [bar]
+        axes.append(bar.ax)
+    return Drawn(ax.figure, axes, drawn)
 
 
 def plot_trajectories(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
     """Write the trajectories figure to ``path``; see ``trajectories_figure``."""
-    return _save(trajectories_figure(ds), path, dpi)
+    return trajectories_figure(ds).savefig(path, dpi)
 
 
 # -------------------------------------------------------------------------- animation
