@@ -314,6 +314,13 @@ def _inside(ds: xr.Dataset) -> np.ndarray:
     return np.asarray(ds["in_domain"].values) == 1
 
 
+def _tick_labels(ax: Any) -> list[Any]:
+    """The tick labels matplotlib draws: those at ticks within the view limits."""
+    (x0, x1), (y0, y1) = sorted(ax.get_xlim()), sorted(ax.get_ylim())
+    xs = [t for t in ax.get_xticklabels() if x0 - 1e-9 <= t.get_position()[0] <= x1 + 1e-9]
+    return xs + [t for t in ax.get_yticklabels() if y0 - 1e-9 <= t.get_position()[1] <= y1 + 1e-9]
+
+
 def test_montage_images_are_the_snapshots(ds: xr.Dataset) -> None:
     """Each panel is one raster image whose array is that snapshot's Q, NaN outside D; its
     sectors and markers are the agents at the recorded time nearest the snapshot."""
@@ -355,7 +362,7 @@ def test_montage_fixed_layout_keeps_every_text_inside(shape: tuple[int, int, int
     box = fig.bbox
     panels = drawn.axes[:-1]
     texts = [t for ax in drawn.axes for t in (ax.title, ax.xaxis.label, ax.yaxis.label)]
-    texts += [t for ax in drawn.axes for t in ax.get_xticklabels() + ax.get_yticklabels()]
+    texts += [t for ax in drawn.axes for t in _tick_labels(ax)]
     texts += drawn.artists["title"]
     for text in texts:
         if text.get_visible() and text.get_text():
@@ -368,6 +375,36 @@ def test_montage_fixed_layout_keeps_every_text_inside(shape: tuple[int, int, int
             assert not title.overlaps(other.get_window_extent(renderer)), ax.get_title()
     cbar = drawn.axes[-1].get_window_extent(renderer)
     assert not any(cbar.overlaps(ax.get_window_extent(renderer)) for ax in panels)
+
+
+@pytest.mark.parametrize("name", ["distances", "error", "trajectories"])
+@pytest.mark.parametrize("n_agents", [1, 3, 8])
+def test_single_panel_layout_keeps_texts_inside_and_legend_clear(name: str, n_agents: int) -> None:
+    """The one-panel figures are placed by measuring their texts: every text lies in the
+    figure, the legend (right of the axes) and the colour bar overlap neither the axes nor
+    its tick labels."""
+    drawn = getattr(plotting, f"{name}_figure")(make_dataset(n_agents=n_agents))
+    fig, ax = drawn.figure, drawn.axes[0]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    box = fig.bbox
+    texts = [ax.title, ax.xaxis.label, ax.yaxis.label, *_tick_labels(ax)]
+    (legend,) = drawn.artists["legend"]
+    texts += list(legend.get_texts())
+    for bar in drawn.artists.get("colorbar", []):
+        texts += [bar.ax.xaxis.label, *bar.ax.get_xticklabels()]
+    for text in texts:
+        if text.get_visible() and text.get_text():
+            ext = text.get_window_extent(renderer)
+            assert box.x0 - 1 <= ext.x0 and ext.x1 <= box.x1 + 1, text.get_text()
+            assert box.y0 - 1 <= ext.y0 and ext.y1 <= box.y1 + 1, text.get_text()
+    frame = ax.get_window_extent(renderer)
+    labels = [t.get_window_extent(renderer) for t in _tick_labels(ax) if t.get_text()]
+    for other in [legend.get_window_extent(renderer)] + [
+        b.ax.get_tightbbox(renderer) for b in drawn.artists.get("colorbar", [])
+    ]:
+        assert not other.overlaps(frame)
+        assert not any(other.overlaps(lab) for lab in labels)
 
 
 def test_distance_lines_are_the_pair_distances(ds: xr.Dataset) -> None:

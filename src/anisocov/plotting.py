@@ -99,11 +99,96 @@ class Drawn:
         return _save(self.figure.get_figure(root=True), path, dpi)
 
 
-def _single_axes(ax: Axes | None, width: float, height: float) -> Axes:
-    """``ax``, or the one axes of a new off-screen figure of width x height inches."""
+def _single_axes(ax: Axes | None, width: float, height: float) -> tuple[Axes, bool]:
+    """(``ax``, False), or (the one axes of a new off-screen figure of width x height inches
+    without a layout engine, True): the caller places it with `_place_single_axes`."""
     if ax is not None:
-        return ax
-    return _new_figure(width, height).add_subplot()
+        return ax, False
+    return _new_figure(width, height, layout="none").add_subplot(), True
+
+
+def _renderer(fig: Figure) -> Any:
+    """The Agg renderer of a figure of our own (measuring texts, no drawing)."""
+    return fig.canvas.get_renderer()  # type: ignore[attr-defined]
+
+
+def _text_size(renderer: Any, text: str, size: Any) -> tuple[float, float]:
+    """(width, height) [in] of ``text`` at font size ``size`` (points or 'medium', ...)."""
+    from matplotlib.font_manager import FontProperties
+
+    w, h, _ = renderer.get_text_width_height_descent(text, FontProperties(size=size), False)
+    return w / renderer.dpi, h / renderer.dpi
+
+
+def _place_single_axes(
+    ax: Axes, legend: Any, aspect: float | None = None, below: float = 0.0
+) -> tuple[float, float, float, float]:
+    """Place the one axes of a figure of our own by measuring the texts around it (what
+    constrained layout finds, without its drawing pass): its tick labels, axis labels and
+    title, the legend right of it (anchored at the axes' top right), ``below`` inches of room
+    under the x label (a colour bar). aspect: height / width of the axes box (a map), else it
+    fills the room. Returns the axes box (left, bottom, width, height) [in]."""
+    from matplotlib import rcParams
+
+    fig = ax.get_figure(root=True)
+    assert fig is not None
+    renderer = _renderer(fig)
+    pt = 1.0 / 72.0
+    edge = 4.0 * pt
+
+    def tick_labels(axis: Any) -> list[str]:
+        lo, hi = sorted(axis.get_view_interval())
+        locs = [
+            v
+            for v in axis.get_majorticklocs()
+            if lo - 1e-9 * (hi - lo) <= v <= hi + 1e-9 * (hi - lo)
+        ]
+        return [t for t in axis.get_major_formatter().format_ticks(locs) if t]
+
+    ysize, xsize = rcParams["ytick.labelsize"], rcParams["xtick.labelsize"]
+    y_w = max((_text_size(renderer, t, ysize)[0] for t in tick_labels(ax.yaxis)), default=0.0)
+    x_labels = tick_labels(ax.xaxis)
+    x_h = max((_text_size(renderer, t, xsize)[1] for t in x_labels), default=0.0)
+    x_over = 0.5 * _text_size(renderer, x_labels[-1], xsize)[0] if x_labels else 0.0
+    ticks = (rcParams["xtick.major.size"] + rcParams["xtick.major.pad"]) * pt
+    label_pad = rcParams["axes.labelpad"] * pt
+    lab_h = _text_size(renderer, "Ay", rcParams["axes.labelsize"])[1]
+    title_h = _text_size(renderer, "Ay", rcParams["axes.titlesize"])[1] if ax.get_title() else 0.0
+    left = edge + (lab_h + label_pad if ax.get_ylabel() else 0.0) + y_w + ticks
+    bottom = edge + below + (lab_h + label_pad if ax.get_xlabel() else 0.0) + x_h + ticks
+    top = edge + title_h + rcParams["axes.titlepad"] * pt
+    width, height = fig.get_size_inches()
+    leg_w = legend.get_window_extent(renderer).width / renderer.dpi if legend else 0.0
+    anchor_x = (
+        float(legend.get_bbox_to_anchor().transformed(ax.transAxes.inverted()).x0)
+        if legend
+        else 1.0
+    )
+    pad = (
+        float(legend.borderaxespad) * float(legend.prop.get_size_in_points()) * pt
+        if legend
+        else 0.0
+    )
+    # width w of the axes: left + w + (anchor - 1) w + pad + legend + edge = figure width
+    w = (width - left - max(pad + leg_w, x_over) - edge) / max(anchor_x, 1.0)
+    h = height - top - bottom
+    if aspect is not None:  # a map: the largest box of that shape, centred in the room
+        fit = min(w, h / aspect)
+        left, bottom = (
+            left + 0.5 * (w - fit) * max(anchor_x, 1.0),
+            bottom + 0.5 * (h - fit * aspect),
+        )
+        w, h = fit, fit * aspect
+    ax.set_position((left / width, bottom / height, w / width, h / height))
+    return left, bottom, w, h
+
+
+def _place_twice(
+    ax: Axes, legend: Any, aspect: float | None = None, below: float = 0.0
+) -> tuple[float, float, float, float]:
+    """`_place_single_axes`, then again: the tick labels depend on the axis' length."""
+    _place_single_axes(ax, legend, aspect, below)
+    return _place_single_axes(ax, legend, aspect, below)
 
 
 # ------------------------------------------------------------------------------ helpers
@@ -627,13 +712,19 @@ _MONTAGE_PT = {"tick": 7.0, "label": 14.0, "title": 19.0, "top": 22.0, "hgap": 1
                "vgap": 7.0, "cbar_gap": 16.0, "cbar_text": 48.0, "edge": 4.0}  # fmt: skip
 
 
-def _tick_label_width(lo: float, hi: float, fontsize: float) -> float:
-    """Width [pt] of the widest tick label MaxNLocator(4) puts on [lo, hi] (DejaVu Sans
-    digits are 0.64 em wide)."""
+def _map_ticks(lo: float, hi: float) -> list[float]:
+    """The montage's ticks on [lo, hi]: MaxNLocator(4)'s, only those in view (matplotlib
+    makes a tick object, the costliest part of drawing a panel, for each one it is given)."""
     from matplotlib.ticker import MaxNLocator
 
-    ticks = [v for v in MaxNLocator(4).tick_values(lo, hi) if lo - 1e-9 <= v <= hi + 1e-9]
-    chars = max((len(f"{v:g}") for v in ticks), default=1)
+    slack = 1e-9 * (hi - lo)
+    return [float(v) for v in MaxNLocator(4).tick_values(lo, hi) if lo - slack <= v <= hi + slack]
+
+
+def _tick_label_width(lo: float, hi: float, fontsize: float) -> float:
+    """Width [pt] of the widest montage tick label on [lo, hi] (DejaVu Sans digits are
+    0.64 em wide)."""
+    chars = max((len(f"{v:g}") for v in _map_ticks(lo, hi)), default=1)
     return 0.64 * fontsize * chars
 
 
@@ -686,7 +777,7 @@ def coverage_montage_figure(
     fig: a Figure or SubFigure to fill (its own layout applies); None: a new off-screen figure,
     laid out in fixed margins, with panels ``panel_size`` inches wide.
     """
-    from matplotlib.ticker import MaxNLocator
+    from matplotlib.ticker import FixedLocator
 
     levels = list(ds["coverage_snapshot"].values) if "coverage_snapshot" in ds else []
     times = list(_seconds(ds["snapshot_time"])) if levels else []
@@ -699,6 +790,7 @@ def coverage_montage_figure(
     rows, cols = _montage_shape(n)
     x0, x1, y0, y1 = _grid_extent(ds)
     aspect = (y1 - y0) / (x1 - x0)
+    x_ticks, y_ticks = _map_ticks(x0, x1), _map_ticks(y0, y1)
     cbar_rect, size = None, (0.0, 0.0)
     if fig is None:
         size, grid, cbar_rect = _montage_grid(
@@ -729,8 +821,8 @@ def coverage_montage_figure(
         # the inner panels, whose labels sharex hides, that search measured every tick)
         ax.set_title(labels[k], fontsize=9, y=1.0)
         ax.tick_params(labelsize=7)
-        ax.xaxis.set_major_locator(MaxNLocator(4))
-        ax.yaxis.set_major_locator(MaxNLocator(4))
+        ax.xaxis.set_major_locator(FixedLocator(x_ticks))
+        ax.yaxis.set_major_locator(FixedLocator(y_ticks))
     for ax in axes[-1, :]:
         ax.set_xlabel("x [m]", fontsize=8)
     for ax in axes[:, 0]:
@@ -818,7 +910,7 @@ def distances_figure(ds: xr.Dataset, ax: Axes | None = None) -> Drawn:
     ax: the Axes to draw on; None: a new off-screen figure. artists: ``'pairs'`` (one line per
     pair, its data (time [s], d_ij)), ``'radii'`` (r, then each R), ``'notes'``, ``'legend'``.
     """
-    ax = _single_axes(ax, 8.2, 4.2)
+    ax, own = _single_axes(ax, 8.2, 4.2)
     drawn: dict[str, list[Any]] = {"pairs": [], "radii": [], "notes": []}
     t = _seconds(ds["time"])
     n_pairs = int(ds.sizes.get("pair", 0)) if "pair_distance" in ds else 0
@@ -888,6 +980,8 @@ def distances_figure(ds: xr.Dataset, ax: Axes | None = None) -> Drawn:
         fontsize=8, ncol=2 if n_pairs > 12 else 1, loc="upper left", bbox_to_anchor=(1.01, 1.0)
     )
     drawn["legend"] = [legend]
+    if own:
+        _place_twice(ax, legend)
     return Drawn(ax.figure, [ax], drawn)
 
 
@@ -907,7 +1001,7 @@ def error_figure(ds: xr.Dataset, ax: Axes | None = None) -> Drawn:
     line, its data (time [s], E/E0)), ``'covered'``, ``'activations'``, ``'final'`` (marker and
     note), ``'legend'``.
     """
-    ax = _single_axes(ax, 8.2, 4.2)
+    ax, own = _single_axes(ax, 8.2, 4.2)
     drawn: dict[str, list[Any]] = {"activations": [], "covered": [], "final": []}
     t = _seconds(ds["time"])
     err = np.asarray(ds["normalized_error"].values, dtype=float)
@@ -956,6 +1050,8 @@ def error_figure(ds: xr.Dataset, ax: Axes | None = None) -> Drawn:
     ax.set_ylabel("E(t) / E(0)")
     ax.grid(True, alpha=0.3)
     drawn["legend"] = [ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))]
+    if own:
+        _place_twice(ax, drawn["legend"][0])
     return Drawn(ax.figure, [ax], drawn)
 
 
@@ -1051,7 +1147,8 @@ def trajectories_figure(ds: xr.Dataset, ax: Axes | None = None, colorbar: bool =
     the roles of `draw_paths`, ``'obstacles'``, ``'legend'``, ``'colorbar'``.
     """
     x0, x1, y0, y1 = _grid_extent(ds)
-    ax = _single_axes(ax, 8.0, 1.6 + 5.0 * min(2.0, (y1 - y0) / (x1 - x0)))
+    aspect = (y1 - y0) / (x1 - x0)
+    ax, own = _single_axes(ax, 8.0, 1.6 + 5.0 * min(2.0, aspect))
     image = _draw_level(ax, ds, ds["final_coverage"].values, cmap=backdrop_colormap())
     drawn: dict[str, list[Any]] = {
         "images": [image],
@@ -1073,8 +1170,31 @@ def trajectories_figure(ds: xr.Dataset, ax: Axes | None = None, colorbar: bool =
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     ]
     axes = [ax]
-    if colorbar:
-        label = "Q / C*(p)" if "c_star" in ds else "coverage level Q"
+    label = "Q / C*(p)" if "c_star" in ds else "coverage level Q"
+    if own:
+        from matplotlib import rcParams
+
+        fig = ax.get_figure(root=True)
+        assert fig is not None
+        renderer = _renderer(fig)
+        pt = 1.0 / 72.0
+        ticks = (rcParams["xtick.major.size"] + rcParams["xtick.major.pad"]) * pt
+        tick_h = _text_size(renderer, "0.0", rcParams["xtick.labelsize"])[1]
+        lab_h = _text_size(renderer, "Ay", rcParams["axes.labelsize"])[1]
+        under = ticks + tick_h + rcParams["axes.labelpad"] * pt + lab_h  # the bar's texts
+        bar_h, gap = 0.13, 0.3
+        left, _, w, _ = _place_twice(
+            ax, drawn["legend"][0], aspect, below=gap + bar_h + under if colorbar else 0.0
+        )
+        if colorbar:
+            width, height = fig.get_size_inches()
+            bar_w = min(4.5, 0.85 * w)
+            rect = ((left + 0.5 * (w - bar_w)) / width, (4.0 * pt + under) / height,
+                    bar_w / width, bar_h / height)  # fmt: skip
+            bar = fig.colorbar(image, cax=fig.add_axes(rect), label=label, orientation="horizontal")
+            drawn["colorbar"] = [bar]
+            axes.append(bar.ax)
+    elif colorbar:
         bar = ax.figure.colorbar(
             image, ax=ax, label=label, shrink=0.6, location="bottom", aspect=40
         )
