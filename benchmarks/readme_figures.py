@@ -1,11 +1,14 @@
-"""Regenerate the figures shown in the README (docs/img/) with the CLI's own commands.
+"""Regenerate the figures shown in the README and the docs (docs/img/) with the CLI's own
+commands.
 
-    python benchmarks/readme_figures.py            # all
-    python benchmarks/readme_figures.py mixed      # only the mixed team's (docs/mixed.md)
+    python benchmarks/readme_figures.py                     # all
+    python benchmarks/readme_figures.py mixed campus        # only those scenarios' figures
 
-Runs `anisocov run` (paper scenario, seed 0) into a temporary directory and copies its Fig. 5
-and Fig. 6 PNGs, then `anisocov figure sensing` / `anisocov figure avoidance` for Figs. 2 and 4;
-and the `mixed` scenario's Fig. 5 montage and distances (seed 0) as mixed_*.png.
+`paper`: `anisocov run` (seed 0) into a temporary directory, its Fig. 5 and Fig. 6 PNGs, then
+`anisocov figure sensing` / `anisocov figure avoidance` for Figs. 2 and 4. The issue-13 worlds
+(seed 0 each): `mixed` (docs/mixed.md: mixed_fig5_coverage.png, mixed_fig6a_distances.png),
+`warehouse` and `campus` (docs/shapes.md: warehouse_fig5.png, campus_fig5.png, and the campus
+priority map campus_priority.png for docs/priority.md).
 """
 
 from __future__ import annotations
@@ -18,6 +21,16 @@ from pathlib import Path
 from anisocov.cli import main
 
 IMG = Path(__file__).resolve().parents[1] / "docs" / "img"
+
+WORLDS: dict[str, dict[str, str]] = {
+    "mixed": {
+        "fig5_coverage.png": "mixed_fig5_coverage.png",
+        "fig6a_distances.png": "mixed_fig6a_distances.png",
+    },
+    "warehouse": {"fig5_coverage.png": "warehouse_fig5.png"},
+    "campus": {"fig5_coverage.png": "campus_fig5.png", "priority.png": "campus_priority.png"},
+}
+"""scenario -> {figure the run writes: name under docs/img}."""
 
 
 def run() -> None:
@@ -33,19 +46,24 @@ def run() -> None:
             raise SystemExit(f"anisocov figure {which} failed")
 
 
-def mixed() -> None:
+def world(scenario: str) -> None:
+    """Seed 0 of a built-in scenario; copy the figures of WORLDS[scenario]."""
     IMG.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "mixed-seed0"
-        if main(["run", "mixed", "--seed", "0", "--out", str(out), "--quiet"]) != 0:
-            raise SystemExit("anisocov run mixed failed")
-        for name in ("fig5_coverage.png", "fig6a_distances.png"):
-            shutil.copy(out / name, IMG / f"mixed_{name}")
+        out = Path(tmp) / f"{scenario}-seed0"
+        if main(["run", scenario, "--seed", "0", "--out", str(out), "--quiet"]) != 0:
+            raise SystemExit(f"anisocov run {scenario} failed")
+        for name, target in WORLDS[scenario].items():
+            shutil.copy(out / name, IMG / target)
 
 
 if __name__ == "__main__":
-    which = sys.argv[1:] or ["paper", "mixed"]
+    which = sys.argv[1:] or ["paper", *WORLDS]
+    unknown = sorted(set(which) - {"paper", *WORLDS})
+    if unknown:
+        raise SystemExit(f"unknown: {', '.join(unknown)} (choose from paper, {', '.join(WORLDS)})")
     if "paper" in which:
         run()
-    if "mixed" in which:
-        mixed()
+    for name in WORLDS:
+        if name in which:
+            world(name)
