@@ -128,6 +128,8 @@ def test_determinism_shapes_dtypes_and_spaces() -> None:
     env = BatchedCoverageEnv("paper", 3, overrides=BENCH)
     first = _run(env, 6, seed=2)
     _equal(first, _run(BatchedCoverageEnv("paper", 3, overrides=BENCH), 6, seed=2))
+    threads = BatchedCoverageEnv("paper", 3, overrides=BENCH, parallel=True)  # over the cores
+    _equal(first, _run(threads, 6, seed=2))
     obs, info = first[0]
     assert env.observation_space.contains(obs) and env.single_observation_space.contains(
         {k: v[0] for k, v in obs.items()}

@@ -51,6 +51,10 @@ from .scenario import Scenario, load_scenario
 from .sensing import Footprint
 from .setup import build_setup, initial_poses, place_obstacles
 
+PARALLEL_MIN_WORLDS = 4
+"""From this many worlds a step runs them over all cores: below it a parallel launch costs more
+than it saves (docs/rl_batched.md: with OpenMP's spin-waiting on a busy machine, far more)."""
+
 NOT_SUPPORTED = (
     "the batched environment supports rectangle domains, circular obstacles with occlusion "
     "off, shared memory, a constant C*, one sensor and no faults"
@@ -84,7 +88,9 @@ class BatchedCoverageEnv(VectorEnv):
     window's half side in cells (W = 2 half + 1); window_res: its cell side [m] (default R /
     half); max_neighbours: K; target: the covered fraction that terminates; credit,
     guard_penalty: reward options; clip_actions: clip out-of-box actions instead of refusing
-    them (NaN is refused either way); overrides: `--set` style "key=value" for a named scenario.
+    them (NaN is refused either way); overrides: `--set` style "key=value" for a named scenario;
+    parallel: worlds over all cores (`step_worlds_parallel`); default from
+    `PARALLEL_MIN_WORLDS` worlds on. The numbers are the same either way.
     """
 
     def __init__(
@@ -100,6 +106,7 @@ class BatchedCoverageEnv(VectorEnv):
         guard_penalty: float = 0.0,
         clip_actions: bool = False,
         overrides: list[str] | None = None,
+        parallel: bool | None = None,
     ) -> None:
         from . import env_batched_kernel
 
@@ -192,6 +199,7 @@ class BatchedCoverageEnv(VectorEnv):
         if not scn.obstacles.random_count:  # D is the same in every world and episode
             self._fixed_dom = np.ascontiguousarray(g.in_domain.ravel())
         self._no_actions = np.zeros((nb, n, 2))
+        self._parallel = nb >= PARALLEL_MIN_WORLDS if parallel is None else bool(parallel)
         self._started = False
 
     # ------------------------------------------------------------------------ worlds
@@ -218,7 +226,8 @@ class BatchedCoverageEnv(VectorEnv):
         self._e0[k] = self.setup.loop.c_star**3 * (float(n_dom) * self.setup.grid.cell_area)
 
     def _call(self, mode: np.ndarray, actions: np.ndarray) -> None:
-        self._k.step_worlds(
+        fn = self._k.step_worlds_parallel if self._parallel else self._k.step_worlds
+        fn(
             mode, self._poses, self._q, self._idx, self._s, self._g, self._counts, self._dom,
             self._obstacles, actions, self._start, self._e0, self._geo, self._dims, self._flags,
             self._err, self._ncov, self._applied, self._limited, self._credit, self._status,
@@ -359,4 +368,4 @@ class BatchedCoverageEnv(VectorEnv):
         self.closed = True
 
 
-__all__ = ["NOT_SUPPORTED", "BatchedCoverageEnv"]
+__all__ = ["NOT_SUPPORTED", "PARALLEL_MIN_WORLDS", "BatchedCoverageEnv"]

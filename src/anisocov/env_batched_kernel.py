@@ -253,7 +253,72 @@ def _step_world(
     return OK
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _world(
+    b: int,
+    mode: np.ndarray,
+    poses: np.ndarray,
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+    dom: np.ndarray,
+    obstacles: np.ndarray,
+    actions: np.ndarray,
+    start_poses: np.ndarray,
+    e0: np.ndarray,
+    geo: np.ndarray,
+    dims: np.ndarray,
+    flags: np.ndarray,
+    err: np.ndarray,
+    ncov: np.ndarray,
+    applied: np.ndarray,
+    limited: np.ndarray,
+    credit: np.ndarray,
+    status: np.ndarray,
+    out_map: np.ndarray,
+    out_nb: np.ndarray,
+    out_mask: np.ndarray,
+) -> None:
+    """World b of `step_worlds`."""
+    n = poses.shape[1]
+    if mode[b] == STEP:
+        u = np.empty(n)
+        w = np.empty(n)
+        for i in range(n):
+            u[i] = actions[b, i, 0]
+            w[i] = actions[b, i, 1]
+        status[b] = _step_world(
+            poses[b], q[b], idx[b], s[b], g[b], counts[b], dom[b], obstacles[b], u, w, geo,
+            dims, flags, err, ncov, b, applied[b], limited[b], credit[b],
+        )  # fmt: skip
+    elif mode[b] == RESET:
+        q[b, :] = 0.0
+        for i in range(n):
+            for c in range(3):
+                poses[b, i, c] = start_poses[b, i, c]
+            applied[b, i, 0] = 0.0
+            applied[b, i, 1] = 0.0
+            limited[b, i] = False
+            credit[b, i] = 0.0
+        err[b] = e0[b]
+        ncov[b] = 0
+        every = np.ones(n, dtype=np.bool_)
+        ok = _sample_world(
+            poses[b], every, geo[0], geo[1], geo[2], geo[3], geo[4], dims[0], dims[1],
+            dom[b], idx[b], s[b], g[b], counts[b],
+        )  # fmt: skip
+        status[b] = OK if ok else BUFFER
+    else:
+        return
+    observe_world(
+        poses[b], q[b], dom[b], geo[5], geo[2], geo[3], geo[4], dims[0], dims[1], dims[2],
+        geo[13], geo[0], out_map[b], out_nb[b], out_mask[b],
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def step_worlds(
     mode: np.ndarray,
     poses: np.ndarray,
@@ -285,49 +350,63 @@ def step_worlds(
     poses (B, N, 3); q (B, C) with C = ny*nx; idx, s (B, N, M), g (B, N, M, 3), counts (B, N):
     the footprint samples; dom (B, C) bool; obstacles (B, K, 3); actions (B, N, 2) [u, omega]
     with the loop's limits applied; start_poses (B, N, 3) and e0 (B,) of the worlds to reset;
-    geo: [R, alpha, x0, y0, cell, C*, dt, max_substep, r, clearance, width, height, cell area];
-    dims: [nx, ny, half]; flags: [guard on]; err (B,) running E / ncov (B,) covered count;
-    applied (B, N, 2) the (u, omega) applied last; limited (B, N): the guard cut u this step;
-    credit (B, N): each agent's dE of this step / cell area; status (B,); out_* (B, ...) the
-    observations (`observe_world`), window resolution geo[13].
+    geo: [R, alpha, x0, y0, cell, C*, dt, max_substep, r, clearance, width, height, cell area,
+    window resolution]; dims: [nx, ny, half]; flags: [guard on]; err (B,) running E, ncov (B,)
+    covered count; applied (B, N, 2) the (u, omega) applied last; limited (B, N): the guard cut
+    u this step; credit (B, N): each agent's dE of this step / cell area; status (B,); out_*
+    (B, ...) the observations (`observe_world`). Worlds one after another.
     """
-    nworlds = mode.shape[0]
-    n = poses.shape[1]
-    res = geo[13]
-    for b in nb.prange(nworlds):
-        if mode[b] == STEP:
-            u = np.empty(n)
-            w = np.empty(n)
-            for i in range(n):
-                u[i] = actions[b, i, 0]
-                w[i] = actions[b, i, 1]
-            status[b] = _step_world(
-                poses[b], q[b], idx[b], s[b], g[b], counts[b], dom[b], obstacles[b], u, w, geo,
-                dims, flags, err, ncov, b, applied[b], limited[b], credit[b],
-            )  # fmt: skip
-        elif mode[b] == RESET:
-            q[b, :] = 0.0
-            for i in range(n):
-                for c in range(3):
-                    poses[b, i, c] = start_poses[b, i, c]
-                applied[b, i, 0] = 0.0
-                applied[b, i, 1] = 0.0
-                limited[b, i] = False
-                credit[b, i] = 0.0
-            err[b] = e0[b]
-            ncov[b] = 0
-            every = np.ones(n, dtype=np.bool_)
-            ok = _sample_world(
-                poses[b], every, geo[0], geo[1], geo[2], geo[3], geo[4], dims[0], dims[1],
-                dom[b], idx[b], s[b], g[b], counts[b],
-            )  # fmt: skip
-            status[b] = OK if ok else BUFFER
-        else:
-            continue
-        observe_world(
-            poses[b], q[b], dom[b], geo[5], geo[2], geo[3], geo[4], dims[0], dims[1], dims[2],
-            res, geo[0], out_map[b], out_nb[b], out_mask[b],
+    for b in range(mode.shape[0]):
+        _world(
+            b, mode, poses, q, idx, s, g, counts, dom, obstacles, actions, start_poses, e0, geo,
+            dims, flags, err, ncov, applied, limited, credit, status, out_map, out_nb, out_mask,
         )  # fmt: skip
 
 
-__all__ = ["BUFFER", "IDLE", "NON_FINITE", "OK", "RESET", "STEP", "observe_world", "step_worlds"]
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def step_worlds_parallel(
+    mode: np.ndarray,
+    poses: np.ndarray,
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+    dom: np.ndarray,
+    obstacles: np.ndarray,
+    actions: np.ndarray,
+    start_poses: np.ndarray,
+    e0: np.ndarray,
+    geo: np.ndarray,
+    dims: np.ndarray,
+    flags: np.ndarray,
+    err: np.ndarray,
+    ncov: np.ndarray,
+    applied: np.ndarray,
+    limited: np.ndarray,
+    credit: np.ndarray,
+    status: np.ndarray,
+    out_map: np.ndarray,
+    out_nb: np.ndarray,
+    out_mask: np.ndarray,
+) -> None:
+    """`step_worlds` with the worlds spread over all cores (a world writes only its own rows,
+    so the numbers do not depend on the threads); a separate function for numba's cache."""
+    for b in nb.prange(mode.shape[0]):
+        _world(
+            b, mode, poses, q, idx, s, g, counts, dom, obstacles, actions, start_poses, e0, geo,
+            dims, flags, err, ncov, applied, limited, credit, status, out_map, out_nb, out_mask,
+        )  # fmt: skip
+
+
+__all__ = [
+    "BUFFER",
+    "IDLE",
+    "NON_FINITE",
+    "OK",
+    "RESET",
+    "STEP",
+    "observe_world",
+    "step_worlds",
+    "step_worlds_parallel",
+]
