@@ -254,7 +254,7 @@ class BatchedCoverageEnv(VectorEnv):
             "covered_fraction": self._ncov / self._n_domain,
             "agent_rewards": agent_rewards,
             "guard_limited": self._limited.copy(),
-            "seed": np.array([self.world_seed(k) for k in range(self.num_envs)]),
+            "seed": self._base_seed + np.arange(self.num_envs) + self._episode * self.num_envs,
         }
 
     # ------------------------------------------------------------------------- API
