@@ -39,17 +39,19 @@ AGENTS = 4
 OVERRIDES = ["domain.cell=0.25", f"agents.count={AGENTS}"]
 
 
-def _timed(step: Callable[[int], Any], seconds: float, k0: int) -> tuple[float, int]:
-    """(calls per second, calls made) of one run of at least `seconds` from call k0."""
+def _timed(step: Callable[[int], Any], seconds: float, k0: int) -> tuple[float, float, int]:
+    """(calls per wall second, CPU seconds of the process per call, calls made) of one run of
+    at least `seconds` from call k0."""
     n = 0
     t0 = time.perf_counter()
+    c0 = time.process_time()
     while True:
         for _ in range(20):
             step(k0 + n)
             n += 1
         el = time.perf_counter() - t0
         if el >= seconds:
-            return n / el, n
+            return n / el, (time.process_time() - c0) / n, n
 
 
 Stepper = tuple[str, int, Callable[[int], Any]]
@@ -105,9 +107,10 @@ def bench_vmas(worlds: int, threads: int) -> Stepper | str:
     return name, worlds, lambda k: env.step(pool[k % 64])
 
 
-def _row(name: str, worlds: int, calls_per_s: list[float]) -> dict[str, Any]:
+def _row(name: str, worlds: int, calls_per_s: list[float], cpu: list[float]) -> dict[str, Any]:
     med = statistics.median(calls_per_s)
     return {
+        "cpu_us_per_env_step": statistics.median(cpu) / worlds * 1e6,
         "name": name,
         "worlds": worlds,
         "env_steps_per_s": med * worlds,
@@ -155,26 +158,32 @@ def main(argv: list[str] | None = None) -> int:
         else:
             steppers.append(c)
     rates: list[list[float]] = [[] for _ in steppers]
+    cpu: list[list[float]] = [[] for _ in steppers]
     calls = [0] * len(steppers)
     for _ in range(args.repeats):  # round-robin: the load of the moment falls on all alike
         for j, (_, _, step) in enumerate(steppers):
-            rate, n = _timed(step, args.seconds, calls[j])
+            rate, c, n = _timed(step, args.seconds, calls[j])
             rates[j].append(rate)
+            cpu[j].append(c)
             calls[j] += n
-    rows = [_row(name, w, r) for (name, w, _), r in zip(steppers, rates, strict=True)]
+    rows = [_row(name, w, r, c) for (name, w, _), r, c in zip(steppers, rates, cpu, strict=True)]
     mpe = next((r for r in rows if r["name"].startswith("MPE2")), None)
     import numba
 
     info["threading_layer"] = numba.threading_layer()
     info["load_average_end"] = os.getloadavg()
     print(f"machine: {info}")
-    print("| environment | worlds | env-steps/s | agent-steps/s | min-max env-steps/s |")
-    print("|---|---:|---:|---:|---:|")
+    print(
+        "| environment | worlds | env-steps/s | agent-steps/s | min-max env-steps/s "
+        "| CPU us per env-step |"
+    )
+    print("|---|---:|---:|---:|---:|---:|")
     for r in rows:
         lo, hi = r["spread"]
         print(
             f"| {r['name']} | {r['worlds']} | {r['env_steps_per_s']:,.0f} | "
-            f"{r['agent_steps_per_s']:,.0f} | {lo:,.0f}-{hi:,.0f} |"
+            f"{r['agent_steps_per_s']:,.0f} | {lo:,.0f}-{hi:,.0f} | "
+            f"{r['cpu_us_per_env_step']:,.1f} |"
         )
     ours64 = next(r for r in rows if r["name"].startswith("anisocov") and r["worlds"] == 64)
     if mpe is not None:
