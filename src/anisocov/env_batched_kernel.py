@@ -70,16 +70,22 @@ def observe_world(
     kmax = out_nb.shape[1]
     order = np.empty(kmax, dtype=np.int64)
     dist = np.empty(kmax)
+    wdt = 2 * half + 1
+    ac = np.empty(wdt)  # (a res) cos th, ... : the products of every cell, formed once
+    as_ = np.empty(wdt)
     for i in range(n):
         x, y, th = poses[i, 0], poses[i, 1], poses[i, 2]
         c = math.cos(th)
         s = math.sin(th)
+        for a in range(-half, half + 1):
+            ac[a + half] = (a * res) * c
+            as_[a + half] = (a * res) * s
         for bb in range(-half, half + 1):
+            bs = (bb * res) * s
+            bc = (bb * res) * c
             for a in range(-half, half + 1):
-                fa = a * res
-                fb = bb * res
-                px = x + fa * c - fb * s
-                py = y + fa * s + fb * c
+                px = x + ac[a + half] - bs
+                py = y + as_[a + half] + bc
                 col = math.floor((px - x0) / cell)
                 row = math.floor((py - y0) / cell)
                 deficit = 0.0
