@@ -44,9 +44,18 @@ def _towards_centre(env: BatchedCoverageEnv, rng: np.random.Generator) -> np.nda
     return np.stack([u, w], axis=-1).astype(np.float32)
 
 
-@pytest.mark.parametrize("overrides", [[], ["simulation.dt=0.1"], ["safety.guard=false"]])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],
+        ["simulation.dt=0.1"],
+        ["safety.guard=false"],
+        ["obstacles.circles=[{x = 7.5, y = 7.5, radius = 1.0}]", "occlusion.enabled=false"],
+    ],
+)
 def test_one_world_equals_the_loop_replaying_its_actions(overrides: list[str]) -> None:
-    """Same poses, Q and E as `Simulation` step for step (dt = 0.1: two sub-steps a step)."""
+    """Same poses, Q and E as `Simulation` step for step (dt = 0.1: two sub-steps a step; an
+    obstacle in the middle, where the agents are driven)."""
     over = [*BENCH, "simulation.duration=8.0", *overrides]
     env = BatchedCoverageEnv("paper", 1, overrides=over)
     env.reset(seed=5)
