@@ -83,6 +83,9 @@ class Simulation:
         self.u = np.zeros(self.n)
         self.omega = np.zeros(self.n)
         self.mode = np.zeros(self.n, dtype=np.int8)
+        # [u, omega] each agent drove in the last (sub-)step; did the guard cut its u (docs/rl.md)
+        self.applied = np.zeros((self.n, 2))
+        self.guarded = np.zeros(self.n, dtype=bool)
         self.engine: Engine = make_engine(
             lp.kernel,
             su.grid,
@@ -159,7 +162,8 @@ class Simulation:
             active = self._all_active
         poses = self.poses.view()  # the loop replaces self.poses when agents move
         poses.flags.writeable = False  # a policy reads the state; the loop alone changes it
-        return Observation(t, self.step_index, poses, integrals, active, self.memory)
+        applied = self.applied.copy()
+        return Observation(t, self.step_index, poses, integrals, active, self.memory, applied)
 
     def _react(
         self, obs: Observation, nominal: FloatArray, speeds: FloatArray
@@ -268,10 +272,12 @@ class Simulation:
         if self.setup.loop.guard:
             safe, by_pair, new = self._guard(u, w, h_)
             self.recorder.braked(bool(np.any(by_pair)), bool(np.any(safe != u)))
+            self.guarded |= safe != u
             self.poses = new
         else:
             safe = u
             self.poses = unicycle_step(self.poses, u, w, h_)
+        self.applied = np.column_stack([safe, w])
         self.recorder.drove(safe, w, h_)
         self.recorder.account(self.poses)
 
@@ -282,6 +288,7 @@ class Simulation:
         with the previous interval closed."""
         dt, rec, lp = self.dt, self.recorder, self.setup.loop
         rec.begin_step()  # a step counts once however many sub-steps it has
+        self.guarded = np.zeros(self.n, dtype=bool)
         self._supervise()
         # (18) from Q(t), and the opening half of the trapezoid Q += dt/2 S(t) in the same pass
         # over Q; its change of E is committed after the record of t

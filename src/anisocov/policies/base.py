@@ -72,7 +72,9 @@ class Observation:
     t: time [s]; step: step index; poses: (N, 3) [x, y, theta] true poses (each agent knows
     its own); integrals: (N, 3) a_i0, a_i1, a_i2 of Eq. (18) from the level each agent is
     given; active: (N,) bool, False for an agent whose actuator has failed (faults.freeze);
-    memory: the coverage levels (see `CoverageMemory`).
+    memory: the coverage levels (see `CoverageMemory`); applied: (N, 2) [u, omega] each agent
+    drove over the last step, after the limits and the guard (zeros at the start; what its
+    odometry measures), or None where the caller has none.
     """
 
     t: float
@@ -81,6 +83,7 @@ class Observation:
     integrals: FloatArray
     active: np.ndarray
     memory: CoverageMemory
+    applied: FloatArray | None = None
 
 
 @dataclass(slots=True)
