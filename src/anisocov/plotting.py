@@ -620,6 +620,25 @@ def plot_coverage_montage(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> P
     return _save(coverage_montage_figure(ds), path, dpi)
 
 
+def render_state(
+    ds: xr.Dataset, level: FloatArray, poses: FloatArray, size: float = 4.0, dpi: float = 80
+) -> np.ndarray:
+    """(H, W, 3) uint8 image of one montage panel: the level Q (ny, nx) of the dataset's grid
+    with the agents at ``poses`` (N, 3) and their sectors, drawn offscreen (the learning env's
+    ``render``)."""
+    fig = _new_figure(size, size, dpi=dpi)
+    ax = fig.add_subplot()
+    _draw_level(ax, ds, level)
+    _draw_obstacles(ax, ds)
+    _draw_agents(ax, ds, np.asarray(poses, dtype=float))
+    _finish_map_axes(ax, ds)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())  # type: ignore[attr-defined]
+    return np.ascontiguousarray(rgba[..., :3])
+
+
 # -------------------------------------------------------------------------- Fig. 6
 
 

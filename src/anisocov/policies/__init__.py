@@ -6,7 +6,8 @@ Built in, by name (`[policy] name = ...` in a scenario, `--policies` of `anisoco
 - `printed`: the same with the printed sign of (19) (docs/errata.md);
 - `lawnmower`, `cvt`, `isotropic`, `random`: baselines (docs/baselines.md);
 - `ours`: a policy of anisocov's own design that keeps the paper's locality
-  (docs/baselines/ours.md).
+  (docs/baselines/ours.md);
+- `learned`: a model trained in the learning env, `[policy.learned] model = ...` (docs/rl.md).
 
 A policy of your own is named by its import path, `"package.module:ClassName"`: a subclass of
 `base.Policy`, optionally with an `Options` pydantic model for its `[policy.<name>]` table.
@@ -32,6 +33,7 @@ BUILTIN: dict[str, tuple[str, str, str]] = {
     "isotropic": ("isotropic", "IsotropicPolicy", "Hussein-Stipanovic, disc footprint"),
     "random": ("random_walk", "RandomPolicy", "random headings, bounce off walls (a floor)"),
     "ours": ("ours", "OursPolicy", "anisocov's own: the paper's locality and safety, tuned"),
+    "learned": ("learned", "LearnedPolicy", "a model trained in the learning env (docs/rl.md)"),
 }
 """name -> (module under anisocov.policies, class, one-line description)."""
 

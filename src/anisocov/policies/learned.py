@@ -1,0 +1,128 @@
+"""A learned policy in the loop: a model trained in the learning env (docs/rl.md).
+
+`[policy.learned] model` names the model: a `"module:function"` callable taking one agent's
+observation dict (`env_obs.agent_observations`, the same numbers the env gives) and returning
+(u, omega), or the path of a saved Stable-Baselines3 model (`.zip`, the `[rl]` extra; its
+deterministic action). The observation is built in `supervise`, where the loop's state is the
+one the env observes after a step (Q before the step's deposit, the poses before any move),
+and the actions are clipped to the env's action space (`env_obs.action_bounds`), as
+`CoverageEnv(clip_actions=True)` does; they are held over the step, and the loop applies the
+common limits and the guard as to every policy. Deterministic: no randomness of its own.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..env_obs import ObsSpec, action_bounds, agent_observations, split_agents
+from ..geometry import FloatArray
+from . import PolicyError, options_of
+from .base import Activation, Observation, Policy, PolicyContext
+
+ObsCallable = Callable[[dict[str, np.ndarray]], Any]
+
+
+class LearnedOptions(BaseModel):
+    """`[policy.learned]`: model, and the observation it was trained with."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    model: str = Field("", description="'module:function' callable or a saved SB3 model path")
+    window_half: int = Field(8, ge=1, description="W = 2 window_half + 1 window cells a side")
+    window_res: float | None = Field(None, gt=0, description="window cell side [m]; none: R/half")
+    max_neighbours: int = Field(4, ge=0, description="neighbour rows K")
+
+
+def load_model(model: str) -> ObsCallable:
+    """The callable a `model` option names ("module:function", or an SB3 .zip path)."""
+    if not model:
+        raise PolicyError("policy.learned.model is required ('module:function' or a model path)")
+    path = Path(model)
+    if path.suffix == ".zip" or path.exists():
+        return _sb3_callable(path)
+    if ":" in model:
+        mod, _, fn = model.partition(":")
+        try:
+            obj = getattr(importlib.import_module(mod), fn)
+        except (ImportError, AttributeError) as err:
+            raise PolicyError(f"policy.learned.model '{model}' cannot be imported: {err}") from None
+        if not callable(obj):
+            raise PolicyError(f"policy.learned.model '{model}' is not callable")
+        return obj
+    raise PolicyError(
+        f"policy.learned.model '{model}' is neither 'module:function' nor an existing file"
+    )
+
+
+def _sb3_callable(path: Path) -> ObsCallable:
+    if not path.exists():
+        raise PolicyError(f"policy.learned.model: no file {path}")
+    try:
+        from stable_baselines3 import PPO
+    except ImportError:
+        raise PolicyError(
+            "a saved model needs stable-baselines3: pip install 'anisocov[rl]'"
+        ) from None
+    net = PPO.load(str(path), device="cpu")
+
+    def act(obs: dict[str, np.ndarray]) -> Any:
+        action, _ = net.predict(obs, deterministic=True)
+        return action
+
+    return act
+
+
+class LearnedPolicy(Policy):
+    """Each agent's (u, omega) from the model applied to its own observation."""
+
+    name = "learned"
+    Options = LearnedOptions
+
+    def __init__(self, ctx: PolicyContext) -> None:
+        super().__init__(ctx)
+        opts: LearnedOptions = options_of(ctx, "learned")
+        scn = ctx.setup.scenario
+        self.model = load_model(opts.model)
+        self.spec = ObsSpec.for_scenario(
+            scn, opts.window_half, opts.window_res, opts.max_neighbours
+        )
+        self.hi = np.array(action_bounds(scn), dtype=np.float32).astype(float)  # the env's box
+        self.pending = np.zeros((ctx.n, 2))
+
+    def observe(self, obs: Observation) -> dict[str, np.ndarray]:
+        """Every agent's observation now, batched (`env_obs.agent_observations`)."""
+        su = self.ctx.setup
+        mem = obs.memory
+        if mem.kind == "own":
+            level = np.stack([np.asarray(mem.level(i)).ravel() for i in range(self.ctx.n)])
+        else:
+            level = np.asarray(mem.shared()).ravel()
+        applied = obs.applied if obs.applied is not None else np.zeros((self.ctx.n, 2))
+        return agent_observations(
+            np.asarray(obs.poses), level, su.c_star_field, su.grid, applied, su.team.radius,
+            self.spec,
+        )  # fmt: skip
+
+    def supervise(self, obs: Observation) -> Activation | None:
+        """Not a supervisor: the observation is taken here, before the step's deposit."""
+        batch = self.observe(obs)
+        out = np.zeros((self.ctx.n, 2))
+        for i in range(self.ctx.n):
+            a = np.asarray(self.model(split_agents(batch, i)), dtype=float).reshape(-1)
+            if a.shape != (2,) or not np.all(np.isfinite(a)):
+                raise PolicyError(f"the learned model gave agent {i} {a.tolist()}, not (u, omega)")
+            out[i] = np.clip(a, -self.hi, self.hi)  # as CoverageEnv(clip_actions=True)
+        self.pending = out
+        return None
+
+    def nominal(self, obs: Observation) -> FloatArray:
+        return self.pending.copy()
+
+
+__all__ = ["LearnedOptions", "LearnedPolicy", "load_model"]
