@@ -350,17 +350,18 @@ def tiny_policy(tmp_path, monkeypatch):  # type: ignore[no-untyped-def]
     sys.modules.pop("tiny_learned", None)
 
 
-def test_the_learned_policy_in_anisocov_run_equals_the_env(tiny_policy, tmp_path) -> None:
+@pytest.mark.parametrize("memory", ["shared", "own"])
+def test_the_learned_policy_in_anisocov_run_equals_the_env(tiny_policy, tmp_path, memory) -> None:
     import tiny_learned  # type: ignore[import-not-found]
 
     from anisocov.cli import main
     from anisocov.result import load_result
 
-    ov = ["simulation.duration=8"]
+    ov = ["simulation.duration=8", f"coverage.memory={memory}"]
     out = tmp_path / "run"
     args = ["run", "crowded", "--out", str(out), "--no-figures", "--quiet", "--seed", "3"]
     sets = ["--set", "policy.name=learned", "--set", f"policy.learned.model={tiny_policy}"]
-    assert main([*args, *sets, "--set", ov[0]]) == 0
+    assert main([*args, *sets, "--set", ov[0], "--set", ov[1]]) == 0
     ds = load_result(out / "result.nc")
     env = CoverageEnv("crowded", ov, clip_actions=True)
     obs, _ = env.reset(seed=3)

@@ -195,6 +195,7 @@ class CoverageEnv(ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         self._base_seed = self.scenario.seed
         self._episode = -1
+        self._resets = 0  # marks ExpertActions with the episode they belong to
         self.sim: Simulation | None = None
         self._dataset: Any = None
 
@@ -248,6 +249,7 @@ class CoverageEnv(ParallelEnv):
             self._base_seed, self._episode = int(seed), 0
         else:
             self._episode += 1
+        self._resets += 1
         sim = Simulation(self.scenario, self._base_seed + self._episode)
         if not isinstance(sim.policy, PaperPolicy):
             raise TypeError("the env's world must host the paper policy")
@@ -387,7 +389,7 @@ class CoverageEnv(ParallelEnv):
         return out
 
     def _token(self) -> tuple[int, int]:
-        return (self._episode + (self._base_seed << 20), self._require().step_index)
+        return (self._resets, self._require().step_index)
 
     def _own_decrease(self, host: HostedPolicy, sim: Simulation) -> FloatArray:
         """(N,) each agent's own decrease of E over the step, from its deposit alone on the Q

@@ -440,7 +440,7 @@ class PolicyConfig(_Section):
 
     name: str = Field(
         "paper", description="policy: paper, printed, lawnmower, cvt, isotropic, random, ours, "
-        "or 'module:Class'"
+        "learned, or 'module:Class'"
     )  # fmt: skip
     max_speed: float | None = Field(
         None, gt=0, description="|u| limit applied to every policy's output [m/s]; none: no limit"
