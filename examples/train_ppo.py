@@ -190,7 +190,7 @@ def _plot_curve(curve: list[tuple[int, int, float]], path: Path) -> None:
         steps, _, cov = zip(*curve, strict=True)
         ax.plot(np.array(steps) / 1e3, cov, marker=".")
     ax.set_xlabel("training agent-steps [thousands]")
-    ax.set_ylabel("covered fraction at 60 s")
+    ax.set_ylabel("covered fraction at the end")
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=120)
