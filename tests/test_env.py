@@ -386,3 +386,20 @@ def test_the_learned_policy_needs_a_model() -> None:
         Simulation(scn, 0)
     with pytest.raises(ScenarioError, match="did you mean 'model'"):
         load_scenario("paper", ["policy.name=learned", "policy.learned.modle=x:y"])
+
+
+def test_with_own_memory_the_window_reads_the_agents_own_level() -> None:
+    from anisocov.env_obs import deficit_windows
+
+    env = CoverageEnv("crowded", ["simulation.duration=3", "coverage.memory=own"])
+    env.reset(seed=0)
+    while env.agents:
+        env.step(expert_actions(env))
+    sim = env.sim
+    assert sim is not None and sim.q_own is not None
+    got = env.observe_all()["map"]
+    su = sim.setup
+    own = deficit_windows(sim.poses, sim.q_own, su.c_star_field, su.grid, env.spec)
+    shared = deficit_windows(sim.poses, sim.q_total, su.c_star_field, su.grid, env.spec)
+    assert np.array_equal(got, own)
+    assert not np.array_equal(got[:, 0], shared[:, 0])  # the others' deposits are not seen
