@@ -392,26 +392,29 @@ class CoverageEnv(ParallelEnv):
         return (self._resets, self._require().step_index)
 
     def _own_decrease(self, host: HostedPolicy, sim: Simulation) -> FloatArray:
-        """(N,) each agent's own decrease of E over the step, from its deposit alone on the Q
-        before the step (dt/2 (S_i(start) + S_i(end)), normalised by E(0))."""
+        """(N,) each agent's share of the step's decrease of E, normalised by E(0): its terms of
+        the deposit as the loop makes it (dt/2 S_i at the start poses, then dt/2 S_i at the end
+        poses, agents in index order within each half, on the Q before the step), so the shares
+        add up to the team's decrease. The batched env (`env_batched`) computes the same in its
+        kernel."""
         su = sim.setup
         q0, start = host.q_start, host.poses_start
         if q0 is None or start is None:
             return np.zeros(sim.n)
         fps = su.team.coverage_footprints(su.sensor) or (su.sensor,) * sim.n
         c = su.c_star_field
+        flat_c = None if np.ndim(c) == 0 else np.asarray(c).ravel()
+        q = q0.copy()
         out = np.zeros(sim.n)
-        for i in range(sim.n):
-            dq = np.zeros_like(q0)
-            for pose in (start[i], sim.poses[i]):
-                smp = sample_footprint(su.grid, pose, fps[i], su.occlusion)
-                np.add.at(dq, smp.flat, 0.5 * sim.dt * smp.s)
-            cells = np.flatnonzero(dq)
-            ci = c if np.ndim(c) == 0 else np.asarray(c).ravel()[cells]
-            before = h(ci - q0[cells])
-            after = h(ci - q0[cells] - dq[cells])
-            out[i] = float(np.sum(before - after)) * su.grid.cell_area / self._e0
-        return out
+        for poses in (start, sim.poses):
+            for i in range(sim.n):
+                smp = sample_footprint(su.grid, poses[i], fps[i], su.occlusion)
+                ci = c if flat_c is None else flat_c[smp.flat]
+                old = q[smp.flat]
+                new = old + 0.5 * sim.dt * smp.s
+                out[i] += float(np.sum(h(ci - old) - h(ci - new)))
+                q[smp.flat] = new
+        return out * su.grid.cell_area / self._e0
 
     # ------------------------------------------------------------------------ extras
 
