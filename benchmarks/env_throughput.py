@@ -1,4 +1,4 @@
-"""Throughput of the batched learning environment (issue 14, docs/rl.md, "The batched vector environment").
+"""Throughput of the batched learning environment (issue 14, docs/rl.md).
 
 Env-steps per second and agent-steps per second of `anisocov.env_batched.BatchedCoverageEnv`
 for 1, 16 and 64 worlds of 4 agents on a 15 m square at 0.25 m cells (the paper's scenario at
@@ -15,7 +15,7 @@ figure is the median of `--repeats` timed runs of `--seconds` each.
 
 numba's threading layer is `workqueue` unless NUMBA_THREADING_LAYER says otherwise: on a busy
 machine OpenMP's spin-waiting makes a ~100 us parallel step cost milliseconds
-(docs/rl.md, "The batched vector environment").
+(docs/rl.md).
 """
 
 from __future__ import annotations

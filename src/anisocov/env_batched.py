@@ -3,7 +3,7 @@
 `BatchedCoverageEnv(scenario, num_envs)` is a `gymnasium.vector.VectorEnv` (gymnasium 1.x
 semantics) whose sub-environments are worlds; each world holds N agents, and its action and
 observation are those of all its agents stacked agent-major, (N, ...) per world, following the
-learning-environment spec of issue 14 (docs/rl.md, "The batched vector environment"):
+learning-environment spec of issue 14 (docs/rl.md):
 
 - single_action_space: Box((N, 2), float32), row i = agent_i's (u [m/s], omega [rad/s]) within
   [-u_max, u_max] x [-w_max, w_max]; u_max = `policy.max_speed` or else
@@ -53,7 +53,7 @@ from .setup import build_setup, initial_poses, place_obstacles
 
 PARALLEL_MIN_WORLDS = 4
 """From this many worlds a step runs them over all cores: below it a parallel launch costs more
-than it saves (docs/rl.md, "The batched vector environment": with OpenMP's spin-waiting on a busy machine, far more)."""
+than it saves (docs/rl.md: with OpenMP's spin-waiting on a busy machine, far more)."""
 
 NOT_SUPPORTED = (
     "the batched environment supports rectangle domains, circular obstacles with occlusion "

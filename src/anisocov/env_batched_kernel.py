@@ -13,7 +13,7 @@ the loop's bit for bit (tests/test_env_batched.py):
 3. the footprints of the agents that moved resampled (`kernels.sample_one`), and the closing
    half Q += dt/2 S(t + dt).
 
-The observation of the learning-environment spec (docs/rl.md, "The batched vector environment") is `observe_world`:
+The observation of the learning-environment spec (docs/rl.md) is `observe_world`:
 the egocentric deficit window, the last applied (u, omega), and the K nearest neighbours
 inside R in the agent's frame with their mask. Importing this module requires numba.
 """
