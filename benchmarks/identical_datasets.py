@@ -65,6 +65,10 @@ def write(out: Path) -> None:
         scn = load_scenario(name, overrides + extra)
         result = Simulation(scn).run()
         result.save(out / case)
+        # the in-memory summary, every bit (summary.json itself rounds to 12 digits since
+        # issue 15), so that summaries compare exactly across commits
+        exact = json.dumps(result.summary, indent=2, default=float) + "\n"
+        (out / case / "summary.json").write_text(exact)
         print(f"{case}: {result.summary['steps']} steps, "
               f"covered {result.summary['coverage_fraction']:.4f}", flush=True)  # fmt: skip
 

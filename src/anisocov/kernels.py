@@ -87,6 +87,32 @@ def _row_interval(
     return lo, hi
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sector_terms(
+    dx: float, dy: float, d2: float, phi: float, r2: float, alpha: float
+) -> tuple[float, float, float, float]:
+    """S of Eq. (3) at a cell inside the sector and its gradient: (S, dS/dx_i, dS/dy_i, a) with
+    dS/dtheta_i = -a, from the offset (dx, dy) of the cell, d^2 and the body bearing phi; the
+    one home of this arithmetic for `sample_one` and `sample_one_occluded`.
+
+    Six divisions per cell instead of ten: reciprocals formed once and reused (equal to within a
+    few ulp to the NumPy path's quotients)."""
+    i1 = 1.0 / (r2 - d2)
+    i2 = 1.0 / (alpha - phi)
+    i3 = 1.0 / (alpha + phi)
+    sv = 1.0 / (i1 + i2 + i3)
+    f1 = sv * i1
+    f2 = sv * i2
+    f3 = sv * i3
+    g1 = f1 * f1
+    ang = f3 * f3 - f2 * f2
+    if d2 > 1e-200:
+        t = ang / d2
+        return sv, 2.0 * g1 * dx + t * dy, 2.0 * g1 * dy - t * dx, ang
+    # ang / d^2 would overflow where dy / d^2 does not
+    return sv, 2.0 * g1 * dx + ang * (dy / d2), 2.0 * g1 * dy - ang * (dx / d2), ang
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def sample_one(
     pose: np.ndarray,
@@ -141,28 +167,13 @@ def sample_one(
             phi = fast_atan((c * dy - s_ * dx) / bx)
             if abs(phi) >= alpha:
                 continue
-            # six divisions per cell instead of ten: reciprocals formed once and reused (equal
-            # to within a few ulp to the NumPy path's quotients)
-            i1 = 1.0 / (r2 - d2)
-            i2 = 1.0 / (alpha - phi)
-            i3 = 1.0 / (alpha + phi)
-            sv = 1.0 / (i1 + i2 + i3)
-            f1 = sv * i1
-            f2 = sv * i2
-            f3 = sv * i3
-            g1 = f1 * f1
-            ang = f3 * f3 - f2 * f2
+            sv, gx, gy, ang = _sector_terms(dx, dy, d2, phi, r2, alpha)
             if k >= out_idx.shape[0]:
                 return -1  # buffer too small: the caller raises
             out_idx[k] = base + col
             out_s[k] = sv
-            if d2 > 1e-200:
-                t = ang / d2
-                out_g[k, 0] = 2.0 * g1 * dx + t * dy
-                out_g[k, 1] = 2.0 * g1 * dy - t * dx
-            else:  # ang / d^2 would overflow where dy / d^2 does not
-                out_g[k, 0] = 2.0 * g1 * dx + ang * (dy / d2)
-                out_g[k, 1] = 2.0 * g1 * dy - ang * (dx / d2)
+            out_g[k, 0] = gx
+            out_g[k, 1] = gy
             out_g[k, 2] = -ang
             k += 1
     return k
@@ -568,26 +579,11 @@ def sample_one_occluded(
             vis, vgx, vgy = _cell_visibility(px, py, xc, yc, dx, dy, csel, ssel, vsel, softness)
             if vis <= 0.0:
                 continue
-            i1 = 1.0 / (r2 - d2)
-            i2 = 1.0 / (alpha - phi)
-            i3 = 1.0 / (alpha + phi)
-            sv = 1.0 / (i1 + i2 + i3)
-            f1 = sv * i1
-            f2 = sv * i2
-            f3 = sv * i3
-            g1 = f1 * f1
-            ang = f3 * f3 - f2 * f2
+            sv, gx, gy, ang = _sector_terms(dx, dy, d2, phi, r2, alpha)
             if k >= out_idx.shape[0]:
                 return -1
             out_idx[k] = base + col
             out_s[k] = sv * vis
-            if d2 > 1e-200:
-                t = ang / d2
-                gx = 2.0 * g1 * dx + t * dy
-                gy = 2.0 * g1 * dy - t * dx
-            else:
-                gx = 2.0 * g1 * dx + ang * (dy / d2)
-                gy = 2.0 * g1 * dy - ang * (dx / d2)
             out_g[k, 0] = gx * vis + sv * vgx
             out_g[k, 1] = gy * vis + sv * vgy
             out_g[k, 2] = -ang * vis
