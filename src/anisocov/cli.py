@@ -406,14 +406,20 @@ def _estimated_bytes(sim: Any, checkpoints: bool) -> int:
 def _probe_outdir(out: Path, sim: Any, checkpoints: bool) -> None:
     """Refuse (UsageError) before the run when its result could not be stored in `out`: write
     the result of the state at hand (every attribute of the final file) and check free space."""
-    from .result import build_dataset, build_summary, write_dataset_atomic, write_text_atomic
+    from .result import (
+        build_dataset,
+        build_summary,
+        summary_text,
+        write_dataset_atomic,
+        write_text_atomic,
+    )
 
     nc, js = out / f"{_PROBE}.nc", out / f"{_PROBE}.json"
     try:
         rec = sim.record()
         ds = build_dataset(rec)
         write_dataset_atomic(ds, nc)
-        write_text_atomic(js, _json_text(build_summary(rec, ds)))
+        write_text_atomic(js, summary_text(build_summary(rec, ds)))
     except OSError as err:
         raise UsageError(f"--out {out} is not writable: {err.strerror or err}") from None
     except Exception as err:  # netCDF4 raises TypeError/ValueError/RuntimeError on values
@@ -430,12 +436,6 @@ def _probe_outdir(out: Path, sim: Any, checkpoints: bool) -> None:
             f"--out {out} has {free / 1e6:.1f} MB free; this run may write up to "
             f"{need / 1e6:.1f} MB: free space or choose another directory"
         )
-
-
-def _json_text(obj: Any) -> str:
-    import json  # as RunResult.save writes summary.json
-
-    return json.dumps(obj, indent=2) + "\n"
 
 
 def _kernel_cache_cold(sim: Any) -> bool:
