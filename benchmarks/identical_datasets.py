@@ -43,6 +43,15 @@ CASES: dict[str, tuple[str, list[str]]] = {
         ["faults.pose_noise_xy=0.2", "faults.pose_noise_theta=0.05", "simulation.duration=120"],
     ),
     "numpy": ("obstacles", ["simulation.kernel=numpy", "simulation.duration=60"]),
+    # the worlds of issue 13 (occlusion, polygons, priority map, mixed team); a commit that
+    # does not have them skips them (and `compare` reports them missing on that side)
+    "warehouse": ("warehouse", ["simulation.duration=60"]),
+    "campus": ("campus", ["simulation.duration=60"]),
+    "mixed": ("mixed", ["simulation.duration=60"]),
+    "occluded70": (  # the parallel occluded sampler (64 agents and more)
+        "obstacles",
+        ["agents.count=70", "domain.width=100", "domain.height=100", "simulation.duration=20"],
+    ),
 }
 # Overrides added to a case only where the code knows the key (the new side of a comparison):
 # the obstacles scenarios turn occlusion on by default since issue 13, and the old commit has
@@ -62,7 +71,11 @@ def write(out: Path) -> None:
 
     for case, (name, overrides) in CASES.items():
         extra = [o for o in NEW_SIDE.get(case, []) if o.split(".")[0] in Scenario.model_fields]
-        scn = load_scenario(name, overrides + extra)
+        try:
+            scn = load_scenario(name, overrides + extra)
+        except Exception as exc:  # a built-in world this commit does not have
+            print(f"{case}: skipped ({type(exc).__name__}: {exc})", flush=True)
+            continue
         result = Simulation(scn).run()
         result.save(out / case)
         # the in-memory summary, every bit (summary.json itself rounds to 12 digits since
