@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-HEAVY = ("xarray", "pandas", "scipy", "numba", "matplotlib", "dask", "netCDF4", "bokeh")
+HEAVY = ("xarray", "pandas", "scipy", "numba", "matplotlib", "dask", "netCDF4", "bokeh", "shapely")
 
 PROBE = """
 import json, sys

@@ -25,14 +25,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import shapely
-from shapely.geometry import MultiPolygon, Polygon, shape
-from shapely.validation import explain_validity
 
 from .geometry import FloatArray
+
+if TYPE_CHECKING:  # shapely loads in the functions that use it: runs without polygons
+    from shapely.geometry import Polygon  # (and `anisocov validate`) never import it
 
 GEOJSON_DOMAIN_ROLES = ("domain",)
 """`properties.role` of the GeoJSON feature that is the domain."""
@@ -56,6 +56,8 @@ def polygon_from_vertices(vertices: Sequence[Sequence[float]], what: str) -> Pol
     `what` names the key in messages ("obstacles.polygons[2]"). Refuses fewer than 3 distinct
     vertices, non-finite coordinates, zero area and self-intersections (shapely's
     `explain_validity` says where)."""
+    from shapely.geometry import Polygon
+
     pts = [tuple(float(c) for c in v) for v in vertices]
     if any(len(p) != 2 for p in pts):
         raise ShapeError(f"{what}: every vertex must be [x, y], got {list(vertices)[:4]!r}...")
@@ -73,6 +75,9 @@ def polygon_from_vertices(vertices: Sequence[Sequence[float]], what: str) -> Pol
 
 def _checked(poly: Polygon, what: str) -> Polygon:
     """`poly` if it is a valid polygon of positive area, else ShapeError naming the problem."""
+    import shapely
+    from shapely.validation import explain_validity
+
     if not poly.is_valid:
         raise ShapeError(
             f"{what}: not a simple polygon ({explain_validity(poly)}); the edges must not "
@@ -91,6 +96,8 @@ def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
     number of "obstacle" or "building" features (Polygon or MultiPolygon, each part one
     obstacle). A FeatureCollection of one feature without a role takes it as the domain.
     Coordinates are metres in the scenario's frame (no map projection is applied)."""
+    from shapely.geometry import MultiPolygon, shape
+
     p = Path(path)
     what = f"domain.geojson '{path}'"
     try:
@@ -292,6 +299,8 @@ class Shapes:
     def make(
         cls, width: float, height: float, domain: Polygon | None, obstacles: Sequence[Polygon]
     ) -> Shapes:
+        import shapely
+
         rect = shapely.box(0.0, 0.0, width, height)
         custom = domain is not None
         dom = shapely.geometry.polygon.orient(domain, 1.0) if domain is not None else rect
@@ -316,6 +325,8 @@ class Shapes:
         }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        from shapely.geometry import Polygon
+
         dom = state["domain"]
         made = Shapes.make(
             state["width"],
@@ -354,6 +365,8 @@ class Shapes:
         """(ny, nx) bool: cell centres (xs (nx,), ys (ny,)) in the closed domain polygon and
         outside every polygon obstacle (a centre on an obstacle's edge stays in D, as a centre
         on a circle does)."""
+        import shapely
+
         gx, gy = np.meshgrid(xs, ys)
         mask = np.ones(gx.shape, dtype=bool)
         if self.custom_domain:
@@ -376,12 +389,16 @@ class Shapes:
     def wall_distance(self, points: FloatArray) -> FloatArray:
         """(N,) distance from each point to the domain's boundary and holes (the rectangle's
         sides when D is the rectangle)."""
+        import shapely
+
         return np.asarray(shapely.distance(self.domain.boundary, shapely.points(points[:, :2])))
 
     def admits(self, points: FloatArray, wall_margin: float, clearance: float) -> np.ndarray:
         """(N,) points inside D farther than wall_margin from every wall (only checked when D is
         not the rectangle: the rectangle's margins stay with their callers) and farther than
         clearance from every polygon obstacle (strictly, like the circles' rule)."""
+        import shapely
+
         pts = np.asarray(points, dtype=float)[:, :2]
         ok = np.ones(pts.shape[0], dtype=bool)
         if self.custom_domain:
@@ -413,6 +430,9 @@ def build_shapes(
     rectangle and circles only: today's code paths). ShapeError names the key and problem."""
     if boundary is None and not holes and geojson is None and not polygons:
         return None
+    import shapely
+    from shapely.geometry import Polygon
+
     domain: Polygon | None = None
     obstacles: list[Polygon] = []
     if boundary is not None and geojson is not None:
@@ -472,6 +492,9 @@ def check_starts(shapes: Shapes, poses: Sequence[Sequence[float]], clearance: fl
     """Explicit start poses must be inside D (not in a hole, not past a wall) and farther than
     clearance from every polygon obstacle (as from circles); ShapeError names the first bad
     one."""
+    import shapely
+    from shapely.geometry import Polygon
+
     if not poses:
         return
     pts = np.array([[p[0], p[1]] for p in poses], dtype=float)
@@ -503,6 +526,8 @@ def check_starts(shapes: Shapes, poses: Sequence[Sequence[float]], clearance: fl
 
 def check_circles(shapes: Shapes, circles: Sequence[tuple[float, float, float]]) -> None:
     """Circles must overlap D (the domain polygon minus holes)."""
+    import shapely
+
     if not shapes.custom_domain:
         return
     for k, (x, y, r) in enumerate(circles):
