@@ -311,12 +311,12 @@ _MARGIN = 4 * 2**20  # bytes for figures and file overheads in the free-space ch
 def _run_files() -> list[str]:
     """Every file name `anisocov run` may write into --out (what --overwrite replaces)."""
     from .checkpoint import CHECKPOINT_NAME
-    from .plotting import _FIGURE_FILES
+    from .plotting import FIGURE_FILES
     from .view import FRAMES_FILE, VIEW_FILE
 
     names = ["result.nc", "summary.json", CHECKPOINT_NAME, "coverage.gif", "coverage.mp4"]
     names += [VIEW_FILE, FRAMES_FILE]
-    return names + list(_FIGURE_FILES.values())
+    return names + list(FIGURE_FILES.values())
 
 
 _IN_USE = "--out {out} is in use by another anisocov run; wait for it to end or choose another"
@@ -584,6 +584,12 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     ck = (lambda s: save_checkpoint(s, out, opts)) if every else None
     if _kernel_cache_cold(sim):
         print("anisocov: compiling kernels (once; later runs use the cache)...", file=sys.stderr)
+    workers = None
+    if not opts["no_figures"]:
+        from . import render
+
+        if render.worth_it(sim.n_steps - sim.step_index):  # they import while we simulate
+            workers = stack.enter_context(render.FigureWorkers())
     clock = time.perf_counter()
     try:
         result = sim.run(
@@ -620,7 +626,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         from . import plotting
 
         clock = time.perf_counter()
-        written += plotting.save_figures(result.dataset, out)
+        written += _draw_figures(result, out, workers)
         if opts["animate"]:
             written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
         phases["figures"] = time.perf_counter() - clock
@@ -641,6 +647,22 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     for p in written:
         print(f"  wrote {p}")
     return EXIT_OK
+
+
+def _draw_figures(result: Any, out: Path, workers: Any) -> list[Path]:
+    """The run's figures (`plotting.save_figures`), drawn by the workers started before the
+    simulation (`render.FigureWorkers`, from the result.nc just written) where they can, the
+    rest here; the paths in `save_figures`' order."""
+    from . import plotting
+
+    ds = result.dataset
+    names = plotting.figure_names(ds)
+    if workers is None:
+        return plotting.save_figures(ds, out)
+    done, left = workers.render(out / "result.nc", out, names)
+    mine = {name: plotting.save_figure(ds, name, out) for name in left}
+    by_name = dict(zip([n for n in names if n not in left], done, strict=True)) | mine
+    return [by_name[n] for n in names]
 
 
 def _write_view(result: Any, out: Path) -> list[Path]:

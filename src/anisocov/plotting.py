@@ -68,7 +68,8 @@ OUTSIDE_COLOUR = "0.62"
 BACKDROP_LOW = "0.72"
 BACKDROP_OUTSIDE = "0.38"
 
-_FIGURE_FILES = {
+#: The file of each figure a run writes (`save_figures`), by the name `save_figure` takes.
+FIGURE_FILES = {
     "montage": "fig5_coverage.png",
     "distances": "fig6a_distances.png",
     "error": "fig6b_error.png",
@@ -1358,20 +1359,32 @@ def animate(
 # -------------------------------------------------------------------------- all figures
 
 
+def figure_names(ds: xr.Dataset) -> list[str]:
+    """The figures `save_figures` writes for this result, in order (keys of FIGURE_FILES):
+    the montage, distances, error and trajectories, and priority for a run with a map."""
+    names = ["montage", "distances", "error", "trajectories"]
+    return [*names, "priority"] if "c_star" in ds else names
+
+
+def save_figure(ds: xr.Dataset, name: str, outdir: PathLike, dpi: float = 150) -> Path:
+    """Write the one figure `name` (a key of FIGURE_FILES) of a result into ``outdir``."""
+    draw = {
+        "montage": plot_coverage_montage,
+        "distances": plot_distances,
+        "error": plot_error,
+        "trajectories": plot_trajectories,
+        "priority": plot_priority,
+    }
+    if name not in draw:
+        raise ValueError(f"no figure {name!r}; the figures are {', '.join(FIGURE_FILES)}")
+    return draw[name](ds, Path(outdir) / FIGURE_FILES[name], dpi=dpi)
+
+
 def save_figures(ds: xr.Dataset, outdir: PathLike, dpi: float = 150) -> list[Path]:
     """Write the result figures of docs/result-format.md into ``outdir``.
 
     fig5_coverage.png (Fig. 5), fig6a_distances.png (Fig. 6a), fig6b_error.png (Fig. 6b) and
-    trajectories.png, and priority.png for a run with a priority map. Returns the paths
-    written, in that order.
+    trajectories.png, and priority.png for a run with a priority map (`figure_names`).
+    Returns the paths written, in that order.
     """
-    out = Path(outdir)
-    paths = [
-        plot_coverage_montage(ds, out / _FIGURE_FILES["montage"], dpi=dpi),
-        plot_distances(ds, out / _FIGURE_FILES["distances"], dpi=dpi),
-        plot_error(ds, out / _FIGURE_FILES["error"], dpi=dpi),
-        plot_trajectories(ds, out / _FIGURE_FILES["trajectories"], dpi=dpi),
-    ]
-    if "c_star" in ds:
-        paths.append(plot_priority(ds, out / _FIGURE_FILES["priority"], dpi=dpi))
-    return paths
+    return [save_figure(ds, name, outdir, dpi) for name in figure_names(ds)]
