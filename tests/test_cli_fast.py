@@ -8,6 +8,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -100,3 +101,39 @@ def test_summary_numbers_are_rounded_to_what_they_mean(tmp_path) -> None:
     assert times  # some instants to check
     for t in times:  # each a multiple of dt = 0.05 s, written with at most two decimals
         assert round(t, 2) == t and abs(t / 0.05 - round(t / 0.05)) < 1e-9
+
+
+def _console(code: str, *args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
+    script = (
+        "import atexit, sys\n"
+        f"atexit.register(lambda: open({str(tmp / 'atexit.txt')!r}, 'w').write('ran'))\n"
+        f"{code}\n"
+        "from anisocov.cli import console\n"
+        f"sys.argv = ['anisocov', *{list(args)!r}]\n"
+        "console()\n"
+    )
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+
+
+def test_the_console_script_keeps_exit_status_output_and_exit_handlers(tmp_path) -> None:
+    ok = _console("", "validate", "paper", tmp=tmp_path)
+    assert ok.returncode == 0
+    assert ok.stdout.startswith("paper: OK")  # flushed before the quick exit
+    assert (tmp_path / "atexit.txt").read_text() == "ran"
+    (tmp_path / "atexit.txt").unlink()
+    bad = _console("", "validate", "no-such-scenario", tmp=tmp_path)
+    assert bad.returncode == 2
+    assert "no-such-scenario" in bad.stderr
+    assert (tmp_path / "atexit.txt").read_text() == "ran"
+
+
+def test_the_console_script_exits_the_ordinary_way_while_a_thread_runs(tmp_path) -> None:
+    # a non-daemon thread that finishes only after main() returned: an os._exit would cut it
+    thread = (
+        "import threading, time\n"
+        f"def late(): time.sleep(0.5); open({str(tmp_path / 'thread.txt')!r}, 'w').write('done')\n"
+        "threading.Thread(target=late).start()"
+    )
+    res = _console(thread, "validate", "paper", tmp=tmp_path)
+    assert res.returncode == 0
+    assert (tmp_path / "thread.txt").read_text() == "done"

@@ -1086,8 +1086,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def console() -> None:
+    """The `anisocov` console script: `main()`, then a prompt exit.
+
+    Python's own shutdown takes the modules a run imports (numba's compiled kernels, xarray,
+    pandas, scipy, matplotlib) apart one by one, 0.3-0.9 s on the project's machine after
+    everything is written. When `main()` has returned and no other (non-daemon) thread is
+    alive, the exit handlers registered with `atexit` run as they would, the standard streams
+    are flushed, and the process ends with `os._exit` instead, with the same exit status. Any
+    other case (a thread still running, an exception) exits the ordinary way. `main()` itself,
+    as called from Python, is unaffected."""
+    import atexit
+    import threading
+
+    code = main()
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate()
+           if t is not threading.main_thread()):  # fmt: skip
+        sys.exit(code)
+    atexit._run_exitfuncs()  # what the interpreter would run at exit, in its order
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: the ordinary exit would report it
+            sys.exit(code)
+    os._exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()
 
 
-__all__ = ["main"]
+__all__ = ["console", "main"]
