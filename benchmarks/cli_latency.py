@@ -8,12 +8,14 @@ imports count; median of N runs.
 
 The command is the `anisocov` entry point installed beside this interpreter (not a shell shim
 found on PATH: pyenv's shims add 0.2-0.3 s of bash before Python starts). `python -c pass` is
-the floor that no command can go below. Python may write its bytecode cache (this project's
-VM sets PYTHONDONTWRITEBYTECODE, which would recompile every module of anisocov on every start:
-+0.1 s for validate, +0.4 s for run; a pip install or any first run writes it). `--before SRC` runs every command a second time with
-PYTHONPATH=SRC (another checkout's `src`), alternating the two, so both see the same load.
-`anisocov run` writes into a fresh temporary directory each time, figures included, after one
-untimed run that fills numba's cache.
+the floor that no command can go below. Python may write its bytecode cache (this project's VM
+sets PYTHONDONTWRITEBYTECODE, which would recompile every module of anisocov on every start:
++0.1 s for validate, +0.4 s for run; a pip install or any first run writes it).
+
+`--before SRC` runs every command a second time with PYTHONPATH=SRC (another checkout's
+`src`), alternating the two so both see the same load; both sides then start as
+`python -c <the console script's body>`. `anisocov run` writes into a fresh temporary directory
+each time, figures included, after one untimed run that fills numba's cache.
 
 Targets (issue 15): --help, validate and show <= 0.3 s, `anisocov run` <= 4 s, on the
 project's 2-core machine. Prints a Markdown table.
@@ -50,8 +52,18 @@ def entry_point() -> list[str]:
     return [exe] if exe else [sys.executable, "-m", "anisocov.cli"]
 
 
+#: The console script's body, for a checkout given by --before (whose entry point may differ:
+#: `console` since issue 15, `main` before it).
+SCRIPT = "import sys; from anisocov import cli; sys.exit(getattr(cli, 'console', cli.main)())"
+
+
 def once(args: list[str], src: str | None) -> float:
-    cmd = [sys.executable, "-c", "pass"] if not args else [*entry_point(), *args]
+    if not args:
+        cmd = [sys.executable, "-c", "pass"]
+    elif src is not None:
+        cmd = [sys.executable, "-c", SCRIPT, *args]
+    else:
+        cmd = [*entry_point(), *args]
     env = dict(os.environ)
     env.pop("PYTHONDONTWRITEBYTECODE", None)  # as on a user's machine: bytecode is cached
     if src is not None:
