@@ -40,7 +40,7 @@ COMMANDS: dict[str, list[str]] = {
     "anisocov validate paper": ["validate", "paper"],
     "anisocov show paper": ["show", "paper"],
 }
-RUN = ["run", "paper", "--quiet"]
+RUN = ["run", "paper"]  # as a user types it: the progress bar is drawn (to stderr)
 
 
 def entry_point() -> list[str]:
