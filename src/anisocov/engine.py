@@ -449,6 +449,8 @@ class NumbaEngine(Engine):
     def integrals_then_deposit(
         self, theta: FloatArray, weight: float
     ) -> tuple[FloatArray, tuple[float, int]]:
+        if self.memory.fused and not self._parallel():
+            return self._integrals_then_deposit_serial(theta, weight)
         if not (self.memory.fused and self._parallel()):
             return super().integrals_then_deposit(theta, weight)
         # many agents, shared Q: one banded pass reads the levels and deposits (Q stays in cache)
@@ -462,6 +464,18 @@ class NumbaEngine(Engine):
             self.target, g.cell_area, self._out,
         )  # fmt: skip
         return self._out.copy(), (self.error + de * g.cell_area, self.n_covered + int(dn))
+
+    def _integrals_then_deposit_serial(
+        self, theta: FloatArray, weight: float
+    ) -> tuple[FloatArray, tuple[float, int]]:
+        """`integrals_then_deposit` for a few agents and shared Q: the gather, the integrals
+        and the deposit of the base class's two calls in one compiled call, the same numbers."""
+        g = self.grid
+        de, dn = self._k.integrals_deposit_shared(
+            self.q_total, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
+            self.target, g.cell_area, weight, self._levels, self._out,
+        )  # fmt: skip
+        return self._out.copy(), (self.error + de * g.cell_area, self.n_covered + dn)
 
     def integrals(self, theta: FloatArray) -> FloatArray:
         if self.memory.fused and self._parallel():  # gather and integrals in one parallel pass

@@ -5,6 +5,8 @@ All functions are pure and vectorised: they take NumPy arrays (or floats) and br
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -44,3 +46,13 @@ def outside_rectangle(points: ArrayLike, width: float, height: float) -> NDArray
     p = np.asarray(points, dtype=float)
     x, y = p[..., 0], p[..., 1]
     return (x < 0) | (x > width) | (y < 0) | (y > height)
+
+
+def max_abs(x: FloatArray) -> float:
+    """max_i |x_i| of an (N,) array, 0.0 for N = 0: np.max(np.abs(x), initial=0.0) as a Python
+    float, computed on Python floats for a few entries (the same number without the NumPy
+    call overhead; with a NaN, or beyond 16 entries, by NumPy itself)."""
+    vals = x.tolist() if x.shape[0] <= 16 else None
+    if vals is None or not math.isfinite(sum(vals)):  # many, or a NaN or inf (NumPy rules)
+        return float(np.max(np.abs(x), initial=0.0))
+    return max(map(abs, vals), default=0.0)

@@ -997,3 +997,30 @@ def error_and_covered(
     for c in range(nchunks):
         total += sums[c]
     return total, counts.sum()
+
+
+# ---- small teams (issue 16, helper A)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def integrals_deposit_shared(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+    theta: np.ndarray,
+    c_star: float | np.ndarray,
+    cell_area: float,
+    weight: float,
+    levels: np.ndarray,
+    out: np.ndarray,
+) -> tuple[float, int]:
+    """`gather_shared`, `integrals_all`, then `deposit_all` in one call (serial, shared Q):
+    the integrals (18) of every agent from Q into out (N, 3), then Q += weight * S_i; returns
+    the deposit's (dE / cell_area, change of the covered count). The same functions in the
+    same order as the three calls, so the same numbers; one launch instead of three (the
+    launches cost more than the gather for the few agents of a small team)."""
+    gather_shared(q, idx, counts, levels)
+    integrals_all(levels, idx, s, g, counts, theta, c_star, cell_area, out)
+    return deposit_all(q, idx, s, counts, weight, c_star)

@@ -11,12 +11,14 @@ Every function here is pure given its generator; the loop calls them once per (s
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Callable
+from functools import cache
 
 import numpy as np
 
 from .control import Neighbours
 from .geometry import FloatArray, wrap_angle
-from .neighbours import close_pairs
+from .neighbours import DENSE_MAX, close_pairs
 from .sensing import Footprint, detects, detects_each
 from .setup import Setup
 from .shapes import nearest_points
@@ -35,6 +37,23 @@ def seen_poses(
     noisy[:, :2] += rng.normal(0.0, noise_xy, (n, 2))
     noisy[:, 2] = wrap_angle(noisy[:, 2] + rng.normal(0.0, noise_theta, n))
     return noisy
+
+
+def _pairs(poses: FloatArray, radius: float) -> np.ndarray:
+    """`neighbours.close_pairs` of the positions of (N, 3) poses: the same (P, 2) pairs,
+    compiled for small teams (`perception_kernel.close_pairs_small`, the same arithmetic
+    without the NumPy call overhead)."""
+    if poses.shape[0] <= DENSE_MAX:
+        return _compiled_pairs()(poses, radius)
+    return close_pairs(poses[:, :2], radius)
+
+
+@cache
+def _compiled_pairs() -> Callable[[FloatArray, float], np.ndarray]:
+    """`perception_kernel.close_pairs_small`, imported (numba) on first use."""
+    from .perception_kernel import close_pairs_small
+
+    return close_pairs_small
 
 
 def _detect(su: Setup, poses: FloatArray, points: FloatArray, owners: np.ndarray) -> np.ndarray:
@@ -60,7 +79,7 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
     rows = defaultdict(list)  # only agents that perceive something get an entry
     reach = fp.radius if su.team.uniform_sensor else float(su.team.radius.max())
-    pairs = close_pairs(seen[:, :2], max(reach, ring))
+    pairs = _pairs(seen, max(reach, ring))
     polys = su.shape_arrays.n_polygons
     if not pairs.size and not su.obstacles.size and not polys:
         return {}
@@ -131,7 +150,7 @@ def blind_closing(
     """Did some pair within R get closer from `before` to `after` (N, 3) while neither saw
     the other at `before`? With a mixed `team`, each agent sees with its own sector and R is
     the largest of the team."""
-    pairs = close_pairs(before[:, :2], fp.radius if team is None else float(team.radius.max()))
+    pairs = _pairs(before, fp.radius if team is None else float(team.radius.max()))
     if not pairs.size:
         return False
     i, j = pairs[:, 0], pairs[:, 1]

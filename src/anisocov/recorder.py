@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .geometry import FloatArray, outside_rectangle
+from .geometry import FloatArray, max_abs, outside_rectangle
 from .neighbours import DENSE_MAX, nearest_distance
 from .safety import obstacle_gaps
 from .setup import Setup
@@ -191,9 +191,10 @@ class Recorder:
     def account(self, poses: FloatArray) -> None:
         """Fold the safety state of poses (N, 3) into this step's flags and the minima."""
         pos = poses[:, :2]
-        if self._accounted is None or not np.array_equal(self._accounted[0], pos):
-            self._accounted = (pos.copy(), self._state(pos))  # else: nobody moved
-        below, inside, outside = self._accounted[1]
+        last = self._accounted
+        if last is None or last[0].shape != pos.shape or not (last[0] == pos).all():
+            last = self._accounted = (pos.copy(), self._state(pos))  # else: nobody moved
+        below, inside, outside = last[1]
         self._below |= below
         self._inside |= inside
         self._outside |= outside
@@ -251,8 +252,8 @@ class Recorder:
         speed = np.abs(u)
         m.path_length += speed * h
         if speed.size:
-            m.speed_max = max(m.speed_max, float(speed.max()))
-            m.turn_rate_max = max(m.turn_rate_max, float(np.abs(omega).max()))
+            m.speed_max = max(m.speed_max, max_abs(u))
+            m.turn_rate_max = max(m.turn_rate_max, max_abs(omega))
 
     def record(
         self, t: float, poses: FloatArray, u: FloatArray, omega: FloatArray, mode: np.ndarray,

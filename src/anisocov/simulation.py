@@ -39,7 +39,7 @@ from .control import AVOID_FULL, AVOID_LINEAR, COVERAGE, TRANSIT
 from .coverage import initial_error
 from .dynamics import unicycle_step
 from .engine import CoverageView, Engine, make_engine
-from .geometry import FloatArray
+from .geometry import FloatArray, max_abs
 from .neighbours import DENSE_MAX
 from .perception import blind_closing, perceive, seen_poses
 from .policies import make_policy
@@ -53,6 +53,10 @@ from .setup import PLACEMENT_RESTARTS, Setup, build_setup, initial_poses, place_
 
 class SimulationError(RuntimeError):
     """A run that cannot go on (a non-finite state); the message names agent, time and term."""
+
+
+_NONE = np.zeros(0, dtype=np.intp)
+_NONE.flags.writeable = False
 
 
 _TERMS = {
@@ -193,7 +197,7 @@ class Simulation:
         return u, w, mode
 
     def _check_finite(self, u: FloatArray, w: FloatArray, mode: np.ndarray) -> None:
-        if math.isfinite(float(np.sum(u)) + float(np.sum(w))):
+        if math.isfinite(float(u.sum()) + float(w.sum())):
             return  # a finite sum means every entry is finite; otherwise look entry by entry
         t = self.step_index * self.dt
         for name, arr in (("u", u), ("omega", w)):
@@ -261,23 +265,27 @@ class Simulation:
         """Largest speed any agent can actually use this step: |u|, or what the guard lets it
         move over the whole step (an agent held by the guard needs no sub-steps)."""
         lp = self.setup.loop
-        fastest = float(np.max(np.abs(u), initial=0.0))
+        fastest = max_abs(u)
         if not lp.guard or fastest * self.dt <= lp.max_substep:
             return fastest
         safe, _, _ = self._guard(u, w, self.dt)
-        return float(np.max(np.abs(safe), initial=0.0))
+        return max_abs(safe)
 
     def _move(self, u: FloatArray, w: FloatArray, h_: float) -> None:
         """Integrate one (sub-)step of (1), through the discrete-time guard when it is on."""
         if self.setup.loop.guard:
             safe, by_pair, new = self._guard(u, w, h_)
-            self.recorder.braked(bool(np.any(by_pair)), bool(np.any(safe != u)))
-            self.guarded |= safe != u
+            cut = safe != u
+            self.recorder.braked(bool(by_pair.any()), bool(cut.any()))
+            self.guarded |= cut
             self.poses = new
         else:
             safe = u
             self.poses = unicycle_step(self.poses, u, w, h_)
-        self.applied = np.column_stack([safe, w])
+        applied = np.empty((self.n, 2))  # [safe, w] as columns (np.column_stack, cheaper)
+        applied[:, 0] = safe
+        applied[:, 1] = w
+        self.applied = applied
         self.recorder.drove(safe, w, h_)
         self.recorder.account(self.poses)
 
@@ -296,9 +304,10 @@ class Simulation:
         obs = self._observation(a)
         nominal = self.policy.nominal(obs)
         u, w, mode = self._react(obs, nominal, self.u)
-        avoiding = (mode == AVOID_FULL) | (mode == AVOID_LINEAR)
-        was = (self.mode == AVOID_FULL) | (self.mode == AVOID_LINEAR)
-        rec.sign_flips(int((avoiding & was & (np.sign(u) * np.sign(self.u) < 0)).sum()))
+        if mode.any() and self.mode.any():  # else every agent covers now or did before
+            avoiding = (mode == AVOID_FULL) | (mode == AVOID_LINEAR)
+            was = (self.mode == AVOID_FULL) | (self.mode == AVOID_LINEAR)
+            rec.sign_flips(int((avoiding & was & (np.sign(u) * np.sign(self.u) < 0)).sum()))
         self.u, self.omega, self.mode = u, w, mode
         if self.step_index % lp.record_every == 0:
             self._record()
@@ -309,19 +318,21 @@ class Simulation:
             if sub > 0:
                 u, w, _ = self._react(obs, nominal, u)
             self._move(u, w, dt / n_sub)
-        if not np.all(np.isfinite(self.poses)):
+        # a finite sum means every entry is finite (cheaper than np.isfinite for a few agents)
+        if not math.isfinite(float(self.poses.sum())) and not np.all(np.isfinite(self.poses)):
             i = int(np.flatnonzero(~np.all(np.isfinite(self.poses), axis=1))[0])
             raise SimulationError(
                 f"agent {i} at t = {self.step_index * dt:.3f} s: pose became {self.poses[i]} "
                 "in the unicycle integration (1)"
             )
-        moved_any = not np.array_equal(start_poses[:, :2], self.poses[:, :2])
+        changed = self.poses != start_poses  # (N, 3)
+        moved_any = bool(changed[:, :2].any())
         team = None if self.setup.team.uniform_sensor else self.setup.team
         rec.end_step(
             moved_any and blind_closing(start_poses, self.poses, self.setup.footprint, team)
         )
         self.step_index += 1
-        moved = np.flatnonzero(np.any(self.poses != start_poses, axis=1))
+        moved = np.flatnonzero(changed.any(axis=1)) if changed.any() else _NONE
         if moved.size:  # an agent that did not move keeps its footprint sample
             self.engine.sample(self.poses, None if moved.size == self.n else moved.tolist())
         self.engine.deposit(0.5 * dt)

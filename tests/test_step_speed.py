@@ -1,0 +1,119 @@
+"""The small-team fast paths of issue 16 (target (a)) give the numbers of the general code.
+
+Each compiled or shortened piece is checked against the reference it replaces, bit for bit:
+the pairs of `perception_kernel.close_pairs_small` against `neighbours.close_pairs`, the one-call
+serial `integrals_then_deposit` of the numba engine against the base class's two calls,
+`geometry.max_abs` against NumPy, and whole runs (perception, mixed teams, obstacles,
+polygons, faults) with each fast piece swapped back for its reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from anisocov import load_scenario
+from anisocov import perception as perception_module
+from anisocov.coverage import Grid
+from anisocov.engine import Engine, NumbaEngine
+from anisocov.geometry import max_abs
+from anisocov.neighbours import DENSE_MAX, close_pairs
+from anisocov.perception_kernel import close_pairs_small
+from anisocov.sensing import Footprint
+from anisocov.simulation import Simulation
+
+
+def test_close_pairs_small_is_close_pairs():
+    rng = np.random.default_rng(16)
+    for _ in range(2000):
+        n = int(rng.integers(0, DENSE_MAX + 1))
+        pos = rng.uniform(0.0, 10.0, (n, 3))
+        if n > 2 and rng.random() < 0.3:  # exact ties: distances equal to the radius
+            pos[1, :2] = pos[0, :2] + [3.0, 4.0]
+        radius = float(rng.choice([-1.0, 0.0, 5.0, rng.uniform(0.0, 12.0)]))
+        ref = close_pairs(pos[:, :2], radius)
+        got = close_pairs_small(pos, radius)
+        assert got.dtype == ref.dtype
+        assert got.shape == ref.shape
+        assert np.array_equal(got, ref)
+
+
+def test_max_abs_is_numpy():
+    rng = np.random.default_rng(3)
+    cases = [np.zeros(0), np.array([-0.0]), np.array([np.nan, 1.0]), np.array([1.0, np.nan]),
+             np.array([-np.inf, 2.0]), np.array([1e308, 1e308]), rng.normal(size=40)]  # fmt: skip
+    cases += [rng.normal(size=int(rng.integers(1, 17))) for _ in range(200)]
+    for x in cases:
+        ref = float(np.max(np.abs(x), initial=0.0))
+        got = max_abs(x)
+        assert type(got) is float
+        assert got == ref or (np.isnan(ref) and np.isnan(got)), x
+
+
+@pytest.mark.parametrize("target", ["constant", "map"])
+def test_serial_integrals_then_deposit_is_the_two_calls(target):
+    grid = Grid(0.0, 0.0, 0.1, 120, 100, np.ones((100, 120), dtype=bool))
+    fp = Footprint(4.0, 0.5)
+    cmap = None
+    if target == "map":
+        cmap = np.random.default_rng(1).uniform(0.5, 2.0, grid.ny * grid.nx)
+    engines = [NumbaEngine(grid, fp, 5, 1.0, own=False, c_star_map=cmap) for _ in range(2)]
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        poses = np.column_stack(
+            [rng.uniform(0, 12, 5), rng.uniform(0, 10, 5), rng.uniform(-3, 3, 5)]
+        )
+        for e in engines:
+            e.sample(poses)
+        theta = poses[:, 2]
+        fast = engines[0].integrals_then_deposit(theta, 0.025)
+        ref = Engine.integrals_then_deposit(engines[1], theta, 0.025)
+        assert np.array_equal(fast[0], ref[0])
+        assert fast[1] == ref[1]
+        assert np.array_equal(engines[0].q_total, engines[1].q_total)
+        for e, (_, after) in zip(engines, (fast, ref), strict=True):
+            e.commit(after)
+            e.deposit(0.025)
+        assert (engines[0].error, engines[0].n_covered) == (engines[1].error, engines[1].n_covered)
+
+
+def _reference_pairs(poses, radius):
+    return close_pairs(poses[:, :2], radius)
+
+
+def _run(name, overrides, seed=0):
+    return Simulation(load_scenario(name, overrides), seed).run()
+
+
+def _same(a, b):
+    da, db = a.dataset, b.dataset
+    assert set(da.data_vars) == set(db.data_vars)
+    for v in da.data_vars:
+        x, y = da[v].values, db[v].values
+        if x.dtype.kind == "f":
+            assert np.array_equal(x, y, equal_nan=True), v
+        else:
+            assert np.array_equal(x, y), v
+    sa = {k: v for k, v in a.summary.items() if "wall" not in k}
+    sb = {k: v for k, v in b.summary.items() if "wall" not in k}
+    assert sa == sb
+
+
+CASES = [
+    ("crowded", ["simulation.duration=20"]),  # perception finds neighbours, avoidance switches
+    ("obstacles", ["simulation.duration=10"]),
+    ("warehouse", ["simulation.duration=10"]),  # polygons, occlusion
+    ("mixed", ["simulation.duration=10"]),
+    ("crowded", ["simulation.duration=10", "faults.pose_noise_xy=0.2"]),
+    ("paper", ["simulation.duration=20", "coverage.memory=own", "domain.cell=0.2"]),
+]
+
+
+@pytest.mark.parametrize(("name", "overrides"), CASES)
+def test_runs_with_the_reference_pieces_are_identical(monkeypatch, name, overrides):
+    fast = _run(name, overrides)
+    monkeypatch.setattr(perception_module, "_pairs", _reference_pairs)
+    monkeypatch.setattr(
+        NumbaEngine, "_integrals_then_deposit_serial", Engine.integrals_then_deposit
+    )
+    _same(fast, _run(name, overrides))
