@@ -12,15 +12,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from anisocov import load_scenario
+from anisocov import guard_kernel, load_scenario
 from anisocov import perception as perception_module
 from anisocov.coverage import Grid
 from anisocov.engine import Engine, NumbaEngine
 from anisocov.geometry import max_abs
 from anisocov.neighbours import DENSE_MAX, close_pairs
 from anisocov.perception_kernel import close_pairs_small
+from anisocov.policies.base import Policy
+from anisocov.policies.paper import PaperPolicy
 from anisocov.sensing import Footprint
 from anisocov.simulation import Simulation
+from anisocov.step_kernel import guarded_move
 
 
 def test_close_pairs_small_is_close_pairs():
@@ -106,6 +109,16 @@ CASES = [
     ("mixed", ["simulation.duration=10"]),
     ("crowded", ["simulation.duration=10", "faults.pose_noise_xy=0.2"]),
     ("paper", ["simulation.duration=20", "coverage.memory=own", "domain.cell=0.2"]),
+    ("paper", ["simulation.duration=60", "domain.cell=0.2", "supervisor.stall_rate=0.01"]),
+    (
+        "paper",
+        [
+            "simulation.duration=40",
+            "domain.cell=0.2",
+            "supervisor.transit=simulate",
+            "supervisor.stall_rate=0.01",
+        ],
+    ),
 ]
 
 
@@ -116,4 +129,34 @@ def test_runs_with_the_reference_pieces_are_identical(monkeypatch, name, overrid
     monkeypatch.setattr(
         NumbaEngine, "_integrals_then_deposit_serial", Engine.integrals_then_deposit
     )
+    monkeypatch.setattr(Simulation, "_move_compiled", Simulation._move_reference)
+    monkeypatch.setattr(PaperPolicy, "supervises", Policy.supervises)
     _same(fast, _run(name, overrides))
+
+
+def test_guarded_move_is_the_guard_and_its_books():
+    rng = np.random.default_rng(5)
+    no_edges = np.zeros((0, 4))
+    for trial in range(300):
+        n = int(rng.integers(0, 9))
+        poses = np.column_stack([rng.uniform(0, 8, n), rng.uniform(0, 8, n), rng.uniform(-3, 3, n)])
+        u = rng.normal(0.0, 2.0, n) * (rng.random(n) < 0.8)
+        w = rng.normal(0.0, 1.0, n)
+        obstacles = rng.uniform(0.5, 7.5, (int(rng.integers(0, 3)), 3)) * [1, 1, 0.2]
+        args = (poses, u, w, 0.05 * (1 + trial % 3), 1.0, obstacles, 0.3, 8.0, 8.0)
+        safe, by_pair, new_ref = guard_kernel.guard(*args)
+        guarded = rng.random(n) < 0.2
+        guarded_ref = guarded | (safe != u)
+        path = rng.uniform(0, 5, n)
+        path_ref = path + np.abs(safe) * args[3]
+        new, applied, any_pair, any_cut, smax, tmax = guarded_move(
+            *args, no_edges, no_edges, np.zeros(1, dtype=np.int64), guarded, path
+        )
+        assert np.array_equal(new, new_ref)
+        assert np.array_equal(applied, np.column_stack([safe, w]))
+        assert any_pair == bool(np.any(by_pair))
+        assert any_cut == bool(np.any(safe != u))
+        assert np.array_equal(guarded, guarded_ref)
+        assert np.array_equal(path, path_ref)
+        assert smax == float(np.max(np.abs(safe), initial=0.0))
+        assert tmax == float(np.max(np.abs(w), initial=0.0))

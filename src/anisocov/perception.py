@@ -76,13 +76,15 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     lp = su.loop
     ring = lp.ring_radius
     n = seen.shape[0]
-    rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
-    rows = defaultdict(list)  # only agents that perceive something get an entry
     reach = fp.radius if su.team.uniform_sensor else float(su.team.radius.max())
     pairs = _pairs(seen, max(reach, ring))
+    if not pairs.size and not su.obstacles.size and su.shapes is None:
+        return {}  # nothing within reach (`shapes` None: no polygon)
     polys = su.shape_arrays.n_polygons
     if not pairs.size and not su.obstacles.size and not polys:
         return {}
+    rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
+    rows = defaultdict(list)  # only agents that perceive something get an entry
     if pairs.size:
         a, b = pairs[:, 0], pairs[:, 1]
         d = np.hypot(*(seen[a, :2] - seen[b, :2]).T)

@@ -166,6 +166,9 @@ class Recorder:
         self.frames: list[FloatArray] = []
         self.frame_times: list[float] = []
         self._pending_jumps = np.zeros(n, dtype=bool)
+        self._jumps_pending = False  # some activation since the last record
+        self._no_jumps = np.zeros(n, dtype=bool)
+        self._no_jumps.flags.writeable = False
         self._below = self._inside = self._outside = self._braked = False
         self._limited = self._speed = self._turn = False
         self._accounted: tuple[FloatArray, tuple[bool, bool, bool]] | None = None
@@ -244,6 +247,7 @@ class Recorder:
         """A supervisor activation at t that moved `jumped` at once, each this far [m]."""
         self.trace.activations.append(t)
         self._pending_jumps[jumped] = True
+        self._jumps_pending = True
         self.motion.jump_length[jumped] += distances
 
     def drove(self, u: FloatArray, omega: FloatArray, h: float) -> None:
@@ -254,6 +258,14 @@ class Recorder:
         if speed.size:
             m.speed_max = max(m.speed_max, max_abs(u))
             m.turn_rate_max = max(m.turn_rate_max, max_abs(omega))
+
+    def drove_maxima(self, speed_max: float, turn_max: float) -> None:
+        """`drove` for a caller that has added |u| h to `motion.path_length` itself
+        (`step_kernel.guarded_move`): fold in the (sub-)step's largest |u|, |omega|."""
+        if self.n:
+            m = self.motion
+            m.speed_max = max(m.speed_max, speed_max)
+            m.turn_rate_max = max(m.turn_rate_max, turn_max)
 
     def record(
         self, t: float, poses: FloatArray, u: FloatArray, omega: FloatArray, mode: np.ndarray,
@@ -268,8 +280,12 @@ class Recorder:
         tr.mode.append(mode.copy())
         tr.normalized_error.append(normalized_error)
         tr.covered_fraction.append(covered_fraction)
-        tr.jumped.append(self._pending_jumps.copy())
-        self._pending_jumps[:] = False
+        if self._jumps_pending:
+            tr.jumped.append(self._pending_jumps.copy())
+            self._pending_jumps[:] = False
+            self._jumps_pending = False
+        else:  # no jump since the last record: one shared read-only row (the result copies)
+            tr.jumped.append(self._no_jumps)
 
     def observe(
         self, step: int, q_total: FloatArray, normalized_error: float, covered_fraction: float

@@ -26,6 +26,7 @@ per unit time), first order for the cells the sector boundary crosses during a s
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import signal
 import threading
@@ -57,6 +58,33 @@ class SimulationError(RuntimeError):
 
 _NONE = np.zeros(0, dtype=np.intp)
 _NONE.flags.writeable = False
+
+
+@functools.cache
+def _guard_kernel() -> ModuleType:
+    """`guard_kernel`, imported (numba) on first use."""
+    from . import guard_kernel
+
+    return guard_kernel
+
+
+@functools.cache
+def _step_kernel() -> ModuleType:
+    """`step_kernel`, imported (numba) on first use."""
+    from . import step_kernel
+
+    return step_kernel
+
+
+@functools.cache
+def _no_shapes() -> tuple[FloatArray, FloatArray, np.ndarray]:
+    """The shape arrays of a scenario without polygons, as `guard_kernel.guard` passes them
+    (no walls, no polygon edges, one polygon start)."""
+    no_edges = np.zeros((0, 4))
+    no_edges.flags.writeable = False
+    start = np.zeros(1, dtype=np.int64)
+    start.flags.writeable = False
+    return no_edges, no_edges, start
 
 
 _TERMS = {
@@ -114,6 +142,8 @@ class Simulation:
         self._all_active.flags.writeable = False
         self._no_integrals = np.zeros((self.n, 3))
         self._no_integrals.flags.writeable = False
+        self._width = su.grid.nx * su.grid.cell  # the rectangle of D [m] (the guard's walls)
+        self._height = su.grid.ny * su.grid.cell
         self.step_index = 0
         self.wall_time = 0.0
         self.complete = False
@@ -127,9 +157,7 @@ class Simulation:
         reference `safety.guard_velocities`. A property, so checkpoints hold no module."""
         if self.engine.name != "numba":
             return None
-        from . import guard_kernel
-
-        return guard_kernel
+        return _guard_kernel()
 
     @property
     def q_total(self) -> FloatArray:
@@ -213,6 +241,8 @@ class Simulation:
 
     def _supervise(self) -> None:
         """The policy's centralised layer; jumps move agents at once (their samples anew)."""
+        if not self.policy.supervises(self.step_index):
+            return  # the policy would return None and change nothing
         self.memory.resyncs = True
         try:
             act = self.policy.supervise(self._observation(self._no_integrals))
@@ -273,6 +303,14 @@ class Simulation:
 
     def _move(self, u: FloatArray, w: FloatArray, h_: float) -> None:
         """Integrate one (sub-)step of (1), through the discrete-time guard when it is on."""
+        if self.setup.loop.guard and self._fast_guard is not None and self.n <= DENSE_MAX:
+            self._move_compiled(u, w, h_)
+        else:
+            self._move_reference(u, w, h_)
+
+    def _move_reference(self, u: FloatArray, w: FloatArray, h_: float) -> None:
+        """`_move` step by step: the guard (NumPy, compiled, or compiled over a k-d tree's
+        pairs), then the books of the move."""
         if self.setup.loop.guard:
             safe, by_pair, new = self._guard(u, w, h_)
             cut = safe != u
@@ -288,6 +326,22 @@ class Simulation:
         self.applied = applied
         self.recorder.drove(safe, w, h_)
         self.recorder.account(self.poses)
+
+    def _move_compiled(self, u: FloatArray, w: FloatArray, h_: float) -> None:
+        """`_move` through the compiled guard of a small team: guard and books in one call
+        (`step_kernel.guarded_move`, the same numbers)."""
+        su = self.setup
+        shapes = su.shape_arrays.astuple() if su.shapes is not None else _no_shapes()
+        rec = self.recorder
+        new, applied, any_pair, any_cut, speed_max, turn_max = _step_kernel().guarded_move(
+            self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
+            self._width, self._height, *shapes, self.guarded, rec.motion.path_length,
+        )  # fmt: skip
+        rec.braked(any_pair, any_cut)
+        self.poses = new
+        self.applied = applied
+        rec.drove_maxima(speed_max, turn_max)
+        rec.account(new)
 
     # ------------------------------------------------------------------------- stepping
 

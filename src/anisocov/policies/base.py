@@ -139,6 +139,13 @@ class Policy(ABC):
         """A centralised activation at this step, or None (the default: none)."""
         return None
 
+    def supervises(self, step: int) -> bool:
+        """May `supervise` act (return an activation or change the policy's state) at this
+        step? False lets the loop skip the call and the observation built for it. Default:
+        True wherever a subclass overrides `supervise` (a policy that supervises only now and
+        then says when, as the paper's does)."""
+        return type(self).supervise is not Policy.supervise
+
     @abstractmethod
     def nominal(self, obs: Observation) -> FloatArray:
         """(N, 2) [u, omega] nominal controls, held over the step."""

@@ -66,11 +66,20 @@ class PaperPolicy(Policy):
 
     # ----------------------------------------------------------------------- supervisor
 
+    def supervises(self, step: int) -> bool:
+        """At multiples of the check period after the start, with no agent in transit (always,
+        for a subclass with a `supervise` of its own)."""
+        if type(self).supervise is not PaperPolicy.supervise:
+            return True
+        return self._check_due(step)
+
+    def _check_due(self, step: int) -> bool:
+        return self.enabled and step != 0 and step % self.check_every == 0 and not self.transit
+
     def supervise(self, obs: Observation) -> Activation | None:
         """Sec. V: at multiples of the check period, with no agent in transit, fire when E/E0
         stalls; then choose waypoints for the agents that can move."""
-        k = obs.step
-        if not self.enabled or k == 0 or k % self.check_every or self.transit:
+        if not self._check_due(obs.step):
             return None
         err = obs.memory.error()
         e_prev, self.last_check_error = self.last_check_error, err
@@ -140,7 +149,8 @@ class PaperPolicy(Policy):
         n = nominal.shape[0]
         u = nominal[:, 0].copy()
         w = nominal[:, 1].copy()
-        mode = np.full(n, COVERAGE, dtype=np.int8)
+        mode = np.empty(n, dtype=np.int8)
+        mode.fill(COVERAGE)  # np.full, without its overhead (called every (sub-)step)
         av = self.ctx.setup.avoidance
         team = self.ctx.setup.team
         for i, neigh in percept.neighbours.items():
