@@ -160,3 +160,17 @@ def test_guarded_move_is_the_guard_and_its_books():
         assert np.array_equal(path, path_ref)
         assert smax == float(np.max(np.abs(safe), initial=0.0))
         assert tmax == float(np.max(np.abs(w), initial=0.0))
+
+
+@pytest.mark.parametrize("law", ["ascent", "printed"])
+def test_nominal_product_is_law_19(law):
+    from anisocov.control import ControlGains, local_coverage_control
+
+    gains = ControlGains(0.535, 0.05, 40.0, 1.0, law)
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=(9, 3)) * 10.0 ** rng.uniform(-12, 12, (9, 3))
+    out = np.empty((9, 2))
+    np.multiply(a[:, 1:3], local_coverage_control(1.0, 1.0, gains), out=out)
+    u, w = local_coverage_control(a[:, 1], a[:, 2], gains)  # type: ignore[arg-type]
+    assert np.array_equal(out[:, 0], u)
+    assert np.array_equal(out[:, 1], w)

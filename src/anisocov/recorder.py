@@ -7,8 +7,10 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
 
@@ -102,6 +104,14 @@ class RunRecord:
     frame_times: list[float]
 
 
+@functools.cache
+def _guard_kernel() -> ModuleType:
+    """`guard_kernel`, imported (numba) on first use."""
+    from . import guard_kernel
+
+    return guard_kernel
+
+
 def safety_state(
     pos: FloatArray,
     obstacles: FloatArray,
@@ -117,9 +127,7 @@ def safety_state(
     if shapes is not None:
         return _safety_state_shapes(pos, obstacles, width, height, compiled, shapes)
     if compiled and pos.shape[0] <= DENSE_MAX:
-        from . import guard_kernel
-
-        dmin, g, out = guard_kernel.safety_state(pos, obstacles, width, height)
+        dmin, g, out = _guard_kernel().safety_state(pos, obstacles, width, height)
         return float(dmin), float(g), bool(out)
     dmin = nearest_distance(pos)  # inf for fewer than two agents
     g = float(obstacle_gaps(pos, obstacles).min()) if obstacles.size else math.inf
@@ -195,7 +203,7 @@ class Recorder:
         """Fold the safety state of poses (N, 3) into this step's flags and the minima."""
         pos = poses[:, :2]
         last = self._accounted
-        if last is None or last[0].shape != pos.shape or not (last[0] == pos).all():
+        if last is None or last[0].shape != pos.shape or np.count_nonzero(last[0] != pos):
             last = self._accounted = (pos.copy(), self._state(pos))  # else: nobody moved
         below, inside, outside = last[1]
         self._below |= below

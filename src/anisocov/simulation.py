@@ -56,6 +56,15 @@ class SimulationError(RuntimeError):
     """A run that cannot go on (a non-finite state); the message names agent, time and term."""
 
 
+def _sum(x: FloatArray) -> float:
+    """Sum of all entries of a small array as a Python float (finite iff every entry is,
+    unless it overflows; callers then look entry by entry): Python's sum of the entries for
+    a few agents, cheaper than the NumPy reduction."""
+    if x.size <= 64:
+        return float(sum(x.ravel().tolist()))
+    return float(x.sum())
+
+
 _NONE = np.zeros(0, dtype=np.intp)
 _NONE.flags.writeable = False
 
@@ -142,6 +151,8 @@ class Simulation:
         self._all_active.flags.writeable = False
         self._no_integrals = np.zeros((self.n, 3))
         self._no_integrals.flags.writeable = False
+        # the guard is on, compiled, over all pairs: `_move_compiled`
+        self._compiled_move = lp.guard and self.engine.name == "numba" and self.n <= DENSE_MAX
         self._width = su.grid.nx * su.grid.cell  # the rectangle of D [m] (the guard's walls)
         self._height = su.grid.ny * su.grid.cell
         self.step_index = 0
@@ -225,7 +236,7 @@ class Simulation:
         return u, w, mode
 
     def _check_finite(self, u: FloatArray, w: FloatArray, mode: np.ndarray) -> None:
-        if math.isfinite(float(u.sum()) + float(w.sum())):
+        if math.isfinite(_sum(u) + _sum(w)):
             return  # a finite sum means every entry is finite; otherwise look entry by entry
         t = self.step_index * self.dt
         for name, arr in (("u", u), ("omega", w)):
@@ -303,7 +314,7 @@ class Simulation:
 
     def _move(self, u: FloatArray, w: FloatArray, h_: float) -> None:
         """Integrate one (sub-)step of (1), through the discrete-time guard when it is on."""
-        if self.setup.loop.guard and self._fast_guard is not None and self.n <= DENSE_MAX:
+        if self._compiled_move:
             self._move_compiled(u, w, h_)
         else:
             self._move_reference(u, w, h_)
@@ -358,7 +369,7 @@ class Simulation:
         obs = self._observation(a)
         nominal = self.policy.nominal(obs)
         u, w, mode = self._react(obs, nominal, self.u)
-        if mode.any() and self.mode.any():  # else every agent covers now or did before
+        if np.count_nonzero(mode) and np.count_nonzero(self.mode):  # else all cover (or did)
             avoiding = (mode == AVOID_FULL) | (mode == AVOID_LINEAR)
             was = (self.mode == AVOID_FULL) | (self.mode == AVOID_LINEAR)
             rec.sign_flips(int((avoiding & was & (np.sign(u) * np.sign(self.u) < 0)).sum()))
@@ -373,20 +384,20 @@ class Simulation:
                 u, w, _ = self._react(obs, nominal, u)
             self._move(u, w, dt / n_sub)
         # a finite sum means every entry is finite (cheaper than np.isfinite for a few agents)
-        if not math.isfinite(float(self.poses.sum())) and not np.all(np.isfinite(self.poses)):
+        if not math.isfinite(_sum(self.poses)) and not np.all(np.isfinite(self.poses)):
             i = int(np.flatnonzero(~np.all(np.isfinite(self.poses), axis=1))[0])
             raise SimulationError(
                 f"agent {i} at t = {self.step_index * dt:.3f} s: pose became {self.poses[i]} "
                 "in the unicycle integration (1)"
             )
         changed = self.poses != start_poses  # (N, 3)
-        moved_any = bool(changed[:, :2].any())
+        moved_any = int(np.count_nonzero(changed[:, :2])) > 0
         team = None if self.setup.team.uniform_sensor else self.setup.team
         rec.end_step(
             moved_any and blind_closing(start_poses, self.poses, self.setup.footprint, team)
         )
         self.step_index += 1
-        moved = np.flatnonzero(changed.any(axis=1)) if changed.any() else _NONE
+        moved = np.flatnonzero(changed.any(axis=1)) if np.count_nonzero(changed) else _NONE
         if moved.size:  # an agent that did not move keeps its footprint sample
             self.engine.sample(self.poses, None if moved.size == self.n else moved.tolist())
         self.engine.deposit(0.5 * dt)

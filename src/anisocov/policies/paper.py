@@ -127,8 +127,8 @@ class PaperPolicy(Policy):
         a = obs.integrals
         out = np.empty((a.shape[0], 2))  # law (19), vectorised over the agents
         team = self.ctx.setup.team
-        if team.uniform_gains:
-            out[:, 0], out[:, 1] = local_coverage_control(a[:, 1], a[:, 2], self.gains)  # type: ignore[arg-type]
+        if team.uniform_gains:  # (19) as one product: [a_i1, a_i2] * [+-k_u, +-k_omega]
+            np.multiply(a[:, 1:3], local_coverage_control(1.0, 1.0, self.gains), out=out)
         else:  # a mixed team: each agent's own k_u, k_omega (docs/mixed.md)
             out[:, 0], out[:, 1] = team_coverage_control(
                 a[:, 1], a[:, 2], team.k_u, team.k_omega, self.gains.law
