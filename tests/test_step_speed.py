@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from anisocov import guard_kernel, load_scenario
+from anisocov import guard_kernel, kernels, load_scenario
 from anisocov import perception as perception_module
 from anisocov.coverage import Grid
 from anisocov.engine import Engine, NumbaEngine
@@ -84,8 +84,11 @@ def _reference_pairs(poses, radius):
     return close_pairs(poses[:, :2], radius)
 
 
-def _run(name, overrides, seed=0):
-    return Simulation(load_scenario(name, overrides), seed).run()
+def _run(name, overrides, seed=0, reference=False):
+    sim = Simulation(load_scenario(name, overrides), seed)
+    if reference:  # the guard and the end-of-step checks step by step, in NumPy
+        sim._compiled_move = False
+    return sim.run()
 
 
 def _same(a, b):
@@ -129,9 +132,9 @@ def test_runs_with_the_reference_pieces_are_identical(monkeypatch, name, overrid
     monkeypatch.setattr(
         NumbaEngine, "_integrals_then_deposit_serial", Engine.integrals_then_deposit
     )
-    monkeypatch.setattr(Simulation, "_move_compiled", Simulation._move_reference)
     monkeypatch.setattr(PaperPolicy, "supervises", Policy.supervises)
-    _same(fast, _run(name, overrides))
+    monkeypatch.setattr(kernels, "deposit_all_uncovered", kernels.deposit_all)
+    _same(fast, _run(name, overrides, reference=True))
 
 
 def test_guarded_move_is_the_guard_and_its_books():
@@ -174,3 +177,48 @@ def test_nominal_product_is_law_19(law):
     u, w = local_coverage_control(a[:, 1], a[:, 2], gains)  # type: ignore[arg-type]
     assert np.array_equal(out[:, 0], u)
     assert np.array_equal(out[:, 1], w)
+
+
+def test_moved_agents_is_numpy():
+    from anisocov.step_kernel import moved_agents
+
+    rng = np.random.default_rng(11)
+    for _ in range(500):
+        n = int(rng.integers(0, 10))
+        before = rng.normal(size=(n, 3))
+        after = before.copy()
+        for i in range(n):
+            roll = rng.random()
+            if roll < 0.3:
+                after[i, int(rng.integers(0, 3))] += rng.normal()
+            elif roll < 0.35:
+                after[i, int(rng.integers(0, 3))] = rng.choice([np.nan, np.inf, -np.inf])
+            elif roll < 0.4:
+                after[i, 2] = -0.0 if before[i, 2] == 0.0 else after[i, 2]
+        finite, moved_xy, idx = moved_agents(before, after)
+        changed = after != before
+        assert finite == bool(np.all(np.isfinite(after)))
+        assert moved_xy == bool(np.any(changed[:, :2]))
+        assert np.array_equal(idx, np.flatnonzero(np.any(changed, axis=1)))
+        assert idx.dtype == np.intp
+
+
+@pytest.mark.parametrize("target", ["constant", "map"])
+def test_deposit_all_uncovered_is_deposit_all(target):
+    grid = Grid(0.0, 0.0, 0.1, 90, 80, np.ones((80, 90), dtype=bool))
+    eng = NumbaEngine(grid, Footprint(3.0, 0.6), 6, 1.0, own=False)
+    rng = np.random.default_rng(9)
+    c_star = rng.uniform(0.0, 2.0, grid.nx * grid.ny) if target == "map" else 1.0
+    if target == "map":
+        c_star[rng.random(c_star.size) < 0.1] = 0.0  # cells with C*(p) = 0: covered from t = 0
+    for trial in range(40):
+        poses = np.column_stack([rng.uniform(0, 9, 6), rng.uniform(0, 8, 6), rng.uniform(-3, 3, 6)])
+        eng.sample(poses)
+        q = rng.uniform(0.0, 1.5, grid.nx * grid.ny) * (rng.random() < 0.8)
+        q[rng.random(q.size) < 0.2] = 1.0  # exactly at C* = 1
+        weight = [0.0, 0.025, 5e-324, 0.3][trial % 4]
+        q_ref = q.copy()
+        got = kernels.deposit_all_uncovered(q, eng.idx, eng.s, eng.counts, weight, c_star)
+        ref = kernels.deposit_all(q_ref, eng.idx, eng.s, eng.counts, weight, c_star)
+        assert got == ref
+        assert np.array_equal(q, q_ref)

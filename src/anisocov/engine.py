@@ -438,10 +438,9 @@ class NumbaEngine(Engine):
                 self.q_total, self.idx, self.s, self.counts, weight, self.target,
                 self._band_cells, self._nbands,
             )  # fmt: skip
-        else:
-            de, dn = self._k.deposit_all(
-                self.q_total, self.idx, self.s, self.counts, weight, self.target
-            )
+        else:  # the same numbers; with weight >= 0 covered cells skip the error arithmetic
+            fn = self._k.deposit_all_uncovered if weight >= 0 else self._k.deposit_all
+            de, dn = fn(self.q_total, self.idx, self.s, self.counts, weight, self.target)
         self.error += de * self.grid.cell_area
         self.n_covered += dn
         self.memory.deposit(self, weight)
@@ -449,7 +448,7 @@ class NumbaEngine(Engine):
     def integrals_then_deposit(
         self, theta: FloatArray, weight: float
     ) -> tuple[FloatArray, tuple[float, int]]:
-        if self.memory.fused and not self._parallel():
+        if self.memory.fused and not self._parallel() and weight >= 0:
             return self._integrals_then_deposit_serial(theta, weight)
         if not (self.memory.fused and self._parallel()):
             return super().integrals_then_deposit(theta, weight)

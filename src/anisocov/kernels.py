@@ -1002,6 +1002,61 @@ def error_and_covered(
 # ---- small teams (issue 16, helper A)
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _deposit_range_uncovered(
+    q: np.ndarray,
+    idx_i: np.ndarray,
+    s_i: np.ndarray,
+    k0: int,
+    k1: int,
+    weight: float,
+    c_star: float | np.ndarray,
+) -> tuple[float, int]:
+    """`_deposit_range` for weight >= 0, with the arithmetic of E only on cells not yet
+    covered. Where Q >= C* before, Q + weight S >= C* too (S >= 0): h = 0 at both ends, the
+    term hb - ha is +0.0 and the count does not change, so leaving it out changes nothing
+    (the running sum starts at +0.0 and a sum is -0.0 only when both addends are): the same
+    Q, dE and count, bit for bit. Late in a run most cells are covered, and this is most of
+    the deposit's time (the cubes and the serial sum)."""
+    de = 0.0
+    dn = 0
+    for k in range(k0, k1):
+        j = idx_i[k]
+        old = q[j]
+        new = old + weight * s_i[k]
+        q[j] = new
+        cs = target_at(c_star, j)
+        a = cs - old
+        if a > 0.0:
+            b = cs - new
+            ha = a * a * a
+            hb = b * b * b if b > 0.0 else 0.0
+            de += hb - ha
+            if new >= cs:
+                dn += 1
+    return de, dn
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def deposit_all_uncovered(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    counts: np.ndarray,
+    weight: float,
+    c_star: float | np.ndarray,
+) -> tuple[float, int]:
+    """`deposit_all` for weight >= 0 (the same numbers, agent sums added in the same order),
+    skipping the error arithmetic of covered cells (`_deposit_range_uncovered`)."""
+    de = 0.0
+    dn = 0
+    for i in range(counts.shape[0]):
+        d_e, d_n = _deposit_range_uncovered(q, idx[i], s[i], 0, counts[i], weight, c_star)
+        de += d_e
+        dn += d_n
+    return de, dn
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def integrals_deposit_shared(
     q: np.ndarray,
@@ -1016,11 +1071,12 @@ def integrals_deposit_shared(
     levels: np.ndarray,
     out: np.ndarray,
 ) -> tuple[float, int]:
-    """`gather_shared`, `integrals_all`, then `deposit_all` in one call (serial, shared Q):
-    the integrals (18) of every agent from Q into out (N, 3), then Q += weight * S_i; returns
-    the deposit's (dE / cell_area, change of the covered count). The same functions in the
-    same order as the three calls, so the same numbers; one launch instead of three (the
-    launches cost more than the gather for the few agents of a small team)."""
+    """`gather_shared`, `integrals_all`, then `deposit_all` in one call (serial, shared Q,
+    weight >= 0): the integrals (18) of every agent from Q into out (N, 3), then
+    Q += weight * S_i; returns the deposit's (dE / cell_area, change of the covered count).
+    The same functions in the same order as the three calls (the deposit as
+    `deposit_all_uncovered`), so the same numbers; one launch instead of three (the launches
+    cost more than the gather for the few agents of a small team)."""
     gather_shared(q, idx, counts, levels)
     integrals_all(levels, idx, s, g, counts, theta, c_star, cell_area, out)
-    return deposit_all(q, idx, s, counts, weight, c_star)
+    return deposit_all_uncovered(q, idx, s, counts, weight, c_star)

@@ -65,10 +65,6 @@ def _sum(x: FloatArray) -> float:
     return float(x.sum())
 
 
-_NONE = np.zeros(0, dtype=np.intp)
-_NONE.flags.writeable = False
-
-
 @functools.cache
 def _guard_kernel() -> ModuleType:
     """`guard_kernel`, imported (numba) on first use."""
@@ -383,25 +379,33 @@ class Simulation:
             if sub > 0:
                 u, w, _ = self._react(obs, nominal, u)
             self._move(u, w, dt / n_sub)
-        # a finite sum means every entry is finite (cheaper than np.isfinite for a few agents)
-        if not math.isfinite(_sum(self.poses)) and not np.all(np.isfinite(self.poses)):
+        finite, moved_any, moved = self._moved(start_poses)
+        if not finite:
             i = int(np.flatnonzero(~np.all(np.isfinite(self.poses), axis=1))[0])
             raise SimulationError(
                 f"agent {i} at t = {self.step_index * dt:.3f} s: pose became {self.poses[i]} "
                 "in the unicycle integration (1)"
             )
-        changed = self.poses != start_poses  # (N, 3)
-        moved_any = int(np.count_nonzero(changed[:, :2])) > 0
         team = None if self.setup.team.uniform_sensor else self.setup.team
         rec.end_step(
             moved_any and blind_closing(start_poses, self.poses, self.setup.footprint, team)
         )
         self.step_index += 1
-        moved = np.flatnonzero(changed.any(axis=1)) if np.count_nonzero(changed) else _NONE
         if moved.size:  # an agent that did not move keeps its footprint sample
             self.engine.sample(self.poses, None if moved.size == self.n else moved.tolist())
         self.engine.deposit(0.5 * dt)
         self._observe()
+
+    def _moved(self, start: FloatArray) -> tuple[bool, bool, np.ndarray]:
+        """(every pose entry finite, some agent's position changed since `start` (N, 3), the
+        agents whose pose changed (intp)): `step_kernel.moved_agents` for a small team on the
+        compiled engine, NumPy otherwise (the same answers)."""
+        if self._compiled_move:
+            return _step_kernel().moved_agents(start, self.poses)
+        finite = bool(np.all(np.isfinite(self.poses)))
+        changed = self.poses != start  # (N, 3)
+        moved_xy = bool(np.any(changed[:, :2]))
+        return finite, moved_xy, np.flatnonzero(np.any(changed, axis=1))
 
     def _record(self) -> None:
         self.recorder.record(

@@ -67,4 +67,31 @@ def guarded_move(
     return new, applied, any_pair, any_cut, speed_max, turn_max
 
 
-__all__ = ["guarded_move"]
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def moved_agents(before: np.ndarray, after: np.ndarray) -> tuple[bool, bool, np.ndarray]:
+    """The end-of-step checks of `Simulation.step` on (N, 3) poses before and after the move:
+    (every entry of `after` finite, some position changed (x or y), the agents whose pose
+    changed, in order (intp)), i.e. np.all(np.isfinite(after)), np.any(after[:, :2] !=
+    before[:, :2]) and np.flatnonzero(np.any(after != before, axis=1))."""
+    n = before.shape[0]
+    finite = True
+    moved_xy = False
+    idx = np.empty(n, dtype=np.intp)
+    m = 0
+    for i in range(n):
+        changed = False
+        for c in range(3):
+            a = after[i, c]
+            if not np.isfinite(a):
+                finite = False
+            if a != before[i, c]:
+                changed = True
+                if c < 2:
+                    moved_xy = True
+        if changed:
+            idx[m] = i
+            m += 1
+    return finite, moved_xy, idx[:m].copy()
+
+
+__all__ = ["guarded_move", "moved_agents"]
