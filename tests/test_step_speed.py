@@ -87,7 +87,7 @@ def _reference_pairs(poses, radius):
 def _run(name, overrides, seed=0, reference=False):
     sim = Simulation(load_scenario(name, overrides), seed)
     if reference:  # the guard and the end-of-step checks step by step, in NumPy
-        sim._compiled_move = False
+        sim.integrator.fused = False
     return sim.run()
 
 

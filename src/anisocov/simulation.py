@@ -26,28 +26,24 @@ per unit time), first order for the cells the sector boundary crosses during a s
 from __future__ import annotations
 
 import contextlib
-import functools
 import math
 import signal
 import threading
 import time as _time
 from collections.abc import Callable, Iterator
-from types import ModuleType
 
 import numpy as np
 
 from .control import AVOID_FULL, AVOID_LINEAR, COVERAGE, TRANSIT
 from .coverage import initial_error
-from .dynamics import unicycle_step
 from .engine import CoverageView, Engine, make_engine
-from .geometry import FloatArray, max_abs
-from .neighbours import DENSE_MAX
+from .geometry import FloatArray
+from .integrator import Integrator
 from .perception import blind_closing, perceive, seen_poses
 from .policies import make_policy
 from .policies.base import Observation, Percept, Policy, PolicyContext
 from .recorder import Recorder, RunRecord
 from .result import RunResult
-from .safety import guard_velocities
 from .scenario import Scenario
 from .setup import PLACEMENT_RESTARTS, Setup, build_setup, initial_poses, place_obstacles
 
@@ -63,33 +59,6 @@ def _sum(x: FloatArray) -> float:
     if x.size <= 64:
         return float(sum(x.ravel().tolist()))
     return float(x.sum())
-
-
-@functools.cache
-def _guard_kernel() -> ModuleType:
-    """`guard_kernel`, imported (numba) on first use."""
-    from . import guard_kernel
-
-    return guard_kernel
-
-
-@functools.cache
-def _step_kernel() -> ModuleType:
-    """`step_kernel`, imported (numba) on first use."""
-    from . import step_kernel
-
-    return step_kernel
-
-
-@functools.cache
-def _no_shapes() -> tuple[FloatArray, FloatArray, np.ndarray]:
-    """The shape arrays of a scenario without polygons, as `guard_kernel.guard` passes them
-    (no walls, no polygon edges, one polygon start)."""
-    no_edges = np.zeros((0, 4))
-    no_edges.flags.writeable = False
-    start = np.zeros(1, dtype=np.int64)
-    start.flags.writeable = False
-    return no_edges, no_edges, start
 
 
 _TERMS = {
@@ -147,24 +116,13 @@ class Simulation:
         self._all_active.flags.writeable = False
         self._no_integrals = np.zeros((self.n, 3))
         self._no_integrals.flags.writeable = False
-        # the guard is on, compiled, over all pairs: `_move_compiled`
-        self._compiled_move = lp.guard and self.engine.name == "numba" and self.n <= DENSE_MAX
-        self._width = su.grid.nx * su.grid.cell  # the rectangle of D [m] (the guard's walls)
-        self._height = su.grid.ny * su.grid.cell
+        self.integrator = Integrator(su, self.n, self.engine.name == "numba")
         self.step_index = 0
         self.wall_time = 0.0
         self.complete = False
         self.interrupted = False
         self.stop_signal: int | None = None
         self._started = False
-
-    @property
-    def _fast_guard(self) -> ModuleType | None:
-        """The compiled guard (`guard_kernel`) when the numba engine runs, else None: the NumPy
-        reference `safety.guard_velocities`. A property, so checkpoints hold no module."""
-        if self.engine.name != "numba":
-            return None
-        return _guard_kernel()
 
     @property
     def q_total(self) -> FloatArray:
@@ -267,88 +225,15 @@ class Simulation:
 
     # ------------------------------------------------------------------------ integration
 
-    def _guard(
-        self, u: FloatArray, w: FloatArray, h_: float
-    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
-        """`safety.guard_velocities` for the current poses with this scenario's limits."""
-        su = self.setup
-        fast = self._fast_guard
-        if su.shapes is not None:  # polygonal domain or obstacles (docs/shapes.md)
-            return self._guard_shapes(u, w, h_, fast)
-        if fast is None:
-            fn = guard_velocities
-        else:  # all pairs compiled for small teams; pairs from a k-d tree beyond
-            fn = fast.guard if self.n <= DENSE_MAX else fast.guard_tree
-        return fn(
-            self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
-            su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
-        )  # fmt: skip
-
-    def _guard_shapes(
-        self, u: FloatArray, w: FloatArray, h_: float, fast: ModuleType | None
-    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
-        """`_guard` with the true polygons and walls of `setup.shapes`."""
-        su = self.setup
-        args = (
-            self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
-            su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
-        )  # fmt: skip
-        if fast is None:
-            return guard_velocities(*args, su.shape_arrays)
-        fn = fast.guard_shapes if self.n <= DENSE_MAX else fast.guard_tree
-        return fn(*args, *su.shape_arrays.astuple())
-
     def _reach(self, u: FloatArray, w: FloatArray) -> float:
-        """Largest speed any agent can actually use this step: |u|, or what the guard lets it
-        move over the whole step (an agent held by the guard needs no sub-steps)."""
-        lp = self.setup.loop
-        fastest = max_abs(u)
-        if not lp.guard or fastest * self.dt <= lp.max_substep:
-            return fastest
-        safe, _, _ = self._guard(u, w, self.dt)
-        return max_abs(safe)
+        """Largest speed any agent can actually use this step (`Integrator.reach`)."""
+        return self.integrator.reach(self.poses, u, w, self.dt)
 
     def _move(self, u: FloatArray, w: FloatArray, h_: float) -> None:
         """Integrate one (sub-)step of (1), through the discrete-time guard when it is on."""
-        if self._compiled_move:
-            self._move_compiled(u, w, h_)
-        else:
-            self._move_reference(u, w, h_)
-
-    def _move_reference(self, u: FloatArray, w: FloatArray, h_: float) -> None:
-        """`_move` step by step: the guard (NumPy, compiled, or compiled over a k-d tree's
-        pairs), then the books of the move."""
-        if self.setup.loop.guard:
-            safe, by_pair, new = self._guard(u, w, h_)
-            cut = safe != u
-            self.recorder.braked(bool(by_pair.any()), bool(cut.any()))
-            self.guarded |= cut
-            self.poses = new
-        else:
-            safe = u
-            self.poses = unicycle_step(self.poses, u, w, h_)
-        applied = np.empty((self.n, 2))  # [safe, w] as columns (np.column_stack, cheaper)
-        applied[:, 0] = safe
-        applied[:, 1] = w
-        self.applied = applied
-        self.recorder.drove(safe, w, h_)
-        self.recorder.account(self.poses)
-
-    def _move_compiled(self, u: FloatArray, w: FloatArray, h_: float) -> None:
-        """`_move` through the compiled guard of a small team: guard and books in one call
-        (`step_kernel.guarded_move`, the same numbers)."""
-        su = self.setup
-        shapes = su.shape_arrays.astuple() if su.shapes is not None else _no_shapes()
-        rec = self.recorder
-        new, applied, any_pair, any_cut, speed_max, turn_max = _step_kernel().guarded_move(
-            self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
-            self._width, self._height, *shapes, self.guarded, rec.motion.path_length,
-        )  # fmt: skip
-        rec.braked(any_pair, any_cut)
-        self.poses = new
-        self.applied = applied
-        rec.drove_maxima(speed_max, turn_max)
-        rec.account(new)
+        self.poses, self.applied = self.integrator.move(
+            self.poses, u, w, h_, self.recorder, self.guarded
+        )
 
     # ------------------------------------------------------------------------- stepping
 
@@ -379,7 +264,7 @@ class Simulation:
             if sub > 0:
                 u, w, _ = self._react(obs, nominal, u)
             self._move(u, w, dt / n_sub)
-        finite, moved_any, moved = self._moved(start_poses)
+        finite, moved_any, moved = self.integrator.moved(start_poses, self.poses)
         if not finite:
             i = int(np.flatnonzero(~np.all(np.isfinite(self.poses), axis=1))[0])
             raise SimulationError(
@@ -395,17 +280,6 @@ class Simulation:
             self.engine.sample(self.poses, None if moved.size == self.n else moved.tolist())
         self.engine.deposit(0.5 * dt)
         self._observe()
-
-    def _moved(self, start: FloatArray) -> tuple[bool, bool, np.ndarray]:
-        """(every pose entry finite, some agent's position changed since `start` (N, 3), the
-        agents whose pose changed (intp)): `step_kernel.moved_agents` for a small team on the
-        compiled engine, NumPy otherwise (the same answers)."""
-        if self._compiled_move:
-            return _step_kernel().moved_agents(start, self.poses)
-        finite = bool(np.all(np.isfinite(self.poses)))
-        changed = self.poses != start  # (N, 3)
-        moved_xy = bool(np.any(changed[:, :2]))
-        return finite, moved_xy, np.flatnonzero(np.any(changed, axis=1))
 
     def _record(self) -> None:
         self.recorder.record(

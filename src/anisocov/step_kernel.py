@@ -1,6 +1,6 @@
 """Compiled (numba) move of one (sub-)step for small teams (issue 16, target (a)).
 
-`Simulation._move` drives the unicycle (1) through the discrete-time guard and then keeps its
+`integrator.Integrator.move` drives the unicycle (1) through the discrete-time guard and keeps its
 books: which agents the guard cut (u_safe != u), whether a pair braked one, the [u, omega] each
 agent drove, the path length sum |u| h and the largest |u|, |omega| (`recorder.Motion`). With
 the compiled guard (`guard_kernel.guard_shapes`, up to `neighbours.DENSE_MAX` agents) that
@@ -41,7 +41,7 @@ def guarded_move(
     Returns (new poses (N, 3), applied (N, 2) = [u_safe, omega], some agent braked by a pair,
     some agent cut (u_safe != u), max |u_safe|, max |omega|) (maxima 0.0 for N = 0); in place,
     guarded (N,) bool |= (u_safe != u) and path_length (N,) += |u_safe| h, as
-    `Simulation._move` and `Recorder.drove` do. Two arrays come back, not the guard's three
+    `Integrator.move_reference` and `Recorder.drove` do. Two arrays come back, not the guard's three
     and a mask: each array returned to Python costs about as much as the bookkeeping.
     """
     safe, by_pair, new = guard_shapes(
