@@ -1,14 +1,13 @@
 """Compiled (numba) move of one (sub-)step for small teams (issue 16, target (a)).
 
-`integrator.Integrator.move` drives the unicycle (1) through the discrete-time guard and keeps its
-books: which agents the guard cut (u_safe != u), whether a pair braked one, the [u, omega] each
-agent drove, the path length sum |u| h and the largest |u|, |omega| (`recorder.Motion`). With
-the compiled guard (`guard_kernel.guard_shapes`, up to `neighbours.DENSE_MAX` agents) that
+`integrator.Integrator.move` drives the unicycle (1) through the discrete-time guard and keeps
+its books: which agents the guard cut (u_safe != u), whether a pair braked one, the [u, omega]
+each agent drove, the path length sum |u| h and the largest |u|, |omega| (`recorder.Motion`).
+With the compiled guard (`guard_kernel.guard_shapes`, up to `neighbours.DENSE_MAX` agents) that
 bookkeeping, a dozen NumPy calls on arrays of four entries, cost more than the guard itself;
 `guarded_move` does both in one call, with the same arithmetic element by element (so the same
 numbers: tests/test_step_speed.py runs whole scenarios both ways). Importing this module
-requires numba.
-"""
+requires numba."""
 
 from __future__ import annotations
 
