@@ -7,12 +7,14 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
 
-from .geometry import FloatArray, outside_rectangle
+from .geometry import FloatArray, max_abs, outside_rectangle
 from .neighbours import DENSE_MAX, nearest_distance
 from .safety import obstacle_gaps
 from .setup import Setup
@@ -102,6 +104,14 @@ class RunRecord:
     frame_times: list[float]
 
 
+@functools.cache
+def _guard_kernel() -> ModuleType:
+    """`guard_kernel`, imported (numba) on first use."""
+    from . import guard_kernel
+
+    return guard_kernel
+
+
 def safety_state(
     pos: FloatArray,
     obstacles: FloatArray,
@@ -117,9 +127,7 @@ def safety_state(
     if shapes is not None:
         return _safety_state_shapes(pos, obstacles, width, height, compiled, shapes)
     if compiled and pos.shape[0] <= DENSE_MAX:
-        from . import guard_kernel
-
-        dmin, g, out = guard_kernel.safety_state(pos, obstacles, width, height)
+        dmin, g, out = _guard_kernel().safety_state(pos, obstacles, width, height)
         return float(dmin), float(g), bool(out)
     dmin = nearest_distance(pos)  # inf for fewer than two agents
     g = float(obstacle_gaps(pos, obstacles).min()) if obstacles.size else math.inf
@@ -166,6 +174,9 @@ class Recorder:
         self.frames: list[FloatArray] = []
         self.frame_times: list[float] = []
         self._pending_jumps = np.zeros(n, dtype=bool)
+        self._jumps_pending = False  # some activation since the last record
+        self._no_jumps = np.zeros(n, dtype=bool)
+        self._no_jumps.flags.writeable = False
         self._below = self._inside = self._outside = self._braked = False
         self._limited = self._speed = self._turn = False
         self._accounted: tuple[FloatArray, tuple[bool, bool, bool]] | None = None
@@ -191,9 +202,10 @@ class Recorder:
     def account(self, poses: FloatArray) -> None:
         """Fold the safety state of poses (N, 3) into this step's flags and the minima."""
         pos = poses[:, :2]
-        if self._accounted is None or not np.array_equal(self._accounted[0], pos):
-            self._accounted = (pos.copy(), self._state(pos))  # else: nobody moved
-        below, inside, outside = self._accounted[1]
+        last = self._accounted
+        if last is None or last[0].shape != pos.shape or np.count_nonzero(last[0] != pos):
+            last = self._accounted = (pos.copy(), self._state(pos))  # else: nobody moved
+        below, inside, outside = last[1]
         self._below |= below
         self._inside |= inside
         self._outside |= outside
@@ -243,6 +255,7 @@ class Recorder:
         """A supervisor activation at t that moved `jumped` at once, each this far [m]."""
         self.trace.activations.append(t)
         self._pending_jumps[jumped] = True
+        self._jumps_pending = True
         self.motion.jump_length[jumped] += distances
 
     def drove(self, u: FloatArray, omega: FloatArray, h: float) -> None:
@@ -251,8 +264,16 @@ class Recorder:
         speed = np.abs(u)
         m.path_length += speed * h
         if speed.size:
-            m.speed_max = max(m.speed_max, float(speed.max()))
-            m.turn_rate_max = max(m.turn_rate_max, float(np.abs(omega).max()))
+            m.speed_max = max(m.speed_max, max_abs(u))
+            m.turn_rate_max = max(m.turn_rate_max, max_abs(omega))
+
+    def drove_maxima(self, speed_max: float, turn_max: float) -> None:
+        """`drove` for a caller that has added |u| h to `motion.path_length` itself
+        (`step_kernel.guarded_move`): fold in the (sub-)step's largest |u|, |omega|."""
+        if self.n:
+            m = self.motion
+            m.speed_max = max(m.speed_max, speed_max)
+            m.turn_rate_max = max(m.turn_rate_max, turn_max)
 
     def record(
         self, t: float, poses: FloatArray, u: FloatArray, omega: FloatArray, mode: np.ndarray,
@@ -267,8 +288,12 @@ class Recorder:
         tr.mode.append(mode.copy())
         tr.normalized_error.append(normalized_error)
         tr.covered_fraction.append(covered_fraction)
-        tr.jumped.append(self._pending_jumps.copy())
-        self._pending_jumps[:] = False
+        if self._jumps_pending:
+            tr.jumped.append(self._pending_jumps.copy())
+            self._pending_jumps[:] = False
+            self._jumps_pending = False
+        else:  # no jump since the last record: one shared read-only row (the result copies)
+            tr.jumped.append(self._no_jumps)
 
     def observe(
         self, step: int, q_total: FloatArray, normalized_error: float, covered_fraction: float

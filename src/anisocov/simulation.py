@@ -31,28 +31,34 @@ import signal
 import threading
 import time as _time
 from collections.abc import Callable, Iterator
-from types import ModuleType
 
 import numpy as np
 
 from .control import AVOID_FULL, AVOID_LINEAR, COVERAGE, TRANSIT
 from .coverage import initial_error
-from .dynamics import unicycle_step
 from .engine import CoverageView, Engine, make_engine
 from .geometry import FloatArray
-from .neighbours import DENSE_MAX
+from .integrator import Integrator
 from .perception import blind_closing, perceive, seen_poses
 from .policies import make_policy
 from .policies.base import Observation, Percept, Policy, PolicyContext
 from .recorder import Recorder, RunRecord
 from .result import RunResult
-from .safety import guard_velocities
 from .scenario import Scenario
 from .setup import PLACEMENT_RESTARTS, Setup, build_setup, initial_poses, place_obstacles
 
 
 class SimulationError(RuntimeError):
     """A run that cannot go on (a non-finite state); the message names agent, time and term."""
+
+
+def _sum(x: FloatArray) -> float:
+    """Sum of all entries of a small array as a Python float (finite iff every entry is,
+    unless it overflows; callers then look entry by entry): Python's sum of the entries for
+    a few agents, cheaper than the NumPy reduction."""
+    if x.size <= 64:
+        return float(sum(x.ravel().tolist()))
+    return float(x.sum())
 
 
 _TERMS = {
@@ -110,22 +116,13 @@ class Simulation:
         self._all_active.flags.writeable = False
         self._no_integrals = np.zeros((self.n, 3))
         self._no_integrals.flags.writeable = False
+        self.integrator = Integrator(su, self.n, self.engine.name == "numba")
         self.step_index = 0
         self.wall_time = 0.0
         self.complete = False
         self.interrupted = False
         self.stop_signal: int | None = None
         self._started = False
-
-    @property
-    def _fast_guard(self) -> ModuleType | None:
-        """The compiled guard (`guard_kernel`) when the numba engine runs, else None: the NumPy
-        reference `safety.guard_velocities`. A property, so checkpoints hold no module."""
-        if self.engine.name != "numba":
-            return None
-        from . import guard_kernel
-
-        return guard_kernel
 
     @property
     def q_total(self) -> FloatArray:
@@ -193,7 +190,7 @@ class Simulation:
         return u, w, mode
 
     def _check_finite(self, u: FloatArray, w: FloatArray, mode: np.ndarray) -> None:
-        if math.isfinite(float(np.sum(u)) + float(np.sum(w))):
+        if math.isfinite(_sum(u) + _sum(w)):
             return  # a finite sum means every entry is finite; otherwise look entry by entry
         t = self.step_index * self.dt
         for name, arr in (("u", u), ("omega", w)):
@@ -209,6 +206,8 @@ class Simulation:
 
     def _supervise(self) -> None:
         """The policy's centralised layer; jumps move agents at once (their samples anew)."""
+        if not self.policy.supervises(self.step_index):
+            return  # the policy would return None and change nothing
         self.memory.resyncs = True
         try:
             act = self.policy.supervise(self._observation(self._no_integrals))
@@ -226,60 +225,15 @@ class Simulation:
 
     # ------------------------------------------------------------------------ integration
 
-    def _guard(
-        self, u: FloatArray, w: FloatArray, h_: float
-    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
-        """`safety.guard_velocities` for the current poses with this scenario's limits."""
-        su = self.setup
-        fast = self._fast_guard
-        if su.shapes is not None:  # polygonal domain or obstacles (docs/shapes.md)
-            return self._guard_shapes(u, w, h_, fast)
-        if fast is None:
-            fn = guard_velocities
-        else:  # all pairs compiled for small teams; pairs from a k-d tree beyond
-            fn = fast.guard if self.n <= DENSE_MAX else fast.guard_tree
-        return fn(
-            self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
-            su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
-        )  # fmt: skip
-
-    def _guard_shapes(
-        self, u: FloatArray, w: FloatArray, h_: float, fast: ModuleType | None
-    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
-        """`_guard` with the true polygons and walls of `setup.shapes`."""
-        su = self.setup
-        args = (
-            self.poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
-            su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell,
-        )  # fmt: skip
-        if fast is None:
-            return guard_velocities(*args, su.shape_arrays)
-        fn = fast.guard_shapes if self.n <= DENSE_MAX else fast.guard_tree
-        return fn(*args, *su.shape_arrays.astuple())
-
     def _reach(self, u: FloatArray, w: FloatArray) -> float:
-        """Largest speed any agent can actually use this step: |u|, or what the guard lets it
-        move over the whole step (an agent held by the guard needs no sub-steps)."""
-        lp = self.setup.loop
-        fastest = float(np.max(np.abs(u), initial=0.0))
-        if not lp.guard or fastest * self.dt <= lp.max_substep:
-            return fastest
-        safe, _, _ = self._guard(u, w, self.dt)
-        return float(np.max(np.abs(safe), initial=0.0))
+        """Largest speed any agent can actually use this step (`Integrator.reach`)."""
+        return self.integrator.reach(self.poses, u, w, self.dt)
 
     def _move(self, u: FloatArray, w: FloatArray, h_: float) -> None:
         """Integrate one (sub-)step of (1), through the discrete-time guard when it is on."""
-        if self.setup.loop.guard:
-            safe, by_pair, new = self._guard(u, w, h_)
-            self.recorder.braked(bool(np.any(by_pair)), bool(np.any(safe != u)))
-            self.guarded |= safe != u
-            self.poses = new
-        else:
-            safe = u
-            self.poses = unicycle_step(self.poses, u, w, h_)
-        self.applied = np.column_stack([safe, w])
-        self.recorder.drove(safe, w, h_)
-        self.recorder.account(self.poses)
+        self.poses, self.applied = self.integrator.move(
+            self.poses, u, w, h_, self.recorder, self.guarded
+        )
 
     # ------------------------------------------------------------------------- stepping
 
@@ -296,9 +250,10 @@ class Simulation:
         obs = self._observation(a)
         nominal = self.policy.nominal(obs)
         u, w, mode = self._react(obs, nominal, self.u)
-        avoiding = (mode == AVOID_FULL) | (mode == AVOID_LINEAR)
-        was = (self.mode == AVOID_FULL) | (self.mode == AVOID_LINEAR)
-        rec.sign_flips(int((avoiding & was & (np.sign(u) * np.sign(self.u) < 0)).sum()))
+        if np.count_nonzero(mode) and np.count_nonzero(self.mode):  # else all cover (or did)
+            avoiding = (mode == AVOID_FULL) | (mode == AVOID_LINEAR)
+            was = (self.mode == AVOID_FULL) | (self.mode == AVOID_LINEAR)
+            rec.sign_flips(int((avoiding & was & (np.sign(u) * np.sign(self.u) < 0)).sum()))
         self.u, self.omega, self.mode = u, w, mode
         if self.step_index % lp.record_every == 0:
             self._record()
@@ -309,19 +264,18 @@ class Simulation:
             if sub > 0:
                 u, w, _ = self._react(obs, nominal, u)
             self._move(u, w, dt / n_sub)
-        if not np.all(np.isfinite(self.poses)):
+        finite, moved_any, moved = self.integrator.moved(start_poses, self.poses)
+        if not finite:
             i = int(np.flatnonzero(~np.all(np.isfinite(self.poses), axis=1))[0])
             raise SimulationError(
                 f"agent {i} at t = {self.step_index * dt:.3f} s: pose became {self.poses[i]} "
                 "in the unicycle integration (1)"
             )
-        moved_any = not np.array_equal(start_poses[:, :2], self.poses[:, :2])
         team = None if self.setup.team.uniform_sensor else self.setup.team
         rec.end_step(
             moved_any and blind_closing(start_poses, self.poses, self.setup.footprint, team)
         )
         self.step_index += 1
-        moved = np.flatnonzero(np.any(self.poses != start_poses, axis=1))
         if moved.size:  # an agent that did not move keeps its footprint sample
             self.engine.sample(self.poses, None if moved.size == self.n else moved.tolist())
         self.engine.deposit(0.5 * dt)
