@@ -113,6 +113,13 @@ def _sector_terms(
     return sv, 2.0 * g1 * dx + ang * (dy / d2), 2.0 * g1 * dy - ang * (dx / d2), ang
 
 
+# Largest half-angle alpha for which `sample_one` takes the row-vectorised path: every cell
+# of such a sector has |tan phi| < tan(alpha) <= 0.66, the argument range in which `fast_atan`
+# uses its unreduced rational form (the only one the vectorised loop computes); a cell with
+# |tan phi| > 0.66 has |phi| > atan(0.66) = 0.5829 > alpha and is left out either way.
+ALPHA_ROWS_MAX = 0.58
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def sample_one(
     pose: np.ndarray,
@@ -134,7 +141,134 @@ def sample_one(
     `coverage.sample_footprint` (the apex disc; docs/errata.md).
     pose: (3,); in_domain: (ny*nx,) bool; out_idx: (M,) int32 flat indices; out_s: (M,);
     out_g: (M, 3). Returns -1 if the sector has more than M cells.
+
+    alpha <= ALPHA_ROWS_MAX (the paper's 30 deg): `_sample_one_rows`, else `_sample_one_cells`;
+    the two give the same cells and the same numbers, bit for bit (tests/test_kernels_speed.py).
     """
+    if alpha <= ALPHA_ROWS_MAX and cell * cell > 1e-200:
+        return _sample_one_rows(
+            pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, out_g
+        )
+    return _sample_one_cells(
+        pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, out_g
+    )
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _sample_one_rows(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+) -> int:
+    """`_sample_one_cells` in two passes per grid row: a branch-free pass computes S, its
+    gradient and the membership test for every candidate cell of the row (a loop the compiler
+    vectorises: most of the cost of sampling is its seven divisions per cell), then a scalar
+    pass keeps the members. Every kept cell gets the same operations in the same order as in
+    `_sample_one_cells` (no fused multiply-add: numba compiles without fastmath), so the same
+    bits; needs alpha <= ALPHA_ROWS_MAX (only the unreduced form of `fast_atan` is formed) and
+    cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `_sector_terms`' d^2 branch is moot)."""
+    px, py, th = pose[0], pose[1], pose[2]
+    c = np.cos(th)
+    s_ = np.sin(th)
+    e1x, e1y = math.cos(th - alpha), math.sin(th - alpha)
+    e2x, e2y = math.cos(th + alpha), math.sin(th + alpha)
+    r2 = radius * radius
+    apex2 = cell * cell
+    row_lo = max(0, math.floor((py - radius - y0) / cell) - 1)
+    row_hi = min(ny - 1, math.floor((py + radius - y0) / cell) + 1)
+    width = min(nx, math.ceil(2.0 * radius / cell) + 8)
+    r_sv = np.empty(width)
+    r_gx = np.empty(width)
+    r_gy = np.empty(width)
+    r_an = np.empty(width)
+    r_in = np.empty(width, dtype=np.bool_)
+    k = 0
+    for row in range(row_lo, row_hi + 1):
+        yc = y0 + (row + 0.5) * cell
+        dy = yc - py
+        lo, hi = _row_interval(px, dy, r2, e1x, e1y, e2x, e2y)
+        if lo > hi:
+            continue
+        c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
+        c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
+        base = row * nx
+        m = c_hi - c_lo + 1
+        if m > width:  # cannot happen for a sector on the grid; the exact path if it did
+            return _sample_one_cells(
+                pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, out_g
+            )
+        for t in range(m):  # branch-free: vectorised
+            col = c_lo + t
+            dx = x0 + (col + 0.5) * cell - px
+            d2 = dx * dx + dy * dy
+            bx = c * dx + s_ * dy
+            x = (c * dy - s_ * dx) / bx
+            z = x * x
+            p = (((_AT_P[0] * z + _AT_P[1]) * z + _AT_P[2]) * z + _AT_P[3]) * z + _AT_P[4]
+            q = ((((z + _AT_Q[0]) * z + _AT_Q[1]) * z + _AT_Q[2]) * z + _AT_Q[3]) * z + _AT_Q[4]
+            phi = x * (z * p / q) + x
+            i1 = 1.0 / (r2 - d2)
+            i2 = 1.0 / (alpha - phi)
+            i3 = 1.0 / (alpha + phi)
+            sv = 1.0 / (i1 + i2 + i3)
+            f1 = sv * i1
+            f2 = sv * i2
+            f3 = sv * i3
+            g1 = f1 * f1
+            ang = f3 * f3 - f2 * f2
+            tt = ang / d2
+            r_sv[t] = sv
+            r_gx[t] = 2.0 * g1 * dx + tt * dy
+            r_gy[t] = 2.0 * g1 * dy - tt * dx
+            r_an[t] = -ang
+            r_in[t] = (
+                in_domain[base + col]
+                & (d2 < r2)
+                & (d2 >= apex2)
+                & (bx > 0.0)
+                & (abs(x) <= 0.66)
+                & (abs(phi) < alpha)
+            )
+        for t in range(m):
+            if not r_in[t]:
+                continue
+            if k >= out_idx.shape[0]:
+                return -1  # buffer too small: the caller raises
+            out_idx[k] = base + c_lo + t
+            out_s[k] = r_sv[t]
+            out_g[k, 0] = r_gx[t]
+            out_g[k, 1] = r_gy[t]
+            out_g[k, 2] = r_an[t]
+            k += 1
+    return k
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _sample_one_cells(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+) -> int:
+    """`sample_one` cell by cell (any alpha < pi/2): the exact membership test of the NumPy
+    path (d^2 < R^2, d >= cell, |phi| < alpha, in D) on each candidate cell of each row."""
     px, py, th = pose[0], pose[1], pose[2]
     c = np.cos(th)
     s_ = np.sin(th)
