@@ -52,3 +52,60 @@ def test_sample_one_takes_the_cell_path_for_wide_sectors() -> None:
         res.append((k, _bits(s[:k]).copy()))
     assert res[0][0] == res[1][0] > 0
     assert np.array_equal(res[0][1], res[1][1])
+
+
+def _random_samples(
+    n: int, nx: int, ny: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(idx (n, M), s (n, M), counts (n,), dom) of n sectors sampled at random poses."""
+    rng = np.random.default_rng(seed)
+    cap, cell = 3000, 0.1
+    dom = np.ones(nx * ny, dtype=bool)
+    idx, s = np.zeros((n, cap), np.int32), np.zeros((n, cap))
+    g, counts = np.zeros((n, cap, 3)), np.zeros(n, np.int64)
+    poses = np.column_stack(
+        [rng.uniform(0, nx * cell, n), rng.uniform(0, ny * cell, n), rng.uniform(-4, 4, n)]
+    )
+    K.sample_all(poses, np.arange(n), 3.0, 0.5, 0.0, 0.0, cell, nx, ny, dom, idx, s, g, counts)
+    counts[3] = 0  # an agent with no cell in D
+    return idx, s, counts, dom
+
+
+def _old_banded(
+    q: np.ndarray, idx: np.ndarray, s: np.ndarray, counts: np.ndarray, w: float, c: float,
+    band_cells: int, nbands: int,
+) -> tuple[float, int]:  # fmt: skip
+    """The banded deposit as it was: every agent tested in every band (`_deposit_band`)."""
+    de = np.zeros(nbands)
+    dn = np.zeros(nbands, dtype=np.int64)
+    for b in range(nbands):
+        lo = b * band_cells
+        de[b], dn[b] = K._deposit_band(q, idx, s, counts, w, c, lo, lo + band_cells)
+    return float(de.sum()), int(dn.sum())
+
+
+@pytest.mark.parametrize("nbands", [1, 7, 64])
+def test_banded_passes_from_band_lists_match_the_all_agents_scan(nbands: int) -> None:
+    """`deposit_banded` and `gather_deposit_banded`, which visit each band's agents from
+    `band_spans`, give the Q, levels, dE and covered count of the scan over all agents."""
+    nx, ny = 180, 150
+    idx, s, counts, _ = _random_samples(90, nx, ny, seed=nbands)
+    rows = -(-ny // nbands)
+    band_cells, nb_ = rows * nx, -(-ny // rows)
+    q0 = np.random.default_rng(1).uniform(0, 1.2, nx * ny)
+    q_ref = q0.copy()
+    lev_ref = np.zeros_like(s)
+    K.gather_shared(q_ref, idx, counts, lev_ref)
+    ref = _old_banded(q_ref, idx, s, counts, 0.3, 1.0, band_cells, nb_)
+    q_new = q0.copy()
+    lev_new = np.zeros_like(s)
+    got = K.gather_deposit_banded(q_new, idx, s, counts, 0.3, 1.0, band_cells, nb_, lev_new)
+    assert (float(got[0]), int(got[1])) == ref
+    assert np.array_equal(_bits(q_new), _bits(q_ref))
+    for i in range(counts.shape[0]):
+        k = counts[i]
+        assert np.array_equal(_bits(lev_new[i, :k]), _bits(lev_ref[i, :k]))
+    ref2 = _old_banded(q_ref, idx, s, counts, 0.3, 1.0, band_cells, nb_)
+    got2 = K.deposit_banded(q_new, idx, s, counts, 0.3, 1.0, band_cells, nb_)
+    assert (float(got2[0]), int(got2[1])) == ref2
+    assert np.array_equal(_bits(q_new), _bits(q_ref))

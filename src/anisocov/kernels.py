@@ -875,6 +875,76 @@ def _deposit_band(
     return de, dn
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def band_spans(
+    idx: np.ndarray, counts: np.ndarray, band_cells: int, nbands: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Which agents' samples fall in which band, as lists per band (compressed rows):
+    (start (nbands+1,), agent (P,), k0 (P,), k1 (P,)): band b holds the pairs
+    start[b]..start[b+1]-1, agent[p]'s samples k0[p]..k1[p]-1, agents in index order.
+
+    An agent meets only the bands from its first sample's to its last's (samples are sorted
+    by flat index), so the banded passes visit ~3 (agent, band) pairs per agent instead of
+    testing all N agents in each of the bands (N * nbands scattered reads of idx)."""
+    n = counts.shape[0]
+    start = np.zeros(nbands + 1, dtype=np.int64)
+    for i in range(n):
+        k = counts[i]
+        if k <= 0:
+            continue
+        for b in range(idx[i, 0] // band_cells, idx[i, k - 1] // band_cells + 1):
+            start[b + 1] += 1
+    for b in range(nbands):
+        start[b + 1] += start[b]
+    total = start[nbands]
+    agent = np.empty(total, dtype=np.int64)
+    k0 = np.empty(total, dtype=np.int64)
+    k1 = np.empty(total, dtype=np.int64)
+    fill = start[:nbands].copy()
+    for i in range(n):
+        k = counts[i]
+        if k <= 0:
+            continue
+        row = idx[i, :k]
+        b0 = idx[i, 0] // band_cells
+        b1 = idx[i, k - 1] // band_cells
+        lo = 0
+        for b in range(b0, b1 + 1):
+            hi = k if b == b1 else int(np.searchsorted(row, (b + 1) * band_cells))
+            p = fill[b]
+            agent[p] = i
+            k0[p] = lo
+            k1[p] = hi
+            fill[b] = p + 1
+            lo = hi
+    return start, agent, k0, k1
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _deposit_band_spans(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    weight: float,
+    c_star: float | np.ndarray,
+    start: np.ndarray,
+    agent: np.ndarray,
+    k0: np.ndarray,
+    k1: np.ndarray,
+    b: int,
+) -> tuple[float, int]:
+    """`_deposit_band` from the band's (agent, k0, k1) list of `band_spans`: the same deposits
+    in the same order (an agent with no sample in the band added 0 there), so the same bits."""
+    de = 0.0
+    dn = 0
+    for p in range(start[b], start[b + 1]):
+        i = agent[p]
+        d_e, d_n = _deposit_range(q, idx[i], s[i], k0[p], k1[p], weight, c_star)
+        de += d_e
+        dn += d_n
+    return de, dn
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 def deposit_banded(
     q: np.ndarray,
@@ -890,12 +960,13 @@ def deposit_banded(
     consecutive flat cells (whole rows), each band is one task, and within a band the agents
     are taken in index order. A cell lies in one band, so no two threads write it, and every
     cell receives its deposits in the same order as in `deposit_all`: Q is bit-for-bit the
-    same; only the order in which dE is summed differs."""
+    same; only the order in which dE is summed differs. The agents of each band come from
+    `band_spans` (the same pass as `_deposit_band`, without testing every agent)."""
+    start, agent, k0, k1 = band_spans(idx, counts, band_cells, nbands)
     de = np.zeros(nbands)
     dn = np.zeros(nbands, dtype=np.int64)
     for b in nb.prange(nbands):
-        lo = b * band_cells
-        de[b], dn[b] = _deposit_band(q, idx, s, counts, weight, c_star, lo, lo + band_cells)
+        de[b], dn[b] = _deposit_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b)
     return de.sum(), dn.sum()
 
 
@@ -916,16 +987,15 @@ def gather_deposit_banded(
     while it is still in cache. levels (N, M) is what `gather_shared` gives before the
     deposit, Q after it is `deposit_banded`'s, bit for bit; returns (dE / cell_area, covered +).
     """
+    start, agent, k0, k1 = band_spans(idx, counts, band_cells, nbands)
     de = np.zeros(nbands)
     dn = np.zeros(nbands, dtype=np.int64)
     for b in nb.prange(nbands):
-        lo = b * band_cells
-        hi = lo + band_cells
-        for i in range(counts.shape[0]):
-            k0, k1 = _band_span(idx, counts, i, lo, hi)
-            for k in range(k0, k1):
+        for p in range(start[b], start[b + 1]):
+            i = agent[p]
+            for k in range(k0[p], k1[p]):
                 levels[i, k] = q[idx[i, k]]
-        de[b], dn[b] = _deposit_band(q, idx, s, counts, weight, c_star, lo, hi)
+        de[b], dn[b] = _deposit_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b)
     return de.sum(), dn.sum()
 
 
