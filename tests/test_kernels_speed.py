@@ -109,3 +109,29 @@ def test_banded_passes_from_band_lists_match_the_all_agents_scan(nbands: int) ->
     got2 = K.deposit_banded(q_new, idx, s, counts, 0.3, 1.0, band_cells, nb_)
     assert (float(got2[0]), int(got2[1])) == ref2
     assert np.array_equal(_bits(q_new), _bits(q_ref))
+
+
+def test_grid_neighbour_search_matches_the_k_d_tree() -> None:
+    """`neighbours.close_pairs` / `nearest_distance` for large teams (the compiled grid) give
+    the k-d tree's pairs, in its sorted order, and its smallest distance, bit for bit; also
+    with ties, duplicates and a cluster in a wide spread (the tree fallback)."""
+    from scipy.spatial import cKDTree
+
+    from anisocov import neighbours
+
+    rng = np.random.default_rng(3)
+    for t in range(60):
+        n = int(rng.integers(neighbours.DENSE_MAX + 1, 1500))
+        pos = rng.uniform(0, rng.uniform(5, 400), (n, 2))
+        if t % 3 == 0:
+            pos = np.round(pos, 1)  # ties and duplicate points
+        if t % 4 == 0:
+            pos[: n // 2] *= 1e-3  # a tight cluster in a wide spread
+        radius = float(rng.uniform(0.1, 15))
+        ref = cKDTree(pos).query_pairs(radius, output_type="ndarray").reshape(-1, 2)
+        ref = ref[np.lexsort((ref[:, 1], ref[:, 0]))]
+        got = neighbours.close_pairs(pos, radius)
+        assert got.dtype == np.intp
+        assert np.array_equal(got, ref)
+        nearest = float(cKDTree(pos).query(pos, k=2)[0][:, 1].min())
+        assert neighbours.nearest_distance(pos) == nearest

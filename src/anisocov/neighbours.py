@@ -1,12 +1,17 @@
 """Neighbour search: pairs of agents within a distance, without an N^2 cost for large teams.
 
 For small teams a dense distance matrix is fastest (no tree to build); beyond `DENSE_MAX`
-agents a k-d tree (scipy.spatial.cKDTree) answers the same queries in O(N log N).
+agents `close_pairs` and `nearest_distance` bin the points on a grid (compiled, O(N):
+`guard_kernel.grid_close_pairs`, `grid_nearest_distance`) when numba is installed, else, and
+where the points are too spread out for a grid, a k-d tree (scipy.spatial.cKDTree) answers
+the same queries in O(N log N), with the same pairs and distances.
 """
 
 from __future__ import annotations
 
+import importlib.util
 from functools import lru_cache
+from types import ModuleType
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -26,6 +31,24 @@ def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
     return i, j
 
 
+@lru_cache(maxsize=1)
+def _compiled() -> ModuleType | None:
+    """The compiled grid search (`guard_kernel`), or None without numba."""
+    if importlib.util.find_spec("numba") is None:
+        return None
+    from . import guard_kernel
+
+    return guard_kernel
+
+
+def _gridded(pos: FloatArray) -> ModuleType | None:
+    """The compiled module when it can take these points (finite), else None."""
+    fast = _compiled()
+    if fast is None or not np.isfinite(pos).all():
+        return None
+    return fast
+
+
 def close_pairs(pos: FloatArray, radius: float) -> np.ndarray:
     """(P, 2) index pairs i < j with |p_i - p_j| < radius, sorted. pos: (N, 2)."""
     n = pos.shape[0]
@@ -36,6 +59,11 @@ def close_pairs(pos: FloatArray, radius: float) -> np.ndarray:
         d2 = (pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2
         keep = d2 < radius * radius
         return np.column_stack([i[keep], j[keep]])
+    fast = _gridded(pos)
+    if fast is not None:
+        found, ok = fast.grid_close_pairs(np.ascontiguousarray(pos, dtype=np.float64), radius)
+        if ok:
+            return np.asarray(found, dtype=np.intp)
     pairs = cKDTree(pos).query_pairs(radius, output_type="ndarray")
     if pairs.size:
         pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
@@ -59,4 +87,9 @@ def nearest_distance(pos: FloatArray) -> float:
     if n <= DENSE_MAX:
         i, j = _upper_pairs(n)
         return float(np.sqrt(((pos[i] - pos[j]) ** 2).sum(axis=1).min()))
+    fast = _gridded(pos)
+    if fast is not None:
+        d, ok = fast.grid_nearest_distance(np.ascontiguousarray(pos, dtype=np.float64))
+        if ok:
+            return float(d)
     return float(nearest_each(pos).min())
