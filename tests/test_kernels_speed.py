@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from anisocov.engine import NumbaEngine
+
 K = pytest.importorskip("anisocov.kernels")
 
 
@@ -135,3 +137,65 @@ def test_grid_neighbour_search_matches_the_k_d_tree() -> None:
         assert np.array_equal(got, ref)
         nearest = float(cKDTree(pos).query(pos, k=2)[0][:, 1].min())
         assert neighbours.nearest_distance(pos) == nearest
+
+
+def test_close_gather_open_in_one_pass_is_the_two_passes() -> None:
+    """`close_gather_deposit_banded` == `deposit_banded` then `gather_deposit_banded`."""
+    nx, ny = 170, 140
+    idx, s, counts, _ = _random_samples(80, nx, ny, seed=11)
+    rows = -(-ny // 16)
+    band_cells, nbands = rows * nx, -(-ny // rows)
+    q0 = np.random.default_rng(2).uniform(0, 1.1, nx * ny)
+    q_ref, lev_ref = q0.copy(), np.zeros_like(s)
+    c_ref = K.deposit_banded(q_ref, idx, s, counts, 0.02, 1.0, band_cells, nbands)
+    o_ref = K.gather_deposit_banded(q_ref, idx, s, counts, 0.03, 1.0, band_cells, nbands, lev_ref)
+    q_new, lev_new = q0.copy(), np.zeros_like(s)
+    got = K.close_gather_deposit_banded(
+        q_new, idx, s, counts, 0.02, 0.03, 1.0, band_cells, nbands, lev_new
+    )
+    assert (got[0], got[1]) == (c_ref[0], c_ref[1])
+    assert (got[2], got[3]) == (o_ref[0], o_ref[1])
+    assert np.array_equal(_bits(q_new), _bits(q_ref))
+    for i in range(counts.shape[0]):
+        assert np.array_equal(_bits(lev_new[i, : counts[i]]), _bits(lev_ref[i, : counts[i]]))
+
+
+def _team_engine(n: int) -> tuple[NumbaEngine, np.ndarray]:
+    from anisocov.coverage import Grid
+    from anisocov.sensing import Footprint
+
+    rng = np.random.default_rng(5)
+    grid = Grid.rectangle(40.0, 30.0, 0.1)
+    poses = np.column_stack([rng.uniform(0, 40, n), rng.uniform(0, 30, n), rng.uniform(-3, 3, n)])
+    return NumbaEngine(grid, Footprint(3.0, 0.5), n, 1.0, own=False), poses
+
+
+def test_pending_close_gives_the_numbers_of_an_immediate_close() -> None:
+    """A shared-Q engine with many agents defers its closing deposit; reading Q in between
+    (which makes it at once) or not (the fused pass) gives the same Q, E, covered count and
+    integrals (18), bit for bit, over a few steps with moves and a partial resample."""
+    from anisocov.engine import PARALLEL_MIN_AGENTS
+
+    n = PARALLEL_MIN_AGENTS + 6
+    runs = []
+    for read_between in (True, False):
+        eng, poses = _team_engine(n)
+        eng.sample(poses)
+        out = []
+        for step in range(4):
+            a, after = eng.integrals_then_deposit(poses[:, 2], 0.05)
+            eng.commit(after)
+            poses = poses + np.array([0.07, -0.04, 0.05])
+            who = None if step % 2 == 0 else list(range(0, n, 3))
+            eng.sample(poses, who)
+            eng.deposit(0.05)
+            assert eng._pending == 0.05
+            if read_between:
+                _ = eng.q_total
+            out.append(a)
+        q = eng.q_total.copy()
+        runs.append((np.array(out), q, eng.error, eng.n_covered))
+    (a1, q1, e1, n1), (a2, q2, e2, n2) = runs
+    assert np.array_equal(_bits(a1), _bits(a2))
+    assert np.array_equal(_bits(q1), _bits(q2))
+    assert (e1, n1) == (e2, n2)

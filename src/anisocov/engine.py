@@ -326,9 +326,18 @@ class NumbaEngine(Engine):
     """Compiled kernels over sector cells, with per-agent buffers of fixed capacity.
 
     In `own` memory mode Q_i is not stored as N full grids but on tiles (`TiledOwnMemory`).
+
+    A pending close: with many agents and shared Q, `deposit` (the closing half of a step)
+    is only noted, and made by whoever next needs Q, E or the samples: reading `q_total`,
+    `error` or `n_covered`, `sample`, pickling; or by the next `integrals_then_deposit`, which
+    then makes it in the same banded pass as the opening half (`kernels.
+    close_gather_deposit_banded`: the same operations per cell in the same order, so the same
+    bits as the two passes). Nothing outside can see the difference; a loop that reads none of
+    them between the two halves saves one pass over Q per step.
     """
 
     name = "numba"
+    _pending: float | None = None  # weight of a closing deposit not yet made (None: none)
 
     def __init__(
         self,
@@ -372,7 +381,58 @@ class NumbaEngine(Engine):
         self._scratch_s = np.zeros(cap)
         self._scratch_g = np.zeros((cap, 3))
 
+    @property
+    def q_total(self) -> FloatArray:
+        """(ny*nx,) Q, with any pending closing deposit made."""
+        if self._pending is not None:
+            self._flush()
+        return self._q
+
+    @q_total.setter
+    def q_total(self, value: FloatArray) -> None:
+        self._pending = None
+        self._q = value
+
+    @property
+    def error(self) -> float:
+        """Running E (6), with any pending closing deposit made."""
+        if self._pending is not None:
+            self._flush()
+        return self._error
+
+    @error.setter
+    def error(self, value: float) -> None:
+        if self._pending is not None:
+            self._flush()
+        self._error = value
+
+    @property
+    def n_covered(self) -> int:
+        """Cells of D with Q >= C*, with any pending closing deposit made."""
+        if self._pending is not None:
+            self._flush()
+        return self._n_covered
+
+    @n_covered.setter
+    def n_covered(self, value: int) -> None:
+        if self._pending is not None:
+            self._flush()
+        self._n_covered = value
+
+    def _flush(self) -> None:
+        """Make the pending closing deposit (`deposit_banded`, as `deposit` would have)."""
+        weight, self._pending = self._pending, None
+        assert weight is not None
+        de, dn = self._k.deposit_banded(
+            self._q, self.idx, self.s, self.counts, weight, self.target, self._band_cells,
+            self._nbands,
+        )  # fmt: skip
+        self._error += de * self.grid.cell_area
+        self._n_covered += dn
+
     def __getstate__(self) -> dict[str, object]:
+        if self._pending is not None:
+            self._flush()
         state = self.__dict__.copy()
         del state["_k"]  # a module: re-imported on unpickling
         return state
@@ -380,10 +440,15 @@ class NumbaEngine(Engine):
     def __setstate__(self, state: dict[str, object]) -> None:
         from . import kernels
 
+        for name in ("q_total", "error", "n_covered"):  # a checkpoint from before the pending
+            if name in state:  # close stored them as plain attributes
+                state["_" + name if name != "q_total" else "_q"] = state.pop(name)
         self.__dict__.update(state)
         self._k = kernels
 
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
+        if self._pending is not None:  # the pending close deposits the samples it was given
+            self._flush()
         who = self._all if agents is None else np.asarray(agents, dtype=np.int64)
         g, fp = self.grid, self.sector
         if self.occlusion is not None:
@@ -433,6 +498,11 @@ class NumbaEngine(Engine):
         return self.n >= PARALLEL_MIN_AGENTS
 
     def deposit(self, weight: float) -> None:
+        if self._parallel() and self.memory.fused:  # shared Q: a pending close (class doc)
+            if self._pending is not None:
+                self._flush()
+            self._pending = weight
+            return
         if self._parallel():
             de, dn = self._k.deposit_banded(
                 self.q_total, self.idx, self.s, self.counts, weight, self.target,
@@ -452,11 +522,21 @@ class NumbaEngine(Engine):
         if not (self.memory.fused and self._parallel()):
             return super().integrals_then_deposit(theta, weight)
         # many agents, shared Q: one banded pass reads the levels and deposits (Q stays in cache)
+        # and makes a pending close first (the same samples: nothing resampled since)
         g = self.grid
-        de, dn = self._k.gather_deposit_banded(
-            self.q_total, self.idx, self.s, self.counts, weight, self.target, self._band_cells,
-            self._nbands, self._levels,
-        )  # fmt: skip
+        if self._pending is not None:
+            w_close, self._pending = self._pending, None
+            dc, nc, de, dn = self._k.close_gather_deposit_banded(
+                self._q, self.idx, self.s, self.counts, w_close, weight, self.target,
+                self._band_cells, self._nbands, self._levels,
+            )  # fmt: skip
+            self._error += dc * g.cell_area
+            self._n_covered += nc
+        else:
+            de, dn = self._k.gather_deposit_banded(
+                self._q, self.idx, self.s, self.counts, weight, self.target, self._band_cells,
+                self._nbands, self._levels,
+            )  # fmt: skip
         self._k.integrals_all_parallel(
             self._levels, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
             self.target, g.cell_area, self._out,

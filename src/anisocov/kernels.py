@@ -999,6 +999,39 @@ def gather_deposit_banded(
     return de.sum(), dn.sum()
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def close_gather_deposit_banded(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    counts: np.ndarray,
+    w_close: float,
+    w_open: float,
+    c_star: float | np.ndarray,
+    band_cells: int,
+    nbands: int,
+    levels: np.ndarray,
+) -> tuple[float, int, float, int]:
+    """`deposit_banded(w_close)` then `gather_deposit_banded(w_open)` with the same samples, in
+    one pass over Q: in each band the closing deposits of all agents, then their levels, then
+    the opening deposits. Every cell sees the same operations in the same order as in the two
+    passes and each band's sums are formed as there, so Q, levels and both (dE / cell_area,
+    covered +) are the same bits: returns (dE_close, dn_close, dE_open, dn_open)."""
+    start, agent, k0, k1 = band_spans(idx, counts, band_cells, nbands)
+    dc = np.zeros(nbands)
+    nc = np.zeros(nbands, dtype=np.int64)
+    de = np.zeros(nbands)
+    dn = np.zeros(nbands, dtype=np.int64)
+    for b in nb.prange(nbands):
+        dc[b], nc[b] = _deposit_band_spans(q, idx, s, w_close, c_star, start, agent, k0, k1, b)
+        for p in range(start[b], start[b + 1]):
+            i = agent[p]
+            for k in range(k0[p], k1[p]):
+                levels[i, k] = q[idx[i, k]]
+        de[b], dn[b] = _deposit_band_spans(q, idx, s, w_open, c_star, start, agent, k0, k1, b)
+    return dc.sum(), nc.sum(), de.sum(), dn.sum()
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def tiles_alloc(
     table: np.ndarray,
