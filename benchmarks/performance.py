@@ -1,4 +1,4 @@
-"""Speed and scale: the table of docs/performance.md (issue 5 cases a-c).
+"""Speed and scale: the table of docs/performance.md (issue 5 cases a-c, issue 16 case e).
 
 Each case runs in a fresh process (so peak memory is its own), after one warm-up run that
 compiles the numba kernels, `--repeats` times; the table gives medians.
@@ -6,6 +6,8 @@ compiles the numba kernels, `--repeats` times; the table gives medians.
   (a) the `paper` scenario, 600 s at dt = 0.05 s on a 0.1 m grid (whole-run wall time);
   (b) 100 agents in a 100 m square, 0.1 m grid (ms per step over a short run);
   (c) 1,000 agents in a 300 m square, 0.1 m grid, shared Q (ms per step over a short run);
+  (e) 10,000 agents in a 1 km square, 0.25 m grid (16 M cells), shared Q (ms per step over
+      8 steps; the curve over N is benchmarks/scaling.py);
   (p) case (a) with a priority map C*(p) (a Gaussian hot spot and a low zone): the map path
       of the kernels (docs/priority.md).
 
@@ -51,6 +53,20 @@ CASES: dict[str, tuple[str, list[str]]] = {
             "coverage.memory=shared",
         ],
     ),
+    "e": (
+        "10,000 agents, 1 km square, 0.25 m cells, shared Q, 0.4 s",
+        [
+            "agents.count=10000",
+            "domain.width=1000",
+            "domain.height=1000",
+            "domain.cell=0.25",
+            "simulation.duration=0.4",
+            "simulation.record_every=10",
+            "simulation.snapshot_times=[0.4]",
+            "simulation.checkpoints=[0.4]",
+            "coverage.memory=shared",
+        ],
+    ),
     "p": (
         "paper scenario with a priority map, 600 s",
         [
@@ -66,7 +82,8 @@ def _child(case: str, repeats: int, queue: Any) -> None:
     from anisocov.simulation import Simulation
 
     overrides = CASES[case][1]
-    Simulation(load_scenario("paper", [*overrides, "simulation.duration=0.5"]), 0).run()
+    warm = "simulation.duration=0.1" if case == "e" else "simulation.duration=0.5"
+    Simulation(load_scenario("paper", [*overrides, warm]), 0).run()
     walls, per_step, kernels = [], [], set()
     for rep in range(repeats):
         sim = Simulation(load_scenario("paper", overrides), rep)
