@@ -8,7 +8,7 @@ run that loads the compiled kernels; a step's time is the median over the measur
 measured by wrapping, for the measured run only, the compiled kernels (`kernels.*`:
 sampling, the banded deposit passes, the integrals (18), the E resync), the neighbour
 searches (`neighbours.close_pairs`, `nearest_each`, `nearest_distance`: the grid or k-d tree
-for N > 48, labelled "k-d tree") and the compiled guard
+for N > 48, labelled "neighbour search") and the compiled guard
 (`guard_kernel.*`, less the neighbour search it calls); the rest of the step is Python
 (perception, the policy, the loop, the recorder). The wrappers time exclusive spans, so no
 second is counted twice.
@@ -41,12 +41,18 @@ PARTS: dict[str, tuple[str, ...]] = {
         "sample_all", "sample_all_parallel", "sample_all_each", "sample_all_each_parallel",
         "sample_all_occluded", "sample_all_occluded_parallel", "sample_one",
     ),
-    "banded deposit": ("deposit_banded", "gather_deposit_banded", "deposit_all", "gather_shared"),
+    "banded deposit": (
+        "deposit_banded", "gather_deposit_banded", "close_gather_deposit_banded", "deposit_all",
+        "gather_shared",
+    ),
     "integrals (18)": ("integrals_all", "integrals_all_parallel", "gather_integrals_parallel"),
     "E resync": ("error_and_covered",),
 }  # fmt: skip
 TREE = ("close_pairs", "nearest_each", "nearest_distance")
-ORDER = ["k-d tree", "guard", "sampling", "banded deposit", "integrals (18)", "E resync", "Python"]
+ORDER = [
+    "neighbour search", "guard", "sampling", "banded deposit", "integrals (18)", "E resync",
+    "Python",
+]  # fmt: skip
 COLOURS = ["#8c564b", "#9467bd", "#1f77b4", "#ff7f0e", "#2ca02c", "#7f7f7f", "#d62728"]
 
 
@@ -97,11 +103,12 @@ def _instrument(timer: _Timer) -> None:
     originals: dict[int, tuple[str, Callable[..., Any]]] = {}
     for part, names in PARTS.items():
         for name in names:
-            fn = getattr(kernels, name)
-            originals[id(fn)] = (part, fn)
+            fn = getattr(kernels, name, None)  # None: a kernel this version does not have
+            if fn is not None:
+                originals[id(fn)] = (part, fn)
     for name in TREE:
         fn = getattr(neighbours, name)
-        originals[id(fn)] = ("k-d tree", fn)
+        originals[id(fn)] = ("neighbour search", fn)
     for name in ("guard", "guard_tree", "guard_shapes", "safety_state"):
         fn = getattr(guard_kernel, name, None)
         if fn is not None:
@@ -156,8 +163,18 @@ def _child(n: int, queue: Any) -> None:
             "parts_ms": {p: 1e3 * v for p, v in parts.items()},
             "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "setup_s": setup_s,
+            "threads": _threads(),
         }
     )
+
+
+def _threads() -> int:
+    """Threads of the compiled parallel kernels (NUMBA_NUM_THREADS; 1 without numba)."""
+    try:
+        import numba
+    except ImportError:
+        return 1
+    return int(numba.get_num_threads())
 
 
 def run_size(n: int) -> dict[str, Any]:
@@ -201,8 +218,12 @@ def figure(rows: list[dict[str, Any]], path: Path) -> None:
     bx.set_xlabel("agents N")
     bx.set_ylabel("share of a step [%]")
     bx.set_ylim(0, 100)
-    bx.legend(fontsize=7, loc="lower left")
-    fig.suptitle("A step against the team size (benchmarks/scaling.py)")
+    bx.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    threads = rows[0].get("threads", 1)
+    fig.suptitle(
+        f"A step against the team size (benchmarks/scaling.py; {threads} thread(s), "
+        f"{os.cpu_count()} cores)"
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -216,7 +237,8 @@ def main() -> None:
     args = ap.parse_args()
     print(
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}; load average at start {os.getloadavg()[0]:.2f}\n"
+        f"{platform.python_version()}; load average at start {os.getloadavg()[0]:.2f}; "
+        f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'default')}\n"
     )
     head = " | ".join(ORDER)
     print(f"| N | side [m] | cells | ms per step | peak [MB] | {head} |")
