@@ -113,6 +113,13 @@ def _sector_terms(
     return sv, 2.0 * g1 * dx + ang * (dy / d2), 2.0 * g1 * dy - ang * (dx / d2), ang
 
 
+# Largest half-angle alpha for which `sample_one` takes the row-vectorised path: every cell
+# of such a sector has |tan phi| < tan(alpha) <= 0.66, the argument range in which `fast_atan`
+# uses its unreduced rational form (the only one the vectorised loop computes); a cell with
+# |tan phi| > 0.66 has |phi| > atan(0.66) = 0.5829 > alpha and is left out either way.
+ALPHA_ROWS_MAX = 0.58
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def sample_one(
     pose: np.ndarray,
@@ -134,7 +141,134 @@ def sample_one(
     `coverage.sample_footprint` (the apex disc; docs/errata.md).
     pose: (3,); in_domain: (ny*nx,) bool; out_idx: (M,) int32 flat indices; out_s: (M,);
     out_g: (M, 3). Returns -1 if the sector has more than M cells.
+
+    alpha <= ALPHA_ROWS_MAX (the paper's 30 deg): `_sample_one_rows`, else `_sample_one_cells`;
+    the two give the same cells and the same numbers, bit for bit (tests/test_kernels_speed.py).
     """
+    if alpha <= ALPHA_ROWS_MAX and cell * cell > 1e-200:
+        return _sample_one_rows(
+            pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, out_g
+        )
+    return _sample_one_cells(
+        pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, out_g
+    )
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _sample_one_rows(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+) -> int:
+    """`_sample_one_cells` in two passes per grid row: a branch-free pass computes S, its
+    gradient and the membership test for every candidate cell of the row (a loop the compiler
+    vectorises: most of the cost of sampling is its seven divisions per cell), then a scalar
+    pass keeps the members. Every kept cell gets the same operations in the same order as in
+    `_sample_one_cells` (no fused multiply-add: numba compiles without fastmath), so the same
+    bits; needs alpha <= ALPHA_ROWS_MAX (only the unreduced form of `fast_atan` is formed) and
+    cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `_sector_terms`' d^2 branch is moot)."""
+    px, py, th = pose[0], pose[1], pose[2]
+    c = np.cos(th)
+    s_ = np.sin(th)
+    e1x, e1y = math.cos(th - alpha), math.sin(th - alpha)
+    e2x, e2y = math.cos(th + alpha), math.sin(th + alpha)
+    r2 = radius * radius
+    apex2 = cell * cell
+    row_lo = max(0, math.floor((py - radius - y0) / cell) - 1)
+    row_hi = min(ny - 1, math.floor((py + radius - y0) / cell) + 1)
+    width = min(nx, math.ceil(2.0 * radius / cell) + 8)
+    r_sv = np.empty(width)
+    r_gx = np.empty(width)
+    r_gy = np.empty(width)
+    r_an = np.empty(width)
+    r_in = np.empty(width, dtype=np.bool_)
+    k = 0
+    for row in range(row_lo, row_hi + 1):
+        yc = y0 + (row + 0.5) * cell
+        dy = yc - py
+        lo, hi = _row_interval(px, dy, r2, e1x, e1y, e2x, e2y)
+        if lo > hi:
+            continue
+        c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
+        c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
+        base = row * nx
+        m = c_hi - c_lo + 1
+        if m > width:  # cannot happen for a sector on the grid; the exact path if it did
+            return _sample_one_cells(
+                pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, out_g
+            )
+        for t in range(m):  # branch-free: vectorised
+            col = c_lo + t
+            dx = x0 + (col + 0.5) * cell - px
+            d2 = dx * dx + dy * dy
+            bx = c * dx + s_ * dy
+            x = (c * dy - s_ * dx) / bx
+            z = x * x
+            p = (((_AT_P[0] * z + _AT_P[1]) * z + _AT_P[2]) * z + _AT_P[3]) * z + _AT_P[4]
+            q = ((((z + _AT_Q[0]) * z + _AT_Q[1]) * z + _AT_Q[2]) * z + _AT_Q[3]) * z + _AT_Q[4]
+            phi = x * (z * p / q) + x
+            i1 = 1.0 / (r2 - d2)
+            i2 = 1.0 / (alpha - phi)
+            i3 = 1.0 / (alpha + phi)
+            sv = 1.0 / (i1 + i2 + i3)
+            f1 = sv * i1
+            f2 = sv * i2
+            f3 = sv * i3
+            g1 = f1 * f1
+            ang = f3 * f3 - f2 * f2
+            tt = ang / d2
+            r_sv[t] = sv
+            r_gx[t] = 2.0 * g1 * dx + tt * dy
+            r_gy[t] = 2.0 * g1 * dy - tt * dx
+            r_an[t] = -ang
+            r_in[t] = (
+                in_domain[base + col]
+                & (d2 < r2)
+                & (d2 >= apex2)
+                & (bx > 0.0)
+                & (abs(x) <= 0.66)
+                & (abs(phi) < alpha)
+            )
+        for t in range(m):
+            if not r_in[t]:
+                continue
+            if k >= out_idx.shape[0]:
+                return -1  # buffer too small: the caller raises
+            out_idx[k] = base + c_lo + t
+            out_s[k] = r_sv[t]
+            out_g[k, 0] = r_gx[t]
+            out_g[k, 1] = r_gy[t]
+            out_g[k, 2] = r_an[t]
+            k += 1
+    return k
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _sample_one_cells(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+) -> int:
+    """`sample_one` cell by cell (any alpha < pi/2): the exact membership test of the NumPy
+    path (d^2 < R^2, d >= cell, |phi| < alpha, in D) on each candidate cell of each row."""
     px, py, th = pose[0], pose[1], pose[2]
     c = np.cos(th)
     s_ = np.sin(th)
@@ -654,6 +788,138 @@ def sample_all_occluded_parallel(
         )  # fmt: skip
 
 
+# ------------------------------------------------------------------ neighbour search (grid)
+# `neighbours.close_pairs` and `neighbours.nearest_distance` for large teams, compiled (here,
+# not in `guard_kernel`, whose `guard_tree` asks `neighbours`: no import circle): the
+# points are binned on a square grid (counting sort) and each bin is compared with itself and
+# four of its eight neighbours (each pair of bins once). Pair for pair the same test as the
+# k-d tree's query (d^2 = dx^2 + dy^2 against r^2, d <= r), the same output (pairs i < j,
+# sorted), and for the nearest distance the same sqrt of the same smallest d^2.
+
+_HALF_STENCIL = ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1))
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _bins(pos: np.ndarray, side: float, max_bins: int) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Points binned in squares of `side` from their lower left: (order, start, nbx, nby); bin b
+    holds the points order[start[b]:start[b+1]] in index order; nbx = 0 if more than max_bins
+    bins would be needed (the caller falls back to the tree)."""
+    n = pos.shape[0]
+    x0 = pos[0, 0]
+    y0 = pos[0, 1]
+    x1 = x0
+    y1 = y0
+    for i in range(n):
+        x0 = min(x0, pos[i, 0])
+        x1 = max(x1, pos[i, 0])
+        y0 = min(y0, pos[i, 1])
+        y1 = max(y1, pos[i, 1])
+    fx = (x1 - x0) / side
+    fy = (y1 - y0) / side
+    empty = np.zeros(0, dtype=np.int64)
+    if not (fx < max_bins and fy < max_bins and (fx + 1.0) * (fy + 1.0) <= max_bins):
+        return empty, empty, 0, 0
+    nbx = int(fx) + 1
+    nby = int(fy) + 1
+    of_bin = np.empty(n, dtype=np.int64)
+    start = np.zeros(nbx * nby + 1, dtype=np.int64)
+    for i in range(n):
+        bx = min(nbx - 1, int((pos[i, 0] - x0) / side))
+        by = min(nby - 1, int((pos[i, 1] - y0) / side))
+        of_bin[i] = by * nbx + bx
+        start[of_bin[i] + 1] += 1
+    for b in range(nbx * nby):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        order[fill[of_bin[i]]] = i
+        fill[of_bin[i]] += 1
+    return order, start, nbx, nby
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def grid_close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, bool]:
+    """((P, 2) pairs i < j with dx^2 + dy^2 <= radius^2, sorted by (i, j); True), or an empty
+    array and False when the points spread over too many bins of side `radius`. pos (N, 2)
+    finite, N >= 2, radius > 0."""
+    n = pos.shape[0]
+    r2 = radius * radius
+    order, start, nbx, nby = _bins(pos, radius, 16 * n + 1024)
+    if nbx == 0:
+        return np.zeros((0, 2), dtype=np.int64), False
+    keys = np.empty(64, dtype=np.int64)
+    m = 0
+    for by in range(nby):
+        for bx in range(nbx):
+            b = by * nbx + bx
+            for a in range(start[b], start[b + 1]):
+                i = order[a]
+                for ox, oy in _HALF_STENCIL:
+                    cx = bx + ox
+                    cy = by + oy
+                    if cx < 0 or cx >= nbx or cy < 0 or cy >= nby:
+                        continue
+                    c = cy * nbx + cx
+                    first = a + 1 if c == b else start[c]
+                    for e in range(first, start[c + 1]):
+                        j = order[e]
+                        dx = pos[i, 0] - pos[j, 0]
+                        dy = pos[i, 1] - pos[j, 1]
+                        if dx * dx + dy * dy <= r2:
+                            if m == keys.shape[0]:
+                                grown = np.empty(2 * m, dtype=np.int64)
+                                grown[:m] = keys
+                                keys = grown
+                            keys[m] = min(i, j) * n + max(i, j)
+                            m += 1
+    keys = np.sort(keys[:m])
+    out = np.empty((m, 2), dtype=np.int64)
+    for p in range(m):
+        out[p, 0] = keys[p] // n
+        out[p, 1] = keys[p] % n
+    return out, True
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def grid_nearest_distance(pos: np.ndarray) -> tuple[float, bool]:
+    """(smallest pair distance sqrt(dx^2 + dy^2), True), or (inf, False) when no pair within
+    one bin side was found (then the caller asks the tree). pos (N, 2) finite, N >= 2. The
+    bin side is twice the spacing of N points spread evenly over their bounding box, so in a
+    team that fills its domain every agent has neighbours in adjacent bins; a pair at most
+    one side apart is always in adjacent bins, so a smallest distance <= side is exact."""
+    n = pos.shape[0]
+    x0 = pos[:, 0].min()
+    y0 = pos[:, 1].min()
+    w = pos[:, 0].max() - x0
+    h = pos[:, 1].max() - y0
+    side = 2.0 * math.sqrt(max(w * h, max(w, h) ** 2 / n, 1e-300) / n)
+    order, start, nbx, nby = _bins(pos, side, 16 * n + 1024)
+    if nbx == 0:
+        return math.inf, False
+    best = math.inf
+    for by in range(nby):
+        for bx in range(nbx):
+            b = by * nbx + bx
+            for a in range(start[b], start[b + 1]):
+                i = order[a]
+                for ox, oy in _HALF_STENCIL:
+                    cx = bx + ox
+                    cy = by + oy
+                    if cx < 0 or cx >= nbx or cy < 0 or cy >= nby:
+                        continue
+                    c = cy * nbx + cx
+                    first = a + 1 if c == b else start[c]
+                    for e in range(first, start[c + 1]):
+                        j = order[e]
+                        dx = pos[i, 0] - pos[j, 0]
+                        dy = pos[i, 1] - pos[j, 1]
+                        best = min(best, dx * dx + dy * dy)
+    if best > side * side:
+        return math.inf, False
+    return math.sqrt(best), True
+
+
 # ------------------------------------------------------------------------------ deposit
 
 
@@ -741,6 +1007,76 @@ def _deposit_band(
     return de, dn
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def band_spans(
+    idx: np.ndarray, counts: np.ndarray, band_cells: int, nbands: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Which agents' samples fall in which band, as lists per band (compressed rows):
+    (start (nbands+1,), agent (P,), k0 (P,), k1 (P,)): band b holds the pairs
+    start[b]..start[b+1]-1, agent[p]'s samples k0[p]..k1[p]-1, agents in index order.
+
+    An agent meets only the bands from its first sample's to its last's (samples are sorted
+    by flat index), so the banded passes visit ~3 (agent, band) pairs per agent instead of
+    testing all N agents in each of the bands (N * nbands scattered reads of idx)."""
+    n = counts.shape[0]
+    start = np.zeros(nbands + 1, dtype=np.int64)
+    for i in range(n):
+        k = counts[i]
+        if k <= 0:
+            continue
+        for b in range(idx[i, 0] // band_cells, idx[i, k - 1] // band_cells + 1):
+            start[b + 1] += 1
+    for b in range(nbands):
+        start[b + 1] += start[b]
+    total = start[nbands]
+    agent = np.empty(total, dtype=np.int64)
+    k0 = np.empty(total, dtype=np.int64)
+    k1 = np.empty(total, dtype=np.int64)
+    fill = start[:nbands].copy()
+    for i in range(n):
+        k = counts[i]
+        if k <= 0:
+            continue
+        row = idx[i, :k]
+        b0 = idx[i, 0] // band_cells
+        b1 = idx[i, k - 1] // band_cells
+        lo = 0
+        for b in range(b0, b1 + 1):
+            hi = k if b == b1 else int(np.searchsorted(row, (b + 1) * band_cells))
+            p = fill[b]
+            agent[p] = i
+            k0[p] = lo
+            k1[p] = hi
+            fill[b] = p + 1
+            lo = hi
+    return start, agent, k0, k1
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _deposit_band_spans(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    weight: float,
+    c_star: float | np.ndarray,
+    start: np.ndarray,
+    agent: np.ndarray,
+    k0: np.ndarray,
+    k1: np.ndarray,
+    b: int,
+) -> tuple[float, int]:
+    """`_deposit_band` from the band's (agent, k0, k1) list of `band_spans`: the same deposits
+    in the same order (an agent with no sample in the band added 0 there), so the same bits."""
+    de = 0.0
+    dn = 0
+    for p in range(start[b], start[b + 1]):
+        i = agent[p]
+        d_e, d_n = _deposit_range(q, idx[i], s[i], k0[p], k1[p], weight, c_star)
+        de += d_e
+        dn += d_n
+    return de, dn
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 def deposit_banded(
     q: np.ndarray,
@@ -756,12 +1092,13 @@ def deposit_banded(
     consecutive flat cells (whole rows), each band is one task, and within a band the agents
     are taken in index order. A cell lies in one band, so no two threads write it, and every
     cell receives its deposits in the same order as in `deposit_all`: Q is bit-for-bit the
-    same; only the order in which dE is summed differs."""
+    same; only the order in which dE is summed differs. The agents of each band come from
+    `band_spans` (the same pass as `_deposit_band`, without testing every agent)."""
+    start, agent, k0, k1 = band_spans(idx, counts, band_cells, nbands)
     de = np.zeros(nbands)
     dn = np.zeros(nbands, dtype=np.int64)
     for b in nb.prange(nbands):
-        lo = b * band_cells
-        de[b], dn[b] = _deposit_band(q, idx, s, counts, weight, c_star, lo, lo + band_cells)
+        de[b], dn[b] = _deposit_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b)
     return de.sum(), dn.sum()
 
 
@@ -782,17 +1119,49 @@ def gather_deposit_banded(
     while it is still in cache. levels (N, M) is what `gather_shared` gives before the
     deposit, Q after it is `deposit_banded`'s, bit for bit; returns (dE / cell_area, covered +).
     """
+    start, agent, k0, k1 = band_spans(idx, counts, band_cells, nbands)
     de = np.zeros(nbands)
     dn = np.zeros(nbands, dtype=np.int64)
     for b in nb.prange(nbands):
-        lo = b * band_cells
-        hi = lo + band_cells
-        for i in range(counts.shape[0]):
-            k0, k1 = _band_span(idx, counts, i, lo, hi)
-            for k in range(k0, k1):
+        for p in range(start[b], start[b + 1]):
+            i = agent[p]
+            for k in range(k0[p], k1[p]):
                 levels[i, k] = q[idx[i, k]]
-        de[b], dn[b] = _deposit_band(q, idx, s, counts, weight, c_star, lo, hi)
+        de[b], dn[b] = _deposit_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b)
     return de.sum(), dn.sum()
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def close_gather_deposit_banded(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    counts: np.ndarray,
+    w_close: float,
+    w_open: float,
+    c_star: float | np.ndarray,
+    band_cells: int,
+    nbands: int,
+    levels: np.ndarray,
+) -> tuple[float, int, float, int]:
+    """`deposit_banded(w_close)` then `gather_deposit_banded(w_open)` with the same samples, in
+    one pass over Q: in each band the closing deposits of all agents, then their levels, then
+    the opening deposits. Every cell sees the same operations in the same order as in the two
+    passes and each band's sums are formed as there, so Q, levels and both (dE / cell_area,
+    covered +) are the same bits: returns (dE_close, dn_close, dE_open, dn_open)."""
+    start, agent, k0, k1 = band_spans(idx, counts, band_cells, nbands)
+    dc = np.zeros(nbands)
+    nc = np.zeros(nbands, dtype=np.int64)
+    de = np.zeros(nbands)
+    dn = np.zeros(nbands, dtype=np.int64)
+    for b in nb.prange(nbands):
+        dc[b], nc[b] = _deposit_band_spans(q, idx, s, w_close, c_star, start, agent, k0, k1, b)
+        for p in range(start[b], start[b + 1]):
+            i = agent[p]
+            for k in range(k0[p], k1[p]):
+                levels[i, k] = q[idx[i, k]]
+        de[b], dn[b] = _deposit_band_spans(q, idx, s, w_open, c_star, start, agent, k0, k1, b)
+    return dc.sum(), nc.sum(), de.sum(), dn.sum()
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")

@@ -1,0 +1,201 @@
+"""The reorganised compiled kernels of issue 16 (large teams) against the paths they replace:
+the same cells and the same numbers, bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from anisocov.engine import NumbaEngine
+
+K = pytest.importorskip("anisocov.kernels")
+
+
+def _bits(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a).view(np.int64)
+
+
+def test_row_vectorised_sampling_is_bit_identical_to_cell_by_cell() -> None:
+    """`_sample_one_rows` (branch-free per row) == `_sample_one_cells` (the exact per-cell
+    test) on random sectors, grids, cells and domains, headings on the axes included."""
+    rng = np.random.default_rng(7)
+    nx, ny, cap = 160, 120, 6000
+    dom = rng.random(nx * ny) > 0.05
+    cells = 0
+    for trial in range(400):
+        radius, alpha = rng.uniform(0.3, 6.0), rng.uniform(0.05, K.ALPHA_ROWS_MAX)
+        cell = (0.1, 0.05, 0.25, 1.0)[trial % 4]
+        heading = rng.uniform(-7, 7) if trial % 5 else (0.0, np.pi / 2, np.pi, -alpha)[trial % 4]
+        pose = np.array([rng.uniform(-1, nx * cell + 1), rng.uniform(-1, ny * cell + 1), heading])
+        out = []
+        for fn in (K._sample_one_rows, K._sample_one_cells):
+            idx, s, g = np.zeros(cap, np.int32), np.zeros(cap), np.zeros((cap, 3))
+            k = fn(pose, radius, alpha, -0.3, 0.2, cell, nx, ny, dom, idx, s, g)
+            assert k >= 0
+            out.append((k, idx[:k].copy(), s[:k].copy(), g[:k].copy()))
+        (ka, ia, sa, ga), (kb, ib, sb, gb) = out
+        assert ka == kb
+        assert np.array_equal(ia, ib)
+        assert np.array_equal(_bits(sa), _bits(sb))
+        assert np.array_equal(_bits(ga), _bits(gb))
+        cells += ka
+    assert cells > 10_000  # the sectors did meet the grid
+
+
+def test_sample_one_takes_the_cell_path_for_wide_sectors() -> None:
+    """Beyond ALPHA_ROWS_MAX `sample_one` gives the cell-by-cell numbers (the reduced atan)."""
+    nx = ny = 100
+    dom = np.ones(nx * ny, dtype=bool)
+    pose = np.array([5.0, 5.0, 0.4])
+    res = []
+    for fn in (K.sample_one, K._sample_one_cells):
+        idx, s, g = np.zeros(9000, np.int32), np.zeros(9000), np.zeros((9000, 3))
+        k = fn(pose, 4.0, 1.2, 0.0, 0.0, 0.1, nx, ny, dom, idx, s, g)
+        res.append((k, _bits(s[:k]).copy()))
+    assert res[0][0] == res[1][0] > 0
+    assert np.array_equal(res[0][1], res[1][1])
+
+
+def _random_samples(
+    n: int, nx: int, ny: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(idx (n, M), s (n, M), counts (n,), dom) of n sectors sampled at random poses."""
+    rng = np.random.default_rng(seed)
+    cap, cell = 3000, 0.1
+    dom = np.ones(nx * ny, dtype=bool)
+    idx, s = np.zeros((n, cap), np.int32), np.zeros((n, cap))
+    g, counts = np.zeros((n, cap, 3)), np.zeros(n, np.int64)
+    poses = np.column_stack(
+        [rng.uniform(0, nx * cell, n), rng.uniform(0, ny * cell, n), rng.uniform(-4, 4, n)]
+    )
+    K.sample_all(poses, np.arange(n), 3.0, 0.5, 0.0, 0.0, cell, nx, ny, dom, idx, s, g, counts)
+    counts[3] = 0  # an agent with no cell in D
+    return idx, s, counts, dom
+
+
+def _old_banded(
+    q: np.ndarray, idx: np.ndarray, s: np.ndarray, counts: np.ndarray, w: float, c: float,
+    band_cells: int, nbands: int,
+) -> tuple[float, int]:  # fmt: skip
+    """The banded deposit as it was: every agent tested in every band (`_deposit_band`)."""
+    de = np.zeros(nbands)
+    dn = np.zeros(nbands, dtype=np.int64)
+    for b in range(nbands):
+        lo = b * band_cells
+        de[b], dn[b] = K._deposit_band(q, idx, s, counts, w, c, lo, lo + band_cells)
+    return float(de.sum()), int(dn.sum())
+
+
+@pytest.mark.parametrize("nbands", [1, 7, 64])
+def test_banded_passes_from_band_lists_match_the_all_agents_scan(nbands: int) -> None:
+    """`deposit_banded` and `gather_deposit_banded`, which visit each band's agents from
+    `band_spans`, give the Q, levels, dE and covered count of the scan over all agents."""
+    nx, ny = 180, 150
+    idx, s, counts, _ = _random_samples(90, nx, ny, seed=nbands)
+    rows = -(-ny // nbands)
+    band_cells, nb_ = rows * nx, -(-ny // rows)
+    q0 = np.random.default_rng(1).uniform(0, 1.2, nx * ny)
+    q_ref = q0.copy()
+    lev_ref = np.zeros_like(s)
+    K.gather_shared(q_ref, idx, counts, lev_ref)
+    ref = _old_banded(q_ref, idx, s, counts, 0.3, 1.0, band_cells, nb_)
+    q_new = q0.copy()
+    lev_new = np.zeros_like(s)
+    got = K.gather_deposit_banded(q_new, idx, s, counts, 0.3, 1.0, band_cells, nb_, lev_new)
+    assert (float(got[0]), int(got[1])) == ref
+    assert np.array_equal(_bits(q_new), _bits(q_ref))
+    for i in range(counts.shape[0]):
+        k = counts[i]
+        assert np.array_equal(_bits(lev_new[i, :k]), _bits(lev_ref[i, :k]))
+    ref2 = _old_banded(q_ref, idx, s, counts, 0.3, 1.0, band_cells, nb_)
+    got2 = K.deposit_banded(q_new, idx, s, counts, 0.3, 1.0, band_cells, nb_)
+    assert (float(got2[0]), int(got2[1])) == ref2
+    assert np.array_equal(_bits(q_new), _bits(q_ref))
+
+
+def test_grid_neighbour_search_matches_the_k_d_tree() -> None:
+    """`neighbours.close_pairs` / `nearest_distance` for large teams (the compiled grid) give
+    the k-d tree's pairs, in its sorted order, and its smallest distance, bit for bit; also
+    with ties, duplicates and a cluster in a wide spread (the tree fallback)."""
+    from scipy.spatial import cKDTree
+
+    from anisocov import neighbours
+
+    rng = np.random.default_rng(3)
+    for t in range(60):
+        n = int(rng.integers(neighbours.DENSE_MAX + 1, 1500))
+        pos = rng.uniform(0, rng.uniform(5, 400), (n, 2))
+        if t % 3 == 0:
+            pos = np.round(pos, 1)  # ties and duplicate points
+        if t % 4 == 0:
+            pos[: n // 2] *= 1e-3  # a tight cluster in a wide spread
+        radius = float(rng.uniform(0.1, 15))
+        ref = cKDTree(pos).query_pairs(radius, output_type="ndarray").reshape(-1, 2)
+        ref = ref[np.lexsort((ref[:, 1], ref[:, 0]))]
+        got = neighbours.close_pairs(pos, radius)
+        assert got.dtype == np.intp
+        assert np.array_equal(got, ref)
+        nearest = float(cKDTree(pos).query(pos, k=2)[0][:, 1].min())
+        assert neighbours.nearest_distance(pos) == nearest
+
+
+def test_close_gather_open_in_one_pass_is_the_two_passes() -> None:
+    """`close_gather_deposit_banded` == `deposit_banded` then `gather_deposit_banded`."""
+    nx, ny = 170, 140
+    idx, s, counts, _ = _random_samples(80, nx, ny, seed=11)
+    rows = -(-ny // 16)
+    band_cells, nbands = rows * nx, -(-ny // rows)
+    q0 = np.random.default_rng(2).uniform(0, 1.1, nx * ny)
+    q_ref, lev_ref = q0.copy(), np.zeros_like(s)
+    c_ref = K.deposit_banded(q_ref, idx, s, counts, 0.02, 1.0, band_cells, nbands)
+    o_ref = K.gather_deposit_banded(q_ref, idx, s, counts, 0.03, 1.0, band_cells, nbands, lev_ref)
+    q_new, lev_new = q0.copy(), np.zeros_like(s)
+    got = K.close_gather_deposit_banded(
+        q_new, idx, s, counts, 0.02, 0.03, 1.0, band_cells, nbands, lev_new
+    )
+    assert (got[0], got[1]) == (c_ref[0], c_ref[1])
+    assert (got[2], got[3]) == (o_ref[0], o_ref[1])
+    assert np.array_equal(_bits(q_new), _bits(q_ref))
+    for i in range(counts.shape[0]):
+        assert np.array_equal(_bits(lev_new[i, : counts[i]]), _bits(lev_ref[i, : counts[i]]))
+
+
+def _team_engine(n: int) -> tuple[NumbaEngine, np.ndarray]:
+    from anisocov.coverage import Grid
+    from anisocov.sensing import Footprint
+
+    rng = np.random.default_rng(5)
+    grid = Grid.rectangle(40.0, 30.0, 0.1)
+    poses = np.column_stack([rng.uniform(0, 40, n), rng.uniform(0, 30, n), rng.uniform(-3, 3, n)])
+    return NumbaEngine(grid, Footprint(3.0, 0.5), n, 1.0, own=False), poses
+
+
+def test_pending_close_gives_the_numbers_of_an_immediate_close() -> None:
+    """A shared-Q engine with many agents defers its closing deposit; reading Q in between
+    (which makes it at once) or not (the fused pass) gives the same Q, E, covered count and
+    integrals (18), bit for bit, over a few steps with moves and a partial resample."""
+    from anisocov.engine import PARALLEL_MIN_AGENTS
+
+    n = PARALLEL_MIN_AGENTS + 6
+    runs = []
+    for read_between in (True, False):
+        eng, poses = _team_engine(n)
+        eng.sample(poses)
+        out = []
+        for step in range(4):
+            a, after = eng.integrals_then_deposit(poses[:, 2], 0.05)
+            eng.commit(after)
+            poses = poses + np.array([0.07, -0.04, 0.05])
+            who = None if step % 2 == 0 else list(range(0, n, 3))
+            eng.sample(poses, who)
+            eng.deposit(0.05)
+            assert eng._pending == 0.05
+            if read_between:
+                _ = eng.q_total
+            out.append(a)
+        q = eng.q_total.copy()
+        runs.append((np.array(out), q, eng.error, eng.n_covered))
+    (a1, q1, e1, n1), (a2, q2, e2, n2) = runs
+    assert np.array_equal(_bits(a1), _bits(a2))
+    assert np.array_equal(_bits(q1), _bits(q2))
+    assert (e1, n1) == (e2, n2)
