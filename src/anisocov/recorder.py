@@ -295,6 +295,15 @@ class Recorder:
         else:  # no jump since the last record: one shared read-only row (the result copies)
             tr.jumped.append(self._no_jumps)
 
+    def observes(self, step: int) -> bool:
+        """Does `observe` keep anything at `step` (a snapshot, a checkpoint or a frame)?"""
+        lp = self.su.loop
+        return (
+            step in lp.snapshot_steps
+            or step in lp.checkpoint_steps
+            or bool(self.frame_every and step % self.frame_every == 0)
+        )
+
     def observe(
         self, step: int, q_total: FloatArray, normalized_error: float, covered_fraction: float
     ) -> None:

@@ -288,9 +288,12 @@ class Simulation:
         )  # fmt: skip
 
     def _observe(self) -> None:
-        self.recorder.observe(
-            self.step_index, self.q_total, self.error / self.e0, self.covered_fraction
-        )
+        # only on the steps the recorder keeps something: reading Q or E makes the engine's
+        # pending closing deposit at once, instead of in the next opening pass (engine.py)
+        if self.recorder.observes(self.step_index):
+            self.recorder.observe(
+                self.step_index, self.q_total, self.error / self.e0, self.covered_fraction
+            )
 
     def _start(self) -> None:
         """Account for the initial state and sample the first footprints (once per run)."""
