@@ -48,17 +48,19 @@ def test_a_priority_map_figure_goes_to_a_worker_too(tmp_path, monkeypatch):
 def test_a_worker_that_cannot_draw_leaves_its_figures_to_the_caller(tmp_path):
     names = ["montage", "distances", "error", "trajectories"]
     with render.FigureWorkers() as workers:
-        done, left = workers.render(tmp_path / "no-such-result.nc", tmp_path, names)
-    assert done == []
-    assert left == names  # in the order asked, for the caller to draw
+        here = workers.hand_out(tmp_path / "no-such-result.nc", tmp_path, names)
+        drawn, failed = workers.collect()
+    assert here == ["distances", "error", "trajectories"]  # not the worker's: drawn meanwhile
+    assert drawn == {}
+    assert failed == ["montage"]  # handed out, not drawn: the caller draws it after all
     assert not list(tmp_path.glob("*.png"))
 
 
 def test_the_run_draws_what_the_workers_did_not(tmp_path, monkeypatch):
     class Broken(render.FigureWorkers):
         def __init__(self) -> None:
-            super().__init__(groups=[("montage",)])  # one worker; it will die before drawing
-            for proc in self._procs:
+            super().__init__()
+            for proc in self._procs:  # the worker dies before it could draw
                 assert proc is not None
                 proc.kill()
                 proc.wait()
@@ -68,6 +70,21 @@ def test_the_run_draws_what_the_workers_did_not(tmp_path, monkeypatch):
     _run(tmp_path / "h", monkeypatch, workers=False)
     for name in FIGURES:
         assert np.array_equal(_pixels(tmp_path / "b" / name), _pixels(tmp_path / "h" / name))
+
+
+def test_a_short_run_stops_its_worker_and_draws_in_process(tmp_path, monkeypatch):
+    started: list[render.FigureWorkers] = []
+
+    class Seen(render.FigureWorkers):
+        def __init__(self) -> None:
+            super().__init__()
+            started.append(self)
+
+    monkeypatch.setattr(render, "FigureWorkers", Seen)
+    _run(tmp_path / "s", monkeypatch, workers=False)  # 400 steps < MIN_STEPS
+    assert len(started) == 1 and started[0]._jobs == []
+    assert all(p is None for p in started[0]._procs)  # stopped, not left running
+    assert all((tmp_path / "s" / name).is_file() for name in FIGURES)
 
 
 def test_workers_are_used_only_with_a_second_core_and_a_long_enough_run():

@@ -572,6 +572,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
+    workers = None
+    if not args.no_figures:  # first: it imports matplotlib while this process imports the rest
+        from . import render
+
+        workers = stack.enter_context(render.FigureWorkers())
     from .checkpoint import save_checkpoint
     from .simulation import SimulationError
 
@@ -584,12 +589,11 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     ck = (lambda s: save_checkpoint(s, out, opts)) if every else None
     if _kernel_cache_cold(sim):
         print("anisocov: compiling kernels (once; later runs use the cache)...", file=sys.stderr)
-    workers = None
-    if not opts["no_figures"]:
-        from . import render
-
-        if render.worth_it(sim.n_steps - sim.step_index):  # they import while we simulate
-            workers = stack.enter_context(render.FigureWorkers())
+    if workers is not None and (
+        opts["no_figures"] or not render.worth_it(sim.n_steps - sim.step_index)
+    ):
+        workers.close()  # a short run: drawing here costs less than waiting for a worker
+        workers = None
     clock = time.perf_counter()
     try:
         result = sim.run(
@@ -650,19 +654,21 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
 
 
 def _draw_figures(result: Any, out: Path, workers: Any) -> list[Path]:
-    """The run's figures (`plotting.save_figures`), drawn by the workers started before the
-    simulation (`render.FigureWorkers`, from the result.nc just written) where they can, the
-    rest here; the paths in `save_figures`' order."""
+    """The run's figures (`plotting.save_figures`): the worker started before the simulation
+    (`render.FigureWorkers`) draws its share from the result.nc just written while this
+    process draws the rest; what a worker could not draw is drawn here. The paths in
+    `save_figures`' order."""
     from . import plotting
 
     ds = result.dataset
     names = plotting.figure_names(ds)
     if workers is None:
         return plotting.save_figures(ds, out)
-    done, left = workers.render(out / "result.nc", out, names)
-    mine = {name: plotting.save_figure(ds, name, out) for name in left}
-    by_name = dict(zip([n for n in names if n not in left], done, strict=True)) | mine
-    return [by_name[n] for n in names]
+    here = workers.hand_out(out / "result.nc", out, names)
+    paths = {name: plotting.save_figure(ds, name, out) for name in here}
+    drawn, failed = workers.collect()
+    paths |= drawn | {name: plotting.save_figure(ds, name, out) for name in failed}
+    return [paths[name] for name in names]
 
 
 def _write_view(result: Any, out: Path) -> list[Path]:

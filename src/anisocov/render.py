@@ -2,19 +2,20 @@
 
 Importing matplotlib and drawing the four figures of a run (`plotting.save_figures`) takes about
 as long as the paper's 600 s simulation itself, on one core. The simulation of a small team
-uses one core too, so `anisocov run` starts `FigureWorkers` before the simulation: each worker
-is a fresh Python process (``python -m anisocov.render``) that imports matplotlib, xarray and
-`plotting` on the second core while the first simulates, then waits for the saved result.nc.
-After the result is written, the workers draw their share of the figures at once (the Fig. 5
-montage in one, the other figures in the other), reading the file that `anisocov plot` would
-read (`result.load_result`), so the PNGs are the ones `plotting.save_figures` draws from that
-file, pixel for pixel (tests/test_render.py).
+uses one core too, so `anisocov run` starts `FigureWorkers` first thing, before its own imports:
+each worker is a fresh Python process (``python -m anisocov.render``) that imports matplotlib,
+xarray and `plotting` on the second core while the first imports, sets up and simulates, then
+waits for the saved result.nc.
+After the result is written, the worker draws the Fig. 5 montage (half of the drawing) while
+the run draws the other figures, reading the file that `anisocov plot` would read
+(`result.load_result`), so the PNGs are the ones `plotting.save_figures` draws from that file,
+pixel for pixel (tests/test_render.py).
 
 Nothing is lost when a worker cannot help: a worker that failed to start, died, or reported an
 error leaves its figures to the calling process, which draws them with `save_figures` as
 before (a genuine plotting error then surfaces there, as it always did). A worker ignores Ctrl-C
-(the run in the parent decides what an interrupt means) and ends when its input closes, so it
-never outlives the run.
+(the run in the parent decides what an interrupt means) and is stopped when the run ends (or
+turns out too short to need it), so it never outlives the run.
 
 Protocol (one JSON line each way): the worker prints {"ready": true} once its imports are done;
 it reads {"result": path, "out": dir, "figures": [names], "dpi": dpi} and draws the figures
@@ -32,9 +33,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
-#: The figures of a run, split between two workers of about equal drawing time (the montage is
-#: half of the work). A run with a priority map adds "priority" to the second group.
-GROUPS: tuple[tuple[str, ...], ...] = (("montage",), ("distances", "error", "trajectories"))
+#: The figures each worker draws: one worker, the Fig. 5 montage (about half of the drawing);
+#: the run draws the others meanwhile. A second worker would import during the simulation too,
+#: and on two cores three busy processes slowed the simulation by 75 % (1.3 -> 2.3 s).
+GROUPS: tuple[tuple[str, ...], ...] = (("montage",),)
 #: Runs shorter than this many steps draw in the calling process: the workers would not finish
 #: their imports before the simulation ends, so they would only add processes.
 MIN_STEPS = 2000
@@ -53,7 +55,7 @@ def _package_root() -> str:
 
 
 class FigureWorkers:
-    """Worker processes, one per group of figures, started now and used by `render`.
+    """Worker processes, one per group of figures, started now; `hand_out`, then `collect`.
 
     groups: the figure names of each worker (default `GROUPS`). The workers are started at
     once and import in the background; `close()` (also on exit of a ``with`` block) ends any
@@ -68,6 +70,7 @@ class FigureWorkers:
             p for p in (_package_root(), env.get("PYTHONPATH", "")) if p
         )
         self._procs: list[subprocess.Popen[str] | None] = []
+        self._jobs: list[tuple[subprocess.Popen[str], list[str]]] = []
         for _ in self.groups:
             try:
                 proc: subprocess.Popen[str] | None = subprocess.Popen(
@@ -88,50 +91,48 @@ class FigureWorkers:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def render(
+    def hand_out(
         self, result: Path, out: Path, figures: Sequence[str], dpi: float = 150
-    ) -> tuple[list[Path], list[str]]:
-        """Draw `figures` (in this order) from the saved `result` into `out`. Returns the paths
-        written, in the order of `figures`, and the names no worker drew (to be drawn by the
-        caller)."""
-        wanted = list(figures)
-        jobs: list[tuple[subprocess.Popen[str], list[str]]] = []
-        left = list(wanted)
+    ) -> list[str]:
+        """Give each worker the figures of its group among `figures`, to draw from the saved
+        `result` into `out`; returns the names handed to no worker, for the caller to draw
+        meanwhile (then `collect`)."""
+        left = list(figures)
+        self._jobs = []
         for proc, group in zip(self._procs, self.groups, strict=True):
-            mine = [f for f in group if f in left]
-            if group is self.groups[-1]:  # the last worker takes any figure not in a group
-                mine += [f for f in left if f not in mine and not _in_groups(f, self.groups)]
+            mine = [f for f in left if f in group]
             if proc is None or not mine or not _send(proc, result, out, mine, dpi):
                 continue
-            jobs.append((proc, mine))
+            self._jobs.append((proc, mine))
             left = [f for f in left if f not in mine]
+        return left
+
+    def collect(self) -> tuple[dict[str, Path], list[str]]:
+        """Wait for the workers: the paths they wrote by figure name, and the names of the
+        figures a worker did not draw (it died or failed), for the caller to draw. Ends the
+        workers."""
         drawn: dict[str, Path] = {}
-        for proc, mine in jobs:
+        failed: list[str] = []
+        for proc, mine in self._jobs:
             paths = _answer(proc)
             if paths is None or len(paths) != len(mine):
-                left += mine
+                failed += mine
                 continue
             drawn.update(zip(mine, paths, strict=True))
+        self._jobs = []
         self.close()
-        return [drawn[f] for f in wanted if f in drawn], [f for f in wanted if f not in drawn]
+        return drawn, failed
 
     def close(self) -> None:
+        """End every worker still running (one that drew its figures has answered already;
+        one that got no job is stopped at once, mid-import or waiting)."""
         for proc in self._procs:
             if proc is None or proc.poll() is not None:
                 continue
             with contextlib.suppress(OSError):
-                if proc.stdin is not None:
-                    proc.stdin.close()  # a waiting worker ends on end of input
-            try:
-                proc.wait(timeout=2)
-            except subprocess.TimeoutExpired:
                 proc.kill()
-                proc.wait()
+            proc.wait()
         self._procs = [None] * len(self.groups)
-
-
-def _in_groups(name: str, groups: Sequence[Sequence[str]]) -> bool:
-    return any(name in g for g in groups)
 
 
 def _send(
