@@ -198,7 +198,7 @@ def main(argv: list[str] | None = None) -> None:
     lines += [
         "",
         f"Ratio ours / IR-SIM (dash): **{target:.2f}** "
-        f"(target ≤ 0.4: {'met' if target <= 0.4 else 'not met'}); "
+        f"(target ≤ 0.25, issue 16: {'met' if target <= 0.25 else 'not met'}); "
         f"ours / IR-SIM (rvo): {med[ours.name] / med[rvo.name]:.2f}",
         "",
         f"Machine: processor {platform.processor() or platform.machine()!r}, "
