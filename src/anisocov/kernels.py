@@ -839,16 +839,15 @@ def _bins(pos: np.ndarray, side: float, max_bins: int) -> tuple[np.ndarray, np.n
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def grid_close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, bool]:
-    """((P, 2) pairs i < j with dx^2 + dy^2 <= radius^2, sorted by (i, j); True), or an empty
-    array and False when the points spread over too many bins of side `radius`. pos (N, 2)
-    finite, N >= 2, radius > 0."""
+def _binned_pairs(
+    pos: np.ndarray, order: np.ndarray, start: np.ndarray, nbx: int, nby: int, r2: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair of points in the same or adjacent bins (each pair once, via the half
+    stencil) with dx^2 + dy^2 <= r2: (P,) keys min(i, j) * N + max(i, j), unsorted, and their
+    (P,) dx^2 + dy^2."""
     n = pos.shape[0]
-    r2 = radius * radius
-    order, start, nbx, nby = _bins(pos, radius, 16 * n + 1024)
-    if nbx == 0:
-        return np.zeros((0, 2), dtype=np.int64), False
     keys = np.empty(64, dtype=np.int64)
+    d2s = np.empty(64)
     m = 0
     for by in range(nby):
         for bx in range(nbx):
@@ -866,14 +865,33 @@ def grid_close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, bool]:
                         j = order[e]
                         dx = pos[i, 0] - pos[j, 0]
                         dy = pos[i, 1] - pos[j, 1]
-                        if dx * dx + dy * dy <= r2:
+                        d2 = dx * dx + dy * dy
+                        if d2 <= r2:
                             if m == keys.shape[0]:
                                 grown = np.empty(2 * m, dtype=np.int64)
                                 grown[:m] = keys
                                 keys = grown
+                                grown_d = np.empty(2 * m)
+                                grown_d[:m] = d2s
+                                d2s = grown_d
                             keys[m] = min(i, j) * n + max(i, j)
+                            d2s[m] = d2
                             m += 1
-    keys = np.sort(keys[:m])
+    return keys[:m], d2s[:m]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def grid_close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, bool]:
+    """((P, 2) pairs i < j with dx^2 + dy^2 <= radius^2, sorted by (i, j); True), or an empty
+    array and False when the points spread over too many bins of side `radius`. pos (N, 2)
+    finite, N >= 2, radius > 0."""
+    n = pos.shape[0]
+    order, start, nbx, nby = _bins(pos, radius, 16 * n + 1024)
+    if nbx == 0:
+        return np.zeros((0, 2), dtype=np.int64), False
+    keys, _ = _binned_pairs(pos, order, start, nbx, nby, radius * radius)
+    keys = np.sort(keys)
+    m = keys.shape[0]
     out = np.empty((m, 2), dtype=np.int64)
     for p in range(m):
         out[p, 0] = keys[p] // n
@@ -897,27 +915,10 @@ def grid_nearest_distance(pos: np.ndarray) -> tuple[float, bool]:
     order, start, nbx, nby = _bins(pos, side, 16 * n + 1024)
     if nbx == 0:
         return math.inf, False
-    best = math.inf
-    for by in range(nby):
-        for bx in range(nbx):
-            b = by * nbx + bx
-            for a in range(start[b], start[b + 1]):
-                i = order[a]
-                for ox, oy in _HALF_STENCIL:
-                    cx = bx + ox
-                    cy = by + oy
-                    if cx < 0 or cx >= nbx or cy < 0 or cy >= nby:
-                        continue
-                    c = cy * nbx + cx
-                    first = a + 1 if c == b else start[c]
-                    for e in range(first, start[c + 1]):
-                        j = order[e]
-                        dx = pos[i, 0] - pos[j, 0]
-                        dy = pos[i, 1] - pos[j, 1]
-                        best = min(best, dx * dx + dy * dy)
-    if best > side * side:
+    _, d2s = _binned_pairs(pos, order, start, nbx, nby, side * side)
+    if d2s.shape[0] == 0:
         return math.inf, False
-    return math.sqrt(best), True
+    return math.sqrt(d2s.min()), True
 
 
 # ------------------------------------------------------------------------------ deposit
