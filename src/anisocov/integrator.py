@@ -23,7 +23,7 @@ from .dynamics import unicycle_step
 from .geometry import FloatArray, max_abs
 from .neighbours import DENSE_MAX
 from .recorder import Recorder
-from .safety import guard_velocities
+from .safety import compiled_guard, guard_velocities
 from .setup import Setup
 
 
@@ -46,7 +46,7 @@ class Integrator:
         """`safety.guard_velocities` at (N, 3) poses with this scenario's limits: (u_safe (N,),
         braked by a pair (N,) bool, guarded poses (N, 3))."""
         su = self.su
-        fast = _guard_kernel() if self.compiled else None
+        fast = compiled_guard() if self.compiled else None
         args = (
             poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
             self.width, self.height,
@@ -122,14 +122,6 @@ class Integrator:
         moved_xy = bool(np.any(changed[:, :2]))
         finite = bool(np.all(np.isfinite(poses)))
         return finite, moved_xy, np.flatnonzero(np.any(changed, axis=1))
-
-
-@functools.cache
-def _guard_kernel() -> ModuleType:
-    """`guard_kernel`, imported (numba) on first use."""
-    from . import guard_kernel
-
-    return guard_kernel
 
 
 @functools.cache

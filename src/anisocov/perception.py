@@ -78,8 +78,6 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     n = seen.shape[0]
     reach = fp.radius if su.team.uniform_sensor else float(su.team.radius.max())
     pairs = _pairs(seen, max(reach, ring))
-    if not pairs.size and not su.obstacles.size and su.shapes is None:
-        return {}  # nothing within reach (`shapes` None: no polygon)
     polys = su.shape_arrays.n_polygons
     if not pairs.size and not su.obstacles.size and not polys:
         return {}

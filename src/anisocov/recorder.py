@@ -7,16 +7,14 @@
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
-from types import ModuleType
 
 import numpy as np
 
 from .geometry import FloatArray, max_abs, outside_rectangle
 from .neighbours import DENSE_MAX, nearest_distance
-from .safety import obstacle_gaps
+from .safety import compiled_guard, obstacle_gaps
 from .setup import Setup
 from .shapes import ShapeArrays, inside_edges, polygon_gaps
 
@@ -104,14 +102,6 @@ class RunRecord:
     frame_times: list[float]
 
 
-@functools.cache
-def _guard_kernel() -> ModuleType:
-    """`guard_kernel`, imported (numba) on first use."""
-    from . import guard_kernel
-
-    return guard_kernel
-
-
 def safety_state(
     pos: FloatArray,
     obstacles: FloatArray,
@@ -127,7 +117,7 @@ def safety_state(
     if shapes is not None:
         return _safety_state_shapes(pos, obstacles, width, height, compiled, shapes)
     if compiled and pos.shape[0] <= DENSE_MAX:
-        dmin, g, out = _guard_kernel().safety_state(pos, obstacles, width, height)
+        dmin, g, out = compiled_guard().safety_state(pos, obstacles, width, height)
         return float(dmin), float(g), bool(out)
     dmin = nearest_distance(pos)  # inf for fewer than two agents
     g = float(obstacle_gaps(pos, obstacles).min()) if obstacles.size else math.inf

@@ -26,12 +26,25 @@ Pure functions: arrays in, arrays out.
 
 from __future__ import annotations
 
+import functools
+from types import ModuleType
+
 import numpy as np
 
 from .dynamics import unicycle_step
 from .geometry import FloatArray, outside_rectangle
 from .neighbours import close_pairs
 from .shapes import ShapeArrays, first_crossing, inside_edges, polygon_gaps
+
+
+@functools.cache
+def compiled_guard() -> ModuleType:
+    """`guard_kernel`, the compiled twin of this module's guard and safety state (numba),
+    imported on first use and cached: the loop asks for it in every (sub-)step."""
+    from . import guard_kernel
+
+    return guard_kernel
+
 
 _EDGE = 1e-9
 """Moves stop this far [m] inside the walls (see `guard_velocities`)."""
