@@ -159,6 +159,47 @@ def test_select_waypoints_is_argmin_of_eq23():
     assert np.hypot(*(chosen[1][:2] - chosen[0][:2])) >= 3.0
 
 
+def test_exclusion_by_brute_force_is_the_k_d_trees_test():
+    """`supervisor._clear` without a tree (a few other agents) keeps exactly the candidates
+    that scipy's cKDTree.query(distance_upper_bound=d) finds no neighbour for: candidates on
+    circles of radius d (1 ulp in and out) around the others, ties included, and random ones."""
+    from scipy.spatial import cKDTree
+
+    from anisocov.supervisor import _clear
+
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        others = rng.uniform(0.0, 15.0, (int(rng.integers(1, 10)), 2))
+        d = float(rng.choice([3.0, 2.5, 0.30000000000000004, 4.2]))
+        k = rng.integers(0, others.shape[0], 600)
+        ang = rng.uniform(0.0, 2 * math.pi, 600)
+        r = d * (1.0 + rng.choice([0.0, 2.2e-16, -2.2e-16, 1e-12], 600))
+        cand = others[k] + np.c_[r * np.cos(ang), r * np.sin(ang)]
+        cand = np.vstack([cand, rng.uniform(0.0, 15.0, (200, 2))])
+        tree = _clear(cand, others, cKDTree(others), d)
+        assert np.array_equal(_clear(cand, others, None, d), tree)
+        assert 0 < tree.sum() < tree.size
+    one = np.array([[5.0, 5.0]])
+    ties = np.array([[8.0, 5.0], [5.0, 2.0], [2.0, 5.0], [7.4, 6.8]])  # 3 m away
+    assert _clear(ties, one, cKDTree(one), 3.0).all() and _clear(ties, one, None, 3.0).all()
+
+
+def test_select_waypoints_is_the_same_with_the_k_d_tree(monkeypatch):
+    from anisocov import supervisor
+
+    grid = Grid.rectangle(15.0, 15.0, 0.25)
+    q = np.random.default_rng(3).uniform(0, 1.2, (grid.ny, grid.nx))
+    poses = np.array([[2.0, 2.0, 0.0], [12.0, 12.0, 1.0], [7.5, 7.0, 2.0], [3.0, 12.0, 3.0]])
+    fp = Footprint(6.0, math.pi / 6)
+    rules = WaypointRules(1.0, 1.0, 3.0, 2.0, 1.0, standoff=1.0, headings=8, wall_margin=0.5)
+    args = (q, grid, poses, [0, 1, 2, 3], np.zeros((0, 3)), fp, 1.0, rules)
+    brute = select_waypoints(*args, np.random.default_rng(5))
+    monkeypatch.setattr(supervisor, "TREE_MIN", 0)
+    tree = select_waypoints(*args, np.random.default_rng(5))
+    assert brute.keys() == tree.keys() == {0, 1, 2, 3}
+    assert all(np.array_equal(brute[i], tree[i]) for i in brute)
+
+
 def test_waypoint_pose_looks_at_target():
     grid = Grid.rectangle(15.0, 15.0, 0.25)
     q = np.ones((grid.ny, grid.nx)) * 2.0

@@ -14,7 +14,6 @@ from functools import lru_cache
 from types import ModuleType
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .geometry import FloatArray
 
@@ -64,6 +63,8 @@ def close_pairs(pos: FloatArray, radius: float) -> np.ndarray:
         found, ok = fast.grid_close_pairs(np.ascontiguousarray(pos, dtype=np.float64), radius)
         if ok:
             return np.asarray(found, dtype=np.intp)
+    from scipy.spatial import cKDTree  # here: its import costs `anisocov run` 0.2 s
+
     pairs = cKDTree(pos).query_pairs(radius, output_type="ndarray")
     if pairs.size:
         pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
@@ -75,6 +76,8 @@ def nearest_each(pos: FloatArray) -> FloatArray:
     n = pos.shape[0]
     if n < 2:
         return np.full(n, np.inf)
+    from scipy.spatial import cKDTree
+
     dd, _ = cKDTree(pos).query(pos, k=2)
     return np.asarray(dd[:, 1])
 

@@ -39,6 +39,10 @@ MAX_TARGETS = 64
 """How many of the cheapest cells of (23) an agent tries before it gets no waypoint."""
 MAX_CANDIDATES = 60_000
 """Above this many uncovered cells, candidates are the least covered cell of each block."""
+TREE_MIN = 64
+"""Above this many other agents' points, exclusion is tested with a k-d tree (scipy.spatial,
+which `anisocov run` would otherwise not import), below by brute force: the same test
+(`_clear`)."""
 
 
 def is_stalled(
@@ -119,6 +123,19 @@ def _valid_positions(
     return ok
 
 
+def _clear(
+    cand: FloatArray, others: FloatArray, tree: cKDTree | None, distance: float
+) -> np.ndarray:
+    """(K,) bool: the candidates (K, 2) with no point of `others` (M, 2) strictly closer than
+    `distance`: with the k-d tree over `others` when there is one, else by brute force
+    (`_far_from`). The same test: the tree's distance_upper_bound leaves out ties too, and
+    compares squared distances as `_far_from` does (tests/test_supervisor.py)."""
+    if tree is None:
+        return _far_from(cand, others, distance)
+    near, _ = tree.query(cand, k=1, distance_upper_bound=distance)
+    return ~np.isfinite(near)
+
+
 Scorer = Callable[[FloatArray], float]
 """score(pose) = int h'(C* - Q) S over the footprint at `pose` (the coverage rate, -e~)."""
 
@@ -192,7 +209,7 @@ def select_waypoints(
     Agents for which no admissible cell exists are left out of the returned mapping.
 
     Cost: (23) is evaluated on every candidate cell (O(M) per agent); exclusion is then checked
-    only for the cheapest cells, in order, with a k-d tree over the other agents' positions.
+    only for the cheapest cells, in order, against the other agents' positions (`_clear`).
     """
     uncovered = _uncovered(q_total, grid, c_star, MAX_CANDIDATES)
     pts, q_vals = _centres(grid, uncovered), q_total.ravel()[uncovered]
@@ -207,15 +224,17 @@ def select_waypoints(
             c = np.asarray(c_star).ravel()[smp.flat] if per_cell else c_star
             return rate_sum(q_total[smp.rows, smp.cols], smp.s, c)
 
-    from scipy.spatial import cKDTree
-
     chosen: dict[int, FloatArray] = {}
     offset = rng.uniform(0.0, 2.0 * math.pi)
     for i in agents:
         fixed = [poses[j, :2] for j in range(poses.shape[0]) if j != i and j not in chosen]
         fixed += [p[:2] for p in chosen.values()]
         others = np.array(fixed).reshape(-1, 2)
-        tree = cKDTree(others) if others.shape[0] else None
+        tree = None
+        if others.shape[0] > TREE_MIN:
+            from scipy.spatial import cKDTree
+
+            tree = cKDTree(others)
         cost = waypoint_cost(pts, poses[i, :2], q_vals, c_vals, rules)
         for excl in dict.fromkeys((rules.exclusion, rules.fallback_exclusion)):
             used = replace(rules, exclusion=excl)
@@ -249,9 +268,8 @@ def _first_admissible(
         chunk = order[start : start + 4 * MAX_TARGETS]
         start += chunk.size
         cand = pts[chunk]
-        if tree is not None:
-            near, _ = tree.query(cand, k=1, distance_upper_bound=rules.exclusion)
-            cand = cand[~np.isfinite(near)]  # no other agent within the exclusion distance
+        if others.shape[0]:  # no other agent within the exclusion distance
+            cand = cand[_clear(cand, others, tree, rules.exclusion)]
         cand = cand[: MAX_TARGETS - tried]
         if cand.shape[0] == 0:
             continue
