@@ -1,9 +1,16 @@
-"""The figures of `anisocov run` drawn by worker processes (`render.FigureWorkers`): the same
-pixels as drawn in the calling process, and nothing lost when a worker cannot help."""
+"""The output of `anisocov run` made by its worker process (`render.OutputWorker`): the same
+result.nc, summary.json and pixels as made in the calling process, the run itself free of
+xarray and matplotlib, and nothing lost or left behind when the worker cannot help."""
 
 from __future__ import annotations
 
+import json
+import os
+import pickle
+import subprocess
+import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,8 +18,12 @@ from PIL import Image
 
 from anisocov import render
 from anisocov.cli import main
+from anisocov.result import build_dataset, load_result, probe_problem
+from anisocov.scenario import load_scenario
+from anisocov.simulation import Simulation
 
 FIGURES = ("fig5_coverage.png", "fig6a_distances.png", "fig6b_error.png", "trajectories.png")
+SHORT = ["--set", "simulation.duration=20"]
 
 
 def _pixels(path: Path) -> np.ndarray:
@@ -20,82 +31,225 @@ def _pixels(path: Path) -> np.ndarray:
         return np.asarray(im.convert("RGBA"))
 
 
-def _run(out: Path, monkeypatch: pytest.MonkeyPatch, workers: bool, *extra: str) -> None:
-    # workers for any run length, or never (a run this short would not use them by default)
-    monkeypatch.setattr(render, "MIN_STEPS", 0 if workers else 10**9)
+def _run(out: Path, monkeypatch: pytest.MonkeyPatch, worker: bool, *extra: str) -> int:
+    # the worker for any run length, or never (a run this short would not use it by default)
+    monkeypatch.setattr(render, "MIN_STEPS", 0 if worker else 10**9)
     monkeypatch.setattr(render.os, "cpu_count", lambda: 2)
-    args = ["run", "paper", "--set", "simulation.duration=20", "--out", str(out), "--quiet"]
-    assert main([*args, *extra]) == 0
+    return main(["run", "paper", *SHORT, "--out", str(out), "--quiet", *extra])
 
 
-def test_figures_drawn_by_workers_are_the_figures_drawn_in_process(tmp_path, monkeypatch):
-    _run(tmp_path / "workers", monkeypatch, workers=True)
-    _run(tmp_path / "here", monkeypatch, workers=False)
+def _summary(out: Path) -> dict[str, Any]:
+    s = json.loads((out / "summary.json").read_text())
+    for timing in ("wall_time_s", "phase_times_s"):  # of this run's machine, not its content
+        s.pop(timing)
+    return s
+
+
+def _same_output(a: Path, b: Path) -> None:
+    ds_a, ds_b = load_result(a), load_result(b)
+    ds_a.attrs.pop("wall_time_s", None)
+    ds_b.attrs.pop("wall_time_s", None)
+    assert ds_a.identical(ds_b)
+    assert _summary(a) == _summary(b)
     for name in FIGURES:
-        a, b = _pixels(tmp_path / "workers" / name), _pixels(tmp_path / "here" / name)
-        assert a.shape == b.shape
-        assert np.array_equal(a, b), name
+        pa, pb = _pixels(a / name), _pixels(b / name)
+        assert pa.shape == pb.shape and np.array_equal(pa, pb), name
 
 
-def test_a_priority_map_figure_goes_to_a_worker_too(tmp_path, monkeypatch):
+def _sim(duration: float = 20) -> Simulation:
+    return Simulation(load_scenario("paper", [f"simulation.duration={duration}"]), 0, None)
+
+
+def test_the_worker_writes_and_draws_what_the_run_writes_and_draws_itself(tmp_path, monkeypatch):
+    assert _run(tmp_path / "worker", monkeypatch, worker=True) == 0
+    assert _run(tmp_path / "here", monkeypatch, worker=False) == 0
+    _same_output(tmp_path / "worker", tmp_path / "here")
+    phases = json.loads((tmp_path / "worker" / "summary.json").read_text())["phase_times_s"]
+    assert list(phases) == ["setup", "simulation", "writing", "figures"]
+
+
+def test_a_priority_map_figure_is_drawn_by_the_worker_too(tmp_path, monkeypatch):
     zone = 'priority.presets=[{kind="zone",x0=0.0,y0=0.0,x1=5.0,y1=5.0,level=0.4}]'
-    _run(tmp_path / "w", monkeypatch, True, "--set", zone)
-    _run(tmp_path / "h", monkeypatch, False, "--set", zone)
+    assert _run(tmp_path / "w", monkeypatch, True, "--set", zone) == 0
+    assert _run(tmp_path / "h", monkeypatch, False, "--set", zone) == 0
     assert np.array_equal(_pixels(tmp_path / "w" / "priority.png"),
                           _pixels(tmp_path / "h" / "priority.png"))  # fmt: skip
 
 
-def test_a_worker_that_cannot_draw_leaves_its_figures_to_the_caller(tmp_path):
-    names = ["montage", "distances", "error", "trajectories"]
-    with render.FigureWorkers() as workers:
-        here = workers.hand_out(tmp_path / "no-such-result.nc", tmp_path, names)
-        drawn, failed = workers.collect()
-    assert here == ["distances", "error", "trajectories"]  # not the worker's: drawn meanwhile
-    assert drawn == {}
-    assert failed == ["montage"]  # handed out, not drawn: the caller draws it after all
-    assert not list(tmp_path.glob("*.png"))
+def test_the_run_itself_imports_neither_xarray_nor_matplotlib(tmp_path):
+    """A run long enough for the worker (MIN_STEPS) leaves xarray, matplotlib and
+    scipy.spatial to it: checked in a fresh interpreter, as `anisocov run` starts."""
+    out = tmp_path / "r"
+    steps = render.MIN_STEPS * 0.05  # the paper's dt
+    code = (
+        "import sys; from anisocov.cli import main; "
+        f"rc = main(['run', 'paper', '--set', 'simulation.duration={steps:g}', "
+        f"'--out', {str(out)!r}, '--quiet']); "
+        "print(rc, [m for m in ('xarray', 'matplotlib', 'scipy.spatial', 'pandas') "
+        "if m in sys.modules])"
+    )
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one core: the run writes and draws itself (render.worth_it)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.split("\n")[-2] == "0 []", done.stdout
+    assert all((out / name).is_file() for name in ("result.nc", "summary.json", *FIGURES))
+    assert load_result(out).attrs["complete"] == 1
 
 
-def test_the_run_draws_what_the_workers_did_not(tmp_path, monkeypatch):
-    class Broken(render.FigureWorkers):
+def test_a_worker_that_dies_leaves_writing_and_drawing_to_the_run(tmp_path, monkeypatch):
+    class Dead(render.OutputWorker):
         def __init__(self) -> None:
             super().__init__()
-            for proc in self._procs:  # the worker dies before it could draw
-                assert proc is not None
-                proc.kill()
-                proc.wait()
+            assert self.proc is not None
+            self.proc.kill()  # it dies before it could do anything
+            self.proc.wait()
 
-    monkeypatch.setattr(render, "FigureWorkers", Broken)
-    _run(tmp_path / "b", monkeypatch, workers=True)
-    _run(tmp_path / "h", monkeypatch, workers=False)
-    for name in FIGURES:
-        assert np.array_equal(_pixels(tmp_path / "b" / name), _pixels(tmp_path / "h" / name))
+    monkeypatch.setattr(render, "OutputWorker", Dead)
+    assert _run(tmp_path / "d", monkeypatch, worker=True) == 0
+    monkeypatch.undo()
+    assert _run(tmp_path / "h", monkeypatch, worker=False) == 0
+    _same_output(tmp_path / "d", tmp_path / "h")
 
 
-def test_a_short_run_stops_its_worker_and_draws_in_process(tmp_path, monkeypatch):
-    started: list[render.FigureWorkers] = []
+def test_figures_the_worker_did_not_draw_are_drawn_by_the_run(tmp_path, monkeypatch):
+    real = render.OutputWorker.collect
 
-    class Seen(render.FigureWorkers):
+    def collect_then_lose_two(self: render.OutputWorker) -> tuple[dict[str, Path], list[str]]:
+        drawn, failed = real(self)
+        for name in ("montage", "error"):
+            drawn.pop(name).unlink()
+        return drawn, [*failed, "montage", "error"]
+
+    monkeypatch.setattr(render.OutputWorker, "collect", collect_then_lose_two)
+    assert _run(tmp_path / "f", monkeypatch, worker=True) == 0
+    monkeypatch.undo()
+    assert _run(tmp_path / "h", monkeypatch, worker=False) == 0
+    _same_output(tmp_path / "f", tmp_path / "h")
+
+
+def test_a_bad_verdict_on_the_output_directory_stops_the_run_and_writes_nothing(
+    tmp_path, monkeypatch, capsys
+):
+    asked: list[bool] = []
+
+    def bad(self: render.OutputWorker, wait: bool) -> tuple[str, str | None]:
+        asked.append(wait)
+        return ("bad", "--out somewhere is not writable: Read-only file system")
+
+    monkeypatch.setattr(render.OutputWorker, "probe_problem", bad)
+    out = tmp_path / "bad"
+    assert _run(out, monkeypatch, worker=True) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["anisocov: error: --out somewhere is not writable: Read-only file system"]
+    assert asked[0] is False  # seen while the run goes on, at its first progress check
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_verdict_lost_with_its_worker_is_made_by_the_run(tmp_path, monkeypatch):
+    made: list[Path] = []
+    real = probe_problem
+
+    def counted(rec: Any, out: Path) -> str | None:
+        made.append(out)
+        return real(rec, out)
+
+    monkeypatch.setattr(render.OutputWorker, "probe_problem", lambda self, wait: ("lost", None))
+    monkeypatch.setattr("anisocov.result.probe_problem", counted)
+    out = tmp_path / "lost"
+    assert _run(out, monkeypatch, worker=True) == 0
+    assert made == [out]  # once, here
+    assert load_result(out).attrs["complete"] == 1 and (out / "fig5_coverage.png").is_file()
+
+
+def test_the_workers_probe_says_what_the_runs_own_probe_says(tmp_path):
+    """A directory that cannot hold the result (a file's name, so nothing can be created in
+    it): the worker's verdict is the in-process one, word for word; a good one is None."""
+    sim = _sim()
+    blocked = tmp_path / "file"
+    blocked.write_text("not a directory")
+    good = tmp_path / "good"
+    good.mkdir()
+    expected = probe_problem(sim.record(), blocked)
+    assert expected is not None and "is not writable" in expected
+    for where, verdict in ((blocked, ("bad", expected)), (good, ("ok", None))):
+        with render.OutputWorker() as worker:
+            assert worker.probe(sim.record(), where)
+            assert worker.probe_problem(wait=True) == verdict
+    assert list(good.iterdir()) == []  # the probe's files are removed again
+
+
+def test_a_packed_record_is_the_same_record(tmp_path):
+    sim = _sim(5)
+    sim.advance()
+    rec = sim.record()
+    back = render.unpack_record(pickle.loads(pickle.dumps(render.pack_record(rec))))
+    assert build_dataset(back).identical(build_dataset(rec))
+    assert back.trace.time == rec.trace.time and type(back.trace.time[0]) is float
+    assert all(np.array_equal(a, b) and a.dtype == b.dtype
+               for a, b in zip(back.trace.poses, rec.trace.poses, strict=True))  # fmt: skip
+
+
+def test_a_forked_copy_that_fails_leaves_its_figures_to_the_worker(tmp_path):
+    """`render._draw` with a plotting stand-in that fails in the forked copy only: the worker
+    draws those figures itself, and the order of the paths is that of the names."""
+    parent = os.getpid()
+
+    class Plotting:
+        @staticmethod
+        def save_figure(ds: Any, name: str, out: Path, dpi: float) -> Path:
+            if os.getpid() != parent:
+                raise RuntimeError("the copy fails")
+            path = out / f"{name}.txt"
+            path.write_text(name)
+            return path
+
+    names = ["montage", "distances", "error"]
+    if not hasattr(os, "fork"):
+        pytest.skip("no os.fork here: the worker draws everything itself")
+    paths = render._draw(Plotting, None, tmp_path, names, 150)
+    assert paths == [str(tmp_path / f"{n}.txt") for n in names]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{n}.txt" for n in names)
+
+
+def test_a_forked_copy_draws_its_figures_in_another_process(tmp_path):
+    class Plotting:
+        @staticmethod
+        def save_figure(ds: Any, name: str, out: Path, dpi: float) -> Path:
+            path = out / f"{name}.pid"
+            path.write_text(str(os.getpid()))
+            return path
+
+    if not hasattr(os, "fork"):
+        pytest.skip("no os.fork here: the worker draws everything itself")
+    render._draw(Plotting, None, tmp_path, ["montage", "distances", "error"], 150)
+    pids = {p.stem: int(p.read_text()) for p in tmp_path.iterdir()}
+    assert pids["montage"] == os.getpid()
+    assert pids["distances"] == pids["error"] != os.getpid()
+
+
+def test_a_short_run_stops_its_worker_and_writes_in_process(tmp_path, monkeypatch):
+    started: list[render.OutputWorker] = []
+
+    class Seen(render.OutputWorker):
         def __init__(self) -> None:
             super().__init__()
             started.append(self)
 
-    monkeypatch.setattr(render, "FigureWorkers", Seen)
-    _run(tmp_path / "s", monkeypatch, workers=False)  # 400 steps < MIN_STEPS
-    assert len(started) == 1 and started[0]._jobs == []
-    assert all(p is None for p in started[0]._procs)  # stopped, not left running
+    monkeypatch.setattr(render, "OutputWorker", Seen)
+    assert _run(tmp_path / "s", monkeypatch, worker=False) == 0  # 400 steps < MIN_STEPS
+    assert len(started) == 1 and not started[0].alive  # stopped, not left running
+    assert started[0].proc is not None and started[0].proc.poll() is not None
     assert all((tmp_path / "s" / name).is_file() for name in FIGURES)
 
 
-def test_workers_are_used_only_with_a_second_core_and_a_long_enough_run():
+def test_the_worker_is_used_only_with_a_second_core_and_a_long_enough_run():
     assert render.worth_it(12_000, cpus=2)
     assert not render.worth_it(12_000, cpus=1)
     assert not render.worth_it(render.MIN_STEPS - 1, cpus=16)
 
 
-def test_closing_ends_workers_that_got_no_job():
-    workers = render.FigureWorkers()
-    procs = [p for p in workers._procs if p is not None]
-    assert procs
-    workers.close()
-    assert all(p.poll() is not None for p in procs)
+def test_closing_ends_a_worker_that_got_no_job():
+    worker = render.OutputWorker()
+    assert worker.proc is not None and worker.alive
+    worker.close()
+    assert worker.proc.poll() is not None and not worker.alive

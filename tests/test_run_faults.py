@@ -44,6 +44,7 @@ def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
         raise AssertionError("the run started")
 
     monkeypatch.setattr(Simulation, "run", run)
+    monkeypatch.setattr(Simulation, "advance", run)  # what `anisocov run` calls
 
 
 @contextlib.contextmanager

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from ._version import __version__
+from .atomic import PROBE
 
 if TYPE_CHECKING:  # the commands import what they need, so that --help answers at once
     from .scenario import Scenario, ScenarioError
@@ -303,7 +304,6 @@ def _check_outdir(out: Path, overwrite: bool, locked: bool = False) -> None:
 
 LOCK_NAME = ".anisocov.lock"
 """Lock file of the run that writes into a directory (flock; removed when the run ends)."""
-_PROBE = ".anisocov-probe"
 MAX_SEED = 2**63 - 1  # the NetCDF `seed` attribute is a signed 64-bit integer
 _MARGIN = 4 * 2**20  # bytes for figures and file overheads in the free-space check
 
@@ -377,7 +377,7 @@ def _lock_outdir(out: Path, stack: contextlib.ExitStack) -> None:
 
 def _remove_leftovers(out: Path) -> None:
     """Delete temporary files that interrupted writes of earlier runs left in `out`."""
-    prefixes = tuple(f".{name}." for name in [*_run_files(), f"{_PROBE}.nc", f"{_PROBE}.json"])
+    prefixes = tuple(f".{name}." for name in [*_run_files(), f"{PROBE}.nc", f"{PROBE}.json"])
     for p in out.glob(".*.tmp"):
         if p.name.startswith(prefixes):
             p.unlink(missing_ok=True)
@@ -403,32 +403,36 @@ def _estimated_bytes(sim: Any, checkpoints: bool) -> int:
     return nc + (nc + state if checkpoints else 0) + _MARGIN
 
 
-def _probe_outdir(out: Path, sim: Any, checkpoints: bool) -> None:
-    """Refuse (UsageError) before the run when its result could not be stored in `out`: write
-    the result of the state at hand (every attribute of the final file) and check free space."""
-    from .result import (
-        build_dataset,
-        build_summary,
-        summary_text,
-        write_dataset_atomic,
-        write_text_atomic,
-    )
+def _probe_outdir(out: Path, sim: Any, checkpoints: bool, worker: Any = None) -> None:
+    """Refuse (UsageError) before the run when its result could not be stored in `out`: check
+    free space, and write the result of the state at hand (`result.probe_problem`), or have
+    the output worker try it while the run goes on (`_check_probe`)."""
+    _check_space(out, sim, checkpoints)
+    if worker is not None and worker.probe(sim.record(), out):
+        return
+    from .result import probe_problem
 
-    nc, js = out / f"{_PROBE}.nc", out / f"{_PROBE}.json"
-    try:
-        rec = sim.record()
-        ds = build_dataset(rec)
-        write_dataset_atomic(ds, nc)
-        write_text_atomic(js, summary_text(build_summary(rec, ds)))
-    except OSError as err:
-        raise UsageError(f"--out {out} is not writable: {err.strerror or err}") from None
-    except Exception as err:  # netCDF4 raises TypeError/ValueError/RuntimeError on values
-        raise UsageError(
-            f"the result of this run could not be stored: {type(err).__name__}: {err}"
-        ) from None
-    finally:
-        nc.unlink(missing_ok=True)
-        js.unlink(missing_ok=True)
+    problem = probe_problem(sim.record(), out)
+    if problem is not None:
+        raise UsageError(problem)
+
+
+def _check_probe(worker: Any, run: _Run, wait: bool) -> None:
+    """The output worker's verdict on the output directory (`_probe_outdir`): UsageError when
+    the result could not be stored there (the run stops: nothing is written), and the check
+    made here when the worker is gone. Nothing when the verdict is still to come (not wait)."""
+    state, problem = worker.probe_problem(wait)
+    if state == "lost":
+        from .result import probe_problem
+
+        problem = probe_problem(run.sim.record(), run.out)
+        worker.close()
+    if problem is not None:
+        raise UsageError(problem)
+
+
+def _check_space(out: Path, sim: Any, checkpoints: bool) -> None:
+    """Refuse (UsageError) an `out` without the free space the run may write."""
     need = _estimated_bytes(sim, checkpoints)
     free = shutil.disk_usage(out).free
     if free < need:
@@ -463,15 +467,34 @@ def _kernel_cache_cold(sim: Any) -> bool:
 
 
 class _Run:
-    """What `anisocov run` needs: the simulation, where it writes and the run's options."""
+    """What `anisocov run` needs: the simulation, where it writes, the run's options, and the
+    output worker that writes and draws (`render.OutputWorker`; None: this process does)."""
 
-    def __init__(self, sim: Any, out: Path, options: dict[str, Any]) -> None:
-        self.sim, self.out, self.options = sim, out, options
+    def __init__(self, sim: Any, out: Path, options: dict[str, Any], worker: Any) -> None:
+        self.sim, self.out, self.options, self.worker = sim, out, options, worker
 
 
-def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack) -> _Run:
+def _worker_for(sim: Any, worker: Any, out: Path, stack: contextlib.ExitStack) -> Any:
+    """The output worker when it pays for this run (`render.worth_it`), else None (closed:
+    a short run writes and draws here for less than it would wait for a worker). Called
+    with `out` locked: however the run ends, the worker is ended first, then any file it was
+    writing is removed (`_remove_leftovers`), then the lock is let go."""
+    if worker is None:
+        return None
+    from . import render
+
+    if not render.worth_it(sim.n_steps - sim.step_index):
+        worker.close()
+        return None
+    stack.callback(_remove_leftovers, out)
+    stack.callback(worker.close)
+    return worker
+
+
+def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack, worker: Any) -> _Run:
     """The run and its (locked) output directory; raises before the simulation starts when
-    input, output directory or result values are bad."""
+    input, output directory or result values are bad (or, with an output worker, while it runs:
+    `_check_probe`)."""
     from .checkpoint import CheckpointError, read_checkpoint
     from .scenario import check_run_limits, load_scenario
     from .simulation import Simulation
@@ -499,8 +522,12 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack) -> _Run:
             "checkpoint_every": every if every is not None else saved.get("checkpoint_every"),
         }
         _remove_leftovers(args.resume)
-        _probe_outdir(args.resume, ck.simulation, bool(options["checkpoint_every"]))
-        return _Run(ck.simulation, args.resume, options)
+        if options["no_figures"] and worker is not None:
+            worker.close()  # the resumed run draws no figures
+            worker = None
+        worker = _worker_for(ck.simulation, worker, args.resume, stack)
+        _probe_outdir(args.resume, ck.simulation, bool(options["checkpoint_every"]), worker)
+        return _Run(ck.simulation, args.resume, options, worker)
     scn = load_scenario(args.scenario, args.overrides)
     seed = scn.seed if args.seed is None else args.seed
     what = "the scenario's seed" if args.seed is None else "--seed"
@@ -523,14 +550,15 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack) -> _Run:
     _lock_outdir(out, stack)
     _check_outdir(out, args.overwrite, locked=True)  # again, now that no other run can write
     _remove_leftovers(out)
-    _probe_outdir(out, sim, every is not None)
+    worker = _worker_for(sim, worker, out, stack)
+    _probe_outdir(out, sim, every is not None, worker)
     options = {
         "no_figures": args.no_figures,
         "animate": args.animate,
         "view": args.view,
         "checkpoint_every": every,
     }
-    return _Run(sim, out, options)
+    return _Run(sim, out, options, worker)
 
 
 def _save_or_rescue(run: _Run, result: Any, checkpoint: bool) -> list[Path] | None:
@@ -572,34 +600,27 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
-    workers = None
-    if not args.no_figures:  # first: it imports matplotlib while this process imports the rest
+    worker = None
+    if not args.no_figures:  # first: they import xarray and matplotlib while this process sets up
         from . import render
 
-        workers = stack.enter_context(render.FigureWorkers())
-    from .checkpoint import save_checkpoint
+        worker = stack.enter_context(render.OutputWorker())
     from .simulation import SimulationError
 
     clock = time.perf_counter()
-    run = _prepare_run(args, stack)
+    run = _prepare_run(args, stack, worker)
     phases = {"setup": time.perf_counter() - clock}
-    sim, out, opts = run.sim, run.out, run.options
+    sim, out, opts, worker = run.sim, run.out, run.options, run.worker
     scn = sim.setup.scenario
     every = opts["checkpoint_every"]
-    ck = (lambda s: save_checkpoint(s, out, opts)) if every else None
     if _kernel_cache_cold(sim):
         print("anisocov: compiling kernels (once; later runs use the cache)...", file=sys.stderr)
-    if workers is not None and (
-        opts["no_figures"] or not render.worth_it(sim.n_steps - sim.step_index)
-    ):
-        workers.close()  # a short run: drawing here costs less than waiting for a worker
-        workers = None
     clock = time.perf_counter()
     try:
-        result = sim.run(
-            progress=None if args.quiet else _progress_bar(sim),
+        sim.advance(
+            progress=_progress(None if args.quiet else _progress_bar(sim), run),
             every=100,
-            checkpoint=ck,
+            checkpoint=(lambda s: _save_checkpoint(s, out, opts)) if every else None,
             checkpoint_every=every,
         )
     except SimulationError as err:
@@ -611,7 +632,7 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
                   file=sys.stderr)  # fmt: skip
         return EXIT_FAILED
     if not sim.complete:
-        written = _save_or_rescue(run, result, checkpoint=True)
+        written = _save_or_rescue(run, sim.partial_result(), checkpoint=True)
         if written is not None:
             _remove_stale(out, written)
             print(
@@ -622,25 +643,46 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         return 128 + (sim.stop_signal or 2)
     phases["simulation"] = time.perf_counter() - clock
     clock = time.perf_counter()
-    written = _save_or_rescue(run, result, checkpoint=False)
-    if written is None:
-        return EXIT_FAILED
+    result, summary = None, None
+    if worker is not None and worker.alive:
+        _check_probe(worker, run, wait=True)
+        summary = worker.write(sim.record(), out)
+    if summary is not None:
+        written = [out / "result.nc", out / "summary.json"]
+    else:  # no worker, or it could not write: here, as it always was
+        worker = None
+        result = sim.partial_result()
+        summary = result.summary
+        maybe = _save_or_rescue(run, result, checkpoint=False)
+        if maybe is None:
+            return EXIT_FAILED
+        written = maybe
     phases["writing"] = time.perf_counter() - clock
     if not opts["no_figures"]:
+        clock = time.perf_counter()
+        if worker is not None:
+            written += _collect_figures(worker, out)
+        else:
+            from . import plotting
+
+            assert result is not None
+            written += plotting.save_figures(result.dataset, out)
+        phases["figures"] = time.perf_counter() - clock
+    if opts["animate"] or opts.get("view"):
+        result = result if result is not None else sim.partial_result()
+    if opts["animate"]:
         from . import plotting
 
         clock = time.perf_counter()
-        written += _draw_figures(result, out, workers)
-        if opts["animate"]:
-            written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
-        phases["figures"] = time.perf_counter() - clock
+        written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
+        phases["animation"] = time.perf_counter() - clock
     if opts.get("view"):
         clock = time.perf_counter()
         written += _write_view(result, out)
         phases["view"] = time.perf_counter() - clock
-    _record_phases(result, out, phases, args.verbose)
+    _record_phases(summary, out, phases, args.verbose)
     _remove_stale(out, written)
-    s = result.summary
+    s = summary
     print(
         f"{scn.name} seed {sim.setup.seed}: covered {100 * s['coverage_fraction']:.2f}% of D "
         f"at t = {s['t_final']:g} s (E/E0 = {s['normalized_error']:.6f}), min pair distance "
@@ -653,22 +695,39 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
     return EXIT_OK
 
 
-def _draw_figures(result: Any, out: Path, workers: Any) -> list[Path]:
-    """The run's figures (`plotting.save_figures`): the worker started before the simulation
-    (`render.FigureWorkers`) draws its share from the result.nc just written while this
-    process draws the rest; what a worker could not draw is drawn here. The paths in
-    `save_figures`' order."""
-    from . import plotting
+def _save_checkpoint(sim: Any, out: Path, options: dict[str, Any]) -> None:
+    from .checkpoint import save_checkpoint
 
-    ds = result.dataset
-    names = plotting.figure_names(ds)
-    if workers is None:
-        return plotting.save_figures(ds, out)
-    here = workers.hand_out(out / "result.nc", out, names)
-    paths = {name: plotting.save_figure(ds, name, out) for name in here}
-    drawn, failed = workers.collect()
-    paths |= drawn | {name: plotting.save_figure(ds, name, out) for name in failed}
-    return [paths[name] for name in names]
+    save_checkpoint(sim, out, options)
+
+
+def _progress(bar: Any, run: _Run) -> Any:
+    """The simulation's progress hook: the progress bar, and the output worker's verdict on
+    the output directory (`_check_probe`) as soon as it comes."""
+    worker = run.worker
+
+    def update(s: Any) -> None:
+        if bar is not None:
+            bar(s)
+        if worker is not None and worker.alive:
+            _check_probe(worker, run, wait=False)
+
+    return update if bar is not None or worker is not None else None
+
+
+def _collect_figures(worker: Any, out: Path) -> list[Path]:
+    """The run's figures from the output worker (`render.OutputWorker`, which has written
+    result.nc and summary.json and draws meanwhile); what it could not draw is drawn here from
+    result.nc. The paths in `plotting.save_figures`' order."""
+    names = list(worker.figures)
+    drawn, failed = worker.collect()
+    if failed:
+        from . import plotting
+        from .result import load_result
+
+        ds = load_result(out / "result.nc")
+        drawn |= {name: plotting.save_figure(ds, name, out) for name in failed}
+    return [drawn[name] for name in names]
 
 
 def _write_view(result: Any, out: Path) -> list[Path]:
@@ -688,13 +747,15 @@ def _write_view(result: Any, out: Path) -> list[Path]:
     return written
 
 
-def _record_phases(result: Any, out: Path, phases: dict[str, float], verbose: bool) -> None:
+def _record_phases(
+    summary: dict[str, Any], out: Path, phases: dict[str, float], verbose: bool
+) -> None:
     """Add the wall time of each phase [s] to summary.json (`phase_times_s`; rewritten after
     the figures, which come last) and print them with --verbose."""
-    from .result import summary_text, write_text_atomic
+    from .atomic import summary_text, write_text_atomic
 
-    result.summary["phase_times_s"] = {k: round(v, 3) for k, v in phases.items()}
-    write_text_atomic(out / "summary.json", summary_text(result.summary))
+    summary["phase_times_s"] = {k: round(v, 3) for k, v in phases.items()}
+    write_text_atomic(out / "summary.json", summary_text(summary))
     if verbose:
         print("phases: " + ", ".join(f"{k} {v:.2f} s" for k, v in phases.items()))
 

@@ -646,7 +646,7 @@ def _write_outputs(
     seed: int,
     figures: bool,
 ) -> list[Path]:
-    from .result import write_text_atomic
+    from .atomic import write_text_atomic
     from .sweep_store import load_sweep_dir
 
     written: list[Path] = []

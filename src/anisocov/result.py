@@ -6,7 +6,7 @@ so an interrupted write never leaves a half-written `result.nc` or `summary.json
 
 from __future__ import annotations
 
-import json
+import contextlib
 import math
 import os
 import tempfile
@@ -18,6 +18,7 @@ import numpy as np
 import xarray as xr
 
 from ._version import __version__
+from .atomic import PROBE, default_mode, summary_text, write_text_atomic
 from .control import MODE_NAMES
 from .neighbours import nearest_each
 from .scenario import Scenario, dump_toml
@@ -70,30 +71,6 @@ class RunResult:
         write_dataset_atomic(self.dataset, nc)
         write_text_atomic(js, summary_text(self.summary))
         return nc, js
-
-
-SUMMARY_DIGITS = 12
-"""Significant digits of the floats in summary.json: enough for every quantity it reports
-(times are multiples of dt, fractions counts over at most 4e8 cells), few enough that float
-noise does not show (a time of 1817 steps of 0.05 s is written 90.85, not 90.85000000000001)."""
-
-
-def tidy_numbers(value: Any) -> Any:
-    """A JSON-able value with every float rounded to SUMMARY_DIGITS significant digits
-    (ints, strings, booleans and None as they are; dicts and lists walked)."""
-    if isinstance(value, float):
-        return float(f"{value:.{SUMMARY_DIGITS}g}") if math.isfinite(value) else value
-    if isinstance(value, dict):
-        return {k: tidy_numbers(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [tidy_numbers(v) for v in value]
-    return value
-
-
-def summary_text(summary: dict[str, Any]) -> str:
-    """summary.json's text: the summary with its numbers rounded to what they mean
-    (`tidy_numbers`; the in-memory `RunResult.summary` keeps every bit)."""
-    return json.dumps(tidy_numbers(summary), indent=2) + "\n"
 
 
 TIME_UNITS = "seconds since 1970-01-01 00:00:00"
@@ -411,28 +388,6 @@ def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
     }
 
 
-def _default_mode() -> int:
-    """0o666 minus the process umask: the permissions an ordinary open() would give."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write text to path via a temporary file and an atomic rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, _default_mode())  # mkstemp creates files readable by the owner only
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_dataset_atomic(ds: xr.Dataset, path: Path) -> None:
     """Write a Dataset as NetCDF-4 (zlib-compressed) via a temporary file and rename."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -444,11 +399,31 @@ def write_dataset_atomic(ds: xr.Dataset, path: Path) -> None:
             enc[str(name)].update(zlib=True, complevel=4)
     try:
         ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
-        os.chmod(tmp, _default_mode())
+        os.chmod(tmp, default_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def probe_problem(rec: RunRecord, out: Path) -> str | None:
+    """Why the result of a run could not be stored in the directory `out`, or None when it can:
+    writes the result of the record at hand (every attribute of the final file) under the
+    name `PROBE` and removes it again. The message says what to change."""
+    nc, js = out / f"{PROBE}.nc", out / f"{PROBE}.json"
+    try:
+        ds = build_dataset(rec)
+        write_dataset_atomic(ds, nc)
+        write_text_atomic(js, summary_text(build_summary(rec, ds)))
+    except OSError as err:
+        return f"--out {out} is not writable: {err.strerror or err}"
+    except Exception as err:  # netCDF4 raises TypeError/ValueError/RuntimeError on values
+        return f"the result of this run could not be stored: {type(err).__name__}: {err}"
+    finally:
+        for p in (nc, js):
+            with contextlib.suppress(OSError):  # none there, or no directory at all
+                p.unlink()
+    return None
 
 
 def load_result(path: str | Path) -> xr.Dataset:

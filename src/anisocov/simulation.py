@@ -31,6 +31,7 @@ import signal
 import threading
 import time as _time
 from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -43,9 +44,11 @@ from .perception import blind_closing, perceive, seen_poses
 from .policies import make_policy
 from .policies.base import Observation, Percept, Policy, PolicyContext
 from .recorder import Recorder, RunRecord
-from .result import RunResult
 from .scenario import Scenario
 from .setup import PLACEMENT_RESTARTS, Setup, build_setup, initial_poses, place_obstacles
+
+if TYPE_CHECKING:
+    from .result import RunResult
 
 
 class SimulationError(RuntimeError):
@@ -318,7 +321,19 @@ class Simulation:
         checkpoint: Callable[[Simulation], None] | None = None,
         checkpoint_every: float | None = None,
     ) -> RunResult:
-        """Step to the final time (or on from where a resumed run stopped).
+        """`advance`, then the result (`RunResult.from_record(self.record())`)."""
+        self.advance(progress, every, checkpoint, checkpoint_every)
+        return self.partial_result()
+
+    def advance(
+        self,
+        progress: Callable[[Simulation], None] | None = None,
+        every: int = 200,
+        checkpoint: Callable[[Simulation], None] | None = None,
+        checkpoint_every: float | None = None,
+    ) -> None:
+        """Step to the final time (or on from where a resumed run stopped); `record()` then
+        holds the run (`anisocov run` hands it to a worker process, which builds the dataset).
 
         progress(sim) is called every `every` steps; checkpoint(sim) every `checkpoint_every`
         simulated seconds. Ctrl-C (SIGINT) or SIGTERM stops the run at the next step boundary,
@@ -356,10 +371,11 @@ class Simulation:
             self.complete = True
         if progress is not None:
             progress(self)
-        return RunResult.from_record(self.record())
 
     def partial_result(self) -> RunResult:
         """The result so far (complete = False unless the run has finished)."""
+        from .result import RunResult  # here: xarray costs a run that hands its record on
+
         return RunResult.from_record(self.record())
 
 

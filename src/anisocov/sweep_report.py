@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .result import write_text_atomic
+from .atomic import write_text_atomic
 from .sweep_spec import SweepError
 from .sweep_store import describe_configuration, load_sweep_dir
 

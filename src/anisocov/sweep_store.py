@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .result import _default_mode, write_text_atomic
+from .atomic import default_mode, write_text_atomic
 from .sweep_spec import SweepError, _number
 
 log = logging.getLogger("anisocov.sweep")
@@ -35,7 +35,7 @@ def _write_atomic(path: Path, write: Callable[[str], None]) -> None:
     os.close(fd)
     try:
         write(tmp)
-        os.chmod(tmp, _default_mode())  # mkstemp creates files readable by the owner only
+        os.chmod(tmp, default_mode())  # mkstemp creates files readable by the owner only
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -760,14 +760,14 @@ def html_page(model: Any, title: str) -> str:
 
 def write_html_atomic(path: str | os.PathLike[str], text: str) -> Path:
     """Write the page via a temporary file in the same directory and a rename."""
-    from .result import _default_mode
+    from .atomic import default_mode
 
     out = Path(path)
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
-        os.chmod(tmp, _default_mode())
+        os.chmod(tmp, default_mode())
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -812,7 +812,7 @@ def frames_dataset(times: Any, levels: Any, c_star: float, in_domain: Any = None
 
 def save_frames(frames: xr.Dataset, path: str | os.PathLike[str]) -> Path:
     """Write a frame store (`frames_dataset`) as compressed NetCDF-4, atomically."""
-    from .result import _default_mode
+    from .atomic import default_mode
 
     out = Path(path)
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
@@ -821,7 +821,7 @@ def save_frames(frames: xr.Dataset, path: str | os.PathLike[str]) -> Path:
     enc["coverage_frames"].update(zlib=True, complevel=4)
     try:
         frames.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
-        os.chmod(tmp, _default_mode())
+        os.chmod(tmp, default_mode())
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
