@@ -204,8 +204,8 @@ def test_a_forked_copy_that_fails_leaves_its_figures_to_the_worker(tmp_path):
             return path
 
     names = ["montage", "distances", "error"]
-    if not hasattr(os, "fork"):
-        pytest.skip("no os.fork here: the worker draws everything itself")
+    if not render._can_fork():
+        pytest.skip("no fork here (Linux only): the worker draws everything itself")
     paths = render._draw(Plotting, None, tmp_path, names, 150)
     assert paths == [str(tmp_path / f"{n}.txt") for n in names]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{n}.txt" for n in names)
@@ -219,8 +219,8 @@ def test_a_forked_copy_draws_its_figures_in_another_process(tmp_path):
             path.write_text(str(os.getpid()))
             return path
 
-    if not hasattr(os, "fork"):
-        pytest.skip("no os.fork here: the worker draws everything itself")
+    if not render._can_fork():
+        pytest.skip("no fork here (Linux only): the worker draws everything itself")
     render._draw(Plotting, None, tmp_path, ["montage", "distances", "error"], 150)
     pids = {p.stem: int(p.read_text()) for p in tmp_path.iterdir()}
     assert pids["montage"] == os.getpid()

@@ -58,14 +58,20 @@ OWN_FIGURES: tuple[str, ...] = ("montage",)
 #: Runs shorter than this many steps write and draw in the calling process: the worker would
 #: not finish its imports before the simulation ends, so it would only add a process.
 MIN_STEPS = 2000
+#: Modules the worker never imports: xarray loads dask.array on its first Variable and
+#: dask.distributed on its first write when they are installed (0.45 s here), though an
+#: in-memory dataset needs neither; marked absent in the worker only (`sys.modules[name] =
+#: None` makes their import fail), not in the run.
+NOT_IMPORTED = ("dask", "distributed")
 _HEADER = struct.Struct("<Q")
 
 
 def worth_it(n_steps: int, cpus: int | None = None) -> bool:
-    """Whether a run of `n_steps` should hand its output to a worker: a second core, and a
-    simulation long enough (`MIN_STEPS`) to hide the worker's imports."""
+    """Whether a run of `n_steps` should hand its output to a worker: a POSIX system (the
+    worker's pipes and process group), a second core, and a simulation long enough
+    (`MIN_STEPS`) to hide the worker's imports."""
     cpus = os.cpu_count() if cpus is None else cpus
-    return (cpus or 1) >= 2 and n_steps >= MIN_STEPS
+    return os.name == "posix" and (cpus or 1) >= 2 and n_steps >= MIN_STEPS
 
 
 def _package_root() -> str:
@@ -305,9 +311,9 @@ class OutputWorker:
 
 
 def _warm(plotting: Any) -> None:
-    """Import what writing and drawing need (matplotlib's lazily loaded parts; netCDF4, and
-    the dask pieces xarray loads on its first Variable and first write), and draw a small
-    figure with text and an image into memory, so fonts and Agg are loaded."""
+    """Import what writing and drawing need (matplotlib's lazily loaded parts, netCDF4 and
+    xarray's NetCDF backend: a tiny file written and read), and draw a small figure with text
+    and an image into memory, so fonts and Agg are loaded."""
     import io
     import tempfile
 
@@ -334,9 +340,9 @@ def _warm(plotting: Any) -> None:
 
 def _draw(plotting: Any, ds: Any, out: Path, names: list[str], dpi: float) -> list[str]:
     """Draw the figures `names` of `ds` into `out`: `OWN_FIGURES` here while a forked copy of
-    this process draws the others (where `os.fork` exists; what it could not draw is drawn
-    here after all). The paths in the order of `names`."""
-    theirs = [f for f in names if f not in OWN_FIGURES] if hasattr(os, "fork") else []
+    this process draws the others (on Linux, `_can_fork`; what it could not draw is drawn here
+    after all). The paths in the order of `names`."""
+    theirs = [f for f in names if f not in OWN_FIGURES] if _can_fork() else []
     child = _fork(plotting, ds, out, theirs, dpi) if theirs else None
     if child is None:
         theirs = []
@@ -347,6 +353,12 @@ def _draw(plotting: Any, ds: Any, out: Path, names: list[str], dpi: float) -> li
             drawn = [str(plotting.save_figure(ds, f, out, dpi=dpi)) for f in theirs]
         paths |= dict(zip(theirs, drawn, strict=True))
     return [paths[f] for f in names]
+
+
+def _can_fork() -> bool:
+    """Linux: fork without exec is safe there with matplotlib's Agg (macOS's system libraries
+    are not fork-safe; Windows has no fork)."""
+    return sys.platform.startswith("linux") and hasattr(os, "fork")
 
 
 def _fork(
@@ -389,6 +401,8 @@ def _serve(recv: int, send: int) -> int:
     """The worker: import and warm up, say ready, then answer messages until the run closes
     the pipe."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent's run handles Ctrl-C
+    for name in NOT_IMPORTED:
+        sys.modules.setdefault(name, None)  # `import dask` now raises ImportError
     from . import plotting
     from .result import RunResult, probe_problem
 
