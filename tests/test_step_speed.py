@@ -4,11 +4,16 @@ Each compiled or shortened piece is checked against the reference it replaces, b
 the pairs of `perception_kernel.close_pairs_small` against `neighbours.close_pairs`, the one-call
 serial `integrals_then_deposit` of the numba engine against the base class's two calls,
 `geometry.max_abs` against NumPy, and whole runs (perception, mixed teams, obstacles,
-polygons, faults) with each fast piece swapped back for its reference.
+polygons, faults) with each fast piece swapped back for its reference; and the covered-cell
+skip of `kernels._deposit_range` against the arithmetic it replaced (kept here), in every
+kernel and engine path that deposits into Q.
 """
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
+import numba as nb
 import numpy as np
 import pytest
 
@@ -17,6 +22,7 @@ from anisocov import perception as perception_module
 from anisocov.coverage import Grid
 from anisocov.engine import Engine, NumbaEngine
 from anisocov.geometry import max_abs
+from anisocov.kernels import target_at
 from anisocov.neighbours import DENSE_MAX, close_pairs
 from anisocov.perception_kernel import close_pairs_small
 from anisocov.policies.base import Policy
@@ -133,7 +139,7 @@ def test_runs_with_the_reference_pieces_are_identical(monkeypatch, name, overrid
         NumbaEngine, "_integrals_then_deposit_serial", Engine.integrals_then_deposit
     )
     monkeypatch.setattr(PaperPolicy, "supervises", Policy.supervises)
-    monkeypatch.setattr(kernels, "deposit_all_uncovered", kernels.deposit_all)
+    monkeypatch.setattr(kernels, "deposit_all", _old_deposit_all)
     _same(fast, _run(name, overrides, reference=True))
 
 
@@ -203,22 +209,274 @@ def test_moved_agents_is_numpy():
         assert idx.dtype == np.intp
 
 
-@pytest.mark.parametrize("target", ["constant", "map"])
-def test_deposit_all_uncovered_is_deposit_all(target):
-    grid = Grid(0.0, 0.0, 0.1, 90, 80, np.ones((80, 90), dtype=bool))
-    eng = NumbaEngine(grid, Footprint(3.0, 0.6), 6, 1.0, own=False)
-    rng = np.random.default_rng(9)
-    c_star = rng.uniform(0.0, 2.0, grid.nx * grid.ny) if target == "map" else 1.0
-    if target == "map":
-        c_star[rng.random(c_star.size) < 0.1] = 0.0  # cells with C*(p) = 0: covered from t = 0
-    for trial in range(40):
-        poses = np.column_stack([rng.uniform(0, 9, 6), rng.uniform(0, 8, 6), rng.uniform(-3, 3, 6)])
-        eng.sample(poses)
-        q = rng.uniform(0.0, 1.5, grid.nx * grid.ny) * (rng.random() < 0.8)
-        q[rng.random(q.size) < 0.2] = 1.0  # exactly at C* = 1
-        weight = [0.0, 0.025, 5e-324, 0.3][trial % 4]
-        q_ref = q.copy()
-        got = kernels.deposit_all_uncovered(q, eng.idx, eng.s, eng.counts, weight, c_star)
-        ref = kernels.deposit_all(q_ref, eng.idx, eng.s, eng.counts, weight, c_star)
-        assert got == ref
-        assert np.array_equal(q, q_ref)
+# ---- the covered-cell skip of `kernels._deposit_range` against the arithmetic it replaced
+
+
+@nb.njit(error_model="numpy")
+def _old_deposit_range(q, idx_i, s_i, k0, k1, weight, c_star):  # type: ignore[no-untyped-def]
+    """`kernels._deposit_range` before the covered-cell skip (commit 75a3909), verbatim."""
+    de = 0.0
+    dn = 0
+    for k in range(k0, k1):
+        j = idx_i[k]
+        old = q[j]
+        new = old + weight * s_i[k]
+        cs = target_at(c_star, j)
+        a = cs - old
+        b = cs - new
+        ha = a * a * a if a > 0.0 else 0.0
+        hb = b * b * b if b > 0.0 else 0.0
+        de += hb - ha
+        if new >= cs and old < cs:
+            dn += 1
+        q[j] = new
+    return de, dn
+
+
+@nb.njit(error_model="numpy")
+def _old_deposit_all(q, idx, s, counts, weight, c_star):  # type: ignore[no-untyped-def]
+    de = 0.0
+    dn = 0
+    for i in range(counts.shape[0]):
+        d_e, d_n = _old_deposit_range(q, idx[i], s[i], 0, counts[i], weight, c_star)
+        de += d_e
+        dn += d_n
+    return de, dn
+
+
+@nb.njit(error_model="numpy")
+def _old_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b):  # type: ignore[no-untyped-def]
+    de = 0.0
+    dn = 0
+    for p in range(start[b], start[b + 1]):
+        i = agent[p]
+        d_e, d_n = _old_deposit_range(q, idx[i], s[i], k0[p], k1[p], weight, c_star)
+        de += d_e
+        dn += d_n
+    return de, dn
+
+
+@nb.njit(error_model="numpy", parallel=True)
+def _old_deposit_banded(q, idx, s, counts, weight, c_star, band_cells, nbands):  # type: ignore[no-untyped-def]
+    start, agent, k0, k1 = kernels.band_spans(idx, counts, band_cells, nbands)
+    de = np.zeros(nbands)
+    dn = np.zeros(nbands, dtype=np.int64)
+    for b in nb.prange(nbands):
+        de[b], dn[b] = _old_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b)
+    return de.sum(), dn.sum()
+
+
+@nb.njit(error_model="numpy", parallel=True)
+def _old_gather_deposit_banded(q, idx, s, counts, weight, c_star, band_cells, nbands, levels):  # type: ignore[no-untyped-def]
+    start, agent, k0, k1 = kernels.band_spans(idx, counts, band_cells, nbands)
+    de = np.zeros(nbands)
+    dn = np.zeros(nbands, dtype=np.int64)
+    for b in nb.prange(nbands):
+        for p in range(start[b], start[b + 1]):
+            i = agent[p]
+            for k in range(k0[p], k1[p]):
+                levels[i, k] = q[idx[i, k]]
+        de[b], dn[b] = _old_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b)
+    return de.sum(), dn.sum()
+
+
+@nb.njit(error_model="numpy", parallel=True)
+def _old_close_gather_deposit_banded(  # type: ignore[no-untyped-def]
+    q, idx, s, counts, w_close, w_open, c_star, band_cells, nbands, levels
+):
+    start, agent, k0, k1 = kernels.band_spans(idx, counts, band_cells, nbands)
+    dc = np.zeros(nbands)
+    nc = np.zeros(nbands, dtype=np.int64)
+    de = np.zeros(nbands)
+    dn = np.zeros(nbands, dtype=np.int64)
+    for b in nb.prange(nbands):
+        dc[b], nc[b] = _old_band_spans(q, idx, s, w_close, c_star, start, agent, k0, k1, b)
+        for p in range(start[b], start[b + 1]):
+            i = agent[p]
+            for k in range(k0[p], k1[p]):
+                levels[i, k] = q[idx[i, k]]
+        de[b], dn[b] = _old_band_spans(q, idx, s, w_open, c_star, start, agent, k0, k1, b)
+    return dc.sum(), nc.sum(), de.sum(), dn.sum()
+
+
+@nb.njit(error_model="numpy")
+def _old_integrals_deposit_shared(  # type: ignore[no-untyped-def]
+    q, idx, s, g, counts, theta, c_star, cell_area, weight, levels, out
+):
+    kernels.gather_shared(q, idx, counts, levels)
+    kernels.integrals_all(levels, idx, s, g, counts, theta, c_star, cell_area, out)
+    return _old_deposit_all(q, idx, s, counts, weight, c_star)
+
+
+OLD_KERNELS = {
+    "deposit_all": _old_deposit_all,
+    "deposit_banded": _old_deposit_banded,
+    "gather_deposit_banded": _old_gather_deposit_banded,
+    "close_gather_deposit_banded": _old_close_gather_deposit_banded,
+    "integrals_deposit_shared": _old_integrals_deposit_shared,
+}
+"""Every compiled kernel that deposits into Q with `_deposit_range`, with the old arithmetic."""
+
+
+def _old_kernels() -> SimpleNamespace:
+    return SimpleNamespace(**{**vars(kernels), **OLD_KERNELS})
+
+
+def _bits(x) -> bytes:  # type: ignore[no-untyped-def]
+    """The exact bits of a float (or array): +0.0 and -0.0 differ, NaN payloads count."""
+    return np.ascontiguousarray(np.asarray(x, dtype=np.float64)).tobytes()
+
+
+def _levels(n, nx, ny, rng):  # type: ignore[no-untyped-def]
+    """Samples of n agents crowded on an nx x ny grid (many overlapping deposits per cell)."""
+    cap, cell = 3000, 0.1
+    dom = rng.random(nx * ny) > 0.05
+    idx, s = np.zeros((n, cap), np.int32), np.zeros((n, cap))
+    g, counts = np.zeros((n, cap, 3)), np.zeros(n, np.int64)
+    poses = np.column_stack(
+        [rng.uniform(0, nx * cell, n), rng.uniform(0, ny * cell, n), rng.uniform(-4, 4, n)]
+    )
+    kernels.sample_all(
+        poses, np.arange(n), 2.5, 0.6, 0.0, 0.0, cell, nx, ny, dom, idx, s, g, counts
+    )
+    counts[1] = 0  # an agent with no cell in D
+    return idx, s, counts
+
+
+def _mixed_q(c_star, size, rng):  # type: ignore[no-untyped-def]
+    """Q with covered cells, cells exactly at C*, just below and just above it (so that the
+    deposits cross C* both ways), at zero, and anywhere in between."""
+    cs = np.broadcast_to(np.asarray(c_star, dtype=np.float64), (size,))
+    q = rng.uniform(0.0, 1.6, size) * cs
+    roll = rng.random(size)
+    q[roll < 0.15] = cs[roll < 0.15]  # exactly at C*
+    near = (roll >= 0.15) & (roll < 0.35)
+    q[near] = cs[near] + rng.normal(0.0, 0.02, near.sum())  # either side of C*
+    q[(roll >= 0.35) & (roll < 0.4)] = 0.0
+    return q
+
+
+WEIGHTS = [0.025, -0.025, 0.3, -0.3, 0.0, -0.0, 5e-324, -5e-324, 1e-300, 2.0, -2.0]
+
+
+def _targets(size, rng):  # type: ignore[no-untyped-def]
+    cmap = rng.uniform(0.0, 2.0, size)
+    cmap[rng.random(size) < 0.1] = 0.0  # C*(p) = 0: covered from t = 0
+    return [1.0, 0.37, cmap]
+
+
+def test_deposit_skip_is_the_old_arithmetic_bit_for_bit():
+    """`deposit_all`, `integrals_deposit_shared` and, band by band, `_deposit_band_spans` and
+    `_deposit_band` (whose `_deposit_range` skips covered cells) == the old arithmetic, on
+    random levels around C* with positive and negative weights, a constant C* and a map."""
+    rng = np.random.default_rng(16)
+    nx, ny = 120, 90
+    idx, s, counts = _levels(60, nx, ny, rng)
+    g = rng.normal(size=(idx.shape[0], idx.shape[1], 3))
+    theta = rng.uniform(-3, 3, idx.shape[0])
+    crossed = 0
+    for c_star in _targets(nx * ny, rng):
+        for weight in WEIGHTS:
+            q0 = _mixed_q(c_star, nx * ny, rng)
+            q, q_ref = q0.copy(), q0.copy()
+            got = kernels.deposit_all(q, idx, s, counts, weight, c_star)
+            ref = _old_deposit_all(q_ref, idx, s, counts, weight, c_star)
+            assert _bits(got[0]) == _bits(ref[0]) and got[1] == ref[1], (weight, c_star)
+            assert _bits(q) == _bits(q_ref)
+            crossed += ref[1]
+            q, q_ref = q0.copy(), q0.copy()
+            out, out_ref = np.zeros((idx.shape[0], 3)), np.zeros((idx.shape[0], 3))
+            lev, lev_ref = np.zeros_like(s), np.zeros_like(s)
+            got = kernels.integrals_deposit_shared(
+                q, idx, s, g, counts, theta, c_star, 0.01, weight, lev, out
+            )
+            ref = _old_integrals_deposit_shared(
+                q_ref, idx, s, g, counts, theta, c_star, 0.01, weight, lev_ref, out_ref
+            )
+            assert _bits(got[0]) == _bits(ref[0]) and got[1] == ref[1]
+            assert _bits(q) == _bits(q_ref) and _bits(out) == _bits(out_ref)
+            band_cells, nbands = 7 * nx, -(-ny // 7)
+            start, agent, k0, k1 = kernels.band_spans(idx, counts, band_cells, nbands)
+            q, q_ref, q_scan = q0.copy(), q0.copy(), q0.copy()
+            for b in range(nbands):
+                got = kernels._deposit_band_spans(
+                    q, idx, s, weight, c_star, start, agent, k0, k1, b
+                )
+                ref = _old_band_spans(q_ref, idx, s, weight, c_star, start, agent, k0, k1, b)
+                scan = kernels._deposit_band(
+                    q_scan, idx, s, counts, weight, c_star, b * band_cells, (b + 1) * band_cells
+                )
+                assert _bits(got[0]) == _bits(ref[0]) == _bits(scan[0]) and got[1] == ref[1]
+                assert scan[1] == ref[1]
+            assert _bits(q) == _bits(q_ref) == _bits(q_scan)
+    assert crossed > 1000  # the deposits did cover cells
+
+
+@pytest.mark.parametrize("nbands", [1, 5, 64])
+def test_banded_deposits_with_the_skip_are_the_old_arithmetic(nbands):
+    """`deposit_banded`, `gather_deposit_banded` and `close_gather_deposit_banded` == their
+    copies with the old `_deposit_range`: Q, levels, dE and the covered counts, bit for bit."""
+    rng = np.random.default_rng(nbands)
+    nx, ny = 150, 130
+    idx, s, counts = _levels(120, nx, ny, rng)
+    rows = -(-ny // nbands)
+    band_cells, nb_ = rows * nx, -(-ny // rows)
+    for c_star in _targets(nx * ny, rng):
+        for w_close, w_open in [(0.025, 0.025), (-0.3, 0.3), (0.3, -0.3), (-2.0, -0.0)]:
+            q0 = _mixed_q(c_star, nx * ny, rng)
+            q, q_ref = q0.copy(), q0.copy()
+            got = kernels.deposit_banded(q, idx, s, counts, w_close, c_star, band_cells, nb_)
+            ref = _old_deposit_banded(q_ref, idx, s, counts, w_close, c_star, band_cells, nb_)
+            assert _bits(got[0]) == _bits(ref[0]) and got[1] == ref[1]
+            assert _bits(q) == _bits(q_ref)
+            lev, lev_ref = np.zeros_like(s), np.zeros_like(s)
+            args = (idx, s, counts, w_open, c_star, band_cells, nb_)
+            got = kernels.gather_deposit_banded(q, *args, lev)
+            ref = _old_gather_deposit_banded(q_ref, *args, lev_ref)
+            assert _bits(got[0]) == _bits(ref[0]) and got[1] == ref[1]
+            assert _bits(q) == _bits(q_ref) and _bits(lev) == _bits(lev_ref)
+            args = (idx, s, counts, w_close, w_open, c_star, band_cells, nb_)
+            got = kernels.close_gather_deposit_banded(q, *args, lev)
+            ref = _old_close_gather_deposit_banded(q_ref, *args, lev_ref)
+            assert [_bits(got[0]), got[1], _bits(got[2]), got[3]] == [
+                _bits(ref[0]), ref[1], _bits(ref[2]), ref[3]
+            ]  # fmt: skip
+            assert _bits(q) == _bits(q_ref) and _bits(lev) == _bits(lev_ref)
+
+
+@pytest.mark.parametrize(
+    ("n", "own", "target"),
+    [(6, False, "constant"), (6, True, "map"), (70, False, "map"), (70, True, "constant")],
+)
+def test_engines_with_the_skip_are_the_old_arithmetic(n, own, target):
+    """Whole engine steps (serial or banded, shared Q or tiled own Q, the pending close)
+    with the new kernels == with the old `_deposit_range` in all of them: Q, own levels, E,
+    covered count and integrals (18), bit for bit, over steps that cover and uncover cells."""
+    grid = Grid(0.0, 0.0, 0.1, 100, 80, np.ones((80, 100), dtype=bool))
+    rng = np.random.default_rng(n + own)
+    cmap = rng.uniform(0.0, 0.05, grid.ny * grid.nx) if target == "map" else None
+    engines = [NumbaEngine(grid, Footprint(3.0, 0.6), n, 0.03, own=own, c_star_map=cmap)]
+    engines.append(NumbaEngine(grid, Footprint(3.0, 0.6), n, 0.03, own=own, c_star_map=cmap))
+    engines[1]._k = _old_kernels()
+    poses = np.column_stack([rng.uniform(0, 10, n), rng.uniform(0, 8, n), rng.uniform(-3, 3, n)])
+    for step in range(25):
+        weight = 0.02 if step % 5 else -0.03  # every fifth step uncovers cells
+        outs = []
+        for e in engines:
+            e.sample(poses)
+            a, after = e.integrals_then_deposit(poses[:, 2], weight)
+            e.commit(after)
+            e.sample(
+                poses + np.array([0.05, -0.03, 0.1]), None if step % 2 else list(range(0, n, 2))
+            )
+            e.deposit(weight)
+            if step % 3 == 0:  # a read in between: the pending close made at once
+                _ = e.error
+            outs.append((a, e.q_total.copy(), e.error, e.n_covered, e.memory.dense(e)))
+        (a1, q1, e1, n1, d1), (a2, q2, e2, n2, d2) = outs
+        assert _bits(a1) == _bits(a2) and _bits(q1) == _bits(q2)
+        assert _bits(e1) == _bits(e2) and n1 == n2
+        assert (d1 is None and d2 is None) or _bits(d1) == _bits(d2)
+        poses = poses + rng.normal(0.0, 0.3, poses.shape)
+    covered = engines[0].q_total >= (cmap if cmap is not None else 0.03)
+    assert engines[0].n_covered > 0 and 0 < covered.sum() < covered.size

@@ -508,9 +508,10 @@ class NumbaEngine(Engine):
                 self.q_total, self.idx, self.s, self.counts, weight, self.target,
                 self._band_cells, self._nbands,
             )  # fmt: skip
-        else:  # the same numbers; with weight >= 0 covered cells skip the error arithmetic
-            fn = self._k.deposit_all_uncovered if weight >= 0 else self._k.deposit_all
-            de, dn = fn(self.q_total, self.idx, self.s, self.counts, weight, self.target)
+        else:
+            de, dn = self._k.deposit_all(
+                self.q_total, self.idx, self.s, self.counts, weight, self.target
+            )
         self.error += de * self.grid.cell_area
         self.n_covered += dn
         self.memory.deposit(self, weight)

@@ -935,22 +935,39 @@ def _deposit_range(
     c_star: float | np.ndarray,
 ) -> tuple[float, int]:
     """Q += weight * S_i on one agent's samples k0..k1-1; returns (dE / cell_area, covered +).
-    c_star: C*, or the per-cell map C*(p) (ny*nx,) (`target_at`)."""
+    c_star: C*, or the per-cell map C*(p) (ny*nx,) (`target_at`).
+
+    Per cell, with a = C* - Q before and b = C* - Q after, dE gains h(b) - h(a) (h(x) = x^3
+    for x > 0, else 0) and the count gains 1 when Q crosses C* upwards (old < C* <= new).
+    Most cells of a late run are covered (a <= 0), and their arithmetic is skipped, for any
+    weight and every caller (serial, banded, the batched environment):
+    - a <= 0 and b <= 0: the term is 0.0 - 0.0 = +0.0;
+    - a <= 0 < b (a negative weight uncovers the cell): the term is hb - 0.0 == hb exactly;
+    - a > 0: the full term, as always; old < C* is a > 0 (x - y > 0 iff x > y, with
+      gradual underflow), so the count is tested only here.
+    Adding +0.0 leaves every sum but -0.0 unchanged, and the sum is never -0.0: it starts at
+    +0.0, and a sum of two floats is -0.0 only when both are -0.0, while no term is -0.0
+    (hb - ha with hb, ha >= +0.0 is -0.0 only for hb = -0.0). So leaving the +0.0 terms out
+    gives the same Q, dE and count, bit for bit (tests/test_step_speed.py keeps the old
+    arithmetic as the reference)."""
     de = 0.0
     dn = 0
     for k in range(k0, k1):
         j = idx_i[k]
         old = q[j]
         new = old + weight * s_i[k]
+        q[j] = new
         cs = target_at(c_star, j)
         a = cs - old
         b = cs - new
-        ha = a * a * a if a > 0.0 else 0.0
-        hb = b * b * b if b > 0.0 else 0.0
-        de += hb - ha
-        if new >= cs and old < cs:
-            dn += 1
-        q[j] = new
+        if a > 0.0:
+            ha = a * a * a
+            hb = b * b * b if b > 0.0 else 0.0
+            de += hb - ha
+            if new >= cs:
+                dn += 1
+        elif b > 0.0:
+            de += b * b * b
     return de, dn
 
 
@@ -1372,61 +1389,6 @@ def error_and_covered(
 # ---- small teams (issue 16, helper A)
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _deposit_range_uncovered(
-    q: np.ndarray,
-    idx_i: np.ndarray,
-    s_i: np.ndarray,
-    k0: int,
-    k1: int,
-    weight: float,
-    c_star: float | np.ndarray,
-) -> tuple[float, int]:
-    """`_deposit_range` for weight >= 0, with the arithmetic of E only on cells not yet
-    covered. Where Q >= C* before, Q + weight S >= C* too (S >= 0): h = 0 at both ends, the
-    term hb - ha is +0.0 and the count does not change, so leaving it out changes nothing
-    (the running sum starts at +0.0 and a sum is -0.0 only when both addends are): the same
-    Q, dE and count, bit for bit. Late in a run most cells are covered, and this is most of
-    the deposit's time (the cubes and the serial sum)."""
-    de = 0.0
-    dn = 0
-    for k in range(k0, k1):
-        j = idx_i[k]
-        old = q[j]
-        new = old + weight * s_i[k]
-        q[j] = new
-        cs = target_at(c_star, j)
-        a = cs - old
-        if a > 0.0:
-            b = cs - new
-            ha = a * a * a
-            hb = b * b * b if b > 0.0 else 0.0
-            de += hb - ha
-            if new >= cs:
-                dn += 1
-    return de, dn
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def deposit_all_uncovered(
-    q: np.ndarray,
-    idx: np.ndarray,
-    s: np.ndarray,
-    counts: np.ndarray,
-    weight: float,
-    c_star: float | np.ndarray,
-) -> tuple[float, int]:
-    """`deposit_all` for weight >= 0 (the same numbers, agent sums added in the same order),
-    skipping the error arithmetic of covered cells (`_deposit_range_uncovered`)."""
-    de = 0.0
-    dn = 0
-    for i in range(counts.shape[0]):
-        d_e, d_n = _deposit_range_uncovered(q, idx[i], s[i], 0, counts[i], weight, c_star)
-        de += d_e
-        dn += d_n
-    return de, dn
-
-
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def integrals_deposit_shared(
     q: np.ndarray,
@@ -1444,9 +1406,9 @@ def integrals_deposit_shared(
     """`gather_shared`, `integrals_all`, then `deposit_all` in one call (serial, shared Q,
     weight >= 0): the integrals (18) of every agent from Q into out (N, 3), then
     Q += weight * S_i; returns the deposit's (dE / cell_area, change of the covered count).
-    The same functions in the same order as the three calls (the deposit as
-    `deposit_all_uncovered`), so the same numbers; one launch instead of three (the launches
-    cost more than the gather for the few agents of a small team)."""
+    The same functions in the same order as the three calls, so the same numbers; one launch
+    instead of three (the launches cost more than the gather for the few agents of a small
+    team)."""
     gather_shared(q, idx, counts, levels)
     integrals_all(levels, idx, s, g, counts, theta, c_star, cell_area, out)
-    return deposit_all_uncovered(q, idx, s, counts, weight, c_star)
+    return deposit_all(q, idx, s, counts, weight, c_star)
