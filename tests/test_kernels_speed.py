@@ -199,3 +199,70 @@ def test_pending_close_gives_the_numbers_of_an_immediate_close() -> None:
     assert np.array_equal(_bits(a1), _bits(a2))
     assert np.array_equal(_bits(q1), _bits(q2))
     assert (e1, n1) == (e2, n2)
+
+
+def _old_grid_nearest_distance(pos: np.ndarray) -> tuple[float, bool]:
+    """`kernels.grid_nearest_distance` as it was (75a3909): the list of binned pairs, then its
+    smallest d^2."""
+    import math
+
+    n = pos.shape[0]
+    x0, y0 = pos[:, 0].min(), pos[:, 1].min()
+    w, h = pos[:, 0].max() - x0, pos[:, 1].max() - y0
+    side = 2.0 * math.sqrt(max(w * h, max(w, h) ** 2 / n, 1e-300) / n)
+    order, start, nbx, nby = K._bins(pos, side, 16 * n + 1024)
+    if nbx == 0:
+        return math.inf, False
+    _, d2s = K._binned_pairs(pos, order, start, nbx, nby, side * side)
+    if d2s.shape[0] == 0:
+        return math.inf, False
+    return math.sqrt(d2s.min()), True
+
+
+def test_grid_nearest_distance_is_the_minimum_of_the_binned_pairs() -> None:
+    """The running minimum of `_binned_min_d2` == the smallest d^2 of the pair list it
+    replaced, bit for bit, and the same 'found' answer: uniform, clustered, rounded (ties,
+    duplicates), on a line, two points, and a spread with no pair within one bin side."""
+    rng = np.random.default_rng(12)
+    cases = [np.array([[0.0, 0.0], [3.0, 4.0]]), np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]])]
+    cases.append(np.column_stack([np.arange(50.0) ** 2, np.zeros(50)]))  # no pair within a side
+    cases.append(np.column_stack([np.linspace(0, 10, 80), np.full(80, 2.0)]))  # a line
+    for t in range(200):
+        n = int(rng.integers(2, 1500))
+        pos = rng.uniform(0, rng.uniform(0.1, 400), (n, 2))
+        if t % 3 == 0:
+            pos = np.round(pos, 1)
+        if t % 4 == 0:
+            pos[: n // 2] *= 1e-3
+        cases.append(pos)
+    found = 0
+    for pos in cases:
+        ref = _old_grid_nearest_distance(pos)
+        got = K.grid_nearest_distance(pos)
+        assert got[1] == ref[1]
+        assert np.float64(got[0]).tobytes() == np.float64(ref[0]).tobytes()
+        found += ref[1]
+    assert 0 < found < len(cases)  # both answers occur
+
+
+def test_padded_row_vectors_keep_the_cells_at_the_right_edge() -> None:
+    """`_sample_one_rows` computes whole vectors of VECTOR_PAD cells per row, clipped at the
+    grid's last column: on grids narrower than a sector and sectors across the right edge,
+    every width from 1 to 40 columns, the cells and bits are `_sample_one_cells`'."""
+    rng = np.random.default_rng(21)
+    cap = 4000
+    for nx in range(1, 41):
+        ny = int(rng.integers(1, 60))
+        dom = rng.random(nx * ny) > 0.1
+        for _ in range(6):
+            pose = np.array(
+                [rng.uniform(-1.0, nx * 0.1 + 1.0), rng.uniform(0, ny * 0.1), rng.uniform(-4, 4)]
+            )
+            out = []
+            for fn in (K._sample_one_rows, K._sample_one_cells):
+                idx, s, g = np.zeros(cap, np.int32), np.zeros(cap), np.zeros((cap, 3))
+                k = fn(pose, 2.5, 0.55, 0.0, 0.0, 0.1, nx, ny, dom, idx, s, g)
+                out.append((k, idx[:k].copy(), _bits(s[:k]).copy(), _bits(g[:k]).copy()))
+            (ka, ia, sa, ga), (kb, ib, sb, gb) = out
+            assert ka == kb
+            assert np.array_equal(ia, ib) and np.array_equal(sa, sb) and np.array_equal(ga, gb)

@@ -14,8 +14,10 @@ import math
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
 from numba import types
-from numba.extending import overload
+from numba.core import cgutils
+from numba.extending import intrinsic, overload
 
 # Rational approximation of atan on [0, 0.66] with Cephes' range reduction (S. L. Moshier,
 # Cephes Math Library, atan.c): relative error ~2e-16 on the whole line. Inside a sector of
@@ -28,6 +30,40 @@ _AT_Q = (2.485846490142306297962e01, 1.650270098316988542046e02, 4.3288106049129
          4.853903996359136964868e02, 1.945506571482613964425e02)  # fmt: skip
 _TAN_3PI_8 = 2.41421356237309504880
 _PIO2_LO = 6.123233995736765886130e-17  # pi/2 - fl(pi/2)
+
+
+def _prefetch_intrinsic(write: int):  # type: ignore[no-untyped-def]
+    """An intrinsic f(arr, i) that asks the CPU to bring the cache line of arr[i] (1-D,
+    0 <= i < arr.size) into its caches (`llvm.prefetch`, high locality; write: 1 for a line
+    that will be written, 0 for one only read). It changes no value, only when the memory is
+    read: the deposits and the sampler touch Q and the domain mask in short row segments of
+    sectors, each line once per pass, so without it much of their time went to waiting for
+    those lines."""
+
+    @intrinsic
+    def prefetch(typingctx, arr, i):  # type: ignore[no-untyped-def]
+        sig = types.void(arr, i)
+
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            aryty = signature.args[0]
+            ary = context.make_array(aryty)(context, builder, args[0])
+            ptr = cgutils.get_item_pointer(
+                context, builder, aryty, ary, [args[1]], wraparound=False
+            )
+            i8p = ir.IntType(8).as_pointer()
+            i32 = ir.IntType(32)
+            fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+            fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+            builder.call(fn, [builder.bitcast(ptr, i8p), i32(write), i32(3), i32(1)])
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return prefetch
+
+
+_prefetch = _prefetch_intrinsic(1)
+_prefetch_read = _prefetch_intrinsic(0)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -118,6 +154,7 @@ def _sector_terms(
 # uses its unreduced rational form (the only one the vectorised loop computes); a cell with
 # |tan phi| > 0.66 has |phi| > atan(0.66) = 0.5829 > alpha and is left out either way.
 ALPHA_ROWS_MAX = 0.58
+VECTOR_PAD = 8  # `_sample_one_rows` computes each row in whole vectors of this many cells
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -186,11 +223,12 @@ def _sample_one_rows(
     row_lo = max(0, math.floor((py - radius - y0) / cell) - 1)
     row_hi = min(ny - 1, math.floor((py + radius - y0) / cell) + 1)
     width = min(nx, math.ceil(2.0 * radius / cell) + 8)
-    r_sv = np.empty(width)
-    r_gx = np.empty(width)
-    r_gy = np.empty(width)
-    r_an = np.empty(width)
-    r_in = np.empty(width, dtype=np.bool_)
+    lanes = width + VECTOR_PAD  # room for a row padded to whole vectors
+    r_sv = np.empty(lanes)
+    r_gx = np.empty(lanes)
+    r_gy = np.empty(lanes)
+    r_an = np.empty(lanes)
+    r_in = np.empty(lanes, dtype=np.bool_)
     k = 0
     for row in range(row_lo, row_hi + 1):
         yc = y0 + (row + 0.5) * cell
@@ -201,12 +239,18 @@ def _sample_one_rows(
         c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
         c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
         base = row * nx
+        if row + 2 <= row_hi:  # the domain flags of two rows on, before they are read
+            _prefetch_read(in_domain, base + 2 * nx + c_lo)
+            _prefetch_read(in_domain, base + 2 * nx + c_hi)
         m = c_hi - c_lo + 1
         if m > width:  # cannot happen for a sector on the grid; the exact path if it did
             return _sample_one_cells(
                 pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, out_g
             )
-        for t in range(m):  # branch-free: vectorised
+        # whole vectors: the lanes past m (cells of the row beyond c_hi, in the grid, never
+        # kept) take the place of a scalar remainder loop of up to VECTOR_PAD - 1 cells
+        mv = min(-(-m // VECTOR_PAD) * VECTOR_PAD, nx - c_lo)
+        for t in range(mv):  # branch-free: vectorised
             col = c_lo + t
             dx = x0 + (col + 0.5) * cell - px
             d2 = dx * dx + dy * dy
@@ -231,7 +275,8 @@ def _sample_one_rows(
             r_gy[t] = 2.0 * g1 * dy - tt * dx
             r_an[t] = -ang
             r_in[t] = (
-                in_domain[base + col]
+                (t < m)
+                & in_domain[base + col]
                 & (d2 < r2)
                 & (d2 >= apex2)
                 & (bx > 0.0)
@@ -881,6 +926,42 @@ def _binned_pairs(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
+def _binned_min_d2(
+    pos: np.ndarray, order: np.ndarray, start: np.ndarray, nbx: int, nby: int, r2: float
+) -> tuple[float, bool]:
+    """(smallest dx^2 + dy^2 <= r2, True) over the pairs of `_binned_pairs`, or (inf, False)
+    when it finds none: the same pairs and the same d^2 (dx = pos[i] - pos[j], squared), as a
+    running minimum instead of a list (a minimum does not depend on the order, and finite
+    points give no NaN d^2)."""
+    best = math.inf
+    found = False
+    for by in range(nby):
+        for bx in range(nbx):
+            b = by * nbx + bx
+            for a in range(start[b], start[b + 1]):
+                i = order[a]
+                xi = pos[i, 0]
+                yi = pos[i, 1]
+                for ox, oy in _HALF_STENCIL:
+                    cx = bx + ox
+                    cy = by + oy
+                    if cx < 0 or cx >= nbx or cy < 0 or cy >= nby:
+                        continue
+                    c = cy * nbx + cx
+                    first = a + 1 if c == b else start[c]
+                    for e in range(first, start[c + 1]):
+                        j = order[e]
+                        dx = xi - pos[j, 0]
+                        dy = yi - pos[j, 1]
+                        d2 = dx * dx + dy * dy
+                        if d2 <= r2:
+                            found = True
+                            if d2 < best:
+                                best = d2
+    return best, found
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def grid_close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, bool]:
     """((P, 2) pairs i < j with dx^2 + dy^2 <= radius^2, sorted by (i, j); True), or an empty
     array and False when the points spread over too many bins of side `radius`. pos (N, 2)
@@ -915,13 +996,17 @@ def grid_nearest_distance(pos: np.ndarray) -> tuple[float, bool]:
     order, start, nbx, nby = _bins(pos, side, 16 * n + 1024)
     if nbx == 0:
         return math.inf, False
-    _, d2s = _binned_pairs(pos, order, start, nbx, nby, side * side)
-    if d2s.shape[0] == 0:
+    d2, found = _binned_min_d2(pos, order, start, nbx, nby, side * side)
+    if not found:
         return math.inf, False
-    return math.sqrt(d2s.min()), True
+    return math.sqrt(d2), True
 
 
 # ------------------------------------------------------------------------------ deposit
+
+PREFETCH_AHEAD = 48
+"""`_deposit_range` asks for the cache line of Q this many samples ahead (about three rows of
+the paper's footprint: roughly the time a line takes to arrive)."""
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -952,7 +1037,9 @@ def _deposit_range(
     arithmetic as the reference)."""
     de = 0.0
     dn = 0
+    last = k1 - 1
     for k in range(k0, k1):
+        _prefetch(q, idx_i[min(k + PREFETCH_AHEAD, last)])
         j = idx_i[k]
         old = q[j]
         new = old + weight * s_i[k]
@@ -989,6 +1076,24 @@ def deposit_all(
         de += d_e
         dn += d_n
     return de, dn
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _prefetch_head(q: np.ndarray, idx_i: np.ndarray, k0: int, k1: int) -> None:
+    """Ask for Q at the first PREFETCH_AHEAD samples k0.. of a span (every fourth: a cache
+    line holds eight cells, a row of the footprint a few lines)."""
+    for k in range(k0, min(k0 + PREFETCH_AHEAD, k1), 4):
+        _prefetch(q, idx_i[k])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _gather_range(q: np.ndarray, idx_i: np.ndarray, levels_i: np.ndarray, k0: int, k1: int) -> None:
+    """levels_i[k] = Q at idx_i[k] for k0 <= k < k1, asking for the cache line of Q
+    PREFETCH_AHEAD samples ahead (as `_deposit_range`)."""
+    last = k1 - 1
+    for k in range(k0, k1):
+        _prefetch_read(q, idx_i[min(k + PREFETCH_AHEAD, last)])
+        levels_i[k] = q[idx_i[k]]
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -1089,6 +1194,8 @@ def _deposit_band_spans(
     dn = 0
     for p in range(start[b], start[b + 1]):
         i = agent[p]
+        if p + 1 < start[b + 1]:  # the first rows of the next span, which `_deposit_range`
+            _prefetch_head(q, idx[agent[p + 1]], k0[p + 1], k1[p + 1])  # does not ask for
         d_e, d_n = _deposit_range(q, idx[i], s[i], k0[p], k1[p], weight, c_star)
         de += d_e
         dn += d_n
@@ -1143,8 +1250,7 @@ def gather_deposit_banded(
     for b in nb.prange(nbands):
         for p in range(start[b], start[b + 1]):
             i = agent[p]
-            for k in range(k0[p], k1[p]):
-                levels[i, k] = q[idx[i, k]]
+            _gather_range(q, idx[i], levels[i], k0[p], k1[p])
         de[b], dn[b] = _deposit_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b)
     return de.sum(), dn.sum()
 
@@ -1176,8 +1282,7 @@ def close_gather_deposit_banded(
         dc[b], nc[b] = _deposit_band_spans(q, idx, s, w_close, c_star, start, agent, k0, k1, b)
         for p in range(start[b], start[b + 1]):
             i = agent[p]
-            for k in range(k0[p], k1[p]):
-                levels[i, k] = q[idx[i, k]]
+            _gather_range(q, idx[i], levels[i], k0[p], k1[p])
         de[b], dn[b] = _deposit_band_spans(q, idx, s, w_open, c_star, start, agent, k0, k1, b)
     return dc.sum(), nc.sum(), de.sum(), dn.sum()
 
