@@ -365,13 +365,23 @@ def _targets(size, rng):  # type: ignore[no-untyped-def]
     return [1.0, 0.37, cmap]
 
 
-def test_deposit_skip_is_the_old_arithmetic_bit_for_bit():
+GRIDS = [(120, 90), (640, 420)]
+"""A Q in the caches, and one of more than `kernels.PREFETCH_MIN_CELLS` cells (the deposits
+and gathers prefetch)."""
+
+
+def test_grids_take_both_paths():
+    assert GRIDS[0][0] * GRIDS[0][1] < kernels.PREFETCH_MIN_CELLS <= GRIDS[1][0] * GRIDS[1][1]
+
+
+@pytest.mark.parametrize(("nx", "ny"), GRIDS)
+def test_deposit_skip_is_the_old_arithmetic_bit_for_bit(nx, ny):
     """`deposit_all`, `integrals_deposit_shared` and, band by band, `_deposit_band_spans` and
     `_deposit_band` (whose `_deposit_range` skips covered cells) == the old arithmetic, on
     random levels around C* with positive and negative weights, a constant C* and a map."""
     rng = np.random.default_rng(16)
-    nx, ny = 120, 90
-    idx, s, counts = _levels(60, nx, ny, rng)
+    n = 60 if nx * ny < kernels.PREFETCH_MIN_CELLS else 400
+    idx, s, counts = _levels(n, nx, ny, rng)
     g = rng.normal(size=(idx.shape[0], idx.shape[1], 3))
     theta = rng.uniform(-3, 3, idx.shape[0])
     crossed = 0
@@ -412,13 +422,14 @@ def test_deposit_skip_is_the_old_arithmetic_bit_for_bit():
     assert crossed > 1000  # the deposits did cover cells
 
 
-@pytest.mark.parametrize("nbands", [1, 5, 64])
-def test_banded_deposits_with_the_skip_are_the_old_arithmetic(nbands):
+@pytest.mark.parametrize(("nbands", "nx", "ny"), [(1, 150, 130), (5, 150, 130), (64, 150, 130),
+                                                  (7, 640, 420), (64, 640, 420)])  # fmt: skip
+def test_banded_deposits_with_the_skip_are_the_old_arithmetic(nbands, nx, ny):
     """`deposit_banded`, `gather_deposit_banded` and `close_gather_deposit_banded` == their
-    copies with the old `_deposit_range`: Q, levels, dE and the covered counts, bit for bit."""
+    copies with the old `_deposit_range` and gathers (no prefetch): Q, levels, dE and the
+    covered counts, bit for bit."""
     rng = np.random.default_rng(nbands)
-    nx, ny = 150, 130
-    idx, s, counts = _levels(120, nx, ny, rng)
+    idx, s, counts = _levels(120 if nx * ny < kernels.PREFETCH_MIN_CELLS else 500, nx, ny, rng)
     rows = -(-ny // nbands)
     band_cells, nb_ = rows * nx, -(-ny // rows)
     for c_star in _targets(nx * ny, rng):
@@ -445,20 +456,29 @@ def test_banded_deposits_with_the_skip_are_the_old_arithmetic(nbands):
 
 
 @pytest.mark.parametrize(
-    ("n", "own", "target"),
-    [(6, False, "constant"), (6, True, "map"), (70, False, "map"), (70, True, "constant")],
+    ("n", "own", "target", "nx", "ny"),
+    [
+        (6, False, "constant", 100, 80),
+        (6, True, "map", 100, 80),
+        (70, False, "map", 100, 80),
+        (70, True, "constant", 100, 80),
+        (6, False, "map", 700, 400),  # Q of more than PREFETCH_MIN_CELLS cells
+        (70, False, "constant", 700, 400),
+    ],
 )
-def test_engines_with_the_skip_are_the_old_arithmetic(n, own, target):
+def test_engines_with_the_skip_are_the_old_arithmetic(n, own, target, nx, ny):
     """Whole engine steps (serial or banded, shared Q or tiled own Q, the pending close)
     with the new kernels == with the old `_deposit_range` in all of them: Q, own levels, E,
     covered count and integrals (18), bit for bit, over steps that cover and uncover cells."""
-    grid = Grid(0.0, 0.0, 0.1, 100, 80, np.ones((80, 100), dtype=bool))
+    grid = Grid(0.0, 0.0, 0.1, nx, ny, np.ones((ny, nx), dtype=bool))
     rng = np.random.default_rng(n + own)
     cmap = rng.uniform(0.0, 0.05, grid.ny * grid.nx) if target == "map" else None
     engines = [NumbaEngine(grid, Footprint(3.0, 0.6), n, 0.03, own=own, c_star_map=cmap)]
     engines.append(NumbaEngine(grid, Footprint(3.0, 0.6), n, 0.03, own=own, c_star_map=cmap))
     engines[1]._k = _old_kernels()
-    poses = np.column_stack([rng.uniform(0, 10, n), rng.uniform(0, 8, n), rng.uniform(-3, 3, n)])
+    poses = np.column_stack(
+        [rng.uniform(0, nx / 10, n), rng.uniform(0, ny / 10, n), rng.uniform(-3, 3, n)]
+    )
     for step in range(25):
         weight = 0.02 if step % 5 else -0.03  # every fifth step uncovers cells
         outs = []

@@ -1007,6 +1007,9 @@ def grid_nearest_distance(pos: np.ndarray) -> tuple[float, bool]:
 PREFETCH_AHEAD = 48
 """`_deposit_range` asks for the cache line of Q this many samples ahead (about three rows of
 the paper's footprint: roughly the time a line takes to arrive)."""
+PREFETCH_MIN_CELLS = 1 << 18
+"""From this many cells of Q (2 MB, about the L2 caches of the project's VM) the deposits and
+gathers prefetch; a smaller Q stays in the caches, where the hints only cost time."""
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -1038,8 +1041,10 @@ def _deposit_range(
     de = 0.0
     dn = 0
     last = k1 - 1
+    far = q.shape[0] >= PREFETCH_MIN_CELLS
     for k in range(k0, k1):
-        _prefetch(q, idx_i[min(k + PREFETCH_AHEAD, last)])
+        if far:
+            _prefetch(q, idx_i[min(k + PREFETCH_AHEAD, last)])
         j = idx_i[k]
         old = q[j]
         new = old + weight * s_i[k]
@@ -1091,8 +1096,10 @@ def _gather_range(q: np.ndarray, idx_i: np.ndarray, levels_i: np.ndarray, k0: in
     """levels_i[k] = Q at idx_i[k] for k0 <= k < k1, asking for the cache line of Q
     PREFETCH_AHEAD samples ahead (as `_deposit_range`)."""
     last = k1 - 1
+    far = q.shape[0] >= PREFETCH_MIN_CELLS
     for k in range(k0, k1):
-        _prefetch_read(q, idx_i[min(k + PREFETCH_AHEAD, last)])
+        if far:
+            _prefetch_read(q, idx_i[min(k + PREFETCH_AHEAD, last)])
         levels_i[k] = q[idx_i[k]]
 
 
@@ -1194,8 +1201,8 @@ def _deposit_band_spans(
     dn = 0
     for p in range(start[b], start[b + 1]):
         i = agent[p]
-        if p + 1 < start[b + 1]:  # the first rows of the next span, which `_deposit_range`
-            _prefetch_head(q, idx[agent[p + 1]], k0[p + 1], k1[p + 1])  # does not ask for
+        if p + 1 < start[b + 1] and q.shape[0] >= PREFETCH_MIN_CELLS:  # the next span's
+            _prefetch_head(q, idx[agent[p + 1]], k0[p + 1], k1[p + 1])  # first rows
         d_e, d_n = _deposit_range(q, idx[i], s[i], k0[p], k1[p], weight, c_star)
         de += d_e
         dn += d_n
