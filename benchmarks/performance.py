@@ -19,6 +19,7 @@ compiles the numba kernels, `--repeats` times; the table gives medians.
 from __future__ import annotations
 
 import argparse
+import gc
 import multiprocessing as mp
 import os
 import platform
@@ -93,6 +94,8 @@ def _child(case: str, repeats: int, queue: Any) -> None:
         walls.append(wall)
         per_step.append(1e3 * res.summary["wall_time_s"] / res.summary["steps"])
         kernels.add(res.summary["kernel"])
+        del sim, res  # the peak is one run's: not this run's and the next one's together
+        gc.collect()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     queue.put({"walls": walls, "per_step": per_step, "peak_mb": peak_mb, "kernel": kernels})
 
