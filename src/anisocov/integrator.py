@@ -37,6 +37,8 @@ class Integrator:
         self.n = n
         self.compiled = compiled
         self.fused = su.loop.guard and compiled and n <= DENSE_MAX
+        # beyond DENSE_MAX in a rectangle: the k-d tree guard and the books in one call
+        self.tree_fused = su.loop.guard and compiled and n > DENSE_MAX and su.shapes is None
         self.width = su.grid.nx * su.grid.cell  # the rectangle of D [m] (the guard's walls)
         self.height = su.grid.ny * su.grid.cell
 
@@ -79,6 +81,8 @@ class Integrator:
         on: (new poses (N, 3), applied (N, 2) [u_safe, omega]); guarded (N,) bool |= (the
         guard cut u), and the books in `rec`."""
         if not self.fused:
+            if self.tree_fused:
+                return self._tree_move(poses, u, w, h_, rec, guarded)
             return self.move_reference(poses, u, w, h_, rec, guarded)
         su = self.su
         shapes = su.shape_arrays.astuple() if su.shapes is not None else _no_shapes()
@@ -89,6 +93,31 @@ class Integrator:
         rec.braked(any_pair, any_cut)
         rec.drove_maxima(speed_max, turn_max)
         rec.account(new)
+        return new, applied
+
+    def _tree_move(
+        self, poses: FloatArray, u: FloatArray, w: FloatArray, h_: float, rec: Recorder,
+        guarded: np.ndarray,
+    ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+        """`move_reference` with the compiled guard over the grid's pairs, for a team beyond
+        `neighbours.DENSE_MAX` agents in a rectangle, as one compiled call
+        (`step_kernel.tree_move`, the same numbers); where the grid cannot take the positions,
+        `move_reference` itself (and the tree's pairs)."""
+        su = self.su
+        done, new, applied, any_pair, any_cut, speed_max, turn_max, dmin, dmin_ok, out = (
+            _step_kernel().tree_move(
+                poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
+                self.width, self.height, guarded, rec.motion.path_length,
+            )
+        )  # fmt: skip
+        if not done:
+            return self.move_reference(poses, u, w, h_, rec, guarded)
+        rec.braked(any_pair, any_cut)
+        rec.drove_maxima(speed_max, turn_max)
+        if dmin_ok:
+            rec.account_known(new, dmin, out)
+        else:
+            rec.account(new)
         return new, applied
 
     def move_reference(

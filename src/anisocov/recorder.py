@@ -200,11 +200,32 @@ class Recorder:
         self._inside |= inside
         self._outside |= outside
 
+    def account_known(self, poses: FloatArray, dmin: float, out: bool) -> None:
+        """`account` of poses (N, 3) in a rectangle (no polygons) whose smallest pair distance
+        dmin and outside-D flag `out` the caller has computed as `safety_state` does
+        (`step_kernel.tree_move`): the obstacle gaps alone are computed here. The state is a
+        function of the positions, so folding it in anew, rather than reusing the state of
+        unchanged positions, changes nothing."""
+        su = self.su
+        pos = poses[:, :2]
+        g = float(obstacle_gaps(pos, su.obstacles).min()) if su.obstacles.size else math.inf
+        below, inside, outside = self._fold(dmin, g, out)
+        self._below |= below
+        self._inside |= inside
+        self._outside |= outside
+
     def _state(self, pos: FloatArray) -> tuple[bool, bool, bool]:
-        su, s, lp = self.su, self.safety, self.su.loop
+        su = self.su
         wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
         shapes = su.shape_arrays if su.shapes is not None else None
         dmin, g, out = safety_state(pos, su.obstacles, wd, ht, self.compiled, shapes)
+        return self._fold(dmin, g, out)
+
+    def _fold(self, dmin: float, g: float, out: bool) -> tuple[bool, bool, bool]:
+        """Fold a safety state (`safety_state`'s three numbers) into the minima: the flags
+        (below r, inside the clearance, outside D)."""
+        su, s, lp = self.su, self.safety, self.su.loop
+        shapes = su.shape_arrays if su.shapes is not None else None
         s.min_pair_distance = min(s.min_pair_distance, dmin)
         any_obstacle = bool(su.obstacles.size) or (shapes is not None and shapes.n_polygons > 0)
         if any_obstacle:

@@ -14,7 +14,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .guard_kernel import guard_shapes
+from .guard_kernel import _guard_pairs, _outside, _reach, guard_shapes
+from .kernels import grid_close_pairs, grid_nearest_distance
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -67,6 +68,104 @@ def guarded_move(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
+def _finite_xy(pos: np.ndarray) -> bool:
+    """Are columns 0 and 1 of (N, >= 2) pos all finite (`neighbours._gridded`'s test)?"""
+    for i in range(pos.shape[0]):
+        if not (np.isfinite(pos[i, 0]) and np.isfinite(pos[i, 1])):
+            return False
+    return True
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _abs_max(x: np.ndarray) -> float:
+    """np.max(np.abs(x), initial=0.0): a NaN wins, as in NumPy."""
+    m = 0.0
+    for i in range(x.shape[0]):
+        a = abs(x[i])
+        if np.isnan(a):
+            return a
+        m = max(m, a)
+    return m
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def tree_move(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+    guarded: np.ndarray,
+    path_length: np.ndarray,
+) -> tuple[bool, np.ndarray, np.ndarray, bool, bool, float, float, float, bool, bool]:
+    """`guarded_move` for teams beyond `neighbours.DENSE_MAX` agents in a rectangle (no
+    polygons): the guard of `guard_kernel.guard_tree` (its pairs from the compiled grid search
+    of `neighbours.close_pairs`), the books of the move, and the two numbers of
+    `recorder.safety_state` that need no obstacles at the new positions, in one call.
+
+    Returns (done, new poses (N, 3), applied (N, 2), some agent braked by a pair, some agent
+    cut, max |u_safe|, max |omega|, the smallest pair distance at the new positions, that
+    distance is the grid's (else the caller asks `neighbours.nearest_distance`), some agent
+    outside [0, width] x [0, height]). done False: the grid cannot take these positions (a
+    non-finite one, or spread over too many bins), nothing was changed and the caller runs the
+    step by step `Integrator.move_reference` (whose `close_pairs` then asks the k-d tree). In
+    place, as `guarded_move`: guarded |= (u_safe != u), path_length += |u_safe| h. The maxima
+    are np.max(np.abs(.), initial=0.0) (a NaN wins), as `Recorder.drove` takes them."""
+    n = poses.shape[0]
+    radius = _reach(r, u, h)
+    pos = np.empty((n, 2))
+    for i in range(n):
+        pos[i, 0] = poses[i, 0]
+        pos[i, 1] = poses[i, 1]
+    pi_ = np.zeros(0, dtype=np.int64)
+    pj_ = np.zeros(0, dtype=np.int64)
+    if n >= 2 and radius > 0:
+        ok = _finite_xy(pos)
+        if ok:
+            found, ok = grid_close_pairs(pos, radius)
+        if not ok:
+            return False, poses, np.empty((0, 2)), False, False, 0.0, 0.0, np.inf, False, False
+        pi_ = found[:, 0].copy()
+        pj_ = found[:, 1].copy()
+    no_edges = np.zeros((0, 4))
+    safe, by_pair, new = _guard_pairs(
+        poses, u, omega, h, r, obstacles, clearance, width, height, pi_, pj_, no_edges,
+        no_edges, np.zeros(1, dtype=np.int64),
+    )  # fmt: skip
+    applied = np.empty((n, 2))
+    any_pair = False
+    any_cut = False
+    out = False
+    for i in range(n):
+        if safe[i] != u[i]:
+            guarded[i] = True
+            any_cut = True
+        any_pair = any_pair or by_pair[i]
+        applied[i, 0] = safe[i]
+        applied[i, 1] = omega[i]
+        path_length[i] += abs(safe[i]) * h
+        out = out or _outside(new, i, width, height)
+    dmin = np.inf
+    dmin_ok = True
+    if n >= 2:
+        dmin_ok = _finite_xy(new)
+        if dmin_ok:
+            at = np.empty((n, 2))
+            for i in range(n):
+                at[i, 0] = new[i, 0]
+                at[i, 1] = new[i, 1]
+            dmin, dmin_ok = grid_nearest_distance(at)
+    return (
+        True, new, applied, any_pair, any_cut, _abs_max(safe), _abs_max(omega), dmin, dmin_ok,
+        out,
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def moved_agents(before: np.ndarray, after: np.ndarray) -> tuple[bool, bool, np.ndarray]:
     """The end-of-step checks of `Simulation.step` on (N, 3) poses before and after the move:
     (every entry of `after` finite, some position changed (x or y), the agents whose pose
@@ -93,4 +192,4 @@ def moved_agents(before: np.ndarray, after: np.ndarray) -> tuple[bool, bool, np.
     return finite, moved_xy, idx[:m].copy()
 
 
-__all__ = ["guarded_move", "moved_agents"]
+__all__ = ["guarded_move", "moved_agents", "tree_move"]

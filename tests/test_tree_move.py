@@ -1,0 +1,122 @@
+"""The compiled move of mid-size teams (issue 16, case (b)) gives the numbers of the general code.
+
+`step_kernel.tree_move` replaces, for a team beyond `neighbours.DENSE_MAX` agents in a
+rectangle, the step-by-step `Integrator.move_reference`: `guard_kernel.guard_tree` (pairs from
+`neighbours.close_pairs`), the books of `Recorder.drove` and the safety state of
+`Recorder.account`. Each is checked against those references bit for bit, on random teams
+(grid and tree pairs, non-finite poses) and in whole runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from anisocov import guard_kernel, load_scenario
+from anisocov.neighbours import DENSE_MAX, nearest_distance
+from anisocov.simulation import Simulation
+from anisocov.step_kernel import tree_move
+
+
+def _team(rng, n, side):
+    poses = np.column_stack(
+        [rng.uniform(0, side, n), rng.uniform(0, side, n), rng.uniform(-3, 3, n)]
+    )
+    if rng.random() < 0.15:  # a few far away: the grid gives up, the tree answers
+        poses[: max(1, n // 10), :2] *= 1e7
+    if rng.random() < 0.1:
+        poses[int(rng.integers(0, n)), int(rng.integers(0, 2))] = np.nan
+    return poses
+
+
+def test_tree_move_is_the_tree_guard_and_its_books():
+    rng = np.random.default_rng(16)
+    done_count = 0
+    for trial in range(400):
+        n = int(rng.integers(DENSE_MAX + 1, 160))
+        side = float(rng.choice([10.0, 40.0, 100.0]))
+        poses = _team(rng, n, side)
+        u = rng.normal(0.0, 2.0, n) * (rng.random(n) < 0.8)
+        if trial % 17 == 0:
+            u[:] = 0.0
+        w = rng.normal(0.0, 1.0, n)
+        obstacles = rng.uniform(0.5, side - 0.5, (int(rng.integers(0, 3)), 3)) * [1, 1, 0.05]
+        h = 0.05 * (1 + trial % 3)
+        args = (poses, u, w, h, 1.0, obstacles, 0.3, side, side)
+        guarded = rng.random(n) < 0.2
+        path = rng.uniform(0, 5, n)
+        g0, p0 = guarded.copy(), path.copy()
+        done, new, applied, any_pair, any_cut, smax, tmax, dmin, dmin_ok, out = tree_move(
+            *args, guarded, path
+        )
+        if not done:  # nothing changed: the caller runs the reference
+            assert np.array_equal(guarded, g0)
+            assert np.array_equal(path, p0)
+            continue
+        done_count += 1
+        safe, by_pair, new_ref = guard_kernel.guard_tree(*args)
+        assert np.array_equal(new, new_ref, equal_nan=True)
+        assert np.array_equal(applied, np.column_stack([safe, w]), equal_nan=True)
+        assert any_pair == bool(np.any(by_pair))
+        assert any_cut == bool(np.any(safe != u))
+        assert np.array_equal(guarded, g0 | (safe != u))
+        assert np.array_equal(path, p0 + np.abs(safe) * h, equal_nan=True)
+        for got, ref in ((smax, safe), (tmax, w)):  # Recorder.drove: max_abs (NumPy beyond 16)
+            want = float(np.max(np.abs(ref), initial=0.0))
+            assert got == want or (math.isnan(got) and math.isnan(want))
+        pos = new_ref[:, :2]
+        assert out == bool(
+            np.any((pos[:, 0] < 0) | (pos[:, 0] > side) | (pos[:, 1] < 0) | (pos[:, 1] > side))
+        )
+        if dmin_ok:  # else the caller asks `Recorder.account`, i.e. nearest_distance itself
+            assert dmin == nearest_distance(pos)
+    assert done_count > 200
+
+
+def _run(overrides, reference):
+    sim = Simulation(load_scenario("paper", overrides), 0)
+    assert sim.integrator.tree_fused
+    if reference:
+        sim.integrator.tree_fused = False
+    return sim.run()
+
+
+def _same(a, b):
+    da, db = a.dataset, b.dataset
+    assert set(da.data_vars) == set(db.data_vars)
+    for v in da.data_vars:
+        x, y = da[v].values, db[v].values
+        if x.dtype.kind == "f":
+            assert np.array_equal(x, y, equal_nan=True), v
+        else:
+            assert np.array_equal(x, y), v
+    sa = {k: v for k, v in a.summary.items() if "wall" not in k}
+    sb = {k: v for k, v in b.summary.items() if "wall" not in k}
+    assert sa == sb
+
+
+RUNS = [
+    [
+        "agents.count=60",
+        "domain.width=40",
+        "domain.height=40",
+        "agents.start_separation=4",
+        "simulation.duration=10",
+    ],
+    [
+        "agents.count=80",
+        "domain.width=50",
+        "domain.height=50",
+        "agents.start_separation=4",
+        "simulation.duration=8",
+        "obstacles.random_count=4",
+        "faults.pose_noise_xy=0.1",
+    ],
+]
+
+
+@pytest.mark.parametrize("overrides", RUNS)
+def test_runs_with_the_tree_move_are_the_reference(overrides):
+    _same(_run(overrides, False), _run(overrides, True))
