@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Callable
 from functools import cache
+from types import ModuleType
 
 import numpy as np
 
@@ -81,6 +82,8 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     polys = su.shape_arrays.n_polygons
     if not pairs.size and not su.obstacles.size and not polys:
         return {}
+    if su.team.uniform_sensor and not su.obstacles.size and not polys:
+        return _perceive_agents(seen, speeds, su, pairs)
     rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
     rows = defaultdict(list)  # only agents that perceive something get an entry
     if pairs.size:
@@ -124,6 +127,53 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
             np.array([x[6] for x in r]),
         )
     return out
+
+
+def _perceive_agents(
+    seen: FloatArray, speeds: FloatArray, su: Setup, pairs: np.ndarray
+) -> dict[int, Neighbours]:
+    """`perceive` of agents alone (one sensor for the team, no obstacles, no polygons): the
+    same tests and the same `Neighbours` as its rows path, with the pair arithmetic and the
+    grouping compiled (`perception_kernel.pair_frames`, `perceived`) and the bearings by
+    np.arctan2 as `sensing.detects` takes them. The arrays of the `Neighbours` are read-only
+    slices of one array per field."""
+    if not pairs.size:
+        return {}
+    fp = su.footprint
+    kern = _agent_kernels()
+    ys, xs, d2, d = kern.pair_frames(seen, pairs)
+    phi = np.arctan2(ys, xs)
+    target, by_ring, agents, starts, ringed = kern.perceived(
+        pairs, phi, d2, d, fp.half_angle, fp.radius * fp.radius, su.loop.ring_radius,
+        seen.shape[0],
+    )  # fmt: skip
+    if not agents.size:
+        return {}
+    m = target.size
+    fields = (
+        seen[target, :2], seen[target, 2], speeds[target], np.zeros(m),
+        np.full(m, su.avoidance.safety_radius), np.full(m, fp.radius), by_ring,
+    )  # fmt: skip
+    for f in fields:
+        f.flags.writeable = False
+    pos, head, spd, rad, safe, det, ring = fields
+    out: dict[int, Neighbours] = {}
+    bounds = starts.tolist()
+    for g, (i, with_ring) in enumerate(zip(agents.tolist(), ringed.tolist(), strict=True)):
+        s, e = bounds[g], bounds[g + 1]
+        out[i] = Neighbours(
+            pos[s:e], head[s:e], spd[s:e], rad[s:e], safe[s:e], ring[s:e] if with_ring else None,
+            det[s:e],
+        )  # fmt: skip
+    return out
+
+
+@cache
+def _agent_kernels() -> ModuleType:
+    """`perception_kernel` (numba), imported on first use."""
+    from . import perception_kernel
+
+    return perception_kernel
 
 
 def _perceive_polygons(

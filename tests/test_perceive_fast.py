@@ -1,0 +1,130 @@
+"""The compiled agent-to-agent perception (issue 16, case (b)) is the NumPy loop it replaced.
+
+`perception.perceive` of a team with one sensor and no obstacles or polygons groups the pairs
+with `perception_kernel.pair_frames` and `perceived` (the bearings by np.arctan2); here the
+former `perceive` (kept below as the reference, verbatim) and the new one meet on random
+teams, with and without the proximity ring, bit for bit and field by field; and the other
+cases (obstacles, a mixed team), which keep the loop, still agree with it.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+from anisocov import load_scenario, perception
+from anisocov.control import Neighbours
+from anisocov.geometry import FloatArray
+from anisocov.setup import Setup, build_setup
+
+
+def _perceive_reference(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neighbours]:
+    """What each agent perceives (agents absent: nothing): the agents and obstacles in its S_i,
+    plus, with the optional proximity ring, agents closer than `ring_radius` (flagged omni).
+
+    seen: (N, 3) poses as the agents perceive them (true or noisy); speeds: (N,) the u_j each
+    agent applied last (what a neighbour can observe).
+    """
+    fp = su.footprint
+    lp = su.loop
+    ring = lp.ring_radius
+    n = seen.shape[0]
+    reach = fp.radius if su.team.uniform_sensor else float(su.team.radius.max())
+    pairs = perception._pairs(seen, max(reach, ring))
+    polys = su.shape_arrays.n_polygons
+    if not pairs.size and not su.obstacles.size and not polys:
+        return {}
+    rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
+    rows = defaultdict(list)  # only agents that perceive something get an entry
+    if pairs.size:
+        a, b = pairs[:, 0], pairs[:, 1]
+        d = np.hypot(*(seen[a, :2] - seen[b, :2]).T)
+        near = d < ring
+        for obs, tgt in ((a, b), (b, a)):
+            sees = perception._detect(su, seen[obs], seen[tgt, :2], obs)
+            for i, j, by_ring in zip(
+                obs[sees | near].tolist(), tgt[sees | near].tolist(),
+                (~sees & near)[sees | near].tolist(), strict=True,
+            ):  # fmt: skip
+                rows[i].append(
+                    (seen[j, :2], seen[j, 2], speeds[j], 0.0, su.avoidance.safety_radius,
+                     bool(by_ring), fp.radius if su.team.uniform_sensor else su.team.radius[i])
+                )  # fmt: skip
+    if su.obstacles.size:
+        obs_det = lp.clearance + lp.avoid_band
+        k_obs = su.obstacles.shape[0]
+        c = su.obstacles[:, :2]
+        off = seen[:, None, :2] - c[None, :, :]  # (N, K, 2)
+        dist = np.hypot(off[..., 0], off[..., 1])
+        nearest = c[None] + su.obstacles[None, :, 2:3] * off / np.maximum(dist, 1e-12)[..., None]
+        owners = np.repeat(np.arange(n), k_obs)
+        sees = perception._detect(su, seen[owners], nearest.reshape(-1, 2), owners).reshape(
+            n, k_obs
+        )
+        for i, k in zip(*(x.tolist() for x in np.nonzero(sees)), strict=True):
+            rows[i].append((c[k], 0.0, 0.0, su.obstacles[k, 2], lp.clearance, False, obs_det))
+    if polys:
+        perception._perceive_polygons(seen, su, rows)
+    out: dict[int, Neighbours] = {}
+    for i in sorted(rows):
+        r = rows[i]
+        omni = np.array([x[5] for x in r])
+        out[i] = Neighbours(
+            np.array([x[0] for x in r]),
+            np.array([x[1] for x in r]),
+            np.array([x[2] for x in r]),
+            np.array([x[3] for x in r]),
+            np.array([x[4] for x in r]),
+            omni if omni.any() else None,
+            np.array([x[6] for x in r]),
+        )
+    return out
+
+
+def _same(got, want):
+    assert list(got) == list(want)  # the same agents, in the same (increasing) order
+    for i, nb in want.items():
+        g = got[i]
+        for f in ("positions", "headings", "speeds", "radius", "safety", "omni", "detection"):
+            x, y = getattr(g, f), getattr(nb, f)
+            if y is None:
+                assert x is None, (i, f)
+                continue
+            assert x.dtype == y.dtype and x.shape == y.shape, (i, f)
+            assert np.array_equal(x, y), (i, f)
+
+
+SETUPS = [
+    ("paper", ["agents.count=60", "domain.width=80", "domain.height=80"]),
+    ("paper", ["agents.count=6", "agents.start_separation=2", "safety.ring_radius=2.0"]),
+    ("paper", ["agents.count=100", "domain.width=60", "domain.height=60",
+               "safety.ring_radius=1.5", "agents.start_separation=2"]),
+    ("crowded", []),
+    ("obstacles", []),  # the rows path (obstacles)
+    ("mixed", []),  # the rows path (each agent its own sensor)
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("name", "overrides"), SETUPS)
+def test_perceive_is_the_reference(name, overrides):
+    su = build_setup(load_scenario(name, overrides), 0)
+    rng = np.random.default_rng(7 * len(name) + len(overrides))
+    w = su.grid.nx * su.grid.cell
+    found = 0
+    for trial in range(60):
+        n = su.team.radius.shape[0]
+        side = w * (0.2 + 0.8 * rng.random())
+        seen = np.column_stack(
+            [rng.uniform(0, side, n), rng.uniform(0, side, n), rng.uniform(-7, 7, n)]
+        )
+        if trial % 5 == 0:  # coincident agents (d = 0) and exact pi/2 offsets
+            seen[1] = seen[0]
+            seen[2, :2] = seen[0, :2] + [0.0, 1.0]
+            seen[0, 2] = 0.0
+        speeds = rng.normal(0, 1, n)
+        want = _perceive_reference(seen, speeds, su)
+        _same(perception.perceive(seen, speeds, su), want)
+        found += sum(len(v) for v in want.values())
+    assert found > 20
