@@ -1,10 +1,11 @@
-"""The compiled agent-to-agent perception (issue 16, case (b)) is the NumPy loop it replaced.
+"""The compiled agent-to-agent perception (issue 16, case (b)) is the NumPy code it replaced.
 
 `perception.perceive` of a team with one sensor and no obstacles or polygons groups the pairs
 with `perception_kernel.pair_frames` and `perceived` (the bearings by np.arctan2); here the
 former `perceive` (kept below as the reference, verbatim) and the new one meet on random
 teams, with and without the proximity ring, bit for bit and field by field; and the other
-cases (obstacles, a mixed team), which keep the loop, still agree with it.
+cases (obstacles, a mixed team), which keep the loop, still agree with it. The same for
+`perception.blind_closing` of a one-sensor team (the former one kept below).
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ import pytest
 from anisocov import load_scenario, perception
 from anisocov.control import Neighbours
 from anisocov.geometry import FloatArray
+from anisocov.sensing import Footprint, detects, detects_each
 from anisocov.setup import Setup, build_setup
+from anisocov.team import Team
 
 
 def _perceive_reference(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neighbours]:
@@ -128,3 +131,51 @@ def test_perceive_is_the_reference(name, overrides):
         _same(perception.perceive(seen, speeds, su), want)
         found += sum(len(v) for v in want.values())
     assert found > 20
+
+
+def _blind_closing_reference(
+    before: FloatArray, after: FloatArray, fp: Footprint, team: Team | None = None
+) -> bool:
+    """Did some pair within R get closer from `before` to `after` (N, 3) while neither saw
+    the other at `before`? With a mixed `team`, each agent sees with its own sector and R is
+    the largest of the team."""
+    pairs = perception._pairs(before, fp.radius if team is None else float(team.radius.max()))
+    if not pairs.size:
+        return False
+    i, j = pairs[:, 0], pairs[:, 1]
+    d0 = np.hypot(*(before[i, :2] - before[j, :2]).T)
+    d1 = np.hypot(*(after[i, :2] - after[j, :2]).T)
+    closing = d1 < d0 - 1e-12
+    if not np.any(closing):
+        return False
+    i, j = i[closing], j[closing]
+    if team is None:
+        seen = detects(before[i], before[j, :2], fp) | detects(before[j], before[i, :2], fp)
+    else:
+        rad, ha = team.radius, team.half_angle
+        seen = detects_each(before[i], before[j, :2], rad[i], ha[i]) | detects_each(
+            before[j], before[i, :2], rad[j], ha[j]
+        )
+    return bool(np.any(~seen))
+
+
+@pytest.mark.parametrize("n", [2, 5, 30, 48, 49, 100])
+def test_blind_closing_is_the_reference(n):
+    rng = np.random.default_rng(n)
+    hits = [0, 0]
+    for trial in range(150):
+        fp = Footprint(float(rng.uniform(1, 6)), float(rng.uniform(0.2, 1.4)))
+        side = float(rng.uniform(2, 40))
+        before = np.column_stack(
+            [rng.uniform(0, side, n), rng.uniform(0, side, n), rng.uniform(-7, 7, n)]
+        )
+        after = before.copy()
+        after[:, :2] += rng.normal(0, 0.3, (n, 2)) * (rng.random((n, 1)) < 0.7)
+        if trial % 7 == 0:
+            after = before.copy()  # nobody moved
+        if trial % 11 == 0:
+            before[1] = before[0]  # coincident: seen by neither (d = 0)
+        want = _blind_closing_reference(before, after, fp)
+        assert perception.blind_closing(before, after, fp) == want
+        hits[want] += 1
+    assert min(hits) > 5 or n == 2

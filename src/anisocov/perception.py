@@ -203,6 +203,13 @@ def blind_closing(
     pairs = _pairs(before, fp.radius if team is None else float(team.radius.max()))
     if not pairs.size:
         return False
+    if team is None:  # the same tests, compiled around one np.arctan2 (`perception_kernel`)
+        kern = _agent_kernels()
+        closing_pairs = kern.closing_pairs(before, after, pairs)
+        if not closing_pairs.size:
+            return False
+        ys, xs, d2, _ = kern.pair_frames(before, closing_pairs)
+        return bool(kern.some_unseen(np.arctan2(ys, xs), d2, fp.half_angle, fp.radius * fp.radius))
     i, j = pairs[:, 0], pairs[:, 1]
     d0 = np.hypot(*(before[i, :2] - before[j, :2]).T)
     d1 = np.hypot(*(after[i, :2] - after[j, :2]).T)
@@ -210,13 +217,10 @@ def blind_closing(
     if not np.any(closing):
         return False
     i, j = i[closing], j[closing]
-    if team is None:
-        seen = detects(before[i], before[j, :2], fp) | detects(before[j], before[i, :2], fp)
-    else:
-        rad, ha = team.radius, team.half_angle
-        seen = detects_each(before[i], before[j, :2], rad[i], ha[i]) | detects_each(
-            before[j], before[i, :2], rad[j], ha[j]
-        )
+    rad, ha = team.radius, team.half_angle
+    seen = detects_each(before[i], before[j, :2], rad[i], ha[i]) | detects_each(
+        before[j], before[i, :2], rad[j], ha[j]
+    )
     return bool(np.any(~seen))
 
 

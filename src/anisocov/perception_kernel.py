@@ -14,7 +14,8 @@ agent, and, from their bearings, who perceives whom, in the order in which the l
 `perception.perceive` appends them (its rows path, which the other cases take). The bearing
 itself, np.arctan2 of those offsets, stays with NumPy, whose arctan2 rounds differently from
 the C library's that numba would call (np.cos, np.sin and np.hypot round as the C library
-does).
+does). `closing_pairs` and `some_unseen` are, with `pair_frames`, the same for
+`perception.blind_closing` of such a team.
 Importing this module requires numba.
 """
 
@@ -149,4 +150,45 @@ def perceived(
     return target, by_ring, agents, starts, ringed
 
 
-__all__ = ["close_pairs_small", "pair_frames", "perceived"]
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def closing_pairs(before: np.ndarray, after: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """The (C, 2) rows of (P, 2) pairs that got closer from (N, 3) `before` to `after`:
+    hypot(after) < hypot(before) - 1e-12, as `perception.blind_closing` tests them."""
+    keep = np.zeros(pairs.shape[0], dtype=np.bool_)
+    c = 0
+    for k in range(pairs.shape[0]):
+        i = pairs[k, 0]
+        j = pairs[k, 1]
+        d0 = math.hypot(before[i, 0] - before[j, 0], before[i, 1] - before[j, 1])
+        d1 = math.hypot(after[i, 0] - after[j, 0], after[i, 1] - after[j, 1])
+        if d1 < d0 - 1e-12:
+            keep[k] = True
+            c += 1
+    out = np.empty((c, 2), dtype=pairs.dtype)
+    c = 0
+    for k in range(pairs.shape[0]):
+        if keep[k]:
+            out[c, 0] = pairs[k, 0]
+            out[c, 1] = pairs[k, 1]
+            c += 1
+    return out
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def some_unseen(phi: np.ndarray, d2: np.ndarray, half_angle: float, r2: float) -> bool:
+    """Is there a pair k of C (`pair_frames` of C pairs, phi = np.arctan2(ys, xs), (2C,))
+    where neither agent has the other in its S_i (`sensing.detects` both ways)?"""
+    c = phi.shape[0] // 2
+    lim = np.pi - half_angle
+    for k in range(c):
+        seen = False
+        for q in (k, k + c):
+            ph = abs(phi[q])
+            if (ph < half_angle or ph > lim) and d2[q] < r2 and d2[q] > 0:
+                seen = True
+        if not seen:
+            return True
+    return False
+
+
+__all__ = ["close_pairs_small", "closing_pairs", "pair_frames", "perceived", "some_unseen"]
