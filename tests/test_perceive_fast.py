@@ -5,7 +5,8 @@ with `perception_kernel.pair_frames` and `perceived` (the bearings by np.arctan2
 former `perceive` (kept below as the reference, verbatim) and the new one meet on random
 teams, with and without the proximity ring, bit for bit and field by field; and the other
 cases (obstacles, a mixed team), which keep the loop, still agree with it. The same for
-`perception.blind_closing` of a one-sensor team (the former one kept below).
+`perception.blind_closing` of a one-sensor team (the former one kept below), and for
+`perception_kernel.grid_pairs` against `neighbours.close_pairs`.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import pytest
 from anisocov import load_scenario, perception
 from anisocov.control import Neighbours
 from anisocov.geometry import FloatArray
+from anisocov.neighbours import DENSE_MAX, close_pairs
+from anisocov.perception_kernel import grid_pairs
 from anisocov.sensing import Footprint, detects, detects_each
 from anisocov.setup import Setup, build_setup
 from anisocov.team import Team
@@ -179,3 +182,30 @@ def test_blind_closing_is_the_reference(n):
         assert perception.blind_closing(before, after, fp) == want
         hits[want] += 1
     assert min(hits) > 5 or n == 2
+
+
+def test_grid_pairs_is_close_pairs():
+    rng = np.random.default_rng(48)
+    fallbacks = 0
+    for trial in range(1500):
+        n = int(rng.integers(DENSE_MAX + 1, 200))
+        side = float(rng.choice([5.0, 50.0, 300.0]))
+        poses = np.column_stack(
+            [rng.uniform(0, side, n), rng.uniform(0, side, n), rng.uniform(-3, 3, n)]
+        )
+        if trial % 9 == 0:  # spread over too many bins: the k-d tree answers
+            poses[: n // 8, :2] *= 1e8
+        if trial % 13 == 0:
+            poses[int(rng.integers(0, n)), 2] = np.nan  # headings play no part
+        radius = float(rng.uniform(0, 8)) if trial % 17 else 0.0
+        pairs, ok = grid_pairs(poses, radius)
+        if not ok:
+            fallbacks += 1
+            continue
+        want = close_pairs(poses[:, :2], radius)
+        assert pairs.dtype == want.dtype and pairs.shape == want.shape
+        assert np.array_equal(pairs, want)
+        assert np.array_equal(perception._pairs(poses, radius), want)
+    assert 0 < fallbacks < 1000  # most runs take the grid
+    poses[0, 0] = np.inf  # a non-finite position: close_pairs would ask the tree
+    assert not grid_pairs(poses, 1.0)[1]

@@ -43,10 +43,12 @@ def seen_poses(
 def _pairs(poses: FloatArray, radius: float) -> np.ndarray:
     """`neighbours.close_pairs` of the positions of (N, 3) poses: the same (P, 2) pairs,
     compiled for small teams (`perception_kernel.close_pairs_small`, the same arithmetic
-    without the NumPy call overhead)."""
+    without the NumPy call overhead), and beyond them the grid search in one compiled call
+    (`perception_kernel.grid_pairs`) where it can take the positions."""
     if poses.shape[0] <= DENSE_MAX:
         return _compiled_pairs()(poses, radius)
-    return close_pairs(poses[:, :2], radius)
+    pairs, ok = _agent_kernels().grid_pairs(poses, radius)  # the grid search, in one call
+    return pairs if ok else close_pairs(poses[:, :2], radius)
 
 
 @cache

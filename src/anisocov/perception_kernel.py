@@ -26,6 +26,8 @@ import math
 import numba as nb
 import numpy as np
 
+from .kernels import grid_close_pairs
+
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def close_pairs_small(pos: np.ndarray, radius: float) -> np.ndarray:
@@ -49,6 +51,24 @@ def close_pairs_small(pos: np.ndarray, radius: float) -> np.ndarray:
                 out[p, 1] = j
                 p += 1
     return out[:p].copy()
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def grid_pairs(poses: np.ndarray, radius: float) -> tuple[np.ndarray, bool]:
+    """`neighbours.close_pairs(poses[:, :2], radius)` for more than `neighbours.DENSE_MAX`
+    agents, as one call: ((P, 2) intp pairs of the compiled grid search, True), or (no pairs,
+    False) where `close_pairs` would ask the k-d tree instead (a non-finite position, or the
+    points spread over too many bins): then the caller asks `close_pairs`."""
+    n = poses.shape[0]
+    if n < 2 or radius <= 0:
+        return np.zeros((0, 2), dtype=np.intp), True
+    pos = np.empty((n, 2))
+    for i in range(n):
+        if not (np.isfinite(poses[i, 0]) and np.isfinite(poses[i, 1])):
+            return np.zeros((0, 2), dtype=np.intp), False
+        pos[i, 0] = poses[i, 0]
+        pos[i, 1] = poses[i, 1]
+    return grid_close_pairs(pos, radius)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -191,4 +211,11 @@ def some_unseen(phi: np.ndarray, d2: np.ndarray, half_angle: float, r2: float) -
     return False
 
 
-__all__ = ["close_pairs_small", "closing_pairs", "pair_frames", "perceived", "some_unseen"]
+__all__ = [
+    "close_pairs_small",
+    "closing_pairs",
+    "grid_pairs",
+    "pair_frames",
+    "perceived",
+    "some_unseen",
+]
