@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Callable
 from functools import cache
+from types import ModuleType
 
 import numpy as np
 
@@ -42,10 +43,12 @@ def seen_poses(
 def _pairs(poses: FloatArray, radius: float) -> np.ndarray:
     """`neighbours.close_pairs` of the positions of (N, 3) poses: the same (P, 2) pairs,
     compiled for small teams (`perception_kernel.close_pairs_small`, the same arithmetic
-    without the NumPy call overhead)."""
+    without the NumPy call overhead), and beyond them the grid search in one compiled call
+    (`perception_kernel.grid_pairs`) where it can take the positions."""
     if poses.shape[0] <= DENSE_MAX:
         return _compiled_pairs()(poses, radius)
-    return close_pairs(poses[:, :2], radius)
+    pairs, ok = _agent_kernels().grid_pairs(poses, radius)  # the grid search, in one call
+    return pairs if ok else close_pairs(poses[:, :2], radius)
 
 
 @cache
@@ -81,6 +84,8 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     polys = su.shape_arrays.n_polygons
     if not pairs.size and not su.obstacles.size and not polys:
         return {}
+    if su.team.uniform_sensor and not su.obstacles.size and not polys:
+        return _perceive_agents(seen, speeds, su, pairs)
     rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
     rows = defaultdict(list)  # only agents that perceive something get an entry
     if pairs.size:
@@ -126,6 +131,53 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     return out
 
 
+def _perceive_agents(
+    seen: FloatArray, speeds: FloatArray, su: Setup, pairs: np.ndarray
+) -> dict[int, Neighbours]:
+    """`perceive` of agents alone (one sensor for the team, no obstacles, no polygons): the
+    same tests and the same `Neighbours` as its rows path, with the pair arithmetic and the
+    grouping compiled (`perception_kernel.pair_frames`, `perceived`) and the bearings by
+    np.arctan2 as `sensing.detects` takes them. The arrays of the `Neighbours` are read-only
+    slices of one array per field."""
+    if not pairs.size:
+        return {}
+    fp = su.footprint
+    kern = _agent_kernels()
+    ys, xs, d2, d = kern.pair_frames(seen, pairs)
+    phi = np.arctan2(ys, xs)
+    target, by_ring, agents, starts, ringed = kern.perceived(
+        pairs, phi, d2, d, fp.half_angle, fp.radius * fp.radius, su.loop.ring_radius,
+        seen.shape[0],
+    )  # fmt: skip
+    if not agents.size:
+        return {}
+    m = target.size
+    fields = (
+        seen[target, :2], seen[target, 2], speeds[target], np.zeros(m),
+        np.full(m, su.avoidance.safety_radius), np.full(m, fp.radius), by_ring,
+    )  # fmt: skip
+    for f in fields:
+        f.flags.writeable = False
+    pos, head, spd, rad, safe, det, ring = fields
+    out: dict[int, Neighbours] = {}
+    bounds = starts.tolist()
+    for g, (i, with_ring) in enumerate(zip(agents.tolist(), ringed.tolist(), strict=True)):
+        s, e = bounds[g], bounds[g + 1]
+        out[i] = Neighbours(
+            pos[s:e], head[s:e], spd[s:e], rad[s:e], safe[s:e], ring[s:e] if with_ring else None,
+            det[s:e],
+        )  # fmt: skip
+    return out
+
+
+@cache
+def _agent_kernels() -> ModuleType:
+    """`perception_kernel` (numba), imported on first use."""
+    from . import perception_kernel
+
+    return perception_kernel
+
+
 def _perceive_polygons(
     seen: FloatArray,
     su: Setup,
@@ -153,6 +205,13 @@ def blind_closing(
     pairs = _pairs(before, fp.radius if team is None else float(team.radius.max()))
     if not pairs.size:
         return False
+    if team is None:  # the same tests, compiled around one np.arctan2 (`perception_kernel`)
+        kern = _agent_kernels()
+        closing_pairs = kern.closing_pairs(before, after, pairs)
+        if not closing_pairs.size:
+            return False
+        ys, xs, d2, _ = kern.pair_frames(before, closing_pairs)
+        return bool(kern.some_unseen(np.arctan2(ys, xs), d2, fp.half_angle, fp.radius * fp.radius))
     i, j = pairs[:, 0], pairs[:, 1]
     d0 = np.hypot(*(before[i, :2] - before[j, :2]).T)
     d1 = np.hypot(*(after[i, :2] - after[j, :2]).T)
@@ -160,13 +219,10 @@ def blind_closing(
     if not np.any(closing):
         return False
     i, j = i[closing], j[closing]
-    if team is None:
-        seen = detects(before[i], before[j, :2], fp) | detects(before[j], before[i, :2], fp)
-    else:
-        rad, ha = team.radius, team.half_angle
-        seen = detects_each(before[i], before[j, :2], rad[i], ha[i]) | detects_each(
-            before[j], before[i, :2], rad[j], ha[j]
-        )
+    rad, ha = team.radius, team.half_angle
+    seen = detects_each(before[i], before[j, :2], rad[i], ha[i]) | detects_each(
+        before[j], before[i, :2], rad[j], ha[j]
+    )
     return bool(np.any(~seen))
 
 
