@@ -401,8 +401,9 @@ def _serve(recv: int, send: int) -> int:
     """The worker: import and warm up, say ready, then answer messages until the run closes
     the pipe."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent's run handles Ctrl-C
-    for name in NOT_IMPORTED:
-        sys.modules.setdefault(name, None)  # `import dask` now raises ImportError
+    for name in NOT_IMPORTED:  # None in sys.modules makes `import dask` raise ImportError
+        if name not in sys.modules:  # (the import system's documented rule; typeshed's
+            sys.modules[name] = None  # type: ignore[assignment]  # mapping holds modules)
     from . import plotting
     from .result import RunResult, probe_problem
 
