@@ -18,7 +18,7 @@ from PIL import Image
 
 from anisocov import render
 from anisocov.cli import main
-from anisocov.result import build_dataset, load_result, probe_problem
+from anisocov.result import RunResult, build_dataset, load_result, probe_problem
 from anisocov.scenario import load_scenario
 from anisocov.simulation import Simulation
 
@@ -178,15 +178,21 @@ def test_the_workers_probe_says_what_the_runs_own_probe_says(tmp_path):
     assert list(good.iterdir()) == []  # the probe's files are removed again
 
 
-def test_a_packed_record_is_the_same_record(tmp_path):
-    sim = _sim(5)
+def test_a_packed_record_makes_the_same_result_files(tmp_path):
+    """What travels to the worker (`pack_record`, pickled, `unpack_record`) builds the same
+    dataset and summary as the record itself, its trace's lists the same lists; the animation
+    frames stay behind (result.nc and summary.json do not hold them)."""
+    sim = Simulation(load_scenario("paper", ["simulation.duration=5"]), 0, 0.5)  # with frames
     sim.advance()
     rec = sim.record()
+    assert len(rec.frames) > 5
     back = render.unpack_record(pickle.loads(pickle.dumps(render.pack_record(rec))))
     assert build_dataset(back).identical(build_dataset(rec))
+    assert RunResult.from_record(back).summary == RunResult.from_record(rec).summary
     assert back.trace.time == rec.trace.time and type(back.trace.time[0]) is float
     assert all(np.array_equal(a, b) and a.dtype == b.dtype
                for a, b in zip(back.trace.poses, rec.trace.poses, strict=True))  # fmt: skip
+    assert back.frames == [] and back.frame_times == []
 
 
 def test_a_forked_copy_that_fails_leaves_its_figures_to_the_worker(tmp_path):

@@ -659,25 +659,21 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         written = maybe
     phases["writing"] = time.perf_counter() - clock
     if not opts["no_figures"]:
+        from . import plotting
+
         clock = time.perf_counter()
         if worker is not None:
             written += _collect_figures(worker, out)
         else:
-            from . import plotting
-
             assert result is not None
             written += plotting.save_figures(result.dataset, out)
+        if opts["animate"]:  # drawn here, from a result built in this process
+            result = result if result is not None else sim.partial_result()
+            written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
         phases["figures"] = time.perf_counter() - clock
-    if opts["animate"] or opts.get("view"):
-        result = result if result is not None else sim.partial_result()
-    if opts["animate"]:
-        from . import plotting
-
-        clock = time.perf_counter()
-        written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
-        phases["animation"] = time.perf_counter() - clock
     if opts.get("view"):
         clock = time.perf_counter()
+        result = result if result is not None else sim.partial_result()
         written += _write_view(result, out)
         phases["view"] = time.perf_counter() - clock
     _record_phases(summary, out, phases, args.verbose)

@@ -101,11 +101,8 @@ def _read_exactly(fd: int, n: int) -> bytes | None:
     return b"".join(chunks)
 
 
-def _get(fd: int, timeout: float | None = None) -> tuple[Any, ...] | None:
-    """The next message on fd; None at end of file, or when none began within `timeout`
-    seconds (None: wait)."""
-    if timeout is not None and not select.select([fd], [], [], timeout)[0]:
-        return None
+def _get(fd: int) -> tuple[Any, ...] | None:
+    """The next message on fd (waiting for it); None at end of file."""
     head = _read_exactly(fd, _HEADER.size)
     if head is None:
         return None
@@ -114,22 +111,22 @@ def _get(fd: int, timeout: float | None = None) -> tuple[Any, ...] | None:
 
 
 def pack_record(rec: RunRecord) -> RunRecord:
-    """The record with each per-step list of equal-shaped arrays (and of floats) of its trace
-    and frames stacked into one array, to travel fast (`unpack_record` undoes it)."""
-    trace = dataclasses.replace(
-        rec.trace,
-        **{f.name: _stack(getattr(rec.trace, f.name)) for f in dataclasses.fields(rec.trace)},
-    )
-    return dataclasses.replace(rec, trace=trace, frames=_stack(rec.frames))
+    """The record as it travels to the worker: each per-step list of the trace (of
+    equal-shaped arrays, or of floats) stacked into one array (`unpack_record` undoes it), and
+    no animation frames (result.nc and summary.json do not hold them; the run draws the
+    animation and the replay from its own result)."""
+    return dataclasses.replace(_map_trace(rec, _stack), frames=[], frame_times=[])
 
 
 def unpack_record(rec: RunRecord) -> RunRecord:
-    """`pack_record` undone: the lists again, of the same arrays (rows) and floats."""
-    trace = dataclasses.replace(
-        rec.trace,
-        **{f.name: _unstack(getattr(rec.trace, f.name)) for f in dataclasses.fields(rec.trace)},
-    )
-    return dataclasses.replace(rec, trace=trace, frames=_unstack(rec.frames))
+    """`pack_record` undone: the trace's lists again, of the same arrays (rows) and floats."""
+    return _map_trace(rec, _unstack)
+
+
+def _map_trace(rec: RunRecord, fn: Any) -> RunRecord:
+    """The record with fn applied to each field of its trace."""
+    fields = {f.name: fn(getattr(rec.trace, f.name)) for f in dataclasses.fields(rec.trace)}
+    return dataclasses.replace(rec, trace=dataclasses.replace(rec.trace, **fields))
 
 
 class _Stacked:
