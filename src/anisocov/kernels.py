@@ -67,14 +67,20 @@ _prefetch_read = _prefetch_intrinsic(0)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _atan_core(x: float) -> float:
+    """atan(x) for |x| <= 0.66 by the rational form of `fast_atan` (no reduction)."""
+    z = x * x
+    p = (((_AT_P[0] * z + _AT_P[1]) * z + _AT_P[2]) * z + _AT_P[3]) * z + _AT_P[4]
+    q = ((((z + _AT_Q[0]) * z + _AT_Q[1]) * z + _AT_Q[2]) * z + _AT_Q[3]) * z + _AT_Q[4]
+    return x * (z * p / q) + x
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def fast_atan(x: float) -> float:
     """atan(x) for finite x, to within ~2 ulp of the correctly rounded value."""
     if abs(x) <= 0.66:  # every cell of a sector with alpha <= 33 deg: no reduction, and the
         # rational form is odd in x, so no sign either (the same numbers as the path below)
-        z = x * x
-        p = (((_AT_P[0] * z + _AT_P[1]) * z + _AT_P[2]) * z + _AT_P[3]) * z + _AT_P[4]
-        q = ((((z + _AT_Q[0]) * z + _AT_Q[1]) * z + _AT_Q[2]) * z + _AT_Q[3]) * z + _AT_Q[4]
-        return x * (z * p / q) + x
+        return _atan_core(x)
     sign = 1.0
     if x < 0.0:
         x = -x
@@ -90,10 +96,46 @@ def fast_atan(x: float) -> float:
     else:
         y = 0.0
         f = 0.0
-    z = x * x
-    p = (((_AT_P[0] * z + _AT_P[1]) * z + _AT_P[2]) * z + _AT_P[3]) * z + _AT_P[4]
-    q = ((((z + _AT_Q[0]) * z + _AT_Q[1]) * z + _AT_Q[2]) * z + _AT_Q[3]) * z + _AT_Q[4]
-    return sign * (y + (x * (z * p / q) + x + f))
+    return sign * (y + (_atan_core(x) + f))
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sector_frame(
+    py: float, th: float, radius: float, alpha: float, y0: float, cell: float, ny: int
+) -> tuple[float, float, float, float, float, float, float, float, int, int]:
+    """What the samplers' row scans need of a sector of radius R and half-angle alpha with
+    heading th and apex at height py: (cos th, sin th, the directions (cos, sin) of its edges
+    th - alpha and th + alpha, R^2, the apex disc's cell^2, the first and last grid row it
+    can touch)."""
+    return (
+        np.cos(th), np.sin(th), math.cos(th - alpha), math.sin(th - alpha),
+        math.cos(th + alpha), math.sin(th + alpha), radius * radius, cell * cell,
+        max(0, math.floor((py - radius - y0) / cell) - 1),
+        min(ny - 1, math.floor((py + radius - y0) / cell) + 1),
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _row_columns(
+    px: float,
+    dy: float,
+    r2: float,
+    e1x: float,
+    e1y: float,
+    e2x: float,
+    e2y: float,
+    x0: float,
+    cell: float,
+    nx: int,
+) -> tuple[int, int]:
+    """The grid columns c_lo..c_hi of the row at dy above the apex whose cells the sector can
+    touch: `_row_interval` widened by a cell or two, clipped to the grid (c_lo > c_hi: none)."""
+    lo, hi = _row_interval(px, dy, r2, e1x, e1y, e2x, e2y)
+    if lo > hi:
+        return 1, 0
+    c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
+    c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
+    return c_lo, c_hi
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -214,14 +256,9 @@ def _sample_one_rows(
     bits; needs alpha <= ALPHA_ROWS_MAX (only the unreduced form of `fast_atan` is formed) and
     cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `_sector_terms`' d^2 branch is moot)."""
     px, py, th = pose[0], pose[1], pose[2]
-    c = np.cos(th)
-    s_ = np.sin(th)
-    e1x, e1y = math.cos(th - alpha), math.sin(th - alpha)
-    e2x, e2y = math.cos(th + alpha), math.sin(th + alpha)
-    r2 = radius * radius
-    apex2 = cell * cell
-    row_lo = max(0, math.floor((py - radius - y0) / cell) - 1)
-    row_hi = min(ny - 1, math.floor((py + radius - y0) / cell) + 1)
+    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = _sector_frame(
+        py, th, radius, alpha, y0, cell, ny
+    )
     width = min(nx, math.ceil(2.0 * radius / cell) + 8)
     lanes = width + VECTOR_PAD  # room for a row padded to whole vectors
     r_sv = np.empty(lanes)
@@ -233,11 +270,9 @@ def _sample_one_rows(
     for row in range(row_lo, row_hi + 1):
         yc = y0 + (row + 0.5) * cell
         dy = yc - py
-        lo, hi = _row_interval(px, dy, r2, e1x, e1y, e2x, e2y)
-        if lo > hi:
+        c_lo, c_hi = _row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
+        if c_lo > c_hi:
             continue
-        c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
-        c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
         base = row * nx
         if row + 2 <= row_hi:  # the domain flags of two rows on, before they are read
             _prefetch_read(in_domain, base + 2 * nx + c_lo)
@@ -256,10 +291,7 @@ def _sample_one_rows(
             d2 = dx * dx + dy * dy
             bx = c * dx + s_ * dy
             x = (c * dy - s_ * dx) / bx
-            z = x * x
-            p = (((_AT_P[0] * z + _AT_P[1]) * z + _AT_P[2]) * z + _AT_P[3]) * z + _AT_P[4]
-            q = ((((z + _AT_Q[0]) * z + _AT_Q[1]) * z + _AT_Q[2]) * z + _AT_Q[3]) * z + _AT_Q[4]
-            phi = x * (z * p / q) + x
+            phi = _atan_core(x)
             i1 = 1.0 / (r2 - d2)
             i2 = 1.0 / (alpha - phi)
             i3 = 1.0 / (alpha + phi)
@@ -315,23 +347,16 @@ def _sample_one_cells(
     """`sample_one` cell by cell (any alpha < pi/2): the exact membership test of the NumPy
     path (d^2 < R^2, d >= cell, |phi| < alpha, in D) on each candidate cell of each row."""
     px, py, th = pose[0], pose[1], pose[2]
-    c = np.cos(th)
-    s_ = np.sin(th)
-    e1x, e1y = math.cos(th - alpha), math.sin(th - alpha)
-    e2x, e2y = math.cos(th + alpha), math.sin(th + alpha)
-    r2 = radius * radius
-    apex2 = cell * cell
-    row_lo = max(0, math.floor((py - radius - y0) / cell) - 1)
-    row_hi = min(ny - 1, math.floor((py + radius - y0) / cell) + 1)
+    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = _sector_frame(
+        py, th, radius, alpha, y0, cell, ny
+    )
     k = 0
     for row in range(row_lo, row_hi + 1):
         yc = y0 + (row + 0.5) * cell
         dy = yc - py
-        lo, hi = _row_interval(px, dy, r2, e1x, e1y, e2x, e2y)
-        if lo > hi:
+        c_lo, c_hi = _row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
+        if c_lo > c_hi:
             continue
-        c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
-        c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
         base = row * nx
         for col in range(c_lo, c_hi + 1):
             if not in_domain[base + col]:
@@ -723,23 +748,16 @@ def sample_one_occluded(
         px, py, _sector_box(px, py, th, radius, alpha), radius, softness, circles, segs,
         verts, nbrs,
     )  # fmt: skip
-    c = np.cos(th)
-    s_ = np.sin(th)
-    e1x, e1y = math.cos(th - alpha), math.sin(th - alpha)
-    e2x, e2y = math.cos(th + alpha), math.sin(th + alpha)
-    r2 = radius * radius
-    apex2 = cell * cell
-    row_lo = max(0, math.floor((py - radius - y0) / cell) - 1)
-    row_hi = min(ny - 1, math.floor((py + radius - y0) / cell) + 1)
+    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = _sector_frame(
+        py, th, radius, alpha, y0, cell, ny
+    )
     k = 0
     for row in range(row_lo, row_hi + 1):
         yc = y0 + (row + 0.5) * cell
         dy = yc - py
-        lo, hi = _row_interval(px, dy, r2, e1x, e1y, e2x, e2y)
-        if lo > hi:
+        c_lo, c_hi = _row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
+        if c_lo > c_hi:
             continue
-        c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
-        c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
         base = row * nx
         for col in range(c_lo, c_hi + 1):
             if not in_domain[base + col]:
