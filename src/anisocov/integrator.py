@@ -80,9 +80,9 @@ class Integrator:
         """One (sub-)step of (1) of length h_ from (N, 3) poses, through the guard when it is
         on: (new poses (N, 3), applied (N, 2) [u_safe, omega]); guarded (N,) bool |= (the
         guard cut u), and the books in `rec`."""
+        if self.tree_fused:
+            return self._tree_move(poses, u, w, h_, rec, guarded)
         if not self.fused:
-            if self.tree_fused:
-                return self._tree_move(poses, u, w, h_, rec, guarded)
             return self.move_reference(poses, u, w, h_, rec, guarded)
         su = self.su
         shapes = su.shape_arrays.astuple() if su.shapes is not None else _no_shapes()

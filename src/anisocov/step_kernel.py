@@ -39,7 +39,7 @@ def guarded_move(
     walls, poly_edges, poly_start)` and the books of the move.
 
     Returns (new poses (N, 3), applied (N, 2) = [u_safe, omega], some agent braked by a pair,
-    some agent cut (u_safe != u), max |u_safe|, max |omega|) (maxima 0.0 for N = 0); in place,
+    some agent cut (u_safe != u), max |u_safe|, max |omega|) (`_abs_max`); in place,
     guarded (N,) bool |= (u_safe != u) and path_length (N,) += |u_safe| h, as
     `Integrator.move_reference` and `Recorder.drove` do. Two arrays come back, not the guard's three
     and a mask: each array returned to Python costs about as much as the bookkeeping.
@@ -47,12 +47,27 @@ def guarded_move(
     safe, by_pair, new = guard_shapes(
         poses, u, omega, h, r, obstacles, clearance, width, height, walls, poly_edges, poly_start
     )
+    applied, any_pair, any_cut = _books(safe, by_pair, u, omega, h, guarded, path_length)
+    return new, applied, any_pair, any_cut, _abs_max(safe), _abs_max(omega)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _books(
+    safe: np.ndarray,
+    by_pair: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    guarded: np.ndarray,
+    path_length: np.ndarray,
+) -> tuple[np.ndarray, bool, bool]:
+    """The books of a guarded move of length h: (applied (N, 2) = [u_safe, omega], some agent
+    braked by a pair, some agent cut (u_safe != u)); in place, guarded |= (u_safe != u) and
+    path_length += |u_safe| h."""
     n = u.shape[0]
     applied = np.empty((n, 2))
     any_pair = False
     any_cut = False
-    speed_max = 0.0
-    turn_max = 0.0
     for i in range(n):
         if safe[i] != u[i]:
             guarded[i] = True
@@ -60,11 +75,8 @@ def guarded_move(
         any_pair = any_pair or by_pair[i]
         applied[i, 0] = safe[i]
         applied[i, 1] = omega[i]
-        speed = abs(safe[i])
-        path_length[i] += speed * h
-        speed_max = max(speed_max, speed)
-        turn_max = max(turn_max, abs(omega[i]))
-    return new, applied, any_pair, any_cut, speed_max, turn_max
+        path_length[i] += abs(safe[i]) * h
+    return applied, any_pair, any_cut
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -136,18 +148,9 @@ def tree_move(
         poses, u, omega, h, r, obstacles, clearance, width, height, pi_, pj_, no_edges,
         no_edges, np.zeros(1, dtype=np.int64),
     )  # fmt: skip
-    applied = np.empty((n, 2))
-    any_pair = False
-    any_cut = False
+    applied, any_pair, any_cut = _books(safe, by_pair, u, omega, h, guarded, path_length)
     out = False
     for i in range(n):
-        if safe[i] != u[i]:
-            guarded[i] = True
-            any_cut = True
-        any_pair = any_pair or by_pair[i]
-        applied[i, 0] = safe[i]
-        applied[i, 1] = omega[i]
-        path_length[i] += abs(safe[i]) * h
         out = out or _outside(new, i, width, height)
     dmin = np.inf
     dmin_ok = True
