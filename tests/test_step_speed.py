@@ -97,20 +97,6 @@ def _run(name, overrides, seed=0, reference=False):
     return sim.run()
 
 
-def _same(a, b):
-    da, db = a.dataset, b.dataset
-    assert set(da.data_vars) == set(db.data_vars)
-    for v in da.data_vars:
-        x, y = da[v].values, db[v].values
-        if x.dtype.kind == "f":
-            assert np.array_equal(x, y, equal_nan=True), v
-        else:
-            assert np.array_equal(x, y), v
-    sa = {k: v for k, v in a.summary.items() if "wall" not in k}
-    sb = {k: v for k, v in b.summary.items() if "wall" not in k}
-    assert sa == sb
-
-
 CASES = [
     ("crowded", ["simulation.duration=20"]),  # perception finds neighbours, avoidance switches
     ("obstacles", ["simulation.duration=10"]),
@@ -132,7 +118,7 @@ CASES = [
 
 
 @pytest.mark.parametrize(("name", "overrides"), CASES)
-def test_runs_with_the_reference_pieces_are_identical(monkeypatch, name, overrides):
+def test_runs_with_the_reference_pieces_are_identical(monkeypatch, name, overrides, same_run):
     fast = _run(name, overrides)
     monkeypatch.setattr(perception_module, "_pairs", _reference_pairs)
     monkeypatch.setattr(
@@ -140,7 +126,7 @@ def test_runs_with_the_reference_pieces_are_identical(monkeypatch, name, overrid
     )
     monkeypatch.setattr(PaperPolicy, "supervises", Policy.supervises)
     monkeypatch.setattr(kernels, "deposit_all", _old_deposit_all)
-    _same(fast, _run(name, overrides, reference=True))
+    same_run(fast, _run(name, overrides, reference=True))
 
 
 def test_guarded_move_is_the_guard_and_its_books():

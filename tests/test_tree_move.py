@@ -83,20 +83,6 @@ def _run(overrides, reference):
     return sim.run()
 
 
-def _same(a, b):
-    da, db = a.dataset, b.dataset
-    assert set(da.data_vars) == set(db.data_vars)
-    for v in da.data_vars:
-        x, y = da[v].values, db[v].values
-        if x.dtype.kind == "f":
-            assert np.array_equal(x, y, equal_nan=True), v
-        else:
-            assert np.array_equal(x, y), v
-    sa = {k: v for k, v in a.summary.items() if "wall" not in k}
-    sb = {k: v for k, v in b.summary.items() if "wall" not in k}
-    assert sa == sb
-
-
 RUNS = [
     [
         "agents.count=60",
@@ -118,5 +104,5 @@ RUNS = [
 
 
 @pytest.mark.parametrize("overrides", RUNS)
-def test_runs_with_the_tree_move_are_the_reference(overrides):
-    _same(_run(overrides, False), _run(overrides, True))
+def test_runs_with_the_tree_move_are_the_reference(overrides, same_run):
+    same_run(_run(overrides, False), _run(overrides, True))
