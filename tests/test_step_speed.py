@@ -195,6 +195,39 @@ def test_moved_agents_is_numpy():
         assert idx.dtype == np.intp
 
 
+# ---- the runs of consecutive cells that the deposits and gathers visit (`kernels._find_runs`)
+
+
+def _runs_reference(cells: np.ndarray) -> list[tuple[int, int, int]]:
+    """(first sample, first cell, length) of each longest stretch of consecutive cells."""
+    if cells.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(cells.astype(np.int64)) != 1) + 1
+    starts = np.concatenate([[0], cuts])
+    ends = np.concatenate([cuts, [cells.size]])
+    return [(int(a), int(cells[a]), int(b - a)) for a, b in zip(starts, ends, strict=True)]
+
+
+def test_find_runs_cuts_at_every_gap():
+    """Runs of every length around the eight-at-a-time scan (1..40), gaps of one cell and more,
+    descending and repeated cells (not what the samplers give, but still runs), from any k0."""
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        lengths = rng.choice([1, 2, 7, 8, 9, 15, 16, 17, 24, 40], size=rng.integers(0, 12))
+        parts, at = [], int(rng.integers(0, 50))
+        for n in lengths:
+            parts.append(np.arange(at, at + n))
+            at += int(n) + int(rng.choice([1, 2, 5, -3, -int(n)]))  # a gap, a step back, a repeat
+        cells = (np.concatenate(parts) if parts else np.zeros(0)).astype(np.int32)
+        k0 = int(rng.integers(0, min(3, cells.size) + 1))
+        k1 = int(rng.integers(k0, cells.size + 1))
+        rk, rj, rn = (np.full(cells.size + 1, -1, dtype=np.int64) for _ in range(3))
+        nr = kernels._find_runs(cells, k0, k1, rk, rj, rn, 0)
+        got = list(zip(rk[:nr].tolist(), rj[:nr].tolist(), rn[:nr].tolist(), strict=True))
+        want = [(a + k0, j, n) for a, j, n in _runs_reference(cells[k0:k1])]
+        assert got == want
+
+
 # ---- the covered-cell skip of `kernels._deposit_range` against the arithmetic it replaced
 
 

@@ -5,7 +5,7 @@ A world's step is `Simulation.step` for a policy that returns the given actions 
 no faults, shared memory), built from the loop's own compiled pieces, so that the numbers are
 the loop's bit for bit (tests/test_env_batched.py):
 
-1. the opening half of the coverage integral (4), Q += dt/2 S(t), `kernels._deposit_range`
+1. the opening half of the coverage integral (4), Q += dt/2 S(t), `kernels._deposit_span`
    agent by agent in index order (`kernels.deposit_all`), its change of E committed;
 2. the sub-step count of `Simulation._reach` and, per sub-step, the discrete-time guard
    `guard_kernel.guard` (all pairs, N <= `neighbours.DENSE_MAX`) or, with the guard off, the
@@ -26,7 +26,7 @@ import numba as nb
 import numpy as np
 
 from .guard_kernel import guard, unicycle
-from .kernels import _deposit_range, sample_one
+from .kernels import _deposit_span, _run_scratch, sample_one
 
 OK = 0
 NON_FINITE = 1
@@ -175,8 +175,9 @@ def _deposit_world(
     """`kernels.deposit_all` (the same sums in the same order); credit[i] += agent i's dE."""
     de = 0.0
     dn = 0
+    scratch = _run_scratch(idx.shape[1])
     for i in range(counts.shape[0]):
-        d_e, d_n = _deposit_range(q, idx[i], s[i], 0, counts[i], weight, c_star)
+        d_e, d_n = _deposit_span(q, idx[i], s[i], 0, counts[i], weight, c_star, scratch)
         credit[i] += d_e
         de += d_e
         dn += d_n

@@ -1031,6 +1031,149 @@ gathers prefetch; a smaller Q stays in the caches, where the hints only cost tim
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _find_runs(
+    idx_i: np.ndarray,
+    k0: int,
+    k1: int,
+    rk: np.ndarray,
+    rj: np.ndarray,
+    rn: np.ndarray,
+    nr: int,
+) -> int:
+    """Append the runs of samples k0..k1-1 to (rk, rj, rn) from entry nr on; returns the new
+    count. A run is a longest stretch of samples on consecutive cells (a footprint's row, as
+    the samplers list them): its first sample rk, its first cell rj = idx_i[rk], its length rn.
+    Each run is found eight samples at a time (idx_i[k + e] - e equal to its first cell), then
+    one at a time."""
+    k = k0
+    while k < k1:
+        iv = idx_i[k:k1]  # a view indexed from 0: no wraparound test, so the loops vectorise
+        j0 = iv[0]
+        m = k1 - k
+        e = 1
+        while e + 8 <= m:
+            same = True
+            for t in range(8):
+                same &= iv[e + t] - (e + t) == j0
+            if not same:
+                break
+            e += 8
+        while e < m and iv[e] - e == j0:
+            e += 1
+        rk[nr] = k
+        rj[nr] = j0
+        rn[nr] = e
+        nr += 1
+        k += e
+    return nr
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _deposit_runs(
+    q: np.ndarray,
+    s_i: np.ndarray,
+    rk: np.ndarray,
+    rj: np.ndarray,
+    rn: np.ndarray,
+    r0: int,
+    r1: int,
+    r_end: int,
+    weight: float,
+    c_star: float | np.ndarray,
+    term: np.ndarray,
+) -> tuple[float, int]:
+    """Q += weight * S_i on one agent's runs r0..r1-1 (`_find_runs`); returns (dE / cell_area,
+    covered +). c_star: C*, or the per-cell map C*(p) (ny*nx,) (`target_at`); term: scratch of
+    at least the longest run's length; r_end: the end of the run list (what to prefetch).
+
+    Per cell, with a = C* - Q before and b = C* - Q after, dE gains h(b) - h(a) (h(x) = x^3
+    for x > 0, else 0) and the count gains 1 when Q crosses C* upwards (old < C* <= new, i.e.
+    a > 0 and new >= C*). The terms of a run are formed in one branch-free loop that the
+    compiler vectorises (its cells are distinct and consecutive), then added to dE one by one
+    in sample order, so dE is the same sum as cell by cell. A covered cell (a <= 0, b <= 0)
+    gives the term 0.0 - 0.0 = +0.0, and a <= 0 < b gives hb - 0.0 == hb: adding +0.0 leaves
+    every sum but -0.0 unchanged, and the sum is never -0.0 (it starts at +0.0; a sum of two
+    floats is -0.0 only when both are, and no term is: hb - ha with hb, ha >= +0.0). So Q, dE
+    and the count are the bits of the cell-by-cell loop that skipped covered cells (and of the
+    one before it: tests/test_step_speed.py keeps both as references).
+
+    From PREFETCH_MIN_CELLS cells of Q on, each run first asks for the cache lines of the run
+    two ahead in the list (Q is touched once per pass, in short row segments)."""
+    de = 0.0
+    dn = 0
+    far = q.shape[0] >= PREFETCH_MIN_CELLS
+    for r in range(r0, r1):
+        if far and r + 2 < r_end:
+            ja = rj[r + 2]
+            for jj in range(ja, ja + rn[r + 2], 8):
+                _prefetch(q, jj)
+            _prefetch(q, ja + rn[r + 2] - 1)
+        k = rk[r]
+        j0 = rj[r]
+        n = rn[r]
+        qv = q[j0 : j0 + n]  # views indexed from 0 (see `_find_runs`)
+        sv = s_i[k : k + n]
+        for t in range(n):
+            old = qv[t]
+            new = old + weight * sv[t]
+            qv[t] = new
+            cs = target_at(c_star, j0 + t)
+            a = cs - old
+            b = cs - new
+            term[t] = (b * b * b if b > 0.0 else 0.0) - (a * a * a if a > 0.0 else 0.0)
+            dn += (a > 0.0) & (new >= cs)
+        for t in range(n):
+            de += term[t]
+    return de, dn
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _gather_runs(
+    q: np.ndarray,
+    levels_i: np.ndarray,
+    rk: np.ndarray,
+    rj: np.ndarray,
+    rn: np.ndarray,
+    r0: int,
+    r1: int,
+) -> None:
+    """levels_i[k] = Q at sample k's cell for the samples of runs r0..r1-1 (`_find_runs`)."""
+    for r in range(r0, r1):
+        qv = q[rj[r] : rj[r] + rn[r]]
+        lv = levels_i[rk[r] : rk[r] + rn[r]]
+        for t in range(rn[r]):
+            lv[t] = qv[t]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _run_scratch(cells: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(rk, rj, rn, term) for the runs of up to `cells` samples (each run has a sample)."""
+    size = max(cells, 1)
+    return (
+        np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64),
+        np.empty(size, dtype=np.int64), np.empty(size),
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _deposit_span(
+    q: np.ndarray,
+    idx_i: np.ndarray,
+    s_i: np.ndarray,
+    k0: int,
+    k1: int,
+    weight: float,
+    c_star: float | np.ndarray,
+    scratch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[float, int]:
+    """Q += weight * S_i on one agent's samples k0..k1-1 (`_find_runs`, `_deposit_runs`) with
+    the buffers of `_run_scratch(k1 - k0)` or larger; returns (dE / cell_area, covered +)."""
+    rk, rj, rn, term = scratch
+    nr = _find_runs(idx_i, k0, k1, rk, rj, rn, 0)
+    return _deposit_runs(q, s_i, rk, rj, rn, 0, nr, nr, weight, c_star, term)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _deposit_range(
     q: np.ndarray,
     idx_i: np.ndarray,
@@ -1040,45 +1183,9 @@ def _deposit_range(
     weight: float,
     c_star: float | np.ndarray,
 ) -> tuple[float, int]:
-    """Q += weight * S_i on one agent's samples k0..k1-1; returns (dE / cell_area, covered +).
-    c_star: C*, or the per-cell map C*(p) (ny*nx,) (`target_at`).
-
-    Per cell, with a = C* - Q before and b = C* - Q after, dE gains h(b) - h(a) (h(x) = x^3
-    for x > 0, else 0) and the count gains 1 when Q crosses C* upwards (old < C* <= new).
-    Most cells of a late run are covered (a <= 0), and their arithmetic is skipped, for any
-    weight and every caller (serial, banded, the batched environment):
-    - a <= 0 and b <= 0: the term is 0.0 - 0.0 = +0.0;
-    - a <= 0 < b (a negative weight uncovers the cell): the term is hb - 0.0 == hb exactly;
-    - a > 0: the full term, as always; old < C* is a > 0 (x - y > 0 iff x > y, with
-      gradual underflow), so the count is tested only here.
-    Adding +0.0 leaves every sum but -0.0 unchanged, and the sum is never -0.0: it starts at
-    +0.0, and a sum of two floats is -0.0 only when both are -0.0, while no term is -0.0
-    (hb - ha with hb, ha >= +0.0 is -0.0 only for hb = -0.0). So leaving the +0.0 terms out
-    gives the same Q, dE and count, bit for bit (tests/test_step_speed.py keeps the old
-    arithmetic as the reference)."""
-    de = 0.0
-    dn = 0
-    last = k1 - 1
-    far = q.shape[0] >= PREFETCH_MIN_CELLS
-    for k in range(k0, k1):
-        if far:
-            _prefetch(q, idx_i[min(k + PREFETCH_AHEAD, last)])
-        j = idx_i[k]
-        old = q[j]
-        new = old + weight * s_i[k]
-        q[j] = new
-        cs = target_at(c_star, j)
-        a = cs - old
-        b = cs - new
-        if a > 0.0:
-            ha = a * a * a
-            hb = b * b * b if b > 0.0 else 0.0
-            de += hb - ha
-            if new >= cs:
-                dn += 1
-        elif b > 0.0:
-            de += b * b * b
-    return de, dn
+    """`_deposit_span` with its own buffers (callers that deposit many spans allocate them
+    once: `deposit_all`, the banded passes)."""
+    return _deposit_span(q, idx_i, s_i, k0, k1, weight, c_star, _run_scratch(k1 - k0))
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -1094,31 +1201,12 @@ def deposit_all(
     change of the covered count), exactly as the NumPy deposit."""
     de = 0.0
     dn = 0
+    scratch = _run_scratch(idx.shape[1])
     for i in range(counts.shape[0]):
-        d_e, d_n = _deposit_range(q, idx[i], s[i], 0, counts[i], weight, c_star)
+        d_e, d_n = _deposit_span(q, idx[i], s[i], 0, counts[i], weight, c_star, scratch)
         de += d_e
         dn += d_n
     return de, dn
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _prefetch_head(q: np.ndarray, idx_i: np.ndarray, k0: int, k1: int) -> None:
-    """Ask for Q at the first PREFETCH_AHEAD samples k0.. of a span (every fourth: a cache
-    line holds eight cells, a row of the footprint a few lines)."""
-    for k in range(k0, min(k0 + PREFETCH_AHEAD, k1), 4):
-        _prefetch(q, idx_i[k])
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _gather_range(q: np.ndarray, idx_i: np.ndarray, levels_i: np.ndarray, k0: int, k1: int) -> None:
-    """levels_i[k] = Q at idx_i[k] for k0 <= k < k1, asking for the cache line of Q
-    PREFETCH_AHEAD samples ahead (as `_deposit_range`)."""
-    last = k1 - 1
-    far = q.shape[0] >= PREFETCH_MIN_CELLS
-    for k in range(k0, k1):
-        if far:
-            _prefetch_read(q, idx_i[min(k + PREFETCH_AHEAD, last)])
-        levels_i[k] = q[idx_i[k]]
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -1201,6 +1289,72 @@ def band_spans(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _band_runs(
+    idx: np.ndarray, start: np.ndarray, agent: np.ndarray, k0: np.ndarray, k1: np.ndarray, b: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The runs (`_find_runs`) of band b's spans (`band_spans`), found once for all the band's
+    passes: (rk, rj, rn, rs, term), span p's runs being rs[p - start[b]]..rs[p - start[b] + 1]-1
+    of the list, the band's runs in the order of its spans."""
+    p0, p1 = start[b], start[b + 1]
+    cells = 0
+    longest = 0
+    for p in range(p0, p1):
+        cells += k1[p] - k0[p]
+        longest = max(longest, k1[p] - k0[p])
+    rk, rj, rn, _ = _run_scratch(cells)
+    rs = np.empty(p1 - p0 + 1, dtype=np.int64)
+    nr = 0
+    for p in range(p0, p1):
+        rs[p - p0] = nr
+        nr = _find_runs(idx[agent[p]], k0[p], k1[p], rk, rj, rn, nr)
+    rs[p1 - p0] = nr
+    return rk, rj, rn, rs, np.empty(max(longest, 1))
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _deposit_band_runs(
+    q: np.ndarray,
+    s: np.ndarray,
+    weight: float,
+    c_star: float | np.ndarray,
+    start: np.ndarray,
+    agent: np.ndarray,
+    b: int,
+    runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> tuple[float, int]:
+    """The deposits of band b's spans, in order, each span's dE summed on its own and then
+    added (as `_deposit_band` does agent by agent), over the runs of `_band_runs`."""
+    rk, rj, rn, rs, term = runs
+    p0 = start[b]
+    r_end = rs[start[b + 1] - p0]
+    de = 0.0
+    dn = 0
+    for p in range(p0, start[b + 1]):
+        d_e, d_n = _deposit_runs(
+            q, s[agent[p]], rk, rj, rn, rs[p - p0], rs[p - p0 + 1], r_end, weight, c_star, term
+        )
+        de += d_e
+        dn += d_n
+    return de, dn
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _gather_band_runs(
+    q: np.ndarray,
+    levels: np.ndarray,
+    start: np.ndarray,
+    agent: np.ndarray,
+    b: int,
+    runs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    """Every span's levels of band b (`_gather_runs`)."""
+    rk, rj, rn, rs, _ = runs
+    p0 = start[b]
+    for p in range(p0, start[b + 1]):
+        _gather_runs(q, levels[agent[p]], rk, rj, rn, rs[p - p0], rs[p - p0 + 1])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _deposit_band_spans(
     q: np.ndarray,
     idx: np.ndarray,
@@ -1215,16 +1369,8 @@ def _deposit_band_spans(
 ) -> tuple[float, int]:
     """`_deposit_band` from the band's (agent, k0, k1) list of `band_spans`: the same deposits
     in the same order (an agent with no sample in the band added 0 there), so the same bits."""
-    de = 0.0
-    dn = 0
-    for p in range(start[b], start[b + 1]):
-        i = agent[p]
-        if p + 1 < start[b + 1] and q.shape[0] >= PREFETCH_MIN_CELLS:  # the next span's
-            _prefetch_head(q, idx[agent[p + 1]], k0[p + 1], k1[p + 1])  # first rows
-        d_e, d_n = _deposit_range(q, idx[i], s[i], k0[p], k1[p], weight, c_star)
-        de += d_e
-        dn += d_n
-    return de, dn
+    runs = _band_runs(idx, start, agent, k0, k1, b)
+    return _deposit_band_runs(q, s, weight, c_star, start, agent, b, runs)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
@@ -1273,10 +1419,9 @@ def gather_deposit_banded(
     de = np.zeros(nbands)
     dn = np.zeros(nbands, dtype=np.int64)
     for b in nb.prange(nbands):
-        for p in range(start[b], start[b + 1]):
-            i = agent[p]
-            _gather_range(q, idx[i], levels[i], k0[p], k1[p])
-        de[b], dn[b] = _deposit_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b)
+        runs = _band_runs(idx, start, agent, k0, k1, b)
+        _gather_band_runs(q, levels, start, agent, b, runs)
+        de[b], dn[b] = _deposit_band_runs(q, s, weight, c_star, start, agent, b, runs)
     return de.sum(), dn.sum()
 
 
@@ -1304,11 +1449,10 @@ def close_gather_deposit_banded(
     de = np.zeros(nbands)
     dn = np.zeros(nbands, dtype=np.int64)
     for b in nb.prange(nbands):
-        dc[b], nc[b] = _deposit_band_spans(q, idx, s, w_close, c_star, start, agent, k0, k1, b)
-        for p in range(start[b], start[b + 1]):
-            i = agent[p]
-            _gather_range(q, idx[i], levels[i], k0[p], k1[p])
-        de[b], dn[b] = _deposit_band_spans(q, idx, s, w_open, c_star, start, agent, k0, k1, b)
+        runs = _band_runs(idx, start, agent, k0, k1, b)  # found once for the three passes
+        dc[b], nc[b] = _deposit_band_runs(q, s, w_close, c_star, start, agent, b, runs)
+        _gather_band_runs(q, levels, start, agent, b, runs)
+        de[b], dn[b] = _deposit_band_runs(q, s, w_open, c_star, start, agent, b, runs)
     return dc.sum(), nc.sum(), de.sum(), dn.sum()
 
 
