@@ -29,10 +29,10 @@ def test_row_vectorised_sampling_is_bit_identical_to_cell_by_cell() -> None:
         pose = np.array([rng.uniform(-1, nx * cell + 1), rng.uniform(-1, ny * cell + 1), heading])
         out = []
         for fn in (K._sample_one_rows, K._sample_one_cells):
-            idx, s, g = np.zeros(cap, np.int32), np.zeros(cap), np.zeros((cap, 3))
+            idx, s, g = np.zeros(cap, np.int32), np.zeros(cap), np.zeros((3, cap))
             k = fn(pose, radius, alpha, -0.3, 0.2, cell, nx, ny, dom, idx, s, g)
             assert k >= 0
-            out.append((k, idx[:k].copy(), s[:k].copy(), g[:k].copy()))
+            out.append((k, idx[:k].copy(), s[:k].copy(), g[:, :k].copy()))
         (ka, ia, sa, ga), (kb, ib, sb, gb) = out
         assert ka == kb
         assert np.array_equal(ia, ib)
@@ -49,7 +49,7 @@ def test_sample_one_takes_the_cell_path_for_wide_sectors() -> None:
     pose = np.array([5.0, 5.0, 0.4])
     res = []
     for fn in (K.sample_one, K._sample_one_cells):
-        idx, s, g = np.zeros(9000, np.int32), np.zeros(9000), np.zeros((9000, 3))
+        idx, s, g = np.zeros(9000, np.int32), np.zeros(9000), np.zeros((3, 9000))
         k = fn(pose, 4.0, 1.2, 0.0, 0.0, 0.1, nx, ny, dom, idx, s, g)
         res.append((k, _bits(s[:k]).copy()))
     assert res[0][0] == res[1][0] > 0
@@ -64,7 +64,7 @@ def _random_samples(
     cap, cell = 3000, 0.1
     dom = np.ones(nx * ny, dtype=bool)
     idx, s = np.zeros((n, cap), np.int32), np.zeros((n, cap))
-    g, counts = np.zeros((n, cap, 3)), np.zeros(n, np.int64)
+    g, counts = np.zeros((n, 3, cap)), np.zeros(n, np.int64)
     poses = np.column_stack(
         [rng.uniform(0, nx * cell, n), rng.uniform(0, ny * cell, n), rng.uniform(-4, 4, n)]
     )
@@ -260,9 +260,9 @@ def test_padded_row_vectors_keep_the_cells_at_the_right_edge() -> None:
             )
             out = []
             for fn in (K._sample_one_rows, K._sample_one_cells):
-                idx, s, g = np.zeros(cap, np.int32), np.zeros(cap), np.zeros((cap, 3))
+                idx, s, g = np.zeros(cap, np.int32), np.zeros(cap), np.zeros((3, cap))
                 k = fn(pose, 2.5, 0.55, 0.0, 0.0, 0.1, nx, ny, dom, idx, s, g)
-                out.append((k, idx[:k].copy(), _bits(s[:k]).copy(), _bits(g[:k]).copy()))
+                out.append((k, idx[:k].copy(), _bits(s[:k]).copy(), _bits(g[:, :k]).copy()))
             (ka, ia, sa, ga), (kb, ib, sb, gb) = out
             assert ka == kb
             assert np.array_equal(ia, ib) and np.array_equal(sa, sb) and np.array_equal(ga, gb)

@@ -351,7 +351,7 @@ def _levels(n, nx, ny, rng):  # type: ignore[no-untyped-def]
     cap, cell = 3000, 0.1
     dom = rng.random(nx * ny) > 0.05
     idx, s = np.zeros((n, cap), np.int32), np.zeros((n, cap))
-    g, counts = np.zeros((n, cap, 3)), np.zeros(n, np.int64)
+    g, counts = np.zeros((n, 3, cap)), np.zeros(n, np.int64)
     poses = np.column_stack(
         [rng.uniform(0, nx * cell, n), rng.uniform(0, ny * cell, n), rng.uniform(-4, 4, n)]
     )
@@ -401,7 +401,7 @@ def test_deposit_skip_is_the_old_arithmetic_bit_for_bit(nx, ny):
     rng = np.random.default_rng(16)
     n = 60 if nx * ny < kernels.PREFETCH_MIN_CELLS else 400
     idx, s, counts = _levels(n, nx, ny, rng)
-    g = rng.normal(size=(idx.shape[0], idx.shape[1], 3))
+    g = rng.normal(size=(idx.shape[0], 3, idx.shape[1]))
     theta = rng.uniform(-3, 3, idx.shape[0])
     crossed = 0
     for c_star in _targets(nx * ny, rng):

@@ -368,7 +368,7 @@ class NumbaEngine(Engine):
         self.cap = cap
         self.idx = np.zeros((n, cap), dtype=np.int32)  # flat cell index: MAX_CELLS < 2**31
         self.s = np.zeros((n, cap))
-        self.g = np.zeros((n, cap, 3))
+        self.g = np.zeros((n, 3, cap))  # planar: dS/dx_i, dS/dy_i, dS/dtheta_i rows
         self.counts = np.zeros(n, dtype=np.int64)
         self._dom = np.ascontiguousarray(grid.in_domain.ravel())
         self._all = np.arange(n, dtype=np.int64)
@@ -379,7 +379,7 @@ class NumbaEngine(Engine):
         self._nbands = -(-grid.ny // rows)
         self._scratch_idx = np.zeros(cap, dtype=np.int32)
         self._scratch_s = np.zeros(cap)
-        self._scratch_g = np.zeros((cap, 3))
+        self._scratch_g = np.zeros((3, cap))
 
     @property
     def q_total(self) -> FloatArray:
@@ -600,7 +600,7 @@ class NumbaEngine(Engine):
         k = int(self.counts[i])
         flat = self.idx[i, :k].astype(np.intp)
         rows, cols = np.divmod(flat, self.grid.nx)
-        return FootprintSample(rows, cols, flat, self.s[i, :k].copy(), self.g[i, :k].copy())
+        return FootprintSample(rows, cols, flat, self.s[i, :k].copy(), self.g[i, :, :k].T.copy())
 
 
 class CoverageView:

@@ -167,7 +167,7 @@ class BatchedCoverageEnv(VectorEnv):
         self._q = np.zeros((nb, cells))
         self._idx = np.zeros((nb, n, cap), dtype=np.int32)
         self._s = np.zeros((nb, n, cap))
-        self._g = np.zeros((nb, n, cap, 3))
+        self._g = np.zeros((nb, n, 3, cap))  # planar gradients (kernels.sample_one)
         self._counts = np.zeros((nb, n), dtype=np.int64)
         self._dom = np.zeros((nb, cells), dtype=np.bool_)
         k_obs = su.obstacles.shape[0]

@@ -354,7 +354,7 @@ def step_worlds(
 ) -> None:
     """Step, reset or leave each of B worlds (mode (B,): STEP, RESET, IDLE), then observe it.
 
-    poses (B, N, 3); q (B, C) with C = ny*nx; idx, s (B, N, M), g (B, N, M, 3), counts (B, N):
+    poses (B, N, 3); q (B, C) with C = ny*nx; idx, s (B, N, M), g (B, N, 3, M), counts (B, N):
     the footprint samples; dom (B, C) bool; obstacles (B, K, 3); actions (B, N, 2) [u, omega]
     with the loop's limits applied; start_poses (B, N, 3) and e0 (B,) of the worlds to reset;
     geo: [R, alpha, x0, y0, cell, C*, dt, max_substep, r, clearance, width, height, cell area,

@@ -219,7 +219,8 @@ def sample_one(
     Cells whose centre lies within one cell side of the apex are left out, as in
     `coverage.sample_footprint` (the apex disc; docs/errata.md).
     pose: (3,); in_domain: (ny*nx,) bool; out_idx: (M,) int32 flat indices; out_s: (M,);
-    out_g: (M, 3). Returns -1 if the sector has more than M cells.
+    out_g: (3, M), planar (dS/dx_i, dS/dy_i, dS/dtheta_i rows). Returns -1 if the sector has
+    more than M cells.
 
     alpha <= ALPHA_ROWS_MAX (the paper's 30 deg): `_sample_one_rows`, else `_sample_one_cells`;
     the two give the same cells and the same numbers, bit for bit (tests/test_kernels_speed.py).
@@ -250,8 +251,9 @@ def _sample_one_rows(
 ) -> int:
     """`_sample_one_cells` in two passes per grid row: a branch-free pass computes S, its
     gradient and the membership test for every candidate cell of the row (a loop the compiler
-    vectorises: most of the cost of sampling is its seven divisions per cell), then a scalar
-    pass keeps the members. Every kept cell gets the same operations in the same order as in
+    vectorises: most of the cost of sampling is its seven divisions per cell), then the members
+    are kept: copied as whole vectors where they form one run (`_copy_run`: most rows), else
+    one by one. Every kept cell gets the same operations in the same order as in
     `_sample_one_cells` (no fused multiply-add: numba compiles without fastmath), so the same
     bits; needs alpha <= ALPHA_ROWS_MAX (only the unreduced form of `fast_atan` is formed) and
     cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `_sector_terms`' d^2 branch is moot)."""
@@ -285,6 +287,9 @@ def _sample_one_rows(
         # whole vectors: the lanes past m (cells of the row beyond c_hi, in the grid, never
         # kept) take the place of a scalar remainder loop of up to VECTOR_PAD - 1 cells
         mv = min(-(-m // VECTOR_PAD) * VECTOR_PAD, nx - c_lo)
+        members = 0  # how many, the first and the last (one run when last - first + 1 = members)
+        first = lanes
+        last = -1
         for t in range(mv):  # branch-free: vectorised
             col = c_lo + t
             dx = x0 + (col + 0.5) * cell - px
@@ -306,7 +311,7 @@ def _sample_one_rows(
             r_gx[t] = 2.0 * g1 * dx + tt * dy
             r_gy[t] = 2.0 * g1 * dy - tt * dx
             r_an[t] = -ang
-            r_in[t] = (
+            member = (
                 (t < m)
                 & in_domain[base + col]
                 & (d2 < r2)
@@ -315,18 +320,61 @@ def _sample_one_rows(
                 & (abs(x) <= 0.66)
                 & (abs(phi) < alpha)
             )
-        for t in range(m):
+            r_in[t] = member
+            members += member
+            first = min(first, t if member else lanes)
+            last = max(last, t if member else -1)
+        if members == 0:
+            continue
+        if k + members > out_idx.shape[0]:
+            return -1  # buffer too small: the caller raises
+        if last - first + 1 == members:  # one run (most rows): copied as whole vectors
+            _copy_run(out_idx, out_s, out_g, k, r_sv, r_gx, r_gy, r_an, first, members)
+            start = base + c_lo + first
+            oi = out_idx[k : k + members]
+            for t in range(members):
+                oi[t] = start + t
+            k += members
+            continue
+        for t in range(first, last + 1):  # holes: the apex disc, cells outside D
             if not r_in[t]:
                 continue
-            if k >= out_idx.shape[0]:
-                return -1  # buffer too small: the caller raises
             out_idx[k] = base + c_lo + t
             out_s[k] = r_sv[t]
-            out_g[k, 0] = r_gx[t]
-            out_g[k, 1] = r_gy[t]
-            out_g[k, 2] = r_an[t]
+            out_g[0, k] = r_gx[t]
+            out_g[1, k] = r_gy[t]
+            out_g[2, k] = r_an[t]
             k += 1
     return k
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _copy_run(
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+    k: int,
+    r_sv: np.ndarray,
+    r_gx: np.ndarray,
+    r_gy: np.ndarray,
+    r_an: np.ndarray,
+    first: int,
+    n: int,
+) -> None:
+    """out_s[k:k+n], out_g[:, k:k+n] = the row's values first..first+n-1: views indexed from 0
+    (no wraparound test), so each copy is vectorised; out_g planar (3, M), so no scatter."""
+    os_, rs_ = out_s[k : k + n], r_sv[first : first + n]
+    for t in range(n):
+        os_[t] = rs_[t]
+    ox, rx = out_g[0, k : k + n], r_gx[first : first + n]
+    for t in range(n):
+        ox[t] = rx[t]
+    oy, ry = out_g[1, k : k + n], r_gy[first : first + n]
+    for t in range(n):
+        oy[t] = ry[t]
+    oa, ra = out_g[2, k : k + n], r_an[first : first + n]
+    for t in range(n):
+        oa[t] = ra[t]
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -376,9 +424,9 @@ def _sample_one_cells(
                 return -1  # buffer too small: the caller raises
             out_idx[k] = base + col
             out_s[k] = sv
-            out_g[k, 0] = gx
-            out_g[k, 1] = gy
-            out_g[k, 2] = -ang
+            out_g[0, k] = gx
+            out_g[1, k] = gy
+            out_g[2, k] = -ang
             k += 1
     return k
 
@@ -400,7 +448,7 @@ def sample_all(
     g: np.ndarray,
     counts: np.ndarray,
 ) -> None:
-    """`sample_one` for each listed agent, serially; buffers (N, M), (N, M), (N, M, 3)."""
+    """`sample_one` for each listed agent, serially; buffers (N, M), (N, M), (N, 3, M)."""
     for t in range(agents.shape[0]):
         i = agents[t]
         counts[i] = sample_one(
@@ -781,9 +829,9 @@ def sample_one_occluded(
                 return -1
             out_idx[k] = base + col
             out_s[k] = sv * vis
-            out_g[k, 0] = gx * vis + sv * vgx
-            out_g[k, 1] = gy * vis + sv * vgy
-            out_g[k, 2] = -ang * vis
+            out_g[0, k] = gx * vis + sv * vgx
+            out_g[1, k] = gy * vis + sv * vgy
+            out_g[2, k] = -ang * vis
             k += 1
     return k
 
@@ -1565,8 +1613,8 @@ def _integrals_one(
         hp = 3.0 * w * w
         sv = s[i, k]
         a0 += 6.0 * w * sv * sv
-        a1 += hp * (g[i, k, 0] * ct + g[i, k, 1] * st)
-        a2 += hp * g[i, k, 2]
+        a1 += hp * (g[i, 0, k] * ct + g[i, 1, k] * st)
+        a2 += hp * g[i, 2, k]
     out[i, 0] = a0 * cell_area
     out[i, 1] = a1 * cell_area
     out[i, 2] = a2 * cell_area
