@@ -175,8 +175,8 @@ def test_moved_agents_is_numpy():
     from anisocov.step_kernel import moved_agents
 
     rng = np.random.default_rng(11)
-    for _ in range(500):
-        n = int(rng.integers(0, 10))
+    for trial in range(500):  # small teams and those beyond DENSE_MAX (the tree move)
+        n = int(rng.integers(0, 10) if trial % 2 else rng.integers(DENSE_MAX + 1, 160))
         before = rng.normal(size=(n, 3))
         after = before.copy()
         for i in range(n):

@@ -144,8 +144,8 @@ class Integrator:
     def moved(self, start: FloatArray, poses: FloatArray) -> tuple[bool, bool, np.ndarray]:
         """(every entry of the (N, 3) poses finite, some agent's position changed since
         `start`, the agents whose pose changed (intp)): `step_kernel.moved_agents` when the
-        move is fused, NumPy otherwise (the same answers)."""
-        if self.fused:
+        move is compiled (`fused`, `tree_fused`), NumPy otherwise (the same answers)."""
+        if self.fused or self.tree_fused:
             return _step_kernel().moved_agents(start, poses)
         changed = poses != start  # (N, 3)
         moved_xy = bool(np.any(changed[:, :2]))
