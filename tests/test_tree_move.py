@@ -3,8 +3,9 @@
 `step_kernel.tree_move` replaces, for a team beyond `neighbours.DENSE_MAX` agents in a
 rectangle, the step-by-step `Integrator.move_reference`: `guard_kernel.guard_tree` (pairs from
 `neighbours.close_pairs`), the books of `Recorder.drove` and the safety state of
-`Recorder.account`. Each is checked against those references bit for bit, on random teams
-(grid and tree pairs, non-finite poses) and in whole runs.
+`Recorder.account`; `step_kernel.tree_reach` replaces the guard of `Integrator.reach`. Each is
+checked against those references bit for bit, on random teams (grid and tree pairs, non-finite
+poses) and in whole runs.
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ import numpy as np
 import pytest
 
 from anisocov import guard_kernel, load_scenario
+from anisocov.geometry import max_abs
 from anisocov.neighbours import DENSE_MAX, nearest_distance
 from anisocov.simulation import Simulation
-from anisocov.step_kernel import tree_move
+from anisocov.step_kernel import tree_move, tree_reach
 
 
 def _team(rng, n, side):
@@ -48,15 +50,18 @@ def test_tree_move_is_the_tree_guard_and_its_books():
         guarded = rng.random(n) < 0.2
         path = rng.uniform(0, 5, n)
         g0, p0 = guarded.copy(), path.copy()
+        reached, reach = tree_reach(*args)  # Integrator.reach: the same guard, its max |u_safe|
         done, new, applied, any_pair, any_cut, smax, tmax, dmin, dmin_ok, out = tree_move(
             *args, guarded, path
         )
+        assert reached == done
         if not done:  # nothing changed: the caller runs the reference
             assert np.array_equal(guarded, g0)
             assert np.array_equal(path, p0)
             continue
         done_count += 1
         safe, by_pair, new_ref = guard_kernel.guard_tree(*args)
+        assert reach == max_abs(safe) or (math.isnan(reach) and math.isnan(max_abs(safe)))
         assert np.array_equal(new, new_ref, equal_nan=True)
         assert np.array_equal(applied, np.column_stack([safe, w]), equal_nan=True)
         assert any_pair == bool(np.any(by_pair))

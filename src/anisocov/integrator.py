@@ -70,6 +70,14 @@ class Integrator:
         fastest = max_abs(u)
         if not lp.guard or fastest * dt <= lp.max_substep:
             return fastest
+        if self.tree_fused:  # the guard as `tree_move` runs it, in one compiled call
+            su = self.su
+            done, reach = _step_kernel().tree_reach(
+                poses, u, w, dt, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
+                self.width, self.height,
+            )  # fmt: skip
+            if done:
+                return float(reach)
         safe, _, _ = self.guard(poses, u, w, dt)
         return max_abs(safe)
 

@@ -100,6 +100,66 @@ def _abs_max(x: np.ndarray) -> float:
     return m
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _tree_guard(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+    """The guard of `guard_kernel.guard_tree` with its pairs from the compiled grid search of
+    `neighbours.close_pairs`: (done, u_safe (N,), braked by a pair (N,), new poses (N, 3));
+    done False (the rest empty) where the grid cannot take the positions (a non-finite one,
+    or spread over too many bins)."""
+    n = poses.shape[0]
+    radius = _reach(r, u, h)
+    pos = np.empty((n, 2))
+    for i in range(n):
+        pos[i, 0] = poses[i, 0]
+        pos[i, 1] = poses[i, 1]
+    pi_ = np.zeros(0, dtype=np.int64)
+    pj_ = np.zeros(0, dtype=np.int64)
+    if n >= 2 and radius > 0:
+        ok = _finite_xy(pos)
+        if ok:
+            found, ok = grid_close_pairs(pos, radius)
+        if not ok:
+            return False, np.empty(0), np.empty(0, dtype=np.bool_), poses
+        pi_ = found[:, 0].copy()
+        pj_ = found[:, 1].copy()
+    no_edges = np.zeros((0, 4))
+    safe, by_pair, new = _guard_pairs(
+        poses, u, omega, h, r, obstacles, clearance, width, height, pi_, pj_, no_edges,
+        no_edges, np.zeros(1, dtype=np.int64),
+    )  # fmt: skip
+    return True, safe, by_pair, new
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def tree_reach(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+) -> tuple[bool, float]:
+    """`Integrator.reach`'s guard over the whole step for a team beyond `neighbours.DENSE_MAX`
+    agents in a rectangle: (done, max |u_safe| (a NaN wins, as np.max)), the guard as in
+    `tree_move`; done False: the grid cannot take the positions (the caller runs the guard
+    with the k-d tree's pairs)."""
+    done, safe, _, _ = _tree_guard(poses, u, omega, h, r, obstacles, clearance, width, height)
+    return done, (_abs_max(safe) if done else 0.0)
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def tree_move(
     poses: np.ndarray,
@@ -116,7 +176,7 @@ def tree_move(
 ) -> tuple[bool, np.ndarray, np.ndarray, bool, bool, float, float, float, bool, bool]:
     """`guarded_move` for teams beyond `neighbours.DENSE_MAX` agents in a rectangle (no
     polygons): the guard of `guard_kernel.guard_tree` (its pairs from the compiled grid search
-    of `neighbours.close_pairs`), the books of the move, and the two numbers of
+    of `neighbours.close_pairs`: `_tree_guard`), the books of the move, and the two numbers of
     `recorder.safety_state` that need no obstacles at the new positions, in one call.
 
     Returns (done, new poses (N, 3), applied (N, 2), some agent braked by a pair, some agent
@@ -128,26 +188,11 @@ def tree_move(
     place, as `guarded_move`: guarded |= (u_safe != u), path_length += |u_safe| h. The maxima
     are np.max(np.abs(.), initial=0.0) (a NaN wins), as `Recorder.drove` takes them."""
     n = poses.shape[0]
-    radius = _reach(r, u, h)
-    pos = np.empty((n, 2))
-    for i in range(n):
-        pos[i, 0] = poses[i, 0]
-        pos[i, 1] = poses[i, 1]
-    pi_ = np.zeros(0, dtype=np.int64)
-    pj_ = np.zeros(0, dtype=np.int64)
-    if n >= 2 and radius > 0:
-        ok = _finite_xy(pos)
-        if ok:
-            found, ok = grid_close_pairs(pos, radius)
-        if not ok:
-            return False, poses, np.empty((0, 2)), False, False, 0.0, 0.0, np.inf, False, False
-        pi_ = found[:, 0].copy()
-        pj_ = found[:, 1].copy()
-    no_edges = np.zeros((0, 4))
-    safe, by_pair, new = _guard_pairs(
-        poses, u, omega, h, r, obstacles, clearance, width, height, pi_, pj_, no_edges,
-        no_edges, np.zeros(1, dtype=np.int64),
-    )  # fmt: skip
+    done, safe, by_pair, new = _tree_guard(
+        poses, u, omega, h, r, obstacles, clearance, width, height
+    )
+    if not done:
+        return False, poses, np.empty((0, 2)), False, False, 0.0, 0.0, np.inf, False, False
     applied, any_pair, any_cut = _books(safe, by_pair, u, omega, h, guarded, path_length)
     out = False
     for i in range(n):
@@ -195,4 +240,4 @@ def moved_agents(before: np.ndarray, after: np.ndarray) -> tuple[bool, bool, np.
     return finite, moved_xy, idx[:m].copy()
 
 
-__all__ = ["guarded_move", "moved_agents", "tree_move"]
+__all__ = ["guarded_move", "moved_agents", "tree_move", "tree_reach"]
