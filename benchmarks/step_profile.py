@@ -1,0 +1,114 @@
+"""Where a step goes: wall time of each compiled kernel call and of the loop's Python pieces.
+
+Runs one case of `performance.py` (after a warm-up run that compiles the kernels) with a timer
+around every public numba kernel of `kernels`, `guard_kernel`, `step_kernel` and
+`perception_kernel`, and around the loop's own pieces (`Simulation` methods, the engine's
+calls, the policy's law and reaction, perception, the avoidance law), then prints ms per step
+for each, largest first. A kernel called from inside a timed Python piece is counted in both
+(the table is a breakdown of two views, not a sum); "Python and NumPy" is the whole step less
+every kernel call made from Python. Each timer costs ~0.3 us per call, so the pieces called
+many times per step read a little high.
+
+    python benchmarks/step_profile.py --case b
+    NUMBA_NUM_THREADS=1 python benchmarks/step_profile.py --case c
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import os
+import platform
+import time
+from typing import Any
+
+from performance import CASES
+
+
+def _wrap(
+    obj: Any, name: str, label: str, acc: dict[str, float], cnt: collections.Counter[str]
+) -> None:
+    fn = getattr(obj, name)
+
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        t = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            acc[label] += time.perf_counter() - t
+            cnt[label] += 1
+
+    setattr(obj, name, timed)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", default="b", choices=sorted(CASES))
+    args = ap.parse_args()
+    from anisocov import guard_kernel, kernels, load_scenario, perception_kernel, step_kernel
+    from anisocov import simulation as simulation_module
+    from anisocov.policies import paper as paper_module
+
+    overrides = CASES[args.case][1]
+    warm = "simulation.duration=0.1" if args.case == "e" else "simulation.duration=0.5"
+    simulation_module.Simulation(load_scenario("paper", [*overrides, warm]), 0).run()
+
+    kern_acc: dict[str, float] = collections.defaultdict(float)
+    kern_cnt: collections.Counter[str] = collections.Counter()
+    for mod in (kernels, guard_kernel, step_kernel, perception_kernel):
+        short = mod.__name__.rsplit(".", 1)[-1]
+        for name in dir(mod):
+            if not name.startswith("_") and hasattr(getattr(mod, name), "py_func"):
+                _wrap(mod, name, f"{short}.{name}", kern_acc, kern_cnt)
+    py_acc: dict[str, float] = collections.defaultdict(float)
+    py_cnt: collections.Counter[str] = collections.Counter()
+    sim = simulation_module.Simulation(load_scenario("paper", overrides), 0)
+    pieces: list[tuple[Any, str, str]] = [
+        (sim, "_supervise", "supervisor"),
+        (sim.engine, "integrals_then_deposit", "engine: integrals (18) and opening deposit"),
+        (sim.policy, "nominal", "policy: nominal law (19)"),
+        (sim, "_react", "perception, reaction, limits (per sub-step)"),
+        (simulation_module, "perceive", "  perception"),
+        (sim.policy, "react", "  policy reaction (switching, Theorem 2)"),
+        (paper_module, "agent_control", "    avoidance law (22)/(32) of one agent"),
+        (sim, "_reach", "sub-step count (whole-step guard)"),
+        (sim, "_move", "guarded move and its books (per sub-step)"),
+        (sim.integrator, "moved", "end-of-step checks"),
+        (simulation_module, "blind_closing", "blind-closing check"),
+        (sim.engine, "sample", "engine: sampling S_i"),
+        (sim.engine, "deposit", "engine: closing deposit"),
+        (sim, "_record", "recorder"),
+        (sim, "_observe", "recorder: observe Q"),
+    ]
+    for obj, name, label in pieces:
+        _wrap(obj, name, label, py_acc, py_cnt)
+    start = time.perf_counter()
+    sim.advance()
+    wall = time.perf_counter() - start
+    steps = sim.step_index
+    threads = os.environ.get("NUMBA_NUM_THREADS", "all")
+    print(
+        f"case ({args.case}) {CASES[args.case][0]}: {steps} steps, {1e3 * wall / steps:.3f} ms "
+        f"per step; {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, NUMBA_NUM_THREADS={threads}"
+    )
+
+    def table(title: str, acc: dict[str, float], cnt: collections.Counter[str]) -> None:
+        print(f"\n| {title} | ms/step | calls/step | us/call |\n|---|---|---|---|")
+        for label, total in sorted(acc.items(), key=lambda kv: -kv[1]):
+            print(
+                f"| {label} | {1e3 * total / steps:.3f} | {cnt[label] / steps:.2f} | "
+                f"{1e6 * total / cnt[label]:.1f} |"
+            )
+
+    table("compiled kernel", kern_acc, kern_cnt)
+    inside = sum(kern_acc.values())
+    print(
+        f"| Python and NumPy (the step less every kernel call) | "
+        f"{1e3 * (wall - inside) / steps:.3f} | | |"
+    )
+    table("loop piece (kernels included)", py_acc, py_cnt)
+
+
+if __name__ == "__main__":
+    main()
