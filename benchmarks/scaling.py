@@ -9,7 +9,8 @@ measured by wrapping, for the measured run only, the compiled kernels (`kernels.
 sampling, the banded deposit passes, the integrals (18), the E resync), the neighbour
 searches (`neighbours.close_pairs`, `nearest_each`, `nearest_distance`: the grid or k-d tree
 for N > 48, labelled "neighbour search") and the compiled guard
-(`guard_kernel.*`, less the neighbour search it calls); the rest of the step is Python
+(`guard_kernel.*`, less the neighbour search it calls; the compiled moves of `step_kernel`,
+which search their own pairs, count as the guard); the rest of the step is Python
 (perception, the policy, the loop, the recorder). The wrappers time exclusive spans, so no
 second is counted twice.
 
@@ -113,6 +114,17 @@ def _instrument(timer: _Timer) -> None:
         fn = getattr(guard_kernel, name, None)
         if fn is not None:
             originals[id(fn)] = ("guard", fn)
+    # the compiled moves (issue 16, round three on): the guard with its own pair search and
+    # the move's books in one call, counted as the guard; perception's compiled pair search
+    for mod, part, names in (
+        ("step_kernel", "guard", ("guarded_move", "tree_move", "tree_reach")),
+        ("perception_kernel", "neighbour search", ("grid_pairs", "close_pairs_small")),
+    ):
+        module = sys.modules.get(f"anisocov.{mod}")
+        for name in names:
+            fn = getattr(module, name, None) if module is not None else None
+            if fn is not None:
+                originals[id(fn)] = (part, fn)
     wrapped = {key: timer.wrap(part, fn) for key, (part, fn) in originals.items()}
     for mod_name, mod in list(sys.modules.items()):
         if not mod_name.startswith("anisocov") or mod is None:
