@@ -9,7 +9,9 @@ way information about other agents reaches `agent_control`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import cache
 from typing import Literal
 
 import numpy as np
@@ -191,7 +193,37 @@ def agent_control(
     """(u_i, omega_i, mode) of agent i by the switching law of Theorem 2.
 
     pose: (3,) own state; cov: (u_cov, omega_cov) from (19); neigh: the neighbours in S_i.
+    The numbers of `agent_control_reference`, compiled (`avoidance_kernel.agent_control_fast`,
+    a tenth of its cost) where numba is installed and the inputs are plain finite arrays.
     """
+    fast = _fast_control()
+    if fast is not None and len(neigh):
+        out = fast(pose, cov, neigh, params, gains)
+        if out is not None:
+            return out
+    return agent_control_reference(pose, cov, neigh, params, gains)
+
+
+@cache
+def _fast_control() -> Callable[..., tuple[float, float, int] | None] | None:
+    """`avoidance_kernel.agent_control_fast`, imported (numba) on first use; None without
+    numba."""
+    try:
+        from .avoidance_kernel import agent_control_fast
+    except ImportError:  # numba missing: the reference
+        return None
+    return agent_control_fast
+
+
+def agent_control_reference(
+    pose: FloatArray,
+    cov: tuple[float, float],
+    neigh: Neighbours,
+    params: AvoidanceParams,
+    gains: ControlGains,
+) -> tuple[float, float, int]:
+    """`agent_control` from `pair_avoidance`, `switching_mode`, `avoidance_linear` and
+    `avoidance_angular` (the reference of the compiled path)."""
     u_cov, w_cov = cov
     if len(neigh) == 0:
         return u_cov, w_cov, COVERAGE
