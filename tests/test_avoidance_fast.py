@@ -323,13 +323,39 @@ def test_the_sums_and_the_product_are_numpys() -> None:
     [
         ("crowded", ["simulation.duration=15"]),
         (
+            "crowded",
+            [
+                "simulation.duration=15",
+                "safety.ring_radius=6.0",  # r = 3 m here: the ring flags neighbours omni
+                "avoidance.sign=smooth",
+            ],
+        ),
+        (
+            "obstacles",
+            [
+                "simulation.duration=20",
+                "coverage.law=printed",
+                "avoidance.inside_safety=printed",
+                "occlusion.enabled=false",
+            ],
+        ),
+        (
             "paper",
             ["agents.count=100", "domain.width=100", "domain.height=100", "simulation.duration=6"],
         ),
     ],
 )
 def test_a_run_is_the_same_with_the_reference(name, overrides, same_run, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    taken = []
+
+    def counted(*args):  # type: ignore[no-untyped-def]
+        out = agent_control_fast(*args)
+        taken.append(out is not None)
+        return out
+
+    monkeypatch.setattr(control, "_fast_control", lambda: counted)
     fast = Simulation(load_scenario(name, overrides), 0).run()
+    assert len(taken) > 50 and all(taken)  # the compiled path, every time
     calls = []
 
     def reference(*args):  # type: ignore[no-untyped-def]
