@@ -286,6 +286,34 @@ def test_numba_rounds_hypot_cos_sin_and_the_wrap_as_numpy() -> None:
     assert np.exp(np.zeros(3))[0] == 1.0  # the one-term shortcut of avoidance_linear
 
 
+def test_numpy_rounds_each_element_alike_whatever_the_array() -> None:
+    """np.exp, x ** 3 and np.arctan2 give an element the same bits in a long array, in a row
+    of a (2, K) block, alone, or strided (the kernel calls them on other arrays than the
+    reference does); a product `@` does not depend on where its rows lie in memory (but on
+    the number of rows: the kernel keeps the reference's shapes)."""
+    rng = np.random.default_rng(13)
+    n = 1_000_000
+    x = np.clip(rng.standard_normal(n) * 10.0 ** rng.uniform(-3, 2.5, n), -740.0, 700.0)
+    y = rng.standard_normal(n) * 10.0 ** rng.uniform(-3, 2.5, n)
+    for f in (np.exp, lambda a: a**3):
+        whole = f(x)
+        assert np.array_equal(f(x.reshape(2, -1)).ravel(), whole)
+        assert np.array_equal(f(np.stack([x, y])[0]), whole)
+        assert all(f(x[i : i + 1])[0] == whole[i] or np.isnan(whole[i]) for i in range(3000))
+    xy = np.stack([x, y], axis=1)
+    assert np.array_equal(np.arctan2(xy[:, 1], xy[:, 0]), np.arctan2(y.copy(), x.copy()))
+    assert all(np.arctan2(xy[i : i + 1, 1], xy[i : i + 1, 0])[0] == np.arctan2(y[i], x[i])
+               for i in range(3000))  # fmt: skip
+    buf = np.empty(200)
+    for k in (1, 2, 3, 5, 8, 17, 40):
+        a = rng.standard_normal((k, 2))
+        h = rng.standard_normal(2)
+        for start in range(8):
+            view = buf[start : start + 2 * k].reshape(k, 2)
+            view[...] = a
+            assert np.array_equal(view @ h, a @ h)
+
+
 @nb.njit(cache=False)
 def _row_sums(a: np.ndarray) -> np.ndarray:
     out = np.empty(a.shape[0])
