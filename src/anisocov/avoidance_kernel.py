@@ -1,11 +1,13 @@
-"""Compiled (numba) `control.agent_control`: the same numbers at a tenth of the cost.
+"""Compiled (numba) `control.agent_control`: the same numbers at a sixth of the cost.
 
 `control.agent_control_reference` (with `avoidance.pair_avoidance`, `avoidance_linear`,
 `avoidance_angular` and `switching_mode`) is the reference: for the one to three neighbours an
-agent perceives it spends some hundred NumPy calls on arrays of that size, about 0.3 ms a call,
-a tenth of a step of case (b) (100 agents). `agent_control_fast` forms only what the switching
-law needs, (u_i, omega_i, mode), in two compiled passes (`_prepare`, `_gradients`) and the
-same floating-point operations in the same order. What numba would round differently stays
+agent perceives it spends some hundred NumPy calls on arrays of that size, about 0.27 ms a
+call in a run of case (b) (100 agents, about one call a step, a tenth of the step), where this
+path takes about 0.04 ms (0.17 and 0.02 ms on the same calls replayed in a loop:
+benchmarks/agent_control_speed.py). `agent_control_fast` forms only what the switching law
+needs, (u_i, omega_i, mode), in two compiled passes (`_prepare`, `_gradients`) with the same
+floating-point operations in the same order. What numba would round differently stays
 with NumPy, called on the arrays between the passes exactly as the reference calls it:
 np.arctan2 (the bearing), np.exp (e^-v, e^-w and e^(v_min - v)), the cubes `x ** 3` (np.power)
 and the products `@` (BLAS, with fused multiply-adds), each on an array of the shape and layout

@@ -194,7 +194,7 @@ def agent_control(
 
     pose: (3,) own state; cov: (u_cov, omega_cov) from (19); neigh: the neighbours in S_i.
     The numbers of `agent_control_reference`, compiled (`avoidance_kernel.agent_control_fast`,
-    a tenth of its cost) where numba is installed and the inputs are plain finite arrays.
+    a sixth of its cost) where numba is installed and the inputs are plain finite arrays.
     """
     fast = _fast_control()
     if fast is not None and len(neigh):
