@@ -10,12 +10,12 @@ needs, (u_i, omega_i, mode), in two compiled passes (`_prepare`, `_gradients`) w
 floating-point operations in the same order. What numba would round differently stays
 with NumPy, called on the arrays between the passes exactly as the reference calls it:
 np.arctan2 (the bearing), np.exp (e^-v, e^-w and e^(v_min - v)), the cubes `x ** 3` (np.power)
-and the products `@` (BLAS, with fused multiply-adds), each on an array of the shape and layout
-the reference gives it. The sums are NumPy's: for a 1-D array, 0.0 + its pairwise sum
-(`_np_sum`, the same additions in the same order); the product of the sigma_ij is a plain loop
-from the left, as np.prod's. np.cos, np.sin, np.hypot and np.mod round as the C library's
-that numba calls. tests/test_avoidance_fast.py checks all of it against the reference, bit
-for bit, and these claims on a million values each.
+and the products `@` (BLAS, with fused multiply-adds, whose rows round according to how many
+there are), each on an array of the shape the reference gives it. The sums are NumPy's: for
+a 1-D array, 0.0 + its pairwise sum (`_np_sum`, the same additions in the same order); the
+product of the sigma_ij is a plain loop from the left, as np.prod's. np.cos, np.sin, np.hypot
+and np.mod round as the C library's that numba calls. tests/test_avoidance_fast.py checks all
+of it against the reference, bit for bit, and these claims on a million values each.
 
 `agent_control_fast` returns None for what it does not cover (then the caller takes the
 reference): inputs that are not plain float64 arrays of the documented shapes (omni: bool),
