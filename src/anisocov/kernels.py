@@ -1141,9 +1141,10 @@ def _deposit_runs(
     in sample order, so dE is the same sum as cell by cell. A covered cell (a <= 0, b <= 0)
     gives the term 0.0 - 0.0 = +0.0, and a <= 0 < b gives hb - 0.0 == hb: adding +0.0 leaves
     every sum but -0.0 unchanged, and the sum is never -0.0 (it starts at +0.0; a sum of two
-    floats is -0.0 only when both are, and no term is: hb - ha with hb, ha >= +0.0). So Q, dE
-    and the count are the bits of the cell-by-cell loop that skipped covered cells (and of the
-    one before it: tests/test_step_speed.py keeps both as references).
+    floats is -0.0 only when both are, and no term is: hb - ha with hb, ha >= +0.0); a run
+    whose every cell is covered before and after adds nothing at all. So Q, dE and the count
+    are the bits of the cell-by-cell loop that skipped covered cells (and of the one before it:
+    tests/test_step_speed.py keeps both as references).
 
     From PREFETCH_MIN_CELLS cells of Q on, each run first asks for the cache lines of the run
     two ahead in the list (Q is touched once per pass, in short row segments)."""
@@ -1161,6 +1162,7 @@ def _deposit_runs(
         n = rn[r]
         qv = q[j0 : j0 + n]  # views indexed from 0 (see `_find_runs`)
         sv = s_i[k : k + n]
+        uncovered = False
         for t in range(n):
             old = qv[t]
             new = old + weight * sv[t]
@@ -1170,8 +1172,10 @@ def _deposit_runs(
             b = cs - new
             term[t] = (b * b * b if b > 0.0 else 0.0) - (a * a * a if a > 0.0 else 0.0)
             dn += (a > 0.0) & (new >= cs)
-        for t in range(n):
-            de += term[t]
+            uncovered |= (a > 0.0) | (b > 0.0)
+        if uncovered:  # else every term is +0.0 (a run covered before and after: late runs)
+            for t in range(n):
+                de += term[t]
     return de, dn
 
 
