@@ -38,7 +38,6 @@ from anisocov.control import (
     switching_mode,
 )
 from anisocov.geometry import FloatArray, wrap_angle
-from anisocov.policies.paper import PaperPolicy
 from anisocov.simulation import Simulation
 
 
@@ -383,44 +382,16 @@ def test_a_run_is_the_same_with_the_reference(name, overrides, same_run, monkeyp
         return out
 
     monkeypatch.setattr(control, "_fast_control", lambda: counted)
-    monkeypatch.setattr(PaperPolicy, "COMPILED_AFTER", 0)  # compiled from the first call on
     fast = Simulation(load_scenario(name, overrides), 0).run()
     assert len(taken) > 50 and all(taken)  # the compiled path, every time
     calls = []
 
-    def reference(pose, cov, neigh, params, gains, compiled=True):  # type: ignore[no-untyped-def]
+    def reference(*args):  # type: ignore[no-untyped-def]
         calls.append(1)
-        return _agent_control_reference(pose, cov, neigh, params, gains)
+        return _agent_control_reference(*args)
 
     monkeypatch.setattr(control, "agent_control", reference)
     monkeypatch.setattr("anisocov.policies.paper.agent_control", reference)
     ref = Simulation(load_scenario(name, overrides), 0).run()
     assert len(calls) > 50  # the runs avoid
     same_run(fast, ref)
-
-
-def test_the_policy_compiles_the_law_after_its_first_calls(same_run, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    """`PaperPolicy.COMPILED_AFTER`: the first calls of a run take the reference (a short run
-    need not load the compiled law), the later ones the compiled path; the run is the same."""
-    overrides = ["agents.count=100", "domain.width=100", "domain.height=100",
-                 "simulation.duration=6"]  # fmt: skip
-    fast_calls, all_calls = [], []
-
-    def counted(*args):  # type: ignore[no-untyped-def]
-        fast_calls.append(1)
-        return agent_control_fast(*args)
-
-    def every(*args):  # type: ignore[no-untyped-def]
-        all_calls.append(1)
-        return control.agent_control(*args)
-
-    monkeypatch.setattr(control, "_fast_control", lambda: counted)
-    monkeypatch.setattr("anisocov.policies.paper.agent_control", every)
-    monkeypatch.setattr(PaperPolicy, "COMPILED_AFTER", 30)
-    later = Simulation(load_scenario("paper", overrides), 0).run()
-    assert len(all_calls) > 60 and len(fast_calls) == len(all_calls) - 30
-    monkeypatch.setattr(PaperPolicy, "COMPILED_AFTER", 10**9)
-    fast_calls.clear()
-    never = Simulation(load_scenario("paper", overrides), 0).run()
-    assert not fast_calls
-    same_run(later, never)

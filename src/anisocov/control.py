@@ -189,17 +189,14 @@ def agent_control(
     neigh: Neighbours,
     params: AvoidanceParams,
     gains: ControlGains,
-    compiled: bool = True,
 ) -> tuple[float, float, int]:
     """(u_i, omega_i, mode) of agent i by the switching law of Theorem 2.
 
     pose: (3,) own state; cov: (u_cov, omega_cov) from (19); neigh: the neighbours in S_i.
     The numbers of `agent_control_reference`, compiled (`avoidance_kernel.agent_control_fast`,
-    a sixth of its cost) where numba is installed, the inputs are plain finite arrays and
-    `compiled` (False: the reference itself, which spares a short run loading the compiled
-    module, ~0.3 s from numba's cache).
+    a sixth of its cost) where numba is installed and the inputs are plain finite arrays.
     """
-    fast = _fast_control() if compiled else None
+    fast = _fast_control()
     if fast is not None and len(neigh):
         out = fast(pose, cov, neigh, params, gains)
         if out is not None:

@@ -44,12 +44,6 @@ class PaperPolicy(Policy):
     `[coverage]`, `[avoidance]` and `[supervisor]` sections."""
 
     name = "paper"
-    COMPILED_AFTER = 300
-    """The avoidance law of the first this many calls is the NumPy reference, then compiled
-    (`control.agent_control`, the same numbers): loading the compiled law costs ~0.3 s, about
-    1,500 calls' saving, so a run that rarely avoids (the paper's: ~60 calls) never loads it,
-    and a long one wastes at most ~0.06 s before it does."""
-    _law_calls = 0  # calls of the avoidance law so far (a class default: older checkpoints)
 
     def __init__(self, ctx: PolicyContext) -> None:
         super().__init__(ctx)
@@ -163,11 +157,7 @@ class PaperPolicy(Policy):
             if obs.active[i]:
                 base = (float(nominal[i, 0]), float(nominal[i, 1]))
                 av_i = av if team.uniform_sensor else team.avoidance[i]  # R_i, alpha_i, beta_i
-                compiled = self._law_calls >= self.COMPILED_AFTER
-                self._law_calls += 1
-                u[i], w[i], mode[i] = agent_control(
-                    percept.seen[i], base, neigh, av_i, self.gains, compiled
-                )
+                u[i], w[i], mode[i] = agent_control(percept.seen[i], base, neigh, av_i, self.gains)
         for i in self.transit:
             if mode[i] == COVERAGE:
                 mode[i] = TRANSIT
