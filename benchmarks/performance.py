@@ -14,6 +14,14 @@ compiles the numba kernels, `--repeats` times; the table gives medians.
     python benchmarks/performance.py                    # all cases, 3 repeats
     python benchmarks/performance.py --cases a --repeats 5
     python benchmarks/compare_irsim.py                  # case (d), side by side with IR-SIM
+
+Before/after on a machine whose speed drifts: `--checkouts DIR [DIR ...] --rounds R` runs every
+case once per checkout (a git worktree of another commit, or its `src`), the checkouts
+alternating, R rounds, each child with PYTHONPATH set to that checkout's `src`, and prints one
+median per round for each (the table of docs/performance.md, "Round four"):
+
+    python benchmarks/performance.py --cases a b c --repeats 2 --rounds 3 \
+        --checkouts . /tmp/base-fa50 /tmp/base-0075
 """
 
 from __future__ import annotations
@@ -25,7 +33,9 @@ import os
 import platform
 import resource
 import statistics
+import subprocess
 import time
+from pathlib import Path
 from typing import Any
 
 CASES: dict[str, tuple[str, list[str]]] = {
@@ -100,26 +110,87 @@ def _child(case: str, repeats: int, queue: Any) -> None:
     queue.put({"walls": walls, "per_step": per_step, "peak_mb": peak_mb, "kernel": kernels})
 
 
-def run_case(case: str, repeats: int) -> dict[str, Any]:
+def run_case(case: str, repeats: int, src: str | None = None) -> dict[str, Any]:
+    """One case in a fresh process; src: the `src` folder it imports anisocov from (None: this
+    interpreter's anisocov)."""
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    proc = ctx.Process(target=_child, args=(case, repeats, queue))
-    proc.start()
+    saved = os.environ.get("PYTHONPATH")
+    if src is not None:  # the spawned interpreter reads it at start
+        os.environ["PYTHONPATH"] = src
+    try:
+        proc = ctx.Process(target=_child, args=(case, repeats, queue))
+        proc.start()
+    finally:
+        if saved is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = saved
     out = queue.get()
     proc.join()
     return dict(out)
+
+
+def _src_of(checkout: str) -> str:
+    """The `src` folder of a checkout (given as its root or as its `src`), absolute."""
+    path = Path(checkout).resolve()
+    src = path if (path / "anisocov").is_dir() else path / "src"
+    if not (src / "anisocov" / "__init__.py").is_file():
+        raise SystemExit(f"--checkouts: {checkout!r} has no src/anisocov (give a checkout's root)")
+    return str(src)
+
+
+def compare(cases: list[str], repeats: int, rounds: int, checkouts: list[str]) -> None:
+    """`--checkouts`: each case for each checkout in turn, `rounds` times; one median each."""
+    srcs = [_src_of(c) for c in checkouts]
+    names = [_describe(s) for s in srcs]
+    got: dict[tuple[str, int], list[str]] = {}
+    for r in range(rounds):
+        for case in cases:
+            for k, src in enumerate(srcs):
+                res = run_case(case, repeats, src)
+                got.setdefault((case, k), []).append(
+                    f"{statistics.median(res['per_step']):.3f}"
+                    + (f" ({res['peak_mb']:.0f} MB)" if case in ("c", "e") else "")
+                )
+                print(f"round {r + 1}, ({case}), {names[k]}: {got[(case, k)][-1]}", flush=True)
+    print("\n| case | " + " | ".join(names) + " |")
+    print("|---|" + "---|" * len(names))
+    for case in cases:
+        cells = [", ".join(got[(case, k)]) for k in range(len(srcs))]
+        print(f"| ({case}) {CASES[case][0]} | " + " | ".join(cells) + " |")
+
+
+def _describe(src: str) -> str:
+    """The commit a `src` folder belongs to (its short hash), or the folder."""
+    try:
+        out = subprocess.run(
+            ["git", "-C", src, "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+            check=True,
+        )  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return src
+    return out.stdout.strip()
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="*", default=list(CASES))
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--checkouts", nargs="*", default=None, help="checkouts to alternate")
+    ap.add_argument("--rounds", type=int, default=1, help="rounds of --checkouts")
     args = ap.parse_args()
+    bad = [c for c in args.cases if c not in CASES]
+    if bad:
+        raise SystemExit(f"--cases: unknown {bad}; the cases are {sorted(CASES)}")
     print(
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}; load average at start "
         f"{os.getloadavg()[0]:.2f}; {args.repeats} repeats per case (medians)\n"
     )
+    if args.checkouts:
+        compare(args.cases, args.repeats, args.rounds, args.checkouts)
+        return
     print("| case | what | ms per step | whole run [s] | peak memory [MB] | kernel |")
     print("|---|---|---|---|---|---|")
     for case in args.cases:
