@@ -5,7 +5,7 @@ the pairs of `perception_kernel.close_pairs_small` against `neighbours.close_pai
 serial `integrals_then_deposit` of the numba engine against the base class's two calls,
 `geometry.max_abs` against NumPy, and whole runs (perception, mixed teams, obstacles,
 polygons, faults) with each fast piece swapped back for its reference; and the covered-cell
-skip of `kernels._deposit_range` against the arithmetic it replaced (kept here), in every
+skip of `kernels._deposit_runs` against the arithmetic it replaced (kept here), in every
 kernel and engine path that deposits into Q.
 """
 
@@ -228,7 +228,7 @@ def test_find_runs_cuts_at_every_gap():
         assert got == want
 
 
-# ---- the covered-cell skip of `kernels._deposit_range` against the arithmetic it replaced
+# ---- the covered-cell skip of `kernels._deposit_runs` against the arithmetic it replaced
 
 
 @nb.njit(error_model="numpy")
@@ -334,7 +334,7 @@ OLD_KERNELS = {
     "close_gather_deposit_banded": _old_close_gather_deposit_banded,
     "integrals_deposit_shared": _old_integrals_deposit_shared,
 }
-"""Every compiled kernel that deposits into Q with `_deposit_range`, with the old arithmetic."""
+"""Every compiled kernel that deposits into Q (`_deposit_runs`), with the old arithmetic."""
 
 
 def _old_kernels() -> SimpleNamespace:
@@ -396,7 +396,7 @@ def test_grids_take_both_paths():
 @pytest.mark.parametrize(("nx", "ny"), GRIDS)
 def test_deposit_skip_is_the_old_arithmetic_bit_for_bit(nx, ny):
     """`deposit_all`, `integrals_deposit_shared` and, band by band, `_deposit_band_spans` and
-    `_deposit_band` (whose `_deposit_range` skips covered cells) == the old arithmetic, on
+    `_deposit_band` (whose `_deposit_runs` skips covered cells) == the old arithmetic, on
     random levels around C* with positive and negative weights, a constant C* and a map."""
     rng = np.random.default_rng(16)
     n = 60 if nx * ny < kernels.PREFETCH_MIN_CELLS else 400

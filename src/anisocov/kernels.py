@@ -329,11 +329,10 @@ def _sample_one_rows(
         if k + members > out_idx.shape[0]:
             return -1  # buffer too small: the caller raises
         if last - first + 1 == members:  # one run (most rows): copied as whole vectors
-            _copy_run(out_idx, out_s, out_g, k, r_sv, r_gx, r_gy, r_an, first, members)
-            start = base + c_lo + first
-            oi = out_idx[k : k + members]
-            for t in range(members):
-                oi[t] = start + t
+            _copy_run(
+                out_idx, out_s, out_g, k, base + c_lo + first, r_sv, r_gx, r_gy, r_an, first,
+                members,
+            )  # fmt: skip
             k += members
             continue
         for t in range(first, last + 1):  # holes: the apex disc, cells outside D
@@ -354,6 +353,7 @@ def _copy_run(
     out_s: np.ndarray,
     out_g: np.ndarray,
     k: int,
+    cell0: int,
     r_sv: np.ndarray,
     r_gx: np.ndarray,
     r_gy: np.ndarray,
@@ -361,8 +361,12 @@ def _copy_run(
     first: int,
     n: int,
 ) -> None:
-    """out_s[k:k+n], out_g[:, k:k+n] = the row's values first..first+n-1: views indexed from 0
-    (no wraparound test), so each copy is vectorised; out_g planar (3, M), so no scatter."""
+    """out_idx[k:k+n] = cells cell0.., out_s[k:k+n], out_g[:, k:k+n] = the row's values
+    first..first+n-1: views indexed from 0 (no wraparound test), so each copy is vectorised;
+    out_g planar (3, M), so no scatter."""
+    oi = out_idx[k : k + n]
+    for t in range(n):
+        oi[t] = cell0 + t
     os_, rs_ = out_s[k : k + n], r_sv[first : first + n]
     for t in range(n):
         os_[t] = rs_[t]
@@ -1070,9 +1074,6 @@ def grid_nearest_distance(pos: np.ndarray) -> tuple[float, bool]:
 
 # ------------------------------------------------------------------------------ deposit
 
-PREFETCH_AHEAD = 48
-"""`_deposit_range` asks for the cache line of Q this many samples ahead (about three rows of
-the paper's footprint: roughly the time a line takes to arrive)."""
 PREFETCH_MIN_CELLS = 1 << 18
 """From this many cells of Q (2 MB, about the L2 caches of the project's VM) the deposits and
 gathers prefetch; a smaller Q stays in the caches, where the hints only cost time."""
@@ -1219,25 +1220,11 @@ def _deposit_span(
     scratch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 ) -> tuple[float, int]:
     """Q += weight * S_i on one agent's samples k0..k1-1 (`_find_runs`, `_deposit_runs`) with
-    the buffers of `_run_scratch(k1 - k0)` or larger; returns (dE / cell_area, covered +)."""
+    the buffers of `_run_scratch(k1 - k0)` or larger (callers that deposit many spans allocate
+    them once); returns (dE / cell_area, covered +)."""
     rk, rj, rn, term = scratch
     nr = _find_runs(idx_i, k0, k1, rk, rj, rn, 0)
     return _deposit_runs(q, s_i, rk, rj, rn, 0, nr, nr, weight, c_star, term)
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _deposit_range(
-    q: np.ndarray,
-    idx_i: np.ndarray,
-    s_i: np.ndarray,
-    k0: int,
-    k1: int,
-    weight: float,
-    c_star: float | np.ndarray,
-) -> tuple[float, int]:
-    """`_deposit_span` with its own buffers (callers that deposit many spans allocate them
-    once: `deposit_all`, the banded passes)."""
-    return _deposit_span(q, idx_i, s_i, k0, k1, weight, c_star, _run_scratch(k1 - k0))
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -1284,12 +1271,13 @@ def _deposit_band(
     lo: int,
     hi: int,
 ) -> tuple[float, int]:
-    """`_deposit_range` of every agent, in index order, restricted to the cells in [lo, hi)."""
+    """`_deposit_span` of every agent, in index order, restricted to the cells in [lo, hi)."""
     de = 0.0
     dn = 0
+    scratch = _run_scratch(idx.shape[1])
     for i in range(counts.shape[0]):
         k0, k1 = _band_span(idx, counts, i, lo, hi)
-        d_e, d_n = _deposit_range(q, idx[i], s[i], k0, k1, weight, c_star)
+        d_e, d_n = _deposit_span(q, idx[i], s[i], k0, k1, weight, c_star, scratch)
         de += d_e
         dn += d_n
     return de, dn
@@ -1349,18 +1337,16 @@ def _band_runs(
     of the list, the band's runs in the order of its spans."""
     p0, p1 = start[b], start[b + 1]
     cells = 0
-    longest = 0
     for p in range(p0, p1):
         cells += k1[p] - k0[p]
-        longest = max(longest, k1[p] - k0[p])
-    rk, rj, rn, _ = _run_scratch(cells)
+    rk, rj, rn, term = _run_scratch(cells)
     rs = np.empty(p1 - p0 + 1, dtype=np.int64)
     nr = 0
     for p in range(p0, p1):
         rs[p - p0] = nr
         nr = _find_runs(idx[agent[p]], k0[p], k1[p], rk, rj, rn, nr)
     rs[p1 - p0] = nr
-    return rk, rj, rn, rs, np.empty(max(longest, 1))
+    return rk, rj, rn, rs, term
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")

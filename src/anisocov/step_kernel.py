@@ -118,10 +118,7 @@ def _tree_guard(
     or spread over too many bins)."""
     n = poses.shape[0]
     radius = _reach(r, u, h)
-    pos = np.empty((n, 2))
-    for i in range(n):
-        pos[i, 0] = poses[i, 0]
-        pos[i, 1] = poses[i, 1]
+    pos = poses[:, :2].copy()  # (N, 2) contiguous, as the grid search takes positions
     pi_ = np.zeros(0, dtype=np.int64)
     pj_ = np.zeros(0, dtype=np.int64)
     if n >= 2 and radius > 0:
@@ -202,11 +199,7 @@ def tree_move(
     if n >= 2:
         dmin_ok = _finite_xy(new)
         if dmin_ok:
-            at = np.empty((n, 2))
-            for i in range(n):
-                at[i, 0] = new[i, 0]
-                at[i, 1] = new[i, 1]
-            dmin, dmin_ok = grid_nearest_distance(at)
+            dmin, dmin_ok = grid_nearest_distance(new[:, :2].copy())
     return (
         True, new, applied, any_pair, any_cut, _abs_max(safe), _abs_max(omega), dmin, dmin_ok,
         out,
