@@ -15,7 +15,8 @@ import numba as nb
 import numpy as np
 
 from .guard_kernel import _guard_pairs, _outside, _reach, guard_shapes
-from .kernels import grid_close_pairs, grid_nearest_distance
+from .kernels import grid_nearest_distance
+from .perception_kernel import grid_pairs
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -116,15 +117,11 @@ def _tree_guard(
     `neighbours.close_pairs`: (done, u_safe (N,), braked by a pair (N,), new poses (N, 3));
     done False (the rest empty) where the grid cannot take the positions (a non-finite one,
     or spread over too many bins)."""
-    n = poses.shape[0]
     radius = _reach(r, u, h)
-    pos = poses[:, :2].copy()  # (N, 2) contiguous, as the grid search takes positions
     pi_ = np.zeros(0, dtype=np.int64)
     pj_ = np.zeros(0, dtype=np.int64)
-    if n >= 2 and radius > 0:
-        ok = _finite_xy(pos)
-        if ok:
-            found, ok = grid_close_pairs(pos, radius)
+    if poses.shape[0] >= 2 and radius > 0:  # a NaN reach: no pairs
+        found, ok = grid_pairs(poses, radius)  # perception's grid search, with this reach
         if not ok:
             return False, np.empty(0), np.empty(0, dtype=np.bool_), poses
         pi_ = found[:, 0].copy()
