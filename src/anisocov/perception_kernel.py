@@ -102,6 +102,14 @@ def pair_frames(
     return ys, xs, d2, d
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _detects(phi: float, d2: float, half_angle: float, lim: float, r2: float) -> bool:
+    """`sensing.detects` of one target at bearing phi and squared distance d2: in the forward
+    or the rear sector (|phi| < alpha or |phi| > lim = pi - alpha) and 0 < d2 < r2 = R^2."""
+    ph = abs(phi)
+    return (ph < half_angle or ph > lim) and d2 < r2 and d2 > 0
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def perceived(
     pairs: np.ndarray,
@@ -129,8 +137,7 @@ def perceived(
     count = np.zeros(n + 1, dtype=np.intp)
     for q in range(2 * p):
         k = q if q < p else q - p
-        ph = abs(phi[q])
-        sees = (ph < half_angle or ph > lim) and d2[q] < r2 and d2[q] > 0
+        sees = _detects(phi[q], d2[q], half_angle, lim, r2)
         near = d[k] < ring
         if sees or near:
             keep[q] = True
@@ -203,8 +210,7 @@ def some_unseen(phi: np.ndarray, d2: np.ndarray, half_angle: float, r2: float) -
     for k in range(c):
         seen = False
         for q in (k, k + c):
-            ph = abs(phi[q])
-            if (ph < half_angle or ph > lim) and d2[q] < r2 and d2[q] > 0:
+            if _detects(phi[q], d2[q], half_angle, lim, r2):
                 seen = True
         if not seen:
             return True
