@@ -35,7 +35,7 @@ def test_the_documented_policy_drives_straight(mypolicies):
     """u = 0.5, omega = 0 from (2, 7.5, 0) for 10 s: x = 2 + 0.5 t exactly (arc of zero turn)."""
     scn = load_scenario("paper", [*ONE_AGENT, f'policy.name="{mypolicies}"',
                                   "simulation.duration=10"])  # fmt: skip
-    ds = Simulation(scn).run().dataset
+    ds = Simulation(scn, trust_code=True).run().dataset
     t = ds["time"].values
     np.testing.assert_allclose(ds["pos_x"].values[:, 0], 2.0 + 0.5 * t, atol=1e-9)
     np.testing.assert_allclose(ds["pos_y"].values[:, 0], 7.5, atol=1e-12)
@@ -48,19 +48,20 @@ def test_a_documented_policy_takes_its_options_table(mypolicies, tmp_path):
     text = text.replace('[policy]\nname = "paper"', mine)
     path = tmp_path / "straight.toml"
     path.write_text(text)
-    ds = Simulation(load_scenario(path)).run().dataset
+    ds = Simulation(load_scenario(path), trust_code=True).run().dataset
     assert ds["pos_x"].values[-1, 0] == pytest.approx(2.0 + 1.0 * 4.0, abs=1e-9)
-    bad = text.replace("speed = 1.0", "sped = 1.0")
+    bad = text.replace("\nspeed = 1.0", "\nsped = 1.0")  # not supervisor.transit_speed
     path.write_text(bad)
-    with pytest.raises(ScenarioError, match="unknown option 'sped'; did you mean 'speed'"):
-        load_scenario(path)
+    scn = load_scenario(path)  # the options of a user policy live in its code, not imported here
+    with pytest.raises(PolicyError, match="unknown option 'sped'; did you mean 'speed'"):
+        Simulation(scn, trust_code=True)  # checked once the code may be imported
 
 
 def test_the_speed_limit_binds_every_policy(mypolicies):
     """max_speed = 0.2 caps the documented policy's 0.5 m/s: x = 2 + 0.2 t."""
     scn = load_scenario("paper", [*ONE_AGENT, f'policy.name="{mypolicies}"',
                                   "policy.max_speed=0.2", "simulation.duration=10"])  # fmt: skip
-    res = Simulation(scn).run()
+    res = Simulation(scn, trust_code=True).run()
     ds = res.dataset
     np.testing.assert_allclose(ds["pos_x"].values[:, 0], 2.0 + 0.2 * ds["time"].values, atol=1e-9)
     assert res.summary["speed_max"] == pytest.approx(0.2, rel=1e-9)
@@ -79,7 +80,7 @@ def test_a_frozen_agent_stays_put_under_any_policy(mypolicies):
     scn = load_scenario("paper", [*ONE_AGENT, f'policy.name="{mypolicies}"',
                                   "faults.freeze=[{agent = 0, time = 2.0}]",
                                   "simulation.duration=6"])  # fmt: skip
-    ds = Simulation(scn).run().dataset
+    ds = Simulation(scn, trust_code=True).run().dataset
     x = ds["pos_x"].values[:, 0]
     assert x[-1] == pytest.approx(2.0 + 0.5 * 2.0, abs=1e-9)
 
@@ -102,9 +103,9 @@ def test_unknown_policies_are_refused_with_a_suggestion():
     with pytest.raises(ScenarioError, match=r"unknown key 'policy\.cvtt'; did you mean 'cvt'"):
         load_scenario("paper", ["policy.cvtt.period=1"])
     with pytest.raises(PolicyError, match="cannot be imported"):
-        policy_class("no_such_module:Thing")
+        policy_class("no_such_module:Thing", trust_code=True)
     with pytest.raises(PolicyError, match="not a subclass"):
-        policy_class("numpy:ndarray")
+        policy_class("numpy:ndarray", trust_code=True)
 
 
 def test_every_builtin_policy_imports_and_validates_its_defaults():
@@ -140,7 +141,7 @@ def test_an_infinite_control_is_caught_even_under_the_limits(tmp_path, monkeypat
         scn = load_scenario("paper", [*ONE_AGENT, 'policy.name="badpol:Inf"',
                                       "simulation.duration=1", *limits])  # fmt: skip
         with pytest.raises(SimulationError, match=r"agent 0 .* u became inf in the policy badpol"):
-            Simulation(scn).run()
+            Simulation(scn, trust_code=True).run()
     sys.modules.pop("badpol", None)
 
 
@@ -150,7 +151,7 @@ def test_the_guard_counts_a_wall_it_holds_an_agent_at(mypolicies):
     not as pair brakes, and the path length is the 13 m it could drive."""
     scn = load_scenario("paper", [*ONE_AGENT, f'policy.name="{mypolicies}"',
                                   "simulation.duration=30"])  # fmt: skip
-    res = Simulation(scn).run()
+    res = Simulation(scn, trust_code=True).run()
     s = res.summary
     assert s["steps_guard_braked"] == 0 and s["steps_outside_domain"] == 0
     assert 78 <= s["steps_guard_limited"] <= 81

@@ -72,14 +72,20 @@ sys.modules[__name__].__class__ = _Package
 
 
 def run(
-    scenario: str | Scenario = "paper", seed: int | None = None, overrides: list[str] | None = None
+    scenario: str | Scenario = "paper",
+    seed: int | None = None,
+    overrides: list[str] | None = None,
+    trust_code: bool = False,
 ) -> RunResult:
-    """Run a scenario (file, built-in name or Scenario) and return its result (not saved)."""
+    """Run a scenario (file, built-in name or Scenario) and return its result (not saved).
+
+    trust_code: allow the scenario to name code to import and run (a "module:Class" policy, a
+    learned model); without it such a scenario is refused (docs/safety.md)."""
     from .scenario import Scenario, load_scenario
     from .simulation import Simulation
 
     scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
-    return Simulation(scn, seed).run()
+    return Simulation(scn, seed, trust_code=trust_code).run()
 
 
 __all__ = [

@@ -5,8 +5,9 @@ the supervisor's state and the random generator) and the run's command-line opti
 atomically next to the results. Resuming continues the same run: the result equals that of an
 uninterrupted run (tests/test_checkpoint.py).
 
-File layout (format 3; format 2 held the loop before its split into setup, policy and recorder,
-and is refused), all integers big-endian:
+File layout (format 4; format 3 let any class of anisocov's modules through, format 2 held the
+loop before its split into setup, policy and recorder; both are refused), all integers
+big-endian:
 
     MAGIC (20 bytes) | format (u32) | header length (u32) | header (UTF-8 JSON) | payload | digest
 
@@ -16,13 +17,20 @@ before it. A file is refused (CheckpointError) unless the digest matches, so a f
 truncation anywhere is found before anything is unpickled; then the format, the anisocov
 version and the scenario hash must match.
 
-Why pickle: the state is the loop, its policy and its recorder, with NumPy generators and
-engine buffers, and pickle stores them exactly with no second description of the state to keep
-in step with the loop. It is not arbitrary pickle: the payload is only unpickled after the
-digest matches, and then by an unpickler that admits anisocov's own classes and a short list of
-NumPy ones (`_ALLOWED`), so a file cannot name other code to run. A policy of your own, outside
-the anisocov package, is therefore not checkpointed (`encode_checkpoint` refuses it). The
-digest detects damage, not forgery: it is no signature.
+Why pickle, and why it cannot name code: the state is the loop, its policy and its recorder,
+with NumPy generators and engine buffers, and pickle stores them exactly with no second
+description of the state to keep in step with the loop. But a pickle names the callables it
+calls, so the unpickler admits exactly the (module, qualified name) pairs in `ALLOWED`: the
+classes of the state (each checked, after it is resolved, to be that very class, defined in
+that module under that name) and NumPy's few array and generator constructors. Nothing else
+resolves: not a dotted name through an admitted module (`("anisocov.render",
+"subprocess.Popen")`), not a function of anisocov. The digest has no key, so anyone can
+recompute it; it detects damage, not forgery, and the allow-list is what refuses code.
+
+After unpickling, the scenario inside must be one that `load_scenario` accepts (validated
+again from its TOML, limits included) and may not name code to run (a user policy, a learned
+model: `policies.named_code`). Such a run is therefore not checkpointed (`encode_checkpoint`
+refuses it): a resumed run never imports a module a file names.
 """
 
 from __future__ import annotations
@@ -43,12 +51,48 @@ from .simulation import Simulation
 
 CHECKPOINT_NAME = "checkpoint.pkl"
 MAGIC = b"ANISOCOV-CHECKPOINT\n"
-FORMAT = 3
+FORMAT = 4
 _DIGEST = 32  # SHA-256 bytes
 _FIXED = struct.Struct(">II")  # format, header length
 
-# classes a checkpoint may name besides anisocov's own (module, name)
-_ALLOWED = {
+_STATE_CLASSES = {
+    "anisocov.avoidance": ("AvoidanceParams",),
+    "anisocov.control": ("ControlGains",),
+    "anisocov.coverage": ("FootprintSample", "Grid"),
+    "anisocov.engine": (
+        "CoverageView", "DenseOwnMemory", "NumbaEngine", "NumpyEngine", "SharedMemory",
+        "TiledOwnMemory",
+    ),
+    "anisocov.integrator": ("Integrator",),
+    "anisocov.occlusion": ("Occluders", "Occlusion"),
+    "anisocov.policies.base": ("PolicyContext",),
+    "anisocov.policies.boustrophedon": ("Path", "SwathPlan"),
+    "anisocov.policies.cvt": ("CvtOptions", "CvtPolicy"),
+    "anisocov.policies.isotropic": ("IsotropicPolicy", "IsotropicPolicy.Options", "_Pursuit"),
+    "anisocov.policies.lawnmower": ("AgentState", "LawnmowerPolicy", "LawnmowerPolicy.Options"),
+    "anisocov.policies.ours": ("Candidates", "OursPolicy", "OursPolicy.Options"),
+    "anisocov.policies.paper": ("PaperPolicy", "PrintedPolicy"),
+    "anisocov.policies.random_walk": ("RandomOptions", "RandomPolicy"),
+    "anisocov.recorder": ("Motion", "Recorder", "Safety", "Trace"),
+    "anisocov.scenario": (
+        "AgentGroup", "AgentsConfig", "AvoidanceConfig", "CoverageConfig", "DomainConfig",
+        "FaultsConfig", "FreezeFault", "LimitsConfig", "ObstaclesConfig", "OcclusionConfig",
+        "PolicyConfig", "PriorityConfig", "PriorityPreset", "SafetyConfig", "Scenario",
+        "SensingConfig", "SimulationConfig", "SupervisorConfig",
+    ),
+    "anisocov.sensing": ("Footprint",),
+    "anisocov.sensing_disc": ("DiscFootprint",),
+    "anisocov.setup": ("LoopParams", "Setup"),
+    "anisocov.shapes": ("Shapes",),
+    "anisocov.simulation": ("Simulation",),
+    "anisocov.supervisor": ("WaypointRules",),
+    "anisocov.team": ("Team",),
+}  # fmt: skip
+"""The classes a simulation's state is made of, module -> qualified names (the built-in
+policies' too; tests/test_checkpoint_security.py checkpoints every one and fails on a class
+missing here)."""
+
+_NUMPY = {
     ("numpy", "dtype"),
     ("numpy", "ndarray"),
     ("numpy._core.numeric", "_frombuffer"),
@@ -70,6 +114,12 @@ _ALLOWED = {
     ("builtins", "slice"),
     ("builtins", "range"),
 }
+"""NumPy's array, dtype and generator constructors and a few built-in containers."""
+
+ALLOWED: frozenset[tuple[str, str]] = frozenset(
+    {(mod, name) for mod, names in _STATE_CLASSES.items() for name in names} | _NUMPY
+)
+"""Every (module, qualified name) a checkpoint may name; nothing else is resolved."""
 
 
 class CheckpointError(ValueError):
@@ -109,12 +159,28 @@ def encode_checkpoint(sim: Simulation, options: dict[str, Any] | None = None) ->
 
 
 def _check_policy(sim: Simulation) -> None:
+    from .policies import named_code
+
     mod = type(sim.policy).__module__
     if not (mod == "anisocov" or mod.startswith("anisocov.")):
         raise CheckpointError(
             f"policy {sim.setup.policy!r} lives outside the anisocov package ({mod}); "
             "checkpoints admit only anisocov's classes, so this run cannot be checkpointed"
         )
+    code = named_code(sim.setup.scenario)
+    if code:
+        raise CheckpointError(
+            f"{code[0]}; a checkpoint may not name code to run, so this run cannot be checkpointed"
+        )
+
+
+def checkpointable(sim: Simulation) -> str | None:
+    """None when `sim` can be checkpointed, else the reason it cannot (one line)."""
+    try:
+        _check_policy(sim)
+    except CheckpointError as err:
+        return str(err)
+    return None
 
 
 def save_checkpoint(
@@ -141,16 +207,17 @@ def save_checkpoint(
 
 
 class _Unpickler(pickle.Unpickler):
-    """Admits anisocov's classes and the NumPy ones in _ALLOWED; nothing else."""
+    """Resolves exactly the (module, qualified name) pairs in ALLOWED; nothing else."""
 
     def find_class(self, module: str, name: str) -> Any:
-        if module == "anisocov" or module.startswith("anisocov."):
-            obj = super().find_class(module, name)
-            if isinstance(obj, type):
-                return obj
-        elif (module, name) in _ALLOWED:
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"a checkpoint may not name {module}.{name}")
+        if (module, name) not in ALLOWED:
+            raise pickle.UnpicklingError(f"a checkpoint may not name {module}.{name}")
+        obj = super().find_class(module, name)
+        if module.startswith("anisocov.") and not (
+            isinstance(obj, type) and obj.__module__ == module and obj.__qualname__ == name
+        ):  # resolved to something else than the class of that name: refuse it
+            raise pickle.UnpicklingError(f"a checkpoint may not name {module}.{name}")
+        return obj
 
 
 def decode_checkpoint(data: bytes, where: str = "checkpoint") -> Checkpoint:
@@ -188,7 +255,26 @@ def decode_checkpoint(data: bytes, where: str = "checkpoint") -> Checkpoint:
         raise CheckpointError(f"{bad}: it holds a {type(sim).__name__}, not a Simulation")
     if scenario_digest(sim) != expected_hash:
         raise CheckpointError(f"{bad}: its scenario does not match the scenario hash")
+    _check_scenario(sim, bad)
     return Checkpoint(sim, options)
+
+
+def _check_scenario(sim: Simulation, bad: str) -> None:
+    """The checkpoint's scenario must pass `load_scenario` as a file would (a pickle restores a
+    model without validating it) and may not name code to run."""
+    from .policies import named_code
+    from .scenario import scenario_from_dict, tomllib
+
+    scn = sim.setup.scenario
+    try:
+        again = scenario_from_dict(tomllib.loads(scn.to_toml()))
+    except (ValueError, TypeError, ArithmeticError) as err:  # ScenarioError is a ValueError
+        raise CheckpointError(f"{bad}: its scenario is not valid: {err}") from None
+    if again != scn:
+        raise CheckpointError(f"{bad}: its scenario does not read back as written")
+    code = named_code(scn)
+    if code:
+        raise CheckpointError(f"{bad}: its scenario names code to run ({code[0]})")
 
 
 def read_checkpoint(outdir: str | Path) -> Checkpoint:
@@ -209,9 +295,11 @@ def load_checkpoint(outdir: str | Path) -> Simulation:
 
 
 __all__ = [
+    "ALLOWED",
     "CHECKPOINT_NAME",
     "Checkpoint",
     "CheckpointError",
+    "checkpointable",
     "load_checkpoint",
     "read_checkpoint",
     "save_checkpoint",

@@ -70,6 +70,16 @@ def _add_scenario_args(p: argparse.ArgumentParser, optional: bool = True) -> Non
     )
 
 
+def _add_trust_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--trust-code",
+        action="store_true",
+        help="allow the scenario to name Python code to import and run: a 'module:Class' "
+        "policy, a learned model's 'module:function' or a saved Stable-Baselines3 file "
+        "(refused without this flag; docs/safety.md)",
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = _Parser(
         prog="anisocov",
@@ -121,6 +131,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="continue the run whose checkpoint is in DIR; results are written there",
     )
+    _add_trust_arg(run)
 
     val = sub.add_parser("validate", help="check a scenario file without running it")
     _add_scenario_args(val, optional=False)
@@ -529,6 +540,7 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack, worker: 
         _probe_outdir(args.resume, ck.simulation, bool(options["checkpoint_every"]), worker)
         return _Run(ck.simulation, args.resume, options, worker)
     scn = load_scenario(args.scenario, args.overrides)
+    _require_trust(scn, args.trust_code)
     seed = scn.seed if args.seed is None else args.seed
     what = "the scenario's seed" if args.seed is None else "--seed"
     if seed < 0:
@@ -544,9 +556,15 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack, worker: 
     frame_interval = scn.simulation.duration / 200 if args.animate or args.view else None
     try:  # every input error surfaces here, before anything is written
         check_run_limits(scn, frame_interval)  # the --animate frames count too
-        sim = Simulation(scn, seed, frame_interval)
+        sim = Simulation(scn, seed, frame_interval, trust_code=args.trust_code)
     except (ValueError, ArithmeticError, MemoryError) as err:
         raise _setup_error(err) from None
+    if every is not None:
+        from .checkpoint import checkpointable
+
+        why_not = checkpointable(sim)
+        if why_not is not None:
+            raise UsageError(f"--checkpoint-every: {why_not}")
     _lock_outdir(out, stack)
     _check_outdir(out, args.overwrite, locked=True)  # again, now that no other run can write
     _remove_leftovers(out)
@@ -632,12 +650,26 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
                   file=sys.stderr)  # fmt: skip
         return EXIT_FAILED
     if not sim.complete:
-        written = _save_or_rescue(run, sim.partial_result(), checkpoint=True)
+        from .checkpoint import checkpointable
+        from .simulation import STOP_GRACE_S
+
+        why_not = checkpointable(sim)
+        if sim.abandoned_step:
+            why_not = (
+                f"step {sim.step_index} had not ended {STOP_GRACE_S:g} s after the signal and "
+                "was abandoned, so the state is the one inside it"
+            )
+        written = _save_or_rescue(run, sim.partial_result(), checkpoint=why_not is None)
         if written is not None:
             _remove_stale(out, written)
+            then = (
+                f"continue with: anisocov run --resume {out}"
+                if why_not is None
+                else f"it cannot be resumed: {why_not}"
+            )
             print(
                 f"anisocov: interrupted at t = {sim.step_index * sim.dt:g} s; partial results "
-                f"(complete = false) in {out}; continue with: anisocov run --resume {out}",
+                f"(complete = false) in {out}; {then}",
                 file=sys.stderr,
             )
         return 128 + (sim.stop_signal or 2)
@@ -789,17 +821,39 @@ def _progress_bar(sim: Any) -> Any:
     return update
 
 
+def _require_trust(scn: Scenario, trust_code: bool) -> None:
+    """UsageError (one line, exit 2) when the scenario names code and --trust-code is absent."""
+    from .policies import UntrustedCode, require_trust
+
+    try:
+        require_trust(scn, trust_code)
+    except UntrustedCode as err:
+        raise UsageError(str(err)) from None
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
+    """Check a scenario and its set-up; code it names is never imported (only its name's
+    form is checked), and the answer says so."""
+    from .policies import named_code
     from .scenario import load_scenario
+    from .sensing import Footprint
     from .setup import build_setup
 
     scn = load_scenario(args.scenario, args.overrides)
-    try:
-        build_setup(scn)  # also checks that seeded placements are possible
+    code = named_code(scn)
+    try:  # also checks that seeded placements are possible
+        build_setup(
+            scn, sensor=Footprint(scn.sensing.radius, scn.sensing.half_angle) if code else None
+        )
         described = _describe(scn)
     except (ValueError, ArithmeticError, MemoryError) as err:
         raise _setup_error(err) from None
     print(f"{args.scenario}: OK ({described})")
+    for what in code:
+        print(
+            f"  not checked: {what}; validate imports and runs no such code (`anisocov run "
+            "--trust-code` checks it before the run)"
+        )
     return EXIT_OK
 
 

@@ -285,6 +285,12 @@ class PriorityConfig(_Section):
         return self
 
 
+MIN_SUBSTEP = 1e-3
+"""Smallest `avoidance.max_substep` [m]: an agent at k_av = 35 m/s with dt = 0.05 s then takes
+at most 1,750 sub-steps a step (a smaller value let one step take longer than any run:
+1e-300 m hung step 1)."""
+
+
 class AvoidanceConfig(_Section):
     """Conical avoidance and the avoidance law (Sec. IV)."""
 
@@ -308,7 +314,9 @@ class AvoidanceConfig(_Section):
         0.1, gt=0, le=1, description="width of the smooth sign on the normalised sum"
     )
     max_substep: float = Field(
-        0.25, gt=0, description="largest displacement per integration sub-step [m]"
+        0.25,
+        ge=MIN_SUBSTEP,
+        description="largest displacement per integration sub-step [m], at least 1 mm",
     )
 
 
@@ -472,12 +480,32 @@ class PolicyConfig(_Section):
                 check_options(key, table)
             except PolicyError as err:
                 raise ValueError(str(err)) from None
+        if self.name == "learned":  # the model must be named, and a file must exist
+            from .policies.learned import check_model
+
+            try:
+                check_model(str(self.options_for("learned").get("model", "")))
+            except PolicyError as err:
+                raise ValueError(str(err)) from None
         return self
 
     def options_for(self, name: str) -> dict[str, Any]:
         """The `[policy.<name>]` table as written ({} when absent)."""
         table = (self.model_extra or {}).get(name, {})
         return dict(table)
+
+
+def check_kernel_for_sensor(scn: Scenario, sensor: object) -> None:
+    """ValueError when `simulation.kernel = 'numba'` meets a coverage sensor it cannot compile
+    (anything but the sector `sensing.Footprint`)."""
+    from .sensing import Footprint
+
+    if scn.simulation.kernel == "numba" and not isinstance(sensor, Footprint):
+        raise ValueError(
+            f"simulation.kernel = 'numba' compiles the sector footprint only; policy "
+            f"'{scn.policy.name}' deposits coverage with a {type(sensor).__name__}, "
+            "which runs on the NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
+        )
 
 
 class Scenario(_Section):
@@ -605,17 +633,17 @@ class Scenario(_Section):
 
     @model_validator(mode="after")
     def _kernel_for_the_sensor(self) -> Scenario:
-        if self.simulation.kernel == "numba" and self.policy.name not in ("paper", "printed"):
+        """simulation.kernel = 'numba' with a built-in policy whose sensor is not the sector (a
+        user policy's sensor is checked when it is imported, `setup.build_setup`)."""
+        name = self.policy.name
+        if (
+            self.simulation.kernel == "numba"
+            and name not in ("paper", "printed")
+            and ":" not in name
+        ):
             from .policies import policy_class
-            from .sensing import Footprint
 
-            sensor = policy_class(self.policy.name).coverage_sensor(self)
-            if not isinstance(sensor, Footprint):
-                raise ValueError(
-                    f"simulation.kernel = 'numba' compiles the sector footprint only; policy "
-                    f"'{self.policy.name}' deposits coverage with a {type(sensor).__name__}, "
-                    "which runs on the NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
-                )
+            check_kernel_for_sensor(self, policy_class(name).coverage_sensor(self))
         return self
 
     @model_validator(mode="after")

@@ -18,7 +18,7 @@ from .coverage import Grid
 from .engine import KernelChoice
 from .geometry import FloatArray, wrap_angle
 from .occlusion import Occluders, Occlusion
-from .scenario import Scenario, ScenarioError
+from .scenario import Scenario, ScenarioError, check_kernel_for_sensor
 from .sensing import Footprint
 from .sensing_disc import DiscFootprint
 from .shapes import ShapeArrays, ShapeError, Shapes, scenario_shapes
@@ -255,8 +255,17 @@ def occlusion_of(
     return Occlusion(occ, scn.occlusion.softness)
 
 
-def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
-    """Derive grid, models, gains, obstacles and initial poses (seeded)."""
+def build_setup(
+    scn: Scenario,
+    seed: int | None = None,
+    trust_code: bool = False,
+    sensor: Footprint | DiscFootprint | None = None,
+) -> Setup:
+    """Derive grid, models, gains, obstacles and initial poses (seeded).
+
+    trust_code: a user policy ("module:Class") may be imported to learn its coverage sensor
+    (else `policies.UntrustedCode`); sensor: the coverage sensor to use instead of asking the
+    policy (`anisocov validate` of a scenario that names code it will not import)."""
     s = scn.seed if seed is None else seed
     rng = np.random.default_rng(s)
     try:
@@ -297,14 +306,26 @@ def build_setup(scn: Scenario, seed: int | None = None) -> Setup:
         sup.wall_margin,
         shapes,
     )
-    from .policies import policy_class
-
-    sensor = policy_class(scn.policy.name).coverage_sensor(scn)
+    if sensor is None:
+        sensor = _coverage_sensor(scn, trust_code)
     return Setup(
         scn, s, grid, fp, av, gains, obstacles, poses, rules, sensor, scn.policy.name,
         loop_params(scn), build_team(scn), _c_star_map(scn, grid), shapes,
         occlusion_of(scn, obstacles, shapes.rings() if shapes is not None else None),
     )  # fmt: skip
+
+
+def _coverage_sensor(scn: Scenario, trust_code: bool) -> Footprint | DiscFootprint:
+    """The policy's coverage sensor (`Policy.coverage_sensor`); a user policy is imported (with
+    `trust_code`) and its options checked here, where validation could not."""
+    from .policies import check_options, is_code, policy_class
+
+    name = scn.policy.name
+    sensor = policy_class(name, trust_code).coverage_sensor(scn)
+    if is_code(name):
+        check_options(name, scn.policy.options_for(name), trust_code)
+        check_kernel_for_sensor(scn, sensor)
+    return sensor
 
 
 def _c_star_map(scn: Scenario, grid: Grid) -> FloatArray | None:

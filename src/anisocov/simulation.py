@@ -55,6 +55,18 @@ class SimulationError(RuntimeError):
     """A run that cannot go on (a non-finite state); the message names agent, time and term."""
 
 
+class PolicyFailure(SimulationError):
+    """A policy of the user's ("module:Class") raised, or returned controls of the wrong shape;
+    the message names the policy, the call, the time and the error."""
+
+
+STOP_GRACE_S = 5.0
+"""After the first SIGINT or SIGTERM, the step in progress has this long to reach its end, where
+the run stops cleanly (and can be resumed); a step still running then (one that cannot finish:
+a policy that never returns, a huge number of sub-steps) is abandoned, and the partial result
+holds the state inside it (docs/safety.md)."""
+
+
 def _sum(x: FloatArray) -> float:
     """Sum of all entries of a small array as a Python float (finite iff every entry is,
     unless it overflows; callers then look entry by entry): Python's sum of the entries for
@@ -80,10 +92,16 @@ class Simulation:
     """
 
     def __init__(
-        self, scenario: Scenario, seed: int | None = None, frame_interval: float | None = None
+        self,
+        scenario: Scenario,
+        seed: int | None = None,
+        frame_interval: float | None = None,
+        trust_code: bool = False,
     ) -> None:
-        """frame_interval: also keep Q every this many seconds (for animations; not saved)."""
-        self.setup = su = build_setup(scenario, seed)
+        """frame_interval: also keep Q every this many seconds (for animations; not saved).
+        trust_code: the scenario may name code to run (a "module:Class" policy, a learned
+        model); without it such a scenario is refused (`policies.UntrustedCode`)."""
+        self.setup = su = build_setup(scenario, seed, trust_code)
         lp = su.loop
         self.n = su.initial_poses.shape[0]
         self.dt = lp.dt
@@ -111,8 +129,11 @@ class Simulation:
         self.n_domain = int(su.grid.in_domain.sum())
         self.noise_rng = np.random.default_rng([su.seed, 2])
         self.policy: Policy = make_policy(
-            su.policy, PolicyContext(su, self.dt, self.n, np.random.default_rng([su.seed, 1]))
+            su.policy,
+            PolicyContext(su, self.dt, self.n, np.random.default_rng([su.seed, 1]), trust_code),
         )
+        mod = type(self.policy).__module__
+        self._user_policy = not (mod == "anisocov" or mod.startswith("anisocov."))
         frame_every = max(1, round(frame_interval / self.dt)) if frame_interval is not None else 0
         self.recorder = Recorder(su, self.n, self.engine.name == "numba", frame_every)
         self._all_active = np.ones(self.n, dtype=bool)
@@ -125,6 +146,7 @@ class Simulation:
         self.complete = False
         self.interrupted = False
         self.stop_signal: int | None = None
+        self.abandoned_step = False
         self._started = False
 
     @property
@@ -173,7 +195,10 @@ class Simulation:
         lp = self.setup.loop
         seen = seen_poses(self.poses, lp.pose_noise_xy, lp.pose_noise_theta, self.noise_rng)
         percept = Percept(seen, perceive(seen, speeds, self.setup), speeds)
-        u, w, mode = self.policy.react(obs, nominal, percept)
+        if self._user_policy:
+            u, w, mode = self._checked_react(obs, nominal, percept)
+        else:
+            u, w, mode = self.policy.react(obs, nominal, percept)
         if lp.freeze_at:
             for i in np.flatnonzero(~obs.active).tolist():
                 u[i], w[i], mode[i] = 0.0, 0.0, COVERAGE
@@ -191,6 +216,41 @@ class Simulation:
             self.recorder.limited(turn=bool(np.any(np.abs(w) > lp.max_turn_rate)))
             w = np.clip(w, -lp.max_turn_rate, lp.max_turn_rate)
         return u, w, mode
+
+    def _policy_error(self, call: str, what: str) -> PolicyFailure:
+        t = self.step_index * self.dt
+        return PolicyFailure(f"policy '{self.setup.policy}' at t = {t:.3f} s: {call} {what}")
+
+    def _checked_nominal(self, obs: Observation) -> FloatArray:
+        """A user policy's `nominal`: its exception, or an output that is not (N, 2) real
+        numbers, becomes a PolicyFailure naming it (the run then keeps its partial result)."""
+        try:
+            out = np.asarray(self.policy.nominal(obs))
+        except Exception as err:
+            raise self._policy_error("nominal() raised", f"{type(err).__name__}: {err}") from err
+        if out.shape != (self.n, 2) or out.dtype.kind not in "biuf":
+            raise self._policy_error(
+                "nominal() returned", f"{out.dtype} of shape {out.shape}; (N, 2) = ({self.n}, 2) "
+                "real numbers [u, omega] are needed",
+            )  # fmt: skip
+        return out.astype(float, copy=False)
+
+    def _checked_react(
+        self, obs: Observation, nominal: FloatArray, percept: Percept
+    ) -> tuple[FloatArray, FloatArray, np.ndarray]:
+        """A user policy's `react`, checked as `_checked_nominal`: (N,) u, omega and mode."""
+        try:
+            u, w, mode = self.policy.react(obs, nominal, percept)
+            u, w, mode = np.asarray(u), np.asarray(w), np.asarray(mode)
+        except Exception as err:
+            raise self._policy_error("react() raised", f"{type(err).__name__}: {err}") from err
+        for name, arr in (("u", u), ("omega", w), ("mode", mode)):
+            if arr.shape != (self.n,) or arr.dtype.kind not in "biuf":
+                raise self._policy_error(
+                    "react() returned", f"{name} as {arr.dtype} of shape {arr.shape}; "
+                    f"(N,) = ({self.n},) real numbers are needed",
+                )  # fmt: skip
+        return u.astype(float), w.astype(float), mode.astype(np.int8)
 
     def _check_finite(self, u: FloatArray, w: FloatArray, mode: np.ndarray) -> None:
         if math.isfinite(_sum(u) + _sum(w)):
@@ -214,6 +274,10 @@ class Simulation:
         self.memory.resyncs = True
         try:
             act = self.policy.supervise(self._observation(self._no_integrals))
+        except Exception as err:
+            if not self._user_policy:
+                raise
+            raise self._policy_error("supervise() raised", f"{type(err).__name__}: {err}") from err
         finally:
             self.memory.resyncs = False
         if act is None:
@@ -251,7 +315,7 @@ class Simulation:
         # over Q; its change of E is committed after the record of t
         a, after_open = self.engine.integrals_then_deposit(self.poses[:, 2], 0.5 * dt)
         obs = self._observation(a)
-        nominal = self.policy.nominal(obs)
+        nominal = self._checked_nominal(obs) if self._user_policy else self.policy.nominal(obs)
         u, w, mode = self._react(obs, nominal, self.u)
         if np.count_nonzero(mode) and np.count_nonzero(self.mode):  # else all cover (or did)
             avoiding = (mode == AVOID_FULL) | (mode == AVOID_LINEAR)
@@ -338,8 +402,11 @@ class Simulation:
         progress(sim) is called every `every` steps; checkpoint(sim) every `checkpoint_every`
         simulated seconds. Ctrl-C (SIGINT) or SIGTERM stops the run at the next step boundary,
         so the state stays consistent: the result then has complete = False and `stop_signal`
-        says which signal (a second signal interrupts at once). `wall_time` sums all segments of
-        a resumed run. A non-finite state raises SimulationError after recording `failure`.
+        says which signal (a second signal interrupts at once). A step that has not ended
+        `STOP_GRACE_S` after the signal is abandoned (`abandoned_step` = True): the state is
+        then the one inside that step, which a checkpoint may not hold. `wall_time` sums all
+        segments of a resumed run. A non-finite state raises SimulationError after recording
+        `failure`.
         """
         start = _time.perf_counter()
         if not self._started:
@@ -351,7 +418,9 @@ class Simulation:
         with _stop_on_sigint() as stop:
             try:
                 while self.step_index < self.n_steps and not stop.requested:
+                    stop.in_step = True
                     self.step()
+                    stop.in_step = False
                     if progress is not None and self.step_index % every == 0:
                         progress(self)
                     if ck_steps and self.step_index % ck_steps == 0 and checkpoint is not None:
@@ -359,6 +428,8 @@ class Simulation:
                         self.wall_time += now - start
                         start = now
                         checkpoint(self)
+            except _StepAbandoned:
+                self.abandoned_step = True
             finally:
                 self.wall_time += _time.perf_counter() - start
             self.interrupted = stop.requested
@@ -382,15 +453,22 @@ class Simulation:
 class _StopFlag:
     requested = False
     signum: int | None = None
+    in_step = False  # the loop is inside `step()` (set by `advance`)
+
+
+class _StepAbandoned(KeyboardInterrupt):
+    """Raised in the main thread when the step in progress has not ended STOP_GRACE_S after a
+    stop signal (a KeyboardInterrupt, so that a policy's `except Exception` cannot catch it)."""
 
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 @contextlib.contextmanager
-def _stop_on_sigint() -> Iterator[_StopFlag]:
+def _stop_on_sigint(grace: float = STOP_GRACE_S) -> Iterator[_StopFlag]:
     """While active, the first SIGINT or SIGTERM sets a flag instead of raising or ending the
-    process (main thread only); a second one raises KeyboardInterrupt."""
+    process (main thread only), and arms a timer: if the loop is still inside a step `grace`
+    seconds later, `_StepAbandoned` is raised there. A second signal raises KeyboardInterrupt."""
     flag = _StopFlag()
     if threading.current_thread() is not threading.main_thread():
         yield flag
@@ -401,17 +479,27 @@ def _stop_on_sigint() -> Iterator[_StopFlag]:
             raise KeyboardInterrupt
         flag.requested = True
         flag.signum = signum
+        signal.setitimer(signal.ITIMER_REAL, grace)
+
+    def overdue(signum: int, frame: object) -> None:
+        if flag.in_step:
+            raise _StepAbandoned
 
     previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
+    previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, overdue)
     try:
         yield flag
     finally:
+        if flag.requested:
+            signal.setitimer(signal.ITIMER_REAL, 0)
         for s, h in previous.items():
             signal.signal(s, h)
 
 
 __all__ = [
     "PLACEMENT_RESTARTS",
+    "STOP_GRACE_S",
+    "PolicyFailure",
     "Setup",
     "Simulation",
     "SimulationError",

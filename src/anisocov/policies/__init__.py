@@ -12,12 +12,19 @@ Built in, by name (`[policy] name = ...` in a scenario, `--policies` of `anisoco
 A policy of your own is named by its import path, `"package.module:ClassName"`: a subclass of
 `base.Policy`, optionally with an `Options` pydantic model for its `[policy.<name>]` table.
 This module imports no policy until one is asked for, so loading a scenario stays cheap.
+
+Code named in data runs only when the user asks (docs/safety.md, "Code named in data"): a
+scenario that names a module (a "module:Class" policy, a learned model's "module:function" or a
+saved Stable-Baselines3 file, which unpickles code) is refused (`UntrustedCode`) unless the
+caller passes `trust_code=True` (`--trust-code` on the command line). Validating a scenario
+never imports such a module: `check_name` and `check_options` check only the name's form then.
 """
 
 from __future__ import annotations
 
 import difflib
 import importlib
+import keyword
 from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError
@@ -42,6 +49,16 @@ class PolicyError(ValueError):
     """An unknown policy name or a bad option; the message says what is allowed."""
 
 
+class UntrustedCode(PolicyError):
+    """A scenario names Python code outside anisocov and the caller did not opt in."""
+
+
+TRUST_HINT = (
+    "anisocov runs code named in a file only when asked: add --trust-code to the command "
+    "(Python: trust_code=True) if you trust it"
+)
+
+
 class NoOptions(BaseModel):
     """A policy without options."""
 
@@ -53,21 +70,79 @@ def policy_names() -> list[str]:
     return list(BUILTIN)
 
 
+def is_code(name: str) -> bool:
+    """Does a policy name (or a learned model) name Python code by import path ("m:C")?"""
+    return ":" in name
+
+
+def _dotted(text: str) -> bool:
+    parts = text.split(".")
+    return all(p.isidentifier() and not keyword.iskeyword(p) for p in parts)
+
+
+def check_code_path(name: str, what: str) -> None:
+    """PolicyError unless `name` has the form "package.module:Name" (nothing is imported)."""
+    mod, _, attr = name.partition(":")
+    if not (_dotted(mod) and _dotted(attr)):
+        raise PolicyError(
+            f"{what} '{name}' is not an import path of the form 'package.module:Name'"
+        )
+
+
 def check_name(name: str) -> None:
-    """PolicyError unless `name` is built in or an importable "module:Class" policy."""
-    if name not in BUILTIN:
-        policy_class(name)
+    """PolicyError unless `name` is built in or has the form "module:Class"; a user policy is
+    not imported here (`policy_class(name, trust_code=True)` does, at run time)."""
+    if name in BUILTIN:
+        return
+    if is_code(name):
+        check_code_path(name, "policy")
+        return
+    policy_class(name)
 
 
-def policy_class(name: str) -> type[Policy]:
+def named_code(scenario: Any, policy: str | None = None) -> list[str]:
+    """What Python code outside anisocov running `scenario` (with `policy` instead of its own
+    `policy.name`, if given) would import or unpickle, one description each; [] for none.
+    Reads names only: nothing is imported or opened."""
+    name = scenario.policy.name if policy is None else policy
+    if is_code(name):
+        return [f"policy.name = '{name}' imports module '{name.partition(':')[0]}'"]
+    if name == "learned":
+        model = str(scenario.policy.options_for("learned").get("model", ""))
+        if is_code(model):
+            mod = model.partition(":")[0]
+            return [f"policy.learned.model = '{model}' imports module '{mod}'"]
+        if model:
+            return [
+                f"policy.learned.model = '{model}' is a saved Stable-Baselines3 model, whose "
+                "loading runs code stored in the file"
+            ]
+    return []
+
+
+def require_trust(scenario: Any, trust_code: bool, policy: str | None = None) -> None:
+    """UntrustedCode (one line) when running `scenario` would run code it names and the caller
+    has not opted in with `trust_code`."""
+    code = named_code(scenario, policy)
+    if code and not trust_code:
+        raise UntrustedCode(f"{'; '.join(code)}: {TRUST_HINT}")
+
+
+def policy_class(name: str, trust_code: bool = False) -> type[Policy]:
     """The class for a built-in name or a "module:Class" path; PolicyError with a
-    did-you-mean for an unknown name."""
+    did-you-mean for an unknown name. A "module:Class" path is imported only with
+    `trust_code` (else UntrustedCode)."""
     from .base import Policy
 
     if name in BUILTIN:
         mod, cls, _ = BUILTIN[name]
         return getattr(importlib.import_module(f"{__name__}.{mod}"), cls)
-    if ":" in name:
+    if is_code(name):
+        check_code_path(name, "policy")
+        if not trust_code:
+            raise UntrustedCode(
+                f"policy.name = '{name}' imports module '{name.partition(':')[0]}': {TRUST_HINT}"
+            )
         mod, _, cls = name.partition(":")
         try:
             obj = getattr(importlib.import_module(mod), cls)
@@ -83,14 +158,19 @@ def policy_class(name: str) -> type[Policy]:
     )
 
 
-def options_model(name: str) -> type[BaseModel]:
+def options_model(name: str, trust_code: bool = False) -> type[BaseModel]:
     """The pydantic model of a policy's `[policy.<name>]` options (NoOptions if it has none)."""
-    return getattr(policy_class(name), "Options", NoOptions)
+    return getattr(policy_class(name, trust_code), "Options", NoOptions)
 
 
-def check_options(name: str, table: dict[str, Any]) -> dict[str, Any]:
-    """Validate the `[policy.<name>]` table; the validated values with defaults filled in."""
-    model = options_model(name)
+def check_options(name: str, table: dict[str, Any], trust_code: bool = False) -> dict[str, Any]:
+    """Validate the `[policy.<name>]` table; the validated values with defaults filled in.
+    The table of a user policy ("module:Class") is returned as written unless `trust_code`:
+    its options model lives in code that validation does not import."""
+    if is_code(name) and not trust_code:
+        check_code_path(name, "policy")
+        return dict(table)
+    model = options_model(name, trust_code)
     try:
         return model.model_validate(table).model_dump(mode="json")
     except ValidationError as err:
@@ -111,25 +191,31 @@ def check_options(name: str, table: dict[str, Any]) -> dict[str, Any]:
 
 
 def make_policy(name: str, ctx: PolicyContext) -> Policy:
-    """An instance of the named policy for one run."""
-    return policy_class(name)(ctx)
+    """An instance of the named policy for one run (a user policy needs `ctx.trust_code`)."""
+    return policy_class(name, ctx.trust_code)(ctx)
 
 
 def options_of(ctx: PolicyContext, name: str) -> Any:
     """The validated options instance of policy `name` from the run's scenario."""
     table = ctx.setup.scenario.policy.options_for(name)
-    return options_model(name).model_validate(table)
+    return options_model(name, ctx.trust_code).model_validate(table)
 
 
 __all__ = [
     "BUILTIN",
+    "TRUST_HINT",
     "NoOptions",
     "PolicyError",
+    "UntrustedCode",
+    "check_code_path",
     "check_name",
     "check_options",
+    "is_code",
     "make_policy",
+    "named_code",
     "options_model",
     "options_of",
     "policy_class",
     "policy_names",
+    "require_trust",
 ]

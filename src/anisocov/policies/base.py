@@ -111,12 +111,15 @@ class Activation:
 @dataclass(frozen=True)
 class PolicyContext:
     """What a policy may use to set itself up: the run's setup (grid, footprint, gains,
-    obstacles, scenario), its step dt, the team size and a seeded generator of its own."""
+    obstacles, scenario), its step dt, the team size and a seeded generator of its own.
+    trust_code: the user allowed this run to import and run code its scenario names (a user
+    policy, a learned model; `policies.require_trust`)."""
 
     setup: Setup
     dt: float
     n: int
     rng: np.random.Generator
+    trust_code: bool = False
 
 
 class Policy(ABC):

@@ -8,11 +8,18 @@ one the env observes after a step (Q before the step's deposit, the poses before
 and the actions are clipped to the env's action space (`env_obs.action_bounds`), as
 `CoverageEnv(clip_actions=True)` does; they are held over the step, and the loop applies the
 common limits and the guard as to every policy. Deterministic: no randomness of its own.
+
+Both kinds of model are code: a "module:function" is imported and called, and a saved SB3
+model unpickles code stored in the file (cloudpickle) when it is loaded. Either is loaded only
+when the run was given `trust_code` (`--trust-code`; `policies.require_trust`), and loading an
+SB3 file logs a warning that says so. Such a run cannot be checkpointed (the checkpoint would
+have to name the model's code).
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -22,10 +29,11 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..env_obs import ObsSpec, action_bounds, agent_observations, split_agents
 from ..geometry import FloatArray
-from . import PolicyError, options_of
+from . import TRUST_HINT, PolicyError, UntrustedCode, check_code_path, options_of
 from .base import Activation, Observation, Policy, PolicyContext
 
 ObsCallable = Callable[[dict[str, np.ndarray]], Any]
+log = logging.getLogger("anisocov")
 
 
 class LearnedOptions(BaseModel):
@@ -39,15 +47,45 @@ class LearnedOptions(BaseModel):
     max_neighbours: int = Field(4, ge=0, description="neighbour rows K")
 
 
-def load_model(model: str) -> ObsCallable:
-    """The callable a `model` option names ("module:function", or an SB3 .zip path)."""
+def check_model(model: str) -> None:
+    """PolicyError unless `model` names a model as `load_model` takes it: a "module:function"
+    import path (not imported here) or an existing regular file (not opened here)."""
     if not model:
         raise PolicyError("policy.learned.model is required ('module:function' or a model path)")
+    if ":" in model and not Path(model).exists():
+        check_code_path(model, "policy.learned.model")
+        return
+    if Path(model).suffix == ".zip" and not Path(model).is_file():
+        raise PolicyError(f"policy.learned.model '{model}': no such file")
+    if not Path(model).is_file():
+        raise PolicyError(
+            f"policy.learned.model '{model}' is neither 'module:function' nor an existing file"
+        )
+
+
+def load_model(model: str, trust_code: bool = False) -> ObsCallable:
+    """The callable a `model` option names ("module:function", or an SB3 .zip path); both run
+    code, so UntrustedCode unless `trust_code`."""
+    check_model(model)
     path = Path(model)
-    if path.suffix == ".zip" or path.exists():
+    if path.is_file():
+        if not trust_code:
+            raise UntrustedCode(
+                f"policy.learned.model = '{model}' is a saved Stable-Baselines3 model, whose "
+                f"loading runs code stored in the file: {TRUST_HINT}"
+            )
+        log.warning(
+            "loading the Stable-Baselines3 model %s: this runs code stored in the file "
+            "(--trust-code was given)",
+            path,
+        )
         return _sb3_callable(path)
     if ":" in model:
         mod, _, fn = model.partition(":")
+        if not trust_code:
+            raise UntrustedCode(
+                f"policy.learned.model = '{model}' imports module '{mod}': {TRUST_HINT}"
+            )
         try:
             obj = getattr(importlib.import_module(mod), fn)
         except (ImportError, AttributeError) as err:
@@ -55,14 +93,10 @@ def load_model(model: str) -> ObsCallable:
         if not callable(obj):
             raise PolicyError(f"policy.learned.model '{model}' is not callable")
         return obj
-    raise PolicyError(
-        f"policy.learned.model '{model}' is neither 'module:function' nor an existing file"
-    )
+    raise PolicyError(f"policy.learned.model '{model}' names no model")  # check_model refused
 
 
 def _sb3_callable(path: Path) -> ObsCallable:
-    if not path.exists():
-        raise PolicyError(f"policy.learned.model: no file {path}")
     try:
         from stable_baselines3 import PPO
     except ImportError:
@@ -88,7 +122,7 @@ class LearnedPolicy(Policy):
         super().__init__(ctx)
         opts: LearnedOptions = options_of(ctx, "learned")
         scn = ctx.setup.scenario
-        self.model = load_model(opts.model)
+        self.model = load_model(opts.model, ctx.trust_code)
         self.spec = ObsSpec.for_scenario(
             scn, opts.window_half, opts.window_res, opts.max_neighbours
         )
