@@ -356,7 +356,9 @@ def test_python_api_policy_failure_is_a_simulation_error(
     monkeypatch.syspath_prepend(str(tmp_path))
     sim = Simulation(load_scenario("paper", [*TINY, 'policy.name="sleeper:Wrong"']),
                      trust_code=True)  # fmt: skip
-    with pytest.raises(PolicyFailure, match=r"\(N, 2\) = \(4, 2\)"):
+    with pytest.raises(
+        PolicyFailure, match=r"returned float64 of shape \(4, 3\); \(4, 2\) real numbers"
+    ):
         sim.run()
     assert sim.step_index == 20  # t = 1.0 s: the steps before are kept
     sys.modules.pop("sleeper", None)

@@ -361,7 +361,7 @@ def test_the_learned_policy_in_anisocov_run_equals_the_env(tiny_policy, tmp_path
     out = tmp_path / "run"
     args = ["run", "crowded", "--out", str(out), "--no-figures", "--quiet", "--seed", "3"]
     sets = ["--set", "policy.name=learned", "--set", f"policy.learned.model={tiny_policy}"]
-    assert main([*args, *sets, "--set", ov[0], "--set", ov[1]]) == 0
+    assert main([*args, *sets, "--set", ov[0], "--set", ov[1], "--trust-code"]) == 0
     ds = load_result(out / "result.nc")
     env = CoverageEnv("crowded", ov, clip_actions=True)
     obs, _ = env.reset(seed=3)
@@ -381,7 +381,10 @@ def test_the_learned_policy_needs_a_model() -> None:
     from anisocov.policies import PolicyError
     from anisocov.scenario import ScenarioError
 
-    scn = load_scenario("paper", ["policy.name=learned", "simulation.duration=1"])
+    with pytest.raises(ScenarioError, match=r"policy\.learned\.model is required"):
+        load_scenario("paper", ["policy.name=learned", "simulation.duration=1"])  # validation
+    scn = load_scenario("paper", ["simulation.duration=1"])  # as a forged checkpoint might hold
+    scn = scn.model_copy(update={"policy": scn.policy.model_copy(update={"name": "learned"})})
     with pytest.raises(PolicyError, match=r"policy\.learned\.model is required"):
         Simulation(scn, 0)
     with pytest.raises(ScenarioError, match="did you mean 'model'"):

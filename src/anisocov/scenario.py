@@ -459,7 +459,7 @@ class PolicyConfig(_Section):
 
     @model_validator(mode="after")
     def _known(self) -> PolicyConfig:
-        from .policies import BUILTIN, PolicyError, check_name, check_options
+        from .policies import BUILTIN, PolicyError, check_model, check_name, check_options
 
         try:
             check_name(self.name)
@@ -481,8 +481,6 @@ class PolicyConfig(_Section):
             except PolicyError as err:
                 raise ValueError(str(err)) from None
         if self.name == "learned":  # the model must be named, and a file must exist
-            from .policies.learned import check_model
-
             try:
                 check_model(str(self.options_for("learned").get("model", "")))
             except PolicyError as err:

@@ -25,13 +25,10 @@ per unit time), first order for the cells the sector boundary crosses during a s
 
 from __future__ import annotations
 
-import contextlib
 import math
-import signal
-import threading
 import time as _time
-from collections.abc import Callable, Iterator
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -40,6 +37,7 @@ from .coverage import initial_error
 from .engine import CoverageView, Engine, make_engine
 from .geometry import FloatArray
 from .integrator import Integrator
+from .interrupt import STOP_GRACE_S, StepAbandoned, stop_on_signals
 from .perception import blind_closing, perceive, seen_poses
 from .policies import make_policy
 from .policies.base import Observation, Percept, Policy, PolicyContext
@@ -58,13 +56,6 @@ class SimulationError(RuntimeError):
 class PolicyFailure(SimulationError):
     """A policy of the user's ("module:Class") raised, or returned controls of the wrong shape;
     the message names the policy, the call, the time and the error."""
-
-
-STOP_GRACE_S = 5.0
-"""After the first SIGINT or SIGTERM, the step in progress has this long to reach its end, where
-the run stops cleanly (and can be resumed); a step still running then (one that cannot finish:
-a policy that never returns, a huge number of sub-steps) is abandoned, and the partial result
-holds the state inside it (docs/safety.md)."""
 
 
 def _sum(x: FloatArray) -> float:
@@ -196,7 +187,9 @@ class Simulation:
         seen = seen_poses(self.poses, lp.pose_noise_xy, lp.pose_noise_theta, self.noise_rng)
         percept = Percept(seen, perceive(seen, speeds, self.setup), speeds)
         if self._user_policy:
-            u, w, mode = self._checked_react(obs, nominal, percept)
+            react = lambda: self.policy.react(obs, nominal, percept)  # noqa: E731
+            u, w, m = self._checked("react", react, ("n", "n", "n"))
+            u, w, mode = u.astype(float), w.astype(float), m.astype(np.int8)
         else:
             u, w, mode = self.policy.react(obs, nominal, percept)
         if lp.freeze_at:
@@ -217,40 +210,24 @@ class Simulation:
             w = np.clip(w, -lp.max_turn_rate, lp.max_turn_rate)
         return u, w, mode
 
-    def _policy_error(self, call: str, what: str) -> PolicyFailure:
-        t = self.step_index * self.dt
-        return PolicyFailure(f"policy '{self.setup.policy}' at t = {t:.3f} s: {call} {what}")
-
-    def _checked_nominal(self, obs: Observation) -> FloatArray:
-        """A user policy's `nominal`: its exception, or an output that is not (N, 2) real
-        numbers, becomes a PolicyFailure naming it (the run then keeps its partial result)."""
+    def _checked(self, call: str, fn: Callable[[], Any], shapes: tuple[str, ...]) -> list[Any]:
+        """A user policy's `call`: its exception, or an output that is not real numbers of the
+        shapes (`"n2"`: (N, 2), `"n"`: (N,)), becomes a PolicyFailure naming the policy (the run
+        then keeps its partial result)."""
+        t = f"policy '{self.setup.policy}' at t = {self.step_index * self.dt:.3f} s: {call}()"
         try:
-            out = np.asarray(self.policy.nominal(obs))
+            out = fn()
+            arrays = [np.asarray(a) for a in (out if len(shapes) > 1 else [out])]
         except Exception as err:
-            raise self._policy_error("nominal() raised", f"{type(err).__name__}: {err}") from err
-        if out.shape != (self.n, 2) or out.dtype.kind not in "biuf":
-            raise self._policy_error(
-                "nominal() returned", f"{out.dtype} of shape {out.shape}; (N, 2) = ({self.n}, 2) "
-                "real numbers [u, omega] are needed",
-            )  # fmt: skip
-        return out.astype(float, copy=False)
-
-    def _checked_react(
-        self, obs: Observation, nominal: FloatArray, percept: Percept
-    ) -> tuple[FloatArray, FloatArray, np.ndarray]:
-        """A user policy's `react`, checked as `_checked_nominal`: (N,) u, omega and mode."""
-        try:
-            u, w, mode = self.policy.react(obs, nominal, percept)
-            u, w, mode = np.asarray(u), np.asarray(w), np.asarray(mode)
-        except Exception as err:
-            raise self._policy_error("react() raised", f"{type(err).__name__}: {err}") from err
-        for name, arr in (("u", u), ("omega", w), ("mode", mode)):
-            if arr.shape != (self.n,) or arr.dtype.kind not in "biuf":
-                raise self._policy_error(
-                    "react() returned", f"{name} as {arr.dtype} of shape {arr.shape}; "
-                    f"(N,) = ({self.n},) real numbers are needed",
-                )  # fmt: skip
-        return u.astype(float), w.astype(float), mode.astype(np.int8)
+            raise PolicyFailure(f"{t} raised {type(err).__name__}: {err}") from err
+        if len(arrays) != len(shapes):
+            raise PolicyFailure(f"{t} returned {len(arrays)} values, not {len(shapes)}")
+        for a, want in zip(arrays, shapes, strict=True):
+            shape = (self.n, 2) if want == "n2" else (self.n,)
+            if a.shape != shape or a.dtype.kind not in "biuf":
+                raise PolicyFailure(f"{t} returned {a.dtype} of shape {a.shape}; {shape} real "
+                                    "numbers are needed")  # fmt: skip
+        return arrays
 
     def _check_finite(self, u: FloatArray, w: FloatArray, mode: np.ndarray) -> None:
         if math.isfinite(_sum(u) + _sum(w)):
@@ -277,7 +254,9 @@ class Simulation:
         except Exception as err:
             if not self._user_policy:
                 raise
-            raise self._policy_error("supervise() raised", f"{type(err).__name__}: {err}") from err
+            t = self.step_index * self.dt
+            raise PolicyFailure(f"policy '{self.setup.policy}' at t = {t:.3f} s: supervise() "
+                                f"raised {type(err).__name__}: {err}") from err  # fmt: skip
         finally:
             self.memory.resyncs = False
         if act is None:
@@ -315,7 +294,10 @@ class Simulation:
         # over Q; its change of E is committed after the record of t
         a, after_open = self.engine.integrals_then_deposit(self.poses[:, 2], 0.5 * dt)
         obs = self._observation(a)
-        nominal = self._checked_nominal(obs) if self._user_policy else self.policy.nominal(obs)
+        if self._user_policy:
+            nominal = self._checked("nominal", lambda: self.policy.nominal(obs), ("n2",))[0]
+        else:
+            nominal = self.policy.nominal(obs)
         u, w, mode = self._react(obs, nominal, self.u)
         if np.count_nonzero(mode) and np.count_nonzero(self.mode):  # else all cover (or did)
             avoiding = (mode == AVOID_FULL) | (mode == AVOID_LINEAR)
@@ -415,7 +397,7 @@ class Simulation:
             max(1, round(checkpoint_every / self.dt)) if checkpoint and checkpoint_every else 0
         )
         self.interrupted = False
-        with _stop_on_sigint() as stop:
+        with stop_on_signals() as stop:
             try:
                 while self.step_index < self.n_steps and not stop.requested:
                     stop.in_step = True
@@ -428,7 +410,7 @@ class Simulation:
                         self.wall_time += now - start
                         start = now
                         checkpoint(self)
-            except _StepAbandoned:
+            except StepAbandoned:
                 self.abandoned_step = True
             finally:
                 self.wall_time += _time.perf_counter() - start
@@ -448,52 +430,6 @@ class Simulation:
         from .result import RunResult  # here: xarray costs a run that hands its record on
 
         return RunResult.from_record(self.record())
-
-
-class _StopFlag:
-    requested = False
-    signum: int | None = None
-    in_step = False  # the loop is inside `step()` (set by `advance`)
-
-
-class _StepAbandoned(KeyboardInterrupt):
-    """Raised in the main thread when the step in progress has not ended STOP_GRACE_S after a
-    stop signal (a KeyboardInterrupt, so that a policy's `except Exception` cannot catch it)."""
-
-
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-
-@contextlib.contextmanager
-def _stop_on_sigint(grace: float = STOP_GRACE_S) -> Iterator[_StopFlag]:
-    """While active, the first SIGINT or SIGTERM sets a flag instead of raising or ending the
-    process (main thread only), and arms a timer: if the loop is still inside a step `grace`
-    seconds later, `_StepAbandoned` is raised there. A second signal raises KeyboardInterrupt."""
-    flag = _StopFlag()
-    if threading.current_thread() is not threading.main_thread():
-        yield flag
-        return
-
-    def handler(signum: int, frame: object) -> None:
-        if flag.requested:
-            raise KeyboardInterrupt
-        flag.requested = True
-        flag.signum = signum
-        signal.setitimer(signal.ITIMER_REAL, grace)
-
-    def overdue(signum: int, frame: object) -> None:
-        if flag.in_step:
-            raise _StepAbandoned
-
-    previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
-    previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, overdue)
-    try:
-        yield flag
-    finally:
-        if flag.requested:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-        for s, h in previous.items():
-            signal.signal(s, h)
 
 
 __all__ = [

@@ -25,6 +25,7 @@ from __future__ import annotations
 import difflib
 import importlib
 import keyword
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError
@@ -98,6 +99,24 @@ def check_name(name: str) -> None:
         check_code_path(name, "policy")
         return
     policy_class(name)
+
+
+def check_model(model: str) -> None:
+    """PolicyError unless `model` names a learned model as `learned.load_model` takes it: a
+    "module:function" import path (not imported here) or an existing regular file (not opened
+    here)."""
+    if not model:
+        raise PolicyError("policy.learned.model is required ('module:function' or a model path)")
+    path = Path(model)
+    if ":" in model and not path.exists():
+        check_code_path(model, "policy.learned.model")
+        return
+    if path.suffix == ".zip" and not path.is_file():
+        raise PolicyError(f"policy.learned.model '{model}': no such file")
+    if not path.is_file():
+        raise PolicyError(
+            f"policy.learned.model '{model}' is neither 'module:function' nor an existing file"
+        )
 
 
 def named_code(scenario: Any, policy: str | None = None) -> list[str]:
@@ -208,6 +227,7 @@ __all__ = [
     "PolicyError",
     "UntrustedCode",
     "check_code_path",
+    "check_model",
     "check_name",
     "check_options",
     "is_code",

@@ -29,7 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..env_obs import ObsSpec, action_bounds, agent_observations, split_agents
 from ..geometry import FloatArray
-from . import TRUST_HINT, PolicyError, UntrustedCode, check_code_path, options_of
+from . import TRUST_HINT, PolicyError, UntrustedCode, check_model, options_of
 from .base import Activation, Observation, Policy, PolicyContext
 
 ObsCallable = Callable[[dict[str, np.ndarray]], Any]
@@ -45,22 +45,6 @@ class LearnedOptions(BaseModel):
     window_half: int = Field(8, ge=1, description="W = 2 window_half + 1 window cells a side")
     window_res: float | None = Field(None, gt=0, description="window cell side [m]; none: R/half")
     max_neighbours: int = Field(4, ge=0, description="neighbour rows K")
-
-
-def check_model(model: str) -> None:
-    """PolicyError unless `model` names a model as `load_model` takes it: a "module:function"
-    import path (not imported here) or an existing regular file (not opened here)."""
-    if not model:
-        raise PolicyError("policy.learned.model is required ('module:function' or a model path)")
-    if ":" in model and not Path(model).exists():
-        check_code_path(model, "policy.learned.model")
-        return
-    if Path(model).suffix == ".zip" and not Path(model).is_file():
-        raise PolicyError(f"policy.learned.model '{model}': no such file")
-    if not Path(model).is_file():
-        raise PolicyError(
-            f"policy.learned.model '{model}' is neither 'module:function' nor an existing file"
-        )
 
 
 def load_model(model: str, trust_code: bool = False) -> ObsCallable:
