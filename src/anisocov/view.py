@@ -17,6 +17,7 @@ decodes the frame at or before the selected time.
 
 from __future__ import annotations
 
+import html
 import math
 import os
 import tempfile
@@ -722,7 +723,7 @@ def replay_document(data: ReplayData) -> Any:
     tap = CustomJS(args=dict(slider=slider), code=_TAP_JS)
     for p in (d, e, s):
         p.js_on_event("tap", tap)
-    head = Div(text=f"<h3 style='margin:4px 0'>{_html(data.title)}</h3>"
+    head = Div(text=f"<h3 style='margin:4px 0'>{html_text(data.title)}</h3>"
                f"<p style='margin:0;font-size:12px'>{ny} x {nx} cells, {len(data.frame_times)} "
                f"coverage frames, {data.n_agents} agents, R = {data.radius:g} m, "
                f"α = {math.degrees(data.half_angle):.4g}°, r = {data.safety_radius:g} m. "
@@ -746,8 +747,14 @@ def bokeh() -> Any:
     return SimpleNamespace(**names, column=layouts.column, row=layouts.row, figure=plotting.figure)
 
 
-def _html(text: str) -> str:
-    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+def html_text(value: object) -> str:
+    """`value` as text that is safe inside the HTML of a page: every string that does not come
+    from this module (a scenario name, a file name, a sweep's labels, an error message) passes
+    through here before it reaches markup (a Bokeh `Div`'s text is raw HTML). `html.escape`
+    with quotes, so it is safe in an attribute too. Text that Bokeh draws itself (the page's
+    `<title>`, table cells, tooltip fields, legend labels) is escaped by Bokeh and goes there
+    raw, or it would show the entities."""
+    return html.escape(str(value), quote=True)
 
 
 def html_page(model: Any, title: str) -> str:

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from .geometry import FloatArray
-from .view import AGENT_COLOURS, bokeh, html_page, write_html_atomic
+from .view import AGENT_COLOURS, bokeh, html_page, html_text, write_html_atomic
 
 log = logging.getLogger("anisocov.view")
 
@@ -285,11 +285,13 @@ def sweep_document(data: SweepViewData) -> Any:
     table_src = ColumnDataSource(
         {k: _finite(v) for k, v in data.table.items()}, name="table_source"
     )
+    # a column's title is raw HTML in BokehJS's grid (its cells and tooltips are text)
     cols = [
-        TableColumn(field=k, title=title,
+        TableColumn(field=k, title=html_text(title),
                     formatter=NumberFormatter(format="0.000" if k in ("cov50", "final", "eta90")
                                               else "0.00"))
-        if k not in ("label", "runs", "ok", "failed") else TableColumn(field=k, title=title)
+        if k not in ("label", "runs", "ok", "failed") else TableColumn(field=k,
+                                                                       title=html_text(title))
         for k, title in data.columns
     ]  # fmt: skip
     table = DataTable(source=table_src, columns=cols, width=1100, height=36 + 28 * len(data.bands),
@@ -301,10 +303,10 @@ def sweep_document(data: SweepViewData) -> Any:
         "covers a fraction f before T_lb(f)."
     )
     head = Div(
-        text=f"<h3 style='margin:4px 0'>{data.title}</h3><p style='margin:0;font-size:12px'>"
-        f"{note} Select table rows to highlight their bands; click a legend entry to hide it. "
-        "T(f): median over the seeds of the first time f of D is covered (empty: never, by "
-        "half the runs or more).</p>",
+        text=f"<h3 style='margin:4px 0'>{html_text(data.title)}</h3>"
+        f"<p style='margin:0;font-size:12px'>{html_text(note)} Select table rows to highlight "
+        "their bands; click a legend entry to hide it. T(f): median over the seeds of the first "
+        "time f of D is covered (empty: never, by half the runs or more).</p>",
         width=1100, name="header",
     )  # fmt: skip
     return column(head, p, table)

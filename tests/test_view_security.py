@@ -1,0 +1,308 @@
+"""What a page may hold (issue 24, item 6): no string of a run, sweep or compare directory
+runs as script in its page.
+
+The sweep and compare pages are made from real (tiny) runs with markup in every field a user
+controls: the scenario's file name, its `name` and `description`, the sweep's `name`,
+`description` and `set`, `[vary]` values (scenario keys and policy options, valid and not), and
+an edited `sweep.json` (base, keys, configurations, policy names). Each payload, if it ran,
+would push its number onto `window.__x`; in Chromium none may, and each must show as the
+literal text it is. The same pages are also checked without a browser: the markup of every
+Bokeh `Div` and table title (raw HTML in BokehJS) has none of the payload's tags.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from html import unescape
+from html.parser import HTMLParser
+from pathlib import Path
+from typing import Any
+
+import pytest
+from test_view import Page, _chromium
+
+from anisocov import view
+from anisocov.cli import main
+
+X = "(window.__x=window.__x||[]).push({n})"
+
+
+def img(n: int) -> str:
+    return f"<img src=x onerror={X.format(n=n)}>"
+
+
+def script(n: int) -> str:
+    return f"<script>{X.format(n=n)}</script>"
+
+
+def closing(n: int) -> str:  # out of Bokeh's JSON script block, then a script
+    return f"</script><script>{X.format(n=n)}</script>"
+
+
+def attr(n: int) -> str:  # out of an attribute, then an element
+    return f"\"'><svg onload={X.format(n=n)}>"
+
+
+def _toml(s: str) -> str:
+    return json.dumps(s)  # a JSON string is a TOML basic string
+
+
+FILE_PAYLOAD = img(1)  # a file name has no '/'
+SCENARIO = f"name = {_toml(img(2))}\ndescription = {_toml(script(3) + attr(4))}\n"
+SHORT = ["simulation.duration=2", "domain.cell=0.5"]
+
+
+@pytest.fixture(scope="module")
+def scenario_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A scenario (every other key the paper's) whose file name, name and description are
+    markup."""
+    f = tmp_path_factory.mktemp("xss") / f"{FILE_PAYLOAD}.toml"
+    f.write_text(SCENARIO, encoding="utf-8")
+    return f
+
+
+@pytest.fixture(scope="module")
+def compare_dir(scenario_file: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("xss") / "compare"
+    args = ["compare", str(scenario_file), "--policies", "paper,lawnmower", "--seeds", "1",
+            "--scheduler", "synchronous", "--no-figures", "--quiet", "--out", str(out)]  # fmt: skip
+    for s in SHORT:
+        args += ["--set", s]
+    assert main(args) == 0
+    assert main(["view", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def sweep_dir(scenario_file: Path) -> Path:
+    """A sweep of that scenario: valid configurations named by markup and failed ones whose
+    invalid values (a scenario key's, a policy option's) are markup."""
+    spec = scenario_file.parent / "xss-sweep.toml"
+    fixed = [*SHORT, "policy.name=lawnmower", f"description={img(20)}"]
+    spec.write_text(
+        f"name = {_toml(img(21))}\ndescription = {_toml(script(22))}\n"
+        f"base = {_toml(scenario_file.name)}\nset = {json.dumps(fixed)}\nseeds = [0]\n"
+        "[vary]\n"
+        f"name = {json.dumps([img(23), closing(24)])}\n"
+        f'"policy.lawnmower.cut" = {json.dumps(["x", attr(25) + img(26)])}\n',
+        encoding="utf-8",
+    )
+    out = scenario_file.parent / "sweep"
+    rc = main(["sweep", str(spec), "--scheduler", "synchronous", "--quiet", "--out", str(out)])
+    assert rc == 1  # the configurations with the invalid cut failed, as they should
+    assert main(["view", str(out)]) == 0
+    return out
+
+
+def _edited(src: Path, dst: Path, edit: Any) -> Path:
+    """A copy of a sweep directory with its sweep.json edited by `edit(plan)`, and its page."""
+    shutil.copytree(src, dst)
+    plan = json.loads((dst / "sweep.json").read_text(encoding="utf-8"))
+    edit(plan)
+    (dst / "sweep.json").write_text(json.dumps(plan), encoding="utf-8")
+    (dst / view.VIEW_FILE).unlink(missing_ok=True)
+    assert main(["view", str(dst)]) == 0
+    return dst
+
+
+def _edit_compare(plan: dict[str, Any]) -> None:
+    plan["spec"]["base"] = plan["base"] = attr(30) + img(31)
+    for cfg, name in zip(plan["configurations"], [img(32), closing(33)], strict=True):
+        cfg["policy.name"] = name
+
+
+def _edit_sweep(plan: dict[str, Any]) -> None:
+    plan["spec"]["base"] = plan["base"] = f"{closing(40)}/{img(45)}"
+    plan["keys"] = [img(41) if k == "name" else k for k in plan["keys"]]
+    for j, cfg in enumerate(plan["configurations"]):
+        cfg[img(41)] = script(42 + j)
+        del cfg["name"]
+
+
+@pytest.fixture(scope="module")
+def pages(
+    compare_dir: Path, sweep_dir: Path, tmp_path_factory: pytest.TempPathFactory
+) -> dict[str, Path]:
+    """name -> directory whose view.html holds markup: the compare, the sweep, and a copy
+    of each with an edited sweep.json."""
+    root = tmp_path_factory.mktemp("xss-edited")
+    return {
+        "compare": compare_dir,
+        "sweep": sweep_dir,
+        "compare-edited": _edited(compare_dir, root / "compare", _edit_compare),
+        "sweep-edited": _edited(sweep_dir, root / "sweep", _edit_sweep),
+    }
+
+
+def _expected_texts(name: str, where: Path) -> list[str]:
+    """Payloads that the page shows as text: in its title and table (and so in its tooltips)."""
+    from anisocov.view_sweep import sweep_view_data
+
+    data = sweep_view_data(where, with_bound=False)
+    return [data.title, *data.table["label"]]
+
+
+# ---------------------------------------------------------------------- without a browser
+
+
+class _Markup(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.tags: set[str] = set()
+        self.text = ""
+
+    def handle_starttag(self, tag: str, attrs: Any) -> None:
+        self.tags.add(tag)
+
+    def handle_data(self, data: str) -> None:
+        self.text += data
+
+
+def _models(page: str) -> list[dict[str, Any]]:
+    """Every model of the page's document (Bokeh's JSON script block, HTML-unescaped as
+    BokehJS reads it)."""
+    blocks = re.findall(r'<script type="application/json"[^>]*>(.*?)</script>', page, re.S)
+    assert len(blocks) == 1
+    out: list[dict[str, Any]] = []
+
+    def walk(o: Any) -> None:
+        if isinstance(o, dict):
+            if o.get("type") == "object" and "name" in o:
+                out.append(o)
+            for v in o.values():
+                walk(v)
+        elif isinstance(o, list):
+            for v in o:
+                walk(v)
+
+    walk(json.loads(unescape(blocks[0])))
+    return out
+
+
+def _markup_of(page: str) -> list[_Markup]:
+    """The parsed markup of every string BokehJS renders as HTML: Div texts, column titles."""
+    found = []
+    for m in _models(page):
+        a = m.get("attributes", {})
+        text = a.get("text") if m["name"] == "Div" else a.get("title") if m["name"] == (
+            "TableColumn") else None  # fmt: skip
+        if isinstance(text, str):
+            p = _Markup()
+            p.feed(text)
+            p.close()
+            found.append(p)
+    return found
+
+
+@pytest.mark.parametrize("name", ["compare", "sweep", "compare-edited", "sweep-edited"])
+def test_page_html_holds_the_payloads_only_as_text(name: str, pages: dict[str, Path]) -> None:
+    where = pages[name]
+    page = (where / view.VIEW_FILE).read_text(encoding="utf-8")
+    markup = _markup_of(page)
+    assert markup, "the page has no Div"
+    for m in markup:  # the page's own tags only
+        assert m.tags <= {"h3", "p"}, f"{name}: markup from the data: {m.tags - {'h3', 'p'}}"
+    # the title (with the scenario's file name or the edited base) is the header's text
+    title = _expected_texts(name, where)[0]
+    assert any(title in m.text for m in markup)
+    assert "<" in title  # a payload is in it
+    # the page's <title> is that text, escaped
+    (head,) = re.findall(r"<title>(.*?)</title>", page, re.S)
+    assert unescape(head) == title and "<" not in head
+    # and no payload is anywhere in the file as markup
+    for bad in ("<img src=x", "<svg onload", "<script>(window"):
+        assert bad not in page
+
+
+def test_replay_html_holds_the_scenario_name_only_as_text(replay_dir: Path) -> None:
+    page = (replay_dir / view.VIEW_FILE).read_text(encoding="utf-8")
+    markup = _markup_of(page)
+    for m in markup:
+        assert m.tags <= {"h3", "p"}
+    assert any(img(2) in m.text for m in markup)  # the scenario's name, as text
+    assert "<img src=x" not in page
+
+
+# -------------------------------------------------------------------------- in Chromium
+
+
+@pytest.fixture(scope="module")
+def browser() -> Any:
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="playwright is not installed (pip install -e '.[test]')"
+    )
+    exe = _chromium()
+    if exe is None:
+        pytest.skip("no headless Chromium: apt-get install chromium (.ci/run installs it)")
+    with sync_api.sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=exe, args=["--no-sandbox"])
+        yield b
+        b.close()
+
+
+def _ran(page: Page) -> Any:
+    return page.js("() => window.__x === undefined ? null : window.__x")
+
+
+def _hover_band(page: Page, j: int) -> None:
+    """The mouse over band j's median line at its middle sample (the vline tooltip)."""
+    xy = page.js(
+        """(j) => {
+          const doc = Bokeh.documents[0];
+          const v = Bokeh.index.get_one(doc.get_model_by_name('bands'));
+          const d = doc.get_model_by_name('band_' + j).data_source.data;
+          let i = Math.floor(d.t.length / 2);
+          while (i > 0 && !isFinite(d.med[i])) i--;
+          const r = v.canvas_view.el.getBoundingClientRect();
+          return [r.left + v.frame.x_scale.compute(d.t[i]),
+                  r.top + v.frame.y_scale.compute(d.med[i])];
+        }""",
+        j,
+    )
+    page.page.mouse.move(xy[0] - 3, xy[1])
+    page.page.mouse.move(xy[0], xy[1], steps=3)
+    page.page.wait_for_timeout(400)
+
+
+@pytest.mark.parametrize("name", ["compare", "sweep", "compare-edited", "sweep-edited"])
+def test_no_payload_runs_in_chromium_and_each_shows_as_text(
+    name: str, pages: dict[str, Path], browser: Any, tmp_path: Path
+) -> None:
+    where = pages[name]
+    title, *labels = _expected_texts(name, where)
+    page = Page(browser, where / view.VIEW_FILE)
+    assert _ran(page) is None
+    assert page.js("() => document.title") == title
+    assert page.shows(title)  # the header
+    for label in labels:  # the table's rows
+        assert page.shows(label), label
+    shown = page.js("() => Bokeh.documents[0].get_model_by_name('band_0').data_source"
+                    ".data.label[0]")  # fmt: skip
+    assert shown in labels
+    before = page.page.get_by_text(shown).count()
+    _hover_band(page, 0)  # its tooltip names the band: as text
+    assert page.page.get_by_text(shown).count() > before
+    assert _ran(page) is None
+    page.page.screenshot(path=str(tmp_path / f"{name}.png"), full_page=True)
+    assert page.errors == []
+
+
+@pytest.fixture(scope="module")
+def replay_dir(scenario_file: Path) -> Path:
+    out = scenario_file.parent / "run"
+    args = ["run", str(scenario_file), "--set", "simulation.duration=2", "--set",
+            "domain.cell=0.5", "--view", "--no-figures", "--quiet", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    return out
+
+
+def test_replay_of_a_scenario_named_by_markup_in_chromium(browser: Any, replay_dir: Path) -> None:
+    page = Page(browser, replay_dir / view.VIEW_FILE)
+    title = f"anisocov replay: scenario '{img(2)}', seed 0"
+    assert _ran(page) is None
+    assert page.js("() => document.title") == title
+    assert page.shows(title)
+    page.set_time(1.0)
+    assert _ran(page) is None and page.errors == []
