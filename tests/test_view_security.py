@@ -1,5 +1,6 @@
-"""What a page may hold (issue 24, item 6): no string of a run, sweep or compare directory
-runs as script in its page.
+"""What a page may hold (issue 24, items 6 and 9): no string of a run, sweep or compare
+directory runs as script in its page, a damaged frame store is refused and a replay has a
+size bound.
 
 The sweep and compare pages are made from real (tiny) runs with markup in every field a user
 controls: the scenario's file name, its `name` and `description`, the sweep's `name`,
@@ -20,6 +21,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from test_view import Page, _chromium
 
@@ -306,3 +308,150 @@ def test_replay_of_a_scenario_named_by_markup_in_chromium(browser: Any, replay_d
     assert page.shows(title)
     page.set_time(1.0)
     assert _ran(page) is None and page.errors == []
+
+
+# ------------------------------------------------------------------- the frame store
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("frames") / "run"
+    args = ["run", "paper", "--set", "simulation.duration=4", "--set", "domain.cell=0.5",
+            "--set", "simulation.snapshot_times=[0, 2, 4]", "--view", "--no-figures",
+            "--quiet", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    return out
+
+
+def _damage(kind: str, where: Path) -> None:
+    f = where / view.FRAMES_FILE
+    if kind == "garbage":
+        f.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(range(256)) * 8)
+    elif kind == "truncated":
+        f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    elif kind == "not-frames":  # a NetCDF file, but a result, not a frame store
+        shutil.copyfile(where / "result.nc", f)
+    elif kind == "other-grid":
+        view.save_frames(view.frames_dataset([0.0, 1.0], np.zeros((2, 7, 5)), 1.0), f)
+    elif kind == "directory":
+        f.unlink()
+        f.mkdir()
+
+
+@pytest.mark.parametrize("kind", ["garbage", "truncated", "not-frames", "other-grid", "directory"])
+def test_view_refuses_a_damaged_frame_store(
+    kind: str, small_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    where = tmp_path / "run"
+    shutil.copytree(small_run, where)
+    (where / view.VIEW_FILE).unlink()
+    _damage(kind, where)
+    capsys.readouterr()
+    assert main(["view", str(where)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert str(where / view.FRAMES_FILE) in err and "move it away" in err
+    assert not (where / view.VIEW_FILE).exists()
+    # moved away, the page is made from the snapshots
+    moved = where / "frames.bad"
+    (where / view.FRAMES_FILE).rename(moved)
+    assert main(["view", str(where)]) == 0 and (where / view.VIEW_FILE).is_file()
+
+
+def test_a_large_frame_store_is_read_in_part(small_run: Path) -> None:
+    full = view.load_frames(small_run / view.FRAMES_FILE)
+    assert full is not None
+    n, ny, nx = full["coverage_frames"].shape
+    part = view.load_frames(small_run / view.FRAMES_FILE, max_bytes=10 * ny * nx)
+    assert part is not None and 2 <= part.sizes["frame"] <= 10 < n
+    t = part["frame_time"].values
+    assert t[0] == full["frame_time"].values[0] and t[-1] == full["frame_time"].values[-1]
+    k = int(np.flatnonzero(full["frame_time"].values == t[1])[0])
+    assert np.array_equal(part["coverage_frames"].values[1], full["coverage_frames"].values[k])
+
+
+# ---------------------------------------------------------------------- the page's size
+
+
+def _sizes(data: view.ReplayData) -> int:
+    """page_bytes of what the page holds."""
+    return view.page_bytes(data.n_agents, data.times.size, len(data.pair_labels),
+                           data.frame_times.size, data.frame_codes[0].size,
+                           data.jumps["t"].size)  # fmt: skip
+
+
+@pytest.mark.parametrize(("n_agents", "n_times"), [(1, 50), (3, 400), (40, 50), (40, 1500)])
+def test_page_bytes_bounds_the_written_page(n_agents: int, n_times: int, tmp_path: Path) -> None:
+    from test_plotting import make_dataset
+
+    ds = make_dataset(n_agents=n_agents, n_times=n_times)
+    data = view.replay_data(ds)
+    path = view.write_replay(ds, tmp_path / "v.html")
+    est = _sizes(data)
+    assert path.stat().st_size <= est
+    assert path.stat().st_size >= 0.25 * est  # an estimate, not a wild guess
+
+
+def test_page_bytes_bounds_a_real_page_with_frames(small_run: Path) -> None:
+    from anisocov.result import load_result
+
+    ds = load_result(small_run / "result.nc")
+    data = view.replay_data(ds, view.load_frames(small_run / view.FRAMES_FILE))
+    assert data.frame_kinds.count("frame") > 50
+    assert (small_run / view.VIEW_FILE).stat().st_size <= _sizes(data)
+
+
+def test_a_page_over_the_limit_thins_its_instants(tmp_path: Path, caplog: Any) -> None:
+    from test_plotting import JUMP_STEP, make_dataset
+
+    ds = make_dataset(n_agents=12, n_times=3000)
+    full = view.replay_data(ds)
+    assert full.thinned == ""
+    limit = _sizes(full) - 1
+    data = view.replay_data(ds, max_bytes=limit)
+    assert data.times.size < full.times.size and _sizes(data) <= limit
+    assert "instants" in data.thinned and "page limit" in data.thinned
+    t = ds["time"].values
+    assert data.times[0] == t[0] and data.times[-1] == t[-1]
+    jump = float(t[JUMP_STEP])  # the jump's instants stay, and so does its break
+    assert jump in data.times and data.breaks[data.instant_at(jump), 2]
+    assert data.frame_times.size == full.frame_times.size  # the snapshots all stay
+    path = view.write_replay(ds, tmp_path / "v.html", max_bytes=limit)
+    assert path.stat().st_size <= limit
+    assert "thinned" in path.read_text(encoding="utf-8")  # the page says so
+    assert any("thinned" in r.getMessage() for r in caplog.records)
+
+
+def test_a_page_over_the_limit_thins_its_recorded_frames(small_run: Path) -> None:
+    from anisocov.result import load_result
+
+    ds = load_result(small_run / "result.nc")
+    frames = view.load_frames(small_run / view.FRAMES_FILE)
+    full = view.replay_data(ds, frames)
+    limit = _sizes(full) - 1
+    data = view.replay_data(ds, frames, max_bytes=limit)
+    assert _sizes(data) <= limit and "recorded frames" in data.thinned
+    assert 0 < data.frame_kinds.count("frame") < full.frame_kinds.count("frame")
+    for kind in ("snapshot", "final"):
+        assert data.frame_kinds.count(kind) == full.frame_kinds.count(kind)
+    kept = [t for t, k in zip(full.frame_times, full.frame_kinds, strict=True) if k != "frame"]
+    assert set(kept) <= set(data.frame_times.tolist())
+
+
+def test_view_refuses_a_page_that_cannot_fit(
+    small_run: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    where = tmp_path / "run"
+    shutil.copytree(small_run, where)
+    (where / view.VIEW_FILE).unlink()
+    monkeypatch.setattr(view, "MAX_PAGE_BYTES", 1_000_000)  # below BokehJS itself
+    capsys.readouterr()
+    assert main(["view", str(where)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "page limit of 1.0 MB" in err and "MAX_PAGE_BYTES" in err and "domain.cell" in err
+    assert not (where / view.VIEW_FILE).exists()
+    assert not [p for p in where.iterdir() if p.name.startswith(".view.html")]

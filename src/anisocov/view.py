@@ -18,6 +18,7 @@ decodes the frame at or before the selected time.
 from __future__ import annotations
 
 import html
+import logging
 import math
 import os
 import tempfile
@@ -29,6 +30,7 @@ import numpy as np
 
 from .geometry import FloatArray
 from .plotting import PARULA_ANCHORS, _grid_extent, _seconds, find_jumps
+from .scenario import ScenarioError
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -58,6 +60,27 @@ AGENT_COLOURS = (
 )  # fmt: skip
 SECTOR_POINTS = 24
 """Arc points of a sector outline (as plotting's static figures)."""
+
+MAX_PAGE_BYTES = 200 * 10**6
+"""The most a replay page may come to by `page_bytes`' estimate [bytes]. Above it the page's
+time base and then its recorded frames (those of `run --view`, not the snapshots) are thinned
+until it fits; a page that does not fit even then is refused (`ViewError`)."""
+# what one thing costs on the page, as measured on Bokeh 3.9 pages (docs/view.md, "Sizes"),
+# arrays counted as base64 of their raw bytes (4/3), with no credit for gzip
+PAGE_FIXED_BYTES = 1_750_000  # BokehJS inlined and the page's own models
+AGENT_BYTES = 3_500  # its series' headers, its sectors, rear sector, trail and row as JSON
+AGENT_INSTANT_BYTES = 30  # x, y, theta, u, omega float32, mode, break int8: 22 B as base64
+PAIR_BYTES, PAIR_INSTANT_BYTES = 200, 11  # a distance column's header; a float64 as base64
+INSTANT_BYTES = 22  # t float64, covered fraction and E/E0 float32
+CELL_BYTES, FRAME_CELL_BYTES = 5.4, 1.4  # the float32 image; one uint8 code of each frame
+JUMP_BYTES = 120  # t, agent, x0, y0, x1, y1 written out as JSON
+
+log = logging.getLogger("anisocov.view")
+
+
+class ViewError(ScenarioError):
+    """A page that cannot be made from what it was given: a damaged frame store, or a page
+    over MAX_PAGE_BYTES (one message, exit status 2 on the command line; nothing written)."""
 
 
 # ----------------------------------------------------------------------- pure data functions
@@ -127,6 +150,31 @@ def view_indices(n_times: int, keep: Any = (), max_instants: int = MAX_INSTANTS)
     return np.unique(np.concatenate([base, [n_times - 1], extra]))
 
 
+def page_bytes(
+    n_agents: int, n_instants: int, n_pairs: int, n_frames: int, n_cells: int, n_jumps: int = 0
+) -> int:
+    """Estimated size [bytes] of a replay page of n_agents over n_instants view instants, with
+    n_pairs distance series, n_frames coverage levels of n_cells cells and n_jumps supervisor
+    jumps, before it is built: BokehJS and the fixed models (PAGE_FIXED_BYTES), per agent
+    (AGENT_BYTES), per agent and instant, per pair, per pair and instant, per instant, per cell
+    (the image) and per cell and frame, each array counted as the base64 of its raw bytes.
+    Bokeh gzips every array and coverage maps compress well, so the page written is smaller
+    (an upper bound for the arrays; the JSON parts are measured)."""
+    k, n, p = int(n_instants), int(n_agents), int(n_pairs)
+    return int(
+        PAGE_FIXED_BYTES
+        + n * (AGENT_BYTES + k * AGENT_INSTANT_BYTES)
+        + p * (PAIR_BYTES + k * PAIR_INSTANT_BYTES)
+        + k * INSTANT_BYTES
+        + n_cells * (CELL_BYTES + FRAME_CELL_BYTES * max(1, int(n_frames)))
+        + JUMP_BYTES * int(n_jumps)
+    )
+
+
+def _mb(n_bytes: float) -> str:
+    return f"{n_bytes / 1e6:.0f} MB" if n_bytes >= 10e6 else f"{n_bytes / 1e6:.1f} MB"
+
+
 @dataclass(frozen=True)
 class ReplayData:
     """What the replay page shows, as arrays (shapes: K view instants, N agents, P pairs,
@@ -142,7 +190,7 @@ class ReplayData:
     circles; rings: polygon rings ((n, 2) each, `plotting.dataset_rings`) with ring_roles (0
     domain boundary, 1 hole, 2 obstacle); c_star, radius R, half_angle alpha, safety_radius r
     (the scenario's); radii, half_angles (N,): each agent's own R_i, alpha_i (a mixed team);
-    title.
+    title; thinned: what was left out to keep the page under its size limit ("" for nothing).
     """
 
     times: FloatArray
@@ -172,6 +220,7 @@ class ReplayData:
     half_angles: FloatArray = field(default_factory=lambda: np.zeros(0))
     rings: tuple[FloatArray, ...] = ()
     ring_roles: tuple[int, ...] = ()
+    thinned: str = ""
 
     @property
     def n_agents(self) -> int:
@@ -220,13 +269,111 @@ def _frames(
     return np.array(keys, dtype=float), tuple(found[k][1] for k in keys), codes
 
 
+def check_frames(
+    frames: xr.Dataset, ny: int | None = None, nx: int | None = None, where: str | None = None
+) -> None:
+    """ViewError unless `frames` is a frame store (`frames_dataset`), of an ny x nx grid when
+    given: `coverage_frames(frame, y, x)`, uint8 codes or float levels, at finite
+    `frame_time`s. `where` names it in the message (default: the file it was read from)."""
+    where = where or str(frames.encoding.get("source") or "the frame store")
+    if "coverage_frames" not in frames or "frame_time" not in frames:
+        raise ViewError(f"{where} is not a frame store of `anisocov run --view` (no "
+                        "coverage_frames and frame_time)")  # fmt: skip
+    var = frames["coverage_frames"]
+    shape = dict(zip(var.dims, var.shape, strict=True))
+    if var.dims != ("frame", "y", "x"):
+        raise ViewError(f"{where}: coverage_frames has dimensions {var.dims}, not (frame, y, x)")
+    if ny is not None and (shape["y"], shape["x"]) != (ny, nx):
+        raise ViewError(
+            f"{where} holds frames of {shape['y']} x {shape['x']} cells; the run's grid is "
+            f"{ny} x {nx}"
+        )
+    if var.dtype != np.uint8 and var.dtype.kind != "f":
+        raise ViewError(f"{where}: coverage_frames is {var.dtype}; uint8 codes or floats only")
+    t = np.asarray(frames["frame_time"].values)
+    if t.shape != (shape["frame"],) or t.dtype.kind not in "iuf" or not np.isfinite(t).all():
+        raise ViewError(f"{where}: frame_time must be one finite time [s] per frame")
+
+
+def _fit_page(
+    t_all: FloatArray,
+    f_times: FloatArray,
+    f_kinds: tuple[str, ...],
+    jump_steps: np.ndarray,
+    sizes: tuple[int, int, int],
+    max_instants: int,
+    max_bytes: int,
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """(view instants, indices of the coverage levels kept, what was thinned) for a page
+    under max_bytes by `page_bytes`: while it is over, halve whichever costs more of the
+    instants (down to the ends, the levels' and jumps' instants) and the recorded frames
+    (kind 'frame'; snapshots and the final level stay). ViewError when even that is over."""
+    n_agents, n_pairs, n_cells = sizes
+    n_t = t_all.size
+    keep_jumps = [*jump_steps, *(jump_steps + 1)]
+    sel = np.arange(f_times.size)
+    recorded = np.array([k == "frame" for k in f_kinds], dtype=bool)
+
+    def plan(m: int, sel: np.ndarray) -> tuple[np.ndarray, int]:
+        near = [int(np.argmin(np.abs(t_all - t))) for t in f_times[sel]]
+        idx = view_indices(n_t, [*near, *keep_jumps], m)
+        return idx, page_bytes(n_agents, idx.size, n_pairs, sel.size, n_cells, jump_steps.size)
+
+    m = max_instants
+    idx, est = plan(m, sel)
+    first_k, first_est = idx.size, est
+    per_instant = n_agents * AGENT_INSTANT_BYTES + n_pairs * PAIR_INSTANT_BYTES + INSTANT_BYTES
+    while est > max_bytes:
+        rec = sel[recorded[sel]]
+        can_thin_time = m > 2 and idx.size > plan(2, sel)[0].size
+        if rec.size and (rec.size * n_cells * FRAME_CELL_BYTES >= idx.size * per_instant
+                         or not can_thin_time):  # fmt: skip
+            sel = np.sort(np.r_[sel[~recorded[sel]], rec[::2] if rec.size > 1 else []]).astype(int)
+        elif can_thin_time:
+            m = max(2, min(m, idx.size) // 2)
+        else:
+            raise ViewError(
+                f"the replay of {n_agents} agents on {n_cells} cells with {sel.size} coverage "
+                f"level(s) and {idx.size} instants would be about {_mb(est)} even thinned, "
+                f"over the page limit of {_mb(max_bytes)} (anisocov.view.MAX_PAGE_BYTES, an "
+                "estimate by anisocov.view.page_bytes): make the run with fewer agents, coarser "
+                "cells (domain.cell) or fewer simulation.snapshot_times, or raise the limit: "
+                "anisocov.view.write_replay(ds, path, max_bytes=...)"
+            )
+        idx, est = plan(m, sel)
+    cut = [f"{idx.size} of {first_k} instants"] if idx.size < first_k else []
+    if sel.size < f_times.size:
+        cut.append(f"{int(recorded[sel].sum())} of {int(recorded.sum())} recorded frames")
+    note = ""
+    if cut:
+        note = (
+            f"thinned to {' and '.join(cut)} to stay under the page limit of {_mb(max_bytes)} "
+            f"(estimated {_mb(first_est)} in full; anisocov.view.MAX_PAGE_BYTES)"
+        )
+        log.warning("view: %s", note)
+    return idx, sel, note
+
+
 def replay_data(
-    ds: xr.Dataset, frames: xr.Dataset | None = None, max_instants: int = MAX_INSTANTS
+    ds: xr.Dataset,
+    frames: xr.Dataset | None = None,
+    max_instants: int = MAX_INSTANTS,
+    max_bytes: int | None = None,
 ) -> ReplayData:
     """The arrays of the replay page from a result Dataset (docs/result-format.md) and,
     optionally, the frames of `anisocov run --view` (`coverage_frames(frame, y, x)` with
-    `frame_time`, float Q or uint8 codes of `quantise`)."""
+    `frame_time`, float Q or uint8 codes of `quantise`; ViewError if they are not that). The
+    page is kept under max_bytes (default MAX_PAGE_BYTES) by `page_bytes`' estimate: the
+    instants and recorded frames are thinned (`ReplayData.thinned` says so), and a page that
+    cannot fit is refused with ViewError."""
+    limit = MAX_PAGE_BYTES if max_bytes is None else int(max_bytes)
     c_star = float(ds.attrs.get("c_star", 1.0))
+    if frames is not None:
+        try:
+            check_frames(frames, int(ds.sizes["y"]), int(ds.sizes["x"]))
+        except ViewError as err:  # read from a file (load_frames): say what to do with it
+            fix = f": {_FRAMES_FIX}" if frames.encoding.get("source") else ""
+            raise ViewError(f"{err}{fix}") from None
     t_all = _seconds(ds["time"])
     px = np.asarray(ds["pos_x"].values, dtype=float)
     py = np.asarray(ds["pos_y"].values, dtype=float)
@@ -235,8 +382,12 @@ def replay_data(
     f_times, f_kinds, f_codes = _frames(ds, frames, c_star)
     jumps = find_jumps(ds)  # (T - 1, N): the step k -> k + 1 was a jump
     jk, ja = np.nonzero(jumps) if jumps.size else (np.zeros(0, int), np.zeros(0, int))
-    near_frames = [int(np.argmin(np.abs(t_all - t))) for t in f_times]
-    idx = view_indices(n_t, [*near_frames, *jk, *(jk + 1)], max_instants)
+    n_pairs = int(ds.sizes.get("pair", 0)) if "pair_distance" in ds else 0
+    idx, keep, thinned = _fit_page(t_all, f_times, f_kinds, jk, (n, n_pairs, f_codes[0].size),
+                                   max_instants, limit)  # fmt: skip
+    if keep.size < f_times.size:
+        f_times, f_codes = f_times[keep], f_codes[keep]
+        f_kinds = tuple(f_kinds[i] for i in keep)
     # breaks: a jump ends in (idx[k-1], idx[k]]
     ends = np.zeros((n_t, n), dtype=np.int64)
     if jk.size:
@@ -250,7 +401,6 @@ def replay_data(
             return np.full((idx.size, n), default)
         return np.asarray(ds[name].values, dtype=float)[idx]
 
-    n_pairs = int(ds.sizes.get("pair", 0)) if "pair_distance" in ds else 0
     if n_pairs:
         dist = np.asarray(ds["pair_distance"].values, dtype=float)[idx]
         pi_ = np.asarray(ds["pair_i"].values, dtype=int)
@@ -315,6 +465,7 @@ def replay_data(
         half_angles=alphas,
         rings=tuple(np.asarray(r, dtype=float) for r, _ in rings),
         ring_roles=tuple(role for _, role in rings),
+        thinned=thinned,
     )
 
 
@@ -728,7 +879,8 @@ def replay_document(data: ReplayData) -> Any:
                f"coverage frames, {data.n_agents} agents, R = {data.radius:g} m, "
                f"α = {math.degrees(data.half_angle):.4g}°, r = {data.safety_radius:g} m. "
                "Slider or a click on a time panel picks the time; hover an agent for its pose, "
-               "speed and mode.</p>", width=1200)  # fmt: skip
+               f"speed and mode.{' Page ' + html_text(data.thinned) + '.' if data.thinned else ''}"
+               "</p>", width=1200)  # fmt: skip
     controls = row(toggle, speed, slider)
     return column(head, controls, status, row(m, column(d, e, s)))
 
@@ -783,11 +935,15 @@ def write_html_atomic(path: str | os.PathLike[str], text: str) -> Path:
 
 
 def write_replay(
-    ds: xr.Dataset, path: str | os.PathLike[str], frames: xr.Dataset | None = None
+    ds: xr.Dataset,
+    path: str | os.PathLike[str],
+    frames: xr.Dataset | None = None,
+    max_bytes: int | None = None,
 ) -> Path:
     """Write the replay page of a result Dataset (and the frames of `anisocov run --view`, when
-    given) to `path`; returns the path."""
-    data = replay_data(ds, frames)
+    given) to `path`, under max_bytes (default MAX_PAGE_BYTES, see `replay_data`); returns the
+    path. Nothing is written when it raises (ViewError)."""
+    data = replay_data(ds, frames, max_bytes=max_bytes)
     return write_html_atomic(path, html_page(replay_document(data), data.title))
 
 
@@ -836,15 +992,44 @@ def save_frames(frames: xr.Dataset, path: str | os.PathLike[str]) -> Path:
     return out
 
 
-def load_frames(path: str | os.PathLike[str]) -> xr.Dataset | None:
-    """The frame store at path, or None when there is none or it cannot be read."""
+_FRAMES_FIX = (
+    "move it away to view the run's snapshots only, or make it again with `anisocov run --view`"
+)
+
+
+def load_frames(path: str | os.PathLike[str], max_bytes: int | None = None) -> xr.Dataset | None:
+    """The frame store at path, or None when there is none. A file there that cannot be read
+    or is not a frame store (`check_frames`) is refused with ViewError, naming the file and
+    what to do: a page without the frames it was made to show would look whole and is not.
+    Of a store whose codes alone exceed max_bytes (default MAX_PAGE_BYTES), only frames evenly
+    spaced up to that size are read (the page would thin them anyway)."""
     import xarray as xr
 
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         return None
+    fix = _FRAMES_FIX
+    if not p.is_file():
+        raise ViewError(f"{p} is not a regular file: {fix}")
+    limit = MAX_PAGE_BYTES if max_bytes is None else int(max_bytes)
     try:
         with xr.open_dataset(p, engine="netcdf4", decode_times=False, mask_and_scale=False) as f:
-            return f.load()
-    except Exception:  # a damaged store: the replay falls back to the snapshots
-        return None
+            check_frames(f, where=str(p))
+            n, ny, nx = f["coverage_frames"].shape
+            per = ny * nx * f["coverage_frames"].dtype.itemsize
+            if n > 1 and n * per > limit:
+                keep = np.unique(np.linspace(0, n - 1, max(1, limit // per)).round().astype(int))
+                log.warning("view: %s holds %d frames of %d x %d cells; reading %d of them "
+                            "(page limit %s)", p, n, ny, nx, keep.size, _mb(limit))  # fmt: skip
+                loaded = f.isel(frame=keep).load()
+            else:
+                loaded = f.load()
+    except ViewError as err:
+        raise ViewError(f"{err}: {fix}") from None
+    except Exception as err:  # netCDF4/HDF5/xarray raise several types for a damaged file
+        first = (str(err).strip().splitlines() or [""])[0]
+        raise ViewError(
+            f"{p} is not a readable frame store ({type(err).__name__}: {first}): {fix}"
+        ) from None
+    loaded.encoding["source"] = str(p)
+    return loaded
