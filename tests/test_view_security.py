@@ -1,6 +1,6 @@
 """What a page may hold (issue 24, items 6 and 9): no string of a run, sweep or compare
-directory runs as script in its page, a damaged frame store is refused and a replay has a
-size bound.
+directory runs as script in its page, a damaged frame store is refused, a replay has a size
+bound, and compare.md names the runs' real length.
 
 The sweep and compare pages are made from real (tiny) runs with markup in every field a user
 controls: the scenario's file name, its `name` and `description`, the sweep's `name`,
@@ -308,6 +308,62 @@ def test_replay_of_a_scenario_named_by_markup_in_chromium(browser: Any, replay_d
     assert page.shows(title)
     page.set_time(1.0)
     assert _ran(page) is None and page.errors == []
+
+
+# -------------------------------------------------------------------- compare.md's length
+
+
+def test_compare_md_names_the_runs_real_length(compare_dir: Path) -> None:
+    import pandas as pd
+
+    md = (compare_dir / "compare.md").read_text(encoding="utf-8")
+    runs = pd.read_parquet(compare_dir / "compare_runs.parquet")
+    assert set(runs["t_final"]) == {2.0}  # the compare ran 2 s
+    assert "covered at 600 s" not in md and "covered at 50 s" not in md  # never reached
+    assert "Runs of 2 s." in md
+    header = next(line for line in md.splitlines() if line.startswith("| policy |"))
+    cols = [c.strip() for c in header.strip("|").split("|")]
+    assert "covered at the end, 2 s [%]" in cols
+    rows = [line for line in md.splitlines() if line.startswith("| paper |")]
+    cell = [c.strip() for c in rows[0].strip("|").split("|")][cols.index(
+        "covered at the end, 2 s [%]")]  # fmt: skip
+    final = runs.loc[runs["policy.name"] == "paper", "coverage_fraction"].to_numpy()
+    assert cell.split(" ")[0] == f"{100 * float(np.median(final)):.1f}"
+    sep = next(line for line in md.splitlines() if line.startswith("|---"))
+    assert sep.count("|") == header.count("|")
+
+
+@pytest.mark.parametrize(
+    ("t_final", "columns"),
+    [
+        (600.0, ["covered at 50 s [%]", "covered at 600 s [%]"]),
+        (100.0, ["covered at 50 s [%]", "covered at the end, 100 s [%]"]),
+        (30.0, ["covered at the end, 30 s [%]"]),
+    ],
+)
+def test_compare_md_tables_the_checkpoints_reached_and_the_end(
+    compare_dir: Path, t_final: float, columns: list[str]
+) -> None:
+    import pandas as pd
+
+    from anisocov.compare import markdown
+
+    table = pd.read_parquet(compare_dir / "compare.parquet")
+    runs = pd.read_parquet(compare_dir / "compare_runs.parquet").assign(t_final=t_final)
+    final = {"paper": 0.25, "lawnmower": 0.75}  # the covered fraction at the runs' end
+    runs["coverage_fraction"] = runs["policy.name"].map(final)
+    meta = json.loads((compare_dir / "compare.json").read_text(encoding="utf-8"))
+    md = markdown(table, meta, runs)
+    header = next(line for line in md.splitlines() if line.startswith("| policy |"))
+    cols = [c.strip() for c in header.strip("|").split("|")]
+    assert [c for c in cols if c.startswith("covered")] == columns
+    assert f"Runs of {t_final:g} s." in md
+    if columns[-1].startswith("covered at the end"):
+        for pol, f in final.items():
+            row = next(line for line in md.splitlines() if line.startswith(f"| {pol} |"))
+            cells = [c.strip() for c in row.strip("|").split("|")]
+            assert len(cells) == len(cols)
+            assert cells[cols.index(columns[-1])] == f"{100 * f:.1f} ({100 * f:.1f}–{100 * f:.1f})"
 
 
 # ------------------------------------------------------------------- the frame store

@@ -345,17 +345,42 @@ def _seed_text(seeds: Sequence[int]) -> str:
     return ", ".join(str(x) for x in s)
 
 
-def markdown(table: Any, meta: dict[str, Any]) -> str:
-    """compare.md: what was run, the limits, the table and the figures."""
+def markdown(table: Any, meta: dict[str, Any], runs: Any = None) -> str:
+    """compare.md: what was run, the limits, the table and the figures. `runs` (the per-run
+    table, with t_final and coverage_fraction) gives the runs' real length: the covered
+    fraction is tabled at the checkpoints (AT_TIMES) the runs reached and at their end."""
     seeds = meta["seeds"]
     lim = meta["limits"]
+    ok_runs = None
+    if runs is not None and "t_final" in runs and "status" in runs:
+        ok_runs = runs[(runs["status"] == "ok") & runs["t_final"].notna()]
+    ends = (
+        np.unique(np.round(ok_runs["t_final"].to_numpy(dtype=float), 9))
+        if ok_runs is not None
+        else np.zeros(0)
+    )
+    at = [t for t in AT_TIMES if not ends.size or t <= ends.min() + 1e-9]
+    end_col = bool(ends.size) and not (ends.size == 1 and at and abs(at[-1] - ends[0]) < 1e-9)
+    end_text = f"{ends[0]:g} s" if ends.size == 1 else f"{ends.min():g}–{ends.max():g} s"
+    length = f" Runs of {end_text}." if ends.size else ""
+    headers = "".join(f"| covered at {t:g} s [%] " for t in at)
+    headers += f"| covered at the end, {end_text} [%] " if end_col else ""
+
+    def end_cell(policy: str) -> str:
+        assert ok_runs is not None
+        v = ok_runs.loc[ok_runs[POLICY_KEY] == policy, "coverage_fraction"].to_numpy(float) * 100
+        if not np.isfinite(v).any():
+            return "–"
+        med, lo, hi = (quantile(v, q) for q in (0.5, 0.25, 0.75))
+        return f"{_fmt(med)} ({_fmt(lo)}–{_fmt(hi)})"
+
     lines = [
         f"# Compare: scenario `{meta['scenario']}`",
         "",
         f"Policies {', '.join(f'`{p}`' for p in meta['policies'])}; {len(seeds)} seeds "
         f"({_seed_text(seeds)}); overrides: "
         f"{', '.join(f'`{s}`' for s in meta['overrides']) or 'none'}. "
-        f"{meta['account']}.",
+        f"{meta['account']}.{length}",
         "",
         f"Every policy obeys the same limits: |u| ≤ **{lim['max_speed']:.6g} m/s** "
         f"({_SOURCE[lim['speed_source']].format(what=_SPEED_DEFAULT)}) and "
@@ -364,20 +389,21 @@ def markdown(table: Any, meta: dict[str, Any]) -> str:
         "(inter-quartile range) over the seeds, ok runs only; a run that never reached a "
         "fraction counts as never (+∞) in the times and as η = 0.",
         "",
-        "| policy | runs | T(50 %) [s] | T(90 %) [s] | T(99 %) [s] | covered at 50 s [%] "
-        "| covered at 600 s [%] | η(90 %) | min pair distance [m] min / median "
+        "| policy | runs | T(50 %) [s] | T(90 %) [s] | T(99 %) [s] "
+        f"{headers}| η(90 %) | min pair distance [m] min / median "
         "| guard-limited steps | speed-limited steps | path per agent [m] "
         "| speed mean / max [m/s] | turn rate max [rad/s] |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|" + "---:|" * (len(at) + end_col) + "---:|" * 7,
     ]
     for _, r in table.iterrows():
-        runs = f"{r['ok']}" + (f" ({r['failed']} failed)" if r["failed"] else "")
+        n_ok = f"{r['ok']}" + (f" ({r['failed']} failed)" if r["failed"] else "")
         times = [_time_cell(r, f) for f in FRACTIONS]
+        covered = [_med(r, f"coverage_at_{t:g}", 1, 100.0) for t in at]
+        covered += [end_cell(str(r["policy"]))] if end_col else []
         lines.append(
-            f"| {r['policy']} | {runs} | {' | '.join(times)} "
-            f"| {_med(r, f'coverage_at_{AT_TIMES[0]:g}', 1, 100.0)} "
-            f"| {_med(r, f'coverage_at_{AT_TIMES[1]:g}', 1, 100.0)} "
-            f"| {_med(r, f'eta_{ETA_FRACTION:g}', 3)} "
+            f"| {r['policy']} | {n_ok} | {' | '.join(times)} "
+            + "".join(f"| {c} " for c in covered)
+            + f"| {_med(r, f'eta_{ETA_FRACTION:g}', 3)} "
             f"| {_fmt(r['min_pair_distance_min'], 3)} / {_fmt(r['min_pair_distance_median'], 3)} "
             f"| {_med(r, 'steps_guard_limited', 0)} | {_med(r, 'steps_speed_limited', 0)} "
             f"| {_med(r, 'path_length_per_agent')} "
@@ -675,7 +701,7 @@ def _write_outputs(
     write_text_atomic(p, json.dumps(meta, indent=2, default=str) + "\n")
     written.append(p)
     p = out / COMPARE_MD
-    write_text_atomic(p, markdown(outcome.table, meta))
+    write_text_atomic(p, markdown(outcome.table, meta, outcome.runs))
     written.append(p)
     return written
 
