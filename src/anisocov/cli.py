@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from ._version import __version__
 from .atomic import PROBE
+from .outdir import _IN_USE, OutdirError, _in_use, _lock_outdir
 
 if TYPE_CHECKING:  # the commands import what they need, so that --help answers at once
     from .scenario import Scenario, ScenarioError
@@ -302,8 +303,6 @@ def _check_outdir(out: Path, overwrite: bool, locked: bool = False) -> None:
         )
 
 
-LOCK_NAME = ".anisocov.lock"
-"""Lock file of the run that writes into a directory (flock; removed when the run ends)."""
 MAX_SEED = 2**63 - 1  # the NetCDF `seed` attribute is a signed 64-bit integer
 _MARGIN = 4 * 2**20  # bytes for figures and file overheads in the free-space check
 
@@ -317,62 +316,6 @@ def _run_files() -> list[str]:
     names = ["result.nc", "summary.json", CHECKPOINT_NAME, "coverage.gif", "coverage.mp4"]
     names += [VIEW_FILE, FRAMES_FILE]
     return names + list(FIGURE_FILES.values())
-
-
-_IN_USE = "--out {out} is in use by another anisocov run; wait for it to end or choose another"
-
-
-def _in_use(out: Path) -> bool:
-    """Whether another process holds the lock of `out` (see `_lock_outdir`)."""
-    try:
-        import fcntl
-
-        fd = os.open(out / LOCK_NAME, os.O_RDONLY)
-    except (ImportError, OSError):
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    except OSError:  # a file system without locks
-        return False
-    finally:
-        os.close(fd)  # also releases a lock taken here
-    return False
-
-
-def _lock_outdir(out: Path, stack: contextlib.ExitStack) -> None:
-    """Create `out` and hold an exclusive lock on it until `stack` closes; a second run into the
-    same directory is refused (UsageError) instead of replacing the first one's files. A
-    directory made here and left empty (a refused run) is removed again."""
-    if not out.exists():
-
-        def remove_if_empty() -> None:
-            with contextlib.suppress(OSError):
-                out.rmdir()
-
-        stack.callback(remove_if_empty)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
-    except OSError as err:
-        raise UsageError(f"--out {out} is not writable: {err.strerror or err}") from None
-    try:
-        import fcntl
-
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise UsageError(_IN_USE.format(out=out)) from None
-    except (ImportError, OSError) as err:  # no flock here (platform, file system)
-        log.warning("cannot lock %s (%s): another run could write into it too", out, err)
-
-    def release() -> None:
-        with contextlib.suppress(OSError):
-            (out / LOCK_NAME).unlink()  # while still locked, then let go
-        os.close(fd)
-
-    stack.callback(release)
 
 
 def _remove_leftovers(out: Path) -> None:
@@ -1136,7 +1079,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = _parser().parse_args(argv)
             return COMMANDS[args.command](args)
     except Exception as err:
-        if not (isinstance(err, UsageError) or _is_scenario_error(err)):
+        if not (isinstance(err, UsageError | OutdirError) or _is_scenario_error(err)):
             raise
         one_line = " ".join(str(err).splitlines())
         print(f"anisocov: error: {one_line}", file=sys.stderr)
