@@ -551,7 +551,7 @@ def run_compare(
     """Run (or resume) a compare into `out`; see `compare` for the arguments. Raises
     CompareError/ScenarioError for bad input (nothing written) and sweep.SweepInterrupted
     after Ctrl-C (the sweep's tables of the runs done are written, the compare's are not)."""
-    from .sweep import WORKER_TIMEOUT_S, SweepInterrupted, run_sweep
+    from .sweep import WORKER_TIMEOUT_S, SweepInterrupted, hold_out, run_sweep
 
     if isinstance(bound_for, str) and bound_for != "default":
         raise CompareError(f"bound_for must be a callable, None or 'default', got {bound_for!r}")
@@ -564,7 +564,8 @@ def run_compare(
     # DIR with this machine, so there those runs are done again here instead
     remote = scheduler is not None and scheduler != "synchronous"
     keep = [seed_list[0]] if figures and out is not None and not remote else []
-    with _out_dir(out) as where:
+    with _out_dir(out) as where, contextlib.ExitStack() as held:
+        hold_out(where, held)  # a second compare into `where` is refused until this one ends
         try:
             done = run_sweep(
                 spec,
@@ -576,6 +577,7 @@ def run_compare(
                 progress=progress,
                 overwrite=overwrite,
                 worker_timeout=WORKER_TIMEOUT_S if worker_timeout is None else worker_timeout,
+                _locked=True,
             )
         except SweepInterrupted:
             if overwrite:  # the compare replaced is gone: so are its tables and figures

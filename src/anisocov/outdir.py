@@ -1,11 +1,11 @@
 """The lock of an output directory: one anisocov process writes into an `--out` at a time.
 
-`anisocov run` holds it on its `--out` (and on a `--resume` directory): a second process into
-the same directory is refused with one line instead of interleaving its files with the first
-one's. The lock is an `flock` on `DIR/.anisocov.lock`, so it goes when its process
-ends, however it ends; on a platform or file system without `flock` the process warns and
-goes on unlocked. Moved here from cli.py unchanged (but for the exception it raises), so
-that the library's sweeps can lock too.
+`anisocov run` holds it on its `--out` (and on a `--resume` directory), `anisocov sweep` and
+`anisocov compare` on theirs (`sweep.hold_out`): a second process into the same directory is
+refused with one line instead of interleaving its files with the first one's. The lock is an
+`flock` on `DIR/.anisocov.lock`, so it goes when its process ends, however it ends; on a
+platform or file system without `flock` the process warns and goes on unlocked. Moved here from
+cli.py unchanged (but for the exception it raises), so that the library's sweeps lock too.
 """
 
 from __future__ import annotations

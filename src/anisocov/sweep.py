@@ -44,6 +44,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .outdir import OutdirError, _lock_outdir
 from .scenario import (
     ScenarioError,
     apply_overrides,
@@ -339,8 +340,9 @@ def _cpu_count() -> int:
 def _check_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a directory")
-    try:
+    try:  # the lock of the process that writes into it is not a file of a sweep
         entries = [p.name for p in out.iterdir()] if out.is_dir() else []
+        entries = [name for name in entries if not name.startswith(".anisocov")]
     except OSError as err:
         raise SweepError(f"--out {out} cannot be read: {err.strerror or err}") from None
     if entries and PLAN_FILE not in entries and RUNS_DIR not in entries:
@@ -387,19 +389,16 @@ def _clear_sweep(out: Path) -> None:
         (out / name).unlink(missing_ok=True)
 
 
-def _make_out(out: Path) -> list[Path]:
-    """Create `out` and out/runs and prove them writable (a probe file), before any run is
-    computed or a cluster started; returns the directories created (deepest first)."""
-    created = [p for p in [out / RUNS_DIR, out, *out.parents] if not p.exists()]
+def _make_out(out: Path) -> None:
+    """Create out/runs and prove it writable (a probe file), before any run is computed or a
+    cluster started (`hold_out` removes what it made when the sweep does not start)."""
     try:
         (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=out / RUNS_DIR, prefix=".probe-", suffix=".tmp")
         os.close(fd)
         os.unlink(probe)
     except OSError as err:
-        _remove_empty(created)
         raise SweepError(f"--out {out} is not writable: {err.strerror or err}") from None
-    return created
 
 
 def _remove_empty(dirs: list[Path]) -> None:
@@ -581,6 +580,21 @@ def _kept_seeds(keep_results: bool | Collection[int]) -> frozenset[int] | None:
     return frozenset(int(s) for s in keep_results)
 
 
+def hold_out(out: Path, stack: contextlib.ExitStack) -> None:
+    """Lock `out` until `stack` closes, as `anisocov run` locks its --out
+    (`outdir._lock_outdir`): a second sweep or compare into the same directory, while this one
+    holds it, is refused (SweepError, one line) instead of writing the same records and tables
+    at the same time. The directories made here and empty when the stack closes (a start that
+    was refused or failed) are removed again."""
+    _check_out(out)
+    created = [p for p in [out / RUNS_DIR, out, *out.parents] if not p.exists()]
+    stack.callback(_remove_empty, created)  # runs after the lock's release: out is then empty
+    try:
+        _lock_outdir(out, stack)
+    except OutdirError as err:
+        raise SweepError(str(err)) from None
+
+
 def run_sweep(
     sweep_file: str | Path | dict[str, Any] | SweepSpec,
     out: str | Path,
@@ -591,9 +605,12 @@ def run_sweep(
     progress: bool | Callable[[SweepProgress], None] = False,
     overwrite: bool = False,
     worker_timeout: float = WORKER_TIMEOUT_S,
+    *,
+    _locked: bool = False,
 ) -> SweepOutcome:
     """Run (or resume) a sweep into `out`; see `sweep` for the arguments. Raises
-    SweepInterrupted (a KeyboardInterrupt) after Ctrl-C, with the account."""
+    SweepInterrupted (a KeyboardInterrupt) after Ctrl-C, with the account. `_locked`: the
+    caller holds the lock of `out` (`hold_out`; compare holds it over its own files too)."""
     t0 = time.perf_counter()
     if isinstance(sweep_file, SweepSpec):
         spec, root = sweep_file, Path.cwd()
@@ -615,7 +632,31 @@ def run_sweep(
     plan = make_plan(spec, root)
     plan_json = plan.to_json()
     replace = _replaces_a_sweep(out, plan_json, overwrite)
-    created = _make_out(out)  # fails here, before anything runs, when out is not writable
+    with contextlib.ExitStack() as held:
+        if not _locked:
+            hold_out(out, held)
+        return _run_plan(
+            t0, spec, plan, plan_json, out, replace, scheduler, workers, keep_results,
+            retry_failed, progress, worker_timeout,
+        )  # fmt: skip
+
+
+def _run_plan(
+    t0: float,
+    spec: SweepSpec,
+    plan: Plan,
+    plan_json: dict[str, Any],
+    out: Path,
+    replace: bool,
+    scheduler: Any,
+    workers: int | None,
+    keep_results: bool | Collection[int],
+    retry_failed: bool,
+    progress: bool | Callable[[SweepProgress], None],
+    worker_timeout: float,
+) -> SweepOutcome:
+    """`run_sweep` once everything is checked and `out` is held."""
+    _make_out(out)  # fails here, before anything runs, when out is not writable
     runs_dir = out / RUNS_DIR
     records = {} if replace else read_records(out)
     planned = {r for r, _, _ in plan.runs}
@@ -649,11 +690,7 @@ def run_sweep(
             client = None
             if todo and scheduler != "synchronous":
                 stack.enter_context(_quiet_distributed())
-                try:
-                    client, closers, description = _connect(scheduler, workers, worker_timeout)
-                except BaseException:
-                    _remove_empty(created)
-                    raise
+                client, closers, description = _connect(scheduler, workers, worker_timeout)
                 stack.callback(_close_all, closers)
             if progress is True:  # after the cluster is up: a failed start prints one line
                 callback, bar = _tqdm_progress(prog.total, prog.reused)
