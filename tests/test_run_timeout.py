@@ -1,5 +1,6 @@
-"""Sweeps that must not run twice at once (issue 24, item 9): the lock that keeps a second sweep
-or compare out of a directory in use, as `anisocov run` keeps its --out.
+"""Sweeps that exhaust the machine or run twice at once (issue 24, item 9): the bound on
+`--workers`, and the lock that keeps a second sweep or compare out of a directory in use, as
+`anisocov run` keeps its --out.
 
 The first command holds its directory for a while through a user policy (a module in the
 test's directory, on the PYTHONPATH of the command) whose `nominal` sleeps 8 s in seed 0.
@@ -22,6 +23,7 @@ from typing import Any
 import pytest
 
 import anisocov
+from anisocov.cli import main
 from anisocov.sweep import SweepError, sweep
 
 sweep_mod = importlib.import_module("anisocov.sweep")  # `anisocov.sweep` is the function
@@ -193,6 +195,47 @@ def _stuck_pids(policies: Path) -> list[int]:
     for p in policies.glob("stuck-*.pid"):
         p.unlink()
     return pids
+
+
+# ------------------------------------------------------------------------------ --workers
+
+
+class _ClusterStarted(Exception):
+    pass
+
+
+def test_absurd_worker_counts_are_refused_before_a_cluster_starts(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """--workers 100000 started 100000 processes; now it is refused with one line naming the
+    bound (4 per CPU), exit 2, nothing written. The bound itself is accepted (it gets as far
+    as starting the cluster, stubbed here)."""
+
+    def no_cluster(*args: Any) -> Any:
+        raise _ClusterStarted
+
+    monkeypatch.setattr(sweep_mod, "_connect", no_cluster)
+    most = 4 * len(os.sched_getaffinity(0))
+    f = tmp_path / "s.toml"
+    f.write_text(f"set = {json.dumps(SHORT)}\n")
+    out = tmp_path / "out"
+    for args in (
+        ["sweep", str(f), "--out", str(out)],
+        ["compare", "paper", "--policies", "paper", "--seeds", "1", "--out", str(out)],
+    ):
+        for n in (most + 1, 100000, 10**12):
+            assert main([*args, "--workers", str(n), "--quiet"]) == 2
+            cap = capsys.readouterr()
+            lines = cap.err.splitlines()
+            assert cap.out == "" and len(lines) == 1, cap.err
+            assert f"--workers must be an integer from 1 to {most}" in lines[0]
+            assert f"got {n}" in lines[0]
+            assert not out.exists()
+        with pytest.raises(_ClusterStarted):
+            main([*args, "--workers", str(most), "--quiet"])
+    with pytest.raises(SweepError, match=f"from 1 to {most}"):
+        sweep({"set": SHORT}, tmp_path / "api", workers=most + 1)
+    assert not (tmp_path / "api").exists()
 
 
 # ------------------------------------------------------------------ one process per --out

@@ -887,10 +887,15 @@ def cmd_figure(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     import math
 
-    from .sweep import WORKER_TIMEOUT_S, SweepInterrupted, SweepOutcome, run_sweep
+    from .sweep import (
+        WORKER_TIMEOUT_S,
+        SweepInterrupted,
+        SweepOutcome,
+        check_workers,
+        run_sweep,
+    )
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    check_workers(args.workers)
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("--workers sizes the local cluster; it cannot go with --scheduler")
     timeout = WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout
@@ -961,10 +966,14 @@ def _seeds_arg(text: str) -> int | list[int]:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from .compare import DEFAULT_POLICIES, run_compare
-    from .sweep import WORKER_TIMEOUT_S, SweepInterrupted, SweepOutcome
+    from .sweep import (
+        WORKER_TIMEOUT_S,
+        SweepInterrupted,
+        SweepOutcome,
+        check_workers,
+    )
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    check_workers(args.workers)
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("--workers sizes the local cluster; it cannot go with --scheduler")
     timeout = WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout

@@ -551,10 +551,17 @@ def run_compare(
     """Run (or resume) a compare into `out`; see `compare` for the arguments. Raises
     CompareError/ScenarioError for bad input (nothing written) and sweep.SweepInterrupted
     after Ctrl-C (the sweep's tables of the runs done are written, the compare's are not)."""
-    from .sweep import WORKER_TIMEOUT_S, SweepInterrupted, hold_out, run_sweep
+    from .sweep import (
+        WORKER_TIMEOUT_S,
+        SweepInterrupted,
+        check_workers,
+        hold_out,
+        run_sweep,
+    )
 
     if isinstance(bound_for, str) and bound_for != "default":
         raise CompareError(f"bound_for must be a callable, None or 'default', got {bound_for!r}")
+    check_workers(workers)
     spec, limits, names, scenarios = plan_compare(
         scenario, policies, seeds, overrides, max_speed, max_turn_rate, curve_step
     )

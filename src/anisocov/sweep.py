@@ -82,6 +82,7 @@ WORKER_TIMEOUT_S = 60.0  # a cluster without workers for this long stops the swe
 IN_FLIGHT = 1024  # runs submitted to a cluster at a time (the rest wait in the plan)
 POLL_S = 1.0  # how often a waiting sweep checks on its cluster
 CLOSE_TIMEOUT_S = 10.0
+WORKERS_PER_CPU = 4  # the largest local cluster: this many worker processes per CPU
 
 # ---------------------------------------------------------------------------------- the plan
 
@@ -335,6 +336,21 @@ def _cpu_count() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
+
+
+def check_workers(workers: int | None) -> None:
+    """Refuse a local cluster size that is not 1 ... WORKERS_PER_CPU x the CPUs this process
+    may use: every worker is a process that runs one run at a time, so more than a few per
+    CPU only divides the same CPUs (and adds a process's memory each)."""
+    if workers is None:
+        return
+    cpus = _cpu_count()
+    most = WORKERS_PER_CPU * cpus
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= most:
+        raise SweepError(
+            f"--workers must be an integer from 1 to {most} ({WORKERS_PER_CPU} per CPU; "
+            f"{cpus} CPUs here), got {workers!r}"
+        )
 
 
 def _check_out(out: Path) -> None:
@@ -619,8 +635,7 @@ def run_sweep(
         spec, root = parse_sweep(sweep_file), Path.cwd()
     else:
         spec, root = load_sweep(sweep_file)
-    if workers is not None and workers < 1:
-        raise SweepError(f"workers must be >= 1, got {workers}")
+    check_workers(workers)
     if workers is not None and scheduler is not None:
         raise SweepError("workers applies to the local cluster only; not with a scheduler")
     if not 0 < worker_timeout < math.inf:
@@ -829,6 +844,7 @@ __all__ = [
     "SweepOutcome",
     "SweepProgress",
     "SweepSpec",
+    "check_workers",
     "describe_configuration",
     "load_sweep",
     "load_sweep_dir",
