@@ -1,16 +1,19 @@
-"""Sweeps that exhaust the machine or run twice at once (issue 24, item 9): the bound on
-`--workers`, and the lock that keeps a second sweep or compare out of a directory in use, as
-`anisocov run` keeps its --out.
+"""Runs that cannot finish, and sweeps that exhaust the machine (issue 24, items 8 and 9): the
+per-run time limit of `anisocov sweep` and `anisocov compare` (`--run-timeout`), the bound on
+`--workers`, and the lock that keeps a second sweep or compare out of a directory in use.
 
-The first command holds its directory for a while through a user policy (a module in the
-test's directory, on the PYTHONPATH of the command) whose `nominal` sleeps 8 s in seed 0.
-Every command runs as a subprocess with a timeout."""
+The stuck run is a user policy (a module in the test's directory, on the PYTHONPATH of the
+command) whose `nominal` sleeps for an hour, or spins for ever, in seed 1 only: the step loop
+never regains control. Every command runs as a subprocess with a timeout, on the synchronous
+scheduler, a local cluster, or a `dask scheduler` + `dask worker` on 127.0.0.1 (stopped by the
+test)."""
 
 from __future__ import annotations
 
 import contextlib
 import importlib
 import json
+import math
 import os
 import signal
 import subprocess
@@ -20,11 +23,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pandas as pd
 import pytest
 
 import anisocov
 from anisocov.cli import main
-from anisocov.sweep import SweepError, sweep
+from anisocov.sweep import SweepError, run_sweep, sweep
 
 sweep_mod = importlib.import_module("anisocov.sweep")  # `anisocov.sweep` is the function
 
@@ -195,6 +200,225 @@ def _stuck_pids(policies: Path) -> list[int]:
     for p in policies.glob("stuck-*.pid"):
         p.unlink()
     return pids
+
+
+TIMED_OUT = f"RunTimeoutError: run timed out after {LIMIT} s (--run-timeout)"
+
+
+def _assert_seed_1_timed_out(out: Path, policies: Path) -> None:
+    recs = _records(out)
+    assert sorted(recs) == [0, 1, 2]
+    assert recs[1]["status"] == "failed" and recs[1]["error"] == TIMED_OUT
+    assert LIMIT <= recs[1]["elapsed_s"] < LIMIT + 30
+    for seed in (0, 2):
+        assert recs[seed]["status"] == "ok", recs[seed]["error"]
+        assert recs[seed]["summary"]["complete"] and recs[seed]["summary"]["t_final"] == 3.0
+    table = pd.read_parquet(out / "results.parquet").set_index("seed")
+    assert table.loc[1, "status"] == "failed" and table.loc[1, "error"] == TIMED_OUT
+    assert (table.loc[[0, 2], "status"] == "ok").all()
+    pids = _stuck_pids(policies)
+    assert pids and not any(_alive(pid) for pid in pids)  # the stuck process is gone
+
+
+# --------------------------------------------------------------------- the time limit
+
+
+class Cluster:
+    """A `dask scheduler` and one `dask worker` as subprocesses on 127.0.0.1 (free ports)."""
+
+    def __init__(self, root: Path, env: dict[str, str]) -> None:
+        self.procs: list[subprocess.Popen[str]] = []
+        self.env = {**env, "NUMBA_NUM_THREADS": "1", "DASK_LOGGING__DISTRIBUTED": "error"}
+        file = root / "scheduler.json"
+        self._start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                    "--scheduler-file", str(file))  # fmt: skip
+        _wait_for(lambda: file.is_file() and "address" in file.read_text(), 60, "the scheduler")
+        self.address: str = json.loads(file.read_text())["address"]
+        self._start("worker", self.address, "--host", "127.0.0.1", "--nthreads", "1",
+                    "--no-nanny", "--no-dashboard")  # fmt: skip
+
+    def _start(self, *args: str) -> None:
+        self.procs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "dask", *args],  # = `dask scheduler`, `dask worker`
+                env=self.env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                text=True,
+                start_new_session=True,
+            )
+        )
+
+    def close(self) -> None:
+        for proc in reversed(self.procs):
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+
+
+@pytest.mark.parametrize(
+    ("where", "policy"),
+    [("synchronous", "Sleeps"), ("local", "Sleeps"), ("dask", "Spins")],
+    ids=["synchronous", "local-cluster", "dask-worker"],
+)
+def test_a_run_stuck_in_its_step_is_stopped_at_the_limit_and_the_others_run(
+    tmp_path: Path, policies: Path, where: str, policy: str
+) -> None:
+    """Seed 1 sleeps (or spins) inside its first step: with --run-timeout it is killed at the
+    limit and recorded as failed with the reason, seeds 0 and 2 run ok, the account counts
+    it, and the process that was stuck is gone. Without the limit the sweep took an hour."""
+    f = _sweep_file(tmp_path / "s.toml", f"stuck:{policy}", [0, 1, 2])
+    out = tmp_path / "out"
+    args = ["sweep", str(f), "--out", str(out), "--run-timeout", str(LIMIT), "--quiet"]
+    cluster = None
+    try:
+        if where == "synchronous":
+            args += ["--scheduler", "synchronous"]
+        elif where == "local":
+            args += ["--workers", "1"]
+        else:
+            cluster = Cluster(tmp_path, _env(policies))
+            args += ["--scheduler", cluster.address, "--worker-timeout", "60"]
+        started = time.monotonic()
+        res = _run(policies, args)
+        wall = time.monotonic() - started
+    finally:
+        if cluster is not None:
+            cluster.close()
+    assert res.returncode == 1, res  # a failed run: exit status 1
+    assert wall < WALL, wall
+    assert "3 runs: 2 ok, 1 failed, 0 not run" in res.stdout, res.stdout
+    assert "Traceback" not in res.stderr, res.stderr
+    _assert_seed_1_timed_out(out, policies)
+
+
+def test_a_compare_with_a_stuck_policy_finishes_and_counts_the_failure(
+    tmp_path: Path, policies: Path
+) -> None:
+    """The case of the issue: a sleeping policy held a compare for 10+ minutes."""
+    out = tmp_path / "cmp"
+    args = ["compare", "paper", "--policies", "stuck:Sleeps", "--seeds", "3"]
+    args += [f"--set={s}" for s in SHORT]
+    args += ["--out", str(out), "--scheduler", "synchronous", "--quiet", "--no-figures"]
+    started = time.monotonic()
+    res = _run(policies, [*args, "--run-timeout", str(LIMIT)])
+    assert time.monotonic() - started < WALL
+    assert res.returncode == 1, res
+    assert "3 runs: 2 ok, 1 failed, 0 not run" in res.stdout, res.stdout
+    _assert_seed_1_timed_out(out, policies)
+    row = pd.read_parquet(out / "compare.parquet").set_index("policy").loc["stuck:Sleeps"]
+    assert (row["runs"], row["ok"], row["failed"]) == (3, 2, 1)
+    assert f"1 run(s): {TIMED_OUT}" in (out / "compare.md").read_text()
+    assert json.loads((out / "compare.json").read_text())["run_timeout"] == LIMIT
+
+
+def test_the_python_api_takes_the_limit(tmp_path: Path, policies: Path) -> None:
+    """anisocov.sweep(..., run_timeout=): the same, from Python (the child process imports the
+    user's module through this process's sys.path)."""
+    spec = {"set": [*SHORT, 'policy.name="stuck:Spins"'], "seeds": [0, 1, 2]}
+    started = time.monotonic()
+    table = sweep(spec, tmp_path / "out", scheduler="synchronous", run_timeout=LIMIT)
+    assert time.monotonic() - started < WALL
+    assert table.attrs["sweep"]["failed"] == 1 and table.attrs["sweep"]["not_run"] == 0
+    _assert_seed_1_timed_out(tmp_path / "out", policies)
+
+
+def test_a_run_whose_process_dies_is_a_failed_row_and_the_sweep_goes_on(
+    tmp_path: Path, policies: Path
+) -> None:
+    """Under a limit a run that kills its own process (a crash, the OOM killer) takes only its
+    child with it: a failed row saying so, and the next run in a new child."""
+    spec = {"set": [*SHORT, 'policy.name="stuck:Dies"'], "seeds": [0, 1, 2]}
+    table = sweep(spec, tmp_path / "out", scheduler="synchronous", run_timeout=LIMIT)
+    recs = _records(tmp_path / "out")
+    assert recs[1]["status"] == "failed"
+    assert recs[1]["error"] == (
+        "RunProcessError: the run's process ended before its answer (killed by SIGKILL)"
+    )
+    assert recs[0]["status"] == recs[2]["status"] == "ok"
+    assert recs[0]["pid"] != recs[2]["pid"]  # the one that died was replaced
+    assert table.attrs["sweep"]["failed"] == 1
+
+
+def test_sigterm_stops_a_sweep_whose_run_is_stuck(tmp_path: Path, policies: Path) -> None:
+    """SIGTERM (as `timeout`, systemd or Kubernetes send) while a run sleeps inside its step:
+    the sweep answers within seconds with exit status 143, the stuck run is not recorded and
+    its process is gone; the run done before it is kept."""
+    _stuck_pids(policies)  # none left by an earlier test
+    f = _sweep_file(tmp_path / "s.toml", "stuck:Sleeps", [0, 1, 2])
+    out = tmp_path / "out"
+    args = ["sweep", str(f), "--out", str(out), "--scheduler", "synchronous", "--quiet"]
+    proc = _spawn(policies, [*args, "--run-timeout", "600"])
+    try:
+        _wait_for(lambda: list(policies.glob("stuck-*.pid")), 60, "the stuck run")
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        sent = time.monotonic()
+        stdout, stderr = proc.communicate(timeout=30)
+        answered = time.monotonic() - sent
+    finally:
+        _kill(proc)
+    assert proc.returncode == 143, (stdout, stderr)
+    assert answered < 10, answered
+    assert "3 runs: 1 ok, 0 failed, 2 not run" in stdout, stdout
+    assert sorted(_records(out)) == [0]
+    pids = _stuck_pids(policies)
+    assert pids and not any(_alive(pid) for pid in pids)
+
+
+def _comparable(rec: dict[str, Any]) -> dict[str, Any]:
+    summary = {k: v for k, v in rec["summary"].items() if k != "wall_time_s"}
+    return {"summary": summary, "curve": rec["curve"], "safety_radius": rec["safety_radius"]}
+
+
+def test_a_run_under_a_limit_gives_the_same_result_bit_for_bit(tmp_path: Path) -> None:
+    """In its child process a run computes exactly what it computes in the sweep's process:
+    the same records (but the wall time) and the same result.nc, variable by variable."""
+    from anisocov.result import load_result
+
+    spec = {"set": SHORT, "seeds": [0, 3]}
+    here = sweep(spec, tmp_path / "here", scheduler="synchronous", keep_results=True)
+    child = sweep(
+        spec, tmp_path / "child", scheduler="synchronous", keep_results=True, run_timeout=300
+    )
+    assert (here["status"] == "ok").all() and (child["status"] == "ok").all()
+    for rid in here["run_id"]:
+        a = json.loads((tmp_path / "here" / "runs" / f"{rid}.json").read_text())
+        b = json.loads((tmp_path / "child" / "runs" / f"{rid}.json").read_text())
+        assert b["pid"] != os.getpid() and a["pid"] == os.getpid()  # it did run elsewhere
+        assert _comparable(a) == _comparable(b)
+        da = load_result(tmp_path / "here" / "results" / rid)
+        db = load_result(tmp_path / "child" / "results" / rid)
+        assert set(da.data_vars) == set(db.data_vars)
+        for v in da.data_vars:
+            assert np.array_equal(da[v].values, db[v].values, equal_nan=da[v].dtype.kind == "f")
+    pd.testing.assert_frame_equal(
+        here.drop(columns=["wall_time_s"]), child.drop(columns=["wall_time_s"])
+    )
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "1e999", "-inf"])
+def test_a_bad_run_timeout_is_refused_before_anything_is_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], value: str
+) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text(f"set = {json.dumps(SHORT)}\n")
+    out = tmp_path / "out"
+    for args in (
+        ["sweep", str(f), "--out", str(out), "--scheduler", "synchronous"],
+        ["compare", "paper", "--policies", "paper", "--seeds", "1", "--out", str(out)],
+    ):
+        assert main([*args, f"--run-timeout={value}"]) == 2
+        cap = capsys.readouterr()
+        lines = cap.err.splitlines()
+        assert cap.out == "" and len(lines) == 1, cap.err
+        assert lines[0].startswith("anisocov: error: --run-timeout must be a finite number")
+        assert f"> 0, got {float(value)!r}" in lines[0]
+        assert not out.exists()
+    for bad in (0, -1.0, math.nan, math.inf, True, "10"):
+        with pytest.raises(SweepError, match="run-timeout must be a finite number of seconds"):
+            run_sweep({"set": SHORT}, out, scheduler="synchronous", run_timeout=bad)  # type: ignore[arg-type]
+        assert not out.exists()
 
 
 # ------------------------------------------------------------------------------ --workers

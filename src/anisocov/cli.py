@@ -208,6 +208,15 @@ def _parser() -> argparse.ArgumentParser:
         help="wait this long for a cluster's first worker, and let a cluster go this long "
         "without workers, before the sweep stops (default: 60)",
     )
+    swp.add_argument(
+        "--run-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="stop a run that takes longer than this (wall time) and record it as failed; "
+        "each run is then done in a child process that is killed at the deadline "
+        "(default: no limit)",
+    )
     swp.add_argument("--quiet", action="store_true", help="no progress bar")
 
     rep = sub.add_parser("sweep-report", help="figures and a markdown table of a sweep's results")
@@ -276,6 +285,14 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="SECONDS",
         help="as `anisocov sweep` (default: 60)",
+    )
+    cmp.add_argument(
+        "--run-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="as `anisocov sweep`: stop a run that takes longer and record it as failed "
+        "(default: no limit)",
     )
     cmp.add_argument("--no-figures", action="store_true", help="the tables only")
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -891,6 +908,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         WORKER_TIMEOUT_S,
         SweepInterrupted,
         SweepOutcome,
+        check_run_timeout,
         check_workers,
         run_sweep,
     )
@@ -901,6 +919,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     timeout = WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout
     if not 0 < timeout < math.inf:
         raise UsageError(f"--worker-timeout must be a positive number of seconds, got {timeout}")
+    run_timeout = check_run_timeout(args.run_timeout)
     out = args.out if args.out is not None else Path("out") / f"sweep-{args.sweep_file.stem}"
 
     def report(done: SweepOutcome) -> None:
@@ -922,6 +941,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             overwrite=args.overwrite,
             worker_timeout=timeout,
+            run_timeout=run_timeout,
         )
     except SweepInterrupted as stop:
         report(stop.outcome)
@@ -970,6 +990,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         WORKER_TIMEOUT_S,
         SweepInterrupted,
         SweepOutcome,
+        check_run_timeout,
         check_workers,
     )
 
@@ -979,6 +1000,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     timeout = WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout
     if not 0 < timeout < math.inf:
         raise UsageError(f"--worker-timeout must be a positive number of seconds, got {timeout}")
+    run_timeout = check_run_timeout(args.run_timeout)
     seeds = _seeds_arg(args.seeds)
     policies = args.policies if args.policies is not None else ",".join(DEFAULT_POLICIES)
     out = args.out if args.out is not None else Path("out") / f"compare-{Path(args.scenario).stem}"
@@ -1005,6 +1027,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             worker_timeout=timeout,
             figures=not args.no_figures,
+            run_timeout=run_timeout,
         )
     except SweepInterrupted as stop:
         report(stop.outcome)

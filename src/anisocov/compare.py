@@ -547,6 +547,7 @@ def run_compare(
     curve_step: float = 1.0,
     figures: bool = True,
     bound_for: BoundFor | str | None = "default",
+    run_timeout: float | None = None,
 ) -> CompareOutcome:
     """Run (or resume) a compare into `out`; see `compare` for the arguments. Raises
     CompareError/ScenarioError for bad input (nothing written) and sweep.SweepInterrupted
@@ -554,6 +555,7 @@ def run_compare(
     from .sweep import (
         WORKER_TIMEOUT_S,
         SweepInterrupted,
+        check_run_timeout,
         check_workers,
         hold_out,
         run_sweep,
@@ -562,6 +564,7 @@ def run_compare(
     if isinstance(bound_for, str) and bound_for != "default":
         raise CompareError(f"bound_for must be a callable, None or 'default', got {bound_for!r}")
     check_workers(workers)
+    timeout = check_run_timeout(run_timeout)
     spec, limits, names, scenarios = plan_compare(
         scenario, policies, seeds, overrides, max_speed, max_turn_rate, curve_step
     )
@@ -584,6 +587,7 @@ def run_compare(
                 progress=progress,
                 overwrite=overwrite,
                 worker_timeout=WORKER_TIMEOUT_S if worker_timeout is None else worker_timeout,
+                run_timeout=timeout,
                 _locked=True,
             )
         except SweepInterrupted:
@@ -606,6 +610,7 @@ def run_compare(
                 "turn_source": limits.turn_source,
             },
             "account": done.account(),
+            "run_timeout": timeout,
             "bound": None if bound is None else f"{bound.__module__}.{bound.__qualname__}",
             "failed_errors": failed["error"].value_counts().to_dict() if len(failed) else {},
             "anisocov_version": __version__,
@@ -706,6 +711,7 @@ def compare(
     curve_step: float = 1.0,
     figures: bool = True,
     bound_for: BoundFor | str | None = "default",
+    run_timeout: float | None = None,
 ) -> pd.DataFrame:
     """Run every policy x seed of a scenario and return the per-policy table (docs/compare.md).
 
@@ -716,7 +722,8 @@ def compare(
     else the paper's coverage-mode bounds, see `common_limits`); scheduler, workers,
     retry_failed, progress, overwrite, worker_timeout: as `anisocov.sweep`; curve_step: the
     covered-fraction curves' step [s]; figures: write the figures; bound_for: setup ->
-    CoverageBound (default `anisocov.bound.bound_for`; None: no eta).
+    CoverageBound (default `anisocov.bound.bound_for`; None: no eta); run_timeout: the most
+    seconds one run may take, as `anisocov.sweep` (None: no limit).
 
     Returns one row per policy; `attrs["compare"]` holds the limits and the run account. The
     per-run table with t_lb and eta is `run_compare(...).runs` (and compare_runs.parquet).
@@ -738,6 +745,7 @@ def compare(
         curve_step,
         figures,
         bound_for,
+        run_timeout,
     )
     table: pd.DataFrame = outcome.table
     table.attrs["compare"] = {k: v for k, v in outcome.meta.items() if k != "figures"}

@@ -44,6 +44,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from . import deadline
 from .outdir import OutdirError, _lock_outdir
 from .scenario import (
     ScenarioError,
@@ -147,7 +148,8 @@ def make_plan(spec: SweepSpec, root: Path | None = None) -> Plan:
 
 @dataclass(frozen=True)
 class RunTask:
-    """What a worker needs for one run (small, picklable)."""
+    """What a worker needs for one run (small, picklable). timeout: the run's wall-time limit
+    [s] (`--run-timeout`; None: none), see `execute_limited`."""
 
     run_id: str
     config: int
@@ -155,6 +157,7 @@ class RunTask:
     scenario: dict[str, Any]
     curve_step: float
     result_dir: str | None = None
+    timeout: float | None = None
 
 
 def _curve(ds: Any, step: float) -> dict[str, list[float]]:
@@ -228,9 +231,13 @@ class _RunInterrupted(KeyboardInterrupt):
         super().__init__(signal.Signals(signum).name)
         self.signum = signum
 
+    def __reduce__(self) -> tuple[type[_RunInterrupted], tuple[int]]:  # from a child process
+        return type(self), (self.signum,)
+
 
 def _failed_record(task: RunTask, err: BaseException) -> dict[str, Any]:
-    """The record of a run whose task itself failed (a worker died, a pickling error)."""
+    """The record of a run whose task itself failed (a worker died, a pickling error, a run
+    stopped at its time limit)."""
     return {
         "run_id": task.run_id,
         "config": task.config,
@@ -242,6 +249,40 @@ def _failed_record(task: RunTask, err: BaseException) -> dict[str, Any]:
         "curve": None,
         "finished_at": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
     }
+
+
+class RunTimeoutError(Exception):
+    """A run that did not finish within its time limit (`--run-timeout`); it was killed."""
+
+
+class RunProcessError(Exception):
+    """The process of a run under a time limit could not start, or ended without its record."""
+
+
+_CHILD_PRELOAD = ("anisocov.sweep", "anisocov.simulation", "anisocov.result")
+"""What a run's child process imports before the clock of its first run starts."""
+
+
+def execute_limited(task: RunTask) -> dict[str, Any]:
+    """`execute(task)` in a child process of this thread, killed when it takes longer than
+    `task.timeout` seconds (`deadline.call`: a run stuck inside one step cannot be stopped in
+    the process that runs it). A run over its limit, or whose process died, is recorded as
+    failed with its reason; the record of any other run is the one `execute` gives, bit for
+    bit. Never raises for a failing run."""
+    assert task.timeout is not None
+    started = time.perf_counter()
+    try:
+        rec: dict[str, Any] = deadline.call(execute, task, task.timeout, _CHILD_PRELOAD)
+        return rec
+    except deadline.DeadlineExceeded as stop:
+        err: Exception = RunTimeoutError(f"run timed out after {task.timeout:g} s (--run-timeout)")
+        pid = stop.pid
+    except deadline.ChildFailed as stop:
+        err, pid = RunProcessError(f"the run's process {stop}"), stop.pid
+    rec = _failed_record(task, err)
+    rec.update(host=socket.gethostname(), pid=pid, elapsed_s=time.perf_counter() - started)
+    log.info("run %s failed: %s", task.run_id, rec["error"])
+    return rec
 
 
 # ---------------------------------------------------------------------------------- running
@@ -353,6 +394,23 @@ def check_workers(workers: int | None) -> None:
         )
 
 
+def check_run_timeout(run_timeout: float | None) -> float | None:
+    """None (no limit), or a finite number of seconds > 0 (as a float)."""
+    if run_timeout is None:
+        return None
+    if (
+        isinstance(run_timeout, bool)
+        or not isinstance(run_timeout, int | float)
+        or not 0 < run_timeout < math.inf
+    ):
+        raise SweepError(
+            f"--run-timeout must be a finite number of seconds > 0, got {run_timeout!r}"
+        )
+    if os.name != "posix":  # pragma: no cover - deadline needs select on pipes, process groups
+        raise SweepError("--run-timeout needs a POSIX system (Linux, macOS)")
+    return float(run_timeout)
+
+
 def _check_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a directory")
@@ -425,7 +483,7 @@ def _remove_empty(dirs: list[Path]) -> None:
 
 def _iter_local(tasks: list[RunTask]) -> Iterator[dict[str, Any]]:
     for task in tasks:
-        yield execute(task)
+        yield execute(task) if task.timeout is None else execute_limited(task)
 
 
 def _n_workers(client: Any) -> int:
@@ -446,7 +504,8 @@ def _iter_dask(
 
     def submit() -> None:
         for task in itertools.islice(queue, max(0, IN_FLIGHT - len(pending))):
-            pending[client.submit(execute, task, pure=False)] = task
+            run = execute if task.timeout is None else execute_limited
+            pending[client.submit(run, task, pure=False)] = task
 
     try:
         submit()
@@ -621,6 +680,7 @@ def run_sweep(
     progress: bool | Callable[[SweepProgress], None] = False,
     overwrite: bool = False,
     worker_timeout: float = WORKER_TIMEOUT_S,
+    run_timeout: float | None = None,
     *,
     _locked: bool = False,
 ) -> SweepOutcome:
@@ -642,6 +702,7 @@ def run_sweep(
         raise SweepError(
             f"worker timeout must be a positive number of seconds, got {worker_timeout}"
         )
+    timeout = check_run_timeout(run_timeout)
     out = Path(out)
     _check_out(out)
     plan = make_plan(spec, root)
@@ -652,7 +713,7 @@ def run_sweep(
             hold_out(out, held)
         return _run_plan(
             t0, spec, plan, plan_json, out, replace, scheduler, workers, keep_results,
-            retry_failed, progress, worker_timeout,
+            retry_failed, progress, worker_timeout, timeout,
         )  # fmt: skip
 
 
@@ -669,6 +730,7 @@ def _run_plan(
     retry_failed: bool,
     progress: bool | Callable[[SweepProgress], None],
     worker_timeout: float,
+    run_timeout: float | None,
 ) -> SweepOutcome:
     """`run_sweep` once everything is checked and `out` is held."""
     _make_out(out)  # fails here, before anything runs, when out is not writable
@@ -688,6 +750,7 @@ def _run_plan(
             plan.scenarios[c],
             spec.curve_step,
             str(result_root / rid) if kept is None or seed in kept else None,
+            run_timeout,
         )
         for rid, c, seed in plan.runs
         if rid not in records
@@ -707,6 +770,8 @@ def _run_plan(
                 stack.enter_context(_quiet_distributed())
                 client, closers, description = _connect(scheduler, workers, worker_timeout)
                 stack.callback(_close_all, closers)
+            elif todo and run_timeout is not None:  # the runs' child process ends with the sweep
+                stack.callback(deadline.close_child)
             if progress is True:  # after the cluster is up: a failed start prints one line
                 callback, bar = _tqdm_progress(prog.total, prog.reused)
                 stack.callback(bar.close)
@@ -787,6 +852,7 @@ def sweep(
     progress: bool | Callable[[SweepProgress], None] = False,
     overwrite: bool = False,
     worker_timeout: float = WORKER_TIMEOUT_S,
+    run_timeout: float | None = None,
 ) -> pd.DataFrame:
     """Run a parameter sweep and return its table, one row per run (docs/sweeps.md).
 
@@ -801,6 +867,9 @@ def sweep(
     stderr, or a callable given a `SweepProgress` after every run. overwrite: replace a
     different sweep found in `out` (otherwise refused). worker_timeout: seconds to wait for a
     cluster's first worker, and that a cluster may go without workers, before the sweep stops.
+    run_timeout: the most seconds of wall time one run may take (None: no limit); a run over
+    it is killed (with a limit every run is done in a child process, `execute_limited`) and
+    recorded as failed, "RunTimeoutError: run timed out after ... s (--run-timeout)".
 
     The table has a row per run recorded; `table.attrs["sweep"]` counts them, and "not_run"
     with "stopped" (the reason) says what a lost cluster left undone. Ctrl-C raises
@@ -816,6 +885,7 @@ def sweep(
         progress,
         overwrite,
         worker_timeout,
+        run_timeout,
     )
     if outcome.stopped:
         log.warning(
@@ -844,6 +914,7 @@ __all__ = [
     "SweepOutcome",
     "SweepProgress",
     "SweepSpec",
+    "check_run_timeout",
     "check_workers",
     "describe_configuration",
     "load_sweep",
