@@ -38,9 +38,10 @@ SHORT = ["simulation.duration=3", "domain.cell=0.5", "simulation.checkpoints=[1,
 LIMIT = 10  # [s] --run-timeout of the tests: a run here takes about 1 s (3 in a new process)
 WALL = 120  # [s] what a sweep with one stuck run may take at most (the stuck run: 3600 s)
 
-# user code is run only when the command line asks for it (issue 24, item 5): the opt-in that
-# a "module:Class" policy needs, if any, goes here, and every command below gets it
-USER_CODE_FLAGS: list[str] = []
+# user code is run only when the caller asks for it (issue 24, item 5): the opt-in that a
+# "module:Class" policy needs, if any, goes here, and every command and call below gets it
+USER_CODE_FLAGS: list[str] = []  # on the command line, e.g. ["--trust-code"]
+USER_CODE_KW: dict[str, Any] = {}  # to Simulation, sweep, e.g. {"trust_code": True}
 
 POLICIES = '''
 import os, signal, time
@@ -118,7 +119,8 @@ def policies(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
         from anisocov.scenario import load_scenario
         from anisocov.simulation import Simulation
 
-        Simulation(load_scenario("paper", [*SHORT, 'policy.name="stuck:Sleeps"']), 0).run()
+        scn = load_scenario("paper", [*SHORT, 'policy.name="stuck:Sleeps"'])
+        Simulation(scn, 0, **USER_CODE_KW).run()
         yield where
     finally:
         sys.path.remove(str(where))
@@ -317,7 +319,9 @@ def test_the_python_api_takes_the_limit(tmp_path: Path, policies: Path) -> None:
     user's module through this process's sys.path)."""
     spec = {"set": [*SHORT, 'policy.name="stuck:Spins"'], "seeds": [0, 1, 2]}
     started = time.monotonic()
-    table = sweep(spec, tmp_path / "out", scheduler="synchronous", run_timeout=LIMIT)
+    table = sweep(
+        spec, tmp_path / "out", scheduler="synchronous", run_timeout=LIMIT, **USER_CODE_KW
+    )
     assert time.monotonic() - started < WALL
     assert table.attrs["sweep"]["failed"] == 1 and table.attrs["sweep"]["not_run"] == 0
     _assert_seed_1_timed_out(tmp_path / "out", policies)
@@ -329,7 +333,9 @@ def test_a_run_whose_process_dies_is_a_failed_row_and_the_sweep_goes_on(
     """Under a limit a run that kills its own process (a crash, the OOM killer) takes only its
     child with it: a failed row saying so, and the next run in a new child."""
     spec = {"set": [*SHORT, 'policy.name="stuck:Dies"'], "seeds": [0, 1, 2]}
-    table = sweep(spec, tmp_path / "out", scheduler="synchronous", run_timeout=LIMIT)
+    table = sweep(
+        spec, tmp_path / "out", scheduler="synchronous", run_timeout=LIMIT, **USER_CODE_KW
+    )
     recs = _records(tmp_path / "out")
     assert recs[1]["status"] == "failed"
     assert recs[1]["error"] == (
@@ -511,7 +517,7 @@ def test_the_python_api_is_refused_while_a_sweep_holds_the_directory(
     try:
         _wait_for(lambda: (out / "sweep.json").is_file(), 60, "the first to start")
         with pytest.raises(SweepError, match="is in use by another anisocov run"):
-            sweep(f, out, scheduler="synchronous")
+            sweep(f, out, scheduler="synchronous", **USER_CODE_KW)
         assert first.poll() is None, "the first ended before the second was checked"
         first.communicate(timeout=120)
     finally:
