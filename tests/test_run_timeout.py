@@ -490,14 +490,14 @@ def test_a_second_sweep_or_compare_into_the_same_out_is_refused_while_the_first_
     try:
         _wait_for(lambda: (out / "sweep.json").is_file(), 60, "the first to start")
         second = _run(policies, args, timeout=60)
+        assert second.returncode == 2, second  # (it ran the same runs beside the first)
+        line = _one_error_line(second)
+        assert f"--out {out} is in use by another anisocov run" in line, line
+        assert second.stdout == ""
         assert first.poll() is None, "the first ended before the second was checked"
         stdout, stderr = first.communicate(timeout=120)
     finally:
         _kill(first)
-    assert second.returncode == 2, second
-    line = _one_error_line(second)
-    assert f"--out {out} is in use by another anisocov run" in line, line
-    assert second.stdout == ""
     assert first.returncode == 0, (stdout, stderr)
     assert "2 runs: 2 ok, 0 failed, 0 not run (2 run now, 0 found done" in stdout
     recs = _records(out)
