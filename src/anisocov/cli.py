@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 from ._version import __version__
 from .atomic import PROBE
+from .outdir import _IN_USE, OutdirError, _in_use, _lock_outdir
 
 if TYPE_CHECKING:  # the commands import what they need, so that --help answers at once
     from .scenario import Scenario, ScenarioError
@@ -218,6 +219,15 @@ def _parser() -> argparse.ArgumentParser:
         help="wait this long for a cluster's first worker, and let a cluster go this long "
         "without workers, before the sweep stops (default: 60)",
     )
+    swp.add_argument(
+        "--run-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="stop a run that takes longer than this (wall time) and record it as failed; "
+        "each run is then done in a child process that is killed at the deadline "
+        "(default: no limit)",
+    )
     swp.add_argument("--quiet", action="store_true", help="no progress bar")
 
     rep = sub.add_parser("sweep-report", help="figures and a markdown table of a sweep's results")
@@ -287,6 +297,14 @@ def _parser() -> argparse.ArgumentParser:
         metavar="SECONDS",
         help="as `anisocov sweep` (default: 60)",
     )
+    cmp.add_argument(
+        "--run-timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="as `anisocov sweep`: stop a run that takes longer and record it as failed "
+        "(default: no limit)",
+    )
     cmp.add_argument("--no-figures", action="store_true", help="the tables only")
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
     return ap
@@ -313,8 +331,6 @@ def _check_outdir(out: Path, overwrite: bool, locked: bool = False) -> None:
         )
 
 
-LOCK_NAME = ".anisocov.lock"
-"""Lock file of the run that writes into a directory (flock; removed when the run ends)."""
 MAX_SEED = 2**63 - 1  # the NetCDF `seed` attribute is a signed 64-bit integer
 _MARGIN = 4 * 2**20  # bytes for figures and file overheads in the free-space check
 
@@ -328,62 +344,6 @@ def _run_files() -> list[str]:
     names = ["result.nc", "summary.json", CHECKPOINT_NAME, "coverage.gif", "coverage.mp4"]
     names += [VIEW_FILE, FRAMES_FILE]
     return names + list(FIGURE_FILES.values())
-
-
-_IN_USE = "--out {out} is in use by another anisocov run; wait for it to end or choose another"
-
-
-def _in_use(out: Path) -> bool:
-    """Whether another process holds the lock of `out` (see `_lock_outdir`)."""
-    try:
-        import fcntl
-
-        fd = os.open(out / LOCK_NAME, os.O_RDONLY)
-    except (ImportError, OSError):
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    except OSError:  # a file system without locks
-        return False
-    finally:
-        os.close(fd)  # also releases a lock taken here
-    return False
-
-
-def _lock_outdir(out: Path, stack: contextlib.ExitStack) -> None:
-    """Create `out` and hold an exclusive lock on it until `stack` closes; a second run into the
-    same directory is refused (UsageError) instead of replacing the first one's files. A
-    directory made here and left empty (a refused run) is removed again."""
-    if not out.exists():
-
-        def remove_if_empty() -> None:
-            with contextlib.suppress(OSError):
-                out.rmdir()
-
-        stack.callback(remove_if_empty)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o666)
-    except OSError as err:
-        raise UsageError(f"--out {out} is not writable: {err.strerror or err}") from None
-    try:
-        import fcntl
-
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise UsageError(_IN_USE.format(out=out)) from None
-    except (ImportError, OSError) as err:  # no flock here (platform, file system)
-        log.warning("cannot lock %s (%s): another run could write into it too", out, err)
-
-    def release() -> None:
-        with contextlib.suppress(OSError):
-            (out / LOCK_NAME).unlink()  # while still locked, then let go
-        os.close(fd)
-
-    stack.callback(release)
 
 
 def _remove_leftovers(out: Path) -> None:
@@ -998,15 +958,22 @@ def cmd_figure(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     import math
 
-    from .sweep import WORKER_TIMEOUT_S, SweepInterrupted, SweepOutcome, run_sweep
+    from .sweep import (
+        WORKER_TIMEOUT_S,
+        SweepInterrupted,
+        SweepOutcome,
+        check_run_timeout,
+        check_workers,
+        run_sweep,
+    )
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    check_workers(args.workers)
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("--workers sizes the local cluster; it cannot go with --scheduler")
     timeout = WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout
     if not 0 < timeout < math.inf:
         raise UsageError(f"--worker-timeout must be a positive number of seconds, got {timeout}")
+    run_timeout = check_run_timeout(args.run_timeout)
     out = args.out if args.out is not None else Path("out") / f"sweep-{args.sweep_file.stem}"
 
     def report(done: SweepOutcome) -> None:
@@ -1028,6 +995,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             overwrite=args.overwrite,
             worker_timeout=timeout,
+            run_timeout=run_timeout,
         )
     except SweepInterrupted as stop:
         report(stop.outcome)
@@ -1072,15 +1040,21 @@ def _seeds_arg(text: str) -> int | list[int]:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from .compare import DEFAULT_POLICIES, run_compare
-    from .sweep import WORKER_TIMEOUT_S, SweepInterrupted, SweepOutcome
+    from .sweep import (
+        WORKER_TIMEOUT_S,
+        SweepInterrupted,
+        SweepOutcome,
+        check_run_timeout,
+        check_workers,
+    )
 
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    check_workers(args.workers)
     if args.workers is not None and args.scheduler is not None:
         raise UsageError("--workers sizes the local cluster; it cannot go with --scheduler")
     timeout = WORKER_TIMEOUT_S if args.worker_timeout is None else args.worker_timeout
     if not 0 < timeout < math.inf:
         raise UsageError(f"--worker-timeout must be a positive number of seconds, got {timeout}")
+    run_timeout = check_run_timeout(args.run_timeout)
     seeds = _seeds_arg(args.seeds)
     policies = args.policies if args.policies is not None else ",".join(DEFAULT_POLICIES)
     out = args.out if args.out is not None else Path("out") / f"compare-{Path(args.scenario).stem}"
@@ -1107,6 +1081,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             worker_timeout=timeout,
             figures=not args.no_figures,
+            run_timeout=run_timeout,
         )
     except SweepInterrupted as stop:
         report(stop.outcome)
@@ -1190,7 +1165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = _parser().parse_args(argv)
             return COMMANDS[args.command](args)
     except Exception as err:
-        if not (isinstance(err, UsageError) or _is_scenario_error(err)):
+        if not (isinstance(err, UsageError | OutdirError) or _is_scenario_error(err)):
             raise
         one_line = " ".join(str(err).splitlines())
         print(f"anisocov: error: {one_line}", file=sys.stderr)

@@ -44,6 +44,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from . import deadline
+from .outdir import OutdirError, _lock_outdir
 from .scenario import (
     ScenarioError,
     apply_overrides,
@@ -81,6 +83,7 @@ WORKER_TIMEOUT_S = 60.0  # a cluster without workers for this long stops the swe
 IN_FLIGHT = 1024  # runs submitted to a cluster at a time (the rest wait in the plan)
 POLL_S = 1.0  # how often a waiting sweep checks on its cluster
 CLOSE_TIMEOUT_S = 10.0
+WORKERS_PER_CPU = 4  # the largest local cluster: this many worker processes per CPU
 
 # ---------------------------------------------------------------------------------- the plan
 
@@ -145,7 +148,8 @@ def make_plan(spec: SweepSpec, root: Path | None = None) -> Plan:
 
 @dataclass(frozen=True)
 class RunTask:
-    """What a worker needs for one run (small, picklable)."""
+    """What a worker needs for one run (small, picklable). timeout: the run's wall-time limit
+    [s] (`--run-timeout`; None: none), see `execute_limited`."""
 
     run_id: str
     config: int
@@ -153,6 +157,7 @@ class RunTask:
     scenario: dict[str, Any]
     curve_step: float
     result_dir: str | None = None
+    timeout: float | None = None
 
 
 def _curve(ds: Any, step: float) -> dict[str, list[float]]:
@@ -226,9 +231,13 @@ class _RunInterrupted(KeyboardInterrupt):
         super().__init__(signal.Signals(signum).name)
         self.signum = signum
 
+    def __reduce__(self) -> tuple[type[_RunInterrupted], tuple[int]]:  # from a child process
+        return type(self), (self.signum,)
+
 
 def _failed_record(task: RunTask, err: BaseException) -> dict[str, Any]:
-    """The record of a run whose task itself failed (a worker died, a pickling error)."""
+    """The record of a run whose task itself failed (a worker died, a pickling error, a run
+    stopped at its time limit)."""
     return {
         "run_id": task.run_id,
         "config": task.config,
@@ -240,6 +249,40 @@ def _failed_record(task: RunTask, err: BaseException) -> dict[str, Any]:
         "curve": None,
         "finished_at": datetime.now(timezone.utc).isoformat(timespec="milliseconds"),
     }
+
+
+class RunTimeoutError(Exception):
+    """A run that did not finish within its time limit (`--run-timeout`); it was killed."""
+
+
+class RunProcessError(Exception):
+    """The process of a run under a time limit could not start, or ended without its record."""
+
+
+_CHILD_PRELOAD = ("anisocov.sweep", "anisocov.simulation", "anisocov.result")
+"""What a run's child process imports before the clock of its first run starts."""
+
+
+def execute_limited(task: RunTask) -> dict[str, Any]:
+    """`execute(task)` in a child process of this thread, killed when it takes longer than
+    `task.timeout` seconds (`deadline.call`: a run stuck inside one step cannot be stopped in
+    the process that runs it). A run over its limit, or whose process died, is recorded as
+    failed with its reason; the record of any other run is the one `execute` gives, bit for
+    bit. Never raises for a failing run."""
+    assert task.timeout is not None
+    started = time.perf_counter()
+    try:
+        rec: dict[str, Any] = deadline.call(execute, task, task.timeout, _CHILD_PRELOAD)
+        return rec
+    except deadline.DeadlineExceeded as stop:
+        err: Exception = RunTimeoutError(f"run timed out after {task.timeout:g} s (--run-timeout)")
+        pid = stop.pid
+    except deadline.ChildFailed as stop:
+        err, pid = RunProcessError(f"the run's process {stop}"), stop.pid
+    rec = _failed_record(task, err)
+    rec.update(host=socket.gethostname(), pid=pid, elapsed_s=time.perf_counter() - started)
+    log.info("run %s failed: %s", task.run_id, rec["error"])
+    return rec
 
 
 # ---------------------------------------------------------------------------------- running
@@ -336,11 +379,44 @@ def _cpu_count() -> int:
         return os.cpu_count() or 1
 
 
+def check_workers(workers: int | None) -> None:
+    """Refuse a local cluster size that is not 1 ... WORKERS_PER_CPU x the CPUs this process
+    may use: every worker is a process that runs one run at a time, so more than a few per
+    CPU only divides the same CPUs (and adds a process's memory each)."""
+    if workers is None:
+        return
+    cpus = _cpu_count()
+    most = WORKERS_PER_CPU * cpus
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= most:
+        raise SweepError(
+            f"--workers must be an integer from 1 to {most} ({WORKERS_PER_CPU} per CPU; "
+            f"{cpus} CPUs here), got {workers!r}"
+        )
+
+
+def check_run_timeout(run_timeout: float | None) -> float | None:
+    """None (no limit), or a finite number of seconds > 0 (as a float)."""
+    if run_timeout is None:
+        return None
+    if (
+        isinstance(run_timeout, bool)
+        or not isinstance(run_timeout, int | float)
+        or not 0 < run_timeout < math.inf
+    ):
+        raise SweepError(
+            f"--run-timeout must be a finite number of seconds > 0, got {run_timeout!r}"
+        )
+    if os.name != "posix":  # pragma: no cover - deadline needs select on pipes, process groups
+        raise SweepError("--run-timeout needs a POSIX system (Linux, macOS)")
+    return float(run_timeout)
+
+
 def _check_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} exists and is not a directory")
-    try:
+    try:  # the lock of the process that writes into it is not a file of a sweep
         entries = [p.name for p in out.iterdir()] if out.is_dir() else []
+        entries = [name for name in entries if not name.startswith(".anisocov")]
     except OSError as err:
         raise SweepError(f"--out {out} cannot be read: {err.strerror or err}") from None
     if entries and PLAN_FILE not in entries and RUNS_DIR not in entries:
@@ -387,19 +463,16 @@ def _clear_sweep(out: Path) -> None:
         (out / name).unlink(missing_ok=True)
 
 
-def _make_out(out: Path) -> list[Path]:
-    """Create `out` and out/runs and prove them writable (a probe file), before any run is
-    computed or a cluster started; returns the directories created (deepest first)."""
-    created = [p for p in [out / RUNS_DIR, out, *out.parents] if not p.exists()]
+def _make_out(out: Path) -> None:
+    """Create out/runs and prove it writable (a probe file), before any run is computed or a
+    cluster started (`hold_out` removes what it made when the sweep does not start)."""
     try:
         (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=out / RUNS_DIR, prefix=".probe-", suffix=".tmp")
         os.close(fd)
         os.unlink(probe)
     except OSError as err:
-        _remove_empty(created)
         raise SweepError(f"--out {out} is not writable: {err.strerror or err}") from None
-    return created
 
 
 def _remove_empty(dirs: list[Path]) -> None:
@@ -410,7 +483,7 @@ def _remove_empty(dirs: list[Path]) -> None:
 
 def _iter_local(tasks: list[RunTask]) -> Iterator[dict[str, Any]]:
     for task in tasks:
-        yield execute(task)
+        yield execute(task) if task.timeout is None else execute_limited(task)
 
 
 def _n_workers(client: Any) -> int:
@@ -431,7 +504,8 @@ def _iter_dask(
 
     def submit() -> None:
         for task in itertools.islice(queue, max(0, IN_FLIGHT - len(pending))):
-            pending[client.submit(execute, task, pure=False)] = task
+            run = execute if task.timeout is None else execute_limited
+            pending[client.submit(run, task, pure=False)] = task
 
     try:
         submit()
@@ -581,6 +655,21 @@ def _kept_seeds(keep_results: bool | Collection[int]) -> frozenset[int] | None:
     return frozenset(int(s) for s in keep_results)
 
 
+def hold_out(out: Path, stack: contextlib.ExitStack) -> None:
+    """Lock `out` until `stack` closes, as `anisocov run` locks its --out
+    (`outdir._lock_outdir`): a second sweep or compare into the same directory, while this one
+    holds it, is refused (SweepError, one line) instead of writing the same records and tables
+    at the same time. The directories made here and empty when the stack closes (a start that
+    was refused or failed) are removed again."""
+    _check_out(out)
+    created = [p for p in [out / RUNS_DIR, out, *out.parents] if not p.exists()]
+    stack.callback(_remove_empty, created)  # runs after the lock's release: out is then empty
+    try:
+        _lock_outdir(out, stack)
+    except OutdirError as err:
+        raise SweepError(str(err)) from None
+
+
 def run_sweep(
     sweep_file: str | Path | dict[str, Any] | SweepSpec,
     out: str | Path,
@@ -591,9 +680,13 @@ def run_sweep(
     progress: bool | Callable[[SweepProgress], None] = False,
     overwrite: bool = False,
     worker_timeout: float = WORKER_TIMEOUT_S,
+    run_timeout: float | None = None,
+    *,
+    _locked: bool = False,
 ) -> SweepOutcome:
     """Run (or resume) a sweep into `out`; see `sweep` for the arguments. Raises
-    SweepInterrupted (a KeyboardInterrupt) after Ctrl-C, with the account."""
+    SweepInterrupted (a KeyboardInterrupt) after Ctrl-C, with the account. `_locked`: the
+    caller holds the lock of `out` (`hold_out`; compare holds it over its own files too)."""
     t0 = time.perf_counter()
     if isinstance(sweep_file, SweepSpec):
         spec, root = sweep_file, Path.cwd()
@@ -602,20 +695,45 @@ def run_sweep(
         spec, root = parse_sweep(sweep_file), Path.cwd()
     else:
         spec, root = load_sweep(sweep_file)
-    if workers is not None and workers < 1:
-        raise SweepError(f"workers must be >= 1, got {workers}")
+    check_workers(workers)
     if workers is not None and scheduler is not None:
         raise SweepError("workers applies to the local cluster only; not with a scheduler")
     if not 0 < worker_timeout < math.inf:
         raise SweepError(
             f"worker timeout must be a positive number of seconds, got {worker_timeout}"
         )
+    timeout = check_run_timeout(run_timeout)
     out = Path(out)
     _check_out(out)
     plan = make_plan(spec, root)
     plan_json = plan.to_json()
     replace = _replaces_a_sweep(out, plan_json, overwrite)
-    created = _make_out(out)  # fails here, before anything runs, when out is not writable
+    with contextlib.ExitStack() as held:
+        if not _locked:
+            hold_out(out, held)
+        return _run_plan(
+            t0, spec, plan, plan_json, out, replace, scheduler, workers, keep_results,
+            retry_failed, progress, worker_timeout, timeout,
+        )  # fmt: skip
+
+
+def _run_plan(
+    t0: float,
+    spec: SweepSpec,
+    plan: Plan,
+    plan_json: dict[str, Any],
+    out: Path,
+    replace: bool,
+    scheduler: Any,
+    workers: int | None,
+    keep_results: bool | Collection[int],
+    retry_failed: bool,
+    progress: bool | Callable[[SweepProgress], None],
+    worker_timeout: float,
+    run_timeout: float | None,
+) -> SweepOutcome:
+    """`run_sweep` once everything is checked and `out` is held."""
+    _make_out(out)  # fails here, before anything runs, when out is not writable
     runs_dir = out / RUNS_DIR
     records = {} if replace else read_records(out)
     planned = {r for r, _, _ in plan.runs}
@@ -632,6 +750,7 @@ def run_sweep(
             plan.scenarios[c],
             spec.curve_step,
             str(result_root / rid) if kept is None or seed in kept else None,
+            run_timeout,
         )
         for rid, c, seed in plan.runs
         if rid not in records
@@ -649,12 +768,10 @@ def run_sweep(
             client = None
             if todo and scheduler != "synchronous":
                 stack.enter_context(_quiet_distributed())
-                try:
-                    client, closers, description = _connect(scheduler, workers, worker_timeout)
-                except BaseException:
-                    _remove_empty(created)
-                    raise
+                client, closers, description = _connect(scheduler, workers, worker_timeout)
                 stack.callback(_close_all, closers)
+            elif todo and run_timeout is not None:  # the runs' child process ends with the sweep
+                stack.callback(deadline.close_child)
             if progress is True:  # after the cluster is up: a failed start prints one line
                 callback, bar = _tqdm_progress(prog.total, prog.reused)
                 stack.callback(bar.close)
@@ -735,6 +852,7 @@ def sweep(
     progress: bool | Callable[[SweepProgress], None] = False,
     overwrite: bool = False,
     worker_timeout: float = WORKER_TIMEOUT_S,
+    run_timeout: float | None = None,
 ) -> pd.DataFrame:
     """Run a parameter sweep and return its table, one row per run (docs/sweeps.md).
 
@@ -749,6 +867,9 @@ def sweep(
     stderr, or a callable given a `SweepProgress` after every run. overwrite: replace a
     different sweep found in `out` (otherwise refused). worker_timeout: seconds to wait for a
     cluster's first worker, and that a cluster may go without workers, before the sweep stops.
+    run_timeout: the most seconds of wall time one run may take (None: no limit); a run over
+    it is killed (with a limit every run is done in a child process, `execute_limited`) and
+    recorded as failed, "RunTimeoutError: run timed out after ... s (--run-timeout)".
 
     The table has a row per run recorded; `table.attrs["sweep"]` counts them, and "not_run"
     with "stopped" (the reason) says what a lost cluster left undone. Ctrl-C raises
@@ -764,6 +885,7 @@ def sweep(
         progress,
         overwrite,
         worker_timeout,
+        run_timeout,
     )
     if outcome.stopped:
         log.warning(
@@ -792,6 +914,8 @@ __all__ = [
     "SweepOutcome",
     "SweepProgress",
     "SweepSpec",
+    "check_run_timeout",
+    "check_workers",
     "describe_configuration",
     "load_sweep",
     "load_sweep_dir",
