@@ -387,3 +387,37 @@ def test_the_checkpoint_module_resolves_only_what_it_lists() -> None:
         for part in name.split("."):
             obj = getattr(obj, part)
         assert isinstance(obj, type) and obj.__module__ == module and obj.__qualname__ == name
+
+
+# -------------------------------------------------------------------- sweeps and compares
+
+
+def test_sweep_and_compare_refuse_code_unless_trusted_and_view_imports_none(
+    tmp_path: Path,
+) -> None:
+    """A sweep or compare whose configurations name a module is refused (one line, exit 2,
+    nothing written or imported) without --trust-code and runs with it; `anisocov view` of the
+    compare directory never imports the module its sweep.json names (it imported it before)."""
+    imported = _marker_module(tmp_path)
+    quick = [*TINY_ARGS, "--scheduler", "synchronous", "--quiet"]
+    cmp = ["compare", "paper", "--policies", "printed,markmod:Straight", "--seeds", "1",
+           "--no-figures", *quick]  # fmt: skip
+    code, err = _cli(*cmp, "--out", "cmp", cwd=tmp_path, path=tmp_path)
+    assert code == 2 and "--trust-code" in err and err.strip().count("\n") == 0, err
+    assert not imported.exists() and not (tmp_path / "cmp").exists()
+    (tmp_path / "sweep.toml").write_text(
+        'base = "paper"\nset = ["domain.cell=0.5", "simulation.duration=1"]\nseeds = [0]\n'
+        '[vary]\n"policy.name" = ["printed", "markmod:Straight"]\n'
+    )
+    swp = ["sweep", "sweep.toml", "--scheduler", "synchronous", "--quiet", "--out", "swp"]
+    code, err = _cli(*swp, cwd=tmp_path, path=tmp_path)
+    assert code == 2 and "configuration 1: policy.name = 'markmod:Straight'" in err, err
+    assert not imported.exists() and not (tmp_path / "swp").exists()
+    code, err = _cli(*swp, "--trust-code", cwd=tmp_path, path=tmp_path)
+    assert code == 0 and imported.exists(), err
+    code, err = _cli(*cmp, "--out", "cmp", "--trust-code", cwd=tmp_path, path=tmp_path)
+    assert code == 0, err
+    imported.unlink()
+    code, err = _cli("view", "cmp", cwd=tmp_path, path=tmp_path)
+    assert code == 0 and (tmp_path / "cmp" / "view.html").is_file(), err
+    assert not imported.exists()

@@ -398,7 +398,9 @@ def test_a_failing_policy_is_a_counted_failure_row(tmp_path, capsys):
     name = f"{__name__}:Exploding"
     argv = ["compare", "paper", "--policies", f"printed,{name}", "--seeds", "1"]
     argv += ["--set", "simulation.duration=3", "--out", str(out), "--scheduler", "synchronous"]
-    assert main([*argv, "--quiet", "--no-figures"]) == 1  # a failed run: exit status 1
+    assert main([*argv, "--quiet", "--no-figures"]) == 2  # names code: refused without opt-in
+    assert "--trust-code" in capsys.readouterr().err and not out.exists()
+    assert main([*argv, "--quiet", "--no-figures", "--trust-code"]) == 1  # a failed run: 1
     assert "2 runs: 1 ok, 1 failed, 0 not run" in capsys.readouterr().out
     table = pd.read_parquet(out / "compare.parquet").set_index("policy")
     assert (table.loc[name, "runs"], table.loc[name, "ok"], table.loc[name, "failed"]) == (1, 0, 1)

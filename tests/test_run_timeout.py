@@ -40,8 +40,8 @@ WALL = 120  # [s] what a sweep with one stuck run may take at most (the stuck ru
 
 # user code is run only when the caller asks for it (issue 24, item 5): the opt-in that a
 # "module:Class" policy needs, if any, goes here, and every command and call below gets it
-USER_CODE_FLAGS: list[str] = []  # on the command line, e.g. ["--trust-code"]
-USER_CODE_KW: dict[str, Any] = {}  # to Simulation, sweep, e.g. {"trust_code": True}
+USER_CODE_FLAGS: list[str] = ["--trust-code"]  # user policies run only when asked
+USER_CODE_KW: dict[str, Any] = {"trust_code": True}  # to Simulation, sweep, compare
 
 POLICIES = '''
 import os, signal, time

@@ -229,6 +229,7 @@ def _parser() -> argparse.ArgumentParser:
         "(default: no limit)",
     )
     swp.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_trust_arg(swp)
 
     rep = sub.add_parser("sweep-report", help="figures and a markdown table of a sweep's results")
     rep.add_argument("sweep_dir", type=Path, help="the --out directory of `anisocov sweep`")
@@ -307,6 +308,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     cmp.add_argument("--no-figures", action="store_true", help="the tables only")
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_trust_arg(cmp)
     return ap
 
 
@@ -996,6 +998,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             worker_timeout=timeout,
             run_timeout=run_timeout,
+            trust_code=args.trust_code,
         )
     except SweepInterrupted as stop:
         report(stop.outcome)
@@ -1082,6 +1085,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             worker_timeout=timeout,
             figures=not args.no_figures,
             run_timeout=run_timeout,
+            trust_code=args.trust_code,
         )
     except SweepInterrupted as stop:
         report(stop.outcome)

@@ -131,8 +131,9 @@ def common_limits(
 
 
 def check_policies(policies: Sequence[str] | str) -> list[str]:
-    """The policy names, checked: distinct, known (did-you-mean otherwise) and loadable."""
-    from .policies import PolicyError, check_name, policy_class
+    """The policy names, checked: distinct and known (did-you-mean otherwise); a user policy's
+    "module:Class" is checked for its form only (it is imported by the runs, with trust)."""
+    from .policies import PolicyError, check_name
 
     names = policies.split(",") if isinstance(policies, str) else list(policies)
     names = [str(n).strip() for n in names]
@@ -146,7 +147,6 @@ def check_policies(policies: Sequence[str] | str) -> list[str]:
     for n in names:
         try:
             check_name(n)
-            policy_class(n)
         except PolicyError as err:
             raise CompareError(f"--policies: {err}") from None
     return names
@@ -212,14 +212,17 @@ def _default_bound_for() -> BoundFor:
     return bound_for
 
 
-def _build_setup(scn: Scenario, seed: int) -> Any:
+def _build_setup(scn: Scenario, seed: int, trust_code: bool = False) -> Any:
     from .setup import build_setup
 
-    return build_setup(scn, seed)
+    return build_setup(scn, seed, trust_code)
 
 
 def add_efficiency(
-    runs: Any, scenarios: dict[str, dict[str, Any]], bound_for: BoundFor | None
+    runs: Any,
+    scenarios: dict[str, dict[str, Any]],
+    bound_for: BoundFor | None,
+    trust_code: bool = False,
 ) -> tuple[Any, dict[str, Any]]:
     """The per-run table with t_lb_<f> [s] and eta_<f> = t_lb(f) / T(f) for each f of
     FRACTIONS (eta 0 where the run never reached f; NaN for failed runs or without a bound),
@@ -241,7 +244,7 @@ def add_efficiency(
         key = (str(pol), int(seed))
         if key not in cache:
             scn = scenario_from_dict(scenarios[str(pol)])
-            cache[key] = bound_for(_build_setup(scn, int(seed)))
+            cache[key] = bound_for(_build_setup(scn, int(seed), trust_code))
         b = cache[key]
         bounds.setdefault(str(pol), b)
         for f in FRACTIONS:
@@ -478,6 +481,7 @@ def plan_compare(
     max_speed: float | None = None,
     max_turn_rate: float | None = None,
     curve_step: float = 1.0,
+    trust_code: bool = False,
 ) -> tuple[dict[str, Any], Limits, list[str], dict[str, dict[str, Any]]]:
     """Check everything and make the sweep: (sweep mapping, limits, policies, each policy's
     scenario mapping as the sweep runs it). Raises CompareError / ScenarioError before
@@ -487,6 +491,16 @@ def plan_compare(
 
     names = check_policies(policies)
     seed_list = check_seeds(seeds)
+    if not trust_code:
+        from .policies import TRUST_HINT, named_code
+
+        base_scn = load_scenario(
+            _base_source(scenario), [o for o in overrides if not o.startswith("policy.name")]
+        )
+        for n in names:
+            code = named_code(base_scn, n)
+            if code:
+                raise CompareError(f"--policies: {'; '.join(code)}: {TRUST_HINT}")
     overrides = list(overrides)
     given = set()
     for item in overrides:
@@ -574,6 +588,7 @@ def run_compare(
     figures: bool = True,
     bound_for: BoundFor | str | None = "default",
     run_timeout: float | None = None,
+    trust_code: bool = False,
 ) -> CompareOutcome:
     """Run (or resume) a compare into `out`; see `compare` for the arguments. Raises
     CompareError/ScenarioError for bad input (nothing written) and sweep.SweepInterrupted
@@ -592,7 +607,7 @@ def run_compare(
     check_workers(workers)
     timeout = check_run_timeout(run_timeout)
     spec, limits, names, scenarios = plan_compare(
-        scenario, policies, seeds, overrides, max_speed, max_turn_rate, curve_step
+        scenario, policies, seeds, overrides, max_speed, max_turn_rate, curve_step, trust_code
     )
     seed_list = _seed_list(spec)
     bound = _default_bound_for() if isinstance(bound_for, str) else bound_for
@@ -614,6 +629,7 @@ def run_compare(
                 overwrite=overwrite,
                 worker_timeout=WORKER_TIMEOUT_S if worker_timeout is None else worker_timeout,
                 run_timeout=timeout,
+                trust_code=trust_code,
                 _locked=True,
             )
         except SweepInterrupted:
@@ -621,7 +637,7 @@ def run_compare(
                 for name in OUTPUT_FILES:
                     (where / name).unlink(missing_ok=True)
             raise
-        runs, bounds = add_efficiency(done.table, scenarios, bound)
+        runs, bounds = add_efficiency(done.table, scenarios, bound, trust_code)
         table = policy_table(runs, names, limits)
         failed = runs[runs["status"] == "failed"]
         meta: dict[str, Any] = {
@@ -644,13 +660,17 @@ def run_compare(
         outcome = CompareOutcome(table, runs, limits, done, meta=meta)
         if out is not None:
             outcome.written = _write_outputs(
-                where, outcome, scenarios, bounds, seed_list[0], figures
+                where, outcome, scenarios, bounds, seed_list[0], figures, trust_code
             )
     return outcome
 
 
 def _trajectory_datasets(
-    out: Path, runs: Any, scenarios: dict[str, dict[str, Any]], seed: int
+    out: Path,
+    runs: Any,
+    scenarios: dict[str, dict[str, Any]],
+    seed: int,
+    trust_code: bool = False,
 ) -> dict[str, Any]:
     """policy -> the dataset of its run of `seed` (DIR/results/<run_id>/result.nc, else the
     run again in this process), or the error text of a failed run."""
@@ -674,7 +694,8 @@ def _trajectory_datasets(
         from .simulation import Simulation
 
         log.info("running %s seed %d here for its trajectory panel", pol, seed)
-        data[pol] = Simulation(scenario_from_dict(scenarios[pol]), seed).run().dataset
+        scn = scenario_from_dict(scenarios[pol])
+        data[pol] = Simulation(scn, seed, trust_code=trust_code).run().dataset
     return data
 
 
@@ -685,6 +706,7 @@ def _write_outputs(
     bounds: dict[str, Any],
     seed: int,
     figures: bool,
+    trust_code: bool = False,
 ) -> list[Path]:
     from .atomic import write_text_atomic
     from .sweep_store import load_sweep_dir
@@ -699,7 +721,7 @@ def _write_outputs(
             curves,
             list(scenarios),
             bounds,
-            _trajectory_datasets(out, outcome.runs, scenarios, seed),
+            _trajectory_datasets(out, outcome.runs, scenarios, seed, trust_code),
             seed,
             FRACTIONS,
             POLICY_KEY,
@@ -738,6 +760,7 @@ def compare(
     figures: bool = True,
     bound_for: BoundFor | str | None = "default",
     run_timeout: float | None = None,
+    trust_code: bool = False,
 ) -> pd.DataFrame:
     """Run every policy x seed of a scenario and return the per-policy table (docs/compare.md).
 
@@ -749,7 +772,8 @@ def compare(
     retry_failed, progress, overwrite, worker_timeout: as `anisocov.sweep`; curve_step: the
     covered-fraction curves' step [s]; figures: write the figures; bound_for: setup ->
     CoverageBound (default `anisocov.bound.bound_for`; None: no eta); run_timeout: the most
-    seconds one run may take, as `anisocov.sweep` (None: no limit).
+    seconds one run may take, as `anisocov.sweep` (None: no limit); trust_code: policies named
+    "module:Class" (or a learned model) may be imported and run (refused otherwise).
 
     Returns one row per policy; `attrs["compare"]` holds the limits and the run account. The
     per-run table with t_lb and eta is `run_compare(...).runs` (and compare_runs.parquet).
@@ -772,6 +796,7 @@ def compare(
         figures,
         bound_for,
         run_timeout,
+        trust_code,
     )
     table: pd.DataFrame = outcome.table
     table.attrs["compare"] = {k: v for k, v in outcome.meta.items() if k != "figures"}

@@ -149,7 +149,8 @@ def make_plan(spec: SweepSpec, root: Path | None = None) -> Plan:
 @dataclass(frozen=True)
 class RunTask:
     """What a worker needs for one run (small, picklable). timeout: the run's wall-time limit
-    [s] (`--run-timeout`; None: none), see `execute_limited`."""
+    [s] (`--run-timeout`; None: none), see `execute_limited`; trust_code: the run may import
+    code its scenario names (`--trust-code`)."""
 
     run_id: str
     config: int
@@ -158,6 +159,7 @@ class RunTask:
     curve_step: float
     result_dir: str | None = None
     timeout: float | None = None
+    trust_code: bool = False
 
 
 def _curve(ds: Any, step: float) -> dict[str, list[float]]:
@@ -205,7 +207,7 @@ def execute(task: RunTask) -> dict[str, Any]:
     try:
         scn = scenario_from_dict(task.scenario)
         rec["safety_radius"] = scn.avoidance.safety_radius
-        sim = Simulation(scn, task.seed)
+        sim = Simulation(scn, task.seed, trust_code=task.trust_code)
         result = sim.run()
         if sim.interrupted:  # Ctrl-C (or SIGTERM) in this process: no record, the sweep stops
             raise _RunInterrupted(getattr(sim, "stop_signal", None) or signal.SIGINT)
@@ -681,6 +683,7 @@ def run_sweep(
     overwrite: bool = False,
     worker_timeout: float = WORKER_TIMEOUT_S,
     run_timeout: float | None = None,
+    trust_code: bool = False,
     *,
     _locked: bool = False,
 ) -> SweepOutcome:
@@ -706,6 +709,7 @@ def run_sweep(
     out = Path(out)
     _check_out(out)
     plan = make_plan(spec, root)
+    _check_trust(plan, trust_code)
     plan_json = plan.to_json()
     replace = _replaces_a_sweep(out, plan_json, overwrite)
     with contextlib.ExitStack() as held:
@@ -713,8 +717,21 @@ def run_sweep(
             hold_out(out, held)
         return _run_plan(
             t0, spec, plan, plan_json, out, replace, scheduler, workers, keep_results,
-            retry_failed, progress, worker_timeout, timeout,
+            retry_failed, progress, worker_timeout, timeout, trust_code,
         )  # fmt: skip
+
+
+def _check_trust(plan: Plan, trust_code: bool) -> None:
+    """SweepError (one line) when a configuration names code to run and the user did not pass
+    `trust_code` (`--trust-code`): nothing is imported or written."""
+    from .policies import TRUST_HINT, named_code
+
+    if trust_code:
+        return
+    for c, data in enumerate(plan.scenarios):
+        code = named_code(data)
+        if code:
+            raise SweepError(f"configuration {c}: {'; '.join(code)}: {TRUST_HINT}")
 
 
 def _run_plan(
@@ -731,6 +748,7 @@ def _run_plan(
     progress: bool | Callable[[SweepProgress], None],
     worker_timeout: float,
     run_timeout: float | None,
+    trust_code: bool = False,
 ) -> SweepOutcome:
     """`run_sweep` once everything is checked and `out` is held."""
     _make_out(out)  # fails here, before anything runs, when out is not writable
@@ -751,6 +769,7 @@ def _run_plan(
             spec.curve_step,
             str(result_root / rid) if kept is None or seed in kept else None,
             run_timeout,
+            trust_code,
         )
         for rid, c, seed in plan.runs
         if rid not in records
@@ -853,6 +872,7 @@ def sweep(
     overwrite: bool = False,
     worker_timeout: float = WORKER_TIMEOUT_S,
     run_timeout: float | None = None,
+    trust_code: bool = False,
 ) -> pd.DataFrame:
     """Run a parameter sweep and return its table, one row per run (docs/sweeps.md).
 
@@ -870,6 +890,8 @@ def sweep(
     run_timeout: the most seconds of wall time one run may take (None: no limit); a run over
     it is killed (with a limit every run is done in a child process, `execute_limited`) and
     recorded as failed, "RunTimeoutError: run timed out after ... s (--run-timeout)".
+    trust_code: the runs may import and run code their scenarios name (a "module:Class"
+    policy, a learned model); without it such a sweep is refused before anything runs.
 
     The table has a row per run recorded; `table.attrs["sweep"]` counts them, and "not_run"
     with "stopped" (the reason) says what a lost cluster left undone. Ctrl-C raises
@@ -886,6 +908,7 @@ def sweep(
         overwrite,
         worker_timeout,
         run_timeout,
+        trust_code,
     )
     if outcome.stopped:
         log.warning(

@@ -120,14 +120,19 @@ def check_model(model: str) -> None:
 
 
 def named_code(scenario: Any, policy: str | None = None) -> list[str]:
-    """What Python code outside anisocov running `scenario` (with `policy` instead of its own
-    `policy.name`, if given) would import or unpickle, one description each; [] for none.
-    Reads names only: nothing is imported or opened."""
-    name = scenario.policy.name if policy is None else policy
+    """What Python code outside anisocov running `scenario` (a Scenario or its mapping; with
+    `policy` instead of its own `policy.name`, if given) would import or unpickle, one
+    description each; [] for none. Reads names only: nothing is imported or opened."""
+    if isinstance(scenario, dict):  # a scenario mapping, as a sweep plan holds it
+        table = scenario.get("policy", {})
+        own, learned = table.get("name", "paper"), table.get("learned", {})
+    else:
+        own, learned = scenario.policy.name, scenario.policy.options_for("learned")
+    name = own if policy is None else policy
     if is_code(name):
         return [f"policy.name = '{name}' imports module '{name.partition(':')[0]}'"]
     if name == "learned":
-        model = str(scenario.policy.options_for("learned").get("model", ""))
+        model = str(learned.get("model", "") if isinstance(learned, dict) else "")
         if is_code(model):
             mod = model.partition(":")[0]
             return [f"policy.learned.model = '{model}' imports module '{mod}'"]
