@@ -521,6 +521,8 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack, worker: 
         sim = Simulation(scn, seed, frame_interval, trust_code=args.trust_code)
     except (ValueError, ArithmeticError, MemoryError) as err:
         raise _setup_error(err) from None
+    if args.view:
+        _check_view_fits(sim)
     if every is not None:
         from .checkpoint import checkpointable
 
@@ -539,6 +541,24 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack, worker: 
         "checkpoint_every": every,
     }
     return _Run(sim, out, options, worker)
+
+
+def _check_view_fits(sim: Any) -> None:
+    """`run --view`: UsageError before the run when even the smallest replay of this team and
+    grid (two instants, no frames: `view.page_bytes`) is over `view.MAX_PAGE_BYTES`."""
+    from .result import MAX_PAIRS_AGENTS
+    from .view import MAX_PAGE_BYTES, page_bytes
+
+    n, cells = sim.n, sim.setup.grid.in_domain.size
+    pairs = n * (n - 1) // 2 if n <= MAX_PAIRS_AGENTS else 0
+    least = page_bytes(n, 2, pairs, 0, cells)
+    if least > MAX_PAGE_BYTES:
+        raise UsageError(
+            f"--view: the replay of {n} agents on {cells} cells would be at least "
+            f"{least / 1e6:.0f} MB, over the page limit of {MAX_PAGE_BYTES / 1e6:.0f} MB "
+            "(anisocov.view.MAX_PAGE_BYTES); run without --view, or with fewer agents or "
+            "coarser cells (domain.cell)"
+        )
 
 
 def _save_or_rescue(run: _Run, result: Any, checkpoint: bool) -> list[Path] | None:
