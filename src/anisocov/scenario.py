@@ -32,6 +32,10 @@ else:  # pragma: no cover
 MAX_CELLS = 400_000_000
 """Largest grid accepted (Q alone then takes 3.2 GB; sample indices are int32)."""
 
+MAX_SCENARIO_BYTES = 16 * 2**20
+"""Largest scenario file read (16 MiB; the built-in ones have a few kB): a bound on what the
+TOML parser is given, which holds before any `[limits]` of the file is known."""
+
 _STEP_TOL = 1e-9
 """duration / dt may differ from a whole number by this fraction of it (float noise)."""
 
@@ -925,6 +929,10 @@ def read_scenario_dict(source: str | Path) -> dict[str, Any]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{source}: not valid TOML: {err}") from None
+    except RecursionError:  # arrays or inline tables nested hundreds of levels deep
+        raise ScenarioError(
+            f"{source}: not valid TOML: arrays or tables nested too deeply for the TOML reader"
+        ) from None
     if path.is_file():
         data.setdefault("name", path.stem)  # not "paper": a file names its own runs
         _resolve_geojson(data, path.parent)
@@ -944,15 +952,28 @@ def _resolve_geojson(data: dict[str, Any], base: Path) -> None:
 
 
 def _read_text(path: Path) -> str:
-    """A scenario file's text; ScenarioError for a missing, unreadable or non-UTF-8 file."""
+    """A scenario file's text; ScenarioError for a missing, unreadable, non-regular (FIFO,
+    device), oversized (MAX_SCENARIO_BYTES) or non-UTF-8 file. Nothing but a regular file is
+    read, and never more than MAX_SCENARIO_BYTES + 1 bytes of it."""
+    from .inputs import InputError, open_regular
+
     if path.is_dir():
         raise ScenarioError(f"'{path}' is a directory, not a scenario file")
-    if not path.is_file():
-        raise ScenarioError(f"scenario file '{path}' does not exist")
+    what = f"scenario file '{path}'"
     try:
-        raw = path.read_bytes()
+        with open_regular(path, what) as (f, size):
+            raw = f.read(MAX_SCENARIO_BYTES + 1) if size <= MAX_SCENARIO_BYTES else b""
+    except InputError as err:
+        raise ScenarioError(str(err)) from None
     except OSError as err:
-        raise ScenarioError(f"cannot read scenario file '{path}': {err.strerror}") from None
+        raise ScenarioError(f"cannot read {what}: {err.strerror}") from None
+    if size > MAX_SCENARIO_BYTES or len(raw) > MAX_SCENARIO_BYTES:
+        shown = f"{size:,}" if size > MAX_SCENARIO_BYTES else f"more than {MAX_SCENARIO_BYTES:,}"
+        raise ScenarioError(
+            f"{what} has {shown} bytes; a scenario file may have at most "
+            f"{MAX_SCENARIO_BYTES:,} (give large geometry as domain.geojson, large maps as "
+            "priority.file)"
+        )
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as err:
