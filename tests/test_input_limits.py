@@ -10,18 +10,24 @@ interpreter under an address-space limit (RLIMIT_AS) and a timeout; the bombs ar
 
 from __future__ import annotations
 
+import json
 import os
+import struct
 import subprocess
 import sys
 import time
+import zlib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import anisocov
 from anisocov.scenario import (
     MAX_SCENARIO_BYTES,
+    LimitsConfig,
     ScenarioError,
+    load_scenario,
     read_scenario_dict,
 )
 
@@ -73,6 +79,46 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
+# --------------------------------------------------------------------------- bomb files
+
+
+def png_bomb(path: Path, width: int, height: int) -> Path:
+    """A genuine 1-bit greyscale PNG of zeros, `width` x `height` pixels, written row by row
+    through zlib (a few kB per 10^8 pixels)."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        crc = zlib.crc32(kind + data) & 0xFFFFFFFF
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
+
+    row = b"\x00" * (1 + (width + 7) // 8)  # filter byte + packed bits
+    z = zlib.compressobj(9)
+    idat = b"".join(z.compress(row) for _ in range(height)) + z.flush()
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 1, 0, 0, 0, 0))
+        + chunk(b"IDAT", idat)
+        + chunk(b"IEND", b"")
+    )
+    return path
+
+
+def npy_header_only(path: Path, shape: tuple[int, ...]) -> Path:
+    """A .npy file whose header declares `shape` float64 and which holds no data."""
+    with path.open("wb") as f:
+        np.lib.format.write_array_header_1_0(
+            f, {"descr": "<f8", "fortran_order": False, "shape": shape}
+        )
+    return path
+
+
+def _map_scenario(tmp_path: Path, map_file: str, *extra: str) -> Path:
+    """A scenario in tmp_path with the map tmp_path / map_file (priority.file is taken from
+    the current directory: the path is written absolute)."""
+    path = json.dumps(str(tmp_path / map_file))
+    lines = ["[simulation]", "duration = 2.0", "[priority]", f"file = {path}", *extra]
+    return _write(tmp_path / "map.toml", "\n".join(lines) + "\n")
+
+
 # ------------------------------------------------------------------- the scenario file
 
 
@@ -110,3 +156,93 @@ def test_a_scenario_nested_too_deeply_is_one_error(tmp_path: Path) -> None:
     deep = _write(tmp_path / "deep.toml", "a = " + "[" * 5000 + "]" * 5000 + "\n")
     with pytest.raises(ScenarioError, match="nested too deeply"):
         read_scenario_dict(deep)
+
+
+# ------------------------------------------------------------------------ priority maps
+
+
+def test_a_png_bomb_is_refused_from_its_header_by_the_cli(tmp_path: Path) -> None:
+    """A 109 kB 1-bit 30000 x 30000 PNG took `validate` to 15 GB: now its header is read
+    and it is refused, in a child that could not have decoded it."""
+    png_bomb(tmp_path / "bomb.png", 30_000, 30_000)
+    assert (tmp_path / "bomb.png").stat().st_size < 200_000
+    rc, out, err, _ = _cli(["validate", str(_map_scenario(tmp_path, "bomb.png"))], tmp_path)
+    line = _one_line_error(rc, out, err)
+    assert f"priority.file = '{tmp_path / 'bomb.png'}'" in line
+    assert "30,000 x 30,000 pixel image" in line and f"{30_000**2:,} cells" in line
+    assert "limits.max_map_cells = 25,000,000" in line and "raise limits.max_map_cells" in line
+
+
+def test_map_cells_are_counted_against_the_scenario_limit(tmp_path: Path) -> None:
+    """A modest 30 x 30 PNG: refused under limits.max_map_cells = 899, read at 900; the
+    limit holds for .npy arrays alike."""
+    from PIL import Image
+
+    Image.fromarray(np.full((30, 30), 200, dtype=np.uint8)).save(tmp_path / "m.png")
+    np.save(tmp_path / "m.npy", np.ones((30, 30)))
+    for name in ("m.png", "m.npy"):
+        path = _map_scenario(tmp_path, name, "[limits]", "max_map_cells = 899")
+        with pytest.raises(ScenarioError) as err:
+            load_scenario(path)
+        assert "(900 cells)" in str(err.value) and "limits.max_map_cells = 899" in str(err.value)
+        load_scenario(path, ["limits.max_map_cells=900"])  # at the limit: read
+
+
+def test_a_npy_map_is_sized_by_its_header(tmp_path: Path) -> None:
+    npy_header_only(tmp_path / "huge.npy", (30_000, 30_000))  # 6.7 GB declared, 128 B
+    rc, out, err, _ = _cli(["validate", str(_map_scenario(tmp_path, "huge.npy"))], tmp_path)
+    line = _one_line_error(rc, out, err)
+    assert "an array of shape (30000, 30000)" in line and "limits.max_map_cells" in line
+
+
+def test_a_netcdf_map_is_sized_by_its_declared_shape(tmp_path: Path) -> None:
+    netcdf4 = pytest.importorskip("netCDF4")
+    with netcdf4.Dataset(tmp_path / "huge.nc", "w") as ds:  # 20000 x 20000, nothing written
+        ds.createDimension("y", 20_000)
+        ds.createDimension("x", 20_000)
+        ds.createVariable("c_star", "f8", ("y", "x"), zlib=True, chunksizes=(1000, 1000))
+    assert (tmp_path / "huge.nc").stat().st_size < 100_000
+    rc, out, err, _ = _cli(["validate", str(_map_scenario(tmp_path, "huge.nc"))], tmp_path)
+    line = _one_line_error(rc, out, err)
+    assert "variable 'c_star' has shape (20000, 20000)" in line
+    assert "limits.max_map_cells = 25,000,000" in line
+
+
+@pytest.mark.parametrize("value", [1e300, 2e6])
+def test_map_values_above_the_c_star_bound_are_refused(tmp_path: Path, value: float) -> None:
+    """1e300 gave an OverflowError; every C*(p) is bounded as coverage.c_star is."""
+    arr = np.ones((150, 150))
+    arr[3, 4] = value
+    np.save(tmp_path / "hot.npy", arr)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(_map_scenario(tmp_path, "hot.npy"))
+    msg = str(err.value)
+    assert f"values up to {value:.6g}" in msg and "row 3, column 4" in msg
+    le = next(m.le for m in LimitsConfig.model_fields["max_map_cells"].metadata if hasattr(m, "le"))
+    assert le >= 25_000_000  # the map limit's own bound admits the default
+    from anisocov.scenario import CoverageConfig
+
+    c_le = next(m.le for m in CoverageConfig.model_fields["c_star"].metadata if hasattr(m, "le"))
+    assert f"at most {c_le:g}" in msg
+
+
+def test_a_preset_peak_that_overflows_is_refused() -> None:
+    with pytest.raises(ScenarioError, match=r"values up to 1e\+300"):
+        load_scenario("paper", ['priority.presets=[{kind="zone",x=7,y=7,radius=2,level=1e300}]'])
+
+
+def test_a_fifo_map_is_refused_without_blocking(tmp_path: Path) -> None:
+    os.mkfifo(tmp_path / "pipe.npy")
+    with pytest.raises(ScenarioError, match=r"is a FIFO \(named pipe\), not a regular file"):
+        load_scenario(_map_scenario(tmp_path, "pipe.npy"))
+
+
+@pytest.mark.parametrize("key", ["max_map_cells"])
+def test_the_new_limits_are_documented_with_their_defaults(key: str) -> None:
+    from importlib import resources
+
+    default = LimitsConfig.model_fields[key].default
+    guide = (SRC.parent / "docs" / "guide.md").read_text(encoding="utf-8")
+    assert f"`{key}` (default {default:,}:" in guide
+    toml = (resources.files("anisocov") / "scenarios" / "paper.toml").read_text()
+    assert any(ln.startswith(f"{key} = {default} ") for ln in toml.splitlines())

@@ -44,6 +44,10 @@ ASPECT_TOLERANCE = 0.05
 """A map array whose aspect ratio (columns : rows) differs from the domain's by more than this
 fraction is refused: stretching it over the domain would distort it."""
 
+MAX_TARGET = 1e6
+"""Largest C*(p) of a map: the bound of `coverage.c_star` (larger levels overflow the cubes of
+the errors (5), (6) and the squares of the gain bound)."""
+
 IMAGE_SUFFIXES = (".png",)
 ARRAY_SUFFIXES = (".npy",)
 NETCDF_SUFFIXES = (".nc", ".nc4", ".netcdf")
@@ -82,12 +86,13 @@ def domain_grid(scn: Any) -> Grid:
 
 
 @functools.lru_cache(maxsize=32)
-def _max_cached(priority: Any, domain: Any, coverage: Any) -> float:
-    class _Scn:  # the three sections the map depends on
+def _max_cached(priority: Any, domain: Any, coverage: Any, limits: Any) -> float:
+    class _Scn:  # the four sections the map depends on
         pass
 
     s = _Scn()
     s.priority, s.domain, s.coverage = priority, domain, coverage  # type: ignore[attr-defined]
+    s.limits = limits  # type: ignore[attr-defined]
     cmap = target_map(s, domain_grid(s))
     return float(coverage.c_star) if cmap is None else float(cmap.max())
 
@@ -98,7 +103,7 @@ def max_target(scn: Any) -> float:
     3 C*(p)^2 <= 3 max C*^2 for Q >= 0."""
     if not has_map(scn):
         return float(scn.coverage.c_star)
-    return _max_cached(scn.priority, scn.domain, scn.coverage)
+    return _max_cached(scn.priority, scn.domain, scn.coverage, scn.limits)
 
 
 def flat_target(setup: Any) -> float | FloatArray:
@@ -115,12 +120,25 @@ def peak_target(setup: Any) -> float:
     return setup.loop.c_star if cmap is None else float(cmap.max())
 
 
-def check_map(cmap: FloatArray, key: str) -> None:
-    """Refuse NaN, infinite or negative targets, and a map that is zero everywhere."""
-    if not np.all(np.isfinite(cmap)):
+def check_values(arr: FloatArray, key: str) -> None:
+    """Refuse NaN or infinite values and values above MAX_TARGET (whose cubes and squares in
+    the errors and the gain bound would overflow)."""
+    if not np.all(np.isfinite(arr)):
         raise ValueError(
             f"{key}: the priority map has NaN or infinite values; C*(p) must be finite"
         )
+    if arr.size and arr.max() > MAX_TARGET:
+        r, c = np.unravel_index(int(np.argmax(arr)), arr.shape)
+        raise ValueError(
+            f"{key}: the priority map has values up to {arr.max():.6g} (at row {r}, column "
+            f"{c}); C*(p) must be at most {MAX_TARGET:g}, as coverage.c_star"
+        )
+
+
+def check_map(cmap: FloatArray, key: str) -> None:
+    """Refuse NaN, infinite, too large (> MAX_TARGET) or negative targets, and a map that is
+    zero everywhere."""
+    check_values(cmap, key)
     if cmap.min() < 0.0:
         r, c = np.unravel_index(int(np.argmin(cmap)), cmap.shape)
         raise ValueError(
@@ -164,6 +182,10 @@ def preset_map(presets: Any, grid: Grid, base: float) -> FloatArray:
 
 
 def _from_file(scn: Any, grid: Grid) -> FloatArray:
+    """The map of `priority.file`, sized by its header (`limits.max_map_cells`) before any of
+    its values is read; only a regular file is opened."""
+    from .inputs import InputError, open_regular
+
     p = scn.priority
     path = Path(p.file)
     suffix = path.suffix.lower()
@@ -173,38 +195,65 @@ def _from_file(scn: Any, grid: Grid) -> FloatArray:
             f"priority.file = '{p.file}': unknown kind of file '{suffix}'; allowed: "
             f"{', '.join(allowed)}"
         )
-    if not path.is_file():
-        raise ValueError(f"priority.file = '{p.file}' does not exist (or is not a file)")
+    what = f"priority.file = '{p.file}'"
+    limit = int(scn.limits.max_map_cells)
     coords: tuple[FloatArray, FloatArray] | None = None
     try:
-        if suffix in IMAGE_SUFFIXES:
-            arr = _read_image(path, p.low, scn.coverage.c_star if p.high is None else p.high)
-        elif suffix in ARRAY_SUFFIXES:
-            arr = np.load(path, allow_pickle=False)
-        else:
-            arr, coords = _read_netcdf(path, p.variable)
-    except _MapError:
+        with open_regular(path, what) as (f, _):
+            if suffix in IMAGE_SUFFIXES:
+                high = scn.coverage.c_star if p.high is None else p.high
+                arr = _read_image(f, what, limit, p.low, high)
+            elif suffix in ARRAY_SUFFIXES:
+                arr = _read_npy(f, what, limit)
+            else:  # by path (the NetCDF library opens it); checked regular just now
+                arr, coords = _read_netcdf(path, p.variable, what, limit)
+    except (_MapError, InputError):
         raise
     except Exception as err:  # unreadable: a broken PNG, a pickled .npy, not NetCDF, ...
-        raise ValueError(f"priority.file = '{p.file}' cannot be read: {err}") from None
+        raise ValueError(f"{what} cannot be read: {err}") from None
     arr = np.asarray(arr)
     if arr.dtype.kind not in "biuf":
-        raise ValueError(
-            f"priority.file = '{p.file}': the array holds {arr.dtype} values; numbers are needed"
-        )
-    return resample(arr.astype(np.float64), grid, f"priority.file = '{p.file}'", coords)
+        raise ValueError(f"{what}: the array holds {arr.dtype} values; numbers are needed")
+    arr = arr.astype(np.float64)
+    check_values(arr, what)
+    return resample(arr, grid, what, coords)
 
 
 class _MapError(ValueError):
     """A map file that was read but holds something unusable (the message says what)."""
 
 
-def _read_image(path: Path, low: float, high: float) -> FloatArray:
-    """An image's greyscale (luminance 0.299 R + 0.587 G + 0.114 B for colour, alpha ignored)
-    in [0, 1], scaled to [low, high], flipped so that row 0 is y = 0 (the picture's bottom)."""
-    import matplotlib.image as mpimg  # a reader only: no figure, no backend
+def _check_cells(what: str, cells: int, described: str, limit: int) -> None:
+    """Refuse a map of more than `limit` cells, known from its header (before it is read)."""
+    if cells > limit:
+        raise _MapError(
+            f"{what} is {described} ({cells:,} cells); allowed: at most limits.max_map_cells = "
+            f"{limit:,} (a smaller map, or raise limits.max_map_cells)"
+        )
 
-    img = np.asarray(mpimg.imread(path), dtype=np.float64)
+
+def _read_image(f: Any, what: str, limit: int, low: float, high: float) -> FloatArray:
+    """An image's greyscale (luminance 0.299 R + 0.587 G + 0.114 B for colour, alpha ignored)
+    in [0, 1], scaled to [low, high], flipped so that row 0 is y = 0 (the picture's bottom).
+
+    The pixel count comes from the PNG header (Pillow opens lazily) and is checked against
+    `limit` before anything is decoded; Pillow's own decompression-bomb check stays on (its
+    warning counts as a refusal)."""
+    import warnings
+
+    import matplotlib.image as mpimg  # a reader only: no figure, no backend
+    from PIL import Image, PngImagePlugin
+
+    with PngImagePlugin.PngImageFile(f) as im:  # reads the header, decodes nothing
+        width, height = im.size
+    _check_cells(what, width * height, f"a {width:,} x {height:,} pixel image", limit)
+    f.seek(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", Image.DecompressionBombWarning)
+        with Image.open(f, formats=["PNG"]):  # Pillow's check (matplotlib's reader skips it)
+            pass
+    f.seek(0)
+    img = np.asarray(mpimg.imread(f, format="png"), dtype=np.float64)  # the decoder as before
     if img.dtype.kind == "f" and img.size and img.max() > 1.0:  # 16-bit or unnormalised data
         img = img / 255.0 if img.max() <= 255.0 else img / 65535.0
     if img.ndim == 3 and img.shape[2] in (3, 4):
@@ -212,18 +261,38 @@ def _read_image(path: Path, low: float, high: float) -> FloatArray:
     elif img.ndim == 3 and img.shape[2] == 2:  # grey + alpha
         img = img[..., 0]
     if img.ndim != 2:
-        raise _MapError(f"priority.file = '{path}': an image of shape {img.shape} is not 2-D")
+        raise _MapError(f"{what}: an image of shape {img.shape} is not 2-D")
     return low + img[::-1] * (high - low)
 
 
+def _read_npy(f: Any, what: str, limit: int) -> np.ndarray:
+    """A `.npy` array, its shape and dtype taken from the header and checked against `limit`
+    before the data is read (no pickles)."""
+    fmt = np.lib.format
+    version = fmt.read_magic(f)
+    if version == (1, 0):
+        shape, _, dtype = fmt.read_array_header_1_0(f)
+    elif version == (2, 0):
+        shape, _, dtype = fmt.read_array_header_2_0(f)
+    else:
+        raise _MapError(f"{what}: .npy format version {version} is not supported (1.0, 2.0)")
+    if dtype.hasobject:
+        raise _MapError(f"{what}: the array holds Python objects; numbers are needed")
+    _check_cells(what, math.prod(shape), f"an array of shape {tuple(shape)}", limit)
+    f.seek(0)
+    return fmt.read_array(f, allow_pickle=False)
+
+
 def _read_netcdf(
-    path: Path, variable: str | None
+    path: Path, variable: str | None, what: str, limit: int
 ) -> tuple[FloatArray, tuple[FloatArray, FloatArray] | None]:
     """A 2-D NetCDF variable as (rows = y, cols = x) and its (y, x) coordinates when it has
-    1-D ones on dims named y and x."""
+    1-D ones on dims named y and x. The file is opened lazily (no index is built, so no
+    coordinate is read) and the variable's declared shape is checked against `limit` before
+    its values are loaded."""
     import xarray as xr
 
-    with xr.open_dataset(path) as ds:
+    with xr.open_dataset(path, create_default_indexes=False) as ds:
         if variable is None:
             names = [str(v) for v in ds.data_vars if ds[v].ndim == 2]
             if "c_star" in ds.data_vars:
@@ -232,7 +301,7 @@ def _read_netcdf(
                 variable = names[0]
             else:
                 raise _MapError(
-                    f"priority.file = '{path}' has {len(names)} 2-D variables "
+                    f"{what} has {len(names)} 2-D variables "
                     f"({', '.join(names) or 'none'}); name one with priority.variable"
                 )
         if variable not in ds.data_vars:
@@ -240,7 +309,12 @@ def _read_netcdf(
                 f"priority.variable = '{variable}' is not in '{path}' (variables: "
                 f"{', '.join(str(v) for v in ds.data_vars)})"
             )
-        da = ds[variable].load()
+        lazy = ds[variable]
+        shape = tuple(int(n) for n in lazy.shape)
+        _check_cells(
+            what, math.prod(shape), f"a file whose variable '{variable}' has shape {shape}", limit
+        )
+        da = lazy.load()
     if da.ndim != 2:
         raise _MapError(
             f"priority.variable = '{variable}' has dims {da.dims}; a 2-D (y, x) map is needed"
@@ -308,7 +382,9 @@ def resample(
 
 __all__ = [
     "ASPECT_TOLERANCE",
+    "MAX_TARGET",
     "check_map",
+    "check_values",
     "domain_grid",
     "flat_target",
     "has_map",

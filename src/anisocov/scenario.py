@@ -431,6 +431,13 @@ class LimitsConfig(_Section):
         le=10**12,
         description="coverage maps kept per run: snapshots (and --animate frames) x grid cells",
     )
+    max_map_cells: int = Field(
+        25_000_000,
+        ge=1,
+        le=MAX_CELLS,
+        description="cells of a priority.file map (image pixels, array or NetCDF variable "
+        "elements), read from its header before the map is read",
+    )
 
 
 class PolicyConfig(_Section):
