@@ -16,6 +16,7 @@ import struct
 import subprocess
 import sys
 import time
+import warnings
 import zlib
 from pathlib import Path
 
@@ -29,7 +30,10 @@ from anisocov.scenario import (
     ScenarioError,
     load_scenario,
     read_scenario_dict,
+    scenario_from_dict,
 )
+from anisocov.setup import build_setup
+from anisocov.shapes import DEFAULT_LIMITS, GEOJSON_MAX_DEPTH
 
 SRC = Path(anisocov.__file__).resolve().parents[1]
 CHILD_MEMORY = 1536 * 2**20
@@ -237,7 +241,110 @@ def test_a_fifo_map_is_refused_without_blocking(tmp_path: Path) -> None:
         load_scenario(_map_scenario(tmp_path, "pipe.npy"))
 
 
-@pytest.mark.parametrize("key", ["max_map_cells"])
+# ------------------------------------------------------------------------------ GeoJSON
+
+
+def _geojson_scenario(tmp_path: Path, geojson: str, *extra: str) -> Path:
+    lines = ["[simulation]", "duration = 2.0", "[domain]", f'geojson = "{geojson}"', *extra]
+    return _write(tmp_path / "site.toml", "\n".join(lines) + "\n")
+
+
+def test_a_device_as_geojson_is_refused_unread_by_the_cli(tmp_path: Path) -> None:
+    """/dev/zero was read until memory ran out."""
+    if not Path("/dev/zero").exists():
+        pytest.skip("no /dev/zero")
+    rc, out, err, _ = _cli(["validate", str(_geojson_scenario(tmp_path, "/dev/zero"))], tmp_path)
+    line = _one_line_error(rc, out, err)
+    assert "domain.geojson '/dev/zero'" in line and "is a character device" in line
+
+
+def test_a_fifo_as_geojson_is_refused_at_once_by_the_cli(tmp_path: Path) -> None:
+    """A FIFO hung `validate`."""
+    os.mkfifo(tmp_path / "pipe.geojson")
+    path = _geojson_scenario(tmp_path, "pipe.geojson")
+    rc, out, err, took = _cli(["validate", str(path)], tmp_path, timeout=30)
+    line = _one_line_error(rc, out, err)
+    assert "is a FIFO (named pipe), not a regular file" in line
+    assert took < 30
+
+
+def test_geojson_limits_admit_campus_and_refuse_beyond_each(tmp_path: Path) -> None:
+    campus = load_scenario("campus").domain.geojson
+    size = Path(campus).stat().st_size
+    data = json.loads(Path(campus).read_text())
+    n_feat = len(data["features"])
+    n_polys = sum(
+        1 if f["geometry"]["type"] == "Polygon" else len(f["geometry"]["coordinates"])
+        for f in data["features"]
+    )
+    n_vert = sum(
+        len(ring)
+        for f in data["features"]
+        for poly in (
+            [f["geometry"]["coordinates"]]
+            if f["geometry"]["type"] == "Polygon"
+            else f["geometry"]["coordinates"]
+        )
+        for ring in poly
+    )
+    # the defaults admit it many times over
+    assert size * 1000 < DEFAULT_LIMITS.max_geojson_bytes
+    assert (
+        n_vert * 1000 < DEFAULT_LIMITS.max_vertices and n_feat * 100 < DEFAULT_LIMITS.max_features
+    )
+    base = ["domain.geojson=" + json.dumps(campus)]
+    for key, at, shown in [
+        ("max_geojson_bytes", size, "bytes"),
+        ("max_features", n_polys, "polygons"),
+        ("max_vertices", n_vert, "vertices"),
+    ]:
+        load_scenario("campus", [*base, f"limits.{key}={at}"])  # at the limit: accepted
+        with pytest.raises(ScenarioError) as err:
+            load_scenario("campus", [*base, f"limits.{key}={at - 1}"])
+        msg = str(err.value)
+        assert f"has {at:,} {shown}" in msg and f"limits.{key} = {at - 1:,}" in msg, msg
+    with pytest.raises(ScenarioError, match=f"has {n_feat} features; allowed: at most limits"):
+        load_scenario("campus", [*base, f"limits.max_features={n_feat - 1}"])
+
+
+def test_inline_polygons_count_against_the_vertex_limit() -> None:
+    rack = [[2, 2], [4, 2], [4, 3], [2, 3]]
+    data = {"simulation": {"duration": 2.0}, "obstacles": {"polygons": [rack, rack]}}
+    with pytest.raises(ScenarioError, match=r"have 8 vertices; allowed: at most limits"):
+        scenario_from_dict({**data, "limits": {"max_vertices": 7}})
+
+
+@pytest.mark.parametrize("levels", [100_000, GEOJSON_MAX_DEPTH + 1])
+def test_deeply_nested_geojson_is_one_error(tmp_path: Path, levels: int) -> None:
+    """100,000 levels gave a RecursionError traceback."""
+    path = _write(tmp_path / "deep.geojson", "[" * levels + "]" * levels)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(_geojson_scenario(tmp_path, "deep.geojson"))
+    assert f"nest deeper than {GEOJSON_MAX_DEPTH} levels" in str(err.value)
+    assert path.exists()
+
+
+def _circle_domain(path: Path, n: int) -> Path:
+    t = 2 * np.pi * np.arange(n) / n
+    ring = np.column_stack([7.5 + 7 * np.cos(t), 7.5 + 7 * np.sin(t)]).round(9).tolist()
+    path.write_text(json.dumps({"type": "Polygon", "coordinates": [ring + ring[:1]]}))
+    return path
+
+
+def test_a_domain_over_the_vertex_limit_is_refused_quickly(tmp_path: Path) -> None:
+    """A 1-million-vertex domain did not validate in 180 s; the default limit refuses one
+    just over it before shapely is called."""
+    _circle_domain(tmp_path / "fine.geojson", DEFAULT_LIMITS.max_vertices)  # + closing vertex
+    t0 = time.monotonic()
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(_geojson_scenario(tmp_path, "fine.geojson"))
+    assert time.monotonic() - t0 < 20
+    assert f"has {DEFAULT_LIMITS.max_vertices + 1:,} vertices" in str(err.value)
+
+
+@pytest.mark.parametrize(
+    "key", ["max_map_cells", "max_geojson_bytes", "max_vertices", "max_features"]
+)
 def test_the_new_limits_are_documented_with_their_defaults(key: str) -> None:
     from importlib import resources
 
@@ -246,3 +353,49 @@ def test_the_new_limits_are_documented_with_their_defaults(key: str) -> None:
     assert f"`{key}` (default {default:,}:" in guide
     toml = (resources.files("anisocov") / "scenarios" / "paper.toml").read_text()
     assert any(ln.startswith(f"{key} = {default} ") for ln in toml.splitlines())
+
+
+# ----------------------------------------------------------------- holes and warnings
+
+SQUARE = [[0, 0], [15, 0], [15, 15], [0, 15]]
+
+
+@pytest.mark.parametrize(
+    "hole",
+    [
+        [[0, 5], [3, 5], [3, 8], [0, 8]],  # an edge on the boundary
+        [[0, 5], [3, 4], [3, 6]],  # a vertex on it
+    ],
+)
+def test_a_hole_touching_the_boundary_is_refused(hole: list[list[float]]) -> None:
+    """docs/shapes.md says so; `contains` admitted it."""
+    data = {"simulation": {"duration": 2.0}, "domain": {"boundary": SQUARE, "holes": [hole]}}
+    with pytest.raises(ScenarioError, match=r"domain.holes\[0\] must lie strictly inside"):
+        scenario_from_dict(data)
+    inside = [[c[0] + 0.5, c[1]] for c in hole]  # moved off the boundary: accepted
+    scenario_from_dict({**data, "domain": {"boundary": SQUARE, "holes": [inside]}})
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        {"obstacles": {"polygons": [[[1, 1], [1e308, 1], [1e308, 1e308], [1, 1e308]]]}},
+        {"domain": {"geojson": "HOLE"}},
+    ],
+    ids=["inline", "geojson-hole"],
+)
+def test_huge_coordinates_are_one_error_without_warnings(tmp_path: Path, data: dict) -> None:
+    """Shapely's and NumPy's overflow warnings were printed before the error (or before a
+    failed placement)."""
+    if data.get("domain", {}).get("geojson") == "HOLE":
+        ring = [[0, 0], [15, 0], [15, 15], [0, 15], [0, 0]]
+        hole = [[1e308, 1], [2, 1], [2, 2], [1, 1e308], [1e308, 1]]
+        path = tmp_path / "h.geojson"
+        path.write_text(json.dumps({"type": "Polygon", "coordinates": [ring, hole]}))
+        data = {"domain": {"geojson": str(path)}}
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        with pytest.raises(ScenarioError, match=r"finite numbers of at most 1e\+09 m"):
+            scn = scenario_from_dict({"simulation": {"duration": 2.0}, **data})
+            build_setup(scn)
+    assert not seen, [str(w.message) for w in seen]

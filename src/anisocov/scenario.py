@@ -438,6 +438,22 @@ class LimitsConfig(_Section):
         description="cells of a priority.file map (image pixels, array or NetCDF variable "
         "elements), read from its header before the map is read",
     )
+    max_geojson_bytes: int = Field(
+        50_000_000, ge=1, le=10**10, description="size of the domain.geojson file [bytes]"
+    )
+    max_vertices: int = Field(
+        250_000,
+        ge=3,
+        le=10**8,
+        description="vertices of all polygons: domain.boundary, holes, obstacles.polygons and "
+        "the GeoJSON's",
+    )
+    max_features: int = Field(
+        10_000,
+        ge=1,
+        le=10**7,
+        description="polygons of the domain.geojson file (each part of a MultiPolygon counts)",
+    )
 
 
 class PolicyConfig(_Section):

@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -41,6 +43,29 @@ GEOJSON_OBSTACLE_ROLES = ("obstacle", "building")
 
 ROLE_BOUNDARY, ROLE_HOLE, ROLE_OBSTACLE = 0, 1, 2
 """Kinds of ring (`Shapes.ring_roles`, the dataset's `polygon_ring_role`)."""
+
+MAX_COORDINATE = 1e9
+"""Largest |x| or |y| of a vertex [m]: far beyond any grid (domain.width <= 1e5) and small
+enough that squared distances stay finite (1e308 overflowed them)."""
+
+GEOJSON_MAX_DEPTH = 64
+"""Deepest nesting of arrays and objects in a GeoJSON file (a MultiPolygon feature in a
+FeatureCollection nests 7 levels)."""
+
+
+@dataclass(frozen=True, slots=True)
+class InputLimits:
+    """Bounds on the polygonal input, the `[limits]` keys of the same names (their defaults;
+    a scenario's `limits` section can stand in for this class): max_geojson_bytes: size of the
+    GeoJSON file; max_vertices: vertices of all polygons (inline and GeoJSON); max_features:
+    polygons of the GeoJSON file (each part of a MultiPolygon counts)."""
+
+    max_geojson_bytes: int = 50_000_000
+    max_vertices: int = 250_000
+    max_features: int = 10_000
+
+
+DEFAULT_LIMITS = InputLimits()
 
 
 class ShapeError(ValueError):
@@ -67,10 +92,21 @@ def polygon_from_vertices(vertices: Sequence[Sequence[float]], what: str) -> Pol
         raise ShapeError(
             f"{what}: a polygon needs at least 3 distinct vertices [x, y], got {len(set(pts))}"
         )
-    if not all(math.isfinite(c) for p in pts for c in p):
-        raise ShapeError(f"{what}: vertices must be finite numbers")
+    if not all(math.isfinite(c) and abs(c) <= MAX_COORDINATE for p in pts for c in p):
+        raise ShapeError(
+            f"{what}: vertices must be finite numbers of at most {MAX_COORDINATE:g} m in magnitude"
+        )
     poly = Polygon(pts)
     return _checked(poly, what)
+
+
+@contextmanager
+def _quiet() -> Iterator[None]:
+    """Shapely's and NumPy's RuntimeWarnings (overflow, invalid value) silenced: geometry
+    that causes them is refused with one ShapeError, which says what is wrong."""
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
 
 
 def _checked(poly: Polygon, what: str) -> Polygon:
@@ -88,24 +124,66 @@ def _checked(poly: Polygon, what: str) -> Polygon:
     return shapely.geometry.polygon.orient(poly, 1.0)
 
 
-def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
+def _too_deep(data: Any, limit: int) -> bool:
+    """Does `data` (parsed JSON) nest arrays and objects deeper than `limit`? (no recursion)"""
+    stack: list[tuple[Any, int]] = [(data, 1)]
+    while stack:
+        node, depth = stack.pop()
+        children = node.values() if isinstance(node, dict) else node
+        if depth > limit:
+            return True
+        stack.extend((c, depth + 1) for c in children if isinstance(c, dict | list))
+    return False
+
+
+def _parts_and_vertices(gtype: str, coords: Any) -> tuple[int, int]:
+    """(polygons, positions) that a Polygon or MultiPolygon's coordinates declare, counted
+    before shapely reads them (malformed nesting counts as what it holds: shapely refuses it)."""
+    polys = [coords] if gtype == "Polygon" else coords if isinstance(coords, list) else []
+    vertices = 0
+    for poly in polys:
+        if isinstance(poly, list):
+            vertices += sum(len(ring) for ring in poly if isinstance(ring, list))
+    return len(polys), vertices
+
+
+def read_geojson(
+    path: str | Path, limits: Any = DEFAULT_LIMITS
+) -> tuple[Polygon | None, list[Polygon]]:
     """(domain polygon or None, obstacle polygons) of a GeoJSON file (docs/shapes.md).
 
     Accepted: a Polygon (the domain, its interior rings holes); a Feature or FeatureCollection
     whose features carry `properties.role`: at most one "domain" feature (a Polygon) and any
     number of "obstacle" or "building" features (Polygon or MultiPolygon, each part one
     obstacle). A FeatureCollection of one feature without a role takes it as the domain.
-    Coordinates are metres in the scenario's frame (no map projection is applied)."""
+    Coordinates are metres in the scenario's frame (no map projection is applied).
+
+    Sized before it is read (`limits`: `InputLimits` or a scenario's `[limits]`): only a
+    regular file of at most max_geojson_bytes is read; nesting deeper than GEOJSON_MAX_DEPTH,
+    more than max_features polygons or more than max_vertices vertices are refused before
+    shapely builds anything."""
     from shapely.geometry import MultiPolygon, shape
 
-    p = Path(path)
+    from .inputs import InputError, read_bounded
+
     what = f"domain.geojson '{path}'"
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ShapeError(f"{what}: file does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raw = read_bounded(
+            path, limits.max_geojson_bytes, f"{what}: file", "limits.max_geojson_bytes"
+        )
+    except InputError as err:
+        raise ShapeError(str(err)) from None
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ShapeError(f"{what}: cannot be read as GeoJSON ({err})") from None
+    except RecursionError:
+        data = None
+    if data is None or _too_deep(data, GEOJSON_MAX_DEPTH):
+        raise ShapeError(
+            f"{what}: arrays and objects nest deeper than {GEOJSON_MAX_DEPTH} levels; GeoJSON "
+            "needs 7"
+        )
     if not isinstance(data, dict) or "type" not in data:
         raise ShapeError(f"{what}: not a GeoJSON object (no 'type')")
     kind = data["type"]
@@ -117,8 +195,13 @@ def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
         feats = [data]
     else:
         feats = [{"type": "Feature", "properties": {"role": "domain"}, "geometry": data}]
-    domain: Polygon | None = None
-    obstacles: list[Polygon] = []
+    if len(feats) > limits.max_features:
+        raise ShapeError(
+            f"{what} has {len(feats):,} features; allowed: at most limits.max_features = "
+            f"{limits.max_features:,} (a smaller file, or raise limits.max_features)"
+        )
+    checked = []
+    n_polys = n_vertices = 0
     for k, f in enumerate(feats):
         where = f"{what} feature {k}"
         if not isinstance(f, dict) or f.get("type") != "Feature":
@@ -139,10 +222,29 @@ def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
                 f"{where}: geometry is a {gtype}; only Polygon (and MultiPolygon for "
                 "obstacles) are accepted"
             )
+        coords = geom.get("coordinates") if isinstance(geom, dict) else None
+        polys, vertices = _parts_and_vertices(str(gtype), coords)
+        n_polys, n_vertices = n_polys + polys, n_vertices + vertices
+        checked.append((where, role, gtype, geom))
+    if n_polys > limits.max_features:
+        raise ShapeError(
+            f"{what} has {n_polys:,} polygons (each part of a MultiPolygon counts); allowed: at "
+            f"most limits.max_features = {limits.max_features:,} (a smaller file, or raise "
+            "limits.max_features)"
+        )
+    if n_vertices > limits.max_vertices:
+        raise ShapeError(
+            f"{what} has {n_vertices:,} vertices; allowed: at most limits.max_vertices = "
+            f"{limits.max_vertices:,} (simplify the polygons, or raise limits.max_vertices)"
+        )
+    domain: Polygon | None = None
+    obstacles: list[Polygon] = []
+    for where, role, gtype, geom in checked:
         try:
             g = shape(geom)
         except Exception as err:  # shapely raises several kinds for malformed coordinates
             raise ShapeError(f"{where}: malformed {gtype} coordinates ({err})") from None
+        _check_coordinates(g, where)
         parts = list(g.geoms) if isinstance(g, MultiPolygon) else [g]
         parts = [_checked(part, where) for part in parts]
         if role in GEOJSON_DOMAIN_ROLES:
@@ -154,6 +256,17 @@ def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
         else:
             obstacles.extend(parts)
     return domain, obstacles
+
+
+def _check_coordinates(geom: Any, what: str) -> None:
+    """Every coordinate of `geom` finite and at most MAX_COORDINATE in magnitude."""
+    import shapely
+
+    xy = shapely.get_coordinates(geom)
+    if xy.size and not (np.all(np.isfinite(xy)) and np.abs(xy).max() <= MAX_COORDINATE):
+        raise ShapeError(
+            f"{what}: vertices must be finite numbers of at most {MAX_COORDINATE:g} m in magnitude"
+        )
 
 
 # ------------------------------------------------------------------------------ arrays
@@ -425,11 +538,38 @@ def build_shapes(
     holes: Sequence[Sequence[Sequence[float]]],
     geojson: str | None,
     polygons: Sequence[Sequence[Sequence[float]]],
+    limits: Any = DEFAULT_LIMITS,
 ) -> Shapes | None:
     """The validated `Shapes` of the scenario keys, or None when none is given (the grid
-    rectangle and circles only: today's code paths). ShapeError names the key and problem."""
+    rectangle and circles only: today's code paths). ShapeError names the key and problem.
+    limits: `InputLimits` or a scenario's `[limits]` (the GeoJSON's size, all vertices)."""
     if boundary is None and not holes and geojson is None and not polygons:
         return None
+    inline = (
+        (len(boundary) if boundary is not None else 0)
+        + sum(len(h) for h in holes)
+        + sum(len(p) for p in polygons)
+    )
+    if inline > limits.max_vertices:
+        raise ShapeError(
+            f"domain.boundary, domain.holes and obstacles.polygons have {inline:,} vertices; "
+            f"allowed: at most limits.max_vertices = {limits.max_vertices:,} (simplify the "
+            "polygons, or raise limits.max_vertices)"
+        )
+    with _quiet():
+        return _build_shapes(width, height, boundary, holes, geojson, polygons, limits, inline)
+
+
+def _build_shapes(
+    width: float,
+    height: float,
+    boundary: Sequence[Sequence[float]] | None,
+    holes: Sequence[Sequence[Sequence[float]]],
+    geojson: str | None,
+    polygons: Sequence[Sequence[Sequence[float]]],
+    limits: Any,
+    inline: int,
+) -> Shapes:
     import shapely
     from shapely.geometry import Polygon
 
@@ -440,7 +580,15 @@ def build_shapes(
     if boundary is not None:
         domain = polygon_from_vertices(boundary, "domain.boundary")
     if geojson is not None:
-        domain, obstacles = read_geojson(geojson)
+        domain, obstacles = read_geojson(geojson, limits)
+        read = int(shapely.get_num_coordinates([domain, *obstacles]).sum())
+        if inline + read > limits.max_vertices:
+            raise ShapeError(
+                f"domain.geojson '{geojson}' ({read:,} vertices) with domain.holes and "
+                f"obstacles.polygons ({inline:,}) has {inline + read:,} vertices; allowed: at "
+                f"most limits.max_vertices = {limits.max_vertices:,} (simplify the polygons, "
+                "or raise limits.max_vertices)"
+            )
     rect = shapely.box(0.0, 0.0, width, height)
     if domain is not None and not rect.buffer(1e-9 * max(width, height)).covers(domain):
         x0, y0, x1, y1 = domain.bounds
@@ -450,14 +598,14 @@ def build_shapes(
         )
     outer = domain if domain is not None else rect
     hole_polys = [polygon_from_vertices(h, f"domain.holes[{k}]") for k, h in enumerate(holes)]
+    shell = Polygon(outer.exterior)
     for k, hp in enumerate(hole_polys):
-        if not Polygon(outer.exterior).contains(hp):
+        if not shell.contains_properly(hp):
             raise ShapeError(
                 f"domain.holes[{k}] must lie strictly inside the domain's boundary (it may not "
                 "touch or cross it)"
             )
     if hole_polys:
-        shell = Polygon(outer.exterior)
         merged = shell.difference(
             shapely.union_all(hole_polys + [Polygon(r) for r in outer.interiors])
         )
@@ -541,15 +689,19 @@ def check_circles(shapes: Shapes, circles: Sequence[tuple[float, float, float]])
 def scenario_shapes(scn: Any) -> Shapes | None:
     """`build_shapes` of a Scenario's keys (None when it has no polygon geometry)."""
     d, o = scn.domain, scn.obstacles
-    return build_shapes(d.width, d.height, d.boundary, d.holes, d.geojson, o.polygons)
+    return build_shapes(d.width, d.height, d.boundary, d.holes, d.geojson, o.polygons, scn.limits)
 
 
 __all__ = [
+    "DEFAULT_LIMITS",
     "GEOJSON_DOMAIN_ROLES",
+    "GEOJSON_MAX_DEPTH",
     "GEOJSON_OBSTACLE_ROLES",
+    "MAX_COORDINATE",
     "ROLE_BOUNDARY",
     "ROLE_HOLE",
     "ROLE_OBSTACLE",
+    "InputLimits",
     "ShapeArrays",
     "ShapeError",
     "Shapes",
