@@ -11,6 +11,7 @@ interpreter under an address-space limit (RLIMIT_AS) and a timeout; the bombs ar
 from __future__ import annotations
 
 import json
+import math
 import os
 import struct
 import subprocess
@@ -33,7 +34,7 @@ from anisocov.scenario import (
     scenario_from_dict,
 )
 from anisocov.setup import build_setup
-from anisocov.shapes import DEFAULT_LIMITS, GEOJSON_MAX_DEPTH
+from anisocov.shapes import DEFAULT_LIMITS, GEOJSON_MAX_DEPTH, scenario_shapes
 
 SRC = Path(anisocov.__file__).resolve().parents[1]
 CHILD_MEMORY = 1536 * 2**20
@@ -340,6 +341,168 @@ def test_a_domain_over_the_vertex_limit_is_refused_quickly(tmp_path: Path) -> No
         load_scenario(_geojson_scenario(tmp_path, "fine.geojson"))
     assert time.monotonic() - t0 < 20
     assert f"has {DEFAULT_LIMITS.max_vertices + 1:,} vertices" in str(err.value)
+
+
+def _band_domain(path: Path, n: int) -> Path:
+    """A 14 x 3 m band whose top edge is split into n - 3 collinear pieces (n vertices)."""
+    top = [[round(14.5 - 14.0 * k / (n - 3), 9), 9.0] for k in range(n - 2)]
+    ring = [[0.5, 6.0], [14.5, 6.0], *top, [0.5, 6.0]]
+    path.write_text(json.dumps({"type": "Polygon", "coordinates": [ring]}))
+    return path
+
+
+def test_a_domain_just_under_the_vertex_limit_validates_in_bounded_time(tmp_path: Path) -> None:
+    """A domain of max_vertices - 1 vertices sets up in seconds; and when the team does not
+    fit in it (a 3 m band leaves a 1 m strip for starts 6 m apart: all 200,000 start draws
+    are tried, most against the long boundary), `validate` still answers within a minute
+    (each draw cost a distance to every edge: 67 s before, 4.6 s now)."""
+    _circle_domain(tmp_path / "fine.geojson", DEFAULT_LIMITS.max_vertices - 1)
+    t0 = time.monotonic()
+    build_setup(load_scenario(_geojson_scenario(tmp_path, "fine.geojson")))
+    assert time.monotonic() - t0 < 30
+    _band_domain(tmp_path / "band.geojson", DEFAULT_LIMITS.max_vertices - 1)
+    path = _geojson_scenario(tmp_path, "band.geojson")
+    rc, out, err, took = _cli(["validate", str(path)], tmp_path, timeout=30)
+    line = _one_line_error(rc, out, err)
+    assert "cannot place agents.count = 4 agents" in line
+    assert took < 30
+
+
+def _tiny_obstacles(path: Path, count: int, seed: int = 1) -> Path:
+    rng = np.random.default_rng(seed)
+    feats = [
+        {
+            "type": "Feature",
+            "properties": {"role": "obstacle"},
+            "geometry": {
+                "type": "Polygon",
+                "coordinates": [[[x, y], [x + 0.02, y], [x + 0.02, y + 0.02], [x, y + 0.02]]],
+            },
+        }
+        for x, y in rng.uniform(0.5, 14.5, (count, 2)).round(6).tolist()
+    ]
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    return path
+
+
+def test_thousands_of_tiny_obstacles_validate_in_bounded_time(tmp_path: Path) -> None:
+    """5,000 tiny obstacles did not validate in 120 s (start sampling tested every candidate
+    against every polygon, one polygon at a time): now the 200,000 draws are refused in
+    seconds (each obstacle's clearance leaves no room for the team)."""
+    _tiny_obstacles(tmp_path / "dust.geojson", 5000)
+    path = _geojson_scenario(tmp_path, "dust.geojson")
+    rc, out, err, took = _cli(["validate", str(path)], tmp_path, timeout=90)
+    line = _one_line_error(rc, out, err)
+    assert "cannot place agents.count = 4 agents" in line
+    assert took < 90
+
+
+def test_indexed_admits_answers_as_admits_point_for_point(tmp_path: Path) -> None:
+    """The R-tree test equals the edge-array reference everywhere, on random points and on
+    points placed at the thresholds themselves (the nearest surface point pushed out by
+    exactly the clearance)."""
+    _tiny_obstacles(tmp_path / "dust.geojson", 300)
+    cases = [
+        scenario_shapes(load_scenario("campus")),
+        scenario_shapes(load_scenario("warehouse")),
+        scenario_shapes(load_scenario(_geojson_scenario(tmp_path, "dust.geojson"))),
+    ]
+    rng = np.random.default_rng(7)
+    for shapes in cases:
+        assert shapes is not None
+        w, h = shapes.width, shapes.height
+        pts = rng.uniform(-0.5, max(w, h) + 0.5, (4000, 2))
+        for margin, clear in [(1.0, 2.5), (0.0, 0.3), (0.5, 1e-12)]:
+            # points at distance exactly `clear` from an obstacle edge, and `margin` from walls
+            from anisocov.shapes import edge_distances
+
+            on = []
+            for edges, d in [(shapes.arrays.poly_edges, clear), (shapes.arrays.walls, margin)]:
+                if edges.shape[0]:
+                    k = rng.integers(0, edges.shape[0], 500)
+                    e = edges[k]
+                    t = rng.uniform(0.05, 0.95, 500)[:, None]
+                    mid = e[:, :2] + t * (e[:, 2:] - e[:, :2])
+                    nrm = np.column_stack([e[:, 3] - e[:, 1], e[:, 0] - e[:, 2]])
+                    nrm /= np.hypot(nrm[:, 0], nrm[:, 1])[:, None]
+                    sign = rng.choice([-1.0, 1.0], 500)[:, None]
+                    on.append(mid + sign * d * nrm)
+            probe = np.vstack([pts, *on])
+            ref = shapes.admits(probe, margin, clear)
+            assert np.array_equal(shapes.admits_indexed(probe, margin, clear), ref)
+            assert 0 < ref.sum() < ref.size  # both answers occur
+            assert edge_distances(probe[:2], shapes.arrays.poly_edges)[0].shape[0] == 2
+
+
+def _starts_by_one_candidate(scn, obstacles, rng, shapes):
+    """The start sampling of `setup.initial_poses` before it drew candidates in blocks (the
+    reference: one candidate, one `admits` call at a time)."""
+    a = scn.agents
+    w, hgt, m = scn.domain.width, scn.domain.height, a.start_margin
+    clear = scn.obstacles.clearance + scn.avoidance.safety_radius / 2
+    pts: list[tuple[float, float]] = []
+    for _ in range(200_000):
+        x, y = rng.uniform(m, w - m), rng.uniform(m, hgt - m)
+        if any(math.hypot(x - px, y - py) < a.start_separation for px, py in pts):
+            continue
+        if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
+            continue
+        if not shapes.admits(np.array([[x, y]]), m, clear)[0]:
+            continue
+        pts.append((x, y))
+        if len(pts) == a.count:
+            break
+    th = rng.uniform(-math.pi, math.pi, a.count)
+    return np.column_stack([np.array(pts), th])
+
+
+@pytest.mark.parametrize(
+    ("name", "sets"),
+    [
+        ("campus", []),
+        ("campus", ["agents.count=7", "agents.start_separation=2.5"]),
+        ("warehouse", []),
+        ("warehouse", ["obstacles.random_count=2"]),
+    ],
+)
+def test_block_start_sampling_equals_the_one_candidate_loop(name: str, sets: list[str]) -> None:
+    """Same starts bit for bit, and the generator left in the same state (the headings and
+    everything drawn after them are unchanged)."""
+    from anisocov.geometry import wrap_angle
+    from anisocov.setup import initial_poses, place_obstacles
+
+    scn = load_scenario(name, sets)
+    shapes = scenario_shapes(scn)
+    for seed in range(5):
+        rng_a, rng_b = np.random.default_rng(seed), np.random.default_rng(seed)
+        obs_a, obs_b = place_obstacles(scn, rng_a, shapes), place_obstacles(scn, rng_b, shapes)
+        assert np.array_equal(obs_a, obs_b)
+        new = initial_poses(scn, obs_a, rng_a, shapes)
+        ref = _starts_by_one_candidate(scn, obs_b, rng_b, shapes)
+        ref[:, 2] = wrap_angle(ref[:, 2])
+        assert np.array_equal(new, ref)
+        assert rng_a.bit_generator.state == rng_b.bit_generator.state
+
+
+def test_rasterise_by_bounding_boxes_equals_every_cell_tested(tmp_path: Path) -> None:
+    import shapely
+
+    _tiny_obstacles(tmp_path / "dust.geojson", 300)
+    for shapes in (
+        scenario_shapes(load_scenario("campus")),
+        scenario_shapes(load_scenario(_geojson_scenario(tmp_path, "dust.geojson"))),
+    ):
+        assert shapes is not None
+        xs = (np.arange(150) + 0.5) * shapes.width / 150
+        ys = (np.arange(150) + 0.5) * shapes.height / 150
+        gx, gy = np.meshgrid(xs, ys)
+        ref = np.ones(gx.shape, dtype=bool)
+        if shapes.custom_domain:
+            ref &= shapely.intersects_xy(shapes.domain, gx, gy)
+        for p in shapes.obstacles:
+            ref &= ~shapely.contains_xy(p, gx, gy)
+        assert np.array_equal(shapes.rasterise(xs, ys), ref)
+        assert 0 < ref.sum() < ref.size
 
 
 @pytest.mark.parametrize(

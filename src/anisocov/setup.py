@@ -159,6 +159,9 @@ def loop_params(scn: Scenario) -> LoopParams:
     )
 
 
+START_ATTEMPTS = 200_000
+"""Random start positions drawn before `initial_poses` gives up (no room for the team)."""
+
 PLACEMENT_RESTARTS = 200
 """Random obstacles are placed one after another; when the ones already placed leave no room
 for the next (random sequential placement can jam a domain that has room for all of them in
@@ -187,7 +190,8 @@ def place_obstacles(
                 cx = rng.uniform(rad + gap, w - rad - gap)
                 cy = rng.uniform(rad + gap, hgt - rad - gap)
                 if all(math.hypot(cx - a, cy - b) > rad + ra + gap for a, b, ra in obs) and (
-                    shapes is None or shapes.admits(np.array([[cx, cy]]), rad + gap, rad + gap)[0]
+                    shapes is None
+                    or shapes.admits_indexed(np.array([[cx, cy]]), rad + gap, rad + gap)[0]
                 ):
                     obs.append((cx, cy, rad))
                     break
@@ -221,25 +225,69 @@ def initial_poses(
         )
     sep = a.start_separation
     clear = scn.obstacles.clearance + scn.avoidance.safety_radius / 2
-    pts: list[tuple[float, float]] = []
-    for _attempt in range(200_000):
-        x, y = rng.uniform(m, w - m), rng.uniform(m, hgt - m)
-        if any(math.hypot(x - px, y - py) < sep for px, py in pts):
-            continue
-        if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
-            continue
-        if shapes is not None and not shapes.admits(np.array([[x, y]]), m, clear)[0]:
-            continue
-        pts.append((x, y))
-        if len(pts) == a.count:
-            break
+    if shapes is not None:
+        pts = _starts_among_shapes(scn, obstacles, rng, shapes, clear)
     else:
+        pts = []
+        for _attempt in range(START_ATTEMPTS):
+            x, y = rng.uniform(m, w - m), rng.uniform(m, hgt - m)
+            if any(math.hypot(x - px, y - py) < sep for px, py in pts):
+                continue
+            if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
+                continue
+            pts.append((x, y))
+            if len(pts) == a.count:
+                break
+    if len(pts) < a.count:
         raise ScenarioError(
             f"cannot place agents.count = {a.count} agents at least agents.start_separation = "
             f"{sep} m apart in a {w} x {hgt} domain (margin {m}); lower the separation or the count"
         )
     th = rng.uniform(-math.pi, math.pi, a.count)
     return np.column_stack([np.array(pts), wrap_angle(th)])
+
+
+def _starts_among_shapes(
+    scn: Scenario,
+    obstacles: FloatArray,
+    rng: np.random.Generator,
+    shapes: Shapes,
+    clear: float,
+) -> list[tuple[float, float]]:
+    """The starts of `initial_poses` with polygonal geometry: the same draws, tests and
+    answers as its one-candidate loop (and the generator left where that loop leaves it), but
+    the candidates are drawn in blocks and tested against the shapes a block at a time
+    (`Shapes.admits_indexed`), so the START_ATTEMPTS tries stay quick among thousands of
+    polygons or along a long boundary. Fewer than agents.count points: no room."""
+    a = scn.agents
+    w, hgt, m, sep = scn.domain.width, scn.domain.height, a.start_margin, a.start_separation
+    pts: list[tuple[float, float]] = []
+    tried, block = 0, 16
+    while tried < START_ATTEMPTS and len(pts) < a.count:
+        n = min(block, START_ATTEMPTS - tried)
+        low, high = np.tile([m, m], n), np.tile([w - m, hgt - m], n)
+        state = rng.bit_generator.state
+        xy = rng.uniform(low, high).reshape(n, 2)  # x, y, x, y, ...: the scalar draws' order
+        fits = shapes.admits_indexed(xy, m, clear)
+        used = n
+        for j in range(n):
+            if not fits[j]:
+                continue
+            x, y = float(xy[j, 0]), float(xy[j, 1])
+            if any(math.hypot(x - px, y - py) < sep for px, py in pts):
+                continue
+            if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
+                continue
+            pts.append((x, y))
+            if len(pts) == a.count:
+                used = j + 1
+                break
+        if used < n:  # draw again only what the one-candidate loop would have drawn
+            rng.bit_generator.state = state
+            rng.uniform(np.tile([m, m], used), np.tile([w - m, hgt - m], used))
+        tried += used
+        block = min(4 * block, 4096)
+    return pts
 
 
 def occlusion_of(
@@ -322,6 +370,7 @@ def _c_star_map(scn: Scenario, grid: Grid) -> FloatArray | None:
 
 __all__ = [
     "PLACEMENT_RESTARTS",
+    "START_ATTEMPTS",
     "LoopParams",
     "Setup",
     "build_setup",

@@ -20,6 +20,7 @@ Pure geometry: no run state.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import warnings
@@ -484,8 +485,13 @@ class Shapes:
         mask = np.ones(gx.shape, dtype=bool)
         if self.custom_domain:
             mask &= shapely.intersects_xy(self.domain, gx, gy)
-        for p in self.obstacles:
-            mask &= ~shapely.contains_xy(p, gx, gy)
+        for p in self.obstacles:  # only the centres in p's bounding box can be inside p
+            x0, y0, x1, y1 = p.bounds
+            c0, c1 = np.searchsorted(xs, x0, "left"), np.searchsorted(xs, x1, "right")
+            r0, r1 = np.searchsorted(ys, y0, "left"), np.searchsorted(ys, y1, "right")
+            if c0 < c1 and r0 < r1:
+                box = (slice(r0, r1), slice(c0, c1))
+                mask[box] &= ~shapely.contains_xy(p, gx[box], gy[box])
         return mask
 
     # ------------------------------------------------------------------ point tests
@@ -506,6 +512,82 @@ class Shapes:
 
         return np.asarray(shapely.distance(self.domain.boundary, shapely.points(points[:, :2])))
 
+    def admits_indexed(
+        self, points: FloatArray, wall_margin: float, clearance: float
+    ) -> np.ndarray:
+        """`admits`, point for point the same answer, in time that grows with log(edges)
+        instead of edges (for placing starts and seeded obstacles among many polygons or
+        along a long boundary).
+
+        R-trees (`_index`) of short runs of edges give each point's distance to the nearest
+        wall and to the nearest polygon obstacle's edge, computed by GEOS, up to the
+        threshold; a point farther than that from every obstacle edge is inside an obstacle
+        only if GEOS's point-in-polygon test says so. Where a distance is farther than `_pad`
+        from its threshold the answer follows from it (`admits`' arithmetic and GEOS's differ
+        by rounding only, far below the pad); the few points within the pad of a threshold
+        are answered by `admits`' own tests."""
+        import shapely
+
+        pts = np.asarray(points, dtype=float)[:, :2]
+        ok = np.ones(pts.shape[0], dtype=bool)
+        if not pts.shape[0]:
+            return ok
+        index = self._index
+        geoms = shapely.points(pts)
+        if self.custom_domain:
+            ok &= shapely.contains_xy(self.domain, pts[:, 0], pts[:, 1])
+            ok &= self._beyond(
+                index.walls, geoms, pts, wall_margin, lambda q: self.wall_distance(q) > wall_margin
+            )
+        if self.obstacles:
+            far = self._beyond(
+                index.edges,
+                geoms,
+                pts,
+                clearance,
+                lambda q: np.all(polygon_gaps(q, self.arrays) > clearance, axis=1),
+            )
+            ok &= far
+            pt, poly = index.boxes.query(geoms[far])  # obstacles whose box holds the point
+            if pt.size:
+                rows = np.flatnonzero(far)[pt]
+                inside = shapely.contains_xy(index.polygons[poly], pts[rows, 0], pts[rows, 1])
+                ok[rows[inside]] = False
+        return ok
+
+    def _beyond(
+        self,
+        tree: Any,
+        geoms: np.ndarray,
+        pts: FloatArray,
+        threshold: float,
+        exact: Any,
+    ) -> np.ndarray:
+        """(N,) distance to the nearest item of the R-tree > threshold, decided by `exact`
+        within the pad of it. The search ends at threshold + pad: a point with nothing that
+        close passes at once."""
+        pad = self._pad(pts, threshold)
+        hit, dist = tree.query_nearest(
+            geoms, max_distance=threshold + pad, return_distance=True, all_matches=False
+        )
+        near = np.full(pts.shape[0], np.inf)
+        near[hit[0]] = dist
+        out = near > threshold + pad
+        close = np.abs(near - threshold) <= pad
+        if np.any(close):
+            out[close] = exact(pts[close])
+        return out
+
+    def _pad(self, pts: FloatArray, threshold: float) -> float:
+        """The band around a threshold [m] where rounding could tell GEOS's distances from
+        `admits`' ones: 1e-9 of the largest coordinate (both err by a few 1e-16 of it)."""
+        scale = max(1.0, self.width, self.height, float(np.abs(pts).max()), abs(threshold))
+        return 1e-9 * scale
+
+    @functools.cached_property
+    def _index(self) -> _ShapeIndex:
+        return _ShapeIndex.build(self)
+
     def admits(self, points: FloatArray, wall_margin: float, clearance: float) -> np.ndarray:
         """(N,) points inside D farther than wall_margin from every wall (only checked when D is
         not the rectangle: the rectangle's margins stay with their callers) and farther than
@@ -520,6 +602,50 @@ class Shapes:
         if self.obstacles:
             ok &= np.all(polygon_gaps(pts, self.arrays) > clearance, axis=1)
         return ok
+
+
+_RUN = 32
+"""Edges per R-tree item of `_ShapeIndex` (a run of consecutive edges of one ring): fewer items
+to search than single edges, few edges to measure in each."""
+
+
+def _edge_runs(rings: list[FloatArray]) -> list[Any]:
+    """LineStrings of up to _RUN consecutive edges of each closed ring ((n, 2), first vertex
+    not repeated): together exactly the rings' edges."""
+    from shapely.geometry import LineString
+
+    out = []
+    for ring in rings:
+        closed = np.vstack([ring, ring[:1]])
+        out += [LineString(closed[a : a + _RUN + 1]) for a in range(0, ring.shape[0], _RUN)]
+    return out
+
+
+@dataclass(frozen=True)
+class _ShapeIndex:
+    """R-trees (shapely STRtree) of a `Shapes` for `admits_indexed`: walls: runs of the domain's
+    boundary and hole edges (None when D is the rectangle); edges: runs of the polygon
+    obstacles' edges; boxes: the obstacles' bounding boxes, polygons: the obstacles (prepared),
+    in the order of `Shapes.obstacles` (None without obstacles)."""
+
+    walls: Any
+    edges: Any
+    boxes: Any
+    polygons: Any
+
+    @classmethod
+    def build(cls, shapes: Shapes) -> _ShapeIndex:
+        import shapely
+
+        walls = edges = boxes = polygons = None
+        if shapes.custom_domain:
+            walls = shapely.STRtree(_edge_runs(_rings_of(shapes.domain)))
+        if shapes.obstacles:
+            edges = shapely.STRtree(_edge_runs([r for p in shapes.obstacles for r in _rings_of(p)]))
+            polygons = np.array(shapes.obstacles, dtype=object)
+            shapely.prepare(polygons)
+            boxes = shapely.STRtree(polygons)
+        return cls(walls, edges, boxes, polygons)
 
 
 # ------------------------------------------------------------------- from a scenario
@@ -626,9 +752,11 @@ def _build_shapes(
         polygon_from_vertices(p, f"obstacles.polygons[{k}]") for k, p in enumerate(polygons)
     ]
     dom = domain if domain is not None else rect
+    shapely.prepare(dom)  # many obstacles: each test below is then a quick indexed one
     for k, p in enumerate(obstacles):
         name = f"obstacles.polygons[{k - start}]" if k >= start else f"GeoJSON obstacle {k}"
-        if dom.intersection(p).area <= 0.0:
+        inside = dom.contains(p)  # then the overlap is p itself, of positive area
+        if not inside and (not dom.intersects(p) or dom.intersection(p).area <= 0.0):
             raise ShapeError(
                 f"{name} lies entirely outside the domain D (or in a hole); an obstacle must "
                 "overlap D"
