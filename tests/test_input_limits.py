@@ -562,3 +562,124 @@ def test_huge_coordinates_are_one_error_without_warnings(tmp_path: Path, data: d
             scn = scenario_from_dict({"simulation": {"duration": 2.0}, **data})
             build_setup(scn)
     assert not seen, [str(w.message) for w in seen]
+
+
+# ------------------------------------------------------------------- batched environment
+
+
+def _batched():
+    pytest.importorskip("gymnasium")
+    from anisocov.env_batched import BatchedCoverageEnv
+
+    return BatchedCoverageEnv
+
+
+ENV = ["domain.cell=0.25", "simulation.duration=1.0"]
+
+CHILD_ENV = """\
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (4 * 2**30, 4 * 2**30))
+from anisocov.env_batched import BatchedCoverageEnv
+try:
+    BatchedCoverageEnv("paper", overrides=["domain.cell=0.25"], **eval(sys.argv[1]))
+except ValueError as err:
+    print(err)
+    sys.exit(3)
+"""
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "named"),
+    [
+        ({"num_envs": 10**6}, "num_envs = 1,000,000"),
+        ({"num_envs": 1, "window_half": 10**6}, "window_half = 1,000,000"),
+        ({"num_envs": 1, "max_neighbours": 10**8}, "max_neighbours = 100,000,000"),
+    ],
+)
+def test_batched_env_sizes_are_estimated_before_allocating(kwargs: dict, named: str) -> None:
+    """A raw MemoryError before; now one ValueError naming the argument, the estimate and the
+    allowed size (in a child under 4 GiB of address space, so a regression cannot take the
+    machine)."""
+    _batched()
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(SRC), env.get("PYTHONPATH", "")])
+    proc = subprocess.run(
+        [sys.executable, "-c", CHILD_ENV, repr(kwargs)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 3, (proc.stdout, proc.stderr)
+    msg = proc.stdout.strip()
+    assert msg.startswith(named) and "would need about" in msg and "GiB" in msg
+    assert "allowed: memory_limit = 8 GiB" in msg
+
+
+def test_batched_env_estimate_tracks_what_it_allocates() -> None:
+    """The estimate is within a factor of two of what construction, a reset and a step
+    allocate (numpy reports its buffers to tracemalloc), and its limit is a real bound."""
+    import tracemalloc
+
+    cls = _batched()
+    from anisocov.env_batched import memory_estimate
+
+    cls("paper", 1, overrides=ENV).reset(seed=0)  # compiled and cached beforehand
+    tracemalloc.start()
+    try:
+        env = cls("paper", 32, overrides=ENV, window_half=20)
+        env.reset(seed=0)
+        env.step(np.zeros((32, 4, 2)))
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    est = sum(memory_estimate(32, 4, *_sizes(env), 0, 41, 4).values())
+    assert est / 2 < peak < 2 * est
+    with pytest.raises(ValueError, match="num_envs = 32 would need"):
+        cls("paper", 32, overrides=ENV, window_half=20, memory_limit=int(est) - 1)
+    cls("paper", 32, overrides=ENV, window_half=20, memory_limit=int(est))
+
+
+def _sizes(env) -> tuple[int, int]:
+    from anisocov.engine import _sector_capacity_of
+
+    g = env.setup.grid
+    return g.nx * g.ny, _sector_capacity_of(g)(env.setup.footprint)
+
+
+@pytest.mark.parametrize("name", ["num_envs", "window_half", "max_neighbours"])
+def test_batched_env_refuses_booleans_as_counts(name: str) -> None:
+    cls = _batched()
+    kwargs = {"num_envs": 1, name: True}
+    with pytest.raises(ValueError, match=rf"{name} must be an integer >= \d, got True"):
+        cls("paper", overrides=ENV, **kwargs)
+
+
+def test_batched_env_takes_any_seed_the_single_env_takes() -> None:
+    """reset(seed=2**70) failed (int64 overflow) where CoverageEnv accepts it."""
+    cls = _batched()
+    env = cls("paper", 2, overrides=ENV)
+    big = 2**70
+    _, info = env.reset(seed=big)
+    assert [int(s) for s in info["seed"]] == [big, big + 1]
+    assert env.world_seed(1) == big + 1
+    scn = load_scenario("paper", ENV)
+    assert np.array_equal(env.poses[1], build_setup(scn, seed=big + 1).initial_poses)
+    _, info = env.reset(seed=5)  # small seeds: int64 as before
+    assert info["seed"].dtype == np.int64 and info["seed"].tolist() == [5, 6]
+    with pytest.raises(ValueError, match="seed must be an integer >= 0, got True"):
+        env.reset(seed=True)
+
+
+def test_batched_env_refuses_complex_actions() -> None:
+    """The imaginary part was dropped silently."""
+    cls = _batched()
+    env = cls("paper", 2, overrides=ENV)
+    env.reset(seed=0)
+    a = np.zeros((2, 4, 2), dtype=complex)
+    a[0, 1, 0] = 0.1 + 0.5j
+    with pytest.raises(ValueError, match=r"complex values \(complex128\) are not real numbers"):
+        env.step(a)
+    before = env.poses
+    env.step(a.real)  # the real part alone is an ordinary action
+    assert not np.array_equal(env.poses, before)

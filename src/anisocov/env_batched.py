@@ -55,6 +55,11 @@ PARALLEL_MIN_WORLDS = 4
 """From this many worlds a step runs them over all cores: below it a parallel launch costs more
 than it saves (docs/rl.md: with OpenMP's spin-waiting on a busy machine, far more)."""
 
+MEMORY_LIMIT = 8 * 2**30
+"""Default `memory_limit` [bytes] of a `BatchedCoverageEnv`: the most its worlds' state, spaces
+and one step's observation may take (`memory_estimate`); raise it deliberately for a larger
+batch."""
+
 NOT_SUPPORTED = (
     "the batched environment supports rectangle domains, circular obstacles with occlusion "
     "off, shared memory, a constant C*, one sensor and no faults"
@@ -81,6 +86,63 @@ def _refusal(scn: Scenario) -> str | None:
     return None
 
 
+def memory_estimate(
+    num_envs: int, agents: int, cells: int, capacity: int, obstacles: int, width: int, k: int
+) -> dict[str, int]:
+    """Bytes the env allocates, by part, before the first step: the worlds' state (the grid's
+    coverage and domain, the footprint buffers of `capacity` cells per agent, poses...), the
+    observation buffers (map window width x width, k neighbours) and their copy returned by a
+    step, and the batched spaces' bounds (a Box keeps low and high arrays of its full shape)."""
+    b, n = num_envs, agents
+    window = n * 2 * width * width * 4  # float32 map of one world
+    neighbours = n * k * 4 * 4  # float32 (K, 4)
+    per_world = {
+        "grid": cells * (8 + 1),  # Q (float64) and D (bool)
+        "footprints": n * capacity * (4 + 8 + 3 * 8),  # indices, S, gradients
+        "map window": 4 * window,  # the buffer, the observation's copy, the space's bounds
+        "neighbours": 4 * neighbours + 2 * n * k,  # the same, and the int8 mask and its copy
+        "poses and the rest": n * (3 * 8 * 2 + 2 * 8 * 2 + 8 + 8 + 1 + 4 * 2 * 4 * 2)
+        + obstacles * 24
+        + 17 * 8,
+    }
+    out = {part: b * size for part, size in per_world.items()}
+    out["map window"] += 2 * window  # the single world's space, once
+    out["neighbours"] += 2 * neighbours
+    return out
+
+
+def _check_memory(
+    parts: dict[str, int], num_envs: int, window_half: int, max_neighbours: int, limit: int
+) -> None:
+    """ValueError naming the argument that makes the env too large for `limit` bytes."""
+    total = sum(parts.values())
+    if total <= limit:
+        return
+    gib = 2**30
+    per_world = total / num_envs
+    largest = max(parts, key=lambda p: parts[p])
+    if per_world <= limit:  # the number of worlds
+        what = f"num_envs = {num_envs:,}"
+    elif largest == "map window":
+        what = f"window_half = {window_half:,} (a {2 * window_half + 1:,}-cell window)"
+    elif largest == "neighbours":
+        what = f"max_neighbours = {max_neighbours:,}"
+    else:  # the scenario's own size: its grid, its footprints, its team
+        what = "the scenario (domain.cell, sensing.radius, agents.count)"
+    fits = f", at most {int(limit // per_world):,} such worlds" if per_world <= limit else ""
+    raise ValueError(
+        f"{what} would need about {total / gib:.3g} GiB ({num_envs:,} world(s) of "
+        f"{per_world / 2**20:.3g} MiB, the largest part {largest}: {parts[largest] / gib:.3g} "
+        f"GiB); allowed: memory_limit = {limit / gib:.3g} GiB{fits} (fewer worlds, a smaller "
+        "window_half, or raise memory_limit)"
+    )
+
+
+def _is_int(v: Any) -> bool:
+    """An integer that is not a bool (True is an int to Python, not a count to us)."""
+    return isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
+
+
 class BatchedCoverageEnv(VectorEnv):
     """B worlds of one scenario as a Gymnasium vector env (see the module docstring).
 
@@ -90,7 +152,9 @@ class BatchedCoverageEnv(VectorEnv):
     guard_penalty: reward options; clip_actions: clip out-of-box actions instead of refusing
     them (NaN is refused either way); overrides: `--set` style "key=value" for a named scenario;
     parallel: worlds over all cores (`step_worlds_parallel`); default from
-    `PARALLEL_MIN_WORLDS` worlds on. The numbers are the same either way.
+    `PARALLEL_MIN_WORLDS` worlds on. The numbers are the same either way. memory_limit: the
+    most bytes the env may allocate (`memory_estimate`, checked before anything large is
+    allocated; default MEMORY_LIMIT).
     """
 
     def __init__(
@@ -107,6 +171,7 @@ class BatchedCoverageEnv(VectorEnv):
         clip_actions: bool = False,
         overrides: list[str] | None = None,
         parallel: bool | None = None,
+        memory_limit: int = MEMORY_LIMIT,
     ) -> None:
         from . import env_batched_kernel
 
@@ -114,12 +179,18 @@ class BatchedCoverageEnv(VectorEnv):
         why = _refusal(scn)
         if why is not None:
             raise ValueError(f"{NOT_SUPPORTED}; this scenario has {why}")
-        if not (isinstance(num_envs, int) and num_envs >= 1):
+        if not (_is_int(num_envs) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if not (isinstance(window_half, int) and window_half >= 0):
+        if not (_is_int(window_half) and window_half >= 0):
             raise ValueError(f"window_half must be an integer >= 0, got {window_half!r}")
-        if not (isinstance(max_neighbours, int) and max_neighbours >= 0):
+        if window_half == 0 and window_res is None:
+            raise ValueError("window_half = 0 needs window_res (the default is R / window_half)")
+        if not (_is_int(max_neighbours) and max_neighbours >= 0):
             raise ValueError(f"max_neighbours must be an integer >= 0, got {max_neighbours!r}")
+        if not (_is_int(memory_limit) and memory_limit >= 1):
+            raise ValueError(f"memory_limit must be an integer >= 1 [bytes], got {memory_limit!r}")
+        num_envs, window_half = int(num_envs), int(window_half)
+        max_neighbours, memory_limit = int(max_neighbours), int(memory_limit)
         if not 0.0 < target <= 1.0:
             raise ValueError(f"target must be in (0, 1], got {target}")
         for name, v in (("credit", credit), ("guard_penalty", guard_penalty)):
@@ -145,9 +216,14 @@ class BatchedCoverageEnv(VectorEnv):
         self.u_max = lp.max_speed if lp.max_speed is not None else coverage_speed_bound(scn)
         self.w_max = lp.max_turn_rate if lp.max_turn_rate is not None else default_turn_limit(scn)
         self.dt, self.n_steps = lp.dt, lp.n_steps
+        w = 2 * window_half + 1
+        cells = g.nx * g.ny
+        cap = _sector_capacity_of(g)(fp)
+        k_obs = su.obstacles.shape[0]
+        parts = memory_estimate(nb, n, cells, cap, k_obs, w, k)
+        _check_memory(parts, nb, window_half, max_neighbours, memory_limit)
         low = np.tile(np.array([-self.u_max, -self.w_max], dtype=np.float32), (n, 1))
         self.single_action_space = gym.spaces.Box(low, -low, dtype=np.float32)
-        w = 2 * window_half + 1
         self.single_observation_space = gym.spaces.Dict(
             {
                 "map": gym.spaces.Box(0.0, np.inf, (n, 2, w, w), np.float32),
@@ -161,8 +237,6 @@ class BatchedCoverageEnv(VectorEnv):
         self._lo = self.single_action_space.low.astype(np.float64)
         self._hi = self.single_action_space.high.astype(np.float64)
         # world state (B leading)
-        cells = g.nx * g.ny
-        cap = _sector_capacity_of(g)(fp)
         self._poses = np.zeros((nb, n, 3))
         self._q = np.zeros((nb, cells))
         self._idx = np.zeros((nb, n, cap), dtype=np.int32)
@@ -170,7 +244,6 @@ class BatchedCoverageEnv(VectorEnv):
         self._g = np.zeros((nb, n, 3, cap))  # planar gradients (kernels.sample_one)
         self._counts = np.zeros((nb, n), dtype=np.int64)
         self._dom = np.zeros((nb, cells), dtype=np.bool_)
-        k_obs = su.obstacles.shape[0]
         self._obstacles = np.zeros((nb, k_obs, 3))
         self._start = np.zeros((nb, n, 3))
         self._e0 = np.ones(nb)
@@ -205,8 +278,9 @@ class BatchedCoverageEnv(VectorEnv):
     # ------------------------------------------------------------------------ worlds
 
     def world_seed(self, k: int) -> int:
-        """The seed of world k's current (or next, before a reset) episode: s + k + e B."""
-        return int(self._base_seed + k + self._episode[k] * self.num_envs)
+        """The seed of world k's current (or next, before a reset) episode: s + k + e B (a
+        Python int: any seed >= 0, as `CoverageEnv` takes it)."""
+        return self._base_seed + k + int(self._episode[k]) * self.num_envs
 
     def _prepare(self, k: int) -> None:
         """Start poses, obstacles and D of world k's next episode (the draws of build_setup)."""
@@ -254,8 +328,15 @@ class BatchedCoverageEnv(VectorEnv):
             "covered_fraction": self._ncov / self._n_domain,
             "agent_rewards": agent_rewards,
             "guard_limited": self._limited.copy(),
-            "seed": self._base_seed + np.arange(self.num_envs) + self._episode * self.num_envs,
+            "seed": self._seeds(),
         }
+
+    def _seeds(self) -> np.ndarray:
+        """(B,) every world's `world_seed`: int64, or Python ints (object) beyond int64."""
+        nb = self.num_envs
+        if self._base_seed + nb + int(self._episode.max()) * nb <= np.iinfo(np.int64).max:
+            return self._base_seed + np.arange(nb) + self._episode * nb
+        return np.array([self.world_seed(k) for k in range(nb)], dtype=object)
 
     # ------------------------------------------------------------------------- API
 
@@ -267,7 +348,7 @@ class BatchedCoverageEnv(VectorEnv):
         if options:
             raise ValueError(f"reset takes no options, got {sorted(options)}")
         if seed is not None:
-            if not isinstance(seed, int | np.integer) or seed < 0:
+            if not _is_int(seed) or seed < 0:
                 raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
             self._base_seed = int(seed)
             self._episode[:] = 0
@@ -286,7 +367,10 @@ class BatchedCoverageEnv(VectorEnv):
         """(B, N, 2) float64 actions, or ValueError naming the world, the agent and the space."""
         shape = (self.num_envs, self.n_agents, 2)
         try:
-            a = np.array(actions, dtype=np.float64)
+            given = np.asarray(actions)
+            if given.dtype.kind == "c":  # float64 would drop the imaginary part silently
+                raise TypeError(f"complex values ({given.dtype}) are not real numbers")
+            a = np.array(given, dtype=np.float64)
         except (TypeError, ValueError) as err:
             raise ValueError(f"actions must be a real array of shape {shape}: {err}") from None
         if a.shape != shape:
@@ -368,4 +452,10 @@ class BatchedCoverageEnv(VectorEnv):
         self.closed = True
 
 
-__all__ = ["NOT_SUPPORTED", "PARALLEL_MIN_WORLDS", "BatchedCoverageEnv"]
+__all__ = [
+    "MEMORY_LIMIT",
+    "NOT_SUPPORTED",
+    "PARALLEL_MIN_WORLDS",
+    "BatchedCoverageEnv",
+    "memory_estimate",
+]
