@@ -505,6 +505,12 @@ def test_rasterise_by_bounding_boxes_equals_every_cell_tested(tmp_path: Path) ->
         assert 0 < ref.sum() < ref.size
 
 
+def test_the_shapes_defaults_are_the_schema_defaults() -> None:
+    """shapes.DEFAULT_LIMITS (for callers without a scenario) are `[limits]`' defaults."""
+    for key in ("max_geojson_bytes", "max_vertices", "max_features"):
+        assert getattr(DEFAULT_LIMITS, key) == LimitsConfig.model_fields[key].default
+
+
 @pytest.mark.parametrize(
     "key", ["max_map_cells", "max_geojson_bytes", "max_vertices", "max_features"]
 )
