@@ -536,11 +536,12 @@ class Shapes:
         geoms = shapely.points(pts)
         if self.custom_domain:
             ok &= shapely.contains_xy(self.domain, pts[:, 0], pts[:, 1])
-            ok &= self._beyond(
+            far, _ = self._beyond(
                 index.walls, geoms, pts, wall_margin, lambda q: self.wall_distance(q) > wall_margin
             )
+            ok &= far
         if self.obstacles:
-            far = self._beyond(
+            far, exact = self._beyond(
                 index.edges,
                 geoms,
                 pts,
@@ -548,9 +549,10 @@ class Shapes:
                 lambda q: np.all(polygon_gaps(q, self.arrays) > clearance, axis=1),
             )
             ok &= far
-            pt, poly = index.boxes.query(geoms[far])  # obstacles whose box holds the point
+            unsure = far & ~exact  # far from every edge: outside, unless inside an obstacle
+            pt, poly = index.boxes.query(geoms[unsure])  # obstacles whose box holds the point
             if pt.size:
-                rows = np.flatnonzero(far)[pt]
+                rows = np.flatnonzero(unsure)[pt]
                 inside = shapely.contains_xy(index.polygons[poly], pts[rows, 0], pts[rows, 1])
                 ok[rows[inside]] = False
         return ok
@@ -562,10 +564,10 @@ class Shapes:
         pts: FloatArray,
         threshold: float,
         exact: Any,
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(N,) distance to the nearest item of the R-tree > threshold, decided by `exact`
-        within the pad of it. The search ends at threshold + pad: a point with nothing that
-        close passes at once."""
+        within the pad of it, and (N,) where `exact` decided. The search ends at
+        threshold + pad: a point with nothing that close passes at once."""
         pad = self._pad(pts, threshold)
         hit, dist = tree.query_nearest(
             geoms, max_distance=threshold + pad, return_distance=True, all_matches=False
@@ -576,7 +578,7 @@ class Shapes:
         close = np.abs(near - threshold) <= pad
         if np.any(close):
             out[close] = exact(pts[close])
-        return out
+        return out, close
 
     def _pad(self, pts: FloatArray, threshold: float) -> float:
         """The band around a threshold [m] where rounding could tell GEOS's distances from
