@@ -20,9 +20,12 @@ Pure geometry: no run state.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -41,6 +44,29 @@ GEOJSON_OBSTACLE_ROLES = ("obstacle", "building")
 
 ROLE_BOUNDARY, ROLE_HOLE, ROLE_OBSTACLE = 0, 1, 2
 """Kinds of ring (`Shapes.ring_roles`, the dataset's `polygon_ring_role`)."""
+
+MAX_COORDINATE = 1e9
+"""Largest |x| or |y| of a vertex [m]: far beyond any grid (domain.width <= 1e5) and small
+enough that squared distances stay finite (1e308 overflowed them)."""
+
+GEOJSON_MAX_DEPTH = 64
+"""Deepest nesting of arrays and objects in a GeoJSON file (a MultiPolygon feature in a
+FeatureCollection nests 7 levels)."""
+
+
+@dataclass(frozen=True, slots=True)
+class InputLimits:
+    """Bounds on the polygonal input, the `[limits]` keys of the same names (their defaults;
+    a scenario's `limits` section can stand in for this class): max_geojson_bytes: size of the
+    GeoJSON file; max_vertices: vertices of all polygons (inline and GeoJSON); max_features:
+    polygons of the GeoJSON file (each part of a MultiPolygon counts)."""
+
+    max_geojson_bytes: int = 50_000_000
+    max_vertices: int = 250_000
+    max_features: int = 10_000
+
+
+DEFAULT_LIMITS = InputLimits()
 
 
 class ShapeError(ValueError):
@@ -67,10 +93,21 @@ def polygon_from_vertices(vertices: Sequence[Sequence[float]], what: str) -> Pol
         raise ShapeError(
             f"{what}: a polygon needs at least 3 distinct vertices [x, y], got {len(set(pts))}"
         )
-    if not all(math.isfinite(c) for p in pts for c in p):
-        raise ShapeError(f"{what}: vertices must be finite numbers")
+    if not all(math.isfinite(c) and abs(c) <= MAX_COORDINATE for p in pts for c in p):
+        raise ShapeError(
+            f"{what}: vertices must be finite numbers of at most {MAX_COORDINATE:g} m in magnitude"
+        )
     poly = Polygon(pts)
     return _checked(poly, what)
+
+
+@contextmanager
+def _quiet() -> Iterator[None]:
+    """Shapely's and NumPy's RuntimeWarnings (overflow, invalid value) silenced: geometry
+    that causes them is refused with one ShapeError, which says what is wrong."""
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        yield
 
 
 def _checked(poly: Polygon, what: str) -> Polygon:
@@ -88,24 +125,66 @@ def _checked(poly: Polygon, what: str) -> Polygon:
     return shapely.geometry.polygon.orient(poly, 1.0)
 
 
-def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
+def _too_deep(data: Any, limit: int) -> bool:
+    """Does `data` (parsed JSON) nest arrays and objects deeper than `limit`? (no recursion)"""
+    stack: list[tuple[Any, int]] = [(data, 1)]
+    while stack:
+        node, depth = stack.pop()
+        children = node.values() if isinstance(node, dict) else node
+        if depth > limit:
+            return True
+        stack.extend((c, depth + 1) for c in children if isinstance(c, dict | list))
+    return False
+
+
+def _parts_and_vertices(gtype: str, coords: Any) -> tuple[int, int]:
+    """(polygons, positions) that a Polygon or MultiPolygon's coordinates declare, counted
+    before shapely reads them (malformed nesting counts as what it holds: shapely refuses it)."""
+    polys = [coords] if gtype == "Polygon" else coords if isinstance(coords, list) else []
+    vertices = 0
+    for poly in polys:
+        if isinstance(poly, list):
+            vertices += sum(len(ring) for ring in poly if isinstance(ring, list))
+    return len(polys), vertices
+
+
+def read_geojson(
+    path: str | Path, limits: Any = DEFAULT_LIMITS
+) -> tuple[Polygon | None, list[Polygon]]:
     """(domain polygon or None, obstacle polygons) of a GeoJSON file (docs/shapes.md).
 
     Accepted: a Polygon (the domain, its interior rings holes); a Feature or FeatureCollection
     whose features carry `properties.role`: at most one "domain" feature (a Polygon) and any
     number of "obstacle" or "building" features (Polygon or MultiPolygon, each part one
     obstacle). A FeatureCollection of one feature without a role takes it as the domain.
-    Coordinates are metres in the scenario's frame (no map projection is applied)."""
+    Coordinates are metres in the scenario's frame (no map projection is applied).
+
+    Sized before it is read (`limits`: `InputLimits` or a scenario's `[limits]`): only a
+    regular file of at most max_geojson_bytes is read; nesting deeper than GEOJSON_MAX_DEPTH,
+    more than max_features polygons or more than max_vertices vertices are refused before
+    shapely builds anything."""
     from shapely.geometry import MultiPolygon, shape
 
-    p = Path(path)
+    from .inputs import InputError, read_bounded
+
     what = f"domain.geojson '{path}'"
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ShapeError(f"{what}: file does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raw = read_bounded(
+            path, limits.max_geojson_bytes, f"{what}: file", "limits.max_geojson_bytes"
+        )
+    except InputError as err:
+        raise ShapeError(str(err)) from None
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ShapeError(f"{what}: cannot be read as GeoJSON ({err})") from None
+    except RecursionError:
+        data = None
+    if data is None or _too_deep(data, GEOJSON_MAX_DEPTH):
+        raise ShapeError(
+            f"{what}: arrays and objects nest deeper than {GEOJSON_MAX_DEPTH} levels; GeoJSON "
+            "needs 7"
+        )
     if not isinstance(data, dict) or "type" not in data:
         raise ShapeError(f"{what}: not a GeoJSON object (no 'type')")
     kind = data["type"]
@@ -117,8 +196,13 @@ def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
         feats = [data]
     else:
         feats = [{"type": "Feature", "properties": {"role": "domain"}, "geometry": data}]
-    domain: Polygon | None = None
-    obstacles: list[Polygon] = []
+    if len(feats) > limits.max_features:
+        raise ShapeError(
+            f"{what} has {len(feats):,} features; allowed: at most limits.max_features = "
+            f"{limits.max_features:,} (a smaller file, or raise limits.max_features)"
+        )
+    checked = []
+    n_polys = n_vertices = 0
     for k, f in enumerate(feats):
         where = f"{what} feature {k}"
         if not isinstance(f, dict) or f.get("type") != "Feature":
@@ -139,10 +223,29 @@ def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
                 f"{where}: geometry is a {gtype}; only Polygon (and MultiPolygon for "
                 "obstacles) are accepted"
             )
+        coords = geom.get("coordinates") if isinstance(geom, dict) else None
+        polys, vertices = _parts_and_vertices(str(gtype), coords)
+        n_polys, n_vertices = n_polys + polys, n_vertices + vertices
+        checked.append((where, role, gtype, geom))
+    if n_polys > limits.max_features:
+        raise ShapeError(
+            f"{what} has {n_polys:,} polygons (each part of a MultiPolygon counts); allowed: at "
+            f"most limits.max_features = {limits.max_features:,} (a smaller file, or raise "
+            "limits.max_features)"
+        )
+    if n_vertices > limits.max_vertices:
+        raise ShapeError(
+            f"{what} has {n_vertices:,} vertices; allowed: at most limits.max_vertices = "
+            f"{limits.max_vertices:,} (simplify the polygons, or raise limits.max_vertices)"
+        )
+    domain: Polygon | None = None
+    obstacles: list[Polygon] = []
+    for where, role, gtype, geom in checked:
         try:
             g = shape(geom)
         except Exception as err:  # shapely raises several kinds for malformed coordinates
             raise ShapeError(f"{where}: malformed {gtype} coordinates ({err})") from None
+        _check_coordinates(g, where)
         parts = list(g.geoms) if isinstance(g, MultiPolygon) else [g]
         parts = [_checked(part, where) for part in parts]
         if role in GEOJSON_DOMAIN_ROLES:
@@ -154,6 +257,17 @@ def read_geojson(path: str | Path) -> tuple[Polygon | None, list[Polygon]]:
         else:
             obstacles.extend(parts)
     return domain, obstacles
+
+
+def _check_coordinates(geom: Any, what: str) -> None:
+    """Every coordinate of `geom` finite and at most MAX_COORDINATE in magnitude."""
+    import shapely
+
+    xy = shapely.get_coordinates(geom)
+    if xy.size and not (np.all(np.isfinite(xy)) and np.abs(xy).max() <= MAX_COORDINATE):
+        raise ShapeError(
+            f"{what}: vertices must be finite numbers of at most {MAX_COORDINATE:g} m in magnitude"
+        )
 
 
 # ------------------------------------------------------------------------------ arrays
@@ -371,8 +485,13 @@ class Shapes:
         mask = np.ones(gx.shape, dtype=bool)
         if self.custom_domain:
             mask &= shapely.intersects_xy(self.domain, gx, gy)
-        for p in self.obstacles:
-            mask &= ~shapely.contains_xy(p, gx, gy)
+        for p in self.obstacles:  # only the centres in p's bounding box can be inside p
+            x0, y0, x1, y1 = p.bounds
+            c0, c1 = np.searchsorted(xs, x0, "left"), np.searchsorted(xs, x1, "right")
+            r0, r1 = np.searchsorted(ys, y0, "left"), np.searchsorted(ys, y1, "right")
+            if c0 < c1 and r0 < r1:
+                box = (slice(r0, r1), slice(c0, c1))
+                mask[box] &= ~shapely.contains_xy(p, gx[box], gy[box])
         return mask
 
     # ------------------------------------------------------------------ point tests
@@ -393,6 +512,84 @@ class Shapes:
 
         return np.asarray(shapely.distance(self.domain.boundary, shapely.points(points[:, :2])))
 
+    def admits_indexed(
+        self, points: FloatArray, wall_margin: float, clearance: float
+    ) -> np.ndarray:
+        """`admits`, point for point the same answer, in time that grows with log(edges)
+        instead of edges (for placing starts and seeded obstacles among many polygons or
+        along a long boundary).
+
+        R-trees (`_index`) of short runs of edges give each point's distance to the nearest
+        wall and to the nearest polygon obstacle's edge, computed by GEOS, up to the
+        threshold; a point farther than that from every obstacle edge is inside an obstacle
+        only if GEOS's point-in-polygon test says so. Where a distance is farther than `_pad`
+        from its threshold the answer follows from it (`admits`' arithmetic and GEOS's differ
+        by rounding only, far below the pad); the few points within the pad of a threshold
+        are answered by `admits`' own tests."""
+        import shapely
+
+        pts = np.asarray(points, dtype=float)[:, :2]
+        ok = np.ones(pts.shape[0], dtype=bool)
+        if not pts.shape[0]:
+            return ok
+        index = self._index
+        geoms = shapely.points(pts)
+        if self.custom_domain:
+            ok &= shapely.contains_xy(self.domain, pts[:, 0], pts[:, 1])
+            far, _ = self._beyond(
+                index.walls, geoms, pts, wall_margin, lambda q: self.wall_distance(q) > wall_margin
+            )
+            ok &= far
+        if self.obstacles:
+            far, exact = self._beyond(
+                index.edges,
+                geoms,
+                pts,
+                clearance,
+                lambda q: np.all(polygon_gaps(q, self.arrays) > clearance, axis=1),
+            )
+            ok &= far
+            unsure = far & ~exact  # far from every edge: outside, unless inside an obstacle
+            pt, poly = index.boxes.query(geoms[unsure])  # obstacles whose box holds the point
+            if pt.size:
+                rows = np.flatnonzero(unsure)[pt]
+                inside = shapely.contains_xy(index.polygons[poly], pts[rows, 0], pts[rows, 1])
+                ok[rows[inside]] = False
+        return ok
+
+    def _beyond(
+        self,
+        tree: Any,
+        geoms: np.ndarray,
+        pts: FloatArray,
+        threshold: float,
+        exact: Any,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) distance to the nearest item of the R-tree > threshold, decided by `exact`
+        within the pad of it, and (N,) where `exact` decided. The search ends at
+        threshold + pad: a point with nothing that close passes at once."""
+        pad = self._pad(pts, threshold)
+        hit, dist = tree.query_nearest(
+            geoms, max_distance=threshold + pad, return_distance=True, all_matches=False
+        )
+        near = np.full(pts.shape[0], np.inf)
+        near[hit[0]] = dist
+        out = near > threshold + pad
+        close = np.abs(near - threshold) <= pad
+        if np.any(close):
+            out[close] = exact(pts[close])
+        return out, close
+
+    def _pad(self, pts: FloatArray, threshold: float) -> float:
+        """The band around a threshold [m] where rounding could tell GEOS's distances from
+        `admits`' ones: 1e-9 of the largest coordinate (both err by a few 1e-16 of it)."""
+        scale = max(1.0, self.width, self.height, float(np.abs(pts).max()), abs(threshold))
+        return 1e-9 * scale
+
+    @functools.cached_property
+    def _index(self) -> _ShapeIndex:
+        return _ShapeIndex.build(self)
+
     def admits(self, points: FloatArray, wall_margin: float, clearance: float) -> np.ndarray:
         """(N,) points inside D farther than wall_margin from every wall (only checked when D is
         not the rectangle: the rectangle's margins stay with their callers) and farther than
@@ -407,6 +604,50 @@ class Shapes:
         if self.obstacles:
             ok &= np.all(polygon_gaps(pts, self.arrays) > clearance, axis=1)
         return ok
+
+
+_RUN = 32
+"""Edges per R-tree item of `_ShapeIndex` (a run of consecutive edges of one ring): fewer items
+to search than single edges, few edges to measure in each."""
+
+
+def _edge_runs(rings: list[FloatArray]) -> list[Any]:
+    """LineStrings of up to _RUN consecutive edges of each closed ring ((n, 2), first vertex
+    not repeated): together exactly the rings' edges."""
+    from shapely.geometry import LineString
+
+    out = []
+    for ring in rings:
+        closed = np.vstack([ring, ring[:1]])
+        out += [LineString(closed[a : a + _RUN + 1]) for a in range(0, ring.shape[0], _RUN)]
+    return out
+
+
+@dataclass(frozen=True)
+class _ShapeIndex:
+    """R-trees (shapely STRtree) of a `Shapes` for `admits_indexed`: walls: runs of the domain's
+    boundary and hole edges (None when D is the rectangle); edges: runs of the polygon
+    obstacles' edges; boxes: the obstacles' bounding boxes, polygons: the obstacles (prepared),
+    in the order of `Shapes.obstacles` (None without obstacles)."""
+
+    walls: Any
+    edges: Any
+    boxes: Any
+    polygons: Any
+
+    @classmethod
+    def build(cls, shapes: Shapes) -> _ShapeIndex:
+        import shapely
+
+        walls = edges = boxes = polygons = None
+        if shapes.custom_domain:
+            walls = shapely.STRtree(_edge_runs(_rings_of(shapes.domain)))
+        if shapes.obstacles:
+            edges = shapely.STRtree(_edge_runs([r for p in shapes.obstacles for r in _rings_of(p)]))
+            polygons = np.array(shapes.obstacles, dtype=object)
+            shapely.prepare(polygons)
+            boxes = shapely.STRtree(polygons)
+        return cls(walls, edges, boxes, polygons)
 
 
 # ------------------------------------------------------------------- from a scenario
@@ -425,11 +666,38 @@ def build_shapes(
     holes: Sequence[Sequence[Sequence[float]]],
     geojson: str | None,
     polygons: Sequence[Sequence[Sequence[float]]],
+    limits: Any = DEFAULT_LIMITS,
 ) -> Shapes | None:
     """The validated `Shapes` of the scenario keys, or None when none is given (the grid
-    rectangle and circles only: today's code paths). ShapeError names the key and problem."""
+    rectangle and circles only: today's code paths). ShapeError names the key and problem.
+    limits: `InputLimits` or a scenario's `[limits]` (the GeoJSON's size, all vertices)."""
     if boundary is None and not holes and geojson is None and not polygons:
         return None
+    inline = (
+        (len(boundary) if boundary is not None else 0)
+        + sum(len(h) for h in holes)
+        + sum(len(p) for p in polygons)
+    )
+    if inline > limits.max_vertices:
+        raise ShapeError(
+            f"domain.boundary, domain.holes and obstacles.polygons have {inline:,} vertices; "
+            f"allowed: at most limits.max_vertices = {limits.max_vertices:,} (simplify the "
+            "polygons, or raise limits.max_vertices)"
+        )
+    with _quiet():
+        return _build_shapes(width, height, boundary, holes, geojson, polygons, limits, inline)
+
+
+def _build_shapes(
+    width: float,
+    height: float,
+    boundary: Sequence[Sequence[float]] | None,
+    holes: Sequence[Sequence[Sequence[float]]],
+    geojson: str | None,
+    polygons: Sequence[Sequence[Sequence[float]]],
+    limits: Any,
+    inline: int,
+) -> Shapes:
     import shapely
     from shapely.geometry import Polygon
 
@@ -440,7 +708,15 @@ def build_shapes(
     if boundary is not None:
         domain = polygon_from_vertices(boundary, "domain.boundary")
     if geojson is not None:
-        domain, obstacles = read_geojson(geojson)
+        domain, obstacles = read_geojson(geojson, limits)
+        read = int(shapely.get_num_coordinates([domain, *obstacles]).sum())
+        if inline + read > limits.max_vertices:
+            raise ShapeError(
+                f"domain.geojson '{geojson}' ({read:,} vertices) with domain.holes and "
+                f"obstacles.polygons ({inline:,}) has {inline + read:,} vertices; allowed: at "
+                f"most limits.max_vertices = {limits.max_vertices:,} (simplify the polygons, "
+                "or raise limits.max_vertices)"
+            )
     rect = shapely.box(0.0, 0.0, width, height)
     if domain is not None and not rect.buffer(1e-9 * max(width, height)).covers(domain):
         x0, y0, x1, y1 = domain.bounds
@@ -450,14 +726,14 @@ def build_shapes(
         )
     outer = domain if domain is not None else rect
     hole_polys = [polygon_from_vertices(h, f"domain.holes[{k}]") for k, h in enumerate(holes)]
+    shell = Polygon(outer.exterior)
     for k, hp in enumerate(hole_polys):
-        if not Polygon(outer.exterior).contains(hp):
+        if not shell.contains_properly(hp):
             raise ShapeError(
                 f"domain.holes[{k}] must lie strictly inside the domain's boundary (it may not "
                 "touch or cross it)"
             )
     if hole_polys:
-        shell = Polygon(outer.exterior)
         merged = shell.difference(
             shapely.union_all(hole_polys + [Polygon(r) for r in outer.interiors])
         )
@@ -478,9 +754,11 @@ def build_shapes(
         polygon_from_vertices(p, f"obstacles.polygons[{k}]") for k, p in enumerate(polygons)
     ]
     dom = domain if domain is not None else rect
+    shapely.prepare(dom)  # many obstacles: each test below is then a quick indexed one
     for k, p in enumerate(obstacles):
         name = f"obstacles.polygons[{k - start}]" if k >= start else f"GeoJSON obstacle {k}"
-        if dom.intersection(p).area <= 0.0:
+        inside = dom.contains(p)  # then the overlap is p itself, of positive area
+        if not inside and (not dom.intersects(p) or dom.intersection(p).area <= 0.0):
             raise ShapeError(
                 f"{name} lies entirely outside the domain D (or in a hole); an obstacle must "
                 "overlap D"
@@ -541,15 +819,19 @@ def check_circles(shapes: Shapes, circles: Sequence[tuple[float, float, float]])
 def scenario_shapes(scn: Any) -> Shapes | None:
     """`build_shapes` of a Scenario's keys (None when it has no polygon geometry)."""
     d, o = scn.domain, scn.obstacles
-    return build_shapes(d.width, d.height, d.boundary, d.holes, d.geojson, o.polygons)
+    return build_shapes(d.width, d.height, d.boundary, d.holes, d.geojson, o.polygons, scn.limits)
 
 
 __all__ = [
+    "DEFAULT_LIMITS",
     "GEOJSON_DOMAIN_ROLES",
+    "GEOJSON_MAX_DEPTH",
     "GEOJSON_OBSTACLE_ROLES",
+    "MAX_COORDINATE",
     "ROLE_BOUNDARY",
     "ROLE_HOLE",
     "ROLE_OBSTACLE",
+    "InputLimits",
     "ShapeArrays",
     "ShapeError",
     "Shapes",
