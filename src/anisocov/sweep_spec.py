@@ -407,13 +407,17 @@ def parse_sweep(data: dict[str, Any], source: str = "sweep") -> SweepSpec:
 
 def load_sweep(path: str | Path) -> tuple[SweepSpec, Path]:
     """Read and validate a sweep file; returns the spec and the directory it lies in."""
+    from .inputs import InputError, read_bounded
+    from .scenario import MAX_SCENARIO_BYTES
+
     p = Path(path)
-    if not p.is_file():
-        raise SweepError(f"sweep file '{path}' does not exist")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    try:  # a regular file only (a FIFO would block, a device never end), and not too large
+        raw = read_bounded(p, MAX_SCENARIO_BYTES, f"sweep file '{path}'", "16 MiB")
+        data = tomllib.loads(raw.decode("utf-8"))
+    except InputError as err:
+        raise SweepError(str(err)) from None
     except tomllib.TOMLDecodeError as err:
         raise SweepError(f"{path}: not valid TOML: {err}") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise SweepError(f"{path}: cannot be read: {err}") from None
+    except (UnicodeDecodeError, RecursionError) as err:
+        raise SweepError(f"{path}: cannot be read: {type(err).__name__}: {err}") from None
     return parse_sweep(data, str(path)), p.parent
