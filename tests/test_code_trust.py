@@ -421,3 +421,30 @@ def test_sweep_and_compare_refuse_code_unless_trusted_and_view_imports_none(
     code, err = _cli("view", "cmp", cwd=tmp_path, path=tmp_path)
     assert code == 0 and (tmp_path / "cmp" / "view.html").is_file(), err
     assert not imported.exists()
+
+
+def test_run_view_of_a_team_too_large_for_a_page_is_refused_before_the_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`run --view` of a team whose smallest replay is over the page limit simulated the whole
+    run, wrote result.nc, then failed on the page: now it is refused before the run (the limit
+    is lowered here so that the paper's 4 agents stand for 60,000)."""
+    import anisocov.view as view
+    from anisocov.cli import main
+
+    def no_run(*a: object, **k: object) -> None:
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(Simulation, "advance", no_run)
+    least = view.page_bytes(4, 2, 6, 0, 30 * 30)
+    monkeypatch.setattr(view, "MAX_PAGE_BYTES", least - 1)
+    out = tmp_path / "out"
+    code = main(
+        ["run", "paper", *TINY_ARGS, "--view", "--quiet", "--no-figures", "--out", str(out)]
+    )
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and err.count("\n") == 0 and "--view: the replay of 4 agents" in err, err
+    assert not out.exists()
+    monkeypatch.setattr(view, "MAX_PAGE_BYTES", least)  # exactly at the limit: the run goes on
+    with pytest.raises(AssertionError, match="the run started"):
+        main(["run", "paper", *TINY_ARGS, "--view", "--quiet", "--no-figures", "--out", str(out)])

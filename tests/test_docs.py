@@ -141,3 +141,22 @@ def test_results_doc_reproduces_at_head():
     scn = load_scenario("paper", ["simulation.duration=50", "simulation.checkpoints=[50]"])
     got = Simulation(scn, 0).run().summary["coverage_at"]["50"]
     assert f"{got:.3f}" == documented, "docs/results.md drifted: python benchmarks/results_doc.py"
+
+
+def test_every_test_the_faults_table_names_exists():
+    """docs/safety.md's "Faults and limits" table names a test for each case: each exists."""
+    import re
+
+    text = (ROOT / "docs" / "safety.md").read_text()
+    table = text[text.index("## Faults and limits") :]
+    missing, seen = [], 0
+    for cell in re.findall(r"\|\s*([^|]*test_\w+\.py::[^|]*)\|\s*$", table, re.M):
+        names = re.findall(r"`?(?:(test_\w+\.py)::)?(test_\w+)(?:\[[^\]]*\])?`?", cell)
+        current = None
+        for file, name in names:
+            current = file or current
+            source = (ROOT / "tests" / current).read_text() if current else ""
+            seen += 1
+            if f"def {name}(" not in source:
+                missing.append(f"{current}::{name}")
+    assert seen > 100 and missing == []

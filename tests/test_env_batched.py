@@ -75,7 +75,7 @@ def test_one_world_equals_the_loop_replaying_its_actions(overrides: list[str]) -
         assert sum(limited) >= 10  # the guard limited in many steps
     name = f"{__name__}:ReplayPolicy"
     scn = load_scenario("paper", [*over, f"policy.name={name}"])
-    sim = Simulation(scn, seed=5)
+    sim = Simulation(scn, seed=5, trust_code=True)
     assert isinstance(sim.policy, ReplayPolicy)
     sim.policy.plan = np.array(plan, dtype=np.float64)
     seen = []
