@@ -11,8 +11,9 @@ the version and the scenario text, which may gain keys whose values are their de
 (reported). Variables present on one side only are listed (a new record may add some).
 `NEW_SIDE` adds overrides to a case only where the running code knows their section (e.g.
 `occlusion.enabled=false` on the obstacles cases, which the old commit cannot parse).
-Uses only the public API (load_scenario, Simulation.run, RunResult.save), so it runs on any
-commit since the CLI existed.
+Uses only the public API (`anisocov.load_scenario`, `.Scenario`, `.Simulation`, its `run()` and
+`RunResult.save`), so it runs on any commit since the CLI existed, before and after the package
+was reshaped into subpackages (issue 25).
 """
 
 from __future__ import annotations
@@ -65,9 +66,7 @@ IGNORED_ATTRS = {"anisocov_version", "history", "scenario"}
 
 
 def write(out: Path) -> None:
-    from anisocov import load_scenario
-    from anisocov.scenario import Scenario
-    from anisocov.simulation import Simulation
+    from anisocov import Scenario, Simulation, load_scenario  # public names on every commit
 
     for case, (name, overrides) in CASES.items():
         extra = [o for o in NEW_SIDE.get(case, []) if o.split(".")[0] in Scenario.model_fields]
