@@ -26,9 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 def main() -> None:
     from performance import CASES
 
-    from anisocov import control, load_scenario
+    from anisocov import load_scenario
+    from anisocov.model import control
     from anisocov.policies import paper
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper")

@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from anisocov.coverage import Grid, footprint_integrals, sample_footprint
-from anisocov.sensing import Footprint
+from anisocov.model.coverage import Grid, footprint_integrals, sample_footprint
+from anisocov.model.sensing import Footprint
 
 FP = Footprint(6.0, math.pi / 6)
 K_U, C_STAR, L1_CONT = 0.535, 1.0, 1.995

@@ -21,14 +21,14 @@ import time
 import numpy as np
 
 from anisocov import load_scenario
-from anisocov.bound import (
+from anisocov.sim.simulation import Simulation, build_setup
+from anisocov.study.bound import (
     DEFAULT_POSES,
     _sampled,
     bound_for,
     certify_sector_rate,
     footprint_mass,
 )
-from anisocov.simulation import Simulation, build_setup
 
 FRACTIONS = (0.5, 0.9, 0.99)
 
@@ -44,8 +44,8 @@ def refine(starts: int = 10) -> None:
     sampled max of deposit_rate is below a local sup (the margin must cover the gap)."""
     from scipy import optimize
 
-    from anisocov.coverage import Grid, sample_footprint
-    from anisocov.sensing import Footprint
+    from anisocov.model.coverage import Grid, sample_footprint
+    from anisocov.model.sensing import Footprint
 
     fp, h = Footprint(6.0, math.pi / 6), 0.1
     g = Grid.rectangle(14.0, 14.0, h)

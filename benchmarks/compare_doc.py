@@ -68,8 +68,8 @@ def worst_eta(out: Path, scn: str) -> tuple[float, str]:
     import pandas as pd
 
     from anisocov import load_scenario
-    from anisocov.bound import bound_for
-    from anisocov.setup import build_setup
+    from anisocov.study.bound import bound_for
+    from anisocov.world.setup import build_setup
 
     runs = pd.read_parquet(out / "compare_runs.parquet")
     curves = pd.read_parquet(out / "curves.parquet")

@@ -108,7 +108,7 @@ def irsim_run(irsim: Any, world: Path, steps: int, warmup: int, seed: int) -> tu
 
 def ours_run(steps: int, seed: int) -> tuple[float, str]:
     from anisocov import load_scenario
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     res = Simulation(load_scenario("paper", [f"simulation.duration={steps * DT:g}"]), seed).run()
     s = res.summary

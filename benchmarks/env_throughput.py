@@ -1,6 +1,6 @@
 """Throughput of the batched learning environment (issue 14, docs/rl.md).
 
-Env-steps per second and agent-steps per second of `anisocov.env_batched.BatchedCoverageEnv`
+Env-steps per second and agent-steps per second of `anisocov.env.batched.BatchedCoverageEnv`
 for 1, 16 and 64 worlds of 4 agents on a 15 m square at 0.25 m cells (the paper's scenario at
 the benchmark resolution: R = 6 m, alpha = pi/6, guard on, random actions in the box), side by
 side in the same run with MPE2's `simple_spread_v4` (PyPI `mpe2`, the successor of
@@ -59,7 +59,7 @@ Stepper = tuple[str, int, Callable[[int], Any]]
 
 
 def bench_ours(worlds: int) -> Stepper:
-    from anisocov.env_batched import BatchedCoverageEnv
+    from anisocov.env.batched import BatchedCoverageEnv
 
     env = BatchedCoverageEnv("paper", worlds, overrides=OVERRIDES)
     env.reset(seed=0)

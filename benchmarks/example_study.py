@@ -19,8 +19,8 @@ import shutil
 import time
 from pathlib import Path
 
-from anisocov.sweep import run_sweep, sweep_report
-from anisocov.sweep_report import REPORT_DIR
+from anisocov.study.sweep import run_sweep, sweep_report
+from anisocov.study.sweep_report import REPORT_DIR
 
 ROOT = Path(__file__).resolve().parent.parent
 FIGURES = ("covered_fraction_bands", "time_to_90_99", "min_distance")

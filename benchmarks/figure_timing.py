@@ -1,5 +1,5 @@
 """How long the figures of a run take: median of N wall times of each figure function of
-`anisocov.plotting` (built and written to PNG at the CLI's dpi) and of `save_figures`, on a
+`anisocov.view.plotting` (built and written to PNG at the CLI's dpi) and of `save_figures`, on a
 saved paper run (600 s). Prints a Markdown table.
 
     python benchmarks/figure_timing.py                  # runs `anisocov run paper` once first
@@ -36,7 +36,7 @@ from typing import Any
 
 FRESH = """
 import sys, time
-from anisocov.result import load_result
+from anisocov.sim.result import load_result
 ds = load_result(sys.argv[1]).load()
 t, c = time.perf_counter(), time.process_time()
 from anisocov import plotting
@@ -79,8 +79,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--dpi", type=float, default=150, help="dpi of the PNGs (the CLI's: 150)")
     args = ap.parse_args(argv)
 
-    from anisocov import plotting
-    from anisocov.result import load_result
+    from anisocov.sim.result import load_result
+    from anisocov.view import plotting
 
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = args.run_dir

@@ -101,6 +101,15 @@ def _attrs_text(attrs: dict) -> dict:
     return {k: np.asarray(v).tolist() for k, v in attrs.items()}
 
 
+def _builtin(value: object) -> object:
+    """A path to a file of the package's scenarios directory (a built-in's `domain.geojson`,
+    resolved to an absolute path when loaded) as that directory's file name: two checkouts
+    of the package name the same file by different paths."""
+    if isinstance(value, str) and "/anisocov/scenarios/" in value:
+        return "<built-in>/" + value.rpartition("/anisocov/scenarios/")[2]
+    return value
+
+
 def compare_case(a: Path, b: Path) -> list[str]:
     """The differences between two saved runs (empty: identical)."""
     bad: list[str] = []
@@ -129,7 +138,7 @@ def compare_case(a: Path, b: Path) -> list[str]:
         sa = _flat(tomllib.loads(da.attrs["scenario"]))
         sb = _flat(tomllib.loads(db.attrs["scenario"]))
         for key in sorted(set(sa) | set(sb)):
-            if key in sa and key in sb and sa[key] != sb[key]:
+            if key in sa and key in sb and _builtin(sa[key]) != _builtin(sb[key]):
                 bad.append(f"scenario {key}: {sa[key]!r} vs {sb[key]!r}")
             elif key not in sb:
                 bad.append(f"scenario key {key} dropped")

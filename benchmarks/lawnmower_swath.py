@@ -17,11 +17,11 @@ import math
 
 import numpy as np
 
-from anisocov.coverage import Grid, sample_footprint
+from anisocov.config.scenario import load_scenario
+from anisocov.model.coverage import Grid, sample_footprint
+from anisocov.model.sensing import Footprint
 from anisocov.policies.boustrophedon import line_dose, optimal_swath, plan_swath
-from anisocov.scenario import load_scenario
-from anisocov.sensing import Footprint
-from anisocov.simulation import Simulation
+from anisocov.sim.simulation import Simulation
 
 
 def discrete_dose(fp: Footprint, v: float, dt: float, cell: float) -> tuple[np.ndarray, np.ndarray]:

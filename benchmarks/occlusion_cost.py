@@ -31,7 +31,7 @@ VARIANTS = {
 
 def whole_step(duration: float, repeats: int) -> dict[str, float]:
     from anisocov import load_scenario
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     for ov in VARIANTS.values():  # compile every kernel first
         Simulation(load_scenario("obstacles", [*ov, "simulation.duration=0.5"])).run()
@@ -53,11 +53,11 @@ def _poses(n: int, side: float, rng: np.random.Generator) -> np.ndarray:
 
 def sampling(repeats: int) -> list[tuple[str, str, float]]:
     from anisocov import load_scenario
-    from anisocov.coverage import Grid
-    from anisocov.engine import NumbaEngine
-    from anisocov.occlusion import Occluders, Occlusion
-    from anisocov.sensing import Footprint
-    from anisocov.setup import build_setup
+    from anisocov.model.coverage import Grid
+    from anisocov.model.occlusion import Occluders, Occlusion
+    from anisocov.model.sensing import Footprint
+    from anisocov.sim.engine import NumbaEngine
+    from anisocov.world.setup import build_setup
 
     rows = []
     rng = np.random.default_rng(0)

@@ -1,11 +1,11 @@
 """The `ours` policy against the others under the common limits of `anisocov compare`.
 
 For each scenario and policy, runs seeds 0..N-1 with `policy.max_speed` and
-`policy.max_turn_rate` set to `anisocov.compare.common_limits` (the defaults every policy of a
+`policy.max_turn_rate` set to `anisocov.study.compare.common_limits` (the defaults every policy of a
 compare obeys) and, as compare does, the supervisor's waypoints sent by simulated transit at
 the speed limit (`supervisor.transit`, `supervisor.transit_speed`). It prints one Markdown
 table: median [IQR] of the time to 50/90/99 % covered, the covered fraction at 50 s, the least
-pair distance, and eta(99 %) = T_lb(0.99) / median T99 with T_lb from `anisocov.bound`. A run
+pair distance, and eta(99 %) = T_lb(0.99) / median T99 with T_lb from `anisocov.study.bound`. A run
 that never reaches f counts as +inf (so a median can be "never"). docs/baselines/ours.md shows
 its output.
 
@@ -24,10 +24,10 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from anisocov import load_scenario
-from anisocov.bound import bound_for
-from anisocov.compare import TRANSIT, common_limits
-from anisocov.setup import build_setup
-from anisocov.simulation import Simulation
+from anisocov.sim.simulation import Simulation
+from anisocov.study.bound import bound_for
+from anisocov.study.compare import TRANSIT, common_limits
+from anisocov.world.setup import build_setup
 
 FRACTIONS = ("0.5", "0.9", "0.99")
 

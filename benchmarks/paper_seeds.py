@@ -20,7 +20,7 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from anisocov import load_scenario
-from anisocov.simulation import Simulation
+from anisocov.sim.simulation import Simulation
 
 
 def one_run(job: tuple[int, list[str]] | tuple[int, list[str], str]) -> dict[str, Any]:

@@ -90,7 +90,7 @@ CASES: dict[str, tuple[str, list[str]]] = {
 
 def _child(case: str, repeats: int, queue: Any) -> None:
     from anisocov import load_scenario
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     overrides = CASES[case][1]
     warm = "simulation.duration=0.1" if case == "e" else "simulation.duration=0.5"

@@ -20,8 +20,8 @@ from typing import Any
 
 
 def main() -> None:
-    from anisocov.deadline import _Child, close_child
-    from anisocov.sweep import RunTask, execute, execute_limited, make_plan, parse_sweep
+    from anisocov.study.deadline import _Child, close_child
+    from anisocov.study.sweep import RunTask, execute, execute_limited, make_plan, parse_sweep
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper")
@@ -65,7 +65,7 @@ def main() -> None:
     starts = []
     for _ in range(3):
         t = time.perf_counter()
-        c = _Child(("anisocov.sweep", "anisocov.simulation", "anisocov.result"))
+        c = _Child(("anisocov.study.sweep", "anisocov.sim.simulation", "anisocov.sim.result"))
         starts.append(time.perf_counter() - t)
         c.kill()
     mh, mc = statistics.median(here), statistics.median(child)

@@ -26,7 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from anisocov import load_scenario
-from anisocov.simulation import Simulation
+from anisocov.sim.simulation import Simulation
 
 SCENARIOS = ("paper", "crowded", "obstacles", "frozen", "mixed", "warehouse", "campus")
 SETTINGS: dict[str, list[str]] = {

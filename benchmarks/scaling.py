@@ -99,7 +99,9 @@ class _Timer:
 def _instrument(timer: _Timer) -> None:
     """Replace the kernels, neighbour searches and guard functions by timed wrappers, in every
     loaded anisocov module that holds them."""
-    from anisocov import guard_kernel, kernels, neighbours
+    from anisocov.kernels import coverage as kernels
+    from anisocov.kernels import safety as guard_kernel
+    from anisocov.model import neighbours
 
     originals: dict[int, tuple[str, Callable[..., Any]]] = {}
     for part, names in PARTS.items():
@@ -136,7 +138,7 @@ def _instrument(timer: _Timer) -> None:
 
 def _child(n: int, queue: Any) -> None:
     from anisocov import load_scenario
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     steps = steps_for(n)
     dt = 0.05

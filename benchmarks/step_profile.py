@@ -45,9 +45,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="b", choices=sorted(CASES))
     args = ap.parse_args()
-    from anisocov import guard_kernel, kernels, load_scenario, perception_kernel, step_kernel
-    from anisocov import simulation as simulation_module
+    from anisocov import load_scenario
+    from anisocov.kernels import coverage as kernels
+    from anisocov.kernels import integrator as step_kernel
+    from anisocov.kernels import perception as perception_kernel
+    from anisocov.kernels import safety as guard_kernel
     from anisocov.policies import paper as paper_module
+    from anisocov.sim import simulation as simulation_module
 
     overrides = CASES[args.case][1]
     warm = "simulation.duration=0.1" if args.case == "e" else "simulation.duration=0.5"

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from anisocov import load_scenario
-from anisocov.simulation import Simulation
+from anisocov.sim.simulation import Simulation
 
 
 def one(job: tuple[str, int, bool]) -> dict[str, Any]:

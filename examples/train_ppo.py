@@ -5,7 +5,7 @@
 
 One network drives every agent (parameter sharing): each agent of each world is one entry of
 a Stable-Baselines3 `VecEnv` (`SharedAgentsVecEnv` below, a few lines, so no SuperSuit),
-stepped together through `anisocov.env.CoverageEnv`. Sharing is what the deployed `learned`
+stepped together through `anisocov.env.parallel.CoverageEnv`. Sharing is what the deployed `learned`
 policy does (every agent runs the same model on its own observation), so it trains on the
 team it will be measured in, unlike a single-agent view among paper agents.
 
@@ -27,7 +27,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from anisocov.env import CoverageEnv
+from anisocov.env.parallel import CoverageEnv
 
 SMALL = [
     "domain.width=8",
@@ -171,7 +171,7 @@ def main() -> None:
         w.writerows(clock.curve)
     _plot_curve(clock.curve, out / "curve.png")
 
-    from anisocov import compare
+    from anisocov.study import compare
 
     table = compare(
         "paper", ["learned", "paper", "random", "lawnmower"], seeds=args.seeds,
@@ -183,7 +183,7 @@ def main() -> None:
 
 
 def _plot_curve(curve: list[tuple[int, int, float]], path: Path) -> None:
-    from anisocov.plotting import Offscreen
+    from anisocov.view.plotting import Offscreen
 
     fig, ax = Offscreen.subplots(figsize=(6, 3.5))
     if curve:

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from anisocov.avoidance import (
+from anisocov.model.avoidance import (
     AvoidanceParams,
     facing_bearing,
     gain_bound,

@@ -22,11 +22,12 @@ import numba as nb
 import numpy as np
 import pytest
 
-from anisocov import avoidance_kernel as kern
-from anisocov import control, load_scenario
-from anisocov.avoidance import AvoidanceParams, facing_bearing
-from anisocov.avoidance_kernel import _np_sum, _wrap, agent_control_fast
-from anisocov.control import (
+from anisocov import load_scenario
+from anisocov.kernels import control as kern
+from anisocov.kernels.control import _np_sum, _wrap, agent_control_fast
+from anisocov.model import control
+from anisocov.model.avoidance import AvoidanceParams, facing_bearing
+from anisocov.model.control import (
     AVOID_FULL,
     AVOID_LINEAR,
     COVERAGE,
@@ -37,8 +38,8 @@ from anisocov.control import (
     evaluate_neighbours,
     switching_mode,
 )
-from anisocov.geometry import FloatArray, wrap_angle
-from anisocov.simulation import Simulation
+from anisocov.model.geometry import FloatArray, wrap_angle
+from anisocov.sim.simulation import Simulation
 
 
 def _agent_control_reference(

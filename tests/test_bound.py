@@ -1,4 +1,4 @@
-"""The coverage-time lower bound (anisocov.bound, docs/bound.md).
+"""The coverage-time lower bound (anisocov.study.bound, docs/bound.md).
 
 Expected values come from elsewhere: scipy's dblquad of Eq. (3) in polar coordinates, the
 footprint masses `coverage.sample_footprint` gives at independently drawn poses, hand
@@ -14,7 +14,11 @@ import pytest
 from scipy import integrate
 
 from anisocov import load_scenario
-from anisocov.bound import (
+from anisocov.model.coverage import Grid, sample_footprint
+from anisocov.model.sensing import Footprint
+from anisocov.model.sensing_disc import DiscFootprint, sector_mass
+from anisocov.sim.simulation import Simulation
+from anisocov.study.bound import (
     CoverageBound,
     _box_bounds,
     bound_curve,
@@ -24,11 +28,7 @@ from anisocov.bound import (
     deposit_rate,
     footprint_mass,
 )
-from anisocov.coverage import Grid, sample_footprint
-from anisocov.sensing import Footprint
-from anisocov.sensing_disc import DiscFootprint, sector_mass
-from anisocov.setup import build_setup
-from anisocov.simulation import Simulation
+from anisocov.world.setup import build_setup
 
 PAPER_FP = Footprint(6.0, math.pi / 6)
 WIDE_FP = Footprint(2.0, 1.2)

@@ -12,10 +12,15 @@ import pytest
 import xarray as xr
 
 from anisocov import load_result, load_scenario
-from anisocov.checkpoint import CHECKPOINT_NAME, CheckpointError, load_checkpoint, save_checkpoint
 from anisocov.cli import main
-from anisocov.result import write_dataset_atomic
-from anisocov.simulation import Simulation
+from anisocov.sim.checkpoint import (
+    CHECKPOINT_NAME,
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+)
+from anisocov.sim.result import write_dataset_atomic
+from anisocov.sim.simulation import Simulation
 
 SHORT = ["domain.cell=0.25", "simulation.duration=12", "supervisor.check_period=4",
          "supervisor.stall_rate=0.5"]  # fmt: skip

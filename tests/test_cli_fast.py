@@ -52,7 +52,7 @@ def test_quick_commands_import_no_heavy_library(args: tuple[str, ...], allowed: 
 def test_the_package_imports_lazily_and_keeps_its_functions() -> None:
     code = (
         f"import sys, anisocov; before = [m for m in {HEAVY!r} if m in sys.modules];"
-        "import anisocov.compare, anisocov.sweep_report;"
+        "import anisocov.study.compare, anisocov.study.sweep_report;"
         "print(before, callable(anisocov.compare), type(anisocov.compare).__name__,"
         " type(anisocov.sweep_report).__name__, anisocov.Simulation.__name__)"
     )
@@ -85,8 +85,8 @@ def test_run_reports_each_phase_in_summary_and_with_verbose(tmp_path, capsys) ->
 def test_summary_numbers_are_rounded_to_what_they_mean(tmp_path) -> None:
     """summary.json writes times as the multiples of dt they are (90.85, not
     90.85000000000001) and keeps the in-memory summary exact (issue 15)."""
-    from anisocov.atomic import tidy_numbers
     from anisocov.cli import main
+    from anisocov.io.atomic import tidy_numbers
 
     assert 1817 * 0.05 == 90.85000000000001  # the float noise this is about
     assert tidy_numbers({"t": [1817 * 0.05, None, 3], "f": 2 / 3, "s": "x", "b": True}) == {

@@ -21,17 +21,18 @@ import pytest
 import xarray as xr
 
 from anisocov import load_scenario
-from anisocov.checkpoint import (
+from anisocov.config.scenario import ScenarioError
+from anisocov.policies import UntrustedCode, policy_names
+from anisocov.sim.checkpoint import (
     ALLOWED,
     CHECKPOINT_NAME,
+    FORMAT,
     MAGIC,
     CheckpointError,
     decode_checkpoint,
     encode_checkpoint,
 )
-from anisocov.policies import UntrustedCode, policy_names
-from anisocov.scenario import ScenarioError
-from anisocov.simulation import PolicyFailure, Simulation
+from anisocov.sim.simulation import PolicyFailure, Simulation
 
 TINY = ["domain.cell=0.5", "simulation.duration=3"]
 TINY_ARGS = [a for kv in TINY for a in ("--set", kv)]
@@ -74,7 +75,7 @@ def _marker_module(where: Path, name: str = "markmod") -> Path:
 def _forge(payload: bytes, header: dict[str, object]) -> bytes:
     """A checkpoint file around `payload` with a correct digest (anyone can compute it)."""
     head = json.dumps(header, sort_keys=True).encode()
-    body = MAGIC + (4).to_bytes(4, "big") + len(head).to_bytes(4, "big") + head + payload
+    body = MAGIC + (FORMAT).to_bytes(4, "big") + len(head).to_bytes(4, "big") + head + payload
     return body + hashlib.sha256(body).digest()
 
 
@@ -96,14 +97,14 @@ def _stack_global_call(module: str, name: str, args: tuple[object, ...]) -> byte
 
 
 def test_a_dotted_name_through_an_admitted_module_is_refused(tmp_path: Path) -> None:
-    """STACK_GLOBAL("anisocov.render", "subprocess.Popen") resolved to subprocess.Popen, which
+    """STACK_GLOBAL("anisocov.view.render", "subprocess.Popen") resolved to subprocess.Popen, which
     the old prefix test admitted, and REDUCE ran the command: now nothing outside the exact
     allow-list resolves and the command does not run."""
     marker = tmp_path / "pwned"
     good = encode_checkpoint(Simulation(load_scenario("paper", TINY)))
     for module, name in [
-        ("anisocov.render", "subprocess.Popen"),
-        ("anisocov.simulation", "signal.signal.__self__.__builtins__"),
+        ("anisocov.view.render", "subprocess.Popen"),
+        ("anisocov.sim.simulation", "signal.signal.__self__.__builtins__"),
         ("anisocov.cli", "_Parser"),  # a class of anisocov's, but not one of the state
     ]:
         payload = _stack_global_call(module, name, (["touch", str(marker)],))
@@ -119,7 +120,9 @@ def test_resume_of_a_forged_checkpoint_runs_nothing_and_exits_2(tmp_path: Path) 
     """The reported attack, end to end: `anisocov run --resume DIR` on the forged file."""
     marker = tmp_path / "pwned"
     good = encode_checkpoint(Simulation(load_scenario("paper", TINY)))
-    payload = _stack_global_call("anisocov.render", "subprocess.Popen", (["touch", str(marker)],))
+    payload = _stack_global_call(
+        "anisocov.view.render", "subprocess.Popen", (["touch", str(marker)],)
+    )
     run = tmp_path / "run"
     run.mkdir()
     (run / CHECKPOINT_NAME).write_bytes(
@@ -127,7 +130,9 @@ def test_resume_of_a_forged_checkpoint_runs_nothing_and_exits_2(tmp_path: Path) 
     )
     code, err = _cli("run", "--resume", str(run), "--quiet", cwd=tmp_path)
     assert code == 2, err
-    assert err.strip().count("\n") == 0 and "may not name anisocov.render.subprocess.Popen" in err
+    assert (
+        err.strip().count("\n") == 0 and "may not name anisocov.view.render.subprocess.Popen" in err
+    )
     time.sleep(0.2)
     assert not marker.exists()
     assert sorted(p.name for p in run.iterdir()) == [CHECKPOINT_NAME]
@@ -158,7 +163,7 @@ def test_a_checkpoint_whose_scenario_names_code_or_breaks_the_limits_is_refused(
 ) -> None:
     """A pickle restores a scenario without validating it: the checkpoint's scenario is
     validated again (limits included) and may not name code, whatever the digest says."""
-    import anisocov.checkpoint as ck
+    import anisocov.sim.checkpoint as ck
 
     sim = Simulation(load_scenario("paper", TINY))
     scn = sim.setup.scenario
@@ -429,7 +434,7 @@ def test_run_view_of_a_team_too_large_for_a_page_is_refused_before_the_run(
     """`run --view` of a team whose smallest replay is over the page limit simulated the whole
     run, wrote result.nc, then failed on the page: now it is refused before the run (the limit
     is lowered here so that the paper's 4 agents stand for 60,000)."""
-    import anisocov.view as view
+    import anisocov.view.replay as view
     from anisocov.cli import main
 
     def no_run(*a: object, **k: object) -> None:

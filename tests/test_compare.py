@@ -1,12 +1,11 @@
-"""`anisocov compare` and `anisocov.compare.compare` (issue 12, item 4; docs/compare.md)."""
+"""`anisocov compare` and `anisocov.study.compare.compare` (issue 12, item 4; docs/compare.md)."""
 
 from __future__ import annotations
 
-import ast
+import importlib
 import json
 import math
 import statistics
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +14,11 @@ import pandas as pd
 import pytest
 
 from anisocov.cli import main
-from anisocov.compare import (
+from anisocov.config.scenario import load_scenario
+from anisocov.model.sensing import Footprint, sensing_gradient
+from anisocov.policies.base import Observation, Policy
+from anisocov.sim.result import load_result
+from anisocov.study.compare import (
     CompareError,
     check_policies,
     common_limits,
@@ -26,13 +29,9 @@ from anisocov.compare import (
     quantile,
     sector_gradient_integrals,
 )
-from anisocov.compare_plots import lowest_bound, plot_eta, plot_trajectory
-from anisocov.policies.base import Observation, Policy
-from anisocov.result import load_result
-from anisocov.scenario import load_scenario
-from anisocov.sensing import Footprint, sensing_gradient
+from anisocov.view.compare_plots import lowest_bound, plot_eta, plot_trajectory
 
-cmp = sys.modules["anisocov.compare"]  # the module (anisocov.compare may be the function)
+cmp = importlib.import_module("anisocov.study.compare")
 SRC = Path(__file__).resolve().parents[1] / "src" / "anisocov"
 TINY = ["--set", "simulation.duration=50"]  # 4 agents, 1000 steps a run; coverage_at_50 exists
 
@@ -141,7 +140,7 @@ def test_refused_input_exits_2_and_writes_nothing(tmp_path, capsys, args, messag
 
 
 def test_a_dotted_policy_option_is_a_sweep_key_with_did_you_mean():
-    from anisocov.sweep_spec import check_scenario_key
+    from anisocov.config.sweep_spec import check_scenario_key
 
     check_scenario_key("policy.name", "vary")
     with pytest.raises(ValueError, match="policy 'paper' has no option 'x'"):
@@ -151,15 +150,14 @@ def test_a_dotted_policy_option_is_a_sweep_key_with_did_you_mean():
 
 
 def test_no_import_circle_between_sweep_and_its_readers():
-    for name in ("sweep_report", "sweep_store", "sweep_spec", "compare_plots"):
-        tree = ast.parse((SRC / f"{name}.py").read_text())
-        imported = {
-            node.module
-            for node in ast.walk(tree)
-            if isinstance(node, ast.ImportFrom) and node.level == 1
-        }
-        assert "sweep" not in imported, name
-    from anisocov.sweep import describe_configuration, load_sweep_dir  # still importable
+    """The sweep's readers (report, store, spec, compare figures) never import the sweep
+    itself (tests/test_architecture.py checks every circle; this names the one that was)."""
+    from test_architecture import import_graph
+
+    graph = import_graph()
+    for name in ("study.sweep_report", "io.sweep_store", "config.sweep_spec", "view.compare_plots"):
+        assert "anisocov.study.sweep" not in graph[f"anisocov.{name}"], name
+    from anisocov.study.sweep import describe_configuration, load_sweep_dir  # still importable
 
     assert describe_configuration(["coverage.k_u"], {"coverage.k_u": 1}) == "k_u=1"
     assert callable(load_sweep_dir)
@@ -169,7 +167,7 @@ def test_no_import_circle_between_sweep_and_its_readers():
 
 
 class StubBound:
-    """T_lb(f) = 10 f seconds (stands in for anisocov.bound in these tests)."""
+    """T_lb(f) = 10 f seconds (stands in for anisocov.study.bound in these tests)."""
 
     def t_lb(self, f: float) -> float:
         return 10.0 * f
@@ -299,10 +297,10 @@ def test_every_policy_ran_under_the_same_stated_limits(compared):
 
 
 def test_a_resumed_compare_reruns_nothing(compared, monkeypatch, capsys):
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     calls = []
-    sweep_mod = sys.modules["anisocov.sweep"]
+    sweep_mod = importlib.import_module("anisocov.study.sweep")
     monkeypatch.setattr(sweep_mod, "execute", lambda task: calls.append(task))
     monkeypatch.setattr(Simulation, "run", lambda self: calls.append(self))
     monkeypatch.setattr(cmp, "_default_bound_for", lambda: stub_bound_for)
@@ -370,7 +368,7 @@ def test_the_bound_curve_is_the_least_of_the_policies_bounds():
 
 
 def test_no_run_beats_the_real_bound(compared):
-    from anisocov import bound
+    from anisocov.study import bound
 
     out = compared["out"]
     runs = pd.read_parquet(out / "compare_runs.parquet")

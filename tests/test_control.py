@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from anisocov.avoidance import AvoidanceParams, pair_avoidance
-from anisocov.control import (
+from anisocov.config.scenario import load_scenario
+from anisocov.model.avoidance import AvoidanceParams, pair_avoidance
+from anisocov.model.control import (
     AVOID_FULL,
     AVOID_LINEAR,
     COVERAGE,
@@ -20,9 +21,8 @@ from anisocov.control import (
     evaluate_neighbours,
     local_coverage_control,
 )
-from anisocov.dynamics import unicycle_step
-from anisocov.scenario import load_scenario
-from anisocov.simulation import Simulation
+from anisocov.model.dynamics import unicycle_step
+from anisocov.sim.simulation import Simulation
 
 PARAMS = AvoidanceParams(6.0, 3.0, math.pi / 6, math.pi / 12)
 GAINS = ControlGains(0.535, 0.05, 35.3, 2.0)

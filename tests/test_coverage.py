@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from anisocov.coverage import (
+from anisocov.model.coverage import (
     Grid,
     covered_fraction,
     footprint_integrals,
@@ -39,7 +39,7 @@ from anisocov.coverage import (
     rate_error,
     sample_footprint,
 )
-from anisocov.sensing import Footprint, sensing_function, sensing_gradient
+from anisocov.model.sensing import Footprint, sensing_function, sensing_gradient
 
 R = 6.0
 ALPHA = math.pi / 6
@@ -485,7 +485,7 @@ def test_a1_obeys_the_continuous_bound_with_the_apex_next_to_a_cell_centre():
     ~3.2 at the paper's gains; the integral by dblquad here, independently of the library).
     With the apex disc left out, the grid integrals obey it too, in both engines, for apexes
     1e-2 ... 1e-6 m from a cell centre at every bearing."""
-    from anisocov.engine import NumbaEngine
+    from anisocov.sim.engine import NumbaEngine
 
     l1, err = integrate.dblquad(
         lambda rho, phi: abs(_polar_terms(rho, phi)[1]) * rho, -ALPHA, ALPHA, 0.0, R,

@@ -11,8 +11,10 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from anisocov.coverage import Grid
-from anisocov.dynamics import unicycle_step
+from anisocov.config.scenario import ScenarioError, load_scenario
+from anisocov.model.coverage import Grid
+from anisocov.model.dynamics import unicycle_step
+from anisocov.model.sensing import Footprint, sensing_function
 from anisocov.policies.base import Observation, PolicyContext
 from anisocov.policies.cvt import (
     CvtPolicy,
@@ -23,13 +25,11 @@ from anisocov.policies.cvt import (
     tracking_control,
     voronoi_labels,
 )
-from anisocov.scenario import ScenarioError, load_scenario
-from anisocov.sensing import Footprint, sensing_function
 
 try:
-    from anisocov.setup import build_setup
+    from anisocov.world.setup import build_setup
 except ImportError:  # before the loop's split (issue 12, step 1)
-    from anisocov.simulation import build_setup  # type: ignore[attr-defined,no-redef]
+    from anisocov.sim.simulation import build_setup  # type: ignore[attr-defined,no-redef]
 
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 
@@ -411,7 +411,7 @@ def test_end_to_end_run_moves_the_team_safely_and_reproducibly():
     """40 s of `paper` under the loop (guard on). Agents that stood still would cover at most
     the union of their sectors, N alpha R^2 / |D| = 4 x 18.85 / 225 = 0.335 of D; the same
     seed gives the same dataset, another seed another."""
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     scn = load_scenario("paper", ["policy.name=cvt", "simulation.duration=40"])
     a = Simulation(scn, seed=0).run()

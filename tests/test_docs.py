@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from pydantic import BaseModel
 
-from anisocov.scenario import Scenario, builtin_names, load_scenario
+from anisocov.config.scenario import Scenario, builtin_names, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -132,7 +132,7 @@ def test_results_doc_reproduces_at_head():
     current code. A change that moves trajectories fails here until the page is regenerated.
     The row is exact for one build on one kind of CPU (numpy, numba and libm versions; an ulp
     moves this number by ~0.03, docs/results.md): on another, regenerate the page."""
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     lines = (ROOT / "docs" / "results.md").read_text(encoding="utf-8").splitlines()
     head = next(i for i, ln in enumerate(lines) if ln.startswith("### ascent law (default)"))

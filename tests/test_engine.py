@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from anisocov.coverage import Grid
-from anisocov.engine import NumbaEngine, NumpyEngine, make_engine
-from anisocov.occlusion import Occluders, Occlusion
-from anisocov.scenario import load_scenario
-from anisocov.sensing import Footprint, sensing_function
-from anisocov.simulation import Simulation
+from anisocov.config.scenario import load_scenario
+from anisocov.model.coverage import Grid
+from anisocov.model.occlusion import Occluders, Occlusion
+from anisocov.model.sensing import Footprint, sensing_function
+from anisocov.sim.engine import NumbaEngine, NumpyEngine, make_engine
+from anisocov.sim.simulation import Simulation
 
 pytest.importorskip("numba")
 
@@ -132,7 +132,7 @@ def test_parallel_deposit_and_integrals_equal_serial():
     """Many agents take the banded parallel deposit and the parallel integrals: Q is bit-for-bit
     the serial kernel's (each cell gets its deposits in the same order), and the reference
     NumPy engine agrees to rounding, with footprints overlapping across band boundaries."""
-    from anisocov import kernels
+    from anisocov.kernels import coverage as kernels
 
     rng = np.random.default_rng(5)
     grid = Grid.rectangle(40.0, 40.0, 0.1)
@@ -254,7 +254,7 @@ def test_fast_atan_is_accurate_to_a_few_ulp():
     the reduction branches (|x| <= 0.66, <= tan(3 pi / 8), beyond) and extreme magnitudes."""
     import numba as nb
 
-    from anisocov.kernels import fast_atan
+    from anisocov.kernels.coverage import fast_atan
 
     @nb.njit
     def evaluate(x, out):
@@ -273,7 +273,7 @@ def test_fast_atan_is_accurate_to_a_few_ulp():
 def test_compiled_resync_equals_reference_on_a_large_grid():
     """From RESYNC_COMPILED_MIN_CELLS cells E and the covered count are recomputed by a compiled
     parallel pass; they equal the NumPy sums (with an obstacle, so cells outside D exist)."""
-    from anisocov.engine import RESYNC_COMPILED_MIN_CELLS
+    from anisocov.sim.engine import RESYNC_COMPILED_MIN_CELLS
 
     grid = Grid.rectangle(120.0, 100.0, 0.1, np.array([[60.0, 50.0, 5.0]]))
     assert grid.nx * grid.ny >= RESYNC_COMPILED_MIN_CELLS

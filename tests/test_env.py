@@ -20,10 +20,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-from anisocov.env import CoverageEnv, ExpertActions, SingleAgentEnv, expert_actions
-from anisocov.env_obs import ObsSpec, agent_observations
-from anisocov.scenario import builtin_names, load_scenario
-from anisocov.simulation import Simulation
+from anisocov.config.scenario import builtin_names, load_scenario
+from anisocov.env.parallel import CoverageEnv, ExpertActions, SingleAgentEnv, expert_actions
+from anisocov.policies.observation import ObsSpec, agent_observations
+from anisocov.sim.simulation import Simulation
 
 SMALL = [
     "domain.width=8",
@@ -226,7 +226,7 @@ def test_the_window_against_an_independent_computation() -> None:
 
 def test_neighbours_are_nearest_first_and_padded() -> None:
     poses = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 1.0, 1.0], [9.0, 0.0, 0.0]])
-    from anisocov.coverage import Grid
+    from anisocov.model.coverage import Grid
 
     grid = Grid.rectangle(10.0, 10.0, 1.0)
     out = agent_observations(
@@ -355,7 +355,7 @@ def test_the_learned_policy_in_anisocov_run_equals_the_env(tiny_policy, tmp_path
     import tiny_learned  # type: ignore[import-not-found]
 
     from anisocov.cli import main
-    from anisocov.result import load_result
+    from anisocov.sim.result import load_result
 
     ov = ["simulation.duration=8", f"coverage.memory={memory}"]
     out = tmp_path / "run"
@@ -378,8 +378,8 @@ def test_the_learned_policy_in_anisocov_run_equals_the_env(tiny_policy, tmp_path
 
 
 def test_the_learned_policy_needs_a_model() -> None:
+    from anisocov.config.scenario import ScenarioError
     from anisocov.policies import PolicyError
-    from anisocov.scenario import ScenarioError
 
     with pytest.raises(ScenarioError, match=r"policy\.learned\.model is required"):
         load_scenario("paper", ["policy.name=learned", "simulation.duration=1"])  # validation
@@ -392,7 +392,7 @@ def test_the_learned_policy_needs_a_model() -> None:
 
 
 def test_with_own_memory_the_window_reads_the_agents_own_level() -> None:
-    from anisocov.env_obs import deficit_windows
+    from anisocov.policies.observation import deficit_windows
 
     env = CoverageEnv("crowded", ["simulation.duration=3", "coverage.memory=own"])
     env.reset(seed=0)

@@ -15,11 +15,11 @@ gym = pytest.importorskip("gymnasium")
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from anisocov.env_batched import NOT_SUPPORTED, BatchedCoverageEnv  # noqa: E402
+from anisocov.config.scenario import load_scenario  # noqa: E402
+from anisocov.env.batched import NOT_SUPPORTED, BatchedCoverageEnv  # noqa: E402
 from anisocov.policies.base import Observation, Policy  # noqa: E402
-from anisocov.scenario import load_scenario  # noqa: E402
-from anisocov.setup import build_setup  # noqa: E402
-from anisocov.simulation import Simulation  # noqa: E402
+from anisocov.sim.simulation import Simulation  # noqa: E402
+from anisocov.world.setup import build_setup  # noqa: E402
 
 BENCH = ["domain.cell=0.25"]  # the paper's world at the benchmark's resolution (4 agents, 15 m)
 

@@ -12,8 +12,8 @@ import pytest
 pytest.importorskip("gymnasium")
 pytest.importorskip("pettingzoo")
 
-from anisocov.env import CoverageEnv
-from anisocov.env_batched import BatchedCoverageEnv
+from anisocov.env.batched import BatchedCoverageEnv
+from anisocov.env.parallel import CoverageEnv
 
 WORLD = ["domain.cell=0.25", "simulation.duration=8"]
 

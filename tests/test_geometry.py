@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from anisocov.geometry import bearing, heading_vector, wrap_angle
+from anisocov.model.geometry import bearing, heading_vector, wrap_angle
 
 finite_angles = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
 

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import anisocov
-from anisocov.scenario import (
+from anisocov.config.scenario import (
     MAX_SCENARIO_BYTES,
     LimitsConfig,
     ScenarioError,
@@ -33,8 +33,8 @@ from anisocov.scenario import (
     read_scenario_dict,
     scenario_from_dict,
 )
-from anisocov.setup import build_setup
-from anisocov.shapes import DEFAULT_LIMITS, GEOJSON_MAX_DEPTH, scenario_shapes
+from anisocov.model.shapes import DEFAULT_LIMITS, GEOJSON_MAX_DEPTH, scenario_shapes
+from anisocov.world.setup import build_setup
 
 SRC = Path(anisocov.__file__).resolve().parents[1]
 CHILD_MEMORY = 1536 * 2**20
@@ -225,7 +225,7 @@ def test_map_values_above_the_c_star_bound_are_refused(tmp_path: Path, value: fl
     assert f"values up to {value:.6g}" in msg and "row 3, column 4" in msg
     le = next(m.le for m in LimitsConfig.model_fields["max_map_cells"].metadata if hasattr(m, "le"))
     assert le >= 25_000_000  # the map limit's own bound admits the default
-    from anisocov.scenario import CoverageConfig
+    from anisocov.config.scenario import CoverageConfig
 
     c_le = next(m.le for m in CoverageConfig.model_fields["c_star"].metadata if hasattr(m, "le"))
     assert f"at most {c_le:g}" in msg
@@ -414,7 +414,7 @@ def test_indexed_admits_answers_as_admits_point_for_point(tmp_path: Path) -> Non
         pts = rng.uniform(-0.5, max(w, h) + 0.5, (4000, 2))
         for margin, clear in [(1.0, 2.5), (0.0, 0.3), (0.5, 1e-12)]:
             # points at distance exactly `clear` from an obstacle edge, and `margin` from walls
-            from anisocov.shapes import edge_distances
+            from anisocov.model.shapes import edge_distances
 
             on = []
             for edges, d in [(shapes.arrays.poly_edges, clear), (shapes.arrays.walls, margin)]:
@@ -468,8 +468,8 @@ def _starts_by_one_candidate(scn, obstacles, rng, shapes):
 def test_block_start_sampling_equals_the_one_candidate_loop(name: str, sets: list[str]) -> None:
     """Same starts bit for bit, and the generator left in the same state (the headings and
     everything drawn after them are unchanged)."""
-    from anisocov.geometry import wrap_angle
-    from anisocov.setup import initial_poses, place_obstacles
+    from anisocov.model.geometry import wrap_angle
+    from anisocov.world.setup import initial_poses, place_obstacles
 
     scn = load_scenario(name, sets)
     shapes = scenario_shapes(scn)
@@ -575,7 +575,7 @@ def test_huge_coordinates_are_one_error_without_warnings(tmp_path: Path, data: d
 
 def _batched():
     pytest.importorskip("gymnasium")
-    from anisocov.env_batched import BatchedCoverageEnv
+    from anisocov.env.batched import BatchedCoverageEnv
 
     return BatchedCoverageEnv
 
@@ -585,7 +585,7 @@ ENV = ["domain.cell=0.25", "simulation.duration=1.0"]
 CHILD_ENV = """\
 import resource, sys
 resource.setrlimit(resource.RLIMIT_AS, (4 * 2**30, 4 * 2**30))
-from anisocov.env_batched import BatchedCoverageEnv
+from anisocov.env.batched import BatchedCoverageEnv
 try:
     BatchedCoverageEnv("paper", overrides=["domain.cell=0.25"], **eval(sys.argv[1]))
 except ValueError as err:
@@ -628,7 +628,7 @@ def test_batched_env_estimate_tracks_what_it_allocates() -> None:
     import tracemalloc
 
     cls = _batched()
-    from anisocov.env_batched import memory_estimate
+    from anisocov.env.batched import memory_estimate
 
     cls("paper", 1, overrides=ENV).reset(seed=0)  # compiled and cached beforehand
     tracemalloc.start()
@@ -647,7 +647,7 @@ def test_batched_env_estimate_tracks_what_it_allocates() -> None:
 
 
 def _sizes(env) -> tuple[int, int]:
-    from anisocov.engine import _sector_capacity_of
+    from anisocov.sim.engine import _sector_capacity_of
 
     g = env.setup.grid
     return g.nx * g.ny, _sector_capacity_of(g)(env.setup.footprint)

@@ -15,25 +15,25 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from anisocov.coverage import FootprintSample, Grid, h_prime, sample_footprint
-from anisocov.engine import NumpyEngine, make_engine, numba_available
-from anisocov.policies import check_options, policy_class
-from anisocov.policies.base import Observation, PolicyContext
-from anisocov.policies.isotropic import IsotropicPolicy
-from anisocov.scenario import (
+from anisocov.config.scenario import (
     ScenarioError,
     load_scenario,
     read_scenario_dict,
     scenario_from_dict,
 )
-from anisocov.sensing import Footprint, sector_terms, sensing_function
-from anisocov.sensing_disc import (
+from anisocov.model.coverage import FootprintSample, Grid, h_prime, sample_footprint
+from anisocov.model.sensing import Footprint, sector_terms, sensing_function
+from anisocov.model.sensing_disc import (
     DiscFootprint,
     disc_sensing_function,
     disc_sensing_gradient,
     sector_mass,
 )
-from anisocov.setup import build_setup
+from anisocov.policies import check_options, policy_class
+from anisocov.policies.base import Observation, PolicyContext
+from anisocov.policies.isotropic import IsotropicPolicy
+from anisocov.sim.engine import NumpyEngine, make_engine, numba_available
+from anisocov.world.setup import build_setup
 
 PAPER_FP = Footprint(6.0, math.pi / 6)
 
@@ -118,7 +118,8 @@ def test_sector_mass_matches_dblquad_of_eq3(big_r: float, a: float) -> None:
 
 @pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
 def test_sector_mass_matches_cartesian_dblquad_of_sensing_function() -> None:
-    """The same integral through anisocov.sensing.sensing_function in Cartesian coordinates."""
+    """The same integral through anisocov.model.sensing.sensing_function, in Cartesian
+    coordinates."""
     fp = PAPER_FP
     pose = np.zeros(3)
 
@@ -450,7 +451,7 @@ def _one_frozen_agent(duration: float) -> dict:
 
 def test_end_to_end_frozen_agent_matches_the_closed_form_footprint() -> None:
     """Through the loop: one agent that cannot move deposits T S(p) (Eq. (4)) with the disc."""
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     scn = scenario_from_dict(_one_frozen_agent(2.0))
     sim = Simulation(scn)
@@ -468,7 +469,7 @@ def test_end_to_end_run_covers_the_paper_domain() -> None:
     """A 40 s run on `paper`: coverage progresses well beyond what a stationary team could
     deposit (4 discs of area alpha R^2 each cover at most 4 x 18.85 m^2 = 34 % of D), the
     team stays safe."""
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     scn = load_scenario("paper", ["policy.name=isotropic", "simulation.duration=40"])
     a = Simulation(scn).run().summary
@@ -482,8 +483,8 @@ def test_resumed_isotropic_run_equals_uninterrupted(tmp_path: Path) -> None:
     one, value for value."""
     import xarray as xr
 
-    from anisocov.checkpoint import load_checkpoint, save_checkpoint
-    from anisocov.simulation import Simulation
+    from anisocov.sim.checkpoint import load_checkpoint, save_checkpoint
+    from anisocov.sim.simulation import Simulation
 
     scn = load_scenario(
         "obstacles",

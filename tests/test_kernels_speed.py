@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from anisocov.engine import NumbaEngine
+from anisocov.sim.engine import NumbaEngine
 
-K = pytest.importorskip("anisocov.kernels")
+K = pytest.importorskip("anisocov.kernels.coverage")
 
 
 def _bits(a: np.ndarray) -> np.ndarray:
@@ -119,7 +119,7 @@ def test_grid_neighbour_search_matches_the_k_d_tree() -> None:
     with ties, duplicates and a cluster in a wide spread (the tree fallback)."""
     from scipy.spatial import cKDTree
 
-    from anisocov import neighbours
+    from anisocov.model import neighbours
 
     rng = np.random.default_rng(3)
     for t in range(60):
@@ -161,8 +161,8 @@ def test_close_gather_open_in_one_pass_is_the_two_passes() -> None:
 
 
 def _team_engine(n: int) -> tuple[NumbaEngine, np.ndarray]:
-    from anisocov.coverage import Grid
-    from anisocov.sensing import Footprint
+    from anisocov.model.coverage import Grid
+    from anisocov.model.sensing import Footprint
 
     rng = np.random.default_rng(5)
     grid = Grid.rectangle(40.0, 30.0, 0.1)
@@ -174,7 +174,7 @@ def test_pending_close_gives_the_numbers_of_an_immediate_close() -> None:
     """A shared-Q engine with many agents defers its closing deposit; reading Q in between
     (which makes it at once) or not (the fused pass) gives the same Q, E, covered count and
     integrals (18), bit for bit, over a few steps with moves and a partial resample."""
-    from anisocov.engine import PARALLEL_MIN_AGENTS
+    from anisocov.sim.engine import PARALLEL_MIN_AGENTS
 
     n = PARALLEL_MIN_AGENTS + 6
     runs = []

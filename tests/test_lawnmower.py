@@ -12,7 +12,9 @@ import pytest
 from scipy.integrate import quad
 from scipy.optimize import brentq, minimize_scalar
 
-from anisocov.dynamics import unicycle_step
+from anisocov.config.scenario import ScenarioError, load_scenario
+from anisocov.model.dynamics import unicycle_step
+from anisocov.model.sensing import Footprint
 from anisocov.policies.boustrophedon import (
     Path,
     assign_strips,
@@ -24,9 +26,7 @@ from anisocov.policies.boustrophedon import (
     split_strips,
     strip_path,
 )
-from anisocov.scenario import ScenarioError, load_scenario
-from anisocov.sensing import Footprint
-from anisocov.simulation import Simulation
+from anisocov.sim.simulation import Simulation
 
 R, ALPHA, C_STAR = 6.0, math.pi / 6, 1.0
 FP = Footprint(R, ALPHA)
@@ -309,7 +309,7 @@ def test_detour_leaves_and_enters_a_circle_radially() -> None:
 
 
 def test_idle_agent_yields_to_a_perceived_neighbour() -> None:
-    from anisocov.control import Neighbours
+    from anisocov.model.control import Neighbours
     from anisocov.policies.base import Percept
 
     scn = load_scenario("paper", ["policy.name=lawnmower", "simulation.duration=1"])

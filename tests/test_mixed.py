@@ -8,14 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from anisocov.avoidance import (
+from anisocov.config.scenario import ScenarioError, load_scenario
+from anisocov.model.avoidance import (
     AvoidanceParams,
     coverage_speed_sup,
     gain_bound,
     pair_avoidance,
     pair_gain_bound,
 )
-from anisocov.control import (
+from anisocov.model.control import (
     AVOID_FULL,
     ControlGains,
     Neighbours,
@@ -24,15 +25,14 @@ from anisocov.control import (
     avoidance_linear,
     switching_mode,
 )
-from anisocov.coverage import Grid, sample_footprint
-from anisocov.engine import NumpyEngine
-from anisocov.limits import sector_gradient_integrals
-from anisocov.perception import perceive
-from anisocov.scenario import ScenarioError, load_scenario
-from anisocov.sensing import Footprint, detects, detects_each
-from anisocov.setup import build_setup
-from anisocov.simulation import Simulation
-from anisocov.team import build_team, pairwise_gain_bound, pairwise_gain_bounds
+from anisocov.model.coverage import Grid, sample_footprint
+from anisocov.model.sensing import Footprint, detects, detects_each
+from anisocov.sim.engine import NumpyEngine
+from anisocov.sim.perception import perceive
+from anisocov.sim.simulation import Simulation
+from anisocov.world.limits import sector_gradient_integrals
+from anisocov.world.setup import build_setup
+from anisocov.world.team import build_team, pairwise_gain_bound, pairwise_gain_bounds
 
 WIDE = Footprint(4.0, math.radians(50))
 NARROW = Footprint(9.0, math.radians(15))
@@ -135,7 +135,7 @@ def test_numpy_engine_samples_each_agents_own_footprint():
 @pytest.mark.parametrize("n", [5, 70])  # serial and parallel kernels
 def test_engines_agree_with_a_mixed_team(n):
     pytest.importorskip("numba")
-    from anisocov.engine import NumbaEngine
+    from anisocov.sim.engine import NumbaEngine
 
     rng = np.random.default_rng(13)
     grid = Grid.rectangle(15.0, 15.0, 0.1, np.array([[7.0, 7.0, 1.0]]))
@@ -344,7 +344,7 @@ def test_k_av_above_the_pairwise_bound_makes_avoidance_dominate():
 
 
 def test_dataset_stores_each_agents_values_and_figures_draw_them():
-    from anisocov.plotting import _agent_sectors, coverage_montage_figure
+    from anisocov.view.plotting import _agent_sectors, coverage_montage_figure
 
     scn = load_scenario(
         "mixed",
@@ -370,7 +370,11 @@ def test_dataset_stores_each_agents_values_and_figures_draw_them():
 
 
 def test_coverage_limits_per_group_and_the_common_one():
-    from anisocov.limits import coverage_speed_bound, coverage_speed_bounds, coverage_turn_bounds
+    from anisocov.world.limits import (
+        coverage_speed_bound,
+        coverage_speed_bounds,
+        coverage_turn_bounds,
+    )
 
     scn = load_scenario("mixed")
     speeds = coverage_speed_bounds(scn)
@@ -383,7 +387,7 @@ def test_coverage_limits_per_group_and_the_common_one():
 
 
 def test_the_bound_of_a_mixed_team_sums_each_agents_rate_and_is_never_beaten():
-    from anisocov.bound import bound_for, deposit_rate
+    from anisocov.study.bound import bound_for, deposit_rate
 
     scn = load_scenario("mixed", ["simulation.duration=40"])
     su = build_setup(scn, 0)

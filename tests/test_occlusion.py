@@ -18,12 +18,12 @@ from hypothesis import strategies as st
 from scipy import integrate
 
 from anisocov import load_scenario
-from anisocov.coverage import Grid, footprint_integrals, sample_footprint
-from anisocov.engine import NumbaEngine, NumpyEngine, make_engine
-from anisocov.occlusion import Occluders, Occlusion, sector_box, sees, visibility
-from anisocov.sensing import Footprint, forward_sector_mask
-from anisocov.setup import build_setup
-from anisocov.simulation import Simulation
+from anisocov.model.coverage import Grid, footprint_integrals, sample_footprint
+from anisocov.model.occlusion import Occluders, Occlusion, sector_box, sees, visibility
+from anisocov.model.sensing import Footprint, forward_sector_mask
+from anisocov.sim.engine import NumbaEngine, NumpyEngine, make_engine
+from anisocov.sim.simulation import Simulation
+from anisocov.world.setup import build_setup
 
 R = 6.0
 ALPHA = math.pi / 6
@@ -236,7 +236,8 @@ OLD_Q_SHA = "600e960a01eeaeaf267d7a06e777e86ea15fd2d35af388e19bff7c258f5f0849"
 
 
 def test_occlusion_off_is_the_unoccluded_path(monkeypatch):
-    from anisocov import coverage, kernels
+    from anisocov.kernels import coverage as kernels
+    from anisocov.model import coverage
 
     def boom(*a, **k):
         raise AssertionError("occluded path taken")
@@ -327,7 +328,7 @@ def test_visibility_properties_against_shapely(world):
     if w == 0.0:
         assert np.all(vis[~blocked] == 1.0)
     if NumbaEngine in engines():
-        from anisocov import kernels
+        from anisocov.kernels import coverage as kernels
 
         oc = occ.occluders
         csel, ssel, vsel = kernels._select_occluders(
@@ -386,7 +387,7 @@ def test_occluders_build_validates_and_flattens():
 
 
 def test_scenario_keys_validated():
-    from anisocov.scenario import ScenarioError
+    from anisocov.config.scenario import ScenarioError
 
     with pytest.raises((ScenarioError, ValueError), match="softness"):
         load_scenario("obstacles", ["occlusion.softness=-1"])
@@ -399,7 +400,7 @@ def test_supervisor_waypoints_see_their_target():
     two cells under its obstacle at (11.5, 3.0) uncovered to the end (every 10 s the same
     target, from a pose whose sight line grazed the obstacle). A scorer that prefers blind
     poses picks one unless `sees` rules them out."""
-    from anisocov.supervisor import select_waypoints
+    from anisocov.model.supervisor import select_waypoints
 
     su = build_setup(load_scenario("obstacles"), 0)
     grid = su.grid
@@ -433,7 +434,7 @@ def test_occluded_run_resumes_from_a_checkpoint(tmp_path):
     uninterrupted one."""
     import xarray as xr
 
-    from anisocov.checkpoint import load_checkpoint, save_checkpoint
+    from anisocov.sim.checkpoint import load_checkpoint, save_checkpoint
 
     scn = load_scenario("obstacles", ["simulation.duration=4"])
     full = Simulation(scn, 1).run()

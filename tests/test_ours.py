@@ -11,12 +11,12 @@ import pytest
 from scipy import integrate
 
 from anisocov import load_scenario
+from anisocov.config.scenario import ScenarioError
+from anisocov.model.sensing import Footprint, sensing_function
 from anisocov.policies.base import Observation, PolicyContext
 from anisocov.policies.ours import OursPolicy, body_doses, candidate_controls
-from anisocov.scenario import ScenarioError
-from anisocov.sensing import Footprint, sensing_function
-from anisocov.setup import build_setup
-from anisocov.simulation import Simulation
+from anisocov.sim.simulation import Simulation
+from anisocov.world.setup import build_setup
 
 LIMITS = ["policy.max_speed=3.2", "policy.max_turn_rate=2.0"]
 

@@ -16,14 +16,15 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from anisocov import load_scenario, perception
-from anisocov.control import Neighbours
-from anisocov.geometry import FloatArray
-from anisocov.neighbours import DENSE_MAX, close_pairs
-from anisocov.perception_kernel import grid_pairs
-from anisocov.sensing import Footprint, detects, detects_each
-from anisocov.setup import Setup, build_setup
-from anisocov.team import Team
+from anisocov import load_scenario
+from anisocov.kernels.perception import grid_pairs
+from anisocov.model.control import Neighbours
+from anisocov.model.geometry import FloatArray
+from anisocov.model.neighbours import DENSE_MAX, close_pairs
+from anisocov.model.sensing import Footprint, detects, detects_each
+from anisocov.sim import perception
+from anisocov.world.setup import Setup, build_setup
+from anisocov.world.team import Team
 
 
 def _perceive_reference(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neighbours]:

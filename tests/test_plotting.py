@@ -11,9 +11,9 @@ import pytest
 import xarray as xr
 from PIL import Image, ImageSequence
 
-from anisocov import plotting
-from anisocov.avoidance import AvoidanceParams
-from anisocov.sensing import Footprint
+from anisocov.model.avoidance import AvoidanceParams
+from anisocov.model.sensing import Footprint
+from anisocov.view import plotting
 
 DPI = 40
 C_STAR = 1.0
@@ -638,7 +638,7 @@ def test_importing_plotting_does_not_import_matplotlib() -> None:
     import subprocess
     import sys
 
-    code = "import sys, anisocov.plotting; print('matplotlib' in sys.modules)"
+    code = "import sys, anisocov.view.plotting; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -654,7 +654,7 @@ def test_stored_jumps_match_the_inferred_ones() -> None:
     """The loop's record of who jumped agrees with the geometric inference from the poses
     (a jump is longer than twice what |u| dt allows), on a paper run with activations."""
     from anisocov import load_scenario
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     ds = Simulation(load_scenario("paper", ["simulation.duration=120"])).run().dataset
     assert ds.sizes["activation"] >= 1 and int(ds["jumped"].sum()) >= 1

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from anisocov import load_scenario
+from anisocov.config.scenario import ScenarioError
 from anisocov.policies import PolicyError, check_options, policy_class, policy_names
-from anisocov.scenario import ScenarioError
-from anisocov.simulation import Simulation
+from anisocov.sim.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 ONE_AGENT = ["agents.count=1", "agents.poses=[[2.0, 7.5, 0.0]]", "supervisor.enabled=false"]
@@ -135,7 +135,7 @@ def test_an_infinite_control_is_caught_even_under_the_limits(tmp_path, monkeypat
         " np.zeros(len(obs.poses))])\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
-    from anisocov.simulation import SimulationError
+    from anisocov.sim.simulation import SimulationError
 
     for limits in ([], ["policy.max_speed=1.0"]):
         scn = load_scenario("paper", [*ONE_AGENT, 'policy.name="badpol:Inf"',

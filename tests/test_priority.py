@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from anisocov import load_scenario
-from anisocov.avoidance import gain_bound
-from anisocov.bound import CoverageBound, bound_for, deposit_profile, deposit_rate, team_bound
 from anisocov.cli import main
-from anisocov.coverage import (
+from anisocov.config.scenario import ScenarioError
+from anisocov.model.avoidance import gain_bound
+from anisocov.model.coverage import (
     Grid,
     covered_fraction,
     footprint_integrals,
@@ -23,13 +23,13 @@ from anisocov.coverage import (
     rate_sum,
     sample_footprint,
 )
-from anisocov.engine import NumbaEngine, NumpyEngine
-from anisocov.plotting import _seconds
-from anisocov.priority import preset_map, resample, target_map
-from anisocov.scenario import ScenarioError
-from anisocov.sensing import Footprint
-from anisocov.setup import build_setup
-from anisocov.simulation import Simulation
+from anisocov.model.sensing import Footprint
+from anisocov.sim.engine import NumbaEngine, NumpyEngine
+from anisocov.sim.simulation import Simulation
+from anisocov.study.bound import CoverageBound, bound_for, deposit_profile, deposit_rate, team_bound
+from anisocov.view.plotting import _seconds
+from anisocov.world.priority import preset_map, resample, target_map
+from anisocov.world.setup import build_setup
 
 FP = Footprint(6.0, math.pi / 6)
 W = H = 15.0
@@ -329,7 +329,7 @@ def test_numpy_and_numba_engines_agree_with_a_map(own):
 
 
 def test_compiled_parallel_kernels_and_resync_with_a_map():
-    from anisocov import kernels
+    from anisocov.kernels import coverage as kernels
 
     rng = np.random.default_rng(5)
     grid = _grid()
@@ -374,7 +374,7 @@ def test_uniform_map_runs_exactly_like_no_map():
 
 
 def test_run_with_a_map_records_it_and_draws_it(tmp_path):
-    from anisocov.plotting import save_figures
+    from anisocov.view.plotting import save_figures
 
     scn = _scn(HOT, "simulation.duration=30")
     sim = Simulation(scn)
@@ -404,7 +404,7 @@ def test_run_with_a_map_records_it_and_draws_it(tmp_path):
 
 
 def test_supervisor_cost_weighs_the_deficit_by_priority():
-    from anisocov.supervisor import WaypointRules, select_waypoints, waypoint_cost
+    from anisocov.model.supervisor import WaypointRules, select_waypoints, waypoint_cost
 
     grid = _grid()
     rules = WaypointRules(0.1, 1.0, 4.5, 3.5, 1.0, 3.0, 8, 0.5)
@@ -532,7 +532,7 @@ def test_bound_is_never_beaten_by_a_team_of_two_sector_sizes():
 
 
 def test_a_run_with_a_map_resumes_from_a_checkpoint_exactly(tmp_path):
-    from anisocov.checkpoint import load_checkpoint, save_checkpoint
+    from anisocov.sim.checkpoint import load_checkpoint, save_checkpoint
 
     scn = _scn(HOT, "simulation.duration=12")
     full = Simulation(scn).run()

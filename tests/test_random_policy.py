@@ -8,16 +8,16 @@ import math
 import numpy as np
 import pytest
 
-from anisocov.control import Neighbours
-from anisocov.dynamics import unicycle_step
+from anisocov.config.scenario import ScenarioError, load_scenario
+from anisocov.model.control import Neighbours
+from anisocov.model.dynamics import unicycle_step
 from anisocov.policies.base import Observation, Percept, PolicyContext
 from anisocov.policies.random_walk import RandomPolicy, bounce_heading, reflect
-from anisocov.scenario import ScenarioError, load_scenario
 
 try:
-    from anisocov.setup import build_setup
+    from anisocov.world.setup import build_setup
 except ImportError:  # before the loop's split (issue 12, step 1)
-    from anisocov.simulation import build_setup  # type: ignore[attr-defined,no-redef]
+    from anisocov.sim.simulation import build_setup  # type: ignore[attr-defined,no-redef]
 
 
 class NoMemory:
@@ -244,7 +244,7 @@ def test_end_to_end_one_agent_is_never_braked_by_the_guard(scenario):
     """Under the loop with its guard on, one agent (no pairs to brake) walks 200 s: the
     bounces alone keep it inside D and off the clearances, so the guard never acts. It moves:
     standing still it would cover at most its sector, alpha R^2 / |D| <= 0.084 of D."""
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     scn = load_scenario(
         scenario, ["policy.name=random", "agents.count=1", "simulation.duration=200"]

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from anisocov import render
 from anisocov.cli import main
-from anisocov.result import RunResult, build_dataset, load_result, probe_problem
-from anisocov.scenario import load_scenario
-from anisocov.simulation import Simulation
+from anisocov.config.scenario import load_scenario
+from anisocov.sim.result import RunResult, build_dataset, load_result, probe_problem
+from anisocov.sim.simulation import Simulation
+from anisocov.view import render
 
 FIGURES = ("fig5_coverage.png", "fig6a_distances.png", "fig6b_error.png", "trajectories.png")
 SHORT = ["--set", "simulation.duration=20"]
@@ -154,7 +154,7 @@ def test_a_verdict_lost_with_its_worker_is_made_by_the_run(tmp_path, monkeypatch
         return real(rec, out)
 
     monkeypatch.setattr(render.OutputWorker, "probe_problem", lambda self, wait: ("lost", None))
-    monkeypatch.setattr("anisocov.result.probe_problem", counted)
+    monkeypatch.setattr("anisocov.sim.result.probe_problem", counted)
     out = tmp_path / "lost"
     assert _run(out, monkeypatch, worker=True) == 0
     assert made == [out]  # once, here

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from anisocov import load_result, load_scenario
-from anisocov.result import TIME_UNITS
-from anisocov.scenario import scenario_from_dict
-from anisocov.simulation import Simulation
+from anisocov.config.scenario import scenario_from_dict
+from anisocov.sim.result import TIME_UNITS
+from anisocov.sim.simulation import Simulation
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -21,9 +21,14 @@ import pytest
 import xarray as xr
 
 from anisocov import load_result, load_scenario
-from anisocov.checkpoint import CHECKPOINT_NAME, CheckpointError, load_checkpoint, save_checkpoint
 from anisocov.cli import main
-from anisocov.simulation import Simulation
+from anisocov.sim.checkpoint import (
+    CHECKPOINT_NAME,
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+)
+from anisocov.sim.simulation import Simulation
 
 TINY = ["domain.cell=0.5", "simulation.duration=3"]
 TINY_ARGS = [a for kv in TINY for a in ("--set", kv)] + ["--quiet"]
@@ -170,7 +175,7 @@ def test_write_failure_at_the_end_keeps_the_result(
 def test_interrupted_run_that_cannot_write_keeps_a_resumable_checkpoint(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from anisocov.result import RunResult
+    from anisocov.sim.result import RunResult
 
     monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
     out = tmp_path / "run"
@@ -250,7 +255,7 @@ def test_checkpoint_with_valid_checksum_may_not_name_other_code(
 ) -> None:
     """A file with a correct digest (written on purpose) still cannot run arbitrary code, and a
     scenario that does not match the header's scenario hash is refused."""
-    import anisocov.checkpoint as ck
+    import anisocov.sim.checkpoint as ck
 
     monkeypatch.chdir(tmp_path)
     sim = Simulation(load_scenario("paper", TINY), 3)

@@ -29,9 +29,9 @@ import pytest
 
 import anisocov
 from anisocov.cli import main
-from anisocov.sweep import SweepError, run_sweep, sweep
+from anisocov.study.sweep import SweepError, run_sweep, sweep
 
-sweep_mod = importlib.import_module("anisocov.sweep")  # `anisocov.sweep` is the function
+sweep_mod = importlib.import_module("anisocov.study.sweep")
 
 SRC = Path(anisocov.__file__).resolve().parents[1]
 SHORT = ["simulation.duration=3", "domain.cell=0.5", "simulation.checkpoints=[1, 3]"]
@@ -116,8 +116,8 @@ def policies(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     (where / "stuck.py").write_text(POLICIES)
     sys.path.insert(0, str(where))
     try:
-        from anisocov.scenario import load_scenario
-        from anisocov.simulation import Simulation
+        from anisocov.config.scenario import load_scenario
+        from anisocov.sim.simulation import Simulation
 
         scn = load_scenario("paper", [*SHORT, 'policy.name="stuck:Sleeps"'])
         Simulation(scn, 0, **USER_CODE_KW).run()
@@ -380,7 +380,7 @@ def _comparable(rec: dict[str, Any]) -> dict[str, Any]:
 def test_a_run_under_a_limit_gives_the_same_result_bit_for_bit(tmp_path: Path) -> None:
     """In its child process a run computes exactly what it computes in the sweep's process:
     the same records (but the wall time) and the same result.nc, variable by variable."""
-    from anisocov.result import load_result
+    from anisocov.sim.result import load_result
 
     spec = {"set": SHORT, "seeds": [0, 3]}
     here = sweep(spec, tmp_path / "here", scheduler="synchronous", keep_results=True)

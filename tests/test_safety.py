@@ -10,10 +10,10 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from anisocov import guard_kernel
-from anisocov.dynamics import unicycle_step
-from anisocov.neighbours import nearest_distance
-from anisocov.safety import guard_velocities, obstacle_gaps
+from anisocov.kernels import safety as guard_kernel
+from anisocov.model.dynamics import unicycle_step
+from anisocov.model.neighbours import nearest_distance
+from anisocov.model.safety import guard_velocities, obstacle_gaps
 
 GUARDS = pytest.mark.parametrize(
     "guard",

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from anisocov.scenario import (
+from anisocov.config.scenario import (
     RunWork,
     Scenario,
     ScenarioError,
@@ -26,7 +26,7 @@ from anisocov.scenario import (
     read_scenario_dict,
     scenario_from_dict,
 )
-from anisocov.simulation import build_setup
+from anisocov.sim.simulation import build_setup
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -14,8 +14,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from anisocov.geometry import wrap_angle
-from anisocov.sensing import (
+from anisocov.model.geometry import wrap_angle
+from anisocov.model.sensing import (
     Footprint,
     body_bearing,
     constraints,

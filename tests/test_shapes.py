@@ -18,15 +18,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, Polygon
 
-from anisocov import guard_kernel
-from anisocov.checkpoint import decode_checkpoint, encode_checkpoint
 from anisocov.cli import main as cli_main
-from anisocov.dynamics import unicycle_step
-from anisocov.perception import perceive
-from anisocov.plotting import dataset_rings
-from anisocov.safety import guard_velocities
-from anisocov.scenario import ScenarioError, load_scenario, scenario_from_dict
-from anisocov.shapes import (
+from anisocov.config.scenario import ScenarioError, load_scenario, scenario_from_dict
+from anisocov.kernels import safety as guard_kernel
+from anisocov.model.dynamics import unicycle_step
+from anisocov.model.safety import guard_velocities
+from anisocov.model.shapes import (
     ROLE_BOUNDARY,
     ROLE_HOLE,
     ROLE_OBSTACLE,
@@ -38,8 +35,11 @@ from anisocov.shapes import (
     polygon_gaps,
     read_geojson,
 )
-from anisocov.simulation import Simulation, build_setup
-from anisocov.supervisor import _valid_positions
+from anisocov.model.supervisor import _valid_positions
+from anisocov.sim.checkpoint import decode_checkpoint, encode_checkpoint
+from anisocov.sim.perception import perceive
+from anisocov.sim.simulation import Simulation, build_setup
+from anisocov.view.plotting import dataset_rings
 
 L_SHAPE = [[0, 0], [15, 0], [15, 7], [7, 7], [7, 15], [0, 15]]  # area 15*7 + 7*8 = 161 m^2
 RACK = [[2, 2], [4, 2], [4, 3], [2, 3]]  # 2 m^2
@@ -90,7 +90,7 @@ def test_raster_is_shapely_contains_at_every_cell_centre(cell):
 
 def test_circles_and_rectangle_stay_as_today_without_polygons():
     """No polygon key: Setup has no shapes, and the grid is Grid.rectangle's."""
-    from anisocov.coverage import Grid
+    from anisocov.model.coverage import Grid
 
     scn = load_scenario("obstacles")
     su = build_setup(scn)
@@ -457,7 +457,7 @@ def test_compiled_shape_guard_equals_reference():
         dmin, gmin, out = guard_kernel.safety_state_shapes(
             poses[:, :2], obs, 15.0, 15.0, *G_ARR.astuple()
         )
-        from anisocov.recorder import safety_state
+        from anisocov.sim.recorder import safety_state
 
         r_dmin, r_gmin, r_out = safety_state(poses[:, :2], obs, 15.0, 15.0, False, G_ARR)
         assert (dmin == pytest.approx(r_dmin, rel=1e-12)) or (dmin == r_dmin == math.inf)
@@ -467,7 +467,7 @@ def test_compiled_shape_guard_equals_reference():
 
 
 def test_safety_state_counts_a_point_in_the_hole_as_outside():
-    from anisocov.recorder import safety_state
+    from anisocov.sim.recorder import safety_state
 
     pos = np.array([[2.5, 10.0]])  # in the hole
     for compiled in (False, True):
@@ -552,7 +552,7 @@ def test_a_warehouse_run_never_leaves_the_hall_and_never_covers_a_rack(kernel, t
     assert s["coverage_fraction"] > 0.05
     # the dataset holds the rings, and plotting reads them back
     result.save(tmp_path / "run")
-    from anisocov.result import load_result
+    from anisocov.sim.result import load_result
 
     back = dataset_rings(load_result(tmp_path / "run" / "result.nc"))
     assert [role for _, role in back] == su.shapes.ring_roles()

@@ -9,10 +9,10 @@ import pytest
 import xarray as xr
 
 from anisocov import load_result, load_scenario
-from anisocov.coverage import Grid, h_prime, sample_footprint
-from anisocov.sensing import Footprint, sensing_function
-from anisocov.simulation import Simulation
-from anisocov.supervisor import WaypointRules, is_stalled, select_waypoints, waypoint_cost
+from anisocov.model.coverage import Grid, h_prime, sample_footprint
+from anisocov.model.sensing import Footprint, sensing_function
+from anisocov.model.supervisor import WaypointRules, is_stalled, select_waypoints, waypoint_cost
+from anisocov.sim.simulation import Simulation
 
 FAST = ["domain.cell=0.2"]
 
@@ -165,7 +165,7 @@ def test_exclusion_by_brute_force_is_the_k_d_trees_test():
     circles of radius d (1 ulp in and out) around the others, ties included, and random ones."""
     from scipy.spatial import cKDTree
 
-    from anisocov.supervisor import _clear
+    from anisocov.model.supervisor import _clear
 
     rng = np.random.default_rng(7)
     for _ in range(60):
@@ -185,7 +185,7 @@ def test_exclusion_by_brute_force_is_the_k_d_trees_test():
 
 
 def test_select_waypoints_is_the_same_with_the_k_d_tree(monkeypatch):
-    from anisocov import supervisor
+    from anisocov.model import supervisor
 
     grid = Grid.rectangle(15.0, 15.0, 0.25)
     q = np.random.default_rng(3).uniform(0, 1.2, (grid.ny, grid.nx))
@@ -222,8 +222,8 @@ def test_random_obstacles_are_placed_for_every_seed():
     """The `obstacles` scenario (5 circles of radius 1 m, 1 m clearance, 15 m square) places
     for every seed of the safety table, each circle clear of the others and the walls by twice
     the clearance; random sequential placement alone jams in about 5% of the seeds."""
-    from anisocov.scenario import ScenarioError
-    from anisocov.simulation import build_setup
+    from anisocov.config.scenario import ScenarioError
+    from anisocov.sim.simulation import build_setup
 
     scn = load_scenario("obstacles")
     for seed in range(200):
@@ -242,7 +242,7 @@ def test_random_obstacles_are_placed_for_every_seed():
 def test_an_empty_team_is_refused_at_the_scenario():
     """The pure kernels accept N = 0 (tests/test_safety.py); a run needs at least one agent,
     and a scenario asking for none is refused with a message naming the key and the bound."""
-    from anisocov.scenario import ScenarioError
+    from anisocov.config.scenario import ScenarioError
 
     with pytest.raises(ScenarioError, match=r"agents\.count.*greater than or equal to 1"):
         load_scenario("paper", ["agents.count=0"])

@@ -17,19 +17,21 @@ import numba as nb
 import numpy as np
 import pytest
 
-from anisocov import guard_kernel, kernels, load_scenario
-from anisocov import perception as perception_module
-from anisocov.coverage import Grid
-from anisocov.engine import Engine, NumbaEngine
-from anisocov.geometry import max_abs
-from anisocov.kernels import target_at
-from anisocov.neighbours import DENSE_MAX, close_pairs
-from anisocov.perception_kernel import close_pairs_small
+from anisocov import load_scenario
+from anisocov.kernels import coverage as kernels
+from anisocov.kernels import safety as guard_kernel
+from anisocov.kernels.coverage import target_at
+from anisocov.kernels.integrator import guarded_move
+from anisocov.kernels.perception import close_pairs_small
+from anisocov.model.coverage import Grid
+from anisocov.model.geometry import max_abs
+from anisocov.model.neighbours import DENSE_MAX, close_pairs
+from anisocov.model.sensing import Footprint
 from anisocov.policies.base import Policy
 from anisocov.policies.paper import PaperPolicy
-from anisocov.sensing import Footprint
-from anisocov.simulation import Simulation
-from anisocov.step_kernel import guarded_move
+from anisocov.sim import perception as perception_module
+from anisocov.sim.engine import Engine, NumbaEngine
+from anisocov.sim.simulation import Simulation
 
 
 def test_close_pairs_small_is_close_pairs():
@@ -159,7 +161,7 @@ def test_guarded_move_is_the_guard_and_its_books():
 
 @pytest.mark.parametrize("law", ["ascent", "printed"])
 def test_nominal_product_is_law_19(law):
-    from anisocov.control import ControlGains, local_coverage_control
+    from anisocov.model.control import ControlGains, local_coverage_control
 
     gains = ControlGains(0.535, 0.05, 40.0, 1.0, law)
     rng = np.random.default_rng(2)
@@ -172,7 +174,7 @@ def test_nominal_product_is_law_19(law):
 
 
 def test_moved_agents_is_numpy():
-    from anisocov.step_kernel import moved_agents
+    from anisocov.kernels.integrator import moved_agents
 
     rng = np.random.default_rng(11)
     for trial in range(500):  # small teams and those beyond DENSE_MAX (the tree move)

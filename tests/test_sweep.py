@@ -14,9 +14,9 @@ import pytest
 
 import anisocov
 from anisocov.cli import main
-from anisocov.sweep import SweepError, SweepSpec, parse_sweep, run_sweep, sweep, sweep_report
+from anisocov.study.sweep import SweepError, SweepSpec, parse_sweep, run_sweep, sweep, sweep_report
 
-sweep_mod = importlib.import_module("anisocov.sweep")  # `anisocov.sweep` is the function
+sweep_mod = importlib.import_module("anisocov.study.sweep")
 REAL_EXECUTE = sweep_mod.execute
 
 SHORT = ["simulation.duration=3", "domain.cell=0.5", "simulation.checkpoints=[1, 3]"]
@@ -268,7 +268,7 @@ def test_extending_a_sweep_runs_only_the_new_runs(
 def test_exception_inside_a_run_is_recorded(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
 
     real_run = Simulation.run
 

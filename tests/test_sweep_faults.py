@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 
 from anisocov.cli import main
-from anisocov.sweep import sweep
+from anisocov.study.sweep import sweep
 
 SHORT = ["simulation.duration=3", "domain.cell=0.5", "simulation.checkpoints=[1, 3]"]
 # runs of about a second: long enough to be interrupted in the middle

@@ -16,9 +16,9 @@ import pandas as pd
 import pytest
 
 from anisocov.cli import main
-from anisocov.sweep import SweepError, parse_sweep, run_sweep, sweep
-from anisocov.sweep_spec import MAX_RUNS
-from anisocov.sweep_store import RUN_COLUMNS, summary_dtype
+from anisocov.config.sweep_spec import MAX_RUNS
+from anisocov.io.sweep_store import RUN_COLUMNS, summary_dtype
+from anisocov.study.sweep import SweepError, parse_sweep, run_sweep, sweep
 
 SHORT = ["simulation.duration=3", "domain.cell=0.5", "simulation.checkpoints=[1, 3]"]
 
@@ -89,7 +89,7 @@ def test_two_sweeps_tables_read_together_in_pyarrow_and_duckdb(three_sweeps: lis
 
 
 def test_an_empty_table_has_the_declared_columns(tmp_path: Path) -> None:
-    from anisocov.sweep_store import build_tables
+    from anisocov.io.sweep_store import build_tables
 
     plan = {"keys": ["coverage.k_u"], "configurations": [{"coverage.k_u": 1.0}], "runs": []}
     table, _ = build_tables(plan, {})
@@ -175,7 +175,7 @@ def test_a_huge_sweep_is_refused_before_it_is_planned() -> None:
         """
         import json, resource, sys, time
         resource.setrlimit(resource.RLIMIT_AS, (2**30, 2**30))
-        from anisocov.sweep_spec import SweepError, parse_sweep
+        from anisocov.config.sweep_spec import SweepError, parse_sweep
         for case in json.loads(sys.stdin.read()):
             t = time.perf_counter()
             try:
@@ -223,7 +223,7 @@ def test_a_seed_range_stays_a_range_in_the_plan_file(tmp_path: Path) -> None:
     plan = json.loads((out / "sweep.json").read_text())
     assert plan["spec"]["seeds"] == {"start": 2, "stop": 4, "step": 1}
     assert [r["seed"] for r in plan["runs"]] == [2, 3]
-    from anisocov.sweep import sweep_report
+    from anisocov.study.sweep import sweep_report
 
     assert "; [2, 3]. 2 of 2 planned runs recorded" in sweep_report(out)[-1].read_text()
 

@@ -15,11 +15,12 @@ import math
 import numpy as np
 import pytest
 
-from anisocov import guard_kernel, load_scenario
-from anisocov.geometry import max_abs
-from anisocov.neighbours import DENSE_MAX, nearest_distance
-from anisocov.simulation import Simulation
-from anisocov.step_kernel import tree_move, tree_reach
+from anisocov import load_scenario
+from anisocov.kernels import safety as guard_kernel
+from anisocov.kernels.integrator import tree_move, tree_reach
+from anisocov.model.geometry import max_abs
+from anisocov.model.neighbours import DENSE_MAX, nearest_distance
+from anisocov.sim.simulation import Simulation
 
 
 def _team(rng, n, side):

@@ -17,9 +17,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from anisocov import view
 from anisocov.cli import main
-from anisocov.sensing import Footprint, forward_sector_mask, rear_sector_mask
+from anisocov.model.sensing import Footprint, forward_sector_mask, rear_sector_mask
+from anisocov.view import replay as view
 
 RUN_ARGS = [
     "run", "paper", "--set", "simulation.duration=120",
@@ -122,7 +122,7 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def dataset(run_dir: Path) -> Any:
-    from anisocov.result import load_result
+    from anisocov.sim.result import load_result
 
     return load_result(run_dir)
 
@@ -392,7 +392,7 @@ def compare_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_compare_view_data_has_one_band_and_row_per_policy(compare_dir: Path) -> None:
     import pandas as pd
 
-    from anisocov.view_sweep import sweep_view_data
+    from anisocov.view.sweep_page import sweep_view_data
 
     data = sweep_view_data(compare_dir)
     assert [b.label for b in data.bands] == ["paper", "lawnmower"]
@@ -432,7 +432,7 @@ def test_compare_page_in_chromium(browser: Any, compare_dir: Path, tmp_path: Pat
 
 
 def test_sweep_view_labels_configurations_and_draws_the_bound(tmp_path: Path) -> None:
-    from anisocov.view_sweep import sweep_view_data
+    from anisocov.view.sweep_page import sweep_view_data
 
     spec = tmp_path / "tiny.toml"
     spec.write_text(
@@ -458,8 +458,8 @@ def test_replay_draws_each_agents_own_sector_and_the_polygon_walls(tmp_path: Pat
     """A mixed team's sectors have each agent's R_i, alpha_i; a polygonal world's rings are
     on the page (issue 13 datasets)."""
     from anisocov import load_scenario
-    from anisocov.plotting import dataset_rings
-    from anisocov.simulation import Simulation
+    from anisocov.sim.simulation import Simulation
+    from anisocov.view.plotting import dataset_rings
 
     ds = Simulation(load_scenario("mixed", ["simulation.duration=2"]), 0).run().dataset
     data = view.replay_data(ds)

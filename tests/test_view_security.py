@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 from test_view import Page, _chromium
 
-from anisocov import view
 from anisocov.cli import main
+from anisocov.view import replay as view
 
 X = "(window.__x=window.__x||[]).push({n})"
 
@@ -140,7 +140,7 @@ def pages(
 
 def _expected_texts(name: str, where: Path) -> list[str]:
     """Payloads that the page shows as text: in its title and table (and so in its tooltips)."""
-    from anisocov.view_sweep import sweep_view_data
+    from anisocov.view.sweep_page import sweep_view_data
 
     data = sweep_view_data(where, with_bound=False)
     return [data.title, *data.table["label"]]
@@ -346,7 +346,7 @@ def test_compare_md_tables_the_checkpoints_reached_and_the_end(
 ) -> None:
     import pandas as pd
 
-    from anisocov.compare import markdown
+    from anisocov.study.compare import markdown
 
     table = pd.read_parquet(compare_dir / "compare.parquet")
     runs = pd.read_parquet(compare_dir / "compare_runs.parquet").assign(t_final=t_final)
@@ -449,7 +449,7 @@ def test_page_bytes_bounds_the_written_page(n_agents: int, n_times: int, tmp_pat
 
 
 def test_page_bytes_bounds_a_real_page_with_frames(small_run: Path) -> None:
-    from anisocov.result import load_result
+    from anisocov.sim.result import load_result
 
     ds = load_result(small_run / "result.nc")
     data = view.replay_data(ds, view.load_frames(small_run / view.FRAMES_FILE))
@@ -479,7 +479,7 @@ def test_a_page_over_the_limit_thins_its_instants(tmp_path: Path, caplog: Any) -
 
 
 def test_a_page_over_the_limit_thins_its_recorded_frames(small_run: Path) -> None:
-    from anisocov.result import load_result
+    from anisocov.sim.result import load_result
 
     ds = load_result(small_run / "result.nc")
     frames = view.load_frames(small_run / view.FRAMES_FILE)

@@ -18,6 +18,9 @@ scenario that names a module (a "module:Class" policy, a learned model's "module
 saved Stable-Baselines3 file, which unpickles code) is refused (`UntrustedCode`) unless the
 caller passes `trust_code=True` (`--trust-code` on the command line). Validating a scenario
 never imports such a module: `check_name` and `check_options` check only the name's form then.
+
+Layer: above `world`. A policy may import `world`, `io`, `config`, `model` and `kernels`; never
+the loop (the loop hands it an `Observation` and a `Percept`), a figure or a study.
 """
 
 from __future__ import annotations

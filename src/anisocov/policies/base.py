@@ -33,14 +33,14 @@ from typing import TYPE_CHECKING, ClassVar, Protocol
 
 import numpy as np
 
-from ..control import COVERAGE, Neighbours
-from ..geometry import FloatArray
-from ..sensing import Footprint
-from ..sensing_disc import DiscFootprint
+from ..model.control import COVERAGE, Neighbours
+from ..model.geometry import FloatArray
+from ..model.sensing import Footprint
+from ..model.sensing_disc import DiscFootprint
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
-    from ..setup import Setup
+    from ..config.scenario import Scenario
+    from ..world.setup import Setup
 
 
 class CoverageMemory(Protocol):

@@ -37,8 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..geometry import FloatArray
-from ..sensing import Footprint, sensing_function
+from ..model.geometry import FloatArray
+from ..model.sensing import Footprint, sensing_function
 
 GL_NODES = 96
 """Gauss-Legendre nodes of the line integral L(y); S is smooth inside the chord and vanishes

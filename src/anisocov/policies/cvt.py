@@ -60,10 +60,10 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.spatial import cKDTree
 
-from ..coverage import Grid, sample_footprint
-from ..geometry import FloatArray, wrap_angle
-from ..priority import flat_target
-from ..sensing import Footprint
+from ..model.coverage import Grid, sample_footprint
+from ..model.geometry import FloatArray, wrap_angle
+from ..model.sensing import Footprint
+from ..world.priority import flat_target
 from .base import Observation, Policy, PolicyContext
 
 

@@ -48,16 +48,16 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..coverage import h_prime
-from ..geometry import FloatArray
-from ..priority import peak_target
-from ..sensing import Footprint
-from ..sensing_disc import DiscFootprint
+from ..model.coverage import h_prime
+from ..model.geometry import FloatArray
+from ..model.sensing import Footprint
+from ..model.sensing_disc import DiscFootprint
+from ..world.priority import peak_target
 from . import options_of
 from .base import Observation, Policy, PolicyContext
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
+    from ..config.scenario import Scenario
 
 STAND_MARGIN = 0.25
 """A standpoint keeps this far outside an obstacle's clearance [m] (the guard's limit)."""

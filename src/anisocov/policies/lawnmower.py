@@ -49,8 +49,8 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..geometry import FloatArray
-from ..priority import flat_target, peak_target
+from ..model.geometry import FloatArray
+from ..world.priority import flat_target, peak_target
 from .base import Observation, Percept, Policy, PolicyContext
 from .boustrophedon import (
     DS,

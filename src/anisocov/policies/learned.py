@@ -27,10 +27,10 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..env_obs import ObsSpec, action_bounds, agent_observations, split_agents
-from ..geometry import FloatArray
+from ..model.geometry import FloatArray
 from . import TRUST_HINT, PolicyError, UntrustedCode, check_model, options_of
 from .base import Activation, Observation, Policy, PolicyContext
+from .observation import ObsSpec, action_bounds, agent_observations, split_agents
 
 ObsCallable = Callable[[dict[str, np.ndarray]], Any]
 log = logging.getLogger("anisocov")

@@ -45,9 +45,9 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..coverage import Grid, sample_footprint
-from ..geometry import FloatArray
-from ..sensing import Footprint
+from ..model.coverage import Grid, sample_footprint
+from ..model.geometry import FloatArray
+from ..model.sensing import Footprint
 from .base import Activation, Observation, Percept, Policy, PolicyContext
 from .paper import PaperPolicy
 
@@ -160,7 +160,7 @@ class OursPolicy(PaperPolicy):
 
     def __init__(self, ctx: PolicyContext) -> None:
         super().__init__(ctx)
-        from ..limits import coverage_speed_bound, default_turn_limit
+        from ..world.limits import coverage_speed_bound, default_turn_limit
         from . import options_of
 
         opt = options_of(ctx, "ours")

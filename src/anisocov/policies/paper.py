@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..control import (
+from ..model.control import (
     COVERAGE,
     TRANSIT,
     ControlGains,
@@ -25,9 +25,9 @@ from ..control import (
     local_coverage_control,
     team_coverage_control,
 )
-from ..coverage import initial_error
-from ..geometry import FloatArray
-from ..supervisor import is_stalled, select_waypoints
+from ..model.coverage import initial_error
+from ..model.geometry import FloatArray
+from ..model.supervisor import is_stalled, select_waypoints
 from .base import Activation, Observation, Percept, Policy, PolicyContext
 
 

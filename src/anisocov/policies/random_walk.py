@@ -36,8 +36,8 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..control import COVERAGE
-from ..geometry import FloatArray, wrap_angle
+from ..model.control import COVERAGE
+from ..model.geometry import FloatArray, wrap_angle
 from .base import Observation, Percept, Policy, PolicyContext
 
 

@@ -1,0 +1,455 @@
+"""Compiled (numba) twin of the discrete-time guard for small teams.
+
+`safety.guard_velocities` is the reference: NumPy over the pairs found by `close_pairs`. For a
+team of a few agents its cost is the Python and NumPy call overhead of some forty small array
+operations per (sub-)step, more than the footprint work of the whole step. `guard` below is the
+same algorithm, line for line, as loops over all pairs (O(N^2), used up to
+`neighbours.DENSE_MAX` agents), and `safety_state` the same for the per-step bookkeeping of
+`Simulation._safety_state`. tests/test_safety.py checks both against the reference and the
+guard's guarantees directly. `guard_shapes` / `safety_state_shapes` take the polygonal
+domain and obstacles as `shapes.ShapeArrays` (walls, poly_edges, poly_start; docs/shapes.md);
+`guard` and `safety_state` are them with no polygons. Importing this module requires numba.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _wrap(a: float) -> float:
+    """`geometry.wrap_angle` for one angle: (-pi, pi]."""
+    w = (a + math.pi) % (2.0 * math.pi) - math.pi
+    return w + 2.0 * math.pi if w <= -math.pi else w
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def unicycle(poses: np.ndarray, u: np.ndarray, omega: np.ndarray, h: float) -> np.ndarray:
+    """`dynamics.unicycle_step`: the exact arc of Eq. (1) over h; (N, 3) -> (N, 3), N >= 0.
+    Raises ValueError, as the reference does, when the shapes do not match."""
+    n = poses.shape[0]
+    if poses.shape[1] != 3 or u.shape[0] != n or omega.shape[0] != n:
+        raise ValueError("poses must have shape (N, 3) [x, y, theta] and u, omega shape (N,)")
+    out = np.empty((n, 3))
+    for i in range(n):
+        th = poses[i, 2]
+        dth = omega[i] * h
+        th1 = th + dth
+        if abs(dth) < 1e-9:
+            mid = th + 0.5 * dth
+            dx = u[i] * h * math.cos(mid)
+            dy = u[i] * h * math.sin(mid)
+        else:
+            dx = u[i] / omega[i] * (math.sin(th1) - math.sin(th))
+            dy = -u[i] / omega[i] * (math.cos(th1) - math.cos(th))
+        out[i, 0] = poses[i, 0] + dx
+        out[i, 1] = poses[i, 1] + dy
+        out[i, 2] = _wrap(th1)
+    return out
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _dist(a: np.ndarray, i: int, b: np.ndarray, j: int) -> float:
+    return math.hypot(a[i, 0] - b[j, 0], a[i, 1] - b[j, 1])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _gap(p: np.ndarray, i: int, obstacles: np.ndarray, k: int) -> float:
+    dx = p[i, 0] - obstacles[k, 0]
+    dy = p[i, 1] - obstacles[k, 1]
+    return math.hypot(dx, dy) - obstacles[k, 2]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _outside(p: np.ndarray, i: int, width: float, height: float) -> bool:
+    """Compiled twin of `geometry.outside_rectangle` for agent i of p (N, >=2)."""
+    return p[i, 0] < 0 or p[i, 0] > width or p[i, 1] < 0 or p[i, 1] > height
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _inside_edges(x: float, y: float, edges: np.ndarray, a: int, b: int) -> bool:
+    """`shapes.inside_edges` of one point against edges[a:b] (even-odd crossing number)."""
+    c = False
+    for e in range(a, b):
+        x0, y0, x1, y1 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
+        if (y0 > y) != (y1 > y):
+            xc = (x1 - x0) * (y - y0) / (y1 - y0) + x0
+            if x < xc:
+                c = not c
+    return c
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _poly_gap(p: np.ndarray, i: int, edges: np.ndarray, a: int, b: int) -> float:
+    """`shapes.polygon_gaps` of agent i of p for the polygon owning edges[a:b]: the distance
+    to its surface, negative inside."""
+    px, py = p[i, 0], p[i, 1]
+    dmin = np.inf
+    for e in range(a, b):
+        x0, y0 = edges[e, 0], edges[e, 1]
+        ex, ey = edges[e, 2] - x0, edges[e, 3] - y0
+        ll = ex * ex + ey * ey
+        t = ((px - x0) * ex + (py - y0) * ey) / (ll if ll > 0 else 1.0)
+        t = min(max(t, 0.0), 1.0)
+        dmin = min(dmin, math.hypot(px - (x0 + t * ex), py - (y0 + t * ey)))
+    return -dmin if _inside_edges(px, py, edges, a, b) else dmin
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _first_crossing(
+    p0: np.ndarray, p1: np.ndarray, i: int, edges: np.ndarray, a: int, b: int
+) -> float:
+    """`shapes.first_crossing` of agent i's chord p0[i] -> p1[i] against edges[a:b]."""
+    dx = p1[i, 0] - p0[i, 0]
+    dy = p1[i, 1] - p0[i, 1]
+    best = 2.0
+    for e in range(a, b):
+        ex = edges[e, 2] - edges[e, 0]
+        ey = edges[e, 3] - edges[e, 1]
+        ax = edges[e, 0] - p0[i, 0]
+        ay = edges[e, 1] - p0[i, 1]
+        den = dx * ey - dy * ex
+        if den != 0.0:
+            t = (ax * ey - ay * ex) / den
+            s = (ax * dy - ay * dx) / den
+            if t >= 0.0 and t <= 1.0 and s >= 0.0 and s <= 1.0:
+                best = min(best, t)
+    return best
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _shape_bad(
+    old: np.ndarray,
+    new: np.ndarray,
+    i: int,
+    clearance: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> bool:
+    """`safety._shape_violations` for agent i."""
+    nw = walls.shape[0]
+    if nw:
+        if not _inside_edges(new[i, 0], new[i, 1], walls, 0, nw):
+            return True
+        if _first_crossing(old, new, i, walls, 0, nw) <= 1.0:
+            return True
+    for k in range(poly_start.size - 1):
+        a, b = poly_start[k], poly_start[k + 1]
+        g_old = _poly_gap(old, i, poly_edges, a, b)
+        g_new = _poly_gap(new, i, poly_edges, a, b)
+        if g_new < clearance and g_new < g_old:
+            return True
+        if g_old >= 0.0 and _first_crossing(old, new, i, poly_edges, a, b) <= 1.0:
+            return True
+    return False
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _violations(
+    old: np.ndarray,
+    new: np.ndarray,
+    pi_: np.ndarray,
+    pj_: np.ndarray,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> np.ndarray:
+    """`safety._violations`: (N,) agents whose move ends in a violation it made worse."""
+    n = old.shape[0]
+    bad = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        bad[i] = _outside(new, i, width, height)
+    for p in range(pi_.size):
+        i, j = pi_[p], pj_[p]
+        d_old = _dist(old, i, old, j)
+        d_new = _dist(new, i, new, j)
+        di = d_old - _dist(new, i, old, j)
+        dj = d_old - _dist(old, i, new, j)
+        if d_new < r and d_new < d_old:
+            neither = di <= 0 and dj <= 0
+            if di > 0 or neither:
+                bad[i] = True
+            if dj > 0 or neither:
+                bad[j] = True
+    for i in range(n):
+        for k in range(obstacles.shape[0]):
+            g_new = _gap(new, i, obstacles, k)
+            if g_new < clearance and g_new < _gap(old, i, obstacles, k):
+                bad[i] = True
+    if walls.shape[0] or poly_start.size > 1:
+        for i in range(n):
+            if _shape_bad(old, new, i, clearance, walls, poly_edges, poly_start):
+                bad[i] = True
+    return bad
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _raised(x: float) -> float:
+    """A hair above r or the clearance, so that no rounding of another distance formula
+    (hypot here, sqrt of a sum of squares in the bookkeeping) reads a guarded end as inside."""
+    return x * (1.0 + 1e-12) + 1e-12
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _reach(r: float, u: np.ndarray, h: float) -> float:
+    """Distance within which two agents can meet in this (sub-)step: raised r + 2 max |u| h."""
+    dmax = 0.0
+    for i in range(u.shape[0]):
+        dmax = max(dmax, abs(u[i]) * h)
+    return _raised(r) + 2.0 * dmax + 1e-9
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def guard(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`safety.guard_velocities` (same arguments, same results): (scaled u (N,), braked by a
+    pair (N,) bool, guarded poses (N, 3)). The pairs within reach from all pairs."""
+    no_edges = np.zeros((0, 4))
+    return guard_shapes(
+        poses, u, omega, h, r, obstacles, clearance, width, height, no_edges, no_edges,
+        np.zeros(1, dtype=np.int64),
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def guard_shapes(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`guard` with the polygonal domain and obstacles (`shapes.ShapeArrays.astuple()`):
+    `safety.guard_velocities(..., shapes)`."""
+    n = poses.shape[0]
+    reach2 = _reach(r, u, h) ** 2
+    npairs = 0
+    pi_ = np.empty(n * (n - 1) // 2, dtype=np.int64)
+    pj_ = np.empty(n * (n - 1) // 2, dtype=np.int64)
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = poses[i, 0] - poses[j, 0]
+            dy = poses[i, 1] - poses[j, 1]
+            if dx * dx + dy * dy < reach2:
+                pi_[npairs] = i
+                pj_[npairs] = j
+                npairs += 1
+    return _guard_pairs(
+        poses, u, omega, h, r, obstacles, clearance, width, height, pi_[:npairs], pj_[:npairs],
+        walls, poly_edges, poly_start,
+    )  # fmt: skip
+
+
+def guard_tree(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+    walls: np.ndarray | None = None,
+    poly_edges: np.ndarray | None = None,
+    poly_start: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`guard` (or `guard_shapes`, given the shape arrays) for large teams: the pairs within
+    reach come from `neighbours.close_pairs` (a k-d tree, as in the reference), the rest is
+    compiled."""
+    from ..model.neighbours import close_pairs
+
+    pairs = close_pairs(poses[:, :2], _reach(r, u, h)).astype(np.int64)
+    no_edges = np.zeros((0, 4))
+    return _guard_pairs(
+        poses, u, omega, h, r, obstacles, clearance, width, height, pairs[:, 0].copy(),
+        pairs[:, 1].copy(), no_edges if walls is None else walls,
+        no_edges if poly_edges is None else poly_edges,
+        np.zeros(1, dtype=np.int64) if poly_start is None else poly_start,
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _shape_limit(
+    poses: np.ndarray,
+    new: np.ndarray,
+    i: int,
+    clearance: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> float:
+    """`safety._shape_limits` for agent i."""
+    lam = 1.0
+    for k in range(poly_start.size - 1):
+        a, b = poly_start[k], poly_start[k + 1]
+        gap = _poly_gap(poses, i, poly_edges, a, b)
+        dec = gap - _poly_gap(new, i, poly_edges, a, b)
+        room = max(0.0, gap - clearance)
+        if dec > room:
+            lam = min(lam, room / max(dec, 1e-300))
+    if walls.shape[0]:
+        t = _first_crossing(poses, new, i, walls, 0, walls.shape[0])
+        if t <= 1.0:
+            length = math.hypot(new[i, 0] - poses[i, 0], new[i, 1] - poses[i, 1])
+            lam = min(lam, max(0.0, t - 1e-9 / max(length, 1e-300)))
+    return lam
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _guard_pairs(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    r: float,
+    obstacles: np.ndarray,
+    clearance: float,
+    width: float,
+    height: float,
+    pi_: np.ndarray,
+    pj_: np.ndarray,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The guard given the pairs (pi_, pj_) within `_reach`; r and clearance as given (they
+    are raised by a hair here)."""
+    r = _raised(r)
+    clearance = _raised(clearance)
+    new = unicycle(poses, u, omega, h)
+    n = poses.shape[0]
+    npairs = pi_.size
+    by_pair = np.zeros(n, dtype=np.bool_)
+    if not np.any(u != 0.0):  # turning on the spot moves nobody
+        return u.copy(), by_pair, new
+    inside = True
+    for i in range(n):
+        if _outside(new, i, width, height):
+            inside = False
+    nw = walls.shape[0]
+    shaped = nw > 0 or poly_start.size > 1
+    if npairs == 0 and obstacles.shape[0] == 0 and inside and not shaped:
+        return u.copy(), by_pair, new
+    lam = np.ones(n)
+    for p in range(npairs):
+        i, j = pi_[p], pj_[p]
+        d = _dist(poses, i, poses, j)
+        half = max(0.0, 0.5 * (d - r))
+        for a, b in ((i, j), (j, i)):
+            dec = d - _dist(new, a, poses, b)  # shortening by a's own move
+            if dec > half:
+                lam[a] = min(lam[a], half / max(dec, 1e-300))
+    for i in range(n):
+        by_pair[i] = lam[i] < 1.0
+        for k in range(obstacles.shape[0]):
+            gap = _gap(poses, i, obstacles, k)
+            dec = gap - _gap(new, i, obstacles, k)
+            room = max(0.0, gap - clearance)
+            if dec > room:
+                lam[i] = min(lam[i], room / max(dec, 1e-300))
+        if shaped:
+            lam[i] = min(lam[i], _shape_limit(poses, new, i, clearance, walls, poly_edges,
+                                              poly_start))  # fmt: skip
+        edge = 1e-9  # stop a hair inside the walls
+        for c, size in ((0, width), (1, height)):
+            step = new[i, c] - poses[i, c]
+            over = max(0.0, size - edge - poses[i, c]) / step if step > 0 else 1.0
+            under = max(0.0, poses[i, c] - edge) / -step if step < 0 else 1.0
+            lam[i] = min(lam[i], min(max(min(over, under), 0.0), 1.0))
+    scaled = u * lam
+    all_one = True
+    for i in range(n):
+        all_one = all_one and lam[i] == 1.0
+    new_scaled = new if all_one else unicycle(poses, scaled, omega, h)
+    in_pair = np.zeros(n, dtype=np.bool_)
+    for p in range(npairs):
+        in_pair[pi_[p]] = True
+        in_pair[pj_[p]] = True
+    # the limits above are first order in the step; verify and stop whoever still violates
+    for _ in range(n + 1):
+        bad = _violations(
+            poses, new_scaled, pi_, pj_, r, obstacles, clearance, width, height, walls,
+            poly_edges, poly_start,
+        )  # fmt: skip
+        moving_bad = False
+        for i in range(n):
+            moving_bad = moving_bad or (bad[i] and scaled[i] != 0)
+        if not moving_bad:
+            break
+        for i in range(n):
+            if bad[i]:
+                by_pair[i] = by_pair[i] or in_pair[i]
+                scaled[i] = 0.0
+        new_scaled = unicycle(poses, scaled, omega, h)
+    return scaled, by_pair, new_scaled
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def safety_state(
+    pos: np.ndarray, obstacles: np.ndarray, width: float, height: float
+) -> tuple[float, float, bool]:
+    """(smallest pair distance, smallest obstacle gap, some agent outside D) at (N, >= 2)
+    positions: the quantities of `Simulation._safety_state` (inf where there is no pair or no
+    obstacle)."""
+    no_edges = np.zeros((0, 4))
+    return safety_state_shapes(
+        pos, obstacles, width, height, no_edges, no_edges, np.zeros(1, dtype=np.int64)
+    )
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def safety_state_shapes(
+    pos: np.ndarray,
+    obstacles: np.ndarray,
+    width: float,
+    height: float,
+    walls: np.ndarray,
+    poly_edges: np.ndarray,
+    poly_start: np.ndarray,
+) -> tuple[float, float, bool]:
+    """`safety_state` with the polygonal domain (outside its polygon or in a hole counts as
+    outside D) and polygon obstacles (their gaps count with the circles')."""
+    n = pos.shape[0]
+    d2min = np.inf
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            d2min = min(d2min, dx * dx + dy * dy)
+    gmin = np.inf
+    out = False
+    for i in range(n):
+        out = out or _outside(pos, i, width, height)
+        for k in range(obstacles.shape[0]):
+            gmin = min(gmin, _gap(pos, i, obstacles, k))
+        if walls.shape[0] and not _inside_edges(pos[i, 0], pos[i, 1], walls, 0, walls.shape[0]):
+            out = True
+        for k in range(poly_start.size - 1):
+            gmin = min(gmin, _poly_gap(pos, i, poly_edges, poly_start[k], poly_start[k + 1]))
+    return math.sqrt(d2min), gmin, out

@@ -1,0 +1,8 @@
+"""The simulation loop and its products: the coverage engines, perception, the guarded
+integrator, the recorder, the `Simulation` itself (the only place that holds run state), the
+`RunResult` built from the recorder's record, checkpoints of the loop's state, and stopping on
+a signal.
+
+Layer: above `policies`. It may import `policies`, `world`, `io`, `config`, `model` and
+`kernels`; nothing that draws, studies or parses the command line.
+"""

@@ -1,0 +1,435 @@
+"""Results of a run: an xarray Dataset (NetCDF) and a JSON summary (docs/result-format.md).
+
+Files are written atomically: to a temporary name in the same directory, flushed, then renamed,
+so an interrupted write never leaves a half-written `result.nc` or `summary.json`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import xarray as xr
+
+from .._version import __version__
+from ..config.scenario import Scenario, dump_toml
+from ..io.atomic import PROBE, default_mode, summary_text, write_text_atomic
+from ..model.control import MODE_NAMES
+from ..model.neighbours import nearest_each
+
+if TYPE_CHECKING:
+    from ..model.geometry import FloatArray
+    from ..model.shapes import Shapes
+    from ..world.team import Team
+    from .recorder import RunRecord
+
+
+@dataclass
+class RunResult:
+    """A finished (or interrupted) run: its dataset and summary."""
+
+    dataset: xr.Dataset
+    summary: dict[str, Any]
+
+    frames: xr.Dataset | None = None
+
+    @classmethod
+    def from_record(cls, rec: RunRecord) -> RunResult:
+        """The result of a run's record (`Simulation.record()`)."""
+        ds = build_dataset(rec)
+        frames = None
+        if rec.frames:
+            g = rec.setup.grid
+            frames = xr.Dataset(
+                {
+                    "coverage_frames": (
+                        ("frame", "y", "x"),
+                        np.array(rec.frames).reshape(-1, g.ny, g.nx),
+                        {"units": "1"},
+                    )
+                },
+                coords={"frame_time": (("frame",), np.array(rec.frame_times), {"units": "s"})},
+            )
+        return cls(ds, build_summary(rec, ds), frames)
+
+    def animation_dataset(self) -> xr.Dataset:
+        """The dataset with the animation frames merged in (when the run kept them)."""
+        return self.dataset if self.frames is None else xr.merge([self.dataset, self.frames])
+
+    def save(self, outdir: str | Path) -> tuple[Path, Path]:
+        """Write result.nc and summary.json into outdir (created if needed), atomically."""
+        out = Path(outdir)
+        out.mkdir(parents=True, exist_ok=True)
+        nc = out / "result.nc"
+        js = out / "summary.json"
+        write_dataset_atomic(self.dataset, nc)
+        write_text_atomic(js, summary_text(self.summary))
+        return nc, js
+
+
+TIME_UNITS = "seconds since 1970-01-01 00:00:00"
+"""Units of `time`: seconds of simulation time. CF wants a reference date for a time axis; the
+run has none, so the epoch stands for t = 0. `load_result` keeps plain seconds."""
+
+MAX_PAIRS_AGENTS = 16
+"""pair_distance is recorded for teams up to this size; larger teams get nearest_distance only."""
+
+
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    i, j = np.triu_indices(n, k=1)
+    return i, j
+
+
+def build_dataset(rec: RunRecord) -> xr.Dataset:
+    """The labelled Dataset of a run (schema: docs/result-format.md)."""
+    su = rec.setup
+    scn = su.scenario
+    g = su.grid
+    tr = rec.trace
+    poses = np.array(tr.poses).reshape(-1, rec.n, 3)
+    pi, pj = _pairs(rec.n) if rec.n <= MAX_PAIRS_AGENTS else (np.zeros(0, int), np.zeros(0, int))
+    dist = (
+        np.hypot(poses[:, pi, 0] - poses[:, pj, 0], poses[:, pi, 1] - poses[:, pj, 1])
+        if pi.size
+        else np.zeros((poses.shape[0], 0))
+    )
+    if pi.size or rec.n < 2:
+        nearest = np.full((poses.shape[0], rec.n), np.inf)
+        for k in range(pi.size):
+            nearest[:, pi[k]] = np.minimum(nearest[:, pi[k]], dist[:, k])
+            nearest[:, pj[k]] = np.minimum(nearest[:, pj[k]], dist[:, k])
+    else:
+        nearest = np.array([nearest_each(p[:, :2]) for p in poses]).reshape(-1, rec.n)
+    snaps = np.array(tr.snapshots).reshape(-1, g.ny, g.nx)
+    t_attr = {
+        "units": TIME_UNITS,
+        "calendar": "standard",
+        "long_name": "simulation time (the epoch stands for t = 0)",
+        "standard_name": "time",
+        "axis": "T",
+    }
+    m_attr = {
+        "units": "1",
+        "flag_values": np.arange(len(MODE_NAMES), dtype=np.int8),
+        "flag_meanings": " ".join(MODE_NAMES),
+        "long_name": "control mode",
+    }
+    ds = xr.Dataset(
+        data_vars={
+            "pos_x": (("time", "agent"), poses[:, :, 0], _attrs("m", "agent position x")),
+            "pos_y": (("time", "agent"), poses[:, :, 1], _attrs("m", "agent position y")),
+            "theta": (("time", "agent"), poses[:, :, 2], _attrs("rad", "agent heading")),
+            "u": (
+                ("time", "agent"),
+                np.array(tr.u).reshape(-1, rec.n),
+                _attrs("m/s", "linear velocity over [t, t + dt)"),
+            ),
+            "omega": (
+                ("time", "agent"),
+                np.array(tr.omega).reshape(-1, rec.n),
+                _attrs("rad/s", "angular velocity over [t, t + dt)"),
+            ),
+            "mode": (
+                ("time", "agent"),
+                np.array(tr.mode, dtype=np.int8).reshape(-1, rec.n),
+                m_attr,
+            ),
+            "pair_distance": (("time", "pair"), dist, _attrs("m", "distance between two agents")),
+            "nearest_distance": (
+                ("time", "agent"),
+                nearest,
+                {"units": "m", "long_name": "distance to the nearest other agent"},
+            ),
+            "normalized_error": (
+                ("time",),
+                np.array(tr.normalized_error),
+                {"units": "1", "long_name": "E(t)/E(0), Eq. (6)"},
+            ),
+            "covered_fraction": (
+                ("time",),
+                np.array(tr.covered_fraction),
+                {"units": "1", "long_name": "fraction of D with Q >= C*"},
+            ),
+            "coverage_snapshot": (
+                ("snapshot", "y", "x"),
+                snaps,
+                _attrs("1", "coverage level Q at snapshot_time"),
+            ),
+            "final_coverage": (
+                ("y", "x"),
+                rec.q_total.reshape(g.ny, g.nx),
+                _attrs("1", "coverage level Q at the final time"),
+            ),
+            "in_domain": (
+                ("y", "x"),
+                g.in_domain.astype(np.int8),
+                _attrs("1", "1 for cells of D outside every obstacle"),
+            ),
+            "obstacle_x": (("obstacle",), su.obstacles[:, 0], _attrs("m", "obstacle centre x")),
+            "obstacle_y": (("obstacle",), su.obstacles[:, 1], _attrs("m", "obstacle centre y")),
+            "obstacle_radius": (("obstacle",), su.obstacles[:, 2], _attrs("m", "obstacle radius")),
+            **_team_variables(su.team),
+            "activation_time": (
+                ("activation",),
+                np.array(tr.activations, dtype=float),
+                _attrs("s", "time of a supervisor activation"),
+            ),
+            "jumped": (
+                ("time", "agent"),
+                np.array(tr.jumped, dtype=np.int8).reshape(-1, rec.n),
+                {
+                    "units": "1",
+                    "flag_values": np.array([0, 1], dtype=np.int8),
+                    "flag_meanings": "driven jumped",
+                    "long_name": "1 where a supervisor activation moved the agent at once since "
+                    "the previous recorded instant",
+                },
+            ),
+        },
+        coords={
+            "time": (("time",), np.array(tr.time), t_attr),
+            "agent": (("agent",), np.arange(rec.n, dtype=np.int32), {"long_name": "agent index"}),
+            "pair_i": (("pair",), pi.astype(np.int32), {"long_name": "first agent of the pair"}),
+            "pair_j": (("pair",), pj.astype(np.int32), {"long_name": "second agent of the pair"}),
+            "snapshot_time": (
+                ("snapshot",),
+                np.array(tr.snapshot_time, dtype=float),
+                _attrs("s", "time of the coverage snapshot"),
+            ),
+            "x": (("x",), g.xs, _axis_attrs("x")),
+            "y": (("y",), g.ys, _axis_attrs("y")),
+        },
+        attrs={
+            "title": f"anisocov run of scenario '{scn.name}'",
+            "history": f"anisocov {__version__}: scenario '{scn.name}', seed {int(su.seed)}",
+            "scenario": resolved_scenario_toml(scn, int(su.seed)),
+            "scenario_name": scn.name,
+            "seed": int(su.seed),
+            "complete": int(rec.complete),
+            "c_star": scn.coverage.c_star,
+            "sensing_radius": scn.sensing.radius,
+            "safety_radius": scn.avoidance.safety_radius,
+            "half_angle": scn.sensing.half_angle,
+            "beta": scn.beta,
+            "dt": scn.simulation.dt,
+            "cell": scn.domain.cell,
+            "domain_width": scn.domain.width,
+            "domain_height": scn.domain.height,
+            "k_av": scn.k_av,
+            "coverage_law": scn.coverage.law,
+            "coverage_memory": scn.coverage.memory,
+            "policy": su.policy,
+            "anisocov_version": __version__,
+            "Conventions": "CF-1.8",
+        },
+    )
+    if su.c_star_map is not None:  # priorities: the per-cell target (constant C*: the attr)
+        ds["c_star"] = (
+            ("y", "x"),
+            np.asarray(su.c_star_map, dtype=np.float64),
+            _attrs("1", "per-cell target coverage level C*(p) (priority map)"),
+        )
+    if su.shapes is not None:  # only with polygons: datasets without them stay as they were
+        ds = ds.assign(polygon_variables(su.shapes))
+    return ds
+
+
+def _team_variables(team: Team) -> dict[str, Any]:
+    """Each agent's sensor, gains and limits on the agent dimension (docs/result-format.md):
+    the same for every agent unless the scenario has `[[agents.group]]` (docs/mixed.md)."""
+
+    def limit(x: FloatArray) -> FloatArray:
+        return np.where(np.isfinite(x), x, np.nan)  # NaN: no limit
+
+    a = ("agent",)
+    return {
+        "agent_group": (a, team.group.astype(np.int32), _attrs("1", "group of the agent")),
+        "agent_sensing_radius": (a, team.radius, _attrs("m", "sensing radius R_i")),
+        "agent_half_angle": (a, team.half_angle, _attrs("rad", "half-angle alpha_i")),
+        "agent_beta": (a, team.beta, _attrs("rad", "inner cone beta_i of (9), (12)")),
+        "agent_k_u": (a, team.k_u, _attrs("1", "k_u of (19a): u_i = k_u a_i1")),
+        "agent_k_omega": (a, team.k_omega, _attrs("1", "k_omega of (19b): w_i = k_omega a_i2")),
+        "agent_max_speed": (a, limit(team.max_speed), _attrs("m s-1", "|u_i| limit, NaN: none")),
+        "agent_max_turn_rate": (
+            a,
+            limit(team.max_turn_rate),
+            _attrs("rad s-1", "|omega_i| limit, NaN: none"),
+        ),
+    }
+
+
+def polygon_variables(shapes: Shapes) -> dict[str, tuple[tuple[str, ...], Any, dict[str, Any]]]:
+    """The rings of the polygonal domain and obstacles as flat vertex arrays with a ring index
+    (docs/result-format.md): polygon_vertex_x/_y/_ring on `polygon_vertex`, and per ring on
+    `polygon_ring` its role (0 domain boundary, 1 hole, 2 obstacle) and obstacle index (-1 for
+    the domain's rings)."""
+    rings = shapes.rings()
+    roles = shapes.ring_roles()
+    owner: list[int] = []
+    for k, p in enumerate(shapes.obstacles):
+        owner += [k] * (1 + len(p.interiors))
+    owner += [-1] * (len(rings) - len(owner))
+    xy = np.vstack(rings) if rings else np.zeros((0, 2))
+    ring_of = np.concatenate(
+        [np.full(r.shape[0], k, dtype=np.int32) for k, r in enumerate(rings)]
+    ) if rings else np.zeros(0, dtype=np.int32)  # fmt: skip
+    return {
+        "polygon_vertex_x": (("polygon_vertex",), xy[:, 0], _attrs("m", "polygon vertex x")),
+        "polygon_vertex_y": (("polygon_vertex",), xy[:, 1], _attrs("m", "polygon vertex y")),
+        "polygon_vertex_ring": (
+            ("polygon_vertex",),
+            ring_of,
+            _attrs("1", "ring (index on polygon_ring) of each vertex; a ring closes on itself"),
+        ),
+        "polygon_ring_role": (
+            ("polygon_ring",),
+            np.array(roles, dtype=np.int8),
+            {
+                "units": "1",
+                "flag_values": np.array([0, 1, 2], dtype=np.int8),
+                "flag_meanings": "domain_boundary hole obstacle",
+                "long_name": "what each ring bounds",
+            },
+        ),
+        "polygon_ring_obstacle": (
+            ("polygon_ring",),
+            np.array(owner, dtype=np.int32),
+            _attrs("1", "polygon obstacle a ring belongs to (-1: the domain's rings)"),
+        ),
+    }
+
+
+def _attrs(units: str, long_name: str) -> dict[str, str]:
+    return {"units": units, "long_name": long_name}
+
+
+def _axis_attrs(axis: str) -> dict[str, str]:
+    """CF attributes of a grid axis: cell-centre coordinates of D in a local frame [m]."""
+    return {
+        "units": "m",
+        "long_name": f"{axis} of the cell centre",
+        "standard_name": f"projection_{axis}_coordinate",
+        "axis": axis.upper(),
+    }
+
+
+def resolved_scenario_toml(scn: Scenario, seed: int) -> str:
+    """The scenario as run: every value, with the seed actually used (`--seed` included)."""
+    return dump_toml({**scn.model_dump(mode="json", exclude_none=True), "seed": seed})
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _first_time(ds: xr.Dataset, level: float) -> float | None:
+    """First recorded time at which the covered fraction reaches `level` (None if never)."""
+    frac = ds["covered_fraction"].values
+    hit = np.flatnonzero(frac >= level)
+    return float(ds["time"].values[hit[0]]) if hit.size else None
+
+
+def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
+    """summary.json content (keys listed in docs/result-format.md)."""
+    scn = rec.setup.scenario
+    s = rec.safety
+    mode_counts = np.bincount(
+        np.array(rec.trace.mode).ravel().astype(int), minlength=len(MODE_NAMES)
+    )
+    return {
+        "scenario": scn.name,
+        "seed": int(rec.setup.seed),
+        "complete": bool(rec.complete),
+        "t_final": rec.steps * rec.dt,
+        "coverage_fraction": rec.n_covered / rec.n_domain,
+        "normalized_error": rec.error / rec.e0,
+        "coverage_at": {f"{t:g}": v for t, v in sorted(rec.trace.coverage_at.items())},
+        "error_at": {f"{t:g}": v for t, v in sorted(rec.trace.error_at.items())},
+        "time_to_fraction": {
+            f"{level:g}": _first_time(ds, level) for level in (0.5, 0.9, 0.99, 0.996)
+        },
+        "min_pair_distance": _finite_or_none(s.min_pair_distance),
+        "min_obstacle_clearance": _finite_or_none(s.min_obstacle_clearance),
+        "steps_below_safety_radius": s.steps_below_safety_radius,
+        "steps_inside_obstacle_clearance": s.steps_inside_clearance,
+        "steps_outside_domain": s.steps_outside_domain,
+        "steps_guard_braked": s.steps_guard_braked,
+        "steps_guard_limited": s.steps_guard_limited,
+        "steps_speed_limited": s.steps_speed_limited,
+        "steps_turn_limited": s.steps_turn_limited,
+        "steps_blind_closing": s.steps_blind_closing,
+        "avoidance_sign_flips": s.avoidance_sign_flips,
+        "supervisor_activations": [float(t) for t in rec.trace.activations],
+        "mode_fractions": {
+            name: float(c) / max(1, mode_counts.sum())
+            for name, c in zip(MODE_NAMES, mode_counts, strict=True)
+        },
+        "k_av": scn.k_av,
+        "coverage_law": scn.coverage.law,
+        "coverage_memory": scn.coverage.memory,
+        "policy": rec.setup.policy,
+        "max_speed": scn.policy.max_speed,
+        "max_turn_rate": scn.policy.max_turn_rate,
+        "path_length_per_agent": float(np.mean(rec.motion.path_length)),
+        "jump_length_per_agent": float(np.mean(rec.motion.jump_length)),
+        "speed_max": rec.motion.speed_max,
+        "speed_mean": float(np.mean(rec.motion.path_length)) / max(rec.steps * rec.dt, 1e-300),
+        "turn_rate_max": rec.motion.turn_rate_max,
+        "wall_time_s": rec.wall_time,
+        "steps": rec.steps,
+        "kernel": rec.kernel,
+        "anisocov_version": __version__,
+    }
+
+
+def write_dataset_atomic(ds: xr.Dataset, path: Path) -> None:
+    """Write a Dataset as NetCDF-4 (zlib-compressed) via a temporary file and rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    # no variable has missing data: no _FillValue (CF forbids one on coordinate variables)
+    enc: dict[str, dict[str, Any]] = {str(name): {"_FillValue": None} for name in ds.variables}
+    for name, var in ds.data_vars.items():
+        if var.size > 0 and var.dtype.kind in "fi":
+            enc[str(name)].update(zlib=True, complevel=4)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
+        os.chmod(tmp, default_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def probe_problem(rec: RunRecord, out: Path) -> str | None:
+    """Why the result of a run could not be stored in the directory `out`, or None when it can:
+    writes the result of the record at hand (every attribute of the final file) under the
+    name `PROBE` and removes it again. The message says what to change."""
+    nc, js = out / f"{PROBE}.nc", out / f"{PROBE}.json"
+    try:
+        ds = build_dataset(rec)
+        write_dataset_atomic(ds, nc)
+        write_text_atomic(js, summary_text(build_summary(rec, ds)))
+    except OSError as err:
+        return f"--out {out} is not writable: {err.strerror or err}"
+    except Exception as err:  # netCDF4 raises TypeError/ValueError/RuntimeError on values
+        return f"the result of this run could not be stored: {type(err).__name__}: {err}"
+    finally:
+        for p in (nc, js):
+            with contextlib.suppress(OSError):  # none there, or no directory at all
+                p.unlink()
+    return None
+
+
+def load_result(path: str | Path) -> xr.Dataset:
+    """Read a result.nc (or the directory holding it) fully into memory."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "result.nc"
+    with xr.open_dataset(p, engine="netcdf4", decode_times=False) as ds:
+        return ds.load()

@@ -1,0 +1,298 @@
+"""The figures of `anisocov compare` (docs/compare.md).
+
+- `plot_covered_bands`: covered fraction of D over time, median and inter-quartile band over
+  the seeds per policy, with the bound's curve f_ub(t) (the largest f with T_lb(f) <= t, the
+  least T_lb over the policies' set-ups: `lowest_bound`);
+- `plot_eta`: eta(f) = T_lb(f) / T(f) of every run, per policy, for f = 50 / 90 / 99 %;
+- `plot_trajectory`: one run's paths over its final coverage level (the first seed's run of
+  each policy in `compare_trajectories.png`).
+
+Every plot function takes `ax=` (a new pyplot figure when None) and returns the artists it
+drew; given an `ax` it draws there and touches nothing else of pyplot. matplotlib is imported
+lazily; `write_figures` draws on off-screen figures (`plotting.Offscreen`), no `matplotlib.use`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..model.geometry import FloatArray
+
+FIG_BANDS = "compare_covered_fraction.png"
+FIG_ETA = "compare_eta.png"
+FIG_TRAJECTORIES = "compare_trajectories.png"
+
+FRACTION_STYLE = {0.5: ("o", "tab:blue"), 0.9: ("s", "tab:orange"), 0.99: ("^", "tab:green")}
+
+
+def _pyplot() -> Any:
+    """Figures on Agg canvases of their own (`plotting.Offscreen`): no `matplotlib.use`."""
+    from .plotting import Offscreen
+
+    return Offscreen
+
+
+def _axes(ax: Any, size: tuple[float, float]) -> Any:
+    """ax, or the axes of a new pyplot figure (shown where pyplot shows figures)."""
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt
+
+    _, new = plt.subplots(figsize=size, layout="constrained")
+    return new
+
+
+def policy_colors(policies: Sequence[str]) -> dict[str, Any]:
+    """A fixed colour per policy, in the order given (tab10)."""
+    cmap = _pyplot().get_cmap("tab10")
+    return {p: cmap(k % 10) for k, p in enumerate(policies)}
+
+
+def curve_bands(curves: Any, run_ids: Sequence[str]) -> tuple[FloatArray, FloatArray]:
+    """(t (T,), fraction (T, S)): the covered-fraction curves of runs `run_ids` on their common
+    sample times (curves.parquet: run_id, time, covered_fraction); NaN where a run has no
+    sample at a time."""
+    sub = curves[curves["run_id"].isin(list(run_ids))]
+    if sub.empty:
+        return np.zeros(0), np.zeros((0, 0))
+    wide = sub.pivot_table(index="time", columns="run_id", values="covered_fraction")
+    return wide.index.to_numpy(dtype=float), wide.to_numpy(dtype=float)
+
+
+def bound_curve(bound: Any, n: int = 401) -> tuple[FloatArray, FloatArray]:
+    """(t_lb(f) (n,), f (n,)) for f in [0, 1]: read as a curve f_ub(t), no strategy covers more
+    than f_ub(t) by t."""
+    f = np.linspace(0.0, 1.0, n)
+    return np.array([float(bound.t_lb(x)) for x in f]), f
+
+
+def plot_covered_bands(
+    bands: dict[str, tuple[FloatArray, FloatArray]],
+    bound: tuple[FloatArray, FloatArray] | None = None,
+    colors: dict[str, Any] | None = None,
+    ax: Any = None,
+) -> list[Any]:
+    """Median line and inter-quartile band of the covered fraction [%] per policy; `bands`:
+    policy -> (t (T,), fraction (T, S)) of its S seeds; `bound`: the bound's curve (t (n,),
+    f (n,)), dashed black (`lowest_bound` of several policies' bounds)."""
+    ax = _axes(ax, (7.5, 4.4))
+    colors = colors or policy_colors(list(bands))
+    artists: list[Any] = []
+    t_end = 0.0
+    for pol, (t, frac) in bands.items():
+        if t.size == 0:
+            continue
+        vals = 100.0 * frac
+        lo, med, hi = (np.nanquantile(vals, q, axis=1) for q in (0.25, 0.5, 0.75))
+        artists.append(ax.fill_between(t, lo, hi, color=colors[pol], alpha=0.18, linewidth=0))
+        (line,) = ax.plot(t, med, color=colors[pol], lw=1.6, label=f"{pol} (n = {frac.shape[1]})")
+        artists.append(line)
+        top = np.flatnonzero(lo >= np.nanmax(lo) - 1e-9)
+        t_end = max(t_end, float(t[top[0]]) if top.size else float(t[-1]))
+    t_max = max((float(t[-1]) for t, _ in bands.values() if t.size), default=0.0)
+    if bound is not None:
+        tb, fb = bound
+        keep = tb <= max(t_max, 1e-9)
+        (line,) = ax.plot(
+            tb[keep], 100.0 * fb[keep], color="k", ls="--", lw=1.2, label="bound: T_lb(f) = t"
+        )
+        artists.append(line)
+    if t_end > 0:
+        ax.set_xlim(0, min(t_max, 1.15 * t_end + 1.0))
+    ax.set_ylim(0, 101)
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("covered fraction of D [%]")
+    ax.set_title("Covered fraction: median and inter-quartile band over seeds", fontsize=11)
+    ax.grid(alpha=0.3)
+    if artists:
+        artists.append(ax.legend(fontsize=8, loc="lower right", frameon=True))
+    return artists
+
+
+def lowest_bound(bounds: Sequence[Any], n: int = 401) -> tuple[FloatArray, FloatArray] | None:
+    """(t (n,), f (n,)): the pointwise least T_lb(f) of several bounds (each policy's set-up
+    has its own, e.g. the isotropic disc's); it bounds every one of them: no policy covers a
+    fraction f before t(f). None without bounds."""
+    curves = [bound_curve(b, n) for b in bounds]
+    if not curves:
+        return None
+    return np.min([t for t, _ in curves], axis=0), curves[0][1]
+
+
+def plot_eta(
+    etas: dict[str, dict[float, FloatArray]],
+    ax: Any = None,
+    rng: np.random.Generator | None = None,
+) -> list[Any]:
+    """eta(f) of every run (dots, jittered) and its median (bar) per policy and fraction;
+    `etas`: policy -> {f: (S,) eta of its runs}, NaN entries left out. eta = 1 is the bound."""
+    ax = _axes(ax, (max(5.0, 1.2 * len(etas) + 2.0), 4.2))
+    rng = rng or np.random.default_rng(0)  # jitter of the dots only
+    artists: list[Any] = []
+    fracs = sorted({f for d in etas.values() for f in d})
+    width = 0.7 / max(1, len(fracs))
+    for x, (_, by_f) in enumerate(etas.items()):
+        for j, f in enumerate(fracs):
+            v = np.asarray(by_f.get(f, []), dtype=float)
+            v = v[np.isfinite(v)]
+            if not v.size:
+                continue
+            marker, color = FRACTION_STYLE.get(f, ("o", "tab:gray"))
+            pos = x + (j - (len(fracs) - 1) / 2) * width
+            artists.append(
+                ax.scatter(
+                    pos + rng.uniform(-0.3, 0.3, v.size) * width,
+                    v,
+                    s=12,
+                    marker=marker,
+                    color=color,
+                    alpha=0.55,
+                    label=f"f = {100 * f:g} %" if x == 0 else None,
+                    zorder=3,
+                )
+            )
+            artists.append(
+                ax.hlines(
+                    float(np.median(v)),
+                    pos - 0.45 * width,
+                    pos + 0.45 * width,
+                    colors="k",
+                    lw=1.6,
+                    zorder=4,
+                )
+            )
+    artists.append(ax.axhline(1.0, color="tab:red", ls="--", lw=1.0, label="bound (η = 1)"))
+    ax.set_xticks(range(len(etas)))
+    ax.set_xticklabels(list(etas), rotation=0 if len(etas) <= 6 else 30)
+    ax.set_xlim(-0.6, len(etas) - 0.4)
+    ax.set_ylim(0.0, 1.08)
+    ax.set_ylabel("η(f) = T_lb(f) / T(f)")
+    ax.set_title("Efficiency against the coverage-time bound (bars: medians)", fontsize=11)
+    ax.grid(alpha=0.3, axis="y")
+    artists.append(ax.legend(fontsize=8, loc="upper right"))
+    return artists
+
+
+def plot_trajectory(ds: Any, title: str | None = None, ax: Any = None) -> list[Any]:
+    """One run's agent paths (solid, broken at supervisor jumps) over its final coverage level
+    in light greys, obstacles outlined, start (circle) and end (triangle along the final
+    heading): the backdrop and the paths of `plotting.trajectories_figure`, smaller. The first
+    artist is the backdrop image (its array Q, NaN outside D)."""
+    from .plotting import (
+        _draw_level,
+        _draw_obstacles,
+        _finish_map_axes,
+        backdrop_colormap,
+        draw_paths,
+    )
+
+    ax = _axes(ax, (5.0, 5.0))
+    levels = ds["final_coverage"].values
+    artists: list[Any] = [_draw_level(ax, ds, levels, cmap=backdrop_colormap())]
+    artists += _draw_obstacles(ax, ds)
+    for drawn in draw_paths(ax, ds, linewidth=1.1, marker_size=5.0, labels=False).values():
+        artists += drawn
+    _finish_map_axes(ax, ds)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    if title:
+        ax.set_title(title, fontsize=9)
+    return artists
+
+
+def _failed_panel(ax: Any, title: str, error: str) -> list[Any]:
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(title, fontsize=9)
+    text = error if len(error) < 160 else error[:157] + "..."
+    return [ax.text(0.5, 0.5, "run failed:\n" + text, ha="center", va="center", wrap=True,
+                    fontsize=7, transform=ax.transAxes)]  # fmt: skip
+
+
+def _save(fig: Any, path: Path) -> Path:
+    from ..io.sweep_store import _write_atomic
+
+    _write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    _pyplot().close(fig)
+    return path
+
+
+def write_figures(
+    out: Path,
+    runs: Any,
+    curves: Any,
+    policies: Sequence[str],
+    bounds: dict[str, Any],
+    datasets: dict[str, Any],
+    seed: int,
+    fractions: Sequence[float] = (0.5, 0.9, 0.99),
+    policy_key: str = "policy.name",
+) -> list[Path]:
+    """compare_covered_fraction.png, compare_eta.png and compare_trajectories.png in `out`.
+
+    runs: the per-run table (with eta_<f>); curves: curves.parquet's table; bounds: policy ->
+    CoverageBound (may be empty); datasets: policy -> the dataset of its run of `seed`, or the
+    error of that failed run; fractions: the f of the eta_<f> columns; policy_key: the runs'
+    policy column."""
+    plt = _pyplot()
+    colors = policy_colors(policies)
+    ok = runs[runs["status"] == "ok"]
+    bands = {
+        p: curve_bands(curves, ok.loc[ok[policy_key] == p, "run_id"].astype(str).tolist())
+        for p in policies
+    }
+    fig, ax = plt.subplots(figsize=(7.5, 4.4), layout="constrained")
+    plot_covered_bands(bands, lowest_bound(list(bounds.values())), colors, ax=ax)
+    written = [_save(fig, out / FIG_BANDS)]
+
+    etas = {
+        p: {
+            f: ok.loc[ok[policy_key] == p, f"eta_{f:g}"].astype(float).to_numpy() for f in fractions
+        }
+        for p in policies
+    }
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.2 * len(policies) + 2.0), 4.2), layout="constrained")
+    plot_eta(etas, ax=ax)
+    written.append(_save(fig, out / FIG_ETA))
+
+    shown = [p for p in policies if p in datasets]
+    if shown:
+        cols = min(3, len(shown))
+        rows = math.ceil(len(shown) / cols)
+        fig, axes = plt.subplots(
+            rows, cols, figsize=(3.4 * cols, 3.5 * rows), squeeze=False, layout="constrained"
+        )
+        image = None
+        for k, ax in enumerate(axes.ravel()):
+            if k >= len(shown):
+                ax.set_axis_off()
+                continue
+            pol = shown[k]
+            data = datasets[pol]
+            if isinstance(data, str):
+                _failed_panel(ax, f"{pol}, seed {seed}", data)
+            else:
+                t = float(np.asarray(data["time"].values)[-1])
+                image = plot_trajectory(data, f"{pol}, seed {seed}, t = {t:g} s", ax=ax)[0]
+        if image is not None:
+            fig.colorbar(image, ax=axes, label="coverage level Q", shrink=0.8)
+        fig.suptitle("Trajectories over the final coverage level Q", fontsize=11)
+        written.append(_save(fig, out / FIG_TRAJECTORIES))
+    return written
+
+
+__all__ = [
+    "bound_curve",
+    "curve_bands",
+    "lowest_bound",
+    "plot_covered_bands",
+    "plot_eta",
+    "plot_trajectory",
+    "policy_colors",
+    "write_figures",
+]
