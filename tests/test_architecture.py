@@ -37,18 +37,11 @@ LAYERS: tuple[str, ...] = (
 
 ALLOWED_UPWARD: frozenset[tuple[str, str]] = frozenset(
     {  # TEMPORARY, while issue 25's cuts are made (each cut removes its lines)
-        ("anisocov.config.scenario", "anisocov.policies"),
-        ("anisocov.config.scenario", "anisocov.world.priority"),
-        ("anisocov.config.scenario", "anisocov.world.team"),
-        ("anisocov.config.sweep_spec", "anisocov.policies"),
         ("anisocov.kernels.control", "anisocov.model.avoidance"),
         ("anisocov.kernels.control", "anisocov.model.control"),
         ("anisocov.kernels.safety", "anisocov.model.neighbours"),
-        ("anisocov.model.shapes", "anisocov.config.inputs"),
         ("anisocov.view.sweep_page", "anisocov.study.bound"),
         ("anisocov.view.sweep_page", "anisocov.study.sweep"),
-        ("anisocov.world.setup", "anisocov.policies"),
-        ("anisocov.world.setup", "anisocov.sim.engine"),
     }
 )
 """(importer, imported) pairs excused from the rule. Empty: there is no exception."""

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 import anisocov
+from anisocov.config.geojson import GEOJSON_MAX_DEPTH, scenario_shapes
 from anisocov.config.scenario import (
     MAX_SCENARIO_BYTES,
     LimitsConfig,
@@ -33,7 +34,7 @@ from anisocov.config.scenario import (
     read_scenario_dict,
     scenario_from_dict,
 )
-from anisocov.model.shapes import DEFAULT_LIMITS, GEOJSON_MAX_DEPTH, scenario_shapes
+from anisocov.model.shapes import DEFAULT_LIMITS
 from anisocov.world.setup import build_setup
 
 SRC = Path(anisocov.__file__).resolve().parents[1]
@@ -188,9 +189,9 @@ def test_map_cells_are_counted_against_the_scenario_limit(tmp_path: Path) -> Non
     for name in ("m.png", "m.npy"):
         path = _map_scenario(tmp_path, name, "[limits]", "max_map_cells = 899")
         with pytest.raises(ScenarioError) as err:
-            load_scenario(path)
+            build_setup(load_scenario(path))  # map contents are read with the world
         assert "(900 cells)" in str(err.value) and "limits.max_map_cells = 899" in str(err.value)
-        load_scenario(path, ["limits.max_map_cells=900"])  # at the limit: read
+        build_setup(load_scenario(path, ["limits.max_map_cells=900"]))  # at the limit: read
 
 
 def test_a_npy_map_is_sized_by_its_header(tmp_path: Path) -> None:
@@ -220,7 +221,7 @@ def test_map_values_above_the_c_star_bound_are_refused(tmp_path: Path, value: fl
     arr[3, 4] = value
     np.save(tmp_path / "hot.npy", arr)
     with pytest.raises(ScenarioError) as err:
-        load_scenario(_map_scenario(tmp_path, "hot.npy"))
+        build_setup(load_scenario(_map_scenario(tmp_path, "hot.npy")))
     msg = str(err.value)
     assert f"values up to {value:.6g}" in msg and "row 3, column 4" in msg
     le = next(m.le for m in LimitsConfig.model_fields["max_map_cells"].metadata if hasattr(m, "le"))
@@ -233,13 +234,17 @@ def test_map_values_above_the_c_star_bound_are_refused(tmp_path: Path, value: fl
 
 def test_a_preset_peak_that_overflows_is_refused() -> None:
     with pytest.raises(ScenarioError, match=r"values up to 1e\+300"):
-        load_scenario("paper", ['priority.presets=[{kind="zone",x=7,y=7,radius=2,level=1e300}]'])
+        build_setup(
+            load_scenario(
+                "paper", ['priority.presets=[{kind="zone",x=7,y=7,radius=2,level=1e300}]']
+            )
+        )
 
 
 def test_a_fifo_map_is_refused_without_blocking(tmp_path: Path) -> None:
     os.mkfifo(tmp_path / "pipe.npy")
     with pytest.raises(ScenarioError, match=r"is a FIFO \(named pipe\), not a regular file"):
-        load_scenario(_map_scenario(tmp_path, "pipe.npy"))
+        build_setup(load_scenario(_map_scenario(tmp_path, "pipe.npy")))
 
 
 # ------------------------------------------------------------------------------ GeoJSON
@@ -414,7 +419,7 @@ def test_indexed_admits_answers_as_admits_point_for_point(tmp_path: Path) -> Non
         pts = rng.uniform(-0.5, max(w, h) + 0.5, (4000, 2))
         for margin, clear in [(1.0, 2.5), (0.0, 0.3), (0.5, 1e-12)]:
             # points at distance exactly `clear` from an obstacle edge, and `margin` from walls
-            from anisocov.model.shapes import edge_distances
+            from anisocov.model.edges import edge_distances
 
             on = []
             for edges, d in [(shapes.arrays.poly_edges, clear), (shapes.arrays.walls, margin)]:

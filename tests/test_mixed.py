@@ -30,6 +30,7 @@ from anisocov.model.sensing import Footprint, detects, detects_each
 from anisocov.sim.engine import NumpyEngine
 from anisocov.sim.perception import perceive
 from anisocov.sim.simulation import Simulation
+from anisocov.world.gains import k_av
 from anisocov.world.limits import sector_gradient_integrals
 from anisocov.world.setup import build_setup
 from anisocov.world.team import build_team, pairwise_gain_bound, pairwise_gain_bounds
@@ -101,7 +102,7 @@ def test_groups_with_the_global_values_are_a_uniform_team():
     grouped = load_scenario("paper", ["agents.group=[{count = 1}, {count = 3, radius = 6.0}]"])
     team = build_team(grouped)
     assert team.uniform and build_team(plain).uniform
-    assert grouped.k_av == plain.k_av  # the same arithmetic: equal to the last bit
+    assert k_av(grouped) == k_av(plain)  # the same arithmetic: equal to the last bit
     assert pairwise_gain_bound(plain) == gain_bound(0.535, 1.0, 6.0, math.pi / 6)
 
 
@@ -269,7 +270,7 @@ def test_pairwise_bounds_by_hand():
         [u_w / math.cos(a_n), u_n / math.cos(a_n)],
     ]
     np.testing.assert_allclose(b, expected, rtol=1e-14)
-    assert scn.k_av == pytest.approx(1.01 * max(map(max, expected)), rel=1e-14)
+    assert k_av(scn) == pytest.approx(1.01 * max(map(max, expected)), rel=1e-14)
     # one agent per group: the diagonal (a pair needs two agents) is left out; here the wide
     # group's own entry is the largest, so the bound is lower
     one = load_scenario("mixed", ["agents.count=2", GROUPS.replace("count = 2", "count = 1")])

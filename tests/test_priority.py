@@ -188,8 +188,10 @@ def test_npy_png_and_netcdf_files(tmp_path: Path):
     ],
 )
 def test_bad_priority_input_is_refused_with_one_message(sets, fragments):
+    """Refused when the scenario is loaded, or, for what a map's values are (negative, zero
+    everywhere), when its world is built (the map is rasterised there)."""
     with pytest.raises(ScenarioError) as err:
-        _scn(*sets)
+        build_setup(_scn(*sets))
     for f in fragments:
         assert f in str(err.value), str(err.value)
 
@@ -213,7 +215,7 @@ def test_bad_map_files_are_refused_and_the_cli_exits_2(tmp_path, capsys, content
     else:
         np.save(path, content)
     with pytest.raises(ScenarioError) as err:
-        _scn(f"priority.file='{path}'")
+        build_setup(_scn(f"priority.file='{path}'"))  # the map is read with the world
     for f in fragments:
         assert f in str(err.value), str(err.value)
     rc = main(["validate", "paper", "--set", f"priority.file='{path}'"])
@@ -226,7 +228,7 @@ def test_broken_png_is_refused(tmp_path):
     path = tmp_path / "bad.png"
     path.write_bytes(b"\x89PNG broken")
     with pytest.raises(ScenarioError, match="cannot be read"):
-        _scn(f"priority.file='{path}'")
+        build_setup(_scn(f"priority.file='{path}'"))
 
 
 # --------------------------------------------------------- errors, integrals, FD with C*(p)

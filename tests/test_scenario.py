@@ -27,6 +27,7 @@ from anisocov.config.scenario import (
     scenario_from_dict,
 )
 from anisocov.sim.simulation import build_setup
+from anisocov.world.gains import k_av
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -63,7 +64,7 @@ def test_paper_is_builtin_and_carries_sec_vi_values() -> None:
     assert (scn.coverage.c_star, scn.coverage.k_u, scn.coverage.k_omega) == (1.0, 0.535, 0.05)
     assert scn.simulation.duration == 600.0
     # k_av = 1.01 x 3 k_u alpha (C* R)^2 / cos(alpha) = 1.01 x 34.93
-    assert scn.k_av == pytest.approx(1.01 * 3 * 0.535 * (math.pi / 6) * 36 / math.cos(math.pi / 6))
+    assert k_av(scn) == pytest.approx(1.01 * 3 * 0.535 * (math.pi / 6) * 36 / math.cos(math.pi / 6))
 
 
 def test_file_and_builtin_name_load_the_same(tmp_path: Path) -> None:

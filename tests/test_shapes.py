@@ -19,9 +19,11 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, Polygon
 
 from anisocov.cli import main as cli_main
+from anisocov.config.geojson import read_geojson
 from anisocov.config.scenario import ScenarioError, load_scenario, scenario_from_dict
 from anisocov.kernels import safety as guard_kernel
 from anisocov.model.dynamics import unicycle_step
+from anisocov.model.edges import first_crossing, inside_edges, polygon_gaps
 from anisocov.model.safety import guard_velocities
 from anisocov.model.shapes import (
     ROLE_BOUNDARY,
@@ -30,10 +32,6 @@ from anisocov.model.shapes import (
     ShapeError,
     Shapes,
     build_shapes,
-    first_crossing,
-    inside_edges,
-    polygon_gaps,
-    read_geojson,
 )
 from anisocov.model.supervisor import _valid_positions
 from anisocov.sim.checkpoint import decode_checkpoint, encode_checkpoint

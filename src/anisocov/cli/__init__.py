@@ -825,16 +825,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
     """Check a scenario and its set-up; code it names is never imported (only its name's
     form is checked), and the answer says so."""
     from ..config.scenario import load_scenario
-    from ..model.sensing import Footprint
     from ..policies import named_code
     from ..world.setup import build_setup
 
     scn = load_scenario(args.scenario, args.overrides)
     code = named_code(scn)
     try:  # also checks that seeded placements are possible
-        build_setup(
-            scn, sensor=Footprint(scn.sensing.radius, scn.sensing.half_angle) if code else None
-        )
+        build_setup(scn, sensor="sector" if code else None)
         described = _describe(scn)
     except (ValueError, ArithmeticError, MemoryError) as err:
         raise _setup_error(err) from None
@@ -848,11 +845,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _describe(scn: Scenario) -> str:
+    from ..world.gains import k_av
+
     return (
         f"scenario '{scn.name}', {scn.agents.count} agents, "
         f"{scn.domain.width:g} x {scn.domain.height:g} m at {scn.domain.cell:g} m, "
         f"{scn.simulation.duration:g} s at dt = {scn.simulation.dt:g} s, "
-        f"k_av = {scn.k_av:.2f}, law = {scn.coverage.law}, memory = {scn.coverage.memory}"
+        f"k_av = {k_av(scn):.2f}, law = {scn.coverage.law}, memory = {scn.coverage.memory}"
     )
 
 

@@ -15,6 +15,7 @@ import copy
 import difflib
 import json
 import math
+import os
 import sys
 from dataclasses import dataclass
 from importlib import resources
@@ -22,6 +23,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .registry import SensorKind, sensor_kind
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -38,6 +41,11 @@ TOML parser is given, which holds before any `[limits]` of the file is known."""
 
 _STEP_TOL = 1e-9
 """duration / dt may differ from a whole number by this fraction of it (float noise)."""
+
+
+KernelChoice = Literal["auto", "numpy", "numba"]
+"""`simulation.kernel`: the coverage engine (`sim.engine.make_engine`); auto: numba when it is
+installed."""
 
 
 class ScenarioError(ValueError):
@@ -257,6 +265,10 @@ class PriorityPreset(_Section):
         return self
 
 
+MAP_SUFFIXES = (".png", ".npy", ".nc", ".nc4", ".netcdf")
+"""The kinds of priority map file: an image, a NumPy array, NetCDF (docs/priority.md)."""
+
+
 class PriorityConfig(_Section):
     """Per-cell targets C*(p) (`priority.py`, docs/priority.md): presets or an array file.
     Neither given: the constant coverage.c_star (the paper)."""
@@ -286,6 +298,15 @@ class PriorityConfig(_Section):
             for k in ("variable", "high"):
                 if getattr(self, k) is not None:
                     raise ValueError(f"priority.{k} applies to priority.file; give a file")
+        else:  # the kind and the file's presence; its contents are read by world.priority
+            suffix = Path(self.file).suffix.lower()
+            if suffix not in MAP_SUFFIXES:
+                raise ValueError(
+                    f"priority.file = '{self.file}': unknown kind of file '{suffix}'; allowed: "
+                    f"{', '.join(MAP_SUFFIXES)}"
+                )
+            if not os.path.exists(self.file):
+                raise ValueError(f"priority.file = '{self.file}' does not exist")
         return self
 
 
@@ -393,7 +414,7 @@ class SimulationConfig(_Section):
         (0, 5, 10, 15, 20, 25, 30, 50, 70, 90, 100, 150, 200, 400, 600),
         description="instants of coverage snapshots (Fig. 5) [s]",
     )
-    kernel: Literal["auto", "numpy", "numba"] = Field(
+    kernel: KernelChoice = Field(
         "auto", description="footprint kernels: compiled (numba) when installed, or NumPy"
     )
     checkpoints: tuple[float, ...] = Field(
@@ -486,7 +507,7 @@ class PolicyConfig(_Section):
 
     @model_validator(mode="after")
     def _known(self) -> PolicyConfig:
-        from ..policies import BUILTIN, PolicyError, check_model, check_name, check_options
+        from .registry import BUILTIN, PolicyError, check_model, check_name, check_options
 
         try:
             check_name(self.name)
@@ -520,17 +541,19 @@ class PolicyConfig(_Section):
         return dict(table)
 
 
-def check_kernel_for_sensor(scn: Scenario, sensor: object) -> None:
+def check_kernel_for_sensor(scn: Scenario, sensor: SensorKind) -> None:
     """ValueError when `simulation.kernel = 'numba'` meets a coverage sensor it cannot compile
-    (anything but the sector `sensing.Footprint`)."""
-    from ..model.sensing import Footprint
-
-    if scn.simulation.kernel == "numba" and not isinstance(sensor, Footprint):
+    (anything but the sector: the disc runs on the NumPy engine)."""
+    if scn.simulation.kernel == "numba" and sensor != "sector":
         raise ValueError(
             f"simulation.kernel = 'numba' compiles the sector footprint only; policy "
-            f"'{scn.policy.name}' deposits coverage with a {type(sensor).__name__}, "
+            f"'{scn.policy.name}' deposits coverage with a {SENSOR_CLASS[sensor]}, "
             "which runs on the NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
         )
+
+
+SENSOR_CLASS = {"sector": "Footprint", "disc": "DiscFootprint"}
+"""The class of each sensor kind (model.sensing, model.sensing_disc), as messages name it."""
 
 
 class Scenario(_Section):
@@ -645,7 +668,8 @@ class Scenario(_Section):
         obstacles overlapping D, explicit starts inside D and clear of polygons."""
         if not _has_shapes(self):
             return self
-        from ..model.shapes import ShapeError, check_circles, check_starts, scenario_shapes
+        from ..model.shapes import ShapeError, check_circles, check_starts
+        from .geojson import scenario_shapes
 
         try:
             shapes = scenario_shapes(self)
@@ -659,24 +683,10 @@ class Scenario(_Section):
     @model_validator(mode="after")
     def _kernel_for_the_sensor(self) -> Scenario:
         """simulation.kernel = 'numba' with a built-in policy whose sensor is not the sector (a
-        user policy's sensor is checked when it is imported, `setup.build_setup`)."""
-        name = self.policy.name
-        if (
-            self.simulation.kernel == "numba"
-            and name not in ("paper", "printed")
-            and ":" not in name
-        ):
-            from ..policies import policy_class
-
-            check_kernel_for_sensor(self, policy_class(name).coverage_sensor(self))
-        return self
-
-    @model_validator(mode="after")
-    def _priority_map(self) -> Scenario:
-        from ..world import priority  # reads the map file, if any: a bad map is refused at load
-
-        if priority.has_map(self):
-            priority.target_map(self, priority.domain_grid(self))
+        user policy's sensor is checked when it is imported: `policies.resolve`)."""
+        kind = sensor_kind(self.policy.name)
+        if kind is not None:
+            check_kernel_for_sensor(self, kind)
         return self
 
     @model_validator(mode="after")
@@ -702,22 +712,6 @@ class Scenario(_Section):
     def standoff(self) -> float:
         sup = self.supervisor
         return sup.standoff if sup.standoff is not None else self.sensing.radius / 2
-
-    @property
-    def k_av(self) -> float:
-        """k_av: the scenario's, or k_av_margin times the bound of Theorem 2."""
-        if self.avoidance.k_av is not None:
-            return self.avoidance.k_av
-        if self.agents.group:  # mixed team: the largest pairwise bound (docs/mixed.md)
-            from ..world.team import pairwise_gain_bound
-
-            return self.avoidance.k_av_margin * pairwise_gain_bound(self)
-        from ..model.avoidance import gain_bound  # the one home of the Theorem 2 bound
-        from ..world.priority import max_target  # C*(p) <= its max bounds h' on every cell
-
-        c = self.coverage
-        bound = gain_bound(c.k_u, max_target(self), self.sensing.radius, self.sensing.half_angle)
-        return self.avoidance.k_av_margin * bound
 
     def to_toml(self) -> str:
         """The full scenario (every value, defaults included) as TOML text."""

@@ -158,15 +158,17 @@ def _model_of(ann: Any) -> type[BaseModel] | None:
 
 
 def _check_policy_option(name: str, option: str, where: str) -> None:
-    """`policy.<name>.<option>`: an option of a policy's `[policy.<name>]` table."""
-    from ..policies import PolicyError, options_model
+    """`policy.<name>.<option>`: an option of a policy's `[policy.<name>]` table (a user
+    policy's options are known once it is imported, with trust: not checked here)."""
+    from .registry import BUILTIN, PolicyError, check_name, is_code
 
     try:
-        fields = sorted(options_model(name).model_fields)
+        check_name(name)
     except PolicyError as err:
         raise ValueError(f"{where}: policy.{name}: {err}") from None
-    except ImportError as err:  # a built-in policy whose module is not there
-        raise ValueError(f"{where}: policy '{name}' cannot be loaded: {err}") from None
+    if is_code(name):
+        return
+    fields = sorted(BUILTIN[name].options.model_fields)
     if option not in fields:
         guess = difflib.get_close_matches(option, fields, n=1)
         hint = f"; did you mean '{guess[0]}'?" if guess else ""

@@ -32,9 +32,9 @@ from types import ModuleType
 import numpy as np
 
 from .dynamics import unicycle_step
+from .edges import ShapeArrays, first_crossing, inside_edges, polygon_gaps
 from .geometry import FloatArray, outside_rectangle
 from .neighbours import close_pairs
-from .shapes import ShapeArrays, first_crossing, inside_edges, polygon_gaps
 
 
 @functools.cache

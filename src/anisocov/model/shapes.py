@@ -21,26 +21,24 @@ Pure geometry: no run state.
 from __future__ import annotations
 
 import functools
-import json
 import math
 import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .edges import ShapeArrays, inside_edges, polygon_gaps, ring_edges, rings_of
 from .geometry import FloatArray
 
 if TYPE_CHECKING:  # shapely loads in the functions that use it: runs without polygons
     from shapely.geometry import Polygon  # (and `anisocov validate`) never import it
 
-GEOJSON_DOMAIN_ROLES = ("domain",)
-"""`properties.role` of the GeoJSON feature that is the domain."""
-GEOJSON_OBSTACLE_ROLES = ("obstacle", "building")
-"""`properties.role` of GeoJSON features that become polygon obstacles."""
+GeoPolygons = tuple[str, "Polygon | None", "list[Polygon]"]
+"""The polygons of a GeoJSON file: (its name for messages, the domain polygon or None, the
+obstacle polygons)."""
 
 ROLE_BOUNDARY, ROLE_HOLE, ROLE_OBSTACLE = 0, 1, 2
 """Kinds of ring (`Shapes.ring_roles`, the dataset's `polygon_ring_role`)."""
@@ -48,10 +46,6 @@ ROLE_BOUNDARY, ROLE_HOLE, ROLE_OBSTACLE = 0, 1, 2
 MAX_COORDINATE = 1e9
 """Largest |x| or |y| of a vertex [m]: far beyond any grid (domain.width <= 1e5) and small
 enough that squared distances stay finite (1e308 overflowed them)."""
-
-GEOJSON_MAX_DEPTH = 64
-"""Deepest nesting of arrays and objects in a GeoJSON file (a MultiPolygon feature in a
-FeatureCollection nests 7 levels)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,11 +92,11 @@ def polygon_from_vertices(vertices: Sequence[Sequence[float]], what: str) -> Pol
             f"{what}: vertices must be finite numbers of at most {MAX_COORDINATE:g} m in magnitude"
         )
     poly = Polygon(pts)
-    return _checked(poly, what)
+    return checked_polygon(poly, what)
 
 
 @contextmanager
-def _quiet() -> Iterator[None]:
+def quiet_geometry() -> Iterator[None]:
     """Shapely's and NumPy's RuntimeWarnings (overflow, invalid value) silenced: geometry
     that causes them is refused with one ShapeError, which says what is wrong."""
     with warnings.catch_warnings(), np.errstate(all="ignore"):
@@ -110,7 +104,7 @@ def _quiet() -> Iterator[None]:
         yield
 
 
-def _checked(poly: Polygon, what: str) -> Polygon:
+def checked_polygon(poly: Polygon, what: str) -> Polygon:
     """`poly` if it is a valid polygon of positive area, else ShapeError naming the problem."""
     import shapely
     from shapely.validation import explain_validity
@@ -125,141 +119,7 @@ def _checked(poly: Polygon, what: str) -> Polygon:
     return shapely.geometry.polygon.orient(poly, 1.0)
 
 
-def _too_deep(data: Any, limit: int) -> bool:
-    """Does `data` (parsed JSON) nest arrays and objects deeper than `limit`? (no recursion)"""
-    stack: list[tuple[Any, int]] = [(data, 1)]
-    while stack:
-        node, depth = stack.pop()
-        children = node.values() if isinstance(node, dict) else node
-        if depth > limit:
-            return True
-        stack.extend((c, depth + 1) for c in children if isinstance(c, dict | list))
-    return False
-
-
-def _parts_and_vertices(gtype: str, coords: Any) -> tuple[int, int]:
-    """(polygons, positions) that a Polygon or MultiPolygon's coordinates declare, counted
-    before shapely reads them (malformed nesting counts as what it holds: shapely refuses it)."""
-    polys = [coords] if gtype == "Polygon" else coords if isinstance(coords, list) else []
-    vertices = 0
-    for poly in polys:
-        if isinstance(poly, list):
-            vertices += sum(len(ring) for ring in poly if isinstance(ring, list))
-    return len(polys), vertices
-
-
-def read_geojson(
-    path: str | Path, limits: Any = DEFAULT_LIMITS
-) -> tuple[Polygon | None, list[Polygon]]:
-    """(domain polygon or None, obstacle polygons) of a GeoJSON file (docs/shapes.md).
-
-    Accepted: a Polygon (the domain, its interior rings holes); a Feature or FeatureCollection
-    whose features carry `properties.role`: at most one "domain" feature (a Polygon) and any
-    number of "obstacle" or "building" features (Polygon or MultiPolygon, each part one
-    obstacle). A FeatureCollection of one feature without a role takes it as the domain.
-    Coordinates are metres in the scenario's frame (no map projection is applied).
-
-    Sized before it is read (`limits`: `InputLimits` or a scenario's `[limits]`): only a
-    regular file of at most max_geojson_bytes is read; nesting deeper than GEOJSON_MAX_DEPTH,
-    more than max_features polygons or more than max_vertices vertices are refused before
-    shapely builds anything."""
-    from shapely.geometry import MultiPolygon, shape
-
-    from ..config.inputs import InputError, read_bounded
-
-    what = f"domain.geojson '{path}'"
-    try:
-        raw = read_bounded(
-            path, limits.max_geojson_bytes, f"{what}: file", "limits.max_geojson_bytes"
-        )
-    except InputError as err:
-        raise ShapeError(str(err)) from None
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ShapeError(f"{what}: cannot be read as GeoJSON ({err})") from None
-    except RecursionError:
-        data = None
-    if data is None or _too_deep(data, GEOJSON_MAX_DEPTH):
-        raise ShapeError(
-            f"{what}: arrays and objects nest deeper than {GEOJSON_MAX_DEPTH} levels; GeoJSON "
-            "needs 7"
-        )
-    if not isinstance(data, dict) or "type" not in data:
-        raise ShapeError(f"{what}: not a GeoJSON object (no 'type')")
-    kind = data["type"]
-    if kind == "FeatureCollection":
-        feats = data.get("features")
-        if not isinstance(feats, list):
-            raise ShapeError(f"{what}: a FeatureCollection needs a list 'features'")
-    elif kind == "Feature":
-        feats = [data]
-    else:
-        feats = [{"type": "Feature", "properties": {"role": "domain"}, "geometry": data}]
-    if len(feats) > limits.max_features:
-        raise ShapeError(
-            f"{what} has {len(feats):,} features; allowed: at most limits.max_features = "
-            f"{limits.max_features:,} (a smaller file, or raise limits.max_features)"
-        )
-    checked = []
-    n_polys = n_vertices = 0
-    for k, f in enumerate(feats):
-        where = f"{what} feature {k}"
-        if not isinstance(f, dict) or f.get("type") != "Feature":
-            raise ShapeError(f"{where}: not a GeoJSON Feature")
-        props = f.get("properties") or {}
-        role = props.get("role") if isinstance(props, dict) else None
-        if role is None and len(feats) == 1:
-            role = "domain"
-        allowed = (*GEOJSON_DOMAIN_ROLES, *GEOJSON_OBSTACLE_ROLES)
-        if role not in allowed:
-            raise ShapeError(
-                f"{where}: properties.role = {role!r}; allowed: {', '.join(map(repr, allowed))}"
-            )
-        geom = f.get("geometry")
-        gtype = geom.get("type") if isinstance(geom, dict) else None
-        if gtype not in ("Polygon", "MultiPolygon"):
-            raise ShapeError(
-                f"{where}: geometry is a {gtype}; only Polygon (and MultiPolygon for "
-                "obstacles) are accepted"
-            )
-        coords = geom.get("coordinates") if isinstance(geom, dict) else None
-        polys, vertices = _parts_and_vertices(str(gtype), coords)
-        n_polys, n_vertices = n_polys + polys, n_vertices + vertices
-        checked.append((where, role, gtype, geom))
-    if n_polys > limits.max_features:
-        raise ShapeError(
-            f"{what} has {n_polys:,} polygons (each part of a MultiPolygon counts); allowed: at "
-            f"most limits.max_features = {limits.max_features:,} (a smaller file, or raise "
-            "limits.max_features)"
-        )
-    if n_vertices > limits.max_vertices:
-        raise ShapeError(
-            f"{what} has {n_vertices:,} vertices; allowed: at most limits.max_vertices = "
-            f"{limits.max_vertices:,} (simplify the polygons, or raise limits.max_vertices)"
-        )
-    domain: Polygon | None = None
-    obstacles: list[Polygon] = []
-    for where, role, gtype, geom in checked:
-        try:
-            g = shape(geom)
-        except Exception as err:  # shapely raises several kinds for malformed coordinates
-            raise ShapeError(f"{where}: malformed {gtype} coordinates ({err})") from None
-        _check_coordinates(g, where)
-        parts = list(g.geoms) if isinstance(g, MultiPolygon) else [g]
-        parts = [_checked(part, where) for part in parts]
-        if role in GEOJSON_DOMAIN_ROLES:
-            if domain is not None:
-                raise ShapeError(f"{where}: a second 'domain' feature; exactly one is allowed")
-            if len(parts) != 1:
-                raise ShapeError(f"{where}: the domain must be one Polygon, got {len(parts)}")
-            domain = parts[0]
-        else:
-            obstacles.extend(parts)
-    return domain, obstacles
-
-
-def _check_coordinates(geom: Any, what: str) -> None:
+def check_coordinates(geom: Any, what: str) -> None:
     """Every coordinate of `geom` finite and at most MAX_COORDINATE in magnitude."""
     import shapely
 
@@ -268,126 +128,6 @@ def _check_coordinates(geom: Any, what: str) -> None:
         raise ShapeError(
             f"{what}: vertices must be finite numbers of at most {MAX_COORDINATE:g} m in magnitude"
         )
-
-
-# ------------------------------------------------------------------------------ arrays
-
-
-def _ring_edges(ring: FloatArray) -> FloatArray:
-    """(n, 4) edges [x0, y0, x1, y1] of a closed ring given as (n, 2), first vertex once."""
-    return np.column_stack([ring, np.roll(ring, -1, axis=0)])
-
-
-def _rings_of(poly: Polygon) -> list[FloatArray]:
-    """Exterior then interior rings of `poly` as (n, 2) arrays (closing vertex dropped)."""
-    out = [np.asarray(poly.exterior.coords, dtype=float)[:-1]]
-    out += [np.asarray(r.coords, dtype=float)[:-1] for r in poly.interiors]
-    return out
-
-
-@dataclass(frozen=True)
-class ShapeArrays:
-    """The shapes as flat edge arrays for per-step tests (NumPy and compiled).
-
-    walls: (E, 4) [x0, y0, x1, y1] edges of the domain's boundary and holes (empty when D is
-    the grid rectangle without holes); poly_edges: (F, 4) edges of the polygon obstacles,
-    polygon k owning rows poly_start[k]:poly_start[k + 1]; poly_start: (P + 1,) int64.
-    """
-
-    walls: FloatArray
-    poly_edges: FloatArray
-    poly_start: np.ndarray
-
-    @classmethod
-    def empty(cls) -> ShapeArrays:
-        return cls(np.zeros((0, 4)), np.zeros((0, 4)), np.zeros(1, dtype=np.int64))
-
-    @property
-    def n_polygons(self) -> int:
-        return int(self.poly_start.size - 1)
-
-    def astuple(self) -> tuple[FloatArray, FloatArray, np.ndarray]:
-        return self.walls, self.poly_edges, self.poly_start
-
-
-def inside_edges(points: FloatArray, edges: FloatArray) -> np.ndarray:
-    """(N,) even-odd (crossing-number) test of (N, >= 2) points against the closed rings whose
-    edges are `edges` (E, 4): inside the domain and outside its holes, or inside a polygon."""
-    x = points[:, 0:1]
-    y = points[:, 1:2]
-    x0, y0, x1, y1 = (edges[None, :, k] for k in range(4))
-    straddle = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xc = (x1 - x0) * (y - y0) / (y1 - y0) + x0
-    cross = straddle & (x < xc)
-    return np.asarray(np.count_nonzero(cross, axis=1) % 2 == 1)
-
-
-def edge_distances(points: FloatArray, edges: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(N, E) distances from points (N, >= 2) to edges (E, 4) and (N, E, 2) nearest points."""
-    px = points[:, 0:1]
-    py = points[:, 1:2]
-    x0, y0, x1, y1 = (edges[None, :, k] for k in range(4))
-    ex, ey = x1 - x0, y1 - y0
-    ll = ex * ex + ey * ey
-    t = np.clip(((px - x0) * ex + (py - y0) * ey) / np.where(ll > 0, ll, 1.0), 0.0, 1.0)
-    nx_, ny_ = x0 + t * ex, y0 + t * ey
-    return np.hypot(px - nx_, py - ny_), np.stack([nx_, ny_], axis=-1)
-
-
-def polygon_gaps(points: FloatArray, arrays: ShapeArrays) -> FloatArray:
-    """(N, P) signed distances from points (N, >= 2) to the polygon obstacles' surfaces:
-    positive outside, negative inside (the polygon analogue of `safety.obstacle_gaps`)."""
-    n, npoly = points.shape[0], arrays.n_polygons
-    out = np.empty((n, npoly))
-    if not npoly or not n:
-        return out
-    dist, _ = edge_distances(points, arrays.poly_edges)
-    for k in range(npoly):
-        a, b = int(arrays.poly_start[k]), int(arrays.poly_start[k + 1])
-        d = dist[:, a:b].min(axis=1)
-        inside = inside_edges(points, arrays.poly_edges[a:b])
-        out[:, k] = np.where(inside, -d, d)
-    return out
-
-
-def nearest_points(points: FloatArray, arrays: ShapeArrays) -> tuple[FloatArray, FloatArray]:
-    """(N, P, 2) nearest surface point of each polygon obstacle to each point and (N, P) their
-    distances."""
-    n, npoly = points.shape[0], arrays.n_polygons
-    near = np.empty((n, npoly, 2))
-    dmin = np.empty((n, npoly))
-    if not npoly or not n:
-        return near, dmin
-    dist, pts = edge_distances(points, arrays.poly_edges)
-    rows = np.arange(n)
-    for k in range(npoly):
-        a, b = int(arrays.poly_start[k]), int(arrays.poly_start[k + 1])
-        j = a + np.argmin(dist[:, a:b], axis=1)
-        near[:, k] = pts[rows, j]
-        dmin[:, k] = dist[rows, j]
-    return near, dmin
-
-
-def first_crossing(p0: FloatArray, p1: FloatArray, edges: FloatArray) -> FloatArray:
-    """(N,) smallest t in [0, 1] at which the segment p0 + t (p1 - p0) meets an edge (E, 4),
-    or 2.0 where it meets none (parallel edges are ignored: the end-point test covers them)."""
-    n = p0.shape[0]
-    if not edges.size or not n:
-        return np.full(n, 2.0)
-    dx = (p1[:, 0] - p0[:, 0])[:, None]
-    dy = (p1[:, 1] - p0[:, 1])[:, None]
-    ex = (edges[:, 2] - edges[:, 0])[None, :]
-    ey = (edges[:, 3] - edges[:, 1])[None, :]
-    ax_ = edges[None, :, 0] - p0[:, 0:1]
-    ay_ = edges[None, :, 1] - p0[:, 1:2]
-    den = dx * ey - dy * ex
-    ok = den != 0.0
-    safe = np.where(ok, den, 1.0)
-    t = (ax_ * ey - ay_ * ex) / safe
-    s = (ax_ * dy - ay_ * dx) / safe
-    hit = ok & (t >= 0.0) & (t <= 1.0) & (s >= 0.0) & (s <= 1.0)
-    return np.asarray(np.where(hit, t, 2.0).min(axis=1))
 
 
 # ------------------------------------------------------------------------------ Shapes
@@ -418,8 +158,8 @@ class Shapes:
         rect = shapely.box(0.0, 0.0, width, height)
         custom = domain is not None
         dom = shapely.geometry.polygon.orient(domain, 1.0) if domain is not None else rect
-        walls = np.vstack([_ring_edges(r) for r in _rings_of(dom)]) if custom else np.zeros((0, 4))
-        edges = [np.vstack([_ring_edges(r) for r in _rings_of(p)]) for p in obstacles]
+        walls = np.vstack([ring_edges(r) for r in rings_of(dom)]) if custom else np.zeros((0, 4))
+        edges = [np.vstack([ring_edges(r) for r in rings_of(p)]) for p in obstacles]
         start = np.zeros(len(edges) + 1, dtype=np.int64)
         start[1:] = np.cumsum([e.shape[0] for e in edges])
         poly_edges = np.vstack(edges) if edges else np.zeros((0, 4))
@@ -434,8 +174,8 @@ class Shapes:
         return {
             "width": self.width,
             "height": self.height,
-            "domain": _rings_of(self.domain) if self.custom_domain else None,
-            "obstacles": [_rings_of(p) for p in self.obstacles],
+            "domain": rings_of(self.domain) if self.custom_domain else None,
+            "obstacles": [rings_of(p) for p in self.obstacles],
         }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -459,9 +199,9 @@ class Shapes:
         D is not the plain rectangle. Roles in `ring_roles()`."""
         out: list[FloatArray] = []
         for p in self.obstacles:
-            out += _rings_of(p)
+            out += rings_of(p)
         if self.custom_domain:
-            out += _rings_of(self.domain)
+            out += rings_of(self.domain)
         return out
 
     def ring_roles(self) -> list[int]:
@@ -641,9 +381,9 @@ class _ShapeIndex:
 
         walls = edges = boxes = polygons = None
         if shapes.custom_domain:
-            walls = shapely.STRtree(_edge_runs(_rings_of(shapes.domain)))
+            walls = shapely.STRtree(_edge_runs(rings_of(shapes.domain)))
         if shapes.obstacles:
-            edges = shapely.STRtree(_edge_runs([r for p in shapes.obstacles for r in _rings_of(p)]))
+            edges = shapely.STRtree(_edge_runs([r for p in shapes.obstacles for r in rings_of(p)]))
             polygons = np.array(shapes.obstacles, dtype=object)
             shapely.prepare(polygons)
             boxes = shapely.STRtree(polygons)
@@ -653,24 +393,19 @@ class _ShapeIndex:
 # ------------------------------------------------------------------- from a scenario
 
 
-def geojson_path(value: str, base: Path | None) -> Path:
-    """The GeoJSON path of `domain.geojson`, relative paths taken from `base`."""
-    p = Path(value)
-    return p if p.is_absolute() or base is None else base / p
-
-
 def build_shapes(
     width: float,
     height: float,
     boundary: Sequence[Sequence[float]] | None,
     holes: Sequence[Sequence[Sequence[float]]],
-    geojson: str | None,
+    geojson: GeoPolygons | None,
     polygons: Sequence[Sequence[Sequence[float]]],
     limits: Any = DEFAULT_LIMITS,
 ) -> Shapes | None:
     """The validated `Shapes` of the scenario keys, or None when none is given (the grid
     rectangle and circles only: today's code paths). ShapeError names the key and problem.
-    limits: `InputLimits` or a scenario's `[limits]` (the GeoJSON's size, all vertices)."""
+    geojson: the polygons of `domain.geojson`, as `config.geojson.read_geojson` read them;
+    limits: `InputLimits` or a scenario's `[limits]` (all vertices)."""
     if boundary is None and not holes and geojson is None and not polygons:
         return None
     inline = (
@@ -684,7 +419,7 @@ def build_shapes(
             f"allowed: at most limits.max_vertices = {limits.max_vertices:,} (simplify the "
             "polygons, or raise limits.max_vertices)"
         )
-    with _quiet():
+    with quiet_geometry():
         return _build_shapes(width, height, boundary, holes, geojson, polygons, limits, inline)
 
 
@@ -693,7 +428,7 @@ def _build_shapes(
     height: float,
     boundary: Sequence[Sequence[float]] | None,
     holes: Sequence[Sequence[Sequence[float]]],
-    geojson: str | None,
+    geojson: GeoPolygons | None,
     polygons: Sequence[Sequence[Sequence[float]]],
     limits: Any,
     inline: int,
@@ -708,11 +443,12 @@ def _build_shapes(
     if boundary is not None:
         domain = polygon_from_vertices(boundary, "domain.boundary")
     if geojson is not None:
-        domain, obstacles = read_geojson(geojson, limits)
+        name, domain, obstacles = geojson
+        obstacles = list(obstacles)
         read = int(shapely.get_num_coordinates([domain, *obstacles]).sum())
         if inline + read > limits.max_vertices:
             raise ShapeError(
-                f"domain.geojson '{geojson}' ({read:,} vertices) with domain.holes and "
+                f"domain.geojson '{name}' ({read:,} vertices) with domain.holes and "
                 f"obstacles.polygons ({inline:,}) has {inline + read:,} vertices; allowed: at "
                 f"most limits.max_vertices = {limits.max_vertices:,} (simplify the polygons, "
                 "or raise limits.max_vertices)"
@@ -816,35 +552,21 @@ def check_circles(shapes: Shapes, circles: Sequence[tuple[float, float, float]])
             )
 
 
-def scenario_shapes(scn: Any) -> Shapes | None:
-    """`build_shapes` of a Scenario's keys (None when it has no polygon geometry)."""
-    d, o = scn.domain, scn.obstacles
-    return build_shapes(d.width, d.height, d.boundary, d.holes, d.geojson, o.polygons, scn.limits)
-
-
 __all__ = [
     "DEFAULT_LIMITS",
-    "GEOJSON_DOMAIN_ROLES",
-    "GEOJSON_MAX_DEPTH",
-    "GEOJSON_OBSTACLE_ROLES",
     "MAX_COORDINATE",
     "ROLE_BOUNDARY",
     "ROLE_HOLE",
     "ROLE_OBSTACLE",
+    "GeoPolygons",
     "InputLimits",
-    "ShapeArrays",
     "ShapeError",
     "Shapes",
     "build_shapes",
     "check_circles",
+    "check_coordinates",
     "check_starts",
-    "edge_distances",
-    "first_crossing",
-    "geojson_path",
-    "inside_edges",
-    "nearest_points",
+    "checked_polygon",
     "polygon_from_vertices",
-    "polygon_gaps",
-    "read_geojson",
-    "scenario_shapes",
+    "quiet_geometry",
 ]

@@ -33,13 +33,11 @@ from typing import TYPE_CHECKING, ClassVar, Protocol
 
 import numpy as np
 
+from ..config.registry import SensorKind
 from ..model.control import COVERAGE, Neighbours
 from ..model.geometry import FloatArray
-from ..model.sensing import Footprint
-from ..model.sensing_disc import DiscFootprint
 
 if TYPE_CHECKING:
-    from ..config.scenario import Scenario
     from ..world.setup import Setup
 
 
@@ -127,13 +125,11 @@ class Policy(ABC):
 
     name: ClassVar[str] = "policy"
 
-    @classmethod
-    def coverage_sensor(cls, scenario: Scenario) -> Footprint | DiscFootprint:
-        """The footprint the loop deposits coverage with (Eq. (4)) for this policy: by default
-        the scenario's sector `sensing.Footprint`; a policy with another sensor (the isotropic
-        baseline's disc) returns its own, which `coverage.sample_footprint` must accept.
-        Perception (what lies inside S_i) always uses the sector."""
-        return Footprint(scenario.sensing.radius, scenario.sensing.half_angle)
+    sensor: ClassVar[SensorKind] = "sector"
+    """The sensor the loop deposits coverage with (Eq. (4)) for this policy: "sector", the
+    scenario's camera (`sensing.Footprint`), or "disc", the disc of the sector's int S dp (the
+    isotropic baseline's); `world.sensors` builds it. Perception (what lies inside S_i)
+    always uses the sector."""
 
     def __init__(self, ctx: PolicyContext) -> None:
         self.ctx = ctx

@@ -54,42 +54,16 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 from scipy.spatial import cKDTree
 
+from ..config.policy_options import CvtOptions
 from ..model.coverage import Grid, sample_footprint
 from ..model.geometry import FloatArray, wrap_angle
 from ..model.sensing import Footprint
 from ..world.priority import flat_target
 from .base import Observation, Policy, PolicyContext
-
-
-class CvtOptions(BaseModel):
-    """`[policy.cvt]` options (docs/baselines/cvt.md)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-    period: float = Field(1.0, gt=0, description="partition and centroids recomputed every [s]")
-    aim: Literal["sector", "position"] = Field(
-        "sector", description="'sector': the footprint's centroid goes to the target; "
-        "'position': the agent itself (textbook Lloyd)"
-    )  # fmt: skip
-    k_p: float = Field(1.0, gt=0, description="gain on the distance error [1/s]")
-    k_theta: float = Field(2.0, gt=0, description="gain on the heading error [1/s]")
-    speed_cap: float = Field(0.5, gt=0, description="|u| limit when policy.max_speed is unset")
-    turn_cap: float = Field(
-        1.0, gt=0, description="|omega| limit when policy.max_turn_rate is unset"
-    )
-    idle_share: float = Field(
-        0.2, ge=0, lt=1, description="below this uncovered share of its footprint the agent "
-        "goes to the nearest uncovered cell of its Voronoi cell (0: never)"
-    )  # fmt: skip
-    obstacle_margin: float = Field(
-        0.5, ge=0, description="targets and paths keep this far beyond an obstacle's clearance [m]"
-    )
 
 
 def sector_centroid_distance(fp: Footprint, n: int = 120) -> float:

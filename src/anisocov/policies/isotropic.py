@@ -43,21 +43,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
+from ..config.policy_options import IsotropicOptions
 from ..model.coverage import h_prime
 from ..model.geometry import FloatArray
-from ..model.sensing import Footprint
 from ..model.sensing_disc import DiscFootprint
 from ..world.priority import peak_target
 from . import options_of
 from .base import Observation, Policy, PolicyContext
 
 if TYPE_CHECKING:
-    from ..config.scenario import Scenario
+    pass
 
 STAND_MARGIN = 0.25
 """A standpoint keeps this far outside an obstacle's clearance [m] (the guard's limit)."""
@@ -81,39 +80,8 @@ class IsotropicPolicy(Policy):
 
     name = "isotropic"
 
-    class Options(BaseModel):
-        """`[policy.isotropic]`: the disc's radius rule, the gains and the perturbation."""
-
-        model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-        radius_rule: Literal["range", "area", "peak"] = Field(
-            "area",
-            description="disc radius at equal int S: range r = R, area pi r^2 = alpha R^2, "
-            "peak M = sup S of the sector",
-        )
-        gain: float | None = Field(
-            None, gt=0, le=1e6, description="k of v = k int h' dS/dp_i; none: coverage.k_u"
-        )
-        k_omega: float = Field(2.0, gt=0, le=1e3, description="heading gain [1/s]")
-        stuck_rate: float = Field(
-            0.05, ge=0, lt=0.5, description="perturb below this fraction of h'(C*) int S"
-        )
-        stall_time: float = Field(5.0, gt=0, description="stall check period [s]")
-        stall_distance: float = Field(
-            0.25, ge=0, description="moved less than this in stall_time: stalled [m]"
-        )
-        pursuit_speed: float | None = Field(
-            None, gt=0, le=1e3, description="speed to a perturbation target; none: "
-            "supervisor.transit_speed [m/s]"
-        )  # fmt: skip
-        arrive: float = Field(0.5, gt=0, description="target reached within this [m]")
-
-    @classmethod
-    def coverage_sensor(cls, scenario: Scenario) -> DiscFootprint:
-        """The disc of the sector's int S dp, radius by `[policy.isotropic] radius_rule`."""
-        rule = cls.Options.model_validate(scenario.policy.options_for(cls.name)).radius_rule
-        sec = Footprint(scenario.sensing.radius, scenario.sensing.half_angle)
-        return DiscFootprint.matching(sec, rule)
+    Options = IsotropicOptions
+    sensor = "disc"  # the disc of the sector's int S dp (`world.sensors.disc_of`)
 
     def __init__(self, ctx: PolicyContext) -> None:
         super().__init__(ctx)
@@ -121,7 +89,8 @@ class IsotropicPolicy(Policy):
         su = ctx.setup
         scn = su.scenario
         self.opt = opt
-        disc = self.coverage_sensor(scn)
+        disc = su.sensor  # the disc the loop deposits with (world.sensors)
+        assert isinstance(disc, DiscFootprint)
         self.disc = disc
         self.c_star = su.c_star_field  # C*, or the (ny, nx) map C*(p)
         self.gain = opt.gain if opt.gain is not None else scn.coverage.k_u

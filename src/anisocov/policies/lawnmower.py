@@ -47,8 +47,8 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
+from ..config.policy_options import LawnmowerOptions
 from ..model.geometry import FloatArray
 from ..world.priority import flat_target, peak_target
 from .base import Observation, Percept, Policy, PolicyContext
@@ -107,54 +107,13 @@ class LawnmowerPolicy(Policy):
 
     name = "lawnmower"
 
-    class Options(BaseModel):
-        """`[policy.lawnmower]` options."""
-
-        model_config = ConfigDict(extra="forbid")
-
-        cut: Literal["auto", "x", "y"] = Field(
-            "auto", description="cut D into vertical ('x') or horizontal ('y') strips; "
-            "'auto': across the longer side"
-        )  # fmt: skip
-        margin: float = Field(
-            0.05, ge=0.0, lt=1.0, description="speed safety factor: v = (1 - margin) L / C*"
-        )
-        wall_margin: float = Field(0.3, ge=0.0, description="passes keep this from walls [m]")
-        lookahead: float = Field(0.4, gt=0.0, description="pure-pursuit lookahead [m]")
-        turn_rate: float | None = Field(
-            None, gt=0.0, description="|omega| the policy uses [rad/s]; none: "
-            "policy.max_turn_rate, else avoidance.omega_max"
-        )  # fmt: skip
-        transit_speed: float | None = Field(
-            None, gt=0.0, description="speed to the strip start and in the mop-up [m/s]; none: "
-            "supervisor.transit_speed (capped by policy.max_speed)"
-        )  # fmt: skip
-        obstacle_margin: float = Field(
-            0.3, ge=0.0, description="detours keep this beyond an obstacle's clearance [m]"
-        )
-        finish: Literal["mop_up", "idle"] = Field(
-            "mop_up", description="after the strip: visit cells still below C*, or stop"
-        )
-        scope: Literal["strip", "domain"] = Field(
-            "strip", description="the mop-up visits cells of its own strip, or all of D"
-        )
-        standoff: float = Field(2.0, gt=0.0, description="mop-up view distance [m]")
-        pattern: Literal["translate", "alternate"] = Field(
-            "alternate", description="first pass directions: the same in every strip, or "
-            "alternating so that neighbouring strips' boundary passes run the same way"
-        )  # fmt: skip
-        sync_start: bool = Field(
-            False, description="hold at the strip start until every agent can be there"
-        )
-        stuck_time: float = Field(
-            4.0, gt=0.0, description="held this long by the guard: skip ahead [s]"
-        )
+    Options = LawnmowerOptions
 
     def __init__(self, ctx: PolicyContext) -> None:
         from . import options_of
 
         super().__init__(ctx)
-        self.opt: LawnmowerPolicy.Options = options_of(ctx, "lawnmower")
+        self.opt: LawnmowerOptions = options_of(ctx, "lawnmower")
         su = ctx.setup
         scn = su.scenario
         self.c_star = peak_target(su)  # the sweep's speed gives every cell max C*(p)

@@ -25,8 +25,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
+from ..config.policy_options import LearnedOptions
 from ..model.geometry import FloatArray
 from . import TRUST_HINT, PolicyError, UntrustedCode, check_model, options_of
 from .base import Activation, Observation, Policy, PolicyContext
@@ -34,17 +34,6 @@ from .observation import ObsSpec, action_bounds, agent_observations, split_agent
 
 ObsCallable = Callable[[dict[str, np.ndarray]], Any]
 log = logging.getLogger("anisocov")
-
-
-class LearnedOptions(BaseModel):
-    """`[policy.learned]`: model, and the observation it was trained with."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    model: str = Field("", description="'module:function' callable or a saved SB3 model path")
-    window_half: int = Field(8, ge=1, description="W = 2 window_half + 1 window cells a side")
-    window_res: float | None = Field(None, gt=0, description="window cell side [m]; none: R/half")
-    max_neighbours: int = Field(4, ge=0, description="neighbour rows K")
 
 
 def load_model(model: str, trust_code: bool = False) -> ObsCallable:

@@ -40,11 +40,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
+from ..config.policy_options import OursOptions
 from ..model.coverage import Grid, sample_footprint
 from ..model.geometry import FloatArray
 from ..model.sensing import Footprint
@@ -138,25 +137,7 @@ class OursPolicy(PaperPolicy):
 
     name = "ours"
 
-    class Options(BaseModel):
-        """`[policy.ours]`: speed [m/s] (None: `policy.max_speed`, else the paper's coverage-mode
-        bound); horizon T [s]; replan period [s]; turns: turn rates per speed (odd: straight
-        ahead is one); completion bonus lambda; wall_margin [m]; min_gain [m^2 C*]: below it an
-        agent looks for the nearest uncovered cell; gap_floor: cells above (1 - gap_floor) C*
-        count as done for that search; supervisor: the paper's Sec. V jumps."""
-
-        model_config = ConfigDict(extra="forbid")
-        speed: float | None = Field(default=None, gt=0)
-        horizon: float = Field(default=1.0, gt=0, le=10)
-        replan: float = Field(default=0.25, gt=0)
-        turns: int = Field(default=7, ge=1, le=31)
-        stride: int = Field(default=2, ge=1, le=5)
-        bonus: float = Field(default=0.0, ge=0)
-        wall_margin: float = Field(default=0.2, ge=0)
-        min_gain: float = Field(default=1e-4, ge=0)
-        gap_floor: float = Field(default=0.01, ge=0, lt=1)
-        supervisor: bool = False
-        avoidance: Literal["paper", "guard"] = "guard"
+    Options = OursOptions
 
     def __init__(self, ctx: PolicyContext) -> None:
         super().__init__(ctx)

@@ -34,30 +34,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
+from ..config.policy_options import RandomOptions
 from ..model.control import COVERAGE
 from ..model.geometry import FloatArray, wrap_angle
 from .base import Observation, Percept, Policy, PolicyContext
-
-
-class RandomOptions(BaseModel):
-    """`[policy.random]` options (docs/baselines/random.md)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-    speed: float = Field(0.5, gt=0, description="constant speed, capped by policy.max_speed [m/s]")
-    turn_rate_hz: float = Field(
-        0.1, ge=0, description="rate of the Poisson process of new random headings [1/s] (0: none)"
-    )
-    turn_cap: float = Field(
-        1.0, gt=0, description="|omega| limit when policy.max_turn_rate is unset [rad/s]"
-    )
-    k_turn: float = Field(2.0, gt=0, description="gain on the heading error [1/s]")
-    margin: float = Field(
-        0.5, ge=0, description="the agent keeps this far from walls and clearances [m]"
-    )
-    bounce_agents: bool = Field(True, description="also bounce off agents perceived inside S_i")
 
 
 def reflect(direction: FloatArray, normal: FloatArray) -> FloatArray:

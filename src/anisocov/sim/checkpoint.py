@@ -68,12 +68,15 @@ _STATE_CLASSES = {
     "anisocov.model.occlusion": ("Occluders", "Occlusion"),
     "anisocov.policies.base": ("PolicyContext",),
     "anisocov.policies.boustrophedon": ("Path", "SwathPlan"),
-    "anisocov.policies.cvt": ("CvtOptions", "CvtPolicy"),
-    "anisocov.policies.isotropic": ("IsotropicPolicy", "IsotropicPolicy.Options", "_Pursuit"),
-    "anisocov.policies.lawnmower": ("AgentState", "LawnmowerPolicy", "LawnmowerPolicy.Options"),
-    "anisocov.policies.ours": ("Candidates", "OursPolicy", "OursPolicy.Options"),
+    "anisocov.config.policy_options": (
+        "CvtOptions", "IsotropicOptions", "LawnmowerOptions", "OursOptions", "RandomOptions",
+    ),
+    "anisocov.policies.cvt": ("CvtPolicy",),
+    "anisocov.policies.isotropic": ("IsotropicPolicy", "_Pursuit"),
+    "anisocov.policies.lawnmower": ("AgentState", "LawnmowerPolicy"),
+    "anisocov.policies.ours": ("Candidates", "OursPolicy"),
     "anisocov.policies.paper": ("PaperPolicy", "PrintedPolicy"),
-    "anisocov.policies.random_walk": ("RandomOptions", "RandomPolicy"),
+    "anisocov.policies.random_walk": ("RandomPolicy",),
     "anisocov.sim.recorder": ("Motion", "Recorder", "Safety", "Trace"),
     "anisocov.config.scenario": (
         "AgentGroup", "AgentsConfig", "AvoidanceConfig", "CoverageConfig", "DomainConfig",
@@ -90,7 +93,7 @@ _STATE_CLASSES = {
     "anisocov.world.team": ("Team",),
 }  # fmt: skip
 """The classes a simulation's state is made of, module -> qualified names (the built-in
-policies' too; tests/test_checkpoint_security.py checkpoints every one and fails on a class
+policies' too; tests/test_code_trust.py checkpoints every one and fails on a class
 missing here)."""
 
 _NUMPY = {

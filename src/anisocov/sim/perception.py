@@ -18,10 +18,10 @@ from types import ModuleType
 import numpy as np
 
 from ..model.control import Neighbours
+from ..model.edges import nearest_points
 from ..model.geometry import FloatArray, wrap_angle
 from ..model.neighbours import DENSE_MAX, close_pairs
 from ..model.sensing import Footprint, detects, detects_each
-from ..model.shapes import nearest_points
 from ..world.setup import Setup
 from ..world.team import Team
 

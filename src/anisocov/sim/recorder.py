@@ -12,10 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..model.edges import ShapeArrays, inside_edges, polygon_gaps
 from ..model.geometry import FloatArray, max_abs, outside_rectangle
 from ..model.neighbours import DENSE_MAX, nearest_distance
 from ..model.safety import compiled_guard, obstacle_gaps
-from ..model.shapes import ShapeArrays, inside_edges, polygon_gaps
 from ..world.setup import Setup
 
 

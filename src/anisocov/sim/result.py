@@ -221,7 +221,7 @@ def build_dataset(rec: RunRecord) -> xr.Dataset:
             "cell": scn.domain.cell,
             "domain_width": scn.domain.width,
             "domain_height": scn.domain.height,
-            "k_av": scn.k_av,
+            "k_av": su.gains.k_av,
             "coverage_law": scn.coverage.law,
             "coverage_memory": scn.coverage.memory,
             "policy": su.policy,
@@ -370,7 +370,7 @@ def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
             name: float(c) / max(1, mode_counts.sum())
             for name, c in zip(MODE_NAMES, mode_counts, strict=True)
         },
-        "k_av": scn.k_av,
+        "k_av": rec.setup.gains.k_av,
         "coverage_law": scn.coverage.law,
         "coverage_memory": scn.coverage.memory,
         "policy": rec.setup.policy,

@@ -36,7 +36,7 @@ from ..config.scenario import Scenario
 from ..model.control import AVOID_FULL, AVOID_LINEAR, COVERAGE, TRANSIT
 from ..model.coverage import initial_error
 from ..model.geometry import FloatArray
-from ..policies import make_policy
+from ..policies import make_policy, resolve
 from ..policies.base import Observation, Percept, Policy, PolicyContext
 from ..world.setup import PLACEMENT_RESTARTS, Setup, build_setup, initial_poses, place_obstacles
 from .engine import CoverageView, Engine, make_engine
@@ -92,7 +92,8 @@ class Simulation:
         """frame_interval: also keep Q every this many seconds (for animations; not saved).
         trust_code: the scenario may name code to run (a "module:Class" policy, a learned
         model); without it such a scenario is refused (`policies.UntrustedCode`)."""
-        self.setup = su = build_setup(scenario, seed, trust_code)
+        cls = resolve(scenario, trust_code)  # the policy's name becomes its class, once
+        self.setup = su = build_setup(scenario, seed, sensor=cls.sensor)
         lp = su.loop
         self.n = su.initial_poses.shape[0]
         self.dt = lp.dt
@@ -120,7 +121,7 @@ class Simulation:
         self.n_domain = int(su.grid.in_domain.sum())
         self.noise_rng = np.random.default_rng([su.seed, 2])
         self.policy: Policy = make_policy(
-            su.policy,
+            cls,
             PolicyContext(su, self.dt, self.n, np.random.default_rng([su.seed, 1]), trust_code),
         )
         mod = type(self.policy).__module__

@@ -219,9 +219,10 @@ def _default_bound_for() -> BoundFor:
 
 
 def _build_setup(scn: Scenario, seed: int, trust_code: bool = False) -> Any:
+    from ..policies import resolve
     from ..world.setup import build_setup
 
-    return build_setup(scn, seed, trust_code)
+    return build_setup(scn, seed, sensor=resolve(scn, trust_code).sensor)
 
 
 def add_efficiency(

@@ -12,17 +12,21 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..config.scenario import Scenario, ScenarioError, check_kernel_for_sensor
+from ..config.geojson import scenario_shapes
+from ..config.registry import SensorKind, sensor_kind
+from ..config.scenario import KernelChoice, Scenario, ScenarioError
 from ..model.avoidance import AvoidanceParams
 from ..model.control import ControlGains
 from ..model.coverage import Grid
+from ..model.edges import ShapeArrays
 from ..model.geometry import FloatArray, wrap_angle
 from ..model.occlusion import Occluders, Occlusion
 from ..model.sensing import Footprint
 from ..model.sensing_disc import DiscFootprint
-from ..model.shapes import ShapeArrays, ShapeError, Shapes, scenario_shapes
+from ..model.shapes import ShapeError, Shapes
 from ..model.supervisor import WaypointRules
-from ..sim.engine import KernelChoice
+from . import sensors
+from .gains import avoidance_params, control_gains
 from .team import Team, build_team
 
 
@@ -125,15 +129,15 @@ def _steps(times: tuple[float, ...], dt: float, n_steps: int) -> dict[int, float
     return {round(t / dt): t for t in times if t / dt <= n_steps + 1}
 
 
-def loop_params(scn: Scenario) -> LoopParams:
-    """The `LoopParams` of a scenario."""
+def loop_params(scn: Scenario, team: Team | None = None) -> LoopParams:
+    """The `LoopParams` of a scenario (team: its `Team`, if already built)."""
     sim = scn.simulation
     dt = sim.dt
     n_steps = round(sim.duration / dt)
     freeze_at: dict[int, float] = {}
     for fault in scn.faults.freeze:
         freeze_at[fault.agent] = min(fault.time, freeze_at.get(fault.agent, np.inf))
-    team = build_team(scn)
+    team = build_team(scn) if team is None else team
     limits_each = not team.uniform_limits
     return LoopParams(
         dt=dt,
@@ -304,16 +308,21 @@ def occlusion_of(
 
 
 def build_setup(
-    scn: Scenario,
-    seed: int | None = None,
-    trust_code: bool = False,
-    sensor: Footprint | DiscFootprint | None = None,
+    scn: Scenario, seed: int | None = None, *, sensor: SensorKind | None = None
 ) -> Setup:
     """Derive grid, models, gains, obstacles and initial poses (seeded).
 
-    trust_code: a user policy ("module:Class") may be imported to learn its coverage sensor
-    (else `policies.UntrustedCode`); sensor: the coverage sensor to use instead of asking the
-    policy (`anisocov validate` of a scenario that names code it will not import)."""
+    sensor: the kind of coverage sensor of the policy that will run ("sector" or "disc"); None
+    takes the registry's kind of a built-in policy (`config.registry`). A user policy's kind is
+    its class's (`Policy.sensor`), which only a caller that imported it knows: `Simulation`
+    passes it, and `anisocov validate`, which imports no code, passes "sector". The world
+    never imports a policy."""
+    kind = sensor if sensor is not None else sensor_kind(scn.policy.name)
+    if kind is None:
+        raise ScenarioError(
+            f"policy '{scn.policy.name}' is code outside anisocov: its sensor is known once it "
+            "is imported (build_setup(..., sensor=cls.sensor))"
+        )
     s = scn.seed if seed is None else seed
     rng = np.random.default_rng(s)
     try:
@@ -325,25 +334,23 @@ def build_setup(
     grid = Grid.rectangle(scn.domain.width, scn.domain.height, scn.domain.cell, obstacles)
     if shapes is not None:  # polygons in a separate step: the rectangle and circles as before
         grid = replace(grid, in_domain=grid.in_domain & shapes.rasterise(grid.xs, grid.ys))
-    fp = Footprint(scn.sensing.radius, scn.sensing.half_angle)
-    av = AvoidanceParams(
-        scn.sensing.radius,
-        scn.avoidance.safety_radius,
-        fp.half_angle,
-        scn.beta,
-        scn.avoidance.inside_safety,
-    )
-    gains = ControlGains(
-        scn.coverage.k_u,
-        scn.coverage.k_omega,
-        scn.k_av,
-        scn.avoidance.omega_max,
-        scn.coverage.law,
-        scn.avoidance.sign,
-        scn.avoidance.sign_width,
-    )
+    c_star_map = _c_star_map(scn, grid)  # the map file is read here (a bad one is refused)
+    fp = sensors.sector(scn)
+    team = build_team(scn)
+    return Setup(
+        scn, s, grid, fp, avoidance_params(scn, fp), control_gains(scn), obstacles, poses,
+        waypoint_rules(scn, shapes), sensors.coverage_sensor(scn, kind, fp), scn.policy.name,
+        loop_params(scn, team), team, c_star_map, shapes,
+        occlusion_of(scn, obstacles, shapes.rings() if shapes is not None else None),
+    )  # fmt: skip
+
+
+def waypoint_rules(scn: Scenario, shapes: Shapes | None) -> WaypointRules:
+    """The Sec. V supervisor's rules: mu1, mu2 of (23), the exclusion distances from agents
+    and waypoints ((r + R)/2, falling back to r + max_substep) and from obstacles, the
+    standoff, the heading rule, the wall margin and the polygons."""
     sup = scn.supervisor
-    rules = WaypointRules(
+    return WaypointRules(
         sup.mu1,
         sup.mu2,
         scn.exclusion,
@@ -354,26 +361,6 @@ def build_setup(
         sup.wall_margin,
         shapes,
     )
-    if sensor is None:
-        sensor = _coverage_sensor(scn, trust_code)
-    return Setup(
-        scn, s, grid, fp, av, gains, obstacles, poses, rules, sensor, scn.policy.name,
-        loop_params(scn), build_team(scn), _c_star_map(scn, grid), shapes,
-        occlusion_of(scn, obstacles, shapes.rings() if shapes is not None else None),
-    )  # fmt: skip
-
-
-def _coverage_sensor(scn: Scenario, trust_code: bool) -> Footprint | DiscFootprint:
-    """The policy's coverage sensor (`Policy.coverage_sensor`); a user policy is imported (with
-    `trust_code`) and its options checked here, where validation could not."""
-    from ..policies import check_options, is_code, policy_class
-
-    name = scn.policy.name
-    sensor = policy_class(name, trust_code).coverage_sensor(scn)
-    if is_code(name):
-        check_options(name, scn.policy.options_for(name), trust_code)
-        check_kernel_for_sensor(scn, sensor)
-    return sensor
 
 
 def _c_star_map(scn: Scenario, grid: Grid) -> FloatArray | None:
@@ -382,7 +369,7 @@ def _c_star_map(scn: Scenario, grid: Grid) -> FloatArray | None:
 
     try:
         cmap = target_map(scn, grid)
-    except ValueError as err:  # validated at load; a file changed since then
+    except ValueError as err:  # read here, not when the scenario is loaded
         raise ScenarioError(str(err)) from None
     if cmap is not None:
         cmap.flags.writeable = False
@@ -399,4 +386,5 @@ __all__ = [
     "loop_params",
     "occlusion_of",
     "place_obstacles",
+    "waypoint_rules",
 ]
