@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from anisocov.config.scenario import load_scenario
+from anisocov.config.loading import load_scenario
 from anisocov.model.coverage import Grid, sample_footprint
 from anisocov.model.sensing import Footprint
 from anisocov.policies.boustrophedon import line_dose, optimal_swath, plan_swath

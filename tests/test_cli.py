@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from anisocov.cli import main
-from anisocov.config.scenario import load_scenario, scenario_from_dict
+from anisocov.config.loading import load_scenario, scenario_from_dict
 
 if sys.version_info >= (3, 11):
     import tomllib

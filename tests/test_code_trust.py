@@ -21,7 +21,7 @@ import pytest
 import xarray as xr
 
 from anisocov import load_scenario
-from anisocov.config.scenario import ScenarioError
+from anisocov.config.sections import ScenarioError
 from anisocov.policies import UntrustedCode, policy_names
 from anisocov.sim.checkpoint import (
     ALLOWED,
@@ -146,7 +146,10 @@ def test_every_builtin_policy_and_state_round_trips_through_the_allow_list() -> 
     cases += [["coverage.memory='own'"], ["simulation.kernel='numpy'"],
               ["supervisor.transit='simulate'", "faults.pose_noise_xy=0.1"]]  # fmt: skip
     worlds = [("paper", c) for c in cases] + [
-        ("warehouse", []), ("campus", []), ("mixed", []), ("obstacles", ["policy.name=ours"])
+        ("warehouse", []), ("campus", []), ("mixed", []), ("obstacles", ["policy.name=ours"]),
+        ("paper", ["obstacles.circles=[{x = 7.5, y = 7.5, radius = 1.0}]",
+                   'priority.presets=[{kind = "zone", x = 3, y = 3, radius = 2, level = 2}]',
+                   "faults.freeze=[{agent = 0, time = 0.1}]"]),
     ]  # fmt: skip
     for name, over in worlds:
         sim = Simulation(load_scenario(name, ["simulation.duration=0.2", *over]))
@@ -379,6 +382,23 @@ def test_a_run_that_cannot_be_checkpointed_says_so(tmp_path: Path) -> None:
                      cwd=tmp_path, path=tmp_path)  # fmt: skip
     assert code == 2 and "--checkpoint-every" in err and "cannot be checkpointed" in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_every_scenario_section_may_be_checkpointed() -> None:
+    """A scenario is pickled with its run: every section model of the configuration (what a
+    file may hold, whichever keys a scenario uses) is on the allow-list."""
+    import inspect
+
+    import anisocov.config.sections as sections
+    from anisocov.config.scenario import Scenario
+
+    models = {
+        (c.__module__, c.__qualname__)
+        for _, c in inspect.getmembers(sections, inspect.isclass)
+        if issubclass(c, sections.Section) and c is not sections.Section
+    }
+    assert len(models) >= 18
+    assert models | {(Scenario.__module__, "Scenario")} <= ALLOWED
 
 
 def test_the_checkpoint_module_resolves_only_what_it_lists() -> None:

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from anisocov.cli import main
-from anisocov.config.scenario import load_scenario
+from anisocov.config.loading import load_scenario
 from anisocov.model.sensing import Footprint, sensing_gradient
 from anisocov.policies.base import Observation, Policy
 from anisocov.sim.result import load_result

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from anisocov.config.scenario import load_scenario
+from anisocov.config.loading import load_scenario
 from anisocov.model.avoidance import AvoidanceParams, pair_avoidance
 from anisocov.model.control import (
     AVOID_FULL,

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from anisocov.config.scenario import ScenarioError, load_scenario
+from anisocov.config.loading import load_scenario
+from anisocov.config.sections import ScenarioError
 from anisocov.model.coverage import Grid
 from anisocov.model.dynamics import unicycle_step
 from anisocov.model.sensing import Footprint, sensing_function

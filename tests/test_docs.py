@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 from pydantic import BaseModel
 
-from anisocov.config.scenario import Scenario, builtin_names, load_scenario
+from anisocov.config.loading import builtin_names, load_scenario
+from anisocov.config.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,10 +57,12 @@ except ModuleNotFoundError:  # Python 3.10
 def _resolved(scn: Scenario, key: str):
     """The value a run uses for `key`: the field, or the scenario's derived default for keys
     whose field default is None (beta, exclusion, standoff, k_av)."""
+    from anisocov.world.gains import k_av
+
     section, leaf = key.split(".")
     value = getattr(getattr(scn, section), leaf)
     if value is None:
-        value = getattr(scn, leaf)
+        value = k_av(scn) if leaf == "k_av" else getattr(scn, leaf)
     return value
 
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from anisocov.config.scenario import load_scenario
+from anisocov.config.loading import load_scenario
 from anisocov.model.coverage import Grid
 from anisocov.model.occlusion import Occluders, Occlusion
 from anisocov.model.sensing import Footprint, sensing_function

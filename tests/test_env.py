@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-from anisocov.config.scenario import builtin_names, load_scenario
+from anisocov.config.loading import builtin_names, load_scenario
 from anisocov.env.parallel import CoverageEnv, ExpertActions, SingleAgentEnv, expert_actions
 from anisocov.policies.observation import ObsSpec, agent_observations
 from anisocov.sim.simulation import Simulation
@@ -378,7 +378,7 @@ def test_the_learned_policy_in_anisocov_run_equals_the_env(tiny_policy, tmp_path
 
 
 def test_the_learned_policy_needs_a_model() -> None:
-    from anisocov.config.scenario import ScenarioError
+    from anisocov.config.sections import ScenarioError
     from anisocov.policies import PolicyError
 
     with pytest.raises(ScenarioError, match=r"policy\.learned\.model is required"):

@@ -15,7 +15,7 @@ gym = pytest.importorskip("gymnasium")
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from anisocov.config.scenario import load_scenario  # noqa: E402
+from anisocov.config.loading import load_scenario  # noqa: E402
 from anisocov.env.batched import NOT_SUPPORTED, BatchedCoverageEnv  # noqa: E402
 from anisocov.policies.base import Observation, Policy  # noqa: E402
 from anisocov.sim.simulation import Simulation  # noqa: E402

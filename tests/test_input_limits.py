@@ -26,14 +26,8 @@ import pytest
 
 import anisocov
 from anisocov.config.geojson import GEOJSON_MAX_DEPTH, scenario_shapes
-from anisocov.config.scenario import (
-    MAX_SCENARIO_BYTES,
-    LimitsConfig,
-    ScenarioError,
-    load_scenario,
-    read_scenario_dict,
-    scenario_from_dict,
-)
+from anisocov.config.loading import load_scenario, read_scenario_dict, scenario_from_dict
+from anisocov.config.sections import MAX_SCENARIO_BYTES, LimitsConfig, ScenarioError
 from anisocov.model.shapes import DEFAULT_LIMITS
 from anisocov.world.setup import build_setup
 
@@ -226,7 +220,7 @@ def test_map_values_above_the_c_star_bound_are_refused(tmp_path: Path, value: fl
     assert f"values up to {value:.6g}" in msg and "row 3, column 4" in msg
     le = next(m.le for m in LimitsConfig.model_fields["max_map_cells"].metadata if hasattr(m, "le"))
     assert le >= 25_000_000  # the map limit's own bound admits the default
-    from anisocov.config.scenario import CoverageConfig
+    from anisocov.config.sections import CoverageConfig
 
     c_le = next(m.le for m in CoverageConfig.model_fields["c_star"].metadata if hasattr(m, "le"))
     assert f"at most {c_le:g}" in msg

@@ -15,12 +15,8 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from anisocov.config.scenario import (
-    ScenarioError,
-    load_scenario,
-    read_scenario_dict,
-    scenario_from_dict,
-)
+from anisocov.config.loading import load_scenario, read_scenario_dict, scenario_from_dict
+from anisocov.config.sections import ScenarioError
 from anisocov.model.coverage import FootprintSample, Grid, h_prime, sample_footprint
 from anisocov.model.sensing import Footprint, sector_terms, sensing_function
 from anisocov.model.sensing_disc import (

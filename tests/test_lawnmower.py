@@ -12,7 +12,8 @@ import pytest
 from scipy.integrate import quad
 from scipy.optimize import brentq, minimize_scalar
 
-from anisocov.config.scenario import ScenarioError, load_scenario
+from anisocov.config.loading import load_scenario
+from anisocov.config.sections import ScenarioError
 from anisocov.model.dynamics import unicycle_step
 from anisocov.model.sensing import Footprint
 from anisocov.policies.boustrophedon import (

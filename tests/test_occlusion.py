@@ -387,7 +387,7 @@ def test_occluders_build_validates_and_flattens():
 
 
 def test_scenario_keys_validated():
-    from anisocov.config.scenario import ScenarioError
+    from anisocov.config.sections import ScenarioError
 
     with pytest.raises((ScenarioError, ValueError), match="softness"):
         load_scenario("obstacles", ["occlusion.softness=-1"])

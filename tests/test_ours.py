@@ -11,7 +11,7 @@ import pytest
 from scipy import integrate
 
 from anisocov import load_scenario
-from anisocov.config.scenario import ScenarioError
+from anisocov.config.sections import ScenarioError
 from anisocov.model.sensing import Footprint, sensing_function
 from anisocov.policies.base import Observation, PolicyContext
 from anisocov.policies.ours import OursPolicy, body_doses, candidate_controls

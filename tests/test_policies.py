@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from anisocov import load_scenario
-from anisocov.config.scenario import ScenarioError
+from anisocov.config.sections import ScenarioError
 from anisocov.policies import PolicyError, check_options, policy_class, policy_names
 from anisocov.sim.simulation import Simulation
 

@@ -12,7 +12,7 @@ import pytest
 
 from anisocov import load_scenario
 from anisocov.cli import main
-from anisocov.config.scenario import ScenarioError
+from anisocov.config.sections import ScenarioError
 from anisocov.model.avoidance import gain_bound
 from anisocov.model.coverage import (
     Grid,

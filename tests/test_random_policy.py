@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from anisocov.config.scenario import ScenarioError, load_scenario
+from anisocov.config.loading import load_scenario
+from anisocov.config.sections import ScenarioError
 from anisocov.model.control import Neighbours
 from anisocov.model.dynamics import unicycle_step
 from anisocov.policies.base import Observation, Percept, PolicyContext

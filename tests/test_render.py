@@ -17,7 +17,7 @@ import pytest
 from PIL import Image
 
 from anisocov.cli import main
-from anisocov.config.scenario import load_scenario
+from anisocov.config.loading import load_scenario
 from anisocov.sim.result import RunResult, build_dataset, load_result, probe_problem
 from anisocov.sim.simulation import Simulation
 from anisocov.view import render

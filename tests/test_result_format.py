@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from anisocov import load_result, load_scenario
-from anisocov.config.scenario import scenario_from_dict
+from anisocov.config.loading import scenario_from_dict
 from anisocov.sim.result import TIME_UNITS
 from anisocov.sim.simulation import Simulation
 

@@ -116,7 +116,7 @@ def policies(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     (where / "stuck.py").write_text(POLICIES)
     sys.path.insert(0, str(where))
     try:
-        from anisocov.config.scenario import load_scenario
+        from anisocov.config.loading import load_scenario
         from anisocov.sim.simulation import Simulation
 
         scn = load_scenario("paper", [*SHORT, 'policy.name="stuck:Sleeps"'])

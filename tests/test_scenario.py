@@ -13,19 +13,17 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from anisocov.config.scenario import (
-    RunWork,
-    Scenario,
-    ScenarioError,
+from anisocov.config.loading import (
     apply_overrides,
     builtin_names,
-    check_run_limits,
-    dump_toml,
     load_scenario,
     parse_override,
     read_scenario_dict,
     scenario_from_dict,
 )
+from anisocov.config.scenario import RunWork, Scenario, check_run_limits
+from anisocov.config.sections import ScenarioError
+from anisocov.config.toml import dump_toml
 from anisocov.sim.simulation import build_setup
 from anisocov.world.gains import k_av
 

@@ -20,7 +20,8 @@ from shapely.geometry import LineString, Point, Polygon
 
 from anisocov.cli import main as cli_main
 from anisocov.config.geojson import read_geojson
-from anisocov.config.scenario import ScenarioError, load_scenario, scenario_from_dict
+from anisocov.config.loading import load_scenario, scenario_from_dict
+from anisocov.config.sections import ScenarioError
 from anisocov.kernels import safety as guard_kernel
 from anisocov.model.dynamics import unicycle_step
 from anisocov.model.edges import first_crossing, inside_edges, polygon_gaps

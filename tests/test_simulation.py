@@ -222,7 +222,7 @@ def test_random_obstacles_are_placed_for_every_seed():
     """The `obstacles` scenario (5 circles of radius 1 m, 1 m clearance, 15 m square) places
     for every seed of the safety table, each circle clear of the others and the walls by twice
     the clearance; random sequential placement alone jams in about 5% of the seeds."""
-    from anisocov.config.scenario import ScenarioError
+    from anisocov.config.sections import ScenarioError
     from anisocov.sim.simulation import build_setup
 
     scn = load_scenario("obstacles")
@@ -242,7 +242,7 @@ def test_random_obstacles_are_placed_for_every_seed():
 def test_an_empty_team_is_refused_at_the_scenario():
     """The pure kernels accept N = 0 (tests/test_safety.py); a run needs at least one agent,
     and a scenario asking for none is refused with a message naming the key and the bound."""
-    from anisocov.config.scenario import ScenarioError
+    from anisocov.config.sections import ScenarioError
 
     with pytest.raises(ScenarioError, match=r"agents\.count.*greater than or equal to 1"):
         load_scenario("paper", ["agents.count=0"])

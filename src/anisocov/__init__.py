@@ -16,7 +16,9 @@ from typing import TYPE_CHECKING, Any
 from ._version import __version__ as __version__
 
 if TYPE_CHECKING:  # what type checkers and IDEs see; at run time these load lazily
-    from .config.scenario import Scenario, ScenarioError, load_scenario
+    from .config.loading import load_scenario
+    from .config.scenario import Scenario
+    from .config.sections import ScenarioError
     from .policies.base import Policy
     from .sim.result import RunResult, load_result
     from .sim.simulation import Simulation, SimulationError
@@ -27,12 +29,12 @@ _LAZY: dict[str, tuple[str, str]] = {
     "Policy": ("policies.base", "Policy"),
     "RunResult": ("sim.result", "RunResult"),
     "Scenario": ("config.scenario", "Scenario"),
-    "ScenarioError": ("config.scenario", "ScenarioError"),
+    "ScenarioError": ("config.sections", "ScenarioError"),
     "Simulation": ("sim.simulation", "Simulation"),
     "SimulationError": ("sim.simulation", "SimulationError"),
     "compare": ("study.compare", "compare"),
     "load_result": ("sim.result", "load_result"),
-    "load_scenario": ("config.scenario", "load_scenario"),
+    "load_scenario": ("config.loading", "load_scenario"),
     "sweep": ("study.sweep", "sweep"),
     "sweep_report": ("study.sweep", "sweep_report"),
 }
@@ -61,7 +63,8 @@ def run(
 
     trust_code: allow the scenario to name code to import and run (a "module:Class" policy, a
     learned model); without it such a scenario is refused (docs/safety.md)."""
-    from .config.scenario import Scenario, load_scenario
+    from .config.loading import load_scenario
+    from .config.scenario import Scenario
     from .sim.simulation import Simulation
 
     scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)

@@ -33,7 +33,8 @@ from ..io.atomic import PROBE
 from ..io.outdir import _IN_USE, OutdirError, _in_use, _lock_outdir
 
 if TYPE_CHECKING:  # the commands import what they need, so that --help answers at once
-    from ..config.scenario import Scenario, ScenarioError
+    from ..config.scenario import Scenario
+    from ..config.sections import ScenarioError
 
 log = logging.getLogger("anisocov")
 
@@ -54,7 +55,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _setup_error(err: Exception) -> ScenarioError:
     """A scenario that validated but cannot be set up (placement, grid size, overflow)."""
-    from ..config.scenario import ScenarioError
+    from ..config.sections import ScenarioError
 
     if isinstance(err, ScenarioError):
         return err
@@ -476,7 +477,8 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack, worker: 
     """The run and its (locked) output directory; raises before the simulation starts when
     input, output directory or result values are bad (or, with an output worker, while it runs:
     `_check_probe`)."""
-    from ..config.scenario import check_run_limits, load_scenario
+    from ..config.loading import load_scenario
+    from ..config.scenario import check_run_limits
     from ..sim.checkpoint import CheckpointError, read_checkpoint
     from ..sim.simulation import Simulation
 
@@ -824,7 +826,7 @@ def _require_trust(scn: Scenario, trust_code: bool) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     """Check a scenario and its set-up; code it names is never imported (only its name's
     form is checked), and the answer says so."""
-    from ..config.scenario import load_scenario
+    from ..config.loading import load_scenario
     from ..policies import named_code
     from ..world.setup import build_setup
 
@@ -856,7 +858,7 @@ def _describe(scn: Scenario) -> str:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from ..config.scenario import builtin_names, load_scenario
+    from ..config.loading import builtin_names, load_scenario
 
     if args.list:
         for name in builtin_names():
@@ -964,7 +966,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_figure(args: argparse.Namespace) -> int:
-    from ..config.scenario import load_scenario
+    from ..config.loading import load_scenario
     from ..model.avoidance import AvoidanceParams
     from ..model.sensing import Footprint
     from ..view import plotting
@@ -1184,7 +1186,7 @@ def _sigterm_like_ctrl_c() -> Iterator[None]:
 def _is_scenario_error(err: Exception) -> bool:
     """Is err a ScenarioError (or a SweepError, CompareError, ...)? Without importing the
     scenario module: where it was never loaded, nothing could raise one."""
-    module = sys.modules.get("anisocov.config.scenario")
+    module = sys.modules.get("anisocov.config.sections")
     return module is not None and isinstance(err, module.ScenarioError)
 
 

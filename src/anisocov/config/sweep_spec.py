@@ -26,7 +26,9 @@ from pydantic import (
     field_validator,
 )
 
-from .scenario import PolicyConfig, Scenario, ScenarioError, parse_override, split_key
+from .loading import parse_override, split_key
+from .scenario import Scenario
+from .sections import PolicyConfig, ScenarioError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -404,7 +406,7 @@ def parse_sweep(data: dict[str, Any], source: str = "sweep") -> SweepSpec:
 def load_sweep(path: str | Path) -> tuple[SweepSpec, Path]:
     """Read and validate a sweep file; returns the spec and the directory it lies in."""
     from .inputs import InputError, read_bounded
-    from .scenario import MAX_SCENARIO_BYTES
+    from .sections import MAX_SCENARIO_BYTES
 
     p = Path(path)
     try:  # a regular file only (a FIFO would block, a device never end), and not too large

@@ -42,7 +42,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..config.scenario import Scenario, load_scenario
+from ..config.loading import load_scenario
+from ..config.scenario import Scenario
 from ..model.coverage import Grid
 from ..model.geometry import FloatArray
 from ..model.neighbours import DENSE_MAX

@@ -42,7 +42,8 @@ except ImportError as err:  # pragma: no cover - the [env] extra
         f"anisocov.env.parallel needs pettingzoo and gymnasium ({err}): pip install 'anisocov[env]'"
     ) from None
 
-from ..config.scenario import Scenario, load_scenario
+from ..config.loading import load_scenario
+from ..config.scenario import Scenario
 from ..model.control import COVERAGE
 from ..model.coverage import h, sample_footprint
 from ..model.geometry import FloatArray

@@ -183,6 +183,45 @@ class PairAvoidance:
     H: FloatArray
 
 
+def _distance_part(
+    pij: FloatArray,
+    dist_c: FloatArray,
+    dist_c2: FloatArray,
+    d: FloatArray,
+    rr: FloatArray,
+    big_r: FloatArray,
+    inside_safety: str,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray, np.ndarray]:
+    """The distance part of A_ij for K pairs, per-pair r: v_ij of Eq. (7), dv/dp_i, e^(-v),
+    V_ij of Eq. (8), which pairs are inside r, and where the gradient factors are formed.
+    pij: (K, 2) p_i - p_j; dist_c: (K,) |p_ij|, dist_c2 its square; d: (K,) gap to the
+    neighbour's surface; rr, big_r: (K,) r and R."""
+    # distance part, per-pair r
+    band = (d > rr) & (d < big_r)
+    d2 = d * d
+    ratio = np.divide(d2 - big_r**2, d2 - rr**2, out=np.zeros_like(d), where=band)
+    v = ratio * ratio
+    omega = np.divide(
+        4.0 * (big_r**2 - rr**2) * (d2 - big_r**2),
+        (d2 - rr**2) ** 3,
+        out=np.zeros_like(d),
+        where=band,
+    )
+    # dv/dp_i = dv/d(d^2) * 2 d * p_ij/|p_ij| = Omega * (d/|p_ij|) p_ij
+    # Outside the band v = 0 identically, so the gradient factors are only formed inside it
+    # (there dist_c > r > 0); elsewhere they would be 0 * inf = NaN for |p_ij| ~ 1e-160.
+    grad_ok = band & (dist_c2 > 0)
+    scale = np.divide(d, dist_c, out=np.zeros_like(d), where=grad_ok)
+    dv_dpi = (omega * scale)[:, None] * pij
+    ev = np.exp(-v)
+    inside = (d <= rr) & (dist_c > 0)
+    if inside_safety == "saturate":
+        ev = np.where(inside, 0.0, ev)  # v = +inf: V = 1, maximal danger
+    V = 1.0 - ev
+
+    return v, dv_dpi, ev, V, inside, grad_ok
+
+
 def pair_avoidance(
     p_i: ArrayLike,
     theta_i: ArrayLike,
@@ -223,28 +262,9 @@ def pair_avoidance(
     phi, rear = facing_bearing(-pij, th)
     sensed = (d < big_r) & (np.abs(phi) < a) & (dist_c > 0)
 
-    # distance part, per-pair r
-    band = (d > rr) & (d < big_r)
-    d2 = d * d
-    ratio = np.divide(d2 - big_r**2, d2 - rr**2, out=np.zeros_like(d), where=band)
-    v = ratio * ratio
-    omega = np.divide(
-        4.0 * (big_r**2 - rr**2) * (d2 - big_r**2),
-        (d2 - rr**2) ** 3,
-        out=np.zeros_like(d),
-        where=band,
+    v, dv_dpi, ev, V, inside, grad_ok = _distance_part(
+        pij, dist_c, dist_c2, d, rr, big_r, params.inside_safety
     )
-    # dv/dp_i = dv/d(d^2) * 2 d * p_ij/|p_ij| = Omega * (d/|p_ij|) p_ij
-    # Outside the band v = 0 identically, so the gradient factors are only formed inside it
-    # (there dist_c > r > 0); elsewhere they would be 0 * inf = NaN for |p_ij| ~ 1e-160.
-    grad_ok = band & (dist_c2 > 0)
-    scale = np.divide(d, dist_c, out=np.zeros_like(d), where=grad_ok)
-    dv_dpi = (omega * scale)[:, None] * pij
-    ev = np.exp(-v)
-    inside = (d <= rr) & (dist_c > 0)
-    if params.inside_safety == "saturate":
-        ev = np.where(inside, 0.0, ev)  # v = +inf: V = 1, maximal danger
-    V = 1.0 - ev
 
     # angular part
     w = w_function(phi, a, b)

@@ -78,10 +78,11 @@ _STATE_CLASSES = {
     "anisocov.policies.paper": ("PaperPolicy", "PrintedPolicy"),
     "anisocov.policies.random_walk": ("RandomPolicy",),
     "anisocov.sim.recorder": ("Motion", "Recorder", "Safety", "Trace"),
-    "anisocov.config.scenario": (
+    "anisocov.config.scenario": ("Scenario",),
+    "anisocov.config.sections": (
         "AgentGroup", "AgentsConfig", "AvoidanceConfig", "CoverageConfig", "DomainConfig",
-        "FaultsConfig", "FreezeFault", "LimitsConfig", "ObstaclesConfig", "OcclusionConfig",
-        "PolicyConfig", "PriorityConfig", "PriorityPreset", "SafetyConfig", "Scenario",
+        "FaultsConfig", "FreezeFault", "LimitsConfig", "Obstacle", "ObstaclesConfig",
+        "OcclusionConfig", "PolicyConfig", "PriorityConfig", "PriorityPreset", "SafetyConfig",
         "SensingConfig", "SimulationConfig", "SupervisorConfig",
     ),
     "anisocov.model.sensing": ("Footprint",),
@@ -266,7 +267,7 @@ def decode_checkpoint(data: bytes, where: str = "checkpoint") -> Checkpoint:
 def _check_scenario(sim: Simulation, bad: str) -> None:
     """The checkpoint's scenario must pass `load_scenario` as a file would (a pickle restores a
     model without validating it) and may not name code to run."""
-    from ..config.scenario import scenario_from_dict, tomllib
+    from ..config.loading import scenario_from_dict, tomllib
     from ..policies import named_code
 
     scn = sim.setup.scenario

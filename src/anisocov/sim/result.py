@@ -18,7 +18,8 @@ import numpy as np
 import xarray as xr
 
 from .._version import __version__
-from ..config.scenario import Scenario, dump_toml
+from ..config.scenario import Scenario
+from ..config.toml import dump_toml
 from ..io.atomic import PROBE, default_mode, summary_text, write_text_atomic
 from ..model.control import MODE_NAMES
 from ..model.neighbours import nearest_each
@@ -87,147 +88,20 @@ def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_dataset(rec: RunRecord) -> xr.Dataset:
-    """The labelled Dataset of a run (schema: docs/result-format.md)."""
+    """The labelled Dataset of a run (schema: docs/result-format.md): the trace over time,
+    the maps and the obstacles, the team, the axes and the run's attributes."""
     su = rec.setup
-    scn = su.scenario
-    g = su.grid
-    tr = rec.trace
-    poses = np.array(tr.poses).reshape(-1, rec.n, 3)
-    pi, pj = _pairs(rec.n) if rec.n <= MAX_PAIRS_AGENTS else (np.zeros(0, int), np.zeros(0, int))
-    dist = (
-        np.hypot(poses[:, pi, 0] - poses[:, pj, 0], poses[:, pi, 1] - poses[:, pj, 1])
-        if pi.size
-        else np.zeros((poses.shape[0], 0))
-    )
-    if pi.size or rec.n < 2:
-        nearest = np.full((poses.shape[0], rec.n), np.inf)
-        for k in range(pi.size):
-            nearest[:, pi[k]] = np.minimum(nearest[:, pi[k]], dist[:, k])
-            nearest[:, pj[k]] = np.minimum(nearest[:, pj[k]], dist[:, k])
-    else:
-        nearest = np.array([nearest_each(p[:, :2]) for p in poses]).reshape(-1, rec.n)
-    snaps = np.array(tr.snapshots).reshape(-1, g.ny, g.nx)
-    t_attr = {
-        "units": TIME_UNITS,
-        "calendar": "standard",
-        "long_name": "simulation time (the epoch stands for t = 0)",
-        "standard_name": "time",
-        "axis": "T",
-    }
-    m_attr = {
-        "units": "1",
-        "flag_values": np.arange(len(MODE_NAMES), dtype=np.int8),
-        "flag_meanings": " ".join(MODE_NAMES),
-        "long_name": "control mode",
-    }
+    poses = np.array(rec.trace.poses).reshape(-1, rec.n, 3)
+    pi, pj, dist, nearest = _distances(rec.n, poses)
     ds = xr.Dataset(
         data_vars={
-            "pos_x": (("time", "agent"), poses[:, :, 0], _attrs("m", "agent position x")),
-            "pos_y": (("time", "agent"), poses[:, :, 1], _attrs("m", "agent position y")),
-            "theta": (("time", "agent"), poses[:, :, 2], _attrs("rad", "agent heading")),
-            "u": (
-                ("time", "agent"),
-                np.array(tr.u).reshape(-1, rec.n),
-                _attrs("m/s", "linear velocity over [t, t + dt)"),
-            ),
-            "omega": (
-                ("time", "agent"),
-                np.array(tr.omega).reshape(-1, rec.n),
-                _attrs("rad/s", "angular velocity over [t, t + dt)"),
-            ),
-            "mode": (
-                ("time", "agent"),
-                np.array(tr.mode, dtype=np.int8).reshape(-1, rec.n),
-                m_attr,
-            ),
-            "pair_distance": (("time", "pair"), dist, _attrs("m", "distance between two agents")),
-            "nearest_distance": (
-                ("time", "agent"),
-                nearest,
-                {"units": "m", "long_name": "distance to the nearest other agent"},
-            ),
-            "normalized_error": (
-                ("time",),
-                np.array(tr.normalized_error),
-                {"units": "1", "long_name": "E(t)/E(0), Eq. (6)"},
-            ),
-            "covered_fraction": (
-                ("time",),
-                np.array(tr.covered_fraction),
-                {"units": "1", "long_name": "fraction of D with Q >= C*"},
-            ),
-            "coverage_snapshot": (
-                ("snapshot", "y", "x"),
-                snaps,
-                _attrs("1", "coverage level Q at snapshot_time"),
-            ),
-            "final_coverage": (
-                ("y", "x"),
-                rec.q_total.reshape(g.ny, g.nx),
-                _attrs("1", "coverage level Q at the final time"),
-            ),
-            "in_domain": (
-                ("y", "x"),
-                g.in_domain.astype(np.int8),
-                _attrs("1", "1 for cells of D outside every obstacle"),
-            ),
-            "obstacle_x": (("obstacle",), su.obstacles[:, 0], _attrs("m", "obstacle centre x")),
-            "obstacle_y": (("obstacle",), su.obstacles[:, 1], _attrs("m", "obstacle centre y")),
-            "obstacle_radius": (("obstacle",), su.obstacles[:, 2], _attrs("m", "obstacle radius")),
+            **_trace_variables(rec, poses, dist, nearest),
+            **_map_variables(rec),
             **_team_variables(su.team),
-            "activation_time": (
-                ("activation",),
-                np.array(tr.activations, dtype=float),
-                _attrs("s", "time of a supervisor activation"),
-            ),
-            "jumped": (
-                ("time", "agent"),
-                np.array(tr.jumped, dtype=np.int8).reshape(-1, rec.n),
-                {
-                    "units": "1",
-                    "flag_values": np.array([0, 1], dtype=np.int8),
-                    "flag_meanings": "driven jumped",
-                    "long_name": "1 where a supervisor activation moved the agent at once since "
-                    "the previous recorded instant",
-                },
-            ),
+            **_event_variables(rec),
         },
-        coords={
-            "time": (("time",), np.array(tr.time), t_attr),
-            "agent": (("agent",), np.arange(rec.n, dtype=np.int32), {"long_name": "agent index"}),
-            "pair_i": (("pair",), pi.astype(np.int32), {"long_name": "first agent of the pair"}),
-            "pair_j": (("pair",), pj.astype(np.int32), {"long_name": "second agent of the pair"}),
-            "snapshot_time": (
-                ("snapshot",),
-                np.array(tr.snapshot_time, dtype=float),
-                _attrs("s", "time of the coverage snapshot"),
-            ),
-            "x": (("x",), g.xs, _axis_attrs("x")),
-            "y": (("y",), g.ys, _axis_attrs("y")),
-        },
-        attrs={
-            "title": f"anisocov run of scenario '{scn.name}'",
-            "history": f"anisocov {__version__}: scenario '{scn.name}', seed {int(su.seed)}",
-            "scenario": resolved_scenario_toml(scn, int(su.seed)),
-            "scenario_name": scn.name,
-            "seed": int(su.seed),
-            "complete": int(rec.complete),
-            "c_star": scn.coverage.c_star,
-            "sensing_radius": scn.sensing.radius,
-            "safety_radius": scn.avoidance.safety_radius,
-            "half_angle": scn.sensing.half_angle,
-            "beta": scn.beta,
-            "dt": scn.simulation.dt,
-            "cell": scn.domain.cell,
-            "domain_width": scn.domain.width,
-            "domain_height": scn.domain.height,
-            "k_av": su.gains.k_av,
-            "coverage_law": scn.coverage.law,
-            "coverage_memory": scn.coverage.memory,
-            "policy": su.policy,
-            "anisocov_version": __version__,
-            "Conventions": "CF-1.8",
-        },
+        coords=_coordinates(rec, pi, pj),
+        attrs=_run_attributes(rec),
     )
     if su.c_star_map is not None:  # priorities: the per-cell target (constant C*: the attr)
         ds["c_star"] = (
@@ -238,6 +112,180 @@ def build_dataset(rec: RunRecord) -> xr.Dataset:
     if su.shapes is not None:  # only with polygons: datasets without them stay as they were
         ds = ds.assign(polygon_variables(su.shapes))
     return ds
+
+
+def _distances(n: int, poses: FloatArray) -> tuple[np.ndarray, np.ndarray, FloatArray, FloatArray]:
+    """(pair_i, pair_j, (T, P) pair distances, (T, N) nearest distances) of (T, N, 3) poses:
+    every pair up to MAX_PAIRS_AGENTS agents, else the nearest distances only."""
+    pi, pj = _pairs(n) if n <= MAX_PAIRS_AGENTS else (np.zeros(0, int), np.zeros(0, int))
+    dist = (
+        np.hypot(poses[:, pi, 0] - poses[:, pj, 0], poses[:, pi, 1] - poses[:, pj, 1])
+        if pi.size
+        else np.zeros((poses.shape[0], 0))
+    )
+    if pi.size or n < 2:
+        nearest = np.full((poses.shape[0], n), np.inf)
+        for k in range(pi.size):
+            nearest[:, pi[k]] = np.minimum(nearest[:, pi[k]], dist[:, k])
+            nearest[:, pj[k]] = np.minimum(nearest[:, pj[k]], dist[:, k])
+    else:
+        nearest = np.array([nearest_each(p[:, :2]) for p in poses]).reshape(-1, n)
+    return pi, pj, dist, nearest
+
+
+def _trace_variables(
+    rec: RunRecord, poses: FloatArray, dist: FloatArray, nearest: FloatArray
+) -> dict[str, Any]:
+    """The variables over time: poses, controls, modes, distances, E/E(0) and the covered
+    fraction."""
+    tr = rec.trace
+    m_attr = {
+        "units": "1",
+        "flag_values": np.arange(len(MODE_NAMES), dtype=np.int8),
+        "flag_meanings": " ".join(MODE_NAMES),
+        "long_name": "control mode",
+    }
+    return {
+        "pos_x": (("time", "agent"), poses[:, :, 0], _attrs("m", "agent position x")),
+        "pos_y": (("time", "agent"), poses[:, :, 1], _attrs("m", "agent position y")),
+        "theta": (("time", "agent"), poses[:, :, 2], _attrs("rad", "agent heading")),
+        "u": (
+            ("time", "agent"),
+            np.array(tr.u).reshape(-1, rec.n),
+            _attrs("m/s", "linear velocity over [t, t + dt)"),
+        ),
+        "omega": (
+            ("time", "agent"),
+            np.array(tr.omega).reshape(-1, rec.n),
+            _attrs("rad/s", "angular velocity over [t, t + dt)"),
+        ),
+        "mode": (
+            ("time", "agent"),
+            np.array(tr.mode, dtype=np.int8).reshape(-1, rec.n),
+            m_attr,
+        ),
+        "pair_distance": (("time", "pair"), dist, _attrs("m", "distance between two agents")),
+        "nearest_distance": (
+            ("time", "agent"),
+            nearest,
+            {"units": "m", "long_name": "distance to the nearest other agent"},
+        ),
+        "normalized_error": (
+            ("time",),
+            np.array(tr.normalized_error),
+            {"units": "1", "long_name": "E(t)/E(0), Eq. (6)"},
+        ),
+        "covered_fraction": (
+            ("time",),
+            np.array(tr.covered_fraction),
+            {"units": "1", "long_name": "fraction of D with Q >= C*"},
+        ),
+    }
+
+
+def _event_variables(rec: RunRecord) -> dict[str, Any]:
+    """The supervisor's activations and which agents it moved at once."""
+    tr = rec.trace
+    return {
+        "activation_time": (
+            ("activation",),
+            np.array(tr.activations, dtype=float),
+            _attrs("s", "time of a supervisor activation"),
+        ),
+        "jumped": (
+            ("time", "agent"),
+            np.array(tr.jumped, dtype=np.int8).reshape(-1, rec.n),
+            {
+                "units": "1",
+                "flag_values": np.array([0, 1], dtype=np.int8),
+                "flag_meanings": "driven jumped",
+                "long_name": "1 where a supervisor activation moved the agent at once since "
+                "the previous recorded instant",
+            },
+        ),
+    }
+
+
+def _map_variables(rec: RunRecord) -> dict[str, Any]:
+    """The coverage maps (snapshots, final level), the domain mask and the obstacles."""
+    su, g = rec.setup, rec.setup.grid
+    snaps = np.array(rec.trace.snapshots).reshape(-1, g.ny, g.nx)
+    return {
+        "coverage_snapshot": (
+            ("snapshot", "y", "x"),
+            snaps,
+            _attrs("1", "coverage level Q at snapshot_time"),
+        ),
+        "final_coverage": (
+            ("y", "x"),
+            rec.q_total.reshape(g.ny, g.nx),
+            _attrs("1", "coverage level Q at the final time"),
+        ),
+        "in_domain": (
+            ("y", "x"),
+            g.in_domain.astype(np.int8),
+            _attrs("1", "1 for cells of D outside every obstacle"),
+        ),
+        "obstacle_x": (("obstacle",), su.obstacles[:, 0], _attrs("m", "obstacle centre x")),
+        "obstacle_y": (("obstacle",), su.obstacles[:, 1], _attrs("m", "obstacle centre y")),
+        "obstacle_radius": (("obstacle",), su.obstacles[:, 2], _attrs("m", "obstacle radius")),
+        **_team_variables(su.team),
+    }
+
+
+def _coordinates(rec: RunRecord, pi: np.ndarray, pj: np.ndarray) -> dict[str, Any]:
+    """time (CF time axis), agent, pair, snapshot and grid coordinates."""
+    tr, g = rec.trace, rec.setup.grid
+    t_attr = {
+        "units": TIME_UNITS,
+        "calendar": "standard",
+        "long_name": "simulation time (the epoch stands for t = 0)",
+        "standard_name": "time",
+        "axis": "T",
+    }
+    return {
+        "time": (("time",), np.array(tr.time), t_attr),
+        "agent": (("agent",), np.arange(rec.n, dtype=np.int32), {"long_name": "agent index"}),
+        "pair_i": (("pair",), pi.astype(np.int32), {"long_name": "first agent of the pair"}),
+        "pair_j": (("pair",), pj.astype(np.int32), {"long_name": "second agent of the pair"}),
+        "snapshot_time": (
+            ("snapshot",),
+            np.array(tr.snapshot_time, dtype=float),
+            _attrs("s", "time of the coverage snapshot"),
+        ),
+        "x": (("x",), g.xs, _axis_attrs("x")),
+        "y": (("y",), g.ys, _axis_attrs("y")),
+    }
+
+
+def _run_attributes(rec: RunRecord) -> dict[str, Any]:
+    """The run's global attributes: scenario text and name, seed, completeness and the
+    numbers a reader needs without the scenario (C*, R, r, alpha, beta, dt, ...)."""
+    su = rec.setup
+    scn = su.scenario
+    return {
+        "title": f"anisocov run of scenario '{scn.name}'",
+        "history": f"anisocov {__version__}: scenario '{scn.name}', seed {int(su.seed)}",
+        "scenario": resolved_scenario_toml(scn, int(su.seed)),
+        "scenario_name": scn.name,
+        "seed": int(su.seed),
+        "complete": int(rec.complete),
+        "c_star": scn.coverage.c_star,
+        "sensing_radius": scn.sensing.radius,
+        "safety_radius": scn.avoidance.safety_radius,
+        "half_angle": scn.sensing.half_angle,
+        "beta": scn.beta,
+        "dt": scn.simulation.dt,
+        "cell": scn.domain.cell,
+        "domain_width": scn.domain.width,
+        "domain_height": scn.domain.height,
+        "k_av": su.gains.k_av,
+        "coverage_law": scn.coverage.law,
+        "coverage_memory": scn.coverage.memory,
+        "policy": su.policy,
+        "anisocov_version": __version__,
+        "Conventions": "CF-1.8",
+    }
 
 
 def _team_variables(team: Team) -> dict[str, Any]:

@@ -605,7 +605,7 @@ def bound_curve(bound: CoverageBound, fractions: ArrayLike) -> FloatArray:
 
 def _main(argv: list[str] | None = None) -> int:
     """`python -m anisocov.study.bound SCENARIO [--set k=v ...]`: the bound's numbers (Markdown)."""
-    from ..config.scenario import load_scenario
+    from ..config.loading import load_scenario
     from ..world.setup import build_setup
 
     p = argparse.ArgumentParser(prog="python -m anisocov.study.bound", description=_main.__doc__)

@@ -42,13 +42,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._version import __version__
-from ..config.scenario import (
-    Scenario,
-    ScenarioError,
-    load_scenario,
-    parse_override,
-    scenario_from_dict,
-)
+from ..config.loading import load_scenario, parse_override, scenario_from_dict
+from ..config.scenario import Scenario
+from ..config.sections import ScenarioError
 from ..config.sweep_spec import SweepError
 from ..io.sweep_store import RESULTS_DIR, _write_atomic, one_line
 from ..view import compare_plots

@@ -44,14 +44,14 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..config.scenario import (
-    ScenarioError,
+from ..config.loading import (
     apply_overrides,
     read_scenario_dict,
     scenario_from_dict,
     set_dotted,
     split_key,
 )
+from ..config.sections import ScenarioError
 from ..config.sweep_spec import SweepError, SweepSpec, check_run_count, load_sweep, parse_sweep
 from ..io.outdir import OutdirError, _lock_outdir
 from ..io.sweep_store import (

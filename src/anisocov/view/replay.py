@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..config.scenario import ScenarioError
+from ..config.sections import ScenarioError
 from ..model.geometry import FloatArray
 from .plotting import PARULA_ANCHORS, _grid_extent, _seconds, find_jumps
 

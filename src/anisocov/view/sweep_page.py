@@ -85,7 +85,7 @@ def _times_median(values: Any) -> float:
 def _bounds(plan: dict[str, Any], configs: list[int]) -> tuple[list[Any], str]:
     """The CoverageBound of each configuration's first seed (None where it cannot be had) and a
     note on what was not computed."""
-    from ..config.scenario import scenario_from_dict
+    from ..config.loading import scenario_from_dict
     from ..config.sweep_spec import parse_sweep
     from ..study.bound import bound_for
     from ..study.sweep import make_plan

@@ -14,7 +14,8 @@ import numpy as np
 
 from ..config.geojson import scenario_shapes
 from ..config.registry import SensorKind, sensor_kind
-from ..config.scenario import KernelChoice, Scenario, ScenarioError
+from ..config.scenario import Scenario
+from ..config.sections import KernelChoice, ScenarioError
 from ..model.avoidance import AvoidanceParams
 from ..model.control import ControlGains
 from ..model.coverage import Grid
