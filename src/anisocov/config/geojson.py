@@ -61,43 +61,10 @@ def _parts_and_vertices(gtype: str, coords: Any) -> tuple[int, int]:
     return len(polys), vertices
 
 
-def read_geojson(
-    path: str | Path, limits: Any = DEFAULT_LIMITS
-) -> tuple[Polygon | None, list[Polygon]]:
-    """(domain polygon or None, obstacle polygons) of a GeoJSON file (docs/shapes.md).
-
-    Accepted: a Polygon (the domain, its interior rings holes); a Feature or FeatureCollection
-    whose features carry `properties.role`: at most one "domain" feature (a Polygon) and any
-    number of "obstacle" or "building" features (Polygon or MultiPolygon, each part one
-    obstacle). A FeatureCollection of one feature without a role takes it as the domain.
-    Coordinates are metres in the scenario's frame (no map projection is applied).
-
-    Sized before it is read (`limits`: `InputLimits` or a scenario's `[limits]`): only a
-    regular file of at most max_geojson_bytes is read; nesting deeper than GEOJSON_MAX_DEPTH,
-    more than max_features polygons or more than max_vertices vertices are refused before
-    shapely builds anything."""
-    from shapely.geometry import MultiPolygon, shape
-
-    what = f"domain.geojson '{path}'"
-    try:
-        raw = read_bounded(
-            path, limits.max_geojson_bytes, f"{what}: file", "limits.max_geojson_bytes"
-        )
-    except InputError as err:
-        raise ShapeError(str(err)) from None
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ShapeError(f"{what}: cannot be read as GeoJSON ({err})") from None
-    except RecursionError:
-        data = None
-    if data is None or _too_deep(data, GEOJSON_MAX_DEPTH):
-        raise ShapeError(
-            f"{what}: arrays and objects nest deeper than {GEOJSON_MAX_DEPTH} levels; GeoJSON "
-            "needs 7"
-        )
-    if not isinstance(data, dict) or "type" not in data:
-        raise ShapeError(f"{what}: not a GeoJSON object (no 'type')")
+def _features(data: dict[str, Any], what: str, limits: Any) -> list[tuple[str, str, str, Any]]:
+    """The features of a parsed GeoJSON object as (where, role, geometry type, geometry),
+    each checked for its role and type, and counted (features, polygons, vertices) against
+    `limits` before shapely reads any of them."""
     kind = data["type"]
     if kind == "FeatureCollection":
         feats = data.get("features")
@@ -149,6 +116,47 @@ def read_geojson(
             f"{what} has {n_vertices:,} vertices; allowed: at most limits.max_vertices = "
             f"{limits.max_vertices:,} (simplify the polygons, or raise limits.max_vertices)"
         )
+    return checked
+
+
+def read_geojson(
+    path: str | Path, limits: Any = DEFAULT_LIMITS
+) -> tuple[Polygon | None, list[Polygon]]:
+    """(domain polygon or None, obstacle polygons) of a GeoJSON file (docs/shapes.md).
+
+    Accepted: a Polygon (the domain, its interior rings holes); a Feature or FeatureCollection
+    whose features carry `properties.role`: at most one "domain" feature (a Polygon) and any
+    number of "obstacle" or "building" features (Polygon or MultiPolygon, each part one
+    obstacle). A FeatureCollection of one feature without a role takes it as the domain.
+    Coordinates are metres in the scenario's frame (no map projection is applied).
+
+    Sized before it is read (`limits`: `InputLimits` or a scenario's `[limits]`): only a
+    regular file of at most max_geojson_bytes is read; nesting deeper than GEOJSON_MAX_DEPTH,
+    more than max_features polygons or more than max_vertices vertices are refused before
+    shapely builds anything."""
+    from shapely.geometry import MultiPolygon, shape
+
+    what = f"domain.geojson '{path}'"
+    try:
+        raw = read_bounded(
+            path, limits.max_geojson_bytes, f"{what}: file", "limits.max_geojson_bytes"
+        )
+    except InputError as err:
+        raise ShapeError(str(err)) from None
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ShapeError(f"{what}: cannot be read as GeoJSON ({err})") from None
+    except RecursionError:
+        data = None
+    if data is None or _too_deep(data, GEOJSON_MAX_DEPTH):
+        raise ShapeError(
+            f"{what}: arrays and objects nest deeper than {GEOJSON_MAX_DEPTH} levels; GeoJSON "
+            "needs 7"
+        )
+    if not isinstance(data, dict) or "type" not in data:
+        raise ShapeError(f"{what}: not a GeoJSON object (no 'type')")
+    checked = _features(data, what, limits)
     domain: Polygon | None = None
     obstacles: list[Polygon] = []
     for where, role, gtype, geom in checked:

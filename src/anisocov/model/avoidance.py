@@ -183,6 +183,35 @@ class PairAvoidance:
     H: FloatArray
 
 
+def _pair_arrays(
+    p_i: ArrayLike,
+    theta_i: ArrayLike,
+    p_j: ArrayLike,
+    params: AvoidanceParams,
+    radius_j: ArrayLike,
+    safety_radius: ArrayLike | None,
+    detection_radius: ArrayLike | None,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """`pair_avoidance`'s inputs as arrays over K pairs: p_i, p_j (K, 2); theta_i, rho_j, r
+    and R (K,), the last two defaulting to `params`."""
+    pi_ = np.atleast_2d(np.asarray(p_i, dtype=float))
+    pj_ = np.atleast_2d(np.asarray(p_j, dtype=float))
+    th = np.broadcast_to(np.asarray(theta_i, dtype=float), pi_.shape[:1])
+    rho = np.broadcast_to(np.asarray(radius_j, dtype=float), pi_.shape[:1])
+    rr = np.broadcast_to(
+        np.asarray(params.safety_radius if safety_radius is None else safety_radius, dtype=float),
+        pi_.shape[:1],
+    )
+    big_r = np.broadcast_to(
+        np.asarray(
+            params.detection_radius if detection_radius is None else detection_radius, dtype=float
+        ),
+        pi_.shape[:1],
+    )
+
+    return pi_, pj_, th, rho, rr, big_r
+
+
 def _distance_part(
     pij: FloatArray,
     dist_c: FloatArray,
@@ -239,22 +268,10 @@ def pair_avoidance(
     per pair (defaults to params.detection_radius; obstacles use a shorter one). A neighbour
     outside S_i gets sigma = 1, so A = 0 (Eq. (14) and the convention of SPEC §3).
     """
-    pi_ = np.atleast_2d(np.asarray(p_i, dtype=float))
-    pj_ = np.atleast_2d(np.asarray(p_j, dtype=float))
-    th = np.broadcast_to(np.asarray(theta_i, dtype=float), pi_.shape[:1])
-    rho = np.broadcast_to(np.asarray(radius_j, dtype=float), pi_.shape[:1])
-    rr = np.broadcast_to(
-        np.asarray(params.safety_radius if safety_radius is None else safety_radius, dtype=float),
-        pi_.shape[:1],
+    pi_, pj_, th, rho, rr, big_r = _pair_arrays(
+        p_i, theta_i, p_j, params, radius_j, safety_radius, detection_radius
     )
     a, b = params.half_angle, params.beta
-    big_r = np.broadcast_to(
-        np.asarray(
-            params.detection_radius if detection_radius is None else detection_radius, dtype=float
-        ),
-        pi_.shape[:1],
-    )
-
     pij = pi_ - pj_
     dist_c = np.hypot(pij[:, 0], pij[:, 1])  # no overflow of |p_ij|^2 for |p_ij| ~ 1e155
     dist_c2 = dist_c * dist_c
