@@ -1,13 +1,15 @@
-"""How long the figures of a run take: median of N wall times of each figure function of
-`anisocov.view.plotting` (built and written to PNG at the CLI's dpi) and of `save_figures`, on a
-saved paper run (600 s). Prints a Markdown table.
+"""How long the figures of a run take: median of N wall times of each `plot_*` figure function
+(built and written to PNG at the CLI's dpi) and of `save_figures`, on a saved paper run (600 s).
+Prints a Markdown table.
 
     python benchmarks/figure_timing.py                  # runs `anisocov run paper` once first
     python benchmarks/figure_timing.py RUN_DIR          # a saved run (its result.nc)
     python benchmarks/figure_timing.py --runs 9
 
-Only functions that every version of the module has are timed (`plot_*`, `save_figures`), so
-the same script measures before and after a change: run it at two commits, e.g. with
+Only functions that every version of the library has are timed (`plot_*`, `save_figures`,
+found in `anisocov.view.run_figures` and `.montage` since issue 25, in `anisocov.view.plotting`
+or `anisocov.plotting` before), so the same script measures before and after a change: run it
+at two commits, e.g. with
 `git worktree add --detach /tmp/old <commit>` and
 `PYTHONPATH=/tmp/old/src python benchmarks/figure_timing.py RUN_DIR` (the script of this
 commit, the library of the other).
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import importlib
 import os
 import platform
 import statistics
@@ -34,15 +37,34 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+FIGURE_MODULES = (
+    "anisocov.view.run_figures",
+    "anisocov.view.montage",
+    "anisocov.view.plotting",
+    "anisocov.plotting",
+)
+"""Where the figure functions are, newest layout first (the first module found that has one)."""
+
 FRESH = """
-import sys, time
-from anisocov.sim.result import load_result
-ds = load_result(sys.argv[1]).load()
+import importlib, sys, time
+import anisocov
+ds = anisocov.load_result(sys.argv[1]).load()
 t, c = time.perf_counter(), time.process_time()
-from anisocov import plotting
-plotting.save_figures(ds, sys.argv[2])
+importlib.import_module(sys.argv[3]).save_figures(ds, sys.argv[2])
 print(time.perf_counter() - t, time.process_time() - c)
 """
+
+
+def figure_function(name: str) -> Callable[..., Any]:
+    """The figure function `name` of this library's layout (FIGURE_MODULES)."""
+    for module in FIGURE_MODULES:
+        try:
+            found = importlib.import_module(module)
+        except ImportError:
+            continue
+        if hasattr(found, name):
+            return getattr(found, name)  # type: ignore[no-any-return]
+    raise SystemExit(f"no {name} in {', '.join(FIGURE_MODULES)}")
 
 
 def median_wall(fn: Callable[[], Any], runs: int) -> tuple[float, float]:
@@ -58,10 +80,11 @@ def median_wall(fn: Callable[[], Any], runs: int) -> tuple[float, float]:
 
 
 def fresh_save_figures(run_dir: Path, out: Path, runs: int) -> tuple[float, float]:
+    args = [str(run_dir), str(out), figure_function("save_figures").__module__]
     wall, cpu = [], []
     for _ in range(runs):
         res = subprocess.run(
-            [sys.executable, "-c", FRESH, str(run_dir), str(out)],
+            [sys.executable, "-c", FRESH, *args],
             check=True,
             capture_output=True,
             text=True,
@@ -79,8 +102,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--dpi", type=float, default=150, help="dpi of the PNGs (the CLI's: 150)")
     args = ap.parse_args(argv)
 
-    from anisocov.sim.result import load_result
-    from anisocov.view import plotting
+    from anisocov import load_result
 
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = args.run_dir
@@ -97,10 +119,10 @@ def main(argv: list[str] | None = None) -> None:
             if name == "priority" and "c_star" not in ds:
                 continue
             call = functools.partial(
-                getattr(plotting, f"plot_{name}"), ds, out / f"{name}.png", dpi=args.dpi
+                figure_function(f"plot_{name}"), ds, out / f"{name}.png", dpi=args.dpi
             )
             rows.append((f"`plot_{name}`", median_wall(call, args.runs)))
-        call = functools.partial(plotting.save_figures, ds, out, dpi=args.dpi)
+        call = functools.partial(figure_function("save_figures"), ds, out, dpi=args.dpi)
         rows.append(("`save_figures`", median_wall(call, args.runs)))
         rows.append(
             (

@@ -183,7 +183,7 @@ def main() -> None:
 
 
 def _plot_curve(curve: list[tuple[int, int, float]], path: Path) -> None:
-    from anisocov.view.plotting import Offscreen
+    from anisocov.view.drawing import Offscreen
 
     fig, ax = Offscreen.subplots(figsize=(6, 3.5))
     if curve:

@@ -245,7 +245,7 @@ def test_result_does_not_know_the_simulator() -> None:
 
 def test_no_library_module_chooses_the_matplotlib_backend() -> None:
     """A notebook keeps its backend: figures are drawn on Agg canvases of their own
-    (plotting.Offscreen), never by `matplotlib.use` (which the sweep report used to call)."""
+    (view.drawing.Offscreen), never by `matplotlib.use` (which the sweep report used to call)."""
     calls = []
     for path in SRC.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):

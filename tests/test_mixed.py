@@ -344,7 +344,8 @@ def test_k_av_above_the_pairwise_bound_makes_avoidance_dominate():
 
 
 def test_dataset_stores_each_agents_values_and_figures_draw_them():
-    from anisocov.view.plotting import _agent_sectors, coverage_montage_figure
+    from anisocov.view.drawing import agent_sectors
+    from anisocov.view.montage import coverage_montage_figure
 
     scn = load_scenario(
         "mixed",
@@ -356,7 +357,7 @@ def test_dataset_stores_each_agents_values_and_figures_draw_them():
     assert ds["agent_half_angle"].values.tolist() == [WIDE.half_angle] * 2 + [NARROW.half_angle] * 2
     assert ds["agent_k_u"].values.tolist() == [0.535, 0.535, 0.3, 0.3]
     assert ds["agent_group"].values.tolist() == [0, 0, 1, 1]
-    radii, _ = _agent_sectors(ds)
+    radii, _ = agent_sectors(ds)
     assert radii.tolist() == [4.0, 4.0, 9.0, 9.0]
     fig = coverage_montage_figure(ds)
     ax = fig.axes[0]

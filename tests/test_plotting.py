@@ -13,7 +13,7 @@ from PIL import Image, ImageSequence
 
 from anisocov.model.avoidance import AvoidanceParams
 from anisocov.model.sensing import Footprint
-from anisocov.view import plotting
+from anisocov.view import animation, drawing, model_figures, montage, run_figures
 
 DPI = 40
 C_STAR = 1.0
@@ -142,7 +142,7 @@ def _pixel(ax: Any, rgb: np.ndarray, x: float, y: float) -> np.ndarray:
 
 
 def test_colormap_runs_blue_to_yellow_and_clips_above_c_star() -> None:
-    cmap = plotting.coverage_colormap()
+    cmap = drawing.coverage_colormap()
     r0, g0, b0, _ = cmap(0.0)
     r1, g1, b1, _ = cmap(1.0)
     assert b0 > r0 + 0.2 and b0 > g0 + 0.2  # blue at Q = 0
@@ -154,14 +154,16 @@ def test_colormap_runs_blue_to_yellow_and_clips_above_c_star() -> None:
 
 
 def test_plot_sensing_writes_png(tmp_path: Path) -> None:
-    out = plotting.plot_sensing(Footprint(6.0, math.pi / 6), tmp_path / "fig2.png", 41, dpi=DPI)
+    out = model_figures.plot_sensing(
+        Footprint(6.0, math.pi / 6), tmp_path / "fig2.png", 41, dpi=DPI
+    )
     w, h = _png_size(out)
     assert 300 <= w <= 800 and 120 <= h <= 400
 
 
 def test_plot_avoidance_writes_png(tmp_path: Path) -> None:
     params = AvoidanceParams(6.0, 3.0, math.pi / 6, math.pi / 12)
-    out = plotting.plot_avoidance(params, tmp_path / "fig4.png", resolution=61, dpi=DPI)
+    out = model_figures.plot_avoidance(params, tmp_path / "fig4.png", resolution=61, dpi=DPI)
     w, h = _png_size(out)
     assert 300 <= w <= 800 and 120 <= h <= 400
 
@@ -169,7 +171,7 @@ def test_plot_avoidance_writes_png(tmp_path: Path) -> None:
 def test_avoidance_grid_matches_fig4_shape() -> None:
     """A = V near the axis, ~1 just outside r, 0 inside r, beyond R and outside the sector."""
     params = AvoidanceParams(6.0, 3.0, math.pi / 6, math.pi / 12)
-    xx, yy, aa = plotting.avoidance_grid(params, resolution=121)
+    xx, yy, aa = model_figures.avoidance_grid(params, resolution=121)
     assert xx.min() == -2.0 and xx.max() == 10.0 and yy.min() == -6.0 and yy.max() == 6.0
     assert np.all((aa >= 0.0) & (aa <= 1.0))
 
@@ -186,7 +188,7 @@ def test_avoidance_grid_matches_fig4_shape() -> None:
 
 
 def test_montage_has_one_panel_per_snapshot(ds: xr.Dataset) -> None:
-    fig = plotting.coverage_montage_figure(ds).figure
+    fig = montage.coverage_montage_figure(ds).figure
     panels = [ax for ax in fig.axes if ax.get_visible() and ax.get_images()]
     assert len(panels) == ds.sizes["snapshot"]
     assert panels[0].get_title().startswith("(a) t = 0 s")
@@ -195,12 +197,12 @@ def test_montage_has_one_panel_per_snapshot(ds: xr.Dataset) -> None:
 
 @pytest.mark.parametrize(("n", "shape"), [(1, (1, 1)), (4, (1, 4)), (6, (2, 3)), (15, (3, 5))])
 def test_montage_layout(n: int, shape: tuple[int, int]) -> None:
-    assert plotting._montage_shape(n) == shape
+    assert montage._montage_shape(n) == shape
 
 
 def test_montage_colours_follow_coverage_level(ds: xr.Dataset, tmp_path: Path) -> None:
     """Q >= C* is yellow, Q = 0 blue, cells outside D grey, in the written PNG."""
-    fig = plotting.coverage_montage_figure(ds).figure
+    fig = montage.coverage_montage_figure(ds).figure
     path = tmp_path / "montage.png"
     fig.savefig(path, dpi=fig.dpi)
     rgb = np.asarray(Image.open(path).convert("RGB"))
@@ -217,7 +219,7 @@ def test_montage_colours_follow_coverage_level(ds: xr.Dataset, tmp_path: Path) -
 
 
 def test_plot_coverage_montage_writes_png(ds: xr.Dataset, tmp_path: Path) -> None:
-    w, h = _png_size(plotting.plot_coverage_montage(ds, tmp_path / "m.png", dpi=DPI))
+    w, h = _png_size(montage.plot_coverage_montage(ds, tmp_path / "m.png", dpi=DPI))
     assert 200 <= w <= 1200 and 60 <= h <= 600
 
 
@@ -225,13 +227,13 @@ def test_plot_coverage_montage_writes_png(ds: xr.Dataset, tmp_path: Path) -> Non
 
 
 def test_plot_distances_and_error_write_png(ds: xr.Dataset, tmp_path: Path) -> None:
-    for fn in (plotting.plot_distances, plotting.plot_error):
+    for fn in (run_figures.plot_distances, run_figures.plot_error):
         w, h = _png_size(fn(ds, tmp_path / f"{fn.__name__}.png", dpi=DPI))
         assert 200 <= w <= 600 and 100 <= h <= 400
 
 
 def test_distances_figure_lines(ds: xr.Dataset) -> None:
-    ax = plotting.distances_figure(ds).axes[0]
+    ax = run_figures.distances_figure(ds).axes[0]
     labels = [str(line.get_label()) for line in ax.get_lines()]
     assert "Avoidance r" in labels and "Detection R" in labels
     assert sum(lab.startswith("$d_") for lab in labels) == ds.sizes["pair"]
@@ -242,13 +244,13 @@ def test_distances_figure_lines(ds: xr.Dataset) -> None:
 def test_distances_figure_single_agent() -> None:
     one = make_dataset(n_agents=1)
     assert one.sizes["pair"] == 0
-    ax = plotting.distances_figure(one).axes[0]
+    ax = run_figures.distances_figure(one).axes[0]
     assert [line.get_label() for line in ax.get_lines()] == ["Avoidance r", "Detection R"]
     assert any("no inter-agent" in txt.get_text() for txt in ax.texts)
 
 
 def test_error_figure_annotates_final_value(ds: xr.Dataset) -> None:
-    ax = plotting.error_figure(ds).axes[0]
+    ax = run_figures.error_figure(ds).axes[0]
     assert ax.get_ylim() == (0.0, 1.0)
     assert ax.get_title() == "Normalized coverage error"
     notes = [t.get_text() for t in ax.texts]
@@ -260,7 +262,7 @@ def test_error_figure_annotates_final_value(ds: xr.Dataset) -> None:
 
 
 def test_find_jumps_flags_only_the_teleport(ds: xr.Dataset) -> None:
-    jumps = plotting.find_jumps(ds)
+    jumps = drawing.find_jumps(ds)
     assert jumps.shape == (ds.sizes["time"] - 1, ds.sizes["agent"])
     assert list(zip(*np.nonzero(jumps), strict=True)) == [(JUMP_STEP - 1, 2)]
 
@@ -272,15 +274,15 @@ def test_find_jumps_uses_the_step_speed() -> None:
     u[:, 0] = 10.0  # agent 0 is fast: 2 x 10 m/s x 1 s is more than the ~5 m teleport
     u[JUMP_STEP - 1, 2] = 0.0  # the teleporting agent applies no speed on that step
     fast["u"] = (("time", "agent"), u)
-    assert list(zip(*np.nonzero(plotting.find_jumps(fast)), strict=True)) == [(JUMP_STEP - 1, 2)]
+    assert list(zip(*np.nonzero(drawing.find_jumps(fast)), strict=True)) == [(JUMP_STEP - 1, 2)]
     # a record that skips steps falls back to the agent's top speed
     sparse = fast.isel(time=slice(0, None, 2))
-    jumps = plotting.find_jumps(sparse)
+    jumps = drawing.find_jumps(sparse)
     assert jumps[:, 2].sum() == 1 and not jumps[:, :2].any()
 
 
 def test_trajectories_figure(ds: xr.Dataset, tmp_path: Path) -> None:
-    fig = plotting.trajectories_figure(ds).figure
+    fig = run_figures.trajectories_figure(ds).figure
     ax = next(a for a in fig.axes if a.get_images())
     dashed = [
         ln
@@ -292,12 +294,12 @@ def test_trajectories_figure(ds: xr.Dataset, tmp_path: Path) -> None:
     assert legend is not None
     labels = [t.get_text() for t in legend.get_texts()]
     assert {"agent 0", "agent 1", "agent 2", "start", "jump (waypoint)"} <= set(labels)
-    w, h = _png_size(plotting.plot_trajectories(ds, tmp_path / "traj.png", dpi=DPI))
+    w, h = _png_size(run_figures.plot_trajectories(ds, tmp_path / "traj.png", dpi=DPI))
     assert 200 <= w <= 600 and 150 <= h <= 500
 
 
 def test_save_figures_names(ds: xr.Dataset, tmp_path: Path) -> None:
-    paths = plotting.save_figures(ds, tmp_path / "out", dpi=DPI)
+    paths = run_figures.save_figures(ds, tmp_path / "out", dpi=DPI)
     assert [p.name for p in paths] == [
         "fig5_coverage.png",
         "fig6a_distances.png",
@@ -324,7 +326,7 @@ def _tick_labels(ax: Any) -> list[Any]:
 def test_montage_images_are_the_snapshots(ds: xr.Dataset) -> None:
     """Each panel is one raster image whose array is that snapshot's Q, NaN outside D; its
     sectors and markers are the agents at the recorded time nearest the snapshot."""
-    drawn = plotting.coverage_montage_figure(ds)
+    drawn = montage.coverage_montage_figure(ds)
     images = drawn.artists["images"]
     assert len(images) == ds.sizes["snapshot"]
     inside = _inside(ds)
@@ -352,7 +354,7 @@ def test_montage_fixed_layout_keeps_every_text_inside(shape: tuple[int, int, int
     n_snap, ny, nx = shape
     base = make_dataset(n_snap=n_snap)
     small = base.isel(y=slice(0, ny // 2 + 1), x=slice(0, nx // 2 + 1)) if ny != nx else base
-    drawn = plotting.coverage_montage_figure(small)
+    drawn = montage.coverage_montage_figure(small)
     fig = drawn.figure
     assert fig.get_layout_engine() is None or type(fig.get_layout_engine()).__name__ == (
         "PlaceHolderLayoutEngine"
@@ -383,7 +385,7 @@ def test_single_panel_layout_keeps_texts_inside_and_legend_clear(name: str, n_ag
     """The one-panel figures are placed by measuring their texts: every text lies in the
     figure, the legend (right of the axes) and the colour bar overlap neither the axes nor
     its tick labels."""
-    drawn = getattr(plotting, f"{name}_figure")(make_dataset(n_agents=n_agents))
+    drawn = getattr(run_figures, f"{name}_figure")(make_dataset(n_agents=n_agents))
     fig, ax = drawn.figure, drawn.axes[0]
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
@@ -408,7 +410,7 @@ def test_single_panel_layout_keeps_texts_inside_and_legend_clear(name: str, n_ag
 
 
 def test_distance_lines_are_the_pair_distances(ds: xr.Dataset) -> None:
-    drawn = plotting.distances_figure(ds)
+    drawn = run_figures.distances_figure(ds)
     pairs = drawn.artists["pairs"]
     assert len(pairs) == ds.sizes["pair"]
     for k, line in enumerate(pairs):
@@ -421,7 +423,7 @@ def test_distance_lines_are_the_pair_distances(ds: xr.Dataset) -> None:
 
 
 def test_error_line_is_the_normalised_error(ds: xr.Dataset) -> None:
-    drawn = plotting.error_figure(ds)
+    drawn = run_figures.error_figure(ds)
     (line,) = drawn.artists["error"]
     np.testing.assert_array_equal(line.get_xdata(), ds["time"].values)
     np.testing.assert_array_equal(line.get_ydata(), ds["normalized_error"].values)
@@ -433,7 +435,7 @@ def test_error_line_is_the_normalised_error(ds: xr.Dataset) -> None:
 def test_trajectory_paths_are_the_poses(ds: xr.Dataset) -> None:
     """Each agent's solid pieces, end to end, are its recorded poses; the one jump is one
     dashed segment between the poses either side of it."""
-    drawn = plotting.trajectories_figure(ds)
+    drawn = run_figures.trajectories_figure(ds)
     pieces: dict[str, list[Any]] = {}
     for line in drawn.artists["paths"]:
         pieces.setdefault(str(line.get_color()), []).append(line)
@@ -457,7 +459,7 @@ def test_trajectories_backdrop_is_light_grey_under_strong_paths(ds: xr.Dataset) 
     inside D), unlike the Fig. 5 colours the paths used to lie on."""
     from matplotlib.colors import to_rgb
 
-    drawn = plotting.trajectories_figure(ds)
+    drawn = run_figures.trajectories_figure(ds)
     (image,) = drawn.artists["images"]
     arr = np.ma.filled(image.get_array(), np.nan)
     inside = _inside(ds)
@@ -491,7 +493,11 @@ def test_figures_draw_on_a_given_axes_and_leave_pyplot_alone(ds: xr.Dataset) -> 
     try:
         for ax, fn in zip(
             axes,
-            (plotting.distances_figure, plotting.error_figure, plotting.trajectories_figure),
+            (
+                run_figures.distances_figure,
+                run_figures.error_figure,
+                run_figures.trajectories_figure,
+            ),
             strict=True,
         ):
             drawn = fn(ds, ax=ax)
@@ -500,7 +506,7 @@ def test_figures_draw_on_a_given_axes_and_leave_pyplot_alone(ds: xr.Dataset) -> 
                 for artist in artists:
                     owner = getattr(artist, "axes", None) or getattr(artist, "ax", None)
                     assert owner in drawn.axes, (fn.__name__, artist)
-        (line,) = plotting.error_figure(ds, ax=axes[1]).artists["error"]
+        (line,) = run_figures.error_figure(ds, ax=axes[1]).artists["error"]
         assert line in axes[1].lines
         np.testing.assert_array_equal(line.get_ydata(), ds["normalized_error"].values)
         assert plt.get_fignums() == before and plt.gcf() is current
@@ -517,14 +523,14 @@ def test_multi_panel_figures_fill_a_given_figure(ds: xr.Dataset) -> None:
 
     fig = Figure(figsize=(12, 8))
     left, right = fig.subfigures(1, 2)
-    drawn = plotting.coverage_montage_figure(ds, fig=left)
+    drawn = montage.coverage_montage_figure(ds, fig=left)
     assert drawn.figure is left and all(ax.figure is left for ax in drawn.axes)
     inside = _inside(ds)
     last = np.ma.filled(drawn.artists["images"][-1].get_array(), np.nan)
     np.testing.assert_array_equal(last[inside], ds["coverage_snapshot"].values[-1][inside])
     c_star = np.where(np.arange(ds.sizes["x"])[None, :] < 10, 0.5, 1.0) * np.ones((30, 1))
     prio = ds.assign(c_star=(("y", "x"), c_star))
-    drawn = plotting.priority_figure(prio, fig=right)
+    drawn = run_figures.priority_figure(prio, fig=right)
     assert drawn.figure is right and left.axes[0].figure is not right
     target, fraction = (np.ma.filled(im.get_array(), np.nan) for im in drawn.artists["images"])
     np.testing.assert_array_equal(target[inside], c_star[inside])
@@ -534,11 +540,11 @@ def test_multi_panel_figures_fill_a_given_figure(ds: xr.Dataset) -> None:
 
     other = Figure()
     fp = Footprint(SENSING_R, ALPHA)
-    sensing = plotting.sensing_figure(fp, resolution=21, fig=other)
+    sensing = model_figures.sensing_figure(fp, resolution=21, fig=other)
     assert sensing.figure is other and len(other.axes) == 3  # surface, top view, colour bar
     params = AvoidanceParams(6.0, 3.0, math.pi / 6, math.pi / 12)
-    avoid = plotting.avoidance_figure(params, resolution=21, fig=Figure())
-    aa = plotting.avoidance_grid(params, resolution=21)[2]
+    avoid = model_figures.avoidance_figure(params, resolution=21, fig=Figure())
+    aa = model_figures.avoidance_grid(params, resolution=21)[2]
     np.testing.assert_array_equal(avoid.artists["mesh"][0].get_array().reshape(aa.shape), aa)
 
 
@@ -547,10 +553,10 @@ def test_figure_functions_without_axes_open_no_pyplot_figure(ds: xr.Dataset) -> 
 
     before = plt.get_fignums()
     for fn in (
-        plotting.coverage_montage_figure,
-        plotting.distances_figure,
-        plotting.error_figure,
-        plotting.trajectories_figure,
+        montage.coverage_montage_figure,
+        run_figures.distances_figure,
+        run_figures.error_figure,
+        run_figures.trajectories_figure,
     ):
         assert fn(ds).figure.canvas.get_default_filetype() == "png"
     assert plt.get_fignums() == before
@@ -566,7 +572,7 @@ def _gif_frames(path: Path) -> int:
 
 
 def test_animate_from_snapshots(ds: xr.Dataset, tmp_path: Path) -> None:
-    written = plotting.animate(ds, tmp_path / "cov.gif", fps=5, max_frames=5, dpi=30)
+    written = animation.animate(ds, tmp_path / "cov.gif", fps=5, max_frames=5, dpi=30)
     assert written[0] == tmp_path / "cov.gif"
     assert all(p.suffix in (".gif", ".mp4") for p in written)
     assert _gif_frames(written[0]) > 1
@@ -577,15 +583,15 @@ def test_animate_uses_coverage_frames(ds: xr.Dataset, tmp_path: Path) -> None:
     with_frames = ds.assign(
         coverage_frames=(("frame", "y", "x"), frames),
     ).assign_coords(frame_time=("frame", np.array([0.0, 20.0, 40.0])))
-    ft, levels, captions = plotting._animation_frames(with_frames, max_frames=10)
+    ft, levels, captions = animation._animation_frames(with_frames, max_frames=10)
     assert list(ft) == [0.0, 20.0, 40.0] and float(levels[2].max()) == 1.0
     assert captions == ["", "", ""]
-    written = plotting.animate(with_frames, tmp_path / "f.gif", fps=5, max_frames=10, dpi=30)
+    written = animation.animate(with_frames, tmp_path / "f.gif", fps=5, max_frames=10, dpi=30)
     assert _gif_frames(written[0]) == 3
 
 
 def test_animation_snapshot_nearest_before(ds: xr.Dataset) -> None:
-    ft, levels, captions = plotting._animation_frames(ds, max_frames=50)
+    ft, levels, captions = animation._animation_frames(ds, max_frames=50)
     snap_t = ds["snapshot_time"].values
     for t, q, cap in zip(ft, levels, captions, strict=True):
         k = int(np.searchsorted(snap_t, t + 1e-9, side="right")) - 1
@@ -601,24 +607,24 @@ def test_figures_from_netcdf_round_trip(ds: xr.Dataset, tmp_path: Path) -> None:
     nc = tmp_path / "result.nc"
     ds.to_netcdf(nc)
     with xr.open_dataset(nc) as back:
-        paths = plotting.save_figures(back, tmp_path / "nc", dpi=DPI)
+        paths = run_figures.save_figures(back, tmp_path / "nc", dpi=DPI)
     assert all(p.stat().st_size > 1000 for p in paths)
 
 
 def test_figures_with_one_agent_no_snapshots_no_activations(tmp_path: Path) -> None:
     bare = make_dataset(n_agents=1, n_snap=0).isel(activation=slice(0, 0))
     assert bare.sizes["snapshot"] == 0 and bare.sizes["activation"] == 0
-    paths = plotting.save_figures(bare, tmp_path, dpi=DPI)
+    paths = run_figures.save_figures(bare, tmp_path, dpi=DPI)
     assert all(p.stat().st_size > 1000 for p in paths)
-    written = plotting.animate(bare, tmp_path / "a.gif", fps=5, max_frames=3, dpi=30)
+    written = animation.animate(bare, tmp_path / "a.gif", fps=5, max_frames=3, dpi=30)
     assert _gif_frames(written[0]) == 3
 
 
 def test_timedelta_times_are_read_as_seconds(ds: xr.Dataset) -> None:
     td = ds.assign_coords(time=("time", (ds["time"].values * 1e9).astype("timedelta64[ns]")))
-    ax = plotting.error_figure(td).axes[0]
+    ax = run_figures.error_figure(td).axes[0]
     assert ax.get_xlim() == (0.0, 49.0)
-    assert not plotting.find_jumps(td)[:, :2].any()
+    assert not drawing.find_jumps(td)[:, :2].any()
 
 
 def test_result_nc_opened_by_plain_xarray_plots_in_seconds(tmp_path: Path) -> None:
@@ -630,24 +636,25 @@ def test_result_nc_opened_by_plain_xarray_plots_in_seconds(tmp_path: Path) -> No
     res.save(tmp_path / "r")
     with xr.open_dataset(tmp_path / "r" / "result.nc") as plain:
         assert plain["time"].dtype.kind == "M"  # decoded to dates
-        ax = plotting.error_figure(plain).axes[0]
+        ax = run_figures.error_figure(plain).axes[0]
         assert ax.get_xlim() == (0.0, 4.0)
 
 
-def test_importing_plotting_does_not_import_matplotlib() -> None:
+def test_importing_the_figure_modules_does_not_import_matplotlib() -> None:
     import subprocess
     import sys
 
-    code = "import sys, anisocov.view.plotting; print('matplotlib' in sys.modules)"
+    modules = "drawing, run_figures, montage, model_figures, animation, compare_plots"
+    code = f"import sys; from anisocov.view import {modules}; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
 
 def test_bad_arguments_are_rejected(ds: xr.Dataset, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="resolution"):
-        plotting.sensing_figure(Footprint(6.0, math.pi / 6), resolution=3)
+        model_figures.sensing_figure(Footprint(6.0, math.pi / 6), resolution=3)
     with pytest.raises(ValueError, match="max_frames"):
-        plotting.animate(ds, tmp_path / "x.gif", max_frames=0)
+        animation.animate(ds, tmp_path / "x.gif", max_frames=0)
 
 
 def test_stored_jumps_match_the_inferred_ones() -> None:
@@ -658,5 +665,5 @@ def test_stored_jumps_match_the_inferred_ones() -> None:
 
     ds = Simulation(load_scenario("paper", ["simulation.duration=120"])).run().dataset
     assert ds.sizes["activation"] >= 1 and int(ds["jumped"].sum()) >= 1
-    inferred = plotting.find_jumps(ds.drop_vars("jumped"))
-    np.testing.assert_array_equal(plotting.find_jumps(ds), inferred)
+    inferred = drawing.find_jumps(ds.drop_vars("jumped"))
+    np.testing.assert_array_equal(drawing.find_jumps(ds), inferred)

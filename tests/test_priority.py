@@ -27,7 +27,7 @@ from anisocov.model.sensing import Footprint
 from anisocov.sim.engine import NumbaEngine, NumpyEngine
 from anisocov.sim.simulation import Simulation
 from anisocov.study.bound import CoverageBound, bound_for, deposit_profile, deposit_rate, team_bound
-from anisocov.view.plotting import _seconds
+from anisocov.view.drawing import seconds
 from anisocov.world.priority import preset_map, resample, target_map
 from anisocov.world.setup import build_setup
 
@@ -374,7 +374,7 @@ def test_uniform_map_runs_exactly_like_no_map():
 
 
 def test_run_with_a_map_records_it_and_draws_it(tmp_path):
-    from anisocov.view.plotting import save_figures
+    from anisocov.view.run_figures import save_figures
 
     scn = _scn(HOT, "simulation.duration=30")
     sim = Simulation(scn)
@@ -484,7 +484,7 @@ def test_bound_is_never_beaten_by_runs_with_a_priority_map():
         ds = sim.run().dataset
         b = bound_for(sim.setup)
         assert b.targets and b.c_star == pytest.approx(float(sim.setup.c_star_map.max()))
-        t = _seconds(ds["time"])
+        t = seconds(ds["time"])
         tk, lb = _first_times(t, ds["covered_fraction"].values, b)
         assert tk.size > 10
         assert np.all(tk >= lb), (tk[tk < lb], lb[tk < lb])

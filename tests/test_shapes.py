@@ -39,7 +39,7 @@ from anisocov.model.supervisor import _valid_positions
 from anisocov.sim.checkpoint import decode_checkpoint, encode_checkpoint
 from anisocov.sim.perception import perceive
 from anisocov.sim.simulation import Simulation, build_setup
-from anisocov.view.plotting import dataset_rings
+from anisocov.view.drawing import dataset_rings
 
 L_SHAPE = [[0, 0], [15, 0], [15, 7], [7, 7], [7, 15], [0, 15]]  # area 15*7 + 7*8 = 161 m^2
 RACK = [[2, 2], [4, 2], [4, 3], [2, 3]]  # 2 m^2

@@ -459,7 +459,7 @@ def test_replay_draws_each_agents_own_sector_and_the_polygon_walls(tmp_path: Pat
     on the page (issue 13 datasets)."""
     from anisocov import load_scenario
     from anisocov.sim.simulation import Simulation
-    from anisocov.view.plotting import dataset_rings
+    from anisocov.view.drawing import dataset_rings
 
     ds = Simulation(load_scenario("mixed", ["simulation.duration=2"]), 0).run().dataset
     data = view.replay_data(ds)

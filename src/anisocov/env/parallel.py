@@ -437,7 +437,7 @@ class CoverageEnv(ParallelEnv):
         """(H, W, 3) uint8: the current Q with the agents and their sectors (rgb_array)."""
         if self.render_mode is None:
             return None
-        from ..view.plotting import render_state
+        from ..view.montage import render_state
 
         sim = self._require()
         if self._dataset is None:

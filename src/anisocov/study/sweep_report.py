@@ -10,7 +10,7 @@ or unreadable) and writes into DIR/report/:
 - min_distance.png: minimum pair distance of every run per configuration, with r;
 - report.md: one table row per configuration, the figures, and the failed runs.
 
-matplotlib is imported lazily (Agg), as in plotting.py.
+matplotlib is imported lazily, on Agg canvases of their own (`view.drawing.Offscreen`).
 """
 
 from __future__ import annotations
@@ -23,20 +23,14 @@ import numpy as np
 from ..config.sweep_spec import SweepError
 from ..io.atomic import write_text_atomic
 from ..io.sweep_store import describe_configuration, load_sweep_dir
+from ..view.drawing import Offscreen
 
 REPORT_DIR = "report"
 LEVELS = (("0.9", "90 %"), ("0.99", "99 %"))
 
 
-def _pyplot() -> Any:
-    """Figures on Agg canvases of their own (`plotting.Offscreen`): no `matplotlib.use`."""
-    from ..view.plotting import Offscreen
-
-    return Offscreen
-
-
 def _colors(n: int) -> list[Any]:
-    plt = _pyplot()
+    plt = Offscreen
     cmap = plt.get_cmap("tab10" if n <= 10 else "tab20")
     return [cmap(i % cmap.N) for i in range(n)]
 
@@ -88,7 +82,7 @@ def _col(table: Any, name: str) -> Any:
 
 
 def _bands(plan: dict[str, Any], table: Any, curves: Any, labels: list[str], path: Path) -> Path:
-    plt = _pyplot()
+    plt = Offscreen
     fig, ax = plt.subplots(figsize=(7.5, 4.2), layout="constrained")
     styles = _styles(plan)
     config_of = dict(zip(table["run_id"], table["config"], strict=True))
@@ -123,7 +117,7 @@ def _bands(plan: dict[str, Any], table: Any, curves: Any, labels: list[str], pat
 
 
 def _times(plan: dict[str, Any], table: Any, path: Path) -> Path:
-    plt = _pyplot()
+    plt = Offscreen
     keys: list[str] = plan["keys"]
     configs: list[dict[str, Any]] = plan["configurations"]
     axes_keys = keys or [""]
@@ -199,7 +193,7 @@ def _times(plan: dict[str, Any], table: Any, path: Path) -> Path:
 
 
 def _min_distance(plan: dict[str, Any], table: Any, labels: list[str], path: Path) -> Path:
-    plt = _pyplot()
+    plt = Offscreen
     fig, ax = plt.subplots(figsize=(max(5.0, 1.1 * len(labels) + 2.0), 4.2), layout="constrained")
     colors = [c for c, _ in _styles(plan)]
     rng = np.random.default_rng(0)  # jitter of the dots only

@@ -9,7 +9,7 @@
 
 Every plot function takes `ax=` (a new pyplot figure when None) and returns the artists it
 drew; given an `ax` it draws there and touches nothing else of pyplot. matplotlib is imported
-lazily; `write_figures` draws on off-screen figures (`plotting.Offscreen`), no `matplotlib.use`.
+lazily; `write_figures` draws on off-screen figures (`drawing.Offscreen`), no `matplotlib.use`.
 """
 
 from __future__ import annotations
@@ -22,19 +22,20 @@ from typing import Any
 import numpy as np
 
 from ..model.geometry import FloatArray
+from .drawing import (
+    Offscreen,
+    backdrop_colormap,
+    draw_level,
+    draw_obstacles,
+    draw_paths,
+    finish_map_axes,
+)
 
 FIG_BANDS = "compare_covered_fraction.png"
 FIG_ETA = "compare_eta.png"
 FIG_TRAJECTORIES = "compare_trajectories.png"
 
 FRACTION_STYLE = {0.5: ("o", "tab:blue"), 0.9: ("s", "tab:orange"), 0.99: ("^", "tab:green")}
-
-
-def _pyplot() -> Any:
-    """Figures on Agg canvases of their own (`plotting.Offscreen`): no `matplotlib.use`."""
-    from .plotting import Offscreen
-
-    return Offscreen
 
 
 def _axes(ax: Any, size: tuple[float, float]) -> Any:
@@ -49,7 +50,7 @@ def _axes(ax: Any, size: tuple[float, float]) -> Any:
 
 def policy_colors(policies: Sequence[str]) -> dict[str, Any]:
     """A fixed colour per policy, in the order given (tab10)."""
-    cmap = _pyplot().get_cmap("tab10")
+    cmap = Offscreen.get_cmap("tab10")
     return {p: cmap(k % 10) for k, p in enumerate(policies)}
 
 
@@ -181,23 +182,15 @@ def plot_eta(
 def plot_trajectory(ds: Any, title: str | None = None, ax: Any = None) -> list[Any]:
     """One run's agent paths (solid, broken at supervisor jumps) over its final coverage level
     in light greys, obstacles outlined, start (circle) and end (triangle along the final
-    heading): the backdrop and the paths of `plotting.trajectories_figure`, smaller. The first
-    artist is the backdrop image (its array Q, NaN outside D)."""
-    from .plotting import (
-        _draw_level,
-        _draw_obstacles,
-        _finish_map_axes,
-        backdrop_colormap,
-        draw_paths,
-    )
-
+    heading): the backdrop and the paths of `run_figures.trajectories_figure`, smaller. The
+    first artist is the backdrop image (its array Q, NaN outside D)."""
     ax = _axes(ax, (5.0, 5.0))
     levels = ds["final_coverage"].values
-    artists: list[Any] = [_draw_level(ax, ds, levels, cmap=backdrop_colormap())]
-    artists += _draw_obstacles(ax, ds)
+    artists: list[Any] = [draw_level(ax, ds, levels, cmap=backdrop_colormap())]
+    artists += draw_obstacles(ax, ds)
     for drawn in draw_paths(ax, ds, linewidth=1.1, marker_size=5.0, labels=False).values():
         artists += drawn
-    _finish_map_axes(ax, ds)
+    finish_map_axes(ax, ds)
     ax.set_xticks([])
     ax.set_yticks([])
     if title:
@@ -218,7 +211,7 @@ def _save(fig: Any, path: Path) -> Path:
     from ..io.sweep_store import _write_atomic
 
     _write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    _pyplot().close(fig)
+    Offscreen.close(fig)
     return path
 
 
@@ -239,7 +232,7 @@ def write_figures(
     CoverageBound (may be empty); datasets: policy -> the dataset of its run of `seed`, or the
     error of that failed run; fractions: the f of the eta_<f> columns; policy_key: the runs'
     policy column."""
-    plt = _pyplot()
+    plt = Offscreen
     colors = policy_colors(policies)
     ok = runs[runs["status"] == "ok"]
     bands = {

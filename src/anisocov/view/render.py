@@ -6,16 +6,16 @@ xarray and matplotlib imported, the result written, four figures drawn: about as
 paper's 600 s simulation itself. So `anisocov run` starts an `OutputWorker` first thing, before
 its own imports, and keeps only the simulation (numba, NumPy) for itself. The worker is a fresh
 Python process (``python -m anisocov.view.render``) that imports xarray, netCDF4, matplotlib and
-`plotting` on the second core while the run imports and sets up. It first tries the output
-directory with the run's initial record (`result.probe_problem`, what the run itself did
-before), then waits. Given the final record, it builds the dataset and writes result.nc and
-summary.json (`RunResult.save`: the same code as in the run, so the same bytes), answers with
-the summary, and draws the figures: the Fig. 5 montage itself (half of the drawing) while a
-forked copy of itself (`os.fork`: warm already, nothing to import) draws the others on the
-other core, which the run, now only waiting, leaves free. The run itself therefore never
+the run's figures (`run_figures`) on the second core while the run imports and sets up. It first
+tries the output directory with the run's initial record (`result.probe_problem`, what the run
+itself did before), then waits. Given the final record, it builds the dataset and writes
+result.nc and summary.json (`RunResult.save`: the same code as in the run, so the same bytes),
+answers with the summary, and draws the figures: the Fig. 5 montage itself (half of the drawing)
+while a forked copy of itself (`os.fork`: warm already, nothing to import) draws the others on
+the other core, which the run, now only waiting, leaves free. The run itself therefore never
 imports xarray or matplotlib (tests/test_render.py checks it).
 
-The PNGs are those `plotting.save_figures` draws, pixel for pixel, and result.nc and
+The PNGs are those `run_figures.save_figures` draws, pixel for pixel, and result.nc and
 summary.json are those the run writes itself (tests/test_render.py). Nothing is lost when the
 worker cannot help: a worker that failed to start, died or reported an error leaves its part to
 the calling process, which then builds the result and draws as before (a genuine error then
@@ -307,7 +307,7 @@ class OutputWorker:
 # ------------------------------------------------------------------------------ the worker's side
 
 
-def _warm(plotting: Any) -> None:
+def _warm() -> None:
     """Import what writing and drawing need (matplotlib's lazily loaded parts, netCDF4 and
     xarray's NetCDF backend: a tiny file written and read), and draw a small figure with text
     and an image into memory, so fonts and Agg are loaded."""
@@ -321,12 +321,14 @@ def _warm(plotting: Any) -> None:
     import xarray as xr
     from matplotlib import colormaps
 
+    from .drawing import new_figure
+
     with tempfile.TemporaryDirectory(prefix="anisocov-warm-") as tmp:
         path = Path(tmp) / "warm.nc"
         xr.Dataset({"q": (("x",), np.zeros(2))}).to_netcdf(path, engine="netcdf4")
         with xr.open_dataset(path, engine="netcdf4") as ds:
             ds.load()
-    fig = plotting._new_figure(1.0, 1.0, layout="none")
+    fig = new_figure(1.0, 1.0, layout="none")
     ax = fig.add_subplot()
     ax.imshow(np.zeros((2, 2)), cmap=colormaps["viridis"])
     ax.add_patch(matplotlib.patches.Polygon([[0, 0], [1, 0], [0, 1]]))
@@ -335,19 +337,20 @@ def _warm(plotting: Any) -> None:
     fig.savefig(io.BytesIO(), format="png", dpi=20)
 
 
-def _draw(plotting: Any, ds: Any, out: Path, names: list[str], dpi: float) -> list[str]:
-    """Draw the figures `names` of `ds` into `out`: `OWN_FIGURES` here while a forked copy of
+def _draw(figures: Any, ds: Any, out: Path, names: list[str], dpi: float) -> list[str]:
+    """Draw the figures `names` of `ds` into `out` with `figures.save_figure` (the module
+    `run_figures`, or a stand-in): `OWN_FIGURES` here while a forked copy of
     this process draws the others (on Linux, `_can_fork`; what it could not draw is drawn here
     after all). The paths in the order of `names`."""
     theirs = [f for f in names if f not in OWN_FIGURES] if _can_fork() else []
-    child = _fork(plotting, ds, out, theirs, dpi) if theirs else None
+    child = _fork(figures, ds, out, theirs, dpi) if theirs else None
     if child is None:
         theirs = []
-    paths = {f: str(plotting.save_figure(ds, f, out, dpi=dpi)) for f in names if f not in theirs}
+    paths = {f: str(figures.save_figure(ds, f, out, dpi=dpi)) for f in names if f not in theirs}
     if child is not None:
         drawn = _reap(*child)
         if drawn is None or len(drawn) != len(theirs):
-            drawn = [str(plotting.save_figure(ds, f, out, dpi=dpi)) for f in theirs]
+            drawn = [str(figures.save_figure(ds, f, out, dpi=dpi)) for f in theirs]
         paths |= dict(zip(theirs, drawn, strict=True))
     return [paths[f] for f in names]
 
@@ -358,9 +361,7 @@ def _can_fork() -> bool:
     return sys.platform.startswith("linux") and hasattr(os, "fork")
 
 
-def _fork(
-    plotting: Any, ds: Any, out: Path, names: list[str], dpi: float
-) -> tuple[int, int] | None:
+def _fork(figures: Any, ds: Any, out: Path, names: list[str], dpi: float) -> tuple[int, int] | None:
     """A forked copy of this process drawing `names`: (its pid, the pipe it answers on), or
     None when it could not be forked."""
     r, w = os.pipe()
@@ -374,7 +375,7 @@ def _fork(
         code = 1
         try:
             os.close(r)
-            _put(w, ("paths", [str(plotting.save_figure(ds, f, out, dpi=dpi)) for f in names]))
+            _put(w, ("paths", [str(figures.save_figure(ds, f, out, dpi=dpi)) for f in names]))
             code = 0
         finally:
             os._exit(code)
@@ -402,9 +403,9 @@ def _serve(recv: int, send: int) -> int:
         if name not in sys.modules:  # (the import system's documented rule; typeshed's
             sys.modules[name] = None  # type: ignore[assignment]  # mapping holds modules)
     from ..sim.result import RunResult, probe_problem
-    from . import plotting
+    from . import run_figures
 
-    _warm(plotting)
+    _warm()
     _put(send, ("ready",))
     while (msg := _get(recv)) is not None:
         try:
@@ -414,9 +415,9 @@ def _serve(recv: int, send: int) -> int:
             out, dpi = Path(msg[2]), float(msg[3])
             result = RunResult.from_record(unpack_record(msg[1]))
             paths = result.save(out)
-            names = plotting.figure_names(result.dataset)
+            names = run_figures.figure_names(result.dataset)
             _put(send, ("written", [str(p) for p in paths], result.summary, names))
-            drawn = _draw(plotting, result.dataset, out, names, dpi)
+            drawn = _draw(run_figures, result.dataset, out, names, dpi)
         except Exception as err:  # reported; the run does this part itself
             _put(send, ("error", f"{type(err).__name__}: {err}"))
             continue

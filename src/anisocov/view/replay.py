@@ -1,6 +1,6 @@
 """`anisocov view DIR`: a self-contained HTML replay of a saved run (issue 15; docs/view.md).
 
-Two layers, as in plotting.py:
+Two layers, as in the figures (drawing.py):
 
 - data preparation (NumPy only, unit-tested): `quantise` / `dequantise` of the coverage level,
   `sector_outline` (forward and rear sectors), `replay_data` (the instants, poses, modes, jumps
@@ -30,7 +30,7 @@ import numpy as np
 
 from ..config.scenario import ScenarioError
 from ..model.geometry import FloatArray
-from .plotting import PARULA_ANCHORS, _grid_extent, _seconds, find_jumps
+from .drawing import PARULA_ANCHORS, find_jumps, grid_extent, seconds
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -88,7 +88,7 @@ class ViewError(ScenarioError):
 
 def palette(n: int = 256) -> list[str]:
     """n hex colours of the Fig. 5 map (blue Q = 0 to yellow Q = C*), the parula-like anchors
-    of plotting.PARULA_ANCHORS interpolated linearly at equal spacing."""
+    of drawing.PARULA_ANCHORS interpolated linearly at equal spacing."""
     anchors = np.asarray(PARULA_ANCHORS, dtype=float)
     pos = np.linspace(0.0, 1.0, anchors.shape[0])
     x = np.linspace(0.0, 1.0, n)
@@ -187,7 +187,7 @@ class ReplayData:
     agent, x0, y0, x1, y1 (every supervisor jump of the record: from, to); frame_times (F,),
     frame_kinds (F,) 'snapshot' / 'frame' / 'final', frame_codes (F, ny, nx) uint8
     (`quantise`); extent (x0, x1, y0, y1) of the grid; activation_times (A,); obstacles (M, 3)
-    circles; rings: polygon rings ((n, 2) each, `plotting.dataset_rings`) with ring_roles (0
+    circles; rings: polygon rings ((n, 2) each, `drawing.dataset_rings`) with ring_roles (0
     domain boundary, 1 hole, 2 obstacle); c_star, radius R, half_angle alpha, safety_radius r
     (the scenario's); radii, half_angles (N,): each agent's own R_i, alpha_i (a mixed team);
     title; thinned: what was left out to keep the page under its size limit ("" for nothing).
@@ -252,18 +252,18 @@ def _frames(
         found[key] = (rank, kind, codes)
 
     if "coverage_snapshot" in ds and "snapshot_time" in ds:
-        for t, q in zip(_seconds(ds["snapshot_time"]), ds["coverage_snapshot"].values, strict=True):
+        for t, q in zip(seconds(ds["snapshot_time"]), ds["coverage_snapshot"].values, strict=True):
             add(t, "snapshot", 0, q)
     src = frames if frames is not None else ds
     if "coverage_frames" in src:
         quantised = src["coverage_frames"].dtype == np.uint8
-        for t, q in zip(_seconds(src["frame_time"]), src["coverage_frames"].values, strict=True):
+        for t, q in zip(seconds(src["frame_time"]), src["coverage_frames"].values, strict=True):
             add(t, "frame", 1, q, quantised)
     if "final_coverage" in ds:
-        add(float(_seconds(ds["time"])[-1]), "final", 2, ds["final_coverage"].values)
+        add(float(seconds(ds["time"])[-1]), "final", 2, ds["final_coverage"].values)
     if not found:
         ny, nx = int(ds.sizes["y"]), int(ds.sizes["x"])
-        add(float(_seconds(ds["time"])[0]), "final", 2, np.zeros((ny, nx)))
+        add(float(seconds(ds["time"])[0]), "final", 2, np.zeros((ny, nx)))
     keys = sorted(found)
     codes = np.stack([found[k][2] for k in keys]).astype(np.uint8)
     return np.array(keys, dtype=float), tuple(found[k][1] for k in keys), codes
@@ -374,7 +374,7 @@ def replay_data(
         except ViewError as err:  # read from a file (load_frames): say what to do with it
             fix = f": {_FRAMES_FIX}" if frames.encoding.get("source") else ""
             raise ViewError(f"{err}{fix}") from None
-    t_all = _seconds(ds["time"])
+    t_all = seconds(ds["time"])
     px = np.asarray(ds["pos_x"].values, dtype=float)
     py = np.asarray(ds["pos_y"].values, dtype=float)
     th = np.asarray(ds["theta"].values, dtype=float)
@@ -410,7 +410,7 @@ def replay_data(
         )
     else:
         dist, labels = np.zeros((idx.size, 0)), ()
-    acts = _seconds(ds["activation_time"]) if "activation_time" in ds else np.zeros(0)
+    acts = seconds(ds["activation_time"]) if "activation_time" in ds else np.zeros(0)
     if "obstacle_x" in ds:
         obstacles = np.stack(
             [np.atleast_1d(ds[k].values).astype(float)
@@ -425,7 +425,7 @@ def replay_data(
              if "agent_sensing_radius" in ds else np.full(n, big_r))  # fmt: skip
     alphas = (np.asarray(ds["agent_half_angle"].values, dtype=float)
               if "agent_half_angle" in ds else np.full(n, alpha))  # fmt: skip
-    from .plotting import dataset_rings
+    from .drawing import dataset_rings
 
     rings = dataset_rings(ds)
     return ReplayData(
@@ -453,7 +453,7 @@ def replay_data(
         frame_times=f_times,
         frame_kinds=f_kinds,
         frame_codes=f_codes,
-        extent=_grid_extent(ds),
+        extent=grid_extent(ds),
         activation_times=np.asarray(acts, dtype=float),
         obstacles=obstacles,
         c_star=c_star,
