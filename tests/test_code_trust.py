@@ -434,7 +434,7 @@ def test_run_view_of_a_team_too_large_for_a_page_is_refused_before_the_run(
     """`run --view` of a team whose smallest replay is over the page limit simulated the whole
     run, wrote result.nc, then failed on the page: now it is refused before the run (the limit
     is lowered here so that the paper's 4 agents stand for 60,000)."""
-    import anisocov.view.replay as view
+    import anisocov.view.replay_size as view
     from anisocov.cli import main
 
     def no_run(*a: object, **k: object) -> None:

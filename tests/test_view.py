@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from anisocov.cli import main
 from anisocov.model.sensing import Footprint, forward_sector_mask, rear_sector_mask
-from anisocov.view import replay as view
+from anisocov.view import frame_store, replay, replay_size, replay_state
 
 RUN_ARGS = [
     "run", "paper", "--set", "simulation.duration=120",
@@ -40,27 +40,27 @@ def test_quantisation_round_trip_is_within_half_a_level(c_star: float, seed: int
     rng = np.random.default_rng(seed)
     q = rng.uniform(0.0, c_star, size=(7, 9))
     q[0, 0], q[0, 1] = 0.0, c_star
-    back = view.dequantise(view.quantise(q, c_star), c_star)
-    assert np.max(np.abs(back - q)) <= c_star / (2 * view.LEVELS) * (1 + 1e-12)
+    back = frame_store.dequantise(frame_store.quantise(q, c_star), c_star)
+    assert np.max(np.abs(back - q)) <= c_star / (2 * frame_store.LEVELS) * (1 + 1e-12)
 
 
 def test_quantisation_saturates_above_c_star_and_marks_cells_outside_d() -> None:
     q = np.array([[-1.0, 0.5, 3.0], [np.nan, 1.0, 2.0]])
     inside = np.array([[1, 1, 1], [1, 1, 0]])
-    codes = view.quantise(q, 2.0, inside)
+    codes = frame_store.quantise(q, 2.0, inside)
     assert codes.dtype == np.uint8
     assert codes.tolist() == [[0, 64, 254], [255, 127, 255]]  # 0.5 / 2 * 254 = 63.5 -> 64
-    back = view.dequantise(codes, 2.0)
+    back = frame_store.dequantise(codes, 2.0)
     assert back[0, 2] == 2.0 and np.isnan(back[1, 0]) and np.isnan(back[1, 2])
     with pytest.raises(ValueError, match="c_star"):
-        view.quantise(q, 0.0)
+        frame_store.quantise(q, 0.0)
 
 
 @pytest.mark.parametrize("rear", [False, True])
 def test_sector_outline_is_the_closed_form_sector(rear: bool) -> None:
     pose = np.array([3.0, -2.0, 2.5])
     radius, alpha, n = 6.0, math.pi / 6, 24
-    pts = view.sector_outline(pose, radius, alpha, rear=rear, n=n)
+    pts = replay_state.sector_outline(pose, radius, alpha, rear=rear, n=n)
     assert pts.shape == (n + 2, 2)
     assert np.array_equal(pts[0], pose[:2]) and np.array_equal(pts[-1], pose[:2])
     axis = pose[2] + (math.pi if rear else 0.0)
@@ -75,13 +75,13 @@ def test_sector_outline_is_the_closed_form_sector(rear: bool) -> None:
 
 
 def test_palette_runs_from_the_blue_to_the_yellow_of_fig5() -> None:
-    pal = view.palette(256)
+    pal = replay.palette(256)
     assert len(pal) == 256
     assert pal[0] == "#352a87" and pal[-1] == "#f9fb0e"  # PARULA_ANCHORS[0] and [-1]
 
 
 def test_view_indices_keep_the_requested_instants() -> None:
-    idx = view.view_indices(10_001, keep=[5, 777, 10_000, 20_000], max_instants=1000)
+    idx = replay_size.view_indices(10_001, keep=[5, 777, 10_000, 20_000], max_instants=1000)
     assert idx[0] == 0 and idx[-1] == 10_000
     assert {5, 777} <= set(idx.tolist())
     assert np.all(np.diff(idx) > 0) and np.diff(idx).max() <= 11
@@ -95,7 +95,7 @@ def test_page_of_a_synthetic_result(n_agents: int, tmp_path: Path) -> None:
     from test_plotting import JUMP_STEP, make_dataset
 
     ds = make_dataset(n_agents=n_agents)
-    data = view.replay_data(ds)
+    data = replay_state.replay_data(ds)
     assert data.frame_kinds.count("snapshot") == ds.sizes["snapshot"]
     if n_agents == 3:  # agent 2 teleports between instants JUMP_STEP - 1 and JUMP_STEP
         assert data.jumps["agent"].tolist() == [2]
@@ -104,9 +104,9 @@ def test_page_of_a_synthetic_result(n_agents: int, tmp_path: Path) -> None:
         assert data.breaks[data.instant_at(float(ds["time"].values[JUMP_STEP])), 2]
         assert data.pair_distance.shape == (data.times.size, 3)
     # Q = 1.5 C* saturates at the top code; the obstacle's cells are outside D
-    assert data.frame_codes.max() == view.OUTSIDE
-    assert set(np.unique(data.frame_codes).tolist()) <= {0, view.LEVELS, view.OUTSIDE}
-    path = view.write_replay(ds, tmp_path / "v.html")
+    assert data.frame_codes.max() == frame_store.OUTSIDE
+    assert set(np.unique(data.frame_codes).tolist()) <= {0, frame_store.LEVELS, frame_store.OUTSIDE}
+    path = replay.write_replay(ds, tmp_path / "v.html")
     assert path.stat().st_size > 1e5
 
 
@@ -128,25 +128,25 @@ def dataset(run_dir: Path) -> Any:
 
 
 def test_run_view_writes_the_page_and_the_frame_store(run_dir: Path, dataset: Any) -> None:
-    page = run_dir / view.VIEW_FILE
+    page = run_dir / replay.VIEW_FILE
     assert page.is_file() and page.stat().st_size < 15e6
     text = page.read_text(encoding="utf-8")
     assert "<script src=" not in text and "cdn.bokeh.org" not in text  # everything inlined
-    frames = view.load_frames(run_dir / view.FRAMES_FILE)
+    frames = frame_store.load_frames(run_dir / frame_store.FRAMES_FILE)
     assert frames is not None
     assert frames["coverage_frames"].dtype == np.uint8
-    assert frames.sizes["frame"] == view.FRAMES_PER_RUN + 1  # t = 0, 0.6, ..., 120 s
+    assert frames.sizes["frame"] == frame_store.FRAMES_PER_RUN + 1  # t = 0, 0.6, ..., 120 s
     # the last frame (t = 120 s) is the final coverage level, quantised
     assert frames["frame_time"].values[-1] == 120.0
     inside = dataset["in_domain"].values == 1
-    back = view.dequantise(frames["coverage_frames"].values[-1], dataset.attrs["c_star"])
+    back = frame_store.dequantise(frames["coverage_frames"].values[-1], dataset.attrs["c_star"])
     q = np.minimum(dataset["final_coverage"].values, dataset.attrs["c_star"])
-    assert np.max(np.abs(back[inside] - q[inside])) <= 0.5 / view.LEVELS + 1e-9
+    assert np.max(np.abs(back[inside] - q[inside])) <= 0.5 / frame_store.LEVELS + 1e-9
     assert np.isnan(back[~inside]).all()
 
 
 def test_replay_data_follows_the_dataset(dataset: Any) -> None:
-    data = view.replay_data(dataset)
+    data = replay_state.replay_data(dataset)
     t = dataset["time"].values
     k50 = data.instant_at(50.0)
     assert data.times[k50] == 50.0
@@ -159,7 +159,7 @@ def test_replay_data_follows_the_dataset(dataset: Any) -> None:
     for tj, a in zip(data.jumps["t"], data.jumps["agent"], strict=True):
         kk = int(np.flatnonzero(data.times == tj)[0])
         assert data.breaks[kk, a]
-    state = view.state_at(data, 50.0)
+    state = replay_state.state_at(data, 50.0)
     assert state["status"].startswith("t = 50.00 s | covered ")
     assert data.frame_kinds[state["frame"]] == "snapshot" and data.frame_times[state["frame"]] == 50
 
@@ -306,7 +306,7 @@ def _clear_cell(ds: Any) -> tuple[float, float, float, float]:
 
 
 def test_replay_page_in_chromium(browser: Any, run_dir: Path, dataset: Any, tmp_path: Path) -> None:
-    page = Page(browser, run_dir / view.VIEW_FILE)
+    page = Page(browser, run_dir / replay.VIEW_FILE)
     t = dataset["time"].values
     frac50 = float(dataset["covered_fraction"].values[np.flatnonzero(t == 50.0)[0]])
     x, y, q50, _ = _clear_cell(dataset)
@@ -331,14 +331,16 @@ def test_replay_page_in_chromium(browser: Any, run_dir: Path, dataset: Any, tmp_
     )
     for a in range(dataset.sizes["agent"]):
         pose = [dataset[v].values[j, a] for v in ("pos_x", "pos_y", "theta")]
-        want = view.sector_outline(
+        want = replay_state.sector_outline(
             pose, dataset.attrs["sensing_radius"], dataset.attrs["half_angle"]
         )
         assert np.allclose(np.c_[xs[a], ys[a]], want, atol=1e-4)
 
     # the page's CustomJS draws what state_at computes from the same arrays
-    data = view.replay_data(dataset, view.load_frames(run_dir / view.FRAMES_FILE))
-    want = view.state_at(data, 50.0)
+    data = replay_state.replay_data(
+        dataset, frame_store.load_frames(run_dir / frame_store.FRAMES_FILE)
+    )
+    want = replay_state.state_at(data, 50.0)
     assert status == want["status"]
     trails = page.js(
         "() => Bokeh.documents[0].get_model_by_name('trails').data.xs.map(a => Array.from(a))"
@@ -353,10 +355,10 @@ def test_replay_page_in_chromium(browser: Any, run_dir: Path, dataset: Any, tmp_
     assert page.model("status", "text").startswith("t = 100.00 s")
     after = page.pixel(x, y)
     page.page.screenshot(path=str(tmp_path / "replay_t100.png"), full_page=True)
-    yellow = _hex(view.palette()[-1])
+    yellow = _hex(replay.palette()[-1])
     assert max(abs(a - b) for a, b in zip(after, yellow, strict=True)) <= 8, (after, yellow)
     level = min(255, int(q50 / dataset.attrs["c_star"] * 256))
-    near = [_hex(view.palette()[i]) for i in range(max(0, level - 3), min(256, level + 4))]
+    near = [_hex(replay.palette()[i]) for i in range(max(0, level - 3), min(256, level + 4))]
     assert min(max(abs(a - b) for a, b in zip(before, c, strict=True)) for c in near) <= 8
     assert max(abs(a - b) for a, b in zip(before, after, strict=True)) > 60
     # hover tooltips name pose, speed and mode
@@ -370,7 +372,7 @@ def test_replay_page_in_chromium(browser: Any, run_dir: Path, dataset: Any, tmp_
 
 
 def test_play_advances_the_time(browser: Any, run_dir: Path) -> None:
-    page = Page(browser, run_dir / view.VIEW_FILE)
+    page = Page(browser, run_dir / replay.VIEW_FILE)
     page.js("() => { Bokeh.documents[0].get_model_by_name('play').active = true; }")
     page.page.wait_for_timeout(1500)
     page.js("() => { Bokeh.documents[0].get_model_by_name('play').active = false; }")
@@ -412,7 +414,7 @@ def test_compare_view_data_has_one_band_and_row_per_policy(compare_dir: Path) ->
 
 def test_compare_page_in_chromium(browser: Any, compare_dir: Path, tmp_path: Path) -> None:
     assert main(["view", str(compare_dir)]) == 0
-    page = Page(browser, compare_dir / view.VIEW_FILE)
+    page = Page(browser, compare_dir / replay.VIEW_FILE)
     labels = page.model("table", "source.data.label")
     assert list(labels) == ["paper", "lawnmower"]
     # the table is drawn: one row per policy
@@ -462,16 +464,16 @@ def test_replay_draws_each_agents_own_sector_and_the_polygon_walls(tmp_path: Pat
     from anisocov.view.drawing import dataset_rings
 
     ds = Simulation(load_scenario("mixed", ["simulation.duration=2"]), 0).run().dataset
-    data = view.replay_data(ds)
+    data = replay_state.replay_data(ds)
     assert np.array_equal(data.radii, ds["agent_sensing_radius"].values)
     assert len(set(data.radii.tolist())) == 2
-    st0 = view.state_at(data, 1.0)
+    st0 = replay_state.state_at(data, 1.0)
     for a, (xs, ys) in enumerate(zip(st0["sectors"]["xs"], st0["sectors"]["ys"], strict=True)):
         reach = np.hypot(np.asarray(xs) - xs[0], np.asarray(ys) - ys[0]).max()
         assert reach == pytest.approx(ds["agent_sensing_radius"].values[a], rel=1e-9)
     wh = Simulation(load_scenario("warehouse", ["simulation.duration=1"]), 0).run().dataset
-    rings = view.replay_data(wh).rings
+    rings = replay_state.replay_data(wh).rings
     assert len(rings) == len(dataset_rings(wh)) > 1
     page = tmp_path / "wh.html"
-    view.write_replay(wh, page)
+    replay.write_replay(wh, page)
     assert '"walls"' in page.read_text()  # the multi_line of the rings is on the page

@@ -26,7 +26,7 @@ import pytest
 from test_view import Page, _chromium
 
 from anisocov.cli import main
-from anisocov.view import replay as view
+from anisocov.view import frame_store, replay, replay_size, replay_state
 
 X = "(window.__x=window.__x||[]).push({n})"
 
@@ -104,7 +104,7 @@ def _edited(src: Path, dst: Path, edit: Any) -> Path:
     plan = json.loads((dst / "sweep.json").read_text(encoding="utf-8"))
     edit(plan)
     (dst / "sweep.json").write_text(json.dumps(plan), encoding="utf-8")
-    (dst / view.VIEW_FILE).unlink(missing_ok=True)
+    (dst / replay.VIEW_FILE).unlink(missing_ok=True)
     assert main(["view", str(dst)]) == 0
     return dst
 
@@ -201,7 +201,7 @@ def _markup_of(page: str) -> list[_Markup]:
 @pytest.mark.parametrize("name", ["compare", "sweep", "compare-edited", "sweep-edited"])
 def test_page_html_holds_the_payloads_only_as_text(name: str, pages: dict[str, Path]) -> None:
     where = pages[name]
-    page = (where / view.VIEW_FILE).read_text(encoding="utf-8")
+    page = (where / replay.VIEW_FILE).read_text(encoding="utf-8")
     markup = _markup_of(page)
     assert markup, "the page has no Div"
     for m in markup:  # the page's own tags only
@@ -219,7 +219,7 @@ def test_page_html_holds_the_payloads_only_as_text(name: str, pages: dict[str, P
 
 
 def test_replay_html_holds_the_scenario_name_only_as_text(replay_dir: Path) -> None:
-    page = (replay_dir / view.VIEW_FILE).read_text(encoding="utf-8")
+    page = (replay_dir / replay.VIEW_FILE).read_text(encoding="utf-8")
     markup = _markup_of(page)
     for m in markup:
         assert m.tags <= {"h3", "p"}
@@ -274,7 +274,7 @@ def test_no_payload_runs_in_chromium_and_each_shows_as_text(
 ) -> None:
     where = pages[name]
     title, *labels = _expected_texts(name, where)
-    page = Page(browser, where / view.VIEW_FILE)
+    page = Page(browser, where / replay.VIEW_FILE)
     assert _ran(page) is None
     assert page.js("() => document.title") == title
     assert page.shows(title)  # the header
@@ -301,7 +301,7 @@ def replay_dir(scenario_file: Path) -> Path:
 
 
 def test_replay_of_a_scenario_named_by_markup_in_chromium(browser: Any, replay_dir: Path) -> None:
-    page = Page(browser, replay_dir / view.VIEW_FILE)
+    page = Page(browser, replay_dir / replay.VIEW_FILE)
     title = f"anisocov replay: scenario '{img(2)}', seed 0"
     assert _ran(page) is None
     assert page.js("() => document.title") == title
@@ -380,7 +380,7 @@ def small_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _damage(kind: str, where: Path) -> None:
-    f = where / view.FRAMES_FILE
+    f = where / frame_store.FRAMES_FILE
     if kind == "garbage":
         f.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(range(256)) * 8)
     elif kind == "truncated":
@@ -388,7 +388,7 @@ def _damage(kind: str, where: Path) -> None:
     elif kind == "not-frames":  # a NetCDF file, but a result, not a frame store
         shutil.copyfile(where / "result.nc", f)
     elif kind == "other-grid":
-        view.save_frames(view.frames_dataset([0.0, 1.0], np.zeros((2, 7, 5)), 1.0), f)
+        frame_store.save_frames(frame_store.frames_dataset([0.0, 1.0], np.zeros((2, 7, 5)), 1.0), f)
     elif kind == "directory":
         f.unlink()
         f.mkdir()
@@ -400,25 +400,25 @@ def test_view_refuses_a_damaged_frame_store(
 ) -> None:
     where = tmp_path / "run"
     shutil.copytree(small_run, where)
-    (where / view.VIEW_FILE).unlink()
+    (where / replay.VIEW_FILE).unlink()
     _damage(kind, where)
     capsys.readouterr()
     assert main(["view", str(where)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
-    assert str(where / view.FRAMES_FILE) in err and "move it away" in err
-    assert not (where / view.VIEW_FILE).exists()
+    assert str(where / frame_store.FRAMES_FILE) in err and "move it away" in err
+    assert not (where / replay.VIEW_FILE).exists()
     # moved away, the page is made from the snapshots
     moved = where / "frames.bad"
-    (where / view.FRAMES_FILE).rename(moved)
-    assert main(["view", str(where)]) == 0 and (where / view.VIEW_FILE).is_file()
+    (where / frame_store.FRAMES_FILE).rename(moved)
+    assert main(["view", str(where)]) == 0 and (where / replay.VIEW_FILE).is_file()
 
 
 def test_a_large_frame_store_is_read_in_part(small_run: Path) -> None:
-    full = view.load_frames(small_run / view.FRAMES_FILE)
+    full = frame_store.load_frames(small_run / frame_store.FRAMES_FILE)
     assert full is not None
     n, ny, nx = full["coverage_frames"].shape
-    part = view.load_frames(small_run / view.FRAMES_FILE, max_bytes=10 * ny * nx)
+    part = frame_store.load_frames(small_run / frame_store.FRAMES_FILE, max_bytes=10 * ny * nx)
     assert part is not None and 2 <= part.sizes["frame"] <= 10 < n
     t = part["frame_time"].values
     assert t[0] == full["frame_time"].values[0] and t[-1] == full["frame_time"].values[-1]
@@ -429,9 +429,9 @@ def test_a_large_frame_store_is_read_in_part(small_run: Path) -> None:
 # ---------------------------------------------------------------------- the page's size
 
 
-def _sizes(data: view.ReplayData) -> int:
+def _sizes(data: replay_state.ReplayData) -> int:
     """page_bytes of what the page holds."""
-    return view.page_bytes(data.n_agents, data.times.size, len(data.pair_labels),
+    return replay_size.page_bytes(data.n_agents, data.times.size, len(data.pair_labels),
                            data.frame_times.size, data.frame_codes[0].size,
                            data.jumps["t"].size)  # fmt: skip
 
@@ -441,8 +441,8 @@ def test_page_bytes_bounds_the_written_page(n_agents: int, n_times: int, tmp_pat
     from test_plotting import make_dataset
 
     ds = make_dataset(n_agents=n_agents, n_times=n_times)
-    data = view.replay_data(ds)
-    path = view.write_replay(ds, tmp_path / "v.html")
+    data = replay_state.replay_data(ds)
+    path = replay.write_replay(ds, tmp_path / "v.html")
     est = _sizes(data)
     assert path.stat().st_size <= est
     assert path.stat().st_size >= 0.25 * est  # an estimate, not a wild guess
@@ -452,19 +452,21 @@ def test_page_bytes_bounds_a_real_page_with_frames(small_run: Path) -> None:
     from anisocov.sim.result import load_result
 
     ds = load_result(small_run / "result.nc")
-    data = view.replay_data(ds, view.load_frames(small_run / view.FRAMES_FILE))
+    data = replay_state.replay_data(
+        ds, frame_store.load_frames(small_run / frame_store.FRAMES_FILE)
+    )
     assert data.frame_kinds.count("frame") > 50
-    assert (small_run / view.VIEW_FILE).stat().st_size <= _sizes(data)
+    assert (small_run / replay.VIEW_FILE).stat().st_size <= _sizes(data)
 
 
 def test_a_page_over_the_limit_thins_its_instants(tmp_path: Path, caplog: Any) -> None:
     from test_plotting import JUMP_STEP, make_dataset
 
     ds = make_dataset(n_agents=12, n_times=3000)
-    full = view.replay_data(ds)
+    full = replay_state.replay_data(ds)
     assert full.thinned == ""
     limit = _sizes(full) - 1
-    data = view.replay_data(ds, max_bytes=limit)
+    data = replay_state.replay_data(ds, max_bytes=limit)
     assert data.times.size < full.times.size and _sizes(data) <= limit
     assert "instants" in data.thinned and "page limit" in data.thinned
     t = ds["time"].values
@@ -472,7 +474,7 @@ def test_a_page_over_the_limit_thins_its_instants(tmp_path: Path, caplog: Any) -
     jump = float(t[JUMP_STEP])  # the jump's instants stay, and so does its break
     assert jump in data.times and data.breaks[data.instant_at(jump), 2]
     assert data.frame_times.size == full.frame_times.size  # the snapshots all stay
-    path = view.write_replay(ds, tmp_path / "v.html", max_bytes=limit)
+    path = replay.write_replay(ds, tmp_path / "v.html", max_bytes=limit)
     assert path.stat().st_size <= limit
     assert "thinned" in path.read_text(encoding="utf-8")  # the page says so
     assert any("thinned" in r.getMessage() for r in caplog.records)
@@ -482,10 +484,10 @@ def test_a_page_over_the_limit_thins_its_recorded_frames(small_run: Path) -> Non
     from anisocov.sim.result import load_result
 
     ds = load_result(small_run / "result.nc")
-    frames = view.load_frames(small_run / view.FRAMES_FILE)
-    full = view.replay_data(ds, frames)
+    frames = frame_store.load_frames(small_run / frame_store.FRAMES_FILE)
+    full = replay_state.replay_data(ds, frames)
     limit = _sizes(full) - 1
-    data = view.replay_data(ds, frames, max_bytes=limit)
+    data = replay_state.replay_data(ds, frames, max_bytes=limit)
     assert _sizes(data) <= limit and "recorded frames" in data.thinned
     assert 0 < data.frame_kinds.count("frame") < full.frame_kinds.count("frame")
     for kind in ("snapshot", "final"):
@@ -502,12 +504,12 @@ def test_view_refuses_a_page_that_cannot_fit(
 ) -> None:
     where = tmp_path / "run"
     shutil.copytree(small_run, where)
-    (where / view.VIEW_FILE).unlink()
-    monkeypatch.setattr(view, "MAX_PAGE_BYTES", 1_000_000)  # below BokehJS itself
+    (where / replay.VIEW_FILE).unlink()
+    monkeypatch.setattr(replay_size, "MAX_PAGE_BYTES", 1_000_000)  # below BokehJS itself
     capsys.readouterr()
     assert main(["view", str(where)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert "page limit of 1.0 MB" in err and "MAX_PAGE_BYTES" in err and "domain.cell" in err
-    assert not (where / view.VIEW_FILE).exists()
+    assert not (where / replay.VIEW_FILE).exists()
     assert not [p for p in where.iterdir() if p.name.startswith(".view.html")]

@@ -4,7 +4,7 @@ inter-quartile band over the seeds, with the coverage-time bound (`anisocov.stud
 a table with one row per configuration: selecting rows highlights their bands.
 
 Data preparation (`sweep_view_data`, pandas and NumPy) is apart from the page
-(`sweep_document`, Bokeh, imported lazily), as in view.py.
+(`sweep_document`, Bokeh, imported lazily), as in the replay.
 """
 
 from __future__ import annotations
@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from ..model.geometry import FloatArray
-from .replay import AGENT_COLOURS, bokeh, html_page, html_text, write_html_atomic
+from .drawing import AGENT_COLOURS
+from .pages import bokeh, html_page, html_text, write_html_atomic
 
 log = logging.getLogger("anisocov.view.replay")
 
