@@ -45,8 +45,6 @@ ALLOWED_UPWARD: frozenset[tuple[str, str]] = frozenset(
         ("anisocov.kernels.control", "anisocov.model.control"),
         ("anisocov.kernels.safety", "anisocov.model.neighbours"),
         ("anisocov.model.shapes", "anisocov.config.inputs"),
-        ("anisocov.view.sweep_page", "anisocov.study.bound"),
-        ("anisocov.view.sweep_page", "anisocov.study.sweep"),
         ("anisocov.world.setup", "anisocov.policies"),
         ("anisocov.world.setup", "anisocov.sim.engine"),
     }

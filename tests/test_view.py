@@ -394,7 +394,7 @@ def compare_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_compare_view_data_has_one_band_and_row_per_policy(compare_dir: Path) -> None:
     import pandas as pd
 
-    from anisocov.view.sweep_page import sweep_view_data
+    from anisocov.study.sweep_view import sweep_view_data
 
     data = sweep_view_data(compare_dir)
     assert [b.label for b in data.bands] == ["paper", "lawnmower"]
@@ -434,7 +434,7 @@ def test_compare_page_in_chromium(browser: Any, compare_dir: Path, tmp_path: Pat
 
 
 def test_sweep_view_labels_configurations_and_draws_the_bound(tmp_path: Path) -> None:
-    from anisocov.view.sweep_page import sweep_view_data
+    from anisocov.study.sweep_view import sweep_view_data
 
     spec = tmp_path / "tiny.toml"
     spec.write_text(

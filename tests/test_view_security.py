@@ -140,7 +140,7 @@ def pages(
 
 def _expected_texts(name: str, where: Path) -> list[str]:
     """Payloads that the page shows as text: in its title and table (and so in its tooltips)."""
-    from anisocov.view.sweep_page import sweep_view_data
+    from anisocov.study.sweep_view import sweep_view_data
 
     data = sweep_view_data(where, with_bound=False)
     return [data.title, *data.table["label"]]
