@@ -348,8 +348,9 @@ _MARGIN = 4 * 2**20  # bytes for figures and file overheads in the free-space ch
 def _run_files() -> list[str]:
     """Every file name `anisocov run` may write into --out (what --overwrite replaces)."""
     from ..sim.checkpoint import CHECKPOINT_NAME
-    from ..view.plotting import FIGURE_FILES
-    from ..view.replay import FRAMES_FILE, VIEW_FILE
+    from ..view.frame_store import FRAMES_FILE
+    from ..view.replay import VIEW_FILE
+    from ..view.run_figures import FIGURE_FILES
 
     names = ["result.nc", "summary.json", CHECKPOINT_NAME, "coverage.gif", "coverage.mp4"]
     names += [VIEW_FILE, FRAMES_FILE]
@@ -555,9 +556,10 @@ def _prepare_run(args: argparse.Namespace, stack: contextlib.ExitStack, worker: 
 
 def _check_view_fits(sim: Any) -> None:
     """`run --view`: UsageError before the run when even the smallest replay of this team and
-    grid (two instants, no frames: `view.page_bytes`) is over `view.MAX_PAGE_BYTES`."""
+    grid (two instants, no frames: `replay_size.page_bytes`) is over
+    `replay_size.MAX_PAGE_BYTES`."""
     from ..sim.result import MAX_PAIRS_AGENTS
-    from ..view.replay import MAX_PAGE_BYTES, page_bytes
+    from ..view.replay_size import MAX_PAGE_BYTES, page_bytes
 
     n, cells = sim.n, sim.setup.grid.in_domain.size
     pairs = n * (n - 1) // 2 if n <= MAX_PAIRS_AGENTS else 0
@@ -566,8 +568,8 @@ def _check_view_fits(sim: Any) -> None:
         raise UsageError(
             f"--view: the replay of {n} agents on {cells} cells would be at least "
             f"{least / 1e6:.0f} MB, over the page limit of {MAX_PAGE_BYTES / 1e6:.0f} MB "
-            "(anisocov.view.replay.MAX_PAGE_BYTES); run without --view, or with fewer agents or "
-            "coarser cells (domain.cell)"
+            "(anisocov.view.replay_size.MAX_PAGE_BYTES); run without --view, or with fewer "
+            "agents or coarser cells (domain.cell)"
         )
 
 
@@ -683,17 +685,17 @@ def _run(args: argparse.Namespace, stack: contextlib.ExitStack) -> int:
         written = maybe
     phases["writing"] = time.perf_counter() - clock
     if not opts["no_figures"]:
-        from ..view import plotting
+        from ..view import animation, run_figures
 
         clock = time.perf_counter()
         if worker is not None:
             written += _collect_figures(worker, out)
         else:
             assert result is not None
-            written += plotting.save_figures(result.dataset, out)
+            written += run_figures.save_figures(result.dataset, out)
         if opts["animate"]:  # drawn here, from a result built in this process
             result = result if result is not None else sim.partial_result()
-            written += plotting.animate(result.animation_dataset(), out / "coverage.gif")
+            written += animation.animate(result.animation_dataset(), out / "coverage.gif")
         phases["figures"] = time.perf_counter() - clock
     if opts.get("view"):
         clock = time.perf_counter()
@@ -738,21 +740,22 @@ def _progress(bar: Any, run: _Run) -> Any:
 def _collect_figures(worker: Any, out: Path) -> list[Path]:
     """The run's figures from the output worker (`render.OutputWorker`, which has written
     result.nc and summary.json and draws meanwhile); what it could not draw is drawn here from
-    result.nc. The paths in `plotting.save_figures`' order."""
+    result.nc. The paths in `run_figures.save_figures`' order."""
     names = list(worker.figures)
     drawn, failed = worker.collect()
     if failed:
         from ..sim.result import load_result
-        from ..view import plotting
+        from ..view import run_figures
 
         ds = load_result(out / "result.nc")
-        drawn |= {name: plotting.save_figure(ds, name, out) for name in failed}
+        drawn |= {name: run_figures.save_figure(ds, name, out) for name in failed}
     return [drawn[name] for name in names]
 
 
 def _write_view(result: Any, out: Path) -> list[Path]:
     """`run --view`: the frame store (frames.nc) and the replay page (view.html)."""
-    from ..view import replay as view
+    from ..view.frame_store import FRAMES_FILE, frames_dataset, save_frames
+    from ..view.replay import VIEW_FILE, write_replay
 
     ds = result.dataset
     written = []
@@ -760,10 +763,10 @@ def _write_view(result: Any, out: Path) -> list[Path]:
     if result.frames is not None:
         fr = result.frames
         in_domain = ds["in_domain"].values if "in_domain" in ds else None
-        frames = view.frames_dataset(fr["frame_time"].values, fr["coverage_frames"].values,
-                                     float(ds.attrs["c_star"]), in_domain)  # fmt: skip
-        written.append(view.save_frames(frames, out / view.FRAMES_FILE))
-    written.append(view.write_replay(ds, out / view.VIEW_FILE, frames))
+        frames = frames_dataset(fr["frame_time"].values, fr["coverage_frames"].values,
+                                float(ds.attrs["c_star"]), in_domain)  # fmt: skip
+        written.append(save_frames(frames, out / FRAMES_FILE))
+    written.append(write_replay(ds, out / VIEW_FILE, frames))
     return written
 
 
@@ -879,7 +882,7 @@ RESULT_VARIABLES = (
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from ..sim.result import load_result
-    from ..view import plotting
+    from ..view import animation, run_figures
 
     src = args.result / "result.nc" if args.result.is_dir() else args.result
     if not src.is_file():
@@ -899,9 +902,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise UsageError(f"--out {out} cannot be created: {err.strerror or err}") from None
-    written = plotting.save_figures(ds, out)
+    written = run_figures.save_figures(ds, out)
     if args.animate:
-        written += plotting.animate(ds, out / "coverage.gif")
+        written += animation.animate(ds, out / "coverage.gif")
     for p in written:
         print(f"wrote {p}")
     return EXIT_OK
@@ -920,7 +923,8 @@ def _html_target(path: Path) -> Path:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    from ..view.replay import FRAMES_FILE, VIEW_FILE
+    from ..view.frame_store import FRAMES_FILE
+    from ..view.replay import VIEW_FILE
 
     where: Path = args.dir
     if where.is_file() and where.suffix == ".nc":
@@ -936,7 +940,8 @@ def cmd_view(args: argparse.Namespace) -> int:
     html = _html_target(args.html if args.html is not None else where / VIEW_FILE)
     if is_run:
         from ..sim.result import load_result
-        from ..view.replay import load_frames, write_replay
+        from ..view.frame_store import load_frames
+        from ..view.replay import write_replay
 
         src = where / "result.nc"
         try:
@@ -952,7 +957,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         def write() -> Path:
             return write_replay(ds, html, load_frames(where / FRAMES_FILE))
     else:
-        from ..view.sweep_page import write_sweep_view
+        from ..study.sweep_view import write_sweep_view
 
         def write() -> Path:
             return write_sweep_view(where, html)
@@ -969,19 +974,19 @@ def cmd_figure(args: argparse.Namespace) -> int:
     from ..config.loading import load_scenario
     from ..model.avoidance import AvoidanceParams
     from ..model.sensing import Footprint
-    from ..view import plotting
+    from ..view import model_figures
 
     scn = load_scenario(args.scenario, args.overrides)
     fp = Footprint(scn.sensing.radius, scn.sensing.half_angle)
     if args.which == "sensing":
         out = args.out or Path("fig2_sensing.png")
-        written = plotting.plot_sensing(fp, out)
+        written = model_figures.plot_sensing(fp, out)
     else:
         out = args.out or Path("fig4_avoidance.png")
         params = AvoidanceParams(
             scn.sensing.radius, scn.avoidance.safety_radius, scn.sensing.half_angle, scn.beta
         )
-        written = plotting.plot_avoidance(params, out)
+        written = model_figures.plot_avoidance(params, out)
     print(f"wrote {written}")
     return EXIT_OK
 
