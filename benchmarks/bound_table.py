@@ -24,11 +24,11 @@ from anisocov import load_scenario
 from anisocov.sim.simulation import Simulation, build_setup
 from anisocov.study.bound import (
     DEFAULT_POSES,
-    _sampled,
     bound_for,
-    certify_sector_rate,
     footprint_mass,
+    sampled_masses,
 )
+from anisocov.study.bound_certificate import certify_sector_rate
 
 FRACTIONS = (0.5, 0.9, 0.99)
 
@@ -67,7 +67,7 @@ def refine(starts: int = 10) -> None:
             options={"xatol": 1e-6, "fatol": 1e-9, "initial_simplex": simplex},
         )
         best = max(best, -float(r.fun))
-    s = _sampled(g, fp, DEFAULT_POSES, 0)
+    s = sampled_masses(g, fp, DEFAULT_POSES, 0)
     print(
         f"\nmax of 3000 random poses {vals.max():.6f}, after Nelder-Mead from the best "
         f"{starts}: {best:.6f} ({best / vals.max() - 1:+.4%}); the Halton set's max "
@@ -99,7 +99,7 @@ def main() -> None:
     for name in names:
         su = build_setup(load_scenario(name))
         b = bound_for(su)
-        s = _sampled(su.grid, su.footprint, DEFAULT_POSES, 0)
+        s = sampled_masses(su.grid, su.footprint, DEFAULT_POSES, 0)
         tl = " / ".join(f"{b.t_lb(f):.2f}" for f in FRACTIONS)
         print(
             f"| {name} (seed 0) | {b.n_agents} | {b.n_cells} | {footprint_mass(su.footprint):.4f} "

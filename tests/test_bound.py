@@ -20,14 +20,13 @@ from anisocov.model.sensing_disc import DiscFootprint, sector_mass
 from anisocov.sim.simulation import Simulation
 from anisocov.study.bound import (
     CoverageBound,
-    _box_bounds,
     bound_curve,
     bound_for,
-    certify_sector_rate,
     deposit_profile,
     deposit_rate,
     footprint_mass,
 )
+from anisocov.study.bound_certificate import box_bounds, certify_sector_rate
 from anisocov.world.setup import build_setup
 
 PAPER_FP = Footprint(6.0, math.pi / 6)
@@ -121,14 +120,14 @@ def test_box_bounds_hold_for_every_pose_in_the_box() -> None:
         wid = rng.uniform(0, 0.03, 2)
         t0, tw = rng.uniform(-math.pi, math.pi), rng.uniform(0, 0.05)
         box = np.array([[lo[0], lo[0] + wid[0], lo[1], lo[1] + wid[1], t0, t0 + tw]])
-        u = _box_bounds(box, cx, cy, h, WIDE_FP)[0]
+        u = box_bounds(box, cx, cy, h, WIDE_FP)[0]
         o = rng.uniform(box[0, [0, 2, 4]], box[0, [1, 3, 5]], (30, 3))
         m = _masses(grid, WIDE_FP, np.column_stack([centre + o[:, :2], o[:, 2]]))
         assert m.max() <= u
     pt = np.array([[0.031, 0.031, 0.047, 0.047, 0.4, 0.4]])
     px = centre + np.array([0.031, 0.047])
     exact = _masses(grid, WIDE_FP, np.array([[px[0], px[1], 0.4]]))[0]
-    assert _box_bounds(pt, cx, cy, h, WIDE_FP)[0] == pytest.approx(exact, rel=1e-12)
+    assert box_bounds(pt, cx, cy, h, WIDE_FP)[0] == pytest.approx(exact, rel=1e-12)
 
 
 def test_certify_sector_rate() -> None:
@@ -269,3 +268,19 @@ def test_no_run_beats_the_bound(scenario: str, policy: str, duration: float) -> 
     deposit = float(q[dom].sum()) * b.cell_area
     assert 0.3 * b.n_agents * b.rate * t[-1] < deposit <= b.n_agents * b.rate * t[-1]
     assert np.all(b.efficiency(f[f > 0], t[f > 0]) <= 1.0)
+
+
+def test_the_bound_command_prints_the_table_of_the_set_up(capsys: pytest.CaptureFixture) -> None:
+    """`anisocov bound SCENARIO` (once `python -m anisocov.bound`): the Markdown table of the
+    set-up's bound, T_lb(f) as `bound_for` gives it; bad input is one line, exit 2."""
+    from anisocov.cli import main
+
+    sets = ["--set", "agents.count=2", "--set", "domain.cell=0.25"]
+    assert main(["bound", "paper", *sets, "--seed", "1"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[:2] == ["| paper | value |", "|---|---|"] and len(lines) == 14
+    b = bound_for(build_setup(load_scenario("paper", ["agents.count=2", "domain.cell=0.25"]), 1))
+    assert lines[2] == "| N agents | 2 |"
+    assert f"| T_lb(0.99) | {b.t_lb(0.99):.3f} s (B1: {b.t_lb_mass(0.99):.3f} s) |" in lines
+    assert main(["bound", "paper", "--set", "agents.count=0"]) == 2
+    assert capsys.readouterr().err.startswith("anisocov: error: ")

@@ -105,7 +105,7 @@ def test_a_dotted_name_through_an_admitted_module_is_refused(tmp_path: Path) -> 
     for module, name in [
         ("anisocov.view.render", "subprocess.Popen"),
         ("anisocov.sim.simulation", "signal.signal.__self__.__builtins__"),
-        ("anisocov.cli", "_Parser"),  # a class of anisocov's, but not one of the state
+        ("anisocov.cli.parser", "Parser"),  # a class of anisocov's, but not one of the state
     ]:
         payload = _stack_global_call(module, name, (["touch", str(marker)],))
         forged = _forge(payload, {**_header_of(good), "payload_bytes": len(payload)})

@@ -145,7 +145,7 @@ def test_write_failure_at_the_end_keeps_the_result(
     """The disk fills up during the run (a real ENOSPC): the finished result goes to a rescue
     directory, the message says where, and it equals the result of an undisturbed run."""
     monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
-    monkeypatch.setattr("anisocov.cli._MARGIN", 0)  # let the run start on a small disk
+    monkeypatch.setattr("anisocov.study.run_checks.SPACE_MARGIN", 0)  # let it start on a small disk
     real_step = Simulation.step
     with _tmpfs(tmp_path / "small", "size=2m") as mount:
 

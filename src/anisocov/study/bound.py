@@ -31,11 +31,13 @@ per second on any m cells, so
     T(f) >= (sum of the ceil(f n) smallest C*_c) a_cell / sum_i min(rate_i, P_i(m)).        (B3)
 
 For a constant C* and N identical agents (B3) is (B2).
+
+The proof that the sampled rate bounds every pose of the paper's sector is in
+`bound_certificate`; `bound_table` gives what `anisocov bound SCENARIO` prints.
 """
 
 from __future__ import annotations
 
-import argparse
 import functools
 import math
 from collections.abc import Hashable, Sequence
@@ -49,7 +51,7 @@ from scipy.stats import qmc
 
 from ..model.coverage import Grid, sample_footprint
 from ..model.geometry import FloatArray
-from ..model.sensing import Footprint, body_bearing
+from ..model.sensing import Footprint
 
 DEFAULT_POSES = 4096
 """Poses sampled by `deposit_rate` (a scrambled Halton set over sub-cell offset and heading)."""
@@ -58,7 +60,8 @@ DEFAULT_MARGIN = 0.01
 """Relative margin added to the sampled sup of the discrete footprint mass. On the paper's
 sector the sampled masses spread by 0.1 % around their mean and a local search from the best
 samples gains < 0.01 % over 4096 poses (docs/bound.md), so 1 % is ten times the spread; for
-that sector on its 0.1 m grid `certify_sector_rate` proves the resulting rate >= the sup."""
+that sector on its 0.1 m grid `bound_certificate.certify_sector_rate` proves the resulting
+rate >= the sup."""
 
 # m = ceil(f n - _CEIL_SLACK): a fraction f = k / n computed in floating point is k (1 +- 2^-52);
 # the slack keeps ceil from rounding k up to k + 1 (which would claim one cell too many) for
@@ -112,7 +115,7 @@ def footprint_mass(sensor: Any) -> float:
 
 
 @dataclass(frozen=True)
-class _Sampled:
+class SampledMasses:
     """The sampled sup of the discrete footprint mass and of its top-m partial sums.
 
     mass_max, mass_mean, mass_min, mass_std: statistics of M(pose) over the poses [m^2/s];
@@ -135,7 +138,7 @@ def _open_grid(cell: float, reach: float) -> tuple[Grid, float]:
     return g, half * cell
 
 
-def _sample(cell: float, sensor: Any, n_poses: int, seed: int) -> _Sampled:
+def _sample(cell: float, sensor: Any, n_poses: int, seed: int) -> SampledMasses:
     """Discrete footprint masses at `n_poses` poses covering sub-cell offset x heading.
 
     The mass of a sample depends only on the pose's offset from the cell lattice, in [0, h)^2,
@@ -172,17 +175,19 @@ def _sample(cell: float, sensor: Any, n_poses: int, seed: int) -> _Sampled:
         if not clipped:
             break
         reach *= 2.0
-    return _Sampled(
+    return SampledMasses(
         float(masses.max()), float(masses.mean()), float(masses.min()), float(masses.std()), prof
     )
 
 
 @functools.lru_cache(maxsize=32)
-def _sample_cached(cell: float, sensor: Hashable, n_poses: int, seed: int) -> _Sampled:
+def _sample_cached(cell: float, sensor: Hashable, n_poses: int, seed: int) -> SampledMasses:
     return _sample(cell, sensor, n_poses, seed)
 
 
-def _sampled(grid: Grid, sensor: Any, n_poses: int, seed: int) -> _Sampled:
+def sampled_masses(grid: Grid, sensor: Any, n_poses: int, seed: int) -> SampledMasses:
+    """The footprint masses of `n_poses` seeded poses on `grid`'s cell size (`_sample`),
+    cached per (cell, sensor, n_poses, seed) when the sensor is hashable."""
     if not (isinstance(n_poses, int) and n_poses >= 16):
         raise ValueError(f"n_poses must be an integer >= 16, got {n_poses!r}")
     try:
@@ -192,7 +197,7 @@ def _sampled(grid: Grid, sensor: Any, n_poses: int, seed: int) -> _Sampled:
     return _sample_cached(grid.cell, sensor, n_poses, seed)
 
 
-def _margined(s: _Sampled, margin: float) -> float:
+def _margined(s: SampledMasses, margin: float) -> float:
     """max + max(margin max, max - mean): at least the relative margin, and at least the
     sampled excursion above the mean once more (a sensor with a rougher lattice sum than the
     sector's gets a wider margin)."""
@@ -221,7 +226,7 @@ def deposit_rate(
     Per step of the trapezoid the loop deposits dt/2 (M(q_k) + M(q_k+1)) <= dt rate.
     Cached per (cell, sensor, n_poses, seed) when the sensor is hashable.
     """
-    return _margined(_sampled(grid, sensor, n_poses, seed), margin)
+    return _margined(sampled_masses(grid, sensor, n_poses, seed), margin)
 
 
 def deposit_profile(
@@ -240,7 +245,7 @@ def deposit_profile(
     exceeds sup S) when the sensor states its `max_sensing` (`sensing.Footprint.max_sensing`);
     P(1) is then the rigorous first-instant rate. Nondecreasing in m.
     """
-    s = _sampled(grid, sensor, n_poses, seed)
+    s = sampled_masses(grid, sensor, n_poses, seed)
     rate = _margined(s, margin)
     prof = np.minimum(s.profile * (1.0 + margin), rate)
     peak = getattr(sensor, "max_sensing", None)
@@ -248,130 +253,6 @@ def deposit_profile(
         m = np.arange(1, prof.size + 1)
         prof = np.minimum(prof, m * (float(peak) * grid.cell_area))
     return np.maximum.accumulate(prof)
-
-
-def _box_bounds(
-    boxes: FloatArray, cx: FloatArray, cy: FloatArray, h: float, fp: Footprint
-) -> FloatArray:
-    """Upper bounds on M(pose) over pose boxes, for the sector of Eq. (3) (interval arithmetic).
-
-    boxes: (B, 6) [ox0, ox1, oy0, oy1, t0, t1], the agent at offset (ox, oy) from a cell centre
-    at the origin with heading t; cx, cy: (C,) lattice cell centres (multiples of h) around it.
-    For each cell and every pose of the box: d^2 >= dmin^2 (distance from the cell centre to
-    the offset rectangle), the body bearing lies within w = asin(rho / d_c) + (t1 - t0)/2 of
-    its value at the box centre (rho: the rectangle's half diagonal, d_c: the distance from
-    its centre), so c1 <= R^2 - dmin^2, c2 <= min(2 alpha, alpha - phi_lo), c3 <= min(2 alpha,
-    alpha + phi_hi); S = 1/(1/c1 + 1/c2 + 1/c3) increases in each c_k, which bounds the cell's
-    value; a cell that no pose of the box puts in the sample (d >= R, d < h for the apex
-    disc, or the bearing interval outside (-alpha, alpha)) adds 0. Returns (B,) sums x h^2.
-    """
-    r2, a = fp.radius**2, fp.half_angle
-    ox0, ox1, oy0, oy1, t0, t1 = (boxes[:, k : k + 1] for k in range(6))
-    vx0, vx1, vy0, vy1 = cx - ox1, cx - ox0, cy - oy1, cy - oy0
-    mx = np.where(vx0 > 0, vx0, np.where(vx1 < 0, -vx1, 0.0))
-    my = np.where(vy0 > 0, vy0, np.where(vy1 < 0, -vy1, 0.0))
-    dmin2 = mx * mx + my * my
-    dmax2 = np.maximum(vx0 * vx0, vx1 * vx1) + np.maximum(vy0 * vy0, vy1 * vy1)
-    vcx, vcy = cx - 0.5 * (ox0 + ox1), cy - 0.5 * (oy0 + oy1)
-    dc = np.hypot(vcx, vcy)
-    rho = 0.5 * np.hypot(ox1 - ox0, oy1 - oy0)
-    tc = 0.5 * (t0 + t1)
-    phic = body_bearing(vcx, vcy, tc)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        w = np.where(dc > rho, np.arcsin(np.minimum(1.0, rho / dc)), np.pi) + 0.5 * (t1 - t0)
-    full = w > 0.5 * np.pi  # no bearing constraint (and no wrap-around issue below)
-    lo, hi = phic - w, phic + w
-    keep = (dmin2 < r2) & (dmax2 >= h * h) & (full | ((hi > -a) & (lo < a)))
-    c1 = r2 - dmin2
-    c2 = np.where(full, 2 * a, np.minimum(2 * a, a - lo))
-    c3 = np.where(full, 2 * a, np.minimum(2 * a, a + hi))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        val = np.where(keep, 1.0 / (1.0 / c1 + 1.0 / c2 + 1.0 / c3), 0.0)
-    out: FloatArray = val.sum(axis=1) * (h * h)
-    return out
-
-
-@dataclass(frozen=True)
-class Certificate:
-    """Outcome of `certify_sector_rate`: proven says sup M <= target; bound is then the
-    largest box bound (itself a proven sup bound); boxes: pose boxes evaluated."""
-
-    proven: bool
-    target: float
-    bound: float
-    boxes: int
-
-
-def certify_sector_rate(
-    cell: float, fp: Footprint, target: float, max_boxes: int = 400_000, batch: int = 128
-) -> Certificate:
-    """Prove sup over all poses of the discrete mass M <= target, by branch and bound.
-
-    The pose space is sub-cell offset [0, h)^2 x heading [0, pi/4]: quarter turns about a cell
-    centre and the reflection y -> -y map the lattice to itself, and S depends on the bearing
-    only through |phi| (c2 and c3 swap), so every pose has a twin there with the same sample.
-    Boxes are bounded by `_box_bounds` (x (1 + 1e-9) for rounding); a box above the target is
-    halved along the side that loosens its bound most (about 3.6 x offset width vs 6 x heading
-    width on the paper's sector). Proven when every box ends below the target; gives up
-    (proven False) after max_boxes boxes.
-    """
-    h = float(cell)
-    n = math.ceil(fp.radius / h) + 2
-    ii, jj = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1))
-    cx, cy = (ii * h).ravel(), (jj * h).ravel()
-    dist = np.hypot(cx, cy)
-    near = dist <= fp.radius + 2 * h
-    cx, cy, dist = cx[near], cy[near], dist[near]
-    ang = np.arctan2(cy, cx)
-    k0 = 4
-    edges = np.linspace(0.0, h, k0 + 1)
-    tk = np.linspace(0.0, 0.25 * math.pi, 33)
-    frontier = np.array(
-        [
-            [edges[i], edges[i + 1], edges[j], edges[j + 1], tk[k], tk[k + 1]]
-            for i in range(k0)
-            for j in range(k0)
-            for k in range(tk.size - 1)
-        ]
-    )
-    evaluated, best = 0, 0.0
-    while frontier.size:
-        if evaluated + len(frontier) > max_boxes:
-            return Certificate(False, target, math.inf, evaluated)
-        frontier = frontier[np.argsort(frontier[:, 4] + frontier[:, 5])]
-        over = []
-        for b0 in range(0, len(frontier), batch):
-            part = frontier[b0 : b0 + batch]
-            # cells whose bearing can fall in the cone for some heading of this batch
-            lo_t, hi_t = part[:, 4].min(), part[:, 5].max()
-            slack = np.arcsin(np.minimum(1.0, 2 * h / np.maximum(dist, 1e-300)))
-            mid = 0.5 * (lo_t + hi_t)
-            off = np.abs(np.remainder(ang - mid + math.pi, 2 * math.pi) - math.pi)
-            sel = (dist < 3 * h) | (off < 0.5 * (hi_t - lo_t) + fp.half_angle + slack + 1e-9)
-            u = _box_bounds(part, cx[sel], cy[sel], h, fp) * (1.0 + 1e-9)
-            evaluated += len(part)
-            ok = u <= target
-            if np.any(ok):
-                best = max(best, float(u[ok].max()))
-            over.append(part[~ok])
-        rest = np.concatenate(over) if over else np.zeros((0, 6))
-        if not rest.size:
-            break
-        wo = np.maximum(rest[:, 1] - rest[:, 0], rest[:, 3] - rest[:, 2])
-        wt = rest[:, 5] - rest[:, 4]
-        kids = []
-        for box, split_off in zip(rest, 3.6 * wo > 6.0 * wt, strict=True):
-            a_, b_ = box.copy(), box.copy()
-            if split_off:
-                k = 0 if box[1] - box[0] >= box[3] - box[2] else 2
-            else:
-                k = 4
-            m = 0.5 * (box[k] + box[k + 1])
-            a_[k + 1] = m
-            b_[k] = m
-            kids += [a_, b_]
-        frontier = np.array(kids)
-    return Certificate(True, target, best, evaluated)
 
 
 @dataclass(frozen=True)
@@ -603,20 +484,14 @@ def bound_curve(bound: CoverageBound, fractions: ArrayLike) -> FloatArray:
     return np.atleast_1d(np.asarray(bound.t_lb(np.asarray(fractions, dtype=float)), dtype=float))
 
 
-def _main(argv: list[str] | None = None) -> int:
-    """`python -m anisocov.study.bound SCENARIO [--set k=v ...]`: the bound's numbers (Markdown)."""
-    from ..config.scenario import load_scenario
-    from ..world.setup import build_setup
-
-    p = argparse.ArgumentParser(prog="python -m anisocov.study.bound", description=_main.__doc__)
-    p.add_argument("scenario")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--seed", type=int, default=None)
-    args = p.parse_args(argv)
-    su = build_setup(load_scenario(args.scenario, args.set), args.seed)
-    b = bound_for(su)
-    sensor = getattr(su, "sensor", None) or su.footprint
-    s = _sampled(su.grid, sensor, DEFAULT_POSES, 0)
+def bound_table(setup: Any, title: str) -> list[str]:
+    """The bound of a set-up and its ingredients as the lines of a Markdown table (what
+    `anisocov bound SCENARIO` prints; docs/bound.md): N, the cells of D, int S dp, the
+    sampled mean and max of the discrete mass, the rate, P(1), the footprint cells, and
+    T_lb(f) with (B1) for f = 0.5, 0.9, 0.99, 1."""
+    b = bound_for(setup)
+    sensor = getattr(setup, "sensor", None) or setup.footprint
+    s = sampled_masses(setup.grid, sensor, DEFAULT_POSES, 0)
     mass = footprint_mass(sensor)
     rows = [
         ("N agents", f"{b.n_agents}"),
@@ -630,11 +505,20 @@ def _main(argv: list[str] | None = None) -> int:
     ]
     for f in (0.5, 0.9, 0.99, 1.0):
         rows.append((f"T_lb({f:g})", f"{b.t_lb(f):.3f} s (B1: {b.t_lb_mass(f):.3f} s)"))
-    print(f"| {args.scenario} | value |\n|---|---|")
-    for k, v in rows:
-        print(f"| {k} | {v} |")
-    return 0
+    return [f"| {title} | value |", "|---|---|", *(f"| {k} | {v} |" for k, v in rows)]
 
 
-if __name__ == "__main__":
-    raise SystemExit(_main())
+__all__ = [
+    "DEFAULT_MARGIN",
+    "DEFAULT_POSES",
+    "CoverageBound",
+    "SampledMasses",
+    "bound_curve",
+    "bound_for",
+    "bound_table",
+    "deposit_profile",
+    "deposit_rate",
+    "footprint_mass",
+    "sampled_masses",
+    "team_bound",
+]

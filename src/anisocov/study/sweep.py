@@ -53,7 +53,7 @@ from ..config.scenario import (
     split_key,
 )
 from ..config.sweep_spec import SweepError, SweepSpec, check_run_count, load_sweep, parse_sweep
-from ..io.outdir import OutdirError, _lock_outdir
+from ..io.outdir import OutdirError, lock_outdir
 from ..io.sweep_store import (
     CURVES_FILE,
     PLAN_FILE,
@@ -659,7 +659,7 @@ def _kept_seeds(keep_results: bool | Collection[int]) -> frozenset[int] | None:
 
 def hold_out(out: Path, stack: contextlib.ExitStack) -> None:
     """Lock `out` until `stack` closes, as `anisocov run` locks its --out
-    (`outdir._lock_outdir`): a second sweep or compare into the same directory, while this one
+    (`outdir.lock_outdir`): a second sweep or compare into the same directory, while this one
     holds it, is refused (SweepError, one line) instead of writing the same records and tables
     at the same time. The directories made here and empty when the stack closes (a start that
     was refused or failed) are removed again."""
@@ -667,7 +667,7 @@ def hold_out(out: Path, stack: contextlib.ExitStack) -> None:
     created = [p for p in [out / RUNS_DIR, out, *out.parents] if not p.exists()]
     stack.callback(_remove_empty, created)  # runs after the lock's release: out is then empty
     try:
-        _lock_outdir(out, stack)
+        lock_outdir(out, stack)
     except OutdirError as err:
         raise SweepError(str(err)) from None
 
