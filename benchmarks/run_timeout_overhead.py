@@ -20,8 +20,10 @@ from typing import Any
 
 
 def main() -> None:
+    from anisocov.config.sweep_spec import parse_sweep
     from anisocov.study.deadline import _Child, close_child
-    from anisocov.study.sweep import RunTask, execute, execute_limited, make_plan, parse_sweep
+    from anisocov.study.sweep_plan import make_plan
+    from anisocov.study.sweep_runs import CHILD_PRELOAD, RunTask, execute, execute_limited
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper")
@@ -65,7 +67,7 @@ def main() -> None:
     starts = []
     for _ in range(3):
         t = time.perf_counter()
-        c = _Child(("anisocov.study.sweep", "anisocov.sim.simulation", "anisocov.sim.result"))
+        c = _Child(CHILD_PRELOAD)
         starts.append(time.perf_counter() - t)
         c.kill()
     mh, mc = statistics.median(here), statistics.median(child)

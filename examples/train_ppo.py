@@ -171,7 +171,7 @@ def main() -> None:
         w.writerows(clock.curve)
     _plot_curve(clock.curve, out / "curve.png")
 
-    from anisocov.study import compare
+    from anisocov import compare
 
     table = compare(
         "paper", ["learned", "paper", "random", "lawnmower"], seeds=args.seeds,

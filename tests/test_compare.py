@@ -18,18 +18,15 @@ from anisocov.config.scenario import load_scenario
 from anisocov.model.sensing import Footprint, sensing_gradient
 from anisocov.policies.base import Observation, Policy
 from anisocov.sim.result import load_result
-from anisocov.study.compare import (
-    CompareError,
-    check_policies,
-    common_limits,
-    compare,
+from anisocov.study.compare import CompareError, check_policies, common_limits, compare
+from anisocov.study.compare_table import add_efficiency, quantile
+from anisocov.view.compare_plots import lowest_bound, plot_eta, plot_trajectory
+from anisocov.world.limits import (
     coverage_speed_bound,
     coverage_turn_bound,
     default_turn_limit,
-    quantile,
     sector_gradient_integrals,
 )
-from anisocov.view.compare_plots import lowest_bound, plot_eta, plot_trajectory
 
 cmp = importlib.import_module("anisocov.study.compare")
 SRC = Path(__file__).resolve().parents[1] / "src" / "anisocov"
@@ -300,8 +297,8 @@ def test_a_resumed_compare_reruns_nothing(compared, monkeypatch, capsys):
     from anisocov.sim.simulation import Simulation
 
     calls = []
-    sweep_mod = importlib.import_module("anisocov.study.sweep")
-    monkeypatch.setattr(sweep_mod, "execute", lambda task: calls.append(task))
+    sweep_runs = importlib.import_module("anisocov.study.sweep_runs")
+    monkeypatch.setattr(sweep_runs, "execute", lambda task: calls.append(task))
     monkeypatch.setattr(Simulation, "run", lambda self: calls.append(self))
     monkeypatch.setattr(cmp, "_default_bound_for", lambda: stub_bound_for)
     before = pd.read_parquet(compared["out"] / "compare.parquet")
@@ -373,7 +370,7 @@ def test_no_run_beats_the_real_bound(compared):
     out = compared["out"]
     runs = pd.read_parquet(out / "compare_runs.parquet")
     *_, scenarios = cmp.plan_compare("paper", "paper,printed", 2, TINY[1::2])
-    checked, _ = cmp.add_efficiency(runs, scenarios, bound.bound_for)
+    checked, _ = add_efficiency(runs, scenarios, bound.bound_for)
     for f in ("0.5", "0.9", "0.99"):
         t = runs[f"time_to_{f}"].astype(float)
         reached = t.notna().to_numpy()

@@ -31,7 +31,7 @@ import anisocov
 from anisocov.cli import main
 from anisocov.study.sweep import SweepError, run_sweep, sweep
 
-sweep_mod = importlib.import_module("anisocov.study.sweep")
+sweep_dask = importlib.import_module("anisocov.study.sweep_dask")
 
 SRC = Path(anisocov.__file__).resolve().parents[1]
 SHORT = ["simulation.duration=3", "domain.cell=0.5", "simulation.checkpoints=[1, 3]"]
@@ -444,7 +444,7 @@ def test_absurd_worker_counts_are_refused_before_a_cluster_starts(
     def no_cluster(*args: Any) -> Any:
         raise _ClusterStarted
 
-    monkeypatch.setattr(sweep_mod, "_connect", no_cluster)
+    monkeypatch.setattr(sweep_dask, "connect", no_cluster)
     most = 4 * len(os.sched_getaffinity(0))
     f = tmp_path / "s.toml"
     f.write_text(f"set = {json.dumps(SHORT)}\n")

@@ -17,7 +17,9 @@ from anisocov.cli import main
 from anisocov.study.sweep import SweepError, SweepSpec, parse_sweep, run_sweep, sweep, sweep_report
 
 sweep_mod = importlib.import_module("anisocov.study.sweep")
-REAL_EXECUTE = sweep_mod.execute
+sweep_runs = importlib.import_module("anisocov.study.sweep_runs")
+sweep_dask = importlib.import_module("anisocov.study.sweep_dask")
+REAL_EXECUTE = sweep_runs.execute
 
 SHORT = ["simulation.duration=3", "domain.cell=0.5", "simulation.checkpoints=[1, 3]"]
 GRID = {
@@ -149,7 +151,7 @@ def test_a_long_plan_streams_to_the_cluster(
         submitted.append(len([f for f in self.futures.values() if f.status == "pending"]))
         return real_submit(self, *args, **kwargs)
 
-    monkeypatch.setattr(sweep_mod, "IN_FLIGHT", 3)
+    monkeypatch.setattr(sweep_dask, "IN_FLIGHT", 3)
     monkeypatch.setattr(Client, "submit", counting_submit)
     table = sweep(GRID, tmp_path / "out", scheduler=client)
     assert len(table) == 8 and (table["status"] == "ok").all()
@@ -231,7 +233,7 @@ def test_interrupted_sweep_resumes_without_running_anything_twice(
 ) -> None:
     out = tmp_path / "out"
     first = _Counter(interrupt_after=3)
-    monkeypatch.setattr(sweep_mod, "execute", first)
+    monkeypatch.setattr(sweep_runs, "execute", first)
     with pytest.raises(KeyboardInterrupt):
         sweep(GRID, out, scheduler="synchronous")
     assert len(first.calls) == 3
@@ -239,7 +241,7 @@ def test_interrupted_sweep_resumes_without_running_anything_twice(
     assert partial["run_id"].tolist() == first.calls
 
     second = _Counter()
-    monkeypatch.setattr(sweep_mod, "execute", second)
+    monkeypatch.setattr(sweep_runs, "execute", second)
     table = sweep(GRID, out, scheduler="synchronous")
     assert len(second.calls) == 5
     assert not set(first.calls) & set(second.calls)
@@ -247,7 +249,7 @@ def test_interrupted_sweep_resumes_without_running_anything_twice(
     assert (table["status"] == "ok").all()
 
     third = _Counter()
-    monkeypatch.setattr(sweep_mod, "execute", third)
+    monkeypatch.setattr(sweep_runs, "execute", third)
     (out / "results.parquet").unlink()
     assert sweep(GRID, out, scheduler="synchronous")["run_id"].tolist() == table["run_id"].tolist()
     assert third.calls == []
@@ -259,7 +261,7 @@ def test_extending_a_sweep_runs_only_the_new_runs(
     spec = {"set": SHORT, "seeds": [0], "vary": {"coverage.k_u": [0.535]}}
     sweep(spec, tmp_path / "out", scheduler="synchronous")
     counter = _Counter()
-    monkeypatch.setattr(sweep_mod, "execute", counter)
+    monkeypatch.setattr(sweep_runs, "execute", counter)
     bigger = {**spec, "seeds": [0, 1], "vary": {"coverage.k_u": [0.535, 1.0]}}
     table = sweep(bigger, tmp_path / "out", scheduler="synchronous")
     assert len(table) == 4 and len(counter.calls) == 3

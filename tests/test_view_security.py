@@ -346,7 +346,7 @@ def test_compare_md_tables_the_checkpoints_reached_and_the_end(
 ) -> None:
     import pandas as pd
 
-    from anisocov.study.compare import markdown
+    from anisocov.study.compare_markdown import markdown
 
     table = pd.read_parquet(compare_dir / "compare.parquet")
     runs = pd.read_parquet(compare_dir / "compare_runs.parquet").assign(t_final=t_final)
