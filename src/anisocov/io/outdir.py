@@ -27,10 +27,9 @@ import contextlib
 import logging
 import os
 import shutil
-import tempfile
 from collections.abc import Callable, Collection, Sequence
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from .atomic import PROBE
 
@@ -159,11 +158,10 @@ def remove_stale(out: Path, written: Sequence[Path], names: Collection[str]) -> 
 # ------------------------------------------------------------------------------- the rescue
 
 
-@dataclass(frozen=True)
-class Rescued:
+class Rescued(NamedTuple):
     """Files that could not be written into their directory: why (`reason`, with the free
     space there when known), and the directory they went to instead (None: none could take
-    them, they are lost)."""
+    them, they are lost). A NamedTuple: `dataclasses` would cost `anisocov --help` 10 ms."""
 
     reason: str
     where: Path | None
@@ -173,6 +171,8 @@ def write_or_rescue(out: Path, write: Callable[[Path], list[Path]]) -> list[Path
     """`write(out)`, the paths it wrote; when it fails, `write` into a new directory
     `anisocov-rescue-*` under the system's temporary directory, else under the current one,
     and say where (`Rescued`)."""
+    import tempfile
+
     try:
         return write(out)
     except Exception as err:
