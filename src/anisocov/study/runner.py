@@ -37,7 +37,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 from ..io.outdir import (
     Rescued,
@@ -69,6 +69,9 @@ log = logging.getLogger("anisocov")
 
 Progress = Callable[["Simulation"], None]
 """A progress hook: called with the simulation every 100 steps and at the end."""
+
+Status = Literal["complete", "failed", "interrupted", "not written"]
+"""How a run ended (`RunOutcome.status`)."""
 
 
 @dataclass(frozen=True)
@@ -122,7 +125,7 @@ class RunOutcome:
     be told (one line each)."""
 
     run: PreparedRun
-    status: str
+    status: Status
     written: list[Path] = field(default_factory=list)
     summary: dict[str, Any] | None = None
     result: RunResult | None = None
