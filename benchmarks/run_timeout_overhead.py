@@ -21,7 +21,7 @@ from typing import Any
 
 def main() -> None:
     from anisocov.config.sweep_spec import parse_sweep
-    from anisocov.study.deadline import _Child, close_child
+    from anisocov.study.deadline import Child, close_child
     from anisocov.study.sweep_plan import make_plan
     from anisocov.study.sweep_runs import CHILD_PRELOAD, RunTask, execute, execute_limited
 
@@ -67,7 +67,7 @@ def main() -> None:
     starts = []
     for _ in range(3):
         t = time.perf_counter()
-        c = _Child(CHILD_PRELOAD)
+        c = Child(CHILD_PRELOAD)
         starts.append(time.perf_counter() - t)
         c.kill()
     mh, mc = statistics.median(here), statistics.median(child)

@@ -167,8 +167,9 @@ def _child_main(parent: int, preload: Sequence[str]) -> None:
             return
 
 
-class _Child:
-    """A child process that answers calls one after another."""
+class Child:
+    """A child process that answers calls one after another (`call` keeps one per thread;
+    benchmarks/run_timeout_overhead.py times its start)."""
 
     def __init__(self, preload: Sequence[str]) -> None:
         self.proc = subprocess.Popen(
@@ -259,7 +260,7 @@ class _Gone(Exception):
     """The child was found dead before it took the call."""
 
 
-_LIVE: set[_Child] = set()  # every child of this process, for `close_children` at exit
+_LIVE: set[Child] = set()  # every child of this process, for `close_children` at exit
 _local = threading.local()  # this thread's child
 
 
@@ -269,10 +270,10 @@ def call(fn: Callable[[Any], Any], arg: Any, timeout: float, preload: Sequence[s
     fn raised. fn must pickle by reference (a module-level function). preload: modules a new
     child imports before it is ready (not counted in the timeout)."""
     for attempt in (1, 2):
-        child: _Child | None = getattr(_local, "child", None)
+        child: Child | None = getattr(_local, "child", None)
         if child is None or not child.alive():
             _local.child = None
-            _local.child = child = _Child(preload)
+            _local.child = child = Child(preload)
         try:
             return child.call(fn, arg, timeout)
         except _Gone:  # it died while idle (killed from outside): start another once
@@ -288,7 +289,7 @@ def call(fn: Callable[[Any], Any], arg: Any, timeout: float, preload: Sequence[s
 
 def close_child() -> None:
     """End this thread's child process (when the calls that used it are done)."""
-    child: _Child | None = getattr(_local, "child", None)
+    child: Child | None = getattr(_local, "child", None)
     _local.child = None
     if child is not None:
         child.kill()
@@ -301,4 +302,4 @@ def close_children() -> None:
         child.kill()
 
 
-__all__ = ["ChildFailed", "DeadlineExceeded", "call", "close_child"]
+__all__ = ["Child", "ChildFailed", "DeadlineExceeded", "call", "close_child"]
