@@ -243,3 +243,35 @@ def test_no_library_module_chooses_the_matplotlib_backend() -> None:
             if isinstance(node, ast.Call) and ast.unparse(node.func).endswith("matplotlib.use"):
                 calls.append(f"{path.name}:{node.lineno}")
     assert calls == []
+
+
+def test_no_private_name_is_imported_from_another_module() -> None:
+    """What two modules share is public: no `from .x import _name` and no `x._name` of an
+    imported anisocov module (a module may call its own private names)."""
+    found = []
+    for path in SRC.rglob("*.py"):
+        tree = ast.parse(path.read_text())
+        own = module_name(path, SRC.parent)
+        aliases = set()
+        for node in ast.walk(tree):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level == 0 and not (node.module or "").startswith("anisocov"):
+                continue
+            for a in node.names:
+                if a.name.startswith("_") and not a.name.startswith("__"):
+                    found.append(
+                        f"{own}: from {'.' * node.level}{node.module or ''} import {a.name}"
+                    )
+                aliases.add(a.asname or a.name)
+        for node in ast.walk(tree):
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in aliases
+                and node.value.id != own.rpartition(".")[2]  # the module itself
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
+                found.append(f"{own}: {node.value.id}.{node.attr}")
+    assert sorted(found) == []

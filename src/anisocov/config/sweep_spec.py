@@ -48,7 +48,7 @@ and its table grow with the runs (10**6 seeds wrote a 68 MB sweep.json)."""
 # ------------------------------------------------------------------------------ the sweep file
 
 
-def _number(x: Any) -> bool:
+def is_number(x: Any) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool)
 
 
@@ -82,7 +82,7 @@ def _range_values(
     for k in allowed:
         if k not in table:
             raise ValueError(f"{where}: the range needs '{k}' (got keys {', '.join(table)})")
-        if not _number(table[k]) or not math.isfinite(table[k]):
+        if not is_number(table[k]) or not math.isfinite(table[k]):
             raise ValueError(f"{where}.{k}: must be a finite number, got {table[k]!r}")
     start, stop = table["start"], table["stop"]
     if count_key == "num":

@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..config.sweep_spec import SweepError, _number
+from ..config.sweep_spec import SweepError, is_number
 from .atomic import default_mode, write_text_atomic
 
 log = logging.getLogger("anisocov.sweep")
@@ -28,7 +28,7 @@ PLAN_FILE, RUNS_DIR, RESULTS_DIR = "sweep.json", "runs", "results"
 TABLE_PARQUET, TABLE_CSV, CURVES_FILE = "results.parquet", "results.csv", "curves.parquet"
 
 
-def _write_atomic(path: Path, write: Callable[[str], None]) -> None:
+def write_atomic(path: Path, write: Callable[[str], None]) -> None:
     """write(tmp) to a temporary file beside `path`, then rename it; the file gets the mode
     an ordinary open() would give (0o666 minus the umask), as result.write_text_atomic."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -42,7 +42,7 @@ def _write_atomic(path: Path, write: Callable[[str], None]) -> None:
         raise
 
 
-def _write_json(path: Path, data: Any) -> None:
+def write_json(path: Path, data: Any) -> None:
     write_text_atomic(path, json.dumps(data, allow_nan=True))
 
 
@@ -170,7 +170,7 @@ def key_dtype(values: list[Any]) -> str:
         return BOOL
     if values and all(isinstance(v, int) and not isinstance(v, bool) for v in values):
         return INT
-    if values and all(_number(v) for v in values):
+    if values and all(is_number(v) for v in values):
         return FLOAT
     if all(isinstance(v, str) for v in values):
         return STRING
@@ -261,9 +261,9 @@ def build_tables(plan_json: dict[str, Any], recs: dict[str, dict[str, Any]]) -> 
 def write_tables(out: Path, table: Any, curves: Any) -> list[Path]:
     """results.parquet, results.csv and curves.parquet, each written atomically."""
     paths = [out / TABLE_PARQUET, out / TABLE_CSV, out / CURVES_FILE]
-    _write_atomic(paths[0], lambda tmp: table.to_parquet(tmp, index=False))
-    _write_atomic(paths[1], lambda tmp: table.to_csv(tmp, index=False))
-    _write_atomic(paths[2], lambda tmp: curves.to_parquet(tmp, index=False))
+    write_atomic(paths[0], lambda tmp: table.to_parquet(tmp, index=False))
+    write_atomic(paths[1], lambda tmp: table.to_csv(tmp, index=False))
+    write_atomic(paths[2], lambda tmp: curves.to_parquet(tmp, index=False))
     return paths
 
 

@@ -254,7 +254,8 @@ class Path:
         return math.atan2(d[1], d[0])
 
 
-def _line(p0: FloatArray, p1: FloatArray) -> FloatArray:
+def line_points(p0: FloatArray, p1: FloatArray) -> FloatArray:
+    """(n, 2) points from p0 to p1, spaced at most DS apart, both ends included."""
     n = max(2, math.ceil(float(np.hypot(*(p1 - p0))) / DS) + 1)
     t = np.linspace(0.0, 1.0, n)[:, None]
     return p0[None, :] * (1 - t) + p1[None, :] * t
@@ -281,7 +282,7 @@ def strip_path(
         a_hi = length - (hi if hi is not None else rho + wall_margin)
         a0, a1 = (a_lo, a_hi) if d > 0 else (a_hi, a_lo)
         c = (j + 0.5) * plan.spacing
-        seg = _line(origin + a0 * ea + c * ec, origin + a1 * ea + c * ec)
+        seg = line_points(origin + a0 * ea + c * ec, origin + a1 * ea + c * ec)
         if chunks:
             seg = seg[1:]
         chunks.append(seg)
@@ -403,11 +404,11 @@ def _detour_one(
             arc = options[0][4]
             rim = c + rad * 1.0005 * np.array([math.cos(a0), math.sin(a0)])
             if k == 0:
-                out.append(_line(pts[0], rim))
+                out.append(line_points(pts[0], rim))
             out.append(arc)
             if j == m:
                 rim = c + rad * 1.0005 * np.array([math.cos(a1), math.sin(a1)])
-                out.append(_line(rim, pts[-1]))
+                out.append(line_points(rim, pts[-1]))
         k = j
     return np.concatenate(out) if out else pts[:1]
 

@@ -56,10 +56,10 @@ from .boustrophedon import (
     DS,
     TURN_HEADROOM,
     Path,
-    _line,
     assign_strips,
     detour,
     first_directions,
+    line_points,
     plan_swath,
     pursuit,
     split_strips,
@@ -194,7 +194,7 @@ class LawnmowerPolicy(Policy):
         return Path(pts, np.minimum(speed, TURN_HEADROOM * self.w_cap * r_min))
 
     def _straight(self, a: FloatArray, b: FloatArray, speed: float) -> Path:
-        pts = _line(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+        pts = line_points(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
         return self._avoid(Path(pts, np.full(len(pts), speed)))
 
     # ------------------------------------------------------------------ mop-up

@@ -44,7 +44,7 @@ from ..config.loading import load_scenario, parse_override, scenario_from_dict
 from ..config.scenario import Scenario
 from ..config.sections import ScenarioError
 from ..config.sweep_spec import SweepError, parse_sweep
-from ..io.sweep_store import RESULTS_DIR, _write_atomic, one_line
+from ..io.sweep_store import RESULTS_DIR, one_line, write_atomic
 from ..view import compare_plots
 from ..view.compare_plots import FIG_BANDS, FIG_ETA, FIG_TRAJECTORIES
 from ..world.limits import coverage_speed_bound, default_turn_limit
@@ -448,10 +448,10 @@ def _write_outputs(
         )
     meta["figures"] = [p.name for p in written]
     p = out / COMPARE_PARQUET
-    _write_atomic(p, lambda tmp: outcome.table.to_parquet(tmp, index=False))
+    write_atomic(p, lambda tmp: outcome.table.to_parquet(tmp, index=False))
     written.append(p)
     p = out / RUNS_PARQUET
-    _write_atomic(p, lambda tmp: outcome.runs.to_parquet(tmp, index=False))
+    write_atomic(p, lambda tmp: outcome.runs.to_parquet(tmp, index=False))
     written.append(p)
     p = out / COMPARE_JSON
     write_text_atomic(p, json.dumps(meta, indent=2, default=str) + "\n")

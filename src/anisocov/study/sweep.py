@@ -50,12 +50,12 @@ from ..io.sweep_store import (
     RUNS_DIR,
     TABLE_CSV,
     TABLE_PARQUET,
-    _write_json,
     build_tables,
     describe_configuration,
     is_done,
     load_sweep_dir,
     read_records,
+    write_json,
     write_tables,
 )
 from . import deadline, sweep_dask
@@ -340,7 +340,7 @@ class _Recorder:
         last_table = time.perf_counter()
         try:
             for rec in stream:
-                _write_json(self.out / RUNS_DIR / f"{rec['run_id']}.json", rec)
+                write_json(self.out / RUNS_DIR / f"{rec['run_id']}.json", rec)
                 self.records[rec["run_id"]] = rec
                 if rec["status"] == "ok":
                     self.prog.ok += 1
@@ -435,7 +435,7 @@ def _run_plan(
             if replace:
                 _clear_sweep(out)
                 (out / RUNS_DIR).mkdir()
-            _write_json(out / PLAN_FILE, plan_json)
+            write_json(out / PLAN_FILE, plan_json)
             started = True
             log.info("%d runs planned, %d already done; %s", prog.total, prog.reused, description)
             stopped = recorder.take(stream)

@@ -208,9 +208,9 @@ def _failed_panel(ax: Any, title: str, error: str) -> list[Any]:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    from ..io.sweep_store import _write_atomic
+    from ..io.sweep_store import write_atomic
 
-    _write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     Offscreen.close(fig)
     return path
 
