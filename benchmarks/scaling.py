@@ -99,16 +99,18 @@ class _Timer:
 def _instrument(timer: _Timer) -> None:
     """Replace the kernels, neighbour searches and guard functions by timed wrappers, in every
     loaded anisocov module that holds them."""
-    from anisocov.kernels import coverage as kernels
+    from anisocov.kernels import coverage, engine, occlusion
+    from anisocov.kernels import neighbours as grid_search
     from anisocov.kernels import safety as guard_kernel
     from anisocov.model import neighbours
 
     originals: dict[int, tuple[str, Callable[..., Any]]] = {}
     for part, names in PARTS.items():
         for name in names:
-            fn = getattr(kernels, name, None)  # None: a kernel this version does not have
-            if fn is not None:
-                originals[id(fn)] = (part, fn)
+            for kernels in (coverage, engine, occlusion, grid_search):
+                fn = getattr(kernels, name, None)  # None: a kernel this version does not have
+                if fn is not None:
+                    originals[id(fn)] = (part, fn)
     for name in TREE:
         fn = getattr(neighbours, name)
         originals[id(fn)] = ("neighbour search", fn)
@@ -119,8 +121,8 @@ def _instrument(timer: _Timer) -> None:
     # the compiled moves (issue 16, round three on): the guard with its own pair search and
     # the move's books in one call, counted as the guard; perception's compiled pair search
     for mod, part, names in (
-        ("step_kernel", "guard", ("guarded_move", "tree_move", "tree_reach")),
-        ("perception_kernel", "neighbour search", ("grid_pairs", "close_pairs_small")),
+        ("kernels.integrator", "guard", ("guarded_move", "tree_move", "tree_reach")),
+        ("kernels.perception", "neighbour search", ("grid_pairs", "close_pairs_small")),
     ):
         module = sys.modules.get(f"anisocov.{mod}")
         for name in names:

@@ -46,7 +46,7 @@ def main() -> None:
     ap.add_argument("--case", default="b", choices=sorted(CASES))
     args = ap.parse_args()
     from anisocov import load_scenario
-    from anisocov.kernels import coverage as kernels
+    from anisocov.kernels import coverage, engine, neighbours, occlusion
     from anisocov.kernels import integrator as step_kernel
     from anisocov.kernels import perception as perception_kernel
     from anisocov.kernels import safety as guard_kernel
@@ -59,7 +59,15 @@ def main() -> None:
 
     kern_acc: dict[str, float] = collections.defaultdict(float)
     kern_cnt: collections.Counter[str] = collections.Counter()
-    for mod in (kernels, guard_kernel, step_kernel, perception_kernel):
+    for mod in (
+        coverage,
+        engine,
+        occlusion,
+        neighbours,
+        guard_kernel,
+        step_kernel,
+        perception_kernel,
+    ):
         short = mod.__name__.rsplit(".", 1)[-1]
         for name in dir(mod):
             if not name.startswith("_") and hasattr(getattr(mod, name), "py_func"):

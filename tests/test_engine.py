@@ -133,6 +133,7 @@ def test_parallel_deposit_and_integrals_equal_serial():
     the serial kernel's (each cell gets its deposits in the same order), and the reference
     NumPy engine agrees to rounding, with footprints overlapping across band boundaries."""
     from anisocov.kernels import coverage as kernels
+    from anisocov.kernels import engine as engine_kernels
 
     rng = np.random.default_rng(5)
     grid = Grid.rectangle(40.0, 40.0, 0.1)
@@ -146,7 +147,7 @@ def test_parallel_deposit_and_integrals_equal_serial():
         for eng in (fast, ref):
             eng.sample(poses)
             eng.deposit(0.6)
-        kernels.deposit_all(q_serial, fast.idx, fast.s, fast.counts, 0.6, 0.05)
+        engine_kernels.deposit_all(q_serial, fast.idx, fast.s, fast.counts, 0.6, 0.05)
         poses[:, :2] += rng.normal(0, 1.0, (n, 2))
     assert np.array_equal(fast.q_total, q_serial)
     np.testing.assert_allclose(fast.q_total, ref.q_total, rtol=1e-10, atol=0)
@@ -155,7 +156,7 @@ def test_parallel_deposit_and_integrals_equal_serial():
     for eng in (fast, ref):
         eng.sample(poses)
     serial = np.zeros((n, 3))
-    kernels.gather_shared(fast.q_total, fast.idx, fast.counts, fast._levels)
+    engine_kernels.gather_shared(fast.q_total, fast.idx, fast.counts, fast._levels)
     kernels.integrals_all(
         fast._levels, fast.idx, fast.s, fast.g, fast.counts, poses[:, 2].copy(), 0.05,
         grid.cell_area, serial,
@@ -254,7 +255,7 @@ def test_fast_atan_is_accurate_to_a_few_ulp():
     the reduction branches (|x| <= 0.66, <= tan(3 pi / 8), beyond) and extreme magnitudes."""
     import numba as nb
 
-    from anisocov.kernels.coverage import fast_atan
+    from anisocov.kernels.fastmath import fast_atan
 
     @nb.njit
     def evaluate(x, out):

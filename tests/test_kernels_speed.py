@@ -9,6 +9,8 @@ import pytest
 from anisocov.sim.engine import NumbaEngine
 
 K = pytest.importorskip("anisocov.kernels.coverage")
+E = pytest.importorskip("anisocov.kernels.engine")
+N = pytest.importorskip("anisocov.kernels.neighbours")
 
 
 def _bits(a: np.ndarray) -> np.ndarray:
@@ -82,7 +84,7 @@ def _old_banded(
     dn = np.zeros(nbands, dtype=np.int64)
     for b in range(nbands):
         lo = b * band_cells
-        de[b], dn[b] = K._deposit_band(q, idx, s, counts, w, c, lo, lo + band_cells)
+        de[b], dn[b] = E._deposit_band(q, idx, s, counts, w, c, lo, lo + band_cells)
     return float(de.sum()), int(dn.sum())
 
 
@@ -97,18 +99,18 @@ def test_banded_passes_from_band_lists_match_the_all_agents_scan(nbands: int) ->
     q0 = np.random.default_rng(1).uniform(0, 1.2, nx * ny)
     q_ref = q0.copy()
     lev_ref = np.zeros_like(s)
-    K.gather_shared(q_ref, idx, counts, lev_ref)
+    E.gather_shared(q_ref, idx, counts, lev_ref)
     ref = _old_banded(q_ref, idx, s, counts, 0.3, 1.0, band_cells, nb_)
     q_new = q0.copy()
     lev_new = np.zeros_like(s)
-    got = K.gather_deposit_banded(q_new, idx, s, counts, 0.3, 1.0, band_cells, nb_, lev_new)
+    got = E.gather_deposit_banded(q_new, idx, s, counts, 0.3, 1.0, band_cells, nb_, lev_new)
     assert (float(got[0]), int(got[1])) == ref
     assert np.array_equal(_bits(q_new), _bits(q_ref))
     for i in range(counts.shape[0]):
         k = counts[i]
         assert np.array_equal(_bits(lev_new[i, :k]), _bits(lev_ref[i, :k]))
     ref2 = _old_banded(q_ref, idx, s, counts, 0.3, 1.0, band_cells, nb_)
-    got2 = K.deposit_banded(q_new, idx, s, counts, 0.3, 1.0, band_cells, nb_)
+    got2 = E.deposit_banded(q_new, idx, s, counts, 0.3, 1.0, band_cells, nb_)
     assert (float(got2[0]), int(got2[1])) == ref2
     assert np.array_equal(_bits(q_new), _bits(q_ref))
 
@@ -147,10 +149,10 @@ def test_close_gather_open_in_one_pass_is_the_two_passes() -> None:
     band_cells, nbands = rows * nx, -(-ny // rows)
     q0 = np.random.default_rng(2).uniform(0, 1.1, nx * ny)
     q_ref, lev_ref = q0.copy(), np.zeros_like(s)
-    c_ref = K.deposit_banded(q_ref, idx, s, counts, 0.02, 1.0, band_cells, nbands)
-    o_ref = K.gather_deposit_banded(q_ref, idx, s, counts, 0.03, 1.0, band_cells, nbands, lev_ref)
+    c_ref = E.deposit_banded(q_ref, idx, s, counts, 0.02, 1.0, band_cells, nbands)
+    o_ref = E.gather_deposit_banded(q_ref, idx, s, counts, 0.03, 1.0, band_cells, nbands, lev_ref)
     q_new, lev_new = q0.copy(), np.zeros_like(s)
-    got = K.close_gather_deposit_banded(
+    got = E.close_gather_deposit_banded(
         q_new, idx, s, counts, 0.02, 0.03, 1.0, band_cells, nbands, lev_new
     )
     assert (got[0], got[1]) == (c_ref[0], c_ref[1])
@@ -210,10 +212,10 @@ def _old_grid_nearest_distance(pos: np.ndarray) -> tuple[float, bool]:
     x0, y0 = pos[:, 0].min(), pos[:, 1].min()
     w, h = pos[:, 0].max() - x0, pos[:, 1].max() - y0
     side = 2.0 * math.sqrt(max(w * h, max(w, h) ** 2 / n, 1e-300) / n)
-    order, start, nbx, nby = K._bins(pos, side, 16 * n + 1024)
+    order, start, nbx, nby = N._bins(pos, side, 16 * n + 1024)
     if nbx == 0:
         return math.inf, False
-    _, d2s = K._binned_pairs(pos, order, start, nbx, nby, side * side)
+    _, d2s = N._binned_pairs(pos, order, start, nbx, nby, side * side)
     if d2s.shape[0] == 0:
         return math.inf, False
     return math.sqrt(d2s.min()), True
@@ -238,7 +240,7 @@ def test_grid_nearest_distance_is_the_minimum_of_the_binned_pairs() -> None:
     found = 0
     for pos in cases:
         ref = _old_grid_nearest_distance(pos)
-        got = K.grid_nearest_distance(pos)
+        got = N.grid_nearest_distance(pos)
         assert got[1] == ref[1]
         assert np.float64(got[0]).tobytes() == np.float64(ref[0]).tobytes()
         found += ref[1]

@@ -236,7 +236,7 @@ OLD_Q_SHA = "600e960a01eeaeaf267d7a06e777e86ea15fd2d35af388e19bff7c258f5f0849"
 
 
 def test_occlusion_off_is_the_unoccluded_path(monkeypatch):
-    from anisocov.kernels import coverage as kernels
+    from anisocov.kernels import occlusion as kernels
     from anisocov.model import coverage
 
     def boom(*a, **k):
@@ -328,7 +328,7 @@ def test_visibility_properties_against_shapely(world):
     if w == 0.0:
         assert np.all(vis[~blocked] == 1.0)
     if NumbaEngine in engines():
-        from anisocov.kernels import coverage as kernels
+        from anisocov.kernels import occlusion as kernels
 
         oc = occ.occluders
         csel, ssel, vsel = kernels._select_occluders(

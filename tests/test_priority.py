@@ -329,7 +329,7 @@ def test_numpy_and_numba_engines_agree_with_a_map(own):
 
 
 def test_compiled_parallel_kernels_and_resync_with_a_map():
-    from anisocov.kernels import coverage as kernels
+    from anisocov.kernels import engine as kernels
 
     rng = np.random.default_rng(5)
     grid = _grid()

@@ -5,7 +5,7 @@ the pairs of `perception_kernel.close_pairs_small` against `neighbours.close_pai
 serial `integrals_then_deposit` of the numba engine against the base class's two calls,
 `geometry.max_abs` against NumPy, and whole runs (perception, mixed teams, obstacles,
 polygons, faults) with each fast piece swapped back for its reference; and the covered-cell
-skip of `kernels._deposit_runs` against the arithmetic it replaced (kept here), in every
+skip of `kernels.engine._deposit_runs` against the arithmetic it replaced (kept here), in every
 kernel and engine path that deposits into Q.
 """
 
@@ -19,6 +19,7 @@ import pytest
 
 from anisocov import load_scenario
 from anisocov.kernels import coverage as kernels
+from anisocov.kernels import engine as engine_kernels
 from anisocov.kernels import safety as guard_kernel
 from anisocov.kernels.coverage import target_at
 from anisocov.kernels.integrator import guarded_move
@@ -127,7 +128,7 @@ def test_runs_with_the_reference_pieces_are_identical(monkeypatch, name, overrid
         NumbaEngine, "_integrals_then_deposit_serial", Engine.integrals_then_deposit
     )
     monkeypatch.setattr(PaperPolicy, "supervises", Policy.supervises)
-    monkeypatch.setattr(kernels, "deposit_all", _old_deposit_all)
+    monkeypatch.setattr(engine_kernels, "deposit_all", _old_deposit_all)
     same_run(fast, _run(name, overrides, reference=True))
 
 
@@ -197,7 +198,7 @@ def test_moved_agents_is_numpy():
         assert idx.dtype == np.intp
 
 
-# ---- the runs of consecutive cells that the deposits and gathers visit (`kernels._find_runs`)
+# ---- the runs of consecutive cells the deposits and gathers visit (`kernels.engine._find_runs`)
 
 
 def _runs_reference(cells: np.ndarray) -> list[tuple[int, int, int]]:
@@ -224,18 +225,18 @@ def test_find_runs_cuts_at_every_gap():
         k0 = int(rng.integers(0, min(3, cells.size) + 1))
         k1 = int(rng.integers(k0, cells.size + 1))
         rk, rj, rn = (np.full(cells.size + 1, -1, dtype=np.int64) for _ in range(3))
-        nr = kernels._find_runs(cells, k0, k1, rk, rj, rn, 0)
+        nr = engine_kernels._find_runs(cells, k0, k1, rk, rj, rn, 0)
         got = list(zip(rk[:nr].tolist(), rj[:nr].tolist(), rn[:nr].tolist(), strict=True))
         want = [(a + k0, j, n) for a, j, n in _runs_reference(cells[k0:k1])]
         assert got == want
 
 
-# ---- the covered-cell skip of `kernels._deposit_runs` against the arithmetic it replaced
+# ---- the covered-cell skip of `kernels.engine._deposit_runs` against the arithmetic it replaced
 
 
 @nb.njit(error_model="numpy")
 def _old_deposit_range(q, idx_i, s_i, k0, k1, weight, c_star):  # type: ignore[no-untyped-def]
-    """`kernels._deposit_range` before the covered-cell skip (commit 75a3909), verbatim."""
+    """`kernels.engine._deposit_range` before the covered-cell skip (commit 75a3909), verbatim."""
     de = 0.0
     dn = 0
     for k in range(k0, k1):
@@ -279,7 +280,7 @@ def _old_band_spans(q, idx, s, weight, c_star, start, agent, k0, k1, b):  # type
 
 @nb.njit(error_model="numpy", parallel=True)
 def _old_deposit_banded(q, idx, s, counts, weight, c_star, band_cells, nbands):  # type: ignore[no-untyped-def]
-    start, agent, k0, k1 = kernels.band_spans(idx, counts, band_cells, nbands)
+    start, agent, k0, k1 = engine_kernels.band_spans(idx, counts, band_cells, nbands)
     de = np.zeros(nbands)
     dn = np.zeros(nbands, dtype=np.int64)
     for b in nb.prange(nbands):
@@ -289,7 +290,7 @@ def _old_deposit_banded(q, idx, s, counts, weight, c_star, band_cells, nbands): 
 
 @nb.njit(error_model="numpy", parallel=True)
 def _old_gather_deposit_banded(q, idx, s, counts, weight, c_star, band_cells, nbands, levels):  # type: ignore[no-untyped-def]
-    start, agent, k0, k1 = kernels.band_spans(idx, counts, band_cells, nbands)
+    start, agent, k0, k1 = engine_kernels.band_spans(idx, counts, band_cells, nbands)
     de = np.zeros(nbands)
     dn = np.zeros(nbands, dtype=np.int64)
     for b in nb.prange(nbands):
@@ -305,7 +306,7 @@ def _old_gather_deposit_banded(q, idx, s, counts, weight, c_star, band_cells, nb
 def _old_close_gather_deposit_banded(  # type: ignore[no-untyped-def]
     q, idx, s, counts, w_close, w_open, c_star, band_cells, nbands, levels
 ):
-    start, agent, k0, k1 = kernels.band_spans(idx, counts, band_cells, nbands)
+    start, agent, k0, k1 = engine_kernels.band_spans(idx, counts, band_cells, nbands)
     dc = np.zeros(nbands)
     nc = np.zeros(nbands, dtype=np.int64)
     de = np.zeros(nbands)
@@ -324,7 +325,7 @@ def _old_close_gather_deposit_banded(  # type: ignore[no-untyped-def]
 def _old_integrals_deposit_shared(  # type: ignore[no-untyped-def]
     q, idx, s, g, counts, theta, c_star, cell_area, weight, levels, out
 ):
-    kernels.gather_shared(q, idx, counts, levels)
+    engine_kernels.gather_shared(q, idx, counts, levels)
     kernels.integrals_all(levels, idx, s, g, counts, theta, c_star, cell_area, out)
     return _old_deposit_all(q, idx, s, counts, weight, c_star)
 
@@ -340,7 +341,7 @@ OLD_KERNELS = {
 
 
 def _old_kernels() -> SimpleNamespace:
-    return SimpleNamespace(**{**vars(kernels), **OLD_KERNELS})
+    return SimpleNamespace(**{**vars(engine_kernels), **OLD_KERNELS})
 
 
 def _bits(x) -> bytes:  # type: ignore[no-untyped-def]
@@ -387,12 +388,14 @@ def _targets(size, rng):  # type: ignore[no-untyped-def]
 
 
 GRIDS = [(120, 90), (640, 420)]
-"""A Q in the caches, and one of more than `kernels.PREFETCH_MIN_CELLS` cells (the deposits
+"""A Q in the caches, and one of more than `kernels.engine.PREFETCH_MIN_CELLS` cells (the deposits
 and gathers prefetch)."""
 
 
 def test_grids_take_both_paths():
-    assert GRIDS[0][0] * GRIDS[0][1] < kernels.PREFETCH_MIN_CELLS <= GRIDS[1][0] * GRIDS[1][1]
+    assert (
+        GRIDS[0][0] * GRIDS[0][1] < engine_kernels.PREFETCH_MIN_CELLS <= GRIDS[1][0] * GRIDS[1][1]
+    )
 
 
 @pytest.mark.parametrize(("nx", "ny"), GRIDS)
@@ -401,7 +404,7 @@ def test_deposit_skip_is_the_old_arithmetic_bit_for_bit(nx, ny):
     `_deposit_band` (whose `_deposit_runs` skips covered cells) == the old arithmetic, on
     random levels around C* with positive and negative weights, a constant C* and a map."""
     rng = np.random.default_rng(16)
-    n = 60 if nx * ny < kernels.PREFETCH_MIN_CELLS else 400
+    n = 60 if nx * ny < engine_kernels.PREFETCH_MIN_CELLS else 400
     idx, s, counts = _levels(n, nx, ny, rng)
     g = rng.normal(size=(idx.shape[0], 3, idx.shape[1]))
     theta = rng.uniform(-3, 3, idx.shape[0])
@@ -410,7 +413,7 @@ def test_deposit_skip_is_the_old_arithmetic_bit_for_bit(nx, ny):
         for weight in WEIGHTS:
             q0 = _mixed_q(c_star, nx * ny, rng)
             q, q_ref = q0.copy(), q0.copy()
-            got = kernels.deposit_all(q, idx, s, counts, weight, c_star)
+            got = engine_kernels.deposit_all(q, idx, s, counts, weight, c_star)
             ref = _old_deposit_all(q_ref, idx, s, counts, weight, c_star)
             assert _bits(got[0]) == _bits(ref[0]) and got[1] == ref[1], (weight, c_star)
             assert _bits(q) == _bits(q_ref)
@@ -418,7 +421,7 @@ def test_deposit_skip_is_the_old_arithmetic_bit_for_bit(nx, ny):
             q, q_ref = q0.copy(), q0.copy()
             out, out_ref = np.zeros((idx.shape[0], 3)), np.zeros((idx.shape[0], 3))
             lev, lev_ref = np.zeros_like(s), np.zeros_like(s)
-            got = kernels.integrals_deposit_shared(
+            got = engine_kernels.integrals_deposit_shared(
                 q, idx, s, g, counts, theta, c_star, 0.01, weight, lev, out
             )
             ref = _old_integrals_deposit_shared(
@@ -427,14 +430,14 @@ def test_deposit_skip_is_the_old_arithmetic_bit_for_bit(nx, ny):
             assert _bits(got[0]) == _bits(ref[0]) and got[1] == ref[1]
             assert _bits(q) == _bits(q_ref) and _bits(out) == _bits(out_ref)
             band_cells, nbands = 7 * nx, -(-ny // 7)
-            start, agent, k0, k1 = kernels.band_spans(idx, counts, band_cells, nbands)
+            start, agent, k0, k1 = engine_kernels.band_spans(idx, counts, band_cells, nbands)
             q, q_ref, q_scan = q0.copy(), q0.copy(), q0.copy()
             for b in range(nbands):
-                got = kernels._deposit_band_spans(
+                got = engine_kernels._deposit_band_spans(
                     q, idx, s, weight, c_star, start, agent, k0, k1, b
                 )
                 ref = _old_band_spans(q_ref, idx, s, weight, c_star, start, agent, k0, k1, b)
-                scan = kernels._deposit_band(
+                scan = engine_kernels._deposit_band(
                     q_scan, idx, s, counts, weight, c_star, b * band_cells, (b + 1) * band_cells
                 )
                 assert _bits(got[0]) == _bits(ref[0]) == _bits(scan[0]) and got[1] == ref[1]
@@ -450,25 +453,27 @@ def test_banded_deposits_with_the_skip_are_the_old_arithmetic(nbands, nx, ny):
     copies with the old `_deposit_range` and gathers (no prefetch): Q, levels, dE and the
     covered counts, bit for bit."""
     rng = np.random.default_rng(nbands)
-    idx, s, counts = _levels(120 if nx * ny < kernels.PREFETCH_MIN_CELLS else 500, nx, ny, rng)
+    idx, s, counts = _levels(
+        120 if nx * ny < engine_kernels.PREFETCH_MIN_CELLS else 500, nx, ny, rng
+    )
     rows = -(-ny // nbands)
     band_cells, nb_ = rows * nx, -(-ny // rows)
     for c_star in _targets(nx * ny, rng):
         for w_close, w_open in [(0.025, 0.025), (-0.3, 0.3), (0.3, -0.3), (-2.0, -0.0)]:
             q0 = _mixed_q(c_star, nx * ny, rng)
             q, q_ref = q0.copy(), q0.copy()
-            got = kernels.deposit_banded(q, idx, s, counts, w_close, c_star, band_cells, nb_)
+            got = engine_kernels.deposit_banded(q, idx, s, counts, w_close, c_star, band_cells, nb_)
             ref = _old_deposit_banded(q_ref, idx, s, counts, w_close, c_star, band_cells, nb_)
             assert _bits(got[0]) == _bits(ref[0]) and got[1] == ref[1]
             assert _bits(q) == _bits(q_ref)
             lev, lev_ref = np.zeros_like(s), np.zeros_like(s)
             args = (idx, s, counts, w_open, c_star, band_cells, nb_)
-            got = kernels.gather_deposit_banded(q, *args, lev)
+            got = engine_kernels.gather_deposit_banded(q, *args, lev)
             ref = _old_gather_deposit_banded(q_ref, *args, lev_ref)
             assert _bits(got[0]) == _bits(ref[0]) and got[1] == ref[1]
             assert _bits(q) == _bits(q_ref) and _bits(lev) == _bits(lev_ref)
             args = (idx, s, counts, w_close, w_open, c_star, band_cells, nb_)
-            got = kernels.close_gather_deposit_banded(q, *args, lev)
+            got = engine_kernels.close_gather_deposit_banded(q, *args, lev)
             ref = _old_close_gather_deposit_banded(q_ref, *args, lev_ref)
             assert [_bits(got[0]), got[1], _bits(got[2]), got[3]] == [
                 _bits(ref[0]), ref[1], _bits(ref[2]), ref[3]

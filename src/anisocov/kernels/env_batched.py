@@ -25,7 +25,8 @@ import math
 import numba as nb
 import numpy as np
 
-from .coverage import _deposit_span, _run_scratch, sample_one
+from .coverage import sample_one
+from .engine import deposit_span, run_scratch
 from .safety import guard, unicycle
 
 OK = 0
@@ -175,9 +176,9 @@ def _deposit_world(
     """`kernels.deposit_all` (the same sums in the same order); credit[i] += agent i's dE."""
     de = 0.0
     dn = 0
-    scratch = _run_scratch(idx.shape[1])
+    scratch = run_scratch(idx.shape[1])
     for i in range(counts.shape[0]):
-        d_e, d_n = _deposit_span(q, idx[i], s[i], 0, counts[i], weight, c_star, scratch)
+        d_e, d_n = deposit_span(q, idx[i], s[i], 0, counts[i], weight, c_star, scratch)
         credit[i] += d_e
         de += d_e
         dn += d_n

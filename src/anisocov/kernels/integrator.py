@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .coverage import grid_nearest_distance
+from .neighbours import grid_nearest_distance
 from .perception import grid_pairs
 from .safety import _guard_pairs, _outside, _reach, guard_shapes
 

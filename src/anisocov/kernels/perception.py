@@ -26,7 +26,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .coverage import grid_close_pairs
+from .neighbours import grid_close_pairs
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")

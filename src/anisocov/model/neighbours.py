@@ -2,7 +2,7 @@
 
 For small teams a dense distance matrix is fastest (no tree to build); beyond `DENSE_MAX`
 agents `close_pairs` and `nearest_distance` bin the points on a grid (compiled, O(N):
-`kernels.grid_close_pairs`, `grid_nearest_distance`) when numba is installed, else, and
+`kernels.neighbours.grid_close_pairs`, `grid_nearest_distance`) when numba is installed, else, and
 where the points are too spread out for a grid, a k-d tree (scipy.spatial.cKDTree) answers
 the same queries in O(N log N), with the same pairs and distances.
 """
@@ -32,10 +32,10 @@ def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 @lru_cache(maxsize=1)
 def _compiled() -> ModuleType | None:
-    """The compiled grid search (`kernels`), or None without numba."""
+    """The compiled grid search (`kernels.neighbours`), or None without numba."""
     if importlib.util.find_spec("numba") is None:
         return None
-    from ..kernels import coverage as kernels
+    from ..kernels import neighbours as kernels
 
     return kernels
 

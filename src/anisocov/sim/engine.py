@@ -357,8 +357,6 @@ class NumbaEngine(Engine):
         c_star_map: FloatArray | None = None,
         occlusion: Occlusion | None = None,
     ) -> None:
-        from ..kernels import coverage as kernels
-
         super().__init__(grid, fp, n, c_star, footprints, c_star_map, occlusion)
         self.sector = fp  # the compiled kernels sample the sector only (make_engine)
         # a mixed team: each agent's R_i, alpha_i (None: every agent has `fp`)
@@ -370,7 +368,7 @@ class NumbaEngine(Engine):
             self._alphas = np.array([f.half_angle for f in footprints])
             sizing = max(set(footprints), key=_sector_capacity_of(grid))
         self.memory = TiledOwnMemory(grid, sizing, n) if own else SharedMemory()
-        self._k = kernels
+        self._attach_kernels()
         cap = _sector_capacity_of(grid)(sizing)  # buffers sized by the largest footprint
         self.cap = cap
         self.idx = np.zeros((n, cap), dtype=np.int32)  # flat cell index: MAX_CELLS < 2**31
@@ -441,17 +439,25 @@ class NumbaEngine(Engine):
         if self._pending is not None:
             self._flush()
         state = self.__dict__.copy()
-        del state["_k"]  # a module: re-imported on unpickling
+        for name in ("_k", "_cov", "_occ"):  # modules: re-imported on unpickling
+            del state[name]
         return state
 
     def __setstate__(self, state: dict[str, object]) -> None:
-        from ..kernels import coverage as kernels
-
         for name in ("q_total", "error", "n_covered"):  # a checkpoint from before the pending
             if name in state:  # close stored them as plain attributes
                 state["_" + name if name != "q_total" else "_q"] = state.pop(name)
         self.__dict__.update(state)
-        self._k = kernels
+        self._attach_kernels()
+
+    def _attach_kernels(self) -> None:
+        """The compiled kernels (numba, imported here): `_k` the passes over Q
+        (`kernels.engine`), `_cov` sampling and the integrals (`kernels.coverage`), `_occ` the
+        occluded sampler (`kernels.occlusion`)."""
+        from ..kernels import coverage, occlusion
+        from ..kernels import engine as passes
+
+        self._k, self._cov, self._occ = passes, coverage, occlusion
 
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         if self._pending is not None:  # the pending close deposits the samples it was given
@@ -463,16 +469,16 @@ class NumbaEngine(Engine):
             return
         if self._radii is not None and self._alphas is not None:  # a mixed team
             par = who.size >= PARALLEL_MIN_AGENTS
-            each = self._k.sample_all_each_parallel if par else self._k.sample_all_each
+            each = self._cov.sample_all_each_parallel if par else self._cov.sample_all_each
             each(
                 np.ascontiguousarray(poses, dtype=np.float64), who, self._radii, self._alphas,
                 g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, self.idx, self.s, self.g, self.counts,
             )  # fmt: skip
         else:
             fn = (
-                self._k.sample_all_parallel
+                self._cov.sample_all_parallel
                 if who.size >= PARALLEL_MIN_AGENTS
-                else self._k.sample_all
+                else self._cov.sample_all
             )
             fn(
                 np.ascontiguousarray(poses, dtype=np.float64), who, fp.radius, fp.half_angle,
@@ -489,9 +495,9 @@ class NumbaEngine(Engine):
         radii = self._radii if self._radii is not None else np.full(self.n, fp.radius)
         alphas = self._alphas if self._alphas is not None else np.full(self.n, fp.half_angle)
         fn = (
-            self._k.sample_all_occluded_parallel
+            self._occ.sample_all_occluded_parallel
             if who.size >= PARALLEL_MIN_AGENTS
-            else self._k.sample_all_occluded
+            else self._occ.sample_all_occluded
         )
         fn(
             np.ascontiguousarray(poses, dtype=np.float64), who, radii, alphas,
@@ -546,7 +552,7 @@ class NumbaEngine(Engine):
                 self._q, self.idx, self.s, self.counts, weight, self.target, self._band_cells,
                 self._nbands, self._levels,
             )  # fmt: skip
-        self._k.integrals_all_parallel(
+        self._cov.integrals_all_parallel(
             self._levels, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
             self.target, g.cell_area, self._out,
         )  # fmt: skip
@@ -572,7 +578,7 @@ class NumbaEngine(Engine):
             )  # fmt: skip
             return self._out.copy()
         self.memory.gather(self)
-        self._k.integrals_all(
+        self._cov.integrals_all(
             self._levels, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
             self.target, self.grid.cell_area, self._out,
         )  # fmt: skip
@@ -588,14 +594,14 @@ class NumbaEngine(Engine):
         g, fp = self.grid, self.sector
         if self.occlusion is not None:
             oc = self.occlusion.occluders
-            k = self._k.sample_one_occluded(
+            k = self._occ.sample_one_occluded(
                 np.ascontiguousarray(pose, dtype=np.float64), fp.radius, fp.half_angle, g.x0,
                 g.y0, g.cell, g.nx, g.ny, self._dom, oc.circles, oc.segs, oc.verts, oc.nbrs,
                 self.occlusion.softness, self._scratch_idx, self._scratch_s, self._scratch_g,
             )  # fmt: skip
             flat = self._scratch_idx[:k]
             return rate_sum(self.q_total[flat], self._scratch_s[:k], self.target_at(flat))
-        k = self._k.sample_one(
+        k = self._cov.sample_one(
             np.ascontiguousarray(pose, dtype=np.float64), fp.radius, fp.half_angle, g.x0, g.y0,
             g.cell, g.nx, g.ny, self._dom, self._scratch_idx, self._scratch_s, self._scratch_g,
         )  # fmt: skip
