@@ -103,6 +103,7 @@ def _instrument(timer: _Timer) -> None:
     from anisocov.kernels import neighbours as grid_search
     from anisocov.kernels import safety as guard_kernel
     from anisocov.model import neighbours
+    from anisocov.model import safety as model_safety
 
     originals: dict[int, tuple[str, Callable[..., Any]]] = {}
     for part, names in PARTS.items():
@@ -114,10 +115,11 @@ def _instrument(timer: _Timer) -> None:
     for name in TREE:
         fn = getattr(neighbours, name)
         originals[id(fn)] = ("neighbour search", fn)
-    for name in ("guard", "guard_tree", "guard_shapes", "safety_state"):
-        fn = getattr(guard_kernel, name, None)
-        if fn is not None:
-            originals[id(fn)] = ("guard", fn)
+    for module in (guard_kernel, model_safety):
+        for name in ("guard", "guard_tree", "guard_shapes", "safety_state"):
+            fn = getattr(module, name, None)
+            if fn is not None:
+                originals[id(fn)] = ("guard", fn)
     # the compiled moves (issue 16, round three on): the guard with its own pair search and
     # the move's books in one call, counted as the guard; perception's compiled pair search
     for mod, part, names in (

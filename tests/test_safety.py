@@ -13,11 +13,16 @@ from hypothesis import strategies as st
 from anisocov.kernels import safety as guard_kernel
 from anisocov.model.dynamics import unicycle_step
 from anisocov.model.neighbours import nearest_distance
-from anisocov.model.safety import guard_velocities, obstacle_gaps
+from anisocov.model.safety import GuardDomain, guard_tree, guard_velocities, obstacle_gaps
+
+
+def _compiled(poses, u, w, h, r, domain):  # type: ignore[no-untyped-def]
+    return guard_kernel.guard(poses, u, w, h, r, domain.packed)
+
 
 GUARDS = pytest.mark.parametrize(
     "guard",
-    [guard_velocities, guard_kernel.guard, guard_kernel.guard_tree],
+    [guard_velocities, _compiled, guard_tree],
     ids=["numpy", "compiled", "compiled-tree"],
 )
 
@@ -37,7 +42,7 @@ def test_head_on_pair_stops_at_r(guard):
     poses = np.array([[5.0, 7.0, 0.0], [8.5, 7.0, math.pi]])  # 3.5 m apart, facing
     u = np.array([35.0, 35.0])
     w = np.zeros(2)
-    safe, _, _ = guard(poses, u, w, 0.05, R_SAFE, NO_OBS, 1.0, W, H)
+    safe, _, _ = guard(poses, u, w, 0.05, R_SAFE, GuardDomain.of(W, H, NO_OBS, 1.0))
     new = unicycle_step(poses, safe, w, 0.05)
     assert min_pair(new) >= R_SAFE - 1e-9
     assert np.all(np.abs(safe) < 35.0)  # both were slowed
@@ -48,7 +53,7 @@ def test_head_on_pair_stops_at_r(guard):
 def test_moving_away_is_not_limited(guard):
     poses = np.array([[5.0, 7.0, math.pi], [8.1, 7.0, 0.0]])  # 3.1 m apart, back to back
     u = np.array([2.0, 2.0])
-    safe, _, _ = guard(poses, u, np.zeros(2), 0.05, R_SAFE, NO_OBS, 1.0, W, H)
+    safe, _, _ = guard(poses, u, np.zeros(2), 0.05, R_SAFE, GuardDomain.of(W, H, NO_OBS, 1.0))
     np.testing.assert_array_equal(safe, u)
 
 
@@ -57,7 +62,7 @@ def test_walls_and_obstacles(guard):
     obstacles = np.array([[7.5, 7.5, 1.0]])
     poses = np.array([[14.9, 3.0, 0.0], [5.6, 7.5, 0.0], [1.0, 12.0, math.pi / 2]])
     u = np.array([5.0, 5.0, 1.0])
-    safe, _, _ = guard(poses, u, np.zeros(3), 0.1, R_SAFE, obstacles, 0.5, W, H)
+    safe, _, _ = guard(poses, u, np.zeros(3), 0.1, R_SAFE, GuardDomain.of(W, H, obstacles, 0.5))
     new = unicycle_step(poses, safe, np.zeros(3), 0.1)
     assert new[0, 0] <= W  # stopped at the wall
     gap = math.hypot(new[1, 0] - 7.5, new[1, 1] - 7.5) - 1.0
@@ -94,7 +99,7 @@ def test_guard_property(guard, seed, n, speed, h):
     for _ in range(5):
         u = rng.uniform(-speed, speed, len(pts))
         w = rng.uniform(-3, 3, len(pts))
-        safe, _, _ = guard(poses, u, w, h, R_SAFE, obstacles, clearance, W, H)
+        safe, _, _ = guard(poses, u, w, h, R_SAFE, GuardDomain.of(W, H, obstacles, clearance))
         assert np.all(np.abs(safe) <= np.abs(u) + 1e-12)
         assert np.all(np.sign(safe) * np.sign(u) >= 0)
         poses = unicycle_step(poses, safe, w, h)
@@ -111,7 +116,7 @@ def test_guard_property(guard, seed, n, speed, h):
 
 
 def test_compiled_guard_equals_reference():
-    """guard_kernel.guard (all pairs) and guard_tree (pairs from the k-d tree) are
+    """kernels.safety.guard (all pairs) and safety.guard_tree (pairs from the k-d tree) are
     safety.guard_velocities compiled: the same scaled speeds, the same
     braked-by-a-pair flags and the same poses, on crowded random teams with obstacles, walls
     and speeds large enough that the verification loop has to stop agents."""
@@ -124,9 +129,9 @@ def test_compiled_guard_equals_reference():
         u = rng.uniform(-40, 40, n) * (rng.random(n) < 0.9)
         w = rng.uniform(-3, 3, n) * (rng.random(n) < 0.8)
         obs = obstacles if trial % 2 else NO_OBS
-        ref = guard_velocities(poses, u, w, 0.05, R_SAFE, obs, 0.5, W, H)
-        for fast in (guard_kernel.guard, guard_kernel.guard_tree):
-            got = fast(poses, u, w, 0.05, R_SAFE, obs, 0.5, W, H)
+        ref = guard_velocities(poses, u, w, 0.05, R_SAFE, GuardDomain.of(W, H, obs, 0.5))
+        for fast in (_compiled, guard_tree):
+            got = fast(poses, u, w, 0.05, R_SAFE, GuardDomain.of(W, H, obs, 0.5))
             np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12)
             np.testing.assert_array_equal(got[1], ref[1])
             np.testing.assert_allclose(got[2], ref[2], rtol=1e-12, atol=1e-12)
@@ -135,7 +140,7 @@ def test_compiled_guard_equals_reference():
             rtol=1e-12, atol=1e-12,
         )  # fmt: skip
         acted += int(np.any(ref[0] != u))
-        dmin, gmin, out = guard_kernel.safety_state(poses, obs, W, H)
+        dmin, gmin, out = guard_kernel.safety_state(poses, GuardDomain.of(W, H, obs, 0.5).packed)
         assert dmin == pytest.approx(nearest_distance(poses[:, :2]), rel=1e-12)
         assert gmin == (obstacle_gaps(poses, obs).min() if obs.size else math.inf)
         assert not out  # all start inside D
@@ -149,8 +154,8 @@ def test_compiled_tree_guard_equals_reference_for_large_teams():
     poses = np.column_stack([rng.uniform(0, 60, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
     u = rng.uniform(-40, 40, n)
     w = rng.uniform(-3, 3, n)
-    ref = guard_velocities(poses, u, w, 0.05, R_SAFE, NO_OBS, 0.5, 60.0, 60.0)
-    got = guard_kernel.guard_tree(poses, u, w, 0.05, R_SAFE, NO_OBS, 0.5, 60.0, 60.0)
+    ref = guard_velocities(poses, u, w, 0.05, R_SAFE, GuardDomain.of(60.0, 60.0, NO_OBS, 0.5))
+    got = guard_tree(poses, u, w, 0.05, R_SAFE, GuardDomain.of(60.0, 60.0, NO_OBS, 0.5))
     assert np.count_nonzero(ref[0] != u) > 20
     np.testing.assert_allclose(got[0], ref[0], rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(got[1], ref[1])
@@ -165,7 +170,9 @@ def test_guard_accepts_an_empty_or_single_agent_team(guard, n):
     poses = np.array([[7.0, 7.0, 0.3]])[:n]
     u = np.full(n, 2.0)
     w = np.full(n, 0.5)
-    safe, braked, new = guard(poses, u, w, 0.05, R_SAFE, np.array([[4.0, 4.0, 1.0]]), 0.5, W, H)
+    safe, braked, new = guard(
+        poses, u, w, 0.05, R_SAFE, GuardDomain.of(W, H, np.array([[4.0, 4.0, 1.0]]), 0.5)
+    )
     assert safe.shape == braked.shape == (n,)
     assert new.shape == (n, 3)
     np.testing.assert_array_equal(safe, u)  # a lone free agent is not limited

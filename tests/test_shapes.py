@@ -22,7 +22,7 @@ from anisocov.cli import main as cli_main
 from anisocov.config.scenario import ScenarioError, load_scenario, scenario_from_dict
 from anisocov.kernels import safety as guard_kernel
 from anisocov.model.dynamics import unicycle_step
-from anisocov.model.safety import guard_velocities
+from anisocov.model.safety import GuardDomain, guard_tree, guard_velocities
 from anisocov.model.shapes import (
     ROLE_BOUNDARY,
     ROLE_HOLE,
@@ -345,20 +345,20 @@ assert G_SHAPES is not None
 G_ARR = G_SHAPES.arrays
 
 
+def _domain(obs):
+    return GuardDomain.of(15.0, 15.0, obs, CLEARANCE, G_ARR)
+
+
 def _numpy(poses, u, w, h, obs):
-    return guard_velocities(poses, u, w, h, R_SAFE, obs, CLEARANCE, 15.0, 15.0, G_ARR)
+    return guard_velocities(poses, u, w, h, R_SAFE, _domain(obs))
 
 
 def _compiled(poses, u, w, h, obs):
-    return guard_kernel.guard_shapes(
-        poses, u, w, h, R_SAFE, obs, CLEARANCE, 15.0, 15.0, *G_ARR.astuple()
-    )
+    return guard_kernel.guard(poses, u, w, h, R_SAFE, _domain(obs).packed)
 
 
 def _compiled_tree(poses, u, w, h, obs):
-    return guard_kernel.guard_tree(
-        poses, u, w, h, R_SAFE, obs, CLEARANCE, 15.0, 15.0, *G_ARR.astuple()
-    )
+    return guard_tree(poses, u, w, h, R_SAFE, _domain(obs))
 
 
 SHAPE_GUARDS = pytest.mark.parametrize(
@@ -454,12 +454,10 @@ def test_compiled_shape_guard_equals_reference():
             np.testing.assert_array_equal(got[1], ref[1])
             np.testing.assert_allclose(got[2], ref[2], rtol=1e-12, atol=1e-12)
         acted += int(np.any(ref[0] != u))
-        dmin, gmin, out = guard_kernel.safety_state_shapes(
-            poses[:, :2], obs, 15.0, 15.0, *G_ARR.astuple()
-        )
+        dmin, gmin, out = guard_kernel.safety_state(poses[:, :2], _domain(obs).packed)
         from anisocov.sim.recorder import safety_state
 
-        r_dmin, r_gmin, r_out = safety_state(poses[:, :2], obs, 15.0, 15.0, False, G_ARR)
+        r_dmin, r_gmin, r_out = safety_state(poses[:, :2], _domain(obs), False)
         assert (dmin == pytest.approx(r_dmin, rel=1e-12)) or (dmin == r_dmin == math.inf)
         assert gmin == pytest.approx(r_gmin, rel=1e-12, abs=1e-12)
         assert not out and not r_out
@@ -471,7 +469,7 @@ def test_safety_state_counts_a_point_in_the_hole_as_outside():
 
     pos = np.array([[2.5, 10.0]])  # in the hole
     for compiled in (False, True):
-        _, gap, out = safety_state(pos, np.zeros((0, 3)), 15.0, 15.0, compiled, G_ARR)
+        _, gap, out = safety_state(pos, _domain(np.zeros((0, 3))), compiled)
         assert out
         assert gap == pytest.approx(Polygon(G_POLYS[1]).distance(Point(2.5, 10.0)))
 

@@ -27,6 +27,7 @@ from anisocov.kernels.perception import close_pairs_small
 from anisocov.model.coverage import Grid
 from anisocov.model.geometry import max_abs
 from anisocov.model.neighbours import DENSE_MAX, close_pairs
+from anisocov.model.safety import GuardDomain
 from anisocov.model.sensing import Footprint
 from anisocov.policies.base import Policy
 from anisocov.policies.paper import PaperPolicy
@@ -96,7 +97,7 @@ def _reference_pairs(poses, radius):
 def _run(name, overrides, seed=0, reference=False):
     sim = Simulation(load_scenario(name, overrides), seed)
     if reference:  # the guard and the end-of-step checks step by step, in NumPy
-        sim.integrator.fused = False
+        sim.integrator.step_by_step()
     return sim.run()
 
 
@@ -134,22 +135,20 @@ def test_runs_with_the_reference_pieces_are_identical(monkeypatch, name, overrid
 
 def test_guarded_move_is_the_guard_and_its_books():
     rng = np.random.default_rng(5)
-    no_edges = np.zeros((0, 4))
     for trial in range(300):
         n = int(rng.integers(0, 9))
         poses = np.column_stack([rng.uniform(0, 8, n), rng.uniform(0, 8, n), rng.uniform(-3, 3, n)])
         u = rng.normal(0.0, 2.0, n) * (rng.random(n) < 0.8)
         w = rng.normal(0.0, 1.0, n)
         obstacles = rng.uniform(0.5, 7.5, (int(rng.integers(0, 3)), 3)) * [1, 1, 0.2]
-        args = (poses, u, w, 0.05 * (1 + trial % 3), 1.0, obstacles, 0.3, 8.0, 8.0)
+        domain = GuardDomain.of(8.0, 8.0, obstacles, 0.3).packed
+        args = (poses, u, w, 0.05 * (1 + trial % 3), 1.0, domain)
         safe, by_pair, new_ref = guard_kernel.guard(*args)
         guarded = rng.random(n) < 0.2
         guarded_ref = guarded | (safe != u)
         path = rng.uniform(0, 5, n)
         path_ref = path + np.abs(safe) * args[3]
-        new, applied, any_pair, any_cut, smax, tmax = guarded_move(
-            *args, no_edges, no_edges, np.zeros(1, dtype=np.int64), guarded, path
-        )
+        new, applied, any_pair, any_cut, smax, tmax = guarded_move(*args, guarded, path)
         assert np.array_equal(new, new_ref)
         assert np.array_equal(applied, np.column_stack([safe, w]))
         assert any_pair == bool(np.any(by_pair))

@@ -1,11 +1,11 @@
 """The compiled move of mid-size teams (issue 16, case (b)) gives the numbers of the general code.
 
-`step_kernel.tree_move` replaces, for a team beyond `neighbours.DENSE_MAX` agents in a
-rectangle, the step-by-step `Integrator.move_reference`: `guard_kernel.guard_tree` (pairs from
+`kernels.integrator.tree_move` replaces, for a team beyond `neighbours.DENSE_MAX` agents in a
+rectangle, the step-by-step `Integrator.move_reference`: `safety.guard_tree` (pairs from
 `neighbours.close_pairs`), the books of `Recorder.drove` and the safety state of
-`Recorder.account`; `step_kernel.tree_reach` replaces the guard of `Integrator.reach`. Each is
-checked against those references bit for bit, on random teams (grid and tree pairs, non-finite
-poses) and in whole runs.
+`Recorder.account`; `kernels.integrator.tree_reach` replaces the guard of `Integrator.reach`.
+Each is checked against those references bit for bit, on random teams (grid and tree pairs,
+non-finite poses) and in whole runs.
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from anisocov import load_scenario
-from anisocov.kernels import safety as guard_kernel
 from anisocov.kernels.integrator import tree_move, tree_reach
 from anisocov.model.geometry import max_abs
 from anisocov.model.neighbours import DENSE_MAX, nearest_distance
+from anisocov.model.safety import GuardDomain, guard_tree
 from anisocov.sim.simulation import Simulation
 
 
@@ -47,7 +47,8 @@ def test_tree_move_is_the_tree_guard_and_its_books():
         w = rng.normal(0.0, 1.0, n)
         obstacles = rng.uniform(0.5, side - 0.5, (int(rng.integers(0, 3)), 3)) * [1, 1, 0.05]
         h = 0.05 * (1 + trial % 3)
-        args = (poses, u, w, h, 1.0, obstacles, 0.3, side, side)
+        domain = GuardDomain.of(side, side, obstacles, 0.3)
+        args = (poses, u, w, h, 1.0, domain.packed)
         guarded = rng.random(n) < 0.2
         path = rng.uniform(0, 5, n)
         g0, p0 = guarded.copy(), path.copy()
@@ -61,7 +62,7 @@ def test_tree_move_is_the_tree_guard_and_its_books():
             assert np.array_equal(path, p0)
             continue
         done_count += 1
-        safe, by_pair, new_ref = guard_kernel.guard_tree(*args)
+        safe, by_pair, new_ref = guard_tree(poses, u, w, h, 1.0, domain)
         assert reach == max_abs(safe) or (math.isnan(reach) and math.isnan(max_abs(safe)))
         assert np.array_equal(new, new_ref, equal_nan=True)
         assert np.array_equal(applied, np.column_stack([safe, w]), equal_nan=True)
@@ -83,9 +84,9 @@ def test_tree_move_is_the_tree_guard_and_its_books():
 
 def _run(overrides, reference):
     sim = Simulation(load_scenario("paper", overrides), 0)
-    assert sim.integrator.tree_fused
+    assert sim.integrator.route == "grid" and sim.integrator.fused
     if reference:
-        sim.integrator.tree_fused = False
+        sim.integrator.step_by_step()
     return sim.run()
 
 

@@ -1,17 +1,18 @@
-"""Compiled kernels of the batched vector environment (`env_batched.py`): one call steps (or
-resets) B worlds of the same scenario and writes their observations, worlds in parallel.
+"""Compiled (numba) twin of `env.batched`: one call steps (or resets) B worlds of the same
+scenario and writes their observations, worlds in parallel.
 
 A world's step is `Simulation.step` for a policy that returns the given actions (no supervisor,
 no faults, shared memory), built from the loop's own compiled pieces, so that the numbers are
 the loop's bit for bit (tests/test_env_batched.py):
 
-1. the opening half of the coverage integral (4), Q += dt/2 S(t), `kernels._deposit_span`
-   agent by agent in index order (`kernels.deposit_all`), its change of E committed;
+1. the opening half of the coverage integral (4), Q += dt/2 S(t), `kernels.engine.deposit_span`
+   agent by agent in index order (`kernels.engine.deposit_all`), its change of E committed;
 2. the sub-step count of `Simulation._reach` and, per sub-step, the discrete-time guard
-   `guard_kernel.guard` (all pairs, N <= `neighbours.DENSE_MAX`) or, with the guard off, the
-   unicycle (1) (`guard_kernel.unicycle`);
-3. the footprints of the agents that moved resampled (`kernels.sample_one`), and the closing
-   half Q += dt/2 S(t + dt).
+   `kernels.safety.guard` (all pairs, N <= `neighbours.DENSE_MAX`; the domain the rectangle
+   and the world's obstacles) or, with the guard off, the unicycle (1)
+   (`kernels.safety.unicycle`);
+3. the footprints of the agents that moved resampled (`kernels.coverage.sample_one`), and the
+   closing half Q += dt/2 S(t + dt).
 
 The observation of the learning-environment spec (docs/rl.md) is `observe_world`:
 the egocentric deficit window, the last applied (u, omega), and the K nearest neighbours
@@ -27,6 +28,7 @@ import numpy as np
 
 from .coverage import sample_one
 from .engine import deposit_span, run_scratch
+from .fastmath import serial_and_parallel
 from .safety import guard, unicycle
 
 OK = 0
@@ -152,7 +154,8 @@ def _sample_world(
     g: np.ndarray,
     counts: np.ndarray,
 ) -> bool:
-    """`kernels.sample_one` for the agents with which[i]; False if a buffer was too small."""
+    """`kernels.coverage.sample_one` for the agents with which[i]; False if a buffer was too
+    small."""
     ok = True
     for i in range(poses.shape[0]):
         if which[i]:
@@ -173,7 +176,8 @@ def _deposit_world(
     c_star: float,
     credit: np.ndarray,
 ) -> tuple[float, int]:
-    """`kernels.deposit_all` (the same sums in the same order); credit[i] += agent i's dE."""
+    """`kernels.engine.deposit_all` (the same sums in the same order); credit[i] += agent i's
+    dE."""
     de = 0.0
     dn = 0
     scratch = run_scratch(idx.shape[1])
@@ -213,6 +217,8 @@ def _step_world(
     width, height, cell_area = geo[10], geo[11], geo[12]
     nx, ny = dims[0], dims[1]
     guard_on = flags[0]
+    no_edges = np.zeros((0, 4))  # the guard's domain: the rectangle and the world's obstacles
+    domain = (width, height, obstacles, clearance, no_edges, no_edges, np.zeros(1, np.int64))
     n = poses.shape[0]
     for i in range(n):
         credit[i] = 0.0
@@ -227,7 +233,7 @@ def _step_world(
     for i in range(n):
         fastest = max(fastest, abs(u[i]))
     if guard_on and fastest * dt > max_substep:
-        safe, _, _ = guard(poses, u, w, dt, r, obstacles, clearance, width, height)
+        safe, _, _ = guard(poses, u, w, dt, r, domain)
         fastest = 0.0
         for i in range(n):
             fastest = max(fastest, abs(safe[i]))
@@ -235,7 +241,7 @@ def _step_world(
     h = dt / n_sub
     for _ in range(n_sub):
         if guard_on:
-            safe, _, new = guard(poses, u, w, h, r, obstacles, clearance, width, height)
+            safe, _, new = guard(poses, u, w, h, r, domain)
         else:
             safe = u.copy()
             new = unicycle(poses, u, w, h)
@@ -326,8 +332,7 @@ def _world(
     )  # fmt: skip
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def step_worlds(
+def _step_worlds(
     mode: np.ndarray,
     poses: np.ndarray,
     q: np.ndarray,
@@ -362,49 +367,18 @@ def step_worlds(
     window resolution]; dims: [nx, ny, half]; flags: [guard on]; err (B,) running E, ncov (B,)
     covered count; applied (B, N, 2) the (u, omega) applied last; limited (B, N): the guard cut
     u this step; credit (B, N): each agent's dE of this step / cell area; status (B,); out_*
-    (B, ...) the observations (`observe_world`). Worlds one after another.
+    (B, ...) the observations (`observe_world`). Compiled as `step_worlds` (worlds one after
+    another) and `step_worlds_parallel` (worlds spread over all cores): a world writes only its
+    own rows, so the numbers do not depend on the threads (`fastmath.serial_and_parallel`).
     """
-    for b in range(mode.shape[0]):
-        _world(
-            b, mode, poses, q, idx, s, g, counts, dom, obstacles, actions, start_poses, e0, geo,
-            dims, flags, err, ncov, applied, limited, credit, status, out_map, out_nb, out_mask,
-        )  # fmt: skip
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def step_worlds_parallel(
-    mode: np.ndarray,
-    poses: np.ndarray,
-    q: np.ndarray,
-    idx: np.ndarray,
-    s: np.ndarray,
-    g: np.ndarray,
-    counts: np.ndarray,
-    dom: np.ndarray,
-    obstacles: np.ndarray,
-    actions: np.ndarray,
-    start_poses: np.ndarray,
-    e0: np.ndarray,
-    geo: np.ndarray,
-    dims: np.ndarray,
-    flags: np.ndarray,
-    err: np.ndarray,
-    ncov: np.ndarray,
-    applied: np.ndarray,
-    limited: np.ndarray,
-    credit: np.ndarray,
-    status: np.ndarray,
-    out_map: np.ndarray,
-    out_nb: np.ndarray,
-    out_mask: np.ndarray,
-) -> None:
-    """`step_worlds` with the worlds spread over all cores (a world writes only its own rows,
-    so the numbers do not depend on the threads); a separate function for numba's cache."""
     for b in nb.prange(mode.shape[0]):
         _world(
             b, mode, poses, q, idx, s, g, counts, dom, obstacles, actions, start_poses, e0, geo,
             dims, flags, err, ncov, applied, limited, credit, status, out_map, out_nb, out_mask,
         )  # fmt: skip
+
+
+step_worlds, step_worlds_parallel = serial_and_parallel(_step_worlds)
 
 
 __all__ = [

@@ -1,13 +1,15 @@
-"""Compiled (numba) move of one (sub-)step for small teams (issue 16, target (a)).
+"""Compiled (numba) twin of `sim.integrator`: the guarded move of one (sub-)step in one call.
 
 `integrator.Integrator.move` drives the unicycle (1) through the discrete-time guard and keeps
 its books: which agents the guard cut (u_safe != u), whether a pair braked one, the [u, omega]
 each agent drove, the path length sum |u| h and the largest |u|, |omega| (`recorder.Motion`).
-With the compiled guard (`guard_kernel.guard_shapes`, up to `neighbours.DENSE_MAX` agents) that
+With the compiled guard (`kernels.safety.guard`, up to `neighbours.DENSE_MAX` agents) that
 bookkeeping, a dozen NumPy calls on arrays of four entries, cost more than the guard itself;
 `guarded_move` does both in one call, with the same arithmetic element by element (so the same
-numbers: tests/test_step_speed.py runs whole scenarios both ways). Importing this module
-requires numba."""
+numbers: tests/test_step_speed.py runs whole scenarios both ways); `tree_move` is the same for
+larger teams in a rectangle, its pairs from the compiled grid search (tests/test_tree_move.py).
+The domain is the guard's, one tuple (`kernels.safety`). Importing this module requires
+numba."""
 
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ import numpy as np
 
 from .neighbours import grid_nearest_distance
 from .perception import grid_pairs
-from .safety import _guard_pairs, _outside, _reach, guard_shapes
+from .safety import Domain, guard, guard_pairs, outside, reach
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -26,18 +28,11 @@ def guarded_move(
     omega: np.ndarray,
     h: float,
     r: float,
-    obstacles: np.ndarray,
-    clearance: float,
-    width: float,
-    height: float,
-    walls: np.ndarray,
-    poly_edges: np.ndarray,
-    poly_start: np.ndarray,
+    domain: Domain,
     guarded: np.ndarray,
     path_length: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, bool, bool, float, float]:
-    """`guard_kernel.guard_shapes(poses, u, omega, h, r, obstacles, clearance, width, height,
-    walls, poly_edges, poly_start)` and the books of the move.
+    """`kernels.safety.guard(poses, u, omega, h, r, domain)` and the books of the move.
 
     Returns (new poses (N, 3), applied (N, 2) = [u_safe, omega], some agent braked by a pair,
     some agent cut (u_safe != u), max |u_safe|, max |omega|) (`_abs_max`); in place,
@@ -45,9 +40,7 @@ def guarded_move(
     `Integrator.move_reference` and `Recorder.drove` do. Two arrays come back, not the guard's three
     and a mask: each array returned to Python costs about as much as the bookkeeping.
     """
-    safe, by_pair, new = guard_shapes(
-        poses, u, omega, h, r, obstacles, clearance, width, height, walls, poly_edges, poly_start
-    )
+    safe, by_pair, new = guard(poses, u, omega, h, r, domain)
     applied, any_pair, any_cut = _books(safe, by_pair, u, omega, h, guarded, path_length)
     return new, applied, any_pair, any_cut, _abs_max(safe), _abs_max(omega)
 
@@ -103,21 +96,13 @@ def _abs_max(x: np.ndarray) -> float:
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _tree_guard(
-    poses: np.ndarray,
-    u: np.ndarray,
-    omega: np.ndarray,
-    h: float,
-    r: float,
-    obstacles: np.ndarray,
-    clearance: float,
-    width: float,
-    height: float,
+    poses: np.ndarray, u: np.ndarray, omega: np.ndarray, h: float, r: float, domain: Domain
 ) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
-    """The guard of `guard_kernel.guard_tree` with its pairs from the compiled grid search of
+    """The guard of `safety.guard_tree` with its pairs from the compiled grid search of
     `neighbours.close_pairs`: (done, u_safe (N,), braked by a pair (N,), new poses (N, 3));
     done False (the rest empty) where the grid cannot take the positions (a non-finite one,
     or spread over too many bins)."""
-    radius = _reach(r, u, h)
+    radius = reach(r, u, h)
     pi_ = np.zeros(0, dtype=np.int64)
     pj_ = np.zeros(0, dtype=np.int64)
     if poses.shape[0] >= 2 and radius > 0:  # a NaN reach: no pairs
@@ -126,31 +111,19 @@ def _tree_guard(
             return False, np.empty(0), np.empty(0, dtype=np.bool_), poses
         pi_ = found[:, 0].copy()
         pj_ = found[:, 1].copy()
-    no_edges = np.zeros((0, 4))
-    safe, by_pair, new = _guard_pairs(
-        poses, u, omega, h, r, obstacles, clearance, width, height, pi_, pj_, no_edges,
-        no_edges, np.zeros(1, dtype=np.int64),
-    )  # fmt: skip
+    safe, by_pair, new = guard_pairs(poses, u, omega, h, r, domain, pi_, pj_)
     return True, safe, by_pair, new
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def tree_reach(
-    poses: np.ndarray,
-    u: np.ndarray,
-    omega: np.ndarray,
-    h: float,
-    r: float,
-    obstacles: np.ndarray,
-    clearance: float,
-    width: float,
-    height: float,
+    poses: np.ndarray, u: np.ndarray, omega: np.ndarray, h: float, r: float, domain: Domain
 ) -> tuple[bool, float]:
     """`Integrator.reach`'s guard over the whole step for a team beyond `neighbours.DENSE_MAX`
     agents in a rectangle: (done, max |u_safe| (a NaN wins, as np.max)), the guard as in
     `tree_move`; done False: the grid cannot take the positions (the caller runs the guard
     with the k-d tree's pairs)."""
-    done, safe, _, _ = _tree_guard(poses, u, omega, h, r, obstacles, clearance, width, height)
+    done, safe, _, _ = _tree_guard(poses, u, omega, h, r, domain)
     return done, (_abs_max(safe) if done else 0.0)
 
 
@@ -161,15 +134,12 @@ def tree_move(
     omega: np.ndarray,
     h: float,
     r: float,
-    obstacles: np.ndarray,
-    clearance: float,
-    width: float,
-    height: float,
+    domain: Domain,
     guarded: np.ndarray,
     path_length: np.ndarray,
 ) -> tuple[bool, np.ndarray, np.ndarray, bool, bool, float, float, float, bool, bool]:
     """`guarded_move` for teams beyond `neighbours.DENSE_MAX` agents in a rectangle (no
-    polygons): the guard of `guard_kernel.guard_tree` (its pairs from the compiled grid search
+    polygons): the guard of `safety.guard_tree` (its pairs from the compiled grid search
     of `neighbours.close_pairs`: `_tree_guard`), the books of the move, and the two numbers of
     `recorder.safety_state` that need no obstacles at the new positions, in one call.
 
@@ -182,15 +152,13 @@ def tree_move(
     place, as `guarded_move`: guarded |= (u_safe != u), path_length += |u_safe| h. The maxima
     are np.max(np.abs(.), initial=0.0) (a NaN wins), as `Recorder.drove` takes them."""
     n = poses.shape[0]
-    done, safe, by_pair, new = _tree_guard(
-        poses, u, omega, h, r, obstacles, clearance, width, height
-    )
+    done, safe, by_pair, new = _tree_guard(poses, u, omega, h, r, domain)
     if not done:
         return False, poses, np.empty((0, 2)), False, False, 0.0, 0.0, np.inf, False, False
     applied, any_pair, any_cut = _books(safe, by_pair, u, omega, h, guarded, path_length)
     out = False
     for i in range(n):
-        out = out or _outside(new, i, width, height)
+        out = out or outside(new, i, domain[0], domain[1])
     dmin = np.inf
     dmin_ok = True
     if n >= 2:

@@ -1,14 +1,20 @@
-"""Compiled (numba) twin of the discrete-time guard for small teams.
+"""Compiled (numba) twin of `model.safety`: the discrete-time guard and the safety state.
 
 `safety.guard_velocities` is the reference: NumPy over the pairs found by `close_pairs`. For a
 team of a few agents its cost is the Python and NumPy call overhead of some forty small array
 operations per (sub-)step, more than the footprint work of the whole step. `guard` below is the
 same algorithm, line for line, as loops over all pairs (O(N^2), used up to
-`neighbours.DENSE_MAX` agents), and `safety_state` the same for the per-step bookkeeping of
-`Simulation._safety_state`. tests/test_safety.py checks both against the reference and the
-guard's guarantees directly. `guard_shapes` / `safety_state_shapes` take the polygonal
-domain and obstacles as `shapes.ShapeArrays` (walls, poly_edges, poly_start; docs/shapes.md);
-`guard` and `safety_state` are them with no polygons. Importing this module requires numba.
+`neighbours.DENSE_MAX` agents); `guard_pairs` is the same given the pairs within `reach` (for
+larger teams `safety.guard_tree` finds them), and `safety_state` the same for the per-step
+bookkeeping of `recorder.safety_state`. tests/test_safety.py and tests/test_shapes.py check them
+against the reference and the guard's guarantees directly.
+
+Every function takes the guard's domain as one value, `domain`: the plain tuple
+`safety.GuardDomain.packed`, (width, height, obstacles (K, 3), clearance, walls (W, 4),
+poly_edges (E, 4), poly_start (P + 1,) int64): the rectangle [0, width] x [0, height], the
+circular obstacles [cx, cy, rho] and the clearance kept from every obstacle, and the polygonal
+domain and obstacles (`shapes.ShapeArrays`; no walls and poly_start = [0]: none). Importing
+this module requires numba.
 """
 
 from __future__ import annotations
@@ -17,6 +23,9 @@ import math
 
 import numba as nb
 import numpy as np
+
+Domain = tuple[float, float, np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]
+"""The guard's domain as the kernels take it (`safety.GuardDomain.packed`, module docstring)."""
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -64,7 +73,7 @@ def _gap(p: np.ndarray, i: int, obstacles: np.ndarray, k: int) -> float:
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _outside(p: np.ndarray, i: int, width: float, height: float) -> bool:
+def outside(p: np.ndarray, i: int, width: float, height: float) -> bool:
     """Compiled twin of `geometry.outside_rectangle` for agent i of p (N, >=2)."""
     return p[i, 0] < 0 or p[i, 0] > width or p[i, 1] < 0 or p[i, 1] > height
 
@@ -121,16 +130,9 @@ def _first_crossing(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _shape_bad(
-    old: np.ndarray,
-    new: np.ndarray,
-    i: int,
-    clearance: float,
-    walls: np.ndarray,
-    poly_edges: np.ndarray,
-    poly_start: np.ndarray,
-) -> bool:
+def _shape_bad(old: np.ndarray, new: np.ndarray, i: int, domain: Domain) -> bool:
     """`safety._shape_violations` for agent i."""
+    _, _, _, clearance, walls, poly_edges, poly_start = domain
     nw = walls.shape[0]
     if nw:
         if not _inside_edges(new[i, 0], new[i, 1], walls, 0, nw):
@@ -155,19 +157,14 @@ def _violations(
     pi_: np.ndarray,
     pj_: np.ndarray,
     r: float,
-    obstacles: np.ndarray,
-    clearance: float,
-    width: float,
-    height: float,
-    walls: np.ndarray,
-    poly_edges: np.ndarray,
-    poly_start: np.ndarray,
+    domain: Domain,
 ) -> np.ndarray:
     """`safety._violations`: (N,) agents whose move ends in a violation it made worse."""
+    width, height, obstacles, clearance, walls, _, poly_start = domain
     n = old.shape[0]
     bad = np.zeros(n, dtype=np.bool_)
     for i in range(n):
-        bad[i] = _outside(new, i, width, height)
+        bad[i] = outside(new, i, width, height)
     for p in range(pi_.size):
         i, j = pi_[p], pj_[p]
         d_old = _dist(old, i, old, j)
@@ -187,7 +184,7 @@ def _violations(
                 bad[i] = True
     if walls.shape[0] or poly_start.size > 1:
         for i in range(n):
-            if _shape_bad(old, new, i, clearance, walls, poly_edges, poly_start):
+            if _shape_bad(old, new, i, domain):
                 bad[i] = True
     return bad
 
@@ -200,7 +197,7 @@ def _raised(x: float) -> float:
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _reach(r: float, u: np.ndarray, h: float) -> float:
+def reach(r: float, u: np.ndarray, h: float) -> float:
     """Distance within which two agents can meet in this (sub-)step: raised r + 2 max |u| h."""
     dmax = 0.0
     for i in range(u.shape[0]):
@@ -215,39 +212,13 @@ def guard(
     omega: np.ndarray,
     h: float,
     r: float,
-    obstacles: np.ndarray,
-    clearance: float,
-    width: float,
-    height: float,
+    domain: Domain,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`safety.guard_velocities` (same arguments, same results): (scaled u (N,), braked by a
-    pair (N,) bool, guarded poses (N, 3)). The pairs within reach from all pairs."""
-    no_edges = np.zeros((0, 4))
-    return guard_shapes(
-        poses, u, omega, h, r, obstacles, clearance, width, height, no_edges, no_edges,
-        np.zeros(1, dtype=np.int64),
-    )  # fmt: skip
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def guard_shapes(
-    poses: np.ndarray,
-    u: np.ndarray,
-    omega: np.ndarray,
-    h: float,
-    r: float,
-    obstacles: np.ndarray,
-    clearance: float,
-    width: float,
-    height: float,
-    walls: np.ndarray,
-    poly_edges: np.ndarray,
-    poly_start: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`guard` with the polygonal domain and obstacles (`shapes.ShapeArrays.astuple()`):
-    `safety.guard_velocities(..., shapes)`."""
+    """`safety.guard_velocities` (same arguments, the domain packed; same results): (scaled u
+    (N,), braked by a pair (N,) bool, guarded poses (N, 3)). The pairs within reach from all
+    pairs."""
     n = poses.shape[0]
-    reach2 = _reach(r, u, h) ** 2
+    reach2 = reach(r, u, h) ** 2
     npairs = 0
     pi_ = np.empty(n * (n - 1) // 2, dtype=np.int64)
     pj_ = np.empty(n * (n - 1) // 2, dtype=np.int64)
@@ -259,52 +230,13 @@ def guard_shapes(
                 pi_[npairs] = i
                 pj_[npairs] = j
                 npairs += 1
-    return _guard_pairs(
-        poses, u, omega, h, r, obstacles, clearance, width, height, pi_[:npairs], pj_[:npairs],
-        walls, poly_edges, poly_start,
-    )  # fmt: skip
-
-
-def guard_tree(
-    poses: np.ndarray,
-    u: np.ndarray,
-    omega: np.ndarray,
-    h: float,
-    r: float,
-    obstacles: np.ndarray,
-    clearance: float,
-    width: float,
-    height: float,
-    walls: np.ndarray | None = None,
-    poly_edges: np.ndarray | None = None,
-    poly_start: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`guard` (or `guard_shapes`, given the shape arrays) for large teams: the pairs within
-    reach come from `neighbours.close_pairs` (a k-d tree, as in the reference), the rest is
-    compiled."""
-    from ..model.neighbours import close_pairs
-
-    pairs = close_pairs(poses[:, :2], _reach(r, u, h)).astype(np.int64)
-    no_edges = np.zeros((0, 4))
-    return _guard_pairs(
-        poses, u, omega, h, r, obstacles, clearance, width, height, pairs[:, 0].copy(),
-        pairs[:, 1].copy(), no_edges if walls is None else walls,
-        no_edges if poly_edges is None else poly_edges,
-        np.zeros(1, dtype=np.int64) if poly_start is None else poly_start,
-    )  # fmt: skip
+    return guard_pairs(poses, u, omega, h, r, domain, pi_[:npairs], pj_[:npairs])
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _shape_limit(
-    poses: np.ndarray,
-    new: np.ndarray,
-    i: int,
-    clearance: float,
-    walls: np.ndarray,
-    poly_edges: np.ndarray,
-    poly_start: np.ndarray,
-) -> float:
+def _shape_limit(poses: np.ndarray, new: np.ndarray, i: int, domain: Domain) -> float:
     """`safety._shape_limits` for agent i."""
+    _, _, _, clearance, walls, poly_edges, poly_start = domain
     lam = 1.0
     for k in range(poly_start.size - 1):
         a, b = poly_start[k], poly_start[k + 1]
@@ -322,42 +254,56 @@ def _shape_limit(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _guard_pairs(
+def guard_pairs(
     poses: np.ndarray,
     u: np.ndarray,
     omega: np.ndarray,
     h: float,
     r: float,
-    obstacles: np.ndarray,
-    clearance: float,
-    width: float,
-    height: float,
+    domain: Domain,
     pi_: np.ndarray,
     pj_: np.ndarray,
-    walls: np.ndarray,
-    poly_edges: np.ndarray,
-    poly_start: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The guard given the pairs (pi_, pj_) within `_reach`; r and clearance as given (they
-    are raised by a hair here)."""
+    """The guard given the pairs (pi_, pj_) within `reach`: the first-order limits lambda
+    (`_limits`), then the verification of u lambda (`_verified`). r and the domain's
+    clearance as given (they are raised by a hair here)."""
+    width, height, obstacles, clearance, walls, poly_edges, poly_start = domain
     r = _raised(r)
-    clearance = _raised(clearance)
+    domain = (width, height, obstacles, _raised(clearance), walls, poly_edges, poly_start)
     new = unicycle(poses, u, omega, h)
     n = poses.shape[0]
-    npairs = pi_.size
     by_pair = np.zeros(n, dtype=np.bool_)
     if not np.any(u != 0.0):  # turning on the spot moves nobody
         return u.copy(), by_pair, new
     inside = True
     for i in range(n):
-        if _outside(new, i, width, height):
+        if outside(new, i, width, height):
             inside = False
-    nw = walls.shape[0]
-    shaped = nw > 0 or poly_start.size > 1
-    if npairs == 0 and obstacles.shape[0] == 0 and inside and not shaped:
+    shaped = walls.shape[0] > 0 or poly_start.size > 1
+    if pi_.size == 0 and obstacles.shape[0] == 0 and inside and not shaped:
         return u.copy(), by_pair, new
+    lam = _limits(poses, new, pi_, pj_, r, domain, by_pair)
+    return _verified(poses, u, omega, h, lam, pi_, pj_, r, domain, by_pair, new)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _limits(
+    poses: np.ndarray,
+    new: np.ndarray,
+    pi_: np.ndarray,
+    pj_: np.ndarray,
+    r: float,
+    domain: Domain,
+    by_pair: np.ndarray,
+) -> np.ndarray:
+    """The first-order limits lambda (N,) of the guard (`safety`'s docstring) for the move
+    poses -> new: each pair's half margin, then per agent the obstacles' room, the polygons'
+    and the walls' (`_shape_limit`) and the rectangle's; by_pair[i] = a pair limits agent i."""
+    width, height, obstacles, clearance, walls, _, poly_start = domain
+    n = poses.shape[0]
+    shaped = walls.shape[0] > 0 or poly_start.size > 1
     lam = np.ones(n)
-    for p in range(npairs):
+    for p in range(pi_.size):
         i, j = pi_[p], pj_[p]
         d = _dist(poses, i, poses, j)
         half = max(0.0, 0.5 * (d - r))
@@ -374,29 +320,45 @@ def _guard_pairs(
             if dec > room:
                 lam[i] = min(lam[i], room / max(dec, 1e-300))
         if shaped:
-            lam[i] = min(lam[i], _shape_limit(poses, new, i, clearance, walls, poly_edges,
-                                              poly_start))  # fmt: skip
+            lam[i] = min(lam[i], _shape_limit(poses, new, i, domain))
         edge = 1e-9  # stop a hair inside the walls
         for c, size in ((0, width), (1, height)):
             step = new[i, c] - poses[i, c]
             over = max(0.0, size - edge - poses[i, c]) / step if step > 0 else 1.0
             under = max(0.0, poses[i, c] - edge) / -step if step < 0 else 1.0
             lam[i] = min(lam[i], min(max(min(over, under), 0.0), 1.0))
+    return lam
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _verified(
+    poses: np.ndarray,
+    u: np.ndarray,
+    omega: np.ndarray,
+    h: float,
+    lam: np.ndarray,
+    pi_: np.ndarray,
+    pj_: np.ndarray,
+    r: float,
+    domain: Domain,
+    by_pair: np.ndarray,
+    new: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u lambda, by_pair, the poses after it), checked: the limits are first order in the
+    step, so whoever still violates (`_violations`) stops (u = 0), up to N + 1 rounds; new is
+    the unguarded move (the result where lambda = 1 for all)."""
+    n = poses.shape[0]
     scaled = u * lam
     all_one = True
     for i in range(n):
         all_one = all_one and lam[i] == 1.0
     new_scaled = new if all_one else unicycle(poses, scaled, omega, h)
     in_pair = np.zeros(n, dtype=np.bool_)
-    for p in range(npairs):
+    for p in range(pi_.size):
         in_pair[pi_[p]] = True
         in_pair[pj_[p]] = True
-    # the limits above are first order in the step; verify and stop whoever still violates
     for _ in range(n + 1):
-        bad = _violations(
-            poses, new_scaled, pi_, pj_, r, obstacles, clearance, width, height, walls,
-            poly_edges, poly_start,
-        )  # fmt: skip
+        bad = _violations(poses, new_scaled, pi_, pj_, r, domain)
         moving_bad = False
         for i in range(n):
             moving_bad = moving_bad or (bad[i] and scaled[i] != 0)
@@ -411,30 +373,12 @@ def _guard_pairs(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def safety_state(
-    pos: np.ndarray, obstacles: np.ndarray, width: float, height: float
-) -> tuple[float, float, bool]:
+def safety_state(pos: np.ndarray, domain: Domain) -> tuple[float, float, bool]:
     """(smallest pair distance, smallest obstacle gap, some agent outside D) at (N, >= 2)
-    positions: the quantities of `Simulation._safety_state` (inf where there is no pair or no
-    obstacle)."""
-    no_edges = np.zeros((0, 4))
-    return safety_state_shapes(
-        pos, obstacles, width, height, no_edges, no_edges, np.zeros(1, dtype=np.int64)
-    )
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def safety_state_shapes(
-    pos: np.ndarray,
-    obstacles: np.ndarray,
-    width: float,
-    height: float,
-    walls: np.ndarray,
-    poly_edges: np.ndarray,
-    poly_start: np.ndarray,
-) -> tuple[float, float, bool]:
-    """`safety_state` with the polygonal domain (outside its polygon or in a hole counts as
-    outside D) and polygon obstacles (their gaps count with the circles')."""
+    positions: the quantities of `recorder.safety_state` (inf where there is no pair or no
+    obstacle). With a polygonal domain, outside its polygon or in a hole counts as outside D,
+    and the gaps of the polygon obstacles count with the circles'."""
+    width, height, obstacles, _, walls, poly_edges, poly_start = domain
     n = pos.shape[0]
     d2min = np.inf
     for i in range(n):
@@ -445,7 +389,7 @@ def safety_state_shapes(
     gmin = np.inf
     out = False
     for i in range(n):
-        out = out or _outside(pos, i, width, height)
+        out = out or outside(pos, i, width, height)
         for k in range(obstacles.shape[0]):
             gmin = min(gmin, _gap(pos, i, obstacles, k))
         if walls.shape[0] and not _inside_edges(pos[i, 0], pos[i, 1], walls, 0, walls.shape[0]):
@@ -453,3 +397,6 @@ def safety_state_shapes(
         for k in range(poly_start.size - 1):
             gmin = min(gmin, _poly_gap(pos, i, poly_edges, poly_start[k], poly_start[k + 1]))
     return math.sqrt(d2min), gmin, out
+
+
+__all__ = ["guard", "guard_pairs", "outside", "reach", "safety_state", "unicycle"]

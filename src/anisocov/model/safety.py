@@ -21,12 +21,17 @@ the positions of agents within about r + 2 |u| h of each agent, i.e. a short-ran
 omnidirectional proximity sense (a bumper or ultrasonic ring), which the paper's cones do not
 provide; it is therefore switchable (`safety.guard`), and its interventions are counted.
 
+Where the guard keeps the agents, D with its obstacles, is one value, `GuardDomain`. The
+reference is `guard_velocities`; its compiled twins are `kernels.safety.guard` (all pairs, small
+teams) and `guard_tree` (the pairs of `close_pairs`, large teams).
+
 Pure functions: arrays in, arrays out.
 """
 
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass, field
 from types import ModuleType
 
 import numpy as np
@@ -37,9 +42,68 @@ from .neighbours import close_pairs
 from .shapes import ShapeArrays, first_crossing, inside_edges, polygon_gaps
 
 
+@dataclass(frozen=True)
+class GuardDomain:
+    """Where the guard keeps the agents, as one value (jax-md's domain object): the rectangle
+    [0, width] x [0, height] [m] of D; obstacles (K, 3) [cx, cy, rho] and the clearance [m]
+    kept from every obstacle's surface; walls (W, 4), poly_edges (E, 4), poly_start (P + 1,)
+    int64: the polygonal domain and obstacles as `shapes.ShapeArrays` (no walls and
+    poly_start = [0]: none, D is the rectangle).
+
+    The compiled twins take it as `packed`, the plain tuple of the seven fields in this order,
+    formed once here: numba types a plain tuple of arrays and floats on its dispatcher's fast
+    path, about 0.1 us a call more than seven separate arguments (and nothing inside the
+    kernels, where the tuple is unpacked), while a NamedTuple goes through Python's typeof,
+    about 1 us more, and a tuple formed per call costs another 0.1 us (measured on the
+    project's VM; per (sub-)step there are one to three such calls). Build it with `of`.
+    """
+
+    width: float
+    height: float
+    obstacles: FloatArray
+    clearance: float
+    walls: FloatArray
+    poly_edges: FloatArray
+    poly_start: np.ndarray
+    packed: tuple[float, float, FloatArray, float, FloatArray, FloatArray, np.ndarray] = field(
+        init=False, repr=False, compare=False
+    )
+
+    def __post_init__(self) -> None:
+        packed = (
+            self.width, self.height, self.obstacles, self.clearance, self.walls,
+            self.poly_edges, self.poly_start,
+        )  # fmt: skip
+        object.__setattr__(self, "packed", packed)
+
+    @classmethod
+    def of(
+        cls,
+        width: float,
+        height: float,
+        obstacles: FloatArray,
+        clearance: float,
+        shapes: ShapeArrays | None = None,
+    ) -> GuardDomain:
+        """The domain of a rectangle, its circular obstacles (K, 3) and the clearance, with the
+        polygonal domain and obstacles of `shapes` (None: none)."""
+        arrays = ShapeArrays.empty() if shapes is None else shapes
+        return cls(
+            float(width), float(height), obstacles, float(clearance), arrays.walls,
+            arrays.poly_edges, arrays.poly_start,
+        )  # fmt: skip
+
+    @property
+    def shapes(self) -> ShapeArrays | None:
+        """The polygonal domain and obstacles, or None where there are none."""
+        if not (self.walls.size or self.poly_start.size > 1):
+            return None
+        return ShapeArrays(self.walls, self.poly_edges, self.poly_start)
+
+
 @functools.cache
 def compiled_guard() -> ModuleType:
-    """`guard_kernel`, the compiled twin of this module's guard and safety state (numba),
+    """`kernels.safety`, the compiled twin of this module's guard and safety state (numba),
     imported on first use and cached: the loop asks for it in every (sub-)step."""
     from ..kernels import safety as guard_kernel
 
@@ -131,27 +195,17 @@ def obstacle_gaps(poses: FloatArray, obstacles: FloatArray) -> FloatArray:
 
 
 def guard_velocities(
-    poses: FloatArray,
-    u: FloatArray,
-    omega: FloatArray,
-    h: float,
-    r: float,
-    obstacles: FloatArray,
-    clearance: float,
-    width: float,
-    height: float,
-    shapes: ShapeArrays | None = None,
+    poses: FloatArray, u: FloatArray, omega: FloatArray, h: float, r: float, domain: GuardDomain
 ) -> tuple[FloatArray, np.ndarray, FloatArray]:
     """Scaled linear velocities (N,) so the (sub-)step of length h is safe (module docstring),
     (N,) bool: which agents were slowed because of another agent (not a wall or obstacle), and
     the (N, 3) poses after the guarded step.
 
-    poses: (N, 3); u, omega: (N,); obstacles: (K, 3) [cx, cy, radius]; D = [0, width] x
-    [0, height], or the polygonal domain and obstacles of `shapes` inside it (None or empty:
-    none). The returned u is u * lambda with lambda in [0, 1].
+    poses: (N, 3); u, omega: (N,); r: the pairs' safety radius [m]; domain: D, its obstacles
+    and the clearance (`GuardDomain`). The returned u is u * lambda with lambda in [0, 1].
     """
-    if shapes is not None and not (shapes.walls.size or shapes.n_polygons):
-        shapes = None
+    obstacles, clearance = domain.obstacles, domain.clearance
+    width, height, shapes = domain.width, domain.height, domain.shapes
     # keep a hair above r and the clearance, so that no rounding of another distance formula
     # (hypot here, sqrt of a sum of squares in the bookkeeping) can read the result as inside
     r = r * (1.0 + 1e-12) + 1e-12
@@ -208,3 +262,19 @@ def guard_velocities(
         scaled = np.where(bad, 0.0, scaled)
         new_scaled = unicycle_step(poses, scaled, omega, h)
     return scaled, by_pair, new_scaled
+
+
+def guard_tree(
+    poses: FloatArray, u: FloatArray, omega: FloatArray, h: float, r: float, domain: GuardDomain
+) -> tuple[FloatArray, np.ndarray, FloatArray]:
+    """`guard_velocities` for large teams, compiled (numba): the pairs within reach from
+    `close_pairs` (the compiled grid or the k-d tree, as the reference's), the rest
+    `kernels.safety.guard_pairs`; the same results."""
+    kern = compiled_guard()
+    pairs = close_pairs(poses[:, :2], kern.reach(r, u, h)).astype(np.int64)
+    return kern.guard_pairs(
+        poses, u, omega, h, r, domain.packed, pairs[:, 0].copy(), pairs[:, 1].copy()
+    )
+
+
+__all__ = ["GuardDomain", "compiled_guard", "guard_tree", "guard_velocities", "obstacle_gaps"]

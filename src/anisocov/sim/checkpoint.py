@@ -66,6 +66,7 @@ _STATE_CLASSES = {
     ),
     "anisocov.sim.integrator": ("Integrator",),
     "anisocov.model.occlusion": ("Occluders", "Occlusion"),
+    "anisocov.model.safety": ("GuardDomain",),
     "anisocov.policies.base": ("PolicyContext",),
     "anisocov.policies.boustrophedon": ("Path", "SwathPlan"),
     "anisocov.policies.cvt": ("CvtOptions", "CvtPolicy"),

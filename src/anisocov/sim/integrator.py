@@ -1,20 +1,31 @@
 """One (sub-)step of the unicycle (1) through the discrete-time guard, with its books.
 
-`Integrator` holds what the loop's moves need that stays fixed over a run: the scenario's guard
-parameters, the rectangle of D, and which guard runs: the NumPy reference
-`safety.guard_velocities` (NumPy engine), or the compiled `guard_kernel` over all pairs (small
-teams, up to `neighbours.DENSE_MAX` agents) or over a k-d tree's pairs (`guard_tree`, larger
-teams). `move` returns the new poses and the [u, omega] each agent drove, and keeps the
-recorder's books of the move (braked, path length, speed maxima, safety state). For a small
-team on the compiled engine the guard and the books are one compiled call
-(`step_kernel.guarded_move`, issue 16), with the same numbers as the step-by-step
-`move_reference` (tests/test_step_speed.py). The loop (`simulation.Simulation`) keeps the state:
-an integrator holds none.
+`Integrator` holds what the loop's moves need that stays fixed over a run: the scenario's safety
+radius, the guard's domain (`safety.GuardDomain`: the rectangle of D, the obstacles and the
+clearance, the polygons), and the route a move takes, chosen once in the constructor (as
+jax-md's `simulate` binds its move function once), so that a (sub-)step calls one function:
+
+  - "unguarded": the guard is off; the unicycle, then the books (`move_reference`);
+  - "numpy": the NumPy engine; the reference guard `safety.guard_velocities`, then the books;
+  - "dense": the compiled engine, up to `neighbours.DENSE_MAX` agents; the compiled guard over
+    all pairs and the books in one compiled call (`kernels.integrator.guarded_move`, issue 16);
+  - "grid": the compiled engine, a larger team in a rectangle; the compiled guard over the
+    compiled grid search's pairs and the books in one call (`kernels.integrator.tree_move`),
+    or, where the grid cannot take the positions, `move_reference` with `safety.guard_tree`;
+  - "tree": the compiled engine, a larger team with polygons; `safety.guard_tree` (the pairs
+    of `close_pairs`, the rest compiled), then the books.
+
+`move` returns the new poses and the [u, omega] each agent drove, and keeps the recorder's books
+of the move (braked, path length, speed maxima, safety state); every route gives the numbers of
+the step-by-step `move_reference` with its guard (tests/test_step_speed.py,
+tests/test_tree_move.py). The loop (`simulation.Simulation`) keeps the state: an integrator
+holds none.
 """
 
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from types import ModuleType
 
 import numpy as np
@@ -22,46 +33,93 @@ import numpy as np
 from ..model.dynamics import unicycle_step
 from ..model.geometry import FloatArray, max_abs
 from ..model.neighbours import DENSE_MAX
-from ..model.safety import compiled_guard, guard_velocities
+from ..model.safety import compiled_guard, guard_tree, guard_velocities
 from ..world.setup import Setup
-from .recorder import Recorder
+from .recorder import Recorder, guard_domain
+
+Guard = Callable[
+    [FloatArray, FloatArray, FloatArray, float], tuple[FloatArray, np.ndarray, FloatArray]
+]
+Move = Callable[
+    [FloatArray, FloatArray, FloatArray, float, Recorder, np.ndarray], tuple[FloatArray, FloatArray]
+]
+Moved = Callable[[FloatArray, FloatArray], tuple[bool, bool, np.ndarray]]
+
+ROUTES = ("unguarded", "numpy", "dense", "grid", "tree")
+"""The routes of a move (module docstring), as `Integrator.route` names them."""
 
 
 class Integrator:
     """The guarded move of a run: su, the run's setup; n, the team size; compiled: the numba
-    engine runs (the compiled guard); fused: the guard is on and compiled over all pairs, so
-    `move` is one compiled call (set False to take `move_reference`, as the tests do)."""
+    engine runs (the compiled guard). route: the route of every move (module docstring);
+    fused: the route's move is one compiled call ("dense", "grid"; `step_by_step` turns it
+    off, as the tests do to compare with `move_reference`)."""
 
     def __init__(self, su: Setup, n: int, compiled: bool) -> None:
         self.su = su
         self.n = n
         self.compiled = compiled
-        self.fused = su.loop.guard and compiled and n <= DENSE_MAX
-        # beyond DENSE_MAX in a rectangle: the k-d tree guard and the books in one call
-        self.tree_fused = su.loop.guard and compiled and n > DENSE_MAX and su.shapes is None
-        self.width = su.grid.nx * su.grid.cell  # the rectangle of D [m] (the guard's walls)
-        self.height = su.grid.ny * su.grid.cell
+        self.r = su.avoidance.safety_radius
+        self.domain = guard_domain(su)
+        if not su.loop.guard:
+            self.route = "unguarded"
+        elif not compiled:
+            self.route = "numpy"
+        elif n <= DENSE_MAX:
+            self.route = "dense"
+        else:
+            self.route = "grid" if self.domain.shapes is None else "tree"
+        self.fused = self.route in ("dense", "grid")
+        self._bind()
+
+    def _bind(self) -> None:
+        """The functions of the route: `_guard`, `_move` and `_moved` (what `guard`, `move`
+        and `moved` call). Bound again on unpickling: a checkpoint holds no functions."""
+        guards = {"dense": self._dense_guard, "grid": self._tree_guard, "tree": self._tree_guard}
+        self._guard: Guard = guards.get(self.route, self._numpy_guard)
+        self._move: Move = self.move_reference
+        self._moved: Moved = _moved_numpy
+        if self.fused:
+            self._move = self._dense_move if self.route == "dense" else self._grid_move
+            self._moved = _step_kernel().moved_agents
+
+    def __getstate__(self) -> dict[str, object]:
+        state = self.__dict__.copy()
+        for name in ("_guard", "_move", "_moved"):
+            del state[name]
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._bind()
+
+    def step_by_step(self) -> None:
+        """Take `move_reference` (the route's guard, then the books in NumPy) for every move,
+        and the NumPy end-of-step checks: the references of the fused routes."""
+        self.fused = False
+        self._bind()
 
     def guard(
         self, poses: FloatArray, u: FloatArray, w: FloatArray, h_: float
     ) -> tuple[FloatArray, np.ndarray, FloatArray]:
-        """`safety.guard_velocities` at (N, 3) poses with this scenario's limits: (u_safe (N,),
-        braked by a pair (N,) bool, guarded poses (N, 3))."""
-        su = self.su
-        fast = compiled_guard() if self.compiled else None
-        args = (
-            poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
-            self.width, self.height,
-        )  # fmt: skip
-        if su.shapes is not None:  # polygonal domain or obstacles (docs/shapes.md)
-            if fast is None:
-                return guard_velocities(*args, su.shape_arrays)
-            fn = fast.guard_shapes if self.n <= DENSE_MAX else fast.guard_tree
-            return fn(*args, *su.shape_arrays.astuple())
-        if fast is None:
-            return guard_velocities(*args)
-        # all pairs compiled for small teams; pairs from a k-d tree beyond
-        return (fast.guard if self.n <= DENSE_MAX else fast.guard_tree)(*args)
+        """The route's guard at (N, 3) poses over h_ (`safety.guard_velocities` or a compiled
+        twin): (u_safe (N,), braked by a pair (N,) bool, guarded poses (N, 3))."""
+        return self._guard(poses, u, w, h_)
+
+    def _numpy_guard(
+        self, poses: FloatArray, u: FloatArray, w: FloatArray, h_: float
+    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        return guard_velocities(poses, u, w, h_, self.r, self.domain)
+
+    def _dense_guard(
+        self, poses: FloatArray, u: FloatArray, w: FloatArray, h_: float
+    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        return compiled_guard().guard(poses, u, w, h_, self.r, self.domain.packed)
+
+    def _tree_guard(
+        self, poses: FloatArray, u: FloatArray, w: FloatArray, h_: float
+    ) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        return guard_tree(poses, u, w, h_, self.r, self.domain)
 
     def reach(self, poses: FloatArray, u: FloatArray, w: FloatArray, dt: float) -> float:
         """Largest speed any agent can actually use over the step dt: |u|, or what the guard
@@ -70,12 +128,8 @@ class Integrator:
         fastest = max_abs(u)
         if not lp.guard or fastest * dt <= lp.max_substep:
             return fastest
-        if self.tree_fused:  # the guard as `tree_move` runs it, in one compiled call
-            su = self.su
-            done, reach = _step_kernel().tree_reach(
-                poses, u, w, dt, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
-                self.width, self.height,
-            )  # fmt: skip
+        if self.route == "grid" and self.fused:  # the guard as `tree_move` runs it, one call
+            done, reach = _step_kernel().tree_reach(poses, u, w, dt, self.r, self.domain.packed)
             if done:
                 return float(reach)
         safe, _, _ = self.guard(poses, u, w, dt)
@@ -88,36 +142,35 @@ class Integrator:
         """One (sub-)step of (1) of length h_ from (N, 3) poses, through the guard when it is
         on: (new poses (N, 3), applied (N, 2) [u_safe, omega]); guarded (N,) bool |= (the
         guard cut u), and the books in `rec`."""
-        if self.tree_fused:
-            return self._tree_move(poses, u, w, h_, rec, guarded)
-        if not self.fused:
-            return self.move_reference(poses, u, w, h_, rec, guarded)
-        su = self.su
-        shapes = su.shape_arrays.astuple() if su.shapes is not None else _no_shapes()
+        return self._move(poses, u, w, h_, rec, guarded)
+
+    def _dense_move(
+        self, poses: FloatArray, u: FloatArray, w: FloatArray, h_: float, rec: Recorder,
+        guarded: np.ndarray,
+    ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+        """`move_reference` for a small team, as one compiled call
+        (`kernels.integrator.guarded_move`, the same numbers)."""
         new, applied, any_pair, any_cut, speed_max, turn_max = _step_kernel().guarded_move(
-            poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
-            self.width, self.height, *shapes, guarded, rec.motion.path_length,
-        )  # fmt: skip
+            poses, u, w, h_, self.r, self.domain.packed, guarded, rec.motion.path_length
+        )
         rec.braked(any_pair, any_cut)
         rec.drove_maxima(speed_max, turn_max)
         rec.account(new)
         return new, applied
 
-    def _tree_move(
+    def _grid_move(
         self, poses: FloatArray, u: FloatArray, w: FloatArray, h_: float, rec: Recorder,
         guarded: np.ndarray,
     ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
         """`move_reference` with the compiled guard over the grid's pairs, for a team beyond
         `neighbours.DENSE_MAX` agents in a rectangle, as one compiled call
-        (`step_kernel.tree_move`, the same numbers); where the grid cannot take the positions,
-        `move_reference` itself (and the tree's pairs)."""
-        su = self.su
+        (`kernels.integrator.tree_move`, the same numbers); where the grid cannot take the
+        positions, `move_reference` itself (and the tree's pairs)."""
         done, new, applied, any_pair, any_cut, speed_max, turn_max, dmin, dmin_ok, out = (
             _step_kernel().tree_move(
-                poses, u, w, h_, su.avoidance.safety_radius, su.obstacles, su.loop.clearance,
-                self.width, self.height, guarded, rec.motion.path_length,
+                poses, u, w, h_, self.r, self.domain.packed, guarded, rec.motion.path_length
             )
-        )  # fmt: skip
+        )
         if not done:
             return self.move_reference(poses, u, w, h_, rec, guarded)
         rec.braked(any_pair, any_cut)
@@ -132,10 +185,10 @@ class Integrator:
         self, poses: FloatArray, u: FloatArray, w: FloatArray, h_: float, rec: Recorder,
         guarded: np.ndarray,
     ) -> tuple[FloatArray, FloatArray]:  # fmt: skip
-        """`move` step by step: the guard (NumPy, compiled, or compiled over a k-d tree's
-        pairs), then the books of the move."""
-        if self.su.loop.guard:
-            safe, by_pair, new = self.guard(poses, u, w, h_)
+        """`move` step by step: the route's guard (NumPy, compiled, or compiled over the
+        pairs of `close_pairs`), then the books of the move."""
+        if self.route != "unguarded":
+            safe, by_pair, new = self._guard(poses, u, w, h_)
             cut = safe != u
             rec.braked(bool(by_pair.any()), bool(cut.any()))
             guarded |= cut
@@ -151,33 +204,25 @@ class Integrator:
 
     def moved(self, start: FloatArray, poses: FloatArray) -> tuple[bool, bool, np.ndarray]:
         """(every entry of the (N, 3) poses finite, some agent's position changed since
-        `start`, the agents whose pose changed (intp)): `step_kernel.moved_agents` when the
-        move is compiled (`fused`, `tree_fused`), NumPy otherwise (the same answers)."""
-        if self.fused or self.tree_fused:
-            return _step_kernel().moved_agents(start, poses)
-        changed = poses != start  # (N, 3)
-        moved_xy = bool(np.any(changed[:, :2]))
-        finite = bool(np.all(np.isfinite(poses)))
-        return finite, moved_xy, np.flatnonzero(np.any(changed, axis=1))
+        `start`, the agents whose pose changed (intp)): `kernels.integrator.moved_agents`
+        where the move is one compiled call (`fused`), NumPy otherwise (the same answers)."""
+        return self._moved(start, poses)
+
+
+def _moved_numpy(start: FloatArray, poses: FloatArray) -> tuple[bool, bool, np.ndarray]:
+    """`Integrator.moved` in NumPy."""
+    changed = poses != start  # (N, 3)
+    moved_xy = bool(np.any(changed[:, :2]))
+    finite = bool(np.all(np.isfinite(poses)))
+    return finite, moved_xy, np.flatnonzero(np.any(changed, axis=1))
 
 
 @functools.cache
 def _step_kernel() -> ModuleType:
-    """`step_kernel`, imported (numba) on first use."""
+    """`kernels.integrator`, imported (numba) on first use."""
     from ..kernels import integrator as step_kernel
 
     return step_kernel
 
 
-@functools.cache
-def _no_shapes() -> tuple[FloatArray, FloatArray, np.ndarray]:
-    """The shape arrays of a scenario without polygons, as `guard_kernel.guard` passes them
-    (no walls, no polygon edges, one polygon start)."""
-    no_edges = np.zeros((0, 4))
-    no_edges.flags.writeable = False
-    start = np.zeros(1, dtype=np.int64)
-    start.flags.writeable = False
-    return no_edges, no_edges, start
-
-
-__all__ = ["Integrator"]
+__all__ = ["ROUTES", "Integrator"]

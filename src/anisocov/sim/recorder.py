@@ -14,8 +14,8 @@ import numpy as np
 
 from ..model.geometry import FloatArray, max_abs, outside_rectangle
 from ..model.neighbours import DENSE_MAX, nearest_distance
-from ..model.safety import compiled_guard, obstacle_gaps
-from ..model.shapes import ShapeArrays, inside_edges, polygon_gaps
+from ..model.safety import GuardDomain, compiled_guard, obstacle_gaps
+from ..model.shapes import inside_edges, polygon_gaps
 from ..world.setup import Setup
 
 
@@ -102,51 +102,31 @@ class RunRecord:
     frame_times: list[float]
 
 
-def safety_state(
-    pos: FloatArray,
-    obstacles: FloatArray,
-    width: float,
-    height: float,
-    compiled: bool,
-    shapes: ShapeArrays | None = None,
-) -> tuple[float, float, bool]:
+def guard_domain(su: Setup) -> GuardDomain:
+    """The guard's domain of a run (`safety.GuardDomain`): the grid's rectangle, the
+    scenario's circular obstacles and clearance, and its polygons (`Setup.shape_arrays`)."""
+    g = su.grid
+    shapes = su.shape_arrays if su.shapes is not None else None
+    return GuardDomain.of(g.nx * g.cell, g.ny * g.cell, su.obstacles, su.loop.clearance, shapes)
+
+
+def safety_state(pos: FloatArray, domain: GuardDomain, compiled: bool) -> tuple[float, float, bool]:
     """(nearest pair distance, smallest obstacle gap, some agent outside D) at pos (N, 2);
-    inf where there is no pair / no obstacle. compiled: use `guard_kernel.safety_state`.
-    shapes: the polygonal domain (outside it or in a hole is outside D) and polygon obstacles
-    (their true distances count as obstacle gaps), None: none."""
-    if shapes is not None:
-        return _safety_state_shapes(pos, obstacles, width, height, compiled, shapes)
+    inf where there is no pair / no obstacle. compiled: `kernels.safety.safety_state` (up to
+    `neighbours.DENSE_MAX` agents). With the polygonal domain of `domain` outside it or in a
+    hole is outside D, and the polygon obstacles' true distances count as obstacle gaps."""
     if compiled and pos.shape[0] <= DENSE_MAX:
-        dmin, g, out = compiled_guard().safety_state(pos, obstacles, width, height)
+        dmin, g, out = compiled_guard().safety_state(pos, domain.packed)
         return float(dmin), float(g), bool(out)
+    obstacles, shapes = domain.obstacles, domain.shapes
     dmin = nearest_distance(pos)  # inf for fewer than two agents
     g = float(obstacle_gaps(pos, obstacles).min()) if obstacles.size else math.inf
-    return dmin, g, bool(np.any(outside_rectangle(pos, width, height)))
-
-
-def _safety_state_shapes(
-    pos: FloatArray,
-    obstacles: FloatArray,
-    width: float,
-    height: float,
-    compiled: bool,
-    shapes: ShapeArrays,
-) -> tuple[float, float, bool]:
-    """`safety_state` with polygons (docs/shapes.md)."""
-    if compiled and pos.shape[0] <= DENSE_MAX:
-        from ..kernels import safety as guard_kernel
-
-        dmin, g, out = guard_kernel.safety_state_shapes(
-            pos, obstacles, width, height, *shapes.astuple()
-        )
-        return float(dmin), float(g), bool(out)
-    dmin = nearest_distance(pos)
-    g = float(obstacle_gaps(pos, obstacles).min()) if obstacles.size else math.inf
-    if shapes.n_polygons and pos.shape[0]:
-        g = min(g, float(polygon_gaps(pos, shapes).min()))
-    out = bool(np.any(outside_rectangle(pos, width, height)))
-    if shapes.walls.size:
-        out = out or not bool(np.all(inside_edges(pos, shapes.walls)))
+    out = bool(np.any(outside_rectangle(pos, domain.width, domain.height)))
+    if shapes is not None:  # docs/shapes.md
+        if shapes.n_polygons and pos.shape[0]:
+            g = min(g, float(polygon_gaps(pos, shapes).min()))
+        if shapes.walls.size:
+            out = out or not bool(np.all(inside_edges(pos, shapes.walls)))
     return dmin, g, out
 
 
@@ -157,6 +137,7 @@ class Recorder:
         self.su = su
         self.n = n
         self.compiled = compiled
+        self.domain = guard_domain(su)
         self.frame_every = frame_every
         self.trace = Trace()
         self.safety = Safety()
@@ -203,31 +184,26 @@ class Recorder:
     def account_known(self, poses: FloatArray, dmin: float, out: bool) -> None:
         """`account` of poses (N, 3) in a rectangle (no polygons) whose smallest pair distance
         dmin and outside-D flag `out` the caller has computed as `safety_state` does
-        (`step_kernel.tree_move`): the obstacle gaps alone are computed here. The state is a
+        (`kernels.integrator.tree_move`): the obstacle gaps alone are computed here. The state is a
         function of the positions, so folding it in anew, rather than reusing the state of
         unchanged positions, changes nothing."""
-        su = self.su
+        obstacles = self.domain.obstacles
         pos = poses[:, :2]
-        g = float(obstacle_gaps(pos, su.obstacles).min()) if su.obstacles.size else math.inf
+        g = float(obstacle_gaps(pos, obstacles).min()) if obstacles.size else math.inf
         below, inside, outside = self._fold(dmin, g, out)
         self._below |= below
         self._inside |= inside
         self._outside |= outside
 
     def _state(self, pos: FloatArray) -> tuple[bool, bool, bool]:
-        su = self.su
-        wd, ht = su.grid.nx * su.grid.cell, su.grid.ny * su.grid.cell
-        shapes = su.shape_arrays if su.shapes is not None else None
-        dmin, g, out = safety_state(pos, su.obstacles, wd, ht, self.compiled, shapes)
-        return self._fold(dmin, g, out)
+        return self._fold(*safety_state(pos, self.domain, self.compiled))
 
     def _fold(self, dmin: float, g: float, out: bool) -> tuple[bool, bool, bool]:
         """Fold a safety state (`safety_state`'s three numbers) into the minima: the flags
         (below r, inside the clearance, outside D)."""
-        su, s, lp = self.su, self.safety, self.su.loop
-        shapes = su.shape_arrays if su.shapes is not None else None
+        su, s, lp, d = self.su, self.safety, self.su.loop, self.domain
         s.min_pair_distance = min(s.min_pair_distance, dmin)
-        any_obstacle = bool(su.obstacles.size) or (shapes is not None and shapes.n_polygons > 0)
+        any_obstacle = bool(d.obstacles.size) or d.poly_start.size > 1  # circles or polygons
         if any_obstacle:
             s.min_obstacle_clearance = min(s.min_obstacle_clearance, g)
         return (
@@ -280,7 +256,7 @@ class Recorder:
 
     def drove_maxima(self, speed_max: float, turn_max: float) -> None:
         """`drove` for a caller that has added |u| h to `motion.path_length` itself
-        (`step_kernel.guarded_move`): fold in the (sub-)step's largest |u|, |omega|."""
+        (`kernels.integrator.guarded_move`): fold in the (sub-)step's largest |u|, |omega|."""
         if self.n:
             m = self.motion
             m.speed_max = max(m.speed_max, speed_max)
@@ -331,4 +307,4 @@ class Recorder:
             self.frame_times.append(step * lp.dt)
 
 
-__all__ = ["Motion", "Recorder", "RunRecord", "Safety", "Trace", "safety_state"]
+__all__ = ["Motion", "Recorder", "RunRecord", "Safety", "Trace", "guard_domain", "safety_state"]
