@@ -41,8 +41,6 @@ ALLOWED_UPWARD: frozenset[tuple[str, str]] = frozenset(
         ("anisocov.config.scenario", "anisocov.world.priority"),
         ("anisocov.config.scenario", "anisocov.world.team"),
         ("anisocov.config.sweep_spec", "anisocov.policies"),
-        ("anisocov.kernels.control", "anisocov.model.avoidance"),
-        ("anisocov.kernels.control", "anisocov.model.control"),
         ("anisocov.model.shapes", "anisocov.config.inputs"),
         ("anisocov.view.sweep_page", "anisocov.study.bound"),
         ("anisocov.view.sweep_page", "anisocov.study.sweep"),

@@ -1,4 +1,4 @@
-"""The compiled `control.agent_control` (`avoidance_kernel.agent_control_fast`) is the NumPy
+"""The compiled `control.agent_control` (`kernels.control.agent_control_fast`) is the NumPy
 code it replaced, bit for bit.
 
 The reference is the former `agent_control`, kept below verbatim (it calls the unchanged
@@ -182,7 +182,7 @@ def test_the_fast_path_is_the_reference_bit_for_bit(seed: int) -> None:
     for _ in range(1500):
         case = _case(rng)
         ref = _agent_control_reference(*case)
-        fast = agent_control_fast(*case)
+        fast = control.agent_control_compiled(*case)
         assert fast is not None  # plain finite arrays: never the fallback
         assert _same(fast, ref), (case, fast, ref)
         assert _same(control.agent_control(*case), ref)
@@ -232,7 +232,7 @@ def test_what_it_does_not_cover_goes_to_the_reference(change) -> None:  # type: 
         if len(neigh) < 2:
             continue
         odd = change(neigh)
-        assert agent_control_fast(pose, cov, odd, params, gains) is None
+        assert control.agent_control_compiled(pose, cov, odd, params, gains) is None
         try:
             ref = _agent_control_reference(pose, cov, odd, params, gains)
         except Exception as err:  # the reference refuses it: so does agent_control
@@ -256,7 +256,9 @@ def test_no_neighbour_is_coverage() -> None:
     pose = np.array([1.0, 2.0, 0.3])
     out = control.agent_control(pose, (0.25, -0.5), Neighbours.none(), params, gains)
     assert out == (0.25, -0.5, COVERAGE)
-    assert agent_control_fast(pose, (0.25, -0.5), Neighbours.none(), params, gains) == out
+    assert (
+        control.agent_control_compiled(pose, (0.25, -0.5), Neighbours.none(), params, gains) == out
+    )
 
 
 # ------------------------------------------------------------------- the claims, on 1e6 values

@@ -1,4 +1,4 @@
-"""Compiled (numba) `control.agent_control`: the same numbers at a sixth of the cost.
+"""Compiled (numba) twin of `model.control`: `agent_control` at a sixth of the cost.
 
 `control.agent_control_reference` (with `avoidance.pair_avoidance`, `avoidance_linear`,
 `avoidance_angular` and `switching_mode`) is the reference: for the one to three neighbours an
@@ -17,29 +17,24 @@ product of the sigma_ij is a plain loop from the left, as np.prod's. np.cos, np.
 and np.mod round as the C library's that numba calls. tests/test_avoidance_fast.py checks all
 of it against the reference, bit for bit, and these claims on a million values each.
 
-`agent_control_fast` returns None for what it does not cover (then the caller takes the
-reference): inputs that are not plain float64 arrays of the documented shapes (omni: bool),
-and non-finite inputs. Importing this module requires numba.
+`agent_control_fast` takes plain numbers and arrays (`control.agent_control_compiled` unpacks
+the neighbours, the avoidance parameters and the gains) and returns None for what it does not
+cover (then the caller takes the reference): inputs that are not plain float64 arrays of the
+documented shapes (omni: bool), and non-finite inputs. Importing this module requires numba.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numba as nb
 import numpy as np
-
-from ..model.avoidance import AvoidanceParams
-
-if TYPE_CHECKING:
-    from ..model.control import ControlGains, Neighbours
 
 _F8 = np.dtype(np.float64)
 _B1 = np.dtype(np.bool_)
 _NO_ARRAY = np.zeros(0)
 _NO_FLAGS = np.zeros(0, dtype=np.bool_)
-COVERAGE, AVOID_FULL, AVOID_LINEAR = 0, 1, 2  # as in `control` (not imported: no cycle)
+COVERAGE, AVOID_FULL, AVOID_LINEAR = 0, 1, 2  # as in `model.control` (a kernel imports no model)
 
 # rows of `_prepare`'s (_ROWS, K) work array
 _DEN_V, _DEN_W, _NEG_V, _NEG_W = 0, 1, 2, 3  # bases of the cubes, arguments of the exps
@@ -144,6 +139,43 @@ def _wrap(a: float) -> float:
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
+def _inputs_ok(
+    at: np.ndarray,
+    pose: np.ndarray,
+    pos: np.ndarray,
+    rho: np.ndarray,
+    safety: np.ndarray,
+    det: np.ndarray,
+    has_det: bool,
+    headings: np.ndarray,
+    speeds: np.ndarray,
+) -> bool:
+    """`_prepare`'s inputs are finite, pose (3,), pos (K, 2), the per-neighbour arrays (K,)."""
+    k_n = pos.shape[0]
+    lengths = (at.shape[0], rho.shape[0], safety.shape[0], headings.shape[0], speeds.shape[0])
+    if pose.shape[0] != 3 or pos.shape[1] != 2 or min(lengths) != k_n or max(lengths) != k_n:
+        return False
+    if has_det and det.shape[0] != k_n:
+        return False
+    for c in range(3):
+        if not np.isfinite(pose[c]):
+            return False
+    for k in range(k_n):
+        fin = (
+            np.isfinite(pos[k, 0])
+            and np.isfinite(pos[k, 1])
+            and np.isfinite(rho[k])
+            and np.isfinite(safety[k])
+            and np.isfinite(headings[k])
+            and np.isfinite(speeds[k])
+            and (not has_det or np.isfinite(det[k]))
+        )
+        if not fin:
+            return False
+    return True
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def _prepare(
     at: np.ndarray,
     pose: np.ndarray,
@@ -162,29 +194,13 @@ def _prepare(
     at = np.arctan2 of p_j - p_i. Returns the (_ROWS, K) work array (rows named above): the
     bases (d^2 - r^2 in the distance band, b^2 - phi^2 in the angular band, else 0) and the
     arguments -v, -w for NumPy, and what `_gradients` needs; and False (nothing computed)
-    where an input is not finite or the per-neighbour arrays are not all of length K."""
+    where an input is not finite or the per-neighbour arrays are not all of length K
+    (`_inputs_ok`). One loop over the neighbours, the reference's operations for each in its
+    order, whose rows are the twelve arrays `pair_avoidance` forms one after another."""
     k_n = pos.shape[0]
     out = np.zeros((_ROWS, k_n))
-    lengths = (at.shape[0], rho.shape[0], safety.shape[0], headings.shape[0], speeds.shape[0])
-    if pose.shape[0] != 3 or pos.shape[1] != 2 or min(lengths) != k_n or max(lengths) != k_n:
+    if not _inputs_ok(at, pose, pos, rho, safety, det, has_det, headings, speeds):
         return out, False
-    if has_det and det.shape[0] != k_n:
-        return out, False
-    for c in range(3):
-        if not np.isfinite(pose[c]):
-            return out, False
-    for k in range(k_n):
-        fin = (
-            np.isfinite(pos[k, 0])
-            and np.isfinite(pos[k, 1])
-            and np.isfinite(rho[k])
-            and np.isfinite(safety[k])
-            and np.isfinite(headings[k])
-            and np.isfinite(speeds[k])
-            and (not has_det or np.isfinite(det[k]))
-        )
-        if not fin:
-            return out, False
     th = pose[2]
     ab = alpha * beta
     bb = beta * beta
@@ -247,22 +263,16 @@ def _prepare(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _gradients(
+def _pair_gradients(
     work: np.ndarray,
     cubes: np.ndarray,
     exps: np.ndarray,
     omni: np.ndarray,
     has_omni: bool,
     saturate: bool,
-    headings: np.ndarray,
-    speeds: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The rest of `pair_avoidance` from the cubes = work[:2] ** 3 and exps = np.exp(work[2:4]),
-    then `switching_mode` and what `avoidance_linear` and `avoidance_angular` sum.
-
-    Returns (dv_dpi (K, 2), G (Kb, 2) of the neighbours with 0 < sigma < 1, away (Kin, 2) of
-    those inside r, [mode, sum_b u_j G_j . h_j, sum_b H_j]) with the sums as NumPy forms them.
-    """
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Per neighbour k: dv_ij/dp_i (K, 2), G_ij (K, 2), H_ij (K,) of (32), sigma with the ring's
+    neighbours at 0 (K,), and how many are inside r, from `_prepare`'s work array."""
     k_n = work.shape[1]
     dv = np.empty((k_n, 2))
     g = np.empty((k_n, 2))
@@ -305,6 +315,29 @@ def _gradients(
         g[k, 1] = day - ev * dvy
         hh[k] = -ang
         sig_mod[k] = 0.0 if (has_omni and omni[k]) else sig
+    return dv, g, hh, sig_mod, n_in
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _gradients(
+    work: np.ndarray,
+    cubes: np.ndarray,
+    exps: np.ndarray,
+    omni: np.ndarray,
+    has_omni: bool,
+    saturate: bool,
+    headings: np.ndarray,
+    speeds: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The rest of `pair_avoidance` from the cubes = work[:2] ** 3 and exps = np.exp(work[2:4])
+    (`_pair_gradients`), then `switching_mode` and what `avoidance_linear` and
+    `avoidance_angular` sum.
+
+    Returns (dv_dpi (K, 2), G (Kb, 2) of the neighbours with 0 < sigma < 1, away (Kin, 2) of
+    those inside r, [mode, sum_b u_j G_j . h_j, sum_b H_j]) with the sums as NumPy forms them.
+    """
+    k_n = work.shape[1]
+    dv, g, hh, sig_mod, n_in = _pair_gradients(work, cubes, exps, omni, has_omni, saturate)
     prod = 1.0
     for k in range(k_n):
         prod = prod * sig_mod[k]
@@ -386,85 +419,127 @@ def _float64(*arrays: object) -> bool:
     return all(type(a) is np.ndarray and a.dtype == _F8 for a in arrays)
 
 
+def _covered(
+    pose: np.ndarray,
+    positions: np.ndarray,
+    headings: np.ndarray,
+    speeds: np.ndarray,
+    radius: np.ndarray,
+    safety: np.ndarray,
+    omni: np.ndarray | None,
+    detection: np.ndarray | None,
+) -> bool:
+    """Are the inputs plain float64 arrays of the documented shapes (omni: bool), the only ones
+    the compiled passes take? (Their lengths and finiteness are checked later.)"""
+    return (
+        _float64(pose, positions, headings, speeds, radius, safety)
+        and pose.ndim == 1
+        and positions.ndim == 2
+        and positions.shape[1] == 2
+        and headings.ndim == 1
+        and speeds.ndim == 1
+        and radius.ndim == 1
+        and safety.ndim == 1
+        and (detection is None or (_float64(detection) and detection.ndim == 1))
+        and (omni is None or (type(omni) is np.ndarray and omni.dtype == _B1 and omni.ndim == 1))
+    )
+
+
 def agent_control_fast(
     pose: np.ndarray,
     cov: tuple[float, float],
-    neigh: Neighbours,
-    params: AvoidanceParams,
-    gains: ControlGains,
+    positions: np.ndarray,
+    headings: np.ndarray,
+    speeds: np.ndarray,
+    radius: np.ndarray,
+    safety: np.ndarray,
+    omni: np.ndarray | None,
+    detection: np.ndarray | None,
+    big_r: float,
+    alpha: float,
+    beta: float,
+    saturate: bool,
+    k_av: float,
+    omega_max: float,
+    smooth_width: float | None,
 ) -> tuple[float, float, int] | None:
     """`control.agent_control_reference`: the same (u_i, omega_i, mode), or None where the
     inputs are not what this covers (see the module's docstring; the caller then takes the
-    reference). Every option of `AvoidanceParams` and `ControlGains` is covered."""
+    reference). Plain numbers and arrays, unpacked by `control.agent_control_compiled`: the
+    neighbours' fields of `control.Neighbours` (positions (K, 2) ... detection (K,) or None),
+    then the law's numbers: R, alpha, beta of `AvoidanceParams` and whether it saturates
+    inside r, k_av and omega_max of `ControlGains` and the width of its smooth sign (None:
+    sgn). Every option of the two is covered."""
     u_cov, w_cov = cov
-    pos = neigh.positions
-    det = neigh.detection
-    omni = neigh.omni
-    heads = neigh.headings
-    speeds = neigh.speeds
-    if not (
-        _float64(pose, pos, heads, speeds, neigh.radius, neigh.safety)
-        and pose.ndim == 1
-        and pos.ndim == 2
-        and pos.shape[1] == 2
-        and heads.ndim == 1
-        and speeds.ndim == 1
-        and neigh.radius.ndim == 1
-        and neigh.safety.ndim == 1
-        and (det is None or (_float64(det) and det.ndim == 1))
-        and (omni is None or (type(omni) is np.ndarray and omni.dtype == _B1 and omni.ndim == 1))
-    ):
+    if not _covered(pose, positions, headings, speeds, radius, safety, omni, detection):
         return None
-    k = pos.shape[0]
-    if k == 0:
+    if positions.shape[0] == 0:
         return u_cov, w_cov, COVERAGE
-    if omni is not None and omni.shape[0] != k:
+    if omni is not None and omni.shape[0] != positions.shape[0]:
         return None
-    off = pose[:2] - pos  # p_ij; the bearing is of -p_ij, as `pair_avoidance` forms it
+    off = pose[:2] - positions  # p_ij; the bearing is of -p_ij, as `pair_avoidance` forms it
     np.negative(off, out=off)
     at = np.arctan2(off[:, 1], off[:, 0])
     work, ok = _prepare(
-        at, pose, pos, neigh.radius, neigh.safety, _NO_ARRAY if det is None else det,
-        det is not None, params.detection_radius, params.half_angle, params.beta, heads, speeds,
+        at, pose, positions, radius, safety, _NO_ARRAY if detection is None else detection,
+        detection is not None, big_r, alpha, beta, headings, speeds,
     )  # fmt: skip
     if not ok:
         return None
     cubes = work[:2] ** 3  # (d^2 - r^2)^3 and (b^2 - phi^2)^3, np.power as the reference's
     exps = np.exp(work[2:4])  # e^-v, e^-w
-    saturate = params.inside_safety == "saturate"
     dv, gb, away, scal = _gradients(
         work, cubes, exps, _NO_FLAGS if omni is None else omni, omni is not None, saturate,
-        heads, speeds,
+        headings, speeds,
     )  # fmt: skip
     mode = int(scal[0])
     if mode == COVERAGE:
         return u_cov, w_cov, mode
     theta = float(pose[2])
     h = np.array([math.cos(theta), math.sin(theta)])
-    k_av = gains.k_av
-    if saturate and away.shape[0]:  # avoidance_linear, saturate_inside
-        u_av = k_av * float(np.sign(float(np.sum(away @ h))))
-    else:
-        x, a = _active_terms(dv @ h, work[_V])
-        n_a = a.shape[0]
-        if n_a == 0:
-            u_av = 0.0
-        else:
-            if n_a == 1 and x[0] == 0.0:  # one term, e^0 = 1: the term is along itself
-                s = 0.0 + float(a[0])
-                s_abs = 0.0 + abs(float(a[0]))
-            else:
-                terms = np.exp(x) * a
-                s = float(np.sum(terms))
-                s_abs = float(np.sum(np.abs(terms))) if gains.sign == "smooth" else 1.0
-            if gains.sign == "smooth":
-                u_av = -k_av * math.tanh(s / s_abs / gains.sign_width)
-            else:
-                u_av = -k_av * _sgn(s)
+    u_av = _linear(h, dv, away, work[_V], saturate, k_av, smooth_width)
     if mode == AVOID_LINEAR:
         return u_av, w_cov, mode
-    if gb.shape[0] == 0:  # avoidance_angular: no neighbour with 0 < sigma < 1
-        return u_av, 0.0, mode
+    return u_av, _angular(h, gb, u_av, scal, omega_max), mode
+
+
+def _linear(
+    h: np.ndarray,
+    dv: np.ndarray,
+    away: np.ndarray,
+    v: np.ndarray,
+    saturate: bool,
+    k_av: float,
+    smooth_width: float | None,
+) -> float:
+    """u_av of (22), as `control.avoidance_linear` forms it, from `_gradients`' dv_dpi and
+    away rows and the v_ij: h = [cos theta, sin theta]."""
+    if saturate and away.shape[0]:  # avoidance_linear, saturate_inside
+        return k_av * float(np.sign(float(np.sum(away @ h))))
+    x, a = _active_terms(dv @ h, v)
+    n_a = a.shape[0]
+    if n_a == 0:
+        return 0.0
+    if n_a == 1 and x[0] == 0.0:  # one term, e^0 = 1: the term is along itself
+        s = 0.0 + float(a[0])
+        s_abs = 0.0 + abs(float(a[0]))
+    else:
+        terms = np.exp(x) * a
+        s = float(np.sum(terms))
+        s_abs = float(np.sum(np.abs(terms))) if smooth_width is not None else 1.0
+    if smooth_width is not None:
+        return -k_av * math.tanh(s / s_abs / smooth_width)
+    return -k_av * _sgn(s)
+
+
+def _angular(
+    h: np.ndarray, gb: np.ndarray, u_av: float, scal: np.ndarray, omega_max: float
+) -> float:
+    """omega_av of (32), as `control.avoidance_angular` forms it, from `_gradients`' G rows of
+    the neighbours with 0 < sigma < 1 and its sums (scal[1], scal[2]): h = [cos theta, sin
+    theta]."""
+    if gb.shape[0] == 0:  # no neighbour with 0 < sigma < 1
+        return 0.0
     gh = gb @ h
     if gh.shape[0] < 8:  # np.sum: 0.0 plus the plain loop below 8 terms
         s1 = 0.0
@@ -475,10 +550,9 @@ def agent_control_fast(
         s1 = float(np.sum(gh))
     num = -u_av * s1 + float(scal[1])
     den = float(scal[2])
-    omega_max = gains.omega_max
     if abs(num) >= omega_max * abs(den):
         if num == 0:
-            return u_av, 0.0, mode
+            return 0.0
         sign_den = 1.0 if den == 0 else math.copysign(1.0, den)
-        return u_av, math.copysign(omega_max, num) * sign_den, mode
-    return u_av, num / den, mode
+        return math.copysign(omega_max, num) * sign_den
+    return num / den

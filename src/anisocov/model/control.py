@@ -193,20 +193,41 @@ def agent_control(
     """(u_i, omega_i, mode) of agent i by the switching law of Theorem 2.
 
     pose: (3,) own state; cov: (u_cov, omega_cov) from (19); neigh: the neighbours in S_i.
-    The numbers of `agent_control_reference`, compiled (`avoidance_kernel.agent_control_fast`,
-    a sixth of its cost) where numba is installed and the inputs are plain finite arrays.
+    The numbers of `agent_control_reference`, compiled (`agent_control_compiled`, a sixth of
+    its cost) where numba is installed and the inputs are plain finite arrays.
     """
-    fast = _fast_control()
-    if fast is not None and len(neigh):
-        out = fast(pose, cov, neigh, params, gains)
+    if len(neigh):
+        out = agent_control_compiled(pose, cov, neigh, params, gains)
         if out is not None:
             return out
     return agent_control_reference(pose, cov, neigh, params, gains)
 
 
+def agent_control_compiled(
+    pose: FloatArray,
+    cov: tuple[float, float],
+    neigh: Neighbours,
+    params: AvoidanceParams,
+    gains: ControlGains,
+) -> tuple[float, float, int] | None:
+    """`agent_control_reference` by its compiled twin (`kernels.control.agent_control_fast`),
+    given the plain numbers and arrays it takes: the same (u_i, omega_i, mode), or None
+    without numba or where the inputs are not plain finite float64 arrays (then the
+    reference)."""
+    fast = _fast_control()
+    if fast is None:
+        return None
+    return fast(
+        pose, cov, neigh.positions, neigh.headings, neigh.speeds, neigh.radius, neigh.safety,
+        neigh.omni, neigh.detection, params.detection_radius, params.half_angle, params.beta,
+        params.inside_safety == "saturate", gains.k_av, gains.omega_max,
+        gains.sign_width if gains.sign == "smooth" else None,
+    )  # fmt: skip
+
+
 @cache
 def _fast_control() -> Callable[..., tuple[float, float, int] | None] | None:
-    """`avoidance_kernel.agent_control_fast`, imported (numba) on first use; None without
+    """`kernels.control.agent_control_fast`, imported (numba) on first use; None without
     numba."""
     try:
         from ..kernels.control import agent_control_fast
