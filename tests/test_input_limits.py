@@ -647,10 +647,10 @@ def test_batched_env_estimate_tracks_what_it_allocates() -> None:
 
 
 def _sizes(env) -> tuple[int, int]:
-    from anisocov.sim.engine import _sector_capacity_of
+    from anisocov.sim.engine import sector_capacity
 
     g = env.setup.grid
-    return g.nx * g.ny, _sector_capacity_of(g)(env.setup.footprint)
+    return g.nx * g.ny, sector_capacity(g, env.setup.footprint)
 
 
 @pytest.mark.parametrize("name", ["num_envs", "window_half", "max_neighbours"])

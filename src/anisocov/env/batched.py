@@ -47,7 +47,7 @@ from ..model.coverage import Grid
 from ..model.geometry import FloatArray
 from ..model.neighbours import DENSE_MAX
 from ..model.sensing import Footprint
-from ..sim.engine import _sector_capacity_of
+from ..sim.engine import sector_capacity
 from ..world.limits import coverage_speed_bound, default_turn_limit
 from ..world.setup import build_setup, initial_poses, place_obstacles
 
@@ -218,7 +218,7 @@ class BatchedCoverageEnv(VectorEnv):
         self.dt, self.n_steps = lp.dt, lp.n_steps
         w = 2 * window_half + 1
         cells = g.nx * g.ny
-        cap = _sector_capacity_of(g)(fp)
+        cap = sector_capacity(g, fp)
         k_obs = su.obstacles.shape[0]
         parts = memory_estimate(nb, n, cells, cap, k_obs, w, k)
         _check_memory(parts, nb, window_half, max_neighbours, memory_limit)
@@ -241,7 +241,7 @@ class BatchedCoverageEnv(VectorEnv):
         self._q = np.zeros((nb, cells))
         self._idx = np.zeros((nb, n, cap), dtype=np.int32)
         self._s = np.zeros((nb, n, cap))
-        self._g = np.zeros((nb, n, 3, cap))  # planar gradients (kernels.sample_one)
+        self._g = np.zeros((nb, n, 3, cap))  # planar gradients (kernels.coverage.sample_one)
         self._counts = np.zeros((nb, n), dtype=np.int64)
         self._dom = np.zeros((nb, cells), dtype=np.bool_)
         self._obstacles = np.zeros((nb, k_obs, 3))

@@ -60,10 +60,9 @@ _STATE_CLASSES = {
     "anisocov.model.avoidance": ("AvoidanceParams",),
     "anisocov.model.control": ("ControlGains",),
     "anisocov.model.coverage": ("FootprintSample", "Grid"),
-    "anisocov.sim.engine": (
-        "CoverageView", "DenseOwnMemory", "NumbaEngine", "NumpyEngine", "SharedMemory",
-        "TiledOwnMemory",
-    ),
+    "anisocov.sim.engine.base": ("CoverageView", "SharedMemory"),
+    "anisocov.sim.engine.numba_engine": ("NumbaEngine", "TiledOwnMemory"),
+    "anisocov.sim.engine.numpy_engine": ("DenseOwnMemory", "NumpyEngine"),
     "anisocov.sim.integrator": ("Integrator",),
     "anisocov.model.occlusion": ("Occluders", "Occlusion"),
     "anisocov.model.safety": ("GuardDomain",),

@@ -1,117 +1,25 @@
-"""Coverage engines: storage of Q (and Q_i) and the per-agent footprint work of a step.
-
-Two implementations with one interface: `NumpyEngine` (the reference, built on
-`coverage.sample_footprint` and `coverage.footprint_integrals`) and `NumbaEngine` (compiled
-kernels of `kernels.py`, sector cells only, agents sampled in parallel). They agree to rounding
-(tests/test_engine.py). `make_engine` picks numba when it is installed, unless told otherwise.
-"""
+"""The compiled engine: `base.Engine` on numba's kernels (`kernels.coverage`,
+`kernels.occlusion`, `kernels.engine`), sector cells only, agents sampled in parallel; its
+own-memory levels Q_i on tiles (`TiledOwnMemory`). It agrees with the NumPy engine to rounding
+(tests/test_engine.py). numba is imported when an engine is built, not with this module."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from collections.abc import Callable
-from typing import Literal
 
 import numpy as np
 
-from ..model.coverage import (
-    FootprintSample,
-    Grid,
-    footprint_integrals,
-    h,
-    rate_sum,
-    sample_footprint,
-)
-from ..model.geometry import FloatArray
-from ..model.occlusion import Occlusion, sees
-from ..model.sensing import Footprint
-from ..model.sensing_disc import DiscFootprint
+from ...model.coverage import FootprintSample, Grid, rate_sum
+from ...model.geometry import FloatArray
+from ...model.occlusion import Occlusion
+from ...model.sensing import Footprint
+from .base import Engine, Memory, SharedMemory
 
-KernelChoice = Literal["auto", "numpy", "numba"]
 TILE = 32  # side of an own-memory tile [cells]
 PARALLEL_MIN_AGENTS = 64  # below this a parallel launch costs more than it saves (and
 # oversubscribes the cores when several simulations run side by side, as in a sweep)
 RESYNC_COMPILED_MIN_CELLS = 1_000_000  # from here E is recomputed by a compiled parallel pass
 DEPOSIT_BANDS = 64  # row bands of the parallel deposit (a few per core, for balance)
-
-
-def numba_available() -> bool:
-    return importlib.util.find_spec("numba") is not None
-
-
-class Memory:
-    """Coverage memory as a strategy (chosen once, in the engine's constructor): which level
-    each agent is given for its integrals (18). `SharedMemory`: the broadcast Q for all;
-    `DenseOwnMemory` (NumPy engine) and `TiledOwnMemory` (compiled engine): agent i its own
-    Q_i = int S_i dt, deposited alongside Q.
-
-    deposit(eng, weight): the own levels' part of `Engine.deposit`; gather(eng): the compiled
-    engine's `_levels[i, :k]` = agent i's level at its k sample cells; level_at(eng, i, flat):
-    the same for the NumPy engine; dense(eng): (N, ny*nx) own levels or None; nbytes: memory
-    held for them; fused: the integrals may read Q in the pass that deposits (shared only).
-    """
-
-    kind = "base"
-    fused = False
-
-    def deposit(self, eng: Engine, weight: float) -> None:
-        return None
-
-    def level_at(self, eng: Engine, i: int, flat: np.ndarray) -> FloatArray:
-        raise NotImplementedError
-
-    def gather(self, eng: NumbaEngine) -> None:
-        raise NotImplementedError
-
-    def dense(self, eng: Engine) -> FloatArray | None:
-        return None
-
-    def level_of(self, eng: Engine, i: int) -> FloatArray:
-        """(ny*nx,) the level agent i is given."""
-        return eng.q_total
-
-    def nbytes(self) -> int:
-        return 0
-
-
-class SharedMemory(Memory):
-    """Every agent is given the broadcast Q (the paper's default)."""
-
-    kind = "shared"
-    fused = True
-
-    def level_at(self, eng: Engine, i: int, flat: np.ndarray) -> FloatArray:
-        return eng.q_total[flat]
-
-    def gather(self, eng: NumbaEngine) -> None:
-        eng._k.gather_shared(eng.q_total, eng.idx, eng.counts, eng._levels)
-
-
-class DenseOwnMemory(Memory):
-    """Own levels Q_i as N full grids (the NumPy reference)."""
-
-    kind = "own"
-
-    def __init__(self, n: int, cells: int) -> None:
-        self.q = np.zeros((n, cells))
-
-    def deposit(self, eng: Engine, weight: float) -> None:
-        assert isinstance(eng, NumpyEngine)
-        for i, smp in enumerate(eng.samples):
-            self.q[i, smp.flat] += weight * smp.s
-
-    def level_at(self, eng: Engine, i: int, flat: np.ndarray) -> FloatArray:
-        return self.q[i, flat]
-
-    def dense(self, eng: Engine) -> FloatArray | None:
-        return self.q
-
-    def level_of(self, eng: Engine, i: int) -> FloatArray:
-        return self.q[i]
-
-    def nbytes(self) -> int:
-        return int(self.q.nbytes)
 
 
 class TiledOwnMemory(Memory):
@@ -162,173 +70,6 @@ class TiledOwnMemory(Memory):
         return int(self.pool.nbytes + self.table.nbytes)
 
 
-class Engine:
-    """Q storage plus footprint sampling, deposit and the integrals (18) for N agents.
-
-    q_total: (ny*nx,) global level Q; memory: the `Memory` strategy (shared or own levels),
-    q_own: (N, ny*nx) own levels Q_i, or None in shared mode (Q_i is then not stored).
-    error: running E (6); n_covered: cells of D with Q >= C*.
-    c_star: the constant C*; c_star_map: (ny*nx,) per-cell C*(p) (`priority.py`) or None;
-    target: what the kernels are given, the map when there is one, else the constant.
-    occlusion: what blocks the sensors' view (S^vis = S vis, docs/occlusion.md), or None:
-    nothing does (the unoccluded kernels, unchanged).
-    """
-
-    name = "base"
-    memory: Memory
-
-    def __init__(
-        self,
-        grid: Grid,
-        fp: Footprint | DiscFootprint,
-        n: int,
-        c_star: float,
-        footprints: tuple[Footprint, ...] | None = None,
-        c_star_map: FloatArray | None = None,
-        occlusion: Occlusion | None = None,
-    ) -> None:
-        self.grid = grid
-        self.fp = fp
-        self.occlusion = occlusion
-        self.footprints = footprints  # a mixed team: agent i deposits with footprints[i]
-        self.n = n
-        self.c_star = c_star
-        self.q_total = np.zeros(grid.ny * grid.nx)
-        self.c_star_map: FloatArray | None = None
-        self.target: float | FloatArray = c_star
-        if c_star_map is None:
-            self.error = c_star**3 * grid.area
-            self.n_covered = 0
-        else:
-            cmap = np.ascontiguousarray(np.asarray(c_star_map, dtype=np.float64).ravel())
-            if cmap.shape != self.q_total.shape:
-                raise ValueError(f"c_star_map must have {grid.ny} x {grid.nx} cells")
-            self.c_star_map = self.target = cmap
-            self.error, self.n_covered = Engine.exact(self)  # E(0), cells with C*(p) = 0
-
-    def target_at(self, flat: np.ndarray) -> float | FloatArray:
-        """C* at the flat cells `flat`: the constant, or the map's values there."""
-        return self.c_star if self.c_star_map is None else self.c_star_map[flat]
-
-    @property
-    def q_own(self) -> FloatArray | None:
-        """(N, ny*nx) own levels in `own` memory mode (for inspection), else None."""
-        return self.memory.dense(self)
-
-    @property
-    def own_memory_bytes(self) -> int:
-        """Bytes held for the own levels Q_i."""
-        return self.memory.nbytes()
-
-    def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
-        """(Re)compute S_i, dS_i/dq_i on D n SF_i at `poses` for all or the listed agents."""
-        raise NotImplementedError
-
-    def deposit(self, weight: float) -> None:
-        """Q += weight * S_i for every agent's current sample (agents in index order)."""
-        raise NotImplementedError
-
-    def integrals(self, theta: FloatArray) -> FloatArray:
-        """(N, 3) a_i0, a_i1, a_i2 of Eq. (18) from the level each agent is given."""
-        raise NotImplementedError
-
-    def integrals_then_deposit(
-        self, theta: FloatArray, weight: float
-    ) -> tuple[FloatArray, tuple[float, int]]:
-        """`integrals(theta)`, then `deposit(weight)`, leaving E and the covered count as they
-        were before the deposit: returns (integrals (N, 3), their values after it) for the
-        caller to `commit` when the step is ready (a record taken in between still sees the
-        state before the deposit)."""
-        a = self.integrals(theta)
-        before = (self.error, self.n_covered)
-        self.deposit(weight)
-        after = (self.error, self.n_covered)
-        self.error, self.n_covered = before
-        return a, after
-
-    def commit(self, after: tuple[float, int]) -> None:
-        """Set E and the covered count returned by `integrals_then_deposit`."""
-        self.error, self.n_covered = after
-
-    def coverage_rate(self, pose: FloatArray) -> float:
-        """-e~ at a candidate pose: int h'(C* - Q) S over its footprint (Eq. (15)), used by the
-        supervisor to pick a waypoint heading."""
-        smp = sample_footprint(self.grid, pose, self.fp, self.occlusion)
-        level = self.q_total[smp.flat]
-        return rate_sum(level, smp.s, self.target_at(smp.flat))
-
-    def sees(self, pose: FloatArray, point: FloatArray) -> bool:
-        """Is `point` (2,) visible from the pose (no occluder on the sight segment)?"""
-        return sees(self.occlusion, pose, point)
-
-    def exact(self) -> tuple[float, int]:
-        """E and the covered count recomputed from Q (no state changes)."""
-        dom = self.grid.in_domain.ravel()
-        inside = self.q_total[dom]
-        c = self.c_star if self.c_star_map is None else self.c_star_map[dom]
-        error = float(h(c - inside).sum()) * self.grid.cell_area
-        return error, int(np.count_nonzero(inside >= c))
-
-    def resync(self) -> None:
-        """Recompute E and the covered count from Q (running sums drift by rounding)."""
-        self.error, self.n_covered = self.exact()
-
-
-class NumpyEngine(Engine):
-    """Reference implementation: one `FootprintSample` per agent, NumPy arithmetic."""
-
-    name = "numpy"
-
-    def __init__(
-        self,
-        grid: Grid,
-        fp: Footprint | DiscFootprint,
-        n: int,
-        c_star: float,
-        own: bool,
-        footprints: tuple[Footprint, ...] | None = None,
-        c_star_map: FloatArray | None = None,
-        occlusion: Occlusion | None = None,
-    ) -> None:
-        super().__init__(grid, fp, n, c_star, footprints, c_star_map, occlusion)
-        self.memory = DenseOwnMemory(n, grid.ny * grid.nx) if own else SharedMemory()
-        self.samples: list[FootprintSample] = []
-
-    def _fp(self, i: int) -> Footprint | DiscFootprint:
-        return self.fp if self.footprints is None else self.footprints[i]
-
-    def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
-        if agents is None or not self.samples:
-            self.samples = [
-                sample_footprint(self.grid, poses[i], self._fp(i), self.occlusion)
-                for i in range(self.n)
-            ]
-            return
-        for i in agents:
-            self.samples[i] = sample_footprint(self.grid, poses[i], self._fp(i), self.occlusion)
-
-    def deposit(self, weight: float) -> None:
-        for smp in self.samples:
-            idx = smp.flat
-            c = self.target_at(idx)
-            add = weight * smp.s
-            old = self.q_total[idx]
-            new = old + add
-            self.error += float(np.sum(h(c - new) - h(c - old))) * self.grid.cell_area
-            self.n_covered += int(np.count_nonzero(new >= c) - np.count_nonzero(old >= c))
-            self.q_total[idx] = new
-        self.memory.deposit(self, weight)
-
-    def integrals(self, theta: FloatArray) -> FloatArray:
-        out = np.empty((self.n, 3))
-        for i, smp in enumerate(self.samples):
-            level = self.memory.level_at(self, i, smp.flat)
-            out[i] = footprint_integrals(
-                level, smp, float(theta[i]), self.target_at(smp.flat), self.grid.cell_area
-            )
-        return out
-
-
 class NumbaEngine(Engine):
     """Compiled kernels over sector cells, with per-agent buffers of fixed capacity.
 
@@ -366,10 +107,10 @@ class NumbaEngine(Engine):
         if footprints is not None:
             self._radii = np.array([f.radius for f in footprints])
             self._alphas = np.array([f.half_angle for f in footprints])
-            sizing = max(set(footprints), key=_sector_capacity_of(grid))
+            sizing = max(set(footprints), key=lambda f: sector_capacity(grid, f))
         self.memory = TiledOwnMemory(grid, sizing, n) if own else SharedMemory()
         self._attach_kernels()
-        cap = _sector_capacity_of(grid)(sizing)  # buffers sized by the largest footprint
+        cap = sector_capacity(grid, sizing)  # buffers sized by the largest footprint
         self.cap = cap
         self.idx = np.zeros((n, cap), dtype=np.int32)  # flat cell index: MAX_CELLS < 2**31
         self.s = np.zeros((n, cap))
@@ -454,8 +195,8 @@ class NumbaEngine(Engine):
         """The compiled kernels (numba, imported here): `_k` the passes over Q
         (`kernels.engine`), `_cov` sampling and the integrals (`kernels.coverage`), `_occ` the
         occluded sampler (`kernels.occlusion`)."""
-        from ..kernels import coverage, occlusion
-        from ..kernels import engine as passes
+        from ...kernels import coverage, occlusion
+        from ...kernels import engine as passes
 
         self._k, self._cov, self._occ = passes, coverage, occlusion
 
@@ -577,12 +318,20 @@ class NumbaEngine(Engine):
                 self.target, self.grid.cell_area, self._levels, self._out,
             )  # fmt: skip
             return self._out.copy()
-        self.memory.gather(self)
+        self.gather()
         self._cov.integrals_all(
             self._levels, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
             self.target, self.grid.cell_area, self._out,
         )  # fmt: skip
         return self._out.copy()
+
+    def gather(self) -> None:
+        """`_levels[i, :k]` = agent i's level at its k sample cells: Q (shared memory), or
+        Q_i from the tiles (`TiledOwnMemory.gather`)."""
+        if isinstance(self.memory, TiledOwnMemory):
+            self.memory.gather(self)
+        else:
+            self._k.gather_shared(self.q_total, self.idx, self.counts, self._levels)
 
     def exact(self) -> tuple[float, int]:
         if self.grid.nx * self.grid.ny < RESYNC_COMPILED_MIN_CELLS:
@@ -616,92 +365,15 @@ class NumbaEngine(Engine):
         return FootprintSample(rows, cols, flat, self.s[i, :k].copy(), self.g[i, :, :k].T.copy())
 
 
-class CoverageView:
-    """Read-only access to an engine's levels for a policy (`policies.base.CoverageMemory`).
-
-    kind: "shared" (every agent is given the broadcast Q) or "own" (agent i its Q_i).
-    level(i), shared(): (ny, nx) read-only views; error(): E (6) recomputed from Q;
-    coverage_rate(pose): -e~ of (15) on the global Q. In `supervise` (before the step's
-    deposit) error() also resynchronises the engine's running E, as the paper's supervisor
-    always has; later in the step (the levels then include the opening half dt/2 S(t) of the
-    step's deposit) it only reads, so a policy cannot change what is recorded.
-    """
-
-    def __init__(self, engine: Engine, grid: Grid) -> None:
-        self._engine = engine
-        self._shape = (grid.ny, grid.nx)
-        self.kind = engine.memory.kind
-        self.resyncs = False  # set by the loop around `supervise`
-
-    def _view(self, flat: FloatArray) -> FloatArray:
-        v = flat.reshape(self._shape)
-        v.flags.writeable = False
-        return v
-
-    def level(self, i: int) -> FloatArray:
-        return self._view(self._engine.memory.level_of(self._engine, i))
-
-    def shared(self) -> FloatArray:
-        return self._view(self._engine.q_total)
-
-    def error(self) -> float:
-        if self.resyncs:
-            self._engine.resync()
-            return self._engine.error
-        return self._engine.exact()[0]
-
-    def coverage_rate(self, pose: FloatArray) -> float:
-        return self._engine.coverage_rate(pose)
-
-    def sees(self, pose: FloatArray, point: FloatArray) -> bool:
-        """Is `point` visible from the pose (occlusion; always True without it)?"""
-        return self._engine.sees(pose, point)
-
-
-def _sector_capacity_of(grid: Grid) -> Callable[[Footprint], int]:
+def sector_capacity(grid: Grid, fp: Footprint) -> int:
     """Sample buffer capacity of a sector on `grid`: its area plus a band one cell wide around
     its perimeter, padded."""
-
-    def cap(fp: Footprint) -> int:
-        area_cells = fp.half_angle * fp.radius**2 / grid.cell_area
-        perim_cells = (2 * fp.radius + 2 * fp.half_angle * fp.radius) / grid.cell
-        return math.ceil(area_cells + 3 * perim_cells + 16)
-
-    return cap
+    area_cells = fp.half_angle * fp.radius**2 / grid.cell_area
+    perim_cells = (2 * fp.radius + 2 * fp.half_angle * fp.radius) / grid.cell
+    return math.ceil(area_cells + 3 * perim_cells + 16)
 
 
-def make_engine(
-    kernel: KernelChoice,
-    grid: Grid,
-    fp: Footprint | DiscFootprint,
-    n: int,
-    c_star: float,
-    own: bool,
-    footprints: tuple[Footprint, ...] | None = None,
-    c_star_map: FloatArray | None = None,
-    occlusion: Occlusion | None = None,
-) -> Engine:
-    """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy.
-    c_star_map: (ny, nx) or (ny*nx,) per-cell C*(p) (`priority.target_map`), None: constant.
-
-    The compiled kernels sample the sector footprint only: for a `DiscFootprint` (the
-    isotropic baseline's sensor) "auto" takes the NumPy engine and "numba" is refused.
-    occlusion: the occluders and softness (`Setup.occlusion`); None, or one without any
-    occluder, gives the unoccluded engine (the same code path and numbers as before).
-    """
-    if occlusion is not None and occlusion.occluders.empty:
-        occlusion = None
-    if isinstance(fp, DiscFootprint):
-        if kernel == "numba":
-            raise ValueError(
-                "simulation.kernel = 'numba' compiles the sector footprint only; this policy "
-                "deposits coverage with a disc footprint (DiscFootprint), which runs on the "
-                "NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
-            )
-        # NumpyEngine hands fp to coverage.sample_footprint only, which takes both footprints
-        return NumpyEngine(grid, fp, n, c_star, own, c_star_map=c_star_map, occlusion=occlusion)
-    if kernel == "numba" or (kernel == "auto" and numba_available()):
-        if not numba_available():
-            raise ImportError("simulation.kernel = 'numba' needs numba (pip install numba)")
-        return NumbaEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion)
-    return NumpyEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion)
+__all__ = [
+    "DEPOSIT_BANDS", "PARALLEL_MIN_AGENTS", "RESYNC_COMPILED_MIN_CELLS", "TILE", "NumbaEngine",
+    "TiledOwnMemory", "sector_capacity",
+]  # fmt: skip

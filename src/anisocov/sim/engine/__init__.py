@@ -1,0 +1,81 @@
+"""Coverage engines: storage of Q (and Q_i) and the per-agent footprint work of a step.
+
+Two implementations with one interface (`base.Engine`): `NumpyEngine` (the reference, built on
+`coverage.sample_footprint` and `coverage.footprint_integrals`: `numpy_engine`) and
+`NumbaEngine` (the compiled kernels of `kernels.coverage`, `kernels.occlusion` and
+`kernels.engine`, sector cells only, agents sampled in parallel: `numba_engine`). They agree to
+rounding (tests/test_engine.py). `make_engine` picks numba when it is installed, unless told
+otherwise.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from typing import Literal
+
+from ...model.coverage import Grid
+from ...model.geometry import FloatArray
+from ...model.occlusion import Occlusion
+from ...model.sensing import Footprint
+from ...model.sensing_disc import DiscFootprint
+from .base import CoverageView, Engine, Memory, SharedMemory
+from .numba_engine import (
+    DEPOSIT_BANDS,
+    PARALLEL_MIN_AGENTS,
+    RESYNC_COMPILED_MIN_CELLS,
+    TILE,
+    NumbaEngine,
+    TiledOwnMemory,
+    sector_capacity,
+)
+from .numpy_engine import DenseOwnMemory, NumpyEngine
+
+KernelChoice = Literal["auto", "numpy", "numba"]
+
+
+def numba_available() -> bool:
+    return importlib.util.find_spec("numba") is not None
+
+
+def make_engine(
+    kernel: KernelChoice,
+    grid: Grid,
+    fp: Footprint | DiscFootprint,
+    n: int,
+    c_star: float,
+    own: bool,
+    footprints: tuple[Footprint, ...] | None = None,
+    c_star_map: FloatArray | None = None,
+    occlusion: Occlusion | None = None,
+) -> Engine:
+    """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy.
+    c_star_map: (ny, nx) or (ny*nx,) per-cell C*(p) (`priority.target_map`), None: constant.
+
+    The compiled kernels sample the sector footprint only: for a `DiscFootprint` (the
+    isotropic baseline's sensor) "auto" takes the NumPy engine and "numba" is refused.
+    occlusion: the occluders and softness (`Setup.occlusion`); None, or one without any
+    occluder, gives the unoccluded engine (the same code path and numbers as before).
+    """
+    if occlusion is not None and occlusion.occluders.empty:
+        occlusion = None
+    if isinstance(fp, DiscFootprint):
+        if kernel == "numba":
+            raise ValueError(
+                "simulation.kernel = 'numba' compiles the sector footprint only; this policy "
+                "deposits coverage with a disc footprint (DiscFootprint), which runs on the "
+                "NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
+            )
+        # NumpyEngine hands fp to coverage.sample_footprint only, which takes both footprints
+        return NumpyEngine(grid, fp, n, c_star, own, c_star_map=c_star_map, occlusion=occlusion)
+    if kernel == "numba" or (kernel == "auto" and numba_available()):
+        if not numba_available():
+            raise ImportError("simulation.kernel = 'numba' needs numba (pip install numba)")
+        return NumbaEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion)
+    return NumpyEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion)
+
+
+__all__ = [
+    "DEPOSIT_BANDS", "PARALLEL_MIN_AGENTS", "RESYNC_COMPILED_MIN_CELLS", "TILE", "CoverageView",
+    "DenseOwnMemory", "Engine", "KernelChoice", "Memory", "NumbaEngine", "NumpyEngine",
+    "SharedMemory", "TiledOwnMemory", "make_engine", "numba_available", "sector_capacity",
+]  # fmt: skip
