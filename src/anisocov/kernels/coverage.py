@@ -179,7 +179,11 @@ def _sample_one_rows(
     one by one. Every kept cell gets the same operations in the same order as in
     `_sample_one_cells` (no fused multiply-add: numba compiles without fastmath), so the same
     bits; needs alpha <= ALPHA_ROWS_MAX (only the unreduced form of `fast_atan` is formed) and
-    cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `sector_terms`' d^2 branch is moot)."""
+    cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `sector_terms`' d^2 branch is moot).
+
+    One function of some hundred lines, on purpose: the row loop holds the two passes, which
+    share the row's lane buffers and its (members, first, last), and the branch-free pass is
+    one loop body so that the compiler vectorises it (the sampler's cost is in it)."""
     px, py, th = pose[0], pose[1], pose[2]
     c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
         py, th, radius, alpha, y0, cell, ny

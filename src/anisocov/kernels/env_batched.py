@@ -77,64 +77,110 @@ def observe_world(
     ac = np.empty(wdt)  # (a res) cos th, ... : the products of every cell, formed once
     as_ = np.empty(wdt)
     for i in range(n):
-        x, y, th = poses[i, 0], poses[i, 1], poses[i, 2]
-        c = math.cos(th)
-        s = math.sin(th)
+        c = math.cos(poses[i, 2])
+        s = math.sin(poses[i, 2])
         for a in range(-half, half + 1):
             ac[a + half] = (a * res) * c
             as_[a + half] = (a * res) * s
-        for bb in range(-half, half + 1):
-            bs = (bb * res) * s
-            bc = (bb * res) * c
-            for a in range(-half, half + 1):
-                px = x + ac[a + half] - bs
-                py = y + as_[a + half] + bc
-                col = math.floor((px - x0) / cell)
-                row = math.floor((py - y0) / cell)
-                deficit = 0.0
-                inside = 0.0
-                if 0 <= col < nx and 0 <= row < ny:
-                    j = row * nx + col
-                    if dom[j]:
-                        inside = 1.0
-                        deficit = max(c_star - q[j], 0.0)
-                out_map[i, 0, bb + half, a + half] = deficit
-                out_map[i, 1, bb + half, a + half] = inside
-        # the K nearest others closer than R: insertion into a sorted list (j ascending, so a
-        # tie keeps the lower index first)
-        k = 0
-        for j in range(n):
-            if j == i:
-                continue
-            d = math.hypot(poses[j, 0] - x, poses[j, 1] - y)
-            if not d < radius:
-                continue
-            if k == kmax and d >= dist[kmax - 1]:
-                continue
-            m = k if k < kmax else kmax - 1
-            while m > 0 and dist[m - 1] > d:
-                dist[m] = dist[m - 1]
-                order[m] = order[m - 1]
-                m -= 1
-            dist[m] = d
-            order[m] = j
-            if k < kmax:
-                k += 1
-        for m in range(kmax):
-            if m < k:
-                j = order[m]
-                ddx = poses[j, 0] - x
-                ddy = poses[j, 1] - y
-                dth = poses[j, 2] - th
-                out_nb[i, m, 0] = c * ddx + s * ddy
-                out_nb[i, m, 1] = c * ddy - s * ddx
-                out_nb[i, m, 2] = math.cos(dth)
-                out_nb[i, m, 3] = math.sin(dth)
-                out_mask[i, m] = 1
-            else:
-                for t in range(4):
-                    out_nb[i, m, t] = 0.0
-                out_mask[i, m] = 0
+        _window(
+            poses[i, 0], poses[i, 1], c, s, ac, as_, q, dom, c_star, x0, y0, cell, nx, ny, half,
+            res, out_map[i],
+        )  # fmt: skip
+        _nearest(poses, i, c, s, radius, order, dist, out_nb[i], out_mask[i])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _window(
+    x: float,
+    y: float,
+    c: float,
+    s: float,
+    ac: np.ndarray,
+    as_: np.ndarray,
+    q: np.ndarray,
+    dom: np.ndarray,
+    c_star: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    half: int,
+    res: float,
+    out: np.ndarray,
+) -> None:
+    """The deficit window of the agent at (x, y) heading (c, s) = (cos, sin) theta into out
+    (2, W, W) (`observe_world`); ac, as_ (W,): (a res) cos theta, (a res) sin theta."""
+    for bb in range(-half, half + 1):
+        bs = (bb * res) * s
+        bc = (bb * res) * c
+        for a in range(-half, half + 1):
+            px = x + ac[a + half] - bs
+            py = y + as_[a + half] + bc
+            col = math.floor((px - x0) / cell)
+            row = math.floor((py - y0) / cell)
+            deficit = 0.0
+            inside = 0.0
+            if 0 <= col < nx and 0 <= row < ny:
+                j = row * nx + col
+                if dom[j]:
+                    inside = 1.0
+                    deficit = max(c_star - q[j], 0.0)
+            out[0, bb + half, a + half] = deficit
+            out[1, bb + half, a + half] = inside
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _nearest(
+    poses: np.ndarray,
+    i: int,
+    c: float,
+    s: float,
+    radius: float,
+    order: np.ndarray,
+    dist: np.ndarray,
+    out_nb: np.ndarray,
+    out_mask: np.ndarray,
+) -> None:
+    """The K nearest others of agent i closer than R into out_nb (K, 4), out_mask (K,)
+    (`observe_world`), (c, s) = (cos, sin) of its heading; order, dist (K,): scratch. An
+    insertion into a sorted list (j ascending, so a tie keeps the lower index first)."""
+    n = poses.shape[0]
+    kmax = out_nb.shape[0]
+    x, y, th = poses[i, 0], poses[i, 1], poses[i, 2]
+    k = 0
+    for j in range(n):
+        if j == i:
+            continue
+        d = math.hypot(poses[j, 0] - x, poses[j, 1] - y)
+        if not d < radius:
+            continue
+        if k == kmax and d >= dist[kmax - 1]:
+            continue
+        m = k if k < kmax else kmax - 1
+        while m > 0 and dist[m - 1] > d:
+            dist[m] = dist[m - 1]
+            order[m] = order[m - 1]
+            m -= 1
+        dist[m] = d
+        order[m] = j
+        if k < kmax:
+            k += 1
+    for m in range(kmax):
+        if m < k:
+            j = order[m]
+            ddx = poses[j, 0] - x
+            ddy = poses[j, 1] - y
+            dth = poses[j, 2] - th
+            out_nb[m, 0] = c * ddx + s * ddy
+            out_nb[m, 1] = c * ddy - s * ddx
+            out_nb[m, 2] = math.cos(dth)
+            out_nb[m, 3] = math.sin(dth)
+            out_mask[m] = 1
+        else:
+            for t in range(4):
+                out_nb[m, t] = 0.0
+            out_mask[m] = 0
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")

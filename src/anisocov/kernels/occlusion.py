@@ -60,6 +60,16 @@ def _select_occluders(
     """The occluders that can reach the sector (`occlusion.hidden`, `occlusion.silhouettes`):
     circles (kc, 3) and segments (ks, 4) whose box meets the sector's, and silhouette points
     (kv, 7) [ux, uy, r_v, gpsi_x, gpsi_y, gr_x, gr_y] whose penumbra can reach it."""
+    return (
+        _boxed_circles(box, circles),
+        _boxed_segments(box, segs),
+        _silhouettes(px, py, box, radius, w, circles, verts, nbrs),
+    )
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _boxed_circles(box: tuple[float, float, float, float], circles: np.ndarray) -> np.ndarray:
+    """The circles (kc, 3) whose bounding box meets the sector's `box`."""
     x0, y0, x1, y1 = box
     kc = 0
     csel = np.empty((circles.shape[0], 3))
@@ -71,6 +81,13 @@ def _select_occluders(
         csel[kc, 1] = cy
         csel[kc, 2] = rho
         kc += 1
+    return csel[:kc]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _boxed_segments(box: tuple[float, float, float, float], segs: np.ndarray) -> np.ndarray:
+    """The segments (ks, 4) whose bounding box meets the sector's `box`."""
+    x0, y0, x1, y1 = box
     ks = 0
     ssel = np.empty((segs.shape[0], 4))
     for j in range(segs.shape[0]):
@@ -80,6 +97,25 @@ def _select_occluders(
         for m in range(4):
             ssel[ks, m] = segs[j, m]
         ks += 1
+    return ssel[:ks]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _silhouettes(
+    px: float,
+    py: float,
+    box: tuple[float, float, float, float],
+    radius: float,
+    w: float,
+    circles: np.ndarray,
+    verts: np.ndarray,
+    nbrs: np.ndarray,
+) -> np.ndarray:
+    """The silhouette points (kv, 7) [ux, uy, r_v, gpsi_x, gpsi_y, gr_x, gr_y] seen from
+    q = (px, py) whose penumbra of width w can reach the sector's `box`: the two tangent points
+    of each circle q is outside, and the polygon vertices whose neighbours lie on one side of
+    the sight line (`occlusion.silhouettes`); none for w = 0 (hard visibility)."""
+    x0, y0, x1, y1 = box
     kv = 0
     vsel = np.empty((2 * circles.shape[0] + verts.shape[0], 7))
     if w > 0.0:
@@ -137,7 +173,7 @@ def _select_occluders(
             vsel[kv, 5] = -ux
             vsel[kv, 6] = -uy
             kv += 1
-    return csel[:kc], ssel[:ks], vsel[:kv]
+    return vsel[:kv]
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
