@@ -9,7 +9,26 @@ Q: deposits, gathers, own-memory tiles), `integrator` of `sim.integrator` (guard
 share (a fast atan, prefetching, one loop compiled serial and parallel). Every twin is tested
 equal to its reference, bit for bit where the docstring says so.
 
+The one backend switch is `available()`: a module with a compiled twin asks it, and imports the
+twin (and numba) only where it says yes; the scenario's `simulation.kernel` ("auto", "numpy",
+"numba") then chooses the engine (`sim.engine.make_engine`).
+
 Layer: the ground floor. A kernel may import numba, NumPy and other kernels only: it takes
 arrays and numbers, never a model object, so it may import nothing else of anisocov (the
-reference module unpacks its dataclasses before calling it).
+reference module unpacks its dataclasses before calling it). This package itself imports
+neither numba nor a kernel.
 """
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+
+
+@functools.cache
+def available() -> bool:
+    """Is numba installed, so that the compiled twins can be imported (not importing it)?"""
+    return importlib.util.find_spec("numba") is not None
+
+
+__all__ = ["available"]

@@ -533,7 +533,8 @@ def gather_integrals_parallel(
     out: np.ndarray,
 ) -> None:
     """`gather_shared` then `integrals_all`, one agent per task over all cores (shared Q; the
-    same arithmetic per agent, so the same numbers)."""
+    same arithmetic per agent, so the same numbers). No serial twin: the serial path is those
+    two calls (the gather of the shared or the tiled levels, then the integrals)."""
     for i in nb.prange(counts.shape[0]):
         for k in range(counts[i]):
             levels[i, k] = q[idx[i, k]]

@@ -229,10 +229,12 @@ def agent_control_compiled(
 def _fast_control() -> Callable[..., tuple[float, float, int] | None] | None:
     """`kernels.control.agent_control_fast`, imported (numba) on first use; None without
     numba."""
-    try:
-        from ..kernels.control import agent_control_fast
-    except ImportError:  # numba missing: the reference
+    from .. import kernels
+
+    if not kernels.available():  # numba missing: the reference
         return None
+    from ..kernels.control import agent_control_fast
+
     return agent_control_fast
 
 

@@ -9,7 +9,6 @@ the same queries in O(N log N), with the same pairs and distances.
 
 from __future__ import annotations
 
-import importlib.util
 from functools import lru_cache
 from types import ModuleType
 
@@ -33,11 +32,13 @@ def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
 @lru_cache(maxsize=1)
 def _compiled() -> ModuleType | None:
     """The compiled grid search (`kernels.neighbours`), or None without numba."""
-    if importlib.util.find_spec("numba") is None:
-        return None
-    from ..kernels import neighbours as kernels
+    from .. import kernels
 
-    return kernels
+    if not kernels.available():
+        return None
+    from ..kernels import neighbours as grid
+
+    return grid
 
 
 def _gridded(pos: FloatArray) -> ModuleType | None:

@@ -10,9 +10,9 @@ otherwise.
 
 from __future__ import annotations
 
-import importlib.util
 from typing import Literal
 
+from ... import kernels
 from ...model.coverage import Grid
 from ...model.geometry import FloatArray
 from ...model.occlusion import Occlusion
@@ -34,7 +34,8 @@ KernelChoice = Literal["auto", "numpy", "numba"]
 
 
 def numba_available() -> bool:
-    return importlib.util.find_spec("numba") is not None
+    """Is numba installed (`kernels.available`, the one backend test)?"""
+    return kernels.available()
 
 
 def make_engine(
