@@ -34,6 +34,7 @@ import platform
 import resource
 import statistics
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -88,7 +89,9 @@ CASES: dict[str, tuple[str, list[str]]] = {
 }
 
 
-def _child(case: str, repeats: int, queue: Any) -> None:
+def _child(case: str, repeats: int, queue: Any, src: str | None = None) -> None:
+    if src is not None:  # spawn gives the child the parent's sys.path, whatever PYTHONPATH says
+        sys.path.insert(0, src)
     from anisocov import load_scenario
     from anisocov.sim.simulation import Simulation
 
@@ -119,7 +122,7 @@ def run_case(case: str, repeats: int, src: str | None = None) -> dict[str, Any]:
     if src is not None:  # the spawned interpreter reads it at start
         os.environ["PYTHONPATH"] = src
     try:
-        proc = ctx.Process(target=_child, args=(case, repeats, queue))
+        proc = ctx.Process(target=_child, args=(case, repeats, queue, src))
         proc.start()
     finally:
         if saved is None:

@@ -600,19 +600,8 @@ def integrals_deposit_shared(
 
 
 __all__ = [
-    "PREFETCH_MIN_CELLS",
-    "band_spans",
-    "close_gather_deposit_banded",
-    "deposit_all",
-    "deposit_banded",
-    "deposit_own_tiled",
-    "deposit_span",
-    "error_and_covered",
-    "gather_deposit_banded",
-    "gather_integrals_parallel",
-    "gather_shared",
-    "gather_tiled",
-    "integrals_deposit_shared",
-    "run_scratch",
-    "tiles_alloc",
-]
+    "PREFETCH_MIN_CELLS", "band_spans", "close_gather_deposit_banded", "deposit_all",
+    "deposit_banded", "deposit_own_tiled", "deposit_span", "error_and_covered",
+    "gather_deposit_banded", "gather_integrals_parallel", "gather_shared", "gather_tiled",
+    "integrals_deposit_shared", "run_scratch", "tiles_alloc",
+]  # fmt: skip
