@@ -35,13 +35,7 @@ LAYERS: tuple[str, ...] = (
 )
 """The layers, lowest first. A module belongs to the longest prefix of its name here."""
 
-ALLOWED_UPWARD: frozenset[tuple[str, str]] = frozenset(
-    {  # TEMPORARY, while issue 25's cuts are made (each cut removes its lines)
-        ("anisocov.kernels.control", "anisocov.model.avoidance"),
-        ("anisocov.kernels.control", "anisocov.model.control"),
-        ("anisocov.kernels.safety", "anisocov.model.neighbours"),
-    }
-)
+ALLOWED_UPWARD: frozenset[tuple[str, str]] = frozenset()
 """(importer, imported) pairs excused from the rule. Empty: there is no exception."""
 
 
@@ -153,12 +147,10 @@ def test_every_module_is_in_a_layer_and_every_import_points_down() -> None:
     assert upward(graph) == []
 
 
-@pytest.mark.xfail(strict=True, reason="TEMPORARY: config.scenario -> policies, cut in issue 25")
 def test_no_import_circle() -> None:
     assert cycle(import_graph()) is None
 
 
-@pytest.mark.xfail(strict=True, reason="TEMPORARY: the cuts of issue 25 are under way")
 def test_the_allow_list_is_empty() -> None:
     assert ALLOWED_UPWARD == frozenset()
 

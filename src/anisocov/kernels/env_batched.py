@@ -1,17 +1,18 @@
-"""Compiled kernels of the batched vector environment (`env_batched.py`): one call steps (or
-resets) B worlds of the same scenario and writes their observations, worlds in parallel.
+"""Compiled (numba) twin of `env.batched`: one call steps (or resets) B worlds of the same
+scenario and writes their observations, worlds in parallel.
 
 A world's step is `Simulation.step` for a policy that returns the given actions (no supervisor,
 no faults, shared memory), built from the loop's own compiled pieces, so that the numbers are
 the loop's bit for bit (tests/test_env_batched.py):
 
-1. the opening half of the coverage integral (4), Q += dt/2 S(t), `kernels._deposit_span`
-   agent by agent in index order (`kernels.deposit_all`), its change of E committed;
+1. the opening half of the coverage integral (4), Q += dt/2 S(t), `kernels.engine.deposit_span`
+   agent by agent in index order (`kernels.engine.deposit_all`), its change of E committed;
 2. the sub-step count of `Simulation._reach` and, per sub-step, the discrete-time guard
-   `guard_kernel.guard` (all pairs, N <= `neighbours.DENSE_MAX`) or, with the guard off, the
-   unicycle (1) (`guard_kernel.unicycle`);
-3. the footprints of the agents that moved resampled (`kernels.sample_one`), and the closing
-   half Q += dt/2 S(t + dt).
+   `kernels.safety.guard` (all pairs, N <= `neighbours.DENSE_MAX`; the domain the rectangle
+   and the world's obstacles) or, with the guard off, the unicycle (1)
+   (`kernels.safety.unicycle`);
+3. the footprints of the agents that moved resampled (`kernels.coverage.sample_one`), and the
+   closing half Q += dt/2 S(t + dt).
 
 The observation of the learning-environment spec (docs/rl.md) is `observe_world`:
 the egocentric deficit window, the last applied (u, omega), and the K nearest neighbours
@@ -25,7 +26,9 @@ import math
 import numba as nb
 import numpy as np
 
-from .coverage import _deposit_span, _run_scratch, sample_one
+from .coverage import sample_one
+from .engine import deposit_span, run_scratch
+from .fastmath import serial_and_parallel
 from .safety import guard, unicycle
 
 OK = 0
@@ -74,64 +77,110 @@ def observe_world(
     ac = np.empty(wdt)  # (a res) cos th, ... : the products of every cell, formed once
     as_ = np.empty(wdt)
     for i in range(n):
-        x, y, th = poses[i, 0], poses[i, 1], poses[i, 2]
-        c = math.cos(th)
-        s = math.sin(th)
+        c = math.cos(poses[i, 2])
+        s = math.sin(poses[i, 2])
         for a in range(-half, half + 1):
             ac[a + half] = (a * res) * c
             as_[a + half] = (a * res) * s
-        for bb in range(-half, half + 1):
-            bs = (bb * res) * s
-            bc = (bb * res) * c
-            for a in range(-half, half + 1):
-                px = x + ac[a + half] - bs
-                py = y + as_[a + half] + bc
-                col = math.floor((px - x0) / cell)
-                row = math.floor((py - y0) / cell)
-                deficit = 0.0
-                inside = 0.0
-                if 0 <= col < nx and 0 <= row < ny:
-                    j = row * nx + col
-                    if dom[j]:
-                        inside = 1.0
-                        deficit = max(c_star - q[j], 0.0)
-                out_map[i, 0, bb + half, a + half] = deficit
-                out_map[i, 1, bb + half, a + half] = inside
-        # the K nearest others closer than R: insertion into a sorted list (j ascending, so a
-        # tie keeps the lower index first)
-        k = 0
-        for j in range(n):
-            if j == i:
-                continue
-            d = math.hypot(poses[j, 0] - x, poses[j, 1] - y)
-            if not d < radius:
-                continue
-            if k == kmax and d >= dist[kmax - 1]:
-                continue
-            m = k if k < kmax else kmax - 1
-            while m > 0 and dist[m - 1] > d:
-                dist[m] = dist[m - 1]
-                order[m] = order[m - 1]
-                m -= 1
-            dist[m] = d
-            order[m] = j
-            if k < kmax:
-                k += 1
-        for m in range(kmax):
-            if m < k:
-                j = order[m]
-                ddx = poses[j, 0] - x
-                ddy = poses[j, 1] - y
-                dth = poses[j, 2] - th
-                out_nb[i, m, 0] = c * ddx + s * ddy
-                out_nb[i, m, 1] = c * ddy - s * ddx
-                out_nb[i, m, 2] = math.cos(dth)
-                out_nb[i, m, 3] = math.sin(dth)
-                out_mask[i, m] = 1
-            else:
-                for t in range(4):
-                    out_nb[i, m, t] = 0.0
-                out_mask[i, m] = 0
+        _window(
+            poses[i, 0], poses[i, 1], c, s, ac, as_, q, dom, c_star, x0, y0, cell, nx, ny, half,
+            res, out_map[i],
+        )  # fmt: skip
+        _nearest(poses, i, c, s, radius, order, dist, out_nb[i], out_mask[i])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _window(
+    x: float,
+    y: float,
+    c: float,
+    s: float,
+    ac: np.ndarray,
+    as_: np.ndarray,
+    q: np.ndarray,
+    dom: np.ndarray,
+    c_star: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    half: int,
+    res: float,
+    out: np.ndarray,
+) -> None:
+    """The deficit window of the agent at (x, y) heading (c, s) = (cos, sin) theta into out
+    (2, W, W) (`observe_world`); ac, as_ (W,): (a res) cos theta, (a res) sin theta."""
+    for bb in range(-half, half + 1):
+        bs = (bb * res) * s
+        bc = (bb * res) * c
+        for a in range(-half, half + 1):
+            px = x + ac[a + half] - bs
+            py = y + as_[a + half] + bc
+            col = math.floor((px - x0) / cell)
+            row = math.floor((py - y0) / cell)
+            deficit = 0.0
+            inside = 0.0
+            if 0 <= col < nx and 0 <= row < ny:
+                j = row * nx + col
+                if dom[j]:
+                    inside = 1.0
+                    deficit = max(c_star - q[j], 0.0)
+            out[0, bb + half, a + half] = deficit
+            out[1, bb + half, a + half] = inside
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _nearest(
+    poses: np.ndarray,
+    i: int,
+    c: float,
+    s: float,
+    radius: float,
+    order: np.ndarray,
+    dist: np.ndarray,
+    out_nb: np.ndarray,
+    out_mask: np.ndarray,
+) -> None:
+    """The K nearest others of agent i closer than R into out_nb (K, 4), out_mask (K,)
+    (`observe_world`), (c, s) = (cos, sin) of its heading; order, dist (K,): scratch. An
+    insertion into a sorted list (j ascending, so a tie keeps the lower index first)."""
+    n = poses.shape[0]
+    kmax = out_nb.shape[0]
+    x, y, th = poses[i, 0], poses[i, 1], poses[i, 2]
+    k = 0
+    for j in range(n):
+        if j == i:
+            continue
+        d = math.hypot(poses[j, 0] - x, poses[j, 1] - y)
+        if not d < radius:
+            continue
+        if k == kmax and d >= dist[kmax - 1]:
+            continue
+        m = k if k < kmax else kmax - 1
+        while m > 0 and dist[m - 1] > d:
+            dist[m] = dist[m - 1]
+            order[m] = order[m - 1]
+            m -= 1
+        dist[m] = d
+        order[m] = j
+        if k < kmax:
+            k += 1
+    for m in range(kmax):
+        if m < k:
+            j = order[m]
+            ddx = poses[j, 0] - x
+            ddy = poses[j, 1] - y
+            dth = poses[j, 2] - th
+            out_nb[m, 0] = c * ddx + s * ddy
+            out_nb[m, 1] = c * ddy - s * ddx
+            out_nb[m, 2] = math.cos(dth)
+            out_nb[m, 3] = math.sin(dth)
+            out_mask[m] = 1
+        else:
+            for t in range(4):
+                out_nb[m, t] = 0.0
+            out_mask[m] = 0
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -151,7 +200,8 @@ def _sample_world(
     g: np.ndarray,
     counts: np.ndarray,
 ) -> bool:
-    """`kernels.sample_one` for the agents with which[i]; False if a buffer was too small."""
+    """`kernels.coverage.sample_one` for the agents with which[i]; False if a buffer was too
+    small."""
     ok = True
     for i in range(poses.shape[0]):
         if which[i]:
@@ -172,12 +222,13 @@ def _deposit_world(
     c_star: float,
     credit: np.ndarray,
 ) -> tuple[float, int]:
-    """`kernels.deposit_all` (the same sums in the same order); credit[i] += agent i's dE."""
+    """`kernels.engine.deposit_all` (the same sums in the same order); credit[i] += agent i's
+    dE."""
     de = 0.0
     dn = 0
-    scratch = _run_scratch(idx.shape[1])
+    scratch = run_scratch(idx.shape[1])
     for i in range(counts.shape[0]):
-        d_e, d_n = _deposit_span(q, idx[i], s[i], 0, counts[i], weight, c_star, scratch)
+        d_e, d_n = deposit_span(q, idx[i], s[i], 0, counts[i], weight, c_star, scratch)
         credit[i] += d_e
         de += d_e
         dn += d_n
@@ -212,6 +263,8 @@ def _step_world(
     width, height, cell_area = geo[10], geo[11], geo[12]
     nx, ny = dims[0], dims[1]
     guard_on = flags[0]
+    no_edges = np.zeros((0, 4))  # the guard's domain: the rectangle and the world's obstacles
+    domain = (width, height, obstacles, clearance, no_edges, no_edges, np.zeros(1, np.int64))
     n = poses.shape[0]
     for i in range(n):
         credit[i] = 0.0
@@ -226,7 +279,7 @@ def _step_world(
     for i in range(n):
         fastest = max(fastest, abs(u[i]))
     if guard_on and fastest * dt > max_substep:
-        safe, _, _ = guard(poses, u, w, dt, r, obstacles, clearance, width, height)
+        safe, _, _ = guard(poses, u, w, dt, r, domain)
         fastest = 0.0
         for i in range(n):
             fastest = max(fastest, abs(safe[i]))
@@ -234,7 +287,7 @@ def _step_world(
     h = dt / n_sub
     for _ in range(n_sub):
         if guard_on:
-            safe, _, new = guard(poses, u, w, h, r, obstacles, clearance, width, height)
+            safe, _, new = guard(poses, u, w, h, r, domain)
         else:
             safe = u.copy()
             new = unicycle(poses, u, w, h)
@@ -325,8 +378,7 @@ def _world(
     )  # fmt: skip
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def step_worlds(
+def _step_worlds(
     mode: np.ndarray,
     poses: np.ndarray,
     q: np.ndarray,
@@ -361,49 +413,18 @@ def step_worlds(
     window resolution]; dims: [nx, ny, half]; flags: [guard on]; err (B,) running E, ncov (B,)
     covered count; applied (B, N, 2) the (u, omega) applied last; limited (B, N): the guard cut
     u this step; credit (B, N): each agent's dE of this step / cell area; status (B,); out_*
-    (B, ...) the observations (`observe_world`). Worlds one after another.
+    (B, ...) the observations (`observe_world`). Compiled as `step_worlds` (worlds one after
+    another) and `step_worlds_parallel` (worlds spread over all cores): a world writes only its
+    own rows, so the numbers do not depend on the threads (`fastmath.serial_and_parallel`).
     """
-    for b in range(mode.shape[0]):
-        _world(
-            b, mode, poses, q, idx, s, g, counts, dom, obstacles, actions, start_poses, e0, geo,
-            dims, flags, err, ncov, applied, limited, credit, status, out_map, out_nb, out_mask,
-        )  # fmt: skip
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def step_worlds_parallel(
-    mode: np.ndarray,
-    poses: np.ndarray,
-    q: np.ndarray,
-    idx: np.ndarray,
-    s: np.ndarray,
-    g: np.ndarray,
-    counts: np.ndarray,
-    dom: np.ndarray,
-    obstacles: np.ndarray,
-    actions: np.ndarray,
-    start_poses: np.ndarray,
-    e0: np.ndarray,
-    geo: np.ndarray,
-    dims: np.ndarray,
-    flags: np.ndarray,
-    err: np.ndarray,
-    ncov: np.ndarray,
-    applied: np.ndarray,
-    limited: np.ndarray,
-    credit: np.ndarray,
-    status: np.ndarray,
-    out_map: np.ndarray,
-    out_nb: np.ndarray,
-    out_mask: np.ndarray,
-) -> None:
-    """`step_worlds` with the worlds spread over all cores (a world writes only its own rows,
-    so the numbers do not depend on the threads); a separate function for numba's cache."""
     for b in nb.prange(mode.shape[0]):
         _world(
             b, mode, poses, q, idx, s, g, counts, dom, obstacles, actions, start_poses, e0, geo,
             dims, flags, err, ncov, applied, limited, credit, status, out_map, out_nb, out_mask,
         )  # fmt: skip
+
+
+step_worlds, step_worlds_parallel = serial_and_parallel(_step_worlds)
 
 
 __all__ = [

@@ -2,14 +2,13 @@
 
 For small teams a dense distance matrix is fastest (no tree to build); beyond `DENSE_MAX`
 agents `close_pairs` and `nearest_distance` bin the points on a grid (compiled, O(N):
-`kernels.grid_close_pairs`, `grid_nearest_distance`) when numba is installed, else, and
+`kernels.neighbours.grid_close_pairs`, `grid_nearest_distance`) when numba is installed, else, and
 where the points are too spread out for a grid, a k-d tree (scipy.spatial.cKDTree) answers
 the same queries in O(N log N), with the same pairs and distances.
 """
 
 from __future__ import annotations
 
-import importlib.util
 from functools import lru_cache
 from types import ModuleType
 
@@ -32,12 +31,14 @@ def _upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 @lru_cache(maxsize=1)
 def _compiled() -> ModuleType | None:
-    """The compiled grid search (`kernels`), or None without numba."""
-    if importlib.util.find_spec("numba") is None:
-        return None
-    from ..kernels import coverage as kernels
+    """The compiled grid search (`kernels.neighbours`), or None without numba."""
+    from .. import kernels
 
-    return kernels
+    if not kernels.available():
+        return None
+    from ..kernels import neighbours as grid
+
+    return grid
 
 
 def _gridded(pos: FloatArray) -> ModuleType | None:

@@ -60,12 +60,12 @@ _STATE_CLASSES = {
     "anisocov.model.avoidance": ("AvoidanceParams",),
     "anisocov.model.control": ("ControlGains",),
     "anisocov.model.coverage": ("FootprintSample", "Grid"),
-    "anisocov.sim.engine": (
-        "CoverageView", "DenseOwnMemory", "NumbaEngine", "NumpyEngine", "SharedMemory",
-        "TiledOwnMemory",
-    ),
+    "anisocov.sim.engine.base": ("CoverageView", "SharedMemory"),
+    "anisocov.sim.engine.numba_engine": ("NumbaEngine", "TiledOwnMemory"),
+    "anisocov.sim.engine.numpy_engine": ("DenseOwnMemory", "NumpyEngine"),
     "anisocov.sim.integrator": ("Integrator",),
     "anisocov.model.occlusion": ("Occluders", "Occlusion"),
+    "anisocov.model.safety": ("GuardDomain",),
     "anisocov.policies.base": ("PolicyContext",),
     "anisocov.policies.boustrophedon": ("Path", "SwathPlan"),
     "anisocov.config.policy_options": (
