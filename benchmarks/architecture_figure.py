@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from collections import Counter
 from pathlib import Path
 
@@ -75,8 +76,8 @@ def draw(out: Path) -> Path:
         )  # fmt: skip
         ax.text(0.15, y + band / 2, name.removeprefix("anisocov.") or name, va="center",
                 ha="left", fontsize=11, fontweight="bold")  # fmt: skip
-        ax.text(2.2, y + band / 2, module_list(name, members[i]), va="center", ha="left",
-                fontsize=7.5)  # fmt: skip
+        text = "\n".join(textwrap.wrap(module_list(name, members[i]), 120))
+        ax.text(2.2, y + band / 2, text, va="center", ha="left", fontsize=7.5)
     # one lane per importing layer: its arrows go down to every layer it imports from
     for a in range(n):
         targets = sorted((b for (s_, b) in edges if s_ == a), reverse=True)
