@@ -144,6 +144,42 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
 
 
+def _checked_arguments(
+    scn: Scenario,
+    num_envs: Any,
+    window_half: Any,
+    window_res: float | None,
+    max_neighbours: Any,
+    memory_limit: Any,
+    target: float,
+    credit: float,
+    guard_penalty: float,
+) -> tuple[int, int, int, int]:
+    """`BatchedCoverageEnv`'s arguments checked (one ValueError naming the argument and what
+    is allowed): (num_envs, window_half, max_neighbours, memory_limit) as integers."""
+    why = _refusal(scn)
+    if why is not None:
+        raise ValueError(f"{NOT_SUPPORTED}; this scenario has {why}")
+    if not (_is_int(num_envs) and num_envs >= 1):
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    if not (_is_int(window_half) and window_half >= 0):
+        raise ValueError(f"window_half must be an integer >= 0, got {window_half!r}")
+    if window_half == 0 and window_res is None:
+        raise ValueError("window_half = 0 needs window_res (the default is R / window_half)")
+    if not (_is_int(max_neighbours) and max_neighbours >= 0):
+        raise ValueError(f"max_neighbours must be an integer >= 0, got {max_neighbours!r}")
+    if not (_is_int(memory_limit) and memory_limit >= 1):
+        raise ValueError(f"memory_limit must be an integer >= 1 [bytes], got {memory_limit!r}")
+    num_envs, window_half = int(num_envs), int(window_half)
+    max_neighbours, memory_limit = int(max_neighbours), int(memory_limit)
+    if not 0.0 < target <= 1.0:
+        raise ValueError(f"target must be in (0, 1], got {target}")
+    for name, v in (("credit", credit), ("guard_penalty", guard_penalty)):
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {v}")
+    return num_envs, window_half, max_neighbours, memory_limit
+
+
 class BatchedCoverageEnv(VectorEnv):
     """B worlds of one scenario as a Gymnasium vector env (see the module docstring).
 
@@ -177,26 +213,10 @@ class BatchedCoverageEnv(VectorEnv):
         from ..kernels import env_batched as env_batched_kernel
 
         scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
-        why = _refusal(scn)
-        if why is not None:
-            raise ValueError(f"{NOT_SUPPORTED}; this scenario has {why}")
-        if not (_is_int(num_envs) and num_envs >= 1):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if not (_is_int(window_half) and window_half >= 0):
-            raise ValueError(f"window_half must be an integer >= 0, got {window_half!r}")
-        if window_half == 0 and window_res is None:
-            raise ValueError("window_half = 0 needs window_res (the default is R / window_half)")
-        if not (_is_int(max_neighbours) and max_neighbours >= 0):
-            raise ValueError(f"max_neighbours must be an integer >= 0, got {max_neighbours!r}")
-        if not (_is_int(memory_limit) and memory_limit >= 1):
-            raise ValueError(f"memory_limit must be an integer >= 1 [bytes], got {memory_limit!r}")
-        num_envs, window_half = int(num_envs), int(window_half)
-        max_neighbours, memory_limit = int(max_neighbours), int(memory_limit)
-        if not 0.0 < target <= 1.0:
-            raise ValueError(f"target must be in (0, 1], got {target}")
-        for name, v in (("credit", credit), ("guard_penalty", guard_penalty)):
-            if not math.isfinite(v):
-                raise ValueError(f"{name} must be finite, got {v}")
+        num_envs, window_half, max_neighbours, memory_limit = _checked_arguments(
+            scn, num_envs, window_half, window_res, max_neighbours, memory_limit, target,
+            credit, guard_penalty,
+        )  # fmt: skip
         self._k = env_batched_kernel
         self.metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
         self.scenario = scn
@@ -223,6 +243,29 @@ class BatchedCoverageEnv(VectorEnv):
         k_obs = su.obstacles.shape[0]
         parts = memory_estimate(nb, n, cells, cap, k_obs, w, k)
         _check_memory(parts, nb, window_half, max_neighbours, memory_limit)
+        self._make_spaces(n, w, k)
+        self._allocate(nb, n, cells, cap, k_obs, w, k)
+        self._geo = np.array(
+            [fp.radius, fp.half_angle, g.x0, g.y0, g.cell, lp.c_star, lp.dt, lp.max_substep,
+             su.avoidance.safety_radius, lp.clearance, g.nx * g.cell, g.ny * g.cell,
+             g.cell_area, self.window_res],
+        )  # fmt: skip
+        self._dims = np.array([g.nx, g.ny, window_half], dtype=np.int64)
+        self._flags = np.array([lp.guard], dtype=np.bool_)
+        self._steps = np.zeros(nb, dtype=np.int64)
+        self._episode = np.zeros(nb, dtype=np.int64)
+        self._base_seed = scn.seed
+        self._done = np.zeros(nb, dtype=np.bool_)
+        self._fixed_dom: np.ndarray | None = None
+        if not scn.obstacles.random_count:  # D is the same in every world and episode
+            self._fixed_dom = np.ascontiguousarray(g.in_domain.ravel())
+        self._no_actions = np.zeros((nb, n, 2))
+        self._parallel = nb >= PARALLEL_MIN_WORLDS if parallel is None else bool(parallel)
+        self._started = False
+
+    def _make_spaces(self, n: int, w: int, k: int) -> None:
+        """The action box (the loop's limits) and the observation dict of one world, and their
+        batches over the worlds."""
         low = np.tile(np.array([-self.u_max, -self.w_max], dtype=np.float32), (n, 1))
         self.single_action_space = gym.spaces.Box(low, -low, dtype=np.float32)
         self.single_observation_space = gym.spaces.Dict(
@@ -233,11 +276,15 @@ class BatchedCoverageEnv(VectorEnv):
                 "mask": gym.spaces.MultiBinary((n, k)),
             }
         )
-        self.action_space = batch_space(self.single_action_space, nb)
-        self.observation_space = batch_space(self.single_observation_space, nb)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._lo = self.single_action_space.low.astype(np.float64)
         self._hi = self.single_action_space.high.astype(np.float64)
-        # world state (B leading)
+
+    def _allocate(self, nb: int, n: int, cells: int, cap: int, k_obs: int, w: int, k: int) -> None:
+        """The worlds' state, B = nb worlds leading: poses, Q, the footprint samples (cap
+        cells an agent), the domains and obstacles, the errors and counts, the actions held and
+        the observation buffers."""
         self._poses = np.zeros((nb, n, 3))
         self._q = np.zeros((nb, cells))
         self._idx = np.zeros((nb, n, cap), dtype=np.int32)
@@ -258,23 +305,6 @@ class BatchedCoverageEnv(VectorEnv):
         self._map = np.zeros((nb, n, 2, w, w), dtype=np.float32)
         self._nb = np.zeros((nb, n, k, 4), dtype=np.float32)
         self._mask = np.zeros((nb, n, k), dtype=np.int8)
-        self._geo = np.array(
-            [fp.radius, fp.half_angle, g.x0, g.y0, g.cell, lp.c_star, lp.dt, lp.max_substep,
-             su.avoidance.safety_radius, lp.clearance, g.nx * g.cell, g.ny * g.cell,
-             g.cell_area, self.window_res],
-        )  # fmt: skip
-        self._dims = np.array([g.nx, g.ny, window_half], dtype=np.int64)
-        self._flags = np.array([lp.guard], dtype=np.bool_)
-        self._steps = np.zeros(nb, dtype=np.int64)
-        self._episode = np.zeros(nb, dtype=np.int64)
-        self._base_seed = scn.seed
-        self._done = np.zeros(nb, dtype=np.bool_)
-        self._fixed_dom: np.ndarray | None = None
-        if not scn.obstacles.random_count:  # D is the same in every world and episode
-            self._fixed_dom = np.ascontiguousarray(g.in_domain.ravel())
-        self._no_actions = np.zeros((nb, n, 2))
-        self._parallel = nb >= PARALLEL_MIN_WORLDS if parallel is None else bool(parallel)
-        self._started = False
 
     # ------------------------------------------------------------------------ worlds
 
