@@ -35,7 +35,7 @@ from ..model.geometry import FloatArray, max_abs
 from ..model.neighbours import DENSE_MAX
 from ..model.safety import compiled_guard, guard_tree, guard_velocities
 from ..world.setup import Setup
-from .recorder import Recorder, guard_domain
+from .recorder import Recorder
 
 Guard = Callable[
     [FloatArray, FloatArray, FloatArray, float], tuple[FloatArray, np.ndarray, FloatArray]
@@ -60,7 +60,7 @@ class Integrator:
         self.n = n
         self.compiled = compiled
         self.r = su.avoidance.safety_radius
-        self.domain = guard_domain(su)
+        self.domain = su.guard_domain
         if not su.loop.guard:
             self.route = "unguarded"
         elif not compiled:

@@ -102,14 +102,6 @@ class RunRecord:
     frame_times: list[float]
 
 
-def guard_domain(su: Setup) -> GuardDomain:
-    """The guard's domain of a run (`safety.GuardDomain`): the grid's rectangle, the
-    scenario's circular obstacles and clearance, and its polygons (`Setup.shape_arrays`)."""
-    g = su.grid
-    shapes = su.shape_arrays if su.shapes is not None else None
-    return GuardDomain.of(g.nx * g.cell, g.ny * g.cell, su.obstacles, su.loop.clearance, shapes)
-
-
 def safety_state(pos: FloatArray, domain: GuardDomain, compiled: bool) -> tuple[float, float, bool]:
     """(nearest pair distance, smallest obstacle gap, some agent outside D) at pos (N, 2);
     inf where there is no pair / no obstacle. compiled: `kernels.safety.safety_state` (up to
@@ -137,7 +129,7 @@ class Recorder:
         self.su = su
         self.n = n
         self.compiled = compiled
-        self.domain = guard_domain(su)
+        self.domain = su.guard_domain
         self.frame_every = frame_every
         self.trace = Trace()
         self.safety = Safety()
@@ -307,4 +299,4 @@ class Recorder:
             self.frame_times.append(step * lp.dt)
 
 
-__all__ = ["Motion", "Recorder", "RunRecord", "Safety", "Trace", "guard_domain", "safety_state"]
+__all__ = ["Motion", "Recorder", "RunRecord", "Safety", "Trace", "safety_state"]

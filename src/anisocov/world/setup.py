@@ -22,6 +22,7 @@ from ..model.coverage import Grid
 from ..model.edges import ShapeArrays
 from ..model.geometry import FloatArray, wrap_angle
 from ..model.occlusion import Occluders, Occlusion
+from ..model.safety import GuardDomain
 from ..model.sensing import Footprint
 from ..model.sensing_disc import DiscFootprint
 from ..model.shapes import ShapeError, Shapes
@@ -115,6 +116,16 @@ class Setup:
     def shape_arrays(self) -> ShapeArrays:
         """The polygon geometry as edge arrays for the guard (empty when there is none)."""
         return self.shapes.arrays if self.shapes is not None else _NO_SHAPES
+
+    @property
+    def guard_domain(self) -> GuardDomain:
+        """The guard's domain of the run (`model.safety.GuardDomain`): the grid's rectangle,
+        the circular obstacles and their clearance, and the polygons (`shape_arrays`)."""
+        g = self.grid
+        shapes = self.shape_arrays if self.shapes is not None else None
+        return GuardDomain.of(
+            g.nx * g.cell, g.ny * g.cell, self.obstacles, self.loop.clearance, shapes
+        )
 
     def rings(self) -> list[FloatArray]:
         """Closed rings ((n, 2), first vertex not repeated) of every polygon obstacle and of the
