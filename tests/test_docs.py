@@ -163,3 +163,17 @@ def test_every_test_the_faults_table_names_exists():
             if f"def {name}(" not in source:
                 missing.append(f"{current}::{name}")
     assert seen > 100 and missing == []
+
+
+def test_the_architecture_page_names_every_layer_in_order():
+    """docs/architecture.md's table lists the layers of tests/test_architecture.py's table, in
+    its order, and every subpackage of src/anisocov is one of them."""
+    import re
+
+    from test_architecture import LAYERS
+
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    rows = re.findall(r"^\| `([a-z_]+)/?` \|", text, re.M)
+    assert rows == [name.removeprefix("anisocov.") for name in LAYERS]
+    packages = {p.parent.name for p in (ROOT / "src" / "anisocov").glob("*/__init__.py")}
+    assert packages == {name.removeprefix("anisocov.") for name in LAYERS[1:-1]}
