@@ -21,6 +21,7 @@ from typing import Any
 
 from ..config.sweep_spec import SweepError, is_number
 from .atomic import default_mode, write_text_atomic
+from .statistics import stored_times
 
 log = logging.getLogger("anisocov.sweep")
 
@@ -248,6 +249,7 @@ def build_tables(plan_json: dict[str, Any], recs: dict[str, dict[str, Any]]) -> 
     table = pd.DataFrame(
         {k: _typed(k, columns.get(k, [None] * n), t) for k, t in dtypes.items()}, index=range(n)
     )
+    table = stored_times(table)  # never as +inf (io.statistics)
     curve_df = pd.DataFrame(
         {
             "run_id": pd.Series([rid for rid, t, _ in curves for _ in t], dtype="string"),
@@ -305,7 +307,8 @@ def load_sweep_dir(out: str | Path) -> tuple[dict[str, Any], Any, Any]:
         planned = {r["run_id"] for r in plan_json.get("runs", [])}
         recs = {k: v for k, v in read_records(out).items() if k in planned and is_done(v)}
         tables = build_tables(plan_json, recs)
-    return plan_json, *tables
+    table, curves = tables
+    return plan_json, stored_times(table), curves  # a table of before issue 26 reads the same
 
 
 def describe_configuration(keys: Sequence[str], config: dict[str, Any]) -> str:

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from ..io.statistics import NEVER_TEXT, TimeSummary, time_cell
 from .compare_table import AT_TIMES, ETA_FRACTION, FRACTIONS, POLICY_KEY, quantile
 
 
@@ -23,7 +24,7 @@ def _fmt(x: float, digits: int = 1) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "–"
     if math.isinf(x):
-        return "never"
+        return NEVER_TEXT
     return f"{x:.{digits}f}"
 
 
@@ -35,13 +36,13 @@ def _med(row: Any, col: str, digits: int = 1, scale: float = 1.0) -> str:
 
 
 def _time_cell(row: Any, f: float) -> str:
-    """'55.0 (50.1–61.2)', '55.0 (50.1–never), 3 never' or 'never (12 of 20)'."""
-    never, ok = int(row[f"never_{f:g}"]), int(row["ok"])
-    if not ok:
+    """'55.0 (50.1–61.2)', '55.0 (50.1–never), 3 never' or 'never (12 of 20)'
+    (`io.statistics.time_cell`, the one text of sweep-report and compare)."""
+    ok = int(row["ok"])
+    med, lo, hi = (float(row[f"time_to_{f:g}_{k}"]) for k in ("median", "q25", "q75"))
+    if not ok or math.isnan(med):
         return "–"
-    if math.isinf(row[f"time_to_{f:g}_median"]):
-        return f"never ({never} of {ok})"
-    return _med(row, f"time_to_{f:g}") + (f", {never} never" if never else "")
+    return time_cell(TimeSummary(med, lo, hi, ok, int(row[f"never_{f:g}"])))
 
 
 def _seed_text(seeds: Sequence[int]) -> str:
@@ -75,7 +76,13 @@ def _columns(runs: Any) -> _Columns:
     )
     at = [t for t in AT_TIMES if not ends.size or t <= ends.min() + 1e-9]
     end_col = bool(ends.size) and not (ends.size == 1 and at and abs(at[-1] - ends[0]) < 1e-9)
-    end_text = f"{ends[0]:g} s" if ends.size == 1 else f"{ends.min():g}–{ends.max():g} s"
+    end_text = (
+        f"{ends[0]:g} s"
+        if ends.size == 1
+        else f"{ends.min():g}–{ends.max():g} s"
+        if ends.size
+        else ""
+    )
     length = f" Runs of {end_text}." if ends.size else ""
     return _Columns(ok_runs, at, end_col, end_text, length)
 

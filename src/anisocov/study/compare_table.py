@@ -18,6 +18,7 @@ import numpy as np
 
 from ..config.loading import scenario_from_dict
 from ..config.scenario import Scenario
+from ..io.statistics import stored_times, time_quantile
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -45,21 +46,9 @@ class Limits:
 
 
 def quantile(values: Any, q: float) -> float:
-    """The q-quantile of values with +inf allowed (a run that never reached a fraction):
-    linear interpolation between order statistics (numpy's default), where a neighbour that
-    is +inf makes the result +inf; NaN values are dropped; NaN when none is left."""
-    v = np.sort(np.asarray(values, dtype=float))
-    v = v[~np.isnan(v)]
-    if v.size == 0:
-        return float("nan")
-    pos = q * (v.size - 1)
-    lo, hi = math.floor(pos), math.ceil(pos)
-    frac = pos - lo
-    if lo == hi or frac == 0.0:
-        return float(v[lo])
-    if math.isinf(v[hi]) or math.isinf(v[lo]):
-        return float("inf")
-    return float(v[lo] + (v[hi] - v[lo]) * frac)
+    """The q-quantile with +inf (a run that never reached a fraction) later than every value:
+    the one statistic of `io.statistics.time_quantile` (NaN dropped; NaN when none is left)."""
+    return time_quantile(values, q)
 
 
 def _num(table: Any, name: str) -> Any:
@@ -70,9 +59,9 @@ def _num(table: Any, name: str) -> Any:
 
 
 def _times(table: Any, f: float) -> Any:
-    """T(f) of every row [s]; a run that never reached f is +inf."""
-    t = _num(table, f"time_to_{f:g}")
-    return np.where(np.isnan(t), np.inf, t)
+    """T(f) of every row [s] in its stored form (`io.statistics.stored_times`): a run that
+    never reached f is +inf; NaN where there is no value."""
+    return _num(stored_times(table), f"time_to_{f:g}")
 
 
 BoundFor = Callable[[Any], Any]

@@ -15,6 +15,7 @@ matplotlib is imported lazily, on Agg canvases of their own (`view.drawing.Offsc
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ import numpy as np
 
 from ..config.sweep_spec import SweepError
 from ..io.atomic import write_text_atomic
+from ..io.statistics import time_cell, time_summary
 from ..io.sweep_store import describe_configuration, load_sweep_dir
 from ..view.drawing import Offscreen
 
@@ -66,12 +68,6 @@ def _q(values: Any, q: float) -> float:
 
 def _fmt(x: float, digits: int = 1) -> str:
     return "–" if not np.isfinite(x) else f"{x:.{digits}f}"
-
-
-def _med_iqr(med: float, iqr: tuple[float, float], extra: str = "") -> str:
-    if not np.isfinite(med):
-        return "–" + (f" ({extra.lstrip(', ')})" if extra else "")
-    return f"{med:.1f} ({iqr[0]:.1f}–{iqr[1]:.1f}{extra})"
 
 
 def _col(table: Any, name: str) -> Any:
@@ -146,19 +142,25 @@ def _times(plan: dict[str, Any], table: Any, path: Path) -> Path:
                         if (not key or cfg[key] == value) and tuple(cfg[k] for k in others) == group
                     ]
                     rows = table[table["config"].isin(sel) & (table["status"] == "ok")]
-                    t = _col(rows, f"time_to_{level}")
-                    never += int(np.isnan(t).sum())
-                    if np.isfinite(t).any():
+                    ts = time_summary(_col(rows, f"time_to_{level}"))
+                    never += ts.never
+                    if math.isfinite(ts.median):  # a median never is in the title's count
                         xs.append(x + (g - (len(groups) - 1) / 2) * width)
-                        med.append(_q(t, 0.5))
-                        lo.append(_q(t, 0.25))
-                        hi.append(_q(t, 0.75))
+                        med.append(ts.median)
+                        lo.append(ts.q25)
+                        hi.append(ts.q75)
                 med_a = np.array(med)
+                hi_a = np.array(hi)
+                top = np.isinf(hi_a)  # q75 never: the bar runs to the panel's top, marked ^
+                ceiling = max([*med, *hi_a[~top]], default=0.0) * 1.15 + 1.0
+                hi_a = np.where(top, ceiling, hi_a)
+                if top.any():
+                    ax.scatter(np.array(xs)[top], hi_a[top], marker="^", s=18, color=colors[g])
                 label = describe_configuration(others, dict(zip(others, group, strict=True)))
                 ax.errorbar(
                     xs,
                     med_a,
-                    yerr=[med_a - np.array(lo), np.array(hi) - med_a],
+                    yerr=[med_a - np.array(lo), hi_a - med_a],
                     fmt="o",
                     ms=5,
                     capsize=3,
@@ -172,7 +174,12 @@ def _times(plan: dict[str, Any], table: Any, path: Path) -> Path:
             ax.grid(alpha=0.3, axis="y")
             if never:
                 runs = "run" if never == 1 else "runs"
-                ax.set_title(f"{never} {runs} never reached {text}", fontsize=7, loc="left")
+                ax.set_title(
+                    f"{never} {runs} never reached {text} (later than every time; "
+                    "no dot: median never; ^: q75 never)",
+                    fontsize=7,
+                    loc="left",
+                )
             if col == 0:
                 ax.set_ylabel(f"time to {text} [s]")
             if row == len(LEVELS) - 1:
@@ -250,7 +257,8 @@ def _min_distance(plan: dict[str, Any], table: Any, labels: list[str], path: Pat
 
 
 def report_rows(plan: dict[str, Any], table: Any, labels: list[str]) -> list[dict[str, Any]]:
-    """One dict per configuration: counts and medians (the markdown table's numbers)."""
+    """One dict per configuration: counts and medians (the markdown table's numbers); t90 and
+    t99 are `io.statistics.TimeSummary`s (never later than every time)."""
     n_planned = np.bincount([r["config"] for r in plan["runs"]], minlength=len(labels))
     rows = []
     for c, label in enumerate(labels):
@@ -264,15 +272,8 @@ def report_rows(plan: dict[str, Any], table: Any, labels: list[str]) -> list[dic
                 "runs": len(sub),
                 "failed": int((sub["status"] == "failed").sum()),
                 "covered_end": 100 * _q(_col(ok, "coverage_fraction"), 0.5),
-                "t90": _q(_col(ok, "time_to_0.9"), 0.5),
-                "t90_iqr": (_q(_col(ok, "time_to_0.9"), 0.25), _q(_col(ok, "time_to_0.9"), 0.75)),
-                "t99": _q(_col(ok, "time_to_0.99"), 0.5),
-                "t99_iqr": (
-                    _q(_col(ok, "time_to_0.99"), 0.25),
-                    _q(_col(ok, "time_to_0.99"), 0.75),
-                ),
-                "never90": int(np.isnan(_col(ok, "time_to_0.9")).sum()),
-                "never99": int(np.isnan(_col(ok, "time_to_0.99")).sum()),
+                "t90": time_summary(_col(ok, "time_to_0.9")),
+                "t99": time_summary(_col(ok, "time_to_0.99")),
                 "dmin_min": float(np.nanmin(dmin)) if np.isfinite(dmin).any() else float("nan"),
                 "dmin_med": _q(dmin, 0.5),
                 "below_r": int(np.nansum(_col(ok, "steps_below_safety_radius"))),
@@ -292,14 +293,11 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
     )
     lines = []
     for r in rows:
-        never = f", {r['never99']} never" if r["never99"] else ""
-        never90 = f", {r['never90']} never" if r["never90"] else ""
         runs = f"{r['runs']}" if r["runs"] == r["planned"] else f"{r['runs']} of {r['planned']}"
         covered = _fmt(r["covered_end"], 2) + (" %" if np.isfinite(r["covered_end"]) else "")
         lines.append(
             f"| {r['configuration']} | {runs} | {r['failed']} | {covered} "
-            f"| {_med_iqr(r['t90'], r['t90_iqr'], never90)} "
-            f"| {_med_iqr(r['t99'], r['t99_iqr'], never)} "
+            f"| {time_cell(r['t90'])} | {time_cell(r['t99'])} "
             f"| {_fmt(r['dmin_min'], 3)} / {_fmt(r['dmin_med'], 3)} | {r['below_r']} "
             f"| {_fmt(r['wall'])} |"
         )
@@ -331,7 +329,9 @@ def _markdown(
     parts.append(markdown_table(rows))
     parts.append(
         "Medians and inter-quartile ranges are over the seeds of each configuration, ok runs "
-        'only; "never" counts runs that did not reach that fraction before their final time.\n'
+        'only; a run that did not reach a fraction before its final time counts as "never", '
+        "later than every time (docs/sweeps.md): the median is never when more than half never "
+        "got there.\n"
     )
     parts.extend(f"![{p.stem}]({p.name})\n" for p in figs)
     failed = table[table["status"] == "failed"] if len(table) else table

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..io.statistics import time_cell, time_summary
 from ..model.geometry import FloatArray
 from ..view.sweep_page import Band, SweepViewData, write_sweep_page
 
@@ -44,13 +45,6 @@ def quantile_band(wide: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]
 def _median(values: Any) -> float:
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
-    return float(np.median(v)) if v.size else math.nan
-
-
-def _times_median(values: Any) -> float:
-    """Median T(f) over the ok runs, a run that never reached f counting as +inf."""
-    v = np.asarray(values, dtype=float)
-    v = np.where(np.isnan(v), np.inf, v)
     return float(np.median(v)) if v.size else math.nan
 
 
@@ -164,9 +158,12 @@ def _band(curves: Any, c: int, label: str) -> Band:
     return Band(label, wide.index.to_numpy(dtype=float), lo, med, hi, int(wide.shape[1]))
 
 
-ROW_KEYS = ("label", "runs", "ok", "failed", "t50", "t90", "t99", "cov50", "final", "dmin",
-            "t_lb90", "eta90")  # fmt: skip
-"""The table's columns, in order (`_columns` gives their titles)."""
+_T_KEYS = ("t50", "t90", "t99")
+ROW_KEYS = ("label", "runs", "ok", "failed", *_T_KEYS, "cov50", "final", "dmin", "t_lb90",
+            "eta90", *(f"{k}_{q}" for k in _T_KEYS for q in ("q25", "q75", "text")))  # fmt: skip
+"""The table's values, in order: T(f) as its median (+inf: never), q25, q75 (`io.statistics.
+time_summary`) and the cell's text (`time_cell`, as in compare.md and sweep-report); `_columns`
+gives the titles of those shown."""
 
 
 def _table(
@@ -183,16 +180,19 @@ def _table(
 
 
 def _row(label: str, rsub: Any, b: Any) -> dict[str, Any]:
-    """One configuration's row from its runs `rsub` and its bound `b` (or None): medians over
-    the ok runs of T(f) (a run that never reached f counting as +inf), the covered fraction at
-    50 s and at the end, the least pair distance, T_lb(90 %), eta(90 %) (compare's, or
-    T_lb / T of each run, 0 for a run that never reached 90 %); NaN where there is none."""
+    """One configuration's row from its runs `rsub` and its bound `b` (or None): median, q25,
+    q75 and text over the ok runs of T(f) (a run that never reached f later than every time,
+    `io.statistics`), the covered fraction at 50 s and at the end, the least pair distance,
+    T_lb(90 %), eta(90 %) (compare's, or T_lb / T of each run, 0 for a run that never reached
+    90 %); NaN where there is none."""
     ok = rsub[rsub["status"] == "ok"]
     row: dict[str, Any] = {"label": label, "runs": len(rsub), "ok": len(ok),
                            "failed": int((rsub["status"] == "failed").sum())}  # fmt: skip
-    for f, col in zip(FRACTIONS, ("t50", "t90", "t99"), strict=True):
+    for f, col in zip(FRACTIONS, _T_KEYS, strict=True):
         name = f"time_to_{f:g}"
-        row[col] = _times_median(ok[name]) if name in ok else math.nan
+        ts = time_summary(ok[name] if name in ok else [])
+        row[col], row[f"{col}_q25"], row[f"{col}_q75"] = ts.median, ts.q25, ts.q75
+        row[f"{col}_text"] = time_cell(ts)
     row["cov50"] = _median(ok["coverage_at_50"]) if "coverage_at_50" in ok else math.nan
     row["final"] = _median(ok["coverage_fraction"]) if "coverage_fraction" in ok else math.nan
     d = ok["min_pair_distance"].astype(float) if "min_pair_distance" in ok else []
@@ -203,7 +203,7 @@ def _row(label: str, rsub: Any, b: Any) -> dict[str, Any]:
         row["eta90"] = _median(ok["eta_0.9"])
     elif b is not None and "time_to_0.9" in ok:
         tf = np.asarray(ok["time_to_0.9"], dtype=float)
-        row["eta90"] = _median(np.where(np.isnan(tf), 0.0, t_lb / tf))
+        row["eta90"] = _median(np.where(np.isinf(tf), 0.0, t_lb / tf))
     else:
         row["eta90"] = math.nan
     return row
@@ -224,7 +224,7 @@ def _columns(is_compare: bool) -> list[tuple[str, str]]:
     return [
         ("label", "policy" if is_compare else "configuration"),
         ("runs", "runs"), ("ok", "ok"), ("failed", "failed"),
-        ("t50", "T(50 %) [s]"), ("t90", "T(90 %) [s]"), ("t99", "T(99 %) [s]"),
+        ("t50_text", "T(50 %) [s]"), ("t90_text", "T(90 %) [s]"), ("t99_text", "T(99 %) [s]"),
         ("cov50", "covered at 50 s"), ("final", "covered at the end"),
         ("dmin", "min pair distance [m]"), ("t_lb90", "T_lb(90 %) [s]"), ("eta90", "η(90 %)"),
     ]  # fmt: skip

@@ -50,8 +50,8 @@ class SweepViewData:
 
 
 def _finite(values: list[Any]) -> list[Any]:
-    """NaN and inf as None (JSON null, an empty table cell); 'never' for +inf is the title's
-    business."""
+    """NaN and inf as None (JSON null, an empty table cell); a time's 'never' is in its text
+    column (`io.statistics.time_cell`, made by the study layer)."""
     return [None if isinstance(v, float) and not math.isfinite(v) else v for v in values]
 
 
@@ -120,8 +120,8 @@ def sweep_document(data: SweepViewData) -> Any:
         TableColumn(field=k, title=html_text(title),
                     formatter=NumberFormatter(format="0.000" if k in ("cov50", "final", "eta90")
                                               else "0.00"))
-        if k not in ("label", "runs", "ok", "failed") else TableColumn(field=k,
-                                                                       title=html_text(title))
+        if k not in ("label", "runs", "ok", "failed") and not k.endswith("_text")
+        else TableColumn(field=k, title=html_text(title))
         for k, title in data.columns
     ]  # fmt: skip
     table = DataTable(source=table_src, columns=cols, width=1100, height=36 + 28 * len(data.bands),
@@ -135,8 +135,9 @@ def sweep_document(data: SweepViewData) -> Any:
     head = Div(
         text=f"<h3 style='margin:4px 0'>{html_text(data.title)}</h3>"
         f"<p style='margin:0;font-size:12px'>{html_text(note)} Select table rows to highlight "
-        "their bands; click a legend entry to hide it. T(f): median over the seeds of the first "
-        "time f of D is covered (empty: never, by half the runs or more).</p>",
+        "their bands; click a legend entry to hide it. T(f): median (inter-quartile range) over "
+        "the seeds of the first time f of D is covered, a run that never got there later than "
+        "every time: 'never (k of n)' when more than half never did.</p>",
         width=1100, name="header",
     )  # fmt: skip
     return column(head, p, table)
