@@ -296,6 +296,12 @@ def _add_compare(sub: Commands) -> None:
         help="replace a different compare or sweep found in --out (its records are deleted)",
     )
     _add_timeout_args(cmp, first=False)
+    cmp.add_argument(
+        "--full-duration",
+        action="store_true",
+        help="run every run to the scenario's duration (default: a run ends when 99 %% of D "
+        "is covered, the largest fraction the table reports)",
+    )
     cmp.add_argument("--no-figures", action="store_true", help="the tables only")
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
     add_trust_arg(cmp)

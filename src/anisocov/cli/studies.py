@@ -150,6 +150,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             figures=not args.no_figures,
             trust_code=args.trust_code,
+            full_duration=args.full_duration,
             **cluster,
         )
         lim = outcome.limits

@@ -408,6 +408,13 @@ class SimulationConfig(Section):
     checkpoints: tuple[float, ...] = Field(
         (50, 100, 200, 300, 400, 500, 600), description="instants reported in coverage_at [s]"
     )
+    stop_at_covered: float | None = Field(
+        None,
+        gt=0,
+        le=1,
+        description="end the run at the first step whose covered fraction of D is at least "
+        "this, a fraction in (0, 1] (unset: run the full duration; `compare` sets 0.99)",
+    )
 
     @model_validator(mode="after")
     def _times(self) -> SimulationConfig:

@@ -135,11 +135,93 @@ def stored_times(table: Any) -> Any:
     return table
 
 
+# ------------------------------------------------- runs that stopped when f was reached
+# A run with `simulation.stop_at_covered` ends at the first step its covered fraction reaches
+# it. Nothing uncovers a cell (Q only grows, C* is fixed), so after its stop its covered
+# fraction is at least its last value: that value is a *lower bound* there, exact before.
+
+
+def stopped_on_covered(table: Any) -> Any:
+    """(rows,) bool: the ok runs that ended on reaching `stop_at_covered`."""
+    if "stop_reason" not in table or "status" not in table:
+        return np.zeros(len(table), dtype=bool)
+    return (
+        ((table["status"] == "ok") & (table["stop_reason"] == "covered"))
+        .fillna(False)
+        .to_numpy(dtype=bool)
+    )
+
+
+def pad_stopped_checkpoints(table: Any) -> Any:
+    """The table with the missing `coverage_at_<t>` of a run stopped on reaching its fraction,
+    for t after its stop and up to its planned duration, set to its final covered fraction (a
+    lower bound: `checkpoint_is_lower_bound` says which)."""
+    stopped = stopped_on_covered(table)
+    if not stopped.any():
+        return table
+    table = table.copy()
+    end = table["t_final"].astype(float).to_numpy()
+    planned = table["duration_s"].astype(float).to_numpy() if "duration_s" in table else end
+    final = table["coverage_fraction"].astype(float).to_numpy()
+    for name in table.columns:
+        if str(name).startswith("coverage_at_"):
+            t = float(str(name).removeprefix("coverage_at_"))
+            v = table[name].astype(float).to_numpy()
+            pad = stopped & np.isnan(v) & (t > end + 1e-9) & (t <= planned + 1e-9)
+            table[name] = np.where(pad, final, v)
+    return table
+
+
+def checkpoint_is_lower_bound(table: Any, t: float) -> Any:
+    """(rows,) bool: `coverage_at_<t>` of the row is its covered fraction at its stop, before t
+    (a lower bound of the fraction at t)."""
+    end = table["t_final"].astype(float).to_numpy() if "t_final" in table else np.zeros(0)
+    return stopped_on_covered(table) & (t > end + 1e-9)
+
+
+def bounded_quantile(values: Any, lower: Any, q: float) -> tuple[float, bool]:
+    """(the q-quantile as `time_quantile` computes it, exact): values flagged `lower` are lower
+    bounds of the true ones; the quantile is a lower bound of the true quantile (it does not
+    decrease in any value), and exact when the order statistics it uses are exact values."""
+    v = np.asarray(values, dtype=float).ravel()
+    low = np.asarray(lower, dtype=bool).ravel()
+    keep = ~np.isnan(v)
+    v, low = v[keep], low[keep]
+    if v.size == 0:
+        return math.nan, True
+    order = np.argsort(v, kind="stable")
+    v, low = v[order], low[order]
+    pos = q * (v.size - 1)
+    lo, hi = math.floor(pos), math.ceil(pos)
+    used = [lo] if lo == hi or pos == lo else [lo, hi]
+    # with ties, a lower bound anywhere among the equal values could sort in at a used place
+    exact = not any(low[v == v[i]].any() for i in used)
+    return time_quantile(v, q), exact
+
+
+def pad_stopped_curves(wide: Any, stopped: Any) -> Any:
+    """A (T, S) array of covered fractions (rows: times, columns: runs; NaN after a run's end)
+    with the columns of `stopped` runs held at their last value after their end (a lower bound
+    there, see above); other columns as they are."""
+    w = np.array(wide, dtype=float, copy=True)
+    for j in np.flatnonzero(np.asarray(stopped, dtype=bool)):
+        col = w[:, j]
+        has = np.flatnonzero(~np.isnan(col))
+        if has.size:
+            col[has[-1] + 1 :] = col[has[-1]]
+    return w
+
+
 __all__ = [
     "MISSING_TEXT",
     "NEVER",
     "NEVER_TEXT",
     "TimeSummary",
+    "bounded_quantile",
+    "checkpoint_is_lower_bound",
+    "pad_stopped_checkpoints",
+    "pad_stopped_curves",
+    "stopped_on_covered",
     "stored_times",
     "time_cell",
     "time_columns",

@@ -114,6 +114,10 @@ RUN_COLUMNS: dict[str, str] = {
 SUMMARY_COLUMNS: dict[str, str] = {
     "complete": BOOL,
     "t_final": FLOAT,
+    "duration_s": FLOAT,
+    "stop_reason": STRING,
+    "stopped_at_s": FLOAT,
+    "stop_at_covered": FLOAT,
     "coverage_fraction": FLOAT,
     "normalized_error": FLOAT,
     "coverage_at_*": FLOAT,

@@ -100,6 +100,8 @@ class RunRecord:
     kernel: str
     frames: list[FloatArray]
     frame_times: list[float]
+    stop_reason: str | None = None
+    """why a finished run ended: "duration" or "covered" (simulation.stop_at_covered)"""
 
 
 def safety_state(pos: FloatArray, domain: GuardDomain, compiled: bool) -> tuple[float, float, bool]:

@@ -270,6 +270,11 @@ def _run_attributes(rec: RunRecord) -> dict[str, Any]:
         "scenario_name": scn.name,
         "seed": int(su.seed),
         "complete": int(rec.complete),
+        # where and why a finished run ended ("" while unfinished; -1: the full duration)
+        "stop_reason": rec.stop_reason or "",
+        "stop_at_covered": -1.0
+        if scn.simulation.stop_at_covered is None
+        else float(scn.simulation.stop_at_covered),
         "c_star": scn.coverage.c_star,
         "sensing_radius": scn.sensing.radius,
         "safety_radius": scn.avoidance.safety_radius,
@@ -383,6 +388,15 @@ def _first_time(ds: xr.Dataset, level: float) -> float | None:
     return float(ds["time"].values[hit[0]]) if hit.size else None
 
 
+TIME_TO_LEVELS = (0.5, 0.9, 0.99, 0.996)
+"""The covered fractions of `time_to_fraction` (with `simulation.stop_at_covered` when set)."""
+
+
+def _levels(sim: Any) -> list[float]:
+    f = sim.stop_at_covered
+    return list(TIME_TO_LEVELS) if f is None else sorted({*TIME_TO_LEVELS, float(f)})
+
+
 def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
     """summary.json content (keys listed in docs/result-format.md)."""
     scn = rec.setup.scenario
@@ -395,12 +409,16 @@ def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
         "seed": int(rec.setup.seed),
         "complete": bool(rec.complete),
         "t_final": rec.steps * rec.dt,
+        "duration_s": scn.simulation.duration,
+        "stop_reason": rec.stop_reason,
+        "stopped_at_s": rec.steps * rec.dt if rec.complete else None,
+        "stop_at_covered": scn.simulation.stop_at_covered,
         "coverage_fraction": rec.n_covered / rec.n_domain,
         "normalized_error": rec.error / rec.e0,
         "coverage_at": {f"{t:g}": v for t, v in sorted(rec.trace.coverage_at.items())},
         "error_at": {f"{t:g}": v for t, v in sorted(rec.trace.error_at.items())},
         "time_to_fraction": {
-            f"{level:g}": _first_time(ds, level) for level in (0.5, 0.9, 0.99, 0.996)
+            f"{level:g}": _first_time(ds, level) for level in _levels(scn.simulation)
         },
         "min_pair_distance": _finite_or_none(s.min_pair_distance),
         "min_obstacle_clearance": _finite_or_none(s.min_obstacle_clearance),

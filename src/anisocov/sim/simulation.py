@@ -79,8 +79,12 @@ class Simulation:
     """One run of a scenario. `run()` steps to the final time and returns a `RunResult`.
 
     State: poses (N, 3), the controls applied last u, omega, mode (N,), the engine (Q), the
-    policy, the recorder and the step index; everything else is in `setup`.
+    policy, the recorder and the step index; everything else is in `setup`. A finished run
+    says why it ended in `stop_reason`: "duration" (the final time) or "covered" (the covered
+    fraction reached `simulation.stop_at_covered`); None while it has not finished.
     """
+
+    stop_reason: str | None = None  # a class default: a checkpoint of before issue 26 has none
 
     def __init__(
         self,
@@ -359,6 +363,7 @@ class Simulation:
             self.setup, rec.trace, rec.safety, rec.motion, self.q_total.copy(), self.n,
             self.step_index, self.dt, self.complete, self.wall_time, self.error, self.e0,
             self.n_covered, self.n_domain, self.engine.name, rec.frames, rec.frame_times,
+            stop_reason=self.stop_reason if self.complete else None,
         )  # fmt: skip
 
     def run(
@@ -400,7 +405,11 @@ class Simulation:
         self.interrupted = False
         with stop_on_signals() as stop:
             try:
-                while self.step_index < self.n_steps and not stop.requested:
+                while (
+                    self.step_index < self.n_steps
+                    and not stop.requested
+                    and not self._covered_enough()
+                ):
                     stop.in_step = True
                     self.step()
                     stop.in_step = False
@@ -417,14 +426,22 @@ class Simulation:
                 self.wall_time += _time.perf_counter() - start
             self.interrupted = stop.requested
             self.stop_signal = stop.signum
-        if self.step_index >= self.n_steps:
+        covered = self._covered_enough()
+        if self.step_index >= self.n_steps or (covered and not self.complete):
             self.u = np.zeros(self.n)
             self.omega = np.zeros(self.n)
             self.engine.resync()
             self._record()
             self.complete = True
+            self.stop_reason = "covered" if covered else "duration"
         if progress is not None:
             progress(self)
+
+    def _covered_enough(self) -> bool:
+        """Has the covered fraction reached `simulation.stop_at_covered` (never when unset:
+        then nothing is read, and the run is the full-duration one bit for bit)?"""
+        f = self.setup.loop.stop_at_covered
+        return f is not None and self.covered_fraction >= f
 
     def partial_result(self) -> RunResult:
         """The result so far (complete = False unless the run has finished)."""

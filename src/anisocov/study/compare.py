@@ -44,6 +44,7 @@ from ..config.loading import load_scenario, parse_override, scenario_from_dict
 from ..config.scenario import Scenario
 from ..config.sections import ScenarioError
 from ..config.sweep_spec import SweepError, parse_sweep
+from ..io.statistics import pad_stopped_checkpoints
 from ..io.sweep_store import RESULTS_DIR, one_line, write_atomic
 from ..view import compare_plots
 from ..view.compare_plots import FIG_BANDS, FIG_ETA, FIG_TRAJECTORIES
@@ -175,6 +176,10 @@ def _base_source(scenario: str | Path) -> str:
     return str(scenario)
 
 
+STOP_KEY = "simulation.stop_at_covered"
+"""Compare ends each run at the largest fraction its table reports (FRACTIONS) unless
+--full-duration or --set names this key (docs/compare.md#stopping)."""
+
 TRANSIT = "simulate"
 """How compare runs the supervisor's waypoint moves unless --set says otherwise: simulated at the
 common speed limit, not as jumps (which no speed limit binds)."""
@@ -189,6 +194,7 @@ def plan_compare(
     max_turn_rate: float | None = None,
     curve_step: float = 1.0,
     trust_code: bool = False,
+    full_duration: bool = False,
 ) -> tuple[dict[str, Any], Limits, list[str], dict[str, dict[str, Any]]]:
     """Check everything and make the sweep: (sweep mapping, limits, policies, each policy's
     scenario mapping as the sweep runs it). Raises CompareError / ScenarioError before
@@ -234,6 +240,9 @@ def plan_compare(
             f'supervisor.transit="{TRANSIT}"',
             f"supervisor.transit_speed={limits.max_speed!r}",
         ]
+    if not full_duration and STOP_KEY not in given:
+        # the table's largest fraction answers the question: a run ends there (or never does)
+        fixed.append(f"{STOP_KEY}={max(FRACTIONS)!r}")
     spec: dict[str, Any] = {
         "name": f"compare {Path(str(scenario)).stem}",
         "description": f"anisocov compare {scenario} --policies {','.join(names)}",
@@ -299,6 +308,7 @@ def run_compare(
     bound_for: BoundFor | str | None = "default",
     run_timeout: float | None = None,
     trust_code: bool = False,
+    full_duration: bool = False,
 ) -> CompareOutcome:
     """Run (or resume) a compare into `out`; see `compare` for the arguments. Raises
     CompareError/ScenarioError for bad input (nothing written) and sweep.SweepInterrupted
@@ -308,7 +318,15 @@ def run_compare(
     check_workers(workers)
     timeout = check_run_timeout(run_timeout)
     spec, limits, names, scenarios = plan_compare(
-        scenario, policies, seeds, overrides, max_speed, max_turn_rate, curve_step, trust_code
+        scenario,
+        policies,
+        seeds,
+        overrides,
+        max_speed,
+        max_turn_rate,
+        curve_step,
+        trust_code,
+        full_duration,
     )
     seed_list = _seed_list(spec)
     bound = _default_bound_for() if isinstance(bound_for, str) else bound_for
@@ -330,7 +348,9 @@ def run_compare(
             "trust_code": trust_code,
         }
         done = _run_sweep(spec, where, sweep_args)
-        runs, bounds = add_efficiency(done.table, scenarios, bound, trust_code)
+        # a run stopped at 99 % holds its last covered fraction at the later checkpoints
+        runs = pad_stopped_checkpoints(done.table)
+        runs, bounds = add_efficiency(runs, scenarios, bound, trust_code)
         table = policy_table(runs, names, limits)
         meta = _meta(scenario, names, seed_list, overrides, limits, done, runs, timeout, bound)
         outcome = CompareOutcome(table, runs, limits, done, meta=meta)
@@ -481,6 +501,7 @@ def compare(
     bound_for: BoundFor | str | None = "default",
     run_timeout: float | None = None,
     trust_code: bool = False,
+    full_duration: bool = False,
 ) -> pd.DataFrame:
     """Run every policy x seed of a scenario and return the per-policy table (docs/compare.md).
 
@@ -493,7 +514,9 @@ def compare(
     covered-fraction curves' step [s]; figures: write the figures; bound_for: setup ->
     CoverageBound (default `anisocov.study.bound.bound_for`; None: no eta); run_timeout: the most
     seconds one run may take, as `anisocov.sweep` (None: no limit); trust_code: policies named
-    "module:Class" (or a learned model) may be imported and run (refused otherwise).
+    "module:Class" (or a learned model) may be imported and run (refused otherwise);
+    full_duration: run every run to the scenario's duration (default: a run ends when its
+    covered fraction reaches 99 %, the largest fraction tabled; docs/compare.md#stopping).
 
     Returns one row per policy; `attrs["compare"]` holds the limits and the run account. The
     per-run table with t_lb and eta is `run_compare(...).runs` (and compare_runs.parquet).
@@ -517,6 +540,7 @@ def compare(
         bound_for,
         run_timeout,
         trust_code,
+        full_duration,
     )
     table: pd.DataFrame = outcome.table
     table.attrs["compare"] = {k: v for k, v in outcome.meta.items() if k != "figures"}
@@ -526,6 +550,7 @@ def compare(
 __all__ = [
     "DEFAULT_POLICIES",
     "OUTPUT_FILES",
+    "STOP_KEY",
     "TRANSIT",
     "CompareError",
     "CompareOutcome",

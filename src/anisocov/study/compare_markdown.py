@@ -16,8 +16,15 @@ from typing import Any
 
 import numpy as np
 
-from ..io.statistics import NEVER_TEXT, TimeSummary, time_cell
-from .compare_table import AT_TIMES, ETA_FRACTION, FRACTIONS, POLICY_KEY, quantile
+from ..io.statistics import (
+    NEVER_TEXT,
+    TimeSummary,
+    bounded_quantile,
+    checkpoint_is_lower_bound,
+    stopped_on_covered,
+    time_cell,
+)
+from .compare_table import AT_TIMES, ETA_FRACTION, FRACTIONS, POLICY_KEY
 
 
 def _fmt(x: float, digits: int = 1) -> str:
@@ -69,11 +76,12 @@ def _columns(runs: Any) -> _Columns:
     ok_runs = None
     if runs is not None and "t_final" in runs and "status" in runs:
         ok_runs = runs[(runs["status"] == "ok") & runs["t_final"].notna()]
-    ends = (
-        np.unique(np.round(ok_runs["t_final"].to_numpy(dtype=float), 9))
-        if ok_runs is not None
-        else np.zeros(0)
-    )
+    ends = np.zeros(0)
+    if ok_runs is not None:
+        end = ok_runs["t_final"].to_numpy(dtype=float)
+        if "duration_s" in ok_runs:  # a run stopped at 99 % holds its fraction to its duration
+            end = np.where(stopped_on_covered(ok_runs), ok_runs["duration_s"].astype(float), end)
+        ends = np.unique(np.round(end, 9))
     at = [t for t in AT_TIMES if not ends.size or t <= ends.min() + 1e-9]
     end_col = bool(ends.size) and not (ends.size == 1 and at and abs(at[-1] - ends[0]) < 1e-9)
     end_text = (
@@ -87,14 +95,36 @@ def _columns(runs: Any) -> _Columns:
     return _Columns(ok_runs, at, end_col, end_text, length)
 
 
+def _bounded_cell(v: Any, lower: Any) -> str:
+    """'98.1 (97.0–≥99.0)': median (IQR) [%] where a '≥' marks a quantile that uses the last
+    covered fraction of a run stopped before the column's time (a lower bound; exact else)."""
+    if not np.isfinite(v).any():
+        return "–"
+    cells = []
+    for q in (0.5, 0.25, 0.75):
+        x, exact = bounded_quantile(v, lower, q)
+        cells.append(("" if exact else "≥") + _fmt(x))
+    return f"{cells[0]} ({cells[1]}–{cells[2]})"
+
+
+def _covered_cell(cols: _Columns, r: Any, t: float) -> str:
+    """The covered fraction at checkpoint t of policy r (median (IQR) [%])."""
+    ok_runs = cols.ok_runs
+    name = f"coverage_at_{t:g}"
+    if ok_runs is None or name not in ok_runs:
+        return _med(r, name, 1, 100.0)
+    sub = ok_runs[ok_runs[POLICY_KEY] == r["policy"]]
+    return _bounded_cell(sub[name].to_numpy(float) * 100, checkpoint_is_lower_bound(sub, t))
+
+
 def _end_cell(cols: _Columns, policy: str) -> str:
     ok_runs = cols.ok_runs
     assert ok_runs is not None
-    v = ok_runs.loc[ok_runs[POLICY_KEY] == policy, "coverage_fraction"].to_numpy(float) * 100
-    if not np.isfinite(v).any():
-        return "–"
-    med, lo, hi = (quantile(v, q) for q in (0.5, 0.25, 0.75))
-    return f"{_fmt(med)} ({_fmt(lo)}–{_fmt(hi)})"
+    sub = ok_runs[ok_runs[POLICY_KEY] == policy]
+    lower = stopped_on_covered(sub)
+    if "duration_s" in sub:
+        lower &= sub["t_final"].to_numpy(float) < sub["duration_s"].to_numpy(float) - 1e-9
+    return _bounded_cell(sub["coverage_fraction"].to_numpy(float) * 100, lower)
 
 
 def _head(meta: dict[str, Any], cols: _Columns) -> list[str]:
@@ -130,7 +160,7 @@ def _row(r: Any, cols: _Columns) -> str:
     """The table's line of one policy."""
     n_ok = f"{r['ok']}" + (f" ({r['failed']} failed)" if r["failed"] else "")
     times = [_time_cell(r, f) for f in FRACTIONS]
-    covered = [_med(r, f"coverage_at_{t:g}", 1, 100.0) for t in cols.at]
+    covered = [_covered_cell(cols, r, t) for t in cols.at]
     covered += [_end_cell(cols, str(r["policy"]))] if cols.end_col else []
     return (
         f"| {r['policy']} | {n_ok} | {' | '.join(times)} "
@@ -160,6 +190,25 @@ def _bound_note(table: Any, meta: dict[str, Any]) -> str:
     )
 
 
+def _stop_note(runs: Any) -> str:
+    """How the runs ended, when some ended on reaching `simulation.stop_at_covered`."""
+    if runs is None or "stop_at_covered" not in runs:
+        return ""
+    ok = runs[runs["status"] == "ok"]
+    f = ok["stop_at_covered"].astype(float).dropna().unique()
+    if not f.size:
+        return "Every run went to its duration (`--full-duration` or no `stop_at_covered`)."
+    n = int(stopped_on_covered(ok).sum())
+    return (
+        f"A run ended at the first step its covered fraction reached {100 * f.max():g} % "
+        f"({n} of {len(ok)} ok runs; `simulation.stop_at_covered`, `--full-duration` runs "
+        "them to the end) or at its duration (never). Nothing uncovers a cell, so such a run's "
+        "covered fraction at a later checkpoint is at least its last value: a quantile that "
+        "uses one is marked ≥. Path length, speeds, the guard's and limits' counts and the "
+        "closest approach are over the simulated time."
+    )
+
+
 def markdown(table: Any, meta: dict[str, Any], runs: Any = None) -> str:
     """compare.md: what was run, the limits, the table and the figures. `runs` (the per-run
     table, with t_final and coverage_fraction) gives the runs' real length: the covered
@@ -168,6 +217,7 @@ def markdown(table: Any, meta: dict[str, Any], runs: Any = None) -> str:
     lines = _head(meta, cols)
     lines += [_row(r, cols) for _, r in table.iterrows()]
     lines += ["", _bound_note(table, meta), ""]
+    lines += [_stop_note(runs), ""] if _stop_note(runs) else []
     lines += [f"![{Path(p).stem}]({Path(p).name})\n" for p in meta.get("figures", [])]
     if meta.get("failed_errors"):
         lines += ["## Failed runs", ""]

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..config.sweep_spec import SweepError
 from ..io.atomic import write_text_atomic
-from ..io.statistics import time_cell, time_summary
+from ..io.statistics import pad_stopped_curves, stopped_on_covered, time_cell, time_summary
 from ..io.sweep_store import describe_configuration, load_sweep_dir
 from ..view.drawing import Offscreen
 
@@ -83,6 +83,7 @@ def _bands(plan: dict[str, Any], table: Any, curves: Any, labels: list[str], pat
     styles = _styles(plan)
     config_of = dict(zip(table["run_id"], table["config"], strict=True))
     curves = curves.assign(config=curves["run_id"].map(config_of))
+    stopped = set(table.loc[stopped_on_covered(table), "run_id"])
     t_end = 0.0
     for c, label in enumerate(labels):
         sub = curves[curves["config"] == c]
@@ -90,7 +91,8 @@ def _bands(plan: dict[str, Any], table: Any, curves: Any, labels: list[str], pat
             continue
         wide = sub.pivot_table(index="time", columns="run_id", values="covered_fraction")
         t = wide.index.to_numpy(dtype=float)
-        vals = 100.0 * wide.to_numpy(dtype=float)
+        held = [r in stopped for r in wide.columns]  # a stopped run holds its last value
+        vals = 100.0 * pad_stopped_curves(wide.to_numpy(dtype=float), held)
         lo, med, hi = (np.nanquantile(vals, q, axis=1) for q in (0.25, 0.5, 0.75))
         color, style = styles[c]
         ax.fill_between(t, lo, hi, color=color, alpha=0.18, linewidth=0)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io.statistics import time_cell, time_summary
+from ..io.statistics import pad_stopped_curves, stopped_on_covered, time_cell, time_summary
 from ..model.geometry import FloatArray
 from ..view.sweep_page import Band, SweepViewData, write_sweep_page
 
@@ -103,7 +103,8 @@ def sweep_view_data(out: str | os.PathLike[str], with_bound: bool = True) -> Swe
     curves = curves.assign(config=curves["run_id"].map(config_of))
     present = [c for c in range(len(configs)) if (table["config"] == c).any()]
     bounds, note = _bounds(plan, present) if with_bound else ([], "no bound requested")
-    bands = [_band(curves, c, labels[c]) for c in present]
+    stopped = set(table.loc[stopped_on_covered(table), "run_id"])
+    bands = [_band(curves, c, labels[c], stopped) for c in present]
     rows = _table(runs, present, labels, bounds)
     bound = _least_bound(bounds)
     if bound is None and not note:
@@ -147,14 +148,16 @@ def _compare_runs(where: Path, table: Any) -> Any:
     return table
 
 
-def _band(curves: Any, c: int, label: str) -> Band:
-    """Configuration c's band: the quantiles of its runs' covered fractions at each time."""
+def _band(curves: Any, c: int, label: str, stopped: set[str] | None = None) -> Band:
+    """Configuration c's band: the quantiles of its runs' covered fractions at each time, a run
+    in `stopped` (ended on reaching its fraction) held at its last value after its end."""
     sub = curves[curves["config"] == c]
     if sub.empty:
         lo = med = hi = np.zeros(0)
         return Band(label, np.zeros(0), lo, med, hi, 0)
     wide = sub.pivot_table(index="time", columns="run_id", values="covered_fraction")
-    lo, med, hi = quantile_band(wide.to_numpy(dtype=float))
+    held = [r in (stopped or set()) for r in wide.columns]
+    lo, med, hi = quantile_band(pad_stopped_curves(wide.to_numpy(dtype=float), held))
     return Band(label, wide.index.to_numpy(dtype=float), lo, med, hi, int(wide.shape[1]))
 
 

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..io.statistics import pad_stopped_curves, stopped_on_covered
 from ..model.geometry import FloatArray
 from .drawing import (
     Offscreen,
@@ -54,15 +55,20 @@ def policy_colors(policies: Sequence[str]) -> dict[str, Any]:
     return {p: cmap(k % 10) for k, p in enumerate(policies)}
 
 
-def curve_bands(curves: Any, run_ids: Sequence[str]) -> tuple[FloatArray, FloatArray]:
+def curve_bands(
+    curves: Any, run_ids: Sequence[str], stopped: Sequence[str] = ()
+) -> tuple[FloatArray, FloatArray]:
     """(t (T,), fraction (T, S)): the covered-fraction curves of runs `run_ids` on their common
     sample times (curves.parquet: run_id, time, covered_fraction); NaN where a run has no
-    sample at a time."""
+    sample at a time, except after the end of a run in `stopped` (ended on reaching its
+    fraction), held at its last value: a lower bound there (`io.statistics.pad_stopped_curves`)."""
     sub = curves[curves["run_id"].isin(list(run_ids))]
     if sub.empty:
         return np.zeros(0), np.zeros((0, 0))
     wide = sub.pivot_table(index="time", columns="run_id", values="covered_fraction")
-    return wide.index.to_numpy(dtype=float), wide.to_numpy(dtype=float)
+    held = set(stopped)
+    frac = pad_stopped_curves(wide.to_numpy(dtype=float), [c in held for c in wide.columns])
+    return wide.index.to_numpy(dtype=float), frac
 
 
 def bound_curve(bound: Any, n: int = 401) -> tuple[FloatArray, FloatArray]:
@@ -235,8 +241,9 @@ def write_figures(
     plt = Offscreen
     colors = policy_colors(policies)
     ok = runs[runs["status"] == "ok"]
+    stopped = runs.loc[stopped_on_covered(runs), "run_id"].astype(str).tolist()
     bands = {
-        p: curve_bands(curves, ok.loc[ok[policy_key] == p, "run_id"].astype(str).tolist())
+        p: curve_bands(curves, ok.loc[ok[policy_key] == p, "run_id"].astype(str).tolist(), stopped)
         for p in policies
     }
     fig, ax = plt.subplots(figsize=(7.5, 4.4), layout="constrained")

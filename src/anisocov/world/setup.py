@@ -45,7 +45,9 @@ class LoopParams:
     [rad]; kernel ("auto", "numpy", "numba"); memory ("shared", "own"); c_star;
     max_speed [m/s] and max_turn_rate [rad/s]: the limits applied to every policy (None: none);
     max_speed_each / max_turn_rate_each: (N,) per-agent limits of a mixed team (inf: none), or
-    None when every agent has the common one (docs/mixed.md).
+    None when every agent has the common one (docs/mixed.md); stop_at_covered: end the run at
+    the first step whose covered fraction reaches it (None: the full duration; a checkpoint of
+    before issue 26 reads None).
     """
 
     dt: float
@@ -68,6 +70,7 @@ class LoopParams:
     max_turn_rate: float | None
     max_speed_each: FloatArray | None = None
     max_turn_rate_each: FloatArray | None = None
+    stop_at_covered: float | None = None
 
     def frozen(self, i: int, t: float) -> bool:
         """Has agent i's actuator failed by time t (faults.freeze)?"""
@@ -172,6 +175,7 @@ def loop_params(scn: Scenario, team: Team | None = None) -> LoopParams:
         max_turn_rate=scn.policy.max_turn_rate,
         max_speed_each=team.max_speed if limits_each else None,
         max_turn_rate_each=team.max_turn_rate if limits_each else None,
+        stop_at_covered=sim.stop_at_covered,
     )
 
 
