@@ -148,6 +148,9 @@ def test_a_stopped_runs_later_checkpoints_are_lower_bounds_and_marked() -> None:
     v, exact = bounded_quantile(p["coverage_at_50"], lower, 0.75)
     assert v == pytest.approx(0.7 + 0.5 * (0.991 - 0.7)) and not exact
     # a curve held at its last value after its end; the other run's gap stays a gap
-    wide = np.array([[0.1, 0.1], [0.99, 0.5], [np.nan, np.nan]])
-    held = pad_stopped_curves(wide, [True, False])
-    assert held[2, 0] == 0.99 and np.isnan(held[2, 1])
+    # a curve held at its last value after its end; the other run's end stays an end, and a
+    # time only one run has a sample at (an off-grid final sample) is not drawn
+    wide = np.array([[0.1, 0.1], [0.99, np.nan], [np.nan, 0.5], [np.nan, np.nan]])
+    held, keep = pad_stopped_curves(wide, [True, False])
+    assert held[3, 0] == 0.99 and np.isnan(held[3, 1])
+    assert keep.tolist() == [True, False, True, True]

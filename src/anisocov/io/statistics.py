@@ -199,17 +199,23 @@ def bounded_quantile(values: Any, lower: Any, q: float) -> tuple[float, bool]:
     return time_quantile(v, q), exact
 
 
-def pad_stopped_curves(wide: Any, stopped: Any) -> Any:
-    """A (T, S) array of covered fractions (rows: times, columns: runs; NaN after a run's end)
-    with the columns of `stopped` runs held at their last value after their end (a lower bound
-    there, see above); other columns as they are."""
+def pad_stopped_curves(wide: Any, stopped: Any) -> tuple[Any, Any]:
+    """(the array, the rows to draw) for a (T, S) array of covered fractions (rows: times,
+    columns: runs; NaN where a run has no sample): the columns of `stopped` runs held at their
+    last value after their end (a lower bound there, see above); the rows to draw are those
+    where no run has a gap inside its own span (the off-grid final sample of one run, which
+    the others lack, would make a spike)."""
     w = np.array(wide, dtype=float, copy=True)
     for j in np.flatnonzero(np.asarray(stopped, dtype=bool)):
         col = w[:, j]
         has = np.flatnonzero(~np.isnan(col))
         if has.size:
             col[has[-1] + 1 :] = col[has[-1]]
-    return w
+    nan = np.isnan(w)
+    later = np.flip(np.logical_or.accumulate(np.flip(~nan, axis=0), axis=0), axis=0)
+    earlier = np.logical_or.accumulate(~nan, axis=0)
+    keep = ~np.any(nan & later & earlier, axis=1) if w.size else np.ones(w.shape[0], bool)
+    return w, keep
 
 
 __all__ = [

@@ -5,8 +5,10 @@ the supervisor's state and the random generator) and the run's command-line opti
 atomically next to the results. Resuming continues the same run: the result equals that of an
 uninterrupted run (tests/test_checkpoint.py).
 
-File layout (format 5; format 4 named the state's classes by the modules they had before the
-package was cut into subpackages, format 3 let any class of anisocov's modules through,
+File layout (format 6; format 5 held a scenario without `simulation.stop_at_covered`, which
+cannot read back as the scenario it was (issue 26); format 4 named the state's classes by the
+modules they had before the package was cut into subpackages, format 3 let any class of
+anisocov's modules through,
 format 2 held the loop before its split into setup, policy and recorder; all are refused), all
 integers big-endian:
 
@@ -52,7 +54,7 @@ from .simulation import Simulation
 
 CHECKPOINT_NAME = "checkpoint.pkl"
 MAGIC = b"ANISOCOV-CHECKPOINT\n"
-FORMAT = 5
+FORMAT = 6
 _DIGEST = 32  # SHA-256 bytes
 _FIXED = struct.Struct(">II")  # format, header length
 

@@ -84,15 +84,18 @@ def _bands(plan: dict[str, Any], table: Any, curves: Any, labels: list[str], pat
     config_of = dict(zip(table["run_id"], table["config"], strict=True))
     curves = curves.assign(config=curves["run_id"].map(config_of))
     stopped = set(table.loc[stopped_on_covered(table), "run_id"])
+    all_times = np.unique(curves["time"].to_numpy(dtype=float))
     t_end = 0.0
     for c, label in enumerate(labels):
         sub = curves[curves["config"] == c]
         if sub.empty:
             continue
         wide = sub.pivot_table(index="time", columns="run_id", values="covered_fraction")
-        t = wide.index.to_numpy(dtype=float)
-        held = [r in stopped for r in wide.columns]  # a stopped run holds its last value
-        vals = 100.0 * pad_stopped_curves(wide.to_numpy(dtype=float), held)
+        if stopped:  # a stopped run holds its last value, up to the sweep's last time
+            wide = wide.reindex(np.union1d(wide.index.to_numpy(dtype=float), all_times))
+        held = [r in stopped for r in wide.columns]
+        w, keep = pad_stopped_curves(wide.to_numpy(dtype=float), held)
+        t, vals = wide.index.to_numpy(dtype=float)[keep], 100.0 * w[keep]
         lo, med, hi = (np.nanquantile(vals, q, axis=1) for q in (0.25, 0.5, 0.75))
         color, style = styles[c]
         ax.fill_between(t, lo, hi, color=color, alpha=0.18, linewidth=0)

@@ -156,9 +156,13 @@ def _band(curves: Any, c: int, label: str, stopped: set[str] | None = None) -> B
         lo = med = hi = np.zeros(0)
         return Band(label, np.zeros(0), lo, med, hi, 0)
     wide = sub.pivot_table(index="time", columns="run_id", values="covered_fraction")
-    held = [r in (stopped or set()) for r in wide.columns]
-    lo, med, hi = quantile_band(pad_stopped_curves(wide.to_numpy(dtype=float), held))
-    return Band(label, wide.index.to_numpy(dtype=float), lo, med, hi, int(wide.shape[1]))
+    stopped = stopped or set()
+    if stopped:  # held up to the last time of any run
+        times = np.unique(curves["time"].to_numpy(dtype=float))
+        wide = wide.reindex(np.union1d(wide.index.to_numpy(dtype=float), times))
+    w, keep = pad_stopped_curves(wide.to_numpy(dtype=float), [r in stopped for r in wide.columns])
+    lo, med, hi = quantile_band(w[keep])
+    return Band(label, wide.index.to_numpy(dtype=float)[keep], lo, med, hi, int(wide.shape[1]))
 
 
 _T_KEYS = ("t50", "t90", "t99")

@@ -56,19 +56,23 @@ def policy_colors(policies: Sequence[str]) -> dict[str, Any]:
 
 
 def curve_bands(
-    curves: Any, run_ids: Sequence[str], stopped: Sequence[str] = ()
+    curves: Any, run_ids: Sequence[str], stopped: Sequence[str] = (), times: Any = None
 ) -> tuple[FloatArray, FloatArray]:
     """(t (T,), fraction (T, S)): the covered-fraction curves of runs `run_ids` on their common
     sample times (curves.parquet: run_id, time, covered_fraction); NaN where a run has no
     sample at a time, except after the end of a run in `stopped` (ended on reaching its
-    fraction), held at its last value: a lower bound there (`io.statistics.pad_stopped_curves`)."""
+    fraction), held at its last value up to the last of `times` (all sample times; default
+    the runs' own): a lower bound there (`io.statistics.pad_stopped_curves`); a time only some
+    runs have a sample at (an off-grid final sample) is left out."""
     sub = curves[curves["run_id"].isin(list(run_ids))]
     if sub.empty:
         return np.zeros(0), np.zeros((0, 0))
     wide = sub.pivot_table(index="time", columns="run_id", values="covered_fraction")
+    if times is not None and len(stopped):
+        wide = wide.reindex(np.union1d(wide.index.to_numpy(dtype=float), times))
     held = set(stopped)
-    frac = pad_stopped_curves(wide.to_numpy(dtype=float), [c in held for c in wide.columns])
-    return wide.index.to_numpy(dtype=float), frac
+    frac, keep = pad_stopped_curves(wide.to_numpy(dtype=float), [c in held for c in wide.columns])
+    return wide.index.to_numpy(dtype=float)[keep], frac[keep]
 
 
 def bound_curve(bound: Any, n: int = 401) -> tuple[FloatArray, FloatArray]:
@@ -242,9 +246,11 @@ def write_figures(
     colors = policy_colors(policies)
     ok = runs[runs["status"] == "ok"]
     stopped = runs.loc[stopped_on_covered(runs), "run_id"].astype(str).tolist()
+    all_times = np.unique(curves["time"].to_numpy(dtype=float))
     bands = {
-        p: curve_bands(curves, ok.loc[ok[policy_key] == p, "run_id"].astype(str).tolist(), stopped)
+        p: curve_bands(curves, ids, stopped, all_times)
         for p in policies
+        for ids in [ok.loc[ok[policy_key] == p, "run_id"].astype(str).tolist()]
     }
     fig, ax = plt.subplots(figsize=(7.5, 4.4), layout="constrained")
     plot_covered_bands(bands, lowest_bound(list(bounds.values())), colors, ax=ax)
