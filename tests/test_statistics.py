@@ -132,7 +132,7 @@ def test_markdown_html_and_parquet_agree_on_never(tmp_path: Path) -> None:
     from anisocov.study.compare_table import Limits, policy_table
     from anisocov.study.sweep_report import make_report
     from anisocov.study.sweep_view import sweep_view_data
-    from anisocov.view.sweep_page import sweep_document
+    from anisocov.view.sweep_page import sweep_document, write_sweep_page
 
     out = tmp_path / "sweep"
     _write_sweep(out)
@@ -159,6 +159,7 @@ def test_markdown_html_and_parquet_agree_on_never(tmp_path: Path) -> None:
     # the page's data, and the page itself
     data = sweep_view_data(out, with_bound=False)
     sweep_document(data)  # draws (the text columns are strings)
+    html = write_sweep_page(data, tmp_path / "page.html").read_text(encoding="utf-8")
 
     try:
         import duckdb
@@ -179,6 +180,7 @@ def test_markdown_html_and_parquet_agree_on_never(tmp_path: Path) -> None:
             q75,
         )
         assert data.table["t99_text"][i] == text
+        assert json.dumps(text)[1:-1] in html  # the page's table cell (its JSON data)
         assert ok.median() == med  # pandas' own median on the stored column
         if duckdb is not None:
             con = duckdb.connect()

@@ -20,7 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from ..io.statistics import pad_stopped_curves, stopped_on_covered, time_cell, time_summary
+from ..io.statistics import (
+    pad_stopped_curves,
+    stopped_on_covered,
+    stored_times,
+    time_cell,
+    time_summary,
+)
 from ..model.geometry import FloatArray
 from ..view.sweep_page import Band, SweepViewData, write_sweep_page
 
@@ -142,7 +148,7 @@ def _compare_runs(where: Path, table: Any) -> Any:
 
     if (where / "compare_runs.parquet").is_file():
         try:
-            return pd.read_parquet(where / "compare_runs.parquet")
+            return stored_times(pd.read_parquet(where / "compare_runs.parquet"))
         except Exception:  # unreadable: the plain table, without eta
             return table
     return table
