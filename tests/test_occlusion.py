@@ -18,9 +18,9 @@ from hypothesis import strategies as st
 from scipy import integrate
 
 from anisocov import load_scenario
-from anisocov.model.coverage import Grid, footprint_integrals, sample_footprint
+from anisocov.model.coverage import Grid, footprint_integrals, rate_sum, sample_footprint
 from anisocov.model.occlusion import Occluders, Occlusion, sector_box, sees, visibility
-from anisocov.model.sensing import Footprint, forward_sector_mask
+from anisocov.model.sensing import Footprint, forward_sector_mask, sensing_function
 from anisocov.sim.engine import NumbaEngine, NumpyEngine, make_engine
 from anisocov.sim.simulation import Simulation
 from anisocov.world.setup import build_setup
@@ -87,10 +87,11 @@ def test_visible_area_behind_one_circle_closed_form(centre, rho):
     assert abs(n_free * cell * cell - ALPHA * R * R) < tol
     assert area_vis == pytest.approx(n_free * cell * cell - exact_blocked, abs=tol)
     assert exact_blocked > 10 * tol  # the shadow is large against the tolerance: this can fail
-    # with softness w the vis-weighted area converges to the hard one, linearly in w
+    # with softness w the law's model (vis_w-weighted area) converges to the hard one,
+    # linearly in w
     gaps = []
     for w in (0.4, 0.2, 0.1):
-        soft = sample_footprint(grid, q, FP, Occlusion(occ.occluders, w))
+        soft = sample_footprint(grid, q, FP, Occlusion(occ.occluders, w), smoothed=True)
         unocc = sample_footprint(grid, q, FP)
         s_of = dict(zip(unocc.flat.tolist(), unocc.s.tolist(), strict=True))
         vis_area = sum(
@@ -100,6 +101,59 @@ def test_visible_area_behind_one_circle_closed_form(centre, rho):
     assert all(g > 0 for g in gaps)  # the penumbra only removes area (on the lit side)
     assert gaps[0] > gaps[1] > gaps[2]
     assert gaps[2] / gaps[0] == pytest.approx(0.25, abs=0.08)
+
+
+@pytest.mark.parametrize("engine_cls", engines())
+@pytest.mark.parametrize("w", [0.0, 0.2, 0.5])
+def test_hard_deposit_is_zero_behind_a_circle_and_s_where_seen(engine_cls, w):
+    """The deposit is the hard truth, whatever the law's softness w: a cell straight behind a
+    circle (on the sector's axis, beyond it) receives exactly 0, a visible cell exactly the
+    unoccluded S of Eq. (3), also the cells just beside the shadow edge, inside the
+    penumbra of width w the smoothed model vis_w < 1 puts on the lit side."""
+    cell = 0.1
+    q = np.array([1.05, 7.05, 0.0])  # on cell centres' lines: the axis row passes centres
+    circle = [4.05, 7.05, 0.8]
+    grid = Grid.rectangle(15.0, 15.0, cell, [circle])
+    occ = Occlusion(Occluders.build([circle]), w)
+    eng = engine_cls(grid, FP, 1, C_STAR, False, occlusion=occ)
+    eng.sample(q[None])
+    smp = eng.samples[0] if isinstance(eng, NumpyEngine) else eng.sample_of(0)
+    eng.deposit(1.0)
+    got = eng.q_total.reshape(grid.ny, grid.nx)
+    row = int((q[1] - grid.y0) / cell)  # the axis row
+    behind = [int((x - grid.x0) / cell) for x in (5.25, 6.0, 6.85)]  # past the circle, < R
+    for col in behind:
+        assert grid.in_domain[row, col]
+        assert got[row, col] == 0.0
+    # the shadow's half-angle is asin(0.8 / 3) = 15.47 deg; the cell at bearing 17.5 deg,
+    # 3.5 m out, is seen, and about 0.12 m beside the shadow edge (in the penumbra of w)
+    psi, dist = math.radians(17.5), 3.5
+    col = int((q[0] + dist * math.cos(psi) - grid.x0) / cell)
+    r = int((q[1] + dist * math.sin(psi) - grid.y0) / cell)
+    pc = np.array([grid.x0 + (col + 0.5) * cell, grid.y0 + (r + 0.5) * cell])
+    edge = math.atan2(pc[1] - q[1], pc[0] - q[0]) - math.asin(0.8 / 3.0)
+    beside = math.hypot(*(pc - q[:2])) * math.sin(edge)  # distance from the edge's line
+    assert 0.0 < beside < 0.19
+    s_exact = float(sensing_function(pc[None], q, FP)[0])  # Eq. (3) at the cell centre
+    assert s_exact > 0.0
+    assert got[r, col] == pytest.approx(s_exact, rel=1e-9)
+    # every deposited value is the unoccluded S of its cell, to the bit (the same engine
+    # without occluders), and the deposit is exactly the sample
+    plain = engine_cls(grid, FP, 1, C_STAR, False)
+    plain.sample(q[None])
+    ps = plain.samples[0] if isinstance(plain, NumpyEngine) else plain.sample_of(0)
+    s_of = dict(zip(ps.flat.tolist(), ps.s.tolist(), strict=True))
+    assert smp.flat.size < ps.flat.size  # the shadow is left out
+    assert all(v == s_of[f] for f, v in zip(smp.flat.tolist(), smp.s.tolist(), strict=True))
+    assert got.ravel()[r * grid.nx + col] == s_of[r * grid.nx + col]
+    if w >= 0.2:  # the law's model credits that cell with less than the camera sees:
+        # vis_w = 1 - S(1 - l / w) there (l: its distance from the edge's line; it lies more
+        # than w beyond the tangent point, so the second factor of the penumbra is 1)
+        soft = sample_footprint(grid, q, FP, occ, smoothed=True)
+        k = int(np.flatnonzero(soft.flat == r * grid.nx + col)[0])
+        x = 1.0 - beside / w
+        assert soft.s[k] / s_of[r * grid.nx + col] == pytest.approx(1 - x * x * (3 - 2 * x))
+        assert soft.s[k] < 0.99 * s_exact
 
 
 # ------------------------------------------------------------- 2. finite differences of (18)
@@ -126,10 +180,11 @@ FD_POSES = [
 @pytest.mark.parametrize("kind", sorted(OCCLUDER_SETS))
 @pytest.mark.parametrize("engine_cls", engines())
 def test_occluded_integrals_are_the_gradient_of_the_discrete_objective(kind, engine_cls):
-    """a1, a2 of (18) with S^vis against central differences of the discrete coverage rate
-    J(q) = sum_k h'(C* - Q_k) S^vis(q, p_k) cell^2 (= -e~ of (15)), whose derivative along the
-    heading / the turn they are; a0 against the second derivative in delta of the discrete
-    error sum_k h(C* - Q_k - delta S^vis_k) cell^2 at delta = 0. Fixed smooth Q < C*."""
+    """a1, a2 of (18) against central differences of the law's smoothed coverage rate
+    J_w(q) = sum_k h'(C* - Q_k) S(q, p_k) vis_w(q, p_k) cell^2 (the model of -e~ of (15)
+    whose derivative along the heading / the turn they are); a0 against the second
+    derivative in delta of the discrete error sum_k h(C* - Q_k - delta S_k) cell^2 at
+    delta = 0 over the seen cells (the hard deposit). Fixed smooth Q < C*."""
     circles, rings = OCCLUDER_SETS[kind]
     grid = Grid.rectangle(15.0, 15.0, 0.1, circles)
     occ = Occlusion(Occluders.build(circles, rings), 0.2)
@@ -138,7 +193,8 @@ def test_occluded_integrals_are_the_gradient_of_the_discrete_objective(kind, eng
     ca = grid.cell_area
 
     def rate(p):
-        return eng.coverage_rate(np.asarray(p, dtype=float)) * ca
+        smp = sample_footprint(grid, np.asarray(p, dtype=float), FP, occ, smoothed=True)
+        return rate_sum(eng.q_total[smp.flat], smp.s, C_STAR) * ca
 
     hh = 1e-5
     checked_penumbra = 0
@@ -170,7 +226,7 @@ def test_occluded_integrals_are_the_gradient_of_the_discrete_objective(kind, eng
         plain = sample_footprint(grid, q, FP)
         s_of = dict(zip(plain.flat.tolist(), range(plain.flat.size), strict=True))
         rows = np.array([s_of[f] for f in smp.flat.tolist()])
-        vis = smp.s / plain.s[rows]
+        vis = sample_footprint(grid, q, FP, occ, smoothed=True).s / plain.s[rows]
         no_dvis = plain.grad[rows] * vis[:, None]
         cut = type(smp)(smp.rows, smp.cols, smp.flat, smp.s, no_dvis)
         _, b1, _ = footprint_integrals(lv, cut, th, C_STAR, ca)
@@ -335,9 +391,10 @@ def test_visibility_properties_against_shapely(world):
             q[0], q[1], box, 1e9, w, oc.circles, oc.segs, oc.verts, oc.nbrs
         )
         for k, (x, y) in enumerate(pts):
-            v, gx, gy = kernels._cell_visibility(
+            seen, v, gx, gy = kernels._cell_visibility(
                 q[0], q[1], x, y, x - q[0], y - q[1], csel, ssel, vsel, w
             )
+            assert seen == (not blocked[k]) or vis[k] == 0.0  # a tie on the last bit
             assert v == pytest.approx(vis[k], rel=1e-12, abs=1e-15)
             assert gx == pytest.approx(grad[k, 0], rel=1e-10, abs=1e-12)
             assert gy == pytest.approx(grad[k, 1], rel=1e-10, abs=1e-12)

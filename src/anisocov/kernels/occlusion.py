@@ -1,8 +1,9 @@
 """Compiled (numba) twin of `model.occlusion`: the occluded footprint sampler.
 
-`sample_one_occluded` is `kernels.coverage.sample_one` with occlusion: the same cells and S,
-times the visibility kernel of `occlusion.visibility` (docs/occlusion.md), computed here per
-cell; the compiled twin of `coverage.sample_footprint(..., occlusion)`. `sample_one` itself is
+`sample_one_occluded` is `kernels.coverage.sample_one` with occlusion: the seen cells (hard
+visibility) with their S, and the gradient of S times the smoothed kernel of
+`occlusion.visibility` (the law's model, docs/occlusion.md), computed here per cell; the
+compiled twin of `coverage.sample_footprint(..., occlusion)`. `sample_one` itself is
 untouched, so runs without occluders take exactly the path (and the numbers) they always had.
 Importing this module requires numba.
 """
@@ -195,9 +196,10 @@ def _cell_visibility(
     ssel: np.ndarray,
     vsel: np.ndarray,
     w: float,
-) -> tuple[float, float, float]:
-    """(vis, dvis/dx_i, dvis/dy_i) of the cell centre (xc, yc) at offset (ex, ey) from
-    q = (px, py)."""
+) -> tuple[bool, float, float, float]:
+    """(seen, vis_w, dvis_w/dx_i, dvis_w/dy_i) of the cell centre (xc, yc) at offset (ex, ey)
+    from q = (px, py): the hard indicator (`occlusion.hidden`'s negation) and the smoothed
+    kernel with its gradient (`occlusion.visibility`; 0 where not seen)."""
     ee = ex * ex + ey * ey
     for j in range(csel.shape[0]):
         # the segment meets the disc: q is in it, or the line passes within rho of the centre,
@@ -206,7 +208,7 @@ def _cell_visibility(
         dy = csel[j, 1] - py
         rho2 = csel[j, 2] * csel[j, 2]
         if dx * dx + dy * dy <= rho2:
-            return 0.0, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0
         dot = dx * ex + dy * ey
         if dot <= 0.0:
             continue
@@ -214,11 +216,11 @@ def _cell_visibility(
         if cr * cr > rho2 * ee:
             continue
         if dot <= ee:
-            return 0.0, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0
         fx = ex - dx
         fy = ey - dy
         if fx * fx + fy * fy < rho2:  # p on the circle itself is seen from the front
-            return 0.0, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0
     qx1 = xc
     qy1 = yc
     for j in range(ssel.shape[0]):
@@ -232,7 +234,7 @@ def _cell_visibility(
         # blocked when agent and cell lie strictly on opposite sides of the edge's line: a
         # cell whose centre lies on an obstacle's face (a grid-aligned rack) stays visible
         if d1 * d2 < 0.0 and d3 * d4 <= 0.0:
-            return 0.0, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0
     prod = 1.0
     relx = 0.0
     rely = 0.0
@@ -258,7 +260,7 @@ def _cell_visibility(
         if f > 0.0:
             relx += dfx / f
             rely += dfy / f
-    return prod, relx * prod, rely * prod
+    return True, prod, relx * prod, rely * prod
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -281,10 +283,11 @@ def sample_one_occluded(
     out_s: np.ndarray,
     out_g: np.ndarray,
 ) -> int:
-    """`sample_one` with occlusion: S^vis = S vis and its gradient vis dS/dq + S dvis/dq on
-    the cells of D n SF_i whose sight segment misses every occluder (vis > 0); the compiled
-    twin of `coverage.sample_footprint(..., occlusion)`. circles (K, 3), segs (E, 4), verts
-    (V, 2), nbrs (V, 4): `occlusion.Occluders`; softness: w [m] (0: hard visibility)."""
+    """`sample_one` with occlusion: on the cells of D n SF_i whose sight segment misses every
+    occluder (hard visibility), S itself (the deposit) and the law's gradient of S vis_w,
+    vis_w dS/dq + S dvis_w/dq; the compiled twin of `coverage.sample_footprint(...,
+    occlusion)`. circles (K, 3), segs (E, 4), verts (V, 2), nbrs (V, 4): `occlusion.
+    Occluders`; softness: w [m] of the law's kernel (0: the hard gradient)."""
     px, py, th = pose[0], pose[1], pose[2]
     csel, ssel, vsel = _select_occluders(
         px, py, _sector_box(px, py, th, radius, alpha), radius, softness, circles, segs,
@@ -315,14 +318,16 @@ def sample_one_occluded(
             phi = fast_atan((c * dy - s_ * dx) / bx)
             if abs(phi) >= alpha:
                 continue
-            vis, vgx, vgy = _cell_visibility(px, py, xc, yc, dx, dy, csel, ssel, vsel, softness)
-            if vis <= 0.0:
+            seen, vis, vgx, vgy = _cell_visibility(
+                px, py, xc, yc, dx, dy, csel, ssel, vsel, softness
+            )
+            if not seen:
                 continue
             sv, gx, gy, ang = sector_terms(dx, dy, d2, phi, r2, alpha)
             if k >= out_idx.shape[0]:
                 return -1
             out_idx[k] = base + col
-            out_s[k] = sv * vis
+            out_s[k] = sv  # the hard truth: a seen cell receives its S
             out_g[0, k] = gx * vis + sv * vgx
             out_g[1, k] = gy * vis + sv * vgy
             out_g[2, k] = -ang * vis

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .geometry import FloatArray
-from .occlusion import Occlusion, sector_box, visibility
+from .occlusion import Occlusion, hidden, sector_box, smoothed_visibility
 from .sensing import Footprint, sector_terms
 from .sensing_disc import DiscFootprint, disc_terms
 
@@ -162,6 +162,7 @@ def sample_footprint(
     pose: ArrayLike,
     fp: Footprint | DiscFootprint,
     occlusion: Occlusion | None = None,
+    smoothed: bool = False,
 ) -> FootprintSample:
     """Evaluate S_i and dS_i/dq_i on the cells of D_i = D n SF_i (Eq. (3), Sec. III).
 
@@ -177,10 +178,13 @@ def sample_footprint(
     whose centre lies in the open disc |p - p_i| < r, with S and dS/dq_i of `disc_terms`
     (dS/dtheta_i = 0); the disc has no apex, so no cell is left out.
 
-    occlusion: S_i^vis = S_i vis_i instead of S_i (`occlusion.visibility`, docs/occlusion.md):
-    the cells whose sight segment meets an occluder (vis = 0) are dropped, and the gradient is
-    vis dS/dq + S dvis/dq (vis does not depend on the heading). None: no occlusion (the path
-    is then exactly the unoccluded one).
+    occlusion: only the cells the camera sees (the sight segment from p_i to the cell centre
+    misses every occluder, `occlusion.hidden`) are kept, each with its unoccluded S_i: the
+    hard truth the world deposits. The gradient is the law's model, that of S_i vis_w with the
+    smoothed kernel (`occlusion.visibility`, docs/occlusion.md): vis_w dS/dq + S dvis_w/dq
+    (vis_w does not depend on the heading). smoothed: s = S_i vis_w instead (the smoothed
+    objective whose gradient `grad` is; for tests and the law's own estimates). None: no
+    occlusion (the path is then exactly the unoccluded one).
     """
     q = np.asarray(pose, dtype=float)
     if isinstance(fp, DiscFootprint):
@@ -191,7 +195,7 @@ def sample_footprint(
         smp = _domain_sample(grid, rr[inside], cc[inside], s, grad)
     if occlusion is None:
         return smp
-    return _occlude(grid, q, fp, smp, occlusion)
+    return _occlude(grid, q, fp, smp, occlusion, smoothed)
 
 
 def _occlude(
@@ -200,20 +204,22 @@ def _occlude(
     fp: Footprint | DiscFootprint,
     smp: FootprintSample,
     occlusion: Occlusion,
+    smoothed: bool,
 ) -> FootprintSample:
-    """The sample times vis (cells with vis = 0 dropped), gradient by the product rule."""
+    """The seen cells of the sample (hard visibility) with their S (or S vis_w when
+    `smoothed`), the gradient of S vis_w by the product rule."""
     alpha = fp.half_angle if isinstance(fp, Footprint) else math.pi
     box = sector_box(q, fp.radius, alpha)
     px = grid.x0 + (smp.cols + 0.5) * grid.cell
     py = grid.y0 + (smp.rows + 0.5) * grid.cell
-    vis, dvis = visibility(q, px, py, occlusion, box, fp.radius)
-    keep = vis > 0.0
-    s = smp.s[keep]
-    v = vis[keep]
-    grad = smp.grad[keep] * v[:, None]
-    grad[:, :2] += s[:, None] * dvis[keep]
-    rr, cc = smp.rows[keep], smp.cols[keep]
-    return FootprintSample(rr, cc, smp.flat[keep], s * v, grad)
+    seen = ~hidden(q, px, py, occlusion.occluders, box)
+    vis, dvis = smoothed_visibility(q, px, py, occlusion, box, fp.radius, seen)
+    s = smp.s[seen]
+    v = vis[seen]
+    grad = smp.grad[seen] * v[:, None]
+    grad[:, :2] += s[:, None] * dvis[seen]
+    rr, cc = smp.rows[seen], smp.cols[seen]
+    return FootprintSample(rr, cc, smp.flat[seen], s * v if smoothed else s, grad)
 
 
 def _sample_disc(grid: Grid, q: FloatArray, fp: DiscFootprint) -> FootprintSample:

@@ -1,11 +1,11 @@
 """Occlusion: a camera does not see through obstacles (issue 13; docs/occlusion.md).
 
 A cell p counts as sensed by agent i only if the sight segment from p_i to p misses every
-occluder: S_i^vis(q_i, p) = S_i(q_i, p) vis_i(p). Occluders are circles (the scenario's
+occluder: S_i^vis(q_i, p) = S_i(q_i, p) hard_i(p), hard = 1 if seen, else 0. Occluders are circles (the scenario's
 obstacles) and closed polygon rings (polygon obstacles, the boundary rings of a non-convex
 domain), flattened by `Occluders.build` into the arrays the compiled kernel takes.
 
-The visibility kernel, with a softness w > 0 [m]:
+The law's smooth model of it, the visibility kernel with a softness w > 0 [m]:
 
     vis(q, p) = hard(q, p) * prod_v f_v(q, p),     f_v = A_v + B_v (1 - A_v),
     A_v = S(l_v / w),   B_v = S((r_v - t_v) / w),  S(x) = 3x^2 - 2x^3 on [0, 1], clamped,
@@ -30,8 +30,18 @@ c = e x u_v (l = |c|), grad psi_v and grad r_v the derivatives of the bearing an
     circle (centre c0, radius rho, d = |c0 - q|, u0 = (c0 - q)/d, r_v = sqrt(d^2 - rho^2)):
              grad psi_pm = -perp(u0) / d  pm  rho / (d r_v) u0,   grad r_v = -(d / r_v) u0.
 
-`visibility` is the vectorised NumPy reference; `kernels.sample_one_occluded` its compiled
-twin. Both first keep only the occluders that can reach the sector (`sector_box`).
+What is seen, and what is modelled. The camera sees a cell or it does not: the deposit into
+Q (Eq. (4)), hence the covered fraction and every recorded error, uses the hard indicator
+hard(q, p) (`hidden`), so a seen cell receives exactly S(q, p) and a hidden one nothing. The
+smooth kernel vis_w is the control law's model of it: the integrals a_i1, a_i2 of (18) are the
+gradient of the smoothed rate sum_k h'(C* - Q_k) S vis_w (a_i0 and the rate -e~ itself use the
+hard S). The hard rate's gradient would miss the moving shadow edge's boundary term; the model
+trades it for a bias confined to a band of width w on the lit side of each shadow edge
+(docs/occlusion.md measures it).
+
+`visibility` (vis_w) and `hidden` (hard) are the vectorised NumPy reference;
+`kernels.sample_one_occluded` their compiled twin. Both first keep only the occluders that
+can reach the sector (`sector_box`).
 """
 
 from __future__ import annotations
@@ -246,14 +256,31 @@ def visibility(
     box: tuple[float, float, float, float],
     reach: float,
 ) -> tuple[FloatArray, FloatArray]:
-    """vis (M,) and dvis/d(x_i, y_i) (M, 2) at points (px, py) inside `box` (the footprint's
-    bounding box, `sector_box`) for an agent at q = (x, y, ...). reach: the footprint's radius.
-    """
+    """The smoothed visibility vis_w (M,) and dvis_w/d(x_i, y_i) (M, 2) at points (px, py)
+    inside `box` (the footprint's bounding box, `sector_box`) for an agent at q = (x, y, ...):
+    the law's model of what is seen, not what is deposited (the hard indicator, `hidden`).
+    reach: the footprint's radius."""
     qa = np.asarray(q, dtype=float)
     px = np.asarray(px, dtype=float)
     py = np.asarray(py, dtype=float)
+    seen = ~hidden(qa, px, py, occlusion.occluders, box)
+    return smoothed_visibility(qa, px, py, occlusion, box, reach, seen)
+
+
+def smoothed_visibility(
+    q: FloatArray,
+    px: FloatArray,
+    py: FloatArray,
+    occlusion: Occlusion,
+    box: tuple[float, float, float, float],
+    reach: float,
+    seen: np.ndarray,
+) -> tuple[FloatArray, FloatArray]:
+    """`visibility` given the hard indicator `seen` (M,) bool (not `hidden`): vis_w (M,) and
+    its gradient (M, 2), 0 where not seen."""
+    qa = np.asarray(q, dtype=float)
     occ, w = occlusion.occluders, occlusion.softness
-    vis = np.where(hidden(qa, px, py, occ, box), 0.0, 1.0)
+    vis = np.where(seen, 1.0, 0.0)
     grad = np.zeros((px.size, 2))
     if w <= 0.0:
         return vis, grad
@@ -292,4 +319,7 @@ def visibility(
     return vis, grad
 
 
-__all__ = ["Occluders", "Occlusion", "hidden", "sector_box", "sees", "silhouettes", "visibility"]
+__all__ = [
+    "Occluders", "Occlusion", "hidden", "sector_box", "sees", "silhouettes",
+    "smoothed_visibility", "visibility",
+]  # fmt: skip
