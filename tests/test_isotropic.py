@@ -32,6 +32,7 @@ from anisocov.sim.engine import NumpyEngine, make_engine, numba_available
 from anisocov.world.setup import build_setup
 
 PAPER_FP = Footprint(6.0, math.pi / 6)
+KERNELS = ["numpy", "numba"] if numba_available() else ["numpy"]
 
 
 def _poly(m: float, r: float, d2: float) -> float:
@@ -224,13 +225,15 @@ def test_disc_sample_holds_exactly_the_cells_of_d_inside_the_disc() -> None:
 # ------------------------------------------------------------ engine: the deposit, closed form
 
 
-def test_stationary_agent_deposits_t_times_s() -> None:
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_stationary_agent_deposits_t_times_s(kernel: str) -> None:
     """A stationary disc for time T deposits Q(p) = T M/r^4 (r^2 - d^2)^2 at the cell centres
-    (Eq. (4) with the Hussein-Stipanovic sensor), through make_engine + sample + deposit."""
+    (Eq. (4) with the Hussein-Stipanovic sensor), through make_engine + sample + deposit, on
+    both engines."""
     grid = Grid.rectangle(12.0, 10.0, 0.1, obstacles=[[9.0, 5.0, 1.0]])
     fp = DiscFootprint(3.0, 0.2)
-    eng = make_engine("auto", grid, fp, 1, 1.0, own=True)
-    assert isinstance(eng, NumpyEngine)
+    eng = make_engine(kernel, grid, fp, 1, 1.0, own=True)
+    assert eng.name == kernel
     pose = np.array([[6.04, 4.93, 0.3]])
     eng.sample(pose)
     dt, steps = 0.05, 100
@@ -245,15 +248,84 @@ def test_stationary_agent_deposits_t_times_s() -> None:
     np.testing.assert_allclose(eng.q_own[0].reshape(grid.ny, grid.nx), want, rtol=1e-12)
 
 
-def test_make_engine_refuses_numba_for_a_disc() -> None:
+def test_make_engine_compiles_the_disc_when_numba_is_installed() -> None:
     grid = Grid.rectangle(5.0, 5.0, 0.1)
-    with pytest.raises(ValueError, match=r"disc footprint.*'auto' or 'numpy'"):
-        make_engine("numba", grid, DiscFootprint(1.0, 1.0), 2, 1.0, own=False)
     assert isinstance(
         make_engine("numpy", grid, DiscFootprint(1.0, 1.0), 2, 1.0, False), NumpyEngine
     )
-    if numba_available():  # the sector keeps the compiled engine
+    if numba_available():
+        assert make_engine("auto", grid, DiscFootprint(1.0, 1.0), 2, 1.0, False).name == "numba"
         assert make_engine("auto", grid, PAPER_FP, 2, 1.0, own=False).name == "numba"
+
+
+OCC_CIRCLES = np.array([[7.0, 7.0, 1.2], [3.0, 11.0, 0.8]])
+OCC_RING = np.array([[10.0, 2.0], [12.5, 2.4], [12.0, 4.5], [10.4, 4.0]])
+
+
+@pytest.mark.parametrize("w", [None, 0.0, 0.2])
+@pytest.mark.parametrize("n", [3, 70])  # 70 >= PARALLEL_MIN_AGENTS: the parallel kernels
+def test_compiled_disc_samples_equal_the_numpy_reference(w: float | None, n: int) -> None:
+    """The numba disc sampler (`kernels.sensing_disc`, occluded: `kernels.occlusion`) against
+    `coverage.sample_footprint` with the disc: the same cells in the same order, S bit for
+    bit (the same operations), the gradient bit for bit unoccluded and to 1e-10 occluded (the
+    smoothed kernel's products are ordered differently); the coverage rate too."""
+    if not numba_available():  # pragma: no cover
+        pytest.skip("numba not installed")
+    from anisocov.model.occlusion import Occluders, Occlusion
+    from anisocov.sim.engine import NumbaEngine
+
+    rng = np.random.default_rng(3)
+    grid = Grid.rectangle(15.0, 15.0, 0.1, OCC_CIRCLES)
+    occ = None if w is None else Occlusion(Occluders.build(OCC_CIRCLES, [OCC_RING]), w)
+    fp = DiscFootprint(2.45, 0.4)
+    poses = np.column_stack([rng.uniform(-1, 16, n), rng.uniform(-1, 16, n),
+                             rng.uniform(-4, 4, n)])  # fmt: skip
+    ref = NumpyEngine(grid, fp, n, 1.0, False, occlusion=occ)
+    fast = NumbaEngine(grid, fp, n, 1.0, False, occlusion=occ)
+    ref.sample(poses)
+    fast.sample(poses)
+    for i in range(n):
+        a, b = ref.samples[i], fast.sample_of(i)
+        assert np.array_equal(a.flat, b.flat), poses[i]
+        np.testing.assert_array_equal(b.s, a.s)
+        if w is None or w == 0.0:
+            np.testing.assert_array_equal(b.grad, a.grad)
+        else:
+            np.testing.assert_allclose(b.grad, a.grad, rtol=1e-10, atol=1e-13)
+    q = 0.8 * rng.random(grid.ny * grid.nx)
+    ref.q_total[:] = q
+    fast.q_total[:] = q
+    for pose in poses[:5]:
+        assert fast.coverage_rate(pose) == ref.coverage_rate(pose)
+
+
+def test_occluded_disc_deposits_nothing_behind_a_circle_and_s_where_seen() -> None:
+    """Hard visibility for the disc (closed-form reasons): a cell straight behind a circle
+    from the agent gets 0, one beside the shadow gets exactly M/r^4 (r^2 - d^2)^2, on both
+    engines, with the law's default softness 0.2 m."""
+    from anisocov.model.occlusion import Occluders, Occlusion
+
+    circle = [6.05, 5.05, 0.5]
+    grid = Grid.rectangle(12.0, 10.0, 0.1, obstacles=[circle])
+    fp = DiscFootprint(3.0, 0.2)
+    occ = Occlusion(Occluders.build([circle]), 0.2)
+    for kernel in KERNELS:
+        eng = make_engine(kernel, grid, fp, 1, 1.0, own=False, occlusion=occ)
+        eng.sample(np.array([[4.05, 5.05, 1.0]]))
+        eng.deposit(1.0)
+        q = eng.q_total.reshape(grid.ny, grid.nx)
+        for x in (6.85, 7.05):  # behind the circle on the agent's row, d < r
+            assert q[50, int(x / 0.1)] == 0.0
+        # above the shadow (half-angle asin(0.5 / 2) = 14.5 deg): bearing 25 deg, 2 m out
+        col, row = int((4.05 + 2 * math.cos(0.436)) / 0.1), int((5.05 + 2 * math.sin(0.436)) / 0.1)
+        d2 = ((col + 0.5) * 0.1 - 4.05) ** 2 + ((row + 0.5) * 0.1 - 5.05) ** 2
+        assert q[row, col] == pytest.approx(0.2 / 81.0 * (9.0 - d2) ** 2, rel=1e-12)
+        assert q[row, col] > 0.0
+        # behind the shadow nothing, in it nothing: the deposit misses the hard shadow only
+        c = grid.centres()
+        d2all = (c[..., 0] - 4.05) ** 2 + (c[..., 1] - 5.05) ** 2
+        lit = (q > 0).sum()
+        assert lit < ((d2all < 9.0) & grid.in_domain).sum()
 
 
 # --------------------------------------------------------------------- the policy's gradient

@@ -17,6 +17,7 @@ import numpy as np
 
 from .coverage import row_columns, sector_frame, sector_terms
 from .fastmath import fast_atan, serial_and_parallel
+from .sensing_disc import disc_terms, disc_window
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -371,4 +372,99 @@ def _sample_all_occluded(
 sample_all_occluded, sample_all_occluded_parallel = serial_and_parallel(_sample_all_occluded)
 
 
-__all__ = ["sample_all_occluded", "sample_all_occluded_parallel", "sample_one_occluded"]
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def sample_one_disc_occluded(
+    pose: np.ndarray,
+    radius: float,
+    peak: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    circles: np.ndarray,
+    segs: np.ndarray,
+    verts: np.ndarray,
+    nbrs: np.ndarray,
+    softness: float,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+) -> int:
+    """`sensing_disc.sample_one_disc` with occlusion, the disc's twin of
+    `sample_one_occluded`: on the seen cells (hard visibility) S itself, and the law's
+    gradient of S vis_w (`coverage.sample_footprint(grid, pose, disc, occlusion)`)."""
+    px, py = pose[0], pose[1]
+    box = (px - radius, py - radius, px + radius, py + radius)  # `occlusion.sector_box`
+    csel, ssel, vsel = _select_occluders(px, py, box, radius, softness, circles, segs, verts, nbrs)
+    r0, r1, c0, c1 = disc_window(px, py, radius, x0, y0, cell, nx, ny)
+    r2 = radius * radius
+    k = peak / (r2 * r2)
+    n = 0
+    for row in range(r0, r1):
+        yc = y0 + (row + 0.5) * cell
+        dy = yc - py
+        base = row * nx
+        for col in range(c0, c1):
+            xc = x0 + (col + 0.5) * cell
+            dx = xc - px
+            w, s, gx, gy = disc_terms(dx, dy, r2, k)
+            if not w > 0.0 or not in_domain[base + col]:
+                continue
+            seen, vis, vgx, vgy = _cell_visibility(
+                px, py, xc, yc, dx, dy, csel, ssel, vsel, softness
+            )
+            if not seen:
+                continue
+            if n >= out_idx.shape[0]:
+                return -1
+            out_idx[n] = base + col
+            out_s[n] = s  # the hard truth: a seen cell receives its S
+            out_g[0, n] = gx * vis + s * vgx
+            out_g[1, n] = gy * vis + s * vgy
+            out_g[2, n] = 0.0
+            n += 1
+    return n
+
+
+def _sample_all_disc_occluded(
+    poses: np.ndarray,
+    agents: np.ndarray,
+    radius: float,
+    peak: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    circles: np.ndarray,
+    segs: np.ndarray,
+    verts: np.ndarray,
+    nbrs: np.ndarray,
+    softness: float,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+) -> None:
+    """`sample_one_disc_occluded` for each listed agent; compiled as
+    `sample_all_disc_occluded` (serial) and `sample_all_disc_occluded_parallel`."""
+    for t in nb.prange(agents.shape[0]):
+        i = agents[t]
+        counts[i] = sample_one_disc_occluded(
+            poses[i], radius, peak, x0, y0, cell, nx, ny, in_domain, circles, segs, verts,
+            nbrs, softness, idx[i], s[i], g[i],
+        )  # fmt: skip
+
+
+sample_all_disc_occluded, sample_all_disc_occluded_parallel = serial_and_parallel(
+    _sample_all_disc_occluded
+)
+
+
+__all__ = [
+    "sample_all_disc_occluded", "sample_all_disc_occluded_parallel", "sample_all_occluded",
+    "sample_all_occluded_parallel", "sample_one_disc_occluded", "sample_one_occluded",
+]  # fmt: skip

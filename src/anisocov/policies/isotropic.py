@@ -18,7 +18,11 @@ Law. Single-integrator gradient ascent of the coverage rate (Hussein-Stipanovic'
 
 with h of Sec. II and Q_i the level agent i is given (`obs.memory.level(i)`). Because
 dS/dtheta = 0 for the disc, the engine's a_i1 of (18) is only the heading projection of this
-vector; the policy computes both components itself on the disc's bounding window.
+vector; the policy computes both components itself from the disc's sample at its pose
+(compiled, `kernels.sensing_disc`, unless `simulation.kernel = "numpy"`). With occlusion the
+disc sees what its camera sees: the rate counts only the cells whose sight segment misses
+every occluder (hard visibility, the deposit's truth), and the gradient is that of the law's
+smoothed model S vis_w (docs/occlusion.md), as for the sector.
 Unicycle mapping (our agents are unicycles (1)): u = v_i . [cos theta_i, sin theta_i],
 omega = k_omega wrap(atan2(v_i) - theta_i), each saturated by `policy.max_speed` /
 `policy.max_turn_rate` when set (the loop saturates again; the values agree).
@@ -47,8 +51,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import kernels
 from ..config.policy_options import IsotropicOptions
-from ..model.coverage import h_prime
+from ..model.coverage import h_prime, sample_footprint
 from ..model.geometry import FloatArray
 from ..model.sensing_disc import DiscFootprint
 from ..world.priority import peak_target
@@ -125,6 +130,13 @@ class IsotropicPolicy(Policy):
         self.target_ok = ok
         self.stand_x, self.stand_y = sx.ravel(), sy.ravel()
         self.full_rate = float(h_prime(peak_target(su))) * disc.mass  # rate of an uncovered disc
+        self.occlusion = su.occlusion
+        self.compiled = kernels.available() and scn.simulation.kernel != "numpy"
+        if self.compiled:  # the disc's compiled sampler and its buffers
+            cap = math.ceil(math.pi * disc.radius**2 / g.cell_area + 6 * math.pi * disc.radius
+                            / g.cell + 16)  # fmt: skip
+            self._buf = (np.zeros(cap, dtype=np.int32), np.zeros(cap), np.zeros((3, cap)))
+            self._dom = np.ascontiguousarray(g.in_domain.ravel())
         self.pursuit: dict[int, _Pursuit] = {}
         self.idle_until = np.full(ctx.n, -np.inf)  # no uncovered target found: look again then
         self.done = np.zeros(ctx.n, dtype=bool)  # Q_i >= C* on all of D: the agent stops
@@ -138,29 +150,40 @@ class IsotropicPolicy(Policy):
         """(int_D h'(C* - Q) S dp, (2,) int_D h'(C* - Q) dS/dp_i dp) for one agent.
 
         level: (ny, nx) the agent's coverage level; pose: (3,) (the heading is not used).
-        Midpoint sums over the cells of D inside the disc, the same cells and values as
-        `coverage.sample_footprint` with the disc (tests/test_isotropic.py), on the disc's
-        bounding window: dS/dp_i = 4 M / r^4 (r^2 - d^2) (p - p_i).
+        Midpoint sums over the cells of D inside the disc (and seen, with occlusion), the
+        cells and values of `coverage.sample_footprint` with the disc (tests/test_isotropic.py):
+        dS/dp_i = 4 M / r^4 (r^2 - d^2) (p - p_i), times vis_w plus S dvis_w/dp_i occluded.
         """
-        g, disc = self.grid, self.disc
-        rs, cs = g.disc_window(pose, disc)
-        dx = self.xs[cs] - pose[0]
-        dy = self.ys[rs] - pose[1]
-        r2 = disc.radius * disc.radius
-        w = (r2 - dy * dy)[:, None] - (dx * dx)[None, :]
-        np.maximum(w, 0.0, out=w)  # r^2 - d^2 inside the disc, 0 outside
-        dom = g.in_domain[rs, cs]
-        if not dom.all():
-            w *= dom
-        c = self.c_star[rs, cs] if isinstance(self.c_star, np.ndarray) else self.c_star
-        e = c - level[rs, cs]
-        np.maximum(e, 0.0, out=e)
-        e *= e  # h'(C* - Q) / 3
-        hw = e * w
-        k = 3.0 * disc.peak / (r2 * r2) * g.cell_area  # h' = 3 max(0, .)^2
-        rate = k * float(np.vdot(hw, w))
-        grad = np.array([hw.sum(axis=0) @ dx, hw.sum(axis=1) @ dy]) * (4.0 * k)
-        return rate, grad
+        flat, s, gx, gy = self._sample(pose)
+        c = self.c_star.ravel()[flat] if isinstance(self.c_star, np.ndarray) else self.c_star
+        hp = h_prime(c - level.ravel()[flat])
+        ca = self.grid.cell_area
+        rate = float(np.dot(hp, s)) * ca
+        return rate, np.array([float(np.dot(hp, gx)), float(np.dot(hp, gy))]) * ca
+
+    def _sample(self, pose: FloatArray) -> tuple[np.ndarray, FloatArray, FloatArray, FloatArray]:
+        """(flat cells (K,), S (K,), dS/dx_i (K,), dS/dy_i (K,)) of the disc at the pose,
+        occluded when occlusion is on: the compiled twin, or the NumPy reference."""
+        if not self.compiled:
+            smp = sample_footprint(self.grid, pose, self.disc, self.occlusion)
+            return smp.flat, smp.s, smp.grad[:, 0], smp.grad[:, 1]
+        from ..kernels import occlusion, sensing_disc
+
+        g, d = self.grid, self.disc
+        idx, s, grad = self._buf
+        head = (np.ascontiguousarray(pose, dtype=np.float64), d.radius, d.peak, g.x0, g.y0,
+                g.cell, g.nx, g.ny, self._dom)  # fmt: skip
+        if self.occlusion is None:
+            k = sensing_disc.sample_one_disc(*head, idx, s, grad)
+        else:
+            oc = self.occlusion.occluders
+            k = occlusion.sample_one_disc_occluded(
+                *head, oc.circles, oc.segs, oc.verts, oc.nbrs, self.occlusion.softness, idx, s,
+                grad,
+            )  # fmt: skip
+        if k < 0:
+            raise RuntimeError(f"disc buffer of {idx.size} cells too small (policy bug)")
+        return idx[:k], s[:k], grad[0, :k], grad[1, :k]
 
     def unicycle(self, v: FloatArray, theta: float) -> tuple[float, float]:
         """(u, omega) for a desired planar velocity v (2,): u = v . [cos, sin] theta,

@@ -52,22 +52,15 @@ def make_engine(
     """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy.
     c_star_map: (ny, nx) or (ny*nx,) per-cell C*(p) (`priority.target_map`), None: constant.
 
-    The compiled kernels sample the sector footprint only: for a `DiscFootprint` (the
-    isotropic baseline's sensor) "auto" takes the NumPy engine and "numba" is refused.
+    A `DiscFootprint` (the isotropic baseline's sensor) is sampled by the compiled disc
+    kernels (`kernels.sensing_disc`) too; a mixed team's `footprints` are sectors only.
     occlusion: the occluders and softness (`Setup.occlusion`); None, or one without any
     occluder, gives the unoccluded engine (the same code path and numbers as before).
     """
     if occlusion is not None and occlusion.occluders.empty:
         occlusion = None
     if isinstance(fp, DiscFootprint):
-        if kernel == "numba":
-            raise ValueError(
-                "simulation.kernel = 'numba' compiles the sector footprint only; this policy "
-                "deposits coverage with a disc footprint (DiscFootprint), which runs on the "
-                "NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
-            )
-        # NumpyEngine hands fp to coverage.sample_footprint only, which takes both footprints
-        return NumpyEngine(grid, fp, n, c_star, own, c_star_map=c_star_map, occlusion=occlusion)
+        footprints = None  # every agent deposits with the one disc (a mixed team's are sectors)
     if kernel == "numba" or (kernel == "auto" and numba_available()):
         if not numba_available():
             raise ImportError("simulation.kernel = 'numba' needs numba (pip install numba)")

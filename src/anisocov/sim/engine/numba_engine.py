@@ -13,6 +13,7 @@ from ...model.coverage import FootprintSample, Grid, rate_sum
 from ...model.geometry import FloatArray
 from ...model.occlusion import Occlusion
 from ...model.sensing import Footprint
+from ...model.sensing_disc import DiscFootprint
 from .base import Engine, Memory, SharedMemory
 
 TILE = 32  # side of an own-memory tile [cells]
@@ -28,7 +29,7 @@ class TiledOwnMemory(Memory):
 
     kind = "own"
 
-    def __init__(self, grid: Grid, fp: Footprint, n: int) -> None:
+    def __init__(self, grid: Grid, fp: Footprint | DiscFootprint, n: int) -> None:
         self.ntx = -(-grid.nx // TILE)
         self.nty = -(-grid.ny // TILE)
         self.table = np.full((n, self.ntx * self.nty), -1, dtype=np.int32)
@@ -90,7 +91,7 @@ class NumbaEngine(Engine):
     def __init__(
         self,
         grid: Grid,
-        fp: Footprint,
+        fp: Footprint | DiscFootprint,
         n: int,
         c_star: float,
         own: bool,
@@ -99,18 +100,24 @@ class NumbaEngine(Engine):
         occlusion: Occlusion | None = None,
     ) -> None:
         super().__init__(grid, fp, n, c_star, footprints, c_star_map, occlusion)
-        self.sector = fp  # the compiled kernels sample the sector only (make_engine)
+        # the isotropic baseline's disc (`kernels.sensing_disc`), or the sector
+        self.disc = fp if isinstance(fp, DiscFootprint) else None
+        self.sector: Footprint | None = fp if isinstance(fp, Footprint) else None
         # a mixed team: each agent's R_i, alpha_i (None: every agent has `fp`)
         self._radii: FloatArray | None = None
         self._alphas: FloatArray | None = None
-        sizing = fp
+        sizing: Footprint | DiscFootprint = fp
         if footprints is not None:
             self._radii = np.array([f.radius for f in footprints])
             self._alphas = np.array([f.half_angle for f in footprints])
             sizing = max(set(footprints), key=lambda f: sector_capacity(grid, f))
         self.memory = TiledOwnMemory(grid, sizing, n) if own else SharedMemory()
         self._attach_kernels()
-        cap = sector_capacity(grid, sizing)  # buffers sized by the largest footprint
+        cap = (  # buffers sized by the largest footprint
+            disc_capacity(grid, sizing)
+            if isinstance(sizing, DiscFootprint)
+            else sector_capacity(grid, sizing)
+        )
         self.cap = cap
         self.idx = np.zeros((n, cap), dtype=np.int32)  # flat cell index: MAX_CELLS < 2**31
         self.s = np.zeros((n, cap))
@@ -180,7 +187,7 @@ class NumbaEngine(Engine):
         if self._pending is not None:
             self._flush()
         state = self.__dict__.copy()
-        for name in ("_k", "_cov", "_occ"):  # modules: re-imported on unpickling
+        for name in ("_k", "_cov", "_occ", "_dsk"):  # modules: re-imported on unpickling
             del state[name]
         return state
 
@@ -194,17 +201,21 @@ class NumbaEngine(Engine):
     def _attach_kernels(self) -> None:
         """The compiled kernels (numba, imported here): `_k` the passes over Q
         (`kernels.engine`), `_cov` sampling and the integrals (`kernels.coverage`), `_occ` the
-        occluded sampler (`kernels.occlusion`)."""
-        from ...kernels import coverage, occlusion
+        occluded samplers (`kernels.occlusion`), `_dsk` the disc's (`kernels.sensing_disc`)."""
+        from ...kernels import coverage, occlusion, sensing_disc
         from ...kernels import engine as passes
 
-        self._k, self._cov, self._occ = passes, coverage, occlusion
+        self._k, self._cov, self._occ, self._dsk = passes, coverage, occlusion, sensing_disc
 
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         if self._pending is not None:  # the pending close deposits the samples it was given
             self._flush()
         who = self._all if agents is None else np.asarray(agents, dtype=np.int64)
+        if self.disc is not None:
+            self._sample_disc(poses, who, self.disc)
+            return
         g, fp = self.grid, self.sector
+        assert fp is not None
         if self.occlusion is not None:
             self._sample_occluded(poses, who)
             return
@@ -233,6 +244,7 @@ class NumbaEngine(Engine):
         its own R_i, alpha_i (the same for all but in a mixed team)."""
         assert self.occlusion is not None
         g, fp, oc = self.grid, self.sector, self.occlusion.occluders
+        assert fp is not None
         radii = self._radii if self._radii is not None else np.full(self.n, fp.radius)
         alphas = self._alphas if self._alphas is not None else np.full(self.n, fp.half_angle)
         fn = (
@@ -245,6 +257,27 @@ class NumbaEngine(Engine):
             g.x0, g.y0, g.cell, g.nx, g.ny, self._dom, oc.circles, oc.segs, oc.verts, oc.nbrs,
             self.occlusion.softness, self.idx, self.s, self.g, self.counts,
         )  # fmt: skip
+        if self.counts.min() < 0:
+            raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
+
+    def _sample_disc(self, poses: FloatArray, who: np.ndarray, disc: DiscFootprint) -> None:
+        """`sample` for the isotropic baseline's disc (`kernels.sample_all_disc`, occluded:
+        `kernels.sample_all_disc_occluded`)."""
+        g, par = self.grid, who.size >= PARALLEL_MIN_AGENTS
+        head = (np.ascontiguousarray(poses, dtype=np.float64), who, disc.radius, disc.peak,
+                g.x0, g.y0, g.cell, g.nx, g.ny, self._dom)  # fmt: skip
+        out = (self.idx, self.s, self.g, self.counts)
+        if self.occlusion is None:
+            fn = self._dsk.sample_all_disc_parallel if par else self._dsk.sample_all_disc
+            fn(*head, *out)
+        else:
+            oc = self.occlusion.occluders
+            fn = (
+                self._occ.sample_all_disc_occluded_parallel
+                if par
+                else self._occ.sample_all_disc_occluded
+            )
+            fn(*head, oc.circles, oc.segs, oc.verts, oc.nbrs, self.occlusion.softness, *out)
         if self.counts.min() < 0:
             raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
 
@@ -340,7 +373,12 @@ class NumbaEngine(Engine):
         return float(total) * self.grid.cell_area, int(covered)
 
     def coverage_rate(self, pose: FloatArray) -> float:
+        if self.disc is not None:
+            k = self.sample_disc_at(pose, self._scratch_idx, self._scratch_s, self._scratch_g)
+            flat = self._scratch_idx[:k]
+            return rate_sum(self.q_total[flat], self._scratch_s[:k], self.target_at(flat))
         g, fp = self.grid, self.sector
+        assert fp is not None
         if self.occlusion is not None:
             oc = self.occlusion.occluders
             k = self._occ.sample_one_occluded(
@@ -357,12 +395,39 @@ class NumbaEngine(Engine):
         level = self.q_total[self._scratch_idx[:k]]
         return rate_sum(level, self._scratch_s[:k], self.target_at(self._scratch_idx[:k]))
 
+    def sample_disc_at(
+        self, pose: FloatArray, idx: np.ndarray, s: FloatArray, grad: FloatArray
+    ) -> int:
+        """The disc's sample at one pose into idx (cap,), s (cap,), grad (3, cap); the count."""
+        g, disc = self.grid, self.disc
+        assert disc is not None
+        head = (np.ascontiguousarray(pose, dtype=np.float64), disc.radius, disc.peak, g.x0,
+                g.y0, g.cell, g.nx, g.ny, self._dom)  # fmt: skip
+        if self.occlusion is None:
+            k = int(self._dsk.sample_one_disc(*head, idx, s, grad))
+        else:
+            oc = self.occlusion.occluders
+            k = int(self._occ.sample_one_disc_occluded(
+                *head, oc.circles, oc.segs, oc.verts, oc.nbrs, self.occlusion.softness, idx, s,
+                grad,
+            ))  # fmt: skip
+        if k < 0:
+            raise RuntimeError(f"footprint buffer of {self.cap} cells too small (engine bug)")
+        return k
+
     def sample_of(self, i: int) -> FootprintSample:
         """Agent i's current sample as a `FootprintSample` (for tests and inspection)."""
         k = int(self.counts[i])
         flat = self.idx[i, :k].astype(np.intp)
         rows, cols = np.divmod(flat, self.grid.nx)
         return FootprintSample(rows, cols, flat, self.s[i, :k].copy(), self.g[i, :, :k].T.copy())
+
+
+def disc_capacity(grid: Grid, fp: DiscFootprint) -> int:
+    """Sample buffer capacity of a disc footprint on `grid`: its area plus a band one cell
+    wide around its perimeter, padded (as `sector_capacity`)."""
+    area_cells = math.pi * fp.radius**2 / grid.cell_area
+    return math.ceil(area_cells + 3 * 2 * math.pi * fp.radius / grid.cell + 16)
 
 
 def sector_capacity(grid: Grid, fp: Footprint) -> int:
@@ -375,5 +440,5 @@ def sector_capacity(grid: Grid, fp: Footprint) -> int:
 
 __all__ = [
     "DEPOSIT_BANDS", "PARALLEL_MIN_AGENTS", "RESYNC_COMPILED_MIN_CELLS", "TILE", "NumbaEngine",
-    "TiledOwnMemory", "sector_capacity",
+    "TiledOwnMemory", "disc_capacity", "sector_capacity",
 ]  # fmt: skip
