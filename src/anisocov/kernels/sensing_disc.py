@@ -82,6 +82,34 @@ def sample_one_disc(
     return n
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def rate_gradient(
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    k: int,
+    level: np.ndarray,
+    target_map: np.ndarray,
+    target: float,
+) -> tuple[float, float, float]:
+    """(sum h'(C* - Q) S, sum h'(C* - Q) dS/dx_i, sum h'(C* - Q) dS/dy_i) over the first k
+    cells of a sample (idx (cap,), s (cap,), g (3, cap)), h'(w) = 3 max(0, w)^2, Q = level
+    (ny*nx,) and C* = target_map (ny*nx,), or the constant `target` when target_map is empty:
+    the isotropic law's rate and gradient sums (`policies.isotropic`), in cell order."""
+    rate = 0.0
+    gx = 0.0
+    gy = 0.0
+    for j in range(k):
+        c = idx[j]
+        e = (target_map[c] if target_map.shape[0] > 0 else target) - level[c]
+        if e > 0.0:
+            hp = 3.0 * e * e
+            rate += hp * s[j]
+            gx += hp * g[0, j]
+            gy += hp * g[1, j]
+    return rate, gx, gy
+
+
 def _sample_all_disc(
     poses: np.ndarray,
     agents: np.ndarray,
@@ -111,6 +139,6 @@ sample_all_disc, sample_all_disc_parallel = serial_and_parallel(_sample_all_disc
 
 
 __all__ = [
-    "disc_terms", "disc_window", "sample_all_disc", "sample_all_disc_parallel",
+    "disc_terms", "disc_window", "rate_gradient", "sample_all_disc", "sample_all_disc_parallel",
     "sample_one_disc",
 ]  # fmt: skip

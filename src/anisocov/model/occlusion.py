@@ -1,9 +1,10 @@
 """Occlusion: a camera does not see through obstacles (issue 13; docs/occlusion.md).
 
 A cell p counts as sensed by agent i only if the sight segment from p_i to p misses every
-occluder: S_i^vis(q_i, p) = S_i(q_i, p) hard_i(p), hard = 1 if seen, else 0. Occluders are circles (the scenario's
-obstacles) and closed polygon rings (polygon obstacles, the boundary rings of a non-convex
-domain), flattened by `Occluders.build` into the arrays the compiled kernel takes.
+occluder: S_i^vis(q_i, p) = S_i(q_i, p) hard_i(p), hard = 1 if seen, else 0. Occluders
+are circles (the scenario's obstacles) and closed polygon rings (polygon obstacles, the
+boundary rings of a non-convex domain), flattened by `Occluders.build` into the arrays the
+compiled kernel takes.
 
 The law's smooth model of it, the visibility kernel with a softness w > 0 [m]:
 

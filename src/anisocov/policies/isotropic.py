@@ -129,6 +129,10 @@ class IsotropicPolicy(Policy):
             ok &= np.hypot(sx - cx, sy - cy) >= ko - 1e-9
         self.target_ok = ok
         self.stand_x, self.stand_y = sx.ravel(), sy.ravel()
+        self._ok_flat = np.flatnonzero(ok)
+        self._ok_x, self._ok_y = self.stand_x[self._ok_flat], self.stand_y[self._ok_flat]
+        cs = self.c_star
+        self._ok_c_star = cs.ravel()[self._ok_flat] if isinstance(cs, np.ndarray) else None
         self.full_rate = float(h_prime(peak_target(su))) * disc.mass  # rate of an uncovered disc
         self.occlusion = su.occlusion
         self.compiled = kernels.available() and scn.simulation.kernel != "numpy"
@@ -137,6 +141,12 @@ class IsotropicPolicy(Policy):
                             / g.cell + 16)  # fmt: skip
             self._buf = (np.zeros(cap, dtype=np.int32), np.zeros(cap), np.zeros((3, cap)))
             self._dom = np.ascontiguousarray(g.in_domain.ravel())
+            cm = self.c_star
+            self._target = (
+                (np.ascontiguousarray(cm, dtype=np.float64).ravel(), 0.0)
+                if isinstance(cm, np.ndarray)
+                else (np.zeros(0), float(cm))
+            )
         self.pursuit: dict[int, _Pursuit] = {}
         self.idle_until = np.full(ctx.n, -np.inf)  # no uncovered target found: look again then
         self.done = np.zeros(ctx.n, dtype=bool)  # Q_i >= C* on all of D: the agent stops
@@ -154,19 +164,26 @@ class IsotropicPolicy(Policy):
         cells and values of `coverage.sample_footprint` with the disc (tests/test_isotropic.py):
         dS/dp_i = 4 M / r^4 (r^2 - d^2) (p - p_i), times vis_w plus S dvis_w/dp_i occluded.
         """
-        flat, s, gx, gy = self._sample(pose)
+        ca = self.grid.cell_area
+        if self.compiled:
+            from ..kernels import sensing_disc
+
+            k = self._sample_compiled(pose)
+            idx, s, grad = self._buf
+            cmap, c0 = self._target
+            rate, gx, gy = sensing_disc.rate_gradient(idx, s, grad, k, level.ravel(), cmap, c0)
+            return rate * ca, np.array([gx, gy]) * ca
+        smp = sample_footprint(self.grid, pose, self.disc, self.occlusion)
+        flat = smp.flat
         c = self.c_star.ravel()[flat] if isinstance(self.c_star, np.ndarray) else self.c_star
         hp = h_prime(c - level.ravel()[flat])
-        ca = self.grid.cell_area
-        rate = float(np.dot(hp, s)) * ca
-        return rate, np.array([float(np.dot(hp, gx)), float(np.dot(hp, gy))]) * ca
+        rate = float(np.dot(hp, smp.s)) * ca
+        grad = np.array([float(np.dot(hp, smp.grad[:, 0])), float(np.dot(hp, smp.grad[:, 1]))])
+        return rate, grad * ca
 
-    def _sample(self, pose: FloatArray) -> tuple[np.ndarray, FloatArray, FloatArray, FloatArray]:
-        """(flat cells (K,), S (K,), dS/dx_i (K,), dS/dy_i (K,)) of the disc at the pose,
-        occluded when occlusion is on: the compiled twin, or the NumPy reference."""
-        if not self.compiled:
-            smp = sample_footprint(self.grid, pose, self.disc, self.occlusion)
-            return smp.flat, smp.s, smp.grad[:, 0], smp.grad[:, 1]
+    def _sample_compiled(self, pose: FloatArray) -> int:
+        """The disc's sample at the pose into `_buf` (idx, s, grad (3, cap)) by the compiled
+        twin (`kernels.sensing_disc`, occluded: `kernels.occlusion`); returns the count."""
         from ..kernels import occlusion, sensing_disc
 
         g, d = self.grid, self.disc
@@ -174,16 +191,16 @@ class IsotropicPolicy(Policy):
         head = (np.ascontiguousarray(pose, dtype=np.float64), d.radius, d.peak, g.x0, g.y0,
                 g.cell, g.nx, g.ny, self._dom)  # fmt: skip
         if self.occlusion is None:
-            k = sensing_disc.sample_one_disc(*head, idx, s, grad)
+            k = int(sensing_disc.sample_one_disc(*head, idx, s, grad))
         else:
             oc = self.occlusion.occluders
-            k = occlusion.sample_one_disc_occluded(
+            k = int(occlusion.sample_one_disc_occluded(
                 *head, oc.circles, oc.segs, oc.verts, oc.nbrs, self.occlusion.softness, idx, s,
                 grad,
-            )  # fmt: skip
+            ))  # fmt: skip
         if k < 0:
             raise RuntimeError(f"disc buffer of {idx.size} cells too small (policy bug)")
-        return idx[:k], s[:k], grad[0, :k], grad[1, :k]
+        return k
 
     def unicycle(self, v: FloatArray, theta: float) -> tuple[float, float]:
         """(u, omega) for a desired planar velocity v (2,): u = v . [cos, sin] theta,
@@ -207,8 +224,10 @@ class IsotropicPolicy(Policy):
         """The uncovered cell (Q_i < C*) of D with the nearest standpoint, or, when `leave`
         (the agent stalled), a random one (ctx.rng) with its standpoint outside the agent's
         disc; None when there is none."""
-        flat = np.flatnonzero(self.target_ok & (level < self.c_star))
-        cx, cy = self.stand_x[flat], self.stand_y[flat]
+        ok = self._ok_flat  # the cells with a usable standpoint, ascending
+        c = self._ok_c_star if self._ok_c_star is not None else self.c_star
+        sel = level.ravel()[ok] < c
+        flat, cx, cy = ok[sel], self._ok_x[sel], self._ok_y[sel]
         d2 = (cx - pose[0]) ** 2 + (cy - pose[1]) ** 2
         keep = d2 >= self.disc.radius**2 if leave else np.ones(flat.size, dtype=bool)
         for b in self.blocked.get(i, []):
