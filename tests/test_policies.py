@@ -115,11 +115,16 @@ def test_every_builtin_policy_imports_and_validates_its_defaults():
         assert isinstance(check_options(name, {}), dict)
 
 
-def test_a_disc_sensor_on_the_compiled_engine_is_refused_up_front():
-    """The compiled kernels sample the sector only: the isotropic policy's disc with
-    simulation.kernel = numba is refused when the scenario is validated, not at the first step."""
-    with pytest.raises(ScenarioError, match="DiscFootprint, which runs on the NumPy engine"):
-        load_scenario("paper", ["policy.name=isotropic", "simulation.kernel=numba"])
+def test_a_disc_sensor_runs_on_the_compiled_engine():
+    """The disc compiles since issue 26 (`kernels.sensing_disc`): the isotropic policy with
+    simulation.kernel = numba validates and deposits through the numba engine."""
+    from anisocov.kernels import available
+
+    scn = load_scenario("paper", ["policy.name=isotropic", "simulation.kernel=numba"])
+    if available():
+        from anisocov.sim.simulation import Simulation
+
+        assert Simulation(scn).engine.name == "numba"
     assert load_scenario("paper", ["policy.name=isotropic", "simulation.kernel=auto"])
 
 

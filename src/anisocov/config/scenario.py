@@ -38,13 +38,14 @@ from .toml import dump_toml
 
 
 def check_kernel_for_sensor(scn: Scenario, sensor: SensorKind) -> None:
-    """ValueError when `simulation.kernel = 'numba'` meets a coverage sensor it cannot compile
-    (anything but the sector: the disc runs on the NumPy engine)."""
-    if scn.simulation.kernel == "numba" and sensor != "sector":
+    """ValueError when `simulation.kernel = 'numba'` meets a coverage sensor it cannot compile.
+    Both kinds compile since issue 26 (the sector: `kernels.coverage`; the disc:
+    `kernels.sensing_disc`); kept for the sensor kinds to come."""
+    if scn.simulation.kernel == "numba" and sensor not in SENSOR_CLASS:
         raise ValueError(
-            f"simulation.kernel = 'numba' compiles the sector footprint only; policy "
-            f"'{scn.policy.name}' deposits coverage with a {SENSOR_CLASS[sensor]}, "
-            "which runs on the NumPy engine: use simulation.kernel = 'auto' or 'numpy'"
+            f"simulation.kernel = 'numba' compiles {', '.join(SENSOR_CLASS.values())} "
+            f"footprints only; policy '{scn.policy.name}' deposits coverage with sensor kind "
+            f"{sensor!r}: use simulation.kernel = 'auto' or 'numpy'"
         )
 
 
