@@ -173,6 +173,8 @@ class IsotropicPolicy(Policy):
             cmap, c0 = self._target
             rate, gx, gy = sensing_disc.rate_gradient(idx, s, grad, k, level.ravel(), cmap, c0)
             return rate * ca, np.array([gx, gy]) * ca
+        if self.occlusion is None:
+            return self._window_rate_gradient(level, pose)
         smp = sample_footprint(self.grid, pose, self.disc, self.occlusion)
         flat = smp.flat
         c = self.c_star.ravel()[flat] if isinstance(self.c_star, np.ndarray) else self.c_star
@@ -180,6 +182,32 @@ class IsotropicPolicy(Policy):
         rate = float(np.dot(hp, smp.s)) * ca
         grad = np.array([float(np.dot(hp, smp.grad[:, 0])), float(np.dot(hp, smp.grad[:, 1]))])
         return rate, grad * ca
+
+    def _window_rate_gradient(
+        self, level: FloatArray, pose: FloatArray
+    ) -> tuple[float, FloatArray]:
+        """`rate_and_gradient` without occlusion on NumPy: the sums over the disc's bounding
+        window as arrays (the code before issue 26, so `simulation.kernel = "numpy"` keeps
+        its results bit for bit)."""
+        g, disc = self.grid, self.disc
+        rs, cs = g.disc_window(pose, disc)
+        dx = self.xs[cs] - pose[0]
+        dy = self.ys[rs] - pose[1]
+        r2 = disc.radius * disc.radius
+        w = (r2 - dy * dy)[:, None] - (dx * dx)[None, :]
+        np.maximum(w, 0.0, out=w)  # r^2 - d^2 inside the disc, 0 outside
+        dom = g.in_domain[rs, cs]
+        if not dom.all():
+            w *= dom
+        c = self.c_star[rs, cs] if isinstance(self.c_star, np.ndarray) else self.c_star
+        e = c - level[rs, cs]
+        np.maximum(e, 0.0, out=e)
+        e *= e  # h'(C* - Q) / 3
+        hw = e * w
+        k = 3.0 * disc.peak / (r2 * r2) * g.cell_area  # h' = 3 max(0, .)^2
+        rate = k * float(np.vdot(hw, w))
+        grad = np.array([hw.sum(axis=0) @ dx, hw.sum(axis=1) @ dy]) * (4.0 * k)
+        return rate, grad
 
     def _sample_compiled(self, pose: FloatArray) -> int:
         """The disc's sample at the pose into `_buf` (idx, s, grad (3, cap)) by the compiled
