@@ -138,7 +138,8 @@ class AgentGroup(Section):
 
 
 class OcclusionConfig(Section):
-    """Occlusion of the cameras by obstacles (issue 13, docs/occlusion.md): S^vis = S vis."""
+    """Occlusion of the cameras by obstacles (issue 13, docs/occlusion.md): the deposit is
+    S hard (a cell is seen or not, issue 26); the law's gradient uses the smooth S vis_w."""
 
     enabled: bool | None = Field(
         None,
@@ -148,7 +149,8 @@ class OcclusionConfig(Section):
         0.2,
         ge=0,
         le=1e3,
-        description="width w of the visibility kernel's penumbra [m]; 0: hard visibility",
+        description="width w of the penumbra of the law's smooth visibility model [m] (the "
+        "deposit is always hard); 0: the law's gradient is the hard one too",
     )
 
 
