@@ -1,7 +1,8 @@
 """Compiled twins (numba): the loops of the hot paths, each the twin of a NumPy reference.
 
 `kernels/X.py` is the compiled twin of `<layer>/X.py`: `coverage` of `model.coverage` (footprint
-sampling, the integrals (18)), `occlusion` of `model.occlusion` (the occluded sampler),
+sampling, the integrals (18)), `occlusion` of `model.occlusion` (the occluded samplers),
+`sensing_disc` of `model.sensing_disc` (the isotropic disc's sampler),
 `neighbours` of `model.neighbours` (the neighbour grid), `control` of `model.control` (the
 avoidance law), `safety` of `model.safety` (the guard), `engine` of `sim.engine` (the passes over
 Q: deposits, gathers, own-memory tiles), `integrator` of `sim.integrator` (guarded moves),
