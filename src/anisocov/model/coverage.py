@@ -182,9 +182,9 @@ def sample_footprint(
     misses every occluder, `occlusion.hidden`) are kept, each with its unoccluded S_i: the
     hard truth the world deposits. The gradient is the law's model, that of S_i vis_w with the
     smoothed kernel (`occlusion.visibility`, docs/occlusion.md): vis_w dS/dq + S dvis_w/dq
-    (vis_w does not depend on the heading). smoothed: s = S_i vis_w instead (the smoothed
-    objective whose gradient `grad` is; for tests and the law's own estimates). None: no
-    occlusion (the path is then exactly the unoccluded one).
+    (vis_w does not depend on the heading). occlusion None: no occlusion (the path is then
+    exactly the unoccluded one). smoothed (with occlusion): s = S_i vis_w instead of S_i, the
+    smoothed objective whose gradient `grad` is (for tests and measurements of the model).
     """
     q = np.asarray(pose, dtype=float)
     if isinstance(fp, DiscFootprint):
