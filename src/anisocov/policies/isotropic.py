@@ -18,7 +18,11 @@ Law. Single-integrator gradient ascent of the coverage rate (Hussein-Stipanovic'
 
 with h of Sec. II and Q_i the level agent i is given (`obs.memory.level(i)`). Because
 dS/dtheta = 0 for the disc, the engine's a_i1 of (18) is only the heading projection of this
-vector; the policy computes both components itself on the disc's bounding window.
+vector; the policy computes both components itself from the disc's sample at its pose
+(compiled, `kernels.sensing_disc`, unless `simulation.kernel = "numpy"`). With occlusion the
+disc sees what its camera sees: the rate counts only the cells whose sight segment misses
+every occluder (hard visibility, the deposit's truth), and the gradient is that of the law's
+smoothed model S vis_w (docs/occlusion.md), as for the sector.
 Unicycle mapping (our agents are unicycles (1)): u = v_i . [cos theta_i, sin theta_i],
 omega = k_omega wrap(atan2(v_i) - theta_i), each saturated by `policy.max_speed` /
 `policy.max_turn_rate` when set (the loop saturates again; the values agree).
@@ -47,8 +51,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .. import kernels
 from ..config.policy_options import IsotropicOptions
-from ..model.coverage import h_prime
+from ..model.coverage import h_prime, sample_footprint
 from ..model.geometry import FloatArray
 from ..model.sensing_disc import DiscFootprint
 from ..world.priority import peak_target
@@ -124,7 +129,24 @@ class IsotropicPolicy(Policy):
             ok &= np.hypot(sx - cx, sy - cy) >= ko - 1e-9
         self.target_ok = ok
         self.stand_x, self.stand_y = sx.ravel(), sy.ravel()
+        self._ok_flat = np.flatnonzero(ok)
+        self._ok_x, self._ok_y = self.stand_x[self._ok_flat], self.stand_y[self._ok_flat]
+        cs = self.c_star
+        self._ok_c_star = cs.ravel()[self._ok_flat] if isinstance(cs, np.ndarray) else None
         self.full_rate = float(h_prime(peak_target(su))) * disc.mass  # rate of an uncovered disc
+        self.occlusion = su.occlusion
+        self.compiled = kernels.available() and scn.simulation.kernel != "numpy"
+        if self.compiled:  # the disc's compiled sampler and its buffers
+            cap = math.ceil(math.pi * disc.radius**2 / g.cell_area + 6 * math.pi * disc.radius
+                            / g.cell + 16)  # fmt: skip
+            self._buf = (np.zeros(cap, dtype=np.int32), np.zeros(cap), np.zeros((3, cap)))
+            self._dom = np.ascontiguousarray(g.in_domain.ravel())
+            cm = self.c_star
+            self._target = (
+                (np.ascontiguousarray(cm, dtype=np.float64).ravel(), 0.0)
+                if isinstance(cm, np.ndarray)
+                else (np.zeros(0), float(cm))
+            )
         self.pursuit: dict[int, _Pursuit] = {}
         self.idle_until = np.full(ctx.n, -np.inf)  # no uncovered target found: look again then
         self.done = np.zeros(ctx.n, dtype=bool)  # Q_i >= C* on all of D: the agent stops
@@ -138,10 +160,35 @@ class IsotropicPolicy(Policy):
         """(int_D h'(C* - Q) S dp, (2,) int_D h'(C* - Q) dS/dp_i dp) for one agent.
 
         level: (ny, nx) the agent's coverage level; pose: (3,) (the heading is not used).
-        Midpoint sums over the cells of D inside the disc, the same cells and values as
-        `coverage.sample_footprint` with the disc (tests/test_isotropic.py), on the disc's
-        bounding window: dS/dp_i = 4 M / r^4 (r^2 - d^2) (p - p_i).
+        Midpoint sums over the cells of D inside the disc (and seen, with occlusion), the
+        cells and values of `coverage.sample_footprint` with the disc (tests/test_isotropic.py):
+        dS/dp_i = 4 M / r^4 (r^2 - d^2) (p - p_i), times vis_w plus S dvis_w/dp_i occluded.
         """
+        ca = self.grid.cell_area
+        if self.compiled:
+            from ..kernels import sensing_disc
+
+            k = self._sample_compiled(pose)
+            idx, s, grad = self._buf
+            cmap, c0 = self._target
+            rate, gx, gy = sensing_disc.rate_gradient(idx, s, grad, k, level.ravel(), cmap, c0)
+            return rate * ca, np.array([gx, gy]) * ca
+        if self.occlusion is None:
+            return self._window_rate_gradient(level, pose)
+        smp = sample_footprint(self.grid, pose, self.disc, self.occlusion)
+        flat = smp.flat
+        c = self.c_star.ravel()[flat] if isinstance(self.c_star, np.ndarray) else self.c_star
+        hp = h_prime(c - level.ravel()[flat])
+        rate = float(np.dot(hp, smp.s)) * ca
+        grad = np.array([float(np.dot(hp, smp.grad[:, 0])), float(np.dot(hp, smp.grad[:, 1]))])
+        return rate, grad * ca
+
+    def _window_rate_gradient(
+        self, level: FloatArray, pose: FloatArray
+    ) -> tuple[float, FloatArray]:
+        """`rate_and_gradient` without occlusion on NumPy: the sums over the disc's bounding
+        window as arrays (the code before issue 26, so `simulation.kernel = "numpy"` keeps
+        its results bit for bit)."""
         g, disc = self.grid, self.disc
         rs, cs = g.disc_window(pose, disc)
         dx = self.xs[cs] - pose[0]
@@ -161,6 +208,27 @@ class IsotropicPolicy(Policy):
         rate = k * float(np.vdot(hw, w))
         grad = np.array([hw.sum(axis=0) @ dx, hw.sum(axis=1) @ dy]) * (4.0 * k)
         return rate, grad
+
+    def _sample_compiled(self, pose: FloatArray) -> int:
+        """The disc's sample at the pose into `_buf` (idx, s, grad (3, cap)) by the compiled
+        twin (`kernels.sensing_disc`, occluded: `kernels.occlusion`); returns the count."""
+        from ..kernels import occlusion, sensing_disc
+
+        g, d = self.grid, self.disc
+        idx, s, grad = self._buf
+        head = (np.ascontiguousarray(pose, dtype=np.float64), d.radius, d.peak, g.x0, g.y0,
+                g.cell, g.nx, g.ny, self._dom)  # fmt: skip
+        if self.occlusion is None:
+            k = int(sensing_disc.sample_one_disc(*head, idx, s, grad))
+        else:
+            oc = self.occlusion.occluders
+            k = int(occlusion.sample_one_disc_occluded(
+                *head, oc.circles, oc.segs, oc.verts, oc.nbrs, self.occlusion.softness, idx, s,
+                grad,
+            ))  # fmt: skip
+        if k < 0:
+            raise RuntimeError(f"disc buffer of {idx.size} cells too small (policy bug)")
+        return k
 
     def unicycle(self, v: FloatArray, theta: float) -> tuple[float, float]:
         """(u, omega) for a desired planar velocity v (2,): u = v . [cos, sin] theta,
@@ -184,8 +252,10 @@ class IsotropicPolicy(Policy):
         """The uncovered cell (Q_i < C*) of D with the nearest standpoint, or, when `leave`
         (the agent stalled), a random one (ctx.rng) with its standpoint outside the agent's
         disc; None when there is none."""
-        flat = np.flatnonzero(self.target_ok & (level < self.c_star))
-        cx, cy = self.stand_x[flat], self.stand_y[flat]
+        ok = self._ok_flat  # the cells with a usable standpoint, ascending
+        c = self._ok_c_star if self._ok_c_star is not None else self.c_star
+        sel = level.ravel()[ok] < c
+        flat, cx, cy = ok[sel], self._ok_x[sel], self._ok_y[sel]
         d2 = (cx - pose[0]) ** 2 + (cy - pose[1]) ** 2
         keep = d2 >= self.disc.radius**2 if leave else np.ones(flat.size, dtype=bool)
         for b in self.blocked.get(i, []):
