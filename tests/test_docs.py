@@ -61,8 +61,10 @@ def _resolved(scn: Scenario, key: str):
 
     section, leaf = key.split(".")
     value = getattr(getattr(scn, section), leaf)
-    if value is None:
-        value = k_av(scn) if leaf == "k_av" else getattr(scn, leaf)
+    if value is None and leaf == "k_av":
+        value = k_av(scn)
+    elif value is None:
+        value = getattr(scn, leaf, None)  # None: an optional key whose absence means "off"
     return value
 
 
@@ -85,6 +87,9 @@ def test_paper_toml_values_are_the_schema_defaults():
             continue
         quoted = tomllib.loads(body)[leaf]
         value = _resolved(scn, f"{section}.{leaf}")
+        if value is None:  # an example value of an option that is off unless set
+            assert line.lstrip().startswith("#"), (section, leaf, "an unset option is quoted set")
+            continue
         if isinstance(value, float):
             assert quoted == pytest.approx(value, rel=5e-3), (section, leaf, quoted, value)
         else:
