@@ -29,12 +29,14 @@ equal coverage rate: the lower bound T_lb(f) = f C* |D| / (N int S) is the same 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.special import roots_legendre
 
 from .geometry import FloatArray
 from .sensing import Footprint
@@ -96,6 +98,16 @@ class DiscFootprint:
         return cls.with_mass(radius, mass)
 
 
+@functools.lru_cache(maxsize=4)
+def _legendre(nodes: int) -> tuple[FloatArray, FloatArray]:
+    """Gauss-Legendre nodes and weights on [-1, 1], computed once per order. SciPy's
+    `roots_legendre` (Newton on an asymptotic start), not NumPy's `leggauss`: the latter solves
+    a 512 x 512 eigenproblem through the BLAS, which took 0.2-3.4 s inside a run whose numba
+    threads competed with the BLAS threads (an isotropic compare run paid it every time)."""
+    x, w = roots_legendre(nodes)
+    return np.asarray(x, dtype=float), np.asarray(w, dtype=float)
+
+
 def sector_mass(fp: Footprint, nodes: int = _QUAD_NODES) -> float:
     """int_{SF_i} S dp of the sector's sensing function, Eq. (3) [m^2/s].
 
@@ -107,7 +119,7 @@ def sector_mass(fp: Footprint, nodes: int = _QUAD_NODES) -> float:
     d = R, summed by Gauss-Legendre (relative error ~1e-12 at the default `nodes`;
     tests/test_isotropic.py checks it against scipy's dblquad of Eq. (3) itself).
     """
-    x, w = np.polynomial.legendre.leggauss(nodes)
+    x, w = _legendre(nodes)
     big_r, a = fp.radius, fp.half_angle
     d = 0.5 * big_r * (x + 1.0)
     c1 = big_r * big_r - d * d
