@@ -52,6 +52,7 @@ from scipy.stats import qmc
 from ..model.coverage import Grid, sample_footprint
 from ..model.geometry import FloatArray
 from ..model.sensing import Footprint
+from .bound_dual import DEFAULT_MAX_BOXES, cached_dual_weights
 
 DEFAULT_POSES = 4096
 """Poses sampled by `deposit_rate` (a scrambled Halton set over sub-cell offset and heading)."""
@@ -280,6 +281,7 @@ class CoverageBound:
     targets: tuple[float, ...] = field(default=(), repr=False)
     agent_rates: tuple[float, ...] = field(default=(), repr=False)
     agent_profiles: tuple[tuple[float, ...], ...] = field(default=(), repr=False)
+    dual_doses: tuple[float, ...] = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
         for name in ("c_star", "area", "rate"):
@@ -307,6 +309,12 @@ class CoverageBound:
                 raise ValueError("agent_profiles must have n_agents entries (or none)")
         elif self.agent_profiles:
             raise ValueError("agent_profiles need agent_rates")
+        if self.dual_doses:
+            d = np.asarray(self.dual_doses, dtype=float)
+            if d.size != self.n_cells or not np.all(np.isfinite(d)) or d[0] < 0:
+                raise ValueError("dual_doses must be n_cells finite values >= 0")
+            if np.any(np.diff(d) < 0):
+                raise ValueError("dual_doses must be in ascending order")
 
     @functools.cached_property
     def _target_sums(self) -> FloatArray:
@@ -338,6 +346,46 @@ class CoverageBound:
                 per[small] = np.minimum(rate_i, prof[m[small] - 1])
             total += per
         return total
+
+    @functools.cached_property
+    def _dual_sums(self) -> FloatArray:
+        """(n_cells + 1,) the sum of the m smallest dual doses, m = 0..n_cells."""
+        return np.concatenate([[0.0], np.cumsum(np.asarray(self.dual_doses, dtype=float))])
+
+    @property
+    def has_dual(self) -> bool:
+        """True when the weighted bound (B4) is available (`dual_doses`)."""
+        return bool(self.dual_doses)
+
+    def t_lb_weighted(self, f: ArrayLike) -> Any:
+        """(B4) alone: (sum of the ceil(f n) smallest dual doses) / N [s]; NaN without weights."""
+        m = self.cells_needed(f)
+        out = self._dual_sums[m] / self.n_agents if self.dual_doses else np.full(m.shape, np.nan)
+        return float(out) if np.ndim(out) == 0 else out
+
+    def t_lb_dual(self, f: ArrayLike) -> Any:
+        """max((B2)/(B3), (B4)) [s]: (B4) = (sum of the ceil(f n) smallest w_c C*_c a / rho) / N,
+        the weighted bound of `bound_dual` (docs/bound.md), never below `t_lb`; NaN (of f's
+        shape) when no weights were computed (`has_dual` False)."""
+        m = self.cells_needed(f)
+        if not self.dual_doses:
+            nan = np.full(m.shape, np.nan)
+            return float(nan) if np.ndim(nan) == 0 else nan
+        out = np.maximum(self._dual_sums[m] / self.n_agents, np.asarray(self.t_lb(f)))
+        return float(out) if np.ndim(out) == 0 else out
+
+    def efficiency_dual(self, f: ArrayLike, t_f: Any) -> Any:
+        """eta against the tighter bound: t_lb_dual(f) / T(f), as `efficiency` (NaN without
+        weights)."""
+        if t_f is None:
+            return None
+        tf = np.asarray(
+            [np.nan if v is None else v for v in t_f] if isinstance(t_f, (list, tuple)) else t_f,
+            dtype=float,
+        )
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = np.asarray(self.t_lb_dual(f), dtype=float) / tf
+        return float(out) if np.ndim(out) == 0 else out
 
     @property
     def cell_area(self) -> float:
@@ -448,12 +496,21 @@ def team_bound(
 
 
 def bound_for(
-    setup: Any, *, n_poses: int = DEFAULT_POSES, margin: float = DEFAULT_MARGIN
+    setup: Any,
+    *,
+    n_poses: int = DEFAULT_POSES,
+    margin: float = DEFAULT_MARGIN,
+    dual: bool = False,
+    dual_boxes: int = DEFAULT_MAX_BOXES,
 ) -> CoverageBound:
     """The `CoverageBound` of a set-up (`build_setup(scenario)`): its grid, the sensor the loop
     deposits with (`setup.sensor` when present, else `setup.footprint`), N from the initial
     poses and C* from the scenario, or the targets C*(p) of its priority map
-    (`setup.c_star_map`, (B3)); a mixed team (`setup.team`) sums its agents' own rates (B3)."""
+    (`setup.c_star_map`, (B3)); a mixed team (`setup.team`) sums its agents' own rates (B3).
+    dual: also the weighted bound (B4, `bound_dual.cached_dual_weights`; tens of seconds the
+    first time for a set of cells of D, cached in the process), for the sector of Eq. (3) and
+    identical agents; `dual_doses` stays empty otherwise. dual_boxes: the proof's budget of pose
+    boxes (a smaller one is faster and gives a looser, still valid, rho)."""
     grid: Grid = setup.grid
     sensor = getattr(setup, "sensor", None) or setup.footprint
     team = getattr(setup, "team", None)
@@ -468,6 +525,11 @@ def bound_for(
     if cmap is not None:
         cells = np.sort(np.asarray(cmap, dtype=float)[grid.in_domain])
         targets, c_star = tuple(float(v) for v in cells), float(cells[-1])
+    doses: tuple[float, ...] = ()
+    if dual and isinstance(sensor, Footprint):
+        weights = cached_dual_weights(grid, sensor, max_boxes=dual_boxes)
+        cs = np.asarray(cmap, dtype=float) if cmap is not None else c_star
+        doses = tuple(float(v) for v in weights.sorted_doses(grid, cs))
     return CoverageBound(
         c_star=c_star,
         area=n_cells * grid.cell_area,
@@ -476,6 +538,7 @@ def bound_for(
         n_cells=n_cells,
         profile=tuple(float(p) for p in prof),
         targets=targets,
+        dual_doses=doses,
     )
 
 
@@ -484,12 +547,13 @@ def bound_curve(bound: CoverageBound, fractions: ArrayLike) -> FloatArray:
     return np.atleast_1d(np.asarray(bound.t_lb(np.asarray(fractions, dtype=float)), dtype=float))
 
 
-def bound_table(setup: Any, title: str) -> list[str]:
+def bound_table(setup: Any, title: str, *, dual: bool = False) -> list[str]:
     """The bound of a set-up and its ingredients as the lines of a Markdown table (what
     `anisocov bound SCENARIO` prints; docs/bound.md): N, the cells of D, int S dp, the
     sampled mean and max of the discrete mass, the rate, P(1), the footprint cells, and
-    T_lb(f) with (B1) for f = 0.5, 0.9, 0.99, 1."""
-    b = bound_for(setup)
+    T_lb(f) with (B1) for f = 0.5, 0.9, 0.99, 1. dual: also the weighted bound (B4): its
+    certified rho, the LP's lattice estimate and max(B2, B4) at the same fractions."""
+    b = bound_for(setup, dual=dual)
     sensor = getattr(setup, "sensor", None) or setup.footprint
     s = sampled_masses(setup.grid, sensor, DEFAULT_POSES, 0)
     mass = footprint_mass(sensor)
@@ -505,6 +569,20 @@ def bound_table(setup: Any, title: str) -> list[str]:
     ]
     for f in (0.5, 0.9, 0.99, 1.0):
         rows.append((f"T_lb({f:g})", f"{b.t_lb(f):.3f} s (B1: {b.t_lb_mass(f):.3f} s)"))
+    if b.has_dual:
+        w = cached_dual_weights(setup.grid, sensor)
+        c = w.certificate
+        rows.append(
+            (
+                "B4 weights: certified rho / best pose found",
+                f"{c.rho:.4f} / {c.attained:.4f} ({c.boxes} pose boxes)",
+            )
+        )
+        lp = w.lp_time * float(setup.scenario.coverage.c_star) / b.n_agents
+        rows.append((f"LP lattice estimate T({w.fraction:g}) (not a bound)", f"{lp:.3f} s"))
+        for f in (0.5, 0.9, 0.99, 1.0):
+            raw = b.t_lb_weighted(f)
+            rows.append((f"T_lb dual({f:g})", f"{b.t_lb_dual(f):.3f} s (B4: {raw:.3f} s)"))
     return [f"| {title} | value |", "|---|---|", *(f"| {k} | {v} |" for k, v in rows)]
 
 

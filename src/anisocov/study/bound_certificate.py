@@ -22,10 +22,10 @@ from ..model.geometry import FloatArray
 from ..model.sensing import Footprint, body_bearing
 
 
-def box_bounds(
+def box_cell_bounds(
     boxes: FloatArray, cx: FloatArray, cy: FloatArray, h: float, fp: Footprint
 ) -> FloatArray:
-    """Upper bounds on M(pose) over pose boxes, for the sector of Eq. (3) (interval arithmetic).
+    """(B, C) upper bounds on S(pose, cell) over pose boxes, for the sector of Eq. (3).
 
     boxes: (B, 6) [ox0, ox1, oy0, oy1, t0, t1], the agent at offset (ox, oy) from a cell centre
     at the origin with heading t; cx, cy: (C,) lattice cell centres (multiples of h) around it.
@@ -35,7 +35,7 @@ def box_bounds(
     its centre), so c1 <= R^2 - dmin^2, c2 <= min(2 alpha, alpha - phi_lo), c3 <= min(2 alpha,
     alpha + phi_hi); S = 1/(1/c1 + 1/c2 + 1/c3) increases in each c_k, which bounds the cell's
     value; a cell that no pose of the box puts in the sample (d >= R, d < h for the apex
-    disc, or the bearing interval outside (-alpha, alpha)) adds 0. Returns (B,) sums x h^2.
+    disc, or the bearing interval outside (-alpha, alpha)) gets 0.
     """
     r2, a = fp.radius**2, fp.half_angle
     ox0, ox1, oy0, oy1, t0, t1 = (boxes[:, k : k + 1] for k in range(6))
@@ -58,8 +58,16 @@ def box_bounds(
     c2 = np.where(full, 2 * a, np.minimum(2 * a, a - lo))
     c3 = np.where(full, 2 * a, np.minimum(2 * a, a + hi))
     with np.errstate(divide="ignore", invalid="ignore"):
-        val = np.where(keep, 1.0 / (1.0 / c1 + 1.0 / c2 + 1.0 / c3), 0.0)
-    out: FloatArray = val.sum(axis=1) * (h * h)
+        val: FloatArray = np.where(keep, 1.0 / (1.0 / c1 + 1.0 / c2 + 1.0 / c3), 0.0)
+    return val
+
+
+def box_bounds(
+    boxes: FloatArray, cx: FloatArray, cy: FloatArray, h: float, fp: Footprint
+) -> FloatArray:
+    """Upper bounds on M(pose) over pose boxes, for the sector of Eq. (3) (interval arithmetic):
+    the (B,) sums over the cells of `box_cell_bounds` x h^2."""
+    out: FloatArray = box_cell_bounds(boxes, cx, cy, h, fp).sum(axis=1) * (h * h)
     return out
 
 
@@ -146,4 +154,4 @@ def certify_sector_rate(
     return Certificate(True, target, best, evaluated)
 
 
-__all__ = ["Certificate", "box_bounds", "certify_sector_rate"]
+__all__ = ["Certificate", "box_bounds", "box_cell_bounds", "certify_sector_rate"]
