@@ -122,3 +122,101 @@ def test_no_run_beats_the_weighted_bound(policy: str) -> None:
     lb = b.t_lb_dual(f)
     assert np.all(lb >= b.t_lb(f))
     assert np.all(lb <= t)
+
+
+class _StubDual:
+    """T_lb(f) = 10 f, the weighted bound max(B2, B4) = 12 f (stands in for CoverageBound)."""
+
+    has_dual = True
+
+    def t_lb(self, f: float) -> float:
+        return 10.0 * f
+
+    def efficiency(self, f: float, t_f: float) -> float:
+        return 10.0 * f / t_f
+
+    def t_lb_dual(self, f: float) -> float:
+        return 12.0 * f
+
+    def efficiency_dual(self, f: float, t_f: float) -> float:
+        return 12.0 * f / t_f
+
+
+def test_the_compare_table_gets_eta_against_the_weighted_bound() -> None:
+    """add_efficiency adds t_lb_dual / eta_dual from a bound with weights (a never-run has
+    eta 0), the policy table its median, compare.md one more column; without weights the
+    table and the page are as before."""
+    import pandas as pd
+
+    from anisocov.study import compare as cmp
+    from anisocov.study.compare_markdown import markdown
+    from anisocov.study.compare_table import Limits, add_efficiency, policy_table
+
+    *_, scenarios = cmp.plan_compare("paper", "paper", 2, ["domain.cell=0.5"])
+    runs = pd.DataFrame(
+        {
+            "policy.name": ["paper", "paper"],
+            "seed": [0, 1],
+            "status": ["ok", "ok"],
+            "time_to_0.5": [10.0, 20.0],
+            "time_to_0.9": [30.0, np.nan],  # the second run never reached 90 %
+            "time_to_0.99": [np.nan, np.nan],
+            "t_final": [50.0, 50.0],
+            "coverage_fraction": [0.95, 0.85],
+        }
+    )
+    with_dual, _ = add_efficiency(runs, scenarios, lambda setup: _StubDual())
+    np.testing.assert_allclose(with_dual["eta_dual_0.9"], [12 * 0.9 / 30, 0.0])
+    np.testing.assert_allclose(with_dual["t_lb_dual_0.5"], [6.0, 6.0])
+    lim = Limits(1.0, 1.0, "option", "option")
+    table = policy_table(with_dual, ["paper"], lim)
+    assert table.loc[0, "eta_dual_0.9_median"] == pytest.approx(12 * 0.9 / 60)  # of 0.36, 0
+    meta = {
+        "scenario": "paper",
+        "policies": ["paper"],
+        "seeds": [0, 1],
+        "overrides": [],
+        "account": "2 runs",
+        "limits": {"max_speed": 1.0, "max_turn_rate": 1.0},
+        "bound": True,
+    }
+    meta["limits"] |= {"speed_source": "option", "turn_source": "option"}
+    page = markdown(table, meta, with_dual).splitlines()
+    head = next(line for line in page if line.startswith("| policy |"))
+    row = next(line for line in page if line.startswith("| paper |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    names = [c.strip() for c in head.strip("|").split("|")]
+    assert len(cells) == len(names)
+    assert cells[names.index("η(90 %) vs B4")] == "0.180 (0.090–0.270)"
+    plain, _ = add_efficiency(
+        runs,
+        scenarios,
+        lambda setup: type(
+            "B",
+            (),
+            {
+                "t_lb": lambda self, f: 10.0 * f,
+                "efficiency": lambda self, f, t: 10.0 * f / t,
+            },
+        )(),
+    )
+    assert "eta_dual_0.9" not in plain
+    plain_page = markdown(policy_table(plain, ["paper"], lim), meta, plain)
+    assert "vs B4" not in plain_page
+
+
+def test_the_bound_command_prints_the_weighted_bound(capsys: pytest.CaptureFixture) -> None:
+    """`anisocov bound paper --dual`: the rows of B4 after those of (B2), T_lb dual as
+    `bound_for(..., dual=True)` gives it; a bad budget is one line, exit 2."""
+    from anisocov.cli import main
+
+    sets = ["--set", "agents.count=2", "--set", "domain.cell=0.25"]
+    assert main(["bound", "paper", *sets, "--dual", "--dual-boxes", "2000"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    scn = load_scenario("paper", ["agents.count=2", "domain.cell=0.25"])
+    b = bound_for(build_setup(scn), dual=True, dual_boxes=2000)
+    assert any(line.startswith("| B4 weights: certified rho") for line in lines)
+    want = f"| T_lb dual(0.99) | {b.t_lb_dual(0.99):.3f} s (B4: {b.t_lb_weighted(0.99):.3f} s) |"
+    assert want in lines
+    assert main(["bound", "paper", *sets, "--dual", "--dual-boxes", "0"]) == 2
+    assert "--dual-boxes must be an integer >= 1, got 0" in capsys.readouterr().err

@@ -311,6 +311,18 @@ def _add_bound(sub: Commands) -> None:
     bnd.add_argument(
         "--seed", type=int, default=None, help="seed of the set-up (default: scenario's)"
     )
+    bnd.add_argument(
+        "--dual",
+        action="store_true",
+        help="also the weighted (LP-dual) bound B4 of docs/bound.md: an LP and its proof over "
+        "all poses, a minute or more for the paper's 22,500 cells",
+    )
+    bnd.add_argument(
+        "--dual-boxes",
+        type=int,
+        default=16000,
+        help="pose boxes the proof of B4 may spend (fewer: faster, a looser but valid bound)",
+    )
     add_trust_arg(bnd)
 
 

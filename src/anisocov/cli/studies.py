@@ -180,13 +180,18 @@ def cmd_bound(args: argparse.Namespace) -> int:
     from ..study.run_checks import require_trust, setup_error
     from ..world.setup import build_setup
 
+    if args.dual_boxes < 1:
+        from ..config.sections import ScenarioError
+
+        raise ScenarioError(f"--dual-boxes must be an integer >= 1, got {args.dual_boxes}")
     scn = load_scenario(args.scenario, args.overrides)
     require_trust(scn, args.trust_code)
     try:
         setup = build_setup(scn, args.seed, sensor=resolve(scn, args.trust_code).sensor)
     except (ValueError, ArithmeticError, MemoryError) as err:
         raise setup_error(err) from None
-    print("\n".join(bound_table(setup, args.scenario)))
+    lines = bound_table(setup, args.scenario, dual=args.dual, dual_boxes=args.dual_boxes)
+    print("\n".join(lines))
     return EXIT_OK
 
 

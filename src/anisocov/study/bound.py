@@ -547,13 +547,16 @@ def bound_curve(bound: CoverageBound, fractions: ArrayLike) -> FloatArray:
     return np.atleast_1d(np.asarray(bound.t_lb(np.asarray(fractions, dtype=float)), dtype=float))
 
 
-def bound_table(setup: Any, title: str, *, dual: bool = False) -> list[str]:
+def bound_table(
+    setup: Any, title: str, *, dual: bool = False, dual_boxes: int = DEFAULT_MAX_BOXES
+) -> list[str]:
     """The bound of a set-up and its ingredients as the lines of a Markdown table (what
     `anisocov bound SCENARIO` prints; docs/bound.md): N, the cells of D, int S dp, the
     sampled mean and max of the discrete mass, the rate, P(1), the footprint cells, and
     T_lb(f) with (B1) for f = 0.5, 0.9, 0.99, 1. dual: also the weighted bound (B4): its
-    certified rho, the LP's lattice estimate and max(B2, B4) at the same fractions."""
-    b = bound_for(setup, dual=dual)
+    certified rho, the LP's lattice estimate and max(B2, B4) at the same fractions, with the
+    proof's budget `dual_boxes`."""
+    b = bound_for(setup, dual=dual, dual_boxes=dual_boxes)
     sensor = getattr(setup, "sensor", None) or setup.footprint
     s = sampled_masses(setup.grid, sensor, DEFAULT_POSES, 0)
     mass = footprint_mass(sensor)
@@ -570,7 +573,7 @@ def bound_table(setup: Any, title: str, *, dual: bool = False) -> list[str]:
     for f in (0.5, 0.9, 0.99, 1.0):
         rows.append((f"T_lb({f:g})", f"{b.t_lb(f):.3f} s (B1: {b.t_lb_mass(f):.3f} s)"))
     if b.has_dual:
-        w = cached_dual_weights(setup.grid, sensor)
+        w = cached_dual_weights(setup.grid, sensor, max_boxes=dual_boxes)
         c = w.certificate
         rows.append(
             (

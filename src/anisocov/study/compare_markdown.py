@@ -119,12 +119,19 @@ def _head(meta: dict[str, Any], cols: _Columns) -> list[str]:
     ]
 
 
+def _has_dual(columns: Any) -> bool:
+    """True when the table has eta against the weighted bound (B4, docs/bound.md)."""
+    return f"eta_dual_{ETA_FRACTION:g}_median" in columns
+
+
 def _row(r: Any, cols: _Columns) -> str:
     """The table's line of one policy."""
     n_ok = f"{r['ok']}" + (f" ({r['failed']} failed)" if r["failed"] else "")
     times = [_time_cell(r, f) for f in FRACTIONS]
     covered = [_med(r, f"coverage_at_{t:g}", 1, 100.0) for t in cols.at]
     covered += [_end_cell(cols, str(r["policy"]))] if cols.end_col else []
+    if _has_dual(r.index):
+        covered.append(_med(r, f"eta_dual_{ETA_FRACTION:g}", 3))
     return (
         f"| {r['policy']} | {n_ok} | {' | '.join(times)} "
         + "".join(f"| {c} " for c in covered)
@@ -159,6 +166,9 @@ def markdown(table: Any, meta: dict[str, Any], runs: Any = None) -> str:
     fraction is tabled at the checkpoints (AT_TIMES) the runs reached and at their end."""
     cols = _columns(runs)
     lines = _head(meta, cols)
+    if _has_dual(table.columns):  # one more column, before η(90 %): η against max(B2, B4)
+        lines[-2] = lines[-2].replace("| η(90 %) ", "| η(90 %) vs B4 | η(90 %) ", 1)
+        lines[-1] += "---:|"
     lines += [_row(r, cols) for _, r in table.iterrows()]
     lines += ["", _bound_note(table, meta), ""]
     lines += [f"![{Path(p).stem}]({Path(p).name})\n" for p in meta.get("figures", [])]

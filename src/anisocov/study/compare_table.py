@@ -94,7 +94,8 @@ def add_efficiency(
 ) -> tuple[Any, dict[str, Any]]:
     """The per-run table with t_lb_<f> [s] and eta_<f> = t_lb(f) / T(f) for each f of
     FRACTIONS (eta 0 where the run never reached f; NaN for failed runs or without a bound),
-    and the bound of each policy's first run (for the figure)."""
+    and the bound of each policy's first run (for the figure). Bounds with the weighted bound
+    (B4, `has_dual`) add t_lb_dual_<f> and eta_dual_<f> (against max(B2, B4))."""
     runs = runs.copy()
     bounds: dict[str, Any] = {}
     for f in FRACTIONS:
@@ -120,6 +121,13 @@ def add_efficiency(
             t = float(t_cols[f][i])
             runs.loc[i, f"t_lb_{f:g}"] = t_lb
             runs.loc[i, f"eta_{f:g}"] = 0.0 if math.isinf(t) else float(b.efficiency(f, t))
+            if getattr(b, "has_dual", False):  # the weighted bound (B4), docs/bound.md
+                if f"eta_dual_{f:g}" not in runs:
+                    runs[f"t_lb_dual_{f:g}"] = np.nan
+                    runs[f"eta_dual_{f:g}"] = np.nan
+                runs.loc[i, f"t_lb_dual_{f:g}"] = float(b.t_lb_dual(f))
+                eta = 0.0 if math.isinf(t) else float(b.efficiency_dual(f, t))
+                runs.loc[i, f"eta_dual_{f:g}"] = eta
     return runs, bounds
 
 
@@ -154,7 +162,8 @@ def policy_table(runs: Any, policies: Sequence[str], limits: Limits) -> pd.DataF
             "ok": len(ok),
             "failed": int((sub["status"] == "failed").sum()),
         }
-        for col in _STATS:
+        extra = (f"eta_dual_{ETA_FRACTION:g}",) if f"eta_dual_{ETA_FRACTION:g}" in runs else ()
+        for col in (*_STATS, *extra):
             vals = (
                 _times(ok, float(col.removeprefix("time_to_")))
                 if col.startswith("time_to_")
