@@ -15,9 +15,10 @@ total dwell time that puts C* on a fraction f of D; its dual is
 
     max  sum of the m smallest w_c     s.t.  g(q) <= 1 at the lattice poses,  w >= 0,
 
-with w constant on square blocks of cells (`dual_weights`). The lattice is not every pose:
-`certify_weights` then bounds sup g over ALL poses by a branch and bound over
-(sub-cell offset box) x (heading interval) and every lattice translation at once: for one box,
+with w constant on rings of cells by distance to the outside of D (`dual_weights`). The
+lattice is not every pose: `certify_weights` then bounds sup g over ALL poses by a branch and
+bound over (sub-cell offset box) x (heading interval) and every lattice translation at once: for
+one box,
 `bound_certificate.box_cell_bounds` gives per-cell upper bounds U_j of S over the box (j the
 cell relative to the agent's cell), and sup over the box and every translation z of g is at most
 max_z sum_j w_{z+j} a U_j, a correlation of the weight map with U (FFT). The certified rho is
@@ -156,17 +157,17 @@ def _ring_ids(grid: Grid, rings: int) -> tuple[NDArray[np.int64], int, NDArray[n
 
 
 def _pose_rows(
-    ids: NDArray[np.int64], n_blocks: int, kernel: FloatArray, z: NDArray[np.int64]
+    ids: NDArray[np.int64], n_groups: int, kernel: FloatArray, z: NDArray[np.int64]
 ) -> FloatArray:
-    """(len(z), n_blocks) M_B(q) = sum over the cells c of block B of a S(q, c) for the poses
-    at lattice cells z (rows, cols; may lie outside the grid) with the kernel's offset and
-    heading."""
+    """(len(z), n_groups) M_B(q) = sum over the cells c of group B (a ring) of a S(q, c), for
+    the poses at lattice cells z (rows, cols; may lie outside the grid) with the kernel's
+    offset and heading."""
     n = (kernel.shape[0] - 1) // 2
     jr, jc = np.nonzero(kernel)
     val = kernel[jr, jc]
     jr, jc = jr - n, jc - n
     ny, nx = ids.shape
-    out = np.zeros((len(z), n_blocks))
+    out = np.zeros((len(z), n_groups))
     for k0 in range(0, len(z), 256):
         zz = z[k0 : k0 + 256]
         r = zz[:, :1] + jr[None, :]
@@ -176,11 +177,11 @@ def _pose_rows(
         good = b >= 0
         pose = np.broadcast_to(np.arange(len(zz))[:, None], b.shape)
         flat = np.bincount(
-            (pose[good] * n_blocks + b[good]),
+            (pose[good] * n_groups + b[good]),
             weights=np.broadcast_to(val, b.shape)[good],
-            minlength=len(zz) * n_blocks,
+            minlength=len(zz) * n_groups,
         )
-        out[k0 : k0 + len(zz)] = flat.reshape(len(zz), n_blocks)
+        out[k0 : k0 + len(zz)] = flat.reshape(len(zz), n_groups)
     return out
 
 
@@ -249,11 +250,11 @@ def dual_weights(
     )
     z0 = np.column_stack([zr.ravel(), zc.ravel()]).astype(np.int64)
     off0 = (0.5 * h, 0.5 * h)
-    blocks_rows = [
+    lattice_rows = [
         _pose_rows(ids, nb, _exact_kernel(h, fp, off0, t), z0)
         for t in np.linspace(0.0, 2 * math.pi, headings, endpoint=False)
     ]
-    rows = np.concatenate(blocks_rows)
+    rows = np.concatenate(lattice_rows)
     rows = rows[rows.sum(axis=1) > 0]
     w_b, obj = _solve_lp(rows, counts, m)
     checks = [
