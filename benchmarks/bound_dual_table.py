@@ -60,9 +60,11 @@ def main() -> None:
         t0 = time.perf_counter()
         b = bound_for(su, dual=True, dual_boxes=args.boxes)
         took = time.perf_counter() - t0
-        w = cached_dual_weights(su.grid, su.footprint, max_boxes=args.boxes)
+        cmap = getattr(su, "c_star_map", None)
+        cs = np.asarray(cmap, dtype=float) if cmap is not None else b.c_star
+        w = cached_dual_weights(su.grid, su.footprint, c_star=cs, max_boxes=args.boxes)
         c = w.certificate
-        lp = w.lp_time * float(scn.coverage.c_star) / b.n_agents
+        lp = w.lp_time / b.n_agents
         rows.append(
             f"| {name} | {b.n_agents} | "
             + " / ".join(f"{b.t_lb(f):.2f}" for f in FRACTIONS)

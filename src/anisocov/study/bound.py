@@ -527,8 +527,8 @@ def bound_for(
         targets, c_star = tuple(float(v) for v in cells), float(cells[-1])
     doses: tuple[float, ...] = ()
     if dual and isinstance(sensor, Footprint):
-        weights = cached_dual_weights(grid, sensor, max_boxes=dual_boxes)
         cs = np.asarray(cmap, dtype=float) if cmap is not None else c_star
+        weights = cached_dual_weights(grid, sensor, c_star=cs, max_boxes=dual_boxes)
         doses = tuple(float(v) for v in weights.sorted_doses(grid, cs))
     return CoverageBound(
         c_star=c_star,
@@ -573,7 +573,9 @@ def bound_table(
     for f in (0.5, 0.9, 0.99, 1.0):
         rows.append((f"T_lb({f:g})", f"{b.t_lb(f):.3f} s (B1: {b.t_lb_mass(f):.3f} s)"))
     if b.has_dual:
-        w = cached_dual_weights(setup.grid, sensor, max_boxes=dual_boxes)
+        cmap = getattr(setup, "c_star_map", None)
+        cs = np.asarray(cmap, dtype=float) if cmap is not None else b.c_star
+        w = cached_dual_weights(setup.grid, sensor, c_star=cs, max_boxes=dual_boxes)
         c = w.certificate
         rows.append(
             (
@@ -581,7 +583,7 @@ def bound_table(
                 f"{c.rho:.4f} / {c.attained:.4f} ({c.boxes} pose boxes)",
             )
         )
-        lp = w.lp_time * float(setup.scenario.coverage.c_star) / b.n_agents
+        lp = w.lp_time / b.n_agents
         rows.append((f"LP lattice estimate T({w.fraction:g}) (not a bound)", f"{lp:.3f} s"))
         for f in (0.5, 0.9, 0.99, 1.0):
             raw = b.t_lb_weighted(f)

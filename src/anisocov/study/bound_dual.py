@@ -85,8 +85,9 @@ class DualWeights:
 
     weights: (ny, nx) w_c >= 0 on the cells of D (0 elsewhere), scaled so that the lattice
     poses of the LP have g <= 1; certificate: the proof of sup g <= rho over all poses;
-    lp_time: the LP's estimate of T(fraction) [s] for N = 1 and C* = 1 (an estimate on the
-    pose lattice, not a bound); fraction: the f the LP optimised; depth: the rings' depth [m].
+    lp_time: the LP's estimate of T(fraction) [s] for N = 1 with the targets it was given (an
+    estimate on the pose lattice, not a bound); fraction: the f the LP optimised; depth: the
+    rings' depth [m].
     """
 
     weights: FloatArray = field(repr=False)
@@ -185,26 +186,37 @@ def _pose_rows(
     return out
 
 
-def _solve_lp(rows: FloatArray, counts: NDArray[np.int64], m: int) -> tuple[FloatArray, float]:
-    """max sum of the m smallest cell weights (w_B on counts[B] cells) s.t. rows @ w <= 1.
+def _solve_lp(
+    rows: FloatArray,
+    class_ring: NDArray[np.int64],
+    class_target: FloatArray,
+    class_count: NDArray[np.int64],
+    m: int,
+) -> tuple[FloatArray, float]:
+    """max sum of the m smallest w_c C*_c s.t. rows @ w <= 1, w >= 0, w one value per ring.
 
-    Variables [w (nB), mu, nu (nB)]: the sum of the m smallest values is
-    max over mu of m mu - sum_B counts_B max(0, mu - w_B) (the LP dual of choosing m cells).
+    The cells of D fall in classes k of equal (ring, C*): class_count[k] cells of value
+    class_target[k] w[class_ring[k]]. Variables [w (nR), mu, nu (nK)]: the sum of the m
+    smallest values is max over mu of m mu - sum_k count_k max(0, mu - C*_k w_ring(k)) (the LP
+    dual of choosing m cells).
     """
-    nb = counts.size
-    c = np.concatenate([np.zeros(nb), [-float(m)], counts.astype(float)])
+    nr, nk = rows.shape[1], class_ring.size
+    c = np.concatenate([np.zeros(nr), [-float(m)], class_count.astype(float)])
     a_pose = sparse.hstack(
-        [sparse.csr_matrix(rows), sparse.csr_matrix((rows.shape[0], nb + 1))], format="csr"
+        [sparse.csr_matrix(rows), sparse.csr_matrix((rows.shape[0], nk + 1))], format="csr"
     )
-    eye = sparse.identity(nb, format="csr")
-    a_mu = sparse.hstack([-eye, sparse.csr_matrix(np.ones((nb, 1))), -eye], format="csr")
+    pick = sparse.csr_matrix((-class_target, (np.arange(nk), class_ring)), shape=(nk, nr))
+    a_mu = sparse.hstack(
+        [pick, sparse.csr_matrix(np.ones((nk, 1))), -sparse.identity(nk, format="csr")],
+        format="csr",
+    )
     a_ub = sparse.vstack([a_pose, a_mu], format="csr")
-    b_ub = np.concatenate([np.ones(rows.shape[0]), np.zeros(nb)])
-    bounds = [(0, None)] * nb + [(None, None)] + [(0, None)] * nb
+    b_ub = np.concatenate([np.ones(rows.shape[0]), np.zeros(nk)])
+    bounds = [(0, None)] * nr + [(None, None)] + [(0, None)] * nk
     res = optimize.linprog(c, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs-ipm")
     if res.status != 0:
         raise ArithmeticError(f"the dwell-time LP failed: {res.message}")
-    return np.maximum(res.x[:nb], 0.0), float(-res.fun)
+    return np.maximum(res.x[:nr], 0.0), float(-res.fun)
 
 
 def dual_weights(
@@ -212,6 +224,7 @@ def dual_weights(
     fp: Footprint,
     fraction: float = 0.99,
     *,
+    c_star: float | FloatArray = 1.0,
     depth: float = DEFAULT_DEPTH,
     step: float = DEFAULT_STEP,
     headings: int = DEFAULT_HEADINGS,
@@ -242,6 +255,12 @@ def dual_weights(
     ids, nb, counts = _ring_ids(grid, max(1, min(200, round(depth / h))))
     n_cells = int(counts.sum())
     m = max(1, math.ceil(fraction * n_cells - 1e-6))
+    cs = np.broadcast_to(np.asarray(c_star, dtype=float), grid.in_domain.shape)
+    if not np.all(np.isfinite(cs[grid.in_domain])) or np.any(cs[grid.in_domain] < 0):
+        raise ValueError("c_star must be finite and >= 0 on the cells of D")
+    pairs = np.column_stack([ids[grid.in_domain].astype(float), cs[grid.in_domain]])
+    cls, class_count = np.unique(pairs, axis=0, return_counts=True)
+    lp = (cls[:, 0].astype(np.int64), cls[:, 1].copy(), class_count.astype(np.int64), m)
     n = math.ceil(fp.radius / h) + 2
     pad = math.ceil(0.25 * fp.radius / h)
     sc = max(1, round(step / h))
@@ -256,7 +275,7 @@ def dual_weights(
     ]
     rows = np.concatenate(lattice_rows)
     rows = rows[rows.sum(axis=1) > 0]
-    w_b, obj = _solve_lp(rows, counts, m)
+    w_b, obj = _solve_lp(rows, *lp)
     checks = [
         (o, t)
         for t in np.linspace(0.0, 2 * math.pi, 2 * headings, endpoint=False) + 0.5 / headings
@@ -280,7 +299,7 @@ def dual_weights(
         if not new:
             break
         rows = np.concatenate([rows, *new])
-        w_b, obj = _solve_lp(rows, counts, m)
+        w_b, obj = _solve_lp(rows, *lp)
         attained = 0.0  # found for the weights before this solve
     wmap = np.where(ids >= 0, w_b[np.maximum(ids, 0)], 0.0)
     cert = certify_weights(grid.cell, wmap, fp, tol=tol, max_boxes=max_boxes, attained=attained)
@@ -399,19 +418,25 @@ _CACHE: dict[str, DualWeights] = {}
 
 
 def cached_dual_weights(
-    grid: Grid, fp: Footprint, fraction: float = 0.99, *, max_boxes: int = DEFAULT_MAX_BOXES
+    grid: Grid,
+    fp: Footprint,
+    fraction: float = 0.99,
+    *,
+    c_star: float | FloatArray = 1.0,
+    max_boxes: int = DEFAULT_MAX_BOXES,
 ) -> DualWeights:
     """`dual_weights` with the default options, cached in the process per (cells of D, cell,
-    sensor, f, budget)."""
-    digest = hashlib.sha1(np.packbits(grid.in_domain).tobytes()).hexdigest()
+    sensor, targets, f, budget)."""
+    cs = np.ascontiguousarray(np.asarray(c_star, dtype=float))
+    digest = hashlib.sha1(np.packbits(grid.in_domain).tobytes() + cs.tobytes()).hexdigest()
     key = (
-        f"{grid.ny}x{grid.nx}:{grid.cell!r}:{grid.x0!r}:{grid.y0!r}:{digest}:{fp!r}:"
-        f"{fraction!r}:{max_boxes}"
+        f"{grid.ny}x{grid.nx}:{grid.cell!r}:{grid.x0!r}:{grid.y0!r}:{digest}:{cs.shape}:"
+        f"{fp!r}:{fraction!r}:{max_boxes}"
     )
     if key not in _CACHE:
         if len(_CACHE) >= 32:
             _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = dual_weights(grid, fp, fraction, max_boxes=max_boxes)
+        _CACHE[key] = dual_weights(grid, fp, fraction, c_star=c_star, max_boxes=max_boxes)
     return _CACHE[key]
 
 
