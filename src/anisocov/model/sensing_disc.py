@@ -36,7 +36,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.special import roots_legendre
 
 from .geometry import FloatArray
 from .sensing import Footprint
@@ -104,6 +103,8 @@ def _legendre(nodes: int) -> tuple[FloatArray, FloatArray]:
     `roots_legendre` (Newton on an asymptotic start), not NumPy's `leggauss`: the latter solves
     a 512 x 512 eigenproblem through the BLAS, which took 0.2-3.4 s inside a run whose numba
     threads competed with the BLAS threads (an isotropic compare run paid it every time)."""
+    from scipy.special import roots_legendre  # here: `validate` and `show` never import scipy
+
     x, w = roots_legendre(nodes)
     return np.asarray(x, dtype=float), np.asarray(w, dtype=float)
 
