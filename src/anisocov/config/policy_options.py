@@ -152,6 +152,8 @@ class OursOptions(BaseModel):
     wall_margin: float = Field(default=0.2, ge=0)
     min_gain: float = Field(default=1e-4, ge=0)
     gap_floor: float = Field(default=0.01, ge=0, lt=1)
+    views: int = Field(default=2, ge=1, le=8)
+    seek: Literal["travel", "straight"] = "travel"
     supervisor: bool = False
     avoidance: Literal["paper", "guard"] = "guard"
 

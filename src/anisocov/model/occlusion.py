@@ -191,8 +191,10 @@ def hidden(
 ) -> np.ndarray:
     """(M,) bool: the segment from q = (x, y) to (px, py) meets an occluder before its end (a
     point on a face or on a circle is seen from its side; `docs/occlusion.md`), for
-    points inside `box`; only occluders whose bounding box meets it are tested."""
-    qx, qy = float(q[0]), float(q[1])
+    points inside `box`; only occluders whose bounding box meets it are tested.
+    q may also be (M, 2+), one viewpoint per point (box then bounds viewpoints and points)."""
+    qa = np.asarray(q, dtype=float)
+    qx, qy = (float(qa[0]), float(qa[1])) if qa.ndim == 1 else (qa[:, 0], qa[:, 1])
     x0, y0, x1, y1 = box
     ex, ey = px - qx, py - qy
     ee = ex * ex + ey * ey
@@ -209,8 +211,7 @@ def hidden(
         fx, fy = ex - dx, ey - dy
         near = (dot > 0.0) & (cr * cr <= rho2 * ee)
         out |= near & ((dot <= ee) | (fx * fx + fy * fy < rho2))
-        if dx * dx + dy * dy <= rho2:
-            out[:] = True
+        out |= dx * dx + dy * dy <= rho2  # q in the disc: everything is hidden
     for ax, ay, bx, by in occ.segs:
         if max(ax, bx) < x0 or min(ax, bx) > x1 or max(ay, by) < y0 or min(ay, by) > y1:
             continue

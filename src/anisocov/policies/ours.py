@@ -40,12 +40,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..config.policy_options import OursOptions
 from ..model.coverage import Grid, sample_footprint
 from ..model.geometry import FloatArray
+from ..model.occlusion import hidden
 from ..model.sensing import Footprint
 from .base import Activation, Observation, Percept, Policy, PolicyContext
 from .paper import PaperPolicy
@@ -60,6 +62,12 @@ class Candidates:
     each point [C* s ... level units]; owner: (M,) int candidate index of each point;
     path: (C, P, 2) body-frame positions along each candidate at P instants in (0, T];
     area: the area each point stands for [m^2] (stride^2 cells).
+
+    The same doses split over K sub-intervals of the horizon, for occluded scoring (the camera
+    looks from each sub-interval's middle pose): views: (C K, 2) body-frame viewpoints (row
+    c K + k: candidate c's k-th); part_row: (R,) the point (row of `points`) of each part,
+    part_view: (R,) its viewpoint (row of `views`), part_dose: (R,) its dose, summing over the
+    parts of a point to `dose` (to rounding).
     """
 
     controls: FloatArray
@@ -68,6 +76,10 @@ class Candidates:
     owner: np.ndarray
     path: FloatArray
     area: float
+    views: FloatArray
+    part_row: np.ndarray
+    part_view: np.ndarray
+    part_dose: FloatArray
 
 
 def arc_pose(u: float, w: float, t: FloatArray) -> FloatArray:
@@ -95,29 +107,42 @@ def body_doses(
     cell: float,
     stride: int = 1,
     n_path: int = 8,
+    n_views: int = 1,
 ) -> Candidates:
     """The body-frame doses D_c (midpoint rule in time, each instant sampled on a cell lattice
     centred on the agent like the loop's deposit) and path points of each candidate.
 
     stride: the doses are averaged over blocks of stride x stride cells and scored at each
-    block's centre (weight stride^2 cells: `Candidates.area`), stride^2 times fewer points."""
+    block's centre (weight stride^2 cells: `Candidates.area`), stride^2 times fewer points.
+    n_views: K, the sub-intervals of the horizon the doses are also split over (`Candidates`)."""
     reach = fp.radius + float(np.max(np.abs(controls[:, 0]))) * horizon
     half = stride * (math.ceil(reach / cell / stride) + 1)
     grid = Grid.rectangle(2 * half * cell, 2 * half * cell, cell)
     c0 = (half + 0.5) * cell  # the centre of a cell: the agent sits on the lattice
+    nb = grid.nx // stride
+
+    def blocks_of(acc: FloatArray) -> FloatArray:
+        # blocks of stride x stride cells: the mean dose at the block's centre
+        b = acc.reshape(grid.ny, grid.nx)[: nb * stride, : nb * stride]
+        return np.asarray(b.reshape(nb, stride, nb, stride).mean(axis=(1, 3)).ravel())
+
     pts, dose, owner = [], [], []
-    path = np.empty((controls.shape[0], n_path, 2))
+    p_row, p_view, p_dose = [], [], []
+    n_c = controls.shape[0]
+    path = np.empty((n_c, n_path, 2))
+    views = np.empty((n_c * n_views, 2))
+    start = 0
     for k, (u, w) in enumerate(controls):
         n_t = max(8, math.ceil(abs(u) * horizon / (0.5 * cell)), math.ceil(abs(w) * horizon / 0.02))
+        n_t = n_views * math.ceil(n_t / n_views) if n_views > 1 else n_t
         dt = horizon / n_t
         acc = np.zeros(grid.nx * grid.ny)
-        for q in arc_pose(u, w, (np.arange(n_t) + 0.5) * dt):
+        parts = np.zeros((n_views, grid.nx * grid.ny))
+        for j, q in enumerate(arc_pose(u, w, (np.arange(n_t) + 0.5) * dt)):
             smp = sample_footprint(grid, np.array([q[0] + c0, q[1] + c0, q[2]]), fp)
             np.add.at(acc, smp.flat, smp.s * dt)
-        # blocks of stride x stride cells: the mean dose at the block's centre
-        nb = grid.nx // stride
-        blocks = acc.reshape(grid.ny, grid.nx)[: nb * stride, : nb * stride]
-        blocks = blocks.reshape(nb, stride, nb, stride).mean(axis=(1, 3)).ravel()
+            np.add.at(parts[j * n_views // n_t], smp.flat, smp.s * dt)
+        blocks = blocks_of(acc)
         idx = np.flatnonzero(blocks > 0)
         rows, cols = np.divmod(idx, nb)
         centre = (np.column_stack([cols, rows]) + 0.5) * stride * cell - c0
@@ -125,10 +150,62 @@ def body_doses(
         dose.append(blocks[idx])
         owner.append(np.full(idx.size, k))
         path[k] = arc_pose(u, w, horizon * np.arange(1, n_path + 1) / n_path)[:, :2]
+        views[k * n_views : (k + 1) * n_views] = arc_pose(
+            u, w, horizon * (np.arange(n_views) + 0.5) / n_views
+        )[:, :2]
+        for j in range(n_views):
+            part = blocks_of(parts[j])
+            sub = np.flatnonzero(part > 0)
+            p_row.append(start + np.searchsorted(idx, sub))
+            p_view.append(np.full(sub.size, k * n_views + j))
+            p_dose.append(part[sub])
+        start += idx.size
     return Candidates(
         controls, np.concatenate(pts), np.concatenate(dose), np.concatenate(owner), path,
-        (stride * cell) ** 2,
+        (stride * cell) ** 2, views, np.concatenate(p_row), np.concatenate(p_view),
+        np.concatenate(p_dose),
     )  # fmt: skip
+
+
+CROSS = 10.0
+"""How much more a step of the travel field costs outside the free space than inside it."""
+
+
+def free_space_graph(grid: Grid, clearance: float, wall_margin: float) -> Any:
+    """The 8-connected cells of D as a sparse graph (`scipy.sparse.csr_matrix`, node = row *
+    nx + col), each edge weighted by its length [m], times `CROSS` where an end is not free:
+    closer than `clearance` to a cell outside D (an obstacle) or than `wall_margin` to the
+    grid's border."""
+    from scipy import ndimage, sparse
+
+    dom = grid.in_domain
+    ny, nx = dom.shape
+    if dom.all():
+        near = np.full(dom.shape, np.inf)
+    else:
+        near = ndimage.distance_transform_edt(dom) * grid.cell
+    xs = grid.x0 + (np.arange(nx) + 0.5) * grid.cell
+    ys = grid.y0 + (np.arange(ny) + 0.5) * grid.cell
+    xw = np.minimum(xs - grid.x0, grid.x0 + nx * grid.cell - xs)
+    yw = np.minimum(ys - grid.y0, grid.y0 + ny * grid.cell - ys)
+    wall = np.minimum(xw[None, :], yw[:, None])
+    free = dom & (near >= clearance) & (wall >= wall_margin)
+    idx = np.arange(ny * nx).reshape(ny, nx)
+    rows, cols, wts = [], [], []
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        c0, c1 = max(0, -dc), nx - max(0, dc)
+        a = idx[: ny - dr, c0:c1]
+        b = idx[dr:, c0 + dc : c1 + dc]
+        both = dom.ravel()[a.ravel()] & dom.ravel()[b.ravel()]
+        ok_ab = free.ravel()[a.ravel()] & free.ravel()[b.ravel()]
+        w = math.hypot(dr, dc) * grid.cell * np.where(ok_ab, 1.0, CROSS)
+        rows.append(a.ravel()[both])
+        cols.append(b.ravel()[both])
+        wts.append(w[both])
+    n = ny * nx
+    return sparse.csr_matrix(
+        (np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    )
 
 
 class OursPolicy(PaperPolicy):
@@ -154,10 +231,16 @@ class OursPolicy(PaperPolicy):
         turn = limit_w if limit_w is not None else default_turn_limit(scn)
         self.opt = opt
         self.speed, self.turn = float(speed), float(turn)
+        self.occ = ctx.setup.occlusion
         self.cand = body_doses(
             candidate_controls(self.speed, self.turn, opt.turns),
             opt.horizon, ctx.setup.footprint, ctx.setup.grid.cell, opt.stride,
+            n_views=opt.views if self.occ is not None else 1,
         )  # fmt: skip
+        # every point a candidate doses lies within `reach` of the agent
+        self.reach = float(np.max(np.hypot(*self.cand.points.T))) + opt.stride * ctx.setup.grid.cell
+        self._graph: Any = None
+        self._fields: dict[tuple[int, int], FloatArray] = {}
         self.every = max(1, round(opt.replan / ctx.dt))
         self.held = np.zeros((ctx.n, 2))
         self.last: list[FloatArray | None] = [None] * ctx.n
@@ -222,7 +305,7 @@ class OursPolicy(PaperPolicy):
         col = np.clip(np.floor((x - grid.x0) / grid.cell).astype(np.int64) + 1, 0, grid.nx + 1)
         row = np.clip(np.floor((y - grid.y0) / grid.cell).astype(np.int64) + 1, 0, grid.ny + 1)
         g = gap[row, col]
-        d = self.cand.dose
+        d = self.cand.dose if self.occ is None else self.seen_dose(pose, x, y, g > 0)
         val = np.minimum(g, d)
         if self.opt.bonus > 0:
             c_at = self.c_star if self._c_pad is None else self._c_pad[row, col]
@@ -230,6 +313,78 @@ class OursPolicy(PaperPolicy):
         a = self.cand.area
         n_c = self.cand.controls.shape[0]
         return np.asarray(a * np.bincount(self.cand.owner, weights=val, minlength=n_c), float)
+
+    def seen_dose(
+        self, pose: FloatArray, x: FloatArray, y: FloatArray, wanted: np.ndarray
+    ) -> FloatArray:
+        """(M,) the occluded dose D_c(p) = sum_k D_{c,k}(p) vis(q_{c,k}, p) at the candidates'
+        points (world x, y): each part's dose counts only if the sight segment from its
+        viewpoint q_{c,k} (the middle of the k-th sub-interval of the horizon) to p misses every
+        occluder (hard visibility, `model.occlusion.hidden`). Only the points where `wanted`
+        (M,) bool (g > 0: elsewhere min(g, D) = 0 whatever D) are tested; the others get 0."""
+        assert self.occ is not None
+        cand = self.cand
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        vx = pose[0] + c * cand.views[:, 0] - s * cand.views[:, 1]
+        vy = pose[1] + s * cand.views[:, 0] + c * cand.views[:, 1]
+        keep = wanted[cand.part_row]
+        rows, views = cand.part_row[keep], cand.part_view[keep]
+        q = np.column_stack([vx[views], vy[views]])
+        r = self.reach
+        box = (pose[0] - r, pose[1] - r, pose[0] + r, pose[1] + r)
+        hid = hidden(q, x[rows], y[rows], self.occ.occluders, box)
+        kept = np.where(hid, 0.0, cand.part_dose[keep])
+        return np.bincount(rows, weights=kept, minlength=cand.points.shape[0]).astype(float)
+
+    def field(self, gap: FloatArray, key: tuple[int, int]) -> FloatArray:
+        """(ny, nx) the travel distance [m] from every cell of D to the nearest cell still
+        below (1 - gap_floor) C* (inf: none reachable), through D: Dijkstra on the 8-connected
+        cells of D (`scipy.sparse.csgraph`), a step that leaves the free space (closer than
+        the clearance to an obstacle or the wall margin to a wall) costing `CROSS` times its
+        length, so that paths keep to where an agent may drive. Cached per (level, step)."""
+        from scipy.sparse.csgraph import dijkstra
+
+        if key in self._fields:
+            return self._fields[key]
+        grid = self.ctx.setup.grid
+        if self._graph is None:
+            self._graph = free_space_graph(grid, self.clear, self.opt.wall_margin)
+        src = np.flatnonzero((gap[1:-1, 1:-1] > self.opt.gap_floor * self.c_star).ravel())
+        if src.size == 0:
+            out = np.full((grid.ny, grid.nx), np.inf)
+        else:
+            dist = dijkstra(self._graph, directed=False, indices=src, min_only=True)
+            out = np.asarray(dist, float).reshape(grid.ny, grid.nx)
+        self._fields = {key: out}  # one step's fields at a time
+        return out
+
+    def seek_field(
+        self, pose: FloatArray, gap: FloatArray, ok: np.ndarray, key: tuple[int, int]
+    ) -> int | None:
+        """The admissible candidate that ends lowest on the travel-distance `field` to the
+        uncovered cells, its end point and the point 1 m ahead of its end heading counted
+        (so that a turn on the spot faces the way down); None when no end is reachable."""
+        grid = self.ctx.setup.grid
+        fld = self.field(gap, key)
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        end = self.cand.path[:, -1, :]
+        ex = pose[0] + c * end[:, 0] - s * end[:, 1]
+        ey = pose[1] + s * end[:, 0] + c * end[:, 1]
+        th = pose[2] + self.cand.controls[:, 1] * self.opt.horizon
+        ax, ay = ex + np.cos(th), ey + np.sin(th)
+
+        def at(x: FloatArray, y: FloatArray) -> FloatArray:
+            col = np.floor((x - grid.x0) / grid.cell).astype(np.int64)
+            row = np.floor((y - grid.y0) / grid.cell).astype(np.int64)
+            inside = (col >= 0) & (col < grid.nx) & (row >= 0) & (row < grid.ny)
+            v = np.full(x.shape, np.inf)
+            v[inside] = fld[row[inside], col[inside]]
+            return v
+
+        cost = at(ex, ey) + at(ax, ay)
+        cost[~ok] = np.inf
+        best = int(np.argmin(cost))
+        return best if np.isfinite(cost[best]) else None
 
     def seek(self, pose: FloatArray, gap: FloatArray, ok: np.ndarray) -> int | None:
         """The admissible candidate ending nearest to the nearest cell with g > gap_floor C*
@@ -254,10 +409,15 @@ class OursPolicy(PaperPolicy):
         return int(np.argmin(cost))
 
     def choose(
-        self, pose: FloatArray, level: FloatArray, gap: FloatArray | None = None
+        self,
+        pose: FloatArray,
+        level: FloatArray,
+        gap: FloatArray | None = None,
+        key: tuple[int, int] | None = None,
     ) -> FloatArray:
         """(2,) [u, omega] of agent i from its pose (3,) and its memory level (ny, nx)
-        (`gap`: the padded gap of that level when already computed)."""
+        (`gap`: the padded gap of that level when already computed; `key`: what identifies
+        that level within the step, for the cached travel field)."""
         if gap is None:
             gap = self.gap(level)
         if not np.any(gap > 0):
@@ -267,7 +427,11 @@ class OursPolicy(PaperPolicy):
         j[~ok] = -np.inf
         best = int(np.argmax(j))
         if j[best] < self.opt.min_gain:
-            sought = self.seek(pose, gap, ok)
+            sought = None
+            if self.opt.seek == "travel":
+                sought = self.seek_field(pose, gap, ok, key or (id(level), -1))
+            if sought is None:
+                sought = self.seek(pose, gap, ok)
             if sought is None:
                 return np.zeros(2)
             best = sought
@@ -303,9 +467,18 @@ class OursPolicy(PaperPolicy):
                     level = obs.memory.level(i)
                     if id(level) not in gaps:
                         gaps[id(level)] = (level, self.gap(level))
-                    self.held[i] = self.choose(pose, level, gaps[id(level)][1])
+                    key = (id(level), obs.step)
+                    self.held[i] = self.choose(pose, level, gaps[id(level)][1], key)
                 self.last[i] = pose[:2].copy()
         return self.held.copy()
 
 
-__all__ = ["Candidates", "OursPolicy", "arc_pose", "body_doses", "candidate_controls"]
+__all__ = [
+    "CROSS",
+    "Candidates",
+    "OursPolicy",
+    "arc_pose",
+    "body_doses",
+    "candidate_controls",
+    "free_space_graph",
+]
