@@ -286,6 +286,14 @@ def _add_compare(sub: Commands) -> None:
         help="|omega| limit of every policy (default: the scenario's policy.max_turn_rate, else "
         "max(avoidance.omega_max, k_omega 3 C*^2 int|dS/dtheta|))",
     )
+    cmp.add_argument(
+        "--memory",
+        default=None,
+        metavar="own|shared|own,shared",
+        help="the coverage memory every policy runs under: own (each agent's own Q_i), shared "
+        "(the team's Q, broadcast), or own,shared (one row per policy x mode); default: the "
+        "scenario's coverage.memory",
+    )
     _add_cluster_args(cmp, first=False)
     cmp.add_argument(
         "--retry-failed", action="store_true", help="run again the runs recorded as failed"

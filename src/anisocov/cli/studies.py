@@ -150,6 +150,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             overwrite=args.overwrite,
             figures=not args.no_figures,
             trust_code=args.trust_code,
+            memory=args.memory,
             **cluster,
         )
         lim = outcome.limits

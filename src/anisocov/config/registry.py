@@ -39,51 +39,92 @@ from .policy_options import (
 SensorKind = Literal["sector", "disc"]
 """The coverage sensor a policy deposits with: the paper's sector, or the disc of equal int S."""
 
+INFORMATION: dict[str, str] = {
+    "own pose": "its own position and heading",
+    "sensed neighbours": "the poses of the agents inside its own sensor S_i (the paper's cones)",
+    "all poses": "every agent's position, at every step (a partition or a supervisor needs them)",
+    "memory near": "its coverage memory within its reach R + vT",
+    "memory map": "its coverage memory over the whole domain (a search for uncovered cells)",
+    "global map": "the team's shared coverage Q, whatever `coverage.memory` says",
+    "central plan": "an assignment made once for the whole team at t = 0",
+    "static map": "the walls and obstacles, known in advance",
+}
+"""The kinds of information a policy may use to choose its controls (`PolicyEntry.information`).
+"Memory" is what `coverage.memory` makes it: with "own", the agent's own Q_i (what it sensed
+itself); with "shared", the broadcast Q of the whole team, sent instantly to everybody (there is
+no communication range: shared memory is global). `information_text` says it in words."""
+
 
 @dataclass(frozen=True)
 class PolicyEntry:
-    """A built-in policy: anisocov.policies.<module>.<cls>, its description, its sensor kind and
-    the model of its options table."""
+    """A built-in policy: anisocov.policies.<module>.<cls>, its description, its sensor kind,
+    the model of its options table and the information it uses (keys of `INFORMATION`)."""
 
     module: str
     cls: str
     description: str
     sensor: SensorKind
     options: type[BaseModel]
+    information: tuple[str, ...] = ()
 
+    def __post_init__(self) -> None:
+        unknown = [k for k in self.information if k not in INFORMATION]
+        if unknown:
+            raise ValueError(
+                f"policy information {unknown[0]!r} is not known (allowed: "
+                f"{', '.join(INFORMATION)})"
+            )
+
+
+_PAPER_INFO = (
+    "own pose",
+    "sensed neighbours",
+    "memory near",
+    "all poses",
+    "global map",
+    "static map",
+)  # the law (19) and Thm 2 are local; the Sec. V supervisor reads E, Q and every pose
 
 BUILTIN: dict[str, PolicyEntry] = {
     "paper": PolicyEntry(
         "paper", "PaperPolicy", "law (19) + switching (Thm 2) + supervisor (Sec. V)",
         "sector", NoOptions,
+        information=_PAPER_INFO,
     ),
     "printed": PolicyEntry(
         "paper", "PrintedPolicy", "the paper's law with the printed sign of (19)", "sector",
         NoOptions,
+        information=_PAPER_INFO,
     ),
     "lawnmower": PolicyEntry(
         "lawnmower", "LawnmowerPolicy", "boustrophedon strips, one per agent", "sector",
         LawnmowerOptions,
+        information=("own pose", "memory near", "memory map", "central plan", "static map"),
     ),
     "cvt": PolicyEntry(
         "cvt", "CvtPolicy", "Lloyd/Voronoi on the uncovered density (Cortes et al. 2004)",
         "sector", CvtOptions,
+        information=("own pose", "all poses", "memory map", "static map"),
     ),
     "isotropic": PolicyEntry(
         "isotropic", "IsotropicPolicy", "Hussein-Stipanovic, disc footprint", "disc",
         IsotropicOptions,
+        information=("own pose", "memory near", "memory map", "static map"),
     ),
     "random": PolicyEntry(
         "random_walk", "RandomPolicy", "random headings, bounce off walls (a floor)", "sector",
         RandomOptions,
+        information=("own pose", "static map"),
     ),
     "ours": PolicyEntry(
         "ours", "OursPolicy", "anisocov's own: the paper's locality and safety, tuned",
         "sector", OursOptions,
+        information=("own pose", "memory near", "memory map", "static map"),
     ),
     "learned": PolicyEntry(
         "learned", "LearnedPolicy", "a model trained in the learning env (docs/rl.md)",
         "sector", LearnedOptions,
+        information=("own pose", "all poses", "memory near", "static map"),
     ),
 }  # fmt: skip
 """name -> the built-in policy (in the order of the docs)."""
@@ -141,6 +182,25 @@ def check_name(name: str) -> None:
     raise PolicyError(
         f"unknown policy '{name}'{hint} (allowed: {', '.join(BUILTIN)}, or 'module:Class')"
     )
+
+
+def information_text(name: str, memory: str) -> str:
+    """What a built-in policy uses, in words, under `coverage.memory` = memory ("own" or
+    "shared"): e.g. "own pose; own Q_i near; own Q_i map; static map". "?" for a user's policy
+    ("module:Class"), which declares nothing."""
+    entry = BUILTIN.get(name)
+    if entry is None:
+        return "?"
+    if memory not in ("own", "shared"):
+        raise ValueError(f"coverage.memory must be 'own' or 'shared', got {memory!r}")
+    mem = "own Q_i" if memory == "own" else "shared Q"
+    words = {"memory near": f"{mem} near", "memory map": f"{mem} map", "global map": "shared Q map"}
+    out: list[str] = []
+    for k in entry.information:
+        w = words.get(k, k)
+        if w not in out:
+            out.append(w)
+    return "; ".join(out)
 
 
 def sensor_kind(name: str) -> SensorKind | None:
@@ -239,6 +299,7 @@ def require_trust(scenario: Any, trust_code: bool, policy: str | None = None) ->
 
 __all__ = [
     "BUILTIN",
+    "INFORMATION",
     "TRUST_HINT",
     "NoOptions",
     "PolicyEntry",
@@ -249,6 +310,7 @@ __all__ = [
     "check_model",
     "check_name",
     "check_options",
+    "information_text",
     "is_code",
     "named_code",
     "policy_names",

@@ -135,6 +135,33 @@ def check_policies(policies: Sequence[str] | str) -> list[str]:
     return names
 
 
+MEMORY_KEY = "coverage.memory"
+MEMORIES = ("own", "shared")
+
+
+def check_memory(memory: Sequence[str] | str | None) -> list[str] | None:
+    """The memory modes to compare under ("own", "shared", or both: "own,shared"), checked;
+    None: the scenario's own `coverage.memory`."""
+    if memory is None:
+        return None
+    names = memory.split(",") if isinstance(memory, str) else list(memory)
+    names = [str(n).strip() for n in names]
+    bad = [n for n in names if n not in MEMORIES]
+    if not names or bad:
+        raise CompareError(
+            f"--memory: {bad[0] if bad else ''!r} is not a memory mode (allowed: own, shared, "
+            "or both: own,shared)"
+        )
+    if len(set(names)) != len(names):
+        raise CompareError(f"--memory: '{names[0]}' is listed twice")
+    return names
+
+
+def row_label(policy: str, memory: str, several: bool) -> str:
+    """A table row's name: the policy, with its memory mode when several are compared."""
+    return f"{policy} ({memory})" if several else policy
+
+
 def check_seeds(seeds: int | Sequence[int]) -> list[int] | range:
     """N (the seeds 0..N-1) or a list of distinct seeds >= 0."""
     if isinstance(seeds, bool):
@@ -189,12 +216,15 @@ def plan_compare(
     max_turn_rate: float | None = None,
     curve_step: float = 1.0,
     trust_code: bool = False,
+    memory: Sequence[str] | str | None = None,
 ) -> tuple[dict[str, Any], Limits, list[str], dict[str, dict[str, Any]]]:
-    """Check everything and make the sweep: (sweep mapping, limits, policies, each policy's
-    scenario mapping as the sweep runs it). Raises CompareError / ScenarioError before
-    anything is written."""
+    """Check everything and make the sweep: (sweep mapping, limits, policies, each row's
+    scenario mapping as the sweep runs it, keyed by `row_label`). memory: the memory modes
+    (`check_memory`; several: one row per policy x mode). Raises CompareError /
+    ScenarioError before anything is written."""
     names = check_policies(policies)
     seed_list = check_seeds(seeds)
+    mems = check_memory(memory)
     if not trust_code:
         from ..policies import TRUST_HINT, named_code
 
@@ -215,6 +245,10 @@ def plan_compare(
             "--set policy.name: the policy is what compare varies; name the policies with "
             "--policies"
         )
+    if mems is not None and MEMORY_KEY in given:
+        raise CompareError(
+            f"{MEMORY_KEY} is given twice: in --set and as --memory (name the modes with --memory)"
+        )
     for key, value in (("max_speed", max_speed), ("max_turn_rate", max_turn_rate)):
         if value is not None and f"policy.{key}" in given:
             raise CompareError(
@@ -227,6 +261,8 @@ def plan_compare(
         fixed.append(f"policy.max_speed={limits.max_speed!r}")
     if limits.turn_source != "scenario":
         fixed.append(f"policy.max_turn_rate={limits.max_turn_rate!r}")
+    if mems is not None and len(mems) == 1:
+        fixed.append(f'{MEMORY_KEY}="{mems[0]}"')
     if not {"supervisor.transit", "supervisor.transit_speed"} & given:
         # a jump (Sec. V) would move an agent at unbounded speed: the paper's supervisor (and
         # any policy that uses it) sends its agents by simulated transit at the common limit
@@ -247,16 +283,57 @@ def plan_compare(
         "vary": {POLICY_KEY: names},
         "curve_step": curve_step,
     }
+    several = mems is not None and len(mems) > 1
+    if several:
+        spec["vary"][MEMORY_KEY] = mems
     plan = make_plan(parse_sweep(spec, "compare"), Path.cwd())
     scenarios: dict[str, dict[str, Any]] = {}
     for cfg, data in zip(plan.configs, plan.scenarios, strict=True):
         name = cfg[POLICY_KEY]
         try:  # every policy's scenario (its options included) validates before any run
-            scenario_from_dict(data)
+            scn = scenario_from_dict(data)
         except ScenarioError as err:
             raise CompareError(f"policy '{name}': {err}") from None
-        scenarios[name] = data
+        scenarios[row_label(name, scn.coverage.memory, several)] = data
     return spec, limits, names, scenarios
+
+
+def _rows(scenarios: dict[str, dict[str, Any]]) -> dict[str, tuple[str, str]]:
+    """label -> (policy, memory mode) of each row's scenario."""
+    out: dict[str, tuple[str, str]] = {}
+    for lab, data in scenarios.items():
+        scn = scenario_from_dict(data)
+        out[lab] = (scn.policy.name, scn.coverage.memory)
+    return out
+
+
+def _label_runs(runs: Any, scenarios: dict[str, dict[str, Any]]) -> tuple[Any, list[str]]:
+    """The per-run table with its `memory` column and, when several memory modes were
+    compared, POLICY_KEY holding each row's label ("ours (own)"); and the labels in order."""
+    runs = runs.copy()
+    labels = list(scenarios)
+    mems = {lab: m for lab, (_, m) in _rows(scenarios).items()}
+    if MEMORY_KEY in runs:
+        runs["memory"] = runs[MEMORY_KEY].astype(str)
+        runs[POLICY_KEY] = [
+            row_label(str(p), str(m), True)
+            for p, m in zip(runs[POLICY_KEY], runs["memory"], strict=True)
+        ]
+    else:
+        runs["memory"] = [mems.get(str(p), "") for p in runs[POLICY_KEY]]
+    return runs, labels
+
+
+def _with_information(table: Any, scenarios: dict[str, dict[str, Any]]) -> Any:
+    """The per-row table with `memory` and `information` (`config.registry.information_text`:
+    what the policy uses under that memory mode) after the policy's name."""
+    from ..config.registry import information_text
+
+    rows = _rows(scenarios)
+    labels = [str(x) for x in table["policy"]]
+    table.insert(1, "memory", [rows[x][1] for x in labels])
+    table.insert(2, "information", [information_text(*rows[x]) for x in labels])
+    return table.astype({"memory": "string", "information": "string"})
 
 
 def _default_bound_for() -> BoundFor:
@@ -299,6 +376,7 @@ def run_compare(
     bound_for: BoundFor | str | None = "default",
     run_timeout: float | None = None,
     trust_code: bool = False,
+    memory: Sequence[str] | str | None = None,
 ) -> CompareOutcome:
     """Run (or resume) a compare into `out`; see `compare` for the arguments. Raises
     CompareError/ScenarioError for bad input (nothing written) and sweep.SweepInterrupted
@@ -308,8 +386,9 @@ def run_compare(
     check_workers(workers)
     timeout = check_run_timeout(run_timeout)
     spec, limits, names, scenarios = plan_compare(
-        scenario, policies, seeds, overrides, max_speed, max_turn_rate, curve_step, trust_code
-    )
+        scenario, policies, seeds, overrides, max_speed, max_turn_rate, curve_step, trust_code,
+        memory,
+    )  # fmt: skip
     seed_list = _seed_list(spec)
     bound = _default_bound_for() if isinstance(bound_for, str) else bound_for
     # the trajectory panels read the first seed's result.nc; a remote cluster may not share
@@ -330,9 +409,12 @@ def run_compare(
             "trust_code": trust_code,
         }
         done = _run_sweep(spec, where, sweep_args)
-        runs, bounds = add_efficiency(done.table, scenarios, bound, trust_code)
-        table = policy_table(runs, names, limits)
+        labelled, labels = _label_runs(done.table, scenarios)
+        runs, bounds = add_efficiency(labelled, scenarios, bound, trust_code)
+        table = _with_information(policy_table(runs, labels, limits), scenarios)
         meta = _meta(scenario, names, seed_list, overrides, limits, done, runs, timeout, bound)
+        meta["memory"] = list(dict.fromkeys(str(m) for m in table["memory"]))
+        meta["information"] = dict(zip(table["policy"], table["information"], strict=True))
         outcome = CompareOutcome(table, runs, limits, done, meta=meta)
         if out is not None:
             outcome.written = _write_outputs(
@@ -481,6 +563,7 @@ def compare(
     bound_for: BoundFor | str | None = "default",
     run_timeout: float | None = None,
     trust_code: bool = False,
+    memory: Sequence[str] | str | None = None,
 ) -> pd.DataFrame:
     """Run every policy x seed of a scenario and return the per-policy table (docs/compare.md).
 
@@ -493,7 +576,10 @@ def compare(
     covered-fraction curves' step [s]; figures: write the figures; bound_for: setup ->
     CoverageBound (default `anisocov.study.bound.bound_for`; None: no eta); run_timeout: the most
     seconds one run may take, as `anisocov.sweep` (None: no limit); trust_code: policies named
-    "module:Class" (or a learned model) may be imported and run (refused otherwise).
+    "module:Class" (or a learned model) may be imported and run (refused otherwise); memory:
+    the memory modes ("own", "shared" or "own,shared": one row per policy x mode; None: the
+    scenario's `coverage.memory`). Each row says its memory and the information its policy
+    uses (`config.registry.information_text`).
 
     Returns one row per policy; `attrs["compare"]` holds the limits and the run account. The
     per-run table with t_lb and eta is `run_compare(...).runs` (and compare_runs.parquet).
@@ -517,6 +603,7 @@ def compare(
         bound_for,
         run_timeout,
         trust_code,
+        memory,
     )
     table: pd.DataFrame = outcome.table
     table.attrs["compare"] = {k: v for k, v in outcome.meta.items() if k != "figures"}
@@ -525,14 +612,18 @@ def compare(
 
 __all__ = [
     "DEFAULT_POLICIES",
+    "MEMORIES",
+    "MEMORY_KEY",
     "OUTPUT_FILES",
     "TRANSIT",
     "CompareError",
     "CompareOutcome",
+    "check_memory",
     "check_policies",
     "check_seeds",
     "common_limits",
     "compare",
     "plan_compare",
+    "row_label",
     "run_compare",
 ]

@@ -109,13 +109,16 @@ def _head(meta: dict[str, Any], cols: _Columns) -> list[str]:
         f"|ω| ≤ **{lim['max_turn_rate']:.6g} rad/s** "
         f"({_SOURCE[lim['turn_source']].format(what=_TURN_DEFAULT)}). Median "
         "(inter-quartile range) over the seeds, ok runs only; a run that never reached a "
-        "fraction counts as never (+∞) in the times and as η = 0.",
+        "fraction counts as never (+∞) in the times and as η = 0. Every policy runs under the "
+        "memory mode of its row (`coverage.memory`: own = each agent's own Q_i, shared = the "
+        "team's Q broadcast instantly to all); *information used* is what the policy reads to "
+        'choose its controls (docs/compare.md, "Information").',
         "",
-        "| policy | runs | T(50 %) [s] | T(90 %) [s] | T(99 %) [s] "
+        "| policy | memory | information used | runs | T(50 %) [s] | T(90 %) [s] | T(99 %) [s] "
         f"{headers}| η(90 %) | min pair distance [m] min / median "
         "| guard-limited steps | speed-limited steps | path per agent [m] "
         "| speed mean / max [m/s] | turn rate max [rad/s] |",
-        "|---|---:|---:|---:|---:|" + "---:|" * (len(cols.at) + cols.end_col) + "---:|" * 7,
+        "|---|---|---|---:|---:|---:|---:|" + "---:|" * (len(cols.at) + cols.end_col) + "---:|" * 7,
     ]
 
 
@@ -126,7 +129,8 @@ def _row(r: Any, cols: _Columns) -> str:
     covered = [_med(r, f"coverage_at_{t:g}", 1, 100.0) for t in cols.at]
     covered += [_end_cell(cols, str(r["policy"]))] if cols.end_col else []
     return (
-        f"| {r['policy']} | {n_ok} | {' | '.join(times)} "
+        f"| {r['policy']} | {r.get('memory', '–')} | {r.get('information', '–')} | {n_ok} "
+        f"| {' | '.join(times)} "
         + "".join(f"| {c} " for c in covered)
         + f"| {_med(r, f'eta_{ETA_FRACTION:g}', 3)} "
         f"| {_fmt(r['min_pair_distance_min'], 3)} / {_fmt(r['min_pair_distance_median'], 3)} "
