@@ -17,7 +17,11 @@ its output.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
+import platform
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -32,9 +36,10 @@ from anisocov.world.setup import build_setup
 FRACTIONS = ("0.5", "0.9", "0.99")
 
 
-def one_run(args: tuple[str, str, list[str], int, float]) -> dict[str, float]:
-    """Time to each fraction (inf: never), f(50 s), min pair distance and wall time of one run."""
-    scenario, policy, options, seed, duration = args
+def one_run(args: tuple[str, str, list[str], int, float, bool]) -> dict[str, float]:
+    """Time to each fraction (inf: never), f(50 s), min pair distance and wall time of one run
+    (stop: end it at 99 % covered, `_stepped`)."""
+    scenario, policy, options, seed, duration, stop = args
     base = load_scenario(scenario)
     lim = common_limits(base)
     over = [
@@ -48,6 +53,8 @@ def one_run(args: tuple[str, str, list[str], int, float]) -> dict[str, float]:
         *options,
     ]
     t0 = time.perf_counter()
+    if stop:
+        return _stepped(Simulation(load_scenario(scenario, over), seed), t0)
     res = Simulation(load_scenario(scenario, over), seed).run()
     wall = time.perf_counter() - t0
     sm = res.summary
@@ -55,6 +62,39 @@ def one_run(args: tuple[str, str, list[str], int, float]) -> dict[str, float]:
     out["f50"] = float(sm["coverage_at"]["50"])
     out["dmin"] = float(sm["min_pair_distance"])
     out["wall"] = wall
+    return out
+
+
+class _Reached(Exception):
+    """Raised from the progress hook to end a run at 99 % covered."""
+
+
+def _stepped(sim: Simulation, t0: float) -> dict[str, float]:
+    """--stop: watch a run step by step (`Simulation.advance`'s progress hook) and end it at 99 %
+    covered (the times are the same; f(50 s) is the fraction at 50 s or at the stop, min d
+    the least pair distance at the steps)."""
+    out: dict[str, float] = {f: math.inf for f in FRACTIONS}
+    seen = {"dmin": math.inf, "f50": math.nan, "f": 0.0}
+
+    def hook(s: Simulation) -> None:
+        t, f = s.step_index * s.dt, s.covered_fraction
+        p = s.poses[:, :2]
+        d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
+        seen["dmin"] = min(seen["dmin"], float(d[np.triu_indices(len(p), 1)].min()))
+        seen["f"] = f
+        for key in FRACTIONS:
+            if f >= float(key) and math.isinf(out[key]):
+                out[key] = t
+        if abs(t - 50.0) < 0.5 * s.dt:
+            seen["f50"] = f
+        if f >= 0.99:
+            raise _Reached
+
+    with contextlib.suppress(_Reached):
+        sim.advance(progress=hook, every=1)
+    out["f50"] = seen["f"] if math.isnan(seen["f50"]) else seen["f50"]
+    out["dmin"] = seen["dmin"]
+    out["wall"] = time.perf_counter() - t0
     return out
 
 
@@ -82,19 +122,30 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="ours option(s) k=v[,k=v] for an extra row 'ours[k=v]' (repeatable)",
     )
+    ap.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help='an override for every run, e.g. coverage.memory="own" (repeatable)',
+    )
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--stop", action="store_true", help="end each run at 99 %% covered")
     args = ap.parse_args(argv)
+    print(f"command: python benchmarks/ours_tuning.py {' '.join(argv or sys.argv[1:])}")
+    print(f"machine: {platform.node()}, {os.cpu_count()} CPUs, load {os.getloadavg()[0]:.1f}")
     rows: list[tuple[str, str, list[str]]] = []
     for scn in args.scenarios.split(","):
         for pol in args.policies.split(","):
-            rows.append((scn, pol, []))
+            rows.append((scn, pol, list(args.overrides)))
         for var in args.variant:
             opts = [f"policy.ours.{kv}" for kv in var.split(",")]
-            rows.append((scn, f"ours[{var}]", opts))
+            rows.append((scn, f"ours[{var}]", [*args.overrides, *opts]))
     tasks = []
     for scn, label, opts in rows:
         pol = "ours" if label.startswith("ours[") else label
-        tasks += [(scn, pol, opts, s, args.duration) for s in range(args.seeds)]
+        tasks += [(scn, pol, opts, s, args.duration, args.stop) for s in range(args.seeds)]
     with ProcessPoolExecutor(args.jobs) as ex:
         results = list(ex.map(one_run, tasks))
     print(

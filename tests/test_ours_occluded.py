@@ -122,3 +122,28 @@ def test_bad_new_options_are_refused(bad):
 
     with pytest.raises(ScenarioError, match=r"policy\.ours"):
         load_scenario("paper", ["policy.name=ours", bad])
+
+
+def test_home_weight_prefers_the_side_of_the_start():
+    """With `home` > 0 an agent prefers the cells near its own start. Two equal uncovered discs
+    left and right of an agent that has moved 2.5 m east of its start, heading north: without
+    the weight the mirrored turns score the same (symmetry), with it the turn towards the
+    start (west, left) scores more, by the ratio of exp(-d / home) over the two discs."""
+    plain = make_policy([])
+    homed = make_policy(["policy.ours.home=3"])
+    grid = plain.ctx.setup.grid
+    gx, gy = np.meshgrid(grid.x0 + (np.arange(grid.nx) + 0.5) * grid.cell,
+                         grid.y0 + (np.arange(grid.ny) + 0.5) * grid.cell)  # fmt: skip
+    pose = np.array([10.0, 7.5, 0.5 * math.pi])
+    level = np.ones((grid.ny, grid.nx))
+    for cx in (pose[0] - 3.0, pose[0] + 3.0):
+        level[np.hypot(gx - cx, gy - (pose[1] + 3.0)) < 1.5] = 0.0
+    home = homed.home_weight(np.array([7.5, 7.5, 0.0]))
+    ctl = plain.cand.controls
+    left = int(np.flatnonzero((ctl[:, 0] == 3.2) & (ctl[:, 1] == 2.0))[0])
+    right = int(np.flatnonzero((ctl[:, 0] == 3.2) & (ctl[:, 1] == -2.0))[0])
+    j0 = plain.scores(pose, plain.gap(level))
+    j1 = homed.scores(pose, homed.gap(level), home)
+    assert j0[left] == pytest.approx(j0[right], rel=0.02)
+    # the discs' centres lie 3.5 m and 8.9 m from the start: the weights differ ~ e^(5.4 / 3)
+    assert j1[left] > 2.0 * j1[right]

@@ -140,7 +140,11 @@ class OursOptions(BaseModel):
     bound); horizon T [s]; replan period [s]; turns: turn rates per speed (odd: straight
     ahead is one); completion bonus lambda; wall_margin [m]; min_gain [m^2 C*]: below it an
     agent looks for the nearest uncovered cell; gap_floor: cells above (1 - gap_floor) C*
-    count as done for that search; supervisor: the paper's Sec. V jumps."""
+    count as done for that search; views: with occlusion, the sub-intervals of the horizon
+    whose middle pose the camera is taken to look from; seek: "travel" (the search descends a
+    travel-distance field through D) or "straight"; home [m]: > 0 weighs each cell by
+    exp(-|p - p_i(0)| / home), a territory around the agent's own start (0: off); supervisor:
+    the paper's Sec. V jumps."""
 
     model_config = ConfigDict(extra="forbid")
     speed: float | None = Field(default=None, gt=0)
@@ -153,6 +157,7 @@ class OursOptions(BaseModel):
     min_gain: float = Field(default=1e-4, ge=0)
     gap_floor: float = Field(default=0.01, ge=0, lt=1)
     views: int = Field(default=2, ge=1, le=8)
+    home: float = Field(default=0.0, ge=0)
     seek: Literal["travel", "straight"] = "travel"
     supervisor: bool = False
     avoidance: Literal["paper", "guard"] = "guard"

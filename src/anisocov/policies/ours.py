@@ -21,13 +21,29 @@ loop: a receding horizon). Because deposit below C* is never wasted, moving fast
 for the mass term (J_c counts min(g, D_c), and D_c shrinks only as 1/v while the swept area
 grows as v): the cruise speed is the common limit `policy.max_speed`.
 
+With occlusion (issue 26) a candidate is credited only with what its camera would see: its
+dose is split over K = `views` sub-intervals of the horizon and a part counts on p only if the
+sight segment from that sub-interval's middle pose to p misses every occluder (hard
+visibility, `model.occlusion.hidden`),
+
+    D_c^vis(p) = sum_k D_{c,k}(p) vis(q_c((k - 1/2) T / K), p).
+
 When no candidate removes anything (J_c below `min_gain` for all c: nothing uncovered within
 R + vT of the agent), the agent heads for the nearest cell of its memory still below
-C* (1 - `gap_floor`): the admissible candidate whose end point is nearest to it wins.
+C* (1 - `gap_floor`) by travel through D: the admissible candidate lowest on the Dijkstra
+distance field to those cells (`field`, around obstacles) wins (`seek = "straight"`: the one
+whose end point is nearest to the nearest such cell, as the crow flies).
 
-Locality. Agent i's nominal controls depend only on its own pose, its memory level
-`obs.memory.level(i)` and the static map (walls, obstacles): no other agent's pose enters
-`nominal`. The footprint doses D_c are computed once, in the body frame, by the same cell
+`home` > 0 (off by default) weighs each cell's term by exp(-|p - p_i(0)| / home) around the
+agent's own start: a territory from its own pose alone, for own memory.
+
+Information (`config.registry`: own pose; memory near; memory map; static map). Agent i's
+nominal controls depend only on its own pose, its memory level `obs.memory.level(i)` (near, for
+the scores, and over the whole map, for the search) and the static map (walls, obstacles,
+occluders): no other agent's pose enters `nominal`. That is local with `coverage.memory =
+"own"`; with "shared" the level is the team's broadcast Q.
+
+The footprint doses D_c are computed once, in the body frame, by the same cell
 sampling the loop deposits with (`coverage.sample_footprint`, apex disc included). Safety is
 the loop's discrete-time guard, as for every baseline (docs/safety.md); the paper's switching
 law of Theorem 2 is available (`avoidance = "paper"`, `PaperPolicy.react`) but off by default:
@@ -241,6 +257,7 @@ class OursPolicy(PaperPolicy):
         self.reach = float(np.max(np.hypot(*self.cand.points.T))) + opt.stride * ctx.setup.grid.cell
         self._graph: Any = None
         self._fields: dict[tuple[int, int], FloatArray] = {}
+        self._homes: dict[int, FloatArray] = {}
         self.every = max(1, round(opt.replan / ctx.dt))
         self.held = np.zeros((ctx.n, 2))
         self.last: list[FloatArray | None] = [None] * ctx.n
@@ -275,6 +292,17 @@ class OursPolicy(PaperPolicy):
         g[1:-1, 1:-1] = np.where(grid.in_domain, np.maximum(self.c_star - level, 0.0), 0.0)
         return g
 
+    def home_weight(self, start: FloatArray) -> FloatArray:
+        """(ny + 2, nx + 2) w = exp(-|p - p_i(0)| / home) around the agent's own start position
+        p_i(0): with `home` > 0 an agent prefers the cells near where it started, a territory
+        from its own pose alone (for own memory, where it cannot know what the others
+        covered)."""
+        grid = self.ctx.setup.grid
+        xs = grid.x0 + (np.arange(-1, grid.nx + 1) + 0.5) * grid.cell
+        ys = grid.y0 + (np.arange(-1, grid.ny + 1) + 0.5) * grid.cell
+        d = np.hypot(xs[None, :] - start[0], ys[:, None] - start[1])
+        return np.asarray(np.exp(-d / self.opt.home))
+
     def admissible(self, pose: FloatArray) -> np.ndarray:
         """(C,) bool: the candidates whose path stays `wall_margin` inside the walls and out of
         every obstacle's clearance (turns on the spot always qualify)."""
@@ -295,8 +323,11 @@ class OursPolicy(PaperPolicy):
         ok |= self.cand.controls[:, 0] == 0.0
         return ok
 
-    def scores(self, pose: FloatArray, gap: FloatArray) -> FloatArray:
-        """(C,) J_c of every candidate from `pose` (3,) on the padded gap (see `gap`)."""
+    def scores(
+        self, pose: FloatArray, gap: FloatArray, weight: FloatArray | None = None
+    ) -> FloatArray:
+        """(C,) J_c of every candidate from `pose` (3,) on the padded gap (see `gap`), each
+        cell's term times its `weight` when given."""
         grid = self.ctx.setup.grid
         c, s = math.cos(pose[2]), math.sin(pose[2])
         b = self.cand.points
@@ -310,6 +341,8 @@ class OursPolicy(PaperPolicy):
         if self.opt.bonus > 0:
             c_at = self.c_star if self._c_pad is None else self._c_pad[row, col]
             val = val + self.opt.bonus * c_at * ((g > 0) & (g <= d))
+        if weight is not None:
+            val = val * weight[row, col]
         a = self.cand.area
         n_c = self.cand.controls.shape[0]
         return np.asarray(a * np.bincount(self.cand.owner, weights=val, minlength=n_c), float)
@@ -414,16 +447,18 @@ class OursPolicy(PaperPolicy):
         level: FloatArray,
         gap: FloatArray | None = None,
         key: tuple[int, int] | None = None,
+        home: FloatArray | None = None,
     ) -> FloatArray:
         """(2,) [u, omega] of agent i from its pose (3,) and its memory level (ny, nx)
         (`gap`: the padded gap of that level when already computed; `key`: what identifies
-        that level within the step, for the cached travel field)."""
+        that level within the step, for the cached travel field; `home`: the agent's padded
+        home weight, `home_weight`)."""
         if gap is None:
             gap = self.gap(level)
         if not np.any(gap > 0):
             return np.zeros(2)
         ok = self.admissible(pose)
-        j = self.scores(pose, gap)
+        j = self.scores(pose, gap, home)
         j[~ok] = -np.inf
         best = int(np.argmax(j))
         if j[best] < self.opt.min_gain:
@@ -468,7 +503,12 @@ class OursPolicy(PaperPolicy):
                     if id(level) not in gaps:
                         gaps[id(level)] = (level, self.gap(level))
                     key = (id(level), obs.step)
-                    self.held[i] = self.choose(pose, level, gaps[id(level)][1], key)
+                    home = None
+                    if self.opt.home > 0:
+                        if i not in self._homes:
+                            self._homes[i] = self.home_weight(pose)
+                        home = self._homes[i]
+                    self.held[i] = self.choose(pose, level, gaps[id(level)][1], key, home)
                 self.last[i] = pose[:2].copy()
         return self.held.copy()
 
