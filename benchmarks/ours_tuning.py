@@ -150,9 +150,9 @@ def main(argv: list[str] | None = None) -> int:
         results = list(ex.map(one_run, tasks))
     print(
         "| scenario | policy | T50 [s] | T90 [s] | T99 [s] | f(50 s) | min d [m] | "
-        "η(99 %) | wall/run [s] |"
+        "η(99 %) | reached 99 % | wall/run [s] |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     k = 0
     for scn, label, _ in rows:
         res = results[k : k + args.seeds]
@@ -164,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
             f"| {scn} (T_lb99 = {t_lb:.1f} s) | {label} | "
             + " | ".join(_fmt([r[f] for r in res]) for f in FRACTIONS)
             + f" | {_fmt([r['f50'] for r in res], 3)} | {min(r['dmin'] for r in res):.3f} | "
-            + f"{eta} | {np.median([r['wall'] for r in res]):.1f} |"
+            + f"{eta} | {sum(math.isfinite(r['0.99']) for r in res)} of {len(res)} | "
+            + f"{np.median([r['wall'] for r in res]):.1f} |"
         )
     return 0
 
