@@ -147,3 +147,19 @@ def test_home_weight_prefers_the_side_of_the_start():
     assert j0[left] == pytest.approx(j0[right], rel=0.02)
     # the discs' centres lie 3.5 m and 8.9 m from the start: the weights differ ~ e^(5.4 / 3)
     assert j1[left] > 2.0 * j1[right]
+
+
+def test_paths_keep_the_clearance_of_polygon_obstacles():
+    """A square obstacle [9, 11] x [6, 9] 1.5 m ahead of the agent at (7.5, 7.5) facing +x, with
+    clearance 1 m: the straight candidate at 3.2 m/s passes x = 8.3 > 9 - 1 at t = T/4, so it is
+    dropped; without the square it qualifies; a turn on the spot always does."""
+    square = "obstacles.polygons=[[[9.0, 6.0], [11.0, 6.0], [11.0, 9.0], [9.0, 9.0]]]"
+    with_sq = make_policy([square, "occlusion.enabled=false"])
+    without = make_policy(["occlusion.enabled=false"])
+    pose = np.array([7.5, 7.5, 0.0])
+    ctl = with_sq.cand.controls
+    straight = int(np.flatnonzero((ctl[:, 0] == 3.2) & (ctl[:, 1] == 0.0))[0])
+    ok = with_sq.admissible(pose)
+    assert not ok[straight]
+    assert without.admissible(pose)[straight]
+    assert ok[ctl[:, 0] == 0.0].all()

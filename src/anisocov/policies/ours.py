@@ -305,7 +305,8 @@ class OursPolicy(PaperPolicy):
 
     def admissible(self, pose: FloatArray) -> np.ndarray:
         """(C,) bool: the candidates whose path stays `wall_margin` inside the walls and out of
-        every obstacle's clearance (turns on the spot always qualify)."""
+        every obstacle's clearance, circles and polygons (`Shapes.admits_indexed`) (turns on the
+        spot always qualify)."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         p = self.cand.path
         x = pose[0] + c * p[..., 0] - s * p[..., 1]
@@ -319,6 +320,13 @@ class OursPolicy(PaperPolicy):
         for cx, cy, rad in self.ctx.setup.obstacles.reshape(-1, 3):
             keep = min(rad + self.clear, math.hypot(x0 - cx, y0 - cy))
             ok &= np.hypot(x - cx, y - cy) >= keep
+        shapes = self.ctx.setup.shapes
+        if shapes is not None and shapes.admits_indexed(pose[None, :2], m, self.clear)[0]:
+            # polygons (a polygonal domain, polygon obstacles): every path point must be
+            # admitted by the walls' margin and the obstacles' clearance (from a pose that is
+            # not, the guard alone keeps the agent out)
+            pts = np.column_stack([x.ravel(), y.ravel()])
+            ok &= shapes.admits_indexed(pts, m, self.clear).reshape(x.shape)
         ok = ok.all(axis=1)
         ok |= self.cand.controls[:, 0] == 0.0
         return ok
