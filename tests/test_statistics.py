@@ -125,6 +125,16 @@ def _cells(md: str, label: str) -> list[str]:
     return [c.strip() for c in row.strip("|").split("|")]
 
 
+def _column(md: str, title: str) -> int:
+    """The index of the column whose header starts with `title` (in the first table that has
+    one), so that a column added before it does not move what the test reads."""
+    for line in md.splitlines():
+        if line.startswith("|") and title in line:
+            heads = [c.strip() for c in line.strip("|").split("|")]
+            return next(i for i, h in enumerate(heads) if h.startswith(title))
+    raise AssertionError(f"no column {title!r}")
+
+
 def test_markdown_html_and_parquet_agree_on_never(tmp_path: Path) -> None:
     import pandas as pd
 
@@ -169,7 +179,7 @@ def test_markdown_html_and_parquet_agree_on_never(tmp_path: Path) -> None:
         ok = res[(res["policy.name"] == pol) & (res["status"] == "ok")]["time_to_0.99"]
         assert time_summary(ok) == TimeSummary(med, q25, q75, n, never)
         assert _cells(report, f"name={pol}")[5] == text  # time to 99 %
-        assert _cells(compare_md, pol)[4] == text  # T(99 %)
+        assert _cells(compare_md, pol)[_column(compare_md, "T(99 %)")] == text
         assert (back.loc[pol, "time_to_0.99_median"], back.loc[pol, "time_to_0.99_q25"],
                 back.loc[pol, "time_to_0.99_q75"], back.loc[pol, "never_0.99"]) == (
                     med, q25, q75, never)  # fmt: skip

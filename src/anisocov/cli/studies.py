@@ -151,6 +151,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
             trust_code=args.trust_code,
             full_duration=args.full_duration,
+            memory=args.memory,
             **cluster,
         )
         lim = outcome.limits
