@@ -34,11 +34,13 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ..model.geometry import FloatArray
 from ..model.sensing import Footprint, sensing_function
+from .freespace import FreeSpace, boustrophedon_cells, cell_passes
 
 GL_NODES = 96
 """Gauss-Legendre nodes of the line integral L(y); S is smooth inside the chord and vanishes
@@ -215,6 +217,31 @@ def split_strips(
     return _grid(width, height, n, 1) if cut == "x" else _grid(width, height, 1, n)
 
 
+def equal_area_strips(region: Any, width: float, height: float, n: int, axis: int) -> FloatArray:
+    """(n, 4) [x0, y0, x1, y1] strips across the rectangle [0, width] x [0, height], cut at
+    right angles to `axis` (0: cuts x = const, strips ordered by x; 1: cuts y = const) so that
+    each holds 1/n of the area of the shapely `region` (the free space): the cut positions
+    solve A(c_k) = k A / n, A(c) the region's area below c (scipy's brentq)."""
+    import shapely
+    from scipy.optimize import brentq
+
+    span = width if axis == 0 else height
+    total = float(region.area)
+
+    def below(c: float) -> float:
+        box = shapely.box(0, 0, c, height) if axis == 0 else shapely.box(0, 0, width, c)
+        return float(region.intersection(box).area)
+
+    cuts = [0.0]
+    for k in range(1, n):
+        goal = k * total / n
+        cuts.append(brentq(lambda c, g=goal: below(c) - g, cuts[-1], span, xtol=1e-6))
+    cuts.append(span)
+    if axis == 0:
+        return np.array([[cuts[k], 0.0, cuts[k + 1], height] for k in range(n)])
+    return np.array([[0.0, cuts[k], width, cuts[k + 1]] for k in range(n)])
+
+
 def _grid(width: float, height: float, cols: int, rows: int) -> FloatArray:
     xs = np.linspace(0.0, width, cols + 1)
     ys = np.linspace(0.0, height, rows + 1)
@@ -301,6 +328,108 @@ def strip_path(
     pts = np.concatenate(chunks)
     path = Path(pts, np.concatenate(speeds))
     start = np.array([pts[0, 0], pts[0, 1], path.heading_at(0)])
+    return path, start
+
+
+def route_points(corners: FloatArray) -> FloatArray:
+    """(n, 2) the polyline through the corner points (K, 2), sampled at most DS apart."""
+    if len(corners) < 2:
+        return np.asarray(corners, dtype=float).reshape(-1, 2)
+    segs = [line_points(corners[k], corners[k + 1]) for k in range(len(corners) - 1)]
+    return np.concatenate([segs[0]] + [sg[1:] for sg in segs[1:]])
+
+
+def _joined(free: FreeSpace, p: tuple[float, float, float], ax: int) -> bool:
+    """Do both ends of the pass (offset, lo, hi) reach the planning lattice in C?"""
+    c, lo, hi = p
+    ends = [np.array([c, a]) if ax == 0 else np.array([a, c]) for a in (lo, hi)]
+    return all(free.snap(e, strict=True) >= 0 for e in ends)
+
+
+def free_strip_path(
+    rect: FloatArray, free: FreeSpace, plan: SwathPlan, first_dir: int, link_speed: float
+) -> tuple[Path, FloatArray]:
+    """The sweep of one strip round obstacles and polygons, and its start pose (3,).
+
+    The strip's part of the drive region C (`freespace`) is cut into boustrophedon cells
+    (`boustrophedon_cells`, passes along the strip's longer side); each cell is swept by the
+    passes of the strip's pass grid (cross offsets (j + 1/2) s_k, s_k = W_k / P_k <= s the
+    strip's width over P_k = ceil(W_k / plan.spacing) passes, so that plan.speed still gives C*
+    on the swath's edge) that meet it
+    (one at its middle if none does), each pass the chord of the cell, in alternating
+    directions. The first cell is the one lowest along the cross axis (then along the passes),
+    entered at its first pass in direction first_dir; the next is, greedily, the cell whose
+    first pass start (either end, either order of its passes) is nearest to where the last pass
+    ended. Passes run at plan.speed; the links between passes and cells follow
+    `FreeSpace.path` (in C) at link_speed."""
+    import shapely
+
+    ea, _, _, _ = strip_frame(rect)
+    along = 1 if ea[1] > 0 else 0
+    ax = 1 - along
+    key = (*map(float, rect), float(along))
+    if key not in free.cells:  # the same strip is planned for both first directions
+        free.cells[key] = boustrophedon_cells(free.drive.intersection(shapely.box(*rect)), along)
+    cells = free.cells[key]
+    ws = float(rect[2 + ax] - rect[ax])  # strips may differ in width: P_k passes, s_k <= s
+    p_k = max(1, math.ceil(ws / plan.spacing - 1e-9))
+    offsets = rect[ax] + (np.arange(p_k) + 0.5) * (ws / p_k)
+    swept = [
+        [p for p in cell_passes(c, offsets, along) if _joined(free, p, ax)] for c in cells
+    ]  # passes the lattice does not reach (pockets behind narrow necks) are dropped
+    swept = [p for p in swept if p]
+    if not swept:
+        mid = 0.5 * (rect[:2] + rect[2:])
+        return Path(mid[None, :], np.full(1, link_speed)), np.array([mid[0], mid[1], 0.0])
+
+    def point(c: float, a: float) -> FloatArray:
+        return np.array([c, a]) if ax == 0 else np.array([a, c])
+
+    def order(passes: list[tuple[float, float, float]], rev: bool, d0: int) -> list[FloatArray]:
+        seq = passes[::-1] if rev else passes
+        out = []
+        for k, (c, lo, hi) in enumerate(seq):
+            d = d0 * (-1) ** k
+            a0, a1 = (lo, hi) if d > 0 else (hi, lo)
+            out.append(np.array([point(c, a0), point(c, a1)]))
+        return out
+
+    first = min(range(len(swept)), key=lambda k: (swept[k][0][0], min(p[1] for p in swept[k])))
+    todo = set(range(len(swept))) - {first}
+    seq = order(swept[first], False, first_dir)
+    legs: list[tuple[FloatArray, float]] = []
+    here: FloatArray | None = None
+
+    def add(passes: list[FloatArray]) -> FloatArray:
+        nonlocal here
+        for seg in passes:
+            if here is not None:
+                legs.append((route_points(free.path(here, seg[0])), link_speed))
+            legs.append((line_points(seg[0], seg[1]), plan.speed))
+            here = seg[1]
+        assert here is not None
+        return here
+
+    end = add(seq)
+    while todo:
+        best: tuple[float, int, list[FloatArray]] | None = None
+        for k in sorted(todo):
+            for rev in (False, True):
+                for d0 in (1, -1):
+                    cand = order(swept[k], rev, d0)
+                    dist = float(np.hypot(*(cand[0][0] - end)))
+                    if best is None or dist < best[0] - 1e-9:
+                        best = (dist, k, cand)
+        assert best is not None
+        todo.discard(best[1])
+        end = add(best[2])
+    pts = np.concatenate([legs[0][0]] + [lg[0][1:] for lg in legs[1:]])
+    speed = np.concatenate(
+        [np.full(len(legs[0][0]), legs[0][1])] + [np.full(len(lg[0]) - 1, lg[1]) for lg in legs[1:]]
+    )
+    keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-9])
+    path = Path(pts[keep], speed[keep])
+    start = np.array([path.pts[0, 0], path.pts[0, 1], path.heading_at(0)])
     return path, start
 
 
@@ -482,11 +611,14 @@ __all__ = [
     "assign_strips",
     "detour",
     "edge_dose",
+    "equal_area_strips",
     "first_directions",
+    "free_strip_path",
     "line_dose",
     "optimal_swath",
     "plan_swath",
     "pursuit",
+    "route_points",
     "split_strips",
     "strip_frame",
     "strip_path",

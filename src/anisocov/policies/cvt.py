@@ -61,9 +61,28 @@ from scipy.spatial import cKDTree
 from ..config.policy_options import CvtOptions
 from ..model.coverage import Grid, sample_footprint
 from ..model.geometry import FloatArray, wrap_angle
+from ..model.occlusion import Occlusion
 from ..model.sensing import Footprint
 from ..world.priority import flat_target
 from .base import Observation, Policy, PolicyContext
+from .freespace import FreeSpace
+
+WALL_MARGIN = 0.3
+"""With obstacles or polygons, view positions keep this far from the walls [m] (the drive
+region C of `freespace` is D eroded by it, minus the obstacles grown by clearance +
+obstacle_margin)."""
+
+STALL_TIME, STALL_RISE, BAN_RADIUS, BAN_TIME = 6.0, 0.05, 2.5, 20.0
+"""With obstacles or polygons: an agent that for STALL_TIME [s] neither moves nor raises its
+target cell's level by STALL_RISE C* gives the cells within BAN_RADIUS [m] of it up for
+BAN_TIME [s]."""
+
+ROUTE_REACH = 0.3
+"""A route corner counts as reached within this distance [m]."""
+
+VIEW_RADII = (1.0, 0.7, 0.45, 1.3)
+"""A view position is sought on rings of these multiples of the stand-off d round the target
+(24 directions each), nearest ring first."""
 
 
 def sector_centroid_distance(fp: Footprint, n: int = 120) -> float:
@@ -242,6 +261,25 @@ class CvtPolicy(Policy):
             self.c_star[self.flat] if isinstance(self.c_star, np.ndarray) else self.c_star
         )
         n = ctx.n
+        # with obstacles or polygons: free-space geometry, geodesic partition, view positions
+        self.free: FreeSpace | None = None
+        self.occ_hard: Occlusion | None = None
+        self.routes: list[FloatArray | None] = [None] * n
+        self.stand: FloatArray = np.full(n, self.standoff)
+        if self.obstacles.shape[0] or su.shapes is not None:
+            self.free = FreeSpace.of_setup(su, self.inflate, WALL_MARGIN)
+            self.seeable = np.ones(self.points.shape[0], dtype=bool)
+            self.cell_graph = _cell_graph(self.mask, self.grid.cell)
+            self.node_of = -np.ones(self.mask.size, dtype=np.int64)
+            self.node_of[self.flat] = np.arange(self.flat.size)
+            if su.occlusion is not None:
+                self.occ_hard = Occlusion(su.occlusion.occluders, 0.0)
+            self.ban_until = np.full(self.points.shape[0], -math.inf)
+            self.anchor = su.initial_poses[:, :2].copy()
+            self.anchor_t = np.zeros(n)
+            self.anchor_level = np.full(n, -math.inf)
+            self.tcell = -np.ones(n, dtype=np.int64)
+            self.escape_until = np.full(n, -math.inf)
         self.targets: FloatArray = np.full((n, 2), np.nan)
         self.masses: FloatArray = np.zeros(n)
         self.reasons: list[str] = ["done"] * n
@@ -255,11 +293,14 @@ class CvtPolicy(Policy):
     def _density(self, obs: Observation, i: int) -> FloatArray:
         """(M,) phi_i = (C*(p) - Q_i)+ on the cells of D."""
         q = np.asarray(obs.memory.level(i), dtype=float).ravel()[self.flat]
-        return np.maximum(self.c_star_d - q, 0.0)
+        phi = np.maximum(self.c_star_d - q, 0.0)
+        if self.free is not None:  # only cells some view position sees, not given up for now
+            phi = np.where(self.seeable & (self.ban_until <= obs.t), phi, 0.0)
+        return phi
 
     def _seen_share(self, pose: FloatArray, level: FloatArray) -> float:
         """sum S phi / sum S C* over the footprint's cells (1 when it sees no cell of D)."""
-        smp = sample_footprint(self.grid, pose, self.fp)
+        smp = sample_footprint(self.grid, pose, self.fp, self.occ_hard)
         c: float | FloatArray
         if isinstance(self.c_star, np.ndarray):
             c = self.c_star[smp.flat]
@@ -279,10 +320,17 @@ class CvtPolicy(Policy):
         self.targets = np.full((n, 2), np.nan)
         self.masses = np.zeros(n)
         self.reasons = ["frozen"] * n
+        self.routes = [None] * n
+        self.stand = np.full(n, self.standoff)
         if act.size == 0:
             return
+        if self.free is not None:
+            self._stalls(obs)
         gen = self.generators(obs.poses)
-        labels = voronoi_labels(self.points, gen[act])
+        if self.free is None:
+            labels = voronoi_labels(self.points, gen[act])
+        else:
+            labels = self._geodesic_labels(gen[act])
         k = act.size
         if obs.memory.kind == "shared":
             phis = [self._density(obs, int(act[0]))] * k
@@ -308,9 +356,106 @@ class CvtPolicy(Policy):
             else:
                 self.reasons[i] = "done"
                 continue
-            self.targets[i] = push_out_of_obstacles(target, self.obstacles, self.inflate)
+            if self.free is None:
+                self.targets[i] = push_out_of_obstacles(target, self.obstacles, self.inflate)
+            else:
+                mine = (labels == j) & (phi > 0)
+                cand = self.points[mine] if mine.any() else self.points[phi > 0]
+                if reason == "centroid" and not self.free.in_seen(target):
+                    target = self._nearest(target, cand)  # a centroid in an obstacle: project
+                view = self._view(obs.poses[i], target)
+                if view is None:  # no view position sees it: not a goal, now or later
+                    self.seeable[int(np.argmin(np.sum((self.points - target) ** 2, axis=1)))] = (
+                        False
+                    )
+                    self.reasons[i] = "unseen"
+                    continue
+                self.targets[i] = target
+                self.routes[i], self.stand[i] = view
+                cell = int(np.argmin(np.sum((self.points - target) ** 2, axis=1)))
+                if cell != self.tcell[i]:
+                    self.tcell[i], self.anchor_t[i] = cell, obs.t
+                    self.anchor[i] = obs.poses[i, :2]
+                    self.anchor_level[i] = -math.inf
             self.reasons[i] = reason
         self.last_update = obs.step
+
+    def _stalls(self, obs: Observation) -> None:
+        """Give up, for BAN_TIME, the cells within BAN_RADIUS of a target that its agent has
+        neither moved towards (by 0.2 m) nor raised the level of by STALL_RISE C* for
+        STALL_TIME s (held
+        by the guard behind a neighbour, or a cell the deposit does not reach), and turn that
+        agent round on the spot (half a turn at the turn-rate limit)."""
+        for i in range(obs.poses.shape[0]):
+            c = int(self.tcell[i])
+            if c < 0 or not obs.active[i]:
+                continue
+            level = float(np.asarray(obs.memory.level(i)).ravel()[self.flat[c]])
+            moved = math.hypot(*(obs.poses[i, :2] - self.anchor[i])) > 0.2
+            goal = (
+                float(self.c_star_d[c]) if isinstance(self.c_star_d, np.ndarray) else self.c_star_d
+            )
+            if moved or level > self.anchor_level[i] + STALL_RISE * goal:
+                self.anchor[i], self.anchor_t[i] = obs.poses[i, :2], obs.t
+                self.anchor_level[i] = level
+            elif obs.t - self.anchor_t[i] > STALL_TIME:
+                near = np.hypot(*(self.points - self.points[c]).T) < BAN_RADIUS
+                self.ban_until[near] = obs.t + BAN_TIME
+                self.tcell[i], self.anchor_t[i] = -1, obs.t
+                # and turn round: the generator d_S ahead then lies on the other side, so
+                # that two agents facing each other across the guard's radius part
+                self.escape_until[i] = obs.t + math.pi / self.w_max + 0.5
+
+    def _geodesic_labels(self, gen: FloatArray) -> np.ndarray:
+        """(M,) the partition by geodesic distance in D (shortest paths on the 8-connected
+        graph of D's cells, scipy's multi-source Dijkstra) from the cells nearest the
+        generators (K, 2); a cell that no generator reaches goes to the Euclidean nearest."""
+        from scipy.sparse.csgraph import dijkstra
+
+        src = [int(np.argmin(np.sum((self.points - g) ** 2, axis=1))) for g in gen]
+        _, _, origin = dijkstra(
+            self.cell_graph, indices=src, min_only=True, return_predecessors=True
+        )
+        labels = voronoi_labels(self.points, gen)
+        owner = {node: j for j, node in reversed(list(enumerate(src)))}
+        hit = origin >= 0
+        labels[hit] = np.array([owner[int(o)] for o in origin[hit]], dtype=np.intp)
+        return labels
+
+    def _view(self, pose: FloatArray, target: FloatArray) -> tuple[FloatArray, float] | None:
+        """Where agent (pose (3,)) should stand to see `target` (2,), and its route there:
+        the stand-off point d short of the target on the way from the agent when it lies in
+        the drive region C, sees the target and is reached straight (route None, the plain
+        tracking law); else the nearest position in C on the rings VIEW_RADII x d round the
+        target that sees it, reached by `FreeSpace.path`. Returns (route or empty, stand-off
+        distance) with the route stored per agent by the caller; None when no position sees
+        the target."""
+        free = self.free
+        assert free is not None
+        d = max(self.standoff, 0.5)
+        off = target - pose[:2]
+        rho = math.hypot(off[0], off[1])
+        if rho > 1e-9:
+            p0 = target - off / rho * d
+            if (
+                free.contains(p0[None, :])[0]
+                and free.visible(target, p0[None, :])[0]
+                and free.segment_free(pose[:2], p0)
+            ):
+                return np.zeros((0, 2)), self.standoff
+        ang = np.arange(24) * (2 * math.pi / 24)
+        ring = np.column_stack([np.cos(ang), np.sin(ang)])
+        for f in VIEW_RADII:
+            cand = target[None, :] + f * d * ring
+            ok = free.contains(cand)
+            if ok.any():
+                ok[ok] = free.visible(target, cand[ok])
+            if not ok.any():
+                continue
+            c = cand[ok]
+            k = int(np.argmin(np.hypot(c[:, 0] - pose[0], c[:, 1] - pose[1])))
+            return free.path(pose[:2], c[k])[1:], f * d
+        return None
 
     @staticmethod
     def _nearest(origin: FloatArray, candidates: FloatArray) -> FloatArray:
@@ -322,6 +467,8 @@ class CvtPolicy(Policy):
         """(N, 2) tracking controls toward the cached targets, recomputed every period."""
         if self.last_update < 0 or obs.step - self.last_update >= self.every:
             self.update_targets(obs)
+        if self.free is not None:
+            return self._nominal_free(obs)
         aims = None
         if self.obstacles.shape[0]:
             aims = np.empty(obs.poses.shape[0])
@@ -341,6 +488,70 @@ class CvtPolicy(Policy):
         )  # fmt: skip
         out[~np.asarray(obs.active, dtype=bool)] = 0.0
         return out
+
+    def _nominal_free(self, obs: Observation) -> FloatArray:
+        """The tracking law with obstacles or polygons: an agent with a route drives along it
+        (standoff 0 towards its next corner, dropped within ROUTE_REACH), then holds the stand-off
+        of its view position facing the target; without a route, the plain law (the stand-off
+        d short of the target, steering round the inflated circles by `aim_bearing`)."""
+        n = obs.poses.shape[0]
+        out = np.zeros((n, 2))
+        for i in range(n):
+            pose, tgt = obs.poses[i], self.targets[i]
+            if not obs.active[i]:
+                continue
+            if obs.t < self.escape_until[i]:  # stalled: turn round on the spot
+                out[i] = (0.0, self.w_max)
+                continue
+            if not np.all(np.isfinite(tgt)):
+                continue
+            route = self.routes[i]
+            goal, stand = tgt, float(self.stand[i])
+            if route is not None and len(route):
+                while len(route) > 1 and math.hypot(*(route[0] - pose[:2])) < ROUTE_REACH:
+                    route = route[1:]
+                self.routes[i] = route
+                if len(route) > 1 or math.hypot(*(route[0] - pose[:2])) > ROUTE_REACH:
+                    goal, stand = route[0], 0.0
+            off = goal - pose[:2]
+            rho = math.hypot(off[0], off[1])
+            aim = math.atan2(off[1], off[0])
+            if stand > 0 and rho > stand and (route is None or not len(route)):
+                stop = goal - off / rho * stand
+                aim = aim_bearing(pose[:2], stop, self.obstacles, self.inflate)
+            out[i] = tracking_control(
+                pose[None, :], goal[None, :], stand, self.opts.k_p, self.opts.k_theta,
+                self.u_max, self.w_max, np.array([aim]),
+            )[0]  # fmt: skip
+        return out
+
+
+def _cell_graph(mask: np.ndarray, cell: float) -> object:
+    """The 8-connected graph of the grid cells in `mask` (ny, nx), nodes numbered in
+    row-major order of the masked cells, edge lengths cell or cell sqrt 2 (a scipy CSR
+    matrix); a diagonal edge is kept only when both cells beside it are in the mask."""
+    from scipy.sparse import csr_matrix
+
+    ny, nx = mask.shape
+    idx = -np.ones(mask.shape, dtype=np.int64)
+    idx[mask] = np.arange(int(mask.sum()))
+    rows, cols, lens = [], [], []
+    for di, dj in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = idx[0 : ny - di, max(0, -dj) : nx - max(0, dj)]
+        b = idx[di:ny, max(0, dj) : nx - max(0, -dj)]
+        ok = (a >= 0) & (b >= 0)
+        if di and dj:  # no corner cutting past an obstacle cell
+            side1 = idx[0 : ny - di, max(0, dj) : nx - max(0, -dj)]
+            side2 = idx[di:ny, max(0, -dj) : nx - max(0, dj)]
+            ok &= (side1 >= 0) & (side2 >= 0)
+        rows.append(a[ok])
+        cols.append(b[ok])
+        lens.append(np.full(int(ok.sum()), cell * math.hypot(di, dj)))
+    r, c, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(lens)
+    m = int(mask.sum())
+    return csr_matrix(
+        (np.concatenate([w, w]), (np.concatenate([r, c]), np.concatenate([c, r]))), shape=(m, m)
+    )
 
 
 __all__ = [

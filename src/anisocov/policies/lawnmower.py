@@ -58,15 +58,19 @@ from .boustrophedon import (
     Path,
     assign_strips,
     detour,
+    equal_area_strips,
     first_directions,
+    free_strip_path,
     line_points,
     plan_swath,
     pursuit,
+    route_points,
     split_strips,
     strip_frame,
     strip_path,
     turn_to,
 )
+from .freespace import FreeSpace
 
 IDLE_SCAN = 0.5
 """An idle agent turns on the spot at this rate [rad/s] (capped by the turn-rate limit), so that
@@ -131,6 +135,13 @@ class LawnmowerPolicy(Policy):
         self.inflated[:, 2] += scn.obstacles.clearance + o.obstacle_margin
         sep = su.avoidance.safety_radius + 0.5
         self.strips = split_strips(self.width, self.height, ctx.n, o.cut, sep)
+        # with obstacles or polygons: plan in the free space (cells, paths, sight); without,
+        # the rectangle's strips exactly as before
+        self.free: FreeSpace | None = None
+        if self.inflated.size or su.shapes is not None:
+            grow = scn.obstacles.clearance + o.obstacle_margin
+            self.free = FreeSpace.of_setup(su, grow, o.wall_margin)
+            self.strips = self._free_strips(self.free, sep)
         _, _, length, ws = strip_frame(self.strips[0])
         self.plan = plan_swath(
             ws, length, su.footprint, self.c_star, o.margin, o.wall_margin, lim.max_speed,
@@ -140,10 +151,17 @@ class LawnmowerPolicy(Policy):
         best: tuple[float, list[tuple[Path, FloatArray]], np.ndarray] | None = None
         for flip in (1, -1):
             dirs = first_directions(ctx.n, self.plan.passes, flip, o.pattern)
-            paths = [
-                strip_path(r, self.plan, d, o.wall_margin)
-                for r, d in zip(self.strips, dirs, strict=True)
-            ]
+            free = self.free
+            if free is None:
+                paths = [
+                    strip_path(r, self.plan, d, o.wall_margin)
+                    for r, d in zip(self.strips, dirs, strict=True)
+                ]
+            else:
+                paths = [
+                    free_strip_path(r, free, self.plan, d, self.transit_speed)
+                    for r, d in zip(self.strips, dirs, strict=True)
+                ]
             starts = np.array([p[1][:2] for p in paths])
             who = assign_strips(poses[:, :2], starts)
             cost = float(np.hypot(*(poses[:, :2] - starts[who]).T).sum())
@@ -157,12 +175,29 @@ class LawnmowerPolicy(Policy):
         t_ready = 0.0
         for i in range(ctx.n):
             path, start = paths[int(self.strip_of[i])]
-            self.sweep_paths.append(self._avoid(path, self.strips[int(self.strip_of[i])]))
+            if self.free is None:
+                path = self._avoid(path, self.strips[int(self.strip_of[i])])
+            self.sweep_paths.append(path)
             self.starts.append(start)
             transit = self._straight(poses[i, :2], start[:2], self.transit_speed)
             t_ready = max(t_ready, self._transit_time(poses[i], start, transit))
             self.state.append(AgentState("transit", transit, anchor=poses[i, :2].copy()))
         self.t_sync = t_ready if o.sync_start else 0.0
+
+    def _free_strips(self, free: FreeSpace, sep: float) -> FloatArray:
+        """The strips with obstacles or polygons: when `split_strips` cuts strips (not a
+        grid), cut them instead so that each holds an equal share of the seen free area
+        (`equal_area_strips`), unless one would then be narrower than `sep`."""
+        rect = self.strips
+        if len(rect) < 2 or not (
+            (np.allclose(rect[:, 1], 0.0) and np.allclose(rect[:, 3], self.height))
+            or (np.allclose(rect[:, 0], 0.0) and np.allclose(rect[:, 2], self.width))
+        ):
+            return rect
+        axis = 0 if np.allclose(rect[:, 1], 0.0) and np.allclose(rect[:, 3], self.height) else 1
+        eq = equal_area_strips(free.seen, self.width, self.height, len(rect), axis)
+        widths = eq[:, 2 + axis] - eq[:, axis]
+        return eq if float(widths.min()) >= sep else rect
 
     def _transit_time(self, pose: FloatArray, start: FloatArray, transit: Path) -> float:
         """Estimated time to the strip start [s]: the turns on the spot towards it and into
@@ -194,6 +229,11 @@ class LawnmowerPolicy(Policy):
         return Path(pts, np.minimum(speed, TURN_HEADROOM * self.w_cap * r_min))
 
     def _straight(self, a: FloatArray, b: FloatArray, speed: float) -> Path:
+        """A path from a to b at `speed`: in the free space (`FreeSpace.path`) when there
+        are obstacles or polygons, else the segment with circle detours."""
+        if self.free is not None:
+            pts = route_points(self.free.path(np.asarray(a, dtype=float), np.asarray(b)))
+            return Path(pts, np.full(len(pts), speed))
         pts = line_points(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
         return self._avoid(Path(pts, np.full(len(pts), speed)))
 
@@ -202,6 +242,8 @@ class LawnmowerPolicy(Policy):
     def _feasible(self, p: FloatArray) -> np.ndarray:
         """(M,) bool: points (M, 2) inside D by the wall margin and outside the inflated
         obstacles."""
+        if self.free is not None:
+            return self.free.contains(p)
         m = self.opt.wall_margin
         ok = (p[:, 0] >= m) & (p[:, 0] <= self.width - m)
         ok &= (p[:, 1] >= m) & (p[:, 1] <= self.height - m)
@@ -231,7 +273,10 @@ class LawnmowerPolicy(Policy):
         ring = np.column_stack([np.cos(ang), np.sin(ang)])
         cands += [c[None, :] - st * ring for st in (self.opt.standoff, 0.5 * self.opt.standoff)]
         for p in cands:
-            ok = np.flatnonzero(self._feasible(p))
+            fit = self._feasible(p)
+            if self.free is not None and fit.any():  # the camera must see the cell from there
+                fit[fit] = self.free.visible(c, p[fit])
+            ok = np.flatnonzero(fit)
             if not ok.size:
                 continue
             look = np.arctan2(c[1] - p[ok, 1], c[0] - p[ok, 0])
