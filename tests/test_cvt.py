@@ -378,14 +378,16 @@ def test_agent_detours_round_an_obstacle_and_keeps_its_clearance():
     pol, grid = make_policy(sets)
     mem = FixedMemory([blob_level(grid, (13.0, 7.5), 0.5)])
     poses = pol.ctx.setup.initial_poses.copy()
-    gap = math.inf
+    gap, closest = math.inf, math.inf
     for k in range(round(90 / 0.05)):
         c = pol.nominal(observe(poses, mem, k))
         poses = unicycle_step(poses, c[:, 0], c[:, 1], 0.05)
         gap = min(gap, math.hypot(poses[0, 0] - 7.5, poses[0, 1] - 7.5) - 1.5 - 1.0)
+        closest = min(closest, math.hypot(poses[0, 0] - 13.0, poses[0, 1] - 7.5))
     assert gap >= 0
-    np.testing.assert_allclose(poses[0, :2], pol.targets[0], atol=0.05)
-    assert math.hypot(*(pol.targets[0] - (13.0, 7.5))) < 0.1
+    # it gets there; parked on a level that never rises (a fixed memory), it later gives the
+    # cell up (the stall rule of issue 26), so the end pose is not checked
+    assert closest < 0.1
 
 
 # ------------------------------------------------------------------------- options

@@ -22,9 +22,12 @@ default `margin` = 5 % also absorbs ~3 cm of lateral tracking error (|dL/dy| ~ 0
 
 Turns: between passes a U-turn on the semicircle of radius s/2 (camera along the track), at
 the pass speed or slower so that |omega| <= 0.8 x the turn-rate limit (the radius is kept,
-the speed lowered). Obstacles: a pass (or transit) segment that enters a circle inflated by the
-clearance plus a margin is replaced by an arc of that inflated circle, on the side that stays in
-D and out of the other inflated circles (`detour`). Strips: `split_strips` cuts D into N
+the speed lowered). Obstacles (the rectangle without polygons, before issue 26): a pass (or
+transit) segment that enters a circle inflated by the clearance plus a margin is replaced by an
+arc of that inflated circle, on the side that stays in D and out of the other inflated circles
+(`detour`). Since issue 26 a world with obstacles or polygons is swept by `free_strip_path`
+instead: boustrophedon cells of the free space (`freespace`) in strips of equal free area
+(`equal_area_strips`). Strips: `split_strips` cuts D into N
 strips of equal area (or an a x b grid of equal cells), `assign_strips` matches agents to strip
 starts by least total distance. Pure functions, no run state.
 """

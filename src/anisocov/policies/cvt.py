@@ -44,6 +44,17 @@ them, else at `Options.speed_cap` / `Options.turn_cap`. rho - d shrinks monotoni
 (d rho/dt = -u cos psi has the sign of d - rho); the agent reverses only to back off inside
 the stand-off, while facing its target.
 
+Obstacles and polygons (issue 26): with either, or a polygonal domain, the generator works
+over free, visible space (`freespace`): the partition is by geodesic distance in D (multi-source
+Dijkstra on the 8-connected cells of D), the density counts only cells that some view position
+sees (a target with none is dropped for good), a centroid outside F (in an obstacle) is
+projected onto the nearest uncovered cell of its Voronoi cell, and each target gets a view
+position in the drive region C that sees it (hard visibility): the stand-off point on the way
+when it is in C, sees the target and is reached straight (then the plain law below), else the
+nearest point that does on rings round the target, reached along `FreeSpace.path`. The idle
+rule's seen share uses the hard-visible footprint. An agent that neither moves nor raises its
+target's level for STALL_TIME gives that region up for BAN_TIME and turns round.
+
 Locality: the partition needs the positions (and, for `aim = "sector"`, headings) of the
 Voronoi (Delaunay) neighbours, which Cortes et al. obtain by communication, not by sensing; it
 is computed here for the whole team at once, a centralised layer in the sense of

@@ -18,7 +18,11 @@ to a view pose `standoff` metres from the nearest cell of its strip that its mem
 below C*, looks at it and holds until that cell reaches C*; `finish = "idle"` stops instead.
 An idle agent turns on the spot (IDLE_SCAN) and yields to agents it perceives (`react`).
 
-Obstacles: passes are planned round them (`boustrophedon.detour`).
+Obstacles and polygons (issue 26): with either, or a polygonal domain, the plan is made in the
+free space (`freespace`): strips of equal free area, each cut into boustrophedon cells of the
+drive region C whose passes are chords of their cell, links and transits on a lattice of C,
+and mop-up view poses in C that see their cell (docs/baselines/lawnmower.md). Without them the
+rectangle's strips are planned exactly as before (`strip_path`, `detour`).
 An agent that the guard holds for `stuck_time` seconds backs off (reverses at YIELD_SPEED) for
 a random 1-4 s from `ctx.rng`, which breaks the symmetry of two agents holding each other; held
 a third to fifth time within 3 m of its path it also skips 1 m ahead, and the sixth time it
@@ -241,7 +245,7 @@ class LawnmowerPolicy(Policy):
 
     def _feasible(self, p: FloatArray) -> np.ndarray:
         """(M,) bool: points (M, 2) inside D by the wall margin and outside the inflated
-        obstacles."""
+        obstacles (with obstacles or polygons: in the drive region C of `freespace`)."""
         if self.free is not None:
             return self.free.contains(p)
         m = self.opt.wall_margin
@@ -256,7 +260,8 @@ class LawnmowerPolicy(Policy):
         the strip's centre line (`standoff` from the cell, or 0.5 m beyond its cross offset),
         so that agents of neighbouring strips stay a strip width apart; else `standoff` (or
         half of it) from the cell in one of 16 directions. Inside D by the wall margin, outside
-        the inflated obstacles; None if nothing fits."""
+        the inflated obstacles, and (with obstacles or polygons) seeing the cell: the sight
+        segment misses every occluder (hard visibility); None if nothing fits."""
         g = self.ctx.setup.grid
         c = np.array([g.xs[cell % g.nx], g.ys[cell // g.nx]])
         cands: list[FloatArray] = []
