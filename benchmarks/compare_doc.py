@@ -1,8 +1,9 @@
 """The results section of docs/compare.md: 20-seed compares of every policy on `paper`,
-`crowded` and `obstacles`, their tables and figures, the wall time of each compare, and the
-check that no run of any policy beats the coverage-time bound anywhere on its curve.
+`crowded`, `obstacles`, `warehouse`, `campus` and `mixed`, their tables and figures, the wall
+time of each compare, the check that no run of any policy beats the coverage-time bound anywhere
+on its curve, and the safety account of every run (steps below the safety radius, closest pair).
 
-    python benchmarks/compare_doc.py                       # all three, 20 seeds (~30 min, 2 cores)
+    python benchmarks/compare_doc.py                       # all six, 20 seeds (2 cores)
     python benchmarks/compare_doc.py --seeds 3 --scenarios paper --doc /tmp/compare.md  # a trial
     python benchmarks/compare_doc.py --scenarios obstacles --fresh   # one section again
 
@@ -31,7 +32,7 @@ START, END = "<!-- results:start -->", "<!-- results:end -->"
 FIGURES = ("compare_covered_fraction.png", "compare_eta.png", "compare_trajectories.png")
 
 
-SCENARIOS = ("paper", "crowded", "obstacles")
+SCENARIOS = ("paper", "crowded", "obstacles", "warehouse", "campus", "mixed")
 
 JUMPS = "supervisor.transit=jump"
 """The reference row: the paper's law with its supervisor's jumps (as in the paper), which no
@@ -60,6 +61,21 @@ def shrink(src: Path, dst: Path) -> None:
         im.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(
             dst, optimize=True
         )
+
+
+def safety(out: Path) -> str:
+    """The safety account of every run of a compare: how many runs, how many steps of all of
+    them had a pair (or an agent and an obstacle) closer than the safety radius, and the
+    closest pair distance against that radius."""
+    import pandas as pd
+
+    runs = pd.read_parquet(out / "compare_runs.parquet")
+    ok = runs[runs.status == "ok"]
+    below = int(ok["steps_below_safety_radius"].fillna(0).sum())
+    closest = float(ok["min_pair_distance"].min())
+    radius = float(ok["safety_radius"].max())
+    return (f"{len(ok)} runs ok of {len(runs)}; steps below the safety radius in all of them: "
+            f"**{below}**; closest pair {closest:.3f} m (r = {radius:g} m)")  # fmt: skip
 
 
 def worst_eta(out: Path, scn: str) -> tuple[float, str]:
@@ -147,6 +163,8 @@ def section(results: list[dict], seeds: int, policies: str, kept: dict[str, str]
             f"No run beat the bound: the largest T_lb(f(t)) / t over every sampled point of "
             f"every curve is **{r['worst']:.3f}** ({r['where']}).",
             "",
+            f"Safety: {r['safety']}.",
+            "",
         ]
         for fig in FIGURES:
             lines.append(f"![{r['scenario']} {fig[8:-4]}](img/compare/{r['scenario']}_{fig})")
@@ -196,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
         for fig in FIGURES:
             shrink(out / fig, img / f"{scn}_{fig}")
         results.append({"scenario": scn, "out": out, "passes": passes, "worst": worst,
-                        "where": where})  # fmt: skip
+                        "where": where, "safety": safety(out)})  # fmt: skip
         print(f"{scn}: {wall:.0f} s wall, worst eta {worst:.3f} ({where})", flush=True)
     doc = args.doc.read_text() if args.doc.exists() else f"{START}\n{END}\n"
     if START not in doc:
