@@ -63,7 +63,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("anisocov.compare")
 
-DEFAULT_POLICIES = ("paper", "printed", "lawnmower", "cvt", "isotropic", "random")
+DEFAULT_POLICIES = ("paper", "printed", "lawnmower", "cvt", "isotropic", "random", "ours")
 
 COMPARE_MD, COMPARE_PARQUET = "compare.md", "compare.parquet"
 RUNS_PARQUET, COMPARE_JSON = "compare_runs.parquet", "compare.json"
