@@ -254,3 +254,69 @@ def test_cvt_goals_lie_in_free_space_and_are_seen():
                 assert not shapely.intersects(shapely.LineString([view, t]), blocks)
                 checked += 1
         assert checked >= 8
+
+
+class _OneCellLeft:
+    """A coverage memory (`level(i)`, (ny, nx)) at C* everywhere but one cell."""
+
+    def __init__(self, shape: tuple[int, int], cstar: float, cell: int) -> None:
+        self.q = np.full(shape, cstar)
+        self.q.ravel()[cell] = 0.0
+
+    def level(self, i: int) -> np.ndarray:
+        return self.q
+
+
+def _mop_up_case(name: str):
+    """Agent 0 of `name` (seed 0) done with its strip; the one uncovered cell of D lies in the
+    middle of another agent's strip, reachable and seen. Returns (policy, observation, cell)."""
+    su, ctx = _setup(name, 0, "lawnmower")
+    pol = LawnmowerPolicy(ctx)
+    g = su.grid
+    other = int(np.flatnonzero(pol.strip_of != pol.strip_of[0])[0])
+    x0, y0, x1, y1 = pol.strips[int(pol.strip_of[other])]
+    gx, gy = np.meshgrid(g.xs, g.ys)
+    inside = g.in_domain & (gx > x0 + 0.5) & (gx < x1 - 0.5) & (gy > y0 + 0.5) & (gy < y1 - 0.5)
+    if pol.free is not None:
+        inside &= pol.free.contains(np.column_stack([gx.ravel(), gy.ravel()])).reshape(gx.shape)
+    cell = int(np.flatnonzero(inside.ravel())[inside.sum() // 2])
+    memory = _OneCellLeft(g.in_domain.shape, float(np.max(pol.target)), cell)
+    n = su.initial_poses.shape[0]
+    obs = Observation(100.0, 2000, su.initial_poses.copy(), np.zeros((n, 3)), np.ones(n, bool),
+                      memory)  # fmt: skip
+    return pol, obs, cell
+
+
+def test_lawnmower_mop_up_helps_beyond_its_strip_only_among_obstacles():
+    """With obstacles a strip's cells may lie beyond a passage its own agent cannot get through
+    (obstacles seed 4: a neighbour idle in the corridor held it for 480 s at 98.3 %), so an agent
+    with nothing left in its strip takes the nearest cell of D; without obstacles (paper) the
+    mop-up keeps to its strip, as before (the paper scenario's runs are unchanged)."""
+    pol, obs, cell = _mop_up_case("obstacles")
+    st = pol.state[0]
+    pol._next_target(0, obs, st)
+    assert (st.phase, st.target) == ("mop_travel", cell)
+    pol, obs, cell = _mop_up_case("paper")
+    st = pol.state[0]
+    pol._next_target(0, obs, st)
+    assert (st.phase, st.target) == ("idle", -1)
+
+
+def test_lawnmower_idle_agent_looks_again_after_a_hold():
+    """An agent that went idle because the only cell left was one it leaves alone for a while
+    (given up after the guard held it) takes that cell once the hold is over: it looks again
+    every RETRY_S seconds instead of staying idle for good (obstacles seed 7 stopped at 98.4 %)."""
+    from anisocov.policies.lawnmower import RETRY_S
+
+    pol, obs, cell = _mop_up_case("obstacles")
+    st = pol.state[0]
+    g = pol.ctx.setup.grid
+    st.avoid = [(float(g.xs[cell % g.nx]), float(g.ys[cell // g.nx]), 2.5, obs.t + 20.0)]
+    pol._next_target(0, obs, st)
+    assert (st.phase, st.retry_at) == ("idle", obs.t + RETRY_S)
+    early = Observation(obs.t + 19.0, obs.step, obs.poses, obs.integrals, obs.active, obs.memory)
+    pol._agent(0, early, st)  # the retry finds the cell still held: idle again
+    assert st.phase == "idle" and st.retry_at == early.t + RETRY_S
+    late = Observation(obs.t + 25.0, obs.step, obs.poses, obs.integrals, obs.active, obs.memory)
+    pol._agent(0, late, st)
+    assert (st.phase, st.target) == ("mop_travel", cell)

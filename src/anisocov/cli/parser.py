@@ -256,7 +256,8 @@ def _add_compare(sub: Commands) -> None:
         "--policies",
         default=None,
         metavar="A,B,...",
-        help="comma-separated policy names (default: paper,printed,lawnmower,cvt,isotropic,random,ours)",
+        help="comma-separated policy names "
+        "(default: paper,printed,lawnmower,cvt,isotropic,random,ours)",
     )
     cmp.add_argument(
         "--seeds",

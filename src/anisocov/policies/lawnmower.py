@@ -80,6 +80,13 @@ IDLE_SCAN = 0.5
 """An idle agent turns on the spot at this rate [rad/s] (capped by the turn-rate limit), so that
 its sector sweeps around it and it perceives agents that come close."""
 
+RETRY_S = 5.0
+"""An agent idle in the mop-up looks for cells below C* again after this many seconds [s]: it
+went idle because every cell left was one it leaves alone for a while (given up after being
+held by the guard, or a dwell that did not complete) or 20 cells in a row had no view pose, and
+either can change. Without the retry such an agent stayed idle for good, with cells of its strip
+uncovered (obstacles seeds 4 and 7 stopped at 98.3 %)."""
+
 YIELD_SPEED, YIELD_BAND = 0.3, 1.0
 """An idle agent that perceives an agent within r + YIELD_BAND [m] drives away from it along its
 own axis at YIELD_SPEED [m/s] (capped by max_speed): an agent done with its strip may stand in
@@ -108,6 +115,7 @@ class AgentState:
     stuck_s: float = 0.0
     stuck_n: int = 0
     avoid: list[tuple[float, float, float, float]] = field(default_factory=list)
+    retry_at: float = math.inf
 
 
 class LawnmowerPolicy(Policy):
@@ -302,15 +310,19 @@ class LawnmowerPolicy(Policy):
             gx, gy = np.meshgrid(g.xs, g.ys)
             for ax, ay, rad, _ in st.avoid:
                 need &= (np.hypot(gx - ax, gy - ay) > rad).ravel()
+        cand = np.flatnonzero(need)
         if self.opt.scope == "strip":
             x0, y0, x1, y1 = self.strips[int(self.strip_of[i])]
             gx, gy = np.meshgrid(g.xs, g.ys)
-            need &= ((gx >= x0) & (gx < x1) & (gy >= y0) & (gy < y1)).ravel()
-        cand = np.flatnonzero(need)
+            mine = np.flatnonzero(need & ((gx >= x0) & (gx < x1) & (gy >= y0) & (gy < y1)).ravel())
+            # with obstacles or polygons a strip's cells may lie beyond a passage its own agent
+            # cannot get through (a neighbour idle in it): one done with its strip helps in D
+            cand = mine if mine.size or self.free is None else cand
         pos = obs.poses[i, :2]
+        st.phase, st.target = "idle", -1  # unless a cell with a view pose is found below
+        st.retry_at = obs.t + RETRY_S  # cells left alone for a while, or 20 without a view
         for _ in range(20):
             if not cand.size:
-                st.phase, st.target = "idle", -1
                 return
             cx, cy = g.xs[cand % g.nx], g.ys[cand // g.nx]
             k = int(np.argmin(np.hypot(cx - pos[0], cy - pos[1])))
@@ -323,7 +335,6 @@ class LawnmowerPolicy(Policy):
                 return
             st.avoid.append((float(cx[k]), float(cy[k]), 0.01, math.inf))  # no view pose
             cand = np.delete(cand, k)
-        st.phase, st.target = "idle", -1
 
     def _give_up(self, obs: Observation, st: AgentState, radius: float, hold: float) -> None:
         """This agent leaves the cells within `radius` [m] of its target alone for `hold` [s]."""
@@ -418,6 +429,10 @@ class LawnmowerPolicy(Policy):
                     self._give_up(obs, st, 0.5, 30.0)
                 self._next_target(i, obs, st)
                 continue
+            if obs.t >= st.retry_at:  # idle in the mop-up: look for cells again
+                self._next_target(i, obs, st)
+                if st.phase != "idle":
+                    continue
             return 0.0, min(IDLE_SCAN, self.w_cap)  # idle: look around
         return 0.0, 0.0
 
