@@ -119,7 +119,10 @@ def test_ctrl_c_in_a_synchronous_sweep_stores_no_cut_short_run(
 def test_ctrl_c_on_a_local_cluster_stops_cleanly(tmp_path: Path) -> None:
     """SIGINT to the whole process group, as a terminal sends it: the workers leave it to the
     sweep, which tables the runs done, cancels the rest and exits 130 without tracebacks."""
-    f = _sweep_file(tmp_path / "s.toml", CLUSTER_RUNS, [0, 1, 2, 3, 4, 5])
+    # 12 runs of ~2 s: on a loaded machine the 6 half-second runs this test used to start
+    # could all finish between the first record and the signal (CI saw exit 0)
+    runs = [*LONGER[1:], "simulation.duration=800"]
+    f = _sweep_file(tmp_path / "s.toml", runs, list(range(12)))
     out = tmp_path / "out"
     proc = _spawn([*CLI, "sweep", str(f), "--out", str(out), "--workers", "1", "--quiet"])
     try:
@@ -130,8 +133,8 @@ def test_ctrl_c_on_a_local_cluster_stops_cleanly(tmp_path: Path) -> None:
         _kill(proc)
     assert proc.returncode == 130, (stdout, stderr)
     done = len(_records(out))
-    assert f"6 runs: {done} ok, 0 failed, {6 - done} not run" in stdout, stdout
-    assert f"interrupted: {6 - done} of 6 runs not run" in stderr
+    assert f"12 runs: {done} ok, 0 failed, {12 - done} not run" in stdout, stdout
+    assert f"interrupted: {12 - done} of 12 runs not run" in stderr
     assert "Traceback" not in stderr, stderr
     assert all(r["summary"]["complete"] for r in _records(out))  # type: ignore[index]
 
