@@ -58,6 +58,13 @@ def _one_error_line(res: subprocess.CompletedProcess[str]) -> str:
     return lines[0]
 
 
+def _default_sigint() -> None:
+    """In the child before exec: SIGINT back to its default, so that Python installs its
+    KeyboardInterrupt handler. A test run as a background job (`pytest ... &`, nohup) ignores
+    SIGINT, the ignoring survives exec, and the sweep would never see the Ctrl-C it is sent."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _spawn(args: list[str], **kw: object) -> subprocess.Popen[str]:
     return subprocess.Popen(
         args,
@@ -65,6 +72,7 @@ def _spawn(args: list[str], **kw: object) -> subprocess.Popen[str]:
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # killed as a group at the end, whatever it started
+        preexec_fn=_default_sigint,
         **kw,  # type: ignore[call-overload]
     )
 
