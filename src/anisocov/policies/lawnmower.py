@@ -306,14 +306,12 @@ class LawnmowerPolicy(Policy):
         level = obs.memory.level(i).ravel()
         need = g.in_domain.ravel() & (level < self.target)
         st.avoid = [a for a in st.avoid if a[3] > obs.t]
-        if st.avoid:
-            gx, gy = np.meshgrid(g.xs, g.ys)
-            for ax, ay, rad, _ in st.avoid:
-                need &= (np.hypot(gx - ax, gy - ay) > rad).ravel()
+        gx, gy = np.meshgrid(g.xs, g.ys)  # (ny, nx) cell centres
+        for ax, ay, rad, _ in st.avoid:
+            need &= (np.hypot(gx - ax, gy - ay) > rad).ravel()
         cand = np.flatnonzero(need)
         if self.opt.scope == "strip":
             x0, y0, x1, y1 = self.strips[int(self.strip_of[i])]
-            gx, gy = np.meshgrid(g.xs, g.ys)
             mine = np.flatnonzero(need & ((gx >= x0) & (gx < x1) & (gy >= y0) & (gy < y1)).ravel())
             # with obstacles or polygons a strip's cells may lie beyond a passage its own agent
             # cannot get through (a neighbour idle in it): one done with its strip helps in D
