@@ -1,16 +1,19 @@
-"""What the compiled twins share: a fast atan, cache-line prefetching, and one body compiled
-both serial and parallel.
+"""What the compiled twins share: a fast atan, cache-line prefetching, one body compiled
+both serial and parallel, and numba's start without its BLAS probe.
 
 `fast_atan` (and its unreduced core `atan_core`) is Cephes' atan, several times cheaper than
 libm's atan2 in the footprint samplers (`kernels.coverage`, `kernels.occlusion`); `prefetch` and
 `prefetch_read` ask the CPU for a cache line ahead of its use (the deposits of `kernels.engine`,
 the sampler's domain mask). `serial_and_parallel` compiles one loop over agents (or worlds) twice,
-with and without numba's `parallel=True`. Importing this module requires numba.
+with and without numba's `parallel=True`. `skip_blas_probe` (run when this module is imported)
+keeps numba's first compiled call from importing scipy.linalg. Importing this module requires
+numba.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import types as pytypes
 from collections.abc import Callable
 from typing import Any
@@ -20,6 +23,39 @@ from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+#: The module numba's BLAS probe imports (`numba.np.linalg.ensure_blas`).
+BLAS_MODULE = "scipy.linalg.cython_blas"
+
+
+def skip_blas_probe() -> bool:
+    """Import `numba.np.arraymath` without the scipy.linalg import of its BLAS probe; True if
+    this call did so (False: arraymath or scipy's BLAS module was imported already).
+
+    numba loads its typing and lowering registries on the first compiled call of a process
+    (a kernel's cache load included), and one of them, `numba.np.arraymath`, asks at import
+    whether BLAS is there (`_check_blas`: `import scipy.linalg.cython_blas`), for np.dot and
+    the functions built on it. Importing scipy.linalg costs 0.2-0.25 s on the project's
+    machine (scipy's array-API layer imports numpy.f2py), a fifth of `anisocov run paper`'s
+    simulation phase, and no kernel here uses BLAS. So arraymath is imported with an empty
+    stand-in module under that name, which is removed right after: the probe answers yes
+    (scipy is a dependency of anisocov, so BLAS is there), numba's check that scipy's BLAS has
+    the integer width numba was built for still runs (it reads scipy.__config__), and any later
+    import of the name (np.dot typed in a kernel, numba's BLAS wrappers at their first call)
+    gets scipy's real module."""
+    if "numba.np.arraymath" in sys.modules or BLAS_MODULE in sys.modules:
+        return False
+    stand_in = pytypes.ModuleType(BLAS_MODULE)
+    sys.modules[BLAS_MODULE] = stand_in
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if sys.modules.get(BLAS_MODULE) is stand_in:
+            del sys.modules[BLAS_MODULE]
+    return True
+
+
+skip_blas_probe()
 
 # Rational approximation of atan on [0, 0.66] with Cephes' range reduction (S. L. Moshier,
 # Cephes Math Library, atan.c): relative error ~2e-16 on the whole line. Inside a sector of
@@ -123,4 +159,12 @@ def serial_and_parallel(body: Callable[..., Any]) -> tuple[Any, Any]:
     return compiled[0], compiled[1]
 
 
-__all__ = ["atan_core", "fast_atan", "prefetch", "prefetch_read", "serial_and_parallel"]
+__all__ = [
+    "BLAS_MODULE",
+    "atan_core",
+    "fast_atan",
+    "prefetch",
+    "prefetch_read",
+    "serial_and_parallel",
+    "skip_blas_probe",
+]

@@ -16,6 +16,10 @@ import math
 import numba as nb
 import numpy as np
 
+from .fastmath import skip_blas_probe
+
+skip_blas_probe()  # before a kernel here is first called: numba without scipy.linalg
+
 _HALF_STENCIL = ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1))
 
 
