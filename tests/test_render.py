@@ -9,6 +9,7 @@ import os
 import pickle
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -229,8 +230,34 @@ def test_a_forked_copy_draws_its_figures_in_another_process(tmp_path):
         pytest.skip("no fork here (Linux only): the worker draws everything itself")
     render._draw(Plotting, None, tmp_path, ["montage", "distances", "error"], 150)
     pids = {p.stem: int(p.read_text()) for p in tmp_path.iterdir()}
-    assert pids["montage"] == os.getpid()
-    assert pids["distances"] == pids["error"] != os.getpid()
+    assert pids["distances"] == pids["error"] == os.getpid()  # the worker draws these
+    assert pids["montage"] != os.getpid()  # while its copy draws the montage
+
+
+def test_a_forked_copy_starts_before_the_files_are_written_and_is_ended_when_they_fail(tmp_path):
+    """`start_forked` returns at once with the montage drawing in a copy (which waits here on a
+    file this process writes later, so it cannot have finished); `stop_forked` ends it before
+    it draws anything."""
+    gate = tmp_path / "gate"
+
+    class Plotting:
+        @staticmethod
+        def save_figure(ds: Any, name: str, out: Path, dpi: float) -> Path:
+            while not gate.exists():
+                time.sleep(0.01)
+            path = out / f"{name}.pid"
+            path.write_text(str(os.getpid()))
+            return path
+
+    if not render._can_fork():
+        pytest.skip("no fork here (Linux only): the worker draws everything itself")
+    forked = render.start_forked(Plotting, None, tmp_path, ["montage", "error"], 150)
+    assert forked is not None and forked[2] == ["montage"]
+    render.stop_forked(forked)
+    gate.write_text("")
+    with pytest.raises(ProcessLookupError):
+        os.kill(forked[0], 0)  # ended and reaped
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["gate"]
 
 
 def test_a_short_run_stops_its_worker_and_writes_in_process(tmp_path, monkeypatch):

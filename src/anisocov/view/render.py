@@ -10,9 +10,10 @@ the run's figures (`run_figures`) on the second core while the run imports and s
 tries the output directory with the run's initial record (`result.probe_problem`, what the run
 itself did before), then waits. Given the final record, it builds the dataset and writes
 result.nc and summary.json (`RunResult.save`: the same code as in the run, so the same bytes),
-answers with the summary, and draws the figures: the Fig. 5 montage itself (half of the drawing)
-while a forked copy of itself (`os.fork`: warm already, nothing to import) draws the others on
-the other core, which the run, now only waiting, leaves free. The run itself therefore never
+answers with the summary, and draws the figures: a forked copy of itself (`os.fork`: warm
+already, nothing to import), made as soon as the dataset is built, draws the Fig. 5 montage (half
+of the drawing) on the other core, which the run, now only waiting, leaves free, while the worker
+writes the files and then draws the others. The run itself therefore never
 imports xarray or matplotlib (tests/test_render.py checks it).
 
 The PNGs are those `run_figures.save_figures` draws, pixel for pixel, and result.nc and
@@ -52,9 +53,10 @@ import numpy as np
 if TYPE_CHECKING:
     from ..sim.recorder import RunRecord
 
-#: The figures the worker draws itself (the Fig. 5 montage, about half of the drawing); a
-#: forked copy of it draws the others meanwhile.
-OWN_FIGURES: tuple[str, ...] = ("montage",)
+#: The figures a forked copy of the worker draws (the Fig. 5 montage, about half of the
+#: drawing, so as long as the worker's writing of result.nc and summary.json and its drawing of
+#: the others together); the worker draws the others.
+FORKED_FIGURES: tuple[str, ...] = ("montage",)
 #: Runs shorter than this many steps write and draw in the calling process: the worker would
 #: not finish its imports before the simulation ends, so it would only add a process.
 MIN_STEPS = 2000
@@ -339,20 +341,52 @@ def _warm() -> None:
 
 def _draw(figures: Any, ds: Any, out: Path, names: list[str], dpi: float) -> list[str]:
     """Draw the figures `names` of `ds` into `out` with `figures.save_figure` (the module
-    `run_figures`, or a stand-in): `OWN_FIGURES` here while a forked copy of
-    this process draws the others (on Linux, `_can_fork`; what it could not draw is drawn here
-    after all). The paths in the order of `names`."""
-    theirs = [f for f in names if f not in OWN_FIGURES] if _can_fork() else []
+    `run_figures`, or a stand-in): `start_forked`, then `finish_drawing`. The paths in the order
+    of `names`."""
+    return finish_drawing(figures, ds, out, names, dpi, start_forked(figures, ds, out, names, dpi))
+
+
+Forked = tuple[int, int, list[str]] | None
+"""A forked copy drawing figures: (its pid, the pipe it answers on, the names it draws); None:
+none (this process draws them all)."""
+
+
+def start_forked(figures: Any, ds: Any, out: Path, names: list[str], dpi: float) -> Forked:
+    """A forked copy of this process drawing those of `names` in `FORKED_FIGURES` (on Linux,
+    `_can_fork`), or None when there are none or no copy could be made. Whatever this process
+    does meanwhile, `finish_drawing` (or `stop_forked`) must follow."""
+    theirs = [f for f in names if f in FORKED_FIGURES] if _can_fork() else []
     child = _fork(figures, ds, out, theirs, dpi) if theirs else None
-    if child is None:
-        theirs = []
-    paths = {f: str(figures.save_figure(ds, f, out, dpi=dpi)) for f in names if f not in theirs}
-    if child is not None:
-        drawn = _reap(*child)
+    return None if child is None else (*child, theirs)
+
+
+def finish_drawing(
+    figures: Any, ds: Any, out: Path, names: list[str], dpi: float, forked: Forked
+) -> list[str]:
+    """Draw those of `names` the forked copy does not draw, then wait for it; what it could
+    not draw is drawn here after all. The paths in the order of `names`. Should one fail here,
+    the copy is ended first."""
+    theirs = [] if forked is None else forked[2]
+    try:
+        paths = {f: str(figures.save_figure(ds, f, out, dpi=dpi)) for f in names
+                 if f not in theirs}  # fmt: skip
+    except BaseException:
+        stop_forked(forked)  # the run draws them all itself: no copy writes meanwhile
+        raise
+    if forked is not None:
+        drawn = _reap(forked[0], forked[1])
         if drawn is None or len(drawn) != len(theirs):
             drawn = [str(figures.save_figure(ds, f, out, dpi=dpi)) for f in theirs]
         paths |= dict(zip(theirs, drawn, strict=True))
     return [paths[f] for f in names]
+
+
+def stop_forked(forked: Forked) -> None:
+    """End a forked copy that is no longer wanted (the files it was to go with failed)."""
+    if forked is not None:
+        with contextlib.suppress(OSError):
+            os.kill(forked[0], signal.SIGKILL)
+        _reap(forked[0], forked[1])
 
 
 def _can_fork() -> bool:
@@ -414,10 +448,15 @@ def _serve(recv: int, send: int) -> int:
                 continue
             out, dpi = Path(msg[2]), float(msg[3])
             result = RunResult.from_record(unpack_record(msg[1]))
-            paths = result.save(out)
             names = run_figures.figure_names(result.dataset)
+            forked = start_forked(run_figures, result.dataset, out, names, dpi)
+            try:
+                paths = result.save(out)
+            except Exception:
+                stop_forked(forked)  # the run writes and draws everything itself
+                raise
             _put(send, ("written", [str(p) for p in paths], result.summary, names))
-            drawn = _draw(run_figures, result.dataset, out, names, dpi)
+            drawn = finish_drawing(run_figures, result.dataset, out, names, dpi, forked)
         except Exception as err:  # reported; the run does this part itself
             _put(send, ("error", f"{type(err).__name__}: {err}"))
             continue
