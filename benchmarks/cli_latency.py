@@ -13,7 +13,9 @@ sets PYTHONDONTWRITEBYTECODE, which would recompile every module of anisocov on 
 +0.1 s for validate, +0.4 s for run; a pip install or any first run writes it).
 
 `--before SRC` runs every command a second time with PYTHONPATH=SRC (another checkout's
-`src`), alternating the two so both see the same load; both sides then start as
+`src`), alternating the two so both see the same load (the `after` side imports anisocov as this
+process's environment does: with PYTHONPATH=<this checkout>/src when the installed one is
+another checkout; the header says which each side imports); both sides then start as
 `python -c <the console script's body>`. `anisocov run` writes into a fresh temporary directory
 each time, figures included, after one untimed run that fills numba's cache.
 
@@ -205,7 +207,14 @@ def main(argv: list[str] | None = None) -> None:
             once(RUN, src)
     load = os.getloadavg()[0]
     machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
-    print(f"{machine}, load average {load:.2f} at the start; median of {args.runs} runs\n")
+    print(f"{machine}, load average {load:.2f} at the start; median of {args.runs} runs")
+    for side, src in sides.items():  # the `after` side is what PYTHONPATH (or the install) gives
+        where = subprocess.run(
+            [sys.executable, "-c", "import anisocov; print(anisocov.__file__)"],
+            check=True, capture_output=True, text=True, env=child_env(src),
+        ).stdout.strip()  # fmt: skip
+        print(f"{side}: {where}")
+    print()
     head = " | ".join(f"{side} median [s] (min-max)" for side in sides)
     print(f"| command | {head} |")
     print("|---|" + "---|" * len(sides))
