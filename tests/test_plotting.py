@@ -226,6 +226,22 @@ def test_plot_coverage_montage_writes_png(ds: xr.Dataset, tmp_path: Path) -> Non
 # ------------------------------------------------------------------ Fig. 6 and trajectories
 
 
+def test_a_png_written_at_the_fast_zlib_level_has_matplotlibs_own_pixels(
+    ds: xr.Dataset, tmp_path: Path
+) -> None:
+    """`Drawn.savefig` writes PNGs at zlib level `PNG_COMPRESS_LEVEL` (1): the same RGBA
+    pixels as matplotlib's own savefig (Pillow's level 6) of the same figure, in a file that
+    is compressed differently (so the level was applied)."""
+    drawn = montage.coverage_montage_figure(ds)
+    fast = drawn.savefig(tmp_path / "fast.png", dpi=60)
+    drawn.figure.savefig(tmp_path / "default.png", dpi=60)
+    with Image.open(fast) as a, Image.open(tmp_path / "default.png") as b:
+        assert a.mode == b.mode == "RGBA"
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    assert drawing.PNG_COMPRESS_LEVEL == 1
+    assert fast.read_bytes() != (tmp_path / "default.png").read_bytes()
+
+
 def test_plot_distances_and_error_write_png(ds: xr.Dataset, tmp_path: Path) -> None:
     for fn in (run_figures.plot_distances, run_figures.plot_error):
         w, h = _png_size(fn(ds, tmp_path / f"{fn.__name__}.png", dpi=DPI))

@@ -97,11 +97,21 @@ def new_figure(width: float, height: float, **kwargs: Any) -> Figure:
     return fig
 
 
+#: zlib's level for the PNGs written here (Pillow's default: 6). The pixels are the same at
+#: every level; at 1 the Fig. 5 montage of `anisocov run paper` encodes in about 0.07 s less
+#: (a tenth of its drawing, on the run's critical path) and is 13 % larger (684 kB, not 605 kB).
+PNG_COMPRESS_LEVEL = 1
+
+
 def _save(fig: Figure, path: PathLike, dpi: float) -> Path:
-    """Write ``fig`` to ``path`` (creating parent folders) and return the path."""
+    """Write ``fig`` to ``path`` (creating parent folders) and return the path; a PNG at zlib
+    level `PNG_COMPRESS_LEVEL`."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
+    if out.suffix.lower() == ".png":
+        fig.savefig(out, dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+    else:
+        fig.savefig(out, dpi=dpi)
     return out
 
 
