@@ -43,3 +43,27 @@ def test_first_kernel_call_imports_no_scipy_linalg_and_blas_still_works() -> Non
     assert got["have_blas"] is True
     assert got["blas_real"] is True
     assert got["dot_error"] < 1e-14
+
+
+STAND_IN = """
+import json, sys
+from anisocov.kernels.fastmath import BLAS_MODULE, BlasStandIn
+assert "scipy.linalg" not in sys.modules
+stand_in = BlasStandIn(BLAS_MODULE)
+sys.modules[BLAS_MODULE] = stand_in
+capi = stand_in.__pyx_capi__  # a read, as a Cython module importing scipy's BLAS makes
+real = sys.modules[BLAS_MODULE]
+same = sorted(capi) == sorted(real.__pyx_capi__)
+print(json.dumps({"replaced": real is not stand_in, "same": same, "ddot": "ddot" in capi}))
+"""
+
+
+def test_a_read_from_the_stand_in_is_answered_by_scipys_real_blas_module() -> None:
+    """Another thread reading from the stand-in while the probe runs gets scipy's real BLAS
+    (its C entry points, `__pyx_capi__`, ddot among them), and the stand-in leaves
+    sys.modules."""
+    out = subprocess.run(
+        [sys.executable, "-c", STAND_IN], capture_output=True, text=True, check=True
+    ).stdout
+    got = json.loads(out.strip().splitlines()[-1])
+    assert got == {"replaced": True, "same": True, "ddot": True}

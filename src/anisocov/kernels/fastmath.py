@@ -12,6 +12,7 @@ numba.
 
 from __future__ import annotations
 
+import importlib
 import math
 import sys
 import types as pytypes
@@ -28,6 +29,18 @@ from numba.extending import intrinsic
 BLAS_MODULE = "scipy.linalg.cython_blas"
 
 
+class BlasStandIn(pytypes.ModuleType):
+    """The empty module `skip_blas_probe` puts under `BLAS_MODULE` while numba's probe runs.
+    Should anything else read from it meanwhile (another thread importing a scipy module that
+    needs scipy's BLAS), the read takes it out of `sys.modules` and is answered from scipy's
+    real module, imported then."""
+
+    def __getattr__(self, name: str) -> Any:
+        if sys.modules.get(self.__name__) is self:
+            del sys.modules[self.__name__]
+        return getattr(importlib.import_module(self.__name__), name)
+
+
 def skip_blas_probe() -> bool:
     """Import `numba.np.arraymath` without the scipy.linalg import of its BLAS probe; True if
     this call did so (False: arraymath or scipy's BLAS module was imported already).
@@ -37,15 +50,16 @@ def skip_blas_probe() -> bool:
     whether BLAS is there (`_check_blas`: `import scipy.linalg.cython_blas`), for np.dot and
     the functions built on it. Importing scipy.linalg costs 0.2-0.25 s on the project's
     machine (scipy's array-API layer imports numpy.f2py), a fifth of `anisocov run paper`'s
-    simulation phase, and no kernel here uses BLAS. So arraymath is imported with an empty
-    stand-in module under that name, which is removed right after: the probe answers yes
-    (scipy is a dependency of anisocov, so BLAS is there), numba's check that scipy's BLAS has
-    the integer width numba was built for still runs (it reads scipy.__config__), and any later
-    import of the name (np.dot typed in a kernel, numba's BLAS wrappers at their first call)
-    gets scipy's real module."""
+    simulation phase, and no kernel here uses BLAS. So arraymath is imported (here, when the
+    kernels are: some 0.05 s that the first compiled call no longer pays) with a stand-in
+    module under that name (`BlasStandIn`), which is removed right after: the probe answers
+    yes (scipy is a dependency of anisocov, so BLAS is there), numba's check that scipy's BLAS
+    has the integer width numba was built for still runs (it reads scipy.__config__), and any
+    later import of the name (np.dot typed in a kernel, numba's BLAS wrappers at their first
+    call) gets scipy's real module."""
     if "numba.np.arraymath" in sys.modules or BLAS_MODULE in sys.modules:
         return False
-    stand_in = pytypes.ModuleType(BLAS_MODULE)
+    stand_in = BlasStandIn(BLAS_MODULE)
     sys.modules[BLAS_MODULE] = stand_in
     try:
         import numba.np.arraymath  # noqa: F401
@@ -161,6 +175,7 @@ def serial_and_parallel(body: Callable[..., Any]) -> tuple[Any, Any]:
 
 __all__ = [
     "BLAS_MODULE",
+    "BlasStandIn",
     "atan_core",
     "fast_atan",
     "prefetch",
