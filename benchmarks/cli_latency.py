@@ -21,11 +21,12 @@ each time, figures included, after one untimed run that fills numba's cache.
 
 With --run it also prints, for each run, the phases `anisocov run` records in summary.json
 (`phase_times_s`: setup, simulation, writing, figures), the whole command's wall time over its
-simulation phase and the simulation's milliseconds per step; and the cost of numba's first
-compiled call in a fresh process (`NUMBA_FIRST`: anisocov's kernels imported, then the first
-call of a small cached kernel, `integrator.moved_agents`, which loads numba's typing and
-lowering registries; and whether that imported scipy.linalg). Each side of --before gets its
-own columns, the runs alternating.
+simulation phase, the simulation's milliseconds per step and the CPU time of all the command's
+processes (steadier than wall time on a shared machine, but blind to work done side by side);
+and the cost of numba's first compiled call in a fresh process (`NUMBA_FIRST`: anisocov's
+kernels imported, then the first call of a small cached kernel, `integrator.moved_agents`, which
+loads numba's typing and lowering registries; and whether that imported scipy.linalg). Each side
+of --before gets its own columns, the runs alternating.
 
 Targets (issue 15): --help, validate and show <= 0.3 s, `anisocov run` <= 4 s; (issue 27, warm
 numba cache) the simulation phase <= 1.0 s, numba's first compiled call <= 0.1 s, the whole
@@ -38,6 +39,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import shutil
 import statistics
 import subprocess
@@ -101,7 +103,9 @@ def child_env(src: str | None) -> dict[str, str]:
 
 def once(args: list[str], src: str | None) -> tuple[float, dict[str, float]]:
     """Wall time [s] of one fresh process of the command, and (for `run`) the phases its
-    summary.json records (`phase_times_s`, with `steps`)."""
+    summary.json records (`phase_times_s`, with `steps`) and `cpu`, the CPU time [s] (user and
+    system) of the command's processes: the run, its output worker and the worker's forked
+    copy, each waited for by its parent, so counted in this process's children's usage."""
     if not args:
         cmd = [sys.executable, "-c", "pass"]
     elif src is not None:
@@ -113,13 +117,16 @@ def once(args: list[str], src: str | None) -> tuple[float, dict[str, float]]:
         out = Path(tmp) / "out"
         if args[:1] == ["run"]:
             cmd = [*cmd, "--out", str(out)]
+        used = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
         subprocess.run(
             cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             env=child_env(src),
         )  # fmt: skip
         wall = time.perf_counter() - t
+        now = resource.getrusage(resource.RUSAGE_CHILDREN)
         if args[:1] == ["run"]:
+            phases["cpu"] = now.ru_utime - used.ru_utime + now.ru_stime - used.ru_stime
             summary = json.loads((out / "summary.json").read_text())
             phases = dict(summary.get("phase_times_s", {}))
             phases["steps"] = float(summary["steps"])
@@ -147,8 +154,8 @@ def run_tables(sides: dict[str, str | None], runs: int) -> None:
     call, and the targets beside the medians."""
     print("\n`anisocov run paper` (600 s, figures), each run a fresh process:\n")
     print("| run | side | whole [s] | " + " | ".join(f"{p} [s]" for p in PHASES)
-          + " | whole / simulation | ms per step |")  # fmt: skip
-    print("|---|---|" + "---:|" * (len(PHASES) + 3))
+          + " | whole / simulation | ms per step | CPU, all processes [s] |")  # fmt: skip
+    print("|---|---|" + "---:|" * (len(PHASES) + 4))
     got: dict[str, dict[str, list[float]]] = {side: {} for side in sides}
     for k in range(runs):
         for side, src in sides.items():
@@ -157,6 +164,7 @@ def run_tables(sides: dict[str, str | None], runs: int) -> None:
             row = {"whole": wall, **{p: ph.get(p, float("nan")) for p in PHASES}}
             row["ratio"] = wall / sim
             row["ms_step"] = 1e3 * sim / ph.get("steps", float("nan"))
+            row["cpu"] = ph["cpu"]
             for key, v in row.items():
                 got[side].setdefault(key, []).append(v)
             cells = " | ".join(f"{v:.3f}" if key != "ratio" else f"{v:.2f}"
@@ -174,6 +182,7 @@ def run_tables(sides: dict[str, str | None], runs: int) -> None:
     print("|---|" + "---|" * len(sides))
     names = {"whole": "whole command [s]", **{p: f"{p} [s]" for p in PHASES}}
     names |= {"ratio": "whole / simulation", "ms_step": "simulation, ms per step"}
+    names |= {"cpu": "CPU time of the command's processes [s]"}
     for key, name in names.items():
         print(f"| {name} | " + " | ".join(_cell(got[s][key]) for s in sides) + " |")
     print("| numba first compiled call, fresh process [s] | "
