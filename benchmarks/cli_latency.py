@@ -126,10 +126,10 @@ def once(args: list[str], src: str | None) -> tuple[float, dict[str, float]]:
         wall = time.perf_counter() - t
         now = resource.getrusage(resource.RUSAGE_CHILDREN)
         if args[:1] == ["run"]:
-            phases["cpu"] = now.ru_utime - used.ru_utime + now.ru_stime - used.ru_stime
             summary = json.loads((out / "summary.json").read_text())
             phases = dict(summary.get("phase_times_s", {}))
             phases["steps"] = float(summary["steps"])
+            phases["cpu"] = now.ru_utime - used.ru_utime + now.ru_stime - used.ru_stime
     return wall, phases
 
 
