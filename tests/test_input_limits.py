@@ -629,7 +629,9 @@ def test_batched_env_estimate_tracks_what_it_allocates() -> None:
     cls = _batched()
     from anisocov.env.batched import memory_estimate
 
-    cls("paper", 1, overrides=ENV).reset(seed=0)  # compiled and cached beforehand
+    warm = cls("paper", 1, overrides=ENV)  # compiled and cached beforehand: reset and step
+    warm.reset(seed=0)
+    warm.step(np.zeros((1, 4, 2)))
     tracemalloc.start()
     try:
         env = cls("paper", 32, overrides=ENV, window_half=20)

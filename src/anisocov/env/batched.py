@@ -61,6 +61,9 @@ MEMORY_LIMIT = 8 * 2**30
 and one step's observation may take (`memory_estimate`); raise it deliberately for a larger
 batch."""
 
+INT64_MAX = int(np.iinfo(np.int64).max)
+"""The largest seed `_seeds` returns as int64 (beyond it, Python ints)."""
+
 NOT_SUPPORTED = (
     "the batched environment supports rectangle domains, circular obstacles with occlusion "
     "off, shared memory, a constant C*, one sensor and no faults"
@@ -93,14 +96,15 @@ def memory_estimate(
     """Bytes the env allocates, by part, before the first step: the worlds' state (the grid's
     coverage and domain, the footprint buffers of `capacity` cells per agent, poses...), the
     observation buffers (map window width x width, k neighbours) and their copy returned by a
-    step, and the batched spaces' bounds (a Box keeps low and high arrays of its full shape)."""
+    step (written by the kernel, fresh each step) and the last step's still held by a caller,
+    and the batched spaces' bounds (a Box keeps low and high arrays of its full shape)."""
     b, n = num_envs, agents
     window = n * 2 * width * width * 4  # float32 map of one world
     neighbours = n * k * 4 * 4  # float32 (K, 4)
     per_world = {
         "grid": cells * (8 + 1),  # Q (float64) and D (bool)
-        "footprints": n * capacity * (4 + 8 + 3 * 8),  # indices, S, gradients
-        "map window": 4 * window,  # the buffer, the observation's copy, the space's bounds
+        "footprints": n * capacity * (4 + 8),  # indices, S (the sampling lanes: one row)
+        "map window": 4 * window,  # this step's and the last step's, the space's bounds
         "neighbours": 4 * neighbours + 2 * n * k,  # the same, and the int8 mask and its copy
         "poses and the rest": n * (3 * 8 * 2 + 2 * 8 * 2 + 8 + 8 + 1 + 4 * 2 * 4 * 2)
         + obstacles * 24
@@ -244,7 +248,10 @@ class BatchedCoverageEnv(VectorEnv):
         parts = memory_estimate(nb, n, cells, cap, k_obs, w, k)
         _check_memory(parts, nb, window_half, max_neighbours, memory_limit)
         self._make_spaces(n, w, k)
-        self._allocate(nb, n, cells, cap, k_obs, w, k)
+        self._allocate(nb, n, cells, cap, k_obs)
+        self._lanes_sv = np.zeros((nb, self._k.lane_count(fp.radius, g.cell, g.nx)))
+        self._lanes_in = np.zeros(self._lanes_sv.shape, dtype=np.bool_)
+        self._obs_shapes = ((nb, n, 2, w, w), (nb, n, 2), (nb, n, k, 4), (nb, n, k))
         self._geo = np.array(
             [fp.radius, fp.half_angle, g.x0, g.y0, g.cell, lp.c_star, lp.dt, lp.max_substep,
              su.avoidance.safety_radius, lp.clearance, g.nx * g.cell, g.ny * g.cell,
@@ -254,6 +261,7 @@ class BatchedCoverageEnv(VectorEnv):
         self._flags = np.array([lp.guard], dtype=np.bool_)
         self._steps = np.zeros(nb, dtype=np.int64)
         self._episode = np.zeros(nb, dtype=np.int64)
+        self._world_index = np.arange(nb)
         self._base_seed = scn.seed
         self._done = np.zeros(nb, dtype=np.bool_)
         self._fixed_dom: np.ndarray | None = None
@@ -281,15 +289,14 @@ class BatchedCoverageEnv(VectorEnv):
         self._lo = self.single_action_space.low.astype(np.float64)
         self._hi = self.single_action_space.high.astype(np.float64)
 
-    def _allocate(self, nb: int, n: int, cells: int, cap: int, k_obs: int, w: int, k: int) -> None:
+    def _allocate(self, nb: int, n: int, cells: int, cap: int, k_obs: int) -> None:
         """The worlds' state, B = nb worlds leading: poses, Q, the footprint samples (cap
-        cells an agent), the domains and obstacles, the errors and counts, the actions held and
-        the observation buffers."""
+        cells an agent), the domains and obstacles, the errors and counts, the actions held.
+        The observation arrays are new at every step (`_call`)."""
         self._poses = np.zeros((nb, n, 3))
         self._q = np.zeros((nb, cells))
         self._idx = np.zeros((nb, n, cap), dtype=np.int32)
         self._s = np.zeros((nb, n, cap))
-        self._g = np.zeros((nb, n, 3, cap))  # planar gradients (kernels.coverage.sample_one)
         self._counts = np.zeros((nb, n), dtype=np.int64)
         self._dom = np.zeros((nb, cells), dtype=np.bool_)
         self._obstacles = np.zeros((nb, k_obs, 3))
@@ -302,9 +309,6 @@ class BatchedCoverageEnv(VectorEnv):
         self._limited = np.zeros((nb, n), dtype=np.bool_)
         self._credit = np.zeros((nb, n))
         self._status = np.zeros(nb, dtype=np.int64)
-        self._map = np.zeros((nb, n, 2, w, w), dtype=np.float32)
-        self._nb = np.zeros((nb, n, k, 4), dtype=np.float32)
-        self._mask = np.zeros((nb, n, k), dtype=np.int8)
 
     # ------------------------------------------------------------------------ worlds
 
@@ -331,12 +335,19 @@ class BatchedCoverageEnv(VectorEnv):
         self._e0[k] = self.setup.loop.c_star**3 * (float(n_dom) * self.setup.grid.cell_area)
 
     def _call(self, mode: np.ndarray, actions: np.ndarray) -> None:
+        """One compiled call: every world stepped or reset (mode (B,), never IDLE here) and
+        observed into new arrays, which the step returns as they are (no copy)."""
         fn = self._k.step_worlds_parallel if self._parallel else self._k.step_worlds
+        shapes = self._obs_shapes
+        self._map = np.empty(shapes[0], dtype=np.float32)
+        self._self = np.empty(shapes[1], dtype=np.float32)
+        self._nb = np.empty(shapes[2], dtype=np.float32)
+        self._mask = np.empty(shapes[3], dtype=np.int8)
         fn(
-            mode, self._poses, self._q, self._idx, self._s, self._g, self._counts, self._dom,
+            mode, self._poses, self._q, self._idx, self._s, self._counts, self._dom,
             self._obstacles, actions, self._start, self._e0, self._geo, self._dims, self._flags,
             self._err, self._ncov, self._applied, self._limited, self._credit, self._status,
-            self._map, self._nb, self._mask,
+            self._lanes_sv, self._lanes_in, self._map, self._self, self._nb, self._mask,
         )  # fmt: skip
         bad = np.flatnonzero(self._status[mode != self._k.IDLE] != self._k.OK)
         if bad.size:
@@ -347,12 +358,9 @@ class BatchedCoverageEnv(VectorEnv):
             raise RuntimeError(f"world {b} at step {self._steps[b]}: {what}")
 
     def _obs(self) -> dict[str, np.ndarray]:
-        return {
-            "map": self._map.copy(),
-            "self": self._applied.astype(np.float32),
-            "neighbours": self._nb.copy(),
-            "mask": self._mask.copy(),
-        }
+        """The last `_call`'s observation arrays (new at each call: nothing the env writes
+        later aliases them)."""
+        return {"map": self._map, "self": self._self, "neighbours": self._nb, "mask": self._mask}
 
     def _infos(self, agent_rewards: FloatArray) -> dict[str, Any]:
         return {
@@ -365,8 +373,8 @@ class BatchedCoverageEnv(VectorEnv):
     def _seeds(self) -> np.ndarray:
         """(B,) every world's `world_seed`: int64, or Python ints (object) beyond int64."""
         nb = self.num_envs
-        if self._base_seed + nb + int(self._episode.max()) * nb <= np.iinfo(np.int64).max:
-            return self._base_seed + np.arange(nb) + self._episode * nb
+        if self._base_seed + nb + int(self._episode.max()) * nb <= INT64_MAX:
+            return self._base_seed + self._world_index + self._episode * nb
         return np.array([self.world_seed(k) for k in range(nb)], dtype=object)
 
     # ------------------------------------------------------------------------- API
@@ -393,6 +401,32 @@ class BatchedCoverageEnv(VectorEnv):
         self._done[:] = False
         self._started = True
         return self._obs(), self._infos(np.zeros((self.num_envs, self.n_agents)))
+
+    def _actions(self, actions: Any, stepping: np.ndarray) -> np.ndarray:
+        """(B, N, 2) float64 actions checked, clipped (clip_actions) and held to the loop's
+        common limits (as Simulation._react applies them): a float array of the right shape in
+        one compiled pass (`prepare_actions`), anything else, or a refusal, by `_checked`."""
+        lp = self.setup.loop
+        shape = (self.num_envs, self.n_agents, 2)
+        if (
+            isinstance(actions, np.ndarray)
+            and actions.dtype in (np.float32, np.float64)
+            and actions.shape == shape
+        ):
+            a = np.empty(shape)
+            u_lim = math.inf if lp.max_speed is None else lp.max_speed
+            w_lim = math.inf if lp.max_turn_rate is None else lp.max_turn_rate
+            code = self._k.prepare_actions(
+                actions, stepping, self._lo, self._hi, self.clip_actions, u_lim, w_lim, a
+            )
+            if code == 0:
+                return a
+        a = self._checked(actions, stepping)  # refuses, naming the world and the agent
+        if lp.max_speed is not None:
+            np.clip(a[..., 0], -lp.max_speed, lp.max_speed, out=a[..., 0])
+        if lp.max_turn_rate is not None:
+            np.clip(a[..., 1], -lp.max_turn_rate, lp.max_turn_rate, out=a[..., 1])
+        return a
 
     def _checked(self, actions: Any, stepping: np.ndarray) -> np.ndarray:
         """(B, N, 2) float64 actions, or ValueError naming the world, the agent and the space."""
@@ -434,12 +468,7 @@ class BatchedCoverageEnv(VectorEnv):
             raise RuntimeError("call reset() before step()")
         resetting = self._done.copy()
         stepping = ~resetting
-        a = self._checked(actions, stepping)
-        lp = self.setup.loop  # the loop's common limits (as Simulation._react applies them)
-        if lp.max_speed is not None:
-            np.clip(a[..., 0], -lp.max_speed, lp.max_speed, out=a[..., 0])
-        if lp.max_turn_rate is not None:
-            np.clip(a[..., 1], -lp.max_turn_rate, lp.max_turn_rate, out=a[..., 1])
+        a = self._actions(actions, stepping)
         for k in np.flatnonzero(resetting).tolist():
             self._episode[k] += 1
             self._prepare(k)
@@ -448,13 +477,11 @@ class BatchedCoverageEnv(VectorEnv):
         self._call(mode, a)
         self._steps[stepping] += 1
         self._steps[resetting] = 0
-        team = (e_before - self._err) / self._e0
-        agent = (
-            team[:, None]
-            - self.credit * self._credit * self.setup.grid.cell_area / (self._e0[:, None])
-        )
-        agent = agent - self.guard_penalty * self._limited
-        agent[resetting] = 0.0
+        agent = np.empty((self.num_envs, self.n_agents))
+        self._k.agent_rewards(
+            e_before, self._err, self._e0, self._credit, self.setup.grid.cell_area,
+            self.credit, self.guard_penalty, self._limited, resetting, agent,
+        )  # fmt: skip
         rewards = agent.mean(axis=1)
         terminated = (self._ncov / self._n_domain >= self.target) & stepping
         truncated = (self._steps >= self.n_steps) & stepping

@@ -26,9 +26,15 @@ import math
 import numba as nb
 import numpy as np
 
-from .coverage import sample_one
+from .coverage import (
+    ALPHA_ROWS_MAX,
+    VECTOR_PAD,
+    row_columns,
+    sample_one,
+    sector_frame,
+)
 from .engine import deposit_span, run_scratch
-from .fastmath import serial_and_parallel
+from .fastmath import atan_core, prefetch_read, serial_and_parallel
 from .safety import guard, unicycle
 
 OK = 0
@@ -40,6 +46,74 @@ IDLE = 0
 STEP = 1
 RESET = 2
 """What `step_worlds` does with a world (`mode[b]`)."""
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def prepare_actions(
+    given: np.ndarray,
+    stepping: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    clip: bool,
+    u_lim: float,
+    w_lim: float,
+    out: np.ndarray,
+) -> int:
+    """The actions of a step in one pass: out (B, N, 2) float64 = given (B, N, 2), and for the
+    worlds with stepping[b] every value finite, then clipped to the box lo, hi (N, 2) (clip)
+    or else inside it, then u clipped to +-u_lim and omega to +-w_lim (the loop's limits; inf:
+    none). Returns 0, or 1 (a value not finite) or 2 (a value outside the box) for the Python
+    side to name. The rows of the other worlds are copied only (their actions are ignored)."""
+    nb_, n = given.shape[0], given.shape[1]
+    for b in range(nb_):
+        for i in range(n):
+            for c in range(2):
+                out[b, i, c] = given[b, i, c]
+    for b in range(nb_):
+        if not stepping[b]:
+            continue
+        for i in range(n):
+            for c in range(2):
+                if not math.isfinite(out[b, i, c]):
+                    return 1
+    for b in range(nb_):
+        if not stepping[b]:
+            continue
+        for i in range(n):
+            for c in range(2):
+                v = out[b, i, c]
+                if clip:
+                    v = min(max(v, lo[i, c]), hi[i, c])
+                elif v < lo[i, c] or v > hi[i, c]:
+                    return 2
+                lim = u_lim if c == 0 else w_lim
+                out[b, i, c] = min(max(v, -lim), lim)
+    return 0
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def agent_rewards(
+    e_before: np.ndarray,
+    err: np.ndarray,
+    e0: np.ndarray,
+    own: np.ndarray,
+    cell_area: float,
+    credit: float,
+    guard_penalty: float,
+    limited: np.ndarray,
+    resetting: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The spec's per-agent reward (docs/rl.md) into out (B, N): the team's (E before - E
+    after) / E(0) minus credit x the agent's own dE (own (B, N), per cell area) x cell area /
+    E(0), minus guard_penalty where limited (B, N); 0 in the worlds resetting (B,). The
+    operations of the NumPy expression it replaces, in its order, so the same bits."""
+    for b in range(out.shape[0]):
+        team = (e_before[b] - err[b]) / e0[b]
+        for i in range(out.shape[1]):
+            v = team - credit * own[b, i] * cell_area / e0[b]
+            v = v - guard_penalty * (1.0 if limited[b, i] else 0.0)
+            out[b, i] = 0.0 if resetting[b] else v
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -183,6 +257,141 @@ def _nearest(
             out_mask[m] = 0
 
 
+LANE_PAD = 4
+"""`sample_values` computes a row in whole vectors of this many cells (4 float64 lanes of
+AVX2): 5 % faster here than `kernels.coverage.VECTOR_PAD` = 8 (12.3 against 13.0 us of CPU for
+four sectors of the paper at 0.25 m cells; no padding: 12.8). The padded lanes are cells of
+the row past its candidates, never kept, so the pad changes no number."""
+
+
+def lane_count(radius: float, cell: float, nx: int) -> int:
+    """The lane buffers `sample_values` needs: a row of candidate cells of a sector of radius
+    R, padded to whole vectors (`kernels.coverage._sample_one_rows`' width + VECTOR_PAD)."""
+    return min(nx, math.ceil(2.0 * radius / cell) + 8) + VECTOR_PAD
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def sample_values(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    r_sv: np.ndarray,
+    r_in: np.ndarray,
+) -> int:
+    """`kernels.coverage.sample_one` without the gradient: the cells of D n SF_i and S_i of
+    Eq. (3) on them, the same cells in the same order and the same values bit for bit (the
+    env deposits S; only a policy needs dS/dq_i). Returns the cell count, -1 if out_idx (M,)
+    is too small.
+
+    The row-vectorised scan of `_sample_one_rows` (a branch-free pass over each grid row's
+    candidate cells, then the members copied out) with the lane buffers r_sv (L,) float64 and
+    r_in (L,) bool passed in, L = `lane_count` (no allocation per call), rows padded to
+    LANE_PAD cells, and per cell the operations of S only: six divisions instead of seven, no
+    gradient stores. Outside that
+    path's domain (alpha > ALPHA_ROWS_MAX, cell^2 <= 1e-200) it calls `sample_one` itself."""
+    lanes = r_sv.shape[0]
+    width = lanes - VECTOR_PAD
+    if not (alpha <= ALPHA_ROWS_MAX and cell * cell > 1e-200):
+        return _sample_exact(pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s)
+    px, py, th = pose[0], pose[1], pose[2]
+    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
+        py, th, radius, alpha, y0, cell, ny
+    )
+    k = 0
+    for row in range(row_lo, row_hi + 1):
+        yc = y0 + (row + 0.5) * cell
+        dy = yc - py
+        c_lo, c_hi = row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
+        if c_lo > c_hi:
+            continue
+        base = row * nx
+        if row + 2 <= row_hi:
+            prefetch_read(in_domain, base + 2 * nx + c_lo)
+            prefetch_read(in_domain, base + 2 * nx + c_hi)
+        m = c_hi - c_lo + 1
+        if m > width:  # cannot happen for a sector on the grid (as in `_sample_one_rows`)
+            return _sample_exact(
+                pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s
+            )
+        mv = min(-(-m // LANE_PAD) * LANE_PAD, nx - c_lo)  # whole vectors (see LANE_PAD)
+        members = 0
+        first = lanes
+        last = -1
+        for t in range(mv):  # branch-free: vectorised
+            col = c_lo + t
+            dx = x0 + (col + 0.5) * cell - px
+            d2 = dx * dx + dy * dy
+            bx = c * dx + s_ * dy
+            x = (c * dy - s_ * dx) / bx
+            phi = atan_core(x)
+            i1 = 1.0 / (r2 - d2)
+            i2 = 1.0 / (alpha - phi)
+            i3 = 1.0 / (alpha + phi)
+            r_sv[t] = 1.0 / (i1 + i2 + i3)
+            member = (
+                (t < m)
+                & in_domain[base + col]
+                & (d2 < r2)
+                & (d2 >= apex2)
+                & (bx > 0.0)
+                & (abs(x) <= 0.66)
+                & (abs(phi) < alpha)
+            )
+            r_in[t] = member
+            members += member
+            first = min(first, t if member else lanes)
+            last = max(last, t if member else -1)
+        if members == 0:
+            continue
+        if k + members > out_idx.shape[0]:
+            return -1
+        if last - first + 1 == members:  # one run (most rows)
+            oi = out_idx[k : k + members]
+            os_ = out_s[k : k + members]
+            rs_ = r_sv[first : first + members]
+            cell0 = base + c_lo + first
+            for t in range(members):
+                oi[t] = cell0 + t
+            for t in range(members):
+                os_[t] = rs_[t]
+            k += members
+            continue
+        for t in range(first, last + 1):  # holes: the apex disc, cells outside D
+            if r_in[t]:
+                out_idx[k] = base + c_lo + t
+                out_s[k] = r_sv[t]
+                k += 1
+    return k
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _sample_exact(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+) -> int:
+    """`sample_one` with a gradient buffer of its own (the paths `sample_values` does not
+    vectorise)."""
+    g = np.empty((3, out_idx.shape[0]))
+    return sample_one(pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, g)
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _sample_world(
     poses: np.ndarray,
@@ -197,16 +406,17 @@ def _sample_world(
     dom: np.ndarray,
     idx: np.ndarray,
     s: np.ndarray,
-    g: np.ndarray,
     counts: np.ndarray,
+    r_sv: np.ndarray,
+    r_in: np.ndarray,
 ) -> bool:
-    """`kernels.coverage.sample_one` for the agents with which[i]; False if a buffer was too
-    small."""
+    """`sample_values` for the agents with which[i] (lane buffers r_sv, r_in (L,)); False if
+    a footprint buffer was too small."""
     ok = True
     for i in range(poses.shape[0]):
         if which[i]:
-            counts[i] = sample_one(
-                poses[i], radius, alpha, x0, y0, cell, nx, ny, dom, idx[i], s[i], g[i]
+            counts[i] = sample_values(
+                poses[i], radius, alpha, x0, y0, cell, nx, ny, dom, idx[i], s[i], r_sv, r_in
             )
             ok = ok and counts[i] >= 0
     return ok
@@ -221,12 +431,12 @@ def _deposit_world(
     weight: float,
     c_star: float,
     credit: np.ndarray,
+    scratch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 ) -> tuple[float, int]:
-    """`kernels.engine.deposit_all` (the same sums in the same order); credit[i] += agent i's
-    dE."""
+    """`kernels.engine.deposit_all` (the same sums in the same order) with the run buffers
+    `scratch` (`run_scratch` of M cells) given; credit[i] += agent i's dE."""
     de = 0.0
     dn = 0
-    scratch = run_scratch(idx.shape[1])
     for i in range(counts.shape[0]):
         d_e, d_n = deposit_span(q, idx[i], s[i], 0, counts[i], weight, c_star, scratch)
         credit[i] += d_e
@@ -241,7 +451,6 @@ def _step_world(
     q: np.ndarray,
     idx: np.ndarray,
     s: np.ndarray,
-    g: np.ndarray,
     counts: np.ndarray,
     dom: np.ndarray,
     obstacles: np.ndarray,
@@ -256,6 +465,8 @@ def _step_world(
     applied: np.ndarray,
     limited: np.ndarray,
     credit: np.ndarray,
+    r_sv: np.ndarray,
+    r_in: np.ndarray,
 ) -> int:
     """One dt of world b (see the module docstring); returns its status."""
     radius, alpha, x0, y0, cell = geo[0], geo[1], geo[2], geo[3], geo[4]
@@ -266,11 +477,12 @@ def _step_world(
     no_edges = np.zeros((0, 4))  # the guard's domain: the rectangle and the world's obstacles
     domain = (width, height, obstacles, clearance, no_edges, no_edges, np.zeros(1, np.int64))
     n = poses.shape[0]
+    scratch = run_scratch(idx.shape[1])  # the two half-deposits' run buffers
     for i in range(n):
         credit[i] = 0.0
         limited[i] = False
     # the opening half of the trapezoid, committed (Engine.integrals_then_deposit + commit)
-    de, dn = _deposit_world(q, idx, s, counts, 0.5 * dt, c_star, credit)
+    de, dn = _deposit_world(q, idx, s, counts, 0.5 * dt, c_star, credit, scratch)
     err[b] = err[b] + de * cell_area
     ncov[b] = ncov[b] + dn
     start = poses.copy()
@@ -305,9 +517,11 @@ def _step_world(
     for i in range(n):
         moved[i] = poses[i, 0] != start[i, 0] or poses[i, 1] != start[i, 1]
         moved[i] = moved[i] or poses[i, 2] != start[i, 2]
-    if not _sample_world(poses, moved, radius, alpha, x0, y0, cell, nx, ny, dom, idx, s, g, counts):
+    if not _sample_world(
+        poses, moved, radius, alpha, x0, y0, cell, nx, ny, dom, idx, s, counts, r_sv, r_in
+    ):
         return BUFFER
-    de, dn = _deposit_world(q, idx, s, counts, 0.5 * dt, c_star, credit)
+    de, dn = _deposit_world(q, idx, s, counts, 0.5 * dt, c_star, credit, scratch)
     err[b] = err[b] + de * cell_area
     ncov[b] = ncov[b] + dn
     return OK
@@ -321,7 +535,6 @@ def _world(
     q: np.ndarray,
     idx: np.ndarray,
     s: np.ndarray,
-    g: np.ndarray,
     counts: np.ndarray,
     dom: np.ndarray,
     obstacles: np.ndarray,
@@ -337,7 +550,10 @@ def _world(
     limited: np.ndarray,
     credit: np.ndarray,
     status: np.ndarray,
+    lanes_sv: np.ndarray,
+    lanes_in: np.ndarray,
     out_map: np.ndarray,
+    out_self: np.ndarray,
     out_nb: np.ndarray,
     out_mask: np.ndarray,
 ) -> None:
@@ -350,8 +566,8 @@ def _world(
             u[i] = actions[b, i, 0]
             w[i] = actions[b, i, 1]
         status[b] = _step_world(
-            poses[b], q[b], idx[b], s[b], g[b], counts[b], dom[b], obstacles[b], u, w, geo,
-            dims, flags, err, ncov, b, applied[b], limited[b], credit[b],
+            poses[b], q[b], idx[b], s[b], counts[b], dom[b], obstacles[b], u, w, geo, dims,
+            flags, err, ncov, b, applied[b], limited[b], credit[b], lanes_sv[b], lanes_in[b],
         )  # fmt: skip
     elif mode[b] == RESET:
         q[b, :] = 0.0
@@ -367,11 +583,14 @@ def _world(
         every = np.ones(n, dtype=np.bool_)
         ok = _sample_world(
             poses[b], every, geo[0], geo[1], geo[2], geo[3], geo[4], dims[0], dims[1],
-            dom[b], idx[b], s[b], g[b], counts[b],
+            dom[b], idx[b], s[b], counts[b], lanes_sv[b], lanes_in[b],
         )  # fmt: skip
         status[b] = OK if ok else BUFFER
     else:
         return
+    for i in range(n):
+        out_self[b, i, 0] = applied[b, i, 0]
+        out_self[b, i, 1] = applied[b, i, 1]
     observe_world(
         poses[b], q[b], dom[b], geo[5], geo[2], geo[3], geo[4], dims[0], dims[1], dims[2],
         geo[13], geo[0], out_map[b], out_nb[b], out_mask[b],
@@ -384,7 +603,6 @@ def _step_worlds(
     q: np.ndarray,
     idx: np.ndarray,
     s: np.ndarray,
-    g: np.ndarray,
     counts: np.ndarray,
     dom: np.ndarray,
     obstacles: np.ndarray,
@@ -400,27 +618,33 @@ def _step_worlds(
     limited: np.ndarray,
     credit: np.ndarray,
     status: np.ndarray,
+    lanes_sv: np.ndarray,
+    lanes_in: np.ndarray,
     out_map: np.ndarray,
+    out_self: np.ndarray,
     out_nb: np.ndarray,
     out_mask: np.ndarray,
 ) -> None:
     """Step, reset or leave each of B worlds (mode (B,): STEP, RESET, IDLE), then observe it.
 
-    poses (B, N, 3); q (B, C) with C = ny*nx; idx, s (B, N, M), g (B, N, 3, M), counts (B, N):
-    the footprint samples; dom (B, C) bool; obstacles (B, K, 3); actions (B, N, 2) [u, omega]
-    with the loop's limits applied; start_poses (B, N, 3) and e0 (B,) of the worlds to reset;
-    geo: [R, alpha, x0, y0, cell, C*, dt, max_substep, r, clearance, width, height, cell area,
-    window resolution]; dims: [nx, ny, half]; flags: [guard on]; err (B,) running E, ncov (B,)
-    covered count; applied (B, N, 2) the (u, omega) applied last; limited (B, N): the guard cut
-    u this step; credit (B, N): each agent's dE of this step / cell area; status (B,); out_*
-    (B, ...) the observations (`observe_world`). Compiled as `step_worlds` (worlds one after
-    another) and `step_worlds_parallel` (worlds spread over all cores): a world writes only its
-    own rows, so the numbers do not depend on the threads (`fastmath.serial_and_parallel`).
+    poses (B, N, 3); q (B, C) with C = ny*nx; idx, s (B, N, M), counts (B, N): the footprint
+    samples (`sample_values`); dom (B, C) bool; obstacles (B, K, 3); actions (B, N, 2)
+    [u, omega] with the loop's limits applied; start_poses (B, N, 3) and e0 (B,) of the worlds
+    to reset; geo: [R, alpha, x0, y0, cell, C*, dt, max_substep, r, clearance, width, height,
+    cell area, window resolution]; dims: [nx, ny, half]; flags: [guard on]; err (B,) running
+    E, ncov (B,) covered count; applied (B, N, 2) the (u, omega) applied last; limited (B, N):
+    the guard cut u this step; credit (B, N): each agent's dE of this step / cell area; status
+    (B,); lanes_sv (B, L) float64, lanes_in (B, L) bool: each world's sampling lanes
+    (`lane_count`); out_* (B, ...) the observations: out_self (B, N, 2) float32 the applied
+    (u, omega), the rest `observe_world`'s. Compiled as `step_worlds` (worlds one after
+    another) and `step_worlds_parallel` (worlds spread over all cores): a world writes only
+    its own rows, so the numbers do not depend on the threads (`fastmath.serial_and_parallel`).
     """
     for b in nb.prange(mode.shape[0]):
         _world(
-            b, mode, poses, q, idx, s, g, counts, dom, obstacles, actions, start_poses, e0, geo,
-            dims, flags, err, ncov, applied, limited, credit, status, out_map, out_nb, out_mask,
+            b, mode, poses, q, idx, s, counts, dom, obstacles, actions, start_poses, e0, geo,
+            dims, flags, err, ncov, applied, limited, credit, status, lanes_sv, lanes_in,
+            out_map, out_self, out_nb, out_mask,
         )  # fmt: skip
 
 
@@ -430,11 +654,16 @@ step_worlds, step_worlds_parallel = serial_and_parallel(_step_worlds)
 __all__ = [
     "BUFFER",
     "IDLE",
+    "LANE_PAD",
     "NON_FINITE",
     "OK",
     "RESET",
     "STEP",
+    "agent_rewards",
+    "lane_count",
     "observe_world",
+    "prepare_actions",
+    "sample_values",
     "step_worlds",
     "step_worlds_parallel",
 ]
