@@ -94,6 +94,93 @@ def test_one_world_equals_the_loop_replaying_its_actions(overrides: list[str]) -
     assert seen == list(range(env.n_steps + 1))  # every step compared
 
 
+def _replay(scn_over: list[str], seed: int, plan: list[np.ndarray]) -> list[tuple]:
+    """(poses, Q, E) of `Simulation(seed)` at steps 0..len(plan) with a policy that replays
+    plan[step] (N, 2): the single-world reference."""
+    scn = load_scenario("paper", [*scn_over, f"policy.name={__name__}:ReplayPolicy"])
+    sim = Simulation(scn, seed=seed, trust_code=True)
+    assert isinstance(sim.policy, ReplayPolicy)
+    sim.policy.plan = np.array(plan, dtype=np.float64)
+    states: dict[int, tuple] = {}
+
+    def record(s: Simulation) -> None:
+        if s.step_index <= len(plan) and s.step_index not in states:
+            states[s.step_index] = (s.poses.copy(), s.q_total.copy(), s.error)
+
+    record(sim)
+    sim.run(progress=record, every=1)
+    return [states[k] for k in range(len(plan) + 1)]
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_a_batch_on_random_actions_equals_the_loop_world_by_world(parallel: bool) -> None:
+    """Four worlds stepped together (one compiled call a step, serial or over the cores) on
+    random actions from the action space: each world's poses, Q and E are those of the loop
+    replaying its actions from `build_setup(seed + k)`, bit for bit, and its reward is the
+    loop's (E(t) - E(t + dt)) / E(0)."""
+    over = [*BENCH, "obstacles.circles=[{x = 4.0, y = 9.0, radius = 1.5}]"]
+    over += ["occlusion.enabled=false", "simulation.duration=1.25"]  # 25 steps
+    env = BatchedCoverageEnv("paper", 4, overrides=over, parallel=parallel)
+    env.reset(seed=21)
+    env.action_space.seed(3)
+    steps = env.n_steps
+    assert steps == 25
+    plans: list[list[np.ndarray]] = [[] for _ in range(4)]
+    got = [[(env.poses[k], env.coverage[k].ravel(), env.error[k])] for k in range(4)]
+    rewards = []
+    for _ in range(steps):
+        a = env.action_space.sample()
+        _, rew, term, trunc, _ = env.step(a)
+        assert not term.any() and trunc.all() == (len(rewards) == steps - 1)
+        rewards.append(rew)
+        for k in range(4):
+            plans[k].append(a[k])
+            got[k].append((env.poses[k], env.coverage[k].ravel(), env.error[k]))
+    for k in range(4):
+        ref = _replay(over, 21 + k, plans[k])
+        for t, ((p, q, e), (rp, rq, re_)) in enumerate(zip(got[k], ref, strict=True)):
+            np.testing.assert_array_equal(p, rp, err_msg=f"world {k} step {t}")
+            np.testing.assert_array_equal(q, rq, err_msg=f"world {k} step {t}")
+            assert e == re_, (k, t)
+        e0 = ref[0][2]
+        loop_rewards = [(ref[t][2] - ref[t + 1][2]) / e0 for t in range(steps)]
+        np.testing.assert_allclose([r[k] for r in rewards], loop_rewards, rtol=1e-12)
+
+
+@pytest.mark.parametrize("alpha", [math.pi / 6, 0.7])
+def test_sample_flat_equals_the_loops_sampler(alpha: float) -> None:
+    """`sample_flat` (the env's sampler: S only, candidates listed flat) gives the cells and
+    the S of `kernels.coverage.sample_one` (the loop's) bit for bit: random poses on and off
+    a 15 m grid with holes in D, alpha = 30 deg (the vectorised path) and 0.7 rad (past
+    ALPHA_ROWS_MAX: the exact path), a candidate list too short (the fallback) and a sample
+    buffer too small (-1 from both)."""
+    from anisocov.kernels.coverage import sample_one
+    from anisocov.kernels.env_batched import candidate_count, sample_flat
+
+    rng = np.random.default_rng(7)
+    nx = ny = 60
+    cell, radius = 0.25, 6.0
+    dom = rng.random(nx * ny) < 0.85
+    cap = 900
+    lc = candidate_count(radius, cell, nx, ny, cap)
+    for trial in range(300):
+        pose = np.array([rng.uniform(-3, 18), rng.uniform(-3, 18), rng.uniform(-4, 4)])
+        size = cap if trial % 10 else int(rng.integers(1, 200))  # some buffers too small
+        short = lc if trial % 7 else int(rng.integers(1, 60))  # some lists too short
+        idx, s, g = np.zeros(size, np.int32), np.zeros(size), np.zeros((3, size))
+        k_ref = sample_one(pose, radius, alpha, 0.0, 0.0, cell, nx, ny, dom, idx, s, g)
+        idx2, s2 = np.zeros(size, np.int32), np.zeros(size)
+        cand = np.zeros((3, short))
+        k = sample_flat(
+            pose, radius, alpha, 0.0, 0.0, cell, nx, ny, dom, idx2, s2, cand[0], cand[1],
+            np.zeros(short, np.int64), cand[2], np.zeros(short, np.bool_),
+        )  # fmt: skip
+        assert k == k_ref, (trial, pose)
+        if k > 0:
+            np.testing.assert_array_equal(idx2[:k], idx[:k])
+            np.testing.assert_array_equal(s2[:k].view(np.int64), s[:k].view(np.int64))
+
+
 def test_seeded_worlds_are_build_setups_worlds_and_episodes_move_on() -> None:
     over = [*BENCH, "obstacles.random_count=2", "occlusion.enabled=false"]
     env = BatchedCoverageEnv("paper", 3, overrides=over)

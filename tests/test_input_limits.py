@@ -640,7 +640,12 @@ def test_batched_env_estimate_tracks_what_it_allocates() -> None:
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    est = sum(memory_estimate(32, 4, *_sizes(env), 0, 41, 4).values())
+    cells, cap = _sizes(env)
+    from anisocov.kernels.env_batched import candidate_count
+
+    g, fp = env.setup.grid, env.setup.footprint
+    lc = candidate_count(fp.radius, g.cell, g.nx, g.ny, cap)  # the sampler's candidate list
+    est = sum(memory_estimate(32, 4, cells, cap, 0, 41, 4, candidates=lc).values())
     assert est / 2 < peak < 2 * est
     with pytest.raises(ValueError, match="num_envs = 32 would need"):
         cls("paper", 32, overrides=ENV, window_half=20, memory_limit=int(est) - 1)

@@ -91,10 +91,18 @@ def _refusal(scn: Scenario) -> str | None:
 
 
 def memory_estimate(
-    num_envs: int, agents: int, cells: int, capacity: int, obstacles: int, width: int, k: int
+    num_envs: int,
+    agents: int,
+    cells: int,
+    capacity: int,
+    obstacles: int,
+    width: int,
+    k: int,
+    candidates: int = 0,
 ) -> dict[str, int]:
     """Bytes the env allocates, by part, before the first step: the worlds' state (the grid's
-    coverage and domain, the footprint buffers of `capacity` cells per agent, poses...), the
+    coverage and domain, the footprint buffers of `capacity` cells per agent and the sampler's
+    `candidates` (`kernels.env_batched.candidate_count`), poses...), the
     observation buffers (map window width x width, k neighbours) and their copy returned by a
     step (written by the kernel, fresh each step) and the last step's still held by a caller,
     and the batched spaces' bounds (a Box keeps low and high arrays of its full shape)."""
@@ -103,7 +111,7 @@ def memory_estimate(
     neighbours = n * k * 4 * 4  # float32 (K, 4)
     per_world = {
         "grid": cells * (8 + 1),  # Q (float64) and D (bool)
-        "footprints": n * capacity * (4 + 8),  # indices, S (the sampling lanes: one row)
+        "footprints": n * capacity * (4 + 8) + candidates * (3 * 8 + 8 + 1),  # idx, S; list
         "map window": 4 * window,  # this step's and the last step's, the space's bounds
         "neighbours": 4 * neighbours + 2 * n * k,  # the same, and the int8 mask and its copy
         "poses and the rest": n * (3 * 8 * 2 + 2 * 8 * 2 + 8 + 8 + 1 + 4 * 2 * 4 * 2)
@@ -245,12 +253,14 @@ class BatchedCoverageEnv(VectorEnv):
         cells = g.nx * g.ny
         cap = sector_capacity(g, fp)
         k_obs = su.obstacles.shape[0]
-        parts = memory_estimate(nb, n, cells, cap, k_obs, w, k)
+        lc = self._k.candidate_count(fp.radius, g.cell, g.nx, g.ny, cap)
+        parts = memory_estimate(nb, n, cells, cap, k_obs, w, k, candidates=lc)
         _check_memory(parts, nb, window_half, max_neighbours, memory_limit)
         self._make_spaces(n, w, k)
         self._allocate(nb, n, cells, cap, k_obs)
-        self._lanes_sv = np.zeros((nb, self._k.lane_count(fp.radius, g.cell, g.nx)))
-        self._lanes_in = np.zeros(self._lanes_sv.shape, dtype=np.bool_)
+        self._cand = np.zeros((nb, 3, lc))  # sample_flat's candidates: dx, dy, S
+        self._cand_cell = np.zeros((nb, lc), dtype=np.int64)
+        self._cand_in = np.zeros((nb, lc), dtype=np.bool_)
         self._obs_shapes = ((nb, n, 2, w, w), (nb, n, 2), (nb, n, k, 4), (nb, n, k))
         self._geo = np.array(
             [fp.radius, fp.half_angle, g.x0, g.y0, g.cell, lp.c_star, lp.dt, lp.max_substep,
@@ -347,7 +357,7 @@ class BatchedCoverageEnv(VectorEnv):
             mode, self._poses, self._q, self._idx, self._s, self._counts, self._dom,
             self._obstacles, actions, self._start, self._e0, self._geo, self._dims, self._flags,
             self._err, self._ncov, self._applied, self._limited, self._credit, self._status,
-            self._lanes_sv, self._lanes_in, self._map, self._self, self._nb, self._mask,
+            self._cand, self._cand_cell, self._cand_in, self._map, self._self, self._nb, self._mask,
         )  # fmt: skip
         bad = np.flatnonzero(self._status[mode != self._k.IDLE] != self._k.OK)
         if bad.size:

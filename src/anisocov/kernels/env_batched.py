@@ -28,13 +28,12 @@ import numpy as np
 
 from .coverage import (
     ALPHA_ROWS_MAX,
-    VECTOR_PAD,
     row_columns,
     sample_one,
     sector_frame,
 )
 from .engine import deposit_span, run_scratch
-from .fastmath import atan_core, prefetch_read, serial_and_parallel
+from .fastmath import atan_core, serial_and_parallel
 from .safety import guard, unicycle
 
 OK = 0
@@ -257,21 +256,20 @@ def _nearest(
             out_mask[m] = 0
 
 
-LANE_PAD = 4
-"""`sample_values` computes a row in whole vectors of this many cells (4 float64 lanes of
-AVX2): 5 % faster here than `kernels.coverage.VECTOR_PAD` = 8 (12.3 against 13.0 us of CPU for
-four sectors of the paper at 0.25 m cells; no padding: 12.8). The padded lanes are cells of
-the row past its candidates, never kept, so the pad changes no number."""
-
-
-def lane_count(radius: float, cell: float, nx: int) -> int:
-    """The lane buffers `sample_values` needs: a row of candidate cells of a sector of radius
-    R, padded to whole vectors (`kernels.coverage._sample_one_rows`' width + VECTOR_PAD)."""
-    return min(nx, math.ceil(2.0 * radius / cell) + 8) + VECTOR_PAD
+def candidate_count(radius: float, cell: float, nx: int, ny: int, capacity: int) -> int:
+    """The candidate buffer `sample_flat` lists a sector's cells in: its rows (`sector_frame`:
+    at most 2R / cell + 5) times a row's widest run of candidates (the width of
+    `kernels.coverage._sample_one_rows`), or fewer: `capacity` (the sector's cells, with a band
+    around its perimeter: `sim.engine.sector_capacity`) plus 8 a row, since a row's candidates
+    are its cells inside the sector plus at most 5 (`row_columns` widens by a cell or two, and
+    a row's chord exceeds its cells by at most one). A sector that lists more is sampled by
+    `sample_one` (the same numbers)."""
+    rows = min(ny, math.ceil(2.0 * radius / cell) + 5)
+    return min(rows * min(nx, math.ceil(2.0 * radius / cell) + 8), capacity + 8 * rows)
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def sample_values(
+def sample_flat(
     pose: np.ndarray,
     radius: float,
     alpha: float,
@@ -283,92 +281,75 @@ def sample_values(
     in_domain: np.ndarray,
     out_idx: np.ndarray,
     out_s: np.ndarray,
-    r_sv: np.ndarray,
-    r_in: np.ndarray,
+    c_dx: np.ndarray,
+    c_dy: np.ndarray,
+    c_cell: np.ndarray,
+    c_sv: np.ndarray,
+    c_in: np.ndarray,
 ) -> int:
     """`kernels.coverage.sample_one` without the gradient: the cells of D n SF_i and S_i of
     Eq. (3) on them, the same cells in the same order and the same values bit for bit (the
     env deposits S; only a policy needs dS/dq_i). Returns the cell count, -1 if out_idx (M,)
     is too small.
 
-    The row-vectorised scan of `_sample_one_rows` (a branch-free pass over each grid row's
-    candidate cells, then the members copied out) with the lane buffers r_sv (L,) float64 and
-    r_in (L,) bool passed in, L = `lane_count` (no allocation per call), rows padded to
-    LANE_PAD cells, and per cell the operations of S only: six divisions instead of seven, no
-    gradient stores. Outside that
-    path's domain (alpha > ALPHA_ROWS_MAX, cell^2 <= 1e-200) it calls `sample_one` itself."""
-    lanes = r_sv.shape[0]
-    width = lanes - VECTOR_PAD
+    `_sample_one_rows`' scan in three flat passes instead of two per row: (1) the candidate
+    cells of every row (`row_columns`) listed with their offsets (dx, dy) from the apex and
+    their flat index into c_dx, c_dy, c_cell; (2) one branch-free pass over all of them (a
+    single long loop the compiler vectorises, where a row of ~14 candidates left most of its
+    vectors to loop set-up and scalar remainders) computing S with the operations of S only
+    (six divisions a cell, not seven: no gradient) and the sector test into c_sv, c_in; (3)
+    the members in D kept in list order, which is row then column: the order of
+    `_sample_one_rows`. Buffers (L,), L = `candidate_count` (allocated once by the caller).
+    Outside the row path's domain (alpha > ALPHA_ROWS_MAX, cell^2 <= 1e-200) and if a row or
+    the list would not fit, `sample_one` itself."""
+    width = min(nx, math.ceil(2.0 * radius / cell) + 8)
     if not (alpha <= ALPHA_ROWS_MAX and cell * cell > 1e-200):
         return _sample_exact(pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s)
     px, py, th = pose[0], pose[1], pose[2]
     c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
         py, th, radius, alpha, y0, cell, ny
     )
-    k = 0
+    size = c_dx.shape[0]
+    nc = 0
     for row in range(row_lo, row_hi + 1):
         yc = y0 + (row + 0.5) * cell
         dy = yc - py
         c_lo, c_hi = row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
         if c_lo > c_hi:
             continue
-        base = row * nx
-        if row + 2 <= row_hi:
-            prefetch_read(in_domain, base + 2 * nx + c_lo)
-            prefetch_read(in_domain, base + 2 * nx + c_hi)
         m = c_hi - c_lo + 1
-        if m > width:  # cannot happen for a sector on the grid (as in `_sample_one_rows`)
+        if m > width or nc + m > size:  # cannot happen for a sector on the grid
             return _sample_exact(
                 pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s
             )
-        mv = min(-(-m // LANE_PAD) * LANE_PAD, nx - c_lo)  # whole vectors (see LANE_PAD)
-        members = 0
-        first = lanes
-        last = -1
-        for t in range(mv):  # branch-free: vectorised
+        base = row * nx
+        for t in range(m):
             col = c_lo + t
-            dx = x0 + (col + 0.5) * cell - px
-            d2 = dx * dx + dy * dy
-            bx = c * dx + s_ * dy
-            x = (c * dy - s_ * dx) / bx
-            phi = atan_core(x)
-            i1 = 1.0 / (r2 - d2)
-            i2 = 1.0 / (alpha - phi)
-            i3 = 1.0 / (alpha + phi)
-            r_sv[t] = 1.0 / (i1 + i2 + i3)
-            member = (
-                (t < m)
-                & in_domain[base + col]
-                & (d2 < r2)
-                & (d2 >= apex2)
-                & (bx > 0.0)
-                & (abs(x) <= 0.66)
-                & (abs(phi) < alpha)
-            )
-            r_in[t] = member
-            members += member
-            first = min(first, t if member else lanes)
-            last = max(last, t if member else -1)
-        if members == 0:
-            continue
-        if k + members > out_idx.shape[0]:
-            return -1
-        if last - first + 1 == members:  # one run (most rows)
-            oi = out_idx[k : k + members]
-            os_ = out_s[k : k + members]
-            rs_ = r_sv[first : first + members]
-            cell0 = base + c_lo + first
-            for t in range(members):
-                oi[t] = cell0 + t
-            for t in range(members):
-                os_[t] = rs_[t]
-            k += members
-            continue
-        for t in range(first, last + 1):  # holes: the apex disc, cells outside D
-            if r_in[t]:
-                out_idx[k] = base + c_lo + t
-                out_s[k] = r_sv[t]
-                k += 1
+            c_dx[nc + t] = x0 + (col + 0.5) * cell - px
+            c_dy[nc + t] = dy
+            c_cell[nc + t] = base + col
+        nc += m
+    for t in range(nc):  # branch-free: vectorised
+        dx = c_dx[t]
+        dy = c_dy[t]
+        d2 = dx * dx + dy * dy
+        bx = c * dx + s_ * dy
+        x = (c * dy - s_ * dx) / bx
+        phi = atan_core(x)
+        i1 = 1.0 / (r2 - d2)
+        i2 = 1.0 / (alpha - phi)
+        i3 = 1.0 / (alpha + phi)
+        c_sv[t] = 1.0 / (i1 + i2 + i3)
+        c_in[t] = (d2 < r2) & (d2 >= apex2) & (bx > 0.0) & (abs(x) <= 0.66) & (abs(phi) < alpha)
+    k = 0
+    cap = out_idx.shape[0]
+    for t in range(nc):
+        if c_in[t] and in_domain[c_cell[t]]:
+            if k >= cap:
+                return -1
+            out_idx[k] = c_cell[t]
+            out_s[k] = c_sv[t]
+            k += 1
     return k
 
 
@@ -386,7 +367,7 @@ def _sample_exact(
     out_idx: np.ndarray,
     out_s: np.ndarray,
 ) -> int:
-    """`sample_one` with a gradient buffer of its own (the paths `sample_values` does not
+    """`sample_one` with a gradient buffer of its own (the paths `sample_flat` does not
     vectorise)."""
     g = np.empty((3, out_idx.shape[0]))
     return sample_one(pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, g)
@@ -407,17 +388,20 @@ def _sample_world(
     idx: np.ndarray,
     s: np.ndarray,
     counts: np.ndarray,
-    r_sv: np.ndarray,
-    r_in: np.ndarray,
+    cand: np.ndarray,
+    cand_cell: np.ndarray,
+    cand_in: np.ndarray,
 ) -> bool:
-    """`sample_values` for the agents with which[i] (lane buffers r_sv, r_in (L,)); False if
-    a footprint buffer was too small."""
+    """`sample_flat` for the agents with which[i], with the candidate buffers cand (3, L)
+    float64 (dx, dy, S), cand_cell (L,) int64, cand_in (L,) bool; False if a footprint buffer
+    was too small."""
     ok = True
     for i in range(poses.shape[0]):
         if which[i]:
-            counts[i] = sample_values(
-                poses[i], radius, alpha, x0, y0, cell, nx, ny, dom, idx[i], s[i], r_sv, r_in
-            )
+            counts[i] = sample_flat(
+                poses[i], radius, alpha, x0, y0, cell, nx, ny, dom, idx[i], s[i], cand[0],
+                cand[1], cand_cell, cand[2], cand_in,
+            )  # fmt: skip
             ok = ok and counts[i] >= 0
     return ok
 
@@ -465,8 +449,9 @@ def _step_world(
     applied: np.ndarray,
     limited: np.ndarray,
     credit: np.ndarray,
-    r_sv: np.ndarray,
-    r_in: np.ndarray,
+    cand: np.ndarray,
+    cand_cell: np.ndarray,
+    cand_in: np.ndarray,
 ) -> int:
     """One dt of world b (see the module docstring); returns its status."""
     radius, alpha, x0, y0, cell = geo[0], geo[1], geo[2], geo[3], geo[4]
@@ -518,7 +503,22 @@ def _step_world(
         moved[i] = poses[i, 0] != start[i, 0] or poses[i, 1] != start[i, 1]
         moved[i] = moved[i] or poses[i, 2] != start[i, 2]
     if not _sample_world(
-        poses, moved, radius, alpha, x0, y0, cell, nx, ny, dom, idx, s, counts, r_sv, r_in
+        poses,
+        moved,
+        radius,
+        alpha,
+        x0,
+        y0,
+        cell,
+        nx,
+        ny,
+        dom,
+        idx,
+        s,
+        counts,
+        cand,
+        cand_cell,
+        cand_in,
     ):
         return BUFFER
     de, dn = _deposit_world(q, idx, s, counts, 0.5 * dt, c_star, credit, scratch)
@@ -550,8 +550,9 @@ def _world(
     limited: np.ndarray,
     credit: np.ndarray,
     status: np.ndarray,
-    lanes_sv: np.ndarray,
-    lanes_in: np.ndarray,
+    cand: np.ndarray,
+    cand_cell: np.ndarray,
+    cand_in: np.ndarray,
     out_map: np.ndarray,
     out_self: np.ndarray,
     out_nb: np.ndarray,
@@ -567,7 +568,8 @@ def _world(
             w[i] = actions[b, i, 1]
         status[b] = _step_world(
             poses[b], q[b], idx[b], s[b], counts[b], dom[b], obstacles[b], u, w, geo, dims,
-            flags, err, ncov, b, applied[b], limited[b], credit[b], lanes_sv[b], lanes_in[b],
+            flags, err, ncov, b, applied[b], limited[b], credit[b], cand[b], cand_cell[b],
+            cand_in[b],
         )  # fmt: skip
     elif mode[b] == RESET:
         q[b, :] = 0.0
@@ -583,7 +585,7 @@ def _world(
         every = np.ones(n, dtype=np.bool_)
         ok = _sample_world(
             poses[b], every, geo[0], geo[1], geo[2], geo[3], geo[4], dims[0], dims[1],
-            dom[b], idx[b], s[b], counts[b], lanes_sv[b], lanes_in[b],
+            dom[b], idx[b], s[b], counts[b], cand[b], cand_cell[b], cand_in[b],
         )  # fmt: skip
         status[b] = OK if ok else BUFFER
     else:
@@ -618,8 +620,9 @@ def _step_worlds(
     limited: np.ndarray,
     credit: np.ndarray,
     status: np.ndarray,
-    lanes_sv: np.ndarray,
-    lanes_in: np.ndarray,
+    cand: np.ndarray,
+    cand_cell: np.ndarray,
+    cand_in: np.ndarray,
     out_map: np.ndarray,
     out_self: np.ndarray,
     out_nb: np.ndarray,
@@ -628,22 +631,23 @@ def _step_worlds(
     """Step, reset or leave each of B worlds (mode (B,): STEP, RESET, IDLE), then observe it.
 
     poses (B, N, 3); q (B, C) with C = ny*nx; idx, s (B, N, M), counts (B, N): the footprint
-    samples (`sample_values`); dom (B, C) bool; obstacles (B, K, 3); actions (B, N, 2)
+    samples (`sample_flat`); dom (B, C) bool; obstacles (B, K, 3); actions (B, N, 2)
     [u, omega] with the loop's limits applied; start_poses (B, N, 3) and e0 (B,) of the worlds
     to reset; geo: [R, alpha, x0, y0, cell, C*, dt, max_substep, r, clearance, width, height,
     cell area, window resolution]; dims: [nx, ny, half]; flags: [guard on]; err (B,) running
     E, ncov (B,) covered count; applied (B, N, 2) the (u, omega) applied last; limited (B, N):
     the guard cut u this step; credit (B, N): each agent's dE of this step / cell area; status
-    (B,); lanes_sv (B, L) float64, lanes_in (B, L) bool: each world's sampling lanes
-    (`lane_count`); out_* (B, ...) the observations: out_self (B, N, 2) float32 the applied
-    (u, omega), the rest `observe_world`'s. Compiled as `step_worlds` (worlds one after
+    (B,); cand (B, 3, L) float64, cand_cell (B, L) int64, cand_in (B, L) bool: each world's
+    candidate buffers of `sample_flat` (L = `candidate_count`); out_* (B, ...) the
+    observations: out_self (B, N, 2) float32 the applied (u, omega), the rest
+    `observe_world`'s. Compiled as `step_worlds` (worlds one after
     another) and `step_worlds_parallel` (worlds spread over all cores): a world writes only
     its own rows, so the numbers do not depend on the threads (`fastmath.serial_and_parallel`).
     """
     for b in nb.prange(mode.shape[0]):
         _world(
             b, mode, poses, q, idx, s, counts, dom, obstacles, actions, start_poses, e0, geo,
-            dims, flags, err, ncov, applied, limited, credit, status, lanes_sv, lanes_in,
+            dims, flags, err, ncov, applied, limited, credit, status, cand, cand_cell, cand_in,
             out_map, out_self, out_nb, out_mask,
         )  # fmt: skip
 
@@ -654,16 +658,15 @@ step_worlds, step_worlds_parallel = serial_and_parallel(_step_worlds)
 __all__ = [
     "BUFFER",
     "IDLE",
-    "LANE_PAD",
     "NON_FINITE",
     "OK",
     "RESET",
     "STEP",
     "agent_rewards",
-    "lane_count",
+    "candidate_count",
     "observe_world",
     "prepare_actions",
-    "sample_values",
+    "sample_flat",
     "step_worlds",
     "step_worlds_parallel",
 ]
