@@ -12,6 +12,14 @@ go round all of them in turn, so that a change of the machine's load falls on al
 figure is the median of `--repeats` timed runs of `--seconds` each.
 
     python benchmarks/env_throughput.py [--repeats 5] [--seconds 1.0] [--json out.json]
+        [--before SRC]
+
+`--before SRC` pairs a before/after comparison: the batched envs are built a second time in a
+child process whose `anisocov` is imported from SRC (e.g. /work/main/src), and the round-robin
+goes over those too (each repeat times the before and the after envs one after the other), so
+that both sides see the same load. The table ends with the targets of issue 27 beside today's
+figures: 64 batched worlds >= 25x MPE2's env-steps/s (measured in the same run; ~30,000
+env-steps/s) and >= 2x VMAS's at 64 worlds on the CPU where VMAS installs.
 
 numba's threading layer is `workqueue` unless NUMBA_THREADING_LAYER says otherwise: on a busy
 machine OpenMP's spin-waiting makes a ~100 us parallel step cost milliseconds
@@ -27,16 +35,25 @@ os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
 import argparse
 import json
 import platform
+import shlex
 import statistics
+import subprocess
+import sys
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
 WORLDS = (1, 16, 64)
 AGENTS = 4
 OVERRIDES = ["domain.cell=0.25", f"agents.count={AGENTS}"]
+TARGET_VS_MPE = 25.0
+"""Issue 27: 64 batched worlds give at least this many times MPE2's env-steps/s."""
+TARGET_VS_VMAS = 2.0
+"""Issue 27: ... and at least this many times VMAS's at 64 worlds (CPU), where VMAS installs."""
+TARGET_STEPS = 30_000
+"""Issue 27: about 25x MPE2's ~1,150 env-steps/s on the 2-core machine."""
 
 
 def _timed(step: Callable[[int], Any], seconds: float, k0: int) -> tuple[float, float, int]:
@@ -68,6 +85,63 @@ def bench_ours(worlds: int) -> Stepper:
     for a in pool[:5]:  # compile and warm
         env.step(a)
     return f"anisocov batched, {worlds} world(s)", worlds, lambda k: env.step(pool[k % 64])
+
+
+class Remote:
+    """The batched envs of another `anisocov` (the --before SRC): a child process running this
+    script with --worker, driven one timed run at a time over its stdin/stdout."""
+
+    def __init__(self, src_dir: str) -> None:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join([src_dir, env.get("PYTHONPATH", "")])
+        self.proc = subprocess.Popen(
+            [sys.executable, __file__, "--worker"], env=env, stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        self.src = src_dir
+        self.names: list[str] = self._ask({"cmd": "build"})
+
+    def _ask(self, msg: dict[str, Any]) -> Any:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(json.dumps(msg) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the --before worker ({self.src}) stopped")
+        return json.loads(line)
+
+    def run(self, j: int, seconds: float) -> tuple[float, float, int]:
+        rate, cpu, n = self._ask({"cmd": "run", "j": j, "seconds": seconds})
+        return rate, cpu, n
+
+    def close(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.close()
+        self.proc.wait(timeout=60)
+
+
+def worker(inp: IO[str], out: IO[str]) -> int:
+    """--worker: build and warm the batched envs, then answer 'run' requests (one timed run of
+    stepper j) until stdin closes; replies are JSON lines."""
+    import anisocov
+
+    steppers: list[Stepper] = []
+    calls: list[int] = []
+    for line in inp:
+        msg = json.loads(line)
+        if msg["cmd"] == "build":
+            steppers = [bench_ours(b) for b in WORLDS]
+            calls = [0] * len(steppers)
+            where = os.path.dirname(os.path.dirname(anisocov.__file__))
+            reply: Any = [f"{name} [before: {where}]" for name, _, _ in steppers]
+        else:
+            j = msg["j"]
+            rate, cpu, n = _timed(steppers[j][2], msg["seconds"], calls[j])
+            calls[j] += n
+            reply = [rate, cpu, n]
+        out.write(json.dumps(reply) + "\n")
+        out.flush()
+    return 0
 
 
 def bench_mpe() -> Stepper | str:
@@ -141,12 +215,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", help="also write the rows here")
     ap.add_argument("--no-vmas", action="store_true", help="skip VMAS")
     ap.add_argument(
+        "--before", metavar="SRC",
+        help="also time the batched envs of the anisocov under SRC (a src/ folder), paired",
+    )  # fmt: skip
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument(
         "--torch-threads", type=int, default=1,
         help="torch intra-op threads for VMAS (2 on the busy 2-core machine: ~100x slower)",
     )  # fmt: skip
     args = ap.parse_args(argv)
+    if args.worker:
+        return worker(sys.stdin, sys.stdout)
+    if args.repeats < 1 or not args.seconds > 0:
+        ap.error(f"--repeats must be >= 1 and --seconds > 0, got {args.repeats}, {args.seconds}")
+    if args.before is not None and not os.path.isdir(os.path.join(args.before, "anisocov")):
+        ap.error(f"--before must be a folder holding the anisocov package, got {args.before!r}")
     info = machine()
     notes: list[str] = []
+    remote = Remote(args.before) if args.before is not None else None
     steppers = [bench_ours(b) for b in WORLDS]
     candidates: list[Stepper | str] = [bench_mpe()]
     if not args.no_vmas:
@@ -157,16 +243,26 @@ def main(argv: list[str] | None = None) -> int:
                 notes.append(c)
         else:
             steppers.append(c)
-    rates: list[list[float]] = [[] for _ in steppers]
-    cpu: list[list[float]] = [[] for _ in steppers]
-    calls = [0] * len(steppers)
+    # what the round-robin times: (name, worlds, one timed run of `seconds` from call k)
+    runs: list[tuple[str, int, Callable[[float, int], tuple[float, float, int]]]] = []
+    for j, (name, w, _) in enumerate(steppers[: len(WORLDS)]):
+        runs.append((name, w, lambda sec, k, j=j: _timed(steppers[j][2], sec, k)))
+        if remote is not None:  # the before twin right after its after env
+            runs.append((remote.names[j], w, lambda sec, k, j=j: remote.run(j, sec)))
+    for name, w, step in steppers[len(WORLDS) :]:
+        runs.append((name, w, lambda sec, k, step=step: _timed(step, sec, k)))
+    rates: list[list[float]] = [[] for _ in runs]
+    cpu: list[list[float]] = [[] for _ in runs]
+    calls = [0] * len(runs)
     for _ in range(args.repeats):  # round-robin: the load of the moment falls on all alike
-        for j, (_, _, step) in enumerate(steppers):
-            rate, c, n = _timed(step, args.seconds, calls[j])
+        for j, (_, _, run) in enumerate(runs):
+            rate, c, n = run(args.seconds, calls[j])
             rates[j].append(rate)
             cpu[j].append(c)
             calls[j] += n
-    rows = [_row(name, w, r, c) for (name, w, _), r, c in zip(steppers, rates, cpu, strict=True)]
+    if remote is not None:
+        remote.close()
+    rows = [_row(name, w, r, c) for (name, w, _), r, c in zip(runs, rates, cpu, strict=True)]
     mpe = next((r for r in rows if r["name"].startswith("MPE2")), None)
     import numba
 
@@ -185,17 +281,67 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['agent_steps_per_s']:,.0f} | {lo:,.0f}-{hi:,.0f} | "
             f"{r['cpu_us_per_env_step']:,.1f} |"
         )
-    ours64 = next(r for r in rows if r["name"].startswith("anisocov") and r["worlds"] == 64)
-    if mpe is not None:
-        ratio = ours64["env_steps_per_s"] / mpe["env_steps_per_s"]
-        print(f"batched 64 worlds / MPE2 simple_spread per env-step: {ratio:.1f}x (target 3x)")
-    print(f"batched 64 worlds: {ours64['env_steps_per_s']:,.0f} env-steps/s (target 15,000)")
+    print()
+    targets = target_lines(rows, mpe)
+    for line in targets:
+        print(line)
     for n in notes:
         print(f"note: {n}")
+    print(f"command: {shlex.join([sys.executable, *sys.argv])}")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"machine": info, "rows": rows, "notes": notes}, f, indent=1)
+            out = {"machine": info, "rows": rows, "notes": notes, "targets": targets}
+            json.dump(out, f, indent=1)
     return 0
+
+
+def target_lines(rows: list[dict[str, Any]], mpe: dict[str, Any] | None) -> list[str]:
+    """The targets of issue 27 beside today's figures, for the after envs and (--before) the
+    before envs: a markdown table, then the before/after speed-up per batch size."""
+
+    def ours(before: bool, worlds: int) -> dict[str, Any] | None:
+        return next(
+            (
+                r for r in rows
+                if r["name"].startswith("anisocov") and r["worlds"] == worlds
+                and ("[before:" in r["name"]) == before
+            ),
+            None,
+        )  # fmt: skip
+
+    vmas64 = next((r for r in rows if r["name"].startswith("VMAS") and r["worlds"] == 64), None)
+    out = ["| target (issue 27) | side | today | ratio | met |", "|---|---|---:|---:|---|"]
+    for before in (False, True):
+        r64 = ours(before, 64)
+        if r64 is None:
+            continue
+        side = "before" if before else "after"
+        rate = r64["env_steps_per_s"]
+        out.append(
+            f"| >= {TARGET_STEPS:,} env-steps/s, 64 worlds | {side} | {rate:,.0f} | "
+            f"{rate / TARGET_STEPS:.2f} of it | {'yes' if rate >= TARGET_STEPS else 'no'} |"
+        )
+        for what, ref, target in (
+            ("MPE2", mpe, TARGET_VS_MPE),
+            ("VMAS 64", vmas64, TARGET_VS_VMAS),
+        ):
+            if ref is None:
+                out.append(f"| >= {target:g}x {what} | {side} | {what} not measured | - | - |")
+                continue
+            ratio = rate / ref["env_steps_per_s"]
+            out.append(
+                f"| >= {target:g}x {what} ({ref['env_steps_per_s']:,.0f}) | {side} | "
+                f"{rate:,.0f} | {ratio:.1f}x | {'yes' if ratio >= target else 'no'} |"
+            )
+    for w in WORLDS:
+        a, b = ours(False, w), ours(True, w)
+        if a is not None and b is not None:
+            out.append(
+                f"after / before, {w} world(s): {a['env_steps_per_s'] / b['env_steps_per_s']:.2f}x "
+                f"env-steps/s, CPU per env-step {b['cpu_us_per_env_step']:.1f} -> "
+                f"{a['cpu_us_per_env_step']:.1f} us"
+            )
+    return out
 
 
 if __name__ == "__main__":
