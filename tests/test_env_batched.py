@@ -151,9 +151,10 @@ def test_a_batch_on_random_actions_equals_the_loop_world_by_world(parallel: bool
 def test_sample_flat_equals_the_loops_sampler(alpha: float) -> None:
     """`sample_flat` (the env's sampler: S only, candidates listed flat) gives the cells and
     the S of `kernels.coverage.sample_one` (the loop's) bit for bit: random poses on and off
-    a 15 m grid with holes in D, alpha = 30 deg (the vectorised path) and 0.7 rad (past
-    ALPHA_ROWS_MAX: the exact path), a candidate list too short (the fallback) and a sample
-    buffer too small (-1 from both)."""
+    a 15 m grid with holes in D (headings with an edge vertical among them: where the rows
+    are narrowed), alpha = 30 deg (the vectorised path) and 0.7 rad (past ALPHA_ROWS_MAX: the
+    exact path), a candidate list too short (the fallback) and a sample buffer too small (-1
+    from both)."""
     from anisocov.kernels.coverage import sample_one
     from anisocov.kernels.env_batched import candidate_count, sample_flat
 
@@ -163,8 +164,12 @@ def test_sample_flat_equals_the_loops_sampler(alpha: float) -> None:
     dom = rng.random(nx * ny) < 0.85
     cap = 900
     lc = candidate_count(radius, cell, nx, ny, cap)
-    for trial in range(300):
+    # headings whose sector edge is vertical (where the sector's rows are decided) first
+    edges = [sign * math.pi / 2 + side * alpha for sign in (1, -1) for side in (1, -1)]
+    for trial in range(600):
         pose = np.array([rng.uniform(-3, 18), rng.uniform(-3, 18), rng.uniform(-4, 4)])
+        if trial < 40:
+            pose[2] = edges[trial % 4] + (trial // 4 - 5) * 1e-12
         size = cap if trial % 10 else int(rng.integers(1, 200))  # some buffers too small
         short = lc if trial % 7 else int(rng.integers(1, 60))  # some lists too short
         idx, s, g = np.zeros(size, np.int32), np.zeros(size), np.zeros((3, size))

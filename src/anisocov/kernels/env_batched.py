@@ -268,6 +268,38 @@ def candidate_count(radius: float, cell: float, nx: int, ny: int, capacity: int)
     return min(rows * min(nx, math.ceil(2.0 * radius / cell) + 8), capacity + 8 * rows)
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sector_rows(
+    py: float,
+    s: float,
+    s1: float,
+    s2: float,
+    radius: float,
+    alpha: float,
+    y0: float,
+    cell: float,
+    row_lo: int,
+    row_hi: int,
+) -> tuple[int, int]:
+    """The rows row_lo..row_hi (`sector_frame`: the disc's) narrowed to those whose centre
+    line can meet the sector, with a row to spare on each side: the sector's heights above the
+    apex span R min(0, sin(th - alpha), sin(th + alpha), -1 if it holds -y) to R max(0, sin(th
+    - alpha), sin(th + alpha), 1 if it holds +y) (s = sin th, s1, s2 those of its edges; it
+    holds +y when cos of the angle to it, s, >= cos alpha, decided with 1e-9 to spare).
+    `row_columns` finds the other rows empty, so skipping them changes no cell; about half
+    the disc's rows at alpha = 30 deg."""
+    ca = math.cos(alpha) - 1e-9
+    top = max(0.0, s1, s2)
+    bottom = min(0.0, s1, s2)
+    if s >= ca:
+        top = 1.0
+    if -s >= ca:
+        bottom = -1.0
+    lo = math.floor((py + radius * bottom - y0) / cell - 0.5) - 1
+    hi = math.floor((py + radius * top - y0) / cell - 0.5) + 2
+    return max(row_lo, lo), min(row_hi, hi)
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def sample_flat(
     pose: np.ndarray,
@@ -309,6 +341,7 @@ def sample_flat(
     c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
         py, th, radius, alpha, y0, cell, ny
     )
+    row_lo, row_hi = _sector_rows(py, s_, e1y, e2y, radius, alpha, y0, cell, row_lo, row_hi)
     size = c_dx.shape[0]
     nc = 0
     for row in range(row_lo, row_hi + 1):
