@@ -333,6 +333,14 @@ def target_lines(rows: list[dict[str, Any]], mpe: dict[str, Any] | None) -> list
                 f"| >= {target:g}x {what} ({ref['env_steps_per_s']:,.0f}) | {side} | "
                 f"{rate:,.0f} | {ratio:.1f}x | {'yes' if ratio >= target else 'no'} |"
             )
+            # CPU seconds per env-step: what the load of other jobs moves least (a wall rate
+            # of two threads falls further than a one-thread rate on a busy machine)
+            cpu_ratio = ref["cpu_us_per_env_step"] / r64["cpu_us_per_env_step"]
+            out.append(
+                f"| (the same by CPU per env-step: {ref['cpu_us_per_env_step']:,.1f} us) | "
+                f"{side} | {r64['cpu_us_per_env_step']:,.1f} us | {cpu_ratio:.1f}x | "
+                f"{'yes' if cpu_ratio >= target else 'no'} |"
+            )
     for w in WORLDS:
         a, b = ours(False, w), ours(True, w)
         if a is not None and b is not None:
