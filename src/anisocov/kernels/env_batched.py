@@ -11,8 +11,9 @@ the loop's bit for bit (tests/test_env_batched.py):
    `kernels.safety.guard` (all pairs, N <= `neighbours.DENSE_MAX`; the domain the rectangle
    and the world's obstacles) or, with the guard off, the unicycle (1)
    (`kernels.safety.unicycle`);
-3. the footprints of the agents that moved resampled (`kernels.coverage.sample_one`), and the
-   closing half Q += dt/2 S(t + dt).
+3. the footprints of the agents that moved resampled (`sample_flat`: the cells and S of
+   `kernels.coverage.sample_one`, bit for bit, without its gradient), and the closing half
+   Q += dt/2 S(t + dt).
 
 The observation of the learning-environment spec (docs/rl.md) is `observe_world`:
 the egocentric deficit window, the last applied (u, omega), and the K nearest neighbours
