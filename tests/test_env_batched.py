@@ -186,6 +186,29 @@ def test_sample_flat_equals_the_loops_sampler(alpha: float) -> None:
             np.testing.assert_array_equal(s2[:k].view(np.int64), s[:k].view(np.int64))
 
 
+def test_row_spans_are_the_loops_row_columns() -> None:
+    """`row_spans` (every row of a sector in one branch-free loop) gives, row by row, the
+    columns of `kernels.coverage.row_columns` (the loop's scan): random sectors, and sectors
+    with an edge exactly horizontal (sin = 0: the branch that tests dy's sign)."""
+    from anisocov.kernels.coverage import row_columns, sector_frame
+    from anisocov.kernels.env_batched import row_spans
+
+    rng = np.random.default_rng(11)
+    alpha, radius, cell, nx, ny = math.pi / 6, 6.0, 0.25, 60, 60
+    flat = [alpha, -alpha, math.pi + alpha, math.pi - alpha]  # th - alpha or th + alpha = 0, pi
+    for trial in range(400):
+        th = flat[trial % 4] if trial < 40 else rng.uniform(-4, 4)
+        px, py = rng.uniform(-3, 18), rng.uniform(-3, 18)
+        frame = sector_frame(py, th, radius, alpha, 0.0, cell, ny)
+        e1x, e1y, e2x, e2y, r2, _, lo, hi = frame[2:]
+        spans = np.zeros((2, max(hi - lo + 1, 0)), dtype=np.int64)
+        row_spans(px, py, r2, e1x, e1y, e2x, e2y, 0.0, 0.0, cell, nx, lo, spans)
+        for row in range(lo, hi + 1):
+            dy = (row + 0.5) * cell - py
+            want = row_columns(px, dy, r2, e1x, e1y, e2x, e2y, 0.0, cell, nx)
+            assert tuple(spans[:, row - lo]) == want, (trial, row)
+
+
 def test_seeded_worlds_are_build_setups_worlds_and_episodes_move_on() -> None:
     over = [*BENCH, "obstacles.random_count=2", "occlusion.enabled=false"]
     env = BatchedCoverageEnv("paper", 3, overrides=over)

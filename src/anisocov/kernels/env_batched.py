@@ -29,7 +29,6 @@ import numpy as np
 
 from .coverage import (
     ALPHA_ROWS_MAX,
-    row_columns,
     sample_one,
     sector_frame,
 )
@@ -262,11 +261,56 @@ def candidate_count(radius: float, cell: float, nx: int, ny: int, capacity: int)
     at most 2R / cell + 5) times a row's widest run of candidates (the width of
     `kernels.coverage._sample_one_rows`), or fewer: `capacity` (the sector's cells, with a band
     around its perimeter: `sim.engine.sector_capacity`) plus 8 a row, since a row's candidates
-    are its cells inside the sector plus at most 5 (`row_columns` widens by a cell or two, and
-    a row's chord exceeds its cells by at most one). A sector that lists more is sampled by
-    `sample_one` (the same numbers)."""
+    are its cells inside the sector plus at most 5 (`kernels.coverage.row_columns` widens by a
+    cell or two, and a row's chord exceeds its cells by at most one). A sector that lists
+    more is sampled by `sample_one` (the same numbers)."""
     rows = min(ny, math.ceil(2.0 * radius / cell) + 5)
     return min(rows * min(nx, math.ceil(2.0 * radius / cell) + 8), capacity + 8 * rows)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def row_spans(
+    px: float,
+    py: float,
+    r2: float,
+    e1x: float,
+    e1y: float,
+    e2x: float,
+    e2y: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    row_lo: int,
+    spans: np.ndarray,
+) -> None:
+    """`kernels.coverage.row_columns` of the rows row_lo, row_lo + 1, ... into spans (2, rows)
+    int64 (c_lo, c_hi; (1, 0) for an empty row), with the same operations on the same values
+    (so the same columns), in one loop without branches that the compiler vectorises: the
+    sign tests of the edges' sines are the same for every row of a sector, so each branch of
+    `_row_interval` becomes a select, and a row's square root and four divisions no longer
+    wait for the row before (a scalar row cost as much as the cells it lists)."""
+    up1, dn1, flat1 = e1y > 0.0, e1y < 0.0, e1y == 0.0
+    up2, dn2, flat2 = e2y > 0.0, e2y < 0.0, e2y == 0.0
+    for r in range(spans.shape[1]):
+        yc = y0 + (row_lo + r + 0.5) * cell
+        dy = yc - py
+        rem = r2 - dy * dy
+        sq = math.sqrt(rem) if rem >= 0.0 else 0.0
+        lo = px - sq
+        hi = px + sq
+        t1 = px + e1x * dy / e1y
+        t2 = px + dy * e2x / e2y
+        hi = min(hi, t1) if up1 else hi
+        lo = max(lo, t1) if dn1 else lo
+        lo = max(lo, t2) if up2 else lo
+        hi = min(hi, t2) if dn2 else hi
+        empty = (rem < 0.0) | (flat1 & (e1x * dy < 0.0)) | (flat2 & (dy * e2x > 0.0))
+        empty = empty | (lo > hi)
+        c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
+        c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
+        spans[0, r] = 1 if empty else c_lo
+        spans[1, r] = 0 if empty else c_hi
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -287,8 +331,8 @@ def _sector_rows(
     apex span R min(0, sin(th - alpha), sin(th + alpha), -1 if it holds -y) to R max(0, sin(th
     - alpha), sin(th + alpha), 1 if it holds +y) (s = sin th, s1, s2 those of its edges; it
     holds +y when cos of the angle to it, s, >= cos alpha, decided with 1e-9 to spare).
-    `row_columns` finds the other rows empty, so skipping them changes no cell; about half
-    the disc's rows at alpha = 30 deg."""
+    `kernels.coverage.row_columns` finds the other rows empty, so skipping them changes no
+    cell; about half the disc's rows at alpha = 30 deg."""
     ca = math.cos(alpha) - 1e-9
     top = max(0.0, s1, s2)
     bottom = min(0.0, s1, s2)
@@ -326,8 +370,9 @@ def sample_flat(
     is too small.
 
     `_sample_one_rows`' scan in three flat passes instead of two per row: (1) the candidate
-    cells of every row (`row_columns`) listed with their offsets (dx, dy) from the apex and
-    their flat index into c_dx, c_dy, c_cell; (2) one branch-free pass over all of them (a
+    cells of every row (`row_spans`: the columns of `kernels.coverage.row_columns`, the rows
+    narrowed by `_sector_rows`) listed with their offsets (dx, dy) from the apex and their
+    flat index into c_dx, c_dy, c_cell; (2) one branch-free pass over all of them (a
     single long loop the compiler vectorises, where a row of ~14 candidates left most of its
     vectors to loop set-up and scalar remainders) computing S with the operations of S only
     (six divisions a cell, not seven: no gradient) and the sector test into c_sv, c_in; (3)
@@ -345,10 +390,12 @@ def sample_flat(
     row_lo, row_hi = _sector_rows(py, s_, e1y, e2y, radius, alpha, y0, cell, row_lo, row_hi)
     size = c_dx.shape[0]
     nc = 0
+    spans = np.empty((2, max(row_hi - row_lo + 1, 0)), dtype=np.int64)
+    row_spans(px, py, r2, e1x, e1y, e2x, e2y, x0, y0, cell, nx, row_lo, spans)
     for row in range(row_lo, row_hi + 1):
         yc = y0 + (row + 0.5) * cell
         dy = yc - py
-        c_lo, c_hi = row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
+        c_lo, c_hi = spans[0, row - row_lo], spans[1, row - row_lo]
         if c_lo > c_hi:
             continue
         m = c_hi - c_lo + 1
@@ -700,6 +747,7 @@ __all__ = [
     "candidate_count",
     "observe_world",
     "prepare_actions",
+    "row_spans",
     "sample_flat",
     "step_worlds",
     "step_worlds_parallel",
