@@ -11,8 +11,9 @@ the loop's bit for bit (tests/test_env_batched.py):
    `kernels.safety.guard` (all pairs, N <= `neighbours.DENSE_MAX`; the domain the rectangle
    and the world's obstacles) or, with the guard off, the unicycle (1)
    (`kernels.safety.unicycle`);
-3. the footprints of the agents that moved resampled (`kernels.coverage.sample_one`), and the
-   closing half Q += dt/2 S(t + dt).
+3. the footprints of the agents that moved resampled (`sample_flat`: the cells and S of
+   `kernels.coverage.sample_one`, bit for bit, without its gradient), and the closing half
+   Q += dt/2 S(t + dt).
 
 The observation of the learning-environment spec (docs/rl.md) is `observe_world`:
 the egocentric deficit window, the last applied (u, omega), and the K nearest neighbours
@@ -26,9 +27,13 @@ import math
 import numba as nb
 import numpy as np
 
-from .coverage import sample_one
+from .coverage import (
+    ALPHA_ROWS_MAX,
+    sample_one,
+    sector_frame,
+)
 from .engine import deposit_span, run_scratch
-from .fastmath import serial_and_parallel
+from .fastmath import atan_core, serial_and_parallel
 from .safety import guard, unicycle
 
 OK = 0
@@ -40,6 +45,74 @@ IDLE = 0
 STEP = 1
 RESET = 2
 """What `step_worlds` does with a world (`mode[b]`)."""
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def prepare_actions(
+    given: np.ndarray,
+    stepping: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    clip: bool,
+    u_lim: float,
+    w_lim: float,
+    out: np.ndarray,
+) -> int:
+    """The actions of a step in one pass: out (B, N, 2) float64 = given (B, N, 2), and for the
+    worlds with stepping[b] every value finite, then clipped to the box lo, hi (N, 2) (clip)
+    or else inside it, then u clipped to +-u_lim and omega to +-w_lim (the loop's limits; inf:
+    none). Returns 0, or 1 (a value not finite) or 2 (a value outside the box) for the Python
+    side to name. The rows of the other worlds are copied only (their actions are ignored)."""
+    nb_, n = given.shape[0], given.shape[1]
+    for b in range(nb_):
+        for i in range(n):
+            for c in range(2):
+                out[b, i, c] = given[b, i, c]
+    for b in range(nb_):
+        if not stepping[b]:
+            continue
+        for i in range(n):
+            for c in range(2):
+                if not math.isfinite(out[b, i, c]):
+                    return 1
+    for b in range(nb_):
+        if not stepping[b]:
+            continue
+        for i in range(n):
+            for c in range(2):
+                v = out[b, i, c]
+                if clip:
+                    v = min(max(v, lo[i, c]), hi[i, c])
+                elif v < lo[i, c] or v > hi[i, c]:
+                    return 2
+                lim = u_lim if c == 0 else w_lim
+                out[b, i, c] = min(max(v, -lim), lim)
+    return 0
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def agent_rewards(
+    e_before: np.ndarray,
+    err: np.ndarray,
+    e0: np.ndarray,
+    own: np.ndarray,
+    cell_area: float,
+    credit: float,
+    guard_penalty: float,
+    limited: np.ndarray,
+    resetting: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The spec's per-agent reward (docs/rl.md) into out (B, N): the team's (E before - E
+    after) / E(0) minus credit x the agent's own dE (own (B, N), per cell area) x cell area /
+    E(0), minus guard_penalty where limited (B, N); 0 in the worlds resetting (B,). The
+    operations of the NumPy expression it replaces, in its order, so the same bits."""
+    for b in range(out.shape[0]):
+        team = (e_before[b] - err[b]) / e0[b]
+        for i in range(out.shape[1]):
+            v = team - credit * own[b, i] * cell_area / e0[b]
+            v = v - guard_penalty * (1.0 if limited[b, i] else 0.0)
+            out[b, i] = 0.0 if resetting[b] else v
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -183,6 +256,204 @@ def _nearest(
             out_mask[m] = 0
 
 
+def candidate_count(radius: float, cell: float, nx: int, ny: int, capacity: int) -> int:
+    """The candidate buffer `sample_flat` lists a sector's cells in: its rows (`sector_frame`:
+    at most 2R / cell + 5) times a row's widest run of candidates (the width of
+    `kernels.coverage._sample_one_rows`), or fewer: `capacity` (the sector's cells, with a band
+    around its perimeter: `sim.engine.sector_capacity`) plus 8 a row, since a row's candidates
+    are its cells inside the sector plus at most 5 (`kernels.coverage.row_columns` widens by a
+    cell or two, and a row's chord exceeds its cells by at most one). A sector that lists
+    more is sampled by `sample_one` (the same numbers)."""
+    rows = min(ny, math.ceil(2.0 * radius / cell) + 5)
+    return min(rows * min(nx, math.ceil(2.0 * radius / cell) + 8), capacity + 8 * rows)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def row_spans(
+    px: float,
+    py: float,
+    r2: float,
+    e1x: float,
+    e1y: float,
+    e2x: float,
+    e2y: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    row_lo: int,
+    spans: np.ndarray,
+) -> None:
+    """`kernels.coverage.row_columns` of the rows row_lo, row_lo + 1, ... into spans (2, rows)
+    int64 (c_lo, c_hi; (1, 0) for an empty row), with the same operations on the same values
+    (so the same columns), in one loop without branches that the compiler vectorises: the
+    sign tests of the edges' sines are the same for every row of a sector, so each branch of
+    `_row_interval` becomes a select, and a row's square root and four divisions no longer
+    wait for the row before (a scalar row cost as much as the cells it lists)."""
+    up1, dn1, flat1 = e1y > 0.0, e1y < 0.0, e1y == 0.0
+    up2, dn2, flat2 = e2y > 0.0, e2y < 0.0, e2y == 0.0
+    for r in range(spans.shape[1]):
+        yc = y0 + (row_lo + r + 0.5) * cell
+        dy = yc - py
+        rem = r2 - dy * dy
+        sq = math.sqrt(rem) if rem >= 0.0 else 0.0
+        lo = px - sq
+        hi = px + sq
+        t1 = px + e1x * dy / e1y
+        t2 = px + dy * e2x / e2y
+        hi = min(hi, t1) if up1 else hi
+        lo = max(lo, t1) if dn1 else lo
+        lo = max(lo, t2) if up2 else lo
+        hi = min(hi, t2) if dn2 else hi
+        empty = (rem < 0.0) | (flat1 & (e1x * dy < 0.0)) | (flat2 & (dy * e2x > 0.0))
+        empty = empty | (lo > hi)
+        c_lo = max(0, math.floor((lo - x0) / cell - 0.5) - 1)
+        c_hi = min(nx - 1, math.floor((hi - x0) / cell - 0.5) + 2)
+        spans[0, r] = 1 if empty else c_lo
+        spans[1, r] = 0 if empty else c_hi
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sector_rows(
+    py: float,
+    s: float,
+    s1: float,
+    s2: float,
+    radius: float,
+    alpha: float,
+    y0: float,
+    cell: float,
+    row_lo: int,
+    row_hi: int,
+) -> tuple[int, int]:
+    """The rows row_lo..row_hi (`sector_frame`: the disc's) narrowed to those whose centre
+    line can meet the sector, with a row to spare on each side: the sector's heights above the
+    apex span R min(0, sin(th - alpha), sin(th + alpha), -1 if it holds -y) to R max(0, sin(th
+    - alpha), sin(th + alpha), 1 if it holds +y) (s = sin th, s1, s2 those of its edges; it
+    holds +y when cos of the angle to it, s, >= cos alpha, decided with 1e-9 to spare).
+    `kernels.coverage.row_columns` finds the other rows empty, so skipping them changes no
+    cell; about half the disc's rows at alpha = 30 deg."""
+    ca = math.cos(alpha) - 1e-9
+    top = max(0.0, s1, s2)
+    bottom = min(0.0, s1, s2)
+    if s >= ca:
+        top = 1.0
+    if -s >= ca:
+        bottom = -1.0
+    lo = math.floor((py + radius * bottom - y0) / cell - 0.5) - 1
+    hi = math.floor((py + radius * top - y0) / cell - 0.5) + 2
+    return max(row_lo, lo), min(row_hi, hi)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def sample_flat(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    c_dx: np.ndarray,
+    c_dy: np.ndarray,
+    c_cell: np.ndarray,
+    c_sv: np.ndarray,
+    c_in: np.ndarray,
+) -> int:
+    """`kernels.coverage.sample_one` without the gradient: the cells of D n SF_i and S_i of
+    Eq. (3) on them, the same cells in the same order and the same values bit for bit (the
+    env deposits S; only a policy needs dS/dq_i). Returns the cell count, -1 if out_idx (M,)
+    is too small.
+
+    `_sample_one_rows`' scan in three flat passes instead of two per row: (1) the candidate
+    cells of every row (`row_spans`: the columns of `kernels.coverage.row_columns`, the rows
+    narrowed by `_sector_rows`) listed with their offsets (dx, dy) from the apex and their
+    flat index into c_dx, c_dy, c_cell; (2) one branch-free pass over all of them (a
+    single long loop the compiler vectorises, where a row of ~14 candidates left most of its
+    vectors to loop set-up and scalar remainders) computing S with the operations of S only
+    (six divisions a cell, not seven: no gradient) and the sector test into c_sv, c_in; (3)
+    the members in D kept in list order, which is row then column: the order of
+    `_sample_one_rows`. Buffers (L,), L = `candidate_count` (allocated once by the caller).
+    Outside the row path's domain (alpha > ALPHA_ROWS_MAX, cell^2 <= 1e-200) and if a row or
+    the list would not fit, `sample_one` itself."""
+    width = min(nx, math.ceil(2.0 * radius / cell) + 8)
+    if not (alpha <= ALPHA_ROWS_MAX and cell * cell > 1e-200):
+        return _sample_exact(pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s)
+    px, py, th = pose[0], pose[1], pose[2]
+    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
+        py, th, radius, alpha, y0, cell, ny
+    )
+    row_lo, row_hi = _sector_rows(py, s_, e1y, e2y, radius, alpha, y0, cell, row_lo, row_hi)
+    size = c_dx.shape[0]
+    nc = 0
+    spans = np.empty((2, max(row_hi - row_lo + 1, 0)), dtype=np.int64)
+    row_spans(px, py, r2, e1x, e1y, e2x, e2y, x0, y0, cell, nx, row_lo, spans)
+    for row in range(row_lo, row_hi + 1):
+        yc = y0 + (row + 0.5) * cell
+        dy = yc - py
+        c_lo, c_hi = spans[0, row - row_lo], spans[1, row - row_lo]
+        if c_lo > c_hi:
+            continue
+        m = c_hi - c_lo + 1
+        if m > width or nc + m > size:  # cannot happen for a sector on the grid
+            return _sample_exact(
+                pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s
+            )
+        base = row * nx
+        for t in range(m):
+            col = c_lo + t
+            c_dx[nc + t] = x0 + (col + 0.5) * cell - px
+            c_dy[nc + t] = dy
+            c_cell[nc + t] = base + col
+        nc += m
+    for t in range(nc):  # branch-free: vectorised
+        dx = c_dx[t]
+        dy = c_dy[t]
+        d2 = dx * dx + dy * dy
+        bx = c * dx + s_ * dy
+        x = (c * dy - s_ * dx) / bx
+        phi = atan_core(x)
+        i1 = 1.0 / (r2 - d2)
+        i2 = 1.0 / (alpha - phi)
+        i3 = 1.0 / (alpha + phi)
+        c_sv[t] = 1.0 / (i1 + i2 + i3)
+        c_in[t] = (d2 < r2) & (d2 >= apex2) & (bx > 0.0) & (abs(x) <= 0.66) & (abs(phi) < alpha)
+    k = 0
+    cap = out_idx.shape[0]
+    for t in range(nc):
+        if c_in[t] and in_domain[c_cell[t]]:
+            if k >= cap:
+                return -1
+            out_idx[k] = c_cell[t]
+            out_s[k] = c_sv[t]
+            k += 1
+    return k
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _sample_exact(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+) -> int:
+    """`sample_one` with a gradient buffer of its own (the paths `sample_flat` does not
+    vectorise)."""
+    g = np.empty((3, out_idx.shape[0]))
+    return sample_one(pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, g)
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _sample_world(
     poses: np.ndarray,
@@ -197,17 +468,21 @@ def _sample_world(
     dom: np.ndarray,
     idx: np.ndarray,
     s: np.ndarray,
-    g: np.ndarray,
     counts: np.ndarray,
+    cand: np.ndarray,
+    cand_cell: np.ndarray,
+    cand_in: np.ndarray,
 ) -> bool:
-    """`kernels.coverage.sample_one` for the agents with which[i]; False if a buffer was too
-    small."""
+    """`sample_flat` for the agents with which[i], with the candidate buffers cand (3, L)
+    float64 (dx, dy, S), cand_cell (L,) int64, cand_in (L,) bool; False if a footprint buffer
+    was too small."""
     ok = True
     for i in range(poses.shape[0]):
         if which[i]:
-            counts[i] = sample_one(
-                poses[i], radius, alpha, x0, y0, cell, nx, ny, dom, idx[i], s[i], g[i]
-            )
+            counts[i] = sample_flat(
+                poses[i], radius, alpha, x0, y0, cell, nx, ny, dom, idx[i], s[i], cand[0],
+                cand[1], cand_cell, cand[2], cand_in,
+            )  # fmt: skip
             ok = ok and counts[i] >= 0
     return ok
 
@@ -221,12 +496,12 @@ def _deposit_world(
     weight: float,
     c_star: float,
     credit: np.ndarray,
+    scratch: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
 ) -> tuple[float, int]:
-    """`kernels.engine.deposit_all` (the same sums in the same order); credit[i] += agent i's
-    dE."""
+    """`kernels.engine.deposit_all` (the same sums in the same order) with the run buffers
+    `scratch` (`run_scratch` of M cells) given; credit[i] += agent i's dE."""
     de = 0.0
     dn = 0
-    scratch = run_scratch(idx.shape[1])
     for i in range(counts.shape[0]):
         d_e, d_n = deposit_span(q, idx[i], s[i], 0, counts[i], weight, c_star, scratch)
         credit[i] += d_e
@@ -241,7 +516,6 @@ def _step_world(
     q: np.ndarray,
     idx: np.ndarray,
     s: np.ndarray,
-    g: np.ndarray,
     counts: np.ndarray,
     dom: np.ndarray,
     obstacles: np.ndarray,
@@ -256,6 +530,9 @@ def _step_world(
     applied: np.ndarray,
     limited: np.ndarray,
     credit: np.ndarray,
+    cand: np.ndarray,
+    cand_cell: np.ndarray,
+    cand_in: np.ndarray,
 ) -> int:
     """One dt of world b (see the module docstring); returns its status."""
     radius, alpha, x0, y0, cell = geo[0], geo[1], geo[2], geo[3], geo[4]
@@ -266,11 +543,12 @@ def _step_world(
     no_edges = np.zeros((0, 4))  # the guard's domain: the rectangle and the world's obstacles
     domain = (width, height, obstacles, clearance, no_edges, no_edges, np.zeros(1, np.int64))
     n = poses.shape[0]
+    scratch = run_scratch(idx.shape[1])  # the two half-deposits' run buffers
     for i in range(n):
         credit[i] = 0.0
         limited[i] = False
     # the opening half of the trapezoid, committed (Engine.integrals_then_deposit + commit)
-    de, dn = _deposit_world(q, idx, s, counts, 0.5 * dt, c_star, credit)
+    de, dn = _deposit_world(q, idx, s, counts, 0.5 * dt, c_star, credit, scratch)
     err[b] = err[b] + de * cell_area
     ncov[b] = ncov[b] + dn
     start = poses.copy()
@@ -305,9 +583,26 @@ def _step_world(
     for i in range(n):
         moved[i] = poses[i, 0] != start[i, 0] or poses[i, 1] != start[i, 1]
         moved[i] = moved[i] or poses[i, 2] != start[i, 2]
-    if not _sample_world(poses, moved, radius, alpha, x0, y0, cell, nx, ny, dom, idx, s, g, counts):
+    if not _sample_world(
+        poses,
+        moved,
+        radius,
+        alpha,
+        x0,
+        y0,
+        cell,
+        nx,
+        ny,
+        dom,
+        idx,
+        s,
+        counts,
+        cand,
+        cand_cell,
+        cand_in,
+    ):
         return BUFFER
-    de, dn = _deposit_world(q, idx, s, counts, 0.5 * dt, c_star, credit)
+    de, dn = _deposit_world(q, idx, s, counts, 0.5 * dt, c_star, credit, scratch)
     err[b] = err[b] + de * cell_area
     ncov[b] = ncov[b] + dn
     return OK
@@ -321,7 +616,6 @@ def _world(
     q: np.ndarray,
     idx: np.ndarray,
     s: np.ndarray,
-    g: np.ndarray,
     counts: np.ndarray,
     dom: np.ndarray,
     obstacles: np.ndarray,
@@ -337,7 +631,11 @@ def _world(
     limited: np.ndarray,
     credit: np.ndarray,
     status: np.ndarray,
+    cand: np.ndarray,
+    cand_cell: np.ndarray,
+    cand_in: np.ndarray,
     out_map: np.ndarray,
+    out_self: np.ndarray,
     out_nb: np.ndarray,
     out_mask: np.ndarray,
 ) -> None:
@@ -350,8 +648,9 @@ def _world(
             u[i] = actions[b, i, 0]
             w[i] = actions[b, i, 1]
         status[b] = _step_world(
-            poses[b], q[b], idx[b], s[b], g[b], counts[b], dom[b], obstacles[b], u, w, geo,
-            dims, flags, err, ncov, b, applied[b], limited[b], credit[b],
+            poses[b], q[b], idx[b], s[b], counts[b], dom[b], obstacles[b], u, w, geo, dims,
+            flags, err, ncov, b, applied[b], limited[b], credit[b], cand[b], cand_cell[b],
+            cand_in[b],
         )  # fmt: skip
     elif mode[b] == RESET:
         q[b, :] = 0.0
@@ -367,11 +666,14 @@ def _world(
         every = np.ones(n, dtype=np.bool_)
         ok = _sample_world(
             poses[b], every, geo[0], geo[1], geo[2], geo[3], geo[4], dims[0], dims[1],
-            dom[b], idx[b], s[b], g[b], counts[b],
+            dom[b], idx[b], s[b], counts[b], cand[b], cand_cell[b], cand_in[b],
         )  # fmt: skip
         status[b] = OK if ok else BUFFER
     else:
         return
+    for i in range(n):
+        out_self[b, i, 0] = applied[b, i, 0]
+        out_self[b, i, 1] = applied[b, i, 1]
     observe_world(
         poses[b], q[b], dom[b], geo[5], geo[2], geo[3], geo[4], dims[0], dims[1], dims[2],
         geo[13], geo[0], out_map[b], out_nb[b], out_mask[b],
@@ -384,7 +686,6 @@ def _step_worlds(
     q: np.ndarray,
     idx: np.ndarray,
     s: np.ndarray,
-    g: np.ndarray,
     counts: np.ndarray,
     dom: np.ndarray,
     obstacles: np.ndarray,
@@ -400,27 +701,35 @@ def _step_worlds(
     limited: np.ndarray,
     credit: np.ndarray,
     status: np.ndarray,
+    cand: np.ndarray,
+    cand_cell: np.ndarray,
+    cand_in: np.ndarray,
     out_map: np.ndarray,
+    out_self: np.ndarray,
     out_nb: np.ndarray,
     out_mask: np.ndarray,
 ) -> None:
     """Step, reset or leave each of B worlds (mode (B,): STEP, RESET, IDLE), then observe it.
 
-    poses (B, N, 3); q (B, C) with C = ny*nx; idx, s (B, N, M), g (B, N, 3, M), counts (B, N):
-    the footprint samples; dom (B, C) bool; obstacles (B, K, 3); actions (B, N, 2) [u, omega]
-    with the loop's limits applied; start_poses (B, N, 3) and e0 (B,) of the worlds to reset;
-    geo: [R, alpha, x0, y0, cell, C*, dt, max_substep, r, clearance, width, height, cell area,
-    window resolution]; dims: [nx, ny, half]; flags: [guard on]; err (B,) running E, ncov (B,)
-    covered count; applied (B, N, 2) the (u, omega) applied last; limited (B, N): the guard cut
-    u this step; credit (B, N): each agent's dE of this step / cell area; status (B,); out_*
-    (B, ...) the observations (`observe_world`). Compiled as `step_worlds` (worlds one after
-    another) and `step_worlds_parallel` (worlds spread over all cores): a world writes only its
-    own rows, so the numbers do not depend on the threads (`fastmath.serial_and_parallel`).
+    poses (B, N, 3); q (B, C) with C = ny*nx; idx, s (B, N, M), counts (B, N): the footprint
+    samples (`sample_flat`); dom (B, C) bool; obstacles (B, K, 3); actions (B, N, 2)
+    [u, omega] with the loop's limits applied; start_poses (B, N, 3) and e0 (B,) of the worlds
+    to reset; geo: [R, alpha, x0, y0, cell, C*, dt, max_substep, r, clearance, width, height,
+    cell area, window resolution]; dims: [nx, ny, half]; flags: [guard on]; err (B,) running
+    E, ncov (B,) covered count; applied (B, N, 2) the (u, omega) applied last; limited (B, N):
+    the guard cut u this step; credit (B, N): each agent's dE of this step / cell area; status
+    (B,); cand (B, 3, L) float64, cand_cell (B, L) int64, cand_in (B, L) bool: each world's
+    candidate buffers of `sample_flat` (L = `candidate_count`); out_* (B, ...) the
+    observations: out_self (B, N, 2) float32 the applied (u, omega), the rest
+    `observe_world`'s. Compiled as `step_worlds` (worlds one after
+    another) and `step_worlds_parallel` (worlds spread over all cores): a world writes only
+    its own rows, so the numbers do not depend on the threads (`fastmath.serial_and_parallel`).
     """
     for b in nb.prange(mode.shape[0]):
         _world(
-            b, mode, poses, q, idx, s, g, counts, dom, obstacles, actions, start_poses, e0, geo,
-            dims, flags, err, ncov, applied, limited, credit, status, out_map, out_nb, out_mask,
+            b, mode, poses, q, idx, s, counts, dom, obstacles, actions, start_poses, e0, geo,
+            dims, flags, err, ncov, applied, limited, credit, status, cand, cand_cell, cand_in,
+            out_map, out_self, out_nb, out_mask,
         )  # fmt: skip
 
 
@@ -434,7 +743,12 @@ __all__ = [
     "OK",
     "RESET",
     "STEP",
+    "agent_rewards",
+    "candidate_count",
     "observe_world",
+    "prepare_actions",
+    "row_spans",
+    "sample_flat",
     "step_worlds",
     "step_worlds_parallel",
 ]
