@@ -3,10 +3,11 @@
 `grid_close_pairs` and `grid_nearest_distance` are `neighbours.close_pairs` and
 `neighbours.nearest_distance` for large teams: the points are binned on a square grid
 (counting sort) and each bin is compared with itself and four of its eight neighbours (each pair
-of bins once). Pair for pair the same test as the k-d tree's query (d^2 = dx^2 + dy^2 against
-r^2, d <= r), the same output (pairs i < j, sorted), and for the nearest distance the same sqrt
-of the same smallest d^2. Where the points spread over too many bins the answer says so and the
-caller asks the tree. Importing this module requires numba.
+of bins once); the bins of the pair search are at least the radius wide, up to twice it where
+the points are sparse (`_pair_bin_side`). Pair for pair the same test as the k-d tree's query
+(d^2 = dx^2 + dy^2 against r^2, d <= r), the same output (pairs i < j, sorted), and for the
+nearest distance the same sqrt of the same smallest d^2. Where the points spread over too many
+bins the answer says so and the caller asks the tree. Importing this module requires numba.
 """
 
 from __future__ import annotations
@@ -136,13 +137,49 @@ def _binned_min_d2(
     return best, found
 
 
+PAIR_BIN_WIDEST = 2.0
+"""`grid_close_pairs` takes bins of up to this many times its radius (`_pair_bin_side`)."""
+
+PAIR_BINS_PER_POINT = 3.0
+"""... and, where its radius is short against the points' spacing, about this many bins a
+point at most (`_pair_bin_side`)."""
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _pair_bin_side(pos: np.ndarray, radius: float) -> float:
+    """The bin side of `grid_close_pairs`: the side of PAIR_BINS_PER_POINT bins a point over
+    the points' bounding box (area A: sqrt(A / (3 N))), held between radius and
+    PAIR_BIN_WIDEST * radius.
+
+    Any side >= radius finds every pair within radius in the same or adjacent bins, and the
+    pairs come out filtered by the same d^2 test and sorted, so the side changes how many
+    candidates are tested, never the answer. Bins of the radius alone are many more than the
+    points where the radius is short against the spacing (a sub-step's guard reach of ~3 m
+    among agents 10 m apart: ~11 bins a point), and the pass over them and their two count
+    arrays (0.9 MB for 10,000 points, page-faulted afresh on many calls: 1.2 ms against 0.47
+    at this side, tests on the VM of issue 27) then cost more than the pairs. At most twice the
+    radius, a side keeps the candidates per point within 4x those of the radius's bins; a
+    grid that fits `_bins`' bound at the radius fits at this side (fewer bins)."""
+    x0 = x1 = pos[0, 0]
+    y0 = y1 = pos[0, 1]
+    for i in range(pos.shape[0]):
+        x0 = min(x0, pos[i, 0])
+        x1 = max(x1, pos[i, 0])
+        y0 = min(y0, pos[i, 1])
+        y1 = max(y1, pos[i, 1])
+    side = math.sqrt((x1 - x0) * (y1 - y0) / (PAIR_BINS_PER_POINT * pos.shape[0]))
+    if not side > radius:  # also a NaN: the radius itself
+        return radius
+    return min(side, PAIR_BIN_WIDEST * radius)
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def grid_close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, bool]:
     """((P, 2) pairs i < j with dx^2 + dy^2 <= radius^2, sorted by (i, j); True), or an empty
     array and False when the points spread over too many bins of side `radius`. pos (N, 2)
     finite, N >= 2, radius > 0."""
     n = pos.shape[0]
-    order, start, nbx, nby = _bins(pos, radius, 16 * n + 1024)
+    order, start, nbx, nby = _bins(pos, _pair_bin_side(pos, radius), 16 * n + 1024)
     if nbx == 0:
         return np.zeros((0, 2), dtype=np.int64), False
     keys, _ = _binned_pairs(pos, order, start, nbx, nby, radius * radius)
