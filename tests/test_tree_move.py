@@ -79,7 +79,43 @@ def test_tree_move_is_the_tree_guard_and_its_books():
         )
         if dmin_ok:  # else the caller asks `Recorder.account`, i.e. nearest_distance itself
             assert dmin == nearest_distance(pos)
+        _check_floor(args, g0, p0, floor=float(rng.uniform(0.5, 4.0)))
     assert done_count > 200
+
+
+def _check_floor(args, g0, p0, floor):
+    """tree_move with a finite floor (issue 27): the same move and books as without one, and a
+    dmin that is the smallest distance (brute force over all pairs) wherever that is below
+    floor, else some value >= floor."""
+    ref = tree_move(*args, g0.copy(), p0.copy())
+    got = tree_move(*args, g0.copy(), p0.copy(), floor)
+    if not (ref[0] and got[0]):
+        return
+    for k in (1, 2):
+        assert np.array_equal(got[k], ref[k], equal_nan=True)
+    assert got[3:7] == ref[3:7] or any(isinstance(x, float) and math.isnan(x) for x in ref[5:7])
+    assert got[9] == ref[9]
+    pos = ref[1][:, :2]
+    if not got[8] or not np.all(np.isfinite(pos)):
+        return
+    d = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1))  # brute force, all pairs
+    true = float(d[np.triu_indices(len(pos), 1)].min())
+    dmin = got[7]
+    assert (dmin == true) if true < floor else (dmin >= floor)
+
+
+def test_floor_finds_the_close_pairs_of_a_crowd():
+    """Agents packed at ~1.6 m moving ~0.25 m a sub-step towards each other: the smallest
+    distance after the move is under the floor, found among the widened search's pairs."""
+    rng = np.random.default_rng(27)
+    n = 400
+    g = np.stack(np.meshgrid(np.arange(20.0), np.arange(20.0)), -1).reshape(-1, 2) * 1.6 + 2
+    poses = np.column_stack([g + rng.normal(0, 0.05, g.shape), rng.uniform(-3, 3, n)])
+    u = rng.uniform(-5.0, 5.0, n)
+    w = rng.normal(0.0, 1.0, n)
+    domain = GuardDomain.of(40.0, 40.0, np.zeros((0, 3)), 0.3)
+    for floor in (1.0, 1.5, 1.7, 2.5):
+        _check_floor((poses, u, w, 0.05, 1.0, domain.packed), np.zeros(n, bool), np.zeros(n), floor)
 
 
 def _run(overrides, reference):

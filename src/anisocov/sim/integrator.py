@@ -165,10 +165,24 @@ class Integrator:
         """`move_reference` with the compiled guard over the grid's pairs, for a team beyond
         `neighbours.DENSE_MAX` agents in a rectangle, as one compiled call
         (`kernels.integrator.tree_move`, the same numbers); where the grid cannot take the
-        positions, `move_reference` itself (and the tree's pairs)."""
+        positions, `move_reference` itself (and the tree's pairs).
+
+        The floor handed to `tree_move` is max(smallest pair distance so far, r): a distance
+        at or above it changes neither `Recorder`'s minimum nor its below-r flag, so the move
+        need only find the distances under it (among the pairs of the guard's own search,
+        widened to cover them: no second search of the whole team per sub-step, issue 27)."""
+        floor = max(rec.safety.min_pair_distance, self.r)
         done, new, applied, any_pair, any_cut, speed_max, turn_max, dmin, dmin_ok, out = (
             _step_kernel().tree_move(
-                poses, u, w, h_, self.r, self.domain.packed, guarded, rec.motion.path_length
+                poses,
+                u,
+                w,
+                h_,
+                self.r,
+                self.domain.packed,
+                guarded,
+                rec.motion.path_length,
+                floor,
             )
         )
         if not done:
