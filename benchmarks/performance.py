@@ -88,6 +88,33 @@ CASES: dict[str, tuple[str, list[str]]] = {
     ),
 }
 
+TARGETS: dict[str, tuple[float | None, float | None, str]] = {
+    "a": (0.10, None, "issue 16"),
+    "b": (1.8, None, "issue 27"),
+    "c": (18.0, 1000.0, "issue 27"),
+    "e": (60.0, None, "issue 27"),
+    "p": (None, None, ""),
+}
+"""Per case: (target ms per step, target peak memory [MB], the issue that set them); None: none."""
+
+
+def _target(case: str) -> str:
+    """The case's targets as the tables print them ("<= 1.8 ms (issue 27)"), or "-"."""
+    ms, mb, issue = TARGETS[case]
+    parts = ([f"<= {ms:g} ms"] if ms is not None else []) + (
+        [f"<= {mb:,.0f} MB"] if mb is not None else []
+    )
+    return f"{', '.join(parts)} ({issue})" if parts else "-"
+
+
+def _met(case: str, ms: float, mb: float) -> str:
+    """ "yes" / "no" for a measured median and peak against the case's targets ("-": none)."""
+    t_ms, t_mb, _ = TARGETS[case]
+    if t_ms is None and t_mb is None:
+        return "-"
+    ok = (t_ms is None or ms <= t_ms) and (t_mb is None or mb <= t_mb)
+    return "yes" if ok else "no"
+
 
 def _child(case: str, repeats: int, queue: Any, src: str | None = None) -> None:
     if src is not None:  # spawn gives the child the parent's sys.path, whatever PYTHONPATH says
@@ -156,12 +183,20 @@ def compare(cases: list[str], repeats: int, rounds: int, checkouts: list[str]) -
                     f"{statistics.median(res['per_step']):.3f}"
                     + (f" ({res['peak_mb']:.0f} MB)" if case in ("c", "e") else "")
                 )
-                print(f"round {r + 1}, ({case}), {names[k]}: {got[(case, k)][-1]}", flush=True)
-    print("\n| case | " + " | ".join(names) + " |")
-    print("|---|" + "---|" * len(names))
+                print(
+                    f"round {r + 1}, ({case}), {names[k]}: {got[(case, k)][-1]} "
+                    f"(load {os.getloadavg()[0]:.2f}, {time.strftime('%H:%M:%S')})",
+                    flush=True,
+                )
+    print("\n| case | target | " + " | ".join(names) + " |")
+    print("|---|---|" + "---|" * len(names))
     for case in cases:
         cells = [", ".join(got[(case, k)]) for k in range(len(srcs))]
-        print(f"| ({case}) {CASES[case][0]} | " + " | ".join(cells) + " |")
+        print(f"| ({case}) {CASES[case][0]} | {_target(case)} | " + " | ".join(cells) + " |")
+    print(
+        "\nOne median per round; the rounds of each case alternate the checkouts in the order "
+        "given."
+    )
 
 
 def _describe(src: str) -> str:
@@ -189,19 +224,24 @@ def main() -> None:
     print(
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}; load average at start "
-        f"{os.getloadavg()[0]:.2f}; {args.repeats} repeats per case (medians)\n"
+        f"{os.getloadavg()[0]:.2f}; NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'all')}"
+        f"; {args.repeats} repeats per case (medians)\nCommand: {' '.join(sys.argv)}\n"
     )
     if args.checkouts:
         compare(args.cases, args.repeats, args.rounds, args.checkouts)
         return
-    print("| case | what | ms per step | whole run [s] | peak memory [MB] | kernel |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| case | what | target | ms per step | whole run [s] | peak memory [MB] | met? | kernel |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for case in args.cases:
         r = run_case(case, args.repeats)
+        ms = statistics.median(r["per_step"])
         print(
-            f"| ({case}) | {CASES[case][0]} | {statistics.median(r['per_step']):.3f} "
+            f"| ({case}) | {CASES[case][0]} | {_target(case)} | {ms:.3f} "
             f"(min {min(r['per_step']):.3f}) | {statistics.median(r['walls']):.2f} | "
-            f"{r['peak_mb']:.0f} | {', '.join(sorted(r['kernel']))} |",
+            f"{r['peak_mb']:.0f} | {_met(case, ms, r['peak_mb'])} | "
+            f"{', '.join(sorted(r['kernel']))} |",
             flush=True,
         )
 
