@@ -147,6 +147,27 @@ def test_compiled_guard_equals_reference():
     assert acted > 100  # the comparison exercised the limiting, not only free moves
 
 
+def test_guarded_poses_are_the_arcs_of_the_guarded_speeds():
+    """The compiled guard redoes only the arcs of the agents whose speed it changed (issue 27):
+    its poses must still be, bit for bit, the whole team's unicycle at its scaled speeds (what
+    it computed before, by construction), here where the limits and the verification rounds
+    stop agents (crowds at up to 40 m/s, walls, obstacles)."""
+    rng = np.random.default_rng(27)
+    obstacles = np.array([[4.0, 4.0, 1.0], [11.0, 10.0, 1.5]])
+    cut = 0
+    for trial in range(300):
+        n = int(rng.integers(2, 60))
+        poses = np.column_stack([rng.uniform(0, 15, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+        u = rng.uniform(-40, 40, n) * (rng.random(n) < 0.9)
+        w = rng.uniform(-3, 3, n) * (rng.random(n) < 0.8)
+        domain = GuardDomain.of(W, H, obstacles if trial % 2 else NO_OBS, 0.5)
+        for fast in (_compiled, guard_tree):
+            safe, _, new = fast(poses, u, w, 0.05, R_SAFE, domain)
+            assert np.array_equal(new, guard_kernel.unicycle(poses, safe, w, 0.05))
+        cut += int(np.count_nonzero(safe != u) > 1)
+    assert cut > 100
+
+
 def test_compiled_tree_guard_equals_reference_for_large_teams():
     """Beyond DENSE_MAX both take their pairs from the k-d tree: still the same results."""
     rng = np.random.default_rng(12)

@@ -35,6 +35,25 @@ def _wrap(a: float) -> float:
     return w + 2.0 * math.pi if w <= -math.pi else w
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _arc(poses: np.ndarray, i: int, u_i: float, w_i: float, h: float, out: np.ndarray) -> None:
+    """out[i] = agent i's pose after the exact arc of Eq. (1) over h from poses[i] at speed u_i
+    and turn rate w_i (the body of `unicycle`, one agent)."""
+    th = poses[i, 2]
+    dth = w_i * h
+    th1 = th + dth
+    if abs(dth) < 1e-9:
+        mid = th + 0.5 * dth
+        dx = u_i * h * math.cos(mid)
+        dy = u_i * h * math.sin(mid)
+    else:
+        dx = u_i / w_i * (math.sin(th1) - math.sin(th))
+        dy = -u_i / w_i * (math.cos(th1) - math.cos(th))
+    out[i, 0] = poses[i, 0] + dx
+    out[i, 1] = poses[i, 1] + dy
+    out[i, 2] = _wrap(th1)
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def unicycle(poses: np.ndarray, u: np.ndarray, omega: np.ndarray, h: float) -> np.ndarray:
     """`dynamics.unicycle_step`: the exact arc of Eq. (1) over h; (N, 3) -> (N, 3), N >= 0.
@@ -44,19 +63,7 @@ def unicycle(poses: np.ndarray, u: np.ndarray, omega: np.ndarray, h: float) -> n
         raise ValueError("poses must have shape (N, 3) [x, y, theta] and u, omega shape (N,)")
     out = np.empty((n, 3))
     for i in range(n):
-        th = poses[i, 2]
-        dth = omega[i] * h
-        th1 = th + dth
-        if abs(dth) < 1e-9:
-            mid = th + 0.5 * dth
-            dx = u[i] * h * math.cos(mid)
-            dy = u[i] * h * math.sin(mid)
-        else:
-            dx = u[i] / omega[i] * (math.sin(th1) - math.sin(th))
-            dy = -u[i] / omega[i] * (math.cos(th1) - math.cos(th))
-        out[i, 0] = poses[i, 0] + dx
-        out[i, 1] = poses[i, 1] + dy
-        out[i, 2] = _wrap(th1)
+        _arc(poses, i, u[i], omega[i], h, out)
     return out
 
 
@@ -346,13 +353,15 @@ def _verified(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(u lambda, by_pair, the poses after it), checked: the limits are first order in the
     step, so whoever still violates (`_violations`) stops (u = 0), up to N + 1 rounds; new is
-    the unguarded move (the result where lambda = 1 for all)."""
+    the unguarded move (the result where lambda = 1 for all), overwritten: each round redoes
+    the arcs (`_arc`) of the agents whose speed it changed only, not the whole team's (the
+    same numbers: an agent's arc depends on its own pose, u and omega alone)."""
     n = poses.shape[0]
     scaled = u * lam
-    all_one = True
-    for i in range(n):
-        all_one = all_one and lam[i] == 1.0
-    new_scaled = new if all_one else unicycle(poses, scaled, omega, h)
+    new_scaled = new  # the unguarded move, redone (in place) for the agents whose u changes:
+    for i in range(n):  # where lambda = 1, u lambda is u itself and its arc new's row
+        if lam[i] != 1.0:
+            _arc(poses, i, scaled[i], omega[i], h, new_scaled)
     in_pair = np.zeros(n, dtype=np.bool_)
     for p in range(pi_.size):
         in_pair[pi_[p]] = True
@@ -368,7 +377,7 @@ def _verified(
             if bad[i]:
                 by_pair[i] = by_pair[i] or in_pair[i]
                 scaled[i] = 0.0
-        new_scaled = unicycle(poses, scaled, omega, h)
+                _arc(poses, i, 0.0, omega[i], h, new_scaled)  # the others' arcs are unchanged
     return scaled, by_pair, new_scaled
 
 
