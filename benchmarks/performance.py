@@ -22,6 +22,10 @@ median per round for each (the table of docs/performance.md, "Round four"):
 
     python benchmarks/performance.py --cases a b c --repeats 2 --rounds 3 \
         --checkouts . /tmp/base-fa50 /tmp/base-0075
+
+On a machine shared with other jobs, wall times of the parallel kernels wait on descheduled
+threads; `NUMBA_NUM_THREADS=1 ... --checkouts A B --cpu` adds each run's process CPU time per
+step ("cpu", the loop alone, as `wall_time_s`), which other jobs move far less (issue 27).
 """
 
 from __future__ import annotations
@@ -125,19 +129,26 @@ def _child(case: str, repeats: int, queue: Any, src: str | None = None) -> None:
     overrides = CASES[case][1]
     warm = "simulation.duration=0.1" if case == "e" else "simulation.duration=0.5"
     Simulation(load_scenario("paper", [*overrides, warm]), 0).run()
-    walls, per_step, kernels = [], [], set()
+    walls, per_step, cpu_step, kernels = [], [], [], set()
     for rep in range(repeats):
         sim = Simulation(load_scenario("paper", overrides), rep)
         start = time.perf_counter()
-        res = sim.run()
+        cpu = time.process_time()
+        sim.advance()  # what `run` does: advance, then the result
+        cpu = time.process_time() - cpu
+        res = sim.partial_result()
         wall = time.perf_counter() - start
         walls.append(wall)
         per_step.append(1e3 * res.summary["wall_time_s"] / res.summary["steps"])
+        cpu_step.append(1e3 * cpu / res.summary["steps"])
         kernels.add(res.summary["kernel"])
         del sim, res  # the peak is one run's: not this run's and the next one's together
         gc.collect()
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    queue.put({"walls": walls, "per_step": per_step, "peak_mb": peak_mb, "kernel": kernels})
+    queue.put(
+        {"walls": walls, "per_step": per_step, "cpu_step": cpu_step, "peak_mb": peak_mb,
+         "kernel": kernels}
+    )  # fmt: skip
 
 
 def run_case(case: str, repeats: int, src: str | None = None) -> dict[str, Any]:
@@ -170,8 +181,11 @@ def _src_of(checkout: str) -> str:
     return str(src)
 
 
-def compare(cases: list[str], repeats: int, rounds: int, checkouts: list[str]) -> None:
-    """`--checkouts`: each case for each checkout in turn, `rounds` times; one median each."""
+def compare(
+    cases: list[str], repeats: int, rounds: int, checkouts: list[str], cpu: bool = False
+) -> None:
+    """`--checkouts`: each case for each checkout in turn, `rounds` times; one median each
+    (cpu: and the CPU time per step beside it, `--cpu`)."""
     srcs = [_src_of(c) for c in checkouts]
     names = [_describe(s) for s in srcs]
     got: dict[tuple[str, int], list[str]] = {}
@@ -181,6 +195,7 @@ def compare(cases: list[str], repeats: int, rounds: int, checkouts: list[str]) -
                 res = run_case(case, repeats, src)
                 got.setdefault((case, k), []).append(
                     f"{statistics.median(res['per_step']):.3f}"
+                    + (f" [cpu {statistics.median(res['cpu_step']):.3f}]" if cpu else "")
                     + (f" ({res['peak_mb']:.0f} MB)" if case in ("c", "e") else "")
                 )
                 print(
@@ -217,6 +232,11 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--checkouts", nargs="*", default=None, help="checkouts to alternate")
     ap.add_argument("--rounds", type=int, default=1, help="rounds of --checkouts")
+    ap.add_argument(
+        "--cpu", action="store_true",
+        help="--checkouts: also the process CPU time per step [ms] (with NUMBA_NUM_THREADS=1 "
+        "the figure least moved by other jobs on a shared machine)",
+    )  # fmt: skip
     args = ap.parse_args()
     bad = [c for c in args.cases if c not in CASES]
     if bad:
@@ -228,7 +248,7 @@ def main() -> None:
         f"; {args.repeats} repeats per case (medians)\nCommand: {' '.join(sys.argv)}\n"
     )
     if args.checkouts:
-        compare(args.cases, args.repeats, args.rounds, args.checkouts)
+        compare(args.cases, args.repeats, args.rounds, args.checkouts, args.cpu)
         return
     print(
         "| case | what | target | ms per step | whole run [s] | peak memory [MB] | met? | kernel |"
