@@ -33,10 +33,12 @@ def test_every_builtin_declares_its_information():
         assert entry.information, name
         assert set(entry.information) <= set(INFORMATION)
         assert "own pose" in entry.information
-    # ours reads no other agent's pose, and under own memory nothing shared
+    # under own memory ours reads no other agent's pose and nothing shared; under shared memory
+    # it divides the uncovered mass by every agent's pose
     assert "all poses" not in BUILTIN["ours"].information
     assert "shared" not in information_text("ours", "own")
-    assert "shared Q" in information_text("ours", "shared")
+    assert "all poses" not in information_text("ours", "own")
+    assert information_text("ours", "shared").startswith("own pose; all poses; shared Q")
     # the lawnmower's strips are assigned centrally at t = 0
     assert "central plan" in information_text("lawnmower", "own")
 

@@ -132,20 +132,22 @@ def test_facing_a_wall_only_the_turns_on_the_spot_are_admissible():
 
 
 def test_control_is_local_to_the_agent_pose_and_its_own_memory():
-    """Agent 0's nominal control does not change when the other agents move (anywhere) or when
-    their own memory levels change; it does change when its own level does."""
-    pol = make_policy()
+    """Under own memory (the paper's setting) agent 0's nominal control does not change when the
+    other agents move (anywhere) or when their own memory levels change; it does change when
+    its own level does."""
+    own = ['coverage.memory="own"']
+    pol = make_policy(own)
     grid = pol.ctx.setup.grid
     rng = np.random.default_rng(3)
     base = [np.clip(rng.uniform(-0.5, 1.5, (grid.ny, grid.nx)), 0.0, None) for _ in range(4)]
     poses = np.array([[4.0, 4.0, 0.7], [11.0, 11.0, -2.0], [4.0, 11.0, 0.0], [11.0, 4.0, 2.0]])
-    ref = make_policy().nominal(observation(poses, base))[0]
+    ref = make_policy(own).nominal(observation(poses, base))[0]
     moved = poses.copy()
     moved[1:, :2] = [[5.0, 5.5], [6.0, 3.0], [3.0, 6.0]]  # inside agent 0's sector, even
     others = [base[0], *(np.zeros_like(b) for b in base[1:])]
     np.testing.assert_array_equal(pol.nominal(observation(moved, others))[0], ref)
     mine = [np.ones_like(base[0]), *base[1:]]  # agent 0's memory says: all covered
-    np.testing.assert_array_equal(make_policy().nominal(observation(poses, mine))[0], [0, 0])
+    np.testing.assert_array_equal(make_policy(own).nominal(observation(poses, mine))[0], [0, 0])
     assert np.any(ref != 0)
 
 

@@ -143,8 +143,12 @@ class OursOptions(BaseModel):
     count as done for that search; views: with occlusion, the sub-intervals of the horizon
     whose middle pose the camera is taken to look from; seek: "travel" (the search descends a
     travel-distance field through D) or "straight"; home [m]: > 0 weighs each cell by
-    exp(-|p - p_i(0)| / home), a territory around the agent's own start (0: off); supervisor:
-    the paper's Sec. V jumps."""
+    exp(-|p - p_i(0)| / home), a territory around the agent's own start (0: off); share: under
+    shared memory, the weight of the cells of another agent's region of the division (1: no
+    division); lead [m]: the division is the Voronoi partition of the points this far ahead of
+    the agents; edge, band [m]: cells at distance b from the boundary of D weigh
+    1 + edge exp(-b / band) times the uncovered fraction (0: off); supervisor: the paper's
+    Sec. V jumps."""
 
     model_config = ConfigDict(extra="forbid")
     speed: float | None = Field(default=None, gt=0)
@@ -158,6 +162,10 @@ class OursOptions(BaseModel):
     gap_floor: float = Field(default=0.01, ge=0, lt=1)
     views: int = Field(default=2, ge=1, le=8)
     home: float = Field(default=0.0, ge=0)
+    share: float = Field(default=0.5, ge=0, le=1)
+    lead: float = Field(default=1.5, ge=0)
+    edge: float = Field(default=8.0, ge=0)
+    band: float = Field(default=1.0, gt=0)
     seek: Literal["travel", "straight"] = "travel"
     supervisor: bool = False
     avoidance: Literal["paper", "guard"] = "guard"

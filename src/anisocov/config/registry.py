@@ -58,7 +58,8 @@ no communication range: shared memory is global). `information_text` says it in 
 @dataclass(frozen=True)
 class PolicyEntry:
     """A built-in policy: anisocov.policies.<module>.<cls>, its description, its sensor kind,
-    the model of its options table and the information it uses (keys of `INFORMATION`)."""
+    the model of its options table and the information it uses (keys of `INFORMATION`):
+    `information` always, `shared_only` besides under `coverage.memory = "shared"` only."""
 
     module: str
     cls: str
@@ -66,9 +67,10 @@ class PolicyEntry:
     sensor: SensorKind
     options: type[BaseModel]
     information: tuple[str, ...] = ()
+    shared_only: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        unknown = [k for k in self.information if k not in INFORMATION]
+        unknown = [k for k in (*self.information, *self.shared_only) if k not in INFORMATION]
         if unknown:
             raise ValueError(
                 f"policy information {unknown[0]!r} is not known (allowed: "
@@ -120,6 +122,7 @@ BUILTIN: dict[str, PolicyEntry] = {
         "ours", "OursPolicy", "anisocov's own: the paper's locality and safety, tuned",
         "sector", OursOptions,
         information=("own pose", "memory near", "memory map", "static map"),
+        shared_only=("all poses",),  # the division of the uncovered mass (policies.ours)
     ),
     "learned": PolicyEntry(
         "learned", "LearnedPolicy", "a model trained in the learning env (docs/rl.md)",
@@ -186,7 +189,8 @@ def check_name(name: str) -> None:
 
 def information_text(name: str, memory: str) -> str:
     """What a built-in policy uses, in words, under `coverage.memory` = memory ("own" or
-    "shared"): e.g. "own pose; own Q_i near; own Q_i map; static map". "?" for a user's policy
+    "shared"): e.g. "own pose; own Q_i near; own Q_i map; static map" (`shared_only` follows the
+    first item under "shared"). "?" for a user's policy
     ("module:Class"), which declares nothing."""
     entry = BUILTIN.get(name)
     if entry is None:
@@ -196,7 +200,9 @@ def information_text(name: str, memory: str) -> str:
     mem = "own Q_i" if memory == "own" else "shared Q"
     words = {"memory near": f"{mem} near", "memory map": f"{mem} map", "global map": "shared Q map"}
     out: list[str] = []
-    for k in entry.information:
+    extra = entry.shared_only if memory == "shared" else ()
+    keys = (*entry.information[:1], *extra, *entry.information[1:])  # after "own pose"
+    for k in keys:
         w = words.get(k, k)
         if w not in out:
             out.append(w)

@@ -37,11 +37,26 @@ whose end point is nearest to the nearest such cell, as the crow flies).
 `home` > 0 (off by default) weighs each cell's term by exp(-|p - p_i(0)| / home) around the
 agent's own start: a territory from its own pose alone, for own memory.
 
-Information (`config.registry`: own pose; memory near; memory map; static map). Agent i's
-nominal controls depend only on its own pose, its memory level `obs.memory.level(i)` (near, for
-the scores, and over the whole map, for the search) and the static map (walls, obstacles,
-occluders): no other agent's pose enters `nominal`. That is local with `coverage.memory =
-"own"`; with "shared" the level is the team's broadcast Q.
+Two weights on each cell's term (issue 26, item 7), both on by default:
+
+* the division (shared memory only): the cells are split by the Voronoi partition of the
+  points p_j + lead h_j, `lead` ahead of every active agent j (h_j its heading); the cells of
+  another agent's region weigh `share` < 1, so that two agents do not sweep the same ground
+  (and brake each other through the guard less). While the agent's own region holds no cell
+  below (1 - gap_floor) C* the weight is off, and when nothing scores it seeks its own
+  region's cells first. It reads every agent's pose, which the broadcast Q already implies;
+  under own memory it is off and the law stays local.
+* the boundary weight 1 + edge exp(-b(p) / band) f_u, b(p) the distance from cell p to the
+  boundary of D (walls, obstacles) and f_u the uncovered fraction of the agent's memory: the
+  cells a sector covers only when it looks along or at the boundary are taken while agents
+  pass, instead of being left as slivers for the end (the weight fades to 1 as D fills).
+
+Information (`config.registry`: own pose; memory near; memory map; static map; under shared
+memory also all poses). Under own memory agent i's nominal controls depend only on its own
+pose, its memory level `obs.memory.level(i)` (near, for the scores, and over the whole map,
+for the search) and the static map (walls, obstacles, occluders): no other agent's pose
+enters `nominal`, and the law is local. With "shared" the level is the team's broadcast Q and
+the division reads every agent's pose.
 
 The footprint doses D_c are computed once, in the body frame, by the same cell
 sampling the loop deposits with (`coverage.sample_footprint`, apex disc included). Safety is
@@ -256,8 +271,13 @@ class OursPolicy(PaperPolicy):
         # every point a candidate doses lies within `reach` of the agent
         self.reach = float(np.max(np.hypot(*self.cand.points.T))) + opt.stride * ctx.setup.grid.cell
         self._graph: Any = None
-        self._fields: dict[tuple[int, int], FloatArray] = {}
+        self._fields: dict[tuple[int, ...], FloatArray] = {}
         self._homes: dict[int, FloatArray] = {}
+        # the division reads every agent's pose: only under shared memory, where the level is
+        # the team's broadcast Q anyway (under own memory the law stays local)
+        self.divides = opt.share < 1.0 and scn.coverage.memory == "shared"
+        self._edge = self.edge_weight() if opt.edge > 0 else None
+        self._mass = float(np.sum(np.where(ctx.setup.grid.in_domain, self.c_star, 0.0)))
         self.every = max(1, round(opt.replan / ctx.dt))
         self.held = np.zeros((ctx.n, 2))
         self.last: list[FloatArray | None] = [None] * ctx.n
@@ -302,6 +322,39 @@ class OursPolicy(PaperPolicy):
         ys = grid.y0 + (np.arange(-1, grid.ny + 1) + 0.5) * grid.cell
         d = np.hypot(xs[None, :] - start[0], ys[:, None] - start[1])
         return np.asarray(np.exp(-d / self.opt.home))
+
+    def edge_weight(self) -> FloatArray:
+        """(ny + 2, nx + 2) w = 1 + edge exp(-b(p) / band), b(p) the distance [m] from the
+        centre of cell p to the nearest cell outside D (the walls, the obstacles; the padding
+        ring counts as outside): the cells along the boundary, which only a sector looking
+        along or at it covers, weigh more, so that they are covered when an agent passes
+        rather than left as slivers for the end."""
+        from scipy import ndimage
+
+        grid = self.ctx.setup.grid
+        dom = np.zeros((grid.ny + 2, grid.nx + 2), bool)
+        dom[1:-1, 1:-1] = grid.in_domain
+        b = np.asarray(ndimage.distance_transform_edt(dom), float) * grid.cell - 0.5 * grid.cell
+        return np.asarray(1.0 + self.opt.edge * np.exp(-np.maximum(b, 0.0) / self.opt.band))
+
+    def division(self, poses: FloatArray, active: np.ndarray) -> np.ndarray:
+        """(ny + 2, nx + 2) int: the index of the active agent nearest to each (padded) cell's
+        centre, the Voronoi partition of the grid by the agents' positions (-1: none active).
+        Ties go to the lower index."""
+        grid = self.ctx.setup.grid
+        xs = grid.x0 + (np.arange(-1, grid.nx + 1) + 0.5) * grid.cell
+        ys = grid.y0 + (np.arange(-1, grid.ny + 1) + 0.5) * grid.cell
+        best = np.full((ys.size, xs.size), np.inf)
+        label = np.full((ys.size, xs.size), -1, dtype=np.int64)
+        lead = self.opt.lead
+        for i in np.flatnonzero(active):
+            cx = poses[i, 0] + lead * math.cos(poses[i, 2])
+            cy = poses[i, 1] + lead * math.sin(poses[i, 2])
+            d = (xs[None, :] - cx) ** 2 + (ys[:, None] - cy) ** 2
+            closer = d < best
+            best[closer] = d[closer]
+            label[closer] = i
+        return label
 
     def admissible(self, pose: FloatArray) -> np.ndarray:
         """(C,) bool: the candidates whose path stays `wall_margin` inside the walls and out of
@@ -377,36 +430,50 @@ class OursPolicy(PaperPolicy):
         kept = np.where(hid, 0.0, cand.part_dose[keep])
         return np.bincount(rows, weights=kept, minlength=cand.points.shape[0]).astype(float)
 
-    def field(self, gap: FloatArray, key: tuple[int, int]) -> FloatArray:
+    def field(
+        self, gap: FloatArray, key: tuple[int, ...], region: np.ndarray | None = None
+    ) -> FloatArray:
         """(ny, nx) the travel distance [m] from every cell of D to the nearest cell still
         below (1 - gap_floor) C* (inf: none reachable), through D: Dijkstra on the 8-connected
         cells of D (`scipy.sparse.csgraph`), a step that leaves the free space (closer than
         the clearance to an obstacle or the wall margin to a wall) costing `CROSS` times its
-        length, so that paths keep to where an agent may drive. Cached per (level, step)."""
+        length, so that paths keep to where an agent may drive. `region` (ny, nx) bool: only the
+        cells in it count as sources. Cached per key (level, step[, agent]) within a step."""
         from scipy.sparse.csgraph import dijkstra
 
         if key in self._fields:
             return self._fields[key]
+        if any(k[1] != key[1] for k in self._fields):
+            self._fields = {}  # one step's fields at a time
         grid = self.ctx.setup.grid
         if self._graph is None:
             self._graph = free_space_graph(grid, self.clear, self.opt.wall_margin)
-        src = np.flatnonzero((gap[1:-1, 1:-1] > self.opt.gap_floor * self.c_star).ravel())
+        want = gap[1:-1, 1:-1] > self.opt.gap_floor * self.c_star
+        if region is not None:
+            want &= region
+        src = np.flatnonzero(want.ravel())
         if src.size == 0:
             out = np.full((grid.ny, grid.nx), np.inf)
         else:
             dist = dijkstra(self._graph, directed=False, indices=src, min_only=True)
             out = np.asarray(dist, float).reshape(grid.ny, grid.nx)
-        self._fields = {key: out}  # one step's fields at a time
+        self._fields[key] = out
         return out
 
     def seek_field(
-        self, pose: FloatArray, gap: FloatArray, ok: np.ndarray, key: tuple[int, int]
+        self,
+        pose: FloatArray,
+        gap: FloatArray,
+        ok: np.ndarray,
+        key: tuple[int, ...],
+        region: np.ndarray | None = None,
     ) -> int | None:
         """The admissible candidate that ends lowest on the travel-distance `field` to the
         uncovered cells, its end point and the point 1 m ahead of its end heading counted
-        (so that a turn on the spot faces the way down); None when no end is reachable."""
+        (so that a turn on the spot faces the way down); None when no end is reachable.
+        `region` (ny, nx) bool: seek only the uncovered cells in it (`field`)."""
         grid = self.ctx.setup.grid
-        fld = self.field(gap, key)
+        fld = self.field(gap, key, region)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         end = self.cand.path[:, -1, :]
         ex = pose[0] + c * end[:, 0] - s * end[:, 1]
@@ -456,11 +523,15 @@ class OursPolicy(PaperPolicy):
         gap: FloatArray | None = None,
         key: tuple[int, int] | None = None,
         home: FloatArray | None = None,
+        region: np.ndarray | None = None,
+        agent: int = -1,
     ) -> FloatArray:
         """(2,) [u, omega] of agent i from its pose (3,) and its memory level (ny, nx)
         (`gap`: the padded gap of that level when already computed; `key`: what identifies
         that level within the step, for the cached travel field; `home`: the agent's padded
-        home weight, `home_weight`)."""
+        weight of each cell, `home_weight` and/or `share_weight`; `region`: (ny, nx) bool, the
+        agent's own cells of the division, sought first when nothing scores; `agent`: whose
+        region it is, for the cached field)."""
         if gap is None:
             gap = self.gap(level)
         if not np.any(gap > 0):
@@ -472,7 +543,11 @@ class OursPolicy(PaperPolicy):
         if j[best] < self.opt.min_gain:
             sought = None
             if self.opt.seek == "travel":
-                sought = self.seek_field(pose, gap, ok, key or (id(level), -1))
+                key = key or (id(level), -1)
+                if region is not None:
+                    sought = self.seek_field(pose, gap, ok, (*key, agent), region)
+                if sought is None:
+                    sought = self.seek_field(pose, gap, ok, key)
             if sought is None:
                 sought = self.seek(pose, gap, ok)
             if sought is None:
@@ -497,6 +572,9 @@ class OursPolicy(PaperPolicy):
             # one gap per distinct level array (shared memory: one); the level is kept with it so
             # that its id cannot be reused within the step
             gaps: dict[int, tuple[FloatArray, FloatArray]] = {}
+            label = None
+            if self.divides:
+                label = self.division(obs.poses, np.asarray(obs.active, bool))
             for i in range(obs.poses.shape[0]):
                 pose = obs.poses[i]
                 if not obs.active[i]:
@@ -516,7 +594,19 @@ class OursPolicy(PaperPolicy):
                         if i not in self._homes:
                             self._homes[i] = self.home_weight(pose)
                         home = self._homes[i]
-                    self.held[i] = self.choose(pose, level, gaps[id(level)][1], key, home)
+                    gap = gaps[id(level)][1]
+                    if self._edge is not None:
+                        left = float(gap.sum()) / self._mass  # the uncovered fraction
+                        edge = 1.0 + (self._edge - 1.0) * left
+                        home = edge if home is None else home * edge
+                    region = None
+                    if label is not None:
+                        mine = label == i
+                        if np.any(gap[mine] > self.opt.gap_floor * self.c_star):
+                            share = np.where(mine, 1.0, self.opt.share)
+                            home = share if home is None else home * share
+                            region = mine[1:-1, 1:-1]
+                    self.held[i] = self.choose(pose, level, gap, key, home, region, i)
                 self.last[i] = pose[:2].copy()
         return self.held.copy()
 
