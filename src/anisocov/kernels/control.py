@@ -127,7 +127,8 @@ def _pairwise(a: np.ndarray, lo: int, n: int) -> float:
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _np_sum(a: np.ndarray) -> float:
     """float(np.sum(a)) of a 1-D float64 array: the identity 0.0 plus the pairwise sum."""
-    return 0.0 + _pairwise(a, 0, a.shape[0])
+    # lo = int(np.intp(0)): an int64, not the literal 0, so `_pairwise_block` compiles once
+    return 0.0 + _pairwise(a, int(np.intp(0)), a.shape[0])
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")

@@ -134,10 +134,10 @@ def _shape_bad(old: np.ndarray, new: np.ndarray, i: int, domain: Domain) -> bool
     """`safety._shape_violations` for agent i."""
     _, _, _, clearance, walls, poly_edges, poly_start = domain
     nw = walls.shape[0]
-    if nw:
-        if not _inside_edges(new[i, 0], new[i, 1], walls, 0, nw):
+    if nw:  # int(np.intp(0)): an int64, not the literal 0, so the callees compile once
+        if not _inside_edges(new[i, 0], new[i, 1], walls, int(np.intp(0)), nw):
             return True
-        if _first_crossing(old, new, i, walls, 0, nw) <= 1.0:
+        if _first_crossing(old, new, i, walls, int(np.intp(0)), nw) <= 1.0:
             return True
     for k in range(poly_start.size - 1):
         a, b = poly_start[k], poly_start[k + 1]
@@ -246,7 +246,7 @@ def _shape_limit(poses: np.ndarray, new: np.ndarray, i: int, domain: Domain) -> 
         if dec > room:
             lam = min(lam, room / max(dec, 1e-300))
     if walls.shape[0]:
-        t = _first_crossing(poses, new, i, walls, 0, walls.shape[0])
+        t = _first_crossing(poses, new, i, walls, int(np.intp(0)), walls.shape[0])
         if t <= 1.0:
             length = math.hypot(new[i, 0] - poses[i, 0], new[i, 1] - poses[i, 1])
             lam = min(lam, max(0.0, t - 1e-9 / max(length, 1e-300)))
@@ -392,7 +392,8 @@ def safety_state(pos: np.ndarray, domain: Domain) -> tuple[float, float, bool]:
         out = out or outside(pos, i, width, height)
         for k in range(obstacles.shape[0]):
             gmin = min(gmin, _gap(pos, i, obstacles, k))
-        if walls.shape[0] and not _inside_edges(pos[i, 0], pos[i, 1], walls, 0, walls.shape[0]):
+        first = int(np.intp(0))  # an int64, not the literal 0 (`_shape_bad`)
+        if walls.shape[0] and not _inside_edges(pos[i, 0], pos[i, 1], walls, first, walls.shape[0]):
             out = True
         for k in range(poly_start.size - 1):
             gmin = min(gmin, _poly_gap(pos, i, poly_edges, poly_start[k], poly_start[k + 1]))

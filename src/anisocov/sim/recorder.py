@@ -110,7 +110,8 @@ def safety_state(pos: FloatArray, domain: GuardDomain, compiled: bool) -> tuple[
     `neighbours.DENSE_MAX` agents). With the polygonal domain of `domain` outside it or in a
     hole is outside D, and the polygon obstacles' true distances count as obstacle gaps."""
     if compiled and pos.shape[0] <= DENSE_MAX:
-        dmin, g, out = compiled_guard().safety_state(pos, domain.packed)
+        # C order, as the guard's poses: the kernels it shares with the guard compile once
+        dmin, g, out = compiled_guard().safety_state(np.ascontiguousarray(pos), domain.packed)
         return float(dmin), float(g), bool(out)
     obstacles, shapes = domain.obstacles, domain.shapes
     dmin = nearest_distance(pos)  # inf for fewer than two agents
