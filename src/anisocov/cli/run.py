@@ -31,9 +31,12 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         run = _prepare(args, stack, worker)
         if runner.kernel_cache_cold(run.sim):
-            print(
-                "anisocov: compiling kernels (once; later runs use the cache)...", file=sys.stderr
-            )
+            from ..sim.warmup import usable_cores, warm_kernels
+
+            about = "about 10 s" if usable_cores() >= 2 else "about 20 s"  # benchmarks/first_run.py
+            print(f"anisocov: compiling kernels (once, {about}; later runs use the cache)...",
+                  file=sys.stderr)  # fmt: skip
+            warm_kernels(run.sim)  # on two cores at once; the run then loads them
         outcome = runner.execute_run(run, None if args.quiet else progress_bar(run.sim))
         return _report(outcome, args.verbose)
 

@@ -1,0 +1,118 @@
+"""The cold run's kernels compiled in two forked copies (`sim.warmup`, issue 27): the copies
+change nothing of the run (the same numbers as a run without them), they compile what a step
+needs (the run then compiles nothing), they do not outlive the wait, and nothing is forked
+where it cannot pay."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from anisocov import load_scenario
+from anisocov.sim import warmup
+from anisocov.sim.simulation import Simulation
+
+TINY = ["domain.cell=0.5", "simulation.duration=3"]
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+
+
+def _sim(*more: str) -> Simulation:
+    return Simulation(load_scenario("paper", [*TINY, *more]), 0)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="the warm-up forks")
+def test_the_copies_leave_the_run_as_it_was(same_run: Callable[[Any, Any], None]) -> None:
+    """Both halves run to their end in their copies (exit 0: no exception in them), and the
+    run afterwards is the run without the warm-up, bit for bit (its state untouched: the
+    copies wrote only their own memory)."""
+    if warmup.usable_cores() < 2:
+        pytest.skip("one core: the warm-up does not run")
+    reference = _sim().run()
+    sim = _sim()
+    before = sim.poses.copy(), sim.q_total.copy(), sim.recorder.safety.min_pair_distance
+    assert warmup.warm_kernels(sim) == [0, 0]
+    assert np.array_equal(sim.poses, before[0])
+    assert np.array_equal(sim.q_total, before[1])
+    assert sim.recorder.safety.min_pair_distance == before[2]
+    assert sim.step_index == 0
+    same_run(sim.run(), reference)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="the warm-up forks")
+def test_a_copy_past_the_wait_is_killed_and_reaped() -> None:
+    """With no time to wait, both copies are killed (SIGKILL) and reaped: no child of this
+    process is left (waitpid finds none of them)."""
+    if warmup.usable_cores() < 2:
+        pytest.skip("one core: the warm-up does not run")
+    pids: list[int] = []
+    real_fork = os.fork
+
+    def fork() -> int:
+        pid = real_fork()
+        if pid:
+            pids.append(pid)
+        return pid
+
+    os.fork = fork  # type: ignore[assignment]
+    try:
+        codes = warmup.warm_kernels(_sim(), wait=0.0)
+    finally:
+        os.fork = real_fork
+    assert len(pids) == 2
+    assert all(c in (0, -signal.SIGKILL) for c in codes) and len(codes) == 2
+    for pid in pids:
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)
+
+
+def test_nothing_is_forked_where_it_cannot_pay() -> None:
+    """The NumPy reference engine compiles nothing: no copies, no exit statuses."""
+    sim = _sim("simulation.kernel=numpy")
+    assert not warmup.worth_it(sim)
+    assert warmup.warm_kernels(sim) == []
+
+
+CHILD = textwrap.dedent(
+    """
+    import numba
+    import numba.core.event as ev
+    from anisocov import load_scenario
+    from anisocov.sim import warmup
+    from anisocov.sim.simulation import Simulation
+
+    sim = Simulation(load_scenario("paper", ["domain.cell=0.5", "simulation.duration=20"]), 0)
+    codes = warmup.warm_kernels(sim)
+    with ev.install_recorder("numba:compile") as rec:
+        sim.run()
+        numba.njit(lambda x: x + 1)(1)  # compiled here: the recorder sees compiles
+    names = [e.data["dispatcher"].py_func.__module__ for _, e in rec.buffer]
+    print(codes, sorted({m for m in names if m.startswith("anisocov")}), "__main__" in names)
+    """
+)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="the warm-up forks")
+def test_with_an_empty_cache_the_copies_compile_what_the_run_needs(tmp_path: Path) -> None:
+    """In a fresh process with an empty NUMBA_CACHE_DIR, after the warm-up the run (20 s of
+    the paper's scenario: supervisor jumps, avoidance, the guard) compiles none of
+    anisocov's kernels: the copies compiled them all and the run loads them from the cache
+    (the recorder does see a compile: a function made in the run's process)."""
+    if warmup.usable_cores() < 2:
+        pytest.skip("one core: the warm-up does not run")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=SRC)
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, timeout=900
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[0, 0] [] True", out.stdout
+    assert len(list((tmp_path / "cache").rglob("*.nbi"))) >= 10
