@@ -8,15 +8,16 @@ calls of one step between them:
 
 - the first half (`first_half`): the safety state of the start (the recorder), the footprint
   samples of all agents and of one, the integrals (18) with the opening deposit, the closing
-  deposit, the global level Q and the error E (the engine), then the policy's reaction with
-  agent 1 placed face to face with agent 0 at R/2, so that the avoidance law (22), (32) runs;
+  deposit, the global level Q and the error E (the engine), then the policy's reaction at
+  the start and with agent 1 placed face to face with agent 0 at R/2, so that the avoidance
+  law (22), (32) runs;
 - the second half (`second_half`): perception of those two agents and the blind-closing test,
-  then the policy's reaction at the start, the reach, the guarded move (1) and the moved
-  agents of the integrator.
+  then the reach, the guarded move (1) at the nominal controls and the moved agents of the
+  integrator.
 
-On the paper's scenario the halves take about 10 s of one core each (of the ~20 s that one
-process takes alone: benchmarks/first_run.py): the first half reaches the reaction after the
-second has cached perception's kernels, so it compiles only the law's.
+On the paper's scenario the halves take about 11 and 8 s of one core (of the ~19 s that one
+process takes alone: benchmarks/first_run.py --halves): the first half reaches the reaction
+after the second has cached perception's kernels, so it compiles only the law's.
 
 Each copy writes what it compiled into numba's on-disk cache (`cache=True`) and exits; the
 run, which waits for both, then loads its kernels from there instead of compiling them. A
@@ -85,29 +86,31 @@ def _facing(sim: Simulation) -> FloatArray:
     return poses
 
 
-def _react(sim: Simulation, poses: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(u, omega) of the policy's nominal controls and reaction to what the agents perceive
-    at (N, 3) `poses`, with zero integrals (18), all agents active and moving at 1 m/s (so
-    that closing pairs are tested); the nominal controls where the reaction raises."""
+def _observation(sim: Simulation, poses: FloatArray) -> Observation:
+    """What the policy observes at (N, 3) `poses`: zero integrals (18), all agents active."""
     n = sim.n
-    speeds = np.ones(n)  # as the loop's u: (N,) float64
     ro = poses.view()
     ro.flags.writeable = False
-    obs = Observation(0.0, sim.step_index, ro, np.zeros((n, 3)), np.ones(n, dtype=bool),
-                      sim.memory, sim.applied.copy())  # fmt: skip
-    nominal = np.asarray(sim.policy.nominal(obs), dtype=float)
+    return Observation(0.0, sim.step_index, ro, np.zeros((n, 3)), np.ones(n, dtype=bool),
+                       sim.memory, sim.applied.copy())  # fmt: skip
+
+
+def _react(sim: Simulation, poses: FloatArray) -> None:
+    """The policy's nominal controls and its reaction to what the agents perceive at (N, 3)
+    `poses`, all moving at 1 m/s (so that closing pairs are tested); a reaction that raises
+    (a policy that needs a real state) is let be."""
+    speeds = np.ones(sim.n)  # as the loop's u: (N,) float64
+    obs = _observation(sim, poses)
+    nominal = sim.policy.nominal(obs)
     percept = Percept(poses, perceive(poses, speeds, sim.setup), speeds)
-    try:
-        u, w, _ = sim.policy.react(obs, nominal, percept)
-    except Exception:  # a policy that needs a real state: its nominal controls
-        return nominal[:, 0].copy(), nominal[:, 1].copy()
-    return np.asarray(u, dtype=float), np.asarray(w, dtype=float)
+    with contextlib.suppress(Exception):
+        sim.policy.react(obs, nominal, percept)
 
 
 def first_half(sim: Simulation) -> None:
     """The engine's and the recorder's compiled calls of a step, then the policy's reaction
-    with two agents face to face (see the module docstring); changes `sim` (call it on a
-    copy)."""
+    at the start and with two agents face to face (see the module docstring); changes `sim`
+    (call it on a copy)."""
     half = 0.5 * sim.dt
     sim.recorder.start(sim.poses)
     sim.engine.sample(sim.poses)
@@ -116,23 +119,25 @@ def first_half(sim: Simulation) -> None:
     sim.engine.sample(sim.poses, [0])
     sim.engine.deposit(half)
     _ = sim.q_total, sim.error, sim.n_covered
-    _react(sim, _facing(sim))  # perception is compiled by then (`second_half`): the law
+    start = sim.poses.copy()
+    for poses in (_facing(sim), start):  # perception is compiled by then (`second_half`)
+        _react(sim, poses)
 
 
 def second_half(sim: Simulation) -> None:
-    """Perception of two agents face to face, the reach, the guarded move (1) and the moved
-    agents of the integrator, and the blind-closing test (see the module docstring); changes
-    `sim` (call it on a copy)."""
+    """Perception of two agents face to face and the blind-closing test, then the reach,
+    the guarded move (1) at the nominal controls and the moved agents of the integrator (see
+    the module docstring); changes `sim` (call it on a copy)."""
     su, n = sim.setup, sim.n
     facing = _facing(sim)
-    speeds = np.ones(n)
-    perceive(facing, speeds, su)
+    perceive(facing, np.ones(n), su)
     if n >= 2:  # agent 1 halfway closer to agent 0
         closer = facing.copy()
         closer[1, :2] = 0.5 * (facing[0, :2] + facing[1, :2])
         blind_closing(facing, closer, su.footprint, None if su.team.uniform_sensor else su.team)
     start = sim.poses.copy()
-    u, w = _react(sim, start)
+    nominal = np.asarray(sim.policy.nominal(_observation(sim, start)), dtype=float)
+    u, w = nominal[:, 0].copy(), nominal[:, 1].copy()  # (N,) float64 each, as the loop's
     sim.integrator.reach(start, u, w, sim.dt)
     new, _ = sim.integrator.move(start, u, w, sim.dt, sim.recorder, np.zeros(n, dtype=bool))
     sim.integrator.moved(start, new)
