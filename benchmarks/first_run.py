@@ -12,6 +12,15 @@ a count of 0 or a warm run as slow as the cold one says so).
     python benchmarks/first_run.py                           # paper, 3 rounds
     python benchmarks/first_run.py --before /work/main/src   # paired with another checkout
     python benchmarks/first_run.py --cases paper,obstacles,compare --runs 3
+    python benchmarks/first_run.py --halves --cases paper,obstacles  # the warm-up's two halves
+
+`--halves` measures what the cold run's warm-up (`sim.warmup`, this checkout only) does on an
+idle 2-core machine: in a fresh process with an empty cache, the CPU time of each half in its
+own forked copy (the two at once, as `anisocov run` does), and in another fresh process with
+an empty cache the CPU time of both halves in one copy (what one process compiles alone). On
+an idle machine the compile takes the longer half's time; on a loaded one (other sessions'
+processes on the same cores, Linux's autogroup scheduling) the session's share of the CPU
+does not grow with its processes, so the wall times of the main table show little of it.
 
 `--before SRC` runs every case a second time with PYTHONPATH=SRC, alternating the two sides
 (and which goes first) round by round, so both see the same load. Cases: `paper` and
@@ -33,6 +42,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 #: The console script's body, for any checkout on PYTHONPATH.
 SCRIPT = "import sys; from anisocov import cli; sys.exit(getattr(cli, 'console', cli.main)())"
@@ -78,6 +88,68 @@ def once(args: list[str], src: str | None, cache: Path, tmp: Path) -> tuple[floa
     return wall, cpu
 
 
+HALVES = """
+import json, os, sys, time
+from anisocov import load_scenario
+from anisocov.sim import warmup
+from anisocov.sim.simulation import Simulation
+
+sim = Simulation(load_scenario(sys.argv[1], []), None)
+works = [[h] for h in warmup.HALVES] if sys.argv[2] == "apart" else [list(warmup.HALVES)]
+t, pids, cpu = time.perf_counter(), [], []
+for ws in works:
+    pid = os.fork()
+    if pid == 0:
+        try:
+            for w in ws:
+                w(sim)
+        finally:
+            os._exit(0)
+    pids.append(pid)
+for pid in pids:
+    ru = os.wait4(pid, 0)[2]
+    cpu.append(ru.ru_utime + ru.ru_stime)
+print(json.dumps({"cpu": cpu, "wall": time.perf_counter() - t}))
+"""
+
+
+def halves(scenario: str, how: str, src: str) -> dict[str, Any]:
+    """{"cpu": [s] of each forked copy, "wall": [s] until both ended} of the warm-up's halves
+    of `scenario`, `how` = "apart" (two copies at once) or "together" (one copy, in turn),
+    in a fresh process with an empty numba cache."""
+    import json
+
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(Path(tmp) / "cache"), PYTHONPATH=src)
+        out = subprocess.run([sys.executable, "-c", HALVES, scenario, how], env=env,
+                             check=True, capture_output=True, text=True)  # fmt: skip
+    result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    return result
+
+
+def halves_table(cases: list[str], runs: int, src: str) -> None:
+    """Print the --halves table (medians of `runs`)."""
+    print(
+        "| scenario | one process, both halves: CPU [s] | first half CPU [s] | second half "
+        "CPU [s] | the longer (idle 2 cores: the compile's wall) [s] | wall now [s] |"
+    )
+    print("|---|---|---|---|---|---|")
+    for case in cases:
+        name = CASES[case][1] if CASES[case][0] == "run" else "paper"
+        one, a, b, walls = [], [], [], []
+        for _ in range(runs):
+            together = halves(name, "together", src)
+            apart = halves(name, "apart", src)
+            one.append(float(together["cpu"][0]))
+            second, first = apart["cpu"]  # HALVES: (second_half, first_half)
+            a.append(float(first))
+            b.append(float(second))
+            walls.append(float(apart["wall"]))
+        longer = [max(x, y) for x, y in zip(a, b, strict=True)]
+        print(f"| {name} | {cell(one)} | {cell(a)} | {cell(b)} | {cell(longer)} | "
+              f"{cell(walls)} |", flush=True)  # fmt: skip
+
+
 def kernels_cached(cache: Path) -> int:
     """Index files (one per compiled function) numba wrote under `cache`."""
     return sum(1 for _ in cache.rglob("*.nbi"))
@@ -92,6 +164,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--runs", type=int, default=3, help="rounds (medians of these)")
     ap.add_argument("--cases", default="paper", help=f"comma-separated, of {', '.join(CASES)}")
     ap.add_argument("--before", metavar="SRC", help="another checkout's src, run alternately")
+    ap.add_argument("--halves", action="store_true", help="time the warm-up's halves instead")
     args = ap.parse_args(argv)
     cases = args.cases.split(",")
     for c in cases:
@@ -107,6 +180,11 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"load average {os.getloadavg()[0]:.2f} at the start; medians of {args.runs} rounds "
           f"(min-max), each side with an empty NUMBA_CACHE_DIR\n")  # fmt: skip
+    if args.halves:
+        print(f"- PYTHONPATH={here}; scenario with an empty NUMBA_CACHE_DIR per process\n")
+        halves_table(cases, args.runs, here)
+        print(f"\nload average {os.getloadavg()[0]:.2f} at the end")
+        return
     for side, src in sides.items():
         print(f"- {side}: PYTHONPATH={src}")
     print(
