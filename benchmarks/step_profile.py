@@ -11,6 +11,11 @@ many times per step read a little high.
 
     python benchmarks/step_profile.py --case b
     NUMBA_NUM_THREADS=1 python benchmarks/step_profile.py --case c
+    python benchmarks/step_profile.py --scenario obstacles --compare paper --seed 0
+
+--scenario runs the case's overrides on another built-in scenario; --compare POLICY runs it as
+`anisocov compare` runs that policy (its common limits, simulated transit, the stop at 99 %:
+`study.compare.plan_compare`), so the profile is that of one run of the compare (issue 26).
 """
 
 from __future__ import annotations
@@ -44,6 +49,11 @@ def _wrap(
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="b", choices=sorted(CASES))
+    ap.add_argument("--scenario", default="paper", help="a built-in scenario (default paper)")
+    ap.add_argument(
+        "--compare", metavar="POLICY", help="run as `anisocov compare` runs this policy"
+    )
+    ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     from anisocov import load_scenario
     from anisocov.kernels import coverage, engine, neighbours, occlusion
@@ -53,9 +63,14 @@ def main() -> None:
     from anisocov.policies import paper as paper_module
     from anisocov.sim import simulation as simulation_module
 
-    overrides = CASES[args.case][1]
+    overrides = list(CASES[args.case][1])
+    if args.compare:
+        from anisocov.study.compare import plan_compare
+
+        spec = plan_compare(args.scenario, args.compare, 1, overrides)[0]
+        overrides = [*spec["set"], f"policy.name={args.compare}"]
     warm = "simulation.duration=0.1" if args.case == "e" else "simulation.duration=0.5"
-    simulation_module.Simulation(load_scenario("paper", [*overrides, warm]), 0).run()
+    simulation_module.Simulation(load_scenario(args.scenario, [*overrides, warm]), 0).run()
 
     kern_acc: dict[str, float] = collections.defaultdict(float)
     kern_cnt: collections.Counter[str] = collections.Counter()
@@ -74,7 +89,7 @@ def main() -> None:
                 _wrap(mod, name, f"{short}.{name}", kern_acc, kern_cnt)
     py_acc: dict[str, float] = collections.defaultdict(float)
     py_cnt: collections.Counter[str] = collections.Counter()
-    sim = simulation_module.Simulation(load_scenario("paper", overrides), 0)
+    sim = simulation_module.Simulation(load_scenario(args.scenario, overrides), args.seed)
     pieces: list[tuple[Any, str, str]] = [
         (sim, "_supervise", "supervisor"),
         (sim.engine, "integrals_then_deposit", "engine: integrals (18) and opening deposit"),
@@ -100,7 +115,9 @@ def main() -> None:
     steps = sim.step_index
     threads = os.environ.get("NUMBA_NUM_THREADS", "all")
     print(
-        f"case ({args.case}) {CASES[args.case][0]}: {steps} steps, {1e3 * wall / steps:.3f} ms "
+        f"case ({args.case}) {CASES[args.case][0]} on {args.scenario}"
+        f"{f' as compare runs {args.compare}' if args.compare else ''}, seed {args.seed}: "
+        f"{steps} steps, {1e3 * wall / steps:.3f} ms "
         f"per step; {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, NUMBA_NUM_THREADS={threads}"
     )

@@ -7,18 +7,29 @@ teams, with and without the proximity ring, bit for bit and field by field; and 
 cases (obstacles, a mixed team), which keep the loop, still agree with it. The same for
 `perception.blind_closing` of a one-sensor team (the former one kept below), and for
 `perception_kernel.grid_pairs` against `neighbours.close_pairs`.
+
+The compiled perception of every other world (issue 26: circles, polygons, a mixed team, the
+ring; `perception_kernel.world_frames`, `world_perceived`) meets `perception.
+perceive_reference` (the rows path it replaced) on random worlds, bit for bit, and its nearest
+surface points are checked against geometry computed apart: a circle's lies on the circle on
+the ray from its centre, a polygon's is as far from the agent as shapely's distance to the
+polygon's boundary, and no point of the boundary (sampled densely) is nearer.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections import defaultdict
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from shapely.geometry import Point, Polygon
 
 from anisocov import load_scenario
-from anisocov.kernels.perception import grid_pairs
+from anisocov.kernels.perception import grid_pairs, world_frames
 from anisocov.model.control import Neighbours
+from anisocov.model.edges import ShapeArrays, ring_edges
 from anisocov.model.geometry import FloatArray
 from anisocov.model.neighbours import DENSE_MAX, close_pairs
 from anisocov.model.sensing import Footprint, detects, detects_each
@@ -210,3 +221,115 @@ def test_grid_pairs_is_close_pairs():
     assert 0 < fallbacks < 1000  # most runs take the grid
     poses[0, 0] = np.inf  # a non-finite position: close_pairs would ask the tree
     assert not grid_pairs(poses, 1.0)[1]
+
+
+def _random_world(su: Setup, rng: np.random.Generator, side: float) -> tuple[Setup, list]:
+    """`su` with 0-6 random circles and 0-4 random polygons (regular 3- to 6-gons, and an L)
+    scattered over a side x side square: the geometry only (`obstacles`, `shape_arrays`)."""
+    kc = int(rng.integers(0, 7))
+    circles = np.column_stack(
+        [rng.uniform(0, side, kc), rng.uniform(0, side, kc), rng.uniform(0.2, 2.0, kc)]
+    )
+    rings = []
+    for _ in range(int(rng.integers(0, 5))):
+        c, r = rng.uniform(0, side, 2), rng.uniform(0.3, 2.5)
+        if rng.random() < 0.25:  # a concave L
+            ring = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], dtype=float)
+            rings.append(c + r * (ring - 1.0))
+        else:
+            m = int(rng.integers(3, 7))
+            ang = rng.uniform(0, 2 * np.pi) + 2 * np.pi * np.arange(m) / m
+            rings.append(c + r * np.column_stack([np.cos(ang), np.sin(ang)]))
+    edges = [ring_edges(r) for r in rings]
+    start = np.cumsum([0] + [len(e) for e in edges]).astype(np.int64)
+    arrays = ShapeArrays(
+        np.zeros((0, 4)), np.concatenate(edges) if edges else np.zeros((0, 4)), start
+    )
+    world = dataclasses.replace(su, obstacles=circles, shapes=SimpleNamespace(arrays=arrays))
+    return world, rings
+
+
+WORLDS = [
+    ("obstacles", []),
+    ("paper", ["agents.count=12", "safety.ring_radius=2.5", "agents.start_separation=1"]),
+    ("mixed", []),
+    ("mixed", ["safety.ring_radius=3.0"]),
+    ("warehouse", []),
+]
+
+
+@pytest.mark.parametrize(("name", "overrides"), WORLDS)
+def test_perceive_world_is_the_reference(name, overrides):
+    base = build_setup(load_scenario(name, overrides), 0)
+    rng = np.random.default_rng(26 + 5 * len(name) + len(overrides))
+    n = base.team.radius.shape[0]
+    w = base.grid.nx * base.grid.cell
+    kinds = defaultdict(int)
+    for trial in range(80):
+        side = w * (0.3 + 0.7 * rng.random())
+        su, rings = _random_world(base, rng, side) if trial % 4 else (base, [])
+        seen = np.column_stack(
+            [rng.uniform(0, side, n), rng.uniform(0, side, n), rng.uniform(-7, 7, n)]
+        )
+        if trial % 5 == 0 and su.obstacles.size:  # an agent at a circle's centre (d = 0)
+            seen[0, :2] = su.obstacles[0, :2]
+        if trial % 3 == 0 and rings:  # an agent on a vertex, another on an edge's midpoint
+            seen[1 % n, :2] = rings[0][0]
+            seen[2 % n, :2] = 0.5 * (rings[0][0] + rings[0][1])
+        if trial % 7 == 0:  # coincident agents, exact axis offsets
+            seen[1 % n] = seen[0]
+            seen[2 % n, :2] = seen[0, :2] + [0.0, 1.0]
+            seen[0, 2] = 0.0
+        speeds = rng.normal(0, 1, n)
+        want = perception.perceive_reference(seen, speeds, su)
+        _same(perception.perceive(seen, speeds, su), want)
+        if not su.shape_arrays.n_polygons and not overrides and name != "mixed":
+            _same(perception.perceive(seen, speeds, su), _perceive_reference(seen, speeds, su))
+        for nb in want.values():
+            kinds["agent"] += int(np.sum(nb.safety == su.avoidance.safety_radius))
+            kinds["circle"] += int(np.sum(nb.radius > 0))
+            kinds["polygon"] += int(np.sum((nb.radius == 0) & (nb.safety == su.loop.clearance)))
+            kinds["ring"] += 0 if nb.omni is None else int(nb.omni.sum())
+    assert kinds["agent"] > 20 and kinds["circle"] > 20 and kinds["polygon"] > 20, kinds
+    if any("ring" in o for o in overrides):
+        assert kinds["ring"] > 0, kinds
+
+
+def test_world_frames_nearest_points_are_the_geometry():
+    # the nearest surface points, against geometry computed apart from the kernel
+    rng = np.random.default_rng(2026)
+    base = build_setup(load_scenario("obstacles"), 0)
+    checked = [0, 0]
+    for _ in range(40):
+        su, rings = _random_world(base, rng, 15.0)
+        seen = np.column_stack(
+            [rng.uniform(0, 15, 5), rng.uniform(0, 15, 5), rng.uniform(-4, 4, 5)]
+        )
+        arr = su.shape_arrays
+        circles = su.obstacles
+        _, _, _, _, near = world_frames(
+            seen, np.zeros((0, 2), dtype=np.intp), circles, arr.poly_edges, arr.poly_start
+        )
+        kc, kp = circles.shape[0], len(rings)
+        for i in range(5):
+            for k in range(kc):
+                pt = near[i * kc + k]
+                c, rho = circles[k, :2], circles[k, 2]
+                assert np.hypot(*(pt - c)) == pytest.approx(rho, abs=1e-12)
+                u, v = pt - c, seen[i, :2] - c  # on the ray from the centre to the agent
+                assert u[0] * v[1] - u[1] * v[0] == pytest.approx(0.0, abs=1e-9)
+                assert u @ v > 0
+                checked[0] += 1
+            for k, ring in enumerate(rings):
+                pt = near[5 * kc + i * kp + k]
+                bound = Polygon(ring).exterior
+                q = seen[i, :2]
+                assert bound.distance(Point(pt)) < 1e-9  # on the boundary
+                assert np.hypot(*(pt - q)) == pytest.approx(bound.distance(Point(q)), abs=1e-9)
+                t = np.linspace(0, 1, 400)[:, None]
+                dense = np.concatenate(
+                    [a + t * (b - a) for a, b in zip(ring, np.roll(ring, -1, 0), strict=True)]
+                )
+                assert np.hypot(*(pt - q)) <= np.hypot(*(dense - q).T).min() + 1e-12
+                checked[1] += 1
+    assert min(checked) > 50

@@ -73,8 +73,28 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     plus, with the optional proximity ring, agents closer than `ring_radius` (flagged omni).
 
     seen: (N, 3) poses as the agents perceive them (true or noisy); speeds: (N,) the u_j each
-    agent applied last (what a neighbour can observe).
+    agent applied last (what a neighbour can observe). The same `Neighbours`, field by field
+    and bit for bit, as `perceive_reference`, compiled: agents alone with one sensor by
+    `_perceive_agents`, every other world (obstacles, polygons, a mixed team) by
+    `_perceive_world`; their arrays are read-only slices of one array per field.
     """
+    fp = su.footprint
+    ring = su.loop.ring_radius
+    reach = fp.radius if su.team.uniform_sensor else float(su.team.radius.max())
+    pairs = _pairs(seen, max(reach, ring))
+    polys = su.shape_arrays.n_polygons
+    if not pairs.size and not su.obstacles.size and not polys:
+        return {}
+    if su.team.uniform_sensor and not su.obstacles.size and not polys:
+        return _perceive_agents(seen, speeds, su, pairs)
+    return _perceive_world(seen, speeds, su, pairs)
+
+
+def perceive_reference(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neighbours]:
+    """`perceive` in NumPy and Python, the reference its compiled paths are tested against
+    (tests/test_perceive_fast.py): the pairs' tests by `sensing.detects` (`detects_each` for a
+    mixed team), each circle perceived by its surface point nearest to the agent, each polygon
+    by `_perceive_polygons`; per observer its agents, then its circles, then its polygons."""
     fp = su.footprint
     lp = su.loop
     ring = lp.ring_radius
@@ -84,8 +104,6 @@ def perceive(seen: FloatArray, speeds: FloatArray, su: Setup) -> dict[int, Neigh
     polys = su.shape_arrays.n_polygons
     if not pairs.size and not su.obstacles.size and not polys:
         return {}
-    if su.team.uniform_sensor and not su.obstacles.size and not polys:
-        return _perceive_agents(seen, speeds, su, pairs)
     rows: defaultdict[int, list[tuple[FloatArray, float, float, float, float, bool, float]]]
     rows = defaultdict(list)  # only agents that perceive something get an entry
     if pairs.size:
@@ -170,6 +188,48 @@ def _perceive_agents(
     return out
 
 
+def _perceive_world(
+    seen: FloatArray, speeds: FloatArray, su: Setup, pairs: np.ndarray
+) -> dict[int, Neighbours]:
+    """`perceive` of any world (circles, polygons, a mixed team, the ring): the same tests and
+    the same `Neighbours` as `perceive_reference`, with the nearest surface points, the body
+    frames (`perception_kernel.world_frames`) and the grouping (`world_perceived`) compiled
+    and the bearings by one np.arctan2, as `sensing.detects` takes them."""
+    fp = su.footprint
+    lp = su.loop
+    team = su.team
+    n = seen.shape[0]
+    kern = _agent_kernels()
+    arrays = su.shape_arrays
+    circles = np.ascontiguousarray(su.obstacles, dtype=float).reshape(-1, 3)
+    ys, xs, d2, d, near = kern.world_frames(
+        seen, pairs, circles, arrays.poly_edges, arrays.poly_start
+    )
+    if team.uniform_sensor:
+        radius, half_angle = np.full(n, fp.radius), np.full(n, fp.half_angle)
+    else:
+        radius, half_angle = team.radius, team.half_angle
+    *fields, agents, starts, ringed = kern.world_perceived(
+        seen, np.asarray(speeds, dtype=float), pairs, np.arctan2(ys, xs), d2, d, near, circles,
+        arrays.n_polygons, radius, half_angle, lp.ring_radius, su.avoidance.safety_radius,
+        lp.clearance, lp.clearance + lp.avoid_band,
+    )  # fmt: skip
+    if not agents.size:
+        return {}
+    for f in fields:
+        f.flags.writeable = False
+    pos, head, spd, rad, safe, det, ring = fields
+    out: dict[int, Neighbours] = {}
+    bounds = starts.tolist()
+    for g, (i, with_ring) in enumerate(zip(agents.tolist(), ringed.tolist(), strict=True)):
+        s, e = bounds[g], bounds[g + 1]
+        out[i] = Neighbours(
+            pos[s:e], head[s:e], spd[s:e], rad[s:e], safe[s:e], ring[s:e] if with_ring else None,
+            det[s:e],
+        )  # fmt: skip
+    return out
+
+
 @cache
 def _agent_kernels() -> ModuleType:
     """`perception_kernel` (numba), imported on first use."""
@@ -226,4 +286,4 @@ def blind_closing(
     return bool(np.any(~seen))
 
 
-__all__ = ["blind_closing", "perceive", "seen_poses"]
+__all__ = ["blind_closing", "perceive", "perceive_reference", "seen_poses"]
