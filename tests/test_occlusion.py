@@ -558,3 +558,62 @@ def test_a_cell_centred_on_an_obstacle_face_is_seen_from_the_front_only():
         smp = [eng.samples[i] if hasattr(eng, "samples") else eng.sample_of(i) for i in (0, 1)]
         assert flat in set(smp[0].flat.tolist())  # the front camera deposits on the face cell
         assert flat not in set(smp[1].flat.tolist())  # the camera behind the rack does not
+
+
+def _bits(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a).view(np.int64)
+
+
+@pytest.mark.parametrize("w", [0.0, 0.2])
+def test_row_vectorised_occluded_sampling_is_bit_identical_to_cell_by_cell(w):
+    """`_sample_one_occluded_rows` (issue 26: the sector terms in one branch-free pass per row,
+    then the visibility of the members) == `_sample_one_occluded_cells` (each cell's exact
+    test, then its visibility) on random sectors, grids, domains and occluders (circles,
+    polygon edges and silhouettes), headings on the axes included: the same cells, the same
+    bits; and `sample_one_occluded` takes the cell path beyond ALPHA_ROWS_MAX."""
+    if NumbaEngine not in engines():  # pragma: no cover
+        pytest.skip("numba not installed")
+    from anisocov.kernels import coverage as cov_kernels
+    from anisocov.kernels import occlusion as kernels
+
+    rng = np.random.default_rng(26)
+    nx, ny, cap = 160, 120, 8000
+    dom = rng.random(nx * ny) > 0.05
+    cells = hidden = 0
+    for trial in range(300):
+        cell = (0.1, 0.05, 0.25, 1.0)[trial % 4]
+        side = np.array([nx, ny]) * cell
+        circles = np.column_stack([rng.uniform(0, 1, (4, 2)) * side, rng.uniform(0.1, 2.0, 4)])[
+            : int(rng.integers(0, 5))
+        ]
+        rings = [SQUARE + rng.uniform(0, 1, 2) * side - 1.0, L_RING + rng.uniform(-2, 8, 2)]
+        oc = Occluders.build(circles, rings[: int(rng.integers(0, 3))])
+        radius, alpha = rng.uniform(0.3, 6.0), rng.uniform(0.05, cov_kernels.ALPHA_ROWS_MAX)
+        heading = rng.uniform(-7, 7) if trial % 5 else (0.0, np.pi / 2, np.pi, -alpha)[trial % 4]
+        pose = np.array([rng.uniform(-1, side[0] + 1), rng.uniform(-1, side[1] + 1), heading])
+        out = []
+        for fn in (kernels._sample_one_occluded_rows, kernels._sample_one_occluded_cells):
+            idx, s, g = np.zeros(cap, np.int32), np.zeros(cap), np.zeros((3, cap))
+            k = fn(pose, radius, alpha, -0.3, 0.2, cell, nx, ny, dom, oc.circles, oc.segs,
+                   oc.verts, oc.nbrs, w, idx, s, g)  # fmt: skip
+            assert k >= 0
+            out.append((k, idx[:k].copy(), _bits(s[:k]).copy(), _bits(g[:, :k]).copy()))
+        (ka, ia, sa, ga), (kb, ib, sb, gb) = out
+        assert ka == kb
+        assert np.array_equal(ia, ib) and np.array_equal(sa, sb) and np.array_equal(ga, gb)
+        idx, s, g = np.zeros(cap, np.int32), np.zeros(cap), np.zeros((3, cap))
+        plain = cov_kernels._sample_one_cells(pose, radius, alpha, -0.3, 0.2, cell, nx, ny,
+                                              dom, idx, s, g)  # fmt: skip
+        cells += ka
+        hidden += plain - ka  # the cells occlusion took away
+    assert cells > 10_000 and hidden > 1_000  # the sectors met the grid and the occluders
+    pose = np.array([7.0, 7.0, 0.4])  # a wide sector: the cell path
+    oc = Occluders.build(np.array([[9.0, 7.5, 0.5]]), [])
+    res = []
+    for fn in (kernels.sample_one_occluded, kernels._sample_one_occluded_cells):
+        idx, s, g = np.zeros(cap, np.int32), np.zeros(cap), np.zeros((3, cap))
+        k = fn(pose, 4.0, 1.2, 0.0, 0.0, 0.1, nx, ny, dom, oc.circles, oc.segs, oc.verts,
+               oc.nbrs, w, idx, s, g)  # fmt: skip
+        res.append((k, _bits(s[:k]).copy(), _bits(g[:, :k]).copy()))
+    assert res[0][0] == res[1][0] > 0
+    assert np.array_equal(res[0][1], res[1][1]) and np.array_equal(res[0][2], res[1][2])

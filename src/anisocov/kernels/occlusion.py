@@ -15,8 +15,8 @@ import math
 import numba as nb
 import numpy as np
 
-from .coverage import row_columns, sector_frame, sector_terms
-from .fastmath import fast_atan, serial_and_parallel
+from .coverage import ALPHA_ROWS_MAX, VECTOR_PAD, row_columns, sector_frame, sector_terms
+from .fastmath import atan_core, fast_atan, prefetch_read, serial_and_parallel
 from .sensing_disc import disc_terms, disc_window
 
 
@@ -185,7 +185,7 @@ def _smoothstep(x: float) -> tuple[float, float]:
     return xc * xc * (3.0 - 2.0 * xc), 6.0 * xc * (1.0 - xc)
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _cell_visibility(
     px: float,
     py: float,
@@ -288,7 +288,164 @@ def sample_one_occluded(
     occluder (hard visibility), S itself (the deposit) and the law's gradient of S vis_w,
     vis_w dS/dq + S dvis_w/dq; the compiled twin of `coverage.sample_footprint(...,
     occlusion)`. circles (K, 3), segs (E, 4), verts (V, 2), nbrs (V, 4): `occlusion.
-    Occluders`; softness: w [m] of the law's kernel (0: the hard gradient)."""
+    Occluders`; softness: w [m] of the law's kernel (0: the hard gradient).
+
+    alpha <= ALPHA_ROWS_MAX (the paper's 30 deg): `_sample_one_occluded_rows`, else
+    `_sample_one_occluded_cells`; the two give the same cells and the same numbers, bit for
+    bit (tests/test_occlusion.py), as `coverage.sample_one`'s two paths."""
+    if alpha <= ALPHA_ROWS_MAX and cell * cell > 1e-200:
+        return _sample_one_occluded_rows(
+            pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, circles, segs, verts, nbrs,
+            softness, out_idx, out_s, out_g,
+        )  # fmt: skip
+    return _sample_one_occluded_cells(
+        pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, circles, segs, verts, nbrs,
+        softness, out_idx, out_s, out_g,
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _sample_one_occluded_rows(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    circles: np.ndarray,
+    segs: np.ndarray,
+    verts: np.ndarray,
+    nbrs: np.ndarray,
+    softness: float,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+) -> int:
+    """`_sample_one_occluded_cells` in two passes per grid row (issue 26), as
+    `coverage._sample_one_rows` does without occlusion: a branch-free pass, which the compiler
+    vectorises, computes S, its gradient and the membership test (D n SF_i, the apex disc) for
+    every candidate cell of the row; then each member's visibility (`_cell_visibility`, the
+    part with early exits) and, where seen, its outputs. Every kept cell gets the same
+    operations in the same order as in `_sample_one_occluded_cells` (no fused multiply-add),
+    so the same bits; needs alpha <= ALPHA_ROWS_MAX (only the unreduced form of `fast_atan`
+    is formed) and cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `sector_terms`' d^2
+    branch is moot)."""
+    px, py, th = pose[0], pose[1], pose[2]
+    csel, ssel, vsel = _select_occluders(
+        px, py, _sector_box(px, py, th, radius, alpha), radius, softness, circles, segs,
+        verts, nbrs,
+    )  # fmt: skip
+    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
+        py, th, radius, alpha, y0, cell, ny
+    )
+    width = min(nx, math.ceil(2.0 * radius / cell) + 8)
+    lanes = width + VECTOR_PAD  # room for a row padded to whole vectors
+    r_sv = np.empty(lanes)
+    r_gx = np.empty(lanes)
+    r_gy = np.empty(lanes)
+    r_an = np.empty(lanes)
+    r_in = np.empty(lanes, dtype=np.bool_)
+    k = 0
+    for row in range(row_lo, row_hi + 1):
+        yc = y0 + (row + 0.5) * cell
+        dy = yc - py
+        c_lo, c_hi = row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
+        if c_lo > c_hi:
+            continue
+        base = row * nx
+        if row + 2 <= row_hi:  # the domain flags of two rows on, before they are read
+            prefetch_read(in_domain, base + 2 * nx + c_lo)
+            prefetch_read(in_domain, base + 2 * nx + c_hi)
+        m = c_hi - c_lo + 1
+        if m > width:  # cannot happen for a sector on the grid; the exact path if it did
+            return _sample_one_occluded_cells(
+                pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, circles, segs, verts,
+                nbrs, softness, out_idx, out_s, out_g,
+            )  # fmt: skip
+        # whole vectors: the lanes past m (cells of the row beyond c_hi, in the grid, never
+        # kept) take the place of a scalar remainder loop
+        mv = min(-(-m // VECTOR_PAD) * VECTOR_PAD, nx - c_lo)
+        first = lanes
+        last = -1
+        for t in range(mv):  # branch-free: vectorised
+            col = c_lo + t
+            dx = x0 + (col + 0.5) * cell - px
+            d2 = dx * dx + dy * dy
+            bx = c * dx + s_ * dy
+            x = (c * dy - s_ * dx) / bx
+            phi = atan_core(x)
+            i1 = 1.0 / (r2 - d2)
+            i2 = 1.0 / (alpha - phi)
+            i3 = 1.0 / (alpha + phi)
+            sv = 1.0 / (i1 + i2 + i3)
+            f1 = sv * i1
+            f2 = sv * i2
+            f3 = sv * i3
+            g1 = f1 * f1
+            ang = f3 * f3 - f2 * f2
+            tt = ang / d2
+            r_sv[t] = sv
+            r_gx[t] = 2.0 * g1 * dx + tt * dy
+            r_gy[t] = 2.0 * g1 * dy - tt * dx
+            r_an[t] = ang
+            member = (
+                (t < m)
+                & in_domain[base + col]
+                & (d2 < r2)
+                & (d2 >= apex2)
+                & (bx > 0.0)
+                & (abs(x) <= 0.66)
+                & (abs(phi) < alpha)
+            )
+            r_in[t] = member
+            first = min(first, t if member else lanes)
+            last = max(last, t if member else -1)
+        for t in range(first, last + 1):
+            if not r_in[t]:
+                continue
+            xc = x0 + (c_lo + t + 0.5) * cell
+            seen, vis, vgx, vgy = _cell_visibility(
+                px, py, xc, yc, xc - px, dy, csel, ssel, vsel, softness
+            )
+            if not seen:
+                continue
+            if k >= out_idx.shape[0]:
+                return -1
+            sv = r_sv[t]
+            out_idx[k] = base + c_lo + t
+            out_s[k] = sv  # the hard truth: a seen cell receives its S
+            out_g[0, k] = r_gx[t] * vis + sv * vgx
+            out_g[1, k] = r_gy[t] * vis + sv * vgy
+            out_g[2, k] = -r_an[t] * vis
+            k += 1
+    return k
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _sample_one_occluded_cells(
+    pose: np.ndarray,
+    radius: float,
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    ny: int,
+    in_domain: np.ndarray,
+    circles: np.ndarray,
+    segs: np.ndarray,
+    verts: np.ndarray,
+    nbrs: np.ndarray,
+    softness: float,
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+) -> int:
+    """`sample_one_occluded` cell by cell (any alpha < pi/2): the exact membership test of
+    the NumPy path on each candidate cell of each row, then its visibility."""
     px, py, th = pose[0], pose[1], pose[2]
     csel, ssel, vsel = _select_occluders(
         px, py, _sector_box(px, py, th, radius, alpha), radius, softness, circles, segs,
