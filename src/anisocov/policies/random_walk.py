@@ -76,11 +76,11 @@ def bounce_heading(
     ):
         if gap < band:
             near.append((gap, np.array(inward)))
-    for cx, cy, rad in obstacles:
-        off = np.array([x - cx, y - cy])
-        dist = math.hypot(off[0], off[1])
+    for cx, cy, rad in obstacles.tolist():  # plain floats: the arrays only for near ones
+        ox, oy = x - cx, y - cy
+        dist = math.hypot(ox, oy)
         if dist - (rad + clearance) < band and dist > 1e-12:
-            near.append((dist - (rad + clearance), off / dist))
+            near.append((dist - (rad + clearance), np.array([ox, oy]) / dist))
     hits = [b for b in near if float(d @ b[1]) < 0]
     if not hits:
         return heading, False

@@ -205,7 +205,7 @@ def _perceive_world(
     ys, xs, d2, d, near = kern.world_frames(
         seen, pairs, circles, arrays.poly_edges, arrays.poly_start
     )
-    if team.uniform_sensor:
+    if team.uniform_sensor:  # each agent's R_i, alpha_i: the footprint's, or its own
         radius, half_angle = np.full(n, fp.radius), np.full(n, fp.half_angle)
     else:
         radius, half_angle = team.radius, team.half_angle
