@@ -13,7 +13,9 @@ OUT/<side>-<repeat>` with PYTHONPATH=<tree>; `--full-duration` is not given (the
 item 4 has no such option: its runs go to the duration). The projection is the median wall
 time times --project / --seeds: the runs of a compare are independent and the seeds alike, so
 its wall time grows with the number of runs (the start-up of the workers, a few seconds, is
-counted --project / --seeds times: the projection errs high). Prints the tables, the machine,
+counted --project / --seeds times: the projection errs high), and the CPU time of the command
+and its workers (user + system, `RUSAGE_CHILDREN`) divided by the workers, which a loaded
+machine inflates far less than the wall time. Prints the tables, the machine,
 the command and the load (`os.getloadavg`) before and after: the machine is shared, so only
 the paired figures compare.
 """
@@ -24,6 +26,7 @@ import argparse
 import math
 import os
 import platform
+import resource
 import shutil
 import statistics
 import subprocess
@@ -32,13 +35,18 @@ import time
 from pathlib import Path
 
 
-def _run(tree: Path, out: Path, scenario: str, seeds: int, extra: list[str]) -> float:
+def _run(tree: Path, out: Path, scenario: str, seeds: int, extra: list[str]) -> tuple[float, float]:
+    """(wall [s], CPU [s]) of one compare: the CPU time (user + system) of the command and of
+    every process it waited for (its workers), from `resource.getrusage(RUSAGE_CHILDREN)`."""
     env = {**os.environ, "PYTHONPATH": str(tree.resolve()), "MPLBACKEND": "Agg"}
     cmd = [sys.executable, "-m", "anisocov.cli", "compare", scenario, "--seeds", str(seeds),
            "--no-figures", "--quiet", "--out", str(out), *extra]  # fmt: skip
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(cmd, env=env, check=False)
-    return time.perf_counter() - start
+    wall = time.perf_counter() - start
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
 def _load() -> str:
@@ -70,6 +78,7 @@ def main() -> int:
     nan = math.nan
     load_before = _load()
     walls: dict[str, list[float]] = {"before": [], "after": []}
+    cpus: dict[str, list[float]] = {"before": [], "after": []}
     cpu: dict[str, list[float]] = {"before": [], "after": []}
     sims: dict[str, float] = {}
     tables = {}
@@ -78,7 +87,9 @@ def main() -> int:
         for side, tree in (("before", args.before), ("after", args.after)):
             out = args.out / f"{side}-{r}"
             shutil.rmtree(out, ignore_errors=True)
-            walls[side].append(_run(tree, out, args.scenario, args.seeds, extra))
+            wall, cpu_s = _run(tree, out, args.scenario, args.seeds, extra)
+            walls[side].append(wall)
+            cpus[side].append(cpu_s)
             tables[side] = pd.read_parquet(out / "compare.parquet").set_index("policy")
             runs = pd.read_parquet(out / "compare_runs.parquet")
             run_rows[side] = runs
@@ -90,17 +101,25 @@ def main() -> int:
           f"{' '.join(extra)}; {args.repeats} before/after pair(s), alternated")  # fmt: skip
     scale = args.project / args.seeds
     target = f"{args.target:.0f}" if args.target is not None else "-"
-    print(f"\n| side | wall [s], median | each [s] | runs' wall_time_s sum [s], median | "
-          f"simulated [s], all runs | projected to {args.project} seeds [s] | "
-          "target [s] |")  # fmt: skip
-    print("|---|---:|---|---:|---:|---:|---:|")
+    workers = args.workers or os.cpu_count() or 1
+    print(f"\n| side | wall [s], median (each) | CPU [s], median (each) | runs' wall_time_s "
+          f"sum [s] | simulated [s] | projected to {args.project} seeds: wall, CPU / "
+          f"{workers} workers [s] | target [s] |")  # fmt: skip
+    print("|---|---:|---:|---:|---:|---:|---:|")
     for side in ("before", "after"):
-        med = statistics.median(walls[side])
+        med, cmed = statistics.median(walls[side]), statistics.median(cpus[side])
         each = ", ".join(f"{w:.1f}" for w in walls[side])
-        print(f"| {side} | {med:.1f} | {each} | {statistics.median(cpu[side]):.1f} | "
-              f"{sims[side]:.0f} | {med * scale:.0f} | {target} |")  # fmt: skip
-    ratio = statistics.median(walls["before"]) / statistics.median(walls["after"])
-    print(f"\nbefore / after: {ratio:.2f}x")
+        ceach = ", ".join(f"{c:.1f}" for c in cpus[side])
+        print(f"| {side} | {med:.1f} ({each}) | {cmed:.1f} ({ceach}) | "
+              f"{statistics.median(cpu[side]):.1f} | {sims[side]:.0f} | {med * scale:.0f}, "
+              f"{cmed * scale / workers:.0f} | {target} |")  # fmt: skip
+    for name, d in (("wall", walls), ("CPU", cpus)):
+        ratio = statistics.median(d["before"]) / statistics.median(d["after"])
+        print(f"before / after, {name}: {ratio:.2f}x")
+    print(
+        "(CPU / workers is the wall time of an idle machine whose workers are never idle; "
+        "on a shared machine the wall time is not the code's)"
+    )
     before, after = tables["before"], tables["after"]
     print("\n| policy | T(90 %) median before / after [s] | T(99 %) median before / after [s] |")
     print("|---|---:|---:|")
