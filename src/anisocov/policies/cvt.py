@@ -428,9 +428,11 @@ class CvtPolicy(Policy):
             self.cell_graph, indices=src, min_only=True, return_predecessors=True
         )
         labels = voronoi_labels(self.points, gen)
-        owner = {node: j for j, node in reversed(list(enumerate(src)))}
+        owner = np.zeros(self.points.shape[0], dtype=np.intp)  # source cell -> generator
+        for j in range(len(src) - 1, -1, -1):  # the first generator of a shared cell wins
+            owner[src[j]] = j
         hit = origin >= 0
-        labels[hit] = np.array([owner[int(o)] for o in origin[hit]], dtype=np.intp)
+        labels[hit] = owner[origin[hit]]
         return labels
 
     def _view(self, pose: FloatArray, target: FloatArray) -> tuple[FloatArray, float] | None:
