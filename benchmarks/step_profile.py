@@ -11,7 +11,7 @@ many times per step read a little high.
 
     python benchmarks/step_profile.py --case b
     NUMBA_NUM_THREADS=1 python benchmarks/step_profile.py --case c
-    python benchmarks/step_profile.py --scenario obstacles --compare paper --seed 0
+    python benchmarks/step_profile.py --case a --scenario obstacles --compare paper --clock cpu
 
 --scenario runs the case's overrides on another built-in scenario; --compare POLICY runs it as
 `anisocov compare` runs that policy (its common limits, simulated transit, the stop at 99 %:
@@ -29,18 +29,25 @@ from typing import Any
 
 from performance import CASES
 
+CLOCK = {"wall": time.perf_counter, "cpu": time.process_time}
+
 
 def _wrap(
-    obj: Any, name: str, label: str, acc: dict[str, float], cnt: collections.Counter[str]
+    obj: Any,
+    name: str,
+    label: str,
+    acc: dict[str, float],
+    cnt: collections.Counter[str],
+    clock: Any = time.perf_counter,
 ) -> None:
     fn = getattr(obj, name)
 
     def timed(*args: Any, **kwargs: Any) -> Any:
-        t = time.perf_counter()
+        t = clock()
         try:
             return fn(*args, **kwargs)
         finally:
-            acc[label] += time.perf_counter() - t
+            acc[label] += clock() - t
             cnt[label] += 1
 
     setattr(obj, name, timed)
@@ -54,6 +61,13 @@ def main() -> None:
         "--compare", metavar="POLICY", help="run as `anisocov compare` runs this policy"
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--clock",
+        choices=sorted(CLOCK),
+        default="wall",
+        help="wall: time.perf_counter; cpu: time.process_time (the process's CPU time, which "
+        "a shared, loaded machine inflates far less)",
+    )
     args = ap.parse_args()
     from anisocov import load_scenario
     from anisocov.kernels import coverage, engine, neighbours, occlusion
@@ -63,6 +77,7 @@ def main() -> None:
     from anisocov.policies import paper as paper_module
     from anisocov.sim import simulation as simulation_module
 
+    clock = CLOCK[args.clock]
     overrides = list(CASES[args.case][1])
     if args.compare:
         from anisocov.study.compare import plan_compare
@@ -86,7 +101,7 @@ def main() -> None:
         short = mod.__name__.rsplit(".", 1)[-1]
         for name in dir(mod):
             if not name.startswith("_") and hasattr(getattr(mod, name), "py_func"):
-                _wrap(mod, name, f"{short}.{name}", kern_acc, kern_cnt)
+                _wrap(mod, name, f"{short}.{name}", kern_acc, kern_cnt, clock)
     py_acc: dict[str, float] = collections.defaultdict(float)
     py_cnt: collections.Counter[str] = collections.Counter()
     sim = simulation_module.Simulation(load_scenario(args.scenario, overrides), args.seed)
@@ -108,10 +123,10 @@ def main() -> None:
         (sim, "_observe", "recorder: observe Q"),
     ]
     for obj, name, label in pieces:
-        _wrap(obj, name, label, py_acc, py_cnt)
-    start = time.perf_counter()
+        _wrap(obj, name, label, py_acc, py_cnt, clock)
+    start = clock()
     sim.advance()
-    wall = time.perf_counter() - start
+    wall = clock() - start
     steps = sim.step_index
     threads = os.environ.get("NUMBA_NUM_THREADS", "all")
     print(
@@ -119,7 +134,8 @@ def main() -> None:
         f"{f' as compare runs {args.compare}' if args.compare else ''}, seed {args.seed}: "
         f"{steps} steps, {1e3 * wall / steps:.3f} ms "
         f"per step; {platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}, NUMBA_NUM_THREADS={threads}"
+        f"{platform.python_version()}, NUMBA_NUM_THREADS={threads}, {args.clock} clock, "
+        f"load average {', '.join(f'{x:.2f}' for x in os.getloadavg())}"
     )
 
     def table(title: str, acc: dict[str, float], cnt: collections.Counter[str]) -> None:
