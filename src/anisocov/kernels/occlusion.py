@@ -341,6 +341,9 @@ def _sample_one_occluded_rows(
     c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
         py, th, radius, alpha, y0, cell, ny
     )
+    # no occluder reaches the sector: every member is seen with vis_w = 1 and a zero
+    # gradient of it (`_cell_visibility` over empty lists), so its outputs are formed in vectors
+    clear = csel.shape[0] == 0 and ssel.shape[0] == 0 and vsel.shape[0] == 0
     width = min(nx, math.ceil(2.0 * radius / cell) + 8)
     lanes = width + VECTOR_PAD  # room for a row padded to whole vectors
     r_sv = np.empty(lanes)
@@ -368,6 +371,7 @@ def _sample_one_occluded_rows(
         # whole vectors: the lanes past m (cells of the row beyond c_hi, in the grid, never
         # kept) take the place of a scalar remainder loop
         mv = min(-(-m // VECTOR_PAD) * VECTOR_PAD, nx - c_lo)
+        members = 0  # how many, the first and the last (one run when last - first + 1 = members)
         first = lanes
         last = -1
         for t in range(mv):  # branch-free: vectorised
@@ -401,8 +405,20 @@ def _sample_one_occluded_rows(
                 & (abs(phi) < alpha)
             )
             r_in[t] = member
+            members += member
             first = min(first, t if member else lanes)
             last = max(last, t if member else -1)
+        if members == 0:
+            continue
+        if clear and last - first + 1 == members:  # nothing occludes and one run: vectors
+            if k + members > out_idx.shape[0]:
+                return -1  # every member is seen: the cell path fails at the same cell
+            _copy_run_clear(
+                out_idx, out_s, out_g, k, base + c_lo + first, r_sv, r_gx, r_gy, r_an, first,
+                members,
+            )  # fmt: skip
+            k += members
+            continue
         for t in range(first, last + 1):
             if not r_in[t]:
                 continue
@@ -422,6 +438,40 @@ def _sample_one_occluded_rows(
             out_g[2, k] = -r_an[t] * vis
             k += 1
     return k
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _copy_run_clear(
+    out_idx: np.ndarray,
+    out_s: np.ndarray,
+    out_g: np.ndarray,
+    k: int,
+    cell0: int,
+    r_sv: np.ndarray,
+    r_gx: np.ndarray,
+    r_gy: np.ndarray,
+    r_an: np.ndarray,
+    first: int,
+    n: int,
+) -> None:
+    """The outputs of n seen cells of a row in one run with vis_w = 1, dvis_w = 0: out_s =
+    S, out_g = dS * 1.0 + S * 0.0 and -a * 1.0, the operations of the member loop (so the same
+    bits, -0.0 + 0.0 included), on views indexed from 0 so that each loop is vectorised."""
+    oi = out_idx[k : k + n]
+    for t in range(n):
+        oi[t] = cell0 + t
+    os_, rs_ = out_s[k : k + n], r_sv[first : first + n]
+    for t in range(n):
+        os_[t] = rs_[t]
+    ox, rx = out_g[0, k : k + n], r_gx[first : first + n]
+    for t in range(n):
+        ox[t] = rx[t] * 1.0 + rs_[t] * 0.0
+    oy, ry = out_g[1, k : k + n], r_gy[first : first + n]
+    for t in range(n):
+        oy[t] = ry[t] * 1.0 + rs_[t] * 0.0
+    oa, ra = out_g[2, k : k + n], r_an[first : first + n]
+    for t in range(n):
+        oa[t] = -ra[t] * 1.0
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
