@@ -162,6 +162,30 @@ def test_close_gather_open_in_one_pass_is_the_two_passes() -> None:
         assert np.array_equal(_bits(lev_new[i, : counts[i]]), _bits(lev_ref[i, : counts[i]]))
 
 
+def test_close_integrals_deposit_shared_is_the_two_calls() -> None:
+    """`close_integrals_deposit_shared` == `deposit_all` (the close), then
+    `integrals_deposit_shared` (the opening), bit for bit: Q, the integrals (18), the levels
+    and both (dE, covered +), on a partly covered Q with overlapping footprints."""
+    eng, poses = _team_engine(5)
+    poses[1] = poses[0] + np.array([0.3, 0.2, 0.4])  # two footprints overlap
+    eng.sample(poses)
+    k = eng.counts.max()
+    q0 = np.random.default_rng(3).uniform(0, 1.1, eng.grid.nx * eng.grid.ny)
+    theta = np.ascontiguousarray(poses[:, 2])
+    args = (eng.idx, eng.s, eng.g, eng.counts, theta, 1.0, eng.grid.cell_area)
+    q_ref, lev_ref, out_ref = q0.copy(), np.zeros_like(eng.s), np.zeros((5, 3))
+    c_ref = E.deposit_all(q_ref, eng.idx, eng.s, eng.counts, 0.02, 1.0)
+    o_ref = E.integrals_deposit_shared(q_ref, *args, 0.03, lev_ref, out_ref)
+    q_new, lev_new, out_new = q0.copy(), np.zeros_like(eng.s), np.zeros((5, 3))
+    got = E.close_integrals_deposit_shared(q_new, *args, 0.02, 0.03, lev_new, out_new)
+    assert (got[0], got[1]) == (c_ref[0], c_ref[1])
+    assert (got[2], got[3]) == (o_ref[0], o_ref[1])
+    assert c_ref[1] > 0 and o_ref[1] > 0  # both deposits cover cells: the counts are tested
+    assert np.array_equal(_bits(q_new), _bits(q_ref))
+    assert np.array_equal(_bits(out_new), _bits(out_ref))
+    assert np.array_equal(_bits(lev_new[:, :k]), _bits(lev_ref[:, :k]))
+
+
 def _team_engine(n: int) -> tuple[NumbaEngine, np.ndarray]:
     from anisocov.model.coverage import Grid
     from anisocov.model.sensing import Footprint
@@ -172,13 +196,15 @@ def _team_engine(n: int) -> tuple[NumbaEngine, np.ndarray]:
     return NumbaEngine(grid, Footprint(3.0, 0.5), n, 1.0, own=False), poses
 
 
-def test_pending_close_gives_the_numbers_of_an_immediate_close() -> None:
-    """A shared-Q engine with many agents defers its closing deposit; reading Q in between
-    (which makes it at once) or not (the fused pass) gives the same Q, E, covered count and
-    integrals (18), bit for bit, over a few steps with moves and a partial resample."""
+@pytest.mark.parametrize("parallel", [True, False])
+def test_pending_close_gives_the_numbers_of_an_immediate_close(parallel: bool) -> None:
+    """A shared-Q engine defers its closing deposit (many agents: the banded passes; a few:
+    the serial calls, issue 27); reading Q in between (which makes it at once) or not (the
+    fused call) gives the same Q, E, covered count and integrals (18), bit for bit, over a
+    few steps with moves and a partial resample."""
     from anisocov.sim.engine import PARALLEL_MIN_AGENTS
 
-    n = PARALLEL_MIN_AGENTS + 6
+    n = PARALLEL_MIN_AGENTS + 6 if parallel else 5
     runs = []
     for read_between in (True, False):
         eng, poses = _team_engine(n)

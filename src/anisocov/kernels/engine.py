@@ -599,8 +599,36 @@ def integrals_deposit_shared(
     return deposit_all(q, idx, s, counts, weight, c_star)
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def close_integrals_deposit_shared(
+    q: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    g: np.ndarray,
+    counts: np.ndarray,
+    theta: np.ndarray,
+    c_star: float | np.ndarray,
+    cell_area: float,
+    close_weight: float,
+    weight: float,
+    levels: np.ndarray,
+    out: np.ndarray,
+) -> tuple[float, int, float, int]:
+    """`deposit_all(close_weight)` (the closing half of the previous step, on the samples that
+    are still current), then `integrals_deposit_shared(weight)`, in one call (serial, shared Q,
+    issue 27): returns (dE / cell_area, covered +) of the close, then those of the opening
+    deposit. The same functions in the same order as the two calls, so the same numbers; one
+    launch instead of two."""
+    dc, nc = deposit_all(q, idx, s, counts, close_weight, c_star)
+    de, dn = integrals_deposit_shared(
+        q, idx, s, g, counts, theta, c_star, cell_area, weight, levels, out
+    )
+    return dc, nc, de, dn
+
+
 __all__ = [
-    "PREFETCH_MIN_CELLS", "band_spans", "close_gather_deposit_banded", "deposit_all",
+    "PREFETCH_MIN_CELLS", "band_spans", "close_gather_deposit_banded",
+    "close_integrals_deposit_shared", "deposit_all",
     "deposit_banded", "deposit_own_tiled", "deposit_span", "error_and_covered",
     "gather_deposit_banded", "gather_integrals_parallel", "gather_shared", "gather_tiled",
     "integrals_deposit_shared", "run_scratch", "tiles_alloc",

@@ -76,13 +76,16 @@ class NumbaEngine(Engine):
 
     In `own` memory mode Q_i is not stored as N full grids but on tiles (`TiledOwnMemory`).
 
-    A pending close: with many agents and shared Q, `deposit` (the closing half of a step)
-    is only noted, and made by whoever next needs Q, E or the samples: reading `q_total`,
-    `error` or `n_covered`, `sample`, pickling; or by the next `integrals_then_deposit`, which
-    then makes it in the same banded pass as the opening half (`kernels.
+    A pending close: with shared Q, `deposit` (the closing half of a step) is only noted, and
+    made by whoever next needs Q, E or the samples: reading `q_total`, `error` or `n_covered`,
+    `sample`, pickling; or by the next `integrals_then_deposit`, which then makes it in the
+    same call as the opening half: for many agents in the same banded pass (`kernels.
     close_gather_deposit_banded`: the same operations per cell in the same order, so the same
-    bits as the two passes). Nothing outside can see the difference; a loop that reads none of
-    them between the two halves saves one pass over Q per step.
+    bits as the two passes), for a few in one serial call (`kernels.
+    close_integrals_deposit_shared`: `deposit_all`, then the opening call's functions; issue
+    27). Nothing outside can see the difference; a loop that reads none of them between the
+    two halves saves one pass over Q per step (many agents) or one launch and its Python
+    (a few).
     """
 
     name = "numba"
@@ -172,14 +175,26 @@ class NumbaEngine(Engine):
             self._flush()
         self._n_covered = value
 
+    def commit(self, after: tuple[float, int]) -> None:
+        """`Engine.commit` on the stored E and count (the setters' pending check once)."""
+        if self._pending is not None:
+            self._flush()
+        self._error, self._n_covered = after
+
     def _flush(self) -> None:
-        """Make the pending closing deposit (`deposit_banded`, as `deposit` would have)."""
+        """Make the pending closing deposit (`deposit_banded` for many agents, `deposit_all`
+        for a few, as `deposit` would have)."""
         weight, self._pending = self._pending, None
         assert weight is not None
-        de, dn = self._k.deposit_banded(
-            self._q, self.idx, self.s, self.counts, weight, self.target, self._band_cells,
-            self._nbands,
-        )  # fmt: skip
+        if self._parallel():
+            de, dn = self._k.deposit_banded(
+                self._q, self.idx, self.s, self.counts, weight, self.target, self._band_cells,
+                self._nbands,
+            )  # fmt: skip
+        else:
+            de, dn = self._k.deposit_all(
+                self._q, self.idx, self.s, self.counts, weight, self.target
+            )
         self._error += de * self.grid.cell_area
         self._n_covered += dn
 
@@ -285,7 +300,7 @@ class NumbaEngine(Engine):
         return self.n >= PARALLEL_MIN_AGENTS
 
     def deposit(self, weight: float) -> None:
-        if self._parallel() and self.memory.fused:  # shared Q: a pending close (class doc)
+        if self.memory.fused:  # shared Q: a pending close (class doc)
             if self._pending is not None:
                 self._flush()
             self._pending = weight
@@ -336,13 +351,25 @@ class NumbaEngine(Engine):
         self, theta: FloatArray, weight: float
     ) -> tuple[FloatArray, tuple[float, int]]:
         """`integrals_then_deposit` for a few agents and shared Q: the gather, the integrals
-        and the deposit of the base class's two calls in one compiled call, the same numbers."""
-        g = self.grid
-        de, dn = self._k.integrals_deposit_shared(
-            self.q_total, self.idx, self.s, self.g, self.counts, np.ascontiguousarray(theta),
-            self.target, g.cell_area, weight, self._levels, self._out,
-        )  # fmt: skip
-        return self._out.copy(), (self.error + de * g.cell_area, self.n_covered + dn)
+        and the deposit of the base class's two calls in one compiled call, the same numbers;
+        a pending close first, in the same call (class doc)."""
+        cell_area = self.grid.cell_area
+        theta = np.ascontiguousarray(theta)
+        close = self._pending
+        if close is not None:
+            self._pending = None
+            dc, nc, de, dn = self._k.close_integrals_deposit_shared(
+                self._q, self.idx, self.s, self.g, self.counts, theta, self.target, cell_area,
+                close, weight, self._levels, self._out,
+            )  # fmt: skip
+            self._error += dc * cell_area
+            self._n_covered += nc
+        else:
+            de, dn = self._k.integrals_deposit_shared(
+                self._q, self.idx, self.s, self.g, self.counts, theta, self.target, cell_area,
+                weight, self._levels, self._out,
+            )  # fmt: skip
+        return self._out.copy(), (self._error + de * cell_area, self._n_covered + dn)
 
     def integrals(self, theta: FloatArray) -> FloatArray:
         if self.memory.fused and self._parallel():  # gather and integrals in one parallel pass
