@@ -64,6 +64,16 @@ class PaperPolicy(Policy):
     def _gains(self, gains: ControlGains) -> ControlGains:
         return gains
 
+    _law: tuple[ControlGains, FloatArray] | None = None  # a class default: old checkpoints
+
+    def _law_factors(self) -> FloatArray:
+        """(2,) [+-k_u, +-k_omega] of law (19) for the gains now held (`local_coverage_control`
+        at a = 1), formed once per gains rather than once per step (issue 27)."""
+        law = self._law
+        if law is None or law[0] is not self.gains:
+            law = self._law = (self.gains, np.array(local_coverage_control(1.0, 1.0, self.gains)))
+        return law[1]
+
     # ----------------------------------------------------------------------- supervisor
 
     def supervises(self, step: int) -> bool:
@@ -128,12 +138,12 @@ class PaperPolicy(Policy):
         out = np.empty((a.shape[0], 2))  # law (19), vectorised over the agents
         team = self.ctx.setup.team
         if team.uniform_gains:  # (19) as one product: [a_i1, a_i2] * [+-k_u, +-k_omega]
-            np.multiply(a[:, 1:3], local_coverage_control(1.0, 1.0, self.gains), out=out)
+            np.multiply(a[:, 1:3], self._law_factors(), out=out)
         else:  # a mixed team: each agent's own k_u, k_omega (docs/mixed.md)
             out[:, 0], out[:, 1] = team_coverage_control(
                 a[:, 1], a[:, 2], team.k_u, team.k_omega, self.gains.law
             )
-        for i in list(self.transit):
+        for i in list(self.transit) if self.transit else ():
             tu, tw, arrived = self._transit_control(i, obs.poses[i])
             if arrived or obs.t > self.transit[i].deadline:
                 del self.transit[i]

@@ -127,6 +127,10 @@ def safety_state(pos: FloatArray, domain: GuardDomain, compiled: bool) -> tuple[
 class Recorder:
     """Owns the trace, the safety counters and the motion statistics of one run."""
 
+    # the (shape, bytes) of the positions `account` saw last and their state (a class default:
+    # a checkpoint of before issue 27 has none)
+    _last_state: tuple[tuple[tuple[int, ...], bytes], tuple[bool, bool, bool]] | None = None
+
     def __init__(self, su: Setup, n: int, compiled: bool, frame_every: int) -> None:
         self.su = su
         self.n = n
@@ -144,7 +148,7 @@ class Recorder:
         self._no_jumps.flags.writeable = False
         self._below = self._inside = self._outside = self._braked = False
         self._limited = self._speed = self._turn = False
-        self._accounted: tuple[FloatArray, tuple[bool, bool, bool]] | None = None
+        self._last_state = None
 
     # -------------------------------------------------------------------------- safety
 
@@ -165,11 +169,14 @@ class Recorder:
         self._turn = self._turn or turn
 
     def account(self, poses: FloatArray) -> None:
-        """Fold the safety state of poses (N, 3) into this step's flags and the minima."""
+        """Fold the safety state of poses (N, 3) into this step's flags and the minima. The
+        state is a function of the positions' bits: positions with the bits of the last ones
+        (nobody moved) reuse its state, compared as bytes (one copy, no NumPy ufuncs)."""
         pos = poses[:, :2]
-        last = self._accounted
-        if last is None or last[0].shape != pos.shape or np.count_nonzero(last[0] != pos):
-            last = self._accounted = (pos.copy(), self._state(pos))  # else: nobody moved
+        key = (pos.shape, pos.tobytes())
+        last = self._last_state
+        if last is None or last[0] != key:
+            last = self._last_state = (key, self._state(pos))  # else: nobody moved
         below, inside, outside = last[1]
         self._below |= below
         self._inside |= inside

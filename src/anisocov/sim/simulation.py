@@ -325,20 +325,23 @@ class Simulation:
                 f"agent {i} at t = {self.step_index * dt:.3f} s: pose became {self.poses[i]} "
                 "in the unicycle integration (1)"
             )
-        team = None if self.setup.team.uniform_sensor else self.setup.team
-        rec.end_step(
-            moved_any and blind_closing(start_poses, self.poses, self.setup.footprint, team)
-        )
+        rec.end_step(moved_any and self._blind_closing(start_poses))
         self.step_index += 1
         if moved.size:  # an agent that did not move keeps its footprint sample
             self.engine.sample(self.poses, None if moved.size == self.n else moved.tolist())
         self.engine.deposit(0.5 * dt)
         self._observe()
 
+    def _blind_closing(self, start_poses: FloatArray) -> bool:
+        """`perception.blind_closing` from start_poses to the poses now (a step that moved)."""
+        team = None if self.setup.team.uniform_sensor else self.setup.team
+        return blind_closing(start_poses, self.poses, self.setup.footprint, team)
+
     def _record(self) -> None:
+        eng = self.engine  # E/E0 and the covered fraction as the properties give them
         self.recorder.record(
             self.step_index * self.dt, self.poses, self.u, self.omega, self.mode,
-            self.error / self.e0, self.covered_fraction,
+            eng.error / self.e0, eng.n_covered / self.n_domain,
         )  # fmt: skip
 
     def _observe(self) -> None:
