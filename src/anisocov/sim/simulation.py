@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config.scenario import Scenario
-from ..model.control import AVOID_FULL, AVOID_LINEAR, COVERAGE, TRANSIT
+from ..model.control import AVOID_FULL, AVOID_LINEAR, COVERAGE, TRANSIT, Neighbours
 from ..model.coverage import initial_error
 from ..model.geometry import FloatArray
 from ..policies import make_policy, resolve
@@ -190,7 +190,7 @@ class Simulation:
         faults (a frozen agent does not move whatever its policy says), the common limits."""
         lp = self.setup.loop
         seen = seen_poses(self.poses, lp.pose_noise_xy, lp.pose_noise_theta, self.noise_rng)
-        percept = Percept(seen, perceive(seen, speeds, self.setup), speeds)
+        percept = Percept(seen, self._perceive(seen, speeds), speeds)
         if self._user_policy:
             react = lambda: self.policy.react(obs, nominal, percept)  # noqa: E731
             u, w, m = self._checked("react", react, ("n", "n", "n"))
@@ -214,6 +214,24 @@ class Simulation:
             self.recorder.limited(turn=bool(np.any(np.abs(w) > lp.max_turn_rate)))
             w = np.clip(w, -lp.max_turn_rate, lp.max_turn_rate)
         return u, w, mode
+
+    _perceived: tuple[tuple[bytes, bytes], dict[int, Neighbours]] | None = None
+    """the inputs' bits of the last `perceive` and its answer (a class default: a checkpoint
+    of before issue 27 has none)"""
+
+    def _perceive(self, seen: FloatArray, speeds: FloatArray) -> dict[int, Neighbours]:
+        """`perception.perceive(seen, speeds, setup)`, or its last answer where seen (N, 3) and
+        speeds (N,) have the bits of its last inputs (a team at rest perceives the same every
+        step; issue 27): perceive is a function of them and of the fixed setup. A policy of
+        the user's is always given a fresh answer; the built-in ones only read it (a shallow
+        copy of the dict, whose `Neighbours` hold read-only arrays)."""
+        if self._user_policy:
+            return perceive(seen, speeds, self.setup)
+        key = (seen.tobytes(), speeds.tobytes())
+        last = self._perceived
+        if last is None or last[0] != key:
+            last = self._perceived = (key, perceive(seen, speeds, self.setup))
+        return dict(last[1])
 
     def _checked(self, call: str, fn: Callable[[], Any], shapes: tuple[str, ...]) -> list[Any]:
         """A user policy's `call`: its exception, or an output that is not real numbers of the
