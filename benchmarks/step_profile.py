@@ -24,6 +24,10 @@ from typing import Any
 
 from performance import CASES
 
+TARGET_A_MS = 0.075
+"""Issue 27, target 2: case (a)'s warm ms per step (12,000 steps in <= 1 s, numba's cache
+loading aside), on an idle machine."""
+
 
 def _wrap(
     obj: Any, name: str, label: str, acc: dict[str, float], cnt: collections.Counter[str]
@@ -104,6 +108,10 @@ def main() -> None:
         f"per step; {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, NUMBA_NUM_THREADS={threads}"
     )
+
+    if args.case == "a":  # issue 27, target 2: `anisocov run paper`'s simulation phase <= 1 s
+        today = 1e3 * wall / steps
+        print(f"target (issue 27): <= {TARGET_A_MS} ms per step warm; today {today:.3f}")
 
     def table(title: str, acc: dict[str, float], cnt: collections.Counter[str]) -> None:
         print(f"\n| {title} | ms/step | calls/step | us/call |\n|---|---|---|---|")
