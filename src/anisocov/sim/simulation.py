@@ -219,6 +219,13 @@ class Simulation:
     """the inputs' bits of the last `perceive` and its answer (a class default: a checkpoint
     of before issue 27 has none)"""
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The state a checkpoint holds: all but the perception memo (a cache, rebuilt on the
+        first (sub-)step after resuming: the same answers)."""
+        state = self.__dict__.copy()
+        state.pop("_perceived", None)
+        return state
+
     def _perceive(self, seen: FloatArray, speeds: FloatArray) -> dict[int, Neighbours]:
         """`perception.perceive(seen, speeds, setup)`, or its last answer where seen (N, 3) and
         speeds (N,) have the bits of its last inputs (a team at rest perceives the same every
