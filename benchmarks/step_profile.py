@@ -30,6 +30,9 @@ from typing import Any
 from performance import CASES
 
 CLOCK = {"wall": time.perf_counter, "cpu": time.process_time}
+TARGET_A_MS = 0.075
+"""Issue 27, target 2: case (a)'s warm ms per step (12,000 steps in <= 1 s, numba's cache
+loading aside), on an idle machine."""
 
 
 def _wrap(
@@ -137,6 +140,12 @@ def main() -> None:
         f"{platform.python_version()}, NUMBA_NUM_THREADS={threads}, {args.clock} clock, "
         f"load average {', '.join(f'{x:.2f}' for x in os.getloadavg())}"
     )
+
+    if (
+        args.case == "a" and args.scenario == "paper" and not args.compare
+    ):  # issue 27, target 2: `anisocov run paper`'s simulation phase <= 1 s
+        today = 1e3 * wall / steps
+        print(f"target (issue 27): <= {TARGET_A_MS} ms per step warm; today {today:.3f}")
 
     def table(title: str, acc: dict[str, float], cnt: collections.Counter[str]) -> None:
         print(f"\n| {title} | ms/step | calls/step | us/call |\n|---|---|---|---|")
