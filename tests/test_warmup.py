@@ -10,11 +10,8 @@ import signal
 import subprocess
 import sys
 import textwrap
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
-import numpy as np
 import pytest
 
 from anisocov import load_scenario
@@ -29,22 +26,50 @@ def _sim(*more: str) -> Simulation:
     return Simulation(load_scenario("paper", [*TINY, *more]), 0)
 
 
+LEAVE = textwrap.dedent(
+    """
+    import sys
+    import numpy as np
+    sys.path.insert(0, sys.argv[1])
+    from conftest import _assert_same_run
+    from anisocov import load_scenario
+    from anisocov.sim import warmup
+    from anisocov.sim.simulation import Simulation
+
+    def sim():
+        return Simulation(load_scenario("paper", ["domain.cell=0.5", "simulation.duration=3"]), 0)
+
+    reference = sim().run()
+    s = sim()
+    before = s.poses.copy(), s.q_total.copy(), s.recorder.safety.min_pair_distance
+    codes = warmup.warm_kernels(s)
+    assert codes == [0, 0], codes
+    assert np.array_equal(s.poses, before[0])
+    assert np.array_equal(s.q_total, before[1])
+    assert s.recorder.safety.min_pair_distance == before[2]
+    assert s.step_index == 0
+    _assert_same_run(s.run(), reference)
+    print("same")
+    """
+)
+
+
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="the warm-up forks")
-def test_the_copies_leave_the_run_as_it_was(same_run: Callable[[Any, Any], None]) -> None:
+def test_the_copies_leave_the_run_as_it_was() -> None:
     """Both halves run to their end in their copies (exit 0: no exception in them), and the
     run afterwards is the run without the warm-up, bit for bit (its state untouched: the
-    copies wrote only their own memory)."""
+    copies wrote only their own memory). In a fresh process: an earlier test of this session
+    may have started numba's thread pool here, after which the warm-up rightly stays off."""
     if warmup.usable_cores() < 2:
         pytest.skip("one core: the warm-up does not run")
-    reference = _sim().run()
-    sim = _sim()
-    before = sim.poses.copy(), sim.q_total.copy(), sim.recorder.safety.min_pair_distance
-    assert warmup.warm_kernels(sim) == [0, 0]
-    assert np.array_equal(sim.poses, before[0])
-    assert np.array_equal(sim.q_total, before[1])
-    assert sim.recorder.safety.min_pair_distance == before[2]
-    assert sim.step_index == 0
-    same_run(sim.run(), reference)
+    env = dict(os.environ, PYTHONPATH=SRC)
+    tests_dir = str(Path(__file__).resolve().parent)
+    out = subprocess.run(
+        [sys.executable, "-c", LEAVE, tests_dir], env=env, capture_output=True, text=True,
+        timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "same", out.stdout
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="the warm-up forks")
