@@ -8,7 +8,8 @@ calls of one step between them:
 
 - the first half (`first_half`): the safety state of the start (the recorder), the footprint
   samples of all agents and of one, the integrals (18) with the opening deposit, the closing
-  deposit, the global level Q and the error E (the engine), then the policy's reaction at
+  deposit (with shared Q made inside the next opening call, which is then compiled too), the
+  global level Q and the error E (the engine), then the policy's reaction at
   the start and with agent 1 placed face to face with agent 0 at R/2, so that the avoidance
   law (22), (32) runs;
 - the second half (`second_half`): perception of those two agents and the blind-closing test,
@@ -117,6 +118,9 @@ def first_half(sim: Simulation) -> None:
     _, after_open = sim.engine.integrals_then_deposit(sim.poses[:, 2], half)
     sim.engine.commit(after_open)
     sim.engine.sample(sim.poses, [0])
+    sim.engine.deposit(half)  # shared Q: a pending close, made by the next opening call
+    _, after_open = sim.engine.integrals_then_deposit(sim.poses[:, 2], half)
+    sim.engine.commit(after_open)
     sim.engine.deposit(half)
     _ = sim.q_total, sim.error, sim.n_covered
     start = sim.poses.copy()
