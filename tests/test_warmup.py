@@ -73,11 +73,14 @@ def test_the_copies_leave_the_run_as_it_was() -> None:
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="the warm-up forks")
-def test_a_copy_past_the_wait_is_killed_and_reaped() -> None:
+def test_a_copy_past_the_wait_is_killed_and_reaped(monkeypatch: pytest.MonkeyPatch) -> None:
     """With no time to wait, both copies are killed (SIGKILL) and reaped: no child of this
-    process is left (waitpid finds none of them)."""
+    process is left (waitpid finds none of them). (An earlier test of the session may have
+    started numba's thread pool, which turns the warm-up off; the copies here are killed
+    before they could need it, so the test says it has not.)"""
     if warmup.usable_cores() < 2:
         pytest.skip("one core: the warm-up does not run")
+    monkeypatch.setattr(warmup, "_pool_started", lambda: False)
     pids: list[int] = []
     real_fork = os.fork
 
