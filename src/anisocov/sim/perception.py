@@ -174,6 +174,19 @@ def _perceive_agents(
         seen[target, :2], seen[target, 2], speeds[target], np.zeros(m),
         np.full(m, su.avoidance.safety_radius), np.full(m, fp.radius), by_ring,
     )  # fmt: skip
+    return _grouped(fields, agents, starts, ringed)
+
+
+def _grouped(
+    fields: tuple[np.ndarray, ...] | list[np.ndarray],
+    agents: np.ndarray,
+    starts: np.ndarray,
+    ringed: np.ndarray,
+) -> dict[int, Neighbours]:
+    """The `Neighbours` of each perceiving agent from the compiled kernels' grouped output:
+    `fields` the seven (M,) / (M, 2) arrays (positions, headings, speeds, radii, safety radii,
+    detection radii, by-ring flags), made read-only, each agent's rows [starts[g],
+    starts[g + 1]) of them; `ringed[g]` whether agent g's group carries the ring flags."""
     for f in fields:
         f.flags.writeable = False
     pos, head, spd, rad, safe, det, ring = fields
@@ -216,18 +229,7 @@ def _perceive_world(
     )  # fmt: skip
     if not agents.size:
         return {}
-    for f in fields:
-        f.flags.writeable = False
-    pos, head, spd, rad, safe, det, ring = fields
-    out: dict[int, Neighbours] = {}
-    bounds = starts.tolist()
-    for g, (i, with_ring) in enumerate(zip(agents.tolist(), ringed.tolist(), strict=True)):
-        s, e = bounds[g], bounds[g + 1]
-        out[i] = Neighbours(
-            pos[s:e], head[s:e], spd[s:e], rad[s:e], safe[s:e], ring[s:e] if with_ring else None,
-            det[s:e],
-        )  # fmt: skip
-    return out
+    return _grouped(fields, agents, starts, ringed)
 
 
 @cache
