@@ -119,6 +119,33 @@ def _detects(phi: float, d2: float, half_angle: float, lim: float, r2: float) ->
     return (ph < half_angle or ph > lim) and d2 < r2 and d2 > 0
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _groups(count: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The observers' groups from their (N,) counts of perceived rows: `agents` (G,) the
+    observers with at least one, in index order; `starts` (G + 1,) each group's first row
+    (the last entry the rows' total M); `first` (N,) each observer's first row (set only for
+    the observers in `agents`)."""
+    n = count.size
+    n_agents = 0
+    for i in range(n):
+        if count[i]:
+            n_agents += 1
+    agents = np.empty(n_agents, dtype=np.intp)
+    starts = np.empty(n_agents + 1, dtype=np.intp)
+    first = np.empty(n, dtype=np.intp)
+    g = 0
+    m = 0
+    for i in range(n):
+        if count[i]:
+            agents[g] = i
+            starts[g] = m
+            first[i] = m
+            m += count[i]
+            g += 1
+    starts[n_agents] = m
+    return agents, starts, first
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def perceived(
     pairs: np.ndarray,
@@ -152,23 +179,9 @@ def perceived(
             keep[q] = True
             ringq[q] = not sees
             count[pairs[k, 0] if q < p else pairs[k, 1]] += 1
-    n_agents = 0
-    for i in range(n):
-        if count[i]:
-            n_agents += 1
-    agents = np.empty(n_agents, dtype=np.intp)
-    starts = np.empty(n_agents + 1, dtype=np.intp)
-    first = np.empty(n, dtype=np.intp)  # next slot of each observer
-    g = 0
-    m = 0
-    for i in range(n):
-        if count[i]:
-            agents[g] = i
-            starts[g] = m
-            first[i] = m
-            m += count[i]
-            g += 1
-    starts[n_agents] = m
+    agents, starts, first = _groups(count[:n])
+    n_agents = agents.size
+    m = starts[n_agents]
     target = np.empty(m, dtype=np.intp)
     by_ring = np.empty(m, dtype=np.bool_)
     ringed = np.zeros(n_agents, dtype=np.bool_)
@@ -383,23 +396,9 @@ def world_perceived(
             keep[q] = True
             ringq[q] = by_ring
             count[o] += 1
-    n_agents = 0
-    for i in range(n):
-        if count[i]:
-            n_agents += 1
-    agents = np.empty(n_agents, dtype=np.intp)
-    starts = np.empty(n_agents + 1, dtype=np.intp)
-    nxt = np.empty(n, dtype=np.intp)  # next slot of each observer
-    g = 0
-    m = 0
-    for i in range(n):
-        if count[i]:
-            agents[g] = i
-            starts[g] = m
-            nxt[i] = m
-            m += count[i]
-            g += 1
-    starts[n_agents] = m
+    agents, starts, nxt = _groups(count)
+    n_agents = agents.size
+    m = starts[n_agents]
     pos = np.empty((m, 2))
     head = np.empty(m)
     spd = np.empty(m)
