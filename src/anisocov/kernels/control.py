@@ -30,9 +30,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .fastmath import skip_blas_probe
-
-skip_blas_probe()  # before a kernel here is first called: numba without scipy.linalg
+from . import fastmath  # noqa: F401  (its import runs skip_blas_probe: numba without scipy.linalg)
 
 _F8 = np.dtype(np.float64)
 _B1 = np.dtype(np.bool_)

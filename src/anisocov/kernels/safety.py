@@ -24,9 +24,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .fastmath import skip_blas_probe
-
-skip_blas_probe()  # before a kernel here is first called: numba without scipy.linalg
+from . import fastmath  # noqa: F401  (its import runs skip_blas_probe: numba without scipy.linalg)
 
 Domain = tuple[float, float, np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]
 """The guard's domain as the kernels take it (`safety.GuardDomain.packed`, module docstring)."""
