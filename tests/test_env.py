@@ -402,7 +402,7 @@ def test_with_own_memory_the_window_reads_the_agents_own_level() -> None:
     assert sim is not None and sim.q_own is not None
     got = env.observe_all()["map"]
     su = sim.setup
-    own = deficit_windows(sim.poses, sim.q_own, su.c_star_field, su.grid, env.spec)
-    shared = deficit_windows(sim.poses, sim.q_total, su.c_star_field, su.grid, env.spec)
+    own = deficit_windows(sim.poses, sim.q_own, su.c_star_field, su.grid, env.obs_spec)
+    shared = deficit_windows(sim.poses, sim.q_total, su.c_star_field, su.grid, env.obs_spec)
     assert np.array_equal(got, own)
     assert not np.array_equal(got[:, 0], shared[:, 0])  # the others' deposits are not seen

@@ -5,6 +5,10 @@ worlds in one array (`batched`).
 Layer: above `sim`, `io` and `view` (it hosts the loop, builds results and renders frames); it
 may import every layer below it and nothing above (only `cli` is). The names below load on
 first use, so that importing `anisocov.env.batched` does not pay for the PettingZoo view.
+
+Importing this package registers the Gymnasium ids (`registration`): ``gymnasium.make(
+"anisocov/Coverage-v0", scenario="paper")`` and ``gymnasium.make_vec(
+"anisocov/CoverageBatched-v0", num_envs=64)``; without gymnasium installed nothing is registered.
 """
 
 from __future__ import annotations
@@ -22,6 +26,10 @@ if TYPE_CHECKING:
         SingleAgentEnv,
         expert_actions,
     )
+
+from .registration import BATCHED_ID, COVERAGE_ID, PARALLEL_ID, register_envs
+
+register_envs()
 
 _LAZY = {
     "CoverageEnv": "parallel",
@@ -47,7 +55,10 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "BATCHED_ID",
+    "COVERAGE_ID",
     "OBS_KEYS",
+    "PARALLEL_ID",
     "BatchedCoverageEnv",
     "CoverageEnv",
     "ExpertActions",

@@ -48,9 +48,13 @@ from ..model.coverage import Grid
 from ..model.geometry import FloatArray
 from ..model.neighbours import DENSE_MAX
 from ..model.sensing import Footprint
+from ..policies.observation import ObsSpec
 from ..sim.engine import sector_capacity
 from ..world.limits import coverage_speed_bound, default_turn_limit
 from ..world.setup import build_setup, initial_poses, place_obstacles
+from .bounds import observation_bounds
+from .frames import frame, frame_dataset
+from .registration import BATCHED_ID, env_spec
 
 PARALLEL_MIN_WORLDS = 4
 """From this many worlds a step runs them over all cores: below it a parallel launch costs more
@@ -218,11 +222,28 @@ class BatchedCoverageEnv(VectorEnv):
         credit: float = 0.0,
         guard_penalty: float = 0.0,
         clip_actions: bool = False,
+        normalize_actions: bool = False,
         overrides: list[str] | None = None,
         parallel: bool | None = None,
         memory_limit: int = MEMORY_LIMIT,
+        render_mode: str | None = None,
     ) -> None:
         from ..kernels import env_batched as env_batched_kernel
+
+        self.spec = env_spec(
+            BATCHED_ID,
+            {
+                "scenario": scenario, "num_envs": num_envs, "window_half": window_half,
+                "window_res": window_res, "max_neighbours": max_neighbours, "target": target,
+                "credit": credit, "guard_penalty": guard_penalty, "clip_actions": clip_actions,
+                "normalize_actions": normalize_actions, "overrides": overrides,
+                "parallel": parallel, "memory_limit": memory_limit, "render_mode": render_mode,
+            },
+        )  # fmt: skip
+        if not isinstance(normalize_actions, bool | np.bool_):
+            raise ValueError(f"normalize_actions must be True or False, got {normalize_actions!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
 
         scn = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, overrides)
         num_envs, window_half, max_neighbours, memory_limit = _checked_arguments(
@@ -230,7 +251,12 @@ class BatchedCoverageEnv(VectorEnv):
             credit, guard_penalty,
         )  # fmt: skip
         self._k = env_batched_kernel
-        self.metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+        self.metadata = {
+            "autoreset_mode": AutoresetMode.NEXT_STEP,
+            "render_modes": ["rgb_array"],
+            "render_fps": 10,
+        }
+        self.render_mode = render_mode
         self.scenario = scn
         self.setup = su = build_setup(scn)
         if not isinstance(su.sensor, Footprint):
@@ -246,8 +272,11 @@ class BatchedCoverageEnv(VectorEnv):
         self.max_neighbours = k = max_neighbours
         self.target, self.credit, self.guard_penalty = target, credit, guard_penalty
         self.clip_actions = clip_actions
+        self.normalize_actions = bool(normalize_actions)
         self.u_max = lp.max_speed if lp.max_speed is not None else coverage_speed_bound(scn)
         self.w_max = lp.max_turn_rate if lp.max_turn_rate is not None else default_turn_limit(scn)
+        self.action_scale = np.array([self.u_max, self.w_max])  # physical = scale * normalised
+        self.bounds = observation_bounds(scn, ObsSpec(window_half, self.window_res, max_neighbours))
         self.dt, self.n_steps = lp.dt, lp.n_steps
         w = 2 * window_half + 1
         cells = g.nx * g.ny
@@ -282,15 +311,21 @@ class BatchedCoverageEnv(VectorEnv):
         self._started = False
 
     def _make_spaces(self, n: int, w: int, k: int) -> None:
-        """The action box (the loop's limits) and the observation dict of one world, and their
-        batches over the worlds."""
-        low = np.tile(np.array([-self.u_max, -self.w_max], dtype=np.float32), (n, 1))
+        """The action box (the loop's limits, or [-1, 1] with normalize_actions) and the
+        observation dict of one world (`bounds.ObservationBounds`: the applied (u, omega) are
+        bounded by the box, since only the given actions drive the agents), and their batches
+        over the worlds."""
+        if self.normalize_actions:
+            low = np.full((n, 2), -1.0, dtype=np.float32)
+        else:
+            low = np.tile(np.array([-self.u_max, -self.w_max], dtype=np.float32), (n, 1))
         self.single_action_space = gym.spaces.Box(low, -low, dtype=np.float32)
+        b = self.bounds
         self.single_observation_space = gym.spaces.Dict(
             {
-                "map": gym.spaces.Box(0.0, np.inf, (n, 2, w, w), np.float32),
-                "self": gym.spaces.Box(-np.inf, np.inf, (n, 2), np.float32),
-                "neighbours": gym.spaces.Box(-np.inf, np.inf, (n, k, 4), np.float32),
+                "map": b.map_space((n,)),
+                "self": b.self_space(True, (n,)),
+                "neighbours": b.neighbours_space((n,)),
                 "mask": gym.spaces.MultiBinary((n, k)),
             }
         )
@@ -393,9 +428,19 @@ class BatchedCoverageEnv(VectorEnv):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Reset every world: world k gets `build_setup(scenario, seed + k)` for a seed, else
-        its next episode (s + k + e B)."""
+        its next episode (s + k + e B).
+
+        options={"reset_mask": mask}, mask (B,) bool numpy array with a True (Gymnasium 1.x's
+        vector-env convention, as `SyncVectorEnv`): only the worlds with mask[k] start their
+        next episode (s + k + (e + 1) B); the others keep their state and their observation bit
+        for bit, and a pending autoreset of theirs stays pending. With a mask no seed is taken
+        (it would re-seed every world's sequence: `reset(seed=...)` without a mask does)."""
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
         if options:
-            raise ValueError(f"reset takes no options, got {sorted(options)}")
+            raise ValueError(f"reset takes only the option 'reset_mask', got {sorted(options)}")
+        if mask is not None:
+            return self._reset_masked(self._checked_mask(mask, seed))
         if seed is not None:
             if not _is_int(seed) or seed < 0:
                 raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
@@ -412,26 +457,83 @@ class BatchedCoverageEnv(VectorEnv):
         self._started = True
         return self._obs(), self._infos(np.zeros((self.num_envs, self.n_agents)))
 
+    def _checked_mask(self, mask: Any, seed: int | None) -> np.ndarray:
+        """The reset mask (B,) bool, or one ValueError/TypeError saying what is allowed."""
+        nb = self.num_envs
+        if not self._started:
+            raise RuntimeError(
+                "call reset() before reset(options={'reset_mask': ...}): a mask resets some "
+                "worlds of a batch that has started"
+            )
+        if seed is not None:
+            raise ValueError(
+                "reset(seed=..., options={'reset_mask': ...}): a seed would re-seed every "
+                "world's episode sequence; the masked worlds start their next episode "
+                "(seed s + k + e B). Reset all worlds with reset(seed=...) instead"
+            )
+        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (nb,):
+            what = (
+                f"a {mask.dtype} array of shape {mask.shape}"
+                if isinstance(mask, np.ndarray)
+                else type(mask).__name__
+            )
+            raise TypeError(
+                f"options['reset_mask'] must be a numpy bool array of shape ({nb},), got {what}"
+            )
+        if not mask.any():
+            raise ValueError("options['reset_mask'] must have at least one True (a world to reset)")
+        return mask
+
+    def _reset_masked(self, mask: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Reset the worlds of `mask` (B,) to their next episode; the others stay as they are
+        (the kernel leaves IDLE worlds and their observation rows alone; the rows are copied
+        from the last observation into the new arrays)."""
+        last = self._obs()
+        for k in np.flatnonzero(mask).tolist():
+            self._episode[k] += 1
+            self._prepare(k)
+        mode = np.where(mask, self._k.RESET, self._k.IDLE).astype(np.int64)
+        self._call(mode, self._no_actions)
+        new = self._obs()
+        keep = ~mask
+        for key, arr in new.items():
+            arr[keep] = last[key][keep]
+        self._steps[mask] = 0
+        self._done[mask] = False
+        return new, self._infos(np.zeros((self.num_envs, self.n_agents)))
+
     def _actions(self, actions: Any, stepping: np.ndarray) -> np.ndarray:
         """(B, N, 2) float64 actions checked, clipped (clip_actions) and held to the loop's
         common limits (as Simulation._react applies them): a float array of the right shape in
         one compiled pass (`prepare_actions`), anything else, or a refusal, by `_checked`."""
         lp = self.setup.loop
         shape = (self.num_envs, self.n_agents, 2)
+        scaled = self.normalize_actions  # the loop's limits after the scaling, not in the kernel
         if (
             isinstance(actions, np.ndarray)
             and actions.dtype in (np.float32, np.float64)
             and actions.shape == shape
         ):
             a = np.empty(shape)
-            u_lim = math.inf if lp.max_speed is None else lp.max_speed
-            w_lim = math.inf if lp.max_turn_rate is None else lp.max_turn_rate
+            u_lim = math.inf if lp.max_speed is None or scaled else lp.max_speed
+            w_lim = math.inf if lp.max_turn_rate is None or scaled else lp.max_turn_rate
             code = self._k.prepare_actions(
                 actions, stepping, self._lo, self._hi, self.clip_actions, u_lim, w_lim, a
             )
             if code == 0:
-                return a
+                if not scaled:
+                    return a
+                a *= self.action_scale
+                return self._limited_to_loop(a)
         a = self._checked(actions, stepping)  # refuses, naming the world and the agent
+        if scaled:
+            a *= self.action_scale
+        return self._limited_to_loop(a)
+
+    def _limited_to_loop(self, a: np.ndarray) -> np.ndarray:
+        """(B, N, 2) actions clipped in place to the loop's common limits (as
+        Simulation._react applies them)."""
+        lp = self.setup.loop
         if lp.max_speed is not None:
             np.clip(a[..., 0], -lp.max_speed, lp.max_speed, out=a[..., 0])
         if lp.max_turn_rate is not None:
@@ -464,10 +566,19 @@ class BatchedCoverageEnv(VectorEnv):
 
     def _refuse(self, a: np.ndarray, stepping: np.ndarray, bad: np.ndarray, what: str) -> None:
         b, i, _ = (int(v) for v in np.argwhere(bad & stepping[:, None, None])[0])
+        if self.normalize_actions:
+            allowed = (
+                f"allowed normalised u / u_max and omega / w_max in [-1, 1] (u_max = "
+                f"{self.u_max:.6g} m/s, w_max = {self.w_max:.6g} rad/s)"
+            )
+        else:
+            allowed = (
+                f"allowed u in [{self._lo[i, 0]:.6g}, {self._hi[i, 0]:.6g}] m/s, omega in "
+                f"[{self._lo[i, 1]:.6g}, {self._hi[i, 1]:.6g}] rad/s"
+            )
         raise ValueError(
-            f"world {b}, agent_{i}: action {a[b, i].tolist()} (u, omega) {what}: allowed "
-            f"u in [{self._lo[i, 0]:.6g}, {self._hi[i, 0]:.6g}] m/s, omega in "
-            f"[{self._lo[i, 1]:.6g}, {self._hi[i, 1]:.6g}] rad/s (no world was stepped)"
+            f"world {b}, agent_{i}: action {a[b, i].tolist()} (u, omega) {what}: {allowed} "
+            "(no world was stepped)"
         )
 
     def step(
@@ -515,6 +626,25 @@ class BatchedCoverageEnv(VectorEnv):
     def error(self) -> FloatArray:
         """(B,) the running error E (6) of each world."""
         return self._err.copy()
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """With render_mode "rgb_array": one (H, W, 3) uint8 frame per world (the tuple
+        Gymnasium's vector envs return, e.g. `SyncVectorEnv`), each `render_world(k)`. It draws
+        B matplotlib figures (tens of ms each): for many worlds, render one."""
+        if self.render_mode is None:
+            return None
+        return tuple(self.render_world(k) for k in range(self.num_envs))
+
+    def render_world(self, k: int) -> np.ndarray:
+        """(H, W, 3) uint8: world k's coverage level Q with its agents, their sectors and its
+        obstacles (the single env's `render`, one montage panel of Fig. 5)."""
+        if not (_is_int(k) and 0 <= k < self.num_envs):
+            raise ValueError(f"world must be an integer in 0..{self.num_envs - 1}, got {k!r}")
+        if not self._started:
+            raise RuntimeError("call reset() before rendering")
+        g = self.setup.grid
+        ds = frame_dataset(self.setup, self._dom[k], self._obstacles[k])
+        return frame(ds, self._q[k].reshape(g.ny, g.nx), self._poses[k])
 
     def close(self, **kwargs: Any) -> None:
         self.closed = True

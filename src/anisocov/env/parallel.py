@@ -58,6 +58,9 @@ from ..policies.observation import (
 from ..policies.paper import PaperPolicy
 from ..sim.recorder import Recorder
 from ..sim.simulation import Simulation
+from .bounds import observation_bounds
+from .frames import frame, frame_dataset
+from .registration import COVERAGE_ID, PARALLEL_ID, env_spec
 
 AgentCallable = Callable[[dict[str, np.ndarray]], Any]
 
@@ -156,8 +159,14 @@ class CoverageEnv(ParallelEnv):
     `env_obs.ObsSpec`); target: covered fraction that terminates; credit: weight of each
     agent's own decrease of E in its reward; guard_penalty: subtracted per step in which the
     guard cut that agent's speed; residual: actions are added to the paper policy's;
-    clip_actions: clip out-of-space actions instead of refusing them; render_mode:
-    "rgb_array" or None."""
+    clip_actions: clip out-of-space actions instead of refusing them; normalize_actions:
+    the action space is [-1, 1]^2 and an action a means the physical (a_u u_max, a_w w_max)
+    (the default, False, keeps physical units: the `learned` policy, the expert's targets and
+    saved models speak them); render_mode: "rgb_array" or None.
+
+    `spec` is a Gymnasium `EnvSpec` (id `PARALLEL_ID`, entry point
+    `coverage_v0.parallel_env`, the constructor's keyword arguments); `obs_spec` the
+    observation's shape (`ObsSpec`)."""
 
     metadata: ClassVar[dict[str, Any]] = {
         "name": "anisocov_coverage_v0",
@@ -178,10 +187,19 @@ class CoverageEnv(ParallelEnv):
         guard_penalty: float = 0.0,
         residual: bool = False,
         clip_actions: bool = False,
+        normalize_actions: bool = False,
         render_mode: str | None = None,
     ) -> None:
+        kwargs = {
+            "scenario": scenario, "overrides": overrides, "window_half": window_half,
+            "window_res": window_res, "max_neighbours": max_neighbours, "target": target,
+            "credit": credit, "guard_penalty": guard_penalty, "residual": residual,
+            "clip_actions": clip_actions, "normalize_actions": normalize_actions,
+            "render_mode": render_mode,
+        }  # fmt: skip
+        self.spec = env_spec(PARALLEL_ID, kwargs)
         self.scenario = _scenario_of(scenario, overrides)
-        self.spec = ObsSpec.for_scenario(self.scenario, window_half, window_res, max_neighbours)
+        self.obs_spec = ObsSpec.for_scenario(self.scenario, window_half, window_res, max_neighbours)
         for name, v in (("target", target), ("credit", credit), ("guard_penalty", guard_penalty)):
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"{name} must be a finite number, got {v!r}")
@@ -194,8 +212,13 @@ class CoverageEnv(ParallelEnv):
         self.guard_penalty = float(guard_penalty)
         self.residual = bool(residual)
         self.clip_actions = bool(clip_actions)
+        if not isinstance(normalize_actions, bool | np.bool_):
+            raise ValueError(f"normalize_actions must be True or False, got {normalize_actions!r}")
+        self.normalize_actions = bool(normalize_actions)
         self.render_mode = render_mode
         self.u_max, self.w_max = action_bounds(self.scenario)
+        self.action_scale = np.array([self.u_max, self.w_max])  # physical = scale * normalised
+        self.bounds = observation_bounds(self.scenario, self.obs_spec)
         n = self.scenario.agents.count
         self.possible_agents = [f"agent_{i}" for i in range(n)]
         self.agents: list[str] = []
@@ -211,28 +234,31 @@ class CoverageEnv(ParallelEnv):
     @functools.cache  # noqa: B019 (one space object per agent, PettingZoo)
     def observation_space(self, agent: str) -> spaces.Dict:
         self._check_agent(agent)
-        w, k = self.spec.width, self.spec.max_neighbours
-        f32 = np.float32
-        return spaces.Dict(
-            {
-                "map": spaces.Box(0.0, np.inf, (2, w, w), f32),
-                "self": spaces.Box(-np.inf, np.inf, (2,), f32),
-                "neighbours": spaces.Box(-np.inf, np.inf, (k, 4), f32),
-                "mask": spaces.MultiBinary(k),
-            }
-        )
+        return self.bounds.agent_space(self._own_applied_bounded())
+
+    def _own_applied_bounded(self) -> bool:
+        """Is every agent's applied (u, omega) inside the action box? Yes when it drives
+        only its own (checked) actions; an expert step (`expert_actions`) applies the paper
+        law, which is not held to the box unless the scenario sets the loop's limits
+        (`policy.max_speed`, `policy.max_turn_rate`: its speed may exceed the coverage bound
+        by ~20 % on the grid, docs/errata.md sec. 10)."""
+        pol = self.scenario.policy
+        return pol.max_speed is not None and pol.max_turn_rate is not None
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
+        if self.normalize_actions:
+            return spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         hi = np.array([self.u_max, self.w_max], dtype=np.float32)
         return spaces.Box(-hi, hi, dtype=np.float32)
 
     @functools.cached_property
     def state_space(self) -> spaces.Box:
-        """Poses (N * 3) then the deficit (C* - Q)+ of every grid cell (ny * nx)."""
-        g = self._grid_size()
-        return spaces.Box(-np.inf, np.inf, (3 * len(self.possible_agents) + g,), np.float32)
+        """Poses (N * 3) then the deficit (C* - Q)+ of every grid cell (ny * nx), each within
+        `ObservationBounds.state_bounds`."""
+        low, high = self.bounds.state_bounds(len(self.possible_agents), self._grid_size())
+        return spaces.Box(low, high, dtype=np.float32)
 
     def _grid_size(self) -> int:
         d = self.scenario.domain
@@ -280,7 +306,7 @@ class CoverageEnv(ParallelEnv):
         own = sim.q_own
         level = own if own is not None else sim.q_total
         return agent_observations(
-            sim.poses, level, su.c_star_field, su.grid, sim.applied, su.team.radius, self.spec
+            sim.poses, level, su.c_star_field, su.grid, sim.applied, su.team.radius, self.obs_spec
         )
 
     def _require(self) -> Simulation:
@@ -307,6 +333,12 @@ class CoverageEnv(ParallelEnv):
             f"Box(low=[{-self.u_max:.6g}, {-self.w_max:.6g}], high=[{self.u_max:.6g}, "
             f"{self.w_max:.6g}]) of (u [m/s], omega [rad/s])"
         )
+        if self.normalize_actions:
+            allowed = (
+                "Box(low=[-1, -1], high=[1, 1]) of normalised (u / u_max, omega / w_max), "
+                f"u_max = {self.u_max:.6g} m/s, w_max = {self.w_max:.6g} rad/s"
+            )
+        scale = self.action_scale if self.normalize_actions else None
         for a in self.agents:
             space = self.action_space(a)
             try:
@@ -326,7 +358,7 @@ class CoverageEnv(ParallelEnv):
                 v = np.clip(v, lo, hi)
             elif np.any(v < lo) or np.any(v > hi):
                 raise ValueError(f"{a}: action {v.tolist()} is outside {allowed}")
-            out[self._index[a]] = v
+            out[self._index[a]] = v if scale is None else v * scale
         return out
 
     def step(
@@ -438,13 +470,11 @@ class CoverageEnv(ParallelEnv):
         """(H, W, 3) uint8: the current Q with the agents and their sectors (rgb_array)."""
         if self.render_mode is None:
             return None
-        from ..view.montage import render_state
-
         sim = self._require()
         if self._dataset is None:
-            self._dataset = render_dataset(sim)
+            self._dataset = frame_dataset(sim.setup)
         g = sim.setup.grid
-        return render_state(self._dataset, sim.q_total.reshape(g.ny, g.nx), sim.poses)
+        return frame(self._dataset, sim.q_total.reshape(g.ny, g.nx), sim.poses)
 
     def close(self) -> None:
         self.sim = None
@@ -479,37 +509,12 @@ def expert_actions(env: CoverageEnv | SingleAgentEnv) -> ExpertActions:
     included): this reproduces `anisocov run` bit for bit."""
     base = env.env if isinstance(env, SingleAgentEnv) else env
     raw = base.expert_step_controls()
-    hi = np.array([base.u_max, base.w_max])
-    values = {a: np.clip(raw[i], -hi, hi).astype(np.float32) for i, a in enumerate(base.agents)}
+    hi = base.action_scale
+    clipped = np.clip(raw, -hi, hi)
+    if base.normalize_actions:  # in the env's action space: [-1, 1]
+        clipped = np.clip(clipped / hi, -1.0, 1.0)
+    values = {a: clipped[i].astype(np.float32) for i, a in enumerate(base.agents)}
     return ExpertActions(values, base._token(), raw)
-
-
-def render_dataset(sim: Simulation) -> Any:
-    """The static parts of a result dataset the map figures draw (grid, D, obstacles,
-    polygons, sectors)."""
-    import xarray as xr
-
-    from ..sim.result import polygon_variables
-
-    su = sim.setup
-    g = su.grid
-    data: dict[str, Any] = {
-        "in_domain": (("y", "x"), g.in_domain.astype(np.int8)),
-        "agent_sensing_radius": (("agent",), su.team.radius),
-        "agent_half_angle": (("agent",), su.team.half_angle),
-        "obstacle_x": (("obstacle",), su.obstacles[:, 0]),
-        "obstacle_y": (("obstacle",), su.obstacles[:, 1]),
-        "obstacle_radius": (("obstacle",), su.obstacles[:, 2]),
-    }
-    if su.shapes is not None:
-        data.update(polygon_variables(su.shapes))
-    if su.c_star_map is not None:
-        data["c_star"] = (("y", "x"), su.c_star_map)
-    coords = {
-        "x": g.x0 + (np.arange(g.nx) + 0.5) * g.cell,
-        "y": g.y0 + (np.arange(g.ny) + 0.5) * g.cell,
-    }
-    return xr.Dataset(data, coords=coords, attrs={"c_star": su.loop.c_star, "cell": g.cell})
 
 
 class SingleAgentEnv(gymnasium.Env):
@@ -517,7 +522,13 @@ class SingleAgentEnv(gymnasium.Env):
     others run `others`: "paper" (the paper's law (19) with the switching of Theorem 2,
     re-evaluated at each sub-step; its supervisor is off, since it would move the learner
     too) or a callable from one agent's observation dict to (u, omega). Reward: the team's
-    (the learner's). Extra keyword arguments go to `CoverageEnv`."""
+    (the learner's). Extra keyword arguments go to `CoverageEnv` (`normalize_actions=True`:
+    the learner's actions in [-1, 1]^2, see there).
+
+    Registered as `COVERAGE_ID` ("anisocov/Coverage-v0"): ``gymnasium.make(COVERAGE_ID,
+    scenario="paper", overrides=[...])``; `spec` is its `EnvSpec` however it was built. The
+    learner's `self` is bounded by the action box (it drives only its own checked actions;
+    `bounds`)."""
 
     metadata = CoverageEnv.metadata
 
@@ -530,6 +541,8 @@ class SingleAgentEnv(gymnasium.Env):
         others: str | AgentCallable = "paper",
         **options: Any,
     ) -> None:
+        kwargs = {"scenario": scenario, "overrides": overrides, "learner": learner}
+        self.spec = env_spec(COVERAGE_ID, {**kwargs, "others": others, **options})
         self.env = CoverageEnv(scenario, overrides, **options)
         n = len(self.env.possible_agents)
         if isinstance(learner, bool) or not isinstance(learner, int) or not 0 <= learner < n:
@@ -539,7 +552,7 @@ class SingleAgentEnv(gymnasium.Env):
         self.learner = learner
         self.agent = self.env.possible_agents[learner]
         self.others = others
-        self.observation_space = self.env.observation_space(self.agent)
+        self.observation_space = self.env.bounds.agent_space(self_bounded=True)
         self.action_space = self.env.action_space(self.agent)
         self.render_mode = self.env.render_mode
         mask = np.zeros(n, dtype=bool)
