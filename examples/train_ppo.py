@@ -1,7 +1,12 @@
 """Train a coverage policy with PPO on a small scenario and compare it with the baselines.
 
-    pip install 'anisocov[rl]'        # stable-baselines3 + torch (CPU is enough)
+    pip install torch --index-url https://download.pytorch.org/whl/cpu   # CPU-only torch
+    pip install 'anisocov[rl]'        # stable-baselines3 (and torch, already there)
     python examples/train_ppo.py --minutes 10 --out out/rl
+
+(torch's default wheel from PyPI brings the CUDA libraries, several GB; the CPU-only index
+above gives a ~200 MB wheel, which is all this example needs.) `--help` works without them;
+a run without them says what to install and exits with status 2.
 
 One network drives every agent (parameter sharing): each agent of each world is one entry of
 a Stable-Baselines3 `VecEnv` (`SharedAgentsVecEnv` below, a few lines, so no SuperSuit),
@@ -18,16 +23,16 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import VecEnv
 
-from anisocov.env.parallel import CoverageEnv
+CPU_TORCH = "pip install torch --index-url https://download.pytorch.org/whl/cpu"
+NEEDED = {"torch": CPU_TORCH, "stable_baselines3": "pip install 'stable-baselines3>=2.3'"}
 
 SMALL = [
     "domain.width=8",
@@ -50,108 +55,165 @@ COLUMNS = [
 ]  # fmt: skip
 
 
-class SharedAgentsVecEnv(VecEnv):  # type: ignore[misc]
-    """`worlds` CoverageEnvs, every agent one VecEnv entry (num_envs = worlds * N), with
-    autoreset: a finished world is reset (seed + episode) and its last observation goes into
-    each of its entries' info["terminal_observation"]."""
+def missing_packages() -> list[str]:
+    """The packages of NEEDED this Python cannot import (found without importing them)."""
+    return [name for name in NEEDED if importlib.util.find_spec(name) is None]
 
-    def __init__(self, worlds: int, overrides: list[str], seed: int = 0) -> None:
-        self.envs = [CoverageEnv("paper", overrides) for _ in range(worlds)]
-        self.agents = self.envs[0].possible_agents
-        agent = self.agents[0]
-        super().__init__(
-            worlds * len(self.agents),
-            self.envs[0].observation_space(agent),
-            self.envs[0].action_space(agent),
-        )
-        self.seed0 = seed
-        self.finished: list[float] = []  # covered fraction at the end of each episode
-        self._actions: np.ndarray | None = None
 
-    def _stack(self, per_world: list[dict[str, dict[str, np.ndarray]]]) -> dict[str, np.ndarray]:
-        keys = per_world[0][self.agents[0]].keys()
-        return {k: np.stack([obs[a][k] for obs in per_world for a in self.agents]) for k in keys}
+def install_hint(missing: list[str]) -> str:
+    """What to run for the `missing` packages: the CPU-only torch first (the default wheel
+    pulls the CUDA libraries, several GB), then the rest."""
+    lines = [f"examples/train_ppo.py needs {', '.join(missing)} (not installed). Install:"]
+    lines += [f"    {NEEDED[name]}" for name in NEEDED if name in missing]
+    lines.append("or everything at once: pip install 'anisocov[rl]' (after the CPU torch line, so")
+    lines.append("that pip does not fetch torch's default CUDA wheel)")
+    return "\n".join(lines)
 
-    def reset(self) -> dict[str, np.ndarray]:
-        self._obs = [env.reset(seed=self.seed0 + 1000 * w)[0] for w, env in enumerate(self.envs)]
-        return self._stack(self._obs)
 
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions)
+def training_classes() -> tuple[type, type]:
+    """(SharedAgentsVecEnv, WallClock), defined here so that importing this file (and --help)
+    needs neither Stable-Baselines3 nor torch."""
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecEnv
 
-    def step_wait(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, list[dict]]:
-        assert self._actions is not None
-        n = len(self.agents)
-        rewards = np.zeros(self.num_envs, dtype=np.float32)
-        dones = np.zeros(self.num_envs, dtype=bool)
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        for w, env in enumerate(self.envs):
-            acts = {a: self._actions[w * n + i] for i, a in enumerate(self.agents)}
-            obs, rew, term, trunc, _ = env.step(acts)
-            for i, a in enumerate(self.agents):
-                rewards[w * n + i] = REWARD_SCALE * rew[a]
-            if not env.agents:  # the world's episode is over: autoreset
-                assert env.sim is not None
-                self.finished.append(env.sim.covered_fraction)
+    from anisocov.env.parallel import CoverageEnv
+
+    return _shared_agents(VecEnv, CoverageEnv), _wall_clock(BaseCallback)
+
+
+def _shared_agents(vec_env: type, coverage_env: type) -> type:
+    """The `SharedAgentsVecEnv` class over SB3's `VecEnv` base and anisocov's `CoverageEnv`."""
+    VecEnv, CoverageEnv = vec_env, coverage_env
+
+    class SharedAgentsVecEnv(VecEnv):  # type: ignore[misc,valid-type]
+        """`worlds` CoverageEnvs, every agent one VecEnv entry (num_envs = worlds * N), with
+        autoreset: a finished world is reset (seed + episode) and its last observation goes into
+        each of its entries' info["terminal_observation"]."""
+
+        def __init__(self, worlds: int, overrides: list[str], seed: int = 0) -> None:
+            self.envs = [CoverageEnv("paper", overrides) for _ in range(worlds)]
+            self.agents = self.envs[0].possible_agents
+            agent = self.agents[0]
+            super().__init__(
+                worlds * len(self.agents),
+                self.envs[0].observation_space(agent),
+                self.envs[0].action_space(agent),
+            )
+            self.seed0 = seed
+            self.finished: list[float] = []  # covered fraction at the end of each episode
+            self._actions: np.ndarray | None = None
+
+        def _stack(
+            self, per_world: list[dict[str, dict[str, np.ndarray]]]
+        ) -> dict[str, np.ndarray]:
+            keys = per_world[0][self.agents[0]].keys()
+            return {
+                k: np.stack([obs[a][k] for obs in per_world for a in self.agents]) for k in keys
+            }
+
+        def reset(self) -> dict[str, np.ndarray]:
+            self._obs = [
+                env.reset(seed=self.seed0 + 1000 * w)[0] for w, env in enumerate(self.envs)
+            ]
+            return self._stack(self._obs)
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = np.asarray(actions)
+
+        def step_wait(self) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, list[dict]]:
+            assert self._actions is not None
+            n = len(self.agents)
+            rewards = np.zeros(self.num_envs, dtype=np.float32)
+            dones = np.zeros(self.num_envs, dtype=bool)
+            infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+            for w, env in enumerate(self.envs):
+                acts = {a: self._actions[w * n + i] for i, a in enumerate(self.agents)}
+                obs, rew, term, trunc, _ = env.step(acts)
                 for i, a in enumerate(self.agents):
-                    dones[w * n + i] = True
-                    infos[w * n + i]["terminal_observation"] = obs[a]
-                    infos[w * n + i]["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
-                obs, _ = env.reset()
-            self._obs[w] = obs
-        return self._stack(self._obs), rewards, dones, infos
+                    rewards[w * n + i] = REWARD_SCALE * rew[a]
+                if not env.agents:  # the world's episode is over: autoreset
+                    assert env.sim is not None
+                    self.finished.append(env.sim.covered_fraction)
+                    for i, a in enumerate(self.agents):
+                        dones[w * n + i] = True
+                        infos[w * n + i]["terminal_observation"] = obs[a]
+                        infos[w * n + i]["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
+                    obs, _ = env.reset()
+                self._obs[w] = obs
+            return self._stack(self._obs), rewards, dones, infos
 
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        def close(self) -> None:
+            for env in self.envs:
+                env.close()
 
-    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
-        return [getattr(self, attr_name)] * self.num_envs
+        def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+            return [getattr(self, attr_name)] * self.num_envs
 
-    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        setattr(self, attr_name, value)
+        def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+            setattr(self, attr_name, value)
 
-    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kw: Any) -> list:
-        return []
+        def env_method(self, method_name: str, *args: Any, indices: Any = None, **kw: Any) -> list:
+            return []
 
-    def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
-        return [False] * self.num_envs
+        def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
+            return [False] * self.num_envs
 
-    def seed(self, seed: int | None = None) -> list[int | None]:
-        self.seed0 = 0 if seed is None else seed
-        return [seed] * self.num_envs
+        def seed(self, seed: int | None = None) -> list[int | None]:
+            self.seed0 = 0 if seed is None else seed
+            return [seed] * self.num_envs
+
+    return SharedAgentsVecEnv
 
 
-class WallClock(BaseCallback):  # type: ignore[misc]
-    """Stop after `seconds` of training; log (timesteps, mean covered fraction) per rollout."""
+def _wall_clock(base_callback: type) -> type:
+    """The `WallClock` callback class over SB3's `BaseCallback`."""
+    BaseCallback = base_callback
 
-    def __init__(self, seconds: float, venv: SharedAgentsVecEnv) -> None:
-        super().__init__()
-        self.deadline = time.perf_counter() + seconds
-        self.venv = venv
-        self.curve: list[tuple[int, int, float]] = []
+    class WallClock(BaseCallback):  # type: ignore[misc,valid-type]
+        """Stop after `seconds` of training; log (timesteps, mean covered fraction) per rollout."""
 
-    def _on_step(self) -> bool:
-        return time.perf_counter() < self.deadline
+        def __init__(self, seconds: float, venv: Any) -> None:
+            super().__init__()
+            self.deadline = time.perf_counter() + seconds
+            self.venv = venv
+            self.curve: list[tuple[int, int, float]] = []
 
-    def _on_rollout_end(self) -> None:
-        done = self.venv.finished
-        if done:
-            self.curve.append((self.num_timesteps, len(done), float(np.mean(done[-8:]))))
-            print(f"  {self.num_timesteps:>8} agent-steps, {len(done):>4} episodes, "
-                  f"covered at the end (last 8): {self.curve[-1][2]:.3f}", flush=True)  # fmt: skip
+        def _on_step(self) -> bool:
+            return time.perf_counter() < self.deadline
+
+        def _on_rollout_end(self) -> None:
+            done = self.venv.finished
+            if done:
+                self.curve.append((self.num_timesteps, len(done), float(np.mean(done[-8:]))))
+                print(
+                    f"  {self.num_timesteps:>8} agent-steps, {len(done):>4} episodes, "
+                    f"covered at the end (last 8): {self.curve[-1][2]:.3f}",
+                    flush=True,
+                )
+
+    return WallClock
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog="Needs Stable-Baselines3 and torch: " + CPU_TORCH + " && pip install 'anisocov[rl]'",
+    )
     ap.add_argument("--minutes", type=float, default=10.0, help="training wall time")
     ap.add_argument("--worlds", type=int, default=4, help="worlds stepped together")
     ap.add_argument("--seeds", type=int, default=10, help="seeds of the compare")
     ap.add_argument("--out", default="out/rl")
     args = ap.parse_args()
+    missing = missing_packages()
+    if missing:
+        print(install_hint(missing), file=sys.stderr)
+        raise SystemExit(2)
+    import torch
+    from stable_baselines3 import PPO
+
+    SharedAgentsVecEnv, WallClock = training_classes()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    import torch
 
     torch.set_num_threads(1)
     venv = SharedAgentsVecEnv(args.worlds, SMALL, seed=100)
