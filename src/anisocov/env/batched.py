@@ -23,6 +23,13 @@ learning-environment spec of issue 14 (docs/rl.md):
 - seeding: `reset(seed=s)` gives world k the world of `build_setup(scenario, seed=s + k)`;
   its e-th later episode (autoreset or `reset()` without a seed) is seed s + k + e B, so no two
   episodes of a batch share a start. Without any seed s = `scenario.seed`.
+- reset mask: `reset(options={"reset_mask": mask})` (B,) bool resets only those worlds to
+  their next episode; the others keep their state and observation bit for bit.
+- normalize_actions=True: the action box is [-1, 1] and the physical action is the given one
+  times (u_max, w_max); the observation bounds are derived in `bounds`.
+- render (render_mode "rgb_array"): a tuple of one frame per world (`render_world(k)`).
+- registered as `registration.BATCHED_ID` ("anisocov/CoverageBatched-v0", its
+  `vector_entry_point`): ``gymnasium.make_vec(BATCHED_ID, num_envs=64, scenario=...)``.
 
 Supported: a rectangular domain, circular obstacles (fixed and seeded) with occlusion off,
 shared coverage memory, a constant C*, one sensor for all agents, N <= `neighbours.DENSE_MAX`,
