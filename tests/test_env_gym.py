@@ -55,6 +55,10 @@ def test_gymnasium_make_builds_the_single_agent_view_and_passes_check_env() -> N
     assert isinstance(env.spec, EnvSpec) and env.spec.id == COVERAGE_ID
     assert env.spec.kwargs == {"scenario": "paper", "overrides": SMALL}
     check_env(env.unwrapped, skip_render_check=True)
+    drawn = gym.make(COVERAGE_ID, scenario="paper", overrides=SMALL, render_mode="rgb_array")
+    check_env(drawn.unwrapped)  # with its render check
+    normalised = gym.make(COVERAGE_ID, scenario="paper", overrides=SMALL, normalize_actions=True)
+    check_env(normalised.unwrapped, skip_render_check=True)
     check_env(gym.make(COVERAGE_ID, scenario="crowded", overrides=["simulation.duration=1"]))
 
 
