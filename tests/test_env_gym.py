@@ -344,3 +344,44 @@ def test_registration_is_idempotent() -> None:
     assert anisocov.env.register_envs() is True
     assert anisocov.env.register_envs() is True
     assert gym.spec(COVERAGE_ID).entry_point == "anisocov.env.parallel:SingleAgentEnv"
+
+
+def test_train_ppos_adapter_steps_every_agent_and_autoresets(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The example's `SharedAgentsVecEnv` (defined inside a function since torch is optional)
+    over stand-in SB3 base classes: worlds x agents entries, done after duration / dt steps."""
+    import types
+
+    class VecEnv:  # SB3's VecEnv.__init__(num_envs, observation_space, action_space)
+        def __init__(self, num_envs: int, observation_space: object, action_space: object):
+            self.num_envs = num_envs
+            self.observation_space = observation_space
+            self.action_space = action_space
+
+        def step(self, actions: np.ndarray) -> tuple:
+            self.step_async(actions)  # type: ignore[attr-defined]
+            return self.step_wait()  # type: ignore[attr-defined]
+
+    fakes = {
+        "stable_baselines3": types.ModuleType("stable_baselines3"),
+        "stable_baselines3.common": types.ModuleType("stable_baselines3.common"),
+        "stable_baselines3.common.vec_env": types.ModuleType("stable_baselines3.common.vec_env"),
+        "stable_baselines3.common.callbacks": types.ModuleType("x"),
+    }
+    fakes["stable_baselines3.common.vec_env"].VecEnv = VecEnv  # type: ignore[attr-defined]
+    fakes["stable_baselines3.common.callbacks"].BaseCallback = object  # type: ignore[attr-defined]
+    for name, mod in fakes.items():
+        monkeypatch.setitem(sys.modules, name, mod)
+    shared, clock = _example().training_classes()  # type: ignore[attr-defined]
+    over = [*SMALL[:5], "simulation.duration=1", "simulation.dt=0.1"]  # 10 steps, 2 agents
+    venv = shared(3, over, seed=7)
+    assert venv.num_envs == 6 and hasattr(clock, "_on_step")
+    obs = venv.reset()
+    assert obs["map"].shape == (6, 2, 17, 17)
+    for step in range(1, 11):
+        obs, rewards, dones, infos = venv.step(np.zeros((6, 2), dtype=np.float32))
+        assert rewards.shape == (6,) and dones.all() == (step == 10)
+    assert all("terminal_observation" in info for info in infos)
+    assert all(info["TimeLimit.truncated"] for info in infos)
+    assert len(venv.finished) == 3 and all(0 <= f <= 1 for f in venv.finished)  # one a world
