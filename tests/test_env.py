@@ -377,6 +377,42 @@ def test_the_learned_policy_in_anisocov_run_equals_the_env(tiny_policy, tmp_path
     assert np.array_equal(q_final.reshape(ny, nx), sim.q_total.reshape(ny, nx))
 
 
+def test_a_normalised_learned_policy_in_anisocov_run_equals_the_normalised_env(
+    tiny_policy, tmp_path
+) -> None:
+    """`[policy.learned] normalized_actions = true` deploys a model of an env made with
+    normalize_actions=True: the same callable gives the same world in both, bit for bit (the
+    callable's outputs exceed [-1, 1] at times, so the clipping is exercised too)."""
+    import tiny_learned  # type: ignore[import-not-found]
+
+    from anisocov.cli import main
+    from anisocov.sim.result import load_result
+
+    ov = ["simulation.duration=8"]
+    out = tmp_path / "run"
+    args = ["run", "crowded", "--out", str(out), "--no-figures", "--quiet", "--seed", "3"]
+    sets = ["--set", "policy.name=learned", "--set", f"policy.learned.model={tiny_policy}",
+            "--set", "policy.learned.normalized_actions=true"]  # fmt: skip
+    assert main([*args, *sets, "--set", ov[0], "--trust-code"]) == 0
+    ds = load_result(out / "result.nc")
+    env = CoverageEnv("crowded", ov, clip_actions=True, normalize_actions=True)
+    obs, _ = env.reset(seed=3)
+    clipped = 0
+    while env.agents:
+        acts = {a: tiny_learned.act(obs[a]) for a in env.agents}
+        clipped += sum(int(np.any(np.abs(v) > 1.0)) for v in acts.values())
+        obs, *_ = env.step(acts)
+    sim = env.sim
+    assert sim is not None and clipped > 0
+    assert np.array_equal(np.asarray(ds["pos_x"].values[-1]), sim.poses[:, 0])
+    assert np.array_equal(np.asarray(ds["pos_y"].values[-1]), sim.poses[:, 1])
+    plain = tmp_path / "plain"
+    assert main([*args[:2], "--out", str(plain), *args[4:], *sets[:4], "--set", ov[0],
+                 "--trust-code"]) == 0  # fmt: skip
+    # physical units: the same callable drives differently (its numbers are m/s, rad/s there)
+    assert not np.array_equal(load_result(plain / "result.nc")["pos_x"].values[-1], sim.poses[:, 0])
+
+
 def test_the_learned_policy_needs_a_model() -> None:
     from anisocov.config.sections import ScenarioError
     from anisocov.policies import PolicyError

@@ -180,6 +180,9 @@ class LearnedOptions(BaseModel):
     window_half: int = Field(8, ge=1, description="W = 2 window_half + 1 window cells a side")
     window_res: float | None = Field(None, gt=0, description="window cell side [m]; none: R/half")
     max_neighbours: int = Field(4, ge=0, description="neighbour rows K")
+    normalized_actions: bool = Field(
+        False, description="the model speaks [-1, 1]^2 (an env made with normalize_actions=True)"
+    )
 
 
 __all__ = [

@@ -3,7 +3,9 @@
 `[policy.learned] model` names the model: a `"module:function"` callable taking one agent's
 observation dict (`env_obs.agent_observations`, the same numbers the env gives) and returning
 (u, omega), or the path of a saved Stable-Baselines3 model (`.zip`, the `[rl]` extra; its
-deterministic action). The observation is built in `supervise`, where the loop's state is the
+deterministic action); `normalized_actions = true` when the model was trained with
+`normalize_actions=True` (its actions in [-1, 1]^2 are clipped and scaled by (u_max, w_max)).
+The observation is built in `supervise`, where the loop's state is the
 one the env observes after a step (Q before the step's deposit, the poses before any move),
 and the actions are clipped to the env's action space (`env_obs.action_bounds`), as
 `CoverageEnv(clip_actions=True)` does; they are held over the step, and the loop applies the
@@ -100,6 +102,9 @@ class LearnedPolicy(Policy):
             scn, opts.window_half, opts.window_res, opts.max_neighbours
         )
         self.hi = np.array(action_bounds(scn), dtype=np.float32).astype(float)  # the env's box
+        # normalized_actions: the box is [-1, 1]^2 and a means (a_u u_max, a_w w_max) in float64,
+        # as CoverageEnv(normalize_actions=True, clip_actions=True) maps it
+        self.scale = np.array(action_bounds(scn), dtype=float) if opts.normalized_actions else None
         self.pending = np.zeros((ctx.n, 2))
 
     def observe(self, obs: Observation) -> dict[str, np.ndarray]:
@@ -124,7 +129,10 @@ class LearnedPolicy(Policy):
             a = np.asarray(self.model(split_agents(batch, i)), dtype=float).reshape(-1)
             if a.shape != (2,) or not np.all(np.isfinite(a)):
                 raise PolicyError(f"the learned model gave agent {i} {a.tolist()}, not (u, omega)")
-            out[i] = np.clip(a, -self.hi, self.hi)  # as CoverageEnv(clip_actions=True)
+            if self.scale is None:
+                out[i] = np.clip(a, -self.hi, self.hi)  # as CoverageEnv(clip_actions=True)
+            else:
+                out[i] = np.clip(a, -1.0, 1.0) * self.scale
         self.pending = out
         return None
 
