@@ -390,13 +390,16 @@ def test_report_rebuilds_a_corrupt_table_from_the_records(
 
 @pytest.mark.parametrize("umask", [0o022, 0o027])
 def test_sweep_files_respect_the_umask(tmp_path: Path, umask: int) -> None:
-    """One policy for runs and sweeps: 0o666 minus the umask (mkstemp alone gives 0o600)."""
-    previous = os.umask(umask)
-    try:
-        out = tmp_path / "out"
-        sweep({"set": SHORT, "seeds": [0]}, out, scheduler="synchronous", keep_results=True)
-    finally:
-        os.umask(previous)
+    """One policy for runs and sweeps: 0o666 minus the umask (mkstemp alone gives 0o600). The
+    package reads the umask once per process, so the sweep runs in a fresh one that sets it
+    before anything is written."""
+    out = tmp_path / "out"
+    code = (
+        f"import os; os.umask({umask:#o}); from anisocov.study.sweep import sweep; "
+        f"sweep({{'set': {SHORT!r}, 'seeds': [0]}}, {str(out)!r}, scheduler='synchronous', "
+        "keep_results=True)"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
     files = [p for p in out.rglob("*") if p.is_file()]
     names = {p.name for p in files}
     assert {"sweep.json", "results.parquet", "results.csv", "curves.parquet"} <= names

@@ -13,14 +13,12 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from ..config.sweep_spec import SweepError, is_number
-from .atomic import default_mode, write_text_atomic
+from .atomic import write_atomic
 from .statistics import stored_times
 
 log = logging.getLogger("anisocov.sweep")
@@ -29,22 +27,8 @@ PLAN_FILE, RUNS_DIR, RESULTS_DIR = "sweep.json", "runs", "results"
 TABLE_PARQUET, TABLE_CSV, CURVES_FILE = "results.parquet", "results.csv", "curves.parquet"
 
 
-def write_atomic(path: Path, write: Callable[[str], None]) -> None:
-    """write(tmp) to a temporary file beside `path`, then rename it; the file gets the mode
-    an ordinary open() would give (0o666 minus the umask), as result.write_text_atomic."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, default_mode())  # mkstemp creates files readable by the owner only
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def write_json(path: Path, data: Any) -> None:
-    write_text_atomic(path, json.dumps(data, allow_nan=True))
+    write_atomic(path, json.dumps(data, allow_nan=True))
 
 
 def is_done(rec: dict[str, Any]) -> bool:

@@ -41,15 +41,14 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 import pickle
 import struct
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from .._version import __version__
+from ..io.atomic import write_atomic
 from .simulation import Simulation
 
 CHECKPOINT_NAME = "checkpoint.pkl"
@@ -193,23 +192,15 @@ def checkpointable(sim: Simulation) -> str | None:
 def save_checkpoint(
     sim: Simulation, outdir: str | Path, options: dict[str, Any] | None = None
 ) -> Path:
-    """Write outdir/checkpoint.pkl atomically (temporary file, fsync, rename).
+    """Write outdir/checkpoint.pkl atomically (`io.atomic.write_atomic`: temporary file, fsync,
+    rename, fsync of the directory; the mode of an ordinary file).
 
     options: JSON-able run options to remember (the CLI keeps --no-figures and the like)."""
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     path = out / CHECKPOINT_NAME
     data = encode_checkpoint(sim, options)
-    fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{CHECKPOINT_NAME}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, data)
     return path
 
 

@@ -1,15 +1,14 @@
 """Results of a run: an xarray Dataset (NetCDF) and a JSON summary (docs/result-format.md).
 
-Files are written atomically: to a temporary name in the same directory, flushed, then renamed,
-so an interrupted write never leaves a half-written `result.nc` or `summary.json`.
+Files are written atomically (`io.atomic.write_atomic`: a temporary name in the same directory,
+fsync, rename), so an interrupted write never leaves a half-written `result.nc` or
+`summary.json`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,7 +19,7 @@ import xarray as xr
 from .._version import __version__
 from ..config.scenario import Scenario
 from ..config.toml import dump_toml
-from ..io.atomic import PROBE, default_mode, summary_text, write_text_atomic
+from ..io.atomic import PROBE, summary_text, write_atomic
 from ..model.control import MODE_NAMES
 from ..model.neighbours import nearest_each
 
@@ -70,7 +69,7 @@ class RunResult:
         nc = out / "result.nc"
         js = out / "summary.json"
         write_dataset_atomic(self.dataset, nc)
-        write_text_atomic(js, summary_text(self.summary))
+        write_atomic(js, summary_text(self.summary))
         return nc, js
 
 
@@ -455,21 +454,15 @@ def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
 
 
 def write_dataset_atomic(ds: xr.Dataset, path: Path) -> None:
-    """Write a Dataset as NetCDF-4 (zlib-compressed) via a temporary file and rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
+    """Write a Dataset as NetCDF-4 (zlib-compressed), atomically (`io.atomic.write_atomic`)."""
     # no variable has missing data: no _FillValue (CF forbids one on coordinate variables)
     enc: dict[str, dict[str, Any]] = {str(name): {"_FillValue": None} for name in ds.variables}
     for name, var in ds.data_vars.items():
         if var.size > 0 and var.dtype.kind in "fi":
             enc[str(name)].update(zlib=True, complevel=4)
-    try:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
-        os.chmod(tmp, default_mode())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(
+        path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
+    )
 
 
 def probe_problem(rec: RunRecord, out: Path) -> str | None:
@@ -480,7 +473,7 @@ def probe_problem(rec: RunRecord, out: Path) -> str | None:
     try:
         ds = build_dataset(rec)
         write_dataset_atomic(ds, nc)
-        write_text_atomic(js, summary_text(build_summary(rec, ds)))
+        write_atomic(js, summary_text(build_summary(rec, ds)))
     except OSError as err:
         return f"--out {out} is not writable: {err.strerror or err}"
     except Exception as err:  # netCDF4 raises TypeError/ValueError/RuntimeError on values

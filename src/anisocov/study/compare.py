@@ -44,8 +44,9 @@ from ..config.loading import load_scenario, parse_override, scenario_from_dict
 from ..config.scenario import Scenario
 from ..config.sections import ScenarioError
 from ..config.sweep_spec import SweepError, parse_sweep
+from ..io.atomic import write_atomic
 from ..io.statistics import pad_stopped_checkpoints
-from ..io.sweep_store import RESULTS_DIR, one_line, write_atomic
+from ..io.sweep_store import RESULTS_DIR, one_line
 from ..view import compare_plots
 from ..view.compare_plots import FIG_BANDS, FIG_ETA, FIG_TRAJECTORIES
 from ..world.limits import coverage_speed_bound, default_turn_limit
@@ -521,7 +522,6 @@ def _write_outputs(
     figures: bool,
     trust_code: bool = False,
 ) -> list[Path]:
-    from ..io.atomic import write_text_atomic
     from ..io.sweep_store import load_sweep_dir
 
     written: list[Path] = []
@@ -547,10 +547,10 @@ def _write_outputs(
     write_atomic(p, lambda tmp: outcome.runs.to_parquet(tmp, index=False))
     written.append(p)
     p = out / COMPARE_JSON
-    write_text_atomic(p, json.dumps(meta, indent=2, default=str) + "\n")
+    write_atomic(p, json.dumps(meta, indent=2, default=str) + "\n")
     written.append(p)
     p = out / COMPARE_MD
-    write_text_atomic(p, markdown(outcome.table, meta, outcome.runs))
+    write_atomic(p, markdown(outcome.table, meta, outcome.runs))
     written.append(p)
     return written
 

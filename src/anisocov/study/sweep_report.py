@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..config.sweep_spec import SweepError
-from ..io.atomic import write_text_atomic
+from ..io.atomic import write_atomic
 from ..io.statistics import pad_stopped_curves, stopped_on_covered, time_cell, time_summary
 from ..io.sweep_store import describe_configuration, load_sweep_dir
 from ..view.drawing import Offscreen
@@ -367,7 +367,7 @@ def make_report(out: Path) -> list[Path]:
             ]
         rows = report_rows(plan, table, labels)
         md = rep / "report.md"
-        write_text_atomic(md, _markdown(plan, table, rows, figs))
+        write_atomic(md, _markdown(plan, table, rows, figs))
     except OSError as err:  # a read-only or full file system
         raise SweepError(f"cannot write the report into {rep}: {err.strerror or err}") from None
     return [*figs, md]

@@ -218,7 +218,7 @@ def _failed_panel(ax: Any, title: str, error: str) -> list[Any]:
 
 
 def _save(fig: Any, path: Path) -> Path:
-    from ..io.sweep_store import write_atomic
+    from ..io.atomic import write_atomic
 
     write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     Offscreen.close(fig)

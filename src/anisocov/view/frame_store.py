@@ -13,7 +13,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -92,22 +91,15 @@ def frames_dataset(times: Any, levels: Any, c_star: float, in_domain: Any = None
 
 
 def save_frames(frames: xr.Dataset, path: str | os.PathLike[str]) -> Path:
-    """Write a frame store (`frames_dataset`) as compressed NetCDF-4, atomically."""
-    from ..io.atomic import default_mode
+    """Write a frame store (`frames_dataset`) as compressed NetCDF-4, atomically
+    (`io.atomic.write_atomic`)."""
+    from ..io.atomic import write_atomic
 
-    out = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    os.close(fd)
     enc: dict[str, dict[str, Any]] = {str(k): {"_FillValue": None} for k in frames.variables}
     enc["coverage_frames"].update(zlib=True, complevel=4)
-    try:
-        frames.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
-        os.chmod(tmp, default_mode())
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return write_atomic(
+        path, lambda tmp: frames.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=enc)
+    )
 
 
 FRAMES_FIX = (  # what to do with a frame store that cannot be read, said with its refusal

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import html
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -55,17 +54,7 @@ def html_page(model: Any, title: str) -> str:
 
 
 def write_html_atomic(path: str | os.PathLike[str], text: str) -> Path:
-    """Write the page via a temporary file in the same directory and a rename."""
-    from ..io.atomic import default_mode
+    """Write the page atomically (`io.atomic.write_atomic`: temporary file, fsync, rename)."""
+    from ..io.atomic import write_atomic
 
-    out = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.chmod(tmp, default_mode())
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    return write_atomic(path, text)
