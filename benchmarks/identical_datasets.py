@@ -6,9 +6,14 @@ their datasets and summaries, and compare two such sets value by value (no toler
 
 Cases: the five built-in scenarios, a 100-agent team, own memory, simulated transit, pose
 noise with a freeze fault, and the NumPy reference engine. Every data variable and coordinate
-must be bit-identical (NaN equal to NaN), every summary value equal; attributes equal except
-the version and the scenario text, which may gain keys whose values are their defaults
-(reported). Variables present on one side only are listed (a new record may add some).
+must be bit-identical (NaN equal to NaN), every summary value equal; global attributes equal
+except the version, the scenario text (which may gain keys whose values are their defaults,
+reported) and the file's metadata (`METADATA_ATTRS`: conventions, discovery attributes and the
+time of writing, which differ between any two writes). Variables are read as numbers
+(`decode_times=False`): their attributes (units strings, names, the encoding of `time`, which
+issue 28 changed from "seconds since 1970-01-01" to "s" for the same seconds) are metadata too,
+and a change in them is reported as a note, not a difference. Variables present on one side
+only are listed (a new record may add some).
 `NEW_SIDE` adds overrides to a case only where the running code knows their section (e.g.
 `occlusion.enabled=false` on the obstacles cases, which the old commit cannot parse).
 Uses only the public API (`anisocov.load_scenario`, `.Scenario`, `.Simulation`, its `run()` and
@@ -62,7 +67,14 @@ NEW_SIDE: dict[str, list[str]] = {
     "numpy": ["occlusion.enabled=false"],
 }
 IGNORED_SUMMARY = {"wall_time_s", "anisocov_version"}
-IGNORED_ATTRS = {"anisocov_version", "history", "scenario"}
+METADATA_ATTRS = {
+    "Conventions", "title", "summary", "keywords", "id", "date_created", "creator_name",
+    "creator_type", "source", "processing_level", "product_version", "standard_name_vocabulary",
+    "time_coverage_duration", "time_coverage_resolution", "history",
+}  # fmt: skip
+"""The file's metadata (issue 28: CF-1.10 and ACDD-1.3): not results, and partly the time of
+writing, so never compared."""
+IGNORED_ATTRS = {"anisocov_version", "scenario", *METADATA_ATTRS}
 
 
 def write(out: Path) -> None:
@@ -117,6 +129,7 @@ def compare_case(a: Path, b: Path) -> list[str]:
         xr.open_dataset(a / "result.nc", decode_times=False) as da,
         xr.open_dataset(b / "result.nc", decode_times=False) as db,
     ):
+        changed: dict[str, set[str]] = {}
         for name in sorted(set(da.variables) | set(db.variables)):
             if name not in da.variables or name not in db.variables:
                 side = "new" if name in db.variables else "old"
@@ -128,9 +141,16 @@ def compare_case(a: Path, b: Path) -> list[str]:
             elif not np.array_equal(va, vb, equal_nan=va.dtype.kind == "f"):
                 diff = np.flatnonzero(va.ravel() != vb.ravel())
                 bad.append(f"{name}: {diff.size} values differ (first at flat index {diff[0]})")
-            if _attrs_text(da[name].attrs) != _attrs_text(db[name].attrs):
-                bad.append(f"{name}: attributes differ")
+            aa, ab = _attrs_text(da[name].attrs), _attrs_text(db[name].attrs)
+            if aa != ab:
+                changed[name] = {k for k in set(aa) | set(ab) if aa.get(k) != ab.get(k)}
+        if changed:
+            keys = sorted(set().union(*changed.values()))
+            print(f"    note: variable metadata changed on {len(changed)} variables "
+                  f"({', '.join(keys)})")  # fmt: skip
         for key in sorted(set(da.attrs) | set(db.attrs)):
+            if key in METADATA_ATTRS:
+                continue
             if key in db.attrs and key not in da.attrs:
                 print(f"    note: attribute {key} = {db.attrs[key]!r} only in the new dataset")
             elif key not in IGNORED_ATTRS and da.attrs.get(key) != db.attrs.get(key):

@@ -19,7 +19,7 @@ from anisocov.sim.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from anisocov.sim.result import write_dataset_atomic
+from anisocov.sim.result import drop_write_attrs, write_dataset_atomic
 from anisocov.sim.simulation import Simulation
 
 SHORT = ["domain.cell=0.25", "simulation.duration=12", "supervisor.check_period=4",
@@ -49,7 +49,7 @@ def test_resumed_run_equals_uninterrupted(tmp_path):
         sim.run(checkpoint=ck_then_crash, checkpoint_every=5.0)
     assert saved == [100]
     resumed = load_checkpoint(tmp_path).run()
-    xr.testing.assert_identical(resumed.dataset, full.dataset)
+    xr.testing.assert_identical(drop_write_attrs(resumed.dataset), drop_write_attrs(full.dataset))
     a = {k: v for k, v in resumed.summary.items() if k != "wall_time_s"}
     b = {k: v for k, v in full.summary.items() if k != "wall_time_s"}
     assert a == b
@@ -62,7 +62,9 @@ def test_cli_checkpoint_and_resume(tmp_path):
     assert main(["run", "paper", "--out", str(out_a), *common]) == 0
     assert main(["run", "paper", "--out", str(out_b), "--checkpoint-every", "3", *common]) == 0
     assert not (out_b / CHECKPOINT_NAME).exists(), "a finished run removes its checkpoint"
-    xr.testing.assert_identical(load_result(out_a), load_result(out_b))
+    xr.testing.assert_identical(
+        drop_write_attrs(load_result(out_a)), drop_write_attrs(load_result(out_b))
+    )
 
 
 def test_interrupted_run_saves_partial_result_and_resumes(tmp_path, monkeypatch):
@@ -94,7 +96,7 @@ def test_interrupted_run_saves_partial_result_and_resumes(tmp_path, monkeypatch)
     assert done["complete"] is True and done["t_final"] == 60
     full = Simulation(load_scenario("paper", ["domain.cell=0.25", "simulation.duration=60"]),
                       0).run()  # fmt: skip
-    xr.testing.assert_identical(load_result(out), full.dataset)
+    xr.testing.assert_identical(drop_write_attrs(load_result(out)), drop_write_attrs(full.dataset))
 
 
 def test_bad_checkpoint_is_a_clear_error(tmp_path, capsys):

@@ -29,6 +29,7 @@ from anisocov.policies import check_options, policy_class
 from anisocov.policies.base import Observation, PolicyContext
 from anisocov.policies.isotropic import IsotropicPolicy
 from anisocov.sim.engine import NumpyEngine, make_engine, numba_available
+from anisocov.sim.result import drop_write_attrs
 from anisocov.world.setup import build_setup
 
 PAPER_FP = Footprint(6.0, math.pi / 6)
@@ -574,4 +575,4 @@ def test_resumed_isotropic_run_equals_uninterrupted(tmp_path: Path) -> None:
         Simulation(scn).run(checkpoint=ck_then_crash, checkpoint_every=12.0)
     assert pursuing, "the checkpoint should catch a perturbation under way"
     resumed = load_checkpoint(tmp_path).run()
-    xr.testing.assert_identical(resumed.dataset, full.dataset)
+    xr.testing.assert_identical(drop_write_attrs(resumed.dataset), drop_write_attrs(full.dataset))

@@ -22,6 +22,7 @@ from anisocov.model.coverage import Grid, footprint_integrals, rate_sum, sample_
 from anisocov.model.occlusion import Occluders, Occlusion, sector_box, sees, visibility
 from anisocov.model.sensing import Footprint, forward_sector_mask, sensing_function
 from anisocov.sim.engine import NumbaEngine, NumpyEngine, make_engine
+from anisocov.sim.result import drop_write_attrs
 from anisocov.sim.simulation import Simulation
 from anisocov.world.setup import build_setup
 
@@ -507,7 +508,9 @@ def test_occluded_run_resumes_from_a_checkpoint(tmp_path):
         Simulation(scn, 1).run(checkpoint=ck_then_crash, checkpoint_every=2.0)
     resumed = load_checkpoint(tmp_path)
     assert resumed.engine.occlusion is not None
-    xr.testing.assert_identical(resumed.run().dataset, full.dataset)
+    xr.testing.assert_identical(
+        drop_write_attrs(resumed.run().dataset), drop_write_attrs(full.dataset)
+    )
 
 
 @pytest.mark.parametrize("n", [6, 70])  # serial and parallel occluded kernels

@@ -644,16 +644,26 @@ def test_timedelta_times_are_read_as_seconds(ds: xr.Dataset) -> None:
 
 
 def test_result_nc_opened_by_plain_xarray_plots_in_seconds(tmp_path: Path) -> None:
-    """result.nc stores time as CF `seconds since 1970-01-01` (the epoch is t = 0); a plain
-    xarray.open_dataset decodes it to datetime64, and the figures still read seconds."""
+    """result.nc stores time in plain seconds (units "s"), so a plain xarray.open_dataset reads
+    floats; a file of before issue 28 stored CF `seconds since 1970-01-01` (the epoch is t = 0),
+    which a plain open decodes to datetime64: the figures read seconds from both."""
+    import shutil
+
+    import netCDF4
+
     import anisocov
 
     res = anisocov.run("paper", overrides=["domain.cell=0.5", "simulation.duration=4"])
     res.save(tmp_path / "r")
-    with xr.open_dataset(tmp_path / "r" / "result.nc") as plain:
-        assert plain["time"].dtype.kind == "M"  # decoded to dates
-        ax = run_figures.error_figure(plain).axes[0]
-        assert ax.get_xlim() == (0.0, 4.0)
+    nc, old = tmp_path / "r" / "result.nc", tmp_path / "old.nc"
+    shutil.copy(nc, old)
+    with netCDF4.Dataset(old, "a") as f:
+        f.variables["time"].setncatts({"units": "seconds since 1970-01-01 00:00:00"})
+    for path, kind in ((nc, "f"), (old, "M")):
+        with xr.open_dataset(path) as plain:
+            assert plain["time"].dtype.kind == kind
+            ax = run_figures.error_figure(plain).axes[0]
+            assert ax.get_xlim() == (0.0, 4.0)
 
 
 def test_importing_the_figure_modules_does_not_import_matplotlib() -> None:

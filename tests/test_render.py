@@ -19,7 +19,13 @@ from PIL import Image
 
 from anisocov.cli import main
 from anisocov.config.loading import load_scenario
-from anisocov.sim.result import RunResult, build_dataset, load_result, probe_problem
+from anisocov.sim.result import (
+    RunResult,
+    build_dataset,
+    drop_write_attrs,
+    load_result,
+    probe_problem,
+)
 from anisocov.sim.simulation import Simulation
 from anisocov.view import render
 
@@ -50,7 +56,7 @@ def _same_output(a: Path, b: Path) -> None:
     ds_a, ds_b = load_result(a), load_result(b)
     ds_a.attrs.pop("wall_time_s", None)
     ds_b.attrs.pop("wall_time_s", None)
-    assert ds_a.identical(ds_b)
+    assert drop_write_attrs(ds_a).identical(drop_write_attrs(ds_b))
     assert _summary(a) == _summary(b)
     for name in FIGURES:
         pa, pb = _pixels(a / name), _pixels(b / name)
@@ -188,7 +194,7 @@ def test_a_packed_record_makes_the_same_result_files(tmp_path):
     rec = sim.record()
     assert len(rec.frames) > 5
     back = render.unpack_record(pickle.loads(pickle.dumps(render.pack_record(rec))))
-    assert build_dataset(back).identical(build_dataset(rec))
+    assert drop_write_attrs(build_dataset(back)).identical(drop_write_attrs(build_dataset(rec)))
     assert RunResult.from_record(back).summary == RunResult.from_record(rec).summary
     assert back.trace.time == rec.trace.time and type(back.trace.time[0]) is float
     assert all(np.array_equal(a, b) and a.dtype == b.dtype

@@ -28,6 +28,7 @@ from anisocov.sim.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from anisocov.sim.result import drop_write_attrs
 from anisocov.sim.simulation import Simulation
 
 TINY = ["domain.cell=0.5", "simulation.duration=3"]
@@ -168,7 +169,9 @@ def test_write_failure_at_the_end_keeps_the_result(
         assert rescue.parent == tmp_path and rescue.name.startswith("anisocov-rescue-")
         assert not list(out.glob(".*.tmp")), "a failed write leaves no temporary file"
     full = Simulation(load_scenario("paper", TINY), 0).run()
-    xr.testing.assert_identical(load_result(rescue), full.dataset)
+    xr.testing.assert_identical(
+        drop_write_attrs(load_result(rescue)), drop_write_attrs(full.dataset)
+    )
     assert json.loads((rescue / "summary.json").read_text())["complete"] is True
 
 
@@ -193,7 +196,9 @@ def test_interrupted_run_that_cannot_write_keeps_a_resumable_checkpoint(
     rescue = Path(err.split("continue with: anisocov run --resume ")[1].split()[0])
     assert main(["run", "--resume", str(rescue), "--quiet"]) == 0
     full = Simulation(load_scenario("paper", TINY), 0).run()
-    xr.testing.assert_identical(load_result(rescue), full.dataset)
+    xr.testing.assert_identical(
+        drop_write_attrs(load_result(rescue)), drop_write_attrs(full.dataset)
+    )
 
 
 # ------------------------------------------------------------ checkpoints

@@ -12,6 +12,7 @@ from anisocov import load_result, load_scenario
 from anisocov.model.coverage import Grid, h_prime, sample_footprint
 from anisocov.model.sensing import Footprint, sensing_function
 from anisocov.model.supervisor import WaypointRules, is_stalled, select_waypoints, waypoint_cost
+from anisocov.sim.result import drop_write_attrs
 from anisocov.sim.simulation import Simulation
 
 FAST = ["domain.cell=0.2"]
@@ -69,7 +70,7 @@ def test_determinism():
     a = Simulation(scn, 11).run().dataset
     b = Simulation(scn, 11).run().dataset
     c = Simulation(scn, 12).run().dataset
-    xr.testing.assert_identical(a, b)
+    xr.testing.assert_identical(drop_write_attrs(a), drop_write_attrs(b))
     assert not np.array_equal(a["pos_x"].values, c["pos_x"].values)
 
 

@@ -12,6 +12,7 @@ import xarray as xr
 from anisocov import load_scenario
 from anisocov.config.scenario import ScenarioError
 from anisocov.sim.checkpoint import load_checkpoint, save_checkpoint
+from anisocov.sim.result import drop_write_attrs
 from anisocov.sim.simulation import Simulation
 
 SHORT = ["domain.cell=0.25", "simulation.duration=20"]
@@ -81,7 +82,7 @@ def test_a_stopped_run_resumes_from_a_checkpoint(tmp_path, runs) -> None:
     with pytest.raises(Crash):
         sim.run(checkpoint=ck_then_crash, checkpoint_every=2.0)
     resumed = load_checkpoint(tmp_path).run()
-    xr.testing.assert_identical(resumed.dataset, sd)
+    xr.testing.assert_identical(drop_write_attrs(resumed.dataset), drop_write_attrs(sd))
     drop = {"wall_time_s"}
     assert {k: v for k, v in resumed.summary.items() if k not in drop} == {
         k: v for k, v in ss.items() if k not in drop

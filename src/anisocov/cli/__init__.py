@@ -28,7 +28,14 @@ from collections.abc import Callable, Iterator, Sequence
 
 from ..io.outdir import OutdirError
 from . import files, run, studies
-from .common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, UsageError
+from .common import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERRUPTED,
+    EXIT_TERMINATED,
+    Terminated,
+    UsageError,
+    command_line,
+)
 from .parser import build_parser
 
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
@@ -92,6 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with _sigterm_like_ctrl_c():
             args = build_parser().parse_args(argv)
+            args.command_line = command_line(argv)  # result.nc's `history`
             return COMMANDS[args.command](args)
     except Exception as err:
         if not _is_input_error(err):

@@ -56,14 +56,16 @@ def _prepare(args: argparse.Namespace, stack: contextlib.ExitStack, worker: Any)
         return runner.prepare_run(
             args.scenario, args.out, seed=args.seed, overrides=args.overrides,
             overwrite=args.overwrite, trust_code=args.trust_code, options=options,
-            stack=stack, worker=worker,
+            stack=stack, worker=worker, command=args.command_line,
         )  # fmt: skip
     check_checkpoint_every(args.checkpoint_every)
     if args.scenario != "paper" or args.overrides or args.seed is not None or args.out:
         raise UsageError(
             "--resume takes no scenario, --set, --seed or --out: they come from the checkpoint"
         )
-    return runner.prepare_resume(args.resume, options, stack=stack, worker=worker)
+    return runner.prepare_resume(
+        args.resume, options, stack=stack, worker=worker, command=args.command_line
+    )
 
 
 def _report(outcome: RunOutcome, verbose: bool) -> int:

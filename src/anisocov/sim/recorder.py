@@ -102,6 +102,8 @@ class RunRecord:
     frame_times: list[float]
     stop_reason: str | None = None
     """why a finished run ended: "duration" or "covered" (simulation.stop_at_covered)"""
+    command: str | None = None
+    """the command line that made the run (result.nc's `history`); None: a library call"""
 
 
 def safety_state(pos: FloatArray, domain: GuardDomain, compiled: bool) -> tuple[float, float, bool]:

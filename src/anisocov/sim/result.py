@@ -8,8 +8,10 @@ fsync, rename), so an interrupted write never leaves a half-written `result.nc` 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import math
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -73,9 +75,30 @@ class RunResult:
         return nc, js
 
 
-TIME_UNITS = "seconds since 1970-01-01 00:00:00"
-"""Units of `time`: seconds of simulation time. CF wants a reference date for a time axis; the
-run has none, so the epoch stands for t = 0. `load_result` keeps plain seconds."""
+TIME_UNITS = "s"
+"""Units of `time`: seconds of simulated time since the start of the run (docs/result-format.md,
+"Time"). A duration, not "seconds since <date>": a run has no calendar date, and a reference
+date makes a plain `xarray.open_dataset` decode the axis to dates (so `.sel(time=50.0)` fails).
+Files before issue 28 said "seconds since 1970-01-01 00:00:00" (the epoch standing for t = 0)
+for the same numbers; `load_result` reads both as float seconds."""
+
+LEGACY_TIME_UNITS = "seconds since 1970-01-01 00:00:00"
+"""`time`'s units in result files written before issue 28 (the same seconds)."""
+
+CONVENTIONS = "CF-1.10, ACDD-1.3"
+"""The conventions result.nc follows (the `Conventions` global attribute)."""
+
+KEYWORDS = (
+    "multi-robot coverage, dynamic coverage, anisotropic sensing, camera footprint, "
+    "collision avoidance, unicycle, simulation"
+)
+"""ACDD `keywords` of every result.nc."""
+
+CREATOR = "anisocov developers"
+"""ACDD `creator_name` (the package's authors, as pyproject.toml names them)."""
+
+LIBRARY_COMMAND = "written by anisocov.Simulation"
+"""What `history` says made the file when no command line is known (a library caller)."""
 
 MAX_PAIRS_AGENTS = 16
 """pair_distance is recorded for teams up to this size; larger teams get nearest_distance only."""
@@ -100,7 +123,7 @@ def build_dataset(rec: RunRecord) -> xr.Dataset:
             **_event_variables(rec),
         },
         coords=_coordinates(rec, pi, pj),
-        attrs=_run_attributes(rec),
+        attrs=_run_attributes(rec, utc_now()),
     )
     if su.c_star_map is not None:  # priorities: the per-cell target (constant C*: the attr)
         ds["c_star"] = (
@@ -110,7 +133,68 @@ def build_dataset(rec: RunRecord) -> xr.Dataset:
         )
     if su.shapes is not None:  # only with polygons: datasets without them stay as they were
         ds = ds.assign(polygon_variables(su.shapes))
+    describe_variables(ds)
     return ds
+
+
+STANDARD_NAMES = {
+    "pos_x": "projection_x_coordinate",
+    "pos_y": "projection_y_coordinate",
+    "theta": "platform_yaw_fore_port",
+    "u": "platform_surge_rate_fore",
+    "omega": "platform_yaw_rate_fore_port",
+    "obstacle_x": "projection_x_coordinate",
+    "obstacle_y": "projection_y_coordinate",
+    "polygon_vertex_x": "projection_x_coordinate",
+    "polygon_vertex_y": "projection_y_coordinate",
+}
+"""CF standard names (CF Standard Name Table v93) of the variables that have one: positions
+are coordinates in the plane of the grid's x/y axes (local frame, m); theta is the yaw about
+the vertical axis, counter-clockwise (the front moving to the left, "fore_port") from the +x
+direction; u is the velocity along the agent's front-to-back axis, positive forward ("surge
+rate fore"); omega the yaw rate, counter-clockwise positive. The coverage, error, distance and
+parameter variables have no CF standard name and carry none (an invented one is a CF error)."""
+
+CONTENT_TYPES = {
+    **dict.fromkeys(("time", "agent", "pair_i", "pair_j", "snapshot_time", "x", "y"),
+                    "coordinate"),
+    **dict.fromkeys(("mode", "jumped", "in_domain", "polygon_ring_role"),
+                    "thematicClassification"),
+    **dict.fromkeys(("pos_x", "pos_y", "theta", "u", "omega", "pair_distance",
+                     "nearest_distance", "normalized_error", "covered_fraction",
+                     "coverage_snapshot", "final_coverage", "activation_time"), "modelResult"),
+}  # fmt: skip
+"""ACDD `coverage_content_type` (ISO 19115-1 codes) by variable: the simulated quantities are
+"modelResult", the classifications (modes, jumps, the domain mask, ring roles)
+"thematicClassification", the axes and indices "coordinate"; every other variable (the team's
+parameters, obstacles, polygons, C*(p)) is an input of the run, "auxiliaryInformation"."""
+
+
+def describe_variables(ds: xr.Dataset) -> None:
+    """Add each variable's `coverage_content_type` (CONTENT_TYPES) and, where CF has one, its
+    `standard_name` (STANDARD_NAMES), in place."""
+    for name, var in ds.variables.items():
+        var.attrs["coverage_content_type"] = CONTENT_TYPES.get(str(name), "auxiliaryInformation")
+        if str(name) in STANDARD_NAMES:
+            var.attrs["standard_name"] = STANDARD_NAMES[str(name)]
+
+
+WRITE_ATTRS = ("date_created", "history")
+"""The global attributes that say when (and by which command) a result was made: the only
+ones that differ between two makings of the same run."""
+
+
+def drop_write_attrs(ds: xr.Dataset) -> xr.Dataset:
+    """`ds` without WRITE_ATTRS (a shallow copy): what two makings of the same run share, so
+    that `xarray.testing.assert_identical` compares the run, not the clock."""
+    out = ds.copy()
+    out.attrs = {k: v for k, v in ds.attrs.items() if k not in WRITE_ATTRS}
+    return out
+
+
+def utc_now() -> str:
+    """The current UTC time as ISO 8601 to the second, e.g. "2026-12-22T12:05:00Z"."""
+    return datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def _distances(n: int, poses: FloatArray) -> tuple[np.ndarray, np.ndarray, FloatArray, FloatArray]:
@@ -151,12 +235,12 @@ def _trace_variables(
         "u": (
             ("time", "agent"),
             np.array(tr.u).reshape(-1, rec.n),
-            _attrs("m/s", "linear velocity over [t, t + dt)"),
+            _attrs("m s-1", "linear velocity over [t, t + dt)"),
         ),
         "omega": (
             ("time", "agent"),
             np.array(tr.omega).reshape(-1, rec.n),
-            _attrs("rad/s", "angular velocity over [t, t + dt)"),
+            _attrs("rad s-1", "angular velocity over [t, t + dt)"),
         ),
         "mode": (
             ("time", "agent"),
@@ -235,12 +319,11 @@ def _map_variables(rec: RunRecord) -> dict[str, Any]:
 def _coordinates(rec: RunRecord, pi: np.ndarray, pj: np.ndarray) -> dict[str, Any]:
     """time (CF time axis), agent, pair, snapshot and grid coordinates."""
     tr, g = rec.trace, rec.setup.grid
-    t_attr = {
+    t_attr = {  # no reference date, no standard_name "time", no axis T: see TIME_UNITS
         "units": TIME_UNITS,
-        "calendar": "standard",
-        "long_name": "simulation time (the epoch stands for t = 0)",
-        "standard_name": "time",
-        "axis": "T",
+        "long_name": "simulated time since the start of the run",
+        "comment": "seconds of simulated time; t = 0 is the run's start (a run has no calendar "
+        "date, so none is given)",
     }
     return {
         "time": (("time",), np.array(tr.time), t_attr),
@@ -257,15 +340,41 @@ def _coordinates(rec: RunRecord, pi: np.ndarray, pj: np.ndarray) -> dict[str, An
     }
 
 
-def _run_attributes(rec: RunRecord) -> dict[str, Any]:
-    """The run's global attributes: scenario text and name, seed, completeness and the
-    numbers a reader needs without the scenario (C*, R, r, alpha, beta, dt, ...)."""
+def _run_attributes(rec: RunRecord, created: str) -> dict[str, Any]:
+    """The run's global attributes: the discovery attributes (ACDD-1.3: title, summary,
+    keywords, id, date_created, creator, source, history with the command and the time
+    `created`), scenario text and name, seed, completeness and the numbers a reader needs
+    without the scenario (C*, R, r, alpha, beta, dt, ...)."""
     su = rec.setup
     scn = su.scenario
+    seed = int(su.seed)
+    toml = resolved_scenario_toml(scn, seed)
+    digest = hashlib.sha256(f"{__version__}\n{toml}".encode()).hexdigest()[:16]
     return {
         "title": f"anisocov run of scenario '{scn.name}'",
-        "history": f"anisocov {__version__}: scenario '{scn.name}', seed {int(su.seed)}",
-        "scenario": resolved_scenario_toml(scn, int(su.seed)),
+        "summary": (
+            f"Simulated dynamic coverage of a {scn.domain.width:g} m x {scn.domain.height:g} m "
+            f"domain by {rec.n} unicycle agents with anisotropic (camera-like) sensing and "
+            f"collision avoidance (Panagou, Stipanovic, Voulgaris), policy '{su.policy}', "
+            f"seed {seed}: agent poses, controls and modes, distances, the normalised coverage "
+            f"error E(t)/E(0) and the covered fraction over {rec.steps * rec.dt:g} s of "
+            "simulated time, and coverage maps."
+        ),
+        "keywords": KEYWORDS,
+        "Conventions": CONVENTIONS,
+        "id": f"anisocov-{digest}",
+        "date_created": created,
+        "creator_name": CREATOR,
+        "creator_type": "group",
+        "source": f"anisocov {__version__} simulation",
+        "processing_level": "model output",
+        "product_version": __version__,
+        "standard_name_vocabulary": "CF Standard Name Table v93",
+        "time_coverage_duration": f"PT{rec.steps * rec.dt:g}S",
+        "time_coverage_resolution": f"PT{scn.simulation.dt:g}S",
+        "history": f"{created}: {rec.command or LIBRARY_COMMAND} (anisocov {__version__}, "
+        f"scenario '{scn.name}', seed {seed})",
+        "scenario": toml,
         "scenario_name": scn.name,
         "seed": int(su.seed),
         "complete": int(rec.complete),
@@ -288,7 +397,6 @@ def _run_attributes(rec: RunRecord) -> dict[str, Any]:
         "coverage_memory": scn.coverage.memory,
         "policy": su.policy,
         "anisocov_version": __version__,
-        "Conventions": "CF-1.8",
     }
 
 

@@ -85,6 +85,9 @@ class Simulation:
     """
 
     stop_reason: str | None = None  # a class default: a checkpoint of before issue 26 has none
+    command: str | None = None
+    """The command line that made the run, for result.nc's `history` (the CLI sets it through
+    the run service); None: a library caller (a class default, as `stop_reason`)."""
 
     def __init__(
         self,
@@ -391,7 +394,7 @@ class Simulation:
             self.setup, rec.trace, rec.safety, rec.motion, self.q_total.copy(), self.n,
             self.step_index, self.dt, self.complete, self.wall_time, self.error, self.e0,
             self.n_covered, self.n_domain, self.engine.name, rec.frames, rec.frame_times,
-            stop_reason=self.stop_reason if self.complete else None,
+            stop_reason=self.stop_reason if self.complete else None, command=self.command,
         )  # fmt: skip
 
     def run(

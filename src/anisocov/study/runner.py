@@ -73,6 +73,9 @@ Progress = Callable[["Simulation"], None]
 Status = Literal["complete", "failed", "interrupted", "not written"]
 """How a run ended (`RunOutcome.status`)."""
 
+LIBRARY_RUN = "written by anisocov.run"
+"""result.nc's `history` command of a run the service made for a library caller."""
+
 
 @dataclass(frozen=True)
 class RunOptions:
@@ -206,11 +209,14 @@ def prepare_run(
     options: RunOptions | None = None,
     stack: contextlib.ExitStack,
     worker: Any = None,
+    command: str | None = None,
 ) -> PreparedRun:
     """A new run of `scenario` (a file, a built-in name or a Scenario, with `overrides`) and
     `seed` (default: the scenario's) into `out` (default `default_out`), locked until `stack`
     closes. Raises before the simulation starts when input, output directory or result values
-    are bad (or, with an output worker, while it runs: `check_probe`)."""
+    are bad (or, with an output worker, while it runs: `check_probe`). command: what made the
+    run, for result.nc's `history` (the CLI's command line; default "written by
+    anisocov.run")."""
     from ..config.loading import load_scenario
     from ..config.scenario import Scenario, check_run_limits
     from ..sim.simulation import Simulation
@@ -234,6 +240,7 @@ def prepare_run(
         sim = Simulation(scn, run_seed, frame_interval, trust_code=trust_code)
     except (ValueError, ArithmeticError, MemoryError) as err:
         raise setup_error(err) from None
+    sim.command = command or LIBRARY_RUN
     if options.view:
         check_view_fits(sim)
     if every is not None:
@@ -257,10 +264,12 @@ def prepare_resume(
     *,
     stack: contextlib.ExitStack,
     worker: Any = None,
+    command: str | None = None,
 ) -> PreparedRun:
     """The run whose checkpoint is in `directory`, to continue there (locked until `stack`
     closes). Its options are those it was started with, plus those given (figures are drawn
-    only if both want them; checkpoint_every, when given, replaces the saved one)."""
+    only if both want them; checkpoint_every, when given, replaces the saved one). command:
+    as `prepare_run`'s (the resuming command replaces the one the run started with)."""
     from ..sim.checkpoint import CheckpointError, read_checkpoint
 
     started = time.perf_counter()
@@ -282,6 +291,7 @@ def prepare_resume(
         view=bool(options.view or saved.get("view", False)),
         checkpoint_every=every if every is not None else saved.get("checkpoint_every"),
     )
+    ck.simulation.command = command or LIBRARY_RUN
     remove_leftovers(where, run_files())
     if merged.no_figures and worker is not None:
         worker.close()  # the resumed run draws no figures
