@@ -9,6 +9,7 @@ import contextlib
 import json
 import os
 import pickle
+import shlex
 import signal
 import subprocess
 import sys
@@ -199,6 +200,8 @@ def test_interrupted_run_that_cannot_write_keeps_a_resumable_checkpoint(
     xr.testing.assert_identical(
         drop_write_attrs(load_result(rescue)), drop_write_attrs(full.dataset)
     )
+    resumed_by = shlex.join(["anisocov", "run", "--resume", str(rescue), "--quiet"])
+    assert load_result(rescue).attrs["history"].split(": ", 1)[1].startswith(resumed_by + " (")
 
 
 # ------------------------------------------------------------ checkpoints
