@@ -9,6 +9,7 @@ import contextlib
 import json
 import os
 import pickle
+import shlex
 import signal
 import subprocess
 import sys
@@ -28,6 +29,7 @@ from anisocov.sim.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from anisocov.sim.result import drop_write_attrs
 from anisocov.sim.simulation import Simulation
 
 TINY = ["domain.cell=0.5", "simulation.duration=3"]
@@ -168,7 +170,9 @@ def test_write_failure_at_the_end_keeps_the_result(
         assert rescue.parent == tmp_path and rescue.name.startswith("anisocov-rescue-")
         assert not list(out.glob(".*.tmp")), "a failed write leaves no temporary file"
     full = Simulation(load_scenario("paper", TINY), 0).run()
-    xr.testing.assert_identical(load_result(rescue), full.dataset)
+    xr.testing.assert_identical(
+        drop_write_attrs(load_result(rescue)), drop_write_attrs(full.dataset)
+    )
     assert json.loads((rescue / "summary.json").read_text())["complete"] is True
 
 
@@ -193,7 +197,11 @@ def test_interrupted_run_that_cannot_write_keeps_a_resumable_checkpoint(
     rescue = Path(err.split("continue with: anisocov run --resume ")[1].split()[0])
     assert main(["run", "--resume", str(rescue), "--quiet"]) == 0
     full = Simulation(load_scenario("paper", TINY), 0).run()
-    xr.testing.assert_identical(load_result(rescue), full.dataset)
+    xr.testing.assert_identical(
+        drop_write_attrs(load_result(rescue)), drop_write_attrs(full.dataset)
+    )
+    resumed_by = shlex.join(["anisocov", "run", "--resume", str(rescue), "--quiet"])
+    assert load_result(rescue).attrs["history"].split(": ", 1)[1].startswith(resumed_by + " (")
 
 
 # ------------------------------------------------------------ checkpoints
