@@ -6,6 +6,7 @@ into calls of the layers below (the run service `study.runner` for `run`, the st
     run.py      run
     files.py    validate, show, plot, view, figure
     studies.py  sweep, compare (one shared path), sweep-report, bound
+    export.py   export (its sub-parser too)
     common.py   exit statuses, UsageError, Terminated
 
 Exit status: 0 success, 2 bad input (scenario, arguments, output directory; nothing written),
@@ -27,7 +28,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 
 from ..io.outdir import OutdirError
-from . import files, run, studies
+from . import export, files, run, studies
 from .common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, UsageError
 from .parser import build_parser
 
@@ -42,6 +43,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "compare": studies.cmd_compare,
     "view": files.cmd_view,
     "bound": studies.cmd_bound,
+    "export": export.cmd_export,
 }
 
 INPUT_ERRORS = (

@@ -13,6 +13,7 @@ from typing import NoReturn, TypeAlias
 
 from .._version import __version__
 from .common import UsageError
+from .export import add_export
 
 Commands: TypeAlias = "argparse._SubParsersAction[Parser]"
 """What `add_subparsers` returns: the commands' sub-parsers are added to it."""
@@ -40,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep(sub)
     _add_compare(sub)
     _add_bound(sub)
+    add_export(sub)
     return ap
 
 
