@@ -22,6 +22,7 @@ import xarray as xr
 from anisocov.cli import main
 from anisocov.config.loading import load_scenario
 from anisocov.sim.simulation import Simulation
+from anisocov.view.drawing import PARULA_ANCHORS
 
 mcap_reader = pytest.importorskip("mcap.reader", reason="pip install '.[export]'")
 decoder = pytest.importorskip("mcap_protobuf.decoder", reason="pip install '.[export]'")
@@ -190,6 +191,25 @@ def test_coverage_grids_are_the_snapshots_at_their_times(log: dict[str, Any], nc
     assert 0 < nc["in_domain"].sum() < nc["in_domain"].size  # the obstacles' cells are out
 
 
+def test_coverage_images_are_fig5_colours_top_row_first(log: dict[str, Any], nc: dict) -> None:
+    got = log["messages"]["/coverage/image"]
+    assert [m[0] for m in got] == ns_of(nc["snapshot_time"])
+    c_star = float(nc["attrs"]["c_star"])
+    for s, (_, _, image) in enumerate(got):
+        assert (image.encoding, image.width, image.height) == ("rgb8", 30, 30)
+        assert image.step == 3 * image.width
+        rgb = np.frombuffer(image.data, dtype=np.uint8).reshape(30, 30, 3)[::-1]  # row 0: y[0]
+        q, inside = nc["coverage_snapshot"][s], nc["in_domain"] == 1
+        out = rgb[~inside]
+        assert (out == out[0]).all() and out[0, 0] == out[0, 1] == out[0, 2]  # one grey
+        blue = np.round(np.array(PARULA_ANCHORS[0]) * 255)  # Q = 0: the scale's bottom
+        yellow = np.round(np.array(PARULA_ANCHORS[-1]) * 255)  # Q >= C*: its top
+        assert np.abs(rgb[inside & (q == 0)] - blue).max() <= 1
+        full = inside & (q >= c_star)
+        assert np.abs(rgb[full] - yellow).max(initial=0) <= 1
+    assert (inside & (q == 0)).any()  # uncovered cells: checked at least once
+
+
 def grid_field(grid: Any, name: str) -> np.ndarray:
     """(rows, columns) values of a foxglove.Grid field, read by its offset and strides."""
     (field,) = [f for f in grid.fields if f.name == name]
@@ -272,10 +292,12 @@ def test_metadata_carries_the_scenario_and_the_time_convention(
 @pytest.fixture(scope="module")
 def altered(run_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[xr.Dataset, Any]:
     """The run with a jump of agent 1 at instant 30, two activations, a missing nearest
-    distance and a polygon obstacle (a square ring), written with `write_mcap`."""
+    distance, a cell above C* in the last snapshot (row y[10], column x[12]) and a polygon
+    obstacle (a square ring), written with `write_mcap`."""
     ds = xr.open_dataset(run_dir / "result.nc", decode_times=False).load()
     ds["jumped"][30, 1] = 1
     ds["nearest_distance"][5, 0] = np.inf
+    ds["coverage_snapshot"][-1, 10, 12] = 1.5  # above C* = 1
     ds = ds.drop_vars("activation_time").assign(
         activation_time=("activation", np.array([1.0, 2.25]))
     )
@@ -312,6 +334,15 @@ def test_a_non_finite_distance_is_json_null(altered: tuple[xr.Dataset, Any]) -> 
     state = log["messages"]["/agents/state"][5][2]
     assert state["nearest_distance"][0] is None
     assert state["nearest_distance"][1] == float(ds.nearest_distance[5, 1])
+
+
+def test_a_cell_above_c_star_is_yellow_in_its_image_row(altered: tuple[xr.Dataset, Any]) -> None:
+    ds, (_, log) = altered
+    *_, (_, _, image) = log["messages"]["/coverage/image"]
+    rgb = np.frombuffer(image.data, dtype=np.uint8).reshape(30, 30, 3)
+    yellow = np.round(np.array(PARULA_ANCHORS[-1]) * 255)
+    assert np.abs(rgb[29 - 10, 12] - yellow).max() <= 1  # image rows run from the top (y max)
+    assert float(ds.coverage_snapshot[-1].max()) == 1.5  # the only cell at or above C*
 
 
 def test_a_polygon_ring_is_a_line_loop_and_replaces_the_outline(

@@ -29,6 +29,8 @@ The channels (`TOPICS`; shapes: T recorded instants, N agents, P pairs, S snapsh
 - `/coverage/progress` (JSON, T): E(t)/E(0) (Eq. 6) and the covered fraction;
 - `/coverage/grid` (foxglove.Grid, S at `snapshot_time`): the coverage level Q, FLOAT64 cells,
   row 0 the lowest y;
+- `/coverage/image` (foxglove.RawImage, S at `snapshot_time`): the same snapshots as rgb8
+  images in Fig. 5's colours, row 0 the highest y (for image views; Rerun decodes RawImage);
 - `/map/domain` (foxglove.Grid, 1 at t0): `in_domain` (UINT8), with a priority map also its
   C*(p) (FLOAT64 field `c_star`);
 - `/map/obstacles` (foxglove.SceneUpdate, 1 at t0): the circular obstacles (flat cylinders),
@@ -63,6 +65,7 @@ from .mcap_scene import (
     agent_colour,
     agent_frame,
     coverage_grid,
+    coverage_image,
     domain_grid,
     obstacles_update,
     sectors_update,
@@ -102,6 +105,7 @@ TOPICS: dict[str, str] = {
     "/pairs/distance": "anisocov.PairDistance",
     "/coverage/progress": "anisocov.CoverageProgress",
     "/coverage/grid": "foxglove.Grid",
+    "/coverage/image": "foxglove.RawImage",
     "/map/domain": "foxglove.Grid",
     "/map/obstacles": "foxglove.SceneUpdate",
     "/supervisor/activation": "anisocov.Activation",
@@ -316,6 +320,7 @@ def _write_run(ds: xr.Dataset, log: _Log) -> None:
     instant, then instant after instant, each snapshot and activation before the instant's
     messages of its time (or after the last)."""
     from foxglove_schemas_protobuf.Grid_pb2 import Grid
+    from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
     _metadata(ds, log)
@@ -323,6 +328,7 @@ def _write_run(ds: xr.Dataset, log: _Log) -> None:
         log.protobuf(topic, SceneUpdate)
     log.protobuf("/map/domain", Grid)
     log.protobuf("/coverage/grid", Grid)
+    log.protobuf("/coverage/image", RawImage)
     instants = _Instants(ds, log)
     t0 = int(instants.ns[0])
     log.write("/map/obstacles", t0, obstacles_update(ds, t0))
@@ -375,6 +381,7 @@ def _events(ds: xr.Dataset, log: _Log) -> list[tuple[int, Any]]:
 
 def _write_grid(ds: xr.Dataset, log: _Log, s: int, ns: int) -> None:
     log.write("/coverage/grid", ns, coverage_grid(ds, s, ns))
+    log.write("/coverage/image", ns, coverage_image(ds, s, ns))
 
 
 class _Instants:

@@ -10,7 +10,9 @@ extra, imported inside the functions).
   and its outline) and rear sector SB_i (outline) of Sec. II, radius R_i, half-angle alpha_i,
   in the agent's own frame `agent_k` (frame-locked: they follow its transform);
 - `grid_message`: a foxglove.Grid over the result's cells (`coverage_grid` of a snapshot of Q,
-  `domain_grid` of in_domain and C*(p)).
+  `domain_grid` of in_domain and C*(p));
+- `coverage_image`: foxglove.RawImage of a snapshot in Fig. 5's colours (the viewers' image
+  views; Rerun decodes RawImage, not Grid).
 """
 
 from __future__ import annotations
@@ -20,7 +22,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .drawing import AGENT_COLOURS, agent_sectors, dataset_rings, grid_extent, sector_polygon
+from .drawing import (
+    AGENT_COLOURS,
+    agent_sectors,
+    coverage_colormap,
+    dataset_rings,
+    grid_extent,
+    masked_level,
+    sector_polygon,
+)
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -141,6 +151,28 @@ def grid_message(ds: xr.Dataset, ns: int, fields: list[tuple[str, int, Any]]) ->
     return bytes(grid.SerializeToString())
 
 
+def coverage_image(ds: xr.Dataset, s: int, ns: int) -> bytes:
+    """Serialised foxglove.RawImage (rgb8, nx x ny) of coverage snapshot s in Fig. 5's colours
+    (`drawing.coverage_colormap`: blue Q = 0 .. yellow Q = C*, or Q / C*(p) with a priority
+    map, 1 where C*(p) = 0; grey outside D); row 0 the highest y, as images are read. For the
+    viewers' image views (Foxglove's Image panel, Rerun's 2-D view)."""
+    from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+
+    q = np.asarray(ds["coverage_snapshot"].values[s], dtype=float)
+    if "c_star" in ds.variables:
+        target = np.asarray(ds["c_star"].values, dtype=float)
+        q = np.where(target > 0, q / np.where(target > 0, target, 1.0), 1.0)
+    else:
+        q = q / float(ds.attrs.get("c_star", 1.0))
+    level = masked_level(ds, q)  # NaN outside D: the map's grey
+    rgb = coverage_colormap()(level[::-1], bytes=True)[..., :3]
+    ny, nx = level.shape
+    image = RawImage(frame_id=WORLD_FRAME, width=nx, height=ny, encoding="rgb8", step=3 * nx)
+    image.timestamp.FromNanoseconds(ns)
+    image.data = np.ascontiguousarray(rgb, dtype=np.uint8).tobytes()
+    return bytes(image.SerializeToString())
+
+
 def domain_grid(ds: xr.Dataset, ns: int) -> bytes:
     """The grid of `in_domain` (UINT8, 1 in D), with a priority map also `c_star` (FLOAT64)."""
     shape = (int(ds.sizes["y"]), int(ds.sizes["x"]))
@@ -163,6 +195,7 @@ __all__ = [
     "agent_colour",
     "agent_frame",
     "coverage_grid",
+    "coverage_image",
     "domain_grid",
     "grid_message",
     "obstacles_update",
