@@ -11,6 +11,8 @@ of a compare, and the output worker that writes and draws a run's files while it
   plan), `replay_state` (what the page shows, NumPy only), `replay` (the Bokeh page);
   `sweep_page` draws the page of a sweep or compare from the data the study layer builds;
   `pages` holds what every page shares;
+- `mcap_export` (`anisocov export`: a run as an MCAP log for Foxglove and Rerun) and
+  `mcap_scene` (its Foxglove scene, grid and image messages);
 - `render`: the output worker of `anisocov run`.
 
 Layer: above `sim`. It may import `sim` (results and records), `policies`, `world`, `io`,
