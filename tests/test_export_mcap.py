@@ -10,6 +10,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import shutil
+import subprocess
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -419,16 +422,41 @@ def test_a_netcdf_that_is_not_a_result_is_refused(
     assert "is not an anisocov result (no time, x, y, pos_x" in capsys.readouterr().err
 
 
-def test_out_in_a_missing_directory_and_rrd_are_refused_with_the_reason(
+def test_out_in_a_missing_directory_and_an_unknown_format_are_refused(
     run_dir: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["export", str(run_dir), "--out", "/no/such/dir/x.mcap"]) == 2
     assert "the directory /no/such/dir does not exist" in capsys.readouterr().err
-    assert main(["export", str(run_dir), "--format", "rrd"]) == 2
-    err = capsys.readouterr().err
-    assert "rerun-sdk" in err and "Rerun opens the MCAP file" in err
     assert main(["export", str(run_dir), "--format", "csv"]) == 2
     assert "invalid choice: 'csv'" in capsys.readouterr().err
+
+
+def test_rrd_without_rerun_says_why_and_what_to_do(
+    run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    monkeypatch.setattr(mcap_export.shutil, "which", lambda name: None)
+    assert main(["export", str(run_dir), "--format", "rrd", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "pip install rerun-sdk" in err and "187 MB" in err and "--format mcap" in err
+    assert not os.listdir(tmp_path)
+
+
+@pytest.mark.skipif(
+    shutil.which("rerun") is None, reason="pip install rerun-sdk (187 MB; not in the test extra)"
+)
+def test_rrd_is_rerun_s_own_reading_of_the_log(run_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run.rrd"
+    assert main(["export", str(run_dir), "--format", "rrd", "--out", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"RRF2"  # a Rerun recording
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # the MCAP step is gone
+    shown = subprocess.run(
+        ["rerun", "rrd", "print", str(out)], capture_output=True, text=True, check=True
+    ).stdout
+    # Rerun's importer made the transforms, poses and images its own archetypes
+    assert re.search(r"- /tf - data columns: \[Transform3D:", shown)
+    assert re.search(r"- /agents/pose - data columns: \[.*InstancePoses3D:", shown)
+    assert re.search(r"- /coverage/image - data columns: \[.*Image", shown)
 
 
 def test_a_missing_package_says_how_to_install_it(

@@ -1,4 +1,4 @@
-"""`anisocov export DIR --format mcap`: a run's result as a log for the robotics viewers
+"""`anisocov export DIR --format mcap|rrd`: a run's result as a log for the robotics viewers
 (Foxglove, Rerun; docs/export.md). The work is `view.mcap_export`'s, imported when the command
 runs; this module adds the sub-parser and turns the export's refusals into UsageError."""
 
@@ -9,13 +9,6 @@ from pathlib import Path
 from typing import Any
 
 from .common import EXIT_OK, UsageError
-
-RRD_REFUSAL = (
-    "--format rrd is not built: it would need rerun-sdk (a 187 MB wheel) as a dependency; "
-    "Rerun opens the MCAP file itself (`anisocov export DIR --format mcap`, then "
-    "`rerun DIR/run.mcap`)"
-)
-"""Why `--format rrd` is refused: Rerun reads MCAP directly, and its SDK is large."""
 
 
 def add_export(sub: Any) -> None:
@@ -32,35 +25,35 @@ def add_export(sub: Any) -> None:
         "--format",
         choices=["mcap", "rrd"],
         default="mcap",
-        help="mcap (default); rrd is refused, with the reason (Rerun opens the MCAP file)",
+        help="mcap (default), or rrd: Rerun's recording, the MCAP log converted by "
+        "`rerun mcap convert` (needs `pip install rerun-sdk`; Rerun opens run.mcap as it is)",
     )
     p.add_argument(
         "--out",
         type=Path,
         default=None,
         metavar="PATH",
-        help="file to write (default: DIR/run.mcap)",
+        help="file to write (default: DIR/run.mcap, or DIR/run.rrd with --format rrd)",
     )
     p.add_argument("--force", action="store_true", help="replace the file if it exists")
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    if args.format == "rrd":
-        raise UsageError(RRD_REFUSAL)
     from ..view.mcap_export import ExportError, export_run
 
     try:
-        done = export_run(args.dir, args.out, force=args.force)
+        done = export_run(args.dir, args.out, force=args.force, fmt=args.format)
     except ExportError as err:
         raise UsageError(str(err)) from None
     except OSError as err:
         raise UsageError(f"cannot write {args.out or args.dir}: {err.strerror or err}") from None
     total = sum(done.messages.values())
+    how = " of the MCAP log, converted by `rerun mcap convert`" if args.format == "rrd" else ""
     print(
         f"wrote {done.path} ({done.size / 1e6:.1f} MB, {total} messages on "
-        f"{len(done.messages)} channels)"
+        f"{len(done.messages)} channels{how})"
     )
     return EXIT_OK
 
 
-__all__ = ["RRD_REFUSAL", "add_export", "cmd_export"]
+__all__ = ["add_export", "cmd_export"]

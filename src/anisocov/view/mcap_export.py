@@ -1,8 +1,10 @@
 """A run as an MCAP log for the robotics viewers (issue 28; docs/export.md): Foxglove opens it,
 Rerun reads MCAP files directly, and both understand Foxglove's protobuf schemas.
 
-`export_run(where, out, force)` reads a run's result.nc (docs/result-format.md) and writes
-`run.mcap` beside it (or `out`) atomically; `write_mcap(ds, path)` writes the log of a dataset.
+`export_run(where, out, force, fmt)` reads a run's result.nc (docs/result-format.md) and writes
+`run.mcap` beside it (or `out`) atomically; `write_mcap(ds, path)` writes the log of a dataset,
+`write_rrd(ds, path, rerun)` the same log converted to a Rerun recording by Rerun's own MCAP
+importer (`rerun mcap convert`, where rerun-sdk is installed: it is not a dependency).
 
 Time: every message's log and publish time is the simulation time of what it shows, in
 nanoseconds, t = 0 at 1970-01-01T00:00:00Z (the Unix epoch, the same convention as result.nc's
@@ -46,6 +48,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
+import subprocess
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -76,6 +80,8 @@ if TYPE_CHECKING:
 
 MCAP_FILE = "run.mcap"
 """The file `anisocov export DIR --format mcap` writes into DIR by default."""
+FORMATS = {"mcap": MCAP_FILE, "rrd": "run.rrd"}
+"""Format -> the file `anisocov export DIR --format FORMAT` writes into DIR by default."""
 TIME_CONVENTION = (
     "log_time = publish_time = simulation time in nanoseconds, t = 0 at 1970-01-01T00:00:00Z "
     "(the Unix epoch, as result.nc's 'seconds since 1970-01-01' time axis)"
@@ -156,10 +162,16 @@ def missing_packages() -> list[str]:
 # ------------------------------------------------------------------------ the command's work
 
 
-def export_run(where: Path, out: Path | None = None, force: bool = False) -> ExportSummary:
-    """Write the MCAP log of the run in `where` (its output directory, or its result.nc) to
-    `out` (default: `where/run.mcap`); ExportError, before anything is written, for a missing
-    package, a missing or unreadable result, or a target that exists without `force`."""
+def export_run(
+    where: Path, out: Path | None = None, force: bool = False, fmt: str = "mcap"
+) -> ExportSummary:
+    """Write the log of the run in `where` (its output directory, or its result.nc) to `out`
+    (default: `where/run.mcap`, or `where/run.rrd`): fmt "mcap" (`write_mcap`) or "rrd" (that
+    log converted by Rerun's own importer, `write_rrd`). ExportError, before anything is
+    written, for a missing package or `rerun` command, a missing or unreadable result, or a
+    target that exists without `force`."""
+    if fmt not in FORMATS:
+        raise ExportError(f"unknown format {fmt!r}: choose one of {', '.join(FORMATS)}")
     missing = missing_packages()
     if missing:
         raise ExportError(
@@ -167,9 +179,40 @@ def export_run(where: Path, out: Path | None = None, force: bool = False) -> Exp
             "with `pip install 'anisocov[export]'` (or `pip install mcap mcap-protobuf-support "
             "foxglove-schemas-protobuf`)"
         )
+    rerun = shutil.which("rerun") if fmt == "rrd" else None
+    if fmt == "rrd" and rerun is None:
+        raise ExportError(
+            "--format rrd needs Rerun's command line `rerun` (`pip install rerun-sdk`: a 187 MB "
+            "wheel, so not a dependency of anisocov); without it, `--format mcap` writes "
+            "run.mcap, which Rerun opens directly (`rerun run.mcap`)"
+        )
     src = _result_file(Path(where))
-    target = _target(out if out is not None else src.parent / MCAP_FILE, force)
-    return write_mcap(_read_result(src), target)
+    target = _target(out if out is not None else src.parent / FORMATS[fmt], force)
+    ds = _read_result(src)
+    return write_mcap(ds, target) if rerun is None else write_rrd(ds, target, rerun)
+
+
+def write_rrd(ds: xr.Dataset, path: Path, rerun: str) -> ExportSummary:
+    """Write the run as a Rerun recording: its MCAP log (`write_mcap`, in a temporary
+    directory beside `path`) converted by `rerun mcap convert` (the importer Rerun uses when it
+    opens an MCAP file), renamed to `path` when the conversion succeeded; the counts are the
+    MCAP log's. ExportError with the end of Rerun's message when it fails."""
+    path = Path(path)
+    with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.name}.") as tmp:
+        log = write_mcap(ds, Path(tmp) / MCAP_FILE)
+        rrd = Path(tmp) / FORMATS["rrd"]
+        cmd = [rerun, "mcap", "convert", str(log.path), "-o", str(rrd)]
+        done = subprocess.run(
+            [*cmd, "--application-id", "anisocov"], capture_output=True, text=True
+        )
+        if done.returncode != 0 or not rrd.is_file():
+            why = " ".join(done.stderr.strip().splitlines()[-2:]) or "no output"
+            raise ExportError(f"`rerun mcap convert` failed (exit {done.returncode}): {why}")
+        with open(rrd, "rb") as f:
+            os.fsync(f.fileno())
+        os.chmod(rrd, default_mode())
+        os.replace(rrd, path)
+    return ExportSummary(path, path.stat().st_size, log.messages)
 
 
 def _result_file(where: Path) -> Path:
@@ -518,6 +561,7 @@ def _progress_rows(ds: xr.Dataset, log: _Log) -> dict[str, list[Any]]:
 
 
 __all__ = [
+    "FORMATS",
     "MCAP_FILE",
     "PACKAGES",
     "TIME_CONVENTION",
@@ -530,4 +574,5 @@ __all__ = [
     "nanoseconds",
     "trail_instants",
     "write_mcap",
+    "write_rrd",
 ]
