@@ -348,6 +348,27 @@ def test_a_cell_above_c_star_is_yellow_in_its_image_row(altered: tuple[xr.Datase
     assert float(ds.coverage_snapshot[-1].max()) == 1.5  # the only cell at or above C*
 
 
+def test_a_priority_map_is_in_the_domain_grid_and_scales_the_image(
+    run_dir: Path, tmp_path: Path
+) -> None:
+    ds = xr.open_dataset(run_dir / "result.nc", decode_times=False).load()
+    target = np.full((30, 30), 2.0)
+    target[3, 4] = 0.0  # nothing needed there: drawn as covered
+    ds = ds.assign(c_star=(("y", "x"), target))
+    ds["coverage_snapshot"][-1, 20, 10] = 2.0  # Q = C*(p) = 2: covered, though above 1
+    ds["coverage_snapshot"][-1, 21, 10] = 1.0  # half of C*(p): not yellow
+    assert ds.in_domain[20, 10] == ds.in_domain[21, 10] == ds.in_domain[3, 4] == 1
+    log = read_log(mcap_export.write_mcap(ds, tmp_path / "p.mcap").path)
+    ((_, _, domain),) = log["messages"]["/map/domain"]
+    assert np.array_equal(grid_field(domain, "c_star"), target)
+    assert np.array_equal(grid_field(domain, "in_domain"), ds.in_domain.values)
+    *_, (_, _, image) = log["messages"]["/coverage/image"]
+    rgb = np.frombuffer(image.data, dtype=np.uint8).reshape(30, 30, 3)[::-1].astype(int)
+    yellow = np.round(np.array(PARULA_ANCHORS[-1]) * 255)
+    assert np.abs(rgb[20, 10] - yellow).max() <= 1 and np.abs(rgb[3, 4] - yellow).max() <= 1
+    assert np.abs(rgb[21, 10] - yellow).max() > 50 and len(set(rgb[21, 10])) > 1  # not grey
+
+
 def test_a_polygon_ring_is_a_line_loop_and_replaces_the_outline(
     altered: tuple[xr.Dataset, Any],
 ) -> None:
