@@ -602,7 +602,9 @@ def test_animate_uses_coverage_frames(ds: xr.Dataset, tmp_path: Path) -> None:
     ft, levels, captions = animation._animation_frames(with_frames, max_frames=10)
     assert list(ft) == [0.0, 20.0, 40.0] and float(levels[2].max()) == 1.0
     assert captions == ["", "", ""]
-    written = animation.animate(with_frames, tmp_path / "f.gif", fps=5, max_frames=10, dpi=30)
+    written = animation.animate(
+        with_frames, tmp_path / "f.gif", fps=5, max_frames=10, dpi=30, hold_s=0.0
+    )
     assert _gif_frames(written[0]) == 3
 
 

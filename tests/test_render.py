@@ -203,7 +203,7 @@ def test_a_forked_copy_that_fails_leaves_its_figures_to_the_worker(tmp_path):
 
     class Plotting:
         @staticmethod
-        def save_figure(ds: Any, name: str, out: Path, dpi: float) -> Path:
+        def save_figure(ds: Any, name: str, out: Path, dpi: float, fmt: str = "png") -> Path:
             if os.getpid() != parent:
                 raise RuntimeError("the copy fails")
             path = out / f"{name}.txt"
@@ -221,7 +221,7 @@ def test_a_forked_copy_that_fails_leaves_its_figures_to_the_worker(tmp_path):
 def test_a_forked_copy_draws_its_figures_in_another_process(tmp_path):
     class Plotting:
         @staticmethod
-        def save_figure(ds: Any, name: str, out: Path, dpi: float) -> Path:
+        def save_figure(ds: Any, name: str, out: Path, dpi: float, fmt: str = "png") -> Path:
             path = out / f"{name}.pid"
             path.write_text(str(os.getpid()))
             return path
@@ -242,7 +242,7 @@ def test_a_forked_copy_starts_before_the_files_are_written_and_is_ended_when_the
 
     class Plotting:
         @staticmethod
-        def save_figure(ds: Any, name: str, out: Path, dpi: float) -> Path:
+        def save_figure(ds: Any, name: str, out: Path, dpi: float, fmt: str = "png") -> Path:
             while not gate.exists():
                 time.sleep(0.01)
             path = out / f"{name}.pid"

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .common import EXIT_OK, UsageError
+from .figure_options import figure_options
 
 if TYPE_CHECKING:
     from ..config.scenario import Scenario
@@ -92,7 +93,7 @@ def _load_result(src: Path, also: frozenset[str] = frozenset()) -> Any:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from ..view.animation import animate
+    from ..view.animation import animate, tqdm_progress
     from ..view.run_figures import save_figures
 
     src = args.result / "result.nc" if args.result.is_dir() else args.result
@@ -106,9 +107,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise UsageError(f"--out {out} cannot be created: {err.strerror or err}") from None
-    written = save_figures(ds, out)
+    fmt, dpi = figure_options(args)
+    written = save_figures(ds, out, dpi, fmt)
     if args.animate:
-        written += animate(ds, out / "coverage.gif")
+        written += animate(ds, out / "coverage.gif", progress=tqdm_progress("coverage.gif"))
     for p in written:
         print(f"wrote {p}")
     return EXIT_OK
@@ -173,14 +175,17 @@ def cmd_figure(args: argparse.Namespace) -> int:
     from ..world.gains import avoidance_params
     from ..world.sensors import sector
 
+    fmt, dpi = figure_options(args, args.out)
     scn = load_scenario(args.scenario, args.overrides)
     fp = sector(scn)
+    default = "fig2_sensing" if args.which == "sensing" else "fig4_avoidance"
+    out = args.out or Path(f"{default}.{fmt}")
+    if not out.suffix:
+        out = out.with_suffix(f".{fmt}")
     if args.which == "sensing":
-        out = args.out or Path("fig2_sensing.png")
-        written = plot_sensing(fp, out)
+        written = plot_sensing(fp, out, dpi=dpi)
     else:
-        out = args.out or Path("fig4_avoidance.png")
-        written = plot_avoidance(avoidance_params(scn, fp), out)
+        written = plot_avoidance(avoidance_params(scn, fp), out, dpi=dpi)
     print(f"wrote {written}")
     return EXIT_OK
 

@@ -13,6 +13,7 @@ from typing import NoReturn, TypeAlias
 
 from .._version import __version__
 from .common import UsageError
+from .figure_options import add_figure_args
 
 Commands: TypeAlias = "argparse._SubParsersAction[Parser]"
 """What `add_subparsers` returns: the commands' sub-parsers are added to it."""
@@ -130,6 +131,7 @@ def _add_run(sub: Commands) -> None:
     run.add_argument("--seed", type=int, default=None, help="random seed (default: scenario's)")
     run.add_argument("--animate", action="store_true", help="also write coverage.gif (and .mp4)")
     run.add_argument("--no-figures", action="store_true", help="write data files only")
+    add_figure_args(run)
     run.add_argument(
         "--view",
         action="store_true",
@@ -182,6 +184,7 @@ def _add_files(sub: Commands) -> None:
         help="directory for the figures (default: next to result.nc)",
     )
     plot.add_argument("--animate", action="store_true", help="also write coverage.gif")
+    add_figure_args(plot)
 
     view = sub.add_parser(
         "view",
@@ -207,8 +210,10 @@ def _add_files(sub: Commands) -> None:
         "--out",
         type=Path,
         default=None,
-        help="PNG path (default: fig2_sensing.png or fig4_avoidance.png in the current directory)",
+        help="the figure's path (default: fig2_sensing or fig4_avoidance in the current "
+        "directory, with the suffix of --format)",
     )
+    add_figure_args(fig)
     fig.add_argument("--scenario", default="paper", help="scenario giving R, r, alpha, beta")
     fig.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
 
@@ -312,6 +317,7 @@ def _add_compare(sub: Commands) -> None:
         "is covered, the largest fraction the table reports)",
     )
     cmp.add_argument("--no-figures", action="store_true", help="the tables only")
+    add_figure_args(cmp, default_dpi=110)
     cmp.add_argument("--quiet", action="store_true", help="no progress bar")
     add_trust_arg(cmp)
 

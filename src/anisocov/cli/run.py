@@ -15,6 +15,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 from .common import EXIT_FAILED, EXIT_OK, UsageError
+from .figure_options import figure_options
 
 if TYPE_CHECKING:
     from ..study.runner import RunOutcome
@@ -46,11 +47,14 @@ def _prepare(args: argparse.Namespace, stack: contextlib.ExitStack, worker: Any)
     from ..study import runner
     from ..study.run_checks import check_checkpoint_every
 
+    fmt, dpi = figure_options(args)
     options = runner.RunOptions(
         no_figures=args.no_figures,
         animate=args.animate,
         view=args.view,
         checkpoint_every=args.checkpoint_every,
+        figure_format=fmt,
+        dpi=dpi,
     )
     if args.resume is None:
         return runner.prepare_run(

@@ -24,6 +24,7 @@ from .common import (
     Terminated,
     UsageError,
 )
+from .figure_options import figure_options
 
 if TYPE_CHECKING:
     from ..study.sweep import SweepOutcome
@@ -132,6 +133,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from ..study.compare import DEFAULT_POLICIES, run_compare
 
     cluster = _cluster_options(args)
+    fmt, dpi = figure_options(args)
     seeds = _seeds_arg(args.seeds)
     policies = args.policies if args.policies is not None else ",".join(DEFAULT_POLICIES)
     out = args.out if args.out is not None else Path("out") / f"compare-{Path(args.scenario).stem}"
@@ -152,6 +154,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
             trust_code=args.trust_code,
             full_duration=args.full_duration,
             memory=args.memory,
+            figure_format=fmt,
+            dpi=dpi,
             **cluster,
         )
         lim = outcome.limits

@@ -48,6 +48,7 @@ from ..io.statistics import pad_stopped_checkpoints
 from ..io.sweep_store import RESULTS_DIR, one_line, write_atomic
 from ..view import compare_plots
 from ..view.compare_plots import FIG_BANDS, FIG_ETA, FIG_TRAJECTORIES
+from ..view.drawing import FIGURE_FORMATS, check_figure_format, figure_path
 from ..world.limits import coverage_speed_bound, default_turn_limit
 from .compare_markdown import markdown
 from .compare_table import FRACTIONS, POLICY_KEY, BoundFor, Limits, add_efficiency, policy_table
@@ -67,8 +68,9 @@ DEFAULT_POLICIES = ("paper", "printed", "lawnmower", "cvt", "isotropic", "random
 
 COMPARE_MD, COMPARE_PARQUET = "compare.md", "compare.parquet"
 RUNS_PARQUET, COMPARE_JSON = "compare_runs.parquet", "compare.json"
-OUTPUT_FILES = (COMPARE_MD, COMPARE_PARQUET, RUNS_PARQUET, COMPARE_JSON, FIG_BANDS, FIG_ETA,
-                FIG_TRAJECTORIES)  # fmt: skip
+OUTPUT_FILES = (COMPARE_MD, COMPARE_PARQUET, RUNS_PARQUET, COMPARE_JSON,
+                *(str(figure_path(f, fmt)) for f in (FIG_BANDS, FIG_ETA, FIG_TRAJECTORIES)
+                  for fmt in FIGURE_FORMATS))  # fmt: skip
 
 
 class CompareError(SweepError):
@@ -387,6 +389,8 @@ def run_compare(
     trust_code: bool = False,
     full_duration: bool = False,
     memory: Sequence[str] | str | None = None,
+    figure_format: str = "png",
+    dpi: float = 110,
 ) -> CompareOutcome:
     """Run (or resume) a compare into `out`; see `compare` for the arguments. Raises
     CompareError/ScenarioError for bad input (nothing written) and sweep.SweepInterrupted
@@ -394,6 +398,10 @@ def run_compare(
     if isinstance(bound_for, str) and bound_for != "default":
         raise CompareError(f"bound_for must be a callable, None or 'default', got {bound_for!r}")
     check_workers(workers)
+    try:
+        check_figure_format(figure_format, dpi)
+    except ValueError as err:
+        raise CompareError(str(err)) from None
     timeout = check_run_timeout(run_timeout)
     spec, limits, names, scenarios = plan_compare(
         scenario, policies, seeds, overrides, max_speed, max_turn_rate, curve_step, trust_code,
@@ -429,8 +437,9 @@ def run_compare(
         outcome = CompareOutcome(table, runs, limits, done, meta=meta)
         if out is not None:
             outcome.written = _write_outputs(
-                where, outcome, scenarios, bounds, seed_list[0], figures, trust_code
-            )
+                where, outcome, scenarios, bounds, seed_list[0], figures, trust_code,
+                (figure_format, dpi),
+            )  # fmt: skip
     return outcome
 
 
@@ -520,6 +529,7 @@ def _write_outputs(
     seed: int,
     figures: bool,
     trust_code: bool = False,
+    style: tuple[str, float] = ("png", 110),
 ) -> list[Path]:
     from ..io.atomic import write_text_atomic
     from ..io.sweep_store import load_sweep_dir
@@ -538,6 +548,8 @@ def _write_outputs(
             seed,
             FRACTIONS,
             POLICY_KEY,
+            fmt=style[0],
+            dpi=style[1],
         )
     meta["figures"] = [p.name for p in written]
     p = out / COMPARE_PARQUET
@@ -576,6 +588,8 @@ def compare(
     trust_code: bool = False,
     full_duration: bool = False,
     memory: Sequence[str] | str | None = None,
+    figure_format: str = "png",
+    dpi: float = 110,
 ) -> pd.DataFrame:
     """Run every policy x seed of a scenario and return the per-policy table (docs/compare.md).
 
@@ -593,7 +607,8 @@ def compare(
     covered fraction reaches 99 %, the largest fraction tabled; docs/compare.md#stopping);
     memory: the memory modes ("own", "shared" or "own,shared": one row per policy x mode;
     None: the scenario's `coverage.memory`). Each row says its memory and the information
-    its policy uses (`config.registry.information_text`).
+    its policy uses (`config.registry.information_text`). figure_format, dpi: the figures'
+    file format (png, pdf or svg) and resolution (default PNG at 110 dpi).
 
     Returns one row per policy; `attrs["compare"]` holds the limits and the run account. The
     per-run table with t_lb and eta is `run_compare(...).runs` (and compare_runs.parquet).
@@ -619,6 +634,8 @@ def compare(
         trust_code,
         full_duration,
         memory,
+        figure_format=figure_format,
+        dpi=dpi,
     )
     table: pd.DataFrame = outcome.table
     table.attrs["compare"] = {k: v for k, v in outcome.meta.items() if k != "figures"}

@@ -43,13 +43,15 @@ class RunRefused(ValueError):
 def run_files() -> list[str]:
     """Every file name a run may write into its directory (what overwrite replaces)."""
     from ..sim.checkpoint import CHECKPOINT_NAME
+    from ..view.drawing import FIGURE_FORMATS, figure_path
     from ..view.frame_store import FRAMES_FILE
     from ..view.replay import VIEW_FILE
     from ..view.run_figures import FIGURE_FILES
 
     names = ["result.nc", "summary.json", CHECKPOINT_NAME, "coverage.gif", "coverage.mp4"]
     names += [VIEW_FILE, FRAMES_FILE]
-    return names + list(FIGURE_FILES.values())
+    return names + [figure_path(f, fmt).name for f in FIGURE_FILES.values()
+                    for fmt in FIGURE_FORMATS]  # fmt: skip
 
 
 def default_out(scn: Scenario, seed: int) -> Path:

@@ -81,12 +81,15 @@ class RunOptions:
 
     no_figures: no figures (nor animation); animate: also coverage.gif (and .mp4); view: also
     view.html and frames.nc (docs/view.md); checkpoint_every: save a checkpoint every this many
-    simulated seconds (None: only when stopped by a signal)."""
+    simulated seconds (None: only when stopped by a signal); figure_format, dpi: the figures'
+    file format (png, pdf or svg: `view.drawing.FIGURE_FORMATS`) and resolution."""
 
     no_figures: bool = False
     animate: bool = False
     view: bool = False
     checkpoint_every: float | None = None
+    figure_format: str = "png"
+    dpi: float = 150
 
     def as_dict(self) -> dict[str, Any]:
         """The options as a checkpoint keeps them."""
@@ -95,6 +98,8 @@ class RunOptions:
             "animate": self.animate,
             "view": self.view,
             "checkpoint_every": self.checkpoint_every,
+            "figure_format": self.figure_format,
+            "dpi": self.dpi,
         }
 
 
@@ -195,6 +200,17 @@ def _worker_for(sim: Simulation, worker: Any, out: Path, stack: contextlib.ExitS
     return worker
 
 
+def check_figure_options(options: RunOptions) -> None:
+    """RunRefused unless the figures' format and dpi are ones they can be written in
+    (`view.drawing.check_figure_format`), before anything is simulated or written."""
+    from ..view.drawing import check_figure_format
+
+    try:
+        check_figure_format(options.figure_format, options.dpi)
+    except ValueError as err:
+        raise RunRefused(str(err)) from None
+
+
 def prepare_run(
     scenario: str | Path | Scenario,
     out: str | Path | None = None,
@@ -217,6 +233,7 @@ def prepare_run(
 
     started = time.perf_counter()
     options = options if options is not None else RunOptions()
+    check_figure_options(options)
     every = options.checkpoint_every
     check_checkpoint_every(every)
     if isinstance(scenario, Scenario):
@@ -281,6 +298,8 @@ def prepare_resume(
         animate=bool(options.animate or saved.get("animate", False)),
         view=bool(options.view or saved.get("view", False)),
         checkpoint_every=every if every is not None else saved.get("checkpoint_every"),
+        figure_format=str(saved.get("figure_format", options.figure_format)),
+        dpi=float(saved.get("dpi", options.dpi)),
     )
     remove_leftovers(where, run_files())
     if merged.no_figures and worker is not None:
@@ -323,7 +342,7 @@ def execute_run(run: PreparedRun, progress: Progress | None = None) -> RunOutcom
         return outcome
     if not run.options.no_figures:
         clock = time.perf_counter()
-        outcome.written += _draw_figures(outcome)
+        outcome.written += _draw_figures(outcome, progress is not None)
         run.phases["figures"] = time.perf_counter() - clock
     if run.options.view:
         clock = time.perf_counter()
@@ -434,7 +453,8 @@ def _write_result(run: PreparedRun) -> RunOutcome:
     outcome = RunOutcome(run, "complete")
     if worker is not None and worker.alive:
         check_probe(worker, sim, out, wait=True)
-        outcome.summary = worker.write(sim.record(), out)
+        opts = run.options
+        outcome.summary = worker.write(sim.record(), out, opts.dpi, opts.figure_format)
     if outcome.summary is not None:
         outcome.written = [out / "result.nc", out / "summary.json"]
     else:  # no worker, or it could not write: here, as it always was
@@ -454,23 +474,27 @@ def _result_of(outcome: RunOutcome) -> RunResult:
     return outcome.result
 
 
-def _draw_figures(outcome: RunOutcome) -> list[Path]:
-    """The run's figures (by the output worker when it wrote the result) and its animation."""
-    from ..view.animation import animate
+def _draw_figures(outcome: RunOutcome, show_progress: bool = False) -> list[Path]:
+    """The run's figures (by the output worker when it wrote the result) and its animation
+    (show_progress: with a bar of its frames on stderr, as the run had one)."""
+    from ..view.animation import animate, tqdm_progress
     from ..view.run_figures import save_figures
 
     run = outcome.run
+    fmt, dpi = run.options.figure_format, run.options.dpi
     if run.worker is not None:
-        written = collect_figures(run.worker, run.out)
+        written = collect_figures(run.worker, run.out, dpi, fmt)
     else:
         assert outcome.result is not None
-        written = save_figures(outcome.result.dataset, run.out)
+        written = save_figures(outcome.result.dataset, run.out, dpi, fmt)
     if run.options.animate:  # drawn here, from a result built in this process
-        written += animate(_result_of(outcome).animation_dataset(), run.out / "coverage.gif")
+        gif = run.out / "coverage.gif"
+        bar = tqdm_progress(gif.name) if show_progress else None
+        written += animate(_result_of(outcome).animation_dataset(), gif, progress=bar)
     return written
 
 
-def collect_figures(worker: Any, out: Path) -> list[Path]:
+def collect_figures(worker: Any, out: Path, dpi: float = 150, fmt: str = "png") -> list[Path]:
     """The run's figures from the output worker (`render.OutputWorker`, which has written
     result.nc and summary.json and draws meanwhile); what it could not draw is drawn here from
     result.nc. The paths in `run_figures.save_figures`' order."""
@@ -481,7 +505,7 @@ def collect_figures(worker: Any, out: Path) -> list[Path]:
         from ..view.run_figures import save_figure
 
         ds = load_result(out / "result.nc")
-        drawn |= {name: save_figure(ds, name, out) for name in failed}
+        drawn |= {name: save_figure(ds, name, out, dpi, fmt) for name in failed}
     return [drawn[name] for name in names]
 
 

@@ -29,7 +29,10 @@ from .drawing import (
     draw_level,
     draw_obstacles,
     draw_paths,
+    figure_path,
+    find_jumps,
     finish_map_axes,
+    vector_reproducible,
 )
 
 FIG_BANDS = "compare_covered_fraction.png"
@@ -181,6 +184,7 @@ def plot_eta(
     ax.set_xticks(range(len(etas)))
     ax.set_xticklabels(list(etas), rotation=0 if len(etas) <= 6 else 30)
     ax.set_xlim(-0.6, len(etas) - 0.4)
+    ax.set_xlabel("policy (dots: runs, one per seed; f: covered fraction of D)")
     ax.set_ylim(0.0, 1.08)
     ax.set_ylabel("η(f) = T_lb(f) / T(f)")
     ax.set_title("Efficiency against the coverage-time bound (bars: medians)", fontsize=11)
@@ -189,11 +193,14 @@ def plot_eta(
     return artists
 
 
-def plot_trajectory(ds: Any, title: str | None = None, ax: Any = None) -> list[Any]:
+def plot_trajectory(
+    ds: Any, title: str | None = None, ax: Any = None, x_label: bool = True, y_label: bool = True
+) -> list[Any]:
     """One run's agent paths (solid, broken at supervisor jumps) over its final coverage level
     in light greys, obstacles outlined, start (circle) and end (triangle along the final
-    heading): the backdrop and the paths of `run_figures.trajectories_figure`, smaller. The
-    first artist is the backdrop image (its array Q, NaN outside D)."""
+    heading): the backdrop and the paths of `run_figures.trajectories_figure`, smaller, with
+    its axes in metres (x_label, y_label: name them; a grid of panels names the outer ones
+    only). The first artist is the backdrop image (its array Q, NaN outside D)."""
     ax = _axes(ax, (5.0, 5.0))
     levels = ds["final_coverage"].values
     artists: list[Any] = [draw_level(ax, ds, levels, cmap=backdrop_colormap())]
@@ -201,11 +208,32 @@ def plot_trajectory(ds: Any, title: str | None = None, ax: Any = None) -> list[A
     for drawn in draw_paths(ax, ds, linewidth=1.1, marker_size=5.0, labels=False).values():
         artists += drawn
     finish_map_axes(ax, ds)
-    ax.set_xticks([])
-    ax.set_yticks([])
+    ax.tick_params(labelsize=7)
+    if x_label:
+        ax.set_xlabel("x [m]", fontsize=8)
+    if y_label:
+        ax.set_ylabel("y [m]", fontsize=8)
     if title:
         ax.set_title(title, fontsize=9)
     return artists
+
+
+def trajectory_legend(fig: Any, jumps: bool) -> Any:
+    """The legend of the trajectory panels (below them): what the markers and lines mean; the
+    colours are the agents' (`drawing.AGENT_COLOURS`, as in the run's trajectories.png)."""
+    from matplotlib.lines import Line2D
+
+    grey: dict[str, Any] = {"color": "w", "markeredgecolor": "k", "linestyle": "none"}
+    handles = [
+        Line2D([], [], color="tab:blue", lw=1.1, label="path (one colour per agent)"),
+        Line2D([], [], marker="o", markersize=5, **grey, label="start"),
+        Line2D([], [], marker=(3, 0, -90), markersize=7, **grey, label="end (heading)"),
+    ]
+    if jumps:
+        handles.append(Line2D([], [], color="k", ls=(0, (2, 2)), lw=0.7,
+                              label="supervisor jump (waypoint)"))  # fmt: skip
+    return fig.legend(handles=handles, loc="outside lower center", ncol=len(handles),
+                      fontsize=8, frameon=False)  # fmt: skip
 
 
 def _failed_panel(ax: Any, title: str, error: str) -> list[Any]:
@@ -217,10 +245,15 @@ def _failed_panel(ax: Any, title: str, error: str) -> list[Any]:
                     fontsize=7, transform=ax.transAxes)]  # fmt: skip
 
 
-def _save(fig: Any, path: Path) -> Path:
+def _save(fig: Any, path: Path, fmt: str = "png", dpi: float = 110) -> Path:
+    """Write `fig` atomically to `path` with the suffix of `fmt` (png, pdf or svg; a PDF or SVG
+    without a creation date); the path written."""
     from ..io.sweep_store import write_atomic
 
-    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    path = figure_path(path, fmt)
+    meta = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}.get(fmt)
+    with vector_reproducible():
+        write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=fmt, metadata=meta))
     Offscreen.close(fig)
     return path
 
@@ -235,8 +268,11 @@ def write_figures(
     seed: int,
     fractions: Sequence[float] = (0.5, 0.9, 0.99),
     policy_key: str = "policy.name",
+    fmt: str = "png",
+    dpi: float = 110,
 ) -> list[Path]:
-    """compare_covered_fraction.png, compare_eta.png and compare_trajectories.png in `out`.
+    """compare_covered_fraction, compare_eta and compare_trajectories in `out`, as `fmt` (png,
+    pdf or svg: the suffix) at `dpi`.
 
     runs: the per-run table (with eta_<f>); curves: curves.parquet's table; bounds: policy ->
     CoverageBound (may be empty); datasets: policy -> the dataset of its run of `seed`, or the
@@ -254,7 +290,7 @@ def write_figures(
     }
     fig, ax = plt.subplots(figsize=(7.5, 4.4), layout="constrained")
     plot_covered_bands(bands, lowest_bound(list(bounds.values())), colors, ax=ax)
-    written = [_save(fig, out / FIG_BANDS)]
+    written = [_save(fig, out / FIG_BANDS, fmt, dpi)]
 
     etas = {
         p: {
@@ -264,7 +300,7 @@ def write_figures(
     }
     fig, ax = plt.subplots(figsize=(max(5.0, 1.2 * len(policies) + 2.0), 4.2), layout="constrained")
     plot_eta(etas, ax=ax)
-    written.append(_save(fig, out / FIG_ETA))
+    written.append(_save(fig, out / FIG_ETA, fmt, dpi))
 
     shown = [p for p in policies if p in datasets]
     if shown:
@@ -273,7 +309,7 @@ def write_figures(
         fig, axes = plt.subplots(
             rows, cols, figsize=(3.4 * cols, 3.5 * rows), squeeze=False, layout="constrained"
         )
-        image = None
+        image, jumps = None, False
         for k, ax in enumerate(axes.ravel()):
             if k >= len(shown):
                 ax.set_axis_off()
@@ -284,11 +320,16 @@ def write_figures(
                 _failed_panel(ax, f"{pol}, seed {seed}", data)
             else:
                 t = float(np.asarray(data["time"].values)[-1])
-                image = plot_trajectory(data, f"{pol}, seed {seed}, t = {t:g} s", ax=ax)[0]
+                below = k + cols >= len(shown)  # no panel under this one: name x
+                drawn = plot_trajectory(data, f"{pol}, seed {seed}, t = {t:g} s", ax=ax,
+                                        x_label=below, y_label=k % cols == 0)  # fmt: skip
+                image = drawn[0]
+                jumps = jumps or bool(find_jumps(data).any())
         if image is not None:
-            fig.colorbar(image, ax=axes, label="coverage level Q", shrink=0.8)
+            fig.colorbar(image, ax=axes, label="final coverage level Q", shrink=0.8)
+            trajectory_legend(fig, jumps)
         fig.suptitle("Trajectories over the final coverage level Q", fontsize=11)
-        written.append(_save(fig, out / FIG_TRAJECTORIES))
+        written.append(_save(fig, out / FIG_TRAJECTORIES, fmt, dpi))
     return written
 
 
@@ -300,5 +341,6 @@ __all__ = [
     "plot_eta",
     "plot_trajectory",
     "policy_colors",
+    "trajectory_legend",
     "write_figures",
 ]

@@ -82,7 +82,8 @@ class Drawn:
     artists: dict[str, list[Any]]
 
     def savefig(self, path: PathLike, dpi: float = 150) -> Path:
-        """Write the figure to ``path`` (parent folders created); the path."""
+        """Write the figure to ``path`` (parent folders created), in the format its suffix
+        names (.png, .pdf, .svg: `FIGURE_FORMATS`); the path."""
         return _save(self.figure.get_figure(root=True), path, dpi)
 
 
@@ -103,13 +104,51 @@ def new_figure(width: float, height: float, **kwargs: Any) -> Figure:
 PNG_COMPRESS_LEVEL = 1
 
 
+#: The file formats a figure is written in (`anisocov run/plot/figure/compare --format`): PNG
+#: (raster, at the dpi asked), PDF and SVG (vector; the maps' cell images are embedded as
+#: rasters at that dpi).
+FIGURE_FORMATS: tuple[str, ...] = ("png", "pdf", "svg")
+#: The dpi a figure may be written at (`check_figure_format`).
+DPI_RANGE: tuple[int, int] = (10, 2400)
+
+
+def check_figure_format(fmt: str, dpi: float) -> None:
+    """ValueError naming what is wrong and what is allowed, unless ``fmt`` is one of
+    `FIGURE_FORMATS` and ``dpi`` a finite number in `DPI_RANGE`."""
+    if fmt not in FIGURE_FORMATS:
+        raise ValueError(f"figure format {fmt!r} is not one of {', '.join(FIGURE_FORMATS)}")
+    lo, hi = DPI_RANGE
+    if not (isinstance(dpi, int | float) and math.isfinite(dpi) and lo <= dpi <= hi):
+        raise ValueError(f"figure dpi must be a number from {lo} to {hi}, got {dpi!r}")
+
+
+def vector_reproducible() -> Any:
+    """A context in which matplotlib writes an SVG's element ids from a fixed salt (not a
+    random one), so the same figure gives the same bytes (`rcParams['svg.hashsalt']`)."""
+    from matplotlib import rc_context
+
+    return rc_context({"svg.hashsalt": "anisocov"})
+
+
+def figure_path(path: PathLike, fmt: str) -> Path:
+    """``path`` with the suffix of format ``fmt`` (fig6a_distances.png -> .pdf)."""
+    return Path(path).with_suffix(f".{fmt}")
+
+
 def _save(fig: Figure, path: PathLike, dpi: float) -> Path:
     """Write ``fig`` to ``path`` (creating parent folders) and return the path; a PNG at zlib
-    level `PNG_COMPRESS_LEVEL`."""
+    level `PNG_COMPRESS_LEVEL`, a PDF or SVG without a creation date (the same figure gives
+    the same bytes)."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    if out.suffix.lower() == ".png":
+    suffix = out.suffix.lower()
+    if suffix == ".png":
         fig.savefig(out, dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+    elif suffix in (".pdf", ".svg"):
+        with vector_reproducible():
+            fig.savefig(
+                out, dpi=dpi, metadata={"CreationDate" if suffix == ".pdf" else "Date": None}
+            )
     else:
         fig.savefig(out, dpi=dpi)
     return out

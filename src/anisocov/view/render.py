@@ -27,7 +27,8 @@ its own, and is ended with its forked copy when the run ends, so neither outlive
 Protocol: messages are pickled tuples, each preceded by its length (8 bytes), on two pipes of
 their own (not stdin/stdout, which libraries may print to). The worker sends ("ready",) once
 warm. It takes ("probe", record, out) and answers ("probe", problem or None), and ("write",
-record, out, dpi), answered by ("written", paths, summary, figure names) or ("error", text),
+record, out, dpi, fmt) (fmt: the figures' file format, png, pdf or svg), answered by
+("written", paths, summary, figure names) or ("error", text),
 then by ("paths", paths) or ("error", text) for the figures. A record travels with its
 per-step lists stacked into arrays (`pack_record`): 60,000 small arrays pickle 100 times
 slower than a few big ones.
@@ -232,12 +233,14 @@ class OutputWorker:
             self._probe = ("ok", None) if msg[1] is None else ("bad", str(msg[1]))
         return self._probe
 
-    def write(self, record: RunRecord, out: Path, dpi: float = 150) -> dict[str, Any] | None:
+    def write(
+        self, record: RunRecord, out: Path, dpi: float = 150, fmt: str = "png"
+    ) -> dict[str, Any] | None:
         """The worker builds the result of the final `record`, writes result.nc and
         summary.json into `out` and starts on the figures; returns the summary (and sets
         `figures`, the names of the run's figures), or None when the worker could not (the
         caller then writes the result itself). After `probe_problem`, if `probe` was asked."""
-        if not self._send(("write", pack_record(record), str(out), dpi)):
+        if not self._send(("write", pack_record(record), str(out), dpi, fmt)):
             return None
         msg = self._answer("written")
         if msg is None or msg[0] != "written":
@@ -339,11 +342,14 @@ def _warm() -> None:
     fig.savefig(io.BytesIO(), format="png", dpi=20)
 
 
-def _draw(figures: Any, ds: Any, out: Path, names: list[str], dpi: float) -> list[str]:
+def _draw(
+    figures: Any, ds: Any, out: Path, names: list[str], dpi: float, fmt: str = "png"
+) -> list[str]:
     """Draw the figures `names` of `ds` into `out` with `figures.save_figure` (the module
-    `run_figures`, or a stand-in): `start_forked`, then `finish_drawing`. The paths in the order
-    of `names`."""
-    return finish_drawing(figures, ds, out, names, dpi, start_forked(figures, ds, out, names, dpi))
+    `run_figures`, or a stand-in) in format `fmt`: `start_forked`, then `finish_drawing`. The
+    paths in the order of `names`."""
+    forked = start_forked(figures, ds, out, names, dpi, fmt)
+    return finish_drawing(figures, ds, out, names, dpi, forked, fmt)
 
 
 Forked = tuple[int, int, list[str]] | None
@@ -351,24 +357,32 @@ Forked = tuple[int, int, list[str]] | None
 none (this process draws them all)."""
 
 
-def start_forked(figures: Any, ds: Any, out: Path, names: list[str], dpi: float) -> Forked:
+def start_forked(
+    figures: Any, ds: Any, out: Path, names: list[str], dpi: float, fmt: str = "png"
+) -> Forked:
     """A forked copy of this process drawing those of `names` in `FORKED_FIGURES` (on Linux,
     `_can_fork`), or None when there are none or no copy could be made. Whatever this process
     does meanwhile, `finish_drawing` (or `stop_forked`) must follow."""
     theirs = [f for f in names if f in FORKED_FIGURES] if _can_fork() else []
-    child = _fork(figures, ds, out, theirs, dpi) if theirs else None
+    child = _fork(figures, ds, out, theirs, dpi, fmt) if theirs else None
     return None if child is None else (*child, theirs)
 
 
 def finish_drawing(
-    figures: Any, ds: Any, out: Path, names: list[str], dpi: float, forked: Forked
+    figures: Any,
+    ds: Any,
+    out: Path,
+    names: list[str],
+    dpi: float,
+    forked: Forked,
+    fmt: str = "png",
 ) -> list[str]:
     """Draw those of `names` the forked copy does not draw, then wait for it; what it could
     not draw is drawn here after all. The paths in the order of `names`. Should one fail here,
     the copy is ended first."""
     theirs = [] if forked is None else forked[2]
     try:
-        paths = {f: str(figures.save_figure(ds, f, out, dpi=dpi)) for f in names
+        paths = {f: str(figures.save_figure(ds, f, out, dpi=dpi, fmt=fmt)) for f in names
                  if f not in theirs}  # fmt: skip
     except BaseException:
         stop_forked(forked)  # the run draws them all itself: no copy writes meanwhile
@@ -376,7 +390,7 @@ def finish_drawing(
     if forked is not None:
         drawn = _reap(forked[0], forked[1])
         if drawn is None or len(drawn) != len(theirs):
-            drawn = [str(figures.save_figure(ds, f, out, dpi=dpi)) for f in theirs]
+            drawn = [str(figures.save_figure(ds, f, out, dpi=dpi, fmt=fmt)) for f in theirs]
         paths |= dict(zip(theirs, drawn, strict=True))
     return [paths[f] for f in names]
 
@@ -395,7 +409,9 @@ def _can_fork() -> bool:
     return sys.platform.startswith("linux") and hasattr(os, "fork")
 
 
-def _fork(figures: Any, ds: Any, out: Path, names: list[str], dpi: float) -> tuple[int, int] | None:
+def _fork(
+    figures: Any, ds: Any, out: Path, names: list[str], dpi: float, fmt: str
+) -> tuple[int, int] | None:
     """A forked copy of this process drawing `names`: (its pid, the pipe it answers on), or
     None when it could not be forked."""
     r, w = os.pipe()
@@ -409,7 +425,8 @@ def _fork(figures: Any, ds: Any, out: Path, names: list[str], dpi: float) -> tup
         code = 1
         try:
             os.close(r)
-            _put(w, ("paths", [str(figures.save_figure(ds, f, out, dpi=dpi)) for f in names]))
+            paths = [str(figures.save_figure(ds, f, out, dpi=dpi, fmt=fmt)) for f in names]
+            _put(w, ("paths", paths))
             code = 0
         finally:
             os._exit(code)
@@ -446,17 +463,17 @@ def _serve(recv: int, send: int) -> int:
             if msg[0] == "probe":
                 _put(send, ("probe", probe_problem(unpack_record(msg[1]), Path(msg[2]))))
                 continue
-            out, dpi = Path(msg[2]), float(msg[3])
+            out, dpi, fmt = Path(msg[2]), float(msg[3]), str(msg[4])
             result = RunResult.from_record(unpack_record(msg[1]))
             names = run_figures.figure_names(result.dataset)
-            forked = start_forked(run_figures, result.dataset, out, names, dpi)
+            forked = start_forked(run_figures, result.dataset, out, names, dpi, fmt)
             try:
                 paths = result.save(out)
             except Exception:
                 stop_forked(forked)  # the run writes and draws everything itself
                 raise
             _put(send, ("written", [str(p) for p in paths], result.summary, names))
-            drawn = finish_drawing(run_figures, result.dataset, out, names, dpi, forked)
+            drawn = finish_drawing(run_figures, result.dataset, out, names, dpi, forked, fmt)
         except Exception as err:  # reported; the run does this part itself
             _put(send, ("error", f"{type(err).__name__}: {err}"))
             continue

@@ -35,9 +35,11 @@ from .drawing import (
     PathLike,
     agent_sectors,
     backdrop_colormap,
+    check_figure_format,
     draw_level,
     draw_obstacles,
     draw_paths,
+    figure_path,
     finish_map_axes,
     fmt_time,
     grid_extent,
@@ -52,7 +54,8 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure, SubFigure
 
-#: The file of each figure a run writes (`save_figures`), by the name `save_figure` takes.
+#: The file of each figure a run writes (`save_figures`), by the name `save_figure` takes; in
+#: another format than PNG its suffix is that format's (`drawing.figure_path`).
 FIGURE_FILES = {
     "montage": "fig5_coverage.png",
     "distances": "fig6a_distances.png",
@@ -322,7 +325,10 @@ def error_figure(ds: xr.Dataset, ax: Axes | None = None) -> Drawn:
     ax.set_ylim(0.0, 1.0)
     ax.set_title("Normalized coverage error")
     ax.set_xlabel("Time [s]")
-    ax.set_ylabel("E(t) / E(0)")
+    # both lines share the axis from 0 to 1: the label names both (the covered fraction as a
+    # fraction of D, not a percentage)
+    covered = " and covered fraction of D (Q ≥ C*)" if drawn["covered"] else ""
+    ax.set_ylabel(f"E(t) / E(0){covered}")
     ax.grid(True, alpha=0.3)
     drawn["legend"] = [ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))]
     if own:
@@ -471,8 +477,11 @@ def figure_names(ds: xr.Dataset) -> list[str]:
     return [*names, "priority"] if "c_star" in ds else names
 
 
-def save_figure(ds: xr.Dataset, name: str, outdir: PathLike, dpi: float = 150) -> Path:
-    """Write the one figure `name` (a key of FIGURE_FILES) of a result into ``outdir``."""
+def save_figure(
+    ds: xr.Dataset, name: str, outdir: PathLike, dpi: float = 150, fmt: str = "png"
+) -> Path:
+    """Write the one figure `name` (a key of FIGURE_FILES) of a result into ``outdir``, in
+    format ``fmt`` (`drawing.FIGURE_FORMATS`) at ``dpi``."""
     draw = {
         "montage": plot_coverage_montage,
         "distances": plot_distances,
@@ -482,14 +491,19 @@ def save_figure(ds: xr.Dataset, name: str, outdir: PathLike, dpi: float = 150) -
     }
     if name not in draw:
         raise ValueError(f"no figure {name!r}; the figures are {', '.join(FIGURE_FILES)}")
-    return draw[name](ds, Path(outdir) / FIGURE_FILES[name], dpi=dpi)
+    check_figure_format(fmt, dpi)
+    return draw[name](ds, figure_path(Path(outdir) / FIGURE_FILES[name], fmt), dpi=dpi)
 
 
-def save_figures(ds: xr.Dataset, outdir: PathLike, dpi: float = 150) -> list[Path]:
-    """Write the result figures of docs/result-format.md into ``outdir``.
+def save_figures(
+    ds: xr.Dataset, outdir: PathLike, dpi: float = 150, fmt: str = "png"
+) -> list[Path]:
+    """Write the result figures of docs/result-format.md into ``outdir``, in format ``fmt``
+    (png, pdf or svg) at ``dpi``.
 
-    fig5_coverage.png (Fig. 5), fig6a_distances.png (Fig. 6a), fig6b_error.png (Fig. 6b) and
-    trajectories.png, and priority.png for a run with a priority map (`figure_names`).
-    Returns the paths written, in that order.
+    fig5_coverage (Fig. 5), fig6a_distances (Fig. 6a), fig6b_error (Fig. 6b) and
+    trajectories, and priority for a run with a priority map (`figure_names`), each with the
+    suffix of ``fmt``. Returns the paths written, in that order.
     """
-    return [save_figure(ds, name, outdir, dpi) for name in figure_names(ds)]
+    check_figure_format(fmt, dpi)
+    return [save_figure(ds, name, outdir, dpi, fmt) for name in figure_names(ds)]
