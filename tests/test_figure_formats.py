@@ -237,3 +237,14 @@ def test_no_ffmpeg_is_one_warning_line(ds, tmp_path, caplog, monkeypatch) -> Non
     (record,) = caplog.records
     message = record.getMessage()
     assert "\n" not in message and "c.mp4 not written" in message and "ffmpeg" in message
+
+
+def test_the_output_workers_forked_copy_honours_the_format(ds, tmp_path) -> None:
+    """`anisocov run`'s worker draws the montage in a forked copy (`render._draw`): it too
+    writes the format asked."""
+    from anisocov.view import render
+
+    names = run_figures.figure_names(ds)
+    paths = [Path(p) for p in render._draw(run_figures, ds, tmp_path, names, 40, "svg")]
+    assert [p.suffix for p in paths] == [".svg"] * len(names)
+    assert all(_format_of(p) == "svg" for p in paths)

@@ -381,6 +381,166 @@ def test_play_advances_the_time(browser: Any, run_dir: Path) -> None:
     assert page.errors == []
 
 
+def _frame_data(run_dir: Path, dataset: Any) -> replay_state.ReplayData:
+    return replay_state.replay_data(
+        dataset, frame_store.load_frames(run_dir / frame_store.FRAMES_FILE)
+    )
+
+
+def test_an_arrow_key_steps_one_stored_coverage_level(browser, run_dir, dataset) -> None:
+    """From t = 50 s (a snapshot), with the slider's handle focused: → goes to the next stored
+    coverage level, ← twice to the one before 50 s, Shift+→ to the next instant of the time
+    base; the slider's own step (its smallest, a fraction of a second) is never taken."""
+    data = _frame_data(run_dir, dataset)
+    levels = np.asarray(data.frame_times, dtype=float)
+    after = float(levels[levels > 50.0 + 1e-9][0])
+    before = float(levels[levels < 50.0 - 1e-9][-1])
+    instant = float(data.times[data.times > 50.0 + 1e-9][0])
+    assert 50.0 < instant < after  # the two steps differ
+    page = Page(browser, run_dir / replay.VIEW_FILE)
+    page.set_time(50.0)
+    page.page.locator(".noUi-handle").first.focus()
+
+    def value() -> float:
+        return float(page.model("time_slider", "value"))
+
+    page.page.keyboard.press("ArrowRight")
+    assert value() == pytest.approx(after, abs=1e-9)
+    page.page.keyboard.press("ArrowLeft")
+    page.page.keyboard.press("ArrowLeft")
+    assert value() == pytest.approx(before, abs=1e-9)
+    page.set_time(50.0)
+    page.page.keyboard.press("Shift+ArrowRight")
+    assert value() == pytest.approx(instant, abs=1e-9)
+    page.page.wait_for_timeout(300)
+    assert page.model("status", "text").startswith(f"t = {instant:.2f} s")
+    assert page.errors == []
+
+
+def test_speed_is_simulated_seconds_per_real_second(browser, run_dir) -> None:
+    """×N plays N simulated seconds per second of the page's clock: the slider's value at
+    each of its changes during play, against performance.now() at that change, rises with
+    slope N (within 10 %; the first and last change over about two seconds of play, so the
+    page's own drawing time between ticks, slow on a loaded machine, does not enter)."""
+    page = Page(browser, run_dir / replay.VIEW_FILE)
+    options = page.js("() => Bokeh.documents[0].get_model_by_name('speed').options")
+    assert [o[1] for o in options] == [f"×{v} ({v} s/s)" for v in replay.SPEEDS]
+    assert "simulated s per s" in page.model("speed", "title")
+    for speed in (1, 20):
+        log = page.js(
+            """async (speed) => {
+              const doc = Bokeh.documents[0];
+              doc.get_model_by_name('speed').value = String(speed);
+              const slider = doc.get_model_by_name('time_slider');
+              const play = doc.get_model_by_name('play');
+              slider.value = slider.start;
+              const log = [];
+              const note = () => log.push([performance.now() / 1000, slider.value]);
+              slider.properties.value.change.connect(note);
+              play.active = true;
+              await new Promise((r) => setTimeout(r, 2000));
+              play.active = false;
+              slider.properties.value.change.disconnect(note);
+              return log;
+            }""",
+            speed,
+        )
+        assert len(log) >= 3
+        (t_a, v_a), (t_b, v_b) = log[0], log[-1]
+        assert (v_b - v_a) / (t_b - t_a) == pytest.approx(speed, rel=0.10)
+    assert page.errors == []
+
+
+def test_the_jump_legend_shows_its_marker_before_any_jump(browser, run_dir, dataset) -> None:
+    """At t = 0 no jump is drawn on the map, yet the legend's star (#ffe000) is: its pixels
+    are in the map's canvas (legend and colour bar included) and nowhere is the map itself
+    that colour (its yellow is the palette's end, far from it)."""
+    from io import BytesIO
+
+    from PIL import Image
+
+    page = Page(browser, run_dir / replay.VIEW_FILE)
+    page.set_time(0.0)
+    assert page.js("() => Bokeh.documents[0].get_model_by_name('jumps').data.t.length") == 0
+    box = page.js(
+        """() => { const v = Bokeh.index.get_one(Bokeh.documents[0].get_model_by_name('map'));
+                   const r = v.canvas_view.el.getBoundingClientRect();
+                   return {x: r.left, y: r.top, width: r.width, height: r.height}; }"""
+    )
+    rgb = np.asarray(Image.open(BytesIO(page.page.screenshot(clip=box))).convert("RGB"), int)
+    star = np.abs(rgb - np.array([255, 224, 0])).max(axis=2) <= 12
+    assert star.sum() >= 4
+    rows = np.flatnonzero(star.any(axis=1))
+    frame_bottom = page.js(
+        """() => { const v = Bokeh.index.get_one(Bokeh.documents[0].get_model_by_name('map'));
+                   return v.frame.bbox.bottom; }"""
+    )
+    assert rows.min() > frame_bottom  # below the map: in the legend, not a jump on the map
+    assert page.errors == []
+
+
+def test_the_colorbar_title_is_clear_of_its_tick_labels(browser, run_dir) -> None:
+    """The colour bar lies below the map, horizontal, its title above the bar and its tick
+    labels (0 among them) below: the title's box and the bar's never overlap."""
+    page = Page(browser, run_dir / replay.VIEW_FILE)
+    got = page.js(
+        """() => { const doc = Bokeh.documents[0];
+                   const cb = doc.get_model_by_name('q_colorbar');
+                   const v = Bokeh.index.find_one(cb) || Bokeh.index.get_one(cb);
+                   return {orientation: cb.orientation, title: cb.title,
+                           bar: [v.bbox.top, v.bbox.bottom]}; }"""
+    )
+    assert got["orientation"] == "horizontal" and got["title"].startswith("coverage level Q")
+    frame_bottom = page.js(
+        "() => Bokeh.index.get_one(Bokeh.documents[0].get_model_by_name('map')).frame.bbox.bottom"
+    )
+    assert got["bar"][0] > frame_bottom  # under the map, not beside its low end
+    assert page.errors == []
+
+
+def test_recent_trail_only_shows_the_last_seconds(browser, run_dir, dataset) -> None:
+    """With "recent trail only" and 30 s at t = 100 s, the trails drawn are those state_at
+    computes with trail_s = 30: from the first instant at or after 70 s, and only the jumps
+    since then; unticked, the whole trail again."""
+    data = _frame_data(run_dir, dataset)
+    want = replay_state.state_at(data, 100.0, trail_s=30.0)
+    whole = replay_state.state_at(data, 100.0)
+    k0 = int(np.flatnonzero(data.times >= 70.0 - 1e-9)[0])
+    for a, xs in enumerate(want["trails"]["xs"]):  # against the arrays themselves
+        pts = np.asarray(xs, float)
+        np.testing.assert_allclose(
+            pts[np.isfinite(pts)], data.poses[k0 : data.instant_at(100.0) + 1, a, 0]
+        )
+    assert len(want["jumps"]["t"]) < len(whole["jumps"]["t"])
+    page = Page(browser, run_dir / replay.VIEW_FILE)
+    page.set_time(100.0)
+    page.js("() => { Bokeh.documents[0].get_model_by_name('trail_recent').active = true; }")
+    page.page.wait_for_timeout(300)
+
+    def drawn() -> tuple[list[Any], int]:
+        xs = page.js(
+            "() => Bokeh.documents[0].get_model_by_name('trails').data.xs.map(a => Array.from(a))"
+        )
+        n = page.js("() => Bokeh.documents[0].get_model_by_name('jumps').data.t.length")
+        return xs, n
+
+    xs, n_jumps = drawn()
+    for got, ref in zip(xs, want["trails"]["xs"], strict=True):
+        assert np.allclose(np.asarray(got, float), ref, atol=1e-4, equal_nan=True)
+    assert n_jumps == len(want["jumps"]["t"])
+    page.js("() => { Bokeh.documents[0].get_model_by_name('trail_seconds').value = 10; }")
+    page.page.wait_for_timeout(300)
+    xs, _ = drawn()
+    ref10 = replay_state.state_at(data, 100.0, trail_s=10.0)["trails"]["xs"]
+    assert [len(x) for x in xs] == [len(x) for x in ref10]
+    page.js("() => { Bokeh.documents[0].get_model_by_name('trail_recent').active = false; }")
+    page.page.wait_for_timeout(300)
+    xs, n_jumps = drawn()
+    assert [len(x) for x in xs] == [len(x) for x in whole["trails"]["xs"]]
+    assert n_jumps == len(whole["jumps"]["t"])
+    assert page.errors == []
+
+
 @pytest.fixture(scope="module")
 def compare_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("view") / "compare"

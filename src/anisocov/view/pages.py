@@ -47,7 +47,8 @@ def html_text(value: object) -> str:
 
 
 def html_page(model: Any, title: str) -> str:
-    """A standalone HTML page of a Bokeh model: BokehJS inlined (no CDN, no server)."""
+    """A standalone HTML page of a Bokeh model (or Document): BokehJS inlined (no CDN, no
+    server)."""
     from bokeh.embed import file_html
     from bokeh.resources import INLINE
 

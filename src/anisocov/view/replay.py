@@ -84,6 +84,10 @@ if (st.frame !== f) {
   image.change.emit();
 }
 const S = series.data;
+// "recent trail only": the trails and jumps of the last trail_s.value seconds (state_at's trail_s)
+const t_from = trail_on.active ? tk - Math.max(0, trail_s.value) - 1e-9 : -Infinity;
+let j0 = 0;
+while (j0 < k && T[j0] < t_from) j0++;
 const ax = [], ay = [], ath = [], au = [], aw = [], am = [], ids = [];
 const sx = [], sy = [], rx = [], ry = [], tx = [], ty = [];
 for (let a = 0; a < n_agents; a++) {
@@ -101,8 +105,8 @@ for (let a = 0; a < n_agents; a++) {
     X.push(px); Y.push(py);
   }
   const X = S["x" + a], Y = S["y" + a], B = S["b" + a], lx = [], ly = [];
-  for (let j = 0; j <= k; j++) {
-    if (B[j]) { lx.push(NaN); ly.push(NaN); }
+  for (let j = j0; j <= k; j++) {
+    if (B[j] && j > j0) { lx.push(NaN); ly.push(NaN); }
     lx.push(X[j]); ly.push(Y[j]);
   }
   tx.push(lx); ty.push(ly);
@@ -115,7 +119,9 @@ rear.data = {xs: rx, ys: ry, agent: ids};
 trails.data = {xs: tx, ys: ty, colour: ids.map((a) => agent_colours[a % agent_colours.length])};
 const J = jumps_all.data, shown = {t: [], agent: [], x0: [], y0: [], x1: [], y1: []};
 for (let j = 0; j < J.t.length; j++) {
-  if (J.t[j] <= tk + 1e-9) { for (const key in shown) shown[key].push(J[key][j]); }
+  if (J.t[j] <= tk + 1e-9 && J.t[j] >= t_from) {
+    for (const key in shown) shown[key].push(J[key][j]);
+  }
 }
 jumps.data = shown;
 for (const c of cursors) c.location = tk;
@@ -126,20 +132,69 @@ status.text = "t = " + tk.toFixed(2) + " s | covered " + (100 * S.cov[k]).toFixe
 """
 
 _PLAY_JS = """
+// play at speed.value simulated seconds per real second, measured on the clock (not per tick)
 const st = (globalThis.__anisocov_play = globalThis.__anisocov_play || {timer: null});
 if (st.timer !== null) { clearInterval(st.timer); st.timer = null; }
 if (toggle.active) {
   toggle.label = "\u275a\u275a Pause";
+  if (slider.value >= slider.end) slider.value = slider.start;
+  // the play's own time st.v: the slider rounds what it is given to its step, so reading it
+  // back would lose the fraction each tick; a slider moved by hand meanwhile is followed
+  st.last = performance.now();
+  st.v = st.seen = slider.value;
   st.timer = setInterval(() => {
-    const step = (slider.end - slider.start) / ticks * parseFloat(speed.value);
-    let v = slider.value + step;
-    if (v >= slider.end) { v = slider.end; toggle.active = false; }
-    slider.value = v;
+    const now = performance.now();
+    if (slider.value !== st.seen) st.v = slider.value;
+    st.v += parseFloat(speed.value) * (now - st.last) / 1000;
+    st.last = now;
+    if (st.v >= slider.end) { st.v = slider.end; toggle.active = false; }
+    slider.value = st.v;
+    st.seen = slider.value;
   }, interval);
 } else {
   toggle.label = "\u25b6 Play";
 }
 """
+
+_KEYS_JS = """
+// Left / right arrow: the previous / next stored coverage level (a snapshot or a recorded
+// frame); with Shift: the previous / next instant of the page's time base. Installed once,
+// in the capture phase, so the slider's own keyboard step (its smallest step) never runs;
+// keys typed into an input or a select are left alone.
+const st = (globalThis.__anisocov_keys = globalThis.__anisocov_keys || {on: false});
+if (!st.on) {
+  st.on = true;
+  window.addEventListener("keydown", (ev) => {
+    if (ev.key !== "ArrowLeft" && ev.key !== "ArrowRight") return;
+    const path = ev.composedPath ? ev.composedPath() : [];
+    if (path.some((el) => el && ["INPUT", "SELECT", "TEXTAREA"].includes(el.tagName))) return;
+    ev.preventDefault();
+    ev.stopPropagation();
+    const T = ev.shiftKey ? series.data.t : fmeta.data.t;
+    const v = slider.value;
+    let next = v;
+    if (ev.key === "ArrowRight") {
+      for (let i = 0; i < T.length; i++) { if (T[i] > v + 1e-9) { next = T[i]; break; } }
+    } else {
+      for (let i = T.length - 1; i >= 0; i--) { if (T[i] < v - 1e-9) { next = T[i]; break; } }
+    }
+    slider.value = Math.min(slider.end, Math.max(slider.start, next));
+  }, true);
+}
+"""
+
+SPEEDS = (1, 5, 20, 60)
+"""The play speeds offered [simulated s per real s]: ×N plays N simulated seconds a second."""
+
+
+def default_speed(duration: float) -> int:
+    """The play speed first selected: the fastest of `SPEEDS` that still takes 20 s or more for
+    the whole run (×1 below 100 s), so the paper's 600 s take 30 s at ×20."""
+    return max([v for v in SPEEDS if v * 20.0 <= duration], default=SPEEDS[0])
+
+
+TRAIL_SECONDS = 30.0
+"""The window of "recent trail only" first offered [s]."""
 
 _TAP_JS = """
 slider.value = Math.min(slider.end, Math.max(slider.start, cb_obj.x));
@@ -167,9 +222,12 @@ def _series_source(data: ReplayData) -> dict[str, Any]:
 
 
 def replay_document(data: ReplayData) -> Any:
-    """The replay page as a Bokeh layout (see docs/view.md for what it shows): a header, the
-    controls (play, speed, the time slider) and the status line above the map and, right of it,
-    the three time panels, each with a cursor at the selected time."""
+    """The replay page as a Bokeh Document (see docs/view.md for what it shows): a header, the
+    controls (play, speed, the time slider, the recent-trail option) and the status line above
+    the map and, right of it, the three time panels, each with a cursor at the selected time;
+    the arrow keys (`_KEYS_JS`, installed when the document is ready) step the time."""
+    from bokeh.document import Document
+
     bk = bokeh()
     t0, t1 = float(data.times[0]), float(data.times[-1])
     init = state_at(data, t0)
@@ -185,13 +243,16 @@ def replay_document(data: ReplayData) -> Any:
     d = _distances_panel(bk, data, panel)
     e = _error_panel(bk, data, series, panel)
     s = _modes_panel(bk, data, sources["jumps_all"], panel)
-    toggle, speed, slider, status = _controls(bk, data, init, series, sources, cursors)
+    toggle, speed, slider, status, trail, keys = _controls(bk, data, init, series, sources, cursors)
     tap = bk.CustomJS(args=dict(slider=slider), code=_TAP_JS)
     for p in (d, e, s):
         p.js_on_event("tap", tap)
     head = _header(bk, data)
-    controls = bk.row(toggle, speed, slider)
-    return bk.column(head, controls, status, bk.row(m, bk.column(d, e, s)))
+    controls = bk.row(toggle, speed, slider, *trail)
+    doc = Document()
+    doc.add_root(bk.column(head, controls, status, bk.row(m, bk.column(d, e, s))))
+    doc.js_on_event("document_ready", keys)
+    return doc
 
 
 def _map_figure(bk: Any, data: ReplayData, frame: int) -> tuple[Any, Any]:
@@ -225,7 +286,12 @@ def _map_figure(bk: Any, data: ReplayData, frame: int) -> tuple[Any, Any]:
     image = bk.ColumnDataSource({"image": [q0]}, name="coverage_image")
     m.image(image="image", x=x0, y=y0, dw=x1 - x0, dh=y1 - y0, color_mapper=mapper,
             source=image, name="coverage")  # fmt: skip
-    m.add_layout(bk.ColorBar(color_mapper=mapper, title="Q", width=12), "right")
+    # a horizontal bar below the map, its title above it and its tick labels below: a vertical
+    # bar's title is drawn by Bokeh beside its low end, over the 0 label
+    m.add_layout(bk.ColorBar(color_mapper=mapper, orientation="horizontal", height=10,
+                             title=f"coverage level Q (C* = {data.c_star:g})",
+                             title_text_font_style="normal", name="q_colorbar"),
+                 "below")  # fmt: skip
     if data.obstacles.size:
         m.circle(x=data.obstacles[:, 0], y=data.obstacles[:, 1], radius=data.obstacles[:, 2],
                  fill_color=None, line_color="black", line_width=1.5)  # fmt: skip
@@ -298,7 +364,11 @@ def _map_legend(bk: Any, m: Any, jump_marks: Any) -> None:
         )
         for name, col in MODE_COLOURS.items()
     ]
-    items.append(bk.LegendItem(label="supervisor jump", renderers=[jump_marks]))
+    # a glyph of its own, as the modes': the jumps' renderer draws nothing before the first jump,
+    # and a legend item draws its marker from its renderer's data
+    star = m.scatter(x=[math.nan], y=[math.nan], marker="star", size=11, fill_color="#ffe000",
+                     line_color="black", name="jump_legend_marker")  # fmt: skip
+    items.append(bk.LegendItem(label="supervisor jump", renderers=[star]))
     m.add_layout(
         bk.Legend(items=items, title="mode", location="top_left", label_text_font_size="8pt"),
         "below",
@@ -417,10 +487,11 @@ def _controls(
     series: Any,
     sources: dict[str, Any],
     cursors: list[Any],
-) -> tuple[Any, Any, Any, Any]:
-    """(the play toggle, the speed select, the time slider, the status line): the slider runs
-    `_UPDATE_JS` on every change (the frame, the agents, the trails, the jumps, the cursors and
-    the status of the instant nearest its value), the toggle `_PLAY_JS`."""
+) -> tuple[Any, Any, Any, Any, tuple[Any, Any], Any]:
+    """(the play toggle, the speed select, the time slider, the status line, the recent-trail
+    checkbox and its window [s], the arrow keys' CustomJS): the slider and the trail controls
+    run `_UPDATE_JS` on every change (the frame, the agents, the trails, the jumps, the cursors
+    and the status of the instant nearest its value), the toggle `_PLAY_JS`."""
     t0, t1 = float(data.times[0]), float(data.times[-1])
     step = float(np.min(np.diff(data.times))) if data.times.size > 1 else 1.0
     base_step = float(np.median(np.diff(data.times))) if data.times.size > 1 else 1.0
@@ -434,8 +505,13 @@ def _controls(
     frames = bk.ColumnDataSource(
         {"codes": [data.frame_codes.reshape(data.frame_codes.shape[0], -1)]}, name="frames"
     )
+    trail_on = bk.Checkbox(label="recent trail only", active=False, name="trail_recent",
+                           margin=(28, 4, 5, 16))  # fmt: skip
+    trail_s = bk.Spinner(value=TRAIL_SECONDS, low=0.0, step=5.0, width=80, name="trail_seconds",
+                         title="last [s]")  # fmt: skip
     update = bk.CustomJS(
         args=dict(
+            trail_on=trail_on, trail_s=trail_s,
             slider=slider, series=series, fmeta=fmeta, frames=frames, image=sources["image"],
             agents=sources["agents"], sectors=sources["sectors"], rear=sources["rear"],
             trails=sources["trails"], jumps=sources["jumps"], jumps_all=sources["jumps_all"],
@@ -447,13 +523,19 @@ def _controls(
         code=_UPDATE_JS,
     )  # fmt: skip
     slider.js_on_change("value", update)
-    toggle = bk.Toggle(label="\u25b6 Play", active=False, width=90, name="play")
-    speed = bk.Select(title="", value="1", options=[("0.25", "×0.25"), ("1", "×1"), ("4", "×4")],
-                      width=80, name="speed")  # fmt: skip
-    play = bk.CustomJS(args=dict(toggle=toggle, slider=slider, speed=speed, ticks=600,
-                                 interval=50), code=_PLAY_JS)  # fmt: skip
+    trail_on.js_on_change("active", update)
+    trail_s.js_on_change("value", update)
+    toggle = bk.Toggle(label="\u25b6 Play", active=False, width=90, name="play",
+                       margin=(24, 5, 5, 5))  # fmt: skip
+    speed = bk.Select(
+        title="speed [simulated s per s]", value=str(default_speed(t1 - t0)),
+        options=[(str(v), f"×{v} ({v} s/s)") for v in SPEEDS], width=170, name="speed",
+    )  # fmt: skip
+    play = bk.CustomJS(args=dict(toggle=toggle, slider=slider, speed=speed, interval=50),
+                       code=_PLAY_JS)  # fmt: skip
     toggle.js_on_change("active", play)
-    return toggle, speed, slider, status
+    keys = bk.CustomJS(args=dict(slider=slider, series=series, fmeta=fmeta), code=_KEYS_JS)
+    return toggle, speed, slider, status, (trail_on, trail_s), keys
 
 
 def _header(bk: Any, data: ReplayData) -> Any:
@@ -464,7 +546,8 @@ def _header(bk: Any, data: ReplayData) -> Any:
                   f"{len(data.frame_times)} coverage frames, {data.n_agents} agents, "
                   f"R = {data.radius:g} m, α = {math.degrees(data.half_angle):.4g}°, "
                   f"r = {data.safety_radius:g} m. Slider or a click on a time panel picks the "
-                  "time; hover an agent for its pose, speed and mode."
+                  "time; ←/→ step one stored coverage level (Shift: one instant); hover an "
+                  "agent for its pose, speed and mode."
                   f"{' Page ' + html_text(data.thinned) + '.' if data.thinned else ''}"
                   "</p>", width=1200)  # fmt: skip
 

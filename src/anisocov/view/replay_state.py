@@ -304,13 +304,19 @@ def mode_segments(data: ReplayData) -> dict[str, list[Any]]:
     return out
 
 
-def state_at(data: ReplayData, t: float) -> dict[str, Any]:
+def state_at(data: ReplayData, t: float, trail_s: float | None = None) -> dict[str, Any]:
     """What the page draws at time t (the view instant nearest t): the frame index, the
     agents (x, y, heading in degrees, u, omega, mode name), the forward and rear sector
     outlines, the trails up to t (NaN where a jump broke them) and the jumps done by then,
-    and the status line. The page's CustomJS computes the same from the same arrays."""
+    and the status line. The page's CustomJS computes the same from the same arrays.
+
+    trail_s: the page's "recent trail only" with its window [s]: the trails start at the
+    first instant at or after t_k - trail_s (no break drawn before their first point) and only
+    the jumps made since then are shown; None: from the start."""
     k = data.instant_at(t)
     tk = float(data.times[k])
+    t_from = -math.inf if trail_s is None else tk - max(0.0, trail_s) - 1e-9
+    j0 = min(int(np.searchsorted(data.times, t_from, side="left")), k)
     f = data.frame_at(tk)
     poses = data.poses[k]
     agents = {
@@ -329,15 +335,15 @@ def state_at(data: ReplayData, t: float) -> dict[str, Any]:
     for a in range(data.n_agents):
         xs: list[float] = []
         ys: list[float] = []
-        for j in range(k + 1):
-            if data.breaks[j, a]:
+        for j in range(j0, k + 1):
+            if data.breaks[j, a] and j > j0:
                 xs.append(math.nan)
                 ys.append(math.nan)
             xs.append(float(data.poses[j, a, 0]))
             ys.append(float(data.poses[j, a, 1]))
         trails_x.append(xs)
         trails_y.append(ys)
-    done = data.jumps["t"] <= tk + 1e-9
+    done = (data.jumps["t"] <= tk + 1e-9) & (data.jumps["t"] >= t_from)
     return {
         "k": k,
         "t": tk,
