@@ -1,14 +1,16 @@
 """The replay page of the paper run at t = 50 s, as the README shows it, and the page sizes of
 docs/view.md.
 
-    python benchmarks/view_screenshot.py            # docs/img/view_paper_t50.png + the table
+    python benchmarks/view_screenshot.py            # docs/img/view_paper_t50.png, the table
+                                                    # and docs/img/view_paper_t110_trail30.png
     python benchmarks/view_screenshot.py --no-shot  # the size table only
 
 Runs `anisocov run paper --view` (600 s, seed 0) into a temporary directory, prints the size of
 view.html with the run's frames and with the snapshots only (`anisocov view` on the same run
 without frames.nc), and of a compare page, then opens the replay in Debian's headless Chromium
 through Playwright (`executable_path`; `apt-get install chromium`, `pip install playwright`),
-moves the time slider to 50 s and writes the screenshot.
+moves the time slider to 50 s and writes the screenshot; then a second one at 110 s with
+"recent trail only" (the last 30 s) ticked (issue 28: the whole trails clutter the map by then).
 """
 
 from __future__ import annotations
@@ -22,13 +24,14 @@ from pathlib import Path
 from anisocov.cli import main
 
 IMG = Path(__file__).resolve().parents[1] / "docs" / "img" / "view_paper_t50.png"
+IMG_TRAIL = IMG.with_name("view_paper_t110_trail30.png")
 
 
 def _mb(p: Path) -> str:
     return f"{p.stat().st_size / 1e6:.2f} MB"
 
 
-def screenshot(page: Path, out: Path, t: float = 50.0) -> None:
+def screenshot(page: Path, out: Path, t: float = 50.0, trail_s: float | None = None) -> None:
     from playwright.sync_api import sync_playwright
 
     exe = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -42,6 +45,12 @@ def screenshot(page: Path, out: Path, t: float = 50.0) -> None:
         tab.goto(page.resolve().as_uri())
         tab.wait_for_function("() => window.Bokeh && Bokeh.index.roots.length > 0", timeout=60_000)
         tab.evaluate(f"() => {{ Bokeh.documents[0].get_model_by_name('time_slider').value = {t} }}")
+        if trail_s is not None:  # "recent trail only", the last trail_s seconds
+            tab.evaluate(
+                "() => { const d = Bokeh.documents[0];"
+                f" d.get_model_by_name('trail_seconds').value = {trail_s};"
+                " d.get_model_by_name('trail_recent').active = true; }"
+            )
         tab.wait_for_timeout(800)
         print(tab.evaluate("() => Bokeh.documents[0].get_model_by_name('status').text"))
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -74,6 +83,7 @@ def run(shot: bool = True) -> None:
             print(f"| {what} | {size} |")
         if shot:
             screenshot(out / "view.html", IMG)
+            screenshot(out / "view.html", IMG_TRAIL, t=110.0, trail_s=30.0)
 
 
 if __name__ == "__main__":
