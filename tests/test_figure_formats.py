@@ -248,3 +248,19 @@ def test_the_output_workers_forked_copy_honours_the_format(ds, tmp_path) -> None
     paths = [Path(p) for p in render._draw(run_figures, ds, tmp_path, names, 40, "svg")]
     assert [p.suffix for p in paths] == [".svg"] * len(names)
     assert all(_format_of(p) == "svg" for p in paths)
+
+
+def test_run_writes_its_figures_in_the_format_through_the_output_worker(tmp_path) -> None:
+    """`anisocov run` of 2000 steps (`render.MIN_STEPS`: the output worker writes and draws,
+    its forked copy the montage) with --format svg --dpi 60: every figure an SVG, no PNG."""
+    from anisocov.view import render
+
+    out = tmp_path / "run"
+    argv = ["run", "paper", "--set", "simulation.duration=100", "--quiet", "--out", str(out),
+            "--format", "svg", "--dpi", "60"]  # fmt: skip
+    assert render.MIN_STEPS <= 100 / 0.05
+    assert main(argv) == 0
+    stems = [Path(f).stem for f in run_figures.FIGURE_FILES.values()][:4]
+    assert sorted(p.name for p in out.glob("*.svg")) == sorted(f"{s}.svg" for s in stems)
+    assert all(_format_of(out / f"{s}.svg") == "svg" for s in stems)
+    assert not list(out.glob("*.png"))

@@ -178,7 +178,10 @@ def animate(
                 update(f)
                 grab(writer)
             if hold and float(ft[-1]) < t_last - 1e-9:
-                update(len(ft) - 1, f"no further coverage to the end, t = {t_last:.1f} s")
+                update(
+                    len(ft) - 1,
+                    f"largest covered fraction reached; the run ends at t = {t_last:.1f} s",
+                )
             for _ in range(hold):
                 grab(writer)
 
