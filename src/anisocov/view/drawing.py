@@ -136,21 +136,21 @@ def figure_path(path: PathLike, fmt: str) -> Path:
 
 
 def _save(fig: Figure, path: PathLike, dpi: float) -> Path:
-    """Write ``fig`` to ``path`` (creating parent folders) and return the path; a PNG at zlib
-    level `PNG_COMPRESS_LEVEL`, a PDF or SVG without a creation date (the same figure gives
-    the same bytes)."""
+    """Write ``fig`` to ``path`` atomically (`io.atomic.write_atomic`; parent folders created)
+    and return the path; a PNG at zlib level `PNG_COMPRESS_LEVEL`, a PDF or SVG without a
+    creation date (the same figure gives the same bytes)."""
+    from ..io.atomic import write_atomic
+
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    suffix = out.suffix.lower()
-    if suffix == ".png":
-        fig.savefig(out, dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
-    elif suffix in (".pdf", ".svg"):
-        with vector_reproducible():
-            fig.savefig(
-                out, dpi=dpi, metadata={"CreationDate" if suffix == ".pdf" else "Date": None}
-            )
-    else:
-        fig.savefig(out, dpi=dpi)
+    fmt = out.suffix.lower().lstrip(".") or "png"
+    kwargs: dict[str, Any] = {"dpi": dpi, "format": fmt}
+    if fmt == "png":
+        kwargs["pil_kwargs"] = {"compress_level": PNG_COMPRESS_LEVEL}
+    elif fmt in ("pdf", "svg"):
+        kwargs["metadata"] = {"CreationDate" if fmt == "pdf" else "Date": None}
+    with vector_reproducible():
+        write_atomic(out, lambda tmp: fig.savefig(tmp, **kwargs))
     return out
 
 
