@@ -8,6 +8,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from anisocov.cli import main
@@ -425,3 +426,25 @@ def test_tiny_run_writes_results_and_refuses_to_overwrite(
     assert "is not empty" in line and "--overwrite" in line
     after = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in out.iterdir()}
     assert after == before
+
+
+def test_placement_error_names_a_separation_and_a_count_that_fit(capsys):
+    """README's six agents in the paper's 15 m square at 6 m apart jam random sequential
+    placement; the message names a smaller separation and a count, and each of them does
+    place the team with the same seed (checked by building the set-up)."""
+    import re
+
+    from anisocov.world.setup import build_setup
+
+    line = _bad(capsys, ["validate", "paper", *_sets("agents.count=6")])
+    assert "agents.count = 6" in line and "agents.start_separation = 6.0" in line
+    sep = float(re.search(r"agents\.start_separation = ([0-9.]+) places", line).group(1))
+    count = int(re.search(r"agents\.count = (\d+) fits", line).group(1))
+    assert 0 < sep < 6.0 and 1 <= count < 6
+    fits_sep = load_scenario("paper", ["agents.count=6", f"agents.start_separation={sep}"])
+    assert build_setup(fits_sep).initial_poses.shape == (6, 3)
+    fits_count = load_scenario("paper", [f"agents.count={count}"])
+    assert build_setup(fits_count).initial_poses.shape == (count, 3)
+    poses = build_setup(fits_sep).initial_poses[:, :2]
+    gaps = np.linalg.norm(poses[:, None] - poses[None], axis=-1)[np.triu_indices(6, 1)]
+    assert gaps.min() >= sep

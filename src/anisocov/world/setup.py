@@ -8,7 +8,9 @@ supervisor rules and the `LoopParams` every step reads. Nothing here holds run s
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -245,26 +247,72 @@ def initial_poses(
         )
     sep = a.start_separation
     clear = scn.obstacles.clearance + scn.avoidance.safety_radius / 2
+    state = rng.bit_generator.state  # for the suggestion of a separation that fits
     if shapes is not None:
         pts = _starts_among_shapes(scn, obstacles, rng, shapes, clear)
     else:
-        pts = []
-        for _attempt in range(START_ATTEMPTS):
-            x, y = rng.uniform(m, w - m), rng.uniform(m, hgt - m)
-            if any(math.hypot(x - px, y - py) < sep for px, py in pts):
-                continue
-            if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
-                continue
-            pts.append((x, y))
-            if len(pts) == a.count:
-                break
+        pts = _random_starts(scn, obstacles, rng, sep, clear)
     if len(pts) < a.count:
+        fits = ""
+        if shapes is None:
+            fits = _fitting_separation(scn, obstacles, rng, state, clear)
         raise ScenarioError(
             f"cannot place agents.count = {a.count} agents at least agents.start_separation = "
-            f"{sep} m apart in a {w} x {hgt} domain (margin {m}); lower the separation or the count"
+            f"{sep} m apart in a {w} x {hgt} domain (margin {m}): random starts placed only "
+            f"{len(pts)} in {START_ATTEMPTS} draws; lower the separation{fits} or the count "
+            f"(agents.count = {len(pts)} fits with this seed), or give agents.poses"
         )
     th = rng.uniform(-math.pi, math.pi, a.count)
     return np.column_stack([np.array(pts), wrap_angle(th)])
+
+
+def _random_starts(
+    scn: Scenario, obstacles: FloatArray, rng: np.random.Generator, sep: float, clear: float
+) -> list[tuple[float, float]]:
+    """Random sequential placement of `initial_poses` without polygons: up to START_ATTEMPTS
+    uniform draws in D less the margin, each kept when it is `sep` from the starts kept and
+    `clear` outside every circle obstacle; stops at agents.count starts."""
+    a = scn.agents
+    w, hgt, m = scn.domain.width, scn.domain.height, a.start_margin
+    pts: list[tuple[float, float]] = []
+    for _attempt in range(START_ATTEMPTS):
+        x, y = rng.uniform(m, w - m), rng.uniform(m, hgt - m)
+        if any(math.hypot(x - px, y - py) < sep for px, py in pts):
+            continue
+        if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
+            continue
+        pts.append((x, y))
+        if len(pts) == a.count:
+            break
+    return pts
+
+
+SUGGESTED_FRACTIONS = (0.9, 0.8, 0.7, 0.6, 0.5)
+"""The separations (fractions of agents.start_separation, rounded to 0.1 m) a failed random
+placement tries again, from the same generator state, to name one that fits."""
+
+
+def _fitting_separation(
+    scn: Scenario,
+    obstacles: FloatArray,
+    rng: np.random.Generator,
+    state: Mapping[str, Any],
+    clear: float,
+) -> str:
+    """' (e.g. agents.start_separation = S places them with this seed)' for the largest S of
+    SUGGESTED_FRACTIONS with which `_random_starts`, from the generator state the failed
+    placement started from, places every agent; '' if none does. The run's own generator is
+    not touched (only the error message uses this)."""
+    sep = scn.agents.start_separation
+    for f in SUGGESTED_FRACTIONS:
+        s = round(sep * f, 1)
+        if not 0 < s < sep:
+            continue
+        trial = np.random.Generator(type(rng.bit_generator)())
+        trial.bit_generator.state = state
+        if len(_random_starts(scn, obstacles, trial, s, clear)) == scn.agents.count:
+            return f" (e.g. agents.start_separation = {s:g} places them with this seed)"
+    return ""
 
 
 def _starts_among_shapes(
