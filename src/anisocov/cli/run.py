@@ -34,8 +34,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             from ..sim.warmup import usable_cores, warm_kernels
 
             about = "about 12 s" if usable_cores() >= 2 else "about 20 s"  # benchmarks/first_run.py
-            print(f"anisocov: compiling kernels (once, {about}; later runs use the cache)...",
-                  file=sys.stderr)  # fmt: skip
+            if not args.quiet:
+                print(f"anisocov: compiling kernels (once, {about}; later runs use the cache)...",
+                      file=sys.stderr)  # fmt: skip
             warm_kernels(run.sim)  # on two cores at once; the run then loads them
         outcome = runner.execute_run(run, None if args.quiet else progress_bar(run.sim))
         return _report(outcome, args.verbose)
@@ -96,15 +97,16 @@ def _fmt(x: Any) -> str:
 
 
 def progress_bar(sim: Any) -> Any:
-    """A tqdm bar on stderr over the simulated seconds, with the covered fraction and the
-    agents in each mode; closed when the run completes."""
-    from tqdm import tqdm
+    """A progress bar on stderr over the simulated seconds, with the covered fraction and the
+    agents in each mode; closed when the run completes. tqdm's bar on a terminal, else a plain
+    line every few percent (`study.progress`)."""
+    from ..study.progress import progress_bar as bar_for
 
-    bar = tqdm(
-        total=round(sim.n_steps * sim.dt),
-        unit="sim s",
-        desc=sim.setup.scenario.name,
-        file=sys.stderr,
+    bar = bar_for(
+        round(sim.n_steps * sim.dt),
+        sim.setup.scenario.name,
+        "sim s",
+        sys.stderr,
         dynamic_ncols=True,
         leave=True,
     )

@@ -135,16 +135,12 @@ class SweepInterrupted(KeyboardInterrupt):
 
 
 def _tqdm_progress(total: int, initial: int) -> tuple[Callable[[SweepProgress], None], Any]:
-    from tqdm import tqdm
+    """The sweep's bar on stderr: tqdm on a terminal, else a plain line every few percent
+    (`study.progress`)."""
+    from .progress import progress_bar
 
-    bar = tqdm(
-        total=total,
-        initial=initial,
-        unit="run",
-        desc="sweep",
-        file=sys.stderr,
-        dynamic_ncols=True,
-        smoothing=0.05,
+    bar = progress_bar(
+        total, "sweep", "run", sys.stderr, initial=initial, dynamic_ncols=True, smoothing=0.05
     )
 
     def update(p: SweepProgress) -> None:
@@ -152,6 +148,11 @@ def _tqdm_progress(total: int, initial: int) -> tuple[Callable[[SweepProgress], 
         bar.set_postfix_str(f"ok {p.ok + p.reused}, failed {p.failed}, remaining {p.remaining}")
 
     return update, bar
+
+
+def _to_stderr(line: str) -> None:
+    """A note for the person at the terminal (with the progress bar), not a result."""
+    print(line, file=sys.stderr, flush=True)
 
 
 def _check_out(out: Path) -> None:
@@ -377,14 +378,19 @@ def _start_runs(
     workers: int | None,
     worker_timeout: float,
     run_timeout: float | None,
+    announce: Callable[[str], None] | None = None,
 ) -> tuple[Iterator[dict[str, Any]], str]:
     """The stream of the records of `todo` and a description of where they run: a cluster
-    (connected now; closed when `stack` closes) or this process."""
+    (connected now; closed when `stack` closes) or this process. On a cluster, `announce`
+    (if given) is handed the line naming its dashboard's address, as soon as it is up."""
     description = "synchronous (in this process)" if todo else "nothing left to run"
     if todo and scheduler != "synchronous":
         stack.enter_context(sweep_dask.quiet_distributed())
         client, closers, description = sweep_dask.connect(scheduler, workers, worker_timeout)
         stack.callback(sweep_dask.close_all, closers)
+        link = sweep_dask.dashboard_link(client)
+        if announce is not None and link is not None:
+            announce(f"anisocov: Dask dashboard ({description}): {link}")
         return sweep_dask.run_on_cluster(client, todo, worker_timeout), description
     if todo and run_timeout is not None:  # the runs' child process ends with the sweep
         stack.callback(deadline.close_child)
@@ -425,8 +431,9 @@ def _run_plan(
     try:
         with contextlib.ExitStack() as stack:
             stream, description = _start_runs(
-                stack, todo, scheduler, workers, worker_timeout, run_timeout
-            )
+                stack, todo, scheduler, workers, worker_timeout, run_timeout,
+                _to_stderr if progress is True else None,
+            )  # fmt: skip
             if progress is True:  # after the cluster is up: a failed start prints one line
                 recorder.callback, bar = _tqdm_progress(prog.total, prog.reused)
                 stack.callback(bar.close)

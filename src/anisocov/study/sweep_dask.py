@@ -179,6 +179,16 @@ def connect(
     return scheduler, [], f"given client {scheduler}"
 
 
+def dashboard_link(client: Any) -> str | None:
+    """The address of the Dask dashboard of `client`'s scheduler (the task stream, worker
+    memory and progress pages), or None when the scheduler serves none."""
+    try:
+        link = client.dashboard_link
+    except (AttributeError, KeyError, ValueError):  # a scheduler without the dashboard
+        return None
+    return str(link) if link else None
+
+
 @contextlib.contextmanager
 def quiet_distributed() -> Iterator[None]:
     """Keep dask.distributed's INFO lines (cluster start and stop, every worker) and its
@@ -227,6 +237,7 @@ __all__ = [
     "close_all",
     "connect",
     "cpu_count",
+    "dashboard_link",
     "quiet_distributed",
     "run_on_cluster",
 ]
