@@ -64,8 +64,8 @@ def test_run_reports_each_phase_in_summary_and_with_verbose(tmp_path, capsys) ->
     from anisocov.cli import main
 
     out = tmp_path / "run"
-    args = ["run", "paper", "--set", "simulation.duration=5", "--out", str(out), "--quiet"]
-    assert main([*args, "--verbose"]) == 0
+    args = ["run", "paper", "--set", "simulation.duration=5", "--out", str(out)]
+    assert main([*args, "--verbose"]) == 0  # -q and -v exclude each other
     printed = capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())
     phases = summary["phase_times_s"]

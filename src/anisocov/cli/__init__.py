@@ -6,6 +6,8 @@ into calls of the layers below (the run service `study.runner` for `run`, the st
     run.py      run
     files.py    validate, show, plot, view, figure
     studies.py  sweep, compare (one shared path), sweep-report, bound
+    completion.py  completion (shtab's scripts)
+    comments.py the comments of a scenario file kept in `show`'s resolved TOML
     common.py   exit statuses, UsageError, Terminated
 
 Exit status: 0 success, 2 bad input (scenario, arguments, output directory; nothing written),
@@ -27,7 +29,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 
 from ..io.outdir import OutdirError
-from . import files, run, studies
+from . import completion, files, run, studies
 from .common import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_TERMINATED, Terminated, UsageError
 from .parser import build_parser
 
@@ -42,6 +44,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "compare": studies.cmd_compare,
     "view": files.cmd_view,
     "bound": studies.cmd_bound,
+    "completion": completion.cmd_completion,
 }
 
 INPUT_ERRORS = (
@@ -86,12 +89,20 @@ def _is_input_error(err: Exception) -> bool:
     return False
 
 
+def _log_level(args: argparse.Namespace) -> None:
+    """-q: the library logs errors only; -v: INFO and above; else warnings and above."""
+    quiet, verbose = getattr(args, "quiet", False), getattr(args, "verbose", False)
+    level = logging.ERROR if quiet else logging.INFO if verbose else logging.WARNING
+    logging.getLogger("anisocov").setLevel(level)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `anisocov` console script."""
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
     try:
         with _sigterm_like_ctrl_c():
             args = build_parser().parse_args(argv)
+            _log_level(args)
             return COMMANDS[args.command](args)
     except Exception as err:
         if not _is_input_error(err):

@@ -40,19 +40,39 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep(sub)
     _add_compare(sub)
     _add_bound(sub)
+    _add_completion(sub)
+    for command in sub.choices.values():  # every command, also those added later
+        add_verbosity_args(command)
     return ap
 
 
 # ------------------------------------------------------------------- options of many commands
 
 
+QUIET_HELP = "results and errors only: no progress bar and no notes on stderr (library log: errors)"
+VERBOSE_HELP = (
+    "more detail: how long each phase of a run took, and the library's log at INFO level "
+    "(what it plans and where it runs)"
+)
+"""The one meaning of -q and -v on every command (applied by `cli.main`)."""
+
+
+def add_verbosity_args(p: argparse.ArgumentParser) -> None:
+    """-q/--quiet and -v/--verbose (one of them), with the same meaning on every command."""
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
+    group.add_argument("-v", "--verbose", action="store_true", help=VERBOSE_HELP)
+
+
 def add_scenario_args(p: argparse.ArgumentParser, optional: bool = True) -> None:
-    p.add_argument(
-        "scenario",
-        nargs="?" if optional else None,
-        default="paper",
-        help="scenario file (.toml) or built-in name (default: paper; see `anisocov show --list`)",
-    )
+    builtins = "built-in name (see `anisocov show --list`)"
+    if optional:
+        p.add_argument(
+            "scenario", nargs="?", default="paper",
+            help=f"scenario file (.toml) or {builtins}; default: paper",
+        )  # fmt: skip
+    else:
+        p.add_argument("scenario", help=f"scenario file (.toml) or {builtins}; required")
     p.add_argument(
         "--set",
         dest="overrides",
@@ -141,12 +161,6 @@ def _add_run(sub: Commands) -> None:
         action="store_true",
         help="allow replacing anisocov output files in a non-empty --out",
     )
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
-    run.add_argument(
-        "--verbose",
-        action="store_true",
-        help="also print how long each phase took (setup, simulation, writing, figures)",
-    )
     run.add_argument(
         "--checkpoint-every",
         type=float,
@@ -169,9 +183,20 @@ def _add_files(sub: Commands) -> None:
     val = sub.add_parser("validate", help="check a scenario file without running it")
     add_scenario_args(val, optional=False)
 
-    show = sub.add_parser("show", help="print a scenario with every value resolved")
+    show = sub.add_parser(
+        "show",
+        help="print a scenario with every value resolved, keeping its file's comments",
+        description="Print a scenario as TOML with every value resolved (defaults included). "
+        "The comments of its file (the built-in's, or the .toml given) are kept beside the "
+        "keys they describe; a key given with --set is marked '# --set', followed by the "
+        "file's comment on the value it replaces.",
+    )
     add_scenario_args(show)
-    show.add_argument("--list", action="store_true", help="list the built-in scenarios")
+    show.add_argument(
+        "--list",
+        action="store_true",
+        help="list the built-in scenarios, one line each with its description",
+    )
 
     plot = sub.add_parser("plot", help="remake the figures from a saved result.nc")
     plot.add_argument("result", type=Path, help="result.nc or the run directory holding it")
@@ -202,15 +227,29 @@ def _add_files(sub: Commands) -> None:
     fig = sub.add_parser(
         "figure", help="draw a model figure: sensing (Fig. 2) or avoidance (Fig. 4)"
     )
-    fig.add_argument("which", choices=["sensing", "avoidance"])
+    fig.add_argument(
+        "which",
+        choices=["sensing", "avoidance"],
+        help="sensing: S_i over the camera sector (Fig. 2); avoidance: A_ij around an agent "
+        "(Fig. 4)",
+    )
     fig.add_argument(
         "--out",
         type=Path,
         default=None,
         help="PNG path (default: fig2_sensing.png or fig4_avoidance.png in the current directory)",
     )
-    fig.add_argument("--scenario", default="paper", help="scenario giving R, r, alpha, beta")
-    fig.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    fig.add_argument(
+        "--scenario", default="paper", help="scenario giving R, r, alpha, beta (default: paper)"
+    )
+    fig.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a value of --scenario, as `anisocov run --set` (repeatable)",
+    )
 
 
 def _add_sweep(sub: Commands) -> None:
@@ -238,7 +277,6 @@ def _add_sweep(sub: Commands) -> None:
         help="replace a different sweep found in --out (its records are deleted)",
     )
     _add_timeout_args(swp, first=True)
-    swp.add_argument("--quiet", action="store_true", help="no progress bar")
     add_trust_arg(swp)
 
     rep = sub.add_parser("sweep-report", help="figures and a markdown table of a sweep's results")
@@ -312,8 +350,25 @@ def _add_compare(sub: Commands) -> None:
         "is covered, the largest fraction the table reports)",
     )
     cmp.add_argument("--no-figures", action="store_true", help="the tables only")
-    cmp.add_argument("--quiet", action="store_true", help="no progress bar")
     add_trust_arg(cmp)
+
+
+SHELLS = ("bash", "zsh", "tcsh")
+"""The shells `anisocov completion` writes a script for (shtab's)."""
+
+
+def _add_completion(sub: Commands) -> None:
+    comp = sub.add_parser(
+        "completion",
+        help="print a tab-completion script for bash, zsh or tcsh",
+        description="Print the shell's tab-completion script of every anisocov command and "
+        "option (made with shtab; nothing runs when you press tab). "
+        "bash: `anisocov completion bash > ~/.local/share/bash-completion/completions/"
+        "anisocov`; zsh: `anisocov completion zsh > ~/.zfunc/_anisocov` (~/.zfunc on "
+        "fpath, then compinit); tcsh: `anisocov completion tcsh > ~/.anisocov.tcsh` and "
+        "`source` it.",
+    )
+    comp.add_argument("shell", choices=SHELLS, help="the shell: " + ", ".join(SHELLS))
 
 
 def _add_bound(sub: Commands) -> None:
@@ -341,4 +396,13 @@ def _add_bound(sub: Commands) -> None:
     add_trust_arg(bnd)
 
 
-__all__ = ["Parser", "add_scenario_args", "add_trust_arg", "build_parser"]
+__all__ = [
+    "QUIET_HELP",
+    "SHELLS",
+    "VERBOSE_HELP",
+    "Parser",
+    "add_scenario_args",
+    "add_trust_arg",
+    "add_verbosity_args",
+    "build_parser",
+]
