@@ -62,15 +62,46 @@ def _describe(scn: Scenario) -> str:
     )
 
 
+def _builtin_text(name: str) -> str:
+    from importlib import resources
+
+    return (resources.files("anisocov") / "scenarios" / f"{name}.toml").read_text()
+
+
+def _description(text: str) -> str:
+    """A scenario file's one-line description: its `description` key, else the first line of
+    its first comment, else ''."""
+    import tomllib
+
+    try:
+        described = tomllib.loads(text).get("description")
+    except tomllib.TOMLDecodeError:
+        described = None
+    if isinstance(described, str) and described.strip():
+        return " ".join(described.split())
+    for line in text.splitlines():
+        if line.strip().startswith("#"):
+            return line.strip().lstrip("#").strip()
+    return ""
+
+
 def cmd_show(args: argparse.Namespace) -> int:
+    """The scenario's resolved TOML with its file's comments (cli.comments), or --list: each
+    built-in scenario's name and description."""
     from ..config.loading import builtin_names, load_scenario
+    from .comments import with_comments
 
     if args.list:
-        for name in builtin_names():
-            print(name)
+        names = builtin_names()
+        width = max(map(len, names))
+        for name in names:
+            print(f"{name:<{width}}  {_description(_builtin_text(name))}".rstrip())
         return EXIT_OK
     scn = load_scenario(args.scenario, args.overrides)
-    print(scn.to_toml(), end="")
+    path = Path(args.scenario)
+    source = path.read_text() if path.is_file() else _builtin_text(args.scenario)
+    overrides = {item.split("=", 1)[0].strip(): item.strip() for item in args.overrides}
+    print(with_comments(scn.to_toml(), source, overrides), end="")
     return EXIT_OK
 
 
