@@ -12,7 +12,8 @@ Shortened so the whole file takes well under 90 s on two cores:
   (`--scheduler synchronous`; the Dask cluster paths have their own tests, test_sweep*.py);
 - a sweep file of examples/ is copied with its `simulation.duration=` set to 2 s and its seeds
   cut to the first one (the copy is checked to differ, so a rewritten example fails loudly);
-- absolute /tmp/ paths are moved into the temporary directory.
+- absolute /tmp/ paths, and `> ~/...` or `> /...` targets, are moved into the temporary
+  directory; `python -m anisocov` is run as `anisocov`.
 The commands run in this process through `anisocov.cli.main` (the console script's entry
 point; tests/test_cli_fast.py runs the script itself), so the library is imported once.
 
@@ -160,6 +161,8 @@ def _commands(body: str) -> list[Command]:
             if ">" in part:
                 i = part.index(">")
                 part, target = part[:i], part[i + 1]
+            if part[:3] == ["python", "-m", "anisocov"]:  # the same command
+                part = ["anisocov", *part[3:]]
             if part:
                 out.append(Command(tuple(part), target, _plain(part)))
     return out
@@ -275,8 +278,10 @@ def _expect_output(argv: list[str], stdout: str) -> None:
         assert ": OK (" in stdout
     elif argv[0] == "bound":
         assert "T_lb(0.99)" in stdout
-    elif argv[0] == "show" and "--list" not in argv:
-        assert "[simulation]" in stdout
+    elif argv[0] == "show":
+        assert ("paper " in stdout) if "--list" in argv else ("[simulation]" in stdout)
+    elif argv[0] == "completion":
+        assert "anisocov" in stdout and len(stdout.splitlines()) > 50
 
 
 def _run_blocks() -> list[Block]:
@@ -313,8 +318,12 @@ def test_block_runs(
         rc = main(argv)
         cap = capsys.readouterr()
         assert rc == 0, f"{block.where}: `{c.text}` exited {rc}:\n{cap.err[-2000:]}"
-        if c.stdout_to is not None:
-            Path(c.stdout_to).write_text(cap.out)
+        if c.stdout_to is not None:  # ~/... and /... are moved into the temporary directory
+            target = tmp_path / c.stdout_to.lstrip("~/") if c.stdout_to[0] in "~/" else None
+            target = target or Path(c.stdout_to)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_text(cap.out)
+            assert cap.out, f"{block.where}: `{c.text}` printed nothing into {c.stdout_to}"
         _expect_output(argv, cap.out)
         for f in _promised(argv, cap.out):
             hits = sorted(Path().glob(str(f))) if "*" in str(f) else [f]
