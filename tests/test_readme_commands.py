@@ -330,3 +330,68 @@ def test_block_runs(
             assert hits and all(h.is_file() and h.stat().st_size > 0 for h in hits), (
                 f"{block.where}: `{c.text}` did not write {f}"
             )
+
+
+# ----------------------------------------------------------- transcripts of refused input
+
+TRANSCRIPT = re.compile(
+    r"^\$ ((?:mkdir -p \S+ && )?anisocov [^\n]+)\n(anisocov: error: [^\n]+)$", re.M
+)
+"""`$ anisocov ...` (perhaps after `mkdir -p DIR &&`) and the error line it answers."""
+
+TRANSCRIPT_NEEDS: dict[str, str] = {
+    "anisocov sweep bad.toml": "the page's bad.toml",
+    "anisocov sweep huge.toml": "the page's huge.toml",
+    "anisocov view runs/paper --html /no/such/dir/v.html": "a run in runs/paper",
+    "anisocov view runs/paper": "a run in runs/paper with a damaged frames.nc",
+}
+"""Transcripts of refused input that need the files their page describes: not run here."""
+
+TRANSCRIPT_STALE: dict[str, str] = {
+    "anisocov compare paper --policies paper,lawnmowr": "docs/compare.md (edited by the lead "
+    "engineer only) quotes the allowed policies as they were before ours and learned",
+}
+"""Transcripts known to quote an older message: expected to fail (strictly: a fixed page
+makes the test say so, and the entry is to be removed)."""
+
+
+def _transcripts() -> list[tuple[str, str, str]]:
+    found = []
+    for doc in DOCS:
+        text = doc.read_text()
+        for m in TRANSCRIPT.finditer(text):
+            line = text[: m.start()].count("\n") + 1
+            found.append((f"{doc.relative_to(ROOT)}:{line}", m.group(1), m.group(2)))
+    return found
+
+
+TRANSCRIPTS = _transcripts()
+
+
+@pytest.mark.parametrize(("where", "command", "said"), TRANSCRIPTS, ids=[t[0] for t in TRANSCRIPTS])
+def test_a_transcript_of_refused_input_is_what_the_command_says(
+    where: str,
+    command: str,
+    said: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """`$ anisocov ...` followed by its `anisocov: error: ...` line: the command exits 2 with
+    exactly that line (the docs quote the message the reader will see)."""
+    if command in TRANSCRIPT_NEEDS:
+        pytest.skip(f"needs {TRANSCRIPT_NEEDS[command]}")
+    monkeypatch.chdir(tmp_path)
+    *before, last = command.split(" && ")
+    for step in before:  # mkdir -p DIR
+        Path(shlex.split(step)[2]).mkdir(parents=True)
+    rc = main(shlex.split(last)[1:])
+    got = capsys.readouterr().err.strip()
+    if command in TRANSCRIPT_STALE:
+        assert (rc, got) != (2, said), f"{where} is right now: remove it from TRANSCRIPT_STALE"
+        pytest.xfail(TRANSCRIPT_STALE[command])
+    assert rc == 2 and got == said, where
+
+
+def test_transcripts_are_found() -> None:
+    assert len(TRANSCRIPTS) >= 6 and set(TRANSCRIPT_NEEDS) <= {t[1] for t in TRANSCRIPTS}
