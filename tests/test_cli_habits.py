@@ -254,3 +254,15 @@ def test_a_sweep_on_a_local_cluster_prints_its_dashboard(tmp_path, capsys) -> No
     err = capsys.readouterr().err
     assert re.search(r"^anisocov: Dask dashboard \(local cluster.*\): http://\S+:\d+/status$",
                      err, re.M), err  # fmt: skip
+
+
+def test_show_of_a_shown_file_is_the_same_text(tmp_path, capsys) -> None:
+    """`show NAME > f.toml; show f.toml` prints f.toml again: the comments, once each, at the
+    same keys (a file that kept its comments keeps them through another round)."""
+    for name in ("paper", "mixed", "campus"):
+        assert main(["show", name]) == 0
+        first = capsys.readouterr().out
+        path = tmp_path / f"{name}.toml"
+        path.write_text(first)
+        assert main(["show", str(path)]) == 0
+        assert capsys.readouterr().out == first, name
