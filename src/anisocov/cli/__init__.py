@@ -90,10 +90,10 @@ def _is_input_error(err: Exception) -> bool:
 
 
 def _log_level(args: argparse.Namespace) -> None:
-    """-q: the library logs errors only; -v: INFO and above; else warnings and above."""
-    quiet, verbose = getattr(args, "quiet", False), getattr(args, "verbose", False)
-    level = logging.ERROR if quiet else logging.INFO if verbose else logging.WARNING
-    logging.getLogger("anisocov").setLevel(level)
+    """The library's log: INFO and above with -v, else warnings and above (also with -q:
+    a warning, such as a saved model's code about to run, is never silenced)."""
+    verbose = getattr(args, "verbose", False)
+    logging.getLogger("anisocov").setLevel(logging.INFO if verbose else logging.WARNING)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -49,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
 # ------------------------------------------------------------------- options of many commands
 
 
-QUIET_HELP = "results and errors only: no progress bar and no notes on stderr (library log: errors)"
+QUIET_HELP = "results, warnings and errors only: no progress bar and no notes on stderr"
 VERBOSE_HELP = (
     "more detail: how long each phase of a run took, and the library's log at INFO level "
     "(what it plans and where it runs)"
