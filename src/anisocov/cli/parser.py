@@ -49,7 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
 # ------------------------------------------------------------------- options of many commands
 
 
-QUIET_HELP = "results, warnings and errors only: no progress bar and no notes on stderr"
+QUIET_HELP = (
+    "no progress bar and no running commentary (a cluster's dashboard line); results, "
+    "warnings, errors and one-time notes (the kernels being compiled) still print"
+)
 VERBOSE_HELP = (
     "more detail: how long each phase of a run took, and the library's log at INFO level "
     "(what it plans and where it runs)"

@@ -34,9 +34,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             from ..sim.warmup import usable_cores, warm_kernels
 
             about = "about 12 s" if usable_cores() >= 2 else "about 20 s"  # benchmarks/first_run.py
-            if not args.quiet:
-                print(f"anisocov: compiling kernels (once, {about}; later runs use the cache)...",
-                      file=sys.stderr)  # fmt: skip
+            print(f"anisocov: compiling kernels (once, {about}; later runs use the cache)...",
+                  file=sys.stderr)  # fmt: skip
             warm_kernels(run.sim)  # on two cores at once; the run then loads them
         outcome = runner.execute_run(run, None if args.quiet else progress_bar(run.sim))
         return _report(outcome, args.verbose)
