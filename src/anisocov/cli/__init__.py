@@ -7,6 +7,8 @@ into calls of the layers below (the run service `study.runner` for `run`, the st
     files.py    validate, show, plot, view, figure
     studies.py  sweep, compare (one shared path), sweep-report, bound
     export.py   export (its sub-parser too)
+    completion.py  completion (shtab's scripts)
+    comments.py the comments of a scenario file kept in `show`'s resolved TOML
     common.py   exit statuses, UsageError, Terminated
 
 Exit status: 0 success, 2 bad input (scenario, arguments, output directory; nothing written),
@@ -28,7 +30,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 
 from ..io.outdir import OutdirError
-from . import export, files, run, studies
+from . import completion, export, files, run, studies
 from .common import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
@@ -51,6 +53,7 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "view": files.cmd_view,
     "bound": studies.cmd_bound,
     "export": export.cmd_export,
+    "completion": completion.cmd_completion,
 }
 
 INPUT_ERRORS = (
@@ -95,6 +98,13 @@ def _is_input_error(err: Exception) -> bool:
     return False
 
 
+def _log_level(args: argparse.Namespace) -> None:
+    """The library's log: INFO and above with -v, else warnings and above (also with -q:
+    a warning, such as a saved model's code about to run, is never silenced)."""
+    verbose = getattr(args, "verbose", False)
+    logging.getLogger("anisocov").setLevel(logging.INFO if verbose else logging.WARNING)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `anisocov` console script."""
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
@@ -102,6 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with _sigterm_like_ctrl_c():
             args = build_parser().parse_args(argv)
             args.command_line = command_line(argv)  # result.nc's `history`
+            _log_level(args)
             return COMMANDS[args.command](args)
     except Exception as err:
         if not _is_input_error(err):

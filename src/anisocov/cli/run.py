@@ -102,15 +102,16 @@ def _fmt(x: Any) -> str:
 
 
 def progress_bar(sim: Any) -> Any:
-    """A tqdm bar on stderr over the simulated seconds, with the covered fraction and the
-    agents in each mode; closed when the run completes."""
-    from tqdm import tqdm
+    """A progress bar on stderr over the simulated seconds, with the covered fraction and the
+    agents in each mode; closed when the run completes. tqdm's bar on a terminal, else a plain
+    line every few percent (`study.progress`)."""
+    from ..study.progress import progress_bar as bar_for
 
-    bar = tqdm(
-        total=round(sim.n_steps * sim.dt),
-        unit="sim s",
-        desc=sim.setup.scenario.name,
-        file=sys.stderr,
+    bar = bar_for(
+        round(sim.n_steps * sim.dt),
+        sim.setup.scenario.name,
+        "sim s",
+        sys.stderr,
         dynamic_ncols=True,
         leave=True,
     )
