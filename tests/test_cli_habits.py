@@ -65,6 +65,7 @@ def _minimal_args(name: str) -> list[str]:
         "sweep-report": ["x"],
         "bound": ["paper"],
         "completion": ["bash"],
+        "export": ["x"],
     }.get(name, [])
 
 

@@ -39,6 +39,9 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 FENCE = re.compile(r"^```(bash|sh|shell|console)[ \t]*\n(.*?)^```", re.S | re.M)
 
+ASSIGN = re.compile(r"^[A-Z_][A-Z0-9_]*=")
+"""A shell assignment before a command (`PYTHONPATH=examples anisocov ...`)."""
+
 DURATION = "simulation.duration=2"
 """The override that shortens every run and compare (simulated seconds)."""
 
@@ -52,17 +55,22 @@ NOT_RUN: dict[str, str] = {
     "python -m pytest tests/test_architecture.py -v": "a test file CI runs anyway",
     "pip install anisocov[rl]": "installs torch and Stable-Baselines3 (several GB)",
     "pip install -e .[bench]": "installs the comparison simulators",
+    "pip install -e .[export]": "installs the MCAP writer (the test extra has it)",
+    "pip install torch --index-url https://download.pytorch.org/whl/cpu": "installs torch "
+    "(hundreds of MB; the registry of download.pytorch.org is not reachable here)",
+    "python examples/train_ppo.py --minutes 1 --seeds 2 --out out/rl": "needs torch",
+    "anisocov compare paper --policies learned,paper,random --seeds 2 --workers 1 --trust-code "
+    "--set policy.learned.model=out/rl/model.zip --set domain.width=8 --set domain.height=8 "
+    "--set domain.cell=0.25 --set agents.count=2 --set agents.start_separation=4 --set "
+    "simulation.duration=20 --set simulation.dt=0.1 --out out/rl/compare-ppo": "needs the model "
+    "examples/train_ppo.py trains (torch)",
     "python examples/train_ppo.py --minutes 9 --seeds 10 --out out/rl": "9 minutes of PPO; "
     "needs torch",
-    "anisocov run paper --set policy.name=learned --set policy.learned.model=mypkg.pol:act "
-    "--trust-code": "mypkg.pol:act stands for the reader's own module",
-    "anisocov compare paper --policies learned,paper,random,lawnmower --trust-code --set "
-    "policy.learned.model=out/rl/model.zip": "needs the model examples/train_ppo.py trains",
     "python benchmarks/architecture_figure.py": "rewrites docs/img/architecture.png in the "
     "checkout",
     "git worktree add /tmp/before ab21d5f": "needs the project's git history",
-    "PYTHONPATH=/tmp/before/src python benchmarks/identical_datasets.py write /tmp/ident/before": (
-        "needs the worktree of the line before (14 full-length scenarios)"
+    "python benchmarks/identical_datasets.py write /tmp/ident/before": (
+        "needs the worktree of the line before, on PYTHONPATH (14 full-length scenarios)"
     ),
     "python benchmarks/identical_datasets.py write /tmp/ident/after": "14 full-length scenarios",
     "python benchmarks/identical_datasets.py compare /tmp/ident/before /tmp/ident/after": (
@@ -116,11 +124,13 @@ comments are dropped and lines joined)."""
 
 @dataclass(frozen=True)
 class Command:
-    """One command of a block: its words, where its stdout goes (`cmd > file`), its text."""
+    """One command of a block: its words, where its stdout goes (`cmd > file`), its text, and
+    the `NAME=VALUE` assignments before it (`PYTHONPATH=examples... anisocov ...`)."""
 
     words: tuple[str, ...]
     stdout_to: str | None
     text: str
+    env: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -161,10 +171,14 @@ def _commands(body: str) -> list[Command]:
             if ">" in part:
                 i = part.index(">")
                 part, target = part[:i], part[i + 1]
+            env = []
+            while part and ASSIGN.match(part[0]):
+                name, _, value = part.pop(0).partition("=")
+                env.append((name, value))
             if part[:3] == ["python", "-m", "anisocov"]:  # the same command
                 part = ["anisocov", *part[3:]]
             if part:
-                out.append(Command(tuple(part), target, _plain(part)))
+                out.append(Command(tuple(part), target, _plain(part), tuple(env)))
     return out
 
 
@@ -314,6 +328,14 @@ def test_block_runs(
         if c.text in NOT_RUN:
             continue
         assert c.words[0] == "anisocov", f"{block.where}: {c.text} is not listed in NOT_RUN"
+        for name, value in c.env:
+            if name == "PYTHONPATH":  # the docs prepend examples/ (copied into tmp_path)
+                own = re.sub(r"\$\{[^}]*\}|\$\w+", "", value)  # the reader's $PYTHONPATH kept
+                for entry in reversed(own.split(":")):
+                    if entry:
+                        monkeypatch.syspath_prepend(str(tmp_path / entry))
+            else:
+                monkeypatch.setenv(name, value)
         argv = _short(c.words, tmp_path)
         rc = main(argv)
         cap = capsys.readouterr()
@@ -347,10 +369,7 @@ TRANSCRIPT_NEEDS: dict[str, str] = {
 }
 """Transcripts of refused input that need the files their page describes: not run here."""
 
-TRANSCRIPT_STALE: dict[str, str] = {
-    "anisocov compare paper --policies paper,lawnmowr": "docs/compare.md (edited by the lead "
-    "engineer only) quotes the allowed policies as they were before ours and learned",
-}
+TRANSCRIPT_STALE: dict[str, str] = {}
 """Transcripts known to quote an older message: expected to fail (strictly: a fixed page
 makes the test say so, and the entry is to be removed)."""
 

@@ -35,7 +35,7 @@ def _dpi(text: str) -> float:
     return value
 
 
-def add_figure_args(p: argparse.ArgumentParser, default_dpi: float = 150) -> None:
+def add_figure_args(p: argparse.ArgumentParser, default_dpi: int = 150) -> None:
     """Add --format (png, pdf, svg; default png) and --dpi (default `default_dpi`, the
     command's usual resolution) to a command's parser."""
     p.add_argument(
@@ -49,7 +49,7 @@ def add_figure_args(p: argparse.ArgumentParser, default_dpi: float = 150) -> Non
     p.add_argument(
         "--dpi",
         type=_dpi,
-        default=float(default_dpi),
+        default=default_dpi,
         metavar="N",
         help=f"resolution of the figures in dots per inch, {DPI_MIN} to {DPI_MAX} "
         f"(default: {default_dpi:g})",
