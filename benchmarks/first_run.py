@@ -97,6 +97,8 @@ from anisocov.sim.simulation import Simulation
 sim = Simulation(load_scenario(sys.argv[1], []), None)
 works = [[h] for h in warmup.HALVES] if sys.argv[2] == "apart" else [list(warmup.HALVES)]
 t, pids, cpu = time.perf_counter(), [], []
+if hasattr(warmup, "load_registries"):  # as warm_kernels does before forking
+    warmup.load_registries()
 for ws in works:
     pid = os.fork()
     if pid == 0:

@@ -6,19 +6,22 @@ one core. `warm_kernels(sim)` forks two throwaway copies of the prepared `Simula
 shares its memory copy-on-write, so the set-up is not redone) and has them make the compiled
 calls of one step between them:
 
-- the first half (`first_half`): the safety state of the start (the recorder), the footprint
-  samples of all agents and of one, the integrals (18) with the opening deposit, the closing
-  deposit (with shared Q made inside the next opening call, which is then compiled too), the
-  global level Q and the error E (the engine), then the policy's reaction at
-  the start and with agent 1 placed face to face with agent 0 at R/2, so that the avoidance
-  law (22), (32) runs;
+- the first half (`first_half`): the footprint samples of all agents and of one, the
+  integrals (18) with the opening deposit, the closing deposit (with shared Q made inside the
+  next opening call, which is then compiled too), the global level Q and the error E (the
+  engine), then the policy's reaction at the start and with agent 1 placed face to face with
+  agent 0 at R/2, so that the avoidance law (22), (32) runs;
 - the second half (`second_half`): perception of those two agents and the blind-closing test,
   then the reach, the guarded move (1) at the nominal controls and the moved agents of the
-  integrator.
+  integrator, and the safety state of the start (the recorder: `kernels.safety.safety_state`,
+  whose leaves the guard has compiled by then).
 
-On the paper's scenario the halves take about 11 and 8 s of one core (of the ~19 s that one
-process takes alone: benchmarks/first_run.py --halves): the first half reaches the reaction
-after the second has cached perception's kernels, so it compiles only the law's.
+On the paper's scenario the halves take about 11 and 10 s of one core (of the ~19 s that one
+process takes alone: benchmarks/first_run.py --halves; benchmarks/compile_profile.py lists the
+compiles function by function): the first half reaches the reaction after the second has
+cached perception's kernels, so it compiles only the law's. Before forking, this process loads
+numba's typing and lowering registries (`load_registries`, ~0.15 s that its first compiled
+call would pay anyway), so that the copies inherit them instead of each loading them.
 
 Each copy writes what it compiled into numba's on-disk cache (`cache=True`) and exits; the
 run, which waits for both, then loads its kernels from there instead of compiling them. A
@@ -109,11 +112,10 @@ def _react(sim: Simulation, poses: FloatArray) -> None:
 
 
 def first_half(sim: Simulation) -> None:
-    """The engine's and the recorder's compiled calls of a step, then the policy's reaction
+    """The engine's compiled calls of a step, then the policy's reaction
     at the start and with two agents face to face (see the module docstring); changes `sim`
     (call it on a copy)."""
     half = 0.5 * sim.dt
-    sim.recorder.start(sim.poses)
     sim.engine.sample(sim.poses)
     _, after_open = sim.engine.integrals_then_deposit(sim.poses[:, 2], half)
     sim.engine.commit(after_open)
@@ -130,8 +132,9 @@ def first_half(sim: Simulation) -> None:
 
 def second_half(sim: Simulation) -> None:
     """Perception of two agents face to face and the blind-closing test, then the reach,
-    the guarded move (1) at the nominal controls and the moved agents of the integrator (see
-    the module docstring); changes `sim` (call it on a copy)."""
+    the guarded move (1) at the nominal controls, the moved agents of the integrator and the
+    recorder's safety state of the start (see the module docstring); changes `sim` (call it
+    on a copy)."""
     su, n = sim.setup, sim.n
     facing = _facing(sim)
     perceive(facing, np.ones(n), su)
@@ -145,6 +148,7 @@ def second_half(sim: Simulation) -> None:
     sim.integrator.reach(start, u, w, sim.dt)
     new, _ = sim.integrator.move(start, u, w, sim.dt, sim.recorder, np.zeros(n, dtype=bool))
     sim.integrator.moved(start, new)
+    sim.recorder.start(start)  # after the guard: its leaves (`kernels.safety`) are compiled
 
 
 HALVES: tuple[Callable[[Simulation], None], ...] = (second_half, first_half)
@@ -154,6 +158,20 @@ HALVES: tuple[Callable[[Simulation], None], ...] = (second_half, first_half)
 WAIT_S = 300.0
 """The longest the run waits for the copies [s] (the cold compile takes ~10 s of one core
 each); a copy still running then is killed and the run compiles what is left itself."""
+
+
+def load_registries() -> bool:
+    """Load numba's typing and lowering registries in this process now (what its first
+    compiled call, a cache load included, does: ~0.15 s of importing and installing numba's
+    implementations); True if they loaded (False: numba's internals moved, nothing done)."""
+    try:
+        from numba.core.registry import cpu_target
+
+        cpu_target.target_context.refresh()
+        cpu_target.typing_context.refresh()
+    except Exception:  # an internal API: the first compiled call loads them as before
+        return False
+    return True
 
 
 def _die_with(parent: int) -> None:
@@ -207,6 +225,7 @@ def warm_kernels(sim: Simulation, wait: float = WAIT_S) -> list[int]:
     for stream in (sys.stdout, sys.stderr):  # nothing buffered is written twice
         with contextlib.suppress(OSError, ValueError):
             stream.flush()
+    load_registries()  # once here, inherited by both copies (and needed by the run anyway)
     parent = os.getpid()
     running: list[int] = []
     codes: list[int] = []
@@ -230,4 +249,12 @@ def warm_kernels(sim: Simulation, wait: float = WAIT_S) -> list[int]:
     return codes
 
 
-__all__ = ["HALVES", "first_half", "second_half", "usable_cores", "warm_kernels", "worth_it"]
+__all__ = [
+    "HALVES",
+    "first_half",
+    "load_registries",
+    "second_half",
+    "usable_cores",
+    "warm_kernels",
+    "worth_it",
+]
