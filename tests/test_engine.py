@@ -193,6 +193,51 @@ def test_integrals_then_deposit_equals_integrals_and_deposit(n):
     assert fused.error == pytest.approx(plain.error, rel=1e-12)
 
 
+@pytest.mark.parametrize("c_star_map", [False, True])
+def test_a_team_at_rest_on_covered_ground_skips_the_gather_with_the_same_bits(c_star_map):
+    """Issue 27: once every sample cell has Q >= C*, the serial opening call makes only the
+    deposits and returns the integrals (18) as zeros. Against an engine that always runs the
+    full kernel (gather, integrals, deposits), step after step with a pending close: the same
+    integrals, Q, E and covered count bit for bit; the shortcut is taken (no gather: the
+    levels stay as they were), and not while a cell is uncovered or after resampling."""
+    rng = np.random.default_rng(11)
+    grid = Grid.rectangle(20.0, 20.0, 0.25)
+    cmap = rng.uniform(0.5, 1.0, grid.ny * grid.nx) if c_star_map else None
+    fast = NumbaEngine(grid, FP, 3, 1.0, own=False, c_star_map=cmap)
+    full = NumbaEngine(grid, FP, 3, 1.0, own=False, c_star_map=cmap)
+    full._samples_covered = lambda: False  # type: ignore[method-assign]
+    poses = random_poses(rng, 3, 2.0, 18.0)
+    for eng in (fast, full):
+        eng.sample(poses)
+
+    def step(eng, weight):
+        a, after = eng.integrals_then_deposit(poses[:, 2], weight)
+        eng.commit(after)
+        eng.deposit(weight)  # pending close, made by the next opening call
+        return a
+
+    for _ in range(3):  # little deposited: uncovered cells, nonzero integrals
+        assert np.array_equal(step(fast, 0.05), step(full, 0.05))
+    assert not fast._covered_samples
+    for _ in range(100):  # 2 * 25 * S a step: the smallest S (~7e-4) covered in ~30 steps
+        assert np.array_equal(step(fast, 25.0), step(full, 25.0))
+        if fast._covered_samples:
+            break
+    assert fast._covered_samples and not full._covered_samples
+    fast._levels[:] = np.nan  # a skipped gather leaves them so
+    for _ in range(5):
+        a = step(fast, 25.0)
+        assert np.array_equal(a, step(full, 25.0))
+    assert not a.any() and np.isnan(fast._levels).all()
+    assert np.array_equal(fast.q_total, full.q_total)
+    assert (fast.error, fast.n_covered) == (full.error, full.n_covered)
+    poses[0, :2] += 1.0  # resampled: the full kernel again
+    for eng in (fast, full):
+        eng.sample(poses)
+    assert not fast._covered_samples
+    assert np.array_equal(step(fast, 25.0), step(full, 25.0))
+
+
 def test_simulation_paths_agree_over_a_short_run():
     """The first steps of the paper scenario: both engines give the same trajectories.
 

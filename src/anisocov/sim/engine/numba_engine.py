@@ -90,6 +90,13 @@ class NumbaEngine(Engine):
 
     name = "numba"
     _pending: float | None = None  # weight of a closing deposit not yet made (None: none)
+    _covered_samples = False
+    """Had every agent's sample cells Q >= C* (and S >= 0) at the last serial gather, with no
+    resampling and no access to Q since? Q then only grew by deposits of weight >= 0, so
+    they still have, and the integrals (18) are exactly 0 (every term is skipped): the
+    serial opening call makes only the deposits (`_integrals_then_deposit_serial`; a team at
+    rest over covered ground, most of the paper's steps; issue 27). A class default: a
+    checkpoint of before has none."""
 
     def __init__(
         self,
@@ -142,11 +149,13 @@ class NumbaEngine(Engine):
         """(ny*nx,) Q, with any pending closing deposit made."""
         if self._pending is not None:
             self._flush()
+        self._covered_samples = False  # the caller may write into Q
         return self._q
 
     @q_total.setter
     def q_total(self, value: FloatArray) -> None:
         self._pending = None
+        self._covered_samples = False
         self._q = value
 
     @property
@@ -225,6 +234,7 @@ class NumbaEngine(Engine):
     def sample(self, poses: FloatArray, agents: list[int] | None = None) -> None:
         if self._pending is not None:  # the pending close deposits the samples it was given
             self._flush()
+        self._covered_samples = False
         who = self._all if agents is None else np.asarray(agents, dtype=np.int64)
         if self.disc is not None:
             self._sample_disc(poses, who, self.disc)
@@ -352,10 +362,25 @@ class NumbaEngine(Engine):
     ) -> tuple[FloatArray, tuple[float, int]]:
         """`integrals_then_deposit` for a few agents and shared Q: the gather, the integrals
         and the deposit of the base class's two calls in one compiled call, the same numbers;
-        a pending close first, in the same call (class doc)."""
+        a pending close first, in the same call (class doc). Where the samples are covered
+        (`_covered_samples`) only the deposits are made (`deposit_all`, the kernel's first and
+        last functions: the same Q, E and count) and the integrals are the zeros of the last
+        call."""
         cell_area = self.grid.cell_area
-        theta = np.ascontiguousarray(theta)
         close = self._pending
+        if self._covered_samples and (close is None or close >= 0.0):
+            if close is not None:
+                self._pending = None
+                dc, nc = self._k.deposit_all(
+                    self._q, self.idx, self.s, self.counts, close, self.target
+                )
+                self._error += dc * cell_area
+                self._n_covered += nc
+            de, dn = self._k.deposit_all(
+                self._q, self.idx, self.s, self.counts, weight, self.target
+            )
+            return self._out.copy(), (self._error + de * cell_area, self._n_covered + dn)
+        theta = np.ascontiguousarray(theta)
         if close is not None:
             self._pending = None
             dc, nc, de, dn = self._k.close_integrals_deposit_shared(
@@ -369,7 +394,21 @@ class NumbaEngine(Engine):
                 self._q, self.idx, self.s, self.g, self.counts, theta, self.target, cell_area,
                 weight, self._levels, self._out,
             )  # fmt: skip
+        if not self._out.any():  # all zero: were the gathered levels all covered?
+            self._covered_samples = self._samples_covered()
         return self._out.copy(), (self._error + de * cell_area, self._n_covered + dn)
+
+    def _samples_covered(self) -> bool:
+        """Is C* - level <= 0 at every agent's sample cells (`_levels`, the last gather: the
+        test by which `integrals_one` skips a cell) and S >= 0 there (a deposit then never
+        lowers Q)? NaN answers no."""
+        for i in range(self.n):
+            k = int(self.counts[i])
+            c_star = self.target
+            target = c_star[self.idx[i, :k]] if isinstance(c_star, np.ndarray) else c_star
+            if not (np.all(target - self._levels[i, :k] <= 0.0) and np.all(self.s[i, :k] >= 0.0)):
+                return False
+        return True
 
     def integrals(self, theta: FloatArray) -> FloatArray:
         if self.memory.fused and self._parallel():  # gather and integrals in one parallel pass
