@@ -144,3 +144,29 @@ def test_with_an_empty_cache_the_copies_compile_what_the_run_needs(tmp_path: Pat
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[0, 0] [] True", out.stdout
     assert len(list((tmp_path / "cache").rglob("*.nbi"))) >= 10
+
+
+REGISTRIES = textwrap.dedent(
+    """
+    import sys
+    import numpy as np
+    from anisocov.kernels import integrator
+    from anisocov.sim import warmup
+
+    loaded = warmup.load_registries()
+    before = {m for m in sys.modules if m.startswith("numba")}
+    integrator.moved_agents(np.zeros((4, 3)), np.eye(4, 3))  # a first compiled call
+    new = sorted(m for m in sys.modules if m.startswith("numba") and m not in before)
+    print(loaded, new)
+    """
+)
+
+
+def test_the_registries_loaded_before_forking_are_what_a_first_call_loads() -> None:
+    """`load_registries` (run by the parent before it forks the copies, so that they inherit
+    it) does what a process's first compiled call does: in a fresh process, a first call after
+    it imports none of numba's modules (without it, some 60: its typing and lowering
+    registries)."""
+    out = subprocess.run([sys.executable, "-c", REGISTRIES], capture_output=True, text=True,
+                         check=True, env=dict(os.environ, PYTHONPATH=SRC)).stdout  # fmt: skip
+    assert out.strip().splitlines()[-1] == "True []"
