@@ -198,8 +198,9 @@ def test_a_team_at_rest_on_covered_ground_skips_the_gather_with_the_same_bits(c_
     """Issue 27: once every sample cell has Q >= C*, the serial opening call makes only the
     deposits and returns the integrals (18) as zeros. Against an engine that always runs the
     full kernel (gather, integrals, deposits), step after step with a pending close: the same
-    integrals, Q, E and covered count bit for bit; the shortcut is taken (no gather: the
-    levels stay as they were), and not while a cell is uncovered or after resampling."""
+    integrals, Q, E and covered count bit for bit (`kernels.deposit_covered` against
+    `deposit_all`); the shortcut is taken (no gather: the levels stay as they were), and not
+    while a cell is uncovered or after resampling."""
     rng = np.random.default_rng(11)
     grid = Grid.rectangle(20.0, 20.0, 0.25)
     cmap = rng.uniform(0.5, 1.0, grid.ny * grid.nx) if c_star_map else None

@@ -575,6 +575,22 @@ def error_and_covered(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
+def deposit_covered(
+    q: np.ndarray, idx: np.ndarray, s: np.ndarray, counts: np.ndarray, weights: np.ndarray
+) -> None:
+    """`deposit_all(weight)` for each of weights (1-D, in turn) where every sample cell has
+    Q >= C* and weight * S >= 0 (issue 27): Q += weight * S_i agent by agent with the same
+    expression (`_deposit_runs`: old + weight * s), so the same bits; no dE or count, which
+    are then +0.0 and 0 (a covered cell gives the term 0.0 and never crosses C*)."""
+    for w in range(weights.shape[0]):
+        weight = weights[w]
+        for i in range(counts.shape[0]):
+            for k in range(counts[i]):
+                j = idx[i, k]
+                q[j] = q[j] + weight * s[i, k]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
 def integrals_deposit_shared(
     q: np.ndarray,
     idx: np.ndarray,
@@ -628,8 +644,8 @@ def close_integrals_deposit_shared(
 
 __all__ = [
     "PREFETCH_MIN_CELLS", "band_spans", "close_gather_deposit_banded",
-    "close_integrals_deposit_shared", "deposit_all",
-    "deposit_banded", "deposit_own_tiled", "deposit_span", "error_and_covered",
+    "close_integrals_deposit_shared", "deposit_all", "deposit_banded",
+    "deposit_covered", "deposit_own_tiled", "deposit_span", "error_and_covered",
     "gather_deposit_banded", "gather_integrals_parallel", "gather_shared", "gather_tiled",
     "integrals_deposit_shared", "run_scratch", "tiles_alloc",
 ]  # fmt: skip

@@ -9,7 +9,8 @@ calls of one step between them:
 - the first half (`first_half`): the footprint samples of all agents and of one, the
   integrals (18) with the opening deposit, the closing deposit (with shared Q made inside the
   next opening call, which is then compiled too), the global level Q and the error E (the
-  engine), then the policy's reaction at the start and with agent 1 placed face to face with
+  engine), the deposits of a team at rest on covered ground (`kernels.deposit_covered`), then
+  the policy's reaction at the start and with agent 1 placed face to face with
   agent 0 at R/2, so that the avoidance law (22), (32) runs;
 - the second half (`second_half`): perception of those two agents and the blind-closing test,
   then the reach, the guarded move (1) at the nominal controls and the moved agents of the
@@ -125,6 +126,10 @@ def first_half(sim: Simulation) -> None:
     sim.engine.commit(after_open)
     sim.engine.deposit(half)
     _ = sim.q_total, sim.error, sim.n_covered
+    sim.q_total[:] = np.inf  # every sample cell covered: a team at rest on covered ground
+    for _ in range(2):  # the first call finds them covered, the second (with a close) skips
+        _, after_open = sim.engine.integrals_then_deposit(sim.poses[:, 2], half)
+        sim.engine.deposit(half)
     start = sim.poses.copy()
     for poses in (_facing(sim), start):  # perception is compiled by then (`second_half`)
         _react(sim, poses)

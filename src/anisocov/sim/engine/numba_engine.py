@@ -363,23 +363,18 @@ class NumbaEngine(Engine):
         """`integrals_then_deposit` for a few agents and shared Q: the gather, the integrals
         and the deposit of the base class's two calls in one compiled call, the same numbers;
         a pending close first, in the same call (class doc). Where the samples are covered
-        (`_covered_samples`) only the deposits are made (`deposit_all`, the kernel's first and
-        last functions: the same Q, E and count) and the integrals are the zeros of the last
-        call."""
+        (`_covered_samples`) only the deposits are made (`kernels.deposit_covered`: the Q of
+        the kernel's first and last functions, `deposit_all`, whose dE and count are then
+        +0.0 and 0) and the integrals are the zeros of the last call."""
         cell_area = self.grid.cell_area
         close = self._pending
         if self._covered_samples and (close is None or close >= 0.0):
-            if close is not None:
-                self._pending = None
-                dc, nc = self._k.deposit_all(
-                    self._q, self.idx, self.s, self.counts, close, self.target
-                )
-                self._error += dc * cell_area
-                self._n_covered += nc
-            de, dn = self._k.deposit_all(
-                self._q, self.idx, self.s, self.counts, weight, self.target
-            )
-            return self._out.copy(), (self._error + de * cell_area, self._n_covered + dn)
+            weights = np.array([weight] if close is None else [close, weight])
+            self._pending = None
+            self._k.deposit_covered(self._q, self.idx, self.s, self.counts, weights)
+            if close is not None:  # deposit_all's (dE, count +) on covered cells: (+0.0, 0)
+                self._error += 0.0 * cell_area
+            return self._out.copy(), (self._error + 0.0 * cell_area, self._n_covered)
         theta = np.ascontiguousarray(theta)
         if close is not None:
             self._pending = None
