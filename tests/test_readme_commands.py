@@ -85,6 +85,8 @@ NOT_RUN: dict[str, str] = {
     "python benchmarks/compare_irsim.py --steps 1000": "needs IR-SIM ([bench] extra); a timing",
     "python benchmarks/scaling.py": "a timing curve up to 10,000 agents (minutes)",
     "python benchmarks/performance.py": "a timing (minutes)",
+    "python benchmarks/compile_profile.py": "a timing: a cold compile with an empty numba cache "
+    "(~25 s of CPU)",
     "python benchmarks/performance.py --cases a b c e": "a timing (minutes)",
     "python benchmarks/performance.py --cases a b c --repeats 2 --checkouts . <before's "
     "checkout>": "a paired timing against another checkout (a placeholder path)",
