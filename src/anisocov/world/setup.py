@@ -266,6 +266,21 @@ def initial_poses(
     return np.column_stack([np.array(pts), wrap_angle(th)])
 
 
+def _start_fits(
+    x: float,
+    y: float,
+    pts: list[tuple[float, float]],
+    sep: float,
+    obstacles: FloatArray,
+    clear: float,
+) -> bool:
+    """A start at (x, y) is kept: `sep` from every start kept in `pts` and `clear` outside
+    every circle obstacle (rows cx, cy, r)."""
+    if any(math.hypot(x - px, y - py) < sep for px, py in pts):
+        return False
+    return not any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles)
+
+
 def _random_starts(
     scn: Scenario, obstacles: FloatArray, rng: np.random.Generator, sep: float, clear: float
 ) -> list[tuple[float, float]]:
@@ -277,9 +292,7 @@ def _random_starts(
     pts: list[tuple[float, float]] = []
     for _attempt in range(START_ATTEMPTS):
         x, y = rng.uniform(m, w - m), rng.uniform(m, hgt - m)
-        if any(math.hypot(x - px, y - py) < sep for px, py in pts):
-            continue
-        if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
+        if not _start_fits(x, y, pts, sep, obstacles, clear):
             continue
         pts.append((x, y))
         if len(pts) == a.count:
@@ -342,9 +355,7 @@ def _starts_among_shapes(
             if not fits[j]:
                 continue
             x, y = float(xy[j, 0]), float(xy[j, 1])
-            if any(math.hypot(x - px, y - py) < sep for px, py in pts):
-                continue
-            if any(math.hypot(x - cx, y - cy) < r + clear for cx, cy, r in obstacles):
+            if not _start_fits(x, y, pts, sep, obstacles, clear):
                 continue
             pts.append((x, y))
             if len(pts) == a.count:
