@@ -371,10 +371,6 @@ TRANSCRIPT_NEEDS: dict[str, str] = {
 }
 """Transcripts of refused input that need the files their page describes: not run here."""
 
-TRANSCRIPT_STALE: dict[str, str] = {}
-"""Transcripts known to quote an older message: expected to fail (strictly: a fixed page
-makes the test say so, and the entry is to be removed)."""
-
 
 def _transcripts() -> list[tuple[str, str, str]]:
     found = []
@@ -387,9 +383,13 @@ def _transcripts() -> list[tuple[str, str, str]]:
 
 
 TRANSCRIPTS = _transcripts()
+RUN_TRANSCRIPTS = [t for t in TRANSCRIPTS if t[1] not in TRANSCRIPT_NEEDS]
+"""The transcripts run here: all but those of TRANSCRIPT_NEEDS (not collected, not skipped)."""
 
 
-@pytest.mark.parametrize(("where", "command", "said"), TRANSCRIPTS, ids=[t[0] for t in TRANSCRIPTS])
+@pytest.mark.parametrize(
+    ("where", "command", "said"), RUN_TRANSCRIPTS, ids=[t[0] for t in RUN_TRANSCRIPTS]
+)
 def test_a_transcript_of_refused_input_is_what_the_command_says(
     where: str,
     command: str,
@@ -400,17 +400,12 @@ def test_a_transcript_of_refused_input_is_what_the_command_says(
 ) -> None:
     """`$ anisocov ...` followed by its `anisocov: error: ...` line: the command exits 2 with
     exactly that line (the docs quote the message the reader will see)."""
-    if command in TRANSCRIPT_NEEDS:
-        pytest.skip(f"needs {TRANSCRIPT_NEEDS[command]}")
     monkeypatch.chdir(tmp_path)
     *before, last = command.split(" && ")
     for step in before:  # mkdir -p DIR
         Path(shlex.split(step)[2]).mkdir(parents=True)
     rc = main(shlex.split(last)[1:])
     got = capsys.readouterr().err.strip()
-    if command in TRANSCRIPT_STALE:
-        assert (rc, got) != (2, said), f"{where} is right now: remove it from TRANSCRIPT_STALE"
-        pytest.xfail(TRANSCRIPT_STALE[command])
     assert rc == 2 and got == said, where
 
 
