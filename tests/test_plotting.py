@@ -218,6 +218,27 @@ def test_montage_colours_follow_coverage_level(ds: xr.Dataset, tmp_path: Path) -
     assert yellow_last[0] > 200 and yellow_last[2] < 90, yellow_last
 
 
+def _pixels(path: Path) -> np.ndarray:
+    with Image.open(path) as im:
+        return np.asarray(im.convert("RGBA"))
+
+
+def test_montage_in_a_frame_made_ahead_has_the_same_pixels(ds: xr.Dataset, tmp_path: Path) -> None:
+    """Issue 27: the output worker makes the montage's figure and panels before the run ends
+    (`prepare_figures`); filled, it decodes to the same pixels as a montage drawn from scratch
+    (the reference: the montage as it was drawn before). A frame made for another panel count
+    is not used (the montage is then the one drawn from scratch, not a mis-sized one)."""
+    n = ds.sizes["snapshot"]
+    fresh = _pixels(run_figures.save_figure(ds, "montage", tmp_path / "fresh", dpi=DPI))
+    ahead = run_figures.prepare_figures(ds, n)["montage"]
+    filled = run_figures.save_figure(ds, "montage", tmp_path / "ahead", dpi=DPI, prepared=ahead)
+    assert np.array_equal(_pixels(filled), fresh)
+    other = run_figures.prepare_figures(ds, n + 7)["montage"]
+    assert other.key != ahead.key
+    wrong = run_figures.save_figure(ds, "montage", tmp_path / "other", dpi=DPI, prepared=other)
+    assert np.array_equal(_pixels(wrong), fresh)
+
+
 def test_plot_coverage_montage_writes_png(ds: xr.Dataset, tmp_path: Path) -> None:
     w, h = _png_size(montage.plot_coverage_montage(ds, tmp_path / "m.png", dpi=DPI))
     assert 200 <= w <= 1200 and 60 <= h <= 600

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import string
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -108,8 +109,51 @@ def _montage_shape(n: int, max_cols: int = 5) -> tuple[int, int]:
     return rows, cols
 
 
+@dataclass(frozen=True)
+class MontageFrame:
+    """A montage's empty figure and panels, made ahead (`montage_frame`), before the dataset
+    it will show exists: the output worker makes it while the run simulates, for
+    `coverage_montage_figure` to fill. Made by the same calls in the same order as the
+    montage makes them itself, so the filled figure has the same pixels. Filled once.
+
+    key: (panels, grid extent (x0, x1, y0, y1) [m], panel size [in]), the figure's only
+    inputs; figure: the Figure; axes: (rows, cols) Axes; cbar_rect: the colour bar's
+    [left, bottom, width, height] in figure fractions; size: (width, height) [in].
+    """
+
+    key: tuple[int, tuple[float, float, float, float], float]
+    figure: Figure
+    axes: Any
+    cbar_rect: tuple[float, float, float, float]
+    size: tuple[float, float]
+
+
+def montage_frame(
+    n: int, extent: tuple[float, float, float, float], panel_size: float = 2.5
+) -> MontageFrame:
+    """The empty figure of a montage of ``n`` panels of a grid of ``extent`` (`grid_extent`:
+    x0, x1, y0, y1 [m]), panels ``panel_size`` inches wide, laid out in the fixed margins of
+    `_montage_grid`; see `MontageFrame`."""
+    x0, x1, y0, y1 = extent
+    rows, cols = _montage_shape(n)
+    size, grid, cbar_rect = _montage_grid(
+        rows, cols, (y1 - y0) / (x1 - x0), panel_size, _tick_label_width(y0, y1, 7.0)
+    )
+    fig = new_figure(*size, layout="none")
+    axes = fig.add_gridspec(rows, cols, **grid).subplots(sharex=True, sharey=True, squeeze=False)
+    ticks = _map_ticks(x0, x1), _map_ticks(y0, y1)
+    for ax in axes.flat[:n]:  # the tick objects, matplotlib's costliest part of a panel
+        ax.tick_params(labelsize=7)
+        ax.xaxis.get_major_ticks(len(ticks[0]))
+        ax.yaxis.get_major_ticks(len(ticks[1]))
+    return MontageFrame((n, extent, panel_size), fig, axes, cbar_rect, size)
+
+
 def coverage_montage_figure(
-    ds: xr.Dataset, fig: Figure | SubFigure | None = None, panel_size: float = 2.5
+    ds: xr.Dataset,
+    fig: Figure | SubFigure | None = None,
+    panel_size: float = 2.5,
+    frame: MontageFrame | None = None,
 ) -> Drawn:
     """The paper's Fig. 5: the global coverage level Q at every ``snapshot_time``.
 
@@ -121,23 +165,19 @@ def coverage_montage_figure(
     ``'agents'``, the markers). One colour bar is shared by all panels.
 
     fig: a Figure or SubFigure to fill (its own layout applies); None: a new off-screen figure,
-    laid out in fixed margins, with panels ``panel_size`` inches wide.
+    laid out in fixed margins, with panels ``panel_size`` inches wide: ``frame``'s figure
+    (`montage_frame`, made ahead) when its key is this montage's, else a new one.
     """
     levels, times, labels = _montage_panels(ds)
     n = len(levels)
     rows, cols = _montage_shape(n)
-    x0, x1, y0, y1 = grid_extent(ds)
-    aspect = (y1 - y0) / (x1 - x0)
+    x0, x1, y0, y1 = extent = grid_extent(ds)
     ticks = _map_ticks(x0, x1), _map_ticks(y0, y1)
     cbar_rect, size = None, (0.0, 0.0)
     if fig is None:
-        size, grid, cbar_rect = _montage_grid(
-            rows, cols, aspect, panel_size, _tick_label_width(y0, y1, 7.0)
-        )
-        fig = new_figure(*size, layout="none")
-        axes = fig.add_gridspec(rows, cols, **grid).subplots(
-            sharex=True, sharey=True, squeeze=False
-        )
+        if frame is None or frame.key != (n, extent, panel_size):
+            frame = montage_frame(n, extent, panel_size)
+        fig, axes, cbar_rect, size = frame.figure, frame.axes, frame.cbar_rect, frame.size
     else:
         axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
     drawn: dict[str, list[Any]] = {"images": [], "sectors": [], "agents": [], "obstacles": []}
@@ -227,9 +267,12 @@ def _montage_colorbar(
     return cbar
 
 
-def plot_coverage_montage(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
-    """Write the paper's Fig. 5 (snapshots) to ``path``; see ``coverage_montage_figure``."""
-    return coverage_montage_figure(ds).savefig(path, dpi)
+def plot_coverage_montage(
+    ds: xr.Dataset, path: PathLike, dpi: float = 150, frame: MontageFrame | None = None
+) -> Path:
+    """Write the paper's Fig. 5 (snapshots) to ``path``; see ``coverage_montage_figure``
+    (``frame``: its figure made ahead, `montage_frame`)."""
+    return coverage_montage_figure(ds, frame=frame).savefig(path, dpi)
 
 
 def render_state(

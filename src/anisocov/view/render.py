@@ -358,13 +358,20 @@ none (this process draws them all)."""
 
 
 def start_forked(
-    figures: Any, ds: Any, out: Path, names: list[str], dpi: float, fmt: str = "png"
+    figures: Any,
+    ds: Any,
+    out: Path,
+    names: list[str],
+    dpi: float,
+    fmt: str = "png",
+    prepared: dict[str, Any] | None = None,
 ) -> Forked:
     """A forked copy of this process drawing those of `names` in `FORKED_FIGURES` (on Linux,
     `_can_fork`), or None when there are none or no copy could be made. Whatever this process
-    does meanwhile, `finish_drawing` (or `stop_forked`) must follow."""
+    does meanwhile, `finish_drawing` (or `stop_forked`) must follow. prepared: what
+    `figures.prepare_figures` made ahead, by figure name, for the copy to use (once)."""
     theirs = [f for f in names if f in FORKED_FIGURES] if _can_fork() else []
-    child = _fork(figures, ds, out, theirs, dpi, fmt) if theirs else None
+    child = _fork(figures, ds, out, theirs, dpi, fmt, prepared or {}) if theirs else None
     return None if child is None else (*child, theirs)
 
 
@@ -410,7 +417,13 @@ def _can_fork() -> bool:
 
 
 def _fork(
-    figures: Any, ds: Any, out: Path, names: list[str], dpi: float, fmt: str
+    figures: Any,
+    ds: Any,
+    out: Path,
+    names: list[str],
+    dpi: float,
+    fmt: str,
+    prepared: dict[str, Any],
 ) -> tuple[int, int] | None:
     """A forked copy of this process drawing `names`: (its pid, the pipe it answers on), or
     None when it could not be forked."""
@@ -425,7 +438,9 @@ def _fork(
         code = 1
         try:
             os.close(r)
-            paths = [str(figures.save_figure(ds, f, out, dpi=dpi, fmt=fmt)) for f in names]
+            ahead = [{"prepared": prepared[f]} if f in prepared else {} for f in names]
+            paths = [str(figures.save_figure(ds, f, out, dpi=dpi, fmt=fmt, **kw))
+                     for f, kw in zip(names, ahead, strict=True)]  # fmt: skip
             _put(w, ("paths", paths))
             code = 0
         finally:
@@ -446,6 +461,19 @@ def _reap(pid: int, fd: int) -> list[str] | None:
     return list(msg[1])
 
 
+def _prepare(figures: Any, rec: RunRecord) -> dict[str, Any]:
+    """What `figures.prepare_figures` can make of the run's initial record `rec` before the
+    run ends (the montage's empty figure, for the scenario's snapshots); nothing when it
+    fails (the figures are then made from scratch, as before)."""
+    from ..sim.result import build_dataset
+
+    try:
+        n = len(rec.setup.loop.snapshot_steps)
+        return dict(figures.prepare_figures(build_dataset(rec), n))
+    except Exception:  # only a head start: the drawing itself reports any real problem
+        return {}
+
+
 def _serve(recv: int, send: int) -> int:
     """The worker: import and warm up, say ready, then answer messages until the run closes
     the pipe."""
@@ -458,15 +486,20 @@ def _serve(recv: int, send: int) -> int:
 
     _warm()
     _put(send, ("ready",))
+    prepared: dict[str, Any] = {}
     while (msg := _get(recv)) is not None:
         try:
             if msg[0] == "probe":
-                _put(send, ("probe", probe_problem(unpack_record(msg[1]), Path(msg[2]))))
+                rec = unpack_record(msg[1])
+                _put(send, ("probe", probe_problem(rec, Path(msg[2]))))
+                prepared = _prepare(run_figures, rec)  # while the run simulates
                 continue
             out, dpi, fmt = Path(msg[2]), float(msg[3]), str(msg[4])
             result = RunResult.from_record(unpack_record(msg[1]))
             names = run_figures.figure_names(result.dataset)
-            forked = start_forked(run_figures, result.dataset, out, names, dpi, fmt)
+            ahead, prepared = prepared, {}  # each made-ahead figure is filled once
+            forked = start_forked(run_figures, result.dataset, out, names, dpi, fmt, ahead)
+            del ahead  # the copy has its own; a redraw here makes a new one
             try:
                 paths = result.save(out)
             except Exception:

@@ -47,7 +47,7 @@ from .drawing import (
     new_figure,
     seconds,
 )
-from .montage import plot_coverage_montage
+from .montage import montage_frame, plot_coverage_montage
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -477,11 +477,25 @@ def figure_names(ds: xr.Dataset) -> list[str]:
     return [*names, "priority"] if "c_star" in ds else names
 
 
+def prepare_figures(ds: xr.Dataset, n_snapshots: int) -> dict[str, Any]:
+    """What of the figures can be made before the run ends, by figure name, for
+    `save_figure(prepared=...)`: the montage's empty figure and panels (`montage_frame`) for
+    ``n_snapshots`` snapshots (the scenario's; 0: the final level alone) of the grid of
+    ``ds`` (any record of the run, its initial one included)."""
+    return {"montage": montage_frame(max(1, n_snapshots), grid_extent(ds))}
+
+
 def save_figure(
-    ds: xr.Dataset, name: str, outdir: PathLike, dpi: float = 150, fmt: str = "png"
+    ds: xr.Dataset,
+    name: str,
+    outdir: PathLike,
+    dpi: float = 150,
+    fmt: str = "png",
+    prepared: Any = None,
 ) -> Path:
     """Write the one figure `name` (a key of FIGURE_FILES) of a result into ``outdir``, in
-    format ``fmt`` (`drawing.FIGURE_FORMATS`) at ``dpi``."""
+    format ``fmt`` (`drawing.FIGURE_FORMATS`) at ``dpi``. prepared: what `prepare_figures`
+    made ahead for this figure (used once, when it fits this result; None: nothing)."""
     draw = {
         "montage": plot_coverage_montage,
         "distances": plot_distances,
@@ -492,7 +506,10 @@ def save_figure(
     if name not in draw:
         raise ValueError(f"no figure {name!r}; the figures are {', '.join(FIGURE_FILES)}")
     check_figure_format(fmt, dpi)
-    return draw[name](ds, figure_path(Path(outdir) / FIGURE_FILES[name], fmt), dpi=dpi)
+    path = figure_path(Path(outdir) / FIGURE_FILES[name], fmt)
+    if name == "montage" and prepared is not None:
+        return plot_coverage_montage(ds, path, dpi=dpi, frame=prepared)
+    return draw[name](ds, path, dpi=dpi)
 
 
 def save_figures(
