@@ -236,8 +236,8 @@ def test_a_forked_copy_draws_its_figures_in_another_process(tmp_path):
         pytest.skip("no fork here (Linux only): the worker draws everything itself")
     render._draw(Plotting, None, tmp_path, ["montage", "distances", "error"], 150)
     pids = {p.stem: int(p.read_text()) for p in tmp_path.iterdir()}
-    assert pids["distances"] == pids["error"] == os.getpid()  # the worker draws these
-    assert pids["montage"] != os.getpid()  # while its copy draws the montage
+    assert pids["distances"] == os.getpid()  # the worker draws this
+    assert pids["montage"] == pids["error"] != os.getpid()  # while its copy draws these
 
 
 def test_a_forked_copy_starts_before_the_files_are_written_and_is_ended_when_they_fail(tmp_path):
@@ -257,8 +257,8 @@ def test_a_forked_copy_starts_before_the_files_are_written_and_is_ended_when_the
 
     if not render._can_fork():
         pytest.skip("no fork here (Linux only): the worker draws everything itself")
-    forked = render.start_forked(Plotting, None, tmp_path, ["montage", "error"], 150)
-    assert forked is not None and forked[2] == ["montage"]
+    forked = render.start_forked(Plotting, None, tmp_path, ["montage", "distances", "error"], 150)
+    assert forked is not None and forked[2] == ["montage", "error"]
     render.stop_forked(forked)
     gate.write_text("")
     with pytest.raises(ProcessLookupError):

@@ -386,7 +386,13 @@ def _draw_rings(ax: Axes, ds: xr.Dataset, style: dict[str, Any]) -> list[Any]:
 
 def finish_map_axes(ax: Axes, ds: xr.Dataset) -> None:
     """A map's axes: limits on the grid's extent (`grid_extent`), equal aspect."""
-    x0, x1, y0, y1 = grid_extent(ds)
+    map_limits(ax, grid_extent(ds))
+
+
+def map_limits(ax: Axes, extent: tuple[float, float, float, float]) -> None:
+    """`finish_map_axes` of a grid of ``extent`` (x0, x1, y0, y1 [m]; `grid_extent`): a
+    map's limits on it and equal aspect, before its dataset exists."""
+    x0, x1, y0, y1 = extent
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")

@@ -28,6 +28,7 @@ from .drawing import (
     finish_map_axes,
     fmt_time,
     grid_extent,
+    map_limits,
     nearest_time_index,
     new_figure,
     poses_at,
@@ -142,7 +143,8 @@ def montage_frame(
     fig = new_figure(*size, layout="none")
     axes = fig.add_gridspec(rows, cols, **grid).subplots(sharex=True, sharey=True, squeeze=False)
     ticks = _map_ticks(x0, x1), _map_ticks(y0, y1)
-    for ax in axes.flat[:n]:  # the tick objects, matplotlib's costliest part of a panel
+    for ax in axes.flat[:n]:  # the tick objects, matplotlib's costliest part of a panel,
+        map_limits(ax, extent)  # and the limits (on shared axes: each set on all)
         ax.tick_params(labelsize=7)
         ax.xaxis.get_major_ticks(len(ticks[0]))
         ax.yaxis.get_major_ticks(len(ticks[1]))
@@ -178,8 +180,10 @@ def coverage_montage_figure(
         if frame is None or frame.key != (n, extent, panel_size):
             frame = montage_frame(n, extent, panel_size)
         fig, axes, cbar_rect, size = frame.figure, frame.axes, frame.cbar_rect, frame.size
+        limits_set = True
     else:
         axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
+        limits_set = False
     drawn: dict[str, list[Any]] = {"images": [], "sectors": [], "agents": [], "obstacles": []}
     panels = []
     for k, ax in enumerate(axes.flat):
@@ -187,7 +191,7 @@ def coverage_montage_figure(
             ax.set_visible(False)
             continue
         panels.append(ax)
-        _draw_panel(ax, ds, levels[k], float(times[k]), labels[k], ticks, drawn)
+        _draw_panel(ax, ds, levels[k], float(times[k]), labels[k], ticks, drawn, limits_set)
     for ax in axes[-1, :]:
         ax.set_xlabel("x [m]", fontsize=8)
     for ax in axes[:, 0]:
@@ -218,10 +222,12 @@ def _draw_panel(
     title: str,
     ticks: tuple[list[float], list[float]],
     drawn: dict[str, list[Any]],
+    limits_set: bool = False,
 ) -> None:
     """One panel of the montage: the level, the obstacles, the agents at the recorded time
     nearest ``t`` with their sectors, the title and the fixed ticks; its artists are added to
-    ``drawn`` by role."""
+    ``drawn`` by role. limits_set: the axes' limits and aspect are already those of
+    `finish_map_axes` (a `MontageFrame`'s panel)."""
     from matplotlib.ticker import FixedLocator
 
     drawn["images"].append(draw_level(ax, ds, level))
@@ -229,7 +235,8 @@ def _draw_panel(
     sectors, dots = draw_agents(ax, ds, poses_at(ds, nearest_time_index(ds, t)))
     drawn["sectors"] += sectors
     drawn["agents"].append(dots)
-    finish_map_axes(ax, ds)
+    if not limits_set:
+        finish_map_axes(ax, ds)
     # y given: the title is not moved above tick labels the panel has none of on top (for
     # the inner panels, whose labels sharex hides, that search measured every tick)
     ax.set_title(title, fontsize=9, y=1.0)

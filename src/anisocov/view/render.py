@@ -8,12 +8,14 @@ its own imports, and keeps only the simulation (numba, NumPy) for itself. The wo
 Python process (``python -m anisocov.view.render``) that imports xarray, netCDF4, matplotlib and
 the run's figures (`run_figures`) on the second core while the run imports and sets up. It first
 tries the output directory with the run's initial record (`result.probe_problem`, what the run
-itself did before), then waits. Given the final record, it builds the dataset and writes
-result.nc and summary.json (`RunResult.save`: the same code as in the run, so the same bytes),
-answers with the summary, and draws the figures: a forked copy of itself (`os.fork`: warm
-already, nothing to import), made as soon as the dataset is built, draws the Fig. 5 montage (half
-of the drawing) on the other core, which the run, now only waiting, leaves free, while the worker
-writes the files and then draws the others. The run itself therefore never
+itself did before), makes what of the figures needs no result yet (`run_figures.prepare_figures`:
+the Fig. 5 montage's figure, panels, ticks and limits, for the scenario's snapshot count), then
+waits. Given the final record, it builds the dataset and writes result.nc and summary.json
+(`RunResult.save`: the same code as in the run, so the same bytes), answers with the summary,
+and draws the figures: a forked copy of itself (`os.fork`: warm already, nothing to import),
+made as soon as the dataset is built, draws `FORKED_FIGURES` (the montage in its figure made
+ahead, and Fig. 6b) on the other core, which the run, now only waiting, leaves free, while the
+worker writes the files and then draws the others. The run itself therefore never
 imports xarray or matplotlib (tests/test_render.py checks it).
 
 The PNGs are those `run_figures.save_figures` draws, pixel for pixel, and result.nc and
@@ -54,10 +56,11 @@ import numpy as np
 if TYPE_CHECKING:
     from ..sim.recorder import RunRecord
 
-#: The figures a forked copy of the worker draws (the Fig. 5 montage, about half of the
-#: drawing, so as long as the worker's writing of result.nc and summary.json and its drawing of
-#: the others together); the worker draws the others.
-FORKED_FIGURES: tuple[str, ...] = ("montage",)
+#: The figures a forked copy of the worker draws: the Fig. 5 montage (about 0.4 s of drawing
+#: in its figure made ahead, `run_figures.prepare_figures`) and Fig. 6b (0.12 s), about as
+#: long as the worker's writing of result.nc and summary.json (0.1 s) and its drawing of the
+#: others (0.37 s) together; the worker draws the others.
+FORKED_FIGURES: tuple[str, ...] = ("montage", "error")
 #: Runs shorter than this many steps write and draw in the calling process: the worker would
 #: not finish its imports before the simulation ends, so it would only add a process.
 MIN_STEPS = 2000
