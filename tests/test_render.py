@@ -292,3 +292,19 @@ def test_closing_ends_a_worker_that_got_no_job():
     assert worker.proc is not None and worker.alive
     worker.close()
     assert worker.proc.poll() is not None and not worker.alive
+
+
+def test_the_montage_made_ahead_from_the_initial_record_fits_the_final_result():
+    """Issue 27: the worker makes the montage's figure from the run's initial record
+    (`_prepare`, while the run simulates); its key (panels, grid extent, panel size) must be
+    the finished run's, as read off its dataset (the snapshots recorded, the grid's cells),
+    or the montage would be drawn from scratch after all."""
+    from anisocov.view import run_figures
+    from anisocov.view.drawing import grid_extent
+
+    sim = _sim(duration=20)
+    ahead = render._prepare(run_figures, sim.record())
+    sim.advance()
+    ds = build_dataset(sim.record())
+    assert ahead["montage"].key == (ds.sizes["snapshot"], grid_extent(ds), 2.5)
+    assert ds.sizes["snapshot"] > 1  # the scenario's snapshots, not the initial record's one
