@@ -236,8 +236,8 @@ def test_a_forked_copy_draws_its_figures_in_another_process(tmp_path):
         pytest.skip("no fork here (Linux only): the worker draws everything itself")
     render._draw(Plotting, None, tmp_path, ["montage", "distances", "error"], 150)
     pids = {p.stem: int(p.read_text()) for p in tmp_path.iterdir()}
-    assert pids["distances"] == pids["error"] == os.getpid()  # the worker draws these
-    assert pids["montage"] != os.getpid()  # while its copy draws the montage
+    assert pids["distances"] == os.getpid()  # the worker draws this
+    assert pids["montage"] == pids["error"] != os.getpid()  # while its copy draws these
 
 
 def test_a_forked_copy_starts_before_the_files_are_written_and_is_ended_when_they_fail(tmp_path):
@@ -257,8 +257,8 @@ def test_a_forked_copy_starts_before_the_files_are_written_and_is_ended_when_the
 
     if not render._can_fork():
         pytest.skip("no fork here (Linux only): the worker draws everything itself")
-    forked = render.start_forked(Plotting, None, tmp_path, ["montage", "error"], 150)
-    assert forked is not None and forked[2] == ["montage"]
+    forked = render.start_forked(Plotting, None, tmp_path, ["montage", "distances", "error"], 150)
+    assert forked is not None and forked[2] == ["montage", "error"]
     render.stop_forked(forked)
     gate.write_text("")
     with pytest.raises(ProcessLookupError):
@@ -292,3 +292,19 @@ def test_closing_ends_a_worker_that_got_no_job():
     assert worker.proc is not None and worker.alive
     worker.close()
     assert worker.proc.poll() is not None and not worker.alive
+
+
+def test_the_montage_made_ahead_from_the_initial_record_fits_the_final_result():
+    """Issue 27: the worker makes the montage's figure from the run's initial record
+    (`_prepare`, while the run simulates); its key (panels, grid extent, panel size) must be
+    the finished run's, as read off its dataset (the snapshots recorded, the grid's cells),
+    or the montage would be drawn from scratch after all."""
+    from anisocov.view import run_figures
+    from anisocov.view.drawing import grid_extent
+
+    sim = _sim(duration=20)
+    ahead = render._prepare(run_figures, sim.record())
+    sim.advance()
+    ds = build_dataset(sim.record())
+    assert ahead["montage"].key == (ds.sizes["snapshot"], grid_extent(ds), 2.5)
+    assert ds.sizes["snapshot"] > 1  # the scenario's snapshots, not the initial record's one

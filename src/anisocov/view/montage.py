@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import string
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -27,6 +28,7 @@ from .drawing import (
     finish_map_axes,
     fmt_time,
     grid_extent,
+    map_limits,
     nearest_time_index,
     new_figure,
     poses_at,
@@ -108,8 +110,52 @@ def _montage_shape(n: int, max_cols: int = 5) -> tuple[int, int]:
     return rows, cols
 
 
+@dataclass(frozen=True)
+class MontageFrame:
+    """A montage's empty figure and panels, made ahead (`montage_frame`), before the dataset
+    it will show exists: the output worker makes it while the run simulates, for
+    `coverage_montage_figure` to fill. Made by the same calls in the same order as the
+    montage makes them itself, so the filled figure has the same pixels. Filled once.
+
+    key: (panels, grid extent (x0, x1, y0, y1) [m], panel size [in]), the figure's only
+    inputs; figure: the Figure; axes: (rows, cols) Axes; cbar_rect: the colour bar's
+    [left, bottom, width, height] in figure fractions; size: (width, height) [in].
+    """
+
+    key: tuple[int, tuple[float, float, float, float], float]
+    figure: Figure
+    axes: Any
+    cbar_rect: tuple[float, float, float, float]
+    size: tuple[float, float]
+
+
+def montage_frame(
+    n: int, extent: tuple[float, float, float, float], panel_size: float = 2.5
+) -> MontageFrame:
+    """The empty figure of a montage of ``n`` panels of a grid of ``extent`` (`grid_extent`:
+    x0, x1, y0, y1 [m]), panels ``panel_size`` inches wide, laid out in the fixed margins of
+    `_montage_grid`; see `MontageFrame`."""
+    x0, x1, y0, y1 = extent
+    rows, cols = _montage_shape(n)
+    size, grid, cbar_rect = _montage_grid(
+        rows, cols, (y1 - y0) / (x1 - x0), panel_size, _tick_label_width(y0, y1, 7.0)
+    )
+    fig = new_figure(*size, layout="none")
+    axes = fig.add_gridspec(rows, cols, **grid).subplots(sharex=True, sharey=True, squeeze=False)
+    ticks = _map_ticks(x0, x1), _map_ticks(y0, y1)
+    for ax in axes.flat[:n]:  # the tick objects, matplotlib's costliest part of a panel,
+        map_limits(ax, extent)  # and the limits (on shared axes: each set on all)
+        ax.tick_params(labelsize=7)
+        ax.xaxis.get_major_ticks(len(ticks[0]))
+        ax.yaxis.get_major_ticks(len(ticks[1]))
+    return MontageFrame((n, extent, panel_size), fig, axes, cbar_rect, size)
+
+
 def coverage_montage_figure(
-    ds: xr.Dataset, fig: Figure | SubFigure | None = None, panel_size: float = 2.5
+    ds: xr.Dataset,
+    fig: Figure | SubFigure | None = None,
+    panel_size: float = 2.5,
+    frame: MontageFrame | None = None,
 ) -> Drawn:
     """The paper's Fig. 5: the global coverage level Q at every ``snapshot_time``.
 
@@ -121,25 +167,23 @@ def coverage_montage_figure(
     ``'agents'``, the markers). One colour bar is shared by all panels.
 
     fig: a Figure or SubFigure to fill (its own layout applies); None: a new off-screen figure,
-    laid out in fixed margins, with panels ``panel_size`` inches wide.
+    laid out in fixed margins, with panels ``panel_size`` inches wide: ``frame``'s figure
+    (`montage_frame`, made ahead) when its key is this montage's, else a new one.
     """
     levels, times, labels = _montage_panels(ds)
     n = len(levels)
     rows, cols = _montage_shape(n)
-    x0, x1, y0, y1 = grid_extent(ds)
-    aspect = (y1 - y0) / (x1 - x0)
+    x0, x1, y0, y1 = extent = grid_extent(ds)
     ticks = _map_ticks(x0, x1), _map_ticks(y0, y1)
     cbar_rect, size = None, (0.0, 0.0)
     if fig is None:
-        size, grid, cbar_rect = _montage_grid(
-            rows, cols, aspect, panel_size, _tick_label_width(y0, y1, 7.0)
-        )
-        fig = new_figure(*size, layout="none")
-        axes = fig.add_gridspec(rows, cols, **grid).subplots(
-            sharex=True, sharey=True, squeeze=False
-        )
+        if frame is None or frame.key != (n, extent, panel_size):
+            frame = montage_frame(n, extent, panel_size)
+        fig, axes, cbar_rect, size = frame.figure, frame.axes, frame.cbar_rect, frame.size
+        limits_set = True
     else:
         axes = fig.subplots(rows, cols, squeeze=False, sharex=True, sharey=True)
+        limits_set = False
     drawn: dict[str, list[Any]] = {"images": [], "sectors": [], "agents": [], "obstacles": []}
     panels = []
     for k, ax in enumerate(axes.flat):
@@ -147,7 +191,7 @@ def coverage_montage_figure(
             ax.set_visible(False)
             continue
         panels.append(ax)
-        _draw_panel(ax, ds, levels[k], float(times[k]), labels[k], ticks, drawn)
+        _draw_panel(ax, ds, levels[k], float(times[k]), labels[k], ticks, drawn, limits_set)
     for ax in axes[-1, :]:
         ax.set_xlabel("x [m]", fontsize=8)
     for ax in axes[:, 0]:
@@ -178,10 +222,12 @@ def _draw_panel(
     title: str,
     ticks: tuple[list[float], list[float]],
     drawn: dict[str, list[Any]],
+    limits_set: bool = False,
 ) -> None:
     """One panel of the montage: the level, the obstacles, the agents at the recorded time
     nearest ``t`` with their sectors, the title and the fixed ticks; its artists are added to
-    ``drawn`` by role."""
+    ``drawn`` by role. limits_set: the axes' limits and aspect are already those of
+    `finish_map_axes` (a `MontageFrame`'s panel)."""
     from matplotlib.ticker import FixedLocator
 
     drawn["images"].append(draw_level(ax, ds, level))
@@ -189,7 +235,8 @@ def _draw_panel(
     sectors, dots = draw_agents(ax, ds, poses_at(ds, nearest_time_index(ds, t)))
     drawn["sectors"] += sectors
     drawn["agents"].append(dots)
-    finish_map_axes(ax, ds)
+    if not limits_set:
+        finish_map_axes(ax, ds)
     # y given: the title is not moved above tick labels the panel has none of on top (for
     # the inner panels, whose labels sharex hides, that search measured every tick)
     ax.set_title(title, fontsize=9, y=1.0)
@@ -227,9 +274,12 @@ def _montage_colorbar(
     return cbar
 
 
-def plot_coverage_montage(ds: xr.Dataset, path: PathLike, dpi: float = 150) -> Path:
-    """Write the paper's Fig. 5 (snapshots) to ``path``; see ``coverage_montage_figure``."""
-    return coverage_montage_figure(ds).savefig(path, dpi)
+def plot_coverage_montage(
+    ds: xr.Dataset, path: PathLike, dpi: float = 150, frame: MontageFrame | None = None
+) -> Path:
+    """Write the paper's Fig. 5 (snapshots) to ``path``; see ``coverage_montage_figure``
+    (``frame``: its figure made ahead, `montage_frame`)."""
+    return coverage_montage_figure(ds, frame=frame).savefig(path, dpi)
 
 
 def render_state(
