@@ -10,6 +10,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from anisocov.kernels import integrator as move_kernel
 from anisocov.kernels import safety as guard_kernel
 from anisocov.model.dynamics import unicycle_step
 from anisocov.model.neighbours import nearest_distance
@@ -166,6 +167,48 @@ def test_guarded_poses_are_the_arcs_of_the_guarded_speeds():
             assert np.array_equal(new, guard_kernel.unicycle(poses, safe, w, 0.05))
         cut += int(np.count_nonzero(safe != u) > 1)
     assert cut > 100
+
+
+def test_plain_domain_path_gives_the_bits_of_the_full_one():
+    """A rectangle without obstacles or polygons is packed as (width, height), and numba
+    compiles the guard without its obstacle and polygon code for it (issue 27). On random
+    crowded teams (speeds that make the limits and the verification rounds act, agents near
+    and past the walls) the plain kernels must give exactly the bits of the 7-tuple kernels
+    (the code as it was) for the guard, the guard given pairs, the guarded move with its
+    books, the tree move and the safety state."""
+    domain = GuardDomain.of(W, H, NO_OBS, 0.5)
+    assert len(domain.packed) == 2 and len(domain.full) == 7
+    assert len(GuardDomain.of(W, H, np.array([[4.0, 4.0, 1.0]]), 0.5).packed) == 7
+    rng = np.random.default_rng(2027)
+    cut = 0
+    for _ in range(200):
+        n = int(rng.integers(0, 12))
+        poses = np.column_stack([rng.uniform(-1, 16, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+        u = rng.uniform(-40, 40, n) * (rng.random(n) < 0.9)
+        w = rng.uniform(-3, 3, n) * (rng.random(n) < 0.8)
+        results = []
+        for packed in (domain.packed, domain.full):
+            guarded = np.zeros(n, dtype=bool)
+            length = np.zeros(n)
+            pi_, pj_ = np.triu_indices(n, 1)
+            results.append(
+                (
+                    guard_kernel.guard(poses, u, w, 0.05, R_SAFE, packed),
+                    guard_kernel.guard_pairs(poses, u, w, 0.05, R_SAFE, packed, pi_, pj_),
+                    move_kernel.guarded_move(poses, u, w, 0.05, R_SAFE, packed, guarded, length),
+                    (guarded, length),
+                    move_kernel.tree_move(
+                        poses, u, w, 0.05, R_SAFE, packed, guarded.copy(), length.copy(), 4.0
+                    ),
+                    guard_kernel.safety_state(poses, packed),
+                )
+            )
+        plain, full = results
+        for a, b in zip(plain, full, strict=True):
+            for x, y in zip(a, b, strict=True):
+                assert np.array_equal(np.asarray(x), np.asarray(y))  # bit for bit (no NaN)
+        cut += int(np.any(full[0][0] != u))
+    assert cut > 80  # the limits acted, not only free moves
 
 
 def test_compiled_tree_guard_equals_reference_for_large_teams():

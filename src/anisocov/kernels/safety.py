@@ -13,21 +13,41 @@ Every function takes the guard's domain as one value, `domain`: the plain tuple
 `safety.GuardDomain.packed`, (width, height, obstacles (K, 3), clearance, walls (W, 4),
 poly_edges (E, 4), poly_start (P + 1,) int64): the rectangle [0, width] x [0, height], the
 circular obstacles [cx, cy, rho] and the clearance kept from every obstacle, and the polygonal
-domain and obstacles (`shapes.ShapeArrays`; no walls and poly_start = [0]: none). Importing
-this module requires numba.
+domain and obstacles (`shapes.ShapeArrays`; no walls and poly_start = [0]: none). A domain that
+is the rectangle alone (no obstacle, no polygon: the paper's) comes packed as (width, height)
+(`PlainDomain`), and numba compiles every function for it a second time without the obstacle
+and polygon parts (issue 27: a paper run never compiles them): the parts that differ are the
+`_extra_*` helpers below, chosen by the domain's type when numba types the caller
+(`numba.extending.overload`); for the 7-tuple they are the code as it was, for the pair a no-op
+(the same numbers: with no obstacle and no polygon those parts change nothing). Importing this
+module requires numba.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.extending import overload
 
 from . import fastmath  # noqa: F401  (its import runs skip_blas_probe: numba without scipy.linalg)
 
-Domain = tuple[float, float, np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]
+FullDomain = tuple[float, float, np.ndarray, float, np.ndarray, np.ndarray, np.ndarray]
+"""The guard's domain with obstacles or polygons (`safety.GuardDomain.packed`, module docstring)."""
+
+PlainDomain = tuple[float, float]
+"""The guard's domain that is the rectangle [0, width] x [0, height] alone (module docstring)."""
+
+Domain = FullDomain | PlainDomain
 """The guard's domain as the kernels take it (`safety.GuardDomain.packed`, module docstring)."""
+
+
+def _is_plain(domain: Any) -> bool:
+    """Is the numba type `domain` a `PlainDomain` (a pair), not the 7-tuple?"""
+    return isinstance(domain, types.BaseTuple) and len(domain) == 2
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -139,7 +159,7 @@ def _first_crossing(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _shape_bad(old: np.ndarray, new: np.ndarray, i: int, domain: Domain) -> bool:
+def _shape_bad(old: np.ndarray, new: np.ndarray, i: int, domain: FullDomain) -> bool:
     """`safety._shape_violations` for agent i."""
     _, _, _, clearance, walls, poly_edges, poly_start = domain
     nw = walls.shape[0]
@@ -159,6 +179,120 @@ def _shape_bad(old: np.ndarray, new: np.ndarray, i: int, domain: Domain) -> bool
     return False
 
 
+def _extra(domain: Domain) -> bool:
+    """Has the domain an obstacle or a polygon (walls or polygon obstacles)? (compiled only)"""
+    raise NotImplementedError("compiled only (numba overload)")
+
+
+@overload(_extra, jit_options={"error_model": "numpy", "nogil": True})
+def _extra_impl(domain):  # type: ignore[no-untyped-def]
+    if _is_plain(domain):
+        return lambda domain: False
+
+    def impl(domain):  # type: ignore[no-untyped-def]
+        _, _, obstacles, _, walls, _, poly_start = domain
+        return obstacles.shape[0] > 0 or walls.shape[0] > 0 or poly_start.size > 1
+
+    return impl
+
+
+def _extra_raised(domain: Domain) -> Domain:
+    """The domain with its clearance raised (`_raised`); a plain domain as it is."""
+    raise NotImplementedError("compiled only (numba overload)")
+
+
+@overload(_extra_raised, jit_options={"error_model": "numpy", "nogil": True})
+def _extra_raised_impl(domain):  # type: ignore[no-untyped-def]
+    if _is_plain(domain):
+        return lambda domain: domain
+
+    def impl(domain):  # type: ignore[no-untyped-def]
+        width, height, obstacles, clearance, walls, poly_edges, poly_start = domain
+        return (width, height, obstacles, _raised(clearance), walls, poly_edges, poly_start)
+
+    return impl
+
+
+def _extra_bad(old: np.ndarray, new: np.ndarray, domain: Domain, bad: np.ndarray) -> None:
+    """`_violations`' obstacle and polygon part: bad[i] = True for each agent whose move ends
+    within an obstacle's clearance, or against a polygon, worse than it started."""
+    raise NotImplementedError("compiled only (numba overload)")
+
+
+@overload(_extra_bad, jit_options={"error_model": "numpy", "nogil": True})
+def _extra_bad_impl(old, new, domain, bad):  # type: ignore[no-untyped-def]
+    if _is_plain(domain):
+        return lambda old, new, domain, bad: None
+
+    def impl(old, new, domain, bad):  # type: ignore[no-untyped-def]
+        _, _, obstacles, clearance, walls, _, poly_start = domain
+        n = old.shape[0]
+        for i in range(n):
+            for k in range(obstacles.shape[0]):
+                g_new = _gap(new, i, obstacles, k)
+                if g_new < clearance and g_new < _gap(old, i, obstacles, k):
+                    bad[i] = True
+        if walls.shape[0] or poly_start.size > 1:
+            for i in range(n):
+                if _shape_bad(old, new, i, domain):
+                    bad[i] = True
+
+    return impl
+
+
+def _extra_limit(poses: np.ndarray, new: np.ndarray, i: int, domain: Domain, lam_i: float) -> float:
+    """`_limits`' obstacle and polygon part for agent i: lam_i lowered by each obstacle's room,
+    then by the polygons' and the walls' (`_shape_limit`)."""
+    raise NotImplementedError("compiled only (numba overload)")
+
+
+@overload(_extra_limit, jit_options={"error_model": "numpy", "nogil": True})
+def _extra_limit_impl(poses, new, i, domain, lam_i):  # type: ignore[no-untyped-def]
+    if _is_plain(domain):
+        return lambda poses, new, i, domain, lam_i: lam_i
+
+    def impl(poses, new, i, domain, lam_i):  # type: ignore[no-untyped-def]
+        _, _, obstacles, clearance, walls, _, poly_start = domain
+        for k in range(obstacles.shape[0]):
+            gap = _gap(poses, i, obstacles, k)
+            dec = gap - _gap(new, i, obstacles, k)
+            room = max(0.0, gap - clearance)
+            if dec > room:
+                lam_i = min(lam_i, room / max(dec, 1e-300))
+        if walls.shape[0] > 0 or poly_start.size > 1:
+            lam_i = min(lam_i, _shape_limit(poses, new, i, domain))
+        return lam_i
+
+    return impl
+
+
+def _extra_state(
+    pos: np.ndarray, i: int, domain: Domain, gmin: float, out: bool
+) -> tuple[float, bool]:
+    """`safety_state`'s obstacle and polygon part for agent i: (gmin lowered by its obstacle
+    and polygon gaps, out or agent i outside the walls)."""
+    raise NotImplementedError("compiled only (numba overload)")
+
+
+@overload(_extra_state, jit_options={"error_model": "numpy", "nogil": True})
+def _extra_state_impl(pos, i, domain, gmin, out):  # type: ignore[no-untyped-def]
+    if _is_plain(domain):
+        return lambda pos, i, domain, gmin, out: (gmin, out)
+
+    def impl(pos, i, domain, gmin, out):  # type: ignore[no-untyped-def]
+        _, _, obstacles, _, walls, poly_edges, poly_start = domain
+        for k in range(obstacles.shape[0]):
+            gmin = min(gmin, _gap(pos, i, obstacles, k))
+        first = int(np.intp(0))  # an int64, not the literal 0 (`_shape_bad`)
+        if walls.shape[0] and not _inside_edges(pos[i, 0], pos[i, 1], walls, first, walls.shape[0]):
+            out = True
+        for k in range(poly_start.size - 1):
+            gmin = min(gmin, _poly_gap(pos, i, poly_edges, poly_start[k], poly_start[k + 1]))
+        return gmin, out
+
+    return impl
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _violations(
     old: np.ndarray,
@@ -169,7 +303,7 @@ def _violations(
     domain: Domain,
 ) -> np.ndarray:
     """`safety._violations`: (N,) agents whose move ends in a violation it made worse."""
-    width, height, obstacles, clearance, walls, _, poly_start = domain
+    width, height = domain[0], domain[1]
     n = old.shape[0]
     bad = np.zeros(n, dtype=np.bool_)
     for i in range(n):
@@ -186,15 +320,7 @@ def _violations(
                 bad[i] = True
             if dj > 0 or neither:
                 bad[j] = True
-    for i in range(n):
-        for k in range(obstacles.shape[0]):
-            g_new = _gap(new, i, obstacles, k)
-            if g_new < clearance and g_new < _gap(old, i, obstacles, k):
-                bad[i] = True
-    if walls.shape[0] or poly_start.size > 1:
-        for i in range(n):
-            if _shape_bad(old, new, i, domain):
-                bad[i] = True
+    _extra_bad(old, new, domain, bad)
     return bad
 
 
@@ -243,7 +369,7 @@ def guard(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _shape_limit(poses: np.ndarray, new: np.ndarray, i: int, domain: Domain) -> float:
+def _shape_limit(poses: np.ndarray, new: np.ndarray, i: int, domain: FullDomain) -> float:
     """`safety._shape_limits` for agent i."""
     _, _, _, clearance, walls, poly_edges, poly_start = domain
     lam = 1.0
@@ -276,9 +402,9 @@ def guard_pairs(
     """The guard given the pairs (pi_, pj_) within `reach`: the first-order limits lambda
     (`_limits`), then the verification of u lambda (`_verified`). r and the domain's
     clearance as given (they are raised by a hair here)."""
-    width, height, obstacles, clearance, walls, poly_edges, poly_start = domain
+    width, height = domain[0], domain[1]
     r = _raised(r)
-    domain = (width, height, obstacles, _raised(clearance), walls, poly_edges, poly_start)
+    domain = _extra_raised(domain)
     new = unicycle(poses, u, omega, h)
     n = poses.shape[0]
     by_pair = np.zeros(n, dtype=np.bool_)
@@ -288,8 +414,7 @@ def guard_pairs(
     for i in range(n):
         if outside(new, i, width, height):
             inside = False
-    shaped = walls.shape[0] > 0 or poly_start.size > 1
-    if pi_.size == 0 and obstacles.shape[0] == 0 and inside and not shaped:
+    if pi_.size == 0 and inside and not _extra(domain):
         return u.copy(), by_pair, new
     lam = _limits(poses, new, pi_, pj_, r, domain, by_pair)
     return _verified(poses, u, omega, h, lam, pi_, pj_, r, domain, by_pair, new)
@@ -308,9 +433,8 @@ def _limits(
     """The first-order limits lambda (N,) of the guard (`safety`'s docstring) for the move
     poses -> new: each pair's half margin, then per agent the obstacles' room, the polygons'
     and the walls' (`_shape_limit`) and the rectangle's; by_pair[i] = a pair limits agent i."""
-    width, height, obstacles, clearance, walls, _, poly_start = domain
+    width, height = domain[0], domain[1]
     n = poses.shape[0]
-    shaped = walls.shape[0] > 0 or poly_start.size > 1
     lam = np.ones(n)
     for p in range(pi_.size):
         i, j = pi_[p], pj_[p]
@@ -322,14 +446,7 @@ def _limits(
                 lam[a] = min(lam[a], half / max(dec, 1e-300))
     for i in range(n):
         by_pair[i] = lam[i] < 1.0
-        for k in range(obstacles.shape[0]):
-            gap = _gap(poses, i, obstacles, k)
-            dec = gap - _gap(new, i, obstacles, k)
-            room = max(0.0, gap - clearance)
-            if dec > room:
-                lam[i] = min(lam[i], room / max(dec, 1e-300))
-        if shaped:
-            lam[i] = min(lam[i], _shape_limit(poses, new, i, domain))
+        lam[i] = _extra_limit(poses, new, i, domain, lam[i])
         edge = 1e-9  # stop a hair inside the walls
         for c, size in ((0, width), (1, height)):
             step = new[i, c] - poses[i, c]
@@ -389,7 +506,7 @@ def safety_state(pos: np.ndarray, domain: Domain) -> tuple[float, float, bool]:
     positions: the quantities of `recorder.safety_state` (inf where there is no pair or no
     obstacle). With a polygonal domain, outside its polygon or in a hole counts as outside D,
     and the gaps of the polygon obstacles count with the circles'."""
-    width, height, obstacles, _, walls, poly_edges, poly_start = domain
+    width, height = domain[0], domain[1]
     n = pos.shape[0]
     d2min = np.inf
     for i in range(n):
@@ -401,14 +518,18 @@ def safety_state(pos: np.ndarray, domain: Domain) -> tuple[float, float, bool]:
     out = False
     for i in range(n):
         out = out or outside(pos, i, width, height)
-        for k in range(obstacles.shape[0]):
-            gmin = min(gmin, _gap(pos, i, obstacles, k))
-        first = int(np.intp(0))  # an int64, not the literal 0 (`_shape_bad`)
-        if walls.shape[0] and not _inside_edges(pos[i, 0], pos[i, 1], walls, first, walls.shape[0]):
-            out = True
-        for k in range(poly_start.size - 1):
-            gmin = min(gmin, _poly_gap(pos, i, poly_edges, poly_start[k], poly_start[k + 1]))
+        gmin, out = _extra_state(pos, i, domain, gmin, out)
     return math.sqrt(d2min), gmin, out
 
 
-__all__ = ["guard", "guard_pairs", "outside", "reach", "safety_state", "unicycle"]
+__all__ = [
+    "Domain",
+    "FullDomain",
+    "PlainDomain",
+    "guard",
+    "guard_pairs",
+    "outside",
+    "reach",
+    "safety_state",
+    "unicycle",
+]

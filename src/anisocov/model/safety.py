@@ -56,6 +56,10 @@ class GuardDomain:
     kernels, where the tuple is unpacked), while a NamedTuple goes through Python's typeof,
     about 1 us more, and a tuple formed per call costs another 0.1 us (measured on the
     project's VM; per (sub-)step there are one to three such calls). Build it with `of`.
+    Where D is the rectangle alone (no obstacle, no wall, no polygon) `packed` is the pair
+    (width, height): the kernels compiled for it leave out the obstacle and polygon code
+    (`kernels.safety`'s docstring; issue 27: a cold paper run compiles ~2.6 s less); `full` is
+    the seven fields whatever they hold (the same results).
     """
 
     width: float
@@ -65,16 +69,23 @@ class GuardDomain:
     walls: FloatArray
     poly_edges: FloatArray
     poly_start: np.ndarray
-    packed: tuple[float, float, FloatArray, float, FloatArray, FloatArray, np.ndarray] = field(
-        init=False, repr=False, compare=False
-    )
+    packed: (
+        tuple[float, float, FloatArray, float, FloatArray, FloatArray, np.ndarray]
+        | tuple[float, float]
+    ) = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        packed = (
+        plain = not (self.obstacles.shape[0] or self.walls.shape[0] or self.poly_start.size > 1)
+        packed = (self.width, self.height) if plain else self.full
+        object.__setattr__(self, "packed", packed)
+
+    @property
+    def full(self) -> tuple[float, float, FloatArray, float, FloatArray, FloatArray, np.ndarray]:
+        """The seven fields as one tuple, in the order of the class (`packed` with obstacles)."""
+        return (
             self.width, self.height, self.obstacles, self.clearance, self.walls,
             self.poly_edges, self.poly_start,
         )  # fmt: skip
-        object.__setattr__(self, "packed", packed)
 
     @classmethod
     def of(
