@@ -6,23 +6,26 @@ one core. `warm_kernels(sim)` forks two throwaway copies of the prepared `Simula
 shares its memory copy-on-write, so the set-up is not redone) and has them make the compiled
 calls of one step between them:
 
-- the first half (`first_half`): the footprint samples of all agents and of one, the
+- the first half (`first_half`): perception with agent 1 placed face to face with agent 0 at
+  R/2 and the blind-closing test, then the footprint samples of all agents and of one, the
   integrals (18) with the opening deposit, the closing deposit (with shared Q made inside the
   next opening call, which is then compiled too), the global level Q and the error E (the
   engine), the deposits of a team at rest on covered ground (`kernels.deposit_covered`), then
-  the policy's reaction at the start and with agent 1 placed face to face with
-  agent 0 at R/2, so that the avoidance law (22), (32) runs;
-- the second half (`second_half`): perception of those two agents and the blind-closing test,
-  then the reach, the guarded move (1) at the nominal controls and the moved agents of the
-  integrator, and the safety state of the start (the recorder: `kernels.safety.safety_state`,
-  whose leaves the guard has compiled by then).
+  the moved agents of the integrator and the safety state of the start (the recorder:
+  `kernels.safety.safety_state`, whose leaves the other half's guard has cached by then);
+- the second half (`second_half`): the reach and the guarded move (1) at the nominal
+  controls, then the policy's reaction with the two agents face to face (so that the
+  avoidance law (22), (32) runs) and at the start.
 
-On the paper's scenario the halves take about 11 and 10 s of one core (of the ~19 s that one
+On the paper's scenario the halves take about 8 s of one core each (of the ~16 s that one
 process takes alone: benchmarks/first_run.py --halves; benchmarks/compile_profile.py lists the
-compiles function by function): the first half reaches the reaction after the second has
-cached perception's kernels, so it compiles only the law's. Before forking, this process loads
-numba's typing and lowering registries (`load_registries`, ~0.15 s that its first compiled
-call would pay anyway), so that the copies inherit them instead of each loading them.
+compiles function by function): the second half reaches the reaction after the first has
+cached perception's kernels (its first ~2 s), so it compiles only the law's. Since the guard
+compiles without its obstacle and polygon code for a rectangle-only domain (issue 27), the
+guard's half was the shorter one, so the reaction moved to it from the engine's. Before
+forking, this process loads numba's typing and lowering registries (`load_registries`, ~0.15 s
+that its first compiled call would pay anyway), so that the copies inherit them instead of each
+loading them.
 
 Each copy writes what it compiled into numba's on-disk cache (`cache=True`) and exits; the
 run, which waits for both, then loads its kernels from there instead of compiling them. A
@@ -113,9 +116,16 @@ def _react(sim: Simulation, poses: FloatArray) -> None:
 
 
 def first_half(sim: Simulation) -> None:
-    """The engine's compiled calls of a step, then the policy's reaction
-    at the start and with two agents face to face (see the module docstring); changes `sim`
-    (call it on a copy)."""
+    """Perception of two agents face to face and the blind-closing test, the engine's
+    compiled calls of a step, then the integrator's moved agents and the recorder's safety
+    state of the start (see the module docstring); changes `sim` (call it on a copy)."""
+    su, n = sim.setup, sim.n
+    facing = _facing(sim)
+    perceive(facing, np.ones(n), su)
+    if n >= 2:  # agent 1 halfway closer to agent 0
+        closer = facing.copy()
+        closer[1, :2] = 0.5 * (facing[0, :2] + facing[1, :2])
+        blind_closing(facing, closer, su.footprint, None if su.team.uniform_sensor else su.team)
     half = 0.5 * sim.dt
     sim.engine.sample(sim.poses)
     _, after_open = sim.engine.integrals_then_deposit(sim.poses[:, 2], half)
@@ -130,30 +140,23 @@ def first_half(sim: Simulation) -> None:
     for _ in range(2):  # the first call finds them covered, the second (with a close) skips
         _, after_open = sim.engine.integrals_then_deposit(sim.poses[:, 2], half)
         sim.engine.deposit(half)
-    start = sim.poses.copy()
-    for poses in (_facing(sim), start):  # perception is compiled by then (`second_half`)
-        _react(sim, poses)
+    start = sim.poses.copy()  # the second half's guard has cached their leaves by now:
+    sim.integrator.moved(start, facing)
+    sim.recorder.start(start)
 
 
 def second_half(sim: Simulation) -> None:
-    """Perception of two agents face to face and the blind-closing test, then the reach,
-    the guarded move (1) at the nominal controls, the moved agents of the integrator and the
-    recorder's safety state of the start (see the module docstring); changes `sim` (call it
-    on a copy)."""
-    su, n = sim.setup, sim.n
-    facing = _facing(sim)
-    perceive(facing, np.ones(n), su)
-    if n >= 2:  # agent 1 halfway closer to agent 0
-        closer = facing.copy()
-        closer[1, :2] = 0.5 * (facing[0, :2] + facing[1, :2])
-        blind_closing(facing, closer, su.footprint, None if su.team.uniform_sensor else su.team)
+    """The reach and the guarded move (1) at the nominal controls, then the policy's reaction
+    with two agents face to face and at the start (see the module docstring); changes `sim`
+    (call it on a copy)."""
+    n = sim.n
     start = sim.poses.copy()
     nominal = np.asarray(sim.policy.nominal(_observation(sim, start)), dtype=float)
     u, w = nominal[:, 0].copy(), nominal[:, 1].copy()  # (N,) float64 each, as the loop's
     sim.integrator.reach(start, u, w, sim.dt)
-    new, _ = sim.integrator.move(start, u, w, sim.dt, sim.recorder, np.zeros(n, dtype=bool))
-    sim.integrator.moved(start, new)
-    sim.recorder.start(start)  # after the guard: its leaves (`kernels.safety`) are compiled
+    sim.integrator.move(start, u, w, sim.dt, sim.recorder, np.zeros(n, dtype=bool))
+    for poses in (_facing(sim), start):  # perception is cached by then (`first_half`)
+        _react(sim, poses)
 
 
 HALVES: tuple[Callable[[Simulation], None], ...] = (second_half, first_half)
@@ -161,7 +164,7 @@ HALVES: tuple[Callable[[Simulation], None], ...] = (second_half, first_half)
 
 
 WAIT_S = 300.0
-"""The longest the run waits for the copies [s] (the cold compile takes ~10 s of one core
+"""The longest the run waits for the copies [s] (the cold compile takes ~8 s of one core
 each); a copy still running then is killed and the run compiles what is left itself."""
 
 
