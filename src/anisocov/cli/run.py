@@ -34,7 +34,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if runner.kernel_cache_cold(run.sim):
             from ..sim.warmup import usable_cores, warm_kernels
 
-            about = "about 11 s" if usable_cores() >= 2 else "about 20 s"  # benchmarks/first_run.py
+            about = "about 10 s" if usable_cores() >= 2 else "about 18 s"  # benchmarks/first_run.py
             print(f"anisocov: compiling kernels (once, {about}; later runs use the cache)...",
                   file=sys.stderr)  # fmt: skip
             warm_kernels(run.sim)  # on two cores at once; the run then loads them
