@@ -32,7 +32,7 @@ from .drawing import (
     figure_path,
     find_jumps,
     finish_map_axes,
-    vector_reproducible,
+    save_figure,
 )
 
 FIG_BANDS = "compare_covered_fraction.png"
@@ -246,16 +246,12 @@ def _failed_panel(ax: Any, title: str, error: str) -> list[Any]:
 
 
 def _save(fig: Any, path: Path, fmt: str = "png", dpi: float = 110) -> Path:
-    """Write `fig` atomically to `path` with the suffix of `fmt` (png, pdf or svg; a PDF or SVG
-    without a creation date); the path written."""
-    from ..io.atomic import write_atomic
-
-    path = figure_path(path, fmt)
-    meta = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}.get(fmt)
-    with vector_reproducible():
-        write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=fmt, metadata=meta))
+    """Write `fig` to `path` with the suffix of `fmt` (`drawing.save_figure`; a PNG at
+    matplotlib's default zlib level, as the compare's figures always were) and release it; the
+    path written."""
+    written = save_figure(fig, figure_path(path, fmt), dpi, png_level=None)
     Offscreen.close(fig)
-    return path
+    return written
 
 
 def write_figures(

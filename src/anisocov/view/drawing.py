@@ -84,7 +84,7 @@ class Drawn:
     def savefig(self, path: PathLike, dpi: float = 150) -> Path:
         """Write the figure to ``path`` (parent folders created), in the format its suffix
         names (.png, .pdf, .svg: `FIGURE_FORMATS`); the path."""
-        return _save(self.figure.get_figure(root=True), path, dpi)
+        return save_figure(self.figure.get_figure(root=True), path, dpi)
 
 
 def new_figure(width: float, height: float, **kwargs: Any) -> Figure:
@@ -135,18 +135,21 @@ def figure_path(path: PathLike, fmt: str) -> Path:
     return Path(path).with_suffix(f".{fmt}")
 
 
-def _save(fig: Figure, path: PathLike, dpi: float) -> Path:
+def save_figure(
+    fig: Figure, path: PathLike, dpi: float, png_level: int | None = PNG_COMPRESS_LEVEL
+) -> Path:
     """Write ``fig`` to ``path`` atomically (`io.atomic.write_atomic`; parent folders created)
-    and return the path; a PNG at zlib level `PNG_COMPRESS_LEVEL`, a PDF or SVG without a
-    creation date (the same figure gives the same bytes)."""
+    in the format its suffix names, and return the path: a PNG at zlib level `png_level`
+    (None: matplotlib's default), a PDF or SVG without a creation date and with the fixed SVG
+    salt (the same figure gives the same bytes). The one figure writer of the package."""
     from ..io.atomic import write_atomic
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fmt = out.suffix.lower().lstrip(".") or "png"
     kwargs: dict[str, Any] = {"dpi": dpi, "format": fmt}
-    if fmt == "png":
-        kwargs["pil_kwargs"] = {"compress_level": PNG_COMPRESS_LEVEL}
+    if fmt == "png" and png_level is not None:
+        kwargs["pil_kwargs"] = {"compress_level": png_level}
     elif fmt in ("pdf", "svg"):
         kwargs["metadata"] = {"CreationDate" if fmt == "pdf" else "Date": None}
     with vector_reproducible():
