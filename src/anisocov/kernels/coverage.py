@@ -89,15 +89,15 @@ def _row_interval(
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def sector_terms(
-    dx: float, dy: float, d2: float, phi: float, r2: float, alpha: float
-) -> tuple[float, float, float, float]:
-    """S of Eq. (3) at a cell inside the sector and its gradient: (S, dS/dx_i, dS/dy_i, a) with
-    dS/dtheta_i = -a, from the offset (dx, dy) of the cell, d^2 and the body bearing phi; the
-    one home of this arithmetic for `sample_one` and `sample_one_occluded`.
+def sector_parts(d2: float, phi: float, r2: float, alpha: float) -> tuple[float, float, float]:
+    """The parts of S of Eq. (3) at a cell at squared distance d^2 and body bearing phi that
+    every sampler forms: (S, g1, a) with S = 1 / (1/(R^2 - d^2) + 1/(alpha - phi) + 1/(alpha +
+    phi)), g1 = (S/(R^2 - d^2))^2 and a = (S/(alpha + phi))^2 - (S/(alpha - phi))^2, so that
+    dS/dx_i = 2 g1 dx + a dy / d^2, dS/dy_i = 2 g1 dy - a dx / d^2, dS/dtheta_i = -a; the one
+    home of this arithmetic (`sector_terms`, `sector_lane`, and through them every sampler).
 
-    Six divisions per cell instead of ten: reciprocals formed once and reused (equal to within a
-    few ulp to the NumPy path's quotients)."""
+    The reciprocals are formed once and reused (equal to within a few ulp to the NumPy path's
+    quotients); a caller that needs S only leaves g1 and a to dead-code elimination."""
     i1 = 1.0 / (r2 - d2)
     i2 = 1.0 / (alpha - phi)
     i3 = 1.0 / (alpha + phi)
@@ -105,13 +105,41 @@ def sector_terms(
     f1 = sv * i1
     f2 = sv * i2
     f3 = sv * i3
-    g1 = f1 * f1
-    ang = f3 * f3 - f2 * f2
+    return sv, f1 * f1, f3 * f3 - f2 * f2
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def sector_terms(
+    dx: float, dy: float, d2: float, phi: float, r2: float, alpha: float
+) -> tuple[float, float, float, float]:
+    """S of Eq. (3) at a cell inside the sector and its gradient: (S, dS/dx_i, dS/dy_i, a) with
+    dS/dtheta_i = -a, from the offset (dx, dy) of the cell, d^2 and the body bearing phi
+    (`sector_parts`); the cell-by-cell samplers' form, safe for d^2 -> 0."""
+    sv, g1, ang = sector_parts(d2, phi, r2, alpha)
     if d2 > 1e-200:
         t = ang / d2
         return sv, 2.0 * g1 * dx + t * dy, 2.0 * g1 * dy - t * dx, ang
     # ang / d^2 would overflow where dy / d^2 does not
     return sv, 2.0 * g1 * dx + ang * (dy / d2), 2.0 * g1 * dy - ang * (dx / d2), ang
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def sector_lane(
+    dx: float, dy: float, c: float, s_: float, r2: float, apex2: float, alpha: float
+) -> tuple[float, float, float, float, bool]:
+    """One cell of the branch-free (vectorised) samplers, for a sector with heading (cos th,
+    sin th) = (c, s_): (S, g1, a, d^2, inside) (`sector_parts`) with inside the membership
+    test of the cell-by-cell path, d^2 < R^2, d^2 >= cell^2 (the apex disc), the cell ahead
+    of the apex and |phi| < alpha, where phi = atan(x), x = (c dy - s_ dx) / (c dx + s_ dy),
+    is formed by `atan_core` and trusted only for |x| <= 0.66 (hence alpha <= ALPHA_ROWS_MAX).
+    Computed for every cell, member or not (values of a non-member are never kept)."""
+    d2 = dx * dx + dy * dy
+    bx = c * dx + s_ * dy
+    x = (c * dy - s_ * dx) / bx
+    phi = atan_core(x)
+    sv, g1, ang = sector_parts(d2, phi, r2, alpha)
+    inside = (d2 < r2) & (d2 >= apex2) & (bx > 0.0) & (abs(x) <= 0.66) & (abs(phi) < alpha)
+    return sv, g1, ang, d2, inside
 
 
 # Largest half-angle alpha for which `sample_one` takes the row-vectorised path: every cell
@@ -157,6 +185,91 @@ def sample_one(
     )
 
 
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def row_lanes(
+    radius: float, cell: float, nx: int
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The lane buffers of the row samplers (`row_pass`): (width, S, dS/dx_i, dS/dy_i, a,
+    member), the widest run of candidates a row of the sector can have and five buffers of
+    width + VECTOR_PAD lanes (room for a row padded to whole vectors)."""
+    width = min(nx, math.ceil(2.0 * radius / cell) + 8)
+    lanes = width + VECTOR_PAD
+    return (
+        width, np.empty(lanes), np.empty(lanes), np.empty(lanes), np.empty(lanes),
+        np.empty(lanes, dtype=np.bool_),
+    )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def row_pass(
+    row: int,
+    px: float,
+    py: float,
+    frame: tuple[float, float, float, float, float, float, float, float, int, int],
+    alpha: float,
+    x0: float,
+    y0: float,
+    cell: float,
+    nx: int,
+    in_domain: np.ndarray,
+    width: int,
+    r_sv: np.ndarray,
+    r_gx: np.ndarray,
+    r_gy: np.ndarray,
+    r_an: np.ndarray,
+    r_in: np.ndarray,
+) -> tuple[int, float, float, int, int, int, int]:
+    """The branch-free pass of the row samplers (`_sample_one_rows`,
+    `kernels.occlusion.sample_one_occluded`'s row path) over one grid row of the sector
+    `frame` (`sector_frame`): for every candidate cell t of the row (`row_columns`), padded to
+    whole vectors of VECTOR_PAD cells (the lanes past the row's m candidates, cells of the row
+    beyond c_hi, in the grid, never kept, take the place of a scalar remainder loop),
+    `sector_lane` into the lane buffers (`row_lanes`): r_sv S, r_gx, r_gy dS/dx_i, dS/dy_i,
+    r_an a (dS/dtheta_i = -a), r_in the membership (in D as well). A loop the compiler
+    vectorises: most of the cost of sampling is its divisions.
+
+    Returns (members, yc, dy, c_lo, base, first, last): the member count (0: none, -1: the
+    row has more candidates than `width`, which cannot happen for a sector on the grid), the
+    row's centre height and its offset from the apex, its first candidate column, the flat
+    index of its first cell, and the first and last member lane (one run when last - first
+    + 1 = members). Prefetches the domain flags of the row two rows on."""
+    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_hi = (
+        frame[0], frame[1], frame[2], frame[3], frame[4], frame[5], frame[6], frame[7], frame[9]
+    )  # fmt: skip
+    lanes = r_in.shape[0]
+    yc = y0 + (row + 0.5) * cell
+    dy = yc - py
+    c_lo, c_hi = row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
+    base = row * nx
+    if c_lo > c_hi:
+        return 0, yc, dy, c_lo, base, lanes, -1
+    if row + 2 <= row_hi:  # the domain flags of two rows on, before they are read
+        prefetch_read(in_domain, base + 2 * nx + c_lo)
+        prefetch_read(in_domain, base + 2 * nx + c_hi)
+    m = c_hi - c_lo + 1
+    if m > width:
+        return -1, yc, dy, c_lo, base, lanes, -1
+    mv = min(-(-m // VECTOR_PAD) * VECTOR_PAD, nx - c_lo)
+    members = 0
+    first = lanes
+    last = -1
+    for t in range(mv):  # branch-free: vectorised
+        col = c_lo + t
+        dx = x0 + (col + 0.5) * cell - px
+        sv, g1, ang, d2, inside = sector_lane(dx, dy, c, s_, r2, apex2, alpha)
+        tt = ang / d2
+        r_sv[t] = sv
+        r_gx[t] = 2.0 * g1 * dx + tt * dy
+        r_gy[t] = 2.0 * g1 * dy - tt * dx
+        r_an[t] = ang
+        member = (t < m) & in_domain[base + col] & inside
+        r_in[t] = member
+        members += member
+        first = min(first, t if member else lanes)
+        last = max(last, t if member else -1)
+    return members, yc, dy, c_lo, base, first, last
+
+
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _sample_one_rows(
     pose: np.ndarray,
@@ -172,93 +285,34 @@ def _sample_one_rows(
     out_s: np.ndarray,
     out_g: np.ndarray,
 ) -> int:
-    """`_sample_one_cells` in two passes per grid row: a branch-free pass computes S, its
-    gradient and the membership test for every candidate cell of the row (a loop the compiler
-    vectorises: most of the cost of sampling is its seven divisions per cell), then the members
-    are kept: copied as whole vectors where they form one run (`_copy_run`: most rows), else
-    one by one. Every kept cell gets the same operations in the same order as in
+    """`_sample_one_cells` in two passes per grid row: the branch-free `row_pass` computes
+    S, its gradient and the membership test for every candidate cell of the row, then the
+    members are kept: copied as whole vectors where they form one run (`copy_run`: most
+    rows), else one by one. Every kept cell gets the same operations in the same order as in
     `_sample_one_cells` (no fused multiply-add: numba compiles without fastmath), so the same
     bits; needs alpha <= ALPHA_ROWS_MAX (only the unreduced form of `fast_atan` is formed) and
-    cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `sector_terms`' d^2 branch is moot).
-
-    One function of some hundred lines, on purpose: the row loop holds the two passes, which
-    share the row's lane buffers and its (members, first, last), and the branch-free pass is
-    one loop body so that the compiler vectorises it (the sampler's cost is in it)."""
+    cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `sector_terms`' d^2 branch is moot)."""
     px, py, th = pose[0], pose[1], pose[2]
-    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
-        py, th, radius, alpha, y0, cell, ny
-    )
-    width = min(nx, math.ceil(2.0 * radius / cell) + 8)
-    lanes = width + VECTOR_PAD  # room for a row padded to whole vectors
-    r_sv = np.empty(lanes)
-    r_gx = np.empty(lanes)
-    r_gy = np.empty(lanes)
-    r_an = np.empty(lanes)
-    r_in = np.empty(lanes, dtype=np.bool_)
+    frame = sector_frame(py, th, radius, alpha, y0, cell, ny)
+    width, r_sv, r_gx, r_gy, r_an, r_in = row_lanes(radius, cell, nx)
     k = 0
-    for row in range(row_lo, row_hi + 1):
-        yc = y0 + (row + 0.5) * cell
-        dy = yc - py
-        c_lo, c_hi = row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
-        if c_lo > c_hi:
+    for row in range(frame[8], frame[9] + 1):
+        members, _, _, c_lo, base, first, last = row_pass(
+            row, px, py, frame, alpha, x0, y0, cell, nx, in_domain, width, r_sv, r_gx, r_gy,
+            r_an, r_in,
+        )  # fmt: skip
+        if members == 0:
             continue
-        base = row * nx
-        if row + 2 <= row_hi:  # the domain flags of two rows on, before they are read
-            prefetch_read(in_domain, base + 2 * nx + c_lo)
-            prefetch_read(in_domain, base + 2 * nx + c_hi)
-        m = c_hi - c_lo + 1
-        if m > width:  # cannot happen for a sector on the grid; the exact path if it did
+        if members < 0:  # cannot happen for a sector on the grid; the exact path if it did
             return _sample_one_cells(
                 pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, out_idx, out_s, out_g
             )
-        # whole vectors: the lanes past m (cells of the row beyond c_hi, in the grid, never
-        # kept) take the place of a scalar remainder loop of up to VECTOR_PAD - 1 cells
-        mv = min(-(-m // VECTOR_PAD) * VECTOR_PAD, nx - c_lo)
-        members = 0  # how many, the first and the last (one run when last - first + 1 = members)
-        first = lanes
-        last = -1
-        for t in range(mv):  # branch-free: vectorised
-            col = c_lo + t
-            dx = x0 + (col + 0.5) * cell - px
-            d2 = dx * dx + dy * dy
-            bx = c * dx + s_ * dy
-            x = (c * dy - s_ * dx) / bx
-            phi = atan_core(x)
-            i1 = 1.0 / (r2 - d2)
-            i2 = 1.0 / (alpha - phi)
-            i3 = 1.0 / (alpha + phi)
-            sv = 1.0 / (i1 + i2 + i3)
-            f1 = sv * i1
-            f2 = sv * i2
-            f3 = sv * i3
-            g1 = f1 * f1
-            ang = f3 * f3 - f2 * f2
-            tt = ang / d2
-            r_sv[t] = sv
-            r_gx[t] = 2.0 * g1 * dx + tt * dy
-            r_gy[t] = 2.0 * g1 * dy - tt * dx
-            r_an[t] = -ang
-            member = (
-                (t < m)
-                & in_domain[base + col]
-                & (d2 < r2)
-                & (d2 >= apex2)
-                & (bx > 0.0)
-                & (abs(x) <= 0.66)
-                & (abs(phi) < alpha)
-            )
-            r_in[t] = member
-            members += member
-            first = min(first, t if member else lanes)
-            last = max(last, t if member else -1)
-        if members == 0:
-            continue
         if k + members > out_idx.shape[0]:
             return -1  # buffer too small: the caller raises
         if last - first + 1 == members:  # one run (most rows): copied as whole vectors
-            _copy_run(
+            copy_run(
                 out_idx, out_s, out_g, k, base + c_lo + first, r_sv, r_gx, r_gy, r_an, first,
-                members,
+                members, False,
             )  # fmt: skip
             k += members
             continue
@@ -269,13 +323,13 @@ def _sample_one_rows(
             out_s[k] = r_sv[t]
             out_g[0, k] = r_gx[t]
             out_g[1, k] = r_gy[t]
-            out_g[2, k] = r_an[t]
+            out_g[2, k] = -r_an[t]
             k += 1
     return k
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _copy_run(
+def copy_run(
     out_idx: np.ndarray,
     out_s: np.ndarray,
     out_g: np.ndarray,
@@ -287,10 +341,14 @@ def _copy_run(
     r_an: np.ndarray,
     first: int,
     n: int,
+    seen: bool,
 ) -> None:
     """out_idx[k:k+n] = cells cell0.., out_s[k:k+n], out_g[:, k:k+n] = the row's values
-    first..first+n-1: views indexed from 0 (no wraparound test), so each copy is vectorised;
-    out_g planar (3, M), so no scatter."""
+    first..first+n-1 of `row_pass`' lanes: S, dS/dx_i, dS/dy_i and -a. With `seen` (the
+    occluded sampler's cells with vis_w = 1, dvis_w = 0) the gradient is formed as its member
+    loop forms it, dS * 1.0 + S * 0.0 and -a * 1.0 (so the same bits, -0.0 + 0.0 included).
+    Views indexed from 0 (no wraparound test), so each copy is vectorised; out_g planar
+    (3, M), so no scatter."""
     oi = out_idx[k : k + n]
     for t in range(n):
         oi[t] = cell0 + t
@@ -298,14 +356,22 @@ def _copy_run(
     for t in range(n):
         os_[t] = rs_[t]
     ox, rx = out_g[0, k : k + n], r_gx[first : first + n]
+    oy, ry = out_g[1, k : k + n], r_gy[first : first + n]
+    oa, ra = out_g[2, k : k + n], r_an[first : first + n]
+    if seen:
+        for t in range(n):
+            ox[t] = rx[t] * 1.0 + rs_[t] * 0.0
+        for t in range(n):
+            oy[t] = ry[t] * 1.0 + rs_[t] * 0.0
+        for t in range(n):
+            oa[t] = -ra[t] * 1.0
+        return
     for t in range(n):
         ox[t] = rx[t]
-    oy, ry = out_g[1, k : k + n], r_gy[first : first + n]
     for t in range(n):
         oy[t] = ry[t]
-    oa, ra = out_g[2, k : k + n], r_an[first : first + n]
     for t in range(n):
-        oa[t] = ra[t]
+        oa[t] = -ra[t]
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -500,16 +566,22 @@ integrals_all, integrals_all_parallel = serial_and_parallel(_integrals_all)
 
 __all__ = [
     "ALPHA_ROWS_MAX",
+    "VECTOR_PAD",
+    "copy_run",
     "integrals_all",
     "integrals_all_parallel",
     "integrals_one",
     "row_columns",
+    "row_lanes",
+    "row_pass",
     "sample_all",
     "sample_all_each",
     "sample_all_each_parallel",
     "sample_all_parallel",
     "sample_one",
     "sector_frame",
+    "sector_lane",
+    "sector_parts",
     "sector_terms",
     "target_at",
 ]

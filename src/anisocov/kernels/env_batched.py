@@ -27,13 +27,9 @@ import math
 import numba as nb
 import numpy as np
 
-from .coverage import (
-    ALPHA_ROWS_MAX,
-    sample_one,
-    sector_frame,
-)
+from .coverage import ALPHA_ROWS_MAX, sample_one, sector_frame, sector_lane
 from .engine import deposit_span, run_scratch
-from .fastmath import atan_core, serial_and_parallel
+from .fastmath import serial_and_parallel
 from .safety import guard, unicycle
 
 OK = 0
@@ -374,8 +370,9 @@ def sample_flat(
     narrowed by `_sector_rows`) listed with their offsets (dx, dy) from the apex and their
     flat index into c_dx, c_dy, c_cell; (2) one branch-free pass over all of them (a
     single long loop the compiler vectorises, where a row of ~14 candidates left most of its
-    vectors to loop set-up and scalar remainders) computing S with the operations of S only
-    (six divisions a cell, not seven: no gradient) and the sector test into c_sv, c_in; (3)
+    vectors to loop set-up and scalar remainders) computing S and the sector test of
+    `kernels.coverage.sector_lane` (the row path's own cell arithmetic; the gradient's parts
+    it forms are unused, and the compiler drops them) into c_sv, c_in; (3)
     the members in D kept in list order, which is row then column: the order of
     `_sample_one_rows`. Buffers (L,), L = `candidate_count` (allocated once by the caller).
     Outside the row path's domain (alpha > ALPHA_ROWS_MAX, cell^2 <= 1e-200) and if a row or
@@ -410,18 +407,10 @@ def sample_flat(
             c_dy[nc + t] = dy
             c_cell[nc + t] = base + col
         nc += m
-    for t in range(nc):  # branch-free: vectorised
-        dx = c_dx[t]
-        dy = c_dy[t]
-        d2 = dx * dx + dy * dy
-        bx = c * dx + s_ * dy
-        x = (c * dy - s_ * dx) / bx
-        phi = atan_core(x)
-        i1 = 1.0 / (r2 - d2)
-        i2 = 1.0 / (alpha - phi)
-        i3 = 1.0 / (alpha + phi)
-        c_sv[t] = 1.0 / (i1 + i2 + i3)
-        c_in[t] = (d2 < r2) & (d2 >= apex2) & (bx > 0.0) & (abs(x) <= 0.66) & (abs(phi) < alpha)
+    for t in range(nc):  # branch-free: vectorised; the gradient's parts are left unformed
+        sv, _, _, _, inside = sector_lane(c_dx[t], c_dy[t], c, s_, r2, apex2, alpha)
+        c_sv[t] = sv
+        c_in[t] = inside
     k = 0
     cap = out_idx.shape[0]
     for t in range(nc):

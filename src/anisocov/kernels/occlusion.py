@@ -15,8 +15,16 @@ import math
 import numba as nb
 import numpy as np
 
-from .coverage import ALPHA_ROWS_MAX, VECTOR_PAD, row_columns, sector_frame, sector_terms
-from .fastmath import atan_core, fast_atan, prefetch_read, serial_and_parallel
+from .coverage import (
+    ALPHA_ROWS_MAX,
+    copy_run,
+    row_columns,
+    row_lanes,
+    row_pass,
+    sector_frame,
+    sector_terms,
+)
+from .fastmath import fast_atan, serial_and_parallel
 from .sensing_disc import disc_terms, disc_window
 
 
@@ -325,11 +333,12 @@ def _sample_one_occluded_rows(
     out_g: np.ndarray,
 ) -> int:
     """`_sample_one_occluded_cells` in two passes per grid row (issue 26), as
-    `coverage._sample_one_rows` does without occlusion: a branch-free pass, which the compiler
-    vectorises, computes S, its gradient and the membership test (D n SF_i, the apex disc) for
-    every candidate cell of the row; then each member's visibility (`_cell_visibility`, the
-    part with early exits) and, where seen, its outputs. Every kept cell gets the same
-    operations in the same order as in `_sample_one_occluded_cells` (no fused multiply-add),
+    `coverage._sample_one_rows` does without occlusion and with its pass: `coverage.row_pass`,
+    branch-free and vectorised, computes S, its gradient and the membership test (D n SF_i,
+    the apex disc) for every candidate cell of the row; then each member's visibility
+    (`_cell_visibility`, the part with early exits) and, where seen, its outputs (one run with
+    nothing occluding: `coverage.copy_run`). Every kept cell gets the same operations in the
+    same order as in `_sample_one_occluded_cells` (no fused multiply-add),
     so the same bits; needs alpha <= ALPHA_ROWS_MAX (only the unreduced form of `fast_atan`
     is formed) and cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `sector_terms`' d^2
     branch is moot)."""
@@ -338,84 +347,30 @@ def _sample_one_occluded_rows(
         px, py, _sector_box(px, py, th, radius, alpha), radius, softness, circles, segs,
         verts, nbrs,
     )  # fmt: skip
-    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
-        py, th, radius, alpha, y0, cell, ny
-    )
+    frame = sector_frame(py, th, radius, alpha, y0, cell, ny)
     # no occluder reaches the sector: every member is seen with vis_w = 1 and a zero
     # gradient of it (`_cell_visibility` over empty lists), so its outputs are formed in vectors
     clear = csel.shape[0] == 0 and ssel.shape[0] == 0 and vsel.shape[0] == 0
-    width = min(nx, math.ceil(2.0 * radius / cell) + 8)
-    lanes = width + VECTOR_PAD  # room for a row padded to whole vectors
-    r_sv = np.empty(lanes)
-    r_gx = np.empty(lanes)
-    r_gy = np.empty(lanes)
-    r_an = np.empty(lanes)
-    r_in = np.empty(lanes, dtype=np.bool_)
+    width, r_sv, r_gx, r_gy, r_an, r_in = row_lanes(radius, cell, nx)
     k = 0
-    for row in range(row_lo, row_hi + 1):
-        yc = y0 + (row + 0.5) * cell
-        dy = yc - py
-        c_lo, c_hi = row_columns(px, dy, r2, e1x, e1y, e2x, e2y, x0, cell, nx)
-        if c_lo > c_hi:
+    for row in range(frame[8], frame[9] + 1):
+        members, yc, dy, c_lo, base, first, last = row_pass(
+            row, px, py, frame, alpha, x0, y0, cell, nx, in_domain, width, r_sv, r_gx, r_gy,
+            r_an, r_in,
+        )  # fmt: skip
+        if members == 0:
             continue
-        base = row * nx
-        if row + 2 <= row_hi:  # the domain flags of two rows on, before they are read
-            prefetch_read(in_domain, base + 2 * nx + c_lo)
-            prefetch_read(in_domain, base + 2 * nx + c_hi)
-        m = c_hi - c_lo + 1
-        if m > width:  # cannot happen for a sector on the grid; the exact path if it did
+        if members < 0:  # cannot happen for a sector on the grid; the exact path if it did
             return _sample_one_occluded_cells(
                 pose, radius, alpha, x0, y0, cell, nx, ny, in_domain, circles, segs, verts,
                 nbrs, softness, out_idx, out_s, out_g,
             )  # fmt: skip
-        # whole vectors: the lanes past m (cells of the row beyond c_hi, in the grid, never
-        # kept) take the place of a scalar remainder loop
-        mv = min(-(-m // VECTOR_PAD) * VECTOR_PAD, nx - c_lo)
-        members = 0  # how many, the first and the last (one run when last - first + 1 = members)
-        first = lanes
-        last = -1
-        for t in range(mv):  # branch-free: vectorised
-            col = c_lo + t
-            dx = x0 + (col + 0.5) * cell - px
-            d2 = dx * dx + dy * dy
-            bx = c * dx + s_ * dy
-            x = (c * dy - s_ * dx) / bx
-            phi = atan_core(x)
-            i1 = 1.0 / (r2 - d2)
-            i2 = 1.0 / (alpha - phi)
-            i3 = 1.0 / (alpha + phi)
-            sv = 1.0 / (i1 + i2 + i3)
-            f1 = sv * i1
-            f2 = sv * i2
-            f3 = sv * i3
-            g1 = f1 * f1
-            ang = f3 * f3 - f2 * f2
-            tt = ang / d2
-            r_sv[t] = sv
-            r_gx[t] = 2.0 * g1 * dx + tt * dy
-            r_gy[t] = 2.0 * g1 * dy - tt * dx
-            r_an[t] = ang
-            member = (
-                (t < m)
-                & in_domain[base + col]
-                & (d2 < r2)
-                & (d2 >= apex2)
-                & (bx > 0.0)
-                & (abs(x) <= 0.66)
-                & (abs(phi) < alpha)
-            )
-            r_in[t] = member
-            members += member
-            first = min(first, t if member else lanes)
-            last = max(last, t if member else -1)
-        if members == 0:
-            continue
         if clear and last - first + 1 == members:  # nothing occludes and one run: vectors
             if k + members > out_idx.shape[0]:
                 return -1  # every member is seen: the cell path fails at the same cell
-            _copy_run_clear(
+            copy_run(
                 out_idx, out_s, out_g, k, base + c_lo + first, r_sv, r_gx, r_gy, r_an, first,
-                members,
+                members, True,
             )  # fmt: skip
             k += members
             continue
@@ -438,40 +393,6 @@ def _sample_one_occluded_rows(
             out_g[2, k] = -r_an[t] * vis
             k += 1
     return k
-
-
-@nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _copy_run_clear(
-    out_idx: np.ndarray,
-    out_s: np.ndarray,
-    out_g: np.ndarray,
-    k: int,
-    cell0: int,
-    r_sv: np.ndarray,
-    r_gx: np.ndarray,
-    r_gy: np.ndarray,
-    r_an: np.ndarray,
-    first: int,
-    n: int,
-) -> None:
-    """The outputs of n seen cells of a row in one run with vis_w = 1, dvis_w = 0: out_s =
-    S, out_g = dS * 1.0 + S * 0.0 and -a * 1.0, the operations of the member loop (so the same
-    bits, -0.0 + 0.0 included), on views indexed from 0 so that each loop is vectorised."""
-    oi = out_idx[k : k + n]
-    for t in range(n):
-        oi[t] = cell0 + t
-    os_, rs_ = out_s[k : k + n], r_sv[first : first + n]
-    for t in range(n):
-        os_[t] = rs_[t]
-    ox, rx = out_g[0, k : k + n], r_gx[first : first + n]
-    for t in range(n):
-        ox[t] = rx[t] * 1.0 + rs_[t] * 0.0
-    oy, ry = out_g[1, k : k + n], r_gy[first : first + n]
-    for t in range(n):
-        oy[t] = ry[t] * 1.0 + rs_[t] * 0.0
-    oa, ra = out_g[2, k : k + n], r_an[first : first + n]
-    for t in range(n):
-        oa[t] = -ra[t] * 1.0
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
