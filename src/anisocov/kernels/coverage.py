@@ -225,7 +225,7 @@ def row_pass(
     whole vectors of VECTOR_PAD cells (the lanes past the row's m candidates, cells of the row
     beyond c_hi, in the grid, never kept, take the place of a scalar remainder loop),
     `sector_lane` into the lane buffers (`row_lanes`): r_sv S, r_gx, r_gy dS/dx_i, dS/dy_i,
-    r_an a (dS/dtheta_i = -a), r_in the membership (in D as well). A loop the compiler
+    r_an dS/dtheta_i = -a, r_in the membership (in D as well). A loop the compiler
     vectorises: most of the cost of sampling is its divisions.
 
     Returns (members, yc, dy, c_lo, base, first, last): the member count (0: none, -1: the
@@ -261,7 +261,7 @@ def row_pass(
         r_sv[t] = sv
         r_gx[t] = 2.0 * g1 * dx + tt * dy
         r_gy[t] = 2.0 * g1 * dy - tt * dx
-        r_an[t] = ang
+        r_an[t] = -ang
         member = (t < m) & in_domain[base + col] & inside
         r_in[t] = member
         members += member
@@ -323,7 +323,7 @@ def _sample_one_rows(
             out_s[k] = r_sv[t]
             out_g[0, k] = r_gx[t]
             out_g[1, k] = r_gy[t]
-            out_g[2, k] = -r_an[t]
+            out_g[2, k] = r_an[t]
             k += 1
     return k
 
@@ -344,9 +344,10 @@ def copy_run(
     seen: bool,
 ) -> None:
     """out_idx[k:k+n] = cells cell0.., out_s[k:k+n], out_g[:, k:k+n] = the row's values
-    first..first+n-1 of `row_pass`' lanes: S, dS/dx_i, dS/dy_i and -a. With `seen` (the
+    first..first+n-1 of `row_pass`' lanes: S, dS/dx_i, dS/dy_i, dS/dtheta_i. With `seen` (the
     occluded sampler's cells with vis_w = 1, dvis_w = 0) the gradient is formed as its member
-    loop forms it, dS * 1.0 + S * 0.0 and -a * 1.0 (so the same bits, -0.0 + 0.0 included).
+    loop forms it, dS * 1.0 + S * 0.0 (so the same bits, -0.0 + 0.0 included) and dS/dtheta_i
+    * 1.0; else the copies are plain (which the compiler turns into memcpy).
     Views indexed from 0 (no wraparound test), so each copy is vectorised; out_g planar
     (3, M), so no scatter."""
     oi = out_idx[k : k + n]
@@ -364,14 +365,14 @@ def copy_run(
         for t in range(n):
             oy[t] = ry[t] * 1.0 + rs_[t] * 0.0
         for t in range(n):
-            oa[t] = -ra[t] * 1.0
+            oa[t] = ra[t] * 1.0
         return
     for t in range(n):
         ox[t] = rx[t]
     for t in range(n):
         oy[t] = ry[t]
     for t in range(n):
-        oa[t] = -ra[t]
+        oa[t] = ra[t]
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")

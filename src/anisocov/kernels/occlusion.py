@@ -390,7 +390,7 @@ def _sample_one_occluded_rows(
             out_s[k] = sv  # the hard truth: a seen cell receives its S
             out_g[0, k] = r_gx[t] * vis + sv * vgx
             out_g[1, k] = r_gy[t] * vis + sv * vgy
-            out_g[2, k] = -r_an[t] * vis
+            out_g[2, k] = r_an[t] * vis  # (-a) vis, as the cell path forms it
             k += 1
     return k
 
