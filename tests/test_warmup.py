@@ -16,6 +16,7 @@ import pytest
 
 from anisocov import load_scenario
 from anisocov.sim import warmup
+from anisocov.sim.cores import usable_cores
 from anisocov.sim.simulation import Simulation
 
 TINY = ["domain.cell=0.5", "simulation.duration=3"]
@@ -54,13 +55,30 @@ LEAVE = textwrap.dedent(
 )
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="no CPU affinity here")
+def test_usable_cores_is_the_affinity_not_the_machine() -> None:
+    """A process pinned to one CPU (as `taskset -c 0` or a container's CPU set would) may use
+    one core, whatever the machine has: the count behind the warm-up's halves and the local
+    dask cluster's size (`sim.cores`, one home for both)."""
+    code = (
+        "import os; os.sched_setaffinity(0, {min(os.sched_getaffinity(0))}); "
+        "from anisocov.sim.cores import usable_cores; print(usable_cores())"
+    )
+    env = dict(os.environ, PYTHONPATH=SRC)
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "1"
+
+
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="the warm-up forks")
 def test_the_copies_leave_the_run_as_it_was() -> None:
     """Both halves run to their end in their copies (exit 0: no exception in them), and the
     run afterwards is the run without the warm-up, bit for bit (its state untouched: the
     copies wrote only their own memory). In a fresh process: an earlier test of this session
     may have started numba's thread pool here, after which the warm-up rightly stays off."""
-    if warmup.usable_cores() < 2:
+    if usable_cores() < 2:
         pytest.skip("one core: the warm-up does not run")
     env = dict(os.environ, PYTHONPATH=SRC)
     tests_dir = str(Path(__file__).resolve().parent)
@@ -78,7 +96,7 @@ def test_a_copy_past_the_wait_is_killed_and_reaped(monkeypatch: pytest.MonkeyPat
     process is left (waitpid finds none of them). (An earlier test of the session may have
     started numba's thread pool, which turns the warm-up off; the copies here are killed
     before they could need it, so the test says it has not.)"""
-    if warmup.usable_cores() < 2:
+    if usable_cores() < 2:
         pytest.skip("one core: the warm-up does not run")
     monkeypatch.setattr(warmup, "_pool_started", lambda: False)
     pids: list[int] = []
@@ -135,7 +153,7 @@ def test_with_an_empty_cache_the_copies_compile_what_the_run_needs(tmp_path: Pat
     the paper's scenario: supervisor jumps, avoidance, the guard) compiles none of
     anisocov's kernels: the copies compiled them all and the run loads them from the cache
     (the recorder does see a compile: a function made in the run's process)."""
-    if warmup.usable_cores() < 2:
+    if usable_cores() < 2:
         pytest.skip("one core: the warm-up does not run")
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=SRC)
     out = subprocess.run(

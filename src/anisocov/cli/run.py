@@ -32,7 +32,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         run = _prepare(args, stack, worker)
         if runner.kernel_cache_cold(run.sim):
-            from ..sim.warmup import usable_cores, warm_kernels
+            from ..sim.cores import usable_cores
+            from ..sim.warmup import warm_kernels
 
             about = "about 10 s" if usable_cores() >= 2 else "about 18 s"  # benchmarks/first_run.py
             print(f"anisocov: compiling kernels (once, {about}; later runs use the cache)...",

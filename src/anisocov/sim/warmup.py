@@ -50,17 +50,11 @@ import numpy as np
 
 from ..model.geometry import FloatArray
 from ..policies.base import Observation, Percept
+from .cores import usable_cores
 from .perception import blind_closing, perceive
 
 if TYPE_CHECKING:
     from .simulation import Simulation
-
-
-def usable_cores() -> int:
-    """CPUs this process may run on (its affinity where the OS tells it)."""
-    if hasattr(os, "sched_getaffinity"):
-        return len(os.sched_getaffinity(0))
-    return os.cpu_count() or 1
 
 
 def _pool_started() -> bool:
@@ -262,7 +256,6 @@ __all__ = [
     "first_half",
     "load_registries",
     "second_half",
-    "usable_cores",
     "warm_kernels",
     "worth_it",
 ]

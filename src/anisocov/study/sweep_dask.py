@@ -14,13 +14,13 @@ from __future__ import annotations
 import contextlib
 import itertools
 import logging
-import os
 import time
 from collections.abc import Iterator
 from concurrent.futures import CancelledError
 from typing import Any
 
 from ..config.sweep_spec import SweepError
+from ..sim.cores import usable_cores
 from . import sweep_runs
 from .sweep_runs import RunTask, failed_record
 
@@ -37,20 +37,13 @@ class Stopped(Exception):
     """The cluster cannot go on (scheduler lost, no workers): the runs left are not run."""
 
 
-def cpu_count() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
 def check_workers(workers: int | None) -> None:
     """Refuse a local cluster size that is not 1 ... WORKERS_PER_CPU x the CPUs this process
     may use: every worker is a process that runs one run at a time, so more than a few per
     CPU only divides the same CPUs (and adds a process's memory each)."""
     if workers is None:
         return
-    cpus = cpu_count()
+    cpus = usable_cores()
     most = WORKERS_PER_CPU * cpus
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= most:
         raise SweepError(
@@ -152,7 +145,7 @@ def connect(
     from dask.distributed import Client, LocalCluster
 
     if scheduler is None:
-        n = workers if workers is not None else cpu_count()
+        n = workers if workers is not None else usable_cores()
         cluster = LocalCluster(
             n_workers=n,
             threads_per_worker=1,
@@ -236,7 +229,6 @@ __all__ = [
     "check_workers",
     "close_all",
     "connect",
-    "cpu_count",
     "dashboard_link",
     "quiet_distributed",
     "run_on_cluster",
