@@ -1,4 +1,4 @@
-"""A shared fixture (`same_run`) and the Hypothesis profiles: `ci` (selected by CI=true) is
+"""Shared fixtures (`same_run`, `small`) and the Hypothesis profiles: `ci` (selected by CI=true) is
 derandomized and keeps no example database, so a CI run is repeatable and a red run is
 reproducible with the same command; `dev` (the default elsewhere) draws new examples each run
 and prints the failing example's blob. To reproduce a local failure, rerun the test with the
@@ -41,3 +41,18 @@ def same_run() -> Callable[[Any, Any], None]:
     """`_assert_same_run`: for tests that run a scenario two ways (a fast path and its
     reference)."""
     return _assert_same_run
+
+
+@pytest.fixture
+def small() -> list[str]:
+    """Overrides that shrink `paper` to a quick learning-environment world (tests/test_env.py,
+    tests/test_env_gym.py): an 8 m square at 0.25 m cells, 2 agents 3.5 m apart, 3 s. A fresh
+    list for each test, so a test that extends it changes no other."""
+    return [
+        "domain.width=8",
+        "domain.height=8",
+        "domain.cell=0.25",
+        "agents.count=2",
+        "agents.start_separation=3.5",
+        "simulation.duration=3",
+    ]

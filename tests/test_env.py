@@ -25,15 +25,6 @@ from anisocov.env.parallel import CoverageEnv, ExpertActions, SingleAgentEnv, ex
 from anisocov.policies.observation import ObsSpec, agent_observations
 from anisocov.sim.simulation import Simulation
 
-SMALL = [
-    "domain.width=8",
-    "domain.height=8",
-    "domain.cell=0.25",
-    "agents.count=2",
-    "agents.start_separation=3.5",
-    "simulation.duration=3",
-]
-
 
 def _short(name: str) -> list[str]:
     return ["simulation.duration=0.5"] if name != "warehouse" else ["simulation.duration=0.2"]
@@ -55,9 +46,9 @@ def test_pettingzoo_parallel_seed_test(name: str) -> None:
     parallel_seed_test(lambda: CoverageEnv(name, _short(name)), num_cycles=20)
 
 
-def test_gymnasium_check_env_on_the_single_agent_wrapper() -> None:
-    check_env(SingleAgentEnv("paper", SMALL), skip_render_check=True)
-    check_env(SingleAgentEnv("paper", SMALL, others=lambda o: np.zeros(2)))
+def test_gymnasium_check_env_on_the_single_agent_wrapper(small: list[str]) -> None:
+    check_env(SingleAgentEnv("paper", small), skip_render_check=True)
+    check_env(SingleAgentEnv("paper", small, others=lambda o: np.zeros(2)))
 
 
 def _run_and_expert(
@@ -187,9 +178,9 @@ def test_the_shield_holds_under_adversarial_and_random_actions(seed: int, mode: 
     assert safety.steps_below_safety_radius == 0 and safety.steps_outside_domain == 0
 
 
-def test_the_window_against_an_independent_computation() -> None:
+def test_the_window_against_an_independent_computation(small: list[str]) -> None:
     """A hand-placed agent at 45 degrees; each window cell looked up by hand."""
-    scn = load_scenario("paper", [*SMALL, "agents.poses=[[3.0, 2.0, 0.7853981633974483], "
+    scn = load_scenario("paper", [*small, "agents.poses=[[3.0, 2.0, 0.7853981633974483], "
                                   "[6.5, 6.5, 3.0]]"])  # fmt: skip
     env = CoverageEnv(scn, window_half=3, window_res=0.5)
     obs, _ = env.reset(seed=0)
@@ -293,7 +284,7 @@ def test_bad_actions_are_refused_with_the_world_unchanged() -> None:
     clipped.step({**good, "agent_1": np.array([99.0, 0.0])})
 
 
-def test_bad_options_are_refused() -> None:
+def test_bad_options_are_refused(small: list[str]) -> None:
     for kwargs, match in [
         ({"window_half": 0}, "window_half"),
         ({"window_res": -1.0}, "window_res"),
@@ -304,12 +295,14 @@ def test_bad_options_are_refused() -> None:
         with pytest.raises(ValueError, match=match):
             CoverageEnv("paper", ["simulation.duration=1"], **kwargs)
     with pytest.raises(ValueError, match="learner"):
-        SingleAgentEnv("paper", SMALL, learner=5)
+        SingleAgentEnv("paper", small, learner=5)
 
 
-def test_residual_mode_with_zero_residual_follows_the_paper_law_in_coverage() -> None:
+def test_residual_mode_with_zero_residual_follows_the_paper_law_in_coverage(
+    small: list[str],
+) -> None:
     """Away from others (no avoidance), zero residual is the paper's own step."""
-    ov = [*SMALL, "simulation.duration=1", "supervisor.enabled=false"]
+    ov = [*small, "simulation.duration=1", "supervisor.enabled=false"]
     ref = Simulation(load_scenario("paper", ov), 0)
     ref.run()
     env = CoverageEnv("paper", ov, residual=True)

@@ -29,14 +29,6 @@ from anisocov.env.parallel import CoverageEnv, SingleAgentEnv, expert_actions
 from anisocov.world.setup import build_setup
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = [
-    "domain.width=8",
-    "domain.height=8",
-    "domain.cell=0.25",
-    "agents.count=2",
-    "agents.start_separation=3.5",
-    "simulation.duration=3",
-]
 PAPER_BOX = (3.20207, 2.0)  # docs/rl.md: the coverage speed bound (errata sec. 8), 2 rad/s
 BATCH = ["domain.cell=0.25", "simulation.duration=2"]
 OBSTACLES = [
@@ -48,22 +40,22 @@ OBSTACLES = [
 # ------------------------------------------------------------------------ registry and spec
 
 
-def test_gymnasium_make_builds_the_single_agent_view_and_passes_check_env() -> None:
-    env = gym.make(COVERAGE_ID, scenario="paper", overrides=SMALL)
+def test_gymnasium_make_builds_the_single_agent_view_and_passes_check_env(small: list[str]) -> None:
+    env = gym.make(COVERAGE_ID, scenario="paper", overrides=small)
     assert COVERAGE_ID == "anisocov/Coverage-v0"
     assert isinstance(env.unwrapped, SingleAgentEnv)
     assert isinstance(env.spec, EnvSpec) and env.spec.id == COVERAGE_ID
-    assert env.spec.kwargs == {"scenario": "paper", "overrides": SMALL}
+    assert env.spec.kwargs == {"scenario": "paper", "overrides": small}
     check_env(env.unwrapped, skip_render_check=True)
-    drawn = gym.make(COVERAGE_ID, scenario="paper", overrides=SMALL, render_mode="rgb_array")
+    drawn = gym.make(COVERAGE_ID, scenario="paper", overrides=small, render_mode="rgb_array")
     check_env(drawn.unwrapped)  # with its render check
-    normalised = gym.make(COVERAGE_ID, scenario="paper", overrides=SMALL, normalize_actions=True)
+    normalised = gym.make(COVERAGE_ID, scenario="paper", overrides=small, normalize_actions=True)
     check_env(normalised.unwrapped, skip_render_check=True)
     check_env(gym.make(COVERAGE_ID, scenario="crowded", overrides=["simulation.duration=1"]))
 
 
-def test_a_directly_built_env_has_an_env_spec_that_rebuilds_it() -> None:
-    env = SingleAgentEnv("paper", SMALL, learner=1, target=0.9)
+def test_a_directly_built_env_has_an_env_spec_that_rebuilds_it(small: list[str]) -> None:
+    env = SingleAgentEnv("paper", small, learner=1, target=0.9)
     assert isinstance(env.spec, EnvSpec) and env.spec.id == COVERAGE_ID
     again = gym.make(env.spec)  # the spec alone says how to build the same env
     a, _ = env.reset(seed=3)
@@ -77,8 +69,8 @@ def test_a_directly_built_env_has_an_env_spec_that_rebuilds_it() -> None:
     assert rebuilt.possible_agents == penv.possible_agents
 
 
-def test_make_vec_gives_sync_copies_and_the_batched_worlds() -> None:
-    sync = gym.make_vec(COVERAGE_ID, num_envs=2, scenario="paper", overrides=SMALL)
+def test_make_vec_gives_sync_copies_and_the_batched_worlds(small: list[str]) -> None:
+    sync = gym.make_vec(COVERAGE_ID, num_envs=2, scenario="paper", overrides=small)
     assert isinstance(sync, gym.vector.SyncVectorEnv)
     obs, _ = sync.reset(seed=0)
     assert obs["map"].shape[0] == 2
@@ -118,12 +110,12 @@ def test_pettingzoo_api_tests_on_coverage_v0() -> None:
 # ------------------------------------------------------------------------ normalised actions
 
 
-def test_normalised_actions_map_exactly_to_the_physical_box() -> None:
-    norm = CoverageEnv("paper", SMALL, normalize_actions=True)
+def test_normalised_actions_map_exactly_to_the_physical_box(small: list[str]) -> None:
+    norm = CoverageEnv("paper", small, normalize_actions=True)
     np.testing.assert_array_equal(norm.action_space("agent_0").low, [-1, -1])
     np.testing.assert_array_equal(norm.action_space("agent_0").high, [1, 1])
     np.testing.assert_allclose(
-        CoverageEnv("paper", SMALL).action_space("agent_0").high, PAPER_BOX, rtol=1e-6
+        CoverageEnv("paper", small).action_space("agent_0").high, PAPER_BOX, rtol=1e-6
     )
     rng = np.random.default_rng(5)
     norm.reset(seed=2)
@@ -141,12 +133,12 @@ def test_normalised_actions_map_exactly_to_the_physical_box() -> None:
         norm.step({"agent_0": np.array([1.5, 0.0]), "agent_1": np.zeros(2)})
 
 
-def test_normalised_and_physical_runs_are_the_same_world() -> None:
+def test_normalised_and_physical_runs_are_the_same_world(small: list[str]) -> None:
     rng = np.random.default_rng(11)
     acts = rng.uniform(-0.999, 0.999, (30, 2, 2)).astype(np.float32)
     scale = np.array(PAPER_BOX)
-    norm = CoverageEnv("paper", SMALL, normalize_actions=True)
-    phys = CoverageEnv("paper", SMALL)
+    norm = CoverageEnv("paper", small, normalize_actions=True)
+    phys = CoverageEnv("paper", small)
     norm.reset(seed=4)
     phys.reset(seed=4)
     for a in acts:
@@ -185,21 +177,21 @@ def test_batched_normalised_actions_are_the_physical_ones_scaled() -> None:
 # ------------------------------------------------------------------------ observation bounds
 
 
-def test_observation_bounds_are_the_derived_ones() -> None:
-    env = SingleAgentEnv("paper", SMALL)
+def test_observation_bounds_are_the_derived_ones(small: list[str]) -> None:
+    env = SingleAgentEnv("paper", small)
     space = env.observation_space
     assert space["map"].high[0].max() == space["map"].high[0].min() == 1.0  # C* = 1
     assert np.all(space["map"].high[1] == 1.0) and np.all(space["map"].low == 0.0)
     np.testing.assert_allclose(space["self"].high, PAPER_BOX, rtol=1e-6)
     r = space["neighbours"].high[0]
     assert 6.0 <= r[0] < 6.0 + 1e-5 and r[1] == r[0] and r[2] == r[3] == 1.0  # R = 6 m
-    state = CoverageEnv("paper", SMALL).state_space
+    state = CoverageEnv("paper", small).state_space
     assert state.high[0] >= 8.0 > state.high[0] - 1e-5 and state.low[0] <= 0.0  # width 8 m
     assert np.isclose(state.high[2], np.pi) and state.high[-1] == 1.0
-    off = CoverageEnv("paper", [*SMALL, "safety.guard=false"]).state_space
+    off = CoverageEnv("paper", [*small, "safety.guard=false"]).state_space
     assert np.isinf(off.high[0])  # without the guard an agent can leave D
     # an expert step applies the paper law, not held to the box without the loop's limits
-    assert np.isinf(CoverageEnv("paper", SMALL).observation_space("agent_0")["self"].high).all()
+    assert np.isinf(CoverageEnv("paper", small).observation_space("agent_0")["self"].high).all()
 
 
 @pytest.mark.parametrize("name", ["paper", "crowded"])
@@ -347,7 +339,7 @@ def test_registration_is_idempotent() -> None:
 
 
 def test_train_ppos_adapter_steps_every_agent_and_autoresets(
-    monkeypatch: pytest.MonkeyPatch,
+    monkeypatch: pytest.MonkeyPatch, small: list[str]
 ) -> None:
     """The example's `SharedAgentsVecEnv` (defined inside a function since torch is optional)
     over stand-in SB3 base classes: worlds x agents entries, done after duration / dt steps."""
@@ -374,7 +366,7 @@ def test_train_ppos_adapter_steps_every_agent_and_autoresets(
     for name, mod in fakes.items():
         monkeypatch.setitem(sys.modules, name, mod)
     shared, clock = _example().training_classes()  # type: ignore[attr-defined]
-    over = [*SMALL[:5], "simulation.duration=1", "simulation.dt=0.1"]  # 10 steps, 2 agents
+    over = [*small[:5], "simulation.duration=1", "simulation.dt=0.1"]  # 10 steps, 2 agents
     venv = shared(3, over, seed=7)
     assert venv.num_envs == 6 and hasattr(clock, "_on_step")
     obs = venv.reset()
