@@ -125,11 +125,12 @@ def sector_terms(
 
 @nb.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def sector_lane(
-    dx: float, dy: float, c: float, s_: float, r2: float, apex2: float, alpha: float
+    dx: float, dy: float, c: float, s_: float, r2: float, apex2: float, alpha: float, pre: bool
 ) -> tuple[float, float, float, float, bool]:
     """One cell of the branch-free (vectorised) samplers, for a sector with heading (cos th,
-    sin th) = (c, s_): (S, g1, a, d^2, inside) (`sector_parts`) with inside the membership
-    test of the cell-by-cell path, d^2 < R^2, d^2 >= cell^2 (the apex disc), the cell ahead
+    sin th) = (c, s_): (S, g1, a, d^2, inside) (`sector_parts`) with inside = pre (the
+    caller's own conditions: the cell in the row, in D) and the membership test of the
+    cell-by-cell path, d^2 < R^2, d^2 >= cell^2 (the apex disc), the cell ahead
     of the apex and |phi| < alpha, where phi = atan(x), x = (c dy - s_ dx) / (c dx + s_ dy),
     is formed by `atan_core` and trusted only for |x| <= 0.66 (hence alpha <= ALPHA_ROWS_MAX).
     Computed for every cell, member or not (values of a non-member are never kept)."""
@@ -138,7 +139,7 @@ def sector_lane(
     x = (c * dy - s_ * dx) / bx
     phi = atan_core(x)
     sv, g1, ang = sector_parts(d2, phi, r2, alpha)
-    inside = (d2 < r2) & (d2 >= apex2) & (bx > 0.0) & (abs(x) <= 0.66) & (abs(phi) < alpha)
+    inside = pre & (d2 < r2) & (d2 >= apex2) & (bx > 0.0) & (abs(x) <= 0.66) & (abs(phi) < alpha)
     return sv, g1, ang, d2, inside
 
 
@@ -205,7 +206,15 @@ def row_pass(
     row: int,
     px: float,
     py: float,
-    frame: tuple[float, float, float, float, float, float, float, float, int, int],
+    c: float,
+    s_: float,
+    e1x: float,
+    e1y: float,
+    e2x: float,
+    e2y: float,
+    r2: float,
+    apex2: float,
+    row_hi: int,
     alpha: float,
     x0: float,
     y0: float,
@@ -221,11 +230,12 @@ def row_pass(
 ) -> tuple[int, float, float, int, int, int, int]:
     """The branch-free pass of the row samplers (`_sample_one_rows`,
     `kernels.occlusion.sample_one_occluded`'s row path) over one grid row of the sector
-    `frame` (`sector_frame`): for every candidate cell t of the row (`row_columns`), padded to
-    whole vectors of VECTOR_PAD cells (the lanes past the row's m candidates, cells of the row
-    beyond c_hi, in the grid, never kept, take the place of a scalar remainder loop),
-    `sector_lane` into the lane buffers (`row_lanes`): r_sv S, r_gx, r_gy dS/dx_i, dS/dy_i,
-    r_an dS/dtheta_i = -a, r_in the membership (in D as well). A loop the compiler
+    (`sector_frame`'s values: c, s_ = cos th, sin th, the edges' directions, R^2, the apex
+    disc's cell^2, the last row): for every candidate cell t of the row (`row_columns`),
+    padded to whole vectors of VECTOR_PAD cells (the lanes past the row's m candidates, cells
+    of the row beyond c_hi, in the grid, never kept, take the place of a scalar remainder
+    loop), `sector_lane` into the lane buffers (`row_lanes`): r_sv S, r_gx, r_gy dS/dx_i,
+    dS/dy_i, r_an dS/dtheta_i = -a, r_in the membership (in D as well). A loop the compiler
     vectorises: most of the cost of sampling is its divisions.
 
     Returns (members, yc, dy, c_lo, base, first, last): the member count (0: none, -1: the
@@ -233,9 +243,6 @@ def row_pass(
     row's centre height and its offset from the apex, its first candidate column, the flat
     index of its first cell, and the first and last member lane (one run when last - first
     + 1 = members). Prefetches the domain flags of the row two rows on."""
-    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_hi = (
-        frame[0], frame[1], frame[2], frame[3], frame[4], frame[5], frame[6], frame[7], frame[9]
-    )  # fmt: skip
     lanes = r_in.shape[0]
     yc = y0 + (row + 0.5) * cell
     dy = yc - py
@@ -256,13 +263,14 @@ def row_pass(
     for t in range(mv):  # branch-free: vectorised
         col = c_lo + t
         dx = x0 + (col + 0.5) * cell - px
-        sv, g1, ang, d2, inside = sector_lane(dx, dy, c, s_, r2, apex2, alpha)
+        sv, g1, ang, d2, member = sector_lane(
+            dx, dy, c, s_, r2, apex2, alpha, (t < m) & in_domain[base + col]
+        )
         tt = ang / d2
         r_sv[t] = sv
         r_gx[t] = 2.0 * g1 * dx + tt * dy
         r_gy[t] = 2.0 * g1 * dy - tt * dx
         r_an[t] = -ang
-        member = (t < m) & in_domain[base + col] & inside
         r_in[t] = member
         members += member
         first = min(first, t if member else lanes)
@@ -293,13 +301,15 @@ def _sample_one_rows(
     bits; needs alpha <= ALPHA_ROWS_MAX (only the unreduced form of `fast_atan` is formed) and
     cell^2 > 1e-200 (kept cells have d^2 >= cell^2, so `sector_terms`' d^2 branch is moot)."""
     px, py, th = pose[0], pose[1], pose[2]
-    frame = sector_frame(py, th, radius, alpha, y0, cell, ny)
+    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
+        py, th, radius, alpha, y0, cell, ny
+    )
     width, r_sv, r_gx, r_gy, r_an, r_in = row_lanes(radius, cell, nx)
     k = 0
-    for row in range(frame[8], frame[9] + 1):
+    for row in range(row_lo, row_hi + 1):
         members, _, _, c_lo, base, first, last = row_pass(
-            row, px, py, frame, alpha, x0, y0, cell, nx, in_domain, width, r_sv, r_gx, r_gy,
-            r_an, r_in,
+            row, px, py, c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_hi, alpha, x0, y0, cell, nx,
+            in_domain, width, r_sv, r_gx, r_gy, r_an, r_in,
         )  # fmt: skip
         if members == 0:
             continue

@@ -408,7 +408,7 @@ def sample_flat(
             c_cell[nc + t] = base + col
         nc += m
     for t in range(nc):  # branch-free: vectorised; the gradient's parts are left unformed
-        sv, _, _, _, inside = sector_lane(c_dx[t], c_dy[t], c, s_, r2, apex2, alpha)
+        sv, _, _, _, inside = sector_lane(c_dx[t], c_dy[t], c, s_, r2, apex2, alpha, True)
         c_sv[t] = sv
         c_in[t] = inside
     k = 0

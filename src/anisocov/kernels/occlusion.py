@@ -347,16 +347,18 @@ def _sample_one_occluded_rows(
         px, py, _sector_box(px, py, th, radius, alpha), radius, softness, circles, segs,
         verts, nbrs,
     )  # fmt: skip
-    frame = sector_frame(py, th, radius, alpha, y0, cell, ny)
+    c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_lo, row_hi = sector_frame(
+        py, th, radius, alpha, y0, cell, ny
+    )
     # no occluder reaches the sector: every member is seen with vis_w = 1 and a zero
     # gradient of it (`_cell_visibility` over empty lists), so its outputs are formed in vectors
     clear = csel.shape[0] == 0 and ssel.shape[0] == 0 and vsel.shape[0] == 0
     width, r_sv, r_gx, r_gy, r_an, r_in = row_lanes(radius, cell, nx)
     k = 0
-    for row in range(frame[8], frame[9] + 1):
+    for row in range(row_lo, row_hi + 1):
         members, yc, dy, c_lo, base, first, last = row_pass(
-            row, px, py, frame, alpha, x0, y0, cell, nx, in_domain, width, r_sv, r_gx, r_gy,
-            r_an, r_in,
+            row, px, py, c, s_, e1x, e1y, e2x, e2y, r2, apex2, row_hi, alpha, x0, y0, cell, nx,
+            in_domain, width, r_sv, r_gx, r_gy, r_an, r_in,
         )  # fmt: skip
         if members == 0:
             continue
