@@ -30,6 +30,7 @@ LAYERS: tuple[str, ...] = (
     "anisocov.view",  # figures, animation, the replay and sweep pages, the output worker
     "anisocov.study",  # the run service, sweeps, reports, compare, the bound
     "anisocov.env",  # the learning environments
+    "anisocov.distributed",  # agents as processes: world, agent, messages, Zenoh transport
     "anisocov.cli",  # parsing and printing
     "anisocov",  # the public API (its names load lazily)
 )

@@ -30,7 +30,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 
 from ..io.outdir import OutdirError
-from . import completion, export, files, run, studies
+from . import completion, distributed, export, files, run, studies
 from .common import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
@@ -54,6 +54,8 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "bound": studies.cmd_bound,
     "export": export.cmd_export,
     "completion": completion.cmd_completion,
+    "world": distributed.cmd_world,
+    "agent": distributed.cmd_agent,
 }
 
 INPUT_ERRORS = (

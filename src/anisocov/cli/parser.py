@@ -13,6 +13,7 @@ from typing import NoReturn, TypeAlias
 
 from .._version import __version__
 from .common import UsageError
+from .distributed import add_distributed, add_run_distributed_args
 from .export import add_export
 from .figure_options import add_figure_args
 
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_compare(sub)
     _add_bound(sub)
     add_export(sub)
+    add_distributed(sub, add_scenario_args, add_trust_arg)
     _add_completion(sub)
     for command in sub.choices.values():  # every command, also those added later
         add_verbosity_args(command)
@@ -183,6 +185,7 @@ def _add_run(sub: Commands) -> None:
         help="continue the run whose checkpoint is in DIR; results are written there",
     )
     add_trust_arg(run)
+    add_run_distributed_args(run)
 
 
 def _add_files(sub: Commands) -> None:

@@ -22,6 +22,10 @@ if TYPE_CHECKING:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    if getattr(args, "distributed", False):  # the agents as processes (cli/distributed.py)
+        from .distributed import cmd_run_distributed
+
+        return cmd_run_distributed(args)
     with contextlib.ExitStack() as stack:
         worker = None
         if not args.no_figures:  # first: it imports xarray and matplotlib while this sets up
@@ -39,7 +43,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                   file=sys.stderr)  # fmt: skip
             warm_kernels(run.sim)  # on two cores at once; the run then loads them
         outcome = runner.execute_run(run, None if args.quiet else progress_bar(run.sim))
-        return _report(outcome, args.verbose)
+        return report_outcome(outcome, args.verbose)
 
 
 def _prepare(args: argparse.Namespace, stack: contextlib.ExitStack, worker: Any) -> Any:
@@ -72,7 +76,7 @@ def _prepare(args: argparse.Namespace, stack: contextlib.ExitStack, worker: Any)
     )
 
 
-def _report(outcome: RunOutcome, verbose: bool) -> int:
+def report_outcome(outcome: RunOutcome, verbose: bool) -> int:
     """Print what the run did; its exit status."""
     for note in outcome.notes:
         print(f"anisocov: {note}", file=sys.stderr)
@@ -133,4 +137,4 @@ def progress_bar(sim: Any) -> Any:
     return update
 
 
-__all__ = ["cmd_run", "progress_bar"]
+__all__ = ["cmd_run", "progress_bar", "report_outcome"]

@@ -125,6 +125,18 @@ class Engine:
         """Q += weight * S_i for every agent's current sample (agents in index order)."""
         raise NotImplementedError
 
+    def cells_of(self, i: int) -> tuple[np.ndarray, FloatArray]:
+        """Agent i's current footprint sample as (flat cell indices (k,) int32, S_i there (k,)
+        float64): what its deposits add to Q, weight * S_i, per half step (`install`)."""
+        raise NotImplementedError
+
+    def install(self, i: int, idx: np.ndarray, s: FloatArray) -> None:
+        """Make (idx, s) of `cells_of` agent i's sample without sampling it (an agent process
+        learns a peer's footprint from its message, docs/distributed.md): its later deposits
+        are then those of the engine that sampled it, bit for bit. The gradient rows are not
+        sent, so agent i's own integrals (18) are not meaningful after it (only its deposits)."""
+        raise NotImplementedError
+
     def integrals(self, theta: FloatArray) -> FloatArray:
         """(N, 3) a_i0, a_i1, a_i2 of Eq. (18) from the level each agent is given."""
         raise NotImplementedError

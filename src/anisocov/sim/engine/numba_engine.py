@@ -309,6 +309,26 @@ class NumbaEngine(Engine):
     def _parallel(self) -> bool:
         return self.n >= PARALLEL_MIN_AGENTS
 
+    def cells_of(self, i: int) -> tuple[np.ndarray, FloatArray]:
+        if self._pending is not None:  # (a pending close would not change the sample)
+            self._flush()
+        k = int(self.counts[i])
+        return self.idx[i, :k].copy(), self.s[i, :k].copy()
+
+    def install(self, i: int, idx: np.ndarray, s: FloatArray) -> None:
+        if self._pending is not None:  # the pending close deposits the samples it was given
+            self._flush()
+        self._covered_samples = False
+        k = int(idx.shape[0])
+        if k > self.cap or s.shape != (k,):
+            raise ValueError(f"a footprint sample of {k} cells does not fit {self.cap} cells")
+        if k and (int(idx.min()) < 0 or int(idx.max()) >= self.grid.nx * self.grid.ny):
+            raise ValueError("a footprint sample's cell index lies outside the grid")
+        self.idx[i, :k] = idx
+        self.s[i, :k] = s
+        self.g[i, :, :k] = 0.0
+        self.counts[i] = k
+
     def deposit(self, weight: float) -> None:
         if self.memory.fused:  # shared Q: a pending close (class doc)
             if self._pending is not None:

@@ -1,0 +1,228 @@
+"""One agent as a plain object: its policy, its own coverage memory, its messages.
+
+An `AgentNode` is agent i of a run (the scenario and seed, sent by the world). It holds
+
+- a policy instance for the whole team (`policies.make_policy`, seeded as the one-process run
+  seeds it) that is fed only the rows agent i knows, and from which only row i is read back.
+  The paper's law (19) and switching (Theorem 2) are local (`policies.base`, "Locality"), so
+  row i is the same bits as in one process. Unknown rows are NaN (other agents' poses) or zero
+  (their footprint integrals), so a policy that read them would show it;
+- its coverage memory: an engine of its own (`sim.engine.make_engine`, the same kind and
+  sizes as the world's) in which it samples its own footprint at the poses the world reports
+  and deposits the trapezoid (4) of each step as the world's engine does. Under
+  `coverage.memory = "own"` that is Q_i, its own deposits only. Under "shared" it also
+  installs every peer's footprint sample from their MEMORY messages (`Engine.install`), and
+  the engine's deposits, in agent order, make the team's Q bit for bit (a sample is the
+  delta of Q per half step, dQ = dt/2 S_j on its cells, until the next one).
+
+A step (`sense`, then `absorb` every peer's news, then `command`) mirrors `Simulation.step`:
+closing half of step k-1 at the pose after its move, the supervisor's jump, the integrals
+(18) and the opening half of step k, `nominal` and `react`. A sub-step (`react`) recomputes
+only the reaction to the new percept. docs/distributed.md says what each agent knows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config.scenario import Scenario
+from ..model.geometry import FloatArray
+from ..policies import make_policy, resolve
+from ..policies.base import Observation, Percept, Policy, PolicyContext
+from ..sim.engine import CoverageView, Engine, make_engine
+from ..study.run_checks import RunRefused
+from ..world.setup import Setup, build_setup
+from . import codec
+
+DISTRIBUTED_POLICIES = ("paper", "printed")
+"""The policies an agent process can run: local in what they read (`policies.base`); the
+Sec. V supervisor is the world's (its decisions reach an agent as its jump)."""
+
+
+class DistributedRefused(RunRefused):
+    """A scenario the distributed run cannot host; the message says why and what is allowed
+    (one line, exit status 2 on the command line)."""
+
+
+def check_distributable(scenario: Scenario) -> None:
+    """DistributedRefused unless the scenario's policy is local (`DISTRIBUTED_POLICIES`), its
+    supervisor jumps (a simulated transit is state the agent's policy would need from the
+    world's) and its coverage engine is the compiled one (`Engine.install`)."""
+    name = scenario.policy.name
+    if name not in DISTRIBUTED_POLICIES:
+        raise DistributedRefused(
+            f"policy.name = '{name}' cannot run as agent processes (allowed: "
+            f"{', '.join(DISTRIBUTED_POLICIES)}: their controls of agent i read agent i's "
+            "row only)"
+        )
+    if scenario.supervisor.enabled and scenario.supervisor.transit != "jump":
+        raise DistributedRefused(
+            f"supervisor.transit = '{scenario.supervisor.transit}' cannot run as agent "
+            "processes (allowed: 'jump', or supervisor.enabled = false)"
+        )
+    if scenario.simulation.kernel == "numpy":
+        raise DistributedRefused(
+            "simulation.kernel = 'numpy' cannot run as agent processes (allowed: 'auto' or "
+            "'numba', whose engine installs a peer's footprint sample)"
+        )
+
+
+def build_engine(su: Setup, n: int) -> Engine:
+    """The engine `Simulation` builds for this setup (the same arguments)."""
+    lp = su.loop
+    return make_engine(
+        lp.kernel, su.grid, su.sensor, n, lp.c_star, own=lp.memory == "own",
+        footprints=su.team.coverage_footprints(su.sensor), c_star_map=su.c_star_map,
+        occlusion=su.occlusion,
+    )  # fmt: skip
+
+
+class AgentNode:
+    """Agent `agent` of the run of `scenario` with `seed` (see the module docstring).
+
+    incarnation: a number of this process's life (a restarted agent has another), sent with
+    its commands so that the world can tell a rejoined agent from a late message."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int,
+        agent: int,
+        incarnation: int = 0,
+        trust_code: bool = False,
+    ) -> None:
+        check_distributable(scenario)
+        cls = resolve(scenario, trust_code)
+        self.setup = su = build_setup(scenario, seed, sensor=cls.sensor)
+        self.n = n = su.initial_poses.shape[0]
+        if not 0 <= agent < n:
+            raise DistributedRefused(f"agent id {agent} is not one of the team's 0..{n - 1}")
+        self.i = agent
+        self.incarnation = incarnation
+        self.dt = su.loop.dt
+        self.shared = su.loop.memory == "shared"
+        self.engine = build_engine(su, n)
+        if self.shared and not hasattr(self.engine, "install"):
+            raise DistributedRefused("shared memory needs the compiled engine (numba)")
+        self.memory = CoverageView(self.engine, su.grid)
+        self.policy: Policy = make_policy(
+            cls, PolicyContext(su, self.dt, n, np.random.default_rng([su.seed, 1]), trust_code)
+        )
+        self.poses = np.full((n, 3), np.nan)  # agent i knows its own pose only
+        self.sampled: FloatArray | None = None  # the pose its footprint sample is at
+        self._scratch: Engine | None = None  # samples a jump's footprint before the close
+        self._sense: codec.Sense | None = None
+        self._news: dict[int, codec.Memory] = {}
+        self._obs: Observation | None = None
+        self._nominal: FloatArray | None = None
+
+    # ----------------------------------------------------------------------- one step
+
+    def sense(self, msg: codec.Sense) -> codec.Memory | None:
+        """Take the world's sense message for a new step: sample the own footprint where the
+        move of the last step left it. Returns the MEMORY message to publish (shared memory:
+        the own sample when it changed, the first step, or when the world asks; a jump's
+        sample too), or None (own memory: nothing to tell)."""
+        i = self.i
+        self._sense = msg
+        self._news = {}
+        first = bool(msg.flags & codec.FIRST) or self.sampled is None
+        close = None
+        if first or np.any(msg.close_pose != self.sampled):
+            self.poses[i] = msg.close_pose
+            self.engine.sample(self.poses, [i])
+            self.sampled = msg.close_pose.copy()
+            close = True
+        jump = None
+        if np.any(msg.pose != msg.close_pose):  # the supervisor moved it: its new sample
+            if self.shared:
+                jump = self._sample_elsewhere(msg.pose)
+        if not self.shared:
+            return None
+        if close or msg.flags & codec.RESEND:
+            idx, s = self.engine.cells_of(i)
+            close_smp: codec.Sample | None = codec.Sample(idx, s)
+        else:
+            close_smp = None
+        return codec.Memory(msg.step, i, self.incarnation, close_smp, jump)
+
+    def _sample_elsewhere(self, pose: FloatArray) -> codec.Sample:
+        """The own footprint sample at `pose` from a scratch engine (the same serial kernel:
+        the same bits), leaving the memory's sample for the closing deposit."""
+        if self._scratch is None:
+            self._scratch = build_engine(self.setup, self.n)
+        poses = np.full((self.n, 3), np.nan)
+        poses[self.i] = pose
+        self._scratch.sample(poses, [self.i])
+        idx, s = self._scratch.cells_of(self.i)
+        return codec.Sample(idx, s)
+
+    def absorb(self, news: codec.Memory) -> None:
+        """A peer's MEMORY message of this step (shared memory; kept until `command`)."""
+        if news.sender != self.i:
+            self._news[news.sender] = news
+
+    def command(self) -> codec.Command:
+        """Agent i's command for the step `sense` began: the closing half of the last step's
+        deposit (4), the supervisor's jump, the integrals (18) and the opening half, then
+        `nominal` and `react` of the policy on the rows agent i knows."""
+        msg = self._sense
+        assert msg is not None, "sense() first"
+        i, eng, half = self.i, self.engine, 0.5 * self.dt
+        first = bool(msg.flags & codec.FIRST) or self._obs is None
+        news = [self._news[j] for j in sorted(self._news)]
+        for m in news:
+            if m.close is not None:
+                eng.install(m.sender, m.close.idx, m.close.s)
+        if not first:
+            eng.deposit(half)  # the closing half of step k-1
+        if np.any(msg.pose != msg.close_pose):
+            self.poses[i] = msg.pose
+            eng.sample(self.poses, [i])
+            self.sampled = msg.pose.copy()
+        for m in news:
+            if m.jump is not None:
+                eng.install(m.sender, m.jump.idx, m.jump.s)
+        self.poses[i] = msg.pose
+        a, after = eng.integrals_then_deposit(self.poses[:, 2], half)
+        eng.commit(after)
+        integrals = np.zeros_like(a)
+        integrals[i] = a[i]  # the rows of the others are not agent i's to know
+        active = np.zeros(self.n, dtype=bool)
+        active[i] = bool(msg.flags & codec.ACTIVE)
+        applied = np.zeros((self.n, 2))
+        applied[i] = msg.applied
+        poses = self.poses.copy()
+        poses.flags.writeable = False
+        self._obs = Observation(
+            msg.step * self.dt, msg.step, poses, integrals, active, self.memory, applied
+        )
+        self._nominal = self.policy.nominal(self._obs)
+        return self._react(msg)
+
+    def react(self, msg: codec.Sense) -> codec.Command:
+        """A sub-step's command: the policy's reaction to the new percept, the nominal controls
+        held (as `Simulation.step`)."""
+        return self._react(msg)
+
+    def _react(self, msg: codec.Sense) -> codec.Command:
+        assert self._obs is not None and self._nominal is not None
+        i, n = self.i, self.n
+        seen = np.full((n, 3), np.nan)
+        seen[i] = msg.seen
+        speeds = np.zeros(n)
+        speeds[i] = msg.speed
+        neighbours = {i: msg.neighbours} if msg.neighbours is not None else {}
+        u, w, mode = self.policy.react(self._obs, self._nominal, Percept(seen, neighbours, speeds))
+        return codec.Command(
+            msg.step, msg.sub, float(u[i]), float(w[i]), int(mode[i]), self.incarnation
+        )
+
+
+__all__ = [
+    "DISTRIBUTED_POLICIES",
+    "AgentNode",
+    "DistributedRefused",
+    "build_engine",
+    "check_distributable",
+]
