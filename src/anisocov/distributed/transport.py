@@ -19,8 +19,10 @@ nothing is discovered, every link is one the endpoints name. Key expressions, un
 Every wait is bounded: a lock-step world waits `agent_timeout` seconds for a command (longer,
 `start_timeout`, for the first step, in which an agent may compile its kernels), then freezes
 the silent robot; a killed agent's liveliness token goes at once, and the world stops waiting
-for it. An agent waits `world_timeout` seconds for its next SENSE and exits when it does not
-come, or at once when the world's liveliness token goes.
+for it. An asynchronous world never waits: it drives each robot with its agent's latest
+command, and holds a robot still (u = omega = 0) while that command is older than
+`agent_timeout` seconds of wall time. An agent waits `world_timeout` seconds for its next
+SENSE and exits when it does not come, or at once when the world's liveliness token goes.
 """
 
 from __future__ import annotations
@@ -184,6 +186,7 @@ class ZenohExchange:
         self._cv = threading.Condition()
         self._cmds: dict[int, codec.Command] = {}  # agent -> its latest command
         self._latest: dict[int, codec.Command] = {}
+        self._arrived: dict[int, float] = {}  # agent -> when its latest command came (wall)
         self._incarnation = np.full(n, -1, dtype=np.int64)  # of the agent now live, -1: none
         self._hello: dict[int, int] = {}  # agent -> incarnation said hello, not yet joined
         self._gone: set[int] = set()  # liveliness lost since the last step began
@@ -225,6 +228,7 @@ class ZenohExchange:
             if c.incarnation == self._incarnation[i]:
                 self._cmds[i] = c
                 self._latest[i] = c
+                self._arrived[i] = time.monotonic()
                 self._cv.notify_all()
 
     def _on_hello(self, sample: Any) -> None:
@@ -312,9 +316,13 @@ class ZenohExchange:
                 data = codec.encode_sense(m)
                 self._pubs[i].put(data)
                 self.bytes_sent += len(data)
-        if not self.lockstep:
+        if not self.lockstep:  # the latest commands, none older than agent_timeout
+            fresh = time.monotonic() - self.agent_timeout
             with self._cv:
-                return {i: c for i, c in self._latest.items() if i in senses}
+                return {
+                    i: c for i, c in self._latest.items()
+                    if i in senses and self._arrived.get(i, -np.inf) >= fresh
+                }  # fmt: skip
         step = next(iter(senses.values())).step if senses else 0
         joining = any(m.flags & codec.FIRST for m in senses.values())
         timeout = self.start_timeout if joining else self.agent_timeout
@@ -435,14 +443,18 @@ def _serve(session: Any, k: Keys, node: Any, lockstep: bool, world_timeout: floa
     def on_end(sample: Any) -> None:
         senses.put("end")
 
+    world_seen = threading.Event()
+
     def on_world(sample: Any) -> None:
         if sample.kind == zenoh.SampleKind.DELETE:
             senses.put("gone")
+        else:
+            world_seen.set()
 
     decls = [
         session.declare_subscriber(k.agent(i, "sense"), on_sense),
         session.declare_subscriber(k.end, on_end),
-        session.liveliness().declare_subscriber(k.world_alive, on_world),
+        session.liveliness().declare_subscriber(k.world_alive, on_world, history=True),
     ]
     if node.shared:
         decls.append(session.declare_subscriber(k.agent("*", "memory"), on_memory))
@@ -453,14 +465,19 @@ def _serve(session: Any, k: Keys, node: Any, lockstep: bool, world_timeout: floa
     first_wait = START_TIMEOUT_S
     try:
         got: codec.Sense | str | None = None
-        limit = time.monotonic() + first_wait
+        began = time.monotonic()
         while got is None:  # HELLO until the first SENSE (the world may not listen yet)
             session.put(k.agent(i, "hello"), hello)
             try:
                 got = senses.get(timeout=0.5)
             except queue.Empty:
-                if time.monotonic() > limit:
+                waited = time.monotonic() - began
+                if waited > first_wait:
                     raise WorldGone(f"no SENSE within {first_wait:g} s of HELLO") from None
+                if waited > world_timeout and not world_seen.is_set():
+                    raise WorldGone(
+                        f"the world's liveliness token was not there within {world_timeout:g} s"
+                    ) from None
         while True:
             if got == "end":
                 return "end"

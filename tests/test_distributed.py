@@ -1,0 +1,150 @@
+"""The distributed run's parts without a network (issue 29): the binary messages, a peer's
+footprint sample installed in another engine, the world and its agents as plain objects in
+lock-step (the same numbers as the one-process loop, which is the reference), refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from anisocov.config.loading import load_scenario
+from anisocov.distributed import codec
+from anisocov.distributed.agent import AgentNode, DistributedRefused, build_engine
+from anisocov.distributed.world import LocalExchange, attach
+from anisocov.model.control import Neighbours
+from anisocov.sim.simulation import Simulation
+from anisocov.world.setup import build_setup
+
+
+def _sense(k: int, with_neighbours: bool) -> codec.Sense:
+    rng = np.random.default_rng(7)
+    nb = None
+    if with_neighbours:
+        nb = Neighbours(
+            rng.normal(size=(k, 2)), rng.normal(size=k), rng.normal(size=k),
+            rng.normal(size=k), rng.normal(size=k), rng.random(k) < 0.5, rng.normal(size=k),
+        )  # fmt: skip
+    return codec.Sense(
+        12345, 3, codec.ACTIVE | codec.RESEND, rng.normal(size=3), rng.normal(size=3),
+        rng.normal(size=3), rng.normal(size=2), -0.0, nb, np.array([True, False, True]),
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("with_neighbours", [False, True])
+def test_a_sense_message_comes_back_bit_for_bit(with_neighbours: bool) -> None:
+    m = _sense(4, with_neighbours)
+    data = codec.encode_sense(m)
+    back = codec.decode_sense(data)
+    assert (back.step, back.sub, back.flags) == (12345, 3, codec.ACTIVE | codec.RESEND)
+    for name in ("close_pose", "pose", "seen", "applied", "live"):
+        assert np.array_equal(getattr(back, name), getattr(m, name)), name
+    assert np.signbit(back.speed) and back.speed == 0.0  # -0.0 kept as -0.0
+    # the layout the module documents: 12-byte header, 12 doubles, counts, 7 arrays, the mask
+    k = 4 if with_neighbours else 0
+    arrays = (2 + 4 + 1 / 8 + 1) * 8 * k if with_neighbours else 0
+    assert len(data) == 12 + 96 + 4 + int(arrays) + 2 + 3
+    if with_neighbours:
+        assert m.neighbours is not None and back.neighbours is not None
+        for name in ("positions", "headings", "speeds", "radius", "safety", "omni", "detection"):
+            assert np.array_equal(getattr(back.neighbours, name), getattr(m.neighbours, name))
+    else:
+        assert back.neighbours is None
+
+
+def test_memory_and_command_messages_come_back_and_malformed_ones_are_refused() -> None:
+    idx = np.array([3, 99, 100000], dtype=np.int32)
+    s = np.array([0.25, 1e-300, 7.0])
+    mem = codec.Memory(9, 2, 77, codec.Sample(idx, s), None)
+    back = codec.decode_memory(codec.encode_memory(mem))
+    assert back.close is not None and back.jump is None
+    assert np.array_equal(back.close.idx, idx) and np.array_equal(back.close.s, s)
+    assert (back.step, back.sender, back.incarnation) == (9, 2, 77)
+    data = codec.encode_memory(mem)
+    assert len(data) == 12 + 6 + 4 + 3 * 4 + 3 * 8
+    cmd = codec.Command(5, 1, 0.5, -1.25, 2, 4000000000)
+    assert codec.decode_cmd(codec.encode_cmd(cmd)) == cmd
+    with pytest.raises(codec.MessageError, match="truncated"):
+        codec.decode_memory(data[:-1])
+    with pytest.raises(codec.MessageError, match="after the message"):
+        codec.decode_cmd(codec.encode_cmd(cmd) + b"x")
+    with pytest.raises(codec.MessageError, match="not an anisocov message"):
+        codec.decode_cmd(b"XX" + codec.encode_cmd(cmd)[2:])
+    with pytest.raises(codec.MessageError, match="expected a sense"):
+        codec.decode_sense(codec.encode_cmd(cmd))
+
+
+def test_an_installed_sample_deposits_what_the_sampled_one_does() -> None:
+    """Engine A samples agent 1; engine B gets only A's (cells, S) and deposits: the two Q are
+    the same bits (an independent path: B never samples)."""
+    scn = load_scenario("paper", [])
+    su = build_setup(scn, 0)
+    a, b = build_engine(su, 4), build_engine(su, 4)
+    poses = su.initial_poses.copy()
+    a.sample(poses)
+    for j in range(4):
+        idx, s = a.cells_of(j)
+        assert idx.dtype == np.int32 and idx.size > 100 and np.all(s >= 0)
+        b.install(j, idx, s)
+    for w in (0.025, 0.025, 0.025):
+        a.deposit(w)
+        b.deposit(w)
+    assert np.array_equal(a.q_total, b.q_total)
+    assert a.q_total.max() > 0
+    with pytest.raises(ValueError, match="outside the grid"):
+        b.install(0, np.array([-1], dtype=np.int32), np.array([1.0]))
+
+
+def _distributed(scn, seed=None):
+    sim = Simulation(scn, seed)
+    agents = [AgentNode(scn, sim.setup.seed, i) for i in range(sim.n)]
+    ex = LocalExchange(agents)
+    attach(sim, ex)
+    return sim, ex
+
+
+@pytest.mark.parametrize("name", ["paper", "crowded", "obstacles"])
+@pytest.mark.parametrize("memory", ["own", "shared"])
+def test_world_and_agents_in_lockstep_are_the_one_process_run(name, memory, same_run) -> None:
+    """The distributed code (each agent its own engine and policy, fed only what it knows,
+    messages through their binary encoding) gives the one-process run bit for bit."""
+    scn = load_scenario(name, ["simulation.duration=4", f"coverage.memory='{memory}'"])
+    ref = Simulation(scn).run()
+    sim, ex = _distributed(scn)
+    same_run(ref, sim.run())
+    assert ex.bytes_sent > 0
+
+
+def test_a_supervisor_jump_reaches_the_agents_and_the_numbers_stay_the_same(same_run) -> None:
+    """A stall check every 1 s that always fires (stall_rate huge): the world's supervisor
+    jumps agents, and their memories follow (shared Q)."""
+    sets = ["simulation.duration=3", "supervisor.check_period=1.0", "supervisor.stall_rate=10"]
+    scn = load_scenario("paper", sets)
+    ref = Simulation(scn).run()
+    assert len(ref.summary["supervisor_activations"]) >= 2  # the case exercises jumps
+    sim, _ = _distributed(scn)
+    same_run(ref, sim.run())
+
+
+def test_a_removed_agent_is_frozen_in_place_and_the_others_go_on() -> None:
+    scn = load_scenario("paper", ["simulation.duration=6", "coverage.memory='own'"])
+    sim, ex = _distributed(scn)
+    sim.advance(progress=lambda s: ex.kill(1) if s.step_index == 40 else None, every=1)
+    poses = sim.partial_result().dataset["pos_x"].transpose("time", "agent").values
+    assert not np.all(poses[:41, 1] == poses[0, 1])  # robot 1 moved before
+    assert np.all(poses[41:, 1] == poses[41, 1])  # and is held from its freeze on
+    assert not np.all(poses[41:, 0] == poses[41, 0])  # robot 0 still moves
+    assert sim.partial_result().summary["min_pair_distance"] >= 3.0  # r: the others stay safe
+
+
+@pytest.mark.parametrize(
+    ("sets", "what"),
+    [
+        (["policy.name='lawnmower'"], "policy.name = 'lawnmower' cannot run as agent"),
+        (["supervisor.transit='simulate'"], "supervisor.transit = 'simulate'"),
+        (["simulation.kernel='numpy'"], "simulation.kernel = 'numpy'"),
+    ],
+)
+def test_what_the_agents_cannot_host_is_refused_in_one_line(sets, what) -> None:
+    with pytest.raises(DistributedRefused, match=what) as err:
+        AgentNode(load_scenario("paper", sets), 0, 0)
+    assert "allowed" in str(err.value) and "\n" not in str(err.value)
