@@ -66,6 +66,7 @@ def _minimal_args(name: str) -> list[str]:
         "bound": ["paper"],
         "completion": ["bash"],
         "export": ["x"],
+        "agent": ["--id", "0"],
     }.get(name, [])
 
 

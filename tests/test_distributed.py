@@ -54,13 +54,14 @@ def test_a_sense_message_comes_back_bit_for_bit(with_neighbours: bool) -> None:
 def test_memory_and_command_messages_come_back_and_malformed_ones_are_refused() -> None:
     idx = np.array([3, 99, 100000], dtype=np.int32)
     s = np.array([0.25, 1e-300, 7.0])
-    mem = codec.Memory(9, 2, 77, codec.Sample(idx, s), None)
+    mem = codec.Memory(9, 2, 77, codec.Sample(idx, s), None, 41, 0.45, (1.5, -2.0))
     back = codec.decode_memory(codec.encode_memory(mem))
     assert back.close is not None and back.jump is None
     assert np.array_equal(back.close.idx, idx) and np.array_equal(back.close.s, s)
-    assert (back.step, back.sender, back.incarnation) == (9, 2, 77)
+    assert (back.step, back.sender, back.incarnation, back.seq) == (9, 2, 77, 41)
+    assert (back.t_send, back.position) == (0.45, (1.5, -2.0))
     data = codec.encode_memory(mem)
-    assert len(data) == 12 + 6 + 4 + 3 * 4 + 3 * 8
+    assert len(data) == 12 + 2 + 4 + 4 + 3 * 8 + 4 + 3 * 4 + 3 * 8
     cmd = codec.Command(5, 1, 0.5, -1.25, 2, 4000000000)
     assert codec.decode_cmd(codec.encode_cmd(cmd)) == cmd
     with pytest.raises(codec.MessageError, match="truncated"):
@@ -148,3 +149,48 @@ def test_what_the_agents_cannot_host_is_refused_in_one_line(sets, what) -> None:
     with pytest.raises(DistributedRefused, match=what) as err:
         AgentNode(load_scenario("paper", sets), 0, 0)
     assert "allowed" in str(err.value) and "\n" not in str(err.value)
+
+
+def _lost(seed, sender, receiver, seq, t_send, distance):
+    return None
+
+
+def test_a_network_that_loses_every_memory_message_gives_own_memory() -> None:
+    """The network hook (`AgentNode(deliver=...)`): under shared memory with every MEMORY
+    message lost, each agent's Q holds its own deposits only, which is what own memory is:
+    the run is the one-process own-memory run bit for bit."""
+    sets = ["simulation.duration=4"]
+    ref = Simulation(load_scenario("paper", [*sets, "coverage.memory='own'"])).run()
+    scn = load_scenario("paper", [*sets, "coverage.memory='shared'"])
+    sim = Simulation(scn)
+    agents = [AgentNode(scn, sim.setup.seed, i, deliver=_lost) for i in range(sim.n)]
+    attach(sim, LocalExchange(agents))
+    got = sim.run()
+    for v in ref.dataset.data_vars:
+        x, y = ref.dataset[v].values, got.dataset[v].values
+        assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), v
+    differ = {k for k in ref.summary if ref.summary[k] != got.summary[k] and "wall" not in k}
+    assert differ == {"coverage_memory"}  # the one thing that is not the same run
+    shared = Simulation(scn).run()  # and shared memory itself differs: the case is not trivial
+    assert not np.array_equal(shared.dataset["pos_x"].values, got.dataset["pos_x"].values)
+
+
+def test_a_delayed_message_is_used_at_its_delivery_time_only() -> None:
+    """deliver = t_send + 0.5 s: agent 0 at step k has exactly the messages sent at or before
+    t_k - 0.5 s installed (the hook's rule), checked on the inbox it keeps."""
+    scn = load_scenario("paper", ["simulation.duration=2"])
+    sim = Simulation(scn)
+    delay = lambda seed, j, i, seq, t, d: t + 0.5  # noqa: E731
+    agents = [AgentNode(scn, sim.setup.seed, i, deliver=delay) for i in range(sim.n)]
+    attach(sim, LocalExchange(agents))
+    seen: list[tuple[int, float]] = []
+
+    def check(s) -> None:
+        t_k = (s.step_index - 1) * s.dt  # the step just made
+        pending = [t for t, *_ in agents[0]._inbox]
+        seen.append((len(pending), min(pending) if pending else np.inf))
+        assert all(t > t_k for t in pending)  # nothing due is left waiting
+
+    sim.advance(progress=check, every=1)
+    counts = [c for c, _ in seen[15:]]
+    assert min(counts) == 3 * 10  # 3 peers x the 10 steps of 0.5 s in flight (dt = 0.05)

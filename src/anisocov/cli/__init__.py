@@ -41,8 +41,16 @@ from .common import (
 )
 from .parser import build_parser
 
+
+def _run(args: argparse.Namespace) -> int:
+    """`anisocov run`, or with --distributed the agents as processes (cli/distributed.py)."""
+    if args.distributed:
+        return distributed.cmd_run_distributed(args)
+    return run.cmd_run(args)
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
-    "run": run.cmd_run,
+    "run": _run,
     "validate": files.cmd_validate,
     "show": files.cmd_show,
     "plot": files.cmd_plot,

@@ -45,7 +45,7 @@ def _add_world_mode_args(p: argparse.ArgumentParser) -> None:
         "--rate",
         type=float,
         default=1.0,
-        help="with --async: simulated seconds per wall second (default 1)",
+        help="with --async: simulated seconds per wall second (default 1.0)",
     )
     p.add_argument(
         "--agent-timeout",

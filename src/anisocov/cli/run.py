@@ -22,10 +22,6 @@ if TYPE_CHECKING:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    if getattr(args, "distributed", False):  # the agents as processes (cli/distributed.py)
-        from .distributed import cmd_run_distributed
-
-        return cmd_run_distributed(args)
     with contextlib.ExitStack() as stack:
         worker = None
         if not args.no_figures:  # first: it imports xarray and matplotlib while this sets up

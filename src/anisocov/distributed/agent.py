@@ -23,6 +23,9 @@ only the reaction to the new percept. docs/distributed.md says what each agent k
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+
 import numpy as np
 
 from ..config.scenario import Scenario
@@ -37,6 +40,21 @@ from . import codec
 DISTRIBUTED_POLICIES = ("paper", "printed")
 """The policies an agent process can run: local in what they read (`policies.base`); the
 Sec. V supervisor is the world's (its decisions reach an agent as its jump)."""
+
+
+Deliver = Callable[[int, int, int, int, float, float], "float | None"]
+"""deliver(seed, sender, receiver, seq, t_send, distance): the simulated time at which MEMORY
+message number `seq` of `sender`, sent at t_send [s] from `distance` [m] away, reaches
+`receiver`, or None when it is lost. A pure function of its arguments (a network model seeds
+itself from them), so every agent decides it alone and arrival order does not matter; agent i
+at step k uses exactly the messages delivered at or before t_k (`AgentNode.command`)."""
+
+
+def perfect_link(
+    seed: int, sender: int, receiver: int, seq: int, t_send: float, distance: float
+) -> float | None:
+    """The default `Deliver`: every message arrives when it is sent (lock-step's numbers)."""
+    return t_send
 
 
 class DistributedRefused(RunRefused):
@@ -90,7 +108,10 @@ class AgentNode:
         agent: int,
         incarnation: int = 0,
         trust_code: bool = False,
+        deliver: Deliver = perfect_link,
     ) -> None:
+        """deliver: the network model applied to the MEMORY messages it receives (`Deliver`;
+        default `perfect_link`)."""
         check_distributable(scenario)
         cls = resolve(scenario, trust_code)
         self.setup = su = build_setup(scenario, seed, sensor=cls.sensor)
@@ -112,7 +133,9 @@ class AgentNode:
         self.sampled: FloatArray | None = None  # the pose its footprint sample is at
         self._scratch: Engine | None = None  # samples a jump's footprint before the close
         self._sense: codec.Sense | None = None
-        self._news: dict[int, codec.Memory] = {}
+        self.deliver = deliver
+        self._seq = 0  # MEMORY messages sent
+        self._inbox: list[tuple[float, int, int, codec.Memory]] = []  # (t_deliver, step, j, m)
         self._obs: Observation | None = None
         self._nominal: FloatArray | None = None
 
@@ -125,7 +148,6 @@ class AgentNode:
         sample too), or None (own memory: nothing to tell)."""
         i = self.i
         self._sense = msg
-        self._news = {}
         first = bool(msg.flags & codec.FIRST) or self.sampled is None
         close = None
         if first or np.any(msg.close_pose != self.sampled):
@@ -144,7 +166,12 @@ class AgentNode:
             close_smp: codec.Sample | None = codec.Sample(idx, s)
         else:
             close_smp = None
-        return codec.Memory(msg.step, i, self.incarnation, close_smp, jump)
+        self._seq += 1
+        x, y = (float(v) for v in msg.pose[:2])
+        return codec.Memory(
+            msg.step, i, self.incarnation, close_smp, jump, self._seq - 1, msg.step * self.dt,
+            (x, y),
+        )  # fmt: skip
 
     def _sample_elsewhere(self, pose: FloatArray) -> codec.Sample:
         """The own footprint sample at `pose` from a scratch engine (the same serial kernel:
@@ -158,9 +185,23 @@ class AgentNode:
         return codec.Sample(idx, s)
 
     def absorb(self, news: codec.Memory) -> None:
-        """A peer's MEMORY message of this step (shared memory; kept until `command`)."""
-        if news.sender != self.i:
-            self._news[news.sender] = news
+        """A peer's MEMORY message (shared memory): kept until the simulated time `deliver`
+        gives it (dropped when it says lost), from the sender's position then to agent i's."""
+        if news.sender == self.i or self._sense is None:
+            return
+        here = self._sense.pose
+        dist = math.hypot(news.position[0] - float(here[0]), news.position[1] - float(here[1]))
+        seed = int(self.setup.seed)
+        t = self.deliver(seed, news.sender, self.i, news.seq, news.t_send, dist)
+        if t is not None:
+            self._inbox.append((float(t), news.step, news.sender, news))
+
+    def _due(self, t_k: float) -> list[tuple[int, codec.Memory]]:
+        """The received messages delivered by t_k, in (step, sender) order (the engine's
+        order of deposits), taken out of the inbox."""
+        due = [(step, j, m) for t, step, j, m in self._inbox if t <= t_k]
+        self._inbox = [e for e in self._inbox if not e[0] <= t_k]
+        return [(step, m) for step, _, m in sorted(due, key=lambda e: (e[0], e[1]))]
 
     def command(self) -> codec.Command:
         """Agent i's command for the step `sense` began: the closing half of the last step's
@@ -170,18 +211,19 @@ class AgentNode:
         assert msg is not None, "sense() first"
         i, eng, half = self.i, self.engine, 0.5 * self.dt
         first = bool(msg.flags & codec.FIRST) or self._obs is None
-        news = [self._news[j] for j in sorted(self._news)]
-        for m in news:
-            if m.close is not None:
-                eng.install(m.sender, m.close.idx, m.close.s)
+        due = self._due(msg.step * self.dt)
+        for step, m in due:  # a late message's samples at once; this step's jump after
+            for smp in (m.close, m.jump if step < msg.step else None):
+                if smp is not None:
+                    eng.install(m.sender, smp.idx, smp.s)
         if not first:
             eng.deposit(half)  # the closing half of step k-1
         if np.any(msg.pose != msg.close_pose):
             self.poses[i] = msg.pose
             eng.sample(self.poses, [i])
             self.sampled = msg.pose.copy()
-        for m in news:
-            if m.jump is not None:
+        for step, m in due:
+            if m.jump is not None and step == msg.step:
                 eng.install(m.sender, m.jump.idx, m.jump.s)
         self.poses[i] = msg.pose
         a, after = eng.integrals_then_deposit(self.poses[:, 2], half)
@@ -222,7 +264,9 @@ class AgentNode:
 __all__ = [
     "DISTRIBUTED_POLICIES",
     "AgentNode",
+    "Deliver",
     "DistributedRefused",
     "build_engine",
     "check_distributable",
+    "perfect_link",
 ]

@@ -13,8 +13,10 @@ docs/distributed.md ("Messages").
   and (K,) detection float64 (`Neighbours`); then `<H` N and the live mask (N bytes, 1: the
   world expects that agent's messages this step).
 - CMD (agent i -> world): `<ddbI` u, omega, mode, the agent's incarnation.
-- MEMORY (agent i -> every agent, shared memory only): `<HI` sender and incarnation, then up to
-  two footprint samples (flags CLOSE, JUMP): `<I` k, k int32 flat cells, k float64 S values.
+- MEMORY (agent i -> every agent, shared memory only): `<HIIddd` sender, incarnation, its
+  message number seq, the simulated time sent t_send [s] and the sender's position x, y [m]
+  (what a network model needs: `agent.Deliver`), then up to two footprint samples (flags
+  CLOSE, JUMP): `<I` k, k int32 flat cells, k float64 S values.
 - HELLO (agent i -> world): `<HI` id and incarnation. END (world -> all): no body.
 """
 
@@ -48,6 +50,7 @@ _COUNT = struct.Struct("<HH")
 _NB_OMNI, _NB_DETECTION = 1, 2
 _CMD = struct.Struct("<ddbI")
 _WHO = struct.Struct("<HI")
+_MEM = struct.Struct("<HIIddd")
 _K = struct.Struct("<I")
 _N = struct.Struct("<H")
 
@@ -105,13 +108,18 @@ class Sample:
 
 @dataclass
 class Memory:
-    """Agent `sender`'s footprint news at step k: its closing and/or jump sample."""
+    """Agent `sender`'s footprint news at step k: its closing and/or jump sample; seq its
+    number among the sender's MEMORY messages, t_send the simulated time it was sent [s],
+    position (2,) where the sender was then [m]."""
 
     step: int
     sender: int
     incarnation: int
     close: Sample | None
     jump: Sample | None
+    seq: int = 0
+    t_send: float = 0.0
+    position: tuple[float, float] = (0.0, 0.0)
 
 
 def header(data: bytes) -> Header:
@@ -221,7 +229,11 @@ def decode_cmd(data: bytes) -> Command:
 
 def encode_memory(m: Memory) -> bytes:
     flags = (CLOSE if m.close is not None else 0) | (JUMP if m.jump is not None else 0)
-    parts = [_head(MEMORY, m.step, 0, flags), _WHO.pack(m.sender, m.incarnation)]
+    x, y = m.position
+    parts = [
+        _head(MEMORY, m.step, 0, flags),
+        _MEM.pack(m.sender, m.incarnation, m.seq, m.t_send, x, y),
+    ]
     for smp in (m.close, m.jump):
         if smp is not None:
             parts.append(_K.pack(smp.idx.shape[0]))
@@ -235,8 +247,9 @@ def decode_memory(data: bytes) -> Memory:
     if h.kind != MEMORY:
         raise MessageError(f"expected a memory message, got {KINDS[h.kind]}")
     r = _Reader(data, HEADER.size)
-    sender, inc = r.take(_WHO)
-    assert isinstance(sender, int) and isinstance(inc, int)
+    sender, inc, seq, t_send, x, y = r.take(_MEM)
+    assert isinstance(sender, int) and isinstance(inc, int) and isinstance(seq, int)
+    assert isinstance(t_send, float) and isinstance(x, float) and isinstance(y, float)
     samples: list[Sample | None] = []
     for bit in (CLOSE, JUMP):
         if h.flags & bit:
@@ -246,7 +259,7 @@ def decode_memory(data: bytes) -> Memory:
         else:
             samples.append(None)
     r.done()
-    return Memory(h.step, sender, inc, samples[0], samples[1])
+    return Memory(h.step, sender, inc, samples[0], samples[1], seq, t_send, (x, y))
 
 
 def encode_hello(agent: int, incarnation: int) -> bytes:

@@ -389,10 +389,12 @@ def run_agent(
     world_timeout: float = WORLD_TIMEOUT_S,
     connect_timeout: float = CONNECT_TIMEOUT_S,
     trust_code: bool = False,
-    log: Any = None,
+    deliver: Any = None,
 ) -> str:
     """Agent `agent`'s process: connect, fetch the setup, say HELLO, answer every SENSE until
-    END ("end"); raises WorldGone when the world is killed or silent for `world_timeout`."""
+    END ("end"); raises WorldGone when the world is killed or silent for `world_timeout`.
+    deliver: the network model of the MEMORY messages it receives (`agent.Deliver`; None:
+    `agent.perfect_link`)."""
     from ..config.scenario import Scenario
     from .agent import AgentNode
 
@@ -413,6 +415,8 @@ def run_agent(
         lockstep = bool(setup.get("lockstep", True))
         incarnation = (os.getpid() << 8 ^ int(time.time() * 1000)) & 0xFFFFFFFF
         node = AgentNode(scenario, int(setup["seed"]), agent, incarnation, trust_code)
+        if deliver is not None:
+            node.deliver = deliver
         return _serve(session, k, node, lockstep, world_timeout)
     finally:
         session.close()
