@@ -139,6 +139,20 @@ class AgentNode:
         self._obs: Observation | None = None
         self._nominal: FloatArray | None = None
 
+    def warm(self) -> None:
+        """Load (or compile) the engine's kernels on a scratch engine, before the agent says
+        HELLO, so that its first command is as quick as the others (the world waits for a
+        command `agent_timeout` seconds)."""
+        scratch = build_engine(self.setup, self.n)
+        poses = np.full((self.n, 3), np.nan)
+        poses[self.i] = self.setup.initial_poses[self.i]
+        scratch.sample(poses, [self.i])
+        scratch.deposit(0.5 * self.dt)
+        scratch.integrals_then_deposit(poses[:, 2], 0.5 * self.dt)
+        if self.shared:
+            idx, s = scratch.cells_of(self.i)
+            scratch.install(self.i, idx, s)
+
     # ----------------------------------------------------------------------- one step
 
     def sense(self, msg: codec.Sense) -> codec.Memory | None:

@@ -50,9 +50,13 @@ class WorldOptions:
 @dataclass
 class WorldReport:
     """What the world measured: the step loop's wall time [s], the steps, the bytes each agent
-    published (N,), the bytes the world published, and the robots it froze (step, agent, why)."""
+    published (N,), the bytes the world published, the robots it froze (step, agent, why),
+    how long the agents took to say HELLO from when the router listened [s], and the steps
+    per second from step 1 on (the first step waits for the agents' kernels to load)."""
 
     loop_s: float = 0.0
+    start_s: float = 0.0
+    steady_sps: float = float("nan")
     steps: int = 0
     agent_bytes: list[int] = field(default_factory=list)
     world_bytes: int = 0
@@ -93,9 +97,11 @@ def serve_world(
     report = WorldReport()
     try:
         remote = attach(sim, ex)
+        began = time.perf_counter()
         if on_listening is not None:
             on_listening()
         ex.wait_for_agents()
+        report.start_s = time.perf_counter() - began
         clock: list[float] = [time.perf_counter()]
 
         def hook(s: Any) -> None:
@@ -106,8 +112,11 @@ def serve_world(
                 ex.end(s.step_index)
 
         outcome = runner.execute_run(run, hook)
-        report.loop_s = (clock[1] if len(clock) > 1 else time.perf_counter()) - clock[0]
+        end = clock[1] if len(clock) > 1 else time.perf_counter()
+        report.loop_s = end - clock[0]
         report.steps = sim.step_index
+        if remote.step1_at is not None and sim.step_index > 1:
+            report.steady_sps = (sim.step_index - 1) / (end - remote.step1_at)
         if len(clock) == 1:  # failed or interrupted: the agents go too
             ex.end(sim.step_index)
         time.sleep(0.1)  # END on its way before the router closes

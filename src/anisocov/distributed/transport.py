@@ -17,8 +17,8 @@ nothing is discovered, every link is one the endpoints name. Key expressions, un
     agent/<i>/memory     MEMORY: agent i -> every agent (shared memory)
 
 Every wait is bounded: a lock-step world waits `agent_timeout` seconds for a command (longer,
-`start_timeout`, for the first step, in which an agent may compile its kernels), then freezes
-the silent robot; a killed agent's liveliness token goes at once, and the world stops waiting
+`start_timeout`, at step 0; an agent loads its kernels before its HELLO), then freezes the
+silent robot; a killed agent's liveliness token goes at once, and the world stops waiting
 for it. An asynchronous world never waits: it drives each robot with its agent's latest
 command, and holds a robot still (u = omega = 0) while that command is older than
 `agent_timeout` seconds of wall time. An agent waits `world_timeout` seconds for its next
@@ -324,8 +324,7 @@ class ZenohExchange:
                     if i in senses and self._arrived.get(i, -np.inf) >= fresh
                 }  # fmt: skip
         step = next(iter(senses.values())).step if senses else 0
-        joining = any(m.flags & codec.FIRST for m in senses.values())
-        timeout = self.start_timeout if joining else self.agent_timeout
+        timeout = self.start_timeout if step == 0 else self.agent_timeout
         limit = time.monotonic() + timeout
         with self._cv:
             while True:
@@ -417,6 +416,7 @@ def run_agent(
         node = AgentNode(scenario, int(setup["seed"]), agent, incarnation, trust_code)
         if deliver is not None:
             node.deliver = deliver
+        node.warm()
         return _serve(session, k, node, lockstep, world_timeout)
     finally:
         session.close()

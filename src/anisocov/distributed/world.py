@@ -16,6 +16,7 @@ the `frozen` fault freezes a robot (u = omega = 0, mode COVERAGE); the others go
 
 from __future__ import annotations
 
+import time
 from typing import Protocol
 
 import numpy as np
@@ -59,6 +60,7 @@ class RemotePolicy(Policy):
         self._sub = 0
         self._step = -1
         self.messages = 0  # SENSE messages sent
+        self.step1_at: float | None = None  # perf_counter() when step 1 began
 
     def supervises(self, step: int) -> bool:
         """Called first in every step (`Simulation._supervise`): the step begins here."""
@@ -69,6 +71,8 @@ class RemotePolicy(Policy):
         if step == self._step:
             return
         self._step = step
+        if step == 1:  # the steady state's clock starts after the first step (kernels loaded)
+            self.step1_at = time.perf_counter()
         self._close = np.array(self.poses_now(), dtype=float)
         self._live, self._first = self.exchange.begin(step)
         self._sub = 0
