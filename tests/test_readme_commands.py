@@ -49,6 +49,13 @@ RUN_FIGURES = ("fig5_coverage.png", "fig6a_distances.png", "fig6b_error.png", "t
 """The figures README.md says a run (and `plot`) writes."""
 
 NOT_RUN: dict[str, str] = {
+    "pip install anisocov[distributed]": "installs Zenoh (the test extra has it)",
+    "anisocov run paper --distributed --out out/paper-distributed": "starts 4 agent processes "
+    "for a 600 s run; tests/test_distributed_zenoh.py runs --distributed on short ones",
+    "anisocov world paper --endpoint tcp/127.0.0.1:7447 --run-id demo --out out/demo": "waits "
+    "for its agents (tests/test_distributed_zenoh.py starts a world and its agents)",
+    "anisocov agent --id 0 --endpoint tcp/127.0.0.1:7447 --run-id demo": "needs the world "
+    "above (tests/test_distributed_zenoh.py starts a world and its agents)",
     "pip install .": "installs the package (the test runs the installed one)",
     "pip install -e .[test]": "installs the package (CI does this itself)",
     "python -m pytest": "the test suite itself",
