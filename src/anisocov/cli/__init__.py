@@ -30,7 +30,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 
 from ..io.outdir import OutdirError
-from . import completion, export, files, run, studies
+from . import completion, distributed, export, files, run, studies
 from .common import (
     EXIT_BAD_INPUT,
     EXIT_INTERRUPTED,
@@ -41,8 +41,16 @@ from .common import (
 )
 from .parser import build_parser
 
+
+def _run(args: argparse.Namespace) -> int:
+    """`anisocov run`, or with --distributed the agents as processes (cli/distributed.py)."""
+    if args.distributed:
+        return distributed.cmd_run_distributed(args)
+    return run.cmd_run(args)
+
+
 COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
-    "run": run.cmd_run,
+    "run": _run,
     "validate": files.cmd_validate,
     "show": files.cmd_show,
     "plot": files.cmd_plot,
@@ -54,6 +62,8 @@ COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {
     "bound": studies.cmd_bound,
     "export": export.cmd_export,
     "completion": completion.cmd_completion,
+    "world": distributed.cmd_world,
+    "agent": distributed.cmd_agent,
 }
 
 INPUT_ERRORS = (

@@ -40,7 +40,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                   file=sys.stderr)  # fmt: skip
             warm_kernels(run.sim)  # on two cores at once; the run then loads them
         outcome = runner.execute_run(run, None if args.quiet else progress_bar(run.sim))
-        return _report(outcome, args.verbose)
+        return report_outcome(outcome, args.verbose)
 
 
 def _prepare(args: argparse.Namespace, stack: contextlib.ExitStack, worker: Any) -> Any:
@@ -73,7 +73,7 @@ def _prepare(args: argparse.Namespace, stack: contextlib.ExitStack, worker: Any)
     )
 
 
-def _report(outcome: RunOutcome, verbose: bool) -> int:
+def report_outcome(outcome: RunOutcome, verbose: bool) -> int:
     """Print what the run did; its exit status."""
     for note in outcome.notes:
         print(f"anisocov: {note}", file=sys.stderr)
@@ -134,4 +134,4 @@ def progress_bar(sim: Any) -> Any:
     return update
 
 
-__all__ = ["cmd_run", "progress_bar"]
+__all__ = ["cmd_run", "progress_bar", "report_outcome"]
