@@ -17,12 +17,14 @@ from pydantic import Field, model_validator
 
 from .registry import SensorKind, sensor_kind
 from .sections import (
+    STEP_TOL,
     AgentsConfig,
     AvoidanceConfig,
     CoverageConfig,
     DomainConfig,
     FaultsConfig,
     LimitsConfig,
+    NetworkConfig,
     ObstaclesConfig,
     OcclusionConfig,
     PolicyConfig,
@@ -70,6 +72,7 @@ class Scenario(Section):
     occlusion: OcclusionConfig = OcclusionConfig()
     safety: SafetyConfig = SafetyConfig()
     faults: FaultsConfig = FaultsConfig()
+    network: NetworkConfig = NetworkConfig()
     simulation: SimulationConfig = SimulationConfig()
     limits: LimitsConfig = LimitsConfig()
     policy: PolicyConfig = PolicyConfig()
@@ -158,6 +161,24 @@ class Scenario(Section):
                     f"avoidance.beta = {b} must be smaller than agents.group[{k}].half_angle = "
                     f"{alpha:.6f} (beta is common; unset, it is alpha_i / 2 for each agent)"
                 )
+
+    @model_validator(mode="after")
+    def _network_period(self) -> Scenario:
+        """network.period is a whole number of steps of simulation.dt (at least one): an agent
+        sends at the steps k with k % (period / dt) == 0, so a period between two multiples
+        would be rounded silently; it is refused instead."""
+        period, dt = self.network.period, self.simulation.dt
+        if period is None:
+            return self
+        n = period / dt
+        if n < 1 - STEP_TOL or abs(n - round(n)) > STEP_TOL * max(n, 1.0):
+            lo, hi = max(1, math.floor(n)) * dt, max(1, math.ceil(n)) * dt
+            use = f"{lo:.10g}" if lo == hi else f"{lo:.10g} or {hi:.10g}"
+            raise ValueError(
+                f"network.period = {period} must be a whole number (at least 1) of steps of "
+                f"simulation.dt = {dt} ({n:.6g} steps); use e.g. {use}"
+            )
+        return self
 
     @model_validator(mode="after")
     def _shapes(self) -> Scenario:

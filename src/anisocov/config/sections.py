@@ -21,7 +21,7 @@ MAX_SCENARIO_BYTES = 16 * 2**20
 """Largest scenario file read (16 MiB; the built-in ones have a few kB): a bound on what the
 TOML parser is given, which holds before any `[limits]` of the file is known."""
 
-_STEP_TOL = 1e-9
+STEP_TOL = 1e-9
 """duration / dt may differ from a whole number by this fraction of it (float noise)."""
 
 
@@ -394,6 +394,37 @@ class FaultsConfig(Section):
     )
 
 
+class NetworkConfig(Section):
+    """The network that carries each agent's coverage memory to the others (issue 29,
+    docs/network.md): a range, a random delay and a loss per message, and the period of the
+    messages. Every key unset (the default): no network, `coverage.memory` decides as before.
+    Any key set: each agent's level Q_i is its own deposits plus the deltas of Q the others sent
+    it every `period` that arrived (`world.network.deliver`); the unset keys then mean a
+    perfect link (unlimited range, no delay, no loss, a message every step)."""
+
+    range: float | None = Field(
+        None, ge=0, le=1e6, description="a message reaches the agents within this distance of "
+        "its sender when it is sent [m]; unset: unlimited"
+    )  # fmt: skip
+    delay: float | None = Field(
+        None, ge=0, le=3600, description="mean of the exponential delay of a message [s]; "
+        "unset: 0"
+    )  # fmt: skip
+    loss: float | None = Field(
+        None, ge=0, le=1, description="probability that a message is lost, per message and "
+        "receiver; unset: 0"
+    )  # fmt: skip
+    period: float | None = Field(
+        None, gt=0, le=1e6, description="time between an agent's memory messages, a whole "
+        "multiple of simulation.dt [s]; unset: every step (dt)"
+    )  # fmt: skip
+
+    @property
+    def active(self) -> bool:
+        """Is a network modelled (any key set)?"""
+        return any(v is not None for v in (self.range, self.delay, self.loss, self.period))
+
+
 class SimulationConfig(Section):
     """Time integration and recording."""
 
@@ -423,7 +454,7 @@ class SimulationConfig(Section):
         if self.dt > self.duration:
             raise ValueError(f"simulation.dt = {self.dt} must not exceed duration {self.duration}")
         n = self.duration / self.dt
-        if math.isfinite(n) and n < 2**53 and abs(n - round(n)) > _STEP_TOL * n:
+        if math.isfinite(n) and n < 2**53 and abs(n - round(n)) > STEP_TOL * n:
             lo, hi = math.floor(n) * self.dt, math.ceil(n) * self.dt
             raise ValueError(
                 f"simulation.duration = {self.duration} is not a whole number of steps of "

@@ -26,7 +26,7 @@ def dump_toml(data: dict[str, Any]) -> str:
     """Write a two-level mapping (top-level scalars, then tables) as TOML text."""
     lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
     for k, v in data.items():
-        if isinstance(v, dict):
+        if isinstance(v, dict) and v:  # an empty table (every key unset) is not written
             lines.append(f"\n[{k}]")
             lines.extend(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items())
     return "\n".join(lines) + "\n"
