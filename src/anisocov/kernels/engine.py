@@ -6,7 +6,8 @@ The deposit Q += weight * S_i of every agent with the change of E (6) and of the
 `close_gather_deposit_banded`); the gathers of each agent's level at its sample cells (shared Q
 or the own levels Q_i on tiles: `tiles_alloc`, `deposit_own_tiled`, `gather_tiled`, the twin of
 `DenseOwnMemory`); the gathers fused with the integrals (18) of `kernels.coverage`; and E and
-the covered count recounted from Q (`Engine.exact`). Importing this module requires numba.
+the covered count recounted from Q (`Engine.exact`); the network memory's dense rows
+(`deposit_network`, `gather_rows`). Importing this module requires numba.
 """
 
 from __future__ import annotations
@@ -488,6 +489,33 @@ def deposit_own_tiled(
             c = j - r * nx
             slot = table[i, (r // tile) * ntx + c // tile]
             pool[slot, (r % tile) * tile + c % tile] += weight * s[i, k]
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def deposit_network(
+    q: np.ndarray,
+    delta: np.ndarray,
+    idx: np.ndarray,
+    s: np.ndarray,
+    counts: np.ndarray,
+    weight: float,
+) -> None:
+    """Q_i += weight * S_i and delta_i += weight * S_i on dense rows q, delta (N, cells): the
+    network memory's own part (`DenseNetworkMemory`'s twin)."""
+    for i in range(counts.shape[0]):
+        for k in range(counts[i]):
+            j = idx[i, k]
+            add = weight * s[i, k]
+            q[i, j] += add
+            delta[i, j] += add
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def gather_rows(q: np.ndarray, idx: np.ndarray, counts: np.ndarray, levels: np.ndarray) -> None:
+    """levels[i, k] = Q_i at agent i's k-th sample cell, Q_i dense rows q (N, cells)."""
+    for i in range(counts.shape[0]):
+        for k in range(counts[i]):
+            levels[i, k] = q[i, idx[i, k]]
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")

@@ -274,8 +274,8 @@ class OursPolicy(PaperPolicy):
         self._fields: dict[tuple[int, ...], FloatArray] = {}
         self._homes: dict[int, FloatArray] = {}
         # the division reads every agent's pose: only under shared memory, where the level is
-        # the team's broadcast Q anyway (under own memory the law stays local)
-        self.divides = opt.share < 1.0 and scn.coverage.memory == "shared"
+        # the team's broadcast Q anyway (under own or network memory the law stays local)
+        self.divides = opt.share < 1.0 and ctx.setup.loop.memory == "shared"
         self._edge = self.edge_weight() if opt.edge > 0 else None
         self._mass = float(np.sum(np.where(ctx.setup.grid.in_domain, self.c_star, 0.0)))
         self.every = max(1, round(opt.replan / ctx.dt))

@@ -394,7 +394,7 @@ def _run_attributes(rec: RunRecord, created: str) -> dict[str, Any]:
         "domain_height": scn.domain.height,
         "k_av": su.gains.k_av,
         "coverage_law": scn.coverage.law,
-        "coverage_memory": scn.coverage.memory,
+        "coverage_memory": su.loop.memory,
         "policy": su.policy,
         "anisocov_version": __version__,
     }
@@ -545,7 +545,7 @@ def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
         },
         "k_av": rec.setup.gains.k_av,
         "coverage_law": scn.coverage.law,
-        "coverage_memory": scn.coverage.memory,
+        "coverage_memory": rec.setup.loop.memory,
         "policy": rec.setup.policy,
         "max_speed": scn.policy.max_speed,
         "max_turn_rate": scn.policy.max_turn_rate,

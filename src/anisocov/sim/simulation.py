@@ -39,7 +39,7 @@ from ..model.geometry import FloatArray
 from ..policies import make_policy, resolve
 from ..policies.base import Observation, Percept, Policy, PolicyContext
 from ..world.setup import PLACEMENT_RESTARTS, Setup, build_setup, initial_poses, place_obstacles
-from .engine import CoverageView, Engine, make_engine
+from .engine import CoverageView, Engine, NetworkMemory, make_engine
 from .integrator import Integrator
 from .interrupt import STOP_GRACE_S, StepAbandoned, stop_on_signals
 from .perception import blind_closing, perceive, seen_poses
@@ -122,6 +122,7 @@ class Simulation:
             footprints=su.team.coverage_footprints(su.sensor),
             c_star_map=su.c_star_map,
             occlusion=su.occlusion,
+            network=None if lp.network is None else (lp.network, su.seed),
         )
         self.memory = CoverageView(self.engine, su.grid)
         self.e0 = initial_error(su.grid, su.c_star_field)
@@ -322,6 +323,9 @@ class Simulation:
         dt, rec, lp = self.dt, self.recorder, self.setup.loop
         rec.begin_step()  # a step counts once however many sub-steps it has
         self.guarded = np.zeros(self.n, dtype=bool)
+        mem = self.engine.memory
+        if isinstance(mem, NetworkMemory):  # messages sent and due at t (docs/network.md)
+            mem.exchange(self.step_index, self.step_index * dt, self.poses)
         self._supervise()
         # (18) from Q(t), and the opening half of the trapezoid Q += dt/2 S(t) in the same pass
         # over Q; its change of E is committed after the record of t

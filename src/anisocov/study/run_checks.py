@@ -68,7 +68,8 @@ def estimated_bytes(sim: Simulation, checkpoints: bool) -> int:
     pairs = sim.n * (sim.n - 1) // 2 if sim.n <= 16 else 0
     per_record = 49 * sim.n + 8 * pairs + 24  # 6 float64 + 1 int8 per agent, pairs, time
     nc = records * per_record + (len(scn.simulation.snapshot_times) + 2) * cells * 8
-    state = cells * 8 * (sim.n + 1 if scn.coverage.memory == "own" else 1)
+    memory = sim.setup.loop.memory  # own: Q_i per agent; network: Q_i and its unsent delta
+    state = cells * 8 * {"own": sim.n + 1, "network": 2 * sim.n + 1}.get(memory, 1)
     return nc + (nc + state if checkpoints else 0) + SPACE_MARGIN
 
 

@@ -31,6 +31,7 @@ from ..model.shapes import ShapeError, Shapes
 from ..model.supervisor import WaypointRules
 from . import sensors
 from .gains import avoidance_params, control_gains
+from .network import NetworkSpec
 from .team import Team, build_team
 
 
@@ -44,7 +45,8 @@ class LoopParams:
     obstacles and avoid_band [m] (obstacles are perceived within clearance + band);
     snapshot_steps / checkpoint_steps: step -> time [s];
     freeze_at: agent -> time of its actuator failure [s]; pose_noise_xy [m], pose_noise_theta
-    [rad]; kernel ("auto", "numpy", "numba"); memory ("shared", "own"); c_star;
+    [rad]; kernel ("auto", "numpy", "numba"); memory ("shared", "own", or "network" when the
+    scenario has a `[network]`, whose resolved keys are `network`, else None); c_star;
     max_speed [m/s] and max_turn_rate [rad/s]: the limits applied to every policy (None: none);
     max_speed_each / max_turn_rate_each: (N,) per-agent limits of a mixed team (inf: none), or
     None when every agent has the common one (docs/mixed.md); stop_at_covered: end the run at
@@ -73,6 +75,7 @@ class LoopParams:
     max_speed_each: FloatArray | None = None
     max_turn_rate_each: FloatArray | None = None
     stop_at_covered: float | None = None
+    network: NetworkSpec | None = None
 
     def frozen(self, i: int, t: float) -> bool:
         """Has agent i's actuator failed by time t (faults.freeze)?"""
@@ -171,13 +174,14 @@ def loop_params(scn: Scenario, team: Team | None = None) -> LoopParams:
         pose_noise_xy=scn.faults.pose_noise_xy,
         pose_noise_theta=scn.faults.pose_noise_theta,
         kernel=sim.kernel,
-        memory=scn.coverage.memory,
+        memory="network" if scn.network.active else scn.coverage.memory,
         c_star=scn.coverage.c_star,
         max_speed=scn.policy.max_speed,
         max_turn_rate=scn.policy.max_turn_rate,
         max_speed_each=team.max_speed if limits_each else None,
         max_turn_rate_each=team.max_turn_rate if limits_each else None,
         stop_at_covered=sim.stop_at_covered,
+        network=NetworkSpec.from_scenario(scn),
     )
 
 

@@ -18,17 +18,19 @@ from ...model.geometry import FloatArray
 from ...model.occlusion import Occlusion
 from ...model.sensing import Footprint
 from ...model.sensing_disc import DiscFootprint
-from .base import CoverageView, Engine, Memory, SharedMemory
+from ...world.network import NetworkSpec
+from .base import CoverageView, Engine, Memory, NetworkMemory, SharedMemory
 from .numba_engine import (
     DEPOSIT_BANDS,
     PARALLEL_MIN_AGENTS,
     RESYNC_COMPILED_MIN_CELLS,
     TILE,
+    CompiledNetworkMemory,
     NumbaEngine,
     TiledOwnMemory,
     sector_capacity,
 )
-from .numpy_engine import DenseOwnMemory, NumpyEngine
+from .numpy_engine import DenseNetworkMemory, DenseOwnMemory, NumpyEngine
 
 KernelChoice = Literal["auto", "numpy", "numba"]
 
@@ -48,6 +50,7 @@ def make_engine(
     footprints: tuple[Footprint, ...] | None = None,
     c_star_map: FloatArray | None = None,
     occlusion: Occlusion | None = None,
+    network: tuple[NetworkSpec, int] | None = None,
 ) -> Engine:
     """The engine for `kernel`: "auto" takes numba when it is installed, else NumPy.
     c_star_map: (ny, nx) or (ny*nx,) per-cell C*(p) (`priority.target_map`), None: constant.
@@ -56,6 +59,9 @@ def make_engine(
     kernels (`kernels.sensing_disc`) too; a mixed team's `footprints` are sectors only.
     occlusion: the occluders and softness (`Setup.occlusion`); None, or one without any
     occluder, gives the unoccluded engine (the same code path and numbers as before).
+    network: (spec, seed) of a `[network]` (`world.network`): each agent's level is then its
+    own deposits plus what the network delivered of the others' (`NetworkMemory`); None: `own`
+    decides between the own levels and the shared Q.
     """
     if occlusion is not None and occlusion.occluders.empty:
         occlusion = None
@@ -64,12 +70,13 @@ def make_engine(
     if kernel == "numba" or (kernel == "auto" and numba_available()):
         if not numba_available():
             raise ImportError("simulation.kernel = 'numba' needs numba (pip install numba)")
-        return NumbaEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion)
-    return NumpyEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion)
+        return NumbaEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion, network)
+    return NumpyEngine(grid, fp, n, c_star, own, footprints, c_star_map, occlusion, network)
 
 
 __all__ = [
-    "DEPOSIT_BANDS", "PARALLEL_MIN_AGENTS", "RESYNC_COMPILED_MIN_CELLS", "TILE", "CoverageView",
-    "DenseOwnMemory", "Engine", "KernelChoice", "Memory", "NumbaEngine", "NumpyEngine",
-    "SharedMemory", "TiledOwnMemory", "make_engine", "numba_available", "sector_capacity",
+    "DEPOSIT_BANDS", "PARALLEL_MIN_AGENTS", "RESYNC_COMPILED_MIN_CELLS", "TILE",
+    "CompiledNetworkMemory", "CoverageView", "DenseNetworkMemory", "DenseOwnMemory", "Engine",
+    "KernelChoice", "Memory", "NetworkMemory", "NumbaEngine", "NumpyEngine", "SharedMemory",
+    "TiledOwnMemory", "make_engine", "numba_available", "sector_capacity",
 ]  # fmt: skip

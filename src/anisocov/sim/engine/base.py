@@ -15,6 +15,7 @@ from ...model.geometry import FloatArray
 from ...model.occlusion import Occlusion, sees
 from ...model.sensing import Footprint
 from ...model.sensing_disc import DiscFootprint
+from ...world.network import NetworkSpec, decode_delta, deliver, encode_delta
 
 
 class Memory:
@@ -57,6 +58,81 @@ class SharedMemory(Memory):
 
     def level_at(self, eng: Engine, i: int, flat: np.ndarray) -> FloatArray:
         return eng.q_total[flat]
+
+
+class NetworkMemory(Memory):
+    """Each agent's level Q_i is what it deposited itself plus the deltas of Q the others sent
+    it that arrived (issue 29, docs/network.md): agent j sends, at the steps k with
+    k % period_steps == 0 (k > 0), the cells its footprint changed since its last message
+    and the amounts (`network.encode_delta`); each other agent i receives it at the time
+    `network.deliver` gives (or never: lost, out of range), and it is added to Q_i at the first
+    step whose time is >= that. What is due at a step is added in the order (arrival time, seq,
+    sender), so a run does not depend on the order messages were decided in.
+
+    q: (N, cells) the levels Q_i; delta: (N, cells) each agent's deposits since its last
+    message; pending: messages decided but not yet due, (t_arrive, seq, sender, receiver,
+    indices, values). Counters: messages (sent, one per sender and period), bytes_sent (their
+    `delta_size`, once per message: a broadcast), deliveries (messages x receivers that
+    arrived), links (messages x receivers decided). The subclasses deposit from their engine's
+    arrays: `numpy_engine.DenseNetworkMemory`, `numba_engine.CompiledNetworkMemory`.
+    """
+
+    kind = "network"
+
+    def __init__(self, n: int, cells: int, spec: NetworkSpec, seed: int) -> None:
+        self.spec, self.seed = spec, seed
+        self.q = np.zeros((n, cells))
+        self.delta = np.zeros((n, cells))
+        self.pending: list[tuple[float, int, int, int, np.ndarray, np.ndarray]] = []
+        self.messages = 0
+        self.bytes_sent = 0
+        self.deliveries = 0
+        self.links = 0
+
+    def exchange(self, step: int, t: float, poses: FloatArray) -> None:
+        """The network's part of step `step` at time t (before the policy reads the levels):
+        each agent sends its delta if a period ends here (distances from `poses` (N, 3)), then
+        every message due by t is added to its receiver's level."""
+        n = self.q.shape[0]
+        if step > 0 and step % self.spec.period_steps == 0:
+            seq = step // self.spec.period_steps
+            for j in range(n):
+                cells = np.flatnonzero(self.delta[j]).astype(np.int32)
+                data = encode_delta(cells, self.delta[j, cells], j, seq, t)
+                self.delta[j, cells] = 0.0
+                self.messages += 1
+                self.bytes_sent += len(data)
+                msg = decode_delta(data)  # what every receiver reads: the bytes sent
+                for i in range(n):
+                    if i == j:
+                        continue
+                    self.links += 1
+                    dist = float(np.hypot(*(poses[i, :2] - poses[j, :2])))
+                    arrive = deliver(self.seed, j, i, seq, t, dist, self.spec)
+                    if arrive is not None:
+                        self.pending.append((arrive, seq, j, i, msg.indices, msg.values))
+        if not self.pending:
+            return
+        due = [m for m in self.pending if m[0] <= t]
+        if not due:
+            return
+        self.pending = [m for m in self.pending if m[0] > t]
+        due.sort(key=lambda m: m[:4])
+        for _, _, _, i, cells, values in due:
+            self.q[i, cells] += values
+        self.deliveries += len(due)
+
+    def level_at(self, eng: Engine, i: int, flat: np.ndarray) -> FloatArray:
+        return self.q[i, flat]
+
+    def dense(self, eng: Engine) -> FloatArray | None:
+        return self.q
+
+    def level_of(self, eng: Engine, i: int) -> FloatArray:
+        return self.q[i]
+
+    def nbytes(self) -> int:
+        return int(self.q.nbytes + self.delta.nbytes)
 
 
 class Engine:
@@ -174,9 +250,11 @@ class Engine:
 class CoverageView:
     """Read-only access to an engine's levels for a policy (`policies.base.CoverageMemory`).
 
-    kind: "shared" (every agent is given the broadcast Q) or "own" (agent i its Q_i).
-    level(i), shared(): (ny, nx) read-only views; error(): E (6) recomputed from Q;
-    coverage_rate(pose): -e~ of (15) on the global Q. In `supervise` (before the step's
+    kind: "shared" (every agent is given the broadcast Q), "own" (agent i its Q_i) or
+    "network" (agent i its Q_i plus what the network delivered of the others'; `NetworkMemory`).
+    level(i), shared(): (ny, nx) read-only views (shared(): the global Q in every mode, also
+    "network"); error(): E (6) recomputed from Q; coverage_rate(pose): -e~ of (15) on the
+    global Q. In `supervise` (before the step's
     deposit) error() also resynchronises the engine's running E, as the paper's supervisor
     always has; later in the step (the levels then include the opening half dt/2 S(t) of the
     step's deposit) it only reads, so a policy cannot change what is recorded.
@@ -213,4 +291,4 @@ class CoverageView:
         return self._engine.sees(pose, point)
 
 
-__all__ = ["CoverageView", "Engine", "Memory", "SharedMemory"]
+__all__ = ["CoverageView", "Engine", "Memory", "NetworkMemory", "SharedMemory"]

@@ -14,7 +14,8 @@ from ...model.geometry import FloatArray
 from ...model.occlusion import Occlusion
 from ...model.sensing import Footprint
 from ...model.sensing_disc import DiscFootprint
-from .base import Engine, Memory, SharedMemory
+from ...world.network import NetworkSpec
+from .base import Engine, Memory, NetworkMemory, SharedMemory
 
 TILE = 32  # side of an own-memory tile [cells]
 PARALLEL_MIN_AGENTS = 64  # below this a parallel launch costs more than it saves (and
@@ -71,6 +72,19 @@ class TiledOwnMemory(Memory):
         return int(self.pool.nbytes + self.table.nbytes)
 
 
+class CompiledNetworkMemory(NetworkMemory):
+    """`NetworkMemory` deposited from the compiled engine's sample arrays
+    (`kernels.deposit_network`, the arithmetic of `deposit_own_tiled`) and gathered by
+    `kernels.gather_rows`."""
+
+    def deposit(self, eng: Engine, weight: float) -> None:
+        assert isinstance(eng, NumbaEngine)
+        eng._k.deposit_network(self.q, self.delta, eng.idx, eng.s, eng.counts, weight)
+
+    def gather(self, eng: NumbaEngine) -> None:
+        eng._k.gather_rows(self.q, eng.idx, eng.counts, eng._levels)
+
+
 class NumbaEngine(Engine):
     """Compiled kernels over sector cells, with per-agent buffers of fixed capacity.
 
@@ -108,7 +122,10 @@ class NumbaEngine(Engine):
         footprints: tuple[Footprint, ...] | None = None,
         c_star_map: FloatArray | None = None,
         occlusion: Occlusion | None = None,
+        network: tuple[NetworkSpec, int] | None = None,
     ) -> None:
+        """network: (spec, seed) of a `[network]`: the memory is then `CompiledNetworkMemory`
+        (`own` is not read)."""
         super().__init__(grid, fp, n, c_star, footprints, c_star_map, occlusion)
         # the isotropic baseline's disc (`kernels.sensing_disc`), or the sector
         self.disc = fp if isinstance(fp, DiscFootprint) else None
@@ -121,7 +138,13 @@ class NumbaEngine(Engine):
             self._radii = np.array([f.radius for f in footprints])
             self._alphas = np.array([f.half_angle for f in footprints])
             sizing = max(set(footprints), key=lambda f: sector_capacity(grid, f))
-        self.memory = TiledOwnMemory(grid, sizing, n) if own else SharedMemory()
+        self.memory: Memory = (
+            CompiledNetworkMemory(n, grid.ny * grid.nx, *network)
+            if network is not None
+            else TiledOwnMemory(grid, sizing, n)
+            if own
+            else SharedMemory()
+        )
         self._attach_kernels()
         cap = (  # buffers sized by the largest footprint
             disc_capacity(grid, sizing)
@@ -422,7 +445,7 @@ class NumbaEngine(Engine):
     def gather(self) -> None:
         """`_levels[i, :k]` = agent i's level at its k sample cells: Q (shared memory), or
         Q_i from the tiles (`TiledOwnMemory.gather`)."""
-        if isinstance(self.memory, TiledOwnMemory):
+        if isinstance(self.memory, TiledOwnMemory | CompiledNetworkMemory):
             self.memory.gather(self)
         else:
             self._k.gather_shared(self.q_total, self.idx, self.counts, self._levels)
@@ -500,6 +523,6 @@ def sector_capacity(grid: Grid, fp: Footprint) -> int:
 
 
 __all__ = [
-    "DEPOSIT_BANDS", "PARALLEL_MIN_AGENTS", "RESYNC_COMPILED_MIN_CELLS", "TILE", "NumbaEngine",
-    "TiledOwnMemory", "disc_capacity", "sector_capacity",
+    "DEPOSIT_BANDS", "PARALLEL_MIN_AGENTS", "RESYNC_COMPILED_MIN_CELLS", "TILE",
+    "CompiledNetworkMemory", "NumbaEngine", "TiledOwnMemory", "disc_capacity", "sector_capacity",
 ]  # fmt: skip

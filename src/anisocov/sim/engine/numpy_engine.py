@@ -11,7 +11,8 @@ from ...model.geometry import FloatArray
 from ...model.occlusion import Occlusion
 from ...model.sensing import Footprint
 from ...model.sensing_disc import DiscFootprint
-from .base import Engine, Memory, SharedMemory
+from ...world.network import NetworkSpec
+from .base import Engine, Memory, NetworkMemory, SharedMemory
 
 
 class DenseOwnMemory(Memory):
@@ -40,6 +41,18 @@ class DenseOwnMemory(Memory):
         return int(self.q.nbytes)
 
 
+class DenseNetworkMemory(NetworkMemory):
+    """`NetworkMemory` deposited from the NumPy engine's samples: Q_i and the delta += the
+    agent's own weight * S_i (the arithmetic of `DenseOwnMemory`)."""
+
+    def deposit(self, eng: Engine, weight: float) -> None:
+        assert isinstance(eng, NumpyEngine)
+        for i, smp in enumerate(eng.samples):
+            add = weight * smp.s
+            self.q[i, smp.flat] += add
+            self.delta[i, smp.flat] += add
+
+
 class NumpyEngine(Engine):
     """Reference implementation: one `FootprintSample` per agent, NumPy arithmetic."""
 
@@ -55,9 +68,19 @@ class NumpyEngine(Engine):
         footprints: tuple[Footprint, ...] | None = None,
         c_star_map: FloatArray | None = None,
         occlusion: Occlusion | None = None,
+        network: tuple[NetworkSpec, int] | None = None,
     ) -> None:
+        """network: (spec, seed) of a `[network]`: the memory is then `DenseNetworkMemory`
+        (`own` is not read)."""
         super().__init__(grid, fp, n, c_star, footprints, c_star_map, occlusion)
-        self.memory = DenseOwnMemory(n, grid.ny * grid.nx) if own else SharedMemory()
+        cells = grid.ny * grid.nx
+        self.memory: Memory = (
+            DenseNetworkMemory(n, cells, *network)
+            if network is not None
+            else DenseOwnMemory(n, cells)
+            if own
+            else SharedMemory()
+        )
         self.samples: list[FootprintSample] = []
 
     def _fp(self, i: int) -> Footprint | DiscFootprint:
@@ -95,4 +118,4 @@ class NumpyEngine(Engine):
         return out
 
 
-__all__ = ["DenseOwnMemory", "NumpyEngine"]
+__all__ = ["DenseNetworkMemory", "DenseOwnMemory", "NumpyEngine"]
