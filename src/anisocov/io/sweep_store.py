@@ -135,6 +135,7 @@ SUMMARY_COLUMNS: dict[str, str] = {
     "steps": INT,
     "kernel": STRING,
     "anisocov_version": STRING,
+    "network_*": FLOAT,  # under [network] only: messages, bytes_sent, ..., bytes_per_agent_second
 }
 """The flattened summary's columns (`flatten_summary`), in table order; `prefix_*` stands for
 one column per entry of a summary table (checkpoints, fractions, modes). The fixed ones are

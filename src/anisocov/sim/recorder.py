@@ -104,6 +104,8 @@ class RunRecord:
     """why a finished run ended: "duration" or "covered" (simulation.stop_at_covered)"""
     command: str | None = None
     """the command line that made the run (result.nc's `history`); None: a library call"""
+    network: dict[str, int] | None = None
+    """under `[network]`: the memory's counters (`NetworkMemory.counters`); else None"""
 
 
 def safety_state(pos: FloatArray, domain: GuardDomain, compiled: bool) -> tuple[float, float, bool]:

@@ -558,7 +558,16 @@ def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
         "steps": rec.steps,
         "kernel": rec.kernel,
         "anisocov_version": __version__,
+        **({} if rec.network is None else {"network": _network_summary(rec)}),
     }
+
+
+def _network_summary(rec: RunRecord) -> dict[str, float]:
+    """Under `[network]` (docs/network.md): the memory's counters and bytes_per_agent_second,
+    the bytes sent (a message counted once, a broadcast) per agent and simulated second."""
+    assert rec.network is not None
+    span = max(rec.steps * rec.dt, 1e-300)
+    return {**rec.network, "bytes_per_agent_second": rec.network["bytes_sent"] / rec.n / span}
 
 
 def write_dataset_atomic(ds: xr.Dataset, path: Path) -> None:

@@ -399,6 +399,8 @@ class Simulation:
             self.step_index, self.dt, self.complete, self.wall_time, self.error, self.e0,
             self.n_covered, self.n_domain, self.engine.name, rec.frames, rec.frame_times,
             stop_reason=self.stop_reason if self.complete else None, command=self.command,
+            network=mem.counters() if isinstance(mem := self.engine.memory, NetworkMemory)
+            else None,
         )  # fmt: skip
 
     def run(

@@ -122,6 +122,17 @@ class NetworkMemory(Memory):
             self.q[i, cells] += values
         self.deliveries += len(due)
 
+    def counters(self) -> dict[str, int]:
+        """messages, bytes_sent, links (messages x receivers decided), deliveries (of those,
+        the ones that arrived) and pending (decided, not yet arrived)."""
+        return {
+            "messages": self.messages,
+            "bytes_sent": self.bytes_sent,
+            "links": self.links,
+            "deliveries": self.deliveries,
+            "pending": len(self.pending),
+        }
+
     def level_at(self, eng: Engine, i: int, flat: np.ndarray) -> FloatArray:
         return self.q[i, flat]
 
