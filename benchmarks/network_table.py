@@ -36,6 +36,7 @@ from anisocov.io.statistics import time_cell, time_summary
 
 POLICIES = ("paper", "ours")
 UNLIMITED = 1e6
+NO_DIVISION = "shared memory, no division (ours share = 1)"
 
 
 def conditions(big_r: float) -> list[tuple[str, dict[str, float]]]:
@@ -75,22 +76,26 @@ def run_sweeps(args: argparse.Namespace, where: Path) -> tuple[Any, list[str]]:
 
     conds = conditions(load_scenario("paper").sensing.radius)
     base_set = [f"simulation.duration={args.duration:g}", "simulation.stop_at_covered=0.99"]
-    plans = [(f"{m} memory, one process", [f"coverage.memory={m}"]) for m in ("own", "shared")]
-    plans += [(label, [f"{k}={v!r}" for k, v in keys.items()]) for label, keys in conds]
+    plans = [(f"{m} memory, one process", [f"coverage.memory={m}"], POLICIES)
+             for m in ("own", "shared")]  # fmt: skip
+    # ours divides the uncovered mass only under shared memory (it reads every pose): the
+    # shared run without the division separates what the network changes from what it does
+    plans.append((NO_DIVISION, ["coverage.memory=shared", "policy.ours.share=1.0"], ("ours",)))
+    plans += [(label, [f"{k}={v!r}" for k, v in keys.items()], POLICIES) for label, keys in conds]
     tables = []
     with (
         LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True) as cluster,
         Client(cluster) as client,
     ):
-        for k, (label, sets) in enumerate(plans):
+        for k, (label, sets, policies) in enumerate(plans):
             spec = {"name": label, "base": "paper", "set": [*base_set, *sets],
                     "seeds": {"start": 0, "stop": args.seeds},
-                    "vary": {"policy.name": list(POLICIES)}}  # fmt: skip
+                    "vary": {"policy.name": list(policies)}}  # fmt: skip
             table = sweep(spec, where / f"c{k}", scheduler=client, progress=not args.quiet)
             tables.append(table.assign(condition=label))
     import pandas as pd
 
-    return pd.concat(tables, ignore_index=True), [label for label, _ in plans]
+    return pd.concat(tables, ignore_index=True), [label for label, _, _ in plans]
 
 
 def row(sub: Any, policy: str, condition: str) -> str:
@@ -139,6 +144,8 @@ def main() -> None:
     for policy in POLICIES:
         for condition in order:
             sub = runs[(runs["policy.name"] == policy) & (runs["condition"] == condition)]
+            if sub.empty:  # a condition run for the other policy only
+                continue
             lines.append(row(sub, policy, condition))
     text = "\n".join(lines) + "\n"
     print(text)
