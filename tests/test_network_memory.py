@@ -158,3 +158,28 @@ def test_same_seed_same_run_another_seed_another():
         runs.append((sim.poses.tobytes(), mem.q.tobytes(), mem.deliveries, mem.bytes_sent))
     assert runs[0] == runs[1]
     assert runs[0] != runs[2]
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_a_network_run_resumes_from_its_checkpoint_bit_for_bit(tmp_path, kernel):
+    """Messages on their way (delay 0.3 s) are part of the state a checkpoint keeps."""
+    from anisocov.sim.checkpoint import load_checkpoint, save_checkpoint
+
+    cond = [*SMALL, f"simulation.kernel={kernel}", "network.delay=0.3", "network.loss=0.2"]
+    scn = load_scenario("paper", cond)
+    full = Simulation(scn, 2).run()
+
+    class Stop(Exception):
+        pass
+
+    def save_then_stop(s: Simulation) -> None:
+        assert isinstance(s.engine.memory, NetworkMemory) and s.engine.memory.pending
+        save_checkpoint(s, tmp_path)
+        raise Stop
+
+    with pytest.raises(Stop):
+        Simulation(scn, 2).run(checkpoint=save_then_stop, checkpoint_every=2.0)
+    resumed = load_checkpoint(tmp_path).run()
+    assert resumed.summary["network"] == full.summary["network"]
+    for name in ("pos_x", "pos_y", "theta", "covered_fraction", "final_coverage"):
+        assert resumed.dataset[name].values.tobytes() == full.dataset[name].values.tobytes()
