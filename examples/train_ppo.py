@@ -1,7 +1,7 @@
 """Train a coverage policy with PPO on a small scenario and compare it with the baselines.
 
     pip install torch --index-url https://download.pytorch.org/whl/cpu   # CPU-only torch
-    pip install 'anisocov[rl]'        # stable-baselines3 (and torch, already there)
+    pip install 'anisocov[sb3]'        # stable-baselines3 (and torch, already there)
     python examples/train_ppo.py --minutes 10 --out out/rl
 
 (torch's default wheel from PyPI brings the CUDA libraries, several GB; the CPU-only index
@@ -65,7 +65,7 @@ def install_hint(missing: list[str]) -> str:
     pulls the CUDA libraries, several GB), then the rest."""
     lines = [f"examples/train_ppo.py needs {', '.join(missing)} (not installed). Install:"]
     lines += [f"    {NEEDED[name]}" for name in NEEDED if name in missing]
-    lines.append("or everything at once: pip install 'anisocov[rl]' (after the CPU torch line, so")
+    lines.append("or everything at once: pip install 'anisocov[sb3]' (after the CPU torch line, so")
     lines.append("that pip does not fetch torch's default CUDA wheel)")
     return "\n".join(lines)
 
@@ -197,7 +197,7 @@ def _wall_clock(base_callback: type) -> type:
 def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0],
-        epilog="Needs Stable-Baselines3 and torch: " + CPU_TORCH + " && pip install 'anisocov[rl]'",
+        epilog="Needs Stable-Baselines3, torch: " + CPU_TORCH + " && pip install 'anisocov[sb3]'",
     )
     ap.add_argument("--minutes", type=float, default=10.0, help="training wall time")
     ap.add_argument("--worlds", type=int, default=4, help="worlds stepped together")

@@ -241,8 +241,9 @@ def test_a_learned_models_function_and_sb3_file_need_trust(tmp_path: Path) -> No
 
 def test_validate_refuses_a_learned_policy_without_a_model(tmp_path: Path) -> None:
     """`validate` said OK for `learned` with no model or a missing file, which `run` refused."""
-    for model, says in [("", "policy.learned.model is required"),
-                        (str(tmp_path / "gone.zip"), "no such file")]:  # fmt: skip
+    for model, says in [("nothing", "neither 'module:function' nor an existing file"),
+                        (str(tmp_path / "gone.zip"), "no such file"),
+                        (str(tmp_path / "gone.npz"), "no such file")]:  # fmt: skip
         code, out = _cli("validate", "paper", "--set", "policy.name=learned",
                          "--set", f'policy.learned.model="{model}"', cwd=tmp_path)  # fmt: skip
         assert code == 2 and says in out, out

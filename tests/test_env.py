@@ -413,16 +413,15 @@ def test_a_normalised_learned_policy_in_anisocov_run_equals_the_normalised_env(
     assert not np.array_equal(load_result(plain / "result.nc")["pos_x"].values[-1], sim.poses[:, 0])
 
 
-def test_the_learned_policy_needs_a_model() -> None:
+def test_the_learned_policy_without_a_model_is_the_shipped_network() -> None:
+    """Issue 30: no model means the shipped weights (data, no --trust-code); a model that
+    names nothing is still refused."""
     from anisocov.config.sections import ScenarioError
-    from anisocov.policies import PolicyError
 
-    with pytest.raises(ScenarioError, match=r"policy\.learned\.model is required"):
-        load_scenario("paper", ["policy.name=learned", "simulation.duration=1"])  # validation
-    scn = load_scenario("paper", ["simulation.duration=1"])  # as a forged checkpoint might hold
-    scn = scn.model_copy(update={"policy": scn.policy.model_copy(update={"name": "learned"})})
-    with pytest.raises(PolicyError, match=r"policy\.learned\.model is required"):
-        Simulation(scn, 0)
+    scn = load_scenario("paper", ["policy.name=learned", "simulation.duration=1"])
+    assert Simulation(scn, 0).policy.net is not None  # type: ignore[attr-defined]
+    with pytest.raises(ScenarioError, match="neither 'module:function' nor an existing file"):
+        load_scenario("paper", ["policy.name=learned", "policy.learned.model=nothing"])
     with pytest.raises(ScenarioError, match="did you mean 'model'"):
         load_scenario("paper", ["policy.name=learned", "policy.learned.modle=x:y"])
 

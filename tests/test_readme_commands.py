@@ -53,7 +53,9 @@ NOT_RUN: dict[str, str] = {
     "pip install -e .[test]": "installs the package (CI does this itself)",
     "python -m pytest": "the test suite itself",
     "python -m pytest tests/test_architecture.py -v": "a test file CI runs anyway",
-    "pip install anisocov[rl]": "installs torch and Stable-Baselines3 (several GB)",
+    "pip install anisocov[rl]": "installs JAX and optax (~350 MB; CI tests only the NumPy "
+    "inference of the shipped weights, which needs no extra)",
+    "pip install anisocov[sb3]": "installs torch and Stable-Baselines3 (several GB)",
     "pip install -e .[bench]": "installs the comparison simulators",
     "pip install -e .[export]": "installs the MCAP writer (the test extra has it)",
     "pip install torch --index-url https://download.pytorch.org/whl/cpu": "installs torch "

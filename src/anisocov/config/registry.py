@@ -256,9 +256,11 @@ def check_model(model: str) -> None:
     """PolicyError unless `model` names a learned model as `policies.learned.load_model` takes
     it: a "module:function" import path (not imported here) or an existing regular file (not
     opened here)."""
-    if not model:
-        raise PolicyError("policy.learned.model is required ('module:function' or a model path)")
+    if model in ("", "dagger-ours", "dagger-paper"):
+        return  # the shipped networks (policies.learned_net.BUILTIN)
     path = Path(model)
+    if path.suffix == ".npz" and not path.is_file():
+        raise PolicyError(f"policy.learned.model '{model}': no such file")
     if ":" in model and not path.exists():
         check_code_path(model, "policy.learned.model")
         return
@@ -287,7 +289,7 @@ def named_code(scenario: Any, policy: str | None = None) -> list[str]:
         if is_code(model):
             mod = model.partition(":")[0]
             return [f"policy.learned.model = '{model}' imports module '{mod}'"]
-        if model:
+        if model and not model.endswith(".npz") and model not in ("dagger-ours", "dagger-paper"):
             return [
                 f"policy.learned.model = '{model}' is a saved Stable-Baselines3 model, whose "
                 "loading runs code stored in the file"

@@ -1,8 +1,12 @@
 """A learned policy in the loop: a model trained in the learning env (docs/rl.md).
 
-`[policy.learned] model` names the model: a `"module:function"` callable taking one agent's
+`[policy.learned] model` names the model: "" (the default) or a built-in name
+("dagger-ours", "dagger-paper"), the shipped networks of issue 30, or the path of an .npz
+weights file of the same kind (`learned_net`: data evaluated by a NumPy forward pass, loaded
+without `--trust-code`, its observation given by the file, the window options ignored); a
+`"module:function"` callable taking one agent's
 observation dict (`env_obs.agent_observations`, the same numbers the env gives) and returning
-(u, omega), or the path of a saved Stable-Baselines3 model (`.zip`, the `[rl]` extra; its
+(u, omega), or the path of a saved Stable-Baselines3 model (`.zip`, the `[sb3]` extra; its
 deterministic action); `normalized_actions = true` when the model was trained with
 `normalize_actions=True` (its actions in [-1, 1]^2 are clipped and scaled by (u_max, w_max)).
 The observation is built in `supervise`, where the loop's state is the
@@ -11,7 +15,7 @@ and the actions are clipped to the env's action space (`env_obs.action_bounds`),
 `CoverageEnv(clip_actions=True)` does; they are held over the step, and the loop applies the
 common limits and the guard as to every policy. Deterministic: no randomness of its own.
 
-Both kinds of model are code: a "module:function" is imported and called, and a saved SB3
+The two other kinds of model are code: a "module:function" is imported and called, and a saved SB3
 model unpickles code stored in the file (cloudpickle) when it is loaded. Either is loaded only
 when the run was given `trust_code` (`--trust-code`; `policies.require_trust`), and loading an
 SB3 file logs a warning that says so. Such a run cannot be checkpointed (the checkpoint would
@@ -32,6 +36,7 @@ from ..config.policy_options import LearnedOptions
 from ..model.geometry import FloatArray
 from . import TRUST_HINT, PolicyError, UntrustedCode, check_model, options_of
 from .base import Activation, Observation, Policy, PolicyContext
+from .learned_net import LearnedNet, load_net, model_path, net_inputs
 from .observation import ObsSpec, action_bounds, agent_observations, split_agents
 
 ObsCallable = Callable[[dict[str, np.ndarray]], Any]
@@ -76,7 +81,7 @@ def _sb3_callable(path: Path) -> ObsCallable:
         from stable_baselines3 import PPO
     except ImportError:
         raise PolicyError(
-            "a saved model needs stable-baselines3: pip install 'anisocov[rl]'"
+            "a saved model needs stable-baselines3: pip install 'anisocov[sb3]'"
         ) from None
     net = PPO.load(str(path), device="cpu")
 
@@ -97,7 +102,9 @@ class LearnedPolicy(Policy):
         super().__init__(ctx)
         opts: LearnedOptions = options_of(ctx, "learned")
         scn = ctx.setup.scenario
-        self.model = load_model(opts.model, ctx.trust_code)
+        weights = model_path(opts.model)
+        self.net: LearnedNet | None = None if weights is None else load_net(weights)
+        self.model = load_model(opts.model, ctx.trust_code) if self.net is None else _no_model
         self.spec = ObsSpec.for_scenario(
             scn, opts.window_half, opts.window_res, opts.max_neighbours
         )
@@ -106,6 +113,7 @@ class LearnedPolicy(Policy):
         # as CoverageEnv(normalize_actions=True, clip_actions=True) maps it
         self.scale = np.array(action_bounds(scn), dtype=float) if opts.normalized_actions else None
         self.pending = np.zeros((ctx.n, 2))
+        self.every = 1 if self.net is None else max(1, round(self.net.hold / ctx.dt))
 
     def observe(self, obs: Observation) -> dict[str, np.ndarray]:
         """Every agent's observation now, batched (`env_obs.agent_observations`)."""
@@ -123,6 +131,10 @@ class LearnedPolicy(Policy):
 
     def supervise(self, obs: Observation) -> Activation | None:
         """Not a supervisor: the observation is taken here, before the step's deposit."""
+        if self.net is not None:
+            if obs.step % self.every == 0:  # else the choice is held (LearnedNet.hold)
+                self.pending = self.net_actions(obs)
+            return None
         batch = self.observe(obs)
         out = np.zeros((self.ctx.n, 2))
         for i in range(self.ctx.n):
@@ -136,8 +148,30 @@ class LearnedPolicy(Policy):
         self.pending = out
         return None
 
+    def net_actions(self, obs: Observation) -> FloatArray:
+        """(N, 2) [u, omega] of the NumPy network (`learned_net`): each agent's row of the
+        action table times (u_max, w_max), zero for an inactive agent."""
+        assert self.net is not None
+        su, n = self.ctx.setup, self.ctx.n
+        mem = obs.memory
+        if mem.kind == "own":
+            level = np.stack([np.asarray(mem.level(i)).ravel() for i in range(n)])
+        else:
+            level = np.asarray(mem.shared()).ravel()
+        limits = action_bounds(su.scenario)
+        x = net_inputs(
+            self.net, np.asarray(obs.poses), level, su.c_star_field, su.grid, su.team.radius
+        )
+        out = self.net.act(x) * np.asarray(limits, dtype=float)
+        out[~np.asarray(obs.active, dtype=bool)] = 0.0
+        return np.asarray(out, dtype=float)
+
     def nominal(self, obs: Observation) -> FloatArray:
         return self.pending.copy()
+
+
+def _no_model(obs: dict[str, np.ndarray]) -> Any:
+    raise PolicyError("the NumPy network takes no observation dict")  # never called
 
 
 __all__ = ["LearnedOptions", "LearnedPolicy", "load_model"]
