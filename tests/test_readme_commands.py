@@ -56,6 +56,8 @@ NOT_RUN: dict[str, str] = {
     "pip install anisocov[rl]": "installs JAX and optax (~350 MB; CI tests only the NumPy "
     "inference of the shipped weights, which needs no extra)",
     "pip install anisocov[sb3]": "installs torch and Stable-Baselines3 (several GB)",
+    "python benchmarks/train_learned.py --expert ours --seed 0 --iters 6 --episodes 6 --steps "
+    "2000 --out out/learned": "7 minutes of DAgger; needs JAX and optax (the [rl] extra)",
     "pip install -e .[bench]": "installs the comparison simulators",
     "pip install -e .[export]": "installs the MCAP writer (the test extra has it)",
     "pip install torch --index-url https://download.pytorch.org/whl/cpu": "installs torch "

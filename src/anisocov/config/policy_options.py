@@ -176,7 +176,10 @@ class LearnedOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    model: str = Field("", description="'module:function' callable or a saved SB3 model path")
+    model: str = Field(
+        "", description="'' or 'dagger-ours': the shipped network; an .npz weights file; a "
+        "'module:function' callable; or a saved SB3 model path"
+    )  # fmt: skip
     window_half: int = Field(8, ge=1, description="W = 2 window_half + 1 window cells a side")
     window_res: float | None = Field(None, gt=0, description="window cell side [m]; none: R/half")
     max_neighbours: int = Field(4, ge=0, description="neighbour rows K")

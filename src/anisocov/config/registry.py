@@ -253,9 +253,9 @@ def _options_error(name: str, model: type[BaseModel], err: ValidationError) -> s
 
 
 def check_model(model: str) -> None:
-    """PolicyError unless `model` names a learned model as `policies.learned.load_model` takes
-    it: a "module:function" import path (not imported here) or an existing regular file (not
-    opened here)."""
+    """PolicyError unless `model` names a learned model as `policies.learned` takes it: ""
+    or a built-in name (the shipped networks), a "module:function" import path (not imported
+    here) or an existing regular file (.npz weights or a saved SB3 model; not opened here)."""
     if model in ("", "dagger-ours", "dagger-paper"):
         return  # the shipped networks (policies.learned_net.BUILTIN)
     path = Path(model)
