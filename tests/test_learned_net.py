@@ -148,3 +148,23 @@ def test_a_saved_network_round_trips(tmp_path: Path) -> None:
     assert again.hold == 0.5 and again.window == net.window
     x = np.random.default_rng(0).uniform(0, 1, (3, net.n_inputs)).astype(np.float32)
     np.testing.assert_array_equal(again.logits(x), net.logits(x))
+
+
+def test_an_agent_the_guard_stopped_turns_a_quarter_turn_on_the_spot() -> None:
+    """`unblocked` (as `OursPolicy.blocked`): an agent that moved less than a tenth of what
+    its held speed asked turns on the spot at w_max on its held side for (pi/2) / w_max s; one
+    that moved keeps the network's choice."""
+    scn = load_scenario("paper", ["policy.name=learned", "domain.cell=0.25"])
+    sim = Simulation(scn, seed=0)
+    pol = sim.policy
+    obs = sim._observation(sim._no_integrals)  # the state the policy sees at step 0
+    pol.pending = np.array([[3.0, -1.0], [3.0, 1.0], [0.0, 1.0], [3.0, 0.0]])  # type: ignore[attr-defined]
+    pol.last = np.asarray(obs.poses)[:, :2].copy()  # type: ignore[attr-defined]
+    pol.last[3] -= [1.0, 0.0]  # agent 3 moved 1 m since  # type: ignore[attr-defined]
+    net_choice = np.full((4, 2), 0.5)
+    out = pol.unblocked(obs, net_choice.copy())  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(out[0], [0.0, -2.0])  # stopped, held a right turn
+    np.testing.assert_array_equal(out[1], [0.0, 2.0])
+    np.testing.assert_array_equal(out[2], [0.5, 0.5])  # asked for no speed: not blocked
+    np.testing.assert_array_equal(out[3], [0.5, 0.5])  # moved
+    assert pol.turning[0] == pytest.approx(np.pi / 4)  # type: ignore[attr-defined]

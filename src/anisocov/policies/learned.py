@@ -114,6 +114,8 @@ class LearnedPolicy(Policy):
         self.scale = np.array(action_bounds(scn), dtype=float) if opts.normalized_actions else None
         self.pending = np.zeros((ctx.n, 2))
         self.every = 1 if self.net is None else max(1, round(self.net.hold / ctx.dt))
+        self.last: FloatArray | None = None  # the poses at the last choice (`unblocked`)
+        self.turning = np.full(ctx.n, -np.inf)  # a quarter turn on the spot lasts until then
 
     def observe(self, obs: Observation) -> dict[str, np.ndarray]:
         """Every agent's observation now, batched (`env_obs.agent_observations`)."""
@@ -133,7 +135,7 @@ class LearnedPolicy(Policy):
         """Not a supervisor: the observation is taken here, before the step's deposit."""
         if self.net is not None:
             if obs.step % self.every == 0:  # else the choice is held (LearnedNet.hold)
-                self.pending = self.net_actions(obs)
+                self.pending = self.unblocked(obs, self.net_actions(obs))
             return None
         batch = self.observe(obs)
         out = np.zeros((self.ctx.n, 2))
@@ -147,6 +149,26 @@ class LearnedPolicy(Policy):
                 out[i] = np.clip(a, -1.0, 1.0) * self.scale
         self.pending = out
         return None
+
+    def unblocked(self, obs: Observation, act: FloatArray) -> FloatArray:
+        """`ours`' rule for an agent the guard stopped (`OursPolicy.blocked`): one that moved
+        less than a tenth of what its held speed asked since its last choice turns on the spot
+        for a quarter turn (the side of its held turn) instead of the network's choice; a fact
+        about its own pose only."""
+        poses = np.asarray(obs.poses)
+        w_max = float(action_bounds(self.ctx.setup.scenario)[1])
+        for i in range(self.ctx.n):
+            if obs.t < self.turning[i]:
+                act[i] = self.pending[i]
+                continue
+            asked = abs(float(self.pending[i, 0])) * self.every * self.ctx.dt
+            if self.last is not None and asked > 0:
+                moved = float(np.hypot(*(poses[i, :2] - self.last[i])))
+                if moved < 0.1 * asked:
+                    act[i] = (0.0, w_max if self.pending[i, 1] >= 0 else -w_max)
+                    self.turning[i] = obs.t + 0.5 * np.pi / w_max
+        self.last = poses[:, :2].copy()
+        return act
 
     def net_actions(self, obs: Observation) -> FloatArray:
         """(N, 2) [u, omega] of the NumPy network (`learned_net`): each agent's row of the
