@@ -61,6 +61,10 @@ from anisocov.sim.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 WINDOW = (8, 1.0 / 8.0, 6, 1.0 / 3.0, 4)  # fine +-R at R/8, coarse +-2R at R/3, K = 4
+GOAL = True  # + the nearest uncovered cell of the agent's own memory (learned_net.goal_rows)
+SQUARE20 = ["domain.width=20", "domain.height=20"]
+"""The 20 m square, in the training mix from round two of issue 30 (on it the last patches lie
+beyond the coarse window, where only the goal rows tell an agent where to go)."""
 
 
 def action_table(expert: str) -> np.ndarray:
@@ -131,8 +135,8 @@ class DaggerPolicy(Policy):
 
 
 def _shape_net(table: np.ndarray) -> LearnedNet:
-    """A weightless stand-in giving `net_inputs` the window of WINDOW."""
-    return LearnedNet(WINDOW, table, (), ())
+    """A weightless stand-in giving `net_inputs` the window of WINDOW and the goal rows."""
+    return LearnedNet(WINDOW, table, (), (), goal=GOAL)
 
 
 def episode(scenario: str, sets: list[str], seed: int, expert: str, net: LearnedNet | None,
@@ -223,7 +227,7 @@ def main() -> int:
     def as_net(p: Any) -> LearnedNet:
         ws = tuple(np.asarray(w, np.float32) for w, _ in p)
         bs = tuple(np.asarray(b, np.float32) for _, b in p)
-        return LearnedNet(WINDOW, table, ws, bs, args.expert, args.hold)
+        return LearnedNet(WINDOW, table, ws, bs, args.expert, args.hold, GOAL)
 
     xs: list[np.ndarray] = []
     ys: list[np.ndarray] = []
@@ -231,14 +235,15 @@ def main() -> int:
     net: LearnedNet | None = None
     best: tuple[float, int] = (float("inf"), -1)
     eval_seeds = [10_000 + k for k in range(args.eval_seeds)]
-    scen = [("paper", []), ("crowded", [])]
+    scen = [("paper", []), ("crowded", []), ("paper", SQUARE20)]
     ep = 0
     for it in range(args.iters):
         beta = args.beta_decay**it
         for e in range(args.episodes):
             name, sets = scen[e % len(scen)]
+            cap = args.duration * (2.0 if sets else 1.0)  # the 20 m square: to its end phase
             x, y, cov = episode(name, sets, 1000 + ep, args.expert, net, beta, rng, table,
-                                args.duration, keep_every=2)  # fmt: skip
+                                cap, keep_every=2)  # fmt: skip
             ep += 1
             xs.append(x)
             ys.append(y)
@@ -254,9 +259,8 @@ def main() -> int:
         net = as_net(params)
         acc = float(np.mean(np.argmax(net.logits(X[-20000:]), 1) == Y[-20000:]))
         path = args.out / f"iter{it}.npz"
-        save_net(
-            path, net.window, table, list(net.weights), list(net.biases), args.expert, args.hold
-        )
+        save_net(path, net.window, table, list(net.weights), list(net.biases), args.expert,
+                 args.hold, GOAL)  # fmt: skip
         t99 = evaluate(path, eval_seeds, 120.0)
         med = float(np.median(t99))
         if med <= best[0]:

@@ -17,6 +17,7 @@ from anisocov.policies import PolicyError
 from anisocov.policies.learned_net import (
     BUILTIN,
     block_windows,
+    goal_rows,
     load_net,
     model_path,
     net_inputs,
@@ -99,6 +100,50 @@ def test_agent_0s_input_and_action_do_not_see_a_far_agent_or_the_far_map() -> No
     assert not np.array_equal(_inputs(moved, level, grid)[0], base[0])
 
 
+def test_goal_rows_by_hand() -> None:
+    """The nearest uncovered cell of the agent's memory, as the crow flies, in its own frame:
+    on a 1 m grid with one cell (row 7, col 17) below C*, an agent at (2.5, 7.5) facing +y sees
+    it 15 m away at -90 deg: (cos, sin, d / (d + R), 1) = (0, -1, 15 / 21, 1); with nothing
+    uncovered the row is 0. Each agent reads its own memory only."""
+    scn = load_scenario("paper", ["domain.cell=1.0", "domain.width=20"])
+    grid = build_setup(scn, 0).grid
+    level = np.ones(grid.ny * grid.nx)
+    level[7 * grid.nx + 17] = 0.5  # centre (17.5, 7.5)
+    pose = np.array([[2.5, 7.5, np.pi / 2]])
+    np.testing.assert_allclose(
+        goal_rows(pose, level, 1.0, grid, 6.0), [[0.0, -1.0, 15 / 21, 1.0]], atol=1e-6
+    )
+    assert not goal_rows(pose, np.ones_like(level), 1.0, grid, 6.0).any()
+    # below GOAL_FLOOR C* (1 %) a deficit does not count
+    level[7 * grid.nx + 17] = 0.995
+    assert not goal_rows(pose, level, 1.0, grid, 6.0).any()
+    # own memory (N, cells): agent 0 uses Q_0 only, whatever Q_1 holds
+    own = np.ones((2, grid.ny * grid.nx))
+    own[1, 3 * grid.nx + 3] = 0.0
+    poses = np.array([[2.5, 7.5, 0.0], [10.5, 7.5, 0.0]])
+    g = goal_rows(poses, own, 1.0, grid, 6.0)
+    assert not g[0].any()
+    d = np.hypot(3.5 - 10.5, 3.5 - 7.5)
+    np.testing.assert_allclose(g[1], [-7.0 / d, -4.0 / d, d / (d + 6.0), 1.0], atol=1e-6)
+
+
+def test_the_goal_rows_are_the_only_input_that_sees_the_far_map() -> None:
+    """The shipped network has the goal rows; with the map near agent 0 fully covered, an
+    uncovered cell far beyond its windows changes only those four numbers of its input."""
+    net = load_net(model_path(""))  # type: ignore[arg-type]
+    assert net.goal
+    scn = load_scenario("paper", ["domain.width=40", "domain.height=40", "domain.cell=0.25"])
+    grid = build_setup(scn, 0).grid
+    poses = np.array([[8.0, 8.0, 0.3], [30.0, 30.0, 1.0]])
+    level = np.ones(grid.ny * grid.nx) * 1.5
+    far = level.copy()
+    far[(36 * 4) * grid.nx + 36 * 4] = 0.0  # the cell at (36.1, 36.1)
+    a = _inputs(poses, level, grid)[0]
+    b = _inputs(poses, far, grid)[0]
+    np.testing.assert_array_equal(a[:-4], b[:-4])
+    assert not a[-4:].any() and b[-1] == 1.0 and b[-2] > 0.8
+
+
 def test_learned_loads_without_trust_code_and_covers() -> None:
     """`policy.name = learned` with no model runs the shipped network, no --trust-code."""
     scn = load_scenario("paper", ["policy.name=learned", "simulation.duration=3",
@@ -143,9 +188,10 @@ def test_a_malformed_weights_file_is_refused_with_one_message(
 def test_a_saved_network_round_trips(tmp_path: Path) -> None:
     net = load_net(model_path(""))  # type: ignore[arg-type]
     path = tmp_path / "copy.npz"
-    save_net(path, net.window, net.actions, list(net.weights), list(net.biases), "ours", 0.5)
+    save_net(path, net.window, net.actions, list(net.weights), list(net.biases), "ours", 0.5,
+             net.goal)  # fmt: skip
     again = load_net(path)
-    assert again.hold == 0.5 and again.window == net.window
+    assert again.hold == 0.5 and again.window == net.window and again.goal == net.goal
     x = np.random.default_rng(0).uniform(0, 1, (3, net.n_inputs)).astype(np.float32)
     np.testing.assert_array_equal(again.logits(x), net.logits(x))
 

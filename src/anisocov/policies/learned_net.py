@@ -15,7 +15,14 @@ its own last controls and the agents inside its sensing range R_i:
   `observation.deficit_windows`, so that a 0.1 m sliver left uncovered shows at full strength
   in a 2 m window cell (a first version with block means left the agents blind to slivers);
 - the K nearest neighbours within R_i (`observation.neighbour_rows`): [dx / R_i, dy / R_i,
-  cos, sin] and the mask.
+  cos, sin] and the mask;
+- with `goal` (weights trained from round two of issue 30 on): where the agent's OWN memory
+  still holds a deficit beyond its windows (`goal_rows`): the bearing (cos, sin) in its own
+  frame of the nearest cell centre of D, as the crow flies, whose deficit exceeds `GOAL_FLOOR`
+  C*, its distance d as d / (d + R_i) in [0, 1), and a flag 1 (all four 0 when no such cell is
+  left). The same fact `ours` goes by when nothing is in reach (it seeks the nearest cell of its
+  memory below (1 - gap_floor) C*, by Dijkstra distance); without it an agent whose windows
+  show no deficit (a 20 m square: the coarse window reaches +-2R) has nothing to go by.
 
 Not its own last controls: an imitator given its previous action learns to repeat it (the
 "copycat" causal confusion of behaviour cloning, de Haan et al. 2019); in a first training run
@@ -45,10 +52,14 @@ from ..model.geometry import FloatArray
 from .observation import ObsSpec, neighbour_rows, window_points
 
 FORMAT = "anisocov-learned-1"
-BUILTIN = {"dagger-ours": "dagger_ours.npz", "dagger-paper": "dagger_paper.npz"}
+BUILTIN = {"dagger-ours": "dagger_ours.npz"}
 """Named built-in models (files of `anisocov/policies/models/`); "" means "dagger-ours"."""
 DEFAULT = "dagger-ours"
 KEYS = "format, window, actions, w0, b0, ..., w{L-1}, b{L-1}"
+GOAL_FLOOR = 0.01
+"""A cell counts as uncovered for `goal_rows` when its deficit exceeds this share of C*
+(`ours`' default gap_floor)."""
+N_GOAL = 4
 
 
 @dataclass(frozen=True)
@@ -64,11 +75,13 @@ class LearnedNet:
     hold: float = 0.0
     """[s] each choice is held this long (0: a new one every step), as `ours` holds its
     choice between replans: a choice made anew at every step can flip between two turns."""
+    goal: bool = False
+    """Whether the input ends with the N_GOAL numbers of `goal_rows`."""
 
     @property
     def n_inputs(self) -> int:
         hf, _, hc, _, k = self.window
-        return 2 * (2 * hf + 1) ** 2 + 2 * (2 * hc + 1) ** 2 + 5 * k
+        return 2 * (2 * hf + 1) ** 2 + 2 * (2 * hc + 1) ** 2 + 5 * k + N_GOAL * self.goal
 
     def specs(self, radius: float) -> tuple[ObsSpec, ObsSpec]:
         """The fine and coarse window specs for sensing radius R [m]."""
@@ -153,8 +166,17 @@ def load_net(path: str | Path) -> LearnedNet:
     hold = float(np.asarray(data.get("hold", 0.0)))
     if not (np.isfinite(hold) and 0.0 <= hold <= 10.0):
         raise bad(f"hold {hold!r} must be a number of seconds in [0, 10]")
+    goal = np.asarray(data.get("goal", 0))
+    if goal.shape != () or goal.item() not in (0, 1):
+        raise bad(f"goal {goal.tolist()!r} must be 0 or 1")
     net = LearnedNet(
-        window, actions, tuple(weights), tuple(biases), str(data.get("expert", "")), hold
+        window,
+        actions,
+        tuple(weights),
+        tuple(biases),
+        str(data.get("expert", "")),
+        hold,
+        bool(goal.item()),
     )
     dims = [net.n_inputs] + [w.shape[1] for w in weights]
     for i, w in enumerate(weights):
@@ -195,6 +217,35 @@ def block_windows(
     return out
 
 
+def goal_rows(
+    poses: FloatArray, level: FloatArray, c_star: float | FloatArray, grid: Grid, radius: float
+) -> np.ndarray:
+    """(N, 4) float32 [cos b, sin b, d / (d + R), 1] of each agent (module docstring): b the
+    bearing in the agent's frame (b = atan2(dy, dx) - theta_i) and d the Euclidean distance
+    from q_i to the nearest centre of a cell of D whose deficit C* - Q exceeds GOAL_FLOOR C*;
+    a row of zeros when none is left. level: (ny*nx,) the broadcast Q or (N, ny*nx) each
+    agent's own Q_i (then row i uses Q_i only)."""
+    n = poses.shape[0]
+    lev = np.asarray(level, dtype=float).reshape(-1, grid.ny * grid.nx)
+    own = lev.shape[0] == n and n > 1
+    cs = np.broadcast_to(np.asarray(c_star, dtype=float), (grid.ny, grid.nx)).ravel()
+    dom = grid.in_domain.ravel()
+    want = dom[None] & (cs[None] - lev > GOAL_FLOOR * cs[None])  # (1 or N, cells)
+    centres = grid.centres().reshape(-1, 2)
+    out = np.zeros((n, N_GOAL), dtype=np.float32)
+    for i in range(n):
+        cells = centres[want[i if own else 0]]
+        if len(cells) == 0:
+            continue
+        rel = cells - poses[i, :2]
+        d2 = np.einsum("ij,ij->i", rel, rel)
+        j = int(np.argmin(d2))
+        d = float(np.sqrt(d2[j]))
+        b = float(np.arctan2(rel[j, 1], rel[j, 0]) - poses[i, 2])
+        out[i] = (np.cos(b), np.sin(b), d / (d + radius), 1.0)
+    return out
+
+
 def net_inputs(
     net: LearnedNet,
     poses: FloatArray,
@@ -218,6 +269,8 @@ def net_inputs(
         rows.reshape(n, -1),
         mask.astype(np.float32),
     ]
+    if net.goal:
+        parts.append(goal_rows(poses, level, c_star, grid, radius))
     return np.concatenate(parts, axis=1).astype(np.float32)
 
 
@@ -229,6 +282,7 @@ def save_net(
     biases: list[np.ndarray],
     expert: str = "",
     hold: float = 0.0,
+    goal: bool = False,
 ) -> None:
     """Write a weights file `load_net` reads (compressed .npz of plain arrays)."""
     arrays: dict[str, np.ndarray] = {
@@ -237,6 +291,7 @@ def save_net(
         "actions": np.asarray(actions, dtype=float),
         "expert": np.array(expert),
         "hold": np.array(float(hold)),
+        "goal": np.array(int(goal)),
     }
     for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
         arrays[f"w{i}"] = np.asarray(w, dtype=np.float32)
@@ -250,6 +305,7 @@ __all__ = [
     "FORMAT",
     "LearnedNet",
     "block_windows",
+    "goal_rows",
     "load_net",
     "model_path",
     "net_inputs",
