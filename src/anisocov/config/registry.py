@@ -256,7 +256,7 @@ def check_model(model: str) -> None:
     """PolicyError unless `model` names a learned model as `policies.learned` takes it: ""
     or a built-in name (the shipped networks), a "module:function" import path (not imported
     here) or an existing regular file (.npz weights or a saved SB3 model; not opened here)."""
-    if model in ("", "dagger-ours", "dagger-paper"):
+    if model in ("", "dagger-ours"):
         return  # the shipped networks (policies.learned_net.BUILTIN)
     path = Path(model)
     if path.suffix == ".npz" and not path.is_file():
@@ -289,7 +289,7 @@ def named_code(scenario: Any, policy: str | None = None) -> list[str]:
         if is_code(model):
             mod = model.partition(":")[0]
             return [f"policy.learned.model = '{model}' imports module '{mod}'"]
-        if model and not model.endswith(".npz") and model not in ("dagger-ours", "dagger-paper"):
+        if model and not model.endswith(".npz") and model != "dagger-ours":
             return [
                 f"policy.learned.model = '{model}' is a saved Stable-Baselines3 model, whose "
                 "loading runs code stored in the file"

@@ -1,8 +1,9 @@
 """A learned policy in the loop: a model trained in the learning env (docs/rl.md).
 
-`[policy.learned] model` names the model: "" (the default) or a built-in name
-("dagger-ours", "dagger-paper"), the shipped networks of issue 30, or the path of an .npz
-weights file of the same kind (`learned_net`: data evaluated by a NumPy forward pass, loaded
+`[policy.learned] model` names the model: "" (the default) or the built-in name
+"dagger-ours", the shipped network of issue 30 (a second expert, the paper's law, was not
+shipped: `benchmarks/train_learned.py --expert paper` trains one into an .npz file), or the
+path of an .npz weights file of the same kind (`learned_net`: data evaluated by a NumPy forward pass, loaded
 without `--trust-code`, its observation given by the file, the window options ignored); a
 `"module:function"` callable taking one agent's
 observation dict (`env_obs.agent_observations`, the same numbers the env gives) and returning
