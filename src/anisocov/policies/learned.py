@@ -3,9 +3,9 @@
 `[policy.learned] model` names the model: "" (the default) or the built-in name
 "dagger-ours", the shipped network of issue 30 (a second expert, the paper's law, was not
 shipped: `benchmarks/train_learned.py --expert paper` trains one into an .npz file), or the
-path of an .npz weights file of the same kind (`learned_net`: data evaluated by a NumPy forward pass, loaded
-without `--trust-code`, its observation given by the file, the window options ignored); a
-`"module:function"` callable taking one agent's
+path of an .npz weights file of the same kind (`learned_net`: data evaluated by a NumPy
+forward pass, loaded without `--trust-code`, its observation given by the file, the window
+options ignored); a `"module:function"` callable taking one agent's
 observation dict (`env_obs.agent_observations`, the same numbers the env gives) and returning
 (u, omega), or the path of a saved Stable-Baselines3 model (`.zip`, the `[sb3]` extra; its
 deterministic action); `normalized_actions = true` when the model was trained with
