@@ -127,7 +127,8 @@ BUILTIN: dict[str, PolicyEntry] = {
     "learned": PolicyEntry(
         "learned", "LearnedPolicy", "a model trained in the learning env (docs/rl.md)",
         "sector", LearnedOptions,
-        information=("own pose", "all poses", "memory near", "static map"),
+        # memory map: the shipped network's goal rows read its memory over the whole domain
+        information=("own pose", "all poses", "memory near", "memory map", "static map"),
     ),
 }  # fmt: skip
 """name -> the built-in policy (in the order of the docs)."""
