@@ -55,7 +55,7 @@ import numpy as np
 from anisocov.config.loading import load_scenario
 from anisocov.policies.base import Policy
 from anisocov.policies.learned_net import LearnedNet, net_inputs, save_net
-from anisocov.policies.observation import action_bounds
+from anisocov.policies.observation import action_bounds, agent_levels
 from anisocov.policies.ours import candidate_controls
 from anisocov.sim.simulation import Simulation
 
@@ -97,11 +97,7 @@ class DaggerPolicy(Policy):
 
     def supervise(self, obs: Any) -> Any:
         su, n = self.ctx.setup, self.ctx.n
-        mem = obs.memory
-        if mem.kind == "own":
-            level = np.stack([np.asarray(mem.level(i)).ravel() for i in range(n)])
-        else:
-            level = np.asarray(mem.shared()).ravel()
+        level = agent_levels(obs.memory, n)
         ref = self.net if self.net is not None else _shape_net(self.table)
         self.x = net_inputs(ref, np.asarray(obs.poses), level, su.c_star_field, su.grid,
                             su.team.radius)  # fmt: skip

@@ -156,6 +156,24 @@ def test_learned_loads_without_trust_code_and_covers() -> None:
     assert np.all(np.hypot(*(sim.poses[:, :2] - start[:, :2]).T) > 0.0) or sim.error < sim.e0
 
 
+def test_under_a_network_memory_each_agent_reads_its_own_level() -> None:
+    """A network that delivers nothing (loss 1) is `own` memory bit for bit (docs/network.md),
+    so the learned team must move exactly as under `own`: it reads each agent's Q_i whatever
+    the memory is called, never the global Q (which is what `shared` gives, and moves it
+    differently; checked too, so the comparison can tell the two apart)."""
+    base = ["policy.name=learned", "simulation.duration=30", "domain.cell=0.25"]
+
+    def poses(extra: list[str]) -> np.ndarray:
+        sim = Simulation(load_scenario("paper", [*base, *extra]), seed=0)
+        for _ in range(300):
+            sim.step()
+        return sim.poses.copy()
+
+    own = poses(["coverage.memory=own"])
+    assert np.array_equal(poses(["coverage.memory=own", "network.loss=1.0"]), own)
+    assert not np.array_equal(poses(["coverage.memory=shared"]), own)
+
+
 @pytest.mark.parametrize(
     ("arrays", "says"),
     [

@@ -38,7 +38,7 @@ from ..model.geometry import FloatArray
 from . import TRUST_HINT, PolicyError, UntrustedCode, check_model, options_of
 from .base import Activation, Observation, Policy, PolicyContext
 from .learned_net import LearnedNet, load_net, model_path, net_inputs
-from .observation import ObsSpec, action_bounds, agent_observations, split_agents
+from .observation import ObsSpec, action_bounds, agent_levels, agent_observations, split_agents
 
 ObsCallable = Callable[[dict[str, np.ndarray]], Any]
 log = logging.getLogger("anisocov")
@@ -121,11 +121,7 @@ class LearnedPolicy(Policy):
     def observe(self, obs: Observation) -> dict[str, np.ndarray]:
         """Every agent's observation now, batched (`env_obs.agent_observations`)."""
         su = self.ctx.setup
-        mem = obs.memory
-        if mem.kind == "own":
-            level = np.stack([np.asarray(mem.level(i)).ravel() for i in range(self.ctx.n)])
-        else:
-            level = np.asarray(mem.shared()).ravel()
+        level = agent_levels(obs.memory, self.ctx.n)
         applied = obs.applied if obs.applied is not None else np.zeros((self.ctx.n, 2))
         return agent_observations(
             np.asarray(obs.poses), level, su.c_star_field, su.grid, applied, su.team.radius,
@@ -176,11 +172,7 @@ class LearnedPolicy(Policy):
         action table times (u_max, w_max), zero for an inactive agent."""
         assert self.net is not None
         su, n = self.ctx.setup, self.ctx.n
-        mem = obs.memory
-        if mem.kind == "own":
-            level = np.stack([np.asarray(mem.level(i)).ravel() for i in range(n)])
-        else:
-            level = np.asarray(mem.shared()).ravel()
+        level = agent_levels(obs.memory, n)
         limits = action_bounds(su.scenario)
         x = net_inputs(
             self.net, np.asarray(obs.poses), level, su.c_star_field, su.grid, su.team.radius

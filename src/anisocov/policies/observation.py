@@ -25,6 +25,7 @@ Observation of agent i (all float32 but the mask):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from ..config.scenario import Scenario
 from ..model.coverage import Grid
 from ..model.geometry import FloatArray
 from ..world.limits import coverage_speed_bound, default_turn_limit
+
+if TYPE_CHECKING:
+    from .base import CoverageMemory
 
 OBS_KEYS = ("map", "self", "neighbours", "mask")
 
@@ -157,6 +161,15 @@ def agent_observations(
     }
 
 
+def agent_levels(memory: CoverageMemory, n: int) -> FloatArray:
+    """The coverage levels the agents act on, flattened row-major: (ny*nx,) the broadcast Q
+    under "shared" memory (one level for all), else (N, ny*nx) each agent's Q_i (`own`: its
+    own deposits; `network`: those plus the deltas the network delivered, docs/network.md)."""
+    if memory.kind == "shared":
+        return np.asarray(memory.shared()).ravel()
+    return np.stack([np.asarray(memory.level(i)).ravel() for i in range(n)])
+
+
 def split_agents(batched: dict[str, np.ndarray], i: int) -> dict[str, np.ndarray]:
     """Agent i's observation dict from `agent_observations`' batch (copies)."""
     return {key: batched[key][i].copy() for key in OBS_KEYS}
@@ -166,6 +179,7 @@ __all__ = [
     "OBS_KEYS",
     "ObsSpec",
     "action_bounds",
+    "agent_levels",
     "agent_observations",
     "deficit_windows",
     "neighbour_rows",
