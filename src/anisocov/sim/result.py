@@ -394,7 +394,7 @@ def _run_attributes(rec: RunRecord, created: str) -> dict[str, Any]:
         "domain_height": scn.domain.height,
         "k_av": su.gains.k_av,
         "coverage_law": scn.coverage.law,
-        "coverage_memory": scn.coverage.memory,
+        "coverage_memory": su.loop.memory,
         "policy": su.policy,
         "anisocov_version": __version__,
     }
@@ -545,7 +545,7 @@ def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
         },
         "k_av": rec.setup.gains.k_av,
         "coverage_law": scn.coverage.law,
-        "coverage_memory": scn.coverage.memory,
+        "coverage_memory": rec.setup.loop.memory,
         "policy": rec.setup.policy,
         "max_speed": scn.policy.max_speed,
         "max_turn_rate": scn.policy.max_turn_rate,
@@ -558,7 +558,16 @@ def build_summary(rec: RunRecord, ds: xr.Dataset) -> dict[str, Any]:
         "steps": rec.steps,
         "kernel": rec.kernel,
         "anisocov_version": __version__,
+        **({} if rec.network is None else {"network": _network_summary(rec)}),
     }
+
+
+def _network_summary(rec: RunRecord) -> dict[str, float]:
+    """Under `[network]` (docs/network.md): the memory's counters and bytes_per_agent_second,
+    the bytes sent (a message counted once, a broadcast) per agent and simulated second."""
+    assert rec.network is not None
+    span = max(rec.steps * rec.dt, 1e-300)
+    return {**rec.network, "bytes_per_agent_second": rec.network["bytes_sent"] / rec.n / span}
 
 
 def write_dataset_atomic(ds: xr.Dataset, path: Path) -> None:
