@@ -194,3 +194,51 @@ def test_a_delayed_message_is_used_at_its_delivery_time_only() -> None:
     sim.advance(progress=check, every=1)
     counts = [c for c, _ in seen[15:]]
     assert min(counts) == 3 * 10  # 3 peers x the 10 steps of 0.5 s in flight (dt = 0.05)
+
+
+NETWORK = ["network.delay=0.05", "network.loss=0.1", "network.range=12.0", "network.period=0.1"]
+"""A [network] of the issue's kind: 50 ms mean delay, 10 % loss, range 2R (R = 6 m), a
+Q-delta every 2 dt."""
+
+
+def test_agents_under_a_network_are_the_in_process_network_memory(same_run) -> None:
+    """With [network], each agent process keeps agent i's part of `NetworkMemory`: it sends
+    its Q-delta (the DELTA message) every period, decides each peer's delta with
+    `network.deliver` at both positions of the send time and adds it when due. The run is the
+    in-process `NetworkMemory` run bit for bit (the reference: one engine holding every Q_i),
+    and what the agents sent and received adds up to that engine's counters."""
+    scn = load_scenario("paper", ["simulation.duration=4", *NETWORK])
+    ref = Simulation(scn).run()
+    sim, ex = _distributed(scn)
+    got = sim.run()
+    same_run(ref, got)
+    assert ref.summary["coverage_memory"] == "network"
+    counts = {k: sum(a._net.counters()[k] for a in ex.agents) for k in ref.summary["network"]
+              if k != "bytes_per_agent_second"}  # fmt: skip
+    assert counts == {k: ref.summary["network"][k] for k in counts}
+    assert counts["messages"] == 4 * len(range(2, 80, 2))  # one per agent at steps 2, ..., 78
+    assert counts["deliveries"] + counts["pending"] < counts["links"]  # some were dropped
+    for memory in ("own", "shared"):  # the network is neither: the case is not trivial
+        sets = ["simulation.duration=4", f"coverage.memory='{memory}'"]
+        other = Simulation(load_scenario("paper", sets)).run()
+        assert not np.array_equal(other.dataset["pos_x"].values, got.dataset["pos_x"].values)
+
+
+def test_a_delta_message_comes_back_and_a_bad_one_is_refused() -> None:
+    from anisocov.world import network
+
+    idx = np.array([0, 7, 2**31 - 1], dtype=np.int32)
+    val = np.array([0.125, 5e-324, 3.0])
+    d = network.Delta(3, 17, 0.85, idx, val)
+    m = codec.DeltaNews(17, 99, (4.5, -0.25), d)
+    data = codec.encode_news(m)
+    assert len(data) == 12 + 20 + 24 + 12 * 3  # our header, <Idd, the Q-delta of 3 cells
+    back = codec.decode_news(data)
+    assert isinstance(back, codec.DeltaNews)
+    assert (back.step, back.sender, back.incarnation, back.position) == (17, 3, 99, (4.5, -0.25))
+    assert (back.delta.seq, back.delta.t) == (17, 0.85)
+    assert np.array_equal(back.delta.indices, idx) and np.array_equal(back.delta.values, val)
+    with pytest.raises(codec.MessageError, match="bytes, got"):
+        codec.decode_news(data[:-1])
+    with pytest.raises(codec.MessageError, match="expected a delta"):
+        codec.decode_delta(codec.encode_cmd(codec.Command(1, 0, 0.0, 0.0, 0, 0)))

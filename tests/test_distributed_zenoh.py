@@ -60,11 +60,19 @@ def _same(a: Path, b: Path) -> None:
             assert sa[k] == sb[k], k
 
 
+NETWORK = ["network.delay=0.05", "network.loss=0.1", "network.range=12.0", "network.period=0.1"]
+"""The [network] of tests/test_distributed.py: 50 ms, 10 % loss, range 2R, a Q-delta every 2 dt."""
+
+
 @pytest.mark.parametrize(
-    ("name", "memory"), [("paper", "shared"), ("crowded", "own"), ("obstacles", "shared")]
+    ("name", "memory"),
+    [("paper", "shared"), ("crowded", "own"), ("obstacles", "shared"), ("paper", "network")],
 )
 def test_run_distributed_writes_the_result_of_run(tmp_path, name, memory) -> None:
-    sets = ["--set", "simulation.duration=3", "--set", f"coverage.memory='{memory}'"]
+    """memory "network": the [network] above, whose agents send DELTA messages (the Q-deltas
+    of `world.network`) that each receiver decides with `network.deliver`."""
+    keys = NETWORK if memory == "network" else [f"coverage.memory='{memory}'"]
+    sets = ["--set", "simulation.duration=3"] + [a for k in keys for a in ("--set", k)]
     one = _cli("run", name, *sets, "--no-figures", "-q", "--out", str(tmp_path / "one"))
     assert one.returncode == 0, one.stderr
     dist = _cli("run", name, *sets, "--no-figures", "--distributed", "--out", str(tmp_path / "d"))

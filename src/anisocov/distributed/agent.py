@@ -13,7 +13,12 @@ An `AgentNode` is agent i of a run (the scenario and seed, sent by the world). I
   `coverage.memory = "own"` that is Q_i, its own deposits only. Under "shared" it also
   installs every peer's footprint sample from their MEMORY messages (`Engine.install`), and
   the engine's deposits, in agent order, make the team's Q bit for bit (a sample is the
-  delta of Q per half step, dQ = dt/2 S_j on its cells, until the next one).
+  delta of Q per half step, dQ = dt/2 S_j on its cells, until the next one). Under a
+  `[network]` (`world.network`) it is the in-process `NetworkMemory` of agent i: its own
+  deposits plus the Q-deltas its peers sent every period that `network.deliver` let through
+  (DELTA messages: the cells a sender's deposits changed since its last message), each added
+  at the first step at or after its simulated arrival time, in the order (arrival, seq,
+  sender); the range check uses both agents' positions at the send time.
 
 A step (`sense`, then `absorb` every peer's news, then `command`) mirrors `Simulation.step`:
 closing half of step k-1 at the pose after its move, the supervisor's jump, the integrals
@@ -32,8 +37,9 @@ from ..config.scenario import Scenario
 from ..model.geometry import FloatArray
 from ..policies import make_policy, resolve
 from ..policies.base import Observation, Percept, Policy, PolicyContext
-from ..sim.engine import CoverageView, Engine, make_engine
+from ..sim.engine import CoverageView, Engine, NetworkMemory, make_engine
 from ..study.run_checks import RunRefused
+from ..world.network import decode_delta, link
 from ..world.setup import Setup, build_setup
 from . import codec
 
@@ -55,6 +61,10 @@ def perfect_link(
 ) -> float | None:
     """The default `Deliver`: every message arrives when it is sent (lock-step's numbers)."""
     return t_send
+
+
+POSITIONS_KEPT = 400
+"""Steps of its own positions an agent keeps for the range check of late DELTA messages."""
 
 
 class DistributedRefused(RunRefused):
@@ -92,6 +102,7 @@ def build_engine(su: Setup, n: int) -> Engine:
         lp.kernel, su.grid, su.sensor, n, lp.c_star, own=lp.memory == "own",
         footprints=su.team.coverage_footprints(su.sensor), c_star_map=su.c_star_map,
         occlusion=su.occlusion,
+        network=None if lp.network is None else (lp.network, su.seed),
     )  # fmt: skip
 
 
@@ -108,10 +119,10 @@ class AgentNode:
         agent: int,
         incarnation: int = 0,
         trust_code: bool = False,
-        deliver: Deliver = perfect_link,
+        deliver: Deliver | None = None,
     ) -> None:
-        """deliver: the network model applied to the MEMORY messages it receives (`Deliver`;
-        default `perfect_link`)."""
+        """deliver: the network model applied to the messages it receives (`Deliver`; None:
+        the scenario's `[network]` (`world.network.link`), or `perfect_link` without one)."""
         check_distributable(scenario)
         cls = resolve(scenario, trust_code)
         self.setup = su = build_setup(scenario, seed, sensor=cls.sensor)
@@ -122,7 +133,11 @@ class AgentNode:
         self.incarnation = incarnation
         self.dt = su.loop.dt
         self.shared = su.loop.memory == "shared"
+        self.network = su.loop.network  # a [network]: Q-deltas (`NetworkMemory`), or None
         self.engine = build_engine(su, n)
+        mem = self.engine.memory
+        self._net: NetworkMemory | None = mem if isinstance(mem, NetworkMemory) else None
+        self._where: dict[int, tuple[float, float]] = {}  # step -> own position then [m]
         if self.shared and not hasattr(self.engine, "install"):
             raise DistributedRefused("shared memory needs the compiled engine (numba)")
         self.memory = CoverageView(self.engine, su.grid)
@@ -133,6 +148,8 @@ class AgentNode:
         self.sampled: FloatArray | None = None  # the pose its footprint sample is at
         self._scratch: Engine | None = None  # samples a jump's footprint before the close
         self._sense: codec.Sense | None = None
+        if deliver is None:
+            deliver = perfect_link if self.network is None else link(self.network)
         self.deliver = deliver
         self._seq = 0  # MEMORY messages sent
         self._inbox: list[tuple[float, int, int, codec.Memory]] = []  # (t_deliver, step, j, m)
@@ -155,11 +172,22 @@ class AgentNode:
 
     # ----------------------------------------------------------------------- one step
 
-    def sense(self, msg: codec.Sense) -> codec.Memory | None:
+    @property
+    def listens(self) -> bool:
+        """Does this agent use its peers' messages (shared memory, or a `[network]`)?"""
+        return self.shared or self._net is not None
+
+    def expects(self, step: int) -> bool:
+        """Does every live peer send a message at step `step` (lock-step waits for them)?
+        Shared memory: every step; a `[network]`: when a period ends (`NetworkMemory.sends`)."""
+        return self.shared or (self._net is not None and self._net.sends(step))
+
+    def sense(self, msg: codec.Sense) -> codec.News | None:
         """Take the world's sense message for a new step: sample the own footprint where the
-        move of the last step left it. Returns the MEMORY message to publish (shared memory:
-        the own sample when it changed, the first step, or when the world asks; a jump's
-        sample too), or None (own memory: nothing to tell)."""
+        move of the last step left it. Returns the message to publish (shared memory: a
+        MEMORY message, the own sample when it changed, the first step, or when the world
+        asks, a jump's sample too; a `[network]`: the DELTA of `_send_delta` when a period
+        ends), or None (own memory: nothing to tell)."""
         i = self.i
         self._sense = msg
         first = bool(msg.flags & codec.FIRST) or self.sampled is None
@@ -169,6 +197,8 @@ class AgentNode:
             self.engine.sample(self.poses, [i])
             self.sampled = msg.close_pose.copy()
             close = True
+        if self._net is not None:
+            return self._send_delta(msg, first)
         jump = None
         if np.any(msg.pose != msg.close_pose):  # the supervisor moved it: its new sample
             if self.shared:
@@ -187,6 +217,34 @@ class AgentNode:
             (x, y),
         )  # fmt: skip
 
+    def _send_delta(self, msg: codec.Sense, first: bool) -> codec.DeltaNews | None:
+        """Under a `[network]`: the closing half of step k-1's deposit (4) now, so that the
+        delta holds it as `NetworkMemory.exchange` finds it at step k; then, when a period
+        ends, the message `NetworkMemory.take` makes (seq = k // period_steps, t = k dt) with
+        the own position at step k (after the move, before any jump: the range check's)."""
+        net = self._net
+        assert net is not None
+        x, y = (float(v) for v in msg.close_pose[:2])
+        self._where[msg.step] = (x, y)
+        for old in [s for s in self._where if s < msg.step - POSITIONS_KEPT]:
+            del self._where[old]
+        if not first:
+            self.engine.deposit(0.5 * self.dt)
+        if not net.sends(msg.step):
+            return None
+        seq = msg.step // net.spec.period_steps
+        data = net.take(self.i, seq, msg.step * self.dt)
+        return codec.DeltaNews(msg.step, self.incarnation, (x, y), decode_delta(data))
+
+    def _position_at(self, step: int) -> tuple[float, float]:
+        """The own position at step `step` (after the move of step k-1): the one noted then,
+        else the nearest noted before it (an asynchronous agent skips steps), else the
+        earliest noted."""
+        if step in self._where:
+            return self._where[step]
+        before = [s for s in self._where if s <= step]
+        return self._where[max(before) if before else min(self._where)]
+
     def _sample_elsewhere(self, pose: FloatArray) -> codec.Sample:
         """The own footprint sample at `pose` from a scratch engine (the same serial kernel:
         the same bits), leaving the memory's sample for the closing deposit."""
@@ -198,10 +256,25 @@ class AgentNode:
         idx, s = self._scratch.cells_of(self.i)
         return codec.Sample(idx, s)
 
-    def absorb(self, news: codec.Memory) -> None:
-        """A peer's MEMORY message (shared memory): kept until the simulated time `deliver`
-        gives it (dropped when it says lost), from the sender's position then to agent i's."""
+    def absorb(self, news: codec.News) -> None:
+        """A peer's message: kept until the simulated time `deliver` gives it (dropped when it
+        says lost). A MEMORY message (shared memory) at the distance from the sender's
+        position to agent i's now; a DELTA (a `[network]`) at the distance between the two
+        positions at the send time, pending in the `NetworkMemory` (`NetworkMemory.decide`'s
+        rule with this agent's `deliver`)."""
         if news.sender == self.i or self._sense is None:
+            return
+        if isinstance(news, codec.DeltaNews):
+            net = self._net
+            if net is None:
+                return
+            d = news.delta
+            xi, yi = self._position_at(news.step)
+            dist = float(np.hypot(xi - news.position[0], yi - news.position[1]))
+            net.links += 1
+            t = self.deliver(int(self.setup.seed), d.sender, self.i, d.seq, d.t, dist)
+            if t is not None:
+                net.pending.append((t, d.seq, d.sender, self.i, d.indices, d.values))
             return
         here = self._sense.pose
         dist = math.hypot(news.position[0] - float(here[0]), news.position[1] - float(here[1]))
@@ -225,13 +298,17 @@ class AgentNode:
         assert msg is not None, "sense() first"
         i, eng, half = self.i, self.engine, 0.5 * self.dt
         first = bool(msg.flags & codec.FIRST) or self._obs is None
-        due = self._due(msg.step * self.dt)
-        for step, m in due:  # a late message's samples at once; this step's jump after
-            for smp in (m.close, m.jump if step < msg.step else None):
-                if smp is not None:
-                    eng.install(m.sender, smp.idx, smp.s)
-        if not first:
-            eng.deposit(half)  # the closing half of step k-1
+        if self._net is not None:  # the closing half went in `sense`, before the delta
+            self._net.apply_due(msg.step * self.dt)
+            due = []
+        else:
+            due = self._due(msg.step * self.dt)
+            for step, m in due:  # a late message's samples at once; this step's jump after
+                for smp in (m.close, m.jump if step < msg.step else None):
+                    if smp is not None:
+                        eng.install(m.sender, smp.idx, smp.s)
+            if not first:
+                eng.deposit(half)  # the closing half of step k-1
         if np.any(msg.pose != msg.close_pose):
             self.poses[i] = msg.pose
             eng.sample(self.poses, [i])

@@ -17,6 +17,10 @@ docs/distributed.md ("Messages").
   message number seq, the simulated time sent t_send [s] and the sender's position x, y [m]
   (what a network model needs: `agent.Deliver`), then up to two footprint samples (flags
   CLOSE, JUMP): `<I` k, k int32 flat cells, k float64 S values.
+- DELTA (agent i -> every agent, under a `[network]`): `<Idd` incarnation and the sender's
+  position x, y [m] when it sent, then the Q-delta message of `world.network` (its own
+  24-byte header: sender, seq, t; k int32 cells, k float64 amounts): 12 + 20 + 24 + 12 k
+  bytes.
 - HELLO (agent i -> world): `<HI` id and incarnation. END (world -> all): no body.
 """
 
@@ -29,13 +33,14 @@ import numpy as np
 
 from ..model.control import Neighbours
 from ..model.geometry import FloatArray
+from ..world import network
 
 MAGIC = b"AZ"
 VERSION = 1
 HEADER = struct.Struct("<2sBBIHH")
 
-SENSE, CMD, MEMORY, HELLO, END = 1, 2, 3, 4, 5
-KINDS = {SENSE: "sense", CMD: "cmd", MEMORY: "memory", HELLO: "hello", END: "end"}
+SENSE, CMD, MEMORY, HELLO, END, DELTA = 1, 2, 3, 4, 5, 6
+KINDS = {SENSE: "sense", CMD: "cmd", MEMORY: "memory", HELLO: "hello", END: "end", DELTA: "delta"}
 
 # SENSE flags
 ACTIVE = 1  # the robot's actuators work (not frozen by a fault)
@@ -51,6 +56,7 @@ _NB_OMNI, _NB_DETECTION = 1, 2
 _CMD = struct.Struct("<ddbI")
 _WHO = struct.Struct("<HI")
 _MEM = struct.Struct("<HIIddd")
+_DELTA = struct.Struct("<Idd")
 _K = struct.Struct("<I")
 _N = struct.Struct("<H")
 
@@ -120,6 +126,22 @@ class Memory:
     seq: int = 0
     t_send: float = 0.0
     position: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass
+class DeltaNews:
+    """Agent `sender`'s Q-delta at step k (under a `[network]`): its incarnation, position (2,)
+    where it was when it sent [m] (the range check's), and the `network.Delta` (sender, seq,
+    t_send, the cells and amounts its deposits added since its previous message)."""
+
+    step: int
+    incarnation: int
+    position: tuple[float, float]
+    delta: network.Delta
+
+    @property
+    def sender(self) -> int:
+        return self.delta.sender
 
 
 def header(data: bytes) -> Header:
@@ -262,6 +284,43 @@ def decode_memory(data: bytes) -> Memory:
     return Memory(h.step, sender, inc, samples[0], samples[1], seq, t_send, (x, y))
 
 
+def encode_delta(m: DeltaNews) -> bytes:
+    d = m.delta
+    return b"".join((
+        _head(DELTA, m.step, 0, 0),
+        _DELTA.pack(m.incarnation, *m.position),
+        network.encode_delta(d.indices, d.values, d.sender, d.seq, d.t),
+    ))  # fmt: skip
+
+
+def decode_delta(data: bytes) -> DeltaNews:
+    h = header(data)
+    if h.kind != DELTA:
+        raise MessageError(f"expected a delta message, got {KINDS[h.kind]}")
+    r = _Reader(data, HEADER.size)
+    inc, x, y = r.take(_DELTA)
+    assert isinstance(inc, int) and isinstance(x, float) and isinstance(y, float)
+    try:
+        d = network.decode_delta(data[r.at :])
+    except ValueError as err:
+        raise MessageError(str(err)) from None
+    return DeltaNews(h.step, inc, (x, y), d)
+
+
+News = Memory | DeltaNews
+"""What an agent tells its peers: a footprint sample (shared memory) or a Q-delta."""
+
+
+def encode_news(m: News) -> bytes:
+    """`encode_memory` or `encode_delta`, by the message's type."""
+    return encode_delta(m) if isinstance(m, DeltaNews) else encode_memory(m)
+
+
+def decode_news(data: bytes) -> News:
+    """`decode_memory` or `decode_delta`, by the header's kind (MessageError for others)."""
+    return decode_delta(data) if header(data).kind == DELTA else decode_memory(data)
+
+
 def encode_hello(agent: int, incarnation: int) -> bytes:
     return _head(HELLO, 0, 0, 0) + _WHO.pack(agent, incarnation)
 
@@ -282,8 +341,9 @@ def encode_end(step: int) -> bytes:
 
 
 __all__ = [
-    "ACTIVE", "CLOSE", "CMD", "END", "FIRST", "HEADER", "HELLO", "JUMP", "KINDS", "MAGIC",
-    "MEMORY", "RESEND", "SENSE", "VERSION", "Command", "Header", "Memory", "MessageError",
-    "Sample", "Sense", "decode_cmd", "decode_hello", "decode_memory", "decode_sense",
-    "encode_cmd", "encode_end", "encode_hello", "encode_memory", "encode_sense", "header",
+    "ACTIVE", "CLOSE", "CMD", "DELTA", "END", "FIRST", "HEADER", "HELLO", "JUMP", "KINDS",
+    "MAGIC", "MEMORY", "RESEND", "SENSE", "VERSION", "Command", "DeltaNews", "Header", "Memory",
+    "MessageError", "News", "Sample", "Sense", "decode_cmd", "decode_delta", "decode_hello",
+    "decode_memory", "decode_news", "decode_sense", "encode_cmd", "encode_delta", "encode_end",
+    "encode_hello", "encode_memory", "encode_news", "encode_sense", "header",
 ]  # fmt: skip

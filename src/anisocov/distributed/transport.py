@@ -14,7 +14,8 @@ nothing is discovered, every link is one the endpoints name. Key expressions, un
     agent/<i>/hello      HELLO: agent i is ready (its incarnation)
     agent/<i>/sense      SENSE: world -> agent i, every (sub-)step
     agent/<i>/cmd        CMD: agent i -> world
-    agent/<i>/memory     MEMORY: agent i -> every agent (shared memory)
+    agent/<i>/memory     MEMORY: agent i -> every agent (shared memory), or DELTA (a
+                         [network]: its Q-delta every period)
 
 Every wait is bounded: a lock-step world waits `agent_timeout` seconds for a command (longer,
 `start_timeout`, at step 0; an agent loads its kernels before its HELLO), then freezes the
@@ -50,7 +51,8 @@ WORLD_TIMEOUT_S = 10.0
 CONNECT_TIMEOUT_S = 30.0
 """How long an agent tries to reach the world's endpoint and fetch the run's setup [s]."""
 PEER_TIMEOUT_S = 5.0
-"""How long an agent waits for a live peer's MEMORY message of the step (shared memory) [s]."""
+"""How long an agent waits for a live peer's message of the step (shared memory: every step; a
+[network]: the steps a period ends) [s]."""
 
 
 class TransportError(RuntimeError):
@@ -425,7 +427,7 @@ def run_agent(
 def _serve(session: Any, k: Keys, node: Any, lockstep: bool, world_timeout: float) -> str:
     zenoh = zenoh_module()
     senses: queue.Queue[codec.Sense | str] = queue.Queue()
-    news: dict[int, dict[int, codec.Memory]] = {}  # step -> sender -> message
+    news: dict[int, dict[int, codec.News]] = {}  # step -> sender -> message
     cv = threading.Condition()
     i = node.i
 
@@ -437,7 +439,7 @@ def _serve(session: Any, k: Keys, node: Any, lockstep: bool, world_timeout: floa
 
     def on_memory(sample: Any) -> None:
         try:
-            m = codec.decode_memory(_bytes(sample))
+            m = codec.decode_news(_bytes(sample))
         except codec.MessageError:
             return
         with cv:
@@ -460,7 +462,7 @@ def _serve(session: Any, k: Keys, node: Any, lockstep: bool, world_timeout: floa
         session.declare_subscriber(k.end, on_end),
         session.liveliness().declare_subscriber(k.world_alive, on_world, history=True),
     ]
-    if node.shared:
+    if node.listens:
         decls.append(session.declare_subscriber(k.agent("*", "memory"), on_memory))
     token = session.liveliness().declare_token(k.agent(i, "alive"))
     cmd_pub = session.declare_publisher(k.agent(i, "cmd"))
@@ -501,9 +503,9 @@ def _serve(session: Any, k: Keys, node: Any, lockstep: bool, world_timeout: floa
             if m.sub == 0 or not lockstep:
                 mem = node.sense(m)
                 if mem is not None:
-                    mem_pub.put(codec.encode_memory(mem))
-                if node.shared:
-                    _absorb_news(node, m, news, cv, lockstep)
+                    mem_pub.put(codec.encode_news(mem))
+                if node.listens:
+                    _absorb_news(node, m, news, cv, lockstep and node.expects(m.step))
                 cmd = node.command()
             else:
                 cmd = node.react(m)
@@ -521,31 +523,39 @@ def _serve(session: Any, k: Keys, node: Any, lockstep: bool, world_timeout: floa
 def _absorb_news(
     node: Any,
     m: codec.Sense,
-    news: dict[int, dict[int, codec.Memory]],
+    news: dict[int, dict[int, codec.News]],
     cv: threading.Condition,
-    lockstep: bool,
+    wait: bool,
 ) -> None:
-    """Give the node its live peers' MEMORY messages of step m.step (lock-step: wait for each,
-    `PEER_TIMEOUT_S`; asynchronous: what has arrived)."""
+    """Give the node its peers' messages of step m.step (wait: lock-step at a step every live
+    peer sends at, wait for each, `PEER_TIMEOUT_S`) or of the steps up to it that have arrived
+    (shared memory: the latest per sender; Q-deltas: every one, in (step, sender) order)."""
     peers = {j for j in np.flatnonzero(m.live).tolist() if j != node.i}
     limit = time.monotonic() + PEER_TIMEOUT_S
+    got: list[codec.News] = []
     with cv:
-        if lockstep:
+        if wait:
             while not peers <= set(news.get(m.step, {})):
                 left = limit - time.monotonic()
                 if left <= 0:
                     break
                 cv.wait(left)
-            got = news.pop(m.step, {})
+            now = news.pop(m.step, {})
+            got = [now[j] for j in sorted(now)]
         else:
-            got = {}
-            for s in sorted(news):
-                if s <= m.step:
-                    got.update(news.pop(s))
+            latest: dict[int, codec.News] = {}
+            for s in sorted(s for s in news if s <= m.step):
+                step_news = news.pop(s)
+                for j in sorted(step_news):
+                    if isinstance(step_news[j], codec.DeltaNews):
+                        got.append(step_news[j])
+                    else:
+                        latest[j] = step_news[j]
+            got += [latest[j] for j in sorted(latest)]
         for s in [s for s in news if s < m.step]:
             del news[s]
-    for j in sorted(got):
-        node.absorb(got[j])
+    for item in got:
+        node.absorb(item)
 
 
 __all__ = [

@@ -152,9 +152,9 @@ class LocalExchange:
             for i, m in wire.items():
                 mem = self.agents[i].sense(m)
                 if mem is not None:
-                    data = codec.encode_memory(mem)
+                    data = codec.encode_news(mem)
                     self.bytes_sent += len(data) * max(0, len(wire) - 1)
-                    news[i] = codec.decode_memory(data)
+                    news[i] = codec.decode_news(data)
             for i in wire:
                 for j, mem in news.items():
                     if j != i:
@@ -168,9 +168,9 @@ class LocalExchange:
 
 
 class AgentNodeLike(Protocol):
-    def sense(self, msg: codec.Sense) -> codec.Memory | None: ...
+    def sense(self, msg: codec.Sense) -> codec.News | None: ...
 
-    def absorb(self, news: codec.Memory) -> None: ...
+    def absorb(self, news: codec.News) -> None: ...
 
     def command(self) -> codec.Command: ...
 

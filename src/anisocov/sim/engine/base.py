@@ -15,7 +15,7 @@ from ...model.geometry import FloatArray
 from ...model.occlusion import Occlusion, sees
 from ...model.sensing import Footprint
 from ...model.sensing_disc import DiscFootprint
-from ...world.network import NetworkSpec, decode_delta, deliver, encode_delta
+from ...world.network import Delta, NetworkSpec, decode_delta, deliver, encode_delta
 
 
 class Memory:
@@ -92,25 +92,46 @@ class NetworkMemory(Memory):
     def exchange(self, step: int, t: float, poses: FloatArray) -> None:
         """The network's part of step `step` at time t (before the policy reads the levels):
         each agent sends its delta if a period ends here (distances from `poses` (N, 3)), then
-        every message due by t is added to its receiver's level."""
+        every message due by t is added to its receiver's level. An agent process does the
+        same in three parts (`take`, `decide`, `apply_due`; docs/distributed.md)."""
         n = self.q.shape[0]
-        if step > 0 and step % self.spec.period_steps == 0:
+        if self.sends(step):
             seq = step // self.spec.period_steps
             for j in range(n):
-                cells = np.flatnonzero(self.delta[j]).astype(np.int32)
-                data = encode_delta(cells, self.delta[j, cells], j, seq, t)
-                self.delta[j, cells] = 0.0
-                self.messages += 1
-                self.bytes_sent += len(data)
-                msg = decode_delta(data)  # what every receiver reads: the bytes sent
+                msg = decode_delta(self.take(j, seq, t))  # what every receiver reads
                 for i in range(n):
                     if i == j:
                         continue
-                    self.links += 1
-                    dist = float(np.hypot(*(poses[i, :2] - poses[j, :2])))
-                    arrive = deliver(self.seed, j, i, seq, t, dist, self.spec)
-                    if arrive is not None:
-                        self.pending.append((arrive, seq, j, i, msg.indices, msg.values))
+                    self.decide(msg, i, float(np.hypot(*(poses[i, :2] - poses[j, :2]))))
+        self.apply_due(t)
+
+    def sends(self, step: int) -> bool:
+        """Does a period end at step `step` (k > 0, k % period_steps == 0)? Then every agent
+        sends its delta, message number seq = k // period_steps."""
+        return step > 0 and step % self.spec.period_steps == 0
+
+    def take(self, j: int, seq: int, t: float) -> bytes:
+        """Agent j's message `seq` sent at t [s]: the cells its deposits changed since its
+        last message and the amounts (`network.encode_delta`); its delta is then cleared."""
+        cells = np.flatnonzero(self.delta[j]).astype(np.int32)
+        data = encode_delta(cells, self.delta[j, cells], j, seq, t)
+        self.delta[j, cells] = 0.0
+        self.messages += 1
+        self.bytes_sent += len(data)
+        return data
+
+    def decide(self, msg: Delta, receiver: int, distance: float) -> None:
+        """`network.deliver` for one message and receiver at `distance` [m] from the sender at
+        the send time: kept as pending with its arrival time, or dropped (lost, out of
+        range)."""
+        self.links += 1
+        arrive = deliver(self.seed, msg.sender, receiver, msg.seq, msg.t, distance, self.spec)
+        if arrive is not None:
+            self.pending.append((arrive, msg.seq, msg.sender, receiver, msg.indices, msg.values))
+
+    def apply_due(self, t: float) -> None:
+        """Add every pending message due by t [s] to its receiver's level, in the order
+        (arrival time, seq, sender, receiver)."""
         if not self.pending:
             return
         due = [m for m in self.pending if m[0] <= t]
