@@ -143,6 +143,7 @@ def test_a_removed_agent_is_frozen_in_place_and_the_others_go_on() -> None:
         (["policy.name='lawnmower'"], "policy.name = 'lawnmower' cannot run as agent"),
         (["supervisor.transit='simulate'"], "supervisor.transit = 'simulate'"),
         (["simulation.kernel='numpy'"], "simulation.kernel = 'numpy'"),
+        (["policy.name='ours'", "coverage.memory='shared'"], "policy.ours.share = 0.5 under"),
     ],
 )
 def test_what_the_agents_cannot_host_is_refused_in_one_line(sets, what) -> None:
@@ -242,3 +243,21 @@ def test_a_delta_message_comes_back_and_a_bad_one_is_refused() -> None:
         codec.decode_news(data[:-1])
     with pytest.raises(codec.MessageError, match="expected a delta"):
         codec.decode_delta(codec.encode_cmd(codec.Command(1, 0, 0.0, 0.0, 0, 0)))
+
+
+@pytest.mark.parametrize(
+    "memory",
+    [["coverage.memory='own'"], NETWORK, ["coverage.memory='shared'", "policy.ours.share=1.0"]],
+    ids=["own", "network", "shared-undivided"],
+)
+def test_ours_as_agents_is_the_one_process_run(memory, same_run) -> None:
+    """`ours` in agent processes: each agent's replans read its own pose and its own level
+    only (own memory, or a [network]; shared memory without the division), so the run is the
+    one-process run bit for bit; and it is ours' run, not the paper law's."""
+    scn = load_scenario("paper", ["simulation.duration=6", "policy.name='ours'", *memory])
+    ref = Simulation(scn).run()
+    sim, _ = _distributed(scn)
+    got = sim.run()
+    same_run(ref, got)
+    paper = Simulation(load_scenario("paper", ["simulation.duration=6", *memory])).run()
+    assert not np.array_equal(paper.dataset["pos_x"].values, got.dataset["pos_x"].values)

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..config.scenario import Scenario
 from ..model.geometry import FloatArray
-from ..policies import make_policy, resolve
+from ..policies import make_policy, options_model, resolve
 from ..policies.base import Observation, Percept, Policy, PolicyContext
 from ..sim.engine import CoverageView, Engine, NetworkMemory, make_engine
 from ..study.run_checks import RunRefused
@@ -43,9 +43,11 @@ from ..world.network import decode_delta, link
 from ..world.setup import Setup, build_setup
 from . import codec
 
-DISTRIBUTED_POLICIES = ("paper", "printed")
+DISTRIBUTED_POLICIES = ("paper", "printed", "ours")
 """The policies an agent process can run: local in what they read (`policies.base`); the
-Sec. V supervisor is the world's (its decisions reach an agent as its jump)."""
+Sec. V supervisor is the world's (its decisions reach an agent as its jump). `ours` is local
+under own memory and a `[network]`; under shared memory its division reads every agent's pose
+and heading (`policies.ours`), which an agent is not told, so there it needs share = 1."""
 
 
 Deliver = Callable[[int, int, int, int, float, float], "float | None"]
@@ -83,6 +85,15 @@ def check_distributable(scenario: Scenario) -> None:
             f"{', '.join(DISTRIBUTED_POLICIES)}: their controls of agent i read agent i's "
             "row only)"
         )
+    if name == "ours" and scenario.coverage.memory == "shared" and not scenario.network.active:
+        share = options_model("ours").model_validate(scenario.policy.options_for("ours")).share
+        if share < 1.0:
+            raise DistributedRefused(
+                f"policy.ours.share = {share:g} under coverage.memory = 'shared' cannot run as "
+                "agent processes: its division reads every agent's pose and heading, which an "
+                "agent is not told (allowed: policy.ours.share = 1, coverage.memory = 'own', "
+                "or a [network])"
+            )
     if scenario.supervisor.enabled and scenario.supervisor.transit != "jump":
         raise DistributedRefused(
             f"supervisor.transit = '{scenario.supervisor.transit}' cannot run as agent "
