@@ -33,9 +33,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..config.policy_options import OursOptions
 from ..config.scenario import Scenario
 from ..model.geometry import FloatArray
-from ..policies import make_policy, options_model, resolve
+from ..policies import make_policy, resolve
 from ..policies.base import Observation, Percept, Policy, PolicyContext
 from ..sim.engine import CoverageView, Engine, NetworkMemory, make_engine
 from ..study.run_checks import RunRefused
@@ -86,7 +87,7 @@ def check_distributable(scenario: Scenario) -> None:
             "row only)"
         )
     if name == "ours" and scenario.coverage.memory == "shared" and not scenario.network.active:
-        share = options_model("ours").model_validate(scenario.policy.options_for("ours")).share
+        share = OursOptions.model_validate(scenario.policy.options_for("ours")).share
         if share < 1.0:
             raise DistributedRefused(
                 f"policy.ours.share = {share:g} under coverage.memory = 'shared' cannot run as "
