@@ -175,9 +175,12 @@ def test_a_killed_agent_is_frozen_and_a_restarted_one_rejoins(tmp_path) -> None:
 
 
 def test_a_killed_world_stops_every_agent_within_its_timeout(tmp_path) -> None:
+    """Two agents (each start-up costs seconds on a small machine; what is asserted is per
+    agent): SIGKILL of the world, both exit with status 1 naming the world, in time."""
     endpoint, run_id = transport.free_endpoint(), "kill-world"
-    world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=600")
-    agents = [_agent(endpoint, run_id, i, "--world-timeout", "10") for i in range(4)]
+    world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=600",
+                   "--set", "agents.count=2")  # fmt: skip
+    agents = [_agent(endpoint, run_id, i, "--world-timeout", "10") for i in range(2)]
     watch = None
     try:
         watch = _connect_watch(endpoint, run_id, 0)
@@ -198,14 +201,14 @@ def test_a_killed_world_stops_every_agent_within_its_timeout(tmp_path) -> None:
 
 
 def test_an_async_world_is_not_stalled_by_a_stopped_agent(tmp_path) -> None:
-    """--async at 2 x real time for 6 simulated s: agent 0 is stopped (SIGSTOP) once it has
-    commanded; the world steps on at its rate (about 3 s of wall time in all, not the
-    agent's timeouts), holds robot 0 still once its command is 0.25 s old and drives the
-    others."""
+    """--async at 2 x real time for 6 simulated s, two agents: agent 0 is stopped (SIGSTOP)
+    once it has commanded; the world steps on at its rate (about 3 s of wall time in all, not
+    the agent's timeouts), holds robot 0 still once its command is 0.25 s old and drives the
+    other."""
     endpoint, run_id = transport.free_endpoint(), "async"
     world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=6", "--async",
-                   "--rate", "2", "--agent-timeout", "0.25")  # fmt: skip
-    agents = [_agent(endpoint, run_id, i) for i in range(4)]
+                   "--rate", "2", "--agent-timeout", "0.25", "--set", "agents.count=2")  # fmt: skip
+    agents = [_agent(endpoint, run_id, i) for i in range(2)]
     watch = None
     try:
         watch = _connect_watch(endpoint, run_id, 0, "cmd")
@@ -222,8 +225,7 @@ def test_an_async_world_is_not_stalled_by_a_stopped_agent(tmp_path) -> None:
             x = ds["pos_x"].transpose("time", "agent").values
             y = ds["pos_y"].transpose("time", "agent").values
         assert np.all(x[-20:, 0] == x[-1, 0]) and np.all(y[-20:, 0] == y[-1, 0])
-        moving = [not np.all(x[-20:, i] == x[-1, i]) for i in (1, 2, 3)]
-        assert any(moving), "the agents that answer drive their robots"
+        assert not np.all(x[-20:, 1] == x[-1, 1]), "the agent that answers drives its robot"
     finally:
         if watch is not None:
             watch.close()
