@@ -137,7 +137,7 @@ def test_a_killed_agent_is_frozen_and_a_restarted_one_rejoins(tmp_path) -> None:
     """Agent 1 is killed (SIGKILL) after 30 steps: the world freezes robot 1 and goes on; a
     new `anisocov agent --id 1` rejoins (empty memory) and robot 1 moves again."""
     endpoint, run_id = transport.free_endpoint(), "kill-agent"
-    world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=40",
+    world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=60",
                    "--agent-timeout", "3")  # fmt: skip
     agents = [_agent(endpoint, run_id, i) for i in range(4)]
     watch = None
@@ -147,8 +147,8 @@ def test_a_killed_agent_is_frozen_and_a_restarted_one_rejoins(tmp_path) -> None:
         assert watch.wait(30, timeout=60), "the run did not start"
         agents[1].send_signal(signal.SIGKILL)
         agents[1].wait(timeout=10)
-        time.sleep(1.0)  # the world runs on without agent 1
-        again = _agent(endpoint, run_id, 1)
+        time.sleep(0.3)  # the world runs on without agent 1 (and while the new one starts)
+        again = _agent(endpoint, run_id, 1)  # at once: a quiet machine's world must not end first
         assert watch.wait(watch.count + 20, timeout=60), "agent 1 did not rejoin"
         _, err = world.communicate(timeout=90)
         assert world.returncode == 0, err
