@@ -60,11 +60,19 @@ def _same(a: Path, b: Path) -> None:
             assert sa[k] == sb[k], k
 
 
+NETWORK = ["network.delay=0.05", "network.loss=0.1", "network.range=12.0", "network.period=0.1"]
+"""The [network] of tests/test_distributed.py: 50 ms, 10 % loss, range 2R, a Q-delta every 2 dt."""
+
+
 @pytest.mark.parametrize(
-    ("name", "memory"), [("paper", "shared"), ("crowded", "own"), ("obstacles", "shared")]
+    ("name", "memory"),
+    [("paper", "shared"), ("crowded", "own"), ("obstacles", "shared"), ("paper", "network")],
 )
 def test_run_distributed_writes_the_result_of_run(tmp_path, name, memory) -> None:
-    sets = ["--set", "simulation.duration=3", "--set", f"coverage.memory='{memory}'"]
+    """memory "network": the [network] above, whose agents send DELTA messages (the Q-deltas
+    of `world.network`) that each receiver decides with `network.deliver`."""
+    keys = NETWORK if memory == "network" else [f"coverage.memory='{memory}'"]
+    sets = ["--set", "simulation.duration=3"] + [a for k in keys for a in ("--set", k)]
     one = _cli("run", name, *sets, "--no-figures", "-q", "--out", str(tmp_path / "one"))
     assert one.returncode == 0, one.stderr
     dist = _cli("run", name, *sets, "--no-figures", "--distributed", "--out", str(tmp_path / "d"))
@@ -129,7 +137,7 @@ def test_a_killed_agent_is_frozen_and_a_restarted_one_rejoins(tmp_path) -> None:
     """Agent 1 is killed (SIGKILL) after 30 steps: the world freezes robot 1 and goes on; a
     new `anisocov agent --id 1` rejoins (empty memory) and robot 1 moves again."""
     endpoint, run_id = transport.free_endpoint(), "kill-agent"
-    world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=40",
+    world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=60",
                    "--agent-timeout", "3")  # fmt: skip
     agents = [_agent(endpoint, run_id, i) for i in range(4)]
     watch = None
@@ -139,8 +147,8 @@ def test_a_killed_agent_is_frozen_and_a_restarted_one_rejoins(tmp_path) -> None:
         assert watch.wait(30, timeout=60), "the run did not start"
         agents[1].send_signal(signal.SIGKILL)
         agents[1].wait(timeout=10)
-        time.sleep(1.0)  # the world runs on without agent 1
-        again = _agent(endpoint, run_id, 1)
+        time.sleep(0.3)  # the world runs on without agent 1 (and while the new one starts)
+        again = _agent(endpoint, run_id, 1)  # at once: a quiet machine's world must not end first
         assert watch.wait(watch.count + 20, timeout=60), "agent 1 did not rejoin"
         _, err = world.communicate(timeout=90)
         assert world.returncode == 0, err
@@ -167,9 +175,12 @@ def test_a_killed_agent_is_frozen_and_a_restarted_one_rejoins(tmp_path) -> None:
 
 
 def test_a_killed_world_stops_every_agent_within_its_timeout(tmp_path) -> None:
+    """Two agents (each start-up costs seconds on a small machine; what is asserted is per
+    agent): SIGKILL of the world, both exit with status 1 naming the world, in time."""
     endpoint, run_id = transport.free_endpoint(), "kill-world"
-    world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=600")
-    agents = [_agent(endpoint, run_id, i, "--world-timeout", "10") for i in range(4)]
+    world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=600",
+                   "--set", "agents.count=2")  # fmt: skip
+    agents = [_agent(endpoint, run_id, i, "--world-timeout", "10") for i in range(2)]
     watch = None
     try:
         watch = _connect_watch(endpoint, run_id, 0)
@@ -190,14 +201,14 @@ def test_a_killed_world_stops_every_agent_within_its_timeout(tmp_path) -> None:
 
 
 def test_an_async_world_is_not_stalled_by_a_stopped_agent(tmp_path) -> None:
-    """--async at 2 x real time for 6 simulated s: agent 0 is stopped (SIGSTOP) once it has
-    commanded; the world steps on at its rate (about 3 s of wall time in all, not the
-    agent's timeouts), holds robot 0 still once its command is 0.25 s old and drives the
-    others."""
+    """--async at 2 x real time for 6 simulated s, two agents: agent 0 is stopped (SIGSTOP)
+    once it has commanded; the world steps on at its rate (about 3 s of wall time in all, not
+    the agent's timeouts), holds robot 0 still once its command is 0.25 s old and drives the
+    other."""
     endpoint, run_id = transport.free_endpoint(), "async"
     world = _world(tmp_path, endpoint, run_id, "--set", "simulation.duration=6", "--async",
-                   "--rate", "2", "--agent-timeout", "0.25")  # fmt: skip
-    agents = [_agent(endpoint, run_id, i) for i in range(4)]
+                   "--rate", "2", "--agent-timeout", "0.25", "--set", "agents.count=2")  # fmt: skip
+    agents = [_agent(endpoint, run_id, i) for i in range(2)]
     watch = None
     try:
         watch = _connect_watch(endpoint, run_id, 0, "cmd")
@@ -214,8 +225,7 @@ def test_an_async_world_is_not_stalled_by_a_stopped_agent(tmp_path) -> None:
             x = ds["pos_x"].transpose("time", "agent").values
             y = ds["pos_y"].transpose("time", "agent").values
         assert np.all(x[-20:, 0] == x[-1, 0]) and np.all(y[-20:, 0] == y[-1, 0])
-        moving = [not np.all(x[-20:, i] == x[-1, i]) for i in (1, 2, 3)]
-        assert any(moving), "the agents that answer drive their robots"
+        assert not np.all(x[-20:, 1] == x[-1, 1]), "the agent that answers drives its robot"
     finally:
         if watch is not None:
             watch.close()
