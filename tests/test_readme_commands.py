@@ -50,6 +50,9 @@ RUN_FIGURES = ("fig5_coverage.png", "fig6a_distances.png", "fig6b_error.png", "t
 
 NOT_RUN: dict[str, str] = {
     "pip install anisocov[distributed]": "installs Zenoh (the test extra has it)",
+    "python benchmarks/distributed_speed.py --agents 4,16,64 --runs 1 --duration 5": "starts "
+    "up to 64 agent processes (minutes on 2 cores); tests/test_distributed_zenoh.py runs "
+    "--distributed",
     "anisocov run paper --distributed --out out/paper-distributed": "starts 4 agent processes "
     "for a 600 s run; tests/test_distributed_zenoh.py runs --distributed on short ones",
     "anisocov world paper --endpoint tcp/127.0.0.1:7447 --run-id demo --out out/demo": "waits "
