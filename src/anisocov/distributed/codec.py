@@ -184,6 +184,15 @@ class _Reader:
             raise MessageError(f"{len(self.data) - self.at} bytes after the message's end")
 
 
+def _opened(data: bytes, kind: int) -> tuple[Header, _Reader]:
+    """The header of a message that must be of `kind`, and a reader at its body; MessageError
+    naming the kind expected and the kind found otherwise."""
+    h = header(data)
+    if h.kind != kind:
+        raise MessageError(f"expected a {KINDS[kind]} message, got {KINDS[h.kind]}")
+    return h, _Reader(data, HEADER.size)
+
+
 def encode_sense(m: Sense) -> bytes:
     nb = m.neighbours
     parts = [
@@ -209,10 +218,7 @@ def encode_sense(m: Sense) -> bytes:
 
 
 def decode_sense(data: bytes) -> Sense:
-    h = header(data)
-    if h.kind != SENSE:
-        raise MessageError(f"expected a sense message, got {KINDS[h.kind]}")
-    r = _Reader(data, HEADER.size)
+    h, r = _opened(data, SENSE)
     v = np.array(r.take(_SENSE_POSES), dtype=float)
     k, fl = r.take(_COUNT)
     assert isinstance(k, int) and isinstance(fl, int)
@@ -238,10 +244,7 @@ def encode_cmd(c: Command) -> bytes:
 
 
 def decode_cmd(data: bytes) -> Command:
-    h = header(data)
-    if h.kind != CMD:
-        raise MessageError(f"expected a cmd message, got {KINDS[h.kind]}")
-    r = _Reader(data, HEADER.size)
+    h, r = _opened(data, CMD)
     u, w, mode, inc = r.take(_CMD)
     r.done()
     assert isinstance(u, float) and isinstance(w, float)
@@ -265,10 +268,7 @@ def encode_memory(m: Memory) -> bytes:
 
 
 def decode_memory(data: bytes) -> Memory:
-    h = header(data)
-    if h.kind != MEMORY:
-        raise MessageError(f"expected a memory message, got {KINDS[h.kind]}")
-    r = _Reader(data, HEADER.size)
+    h, r = _opened(data, MEMORY)
     sender, inc, seq, t_send, x, y = r.take(_MEM)
     assert isinstance(sender, int) and isinstance(inc, int) and isinstance(seq, int)
     assert isinstance(t_send, float) and isinstance(x, float) and isinstance(y, float)
@@ -294,10 +294,7 @@ def encode_delta(m: DeltaNews) -> bytes:
 
 
 def decode_delta(data: bytes) -> DeltaNews:
-    h = header(data)
-    if h.kind != DELTA:
-        raise MessageError(f"expected a delta message, got {KINDS[h.kind]}")
-    r = _Reader(data, HEADER.size)
+    h, r = _opened(data, DELTA)
     inc, x, y = r.take(_DELTA)
     assert isinstance(inc, int) and isinstance(x, float) and isinstance(y, float)
     try:
@@ -326,10 +323,7 @@ def encode_hello(agent: int, incarnation: int) -> bytes:
 
 
 def decode_hello(data: bytes) -> tuple[int, int]:
-    h = header(data)
-    if h.kind != HELLO:
-        raise MessageError(f"expected a hello message, got {KINDS[h.kind]}")
-    r = _Reader(data, HEADER.size)
+    _, r = _opened(data, HELLO)
     agent, inc = r.take(_WHO)
     r.done()
     assert isinstance(agent, int) and isinstance(inc, int)
