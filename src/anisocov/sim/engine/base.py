@@ -60,7 +60,26 @@ class SharedMemory(Memory):
         return eng.q_total[flat]
 
 
-class NetworkMemory(Memory):
+class DenseLevels(Memory):
+    """Own levels held as N full grids, q: (N, cells) (`numpy_engine.DenseOwnMemory`, and
+    `NetworkMemory` on either engine): agent i's level is row i."""
+
+    q: FloatArray
+
+    def level_at(self, eng: Engine, i: int, flat: np.ndarray) -> FloatArray:
+        return self.q[i, flat]
+
+    def dense(self, eng: Engine) -> FloatArray | None:
+        return self.q
+
+    def level_of(self, eng: Engine, i: int) -> FloatArray:
+        return self.q[i]
+
+    def nbytes(self) -> int:
+        return int(self.q.nbytes)
+
+
+class NetworkMemory(DenseLevels):
     """Each agent's level Q_i is what it deposited itself plus the deltas of Q the others sent
     it that arrived (issue 29, docs/network.md): agent j sends, at the steps k with
     k % period_steps == 0 (k > 0), the cells its footprint changed since its last message
@@ -153,15 +172,6 @@ class NetworkMemory(Memory):
             "deliveries": self.deliveries,
             "pending": len(self.pending),
         }
-
-    def level_at(self, eng: Engine, i: int, flat: np.ndarray) -> FloatArray:
-        return self.q[i, flat]
-
-    def dense(self, eng: Engine) -> FloatArray | None:
-        return self.q
-
-    def level_of(self, eng: Engine, i: int) -> FloatArray:
-        return self.q[i]
 
     def nbytes(self) -> int:
         return int(self.q.nbytes + self.delta.nbytes)

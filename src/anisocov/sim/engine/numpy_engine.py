@@ -12,10 +12,10 @@ from ...model.occlusion import Occlusion
 from ...model.sensing import Footprint
 from ...model.sensing_disc import DiscFootprint
 from ...world.network import NetworkSpec
-from .base import Engine, Memory, NetworkMemory, SharedMemory
+from .base import DenseLevels, Engine, Memory, NetworkMemory, SharedMemory
 
 
-class DenseOwnMemory(Memory):
+class DenseOwnMemory(DenseLevels):
     """Own levels Q_i as N full grids (the NumPy reference)."""
 
     kind = "own"
@@ -27,18 +27,6 @@ class DenseOwnMemory(Memory):
         assert isinstance(eng, NumpyEngine)
         for i, smp in enumerate(eng.samples):
             self.q[i, smp.flat] += weight * smp.s
-
-    def level_at(self, eng: Engine, i: int, flat: np.ndarray) -> FloatArray:
-        return self.q[i, flat]
-
-    def dense(self, eng: Engine) -> FloatArray | None:
-        return self.q
-
-    def level_of(self, eng: Engine, i: int) -> FloatArray:
-        return self.q[i]
-
-    def nbytes(self) -> int:
-        return int(self.q.nbytes)
 
 
 class DenseNetworkMemory(NetworkMemory):
